@@ -1,0 +1,122 @@
+"""Ball flight prediction with drag (Eq. 31): plane crossings and the
+velocity that carries the ball to a point in a given time."""
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import brentq
+
+from quadbat_drake.plants.ball_plant import ball_acceleration
+from quadbat_drake.scenario import GRAVITY, BallParams
+
+STEP = 0.002  # s, RK4 step: position error far below a micrometre here
+
+
+@dataclass(frozen=True)
+class PlaneCrossing:
+    """The ball descending through a horizontal plane."""
+    time: float  # s, from the start of the prediction
+    position: np.ndarray  # m
+    velocity: np.ndarray  # m/s
+
+
+def _rk4_step(p, v, dt, ball):
+    def f(v_):
+        return ball_acceleration(v_, ball)
+    k1p, k1v = v, f(v)
+    k2p, k2v = v + 0.5 * dt * k1v, f(v + 0.5 * dt * k1v)
+    k3p, k3v = v + 0.5 * dt * k2v, f(v + 0.5 * dt * k2v)
+    k4p, k4v = v + dt * k3v, f(v + dt * k3v)
+    return (p + dt / 6 * (k1p + 2 * k2p + 2 * k3p + k4p),
+            v + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v))
+
+
+def propagate(position, velocity, duration, ball: BallParams):
+    """Ball position (m) and velocity (m/s) after `duration` s of flight."""
+    p = np.array(position, dtype=float)
+    v = np.array(velocity, dtype=float)
+    steps = max(1, int(np.ceil(duration / STEP)))
+    dt = duration / steps
+    for _ in range(steps):
+        p, v = _rk4_step(p, v, dt, ball)
+    return p, v
+
+
+def predict_plane_crossing(position, velocity, height, ball: BallParams,
+                           horizon: float = 5.0):
+    """First descent of the ball through z = `height` within `horizon` s,
+    or None if it does not descend through it."""
+    p = np.array(position, dtype=float)
+    v = np.array(velocity, dtype=float)
+    t = 0.0
+    while t < horizon:
+        p_next, v_next = _rk4_step(p, v, STEP, ball)
+        if p[2] > height >= p_next[2] and v_next[2] < 0:
+            s = _hermite_root(p[2] - height, v[2] * STEP,
+                              p_next[2] - height, v_next[2] * STEP)
+            dt = s * STEP
+            p_hit, v_hit = _rk4_step(p, v, dt, ball) if dt > 0 else (p, v)
+            return PlaneCrossing(t + dt, p_hit, v_hit)
+        p, v, t = p_next, v_next, t + STEP
+    return None
+
+
+def _hermite_root(z0, dz0, z1, dz1) -> float:
+    """s in [0, 1] where the cubic Hermite interpolant through (z0, dz0)
+    and (z1, dz1) (derivatives per unit s) crosses zero."""
+    def z(s):
+        h00 = 2 * s**3 - 3 * s**2 + 1
+        h10 = s**3 - 2 * s**2 + s
+        h01 = -2 * s**3 + 3 * s**2
+        h11 = s**3 - s**2
+        return h00 * z0 + h10 * dz0 + h01 * z1 + h11 * dz1
+    if z1 == 0:
+        return 1.0
+    return brentq(z, 0.0, 1.0, xtol=1e-12)
+
+
+def velocity_to_reach(start, goal, flight_time, ball: BallParams,
+                      tolerance: float = 1e-7) -> np.ndarray:
+    """Initial velocity (m/s) that takes the ball from `start` to `goal`
+    (m) in `flight_time` s, with drag. Shooting: start from the drag-free
+    answer and correct by the miss divided by the flight time."""
+    start = np.asarray(start, dtype=float)
+    goal = np.asarray(goal, dtype=float)
+    v = (goal - start) / flight_time \
+        + np.array([0.0, 0.0, 0.5 * GRAVITY * flight_time])
+    for _ in range(50):
+        p, _ = propagate(start, v, flight_time, ball)
+        miss = p - goal
+        if np.linalg.norm(miss) < tolerance:
+            return v
+        v = v - miss / flight_time
+    raise RuntimeError("ball shooting did not converge")
+
+
+def apex_height(start, velocity, ball: BallParams) -> float:
+    """Highest z (m) the ball reaches from `start` with `velocity`."""
+    if velocity[2] <= 0:
+        return float(start[2])
+    p, v = np.array(start, dtype=float), np.array(velocity, dtype=float)
+    while v[2] > 0:
+        p_prev, v_prev = p, v
+        p, v = _rk4_step(p, v, STEP, ball)
+    # Vertical velocity is nearly linear over one step: interpolate the apex.
+    s = v_prev[2] / (v_prev[2] - v[2])
+    return float(p_prev[2] + v_prev[2] * s * STEP * 0.5)
+
+
+def post_batting_velocity(batting_point, target, ball: BallParams, *,
+                          flight_time: float,
+                          apex: float | None = None) -> np.ndarray:
+    """Ball velocity right after the bat (m/s) that carries it from the
+    batting point to the target: in `flight_time` s, or, when `apex` is
+    given, on the path whose apex is `apex` m above the batting point."""
+    if apex is None:
+        return velocity_to_reach(batting_point, target, flight_time, ball)
+
+    def apex_miss(t):
+        v = velocity_to_reach(batting_point, target, t, ball)
+        return apex_height(batting_point, v, ball) - batting_point[2] - apex
+    t = brentq(apex_miss, 0.05, 5.0, xtol=1e-6)
+    return velocity_to_reach(batting_point, target, t, ball)

@@ -1,0 +1,139 @@
+"""The free-flying ball (Eq. 31) and its impact with the racket."""
+
+import numpy as np
+from pydrake.systems.framework import (
+    BasicVector,
+    ContinuousStateIndex,
+    DiscreteStateIndex,
+    LeafSystem,
+    UnrestrictedUpdateEvent,
+    WitnessFunctionDirection,
+)
+
+from quadbat_drake.plants.racket import Racket
+from quadbat_drake.scenario import GRAVITY, BallParams, RacketParams
+
+# Layout of the `impact` output (and of the discrete state behind it).
+IMPACT_COUNT = 0  # number of impacts so far
+IMPACT_TIME = 1  # s, time of the last impact
+IMPACT_POINT = slice(2, 5)  # m, contact point in the racket frame
+IMPACT_VELOCITY_BEFORE = slice(5, 8)  # m/s, ball velocity (inertial)
+IMPACT_VELOCITY_AFTER = slice(8, 11)  # m/s, ball velocity (inertial)
+IMPACT_RESTITUTION = 11  # COR applied
+IMPACT_SIZE = 12
+
+
+def drag_constant(params: BallParams) -> float:
+    """k (1/m) of Eq. 31 with a = -k |v| v: C_d rho S / (2 m_b)."""
+    area = np.pi * params.radius ** 2
+    return 0.5 * params.drag_coefficient * params.air_density * area \
+        / params.mass
+
+
+def ball_acceleration(velocity, params: BallParams) -> np.ndarray:
+    """Eq. 31: gravity plus quadratic drag (m/s^2, inertial frame)."""
+    v = np.asarray(velocity, dtype=float)
+    k = drag_constant(params)
+    if params.drag_law == "elementwise":
+        drag = -k * np.abs(v) * v
+    else:
+        drag = -k * np.linalg.norm(v) * v
+    return drag - np.array([0.0, 0.0, GRAVITY])
+
+
+class BallPlant(LeafSystem):
+    """Ball in flight (Eq. 31) that bounces off the quadrotor's racket.
+
+    .. pydrake_system::
+
+        name: BallPlant
+        input_ports:
+        - quadrotor_state
+        output_ports:
+        - state
+        - impact
+
+    Continuous state [p (m), v (m/s)] in the inertial frame. The impact is a
+    witness function, max(gap, rho - R): the gap between the ball's surface
+    and the racket plane, and the ball centre's distance rho from the racket
+    axis beyond the racket radius R. It turns non-positive exactly when the
+    ball's surface reaches the plane while its centre is over the disc. The
+    unrestricted update then reverses the relative normal velocity and
+    scales it by the local COR; the tangential relative velocity is kept
+    (frictionless contact). The racket velocity includes its rotation.
+
+    ``impact`` holds the impact count, the time (s), the racket-frame
+    contact point (m), the ball velocity before and after (m/s) and the COR
+    of the last impact (see the IMPACT_* indices).
+    """
+
+    def __init__(self, ball: BallParams, racket: RacketParams):
+        super().__init__()
+        self.ball = ball
+        self.racket = Racket(racket)
+        self.DeclareContinuousState(
+            BasicVector([*ball.initial_position, *ball.initial_velocity]),
+            3, 3, 0)
+        self._impact_index = self.DeclareDiscreteState(IMPACT_SIZE)
+        self.quadrotor_state_port = self.DeclareVectorInputPort(
+            "quadrotor_state", 12)
+        self.state_port = self.DeclareStateOutputPort(
+            "state", ContinuousStateIndex(0))
+        self.impact_port = self.DeclareStateOutputPort(
+            "impact", DiscreteStateIndex(self._impact_index))
+        self._witness = self.MakeWitnessFunction(
+            "ball reaches racket", WitnessFunctionDirection.kPositiveThenNonPositive,
+            self._contact_witness, UnrestrictedUpdateEvent(self._on_impact))
+
+    def set_initial_state(self, context, position, velocity) -> None:
+        """Sets the ball's position (m) and velocity (m/s)."""
+        context.SetContinuousState(np.concatenate([position, velocity]))
+
+    def DoGetWitnessFunctions(self, context):
+        return [self._witness]
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        x = context.get_continuous_state_vector().CopyToVector()
+        derivatives.get_mutable_vector().SetFromVector(
+            np.concatenate([x[3:], ball_acceleration(x[3:], self.ball)]))
+
+    def _geometry(self, context):
+        """Ball state, racket centre, R_WB, normal gap (m), radial distance
+        of the ball centre from the racket axis (m)."""
+        x = context.get_continuous_state_vector().CopyToVector()
+        q = self.quadrotor_state_port.Eval(context)
+        centre, R = self.racket.frame(q)
+        offset = x[:3] - centre
+        normal = R[:, 2]
+        height = offset @ normal
+        radial = np.linalg.norm(offset - height * normal)
+        return x, q, centre, R, height - self.ball.radius, radial
+
+    def _contact_witness(self, context):
+        *_, gap, radial = self._geometry(context)
+        return max(gap, radial - self.racket.params.radius)
+
+    def _on_impact(self, context, event, state):
+        x, q, centre, R, gap, radial = self._geometry(context)
+        normal = R[:, 2]
+        contact = x[:3] - self.ball.radius * normal
+        relative = x[3:] - self.racket.point_velocity(q, contact)
+        approach = relative @ normal
+        # The witness also fires when the centre slides over the rim while
+        # the ball is already below the plane; only an approaching ball
+        # whose surface is at the plane is an impact.
+        if approach >= 0 or gap < -self.ball.radius:
+            return
+        cor = self.racket.restitution(radial)
+        v_after = x[3:] - (1.0 + cor) * approach * normal
+        state.get_mutable_continuous_state().get_mutable_vector() \
+            .SetFromVector(np.concatenate([x[:3], v_after]))
+        impact = state.get_mutable_discrete_state(self._impact_index)
+        record = impact.CopyToVector()
+        record[IMPACT_COUNT] += 1
+        record[IMPACT_TIME] = context.get_time()
+        record[IMPACT_POINT] = R.T @ (contact - centre)
+        record[IMPACT_VELOCITY_BEFORE] = x[3:]
+        record[IMPACT_VELOCITY_AFTER] = v_after
+        record[IMPACT_RESTITUTION] = cor
+        impact.SetFromVector(record)

@@ -1,0 +1,326 @@
+"""Scenario configuration: one dataclass per component, loaded from YAML.
+
+Defaults reproduce the experiment of Section 5.3 of the paper with
+Hummingbird-class parameters. Every length is in m, time in s, mass in kg,
+angle in rad; the inertial frame has z up.
+"""
+
+import dataclasses
+import math
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+from pydrake.common.yaml import yaml_load_typed
+
+GRAVITY = 9.81  # m/s^2, the value pydrake.examples.QuadrotorPlant uses.
+
+DEFAULT_SCENARIO_PATH = (
+    Path(__file__).resolve().parent / "scenarios" / "paper_experiment.yaml")
+
+
+class ScenarioError(ValueError):
+    """A scenario file or value that cannot be used; the message names the
+    key path and the offending value."""
+
+
+@dataclass
+class QuadrotorParams:
+    """Rigid body, rotors and motors. Hummingbird values from the RotorS
+    `hummingbird.xacro` model (Furrer et al., "RotorS -- A Modular Gazebo
+    MAV Simulator Framework", 2016)."""
+    initial_position: list[float] = field(
+        default_factory=lambda: [0.0, 0.0, 0.4])  # m, hovering at t = 0
+    home_position: list[float] = field(
+        default_factory=lambda: [0.0, 0.0, 0.4])  # m, return point
+    mass: float = 0.68  # kg (RotorS)
+    arm_length: float = 0.17  # m, rotor to centre of mass (RotorS)
+    inertia: list[float] = field(
+        default_factory=lambda: [0.007, 0.007, 0.012])  # kg m^2, Ixx Iyy Izz
+    rotor_inertia: float = 3.0e-5  # kg m^2, J_R: 9 g blade, 0.2 m span
+    thrust_coefficient: float = 8.54858e-06  # N/(rad/s)^2 (RotorS)
+    yaw_moment_coefficient: float = 0.016  # m, rotor torque per thrust
+    max_rotor_thrust: float = 6.0  # N, 838 rad/s max speed (RotorS)
+    motor_time_constant_up: float = 0.0125  # s, 0 disables lag (RotorS)
+    motor_time_constant_down: float = 0.025  # s, 0 disables lag (RotorS)
+    gyroscopic: bool = True  # include the J_R Omega_R term of Eq. 2
+
+
+@dataclass
+class BallParams:
+    """The 20 mm bouncing ball of Section 5.1 and its drag (Eq. 31)."""
+    initial_position: list[float] = field(
+        default_factory=lambda: [-1.5, -1.5, 1.0])  # m, at the throw
+    # m/s at the throw; see scenarios/paper_experiment.yaml for its origin.
+    initial_velocity: list[float] = field(
+        default_factory=lambda: [1.5038, 1.7869, 5.5368])
+    radius: float = 0.010  # m
+    mass: float = 0.0046  # kg, solid rubber sphere, 1.1 g/cm^3
+    drag_coefficient: float = 0.47  # smooth sphere, subcritical Reynolds
+    air_density: float = 1.225  # kg/m^3, sea level
+    # "norm": a = -k |v| v (drag antiparallel to v); "elementwise": Eq. 31
+    # as printed, a_i = -k |v_i| v_i.
+    drag_law: str = "norm"
+
+
+@dataclass
+class RacketParams:
+    """Racket disc on top of the quadrotor (Section 5.1, Fig. 6)."""
+    radius: float = 0.065  # m
+    restitution: float = 0.7  # COR at the racket's centre
+    rim_restitution: float = 0.5  # COR at the rim, read off Fig. 6
+    offset: float = 0.05  # m, racket face centre above the CoM on body z
+
+
+@dataclass
+class BattingParams:
+    """The batting task."""
+    height: float = 0.6  # m, z of the batting plane
+    target: list[float] = field(
+        default_factory=lambda: [0.0, 0.0, 0.6])  # m, batted ball's goal
+    flight_time: float = 0.8  # s, batting point to target
+    # m above the batting plane; when set, it replaces flight_time.
+    apex_height: typing.Optional[float] = None
+
+
+@dataclass
+class LinkParams:
+    """Radio link ground station -> quadrotor (XBee, Section 5.1)."""
+    rate: float = 50.0  # Hz
+    delay: float = 0.03  # s, command transport delay
+
+
+@dataclass
+class MocapParams:
+    """Vicon motion capture (Section 5.1)."""
+    rate: float = 200.0  # Hz
+    position_noise: float = 0.0005  # m, standard deviation
+
+
+@dataclass
+class ControllerParams:
+    """Stabiliser, LQR and reference; unset gains come from `preset`."""
+    smith_predictor: bool = True
+    preset: str = "default"  # "default" (stable) or "paper" (Section 5.2)
+    stabilizer_rate: float = 500.0  # Hz, on-board attitude loop
+    attitude_kp: typing.Optional[float] = None  # 1/s, Eq. 21 outer gain
+    attitude_kd: typing.Optional[float] = None  # 1/s, Eq. 21 inner gain
+    yaw_kp: typing.Optional[float] = None  # 1/s
+    yaw_kd: typing.Optional[float] = None  # 1/s
+    # Diagonals of Q over [x, x_dot, y, y_dot, z, z_dot] and of R over
+    # v_hat = [U1 - m g (N), phi (rad), theta (rad)].
+    q_diagonal: typing.Optional[list[float]] = None
+    r_diagonal: typing.Optional[list[float]] = None
+    terminal_weight: float = 10.0  # Qf = terminal_weight * Q
+    lqr_solver: str = "riccati"  # "riccati" or "drake"
+    reference: str = "consistent"  # "consistent" or "paper" (Eq. 19)
+    segment_two_duration: float = 0.35  # s, T - t1
+    return_duration: float = 1.2  # s, batting point to home
+    max_tilt: float = 0.6  # rad, feasibility limit of the reference
+
+
+@dataclass
+class SimulationParams:
+    """Integrator and logging."""
+    # Relative accuracy of the error-controlled RK3 integrator.
+    integrator_accuracy: float = 1e-6
+    max_step: float = 0.002  # s
+    log_rate: float = 500.0  # Hz, sampling of log.npz
+
+
+@dataclass
+class Scenario:
+    """One batting experiment."""
+    seed: int = 0  # every noise source derives from it
+    duration: float = 3.5  # s of simulated time from the throw
+    quadrotor: QuadrotorParams = field(default_factory=QuadrotorParams)
+    ball: BallParams = field(default_factory=BallParams)
+    racket: RacketParams = field(default_factory=RacketParams)
+    batting: BattingParams = field(default_factory=BattingParams)
+    link: LinkParams = field(default_factory=LinkParams)
+    mocap: MocapParams = field(default_factory=MocapParams)
+    controller: ControllerParams = field(default_factory=ControllerParams)
+    simulation: SimulationParams = field(default_factory=SimulationParams)
+
+
+# Range rules: key path -> (predicate, what the value must be).
+_POSITIVE = (lambda v: v > 0, "must be positive")
+_NON_NEGATIVE = (lambda v: v >= 0, "must be non-negative")
+_RULES = {
+    "duration": _POSITIVE,
+    "quadrotor.mass": _POSITIVE,
+    "quadrotor.arm_length": _POSITIVE,
+    "quadrotor.inertia": (lambda v: min(v) > 0, "must be positive"),
+    "quadrotor.rotor_inertia": _NON_NEGATIVE,
+    "quadrotor.thrust_coefficient": _POSITIVE,
+    "quadrotor.yaw_moment_coefficient": _POSITIVE,
+    "quadrotor.max_rotor_thrust": _POSITIVE,
+    "quadrotor.motor_time_constant_up": _NON_NEGATIVE,
+    "quadrotor.motor_time_constant_down": _NON_NEGATIVE,
+    "ball.radius": _POSITIVE,
+    "ball.mass": _POSITIVE,
+    "ball.drag_coefficient": _NON_NEGATIVE,
+    "ball.air_density": _NON_NEGATIVE,
+    "ball.drag_law": (lambda v: v in ("norm", "elementwise"),
+                      "must be 'norm' or 'elementwise'"),
+    "racket.radius": _POSITIVE,
+    "racket.restitution": (lambda v: 0 < v <= 1, "must be in (0, 1]"),
+    "racket.rim_restitution": (lambda v: 0 < v <= 1, "must be in (0, 1]"),
+    "racket.offset": _NON_NEGATIVE,
+    "batting.flight_time": _POSITIVE,
+    "batting.apex_height": (lambda v: v is None or v > 0,
+                            "must be positive"),
+    "link.rate": _POSITIVE,
+    "link.delay": _NON_NEGATIVE,
+    "mocap.rate": _POSITIVE,
+    "mocap.position_noise": _NON_NEGATIVE,
+    "controller.preset": (lambda v: v in ("default", "paper"),
+                          "must be 'default' or 'paper'"),
+    "controller.stabilizer_rate": _POSITIVE,
+    "controller.attitude_kp": (lambda v: v is None or v > 0,
+                               "must be positive"),
+    "controller.attitude_kd": (lambda v: v is None or v > 0,
+                               "must be positive"),
+    "controller.yaw_kp": (lambda v: v is None or v > 0, "must be positive"),
+    "controller.yaw_kd": (lambda v: v is None or v > 0, "must be positive"),
+    "controller.q_diagonal": (
+        lambda v: v is None or (len(v) == 6 and min(v) >= 0),
+        "must be 6 non-negative numbers"),
+    "controller.r_diagonal": (
+        lambda v: v is None or (len(v) == 3 and min(v) > 0),
+        "must be 3 positive numbers"),
+    "controller.terminal_weight": _NON_NEGATIVE,
+    "controller.lqr_solver": (lambda v: v in ("riccati", "drake"),
+                              "must be 'riccati' or 'drake'"),
+    "controller.reference": (lambda v: v in ("consistent", "paper"),
+                             "must be 'consistent' or 'paper'"),
+    "controller.segment_two_duration": _POSITIVE,
+    "controller.return_duration": _POSITIVE,
+    "controller.max_tilt": (lambda v: 0 < v < math.pi / 2,
+                            "must be in (0, pi/2)"),
+    "simulation.integrator_accuracy": (lambda v: 0 < v < 1,
+                                       "must be in (0, 1)"),
+    "simulation.max_step": _POSITIVE,
+    "simulation.log_rate": _POSITIVE,
+}
+_VECTOR3 = {"quadrotor.initial_position", "quadrotor.home_position",
+            "quadrotor.inertia", "ball.initial_position",
+            "ball.initial_velocity", "batting.target"}
+
+
+def _type_name(tp) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _check_raw(raw, cls, prefix: str) -> None:
+    """Checks the raw YAML mapping against dataclass `cls`: unknown keys and
+    wrong types, with the key path in the message."""
+    if not isinstance(raw, dict):
+        where = prefix or "scenario"
+        raise ScenarioError(f"{where}: expected a mapping, got {raw!r}")
+    hints = typing.get_type_hints(cls)
+    for key, value in raw.items():
+        path = f"{prefix}{key}"
+        if key not in hints:
+            raise ScenarioError(
+                f"{path}: unknown key (known keys: {', '.join(hints)})")
+        _check_type(value, hints[key], path)
+
+
+def _check_type(value, tp, path: str) -> None:
+    origin = typing.get_origin(tp)
+    if origin is typing.Union:  # Optional[X]
+        if value is None:
+            return
+        (tp,) = [a for a in typing.get_args(tp) if a is not type(None)]
+        origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        _check_raw(value, tp, path + ".")
+    elif origin is list:
+        (item,) = typing.get_args(tp)
+        if not isinstance(value, list):
+            raise ScenarioError(f"{path}: expected a list, got {value!r}")
+        for i, v in enumerate(value):
+            _check_type(v, item, f"{path}[{i}]")
+    elif tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ScenarioError(f"{path}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ScenarioError(f"{path}: must be finite, got {value!r}")
+    elif tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(f"{path}: expected an integer, got {value!r}")
+    elif tp is bool:
+        if not isinstance(value, bool):
+            raise ScenarioError(f"{path}: expected true or false, got {value!r}")
+    elif tp is str:
+        if not isinstance(value, str):
+            raise ScenarioError(f"{path}: expected a string, got {value!r}")
+    else:
+        raise AssertionError(f"unhandled scenario type {_type_name(tp)}")
+
+
+def _lookup(scenario: Scenario, path: str):
+    value = scenario
+    for part in path.split("."):
+        value = getattr(value, part)
+    return value
+
+
+def validate(scenario: Scenario) -> Scenario:
+    """Checks value ranges; raises ScenarioError naming key and value."""
+    for path in _VECTOR3:
+        value = _lookup(scenario, path)
+        if len(value) != 3:
+            raise ScenarioError(f"{path}: expected 3 numbers, got {value!r}")
+    for path, (ok, requirement) in _RULES.items():
+        value = _lookup(scenario, path)
+        if not ok(value):
+            raise ScenarioError(f"{path}: {requirement}, got {value!r}")
+    if not 0 <= scenario.seed < 2**32:
+        raise ScenarioError(f"seed: must be in [0, 2^32), got {scenario.seed}")
+    q = scenario.quadrotor
+    if (q.motor_time_constant_up == 0) != (q.motor_time_constant_down == 0):
+        raise ScenarioError(
+            "quadrotor.motor_time_constant_up/down: both zero (no lag) or "
+            f"both positive, got {q.motor_time_constant_up!r} and "
+            f"{q.motor_time_constant_down!r}")
+    if scenario.racket.rim_restitution > scenario.racket.restitution:
+        raise ScenarioError(
+            "racket.rim_restitution: must not exceed racket.restitution, "
+            f"got {scenario.racket.rim_restitution!r}")
+    return scenario
+
+
+def load_scenario(path: str | Path | None = None) -> Scenario:
+    """Loads and validates a scenario YAML file (default: the paper's)."""
+    path = Path(path) if path is not None else DEFAULT_SCENARIO_PATH
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ScenarioError(f"{path}: cannot read scenario file "
+                            f"({e.strerror})") from None
+    return scenario_from_yaml(text, source=str(path))
+
+
+def scenario_from_yaml(text: str, *, source: str = "<string>") -> Scenario:
+    """Parses and validates scenario YAML text."""
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark else ""
+        raise ScenarioError(f"{source}: invalid YAML{where}") from None
+    _check_raw({} if raw is None else raw, Scenario, "")
+    try:
+        scenario = yaml_load_typed(schema=Scenario, data=text)
+    except Exception as e:  # noqa: BLE001 -- the pre-check should catch all
+        first = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise ScenarioError(f"{source}: {first}") from None
+    return validate(scenario)
+
+
+def scenario_to_dict(scenario: Scenario) -> dict:
+    """The scenario as plain data (for metrics.json and YAML dumps)."""
+    return dataclasses.asdict(scenario)
