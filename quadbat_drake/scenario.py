@@ -124,7 +124,7 @@ class ControllerParams:
 class SimulationParams:
     """Integrator and logging."""
     # Relative accuracy of the error-controlled RK3 integrator.
-    integrator_accuracy: float = 1e-6
+    integrator_accuracy: float = 1e-4
     max_step: float = 0.002  # s
     log_rate: float = 500.0  # Hz, sampling of log.npz
 

@@ -1,0 +1,119 @@
+"""The numbers of the paper's Table 1 and 2, measured on one run."""
+
+import numpy as np
+
+from quadbat_drake.plants.ball_plant import (
+    IMPACT_COUNT,
+    IMPACT_POINT,
+    IMPACT_TIME,
+)
+from quadbat_drake.scenario import scenario_to_dict
+from quadbat_drake.simulation import SimulationResult
+
+HOME_TOLERANCE = 0.05  # m, "reached home": within this and staying there
+_FINE = 20  # sub-samples per log interval for the closest approach
+
+# Table 1 of the paper (m, m/s, rad; aiming errors in m).
+PAPER_TABLE_1 = {
+    "final_state_error": {"x": 0.02, "y": 0.04, "z": 0.12, "vx": 0.03,
+                          "vy": 0.04, "vz": 0.16, "theta": 0.02,
+                          "phi": 0.01},
+    "aiming_error": {"x": 0.05, "z": 0.12},
+    "batting_time": 1.18, "planning_latency": 0.1,
+    "return_start_latency": 0.1, "return_time": 1.15,
+}
+
+
+def closest_approach(times, states, target, start_time):
+    """Point (m) of the ball's path after `start_time` s closest to
+    `target`, refining between log samples with cubic Hermite
+    interpolation of position and velocity."""
+    keep = times >= start_time
+    t, x = times[keep], states[keep]
+    if len(t) < 2:
+        return None
+    s = np.linspace(0.0, 1.0, _FINE, endpoint=False)[:, None, None]
+    h = np.diff(t)[None, :, None]
+    p0, p1 = x[:-1, :3][None], x[1:, :3][None]
+    v0, v1 = x[:-1, 3:][None] * h, x[1:, 3:][None] * h
+    path = ((2 * s**3 - 3 * s**2 + 1) * p0 + (s**3 - 2 * s**2 + s) * v0
+            + (-2 * s**3 + 3 * s**2) * p1 + (s**3 - s**2) * v1)
+    path = np.concatenate([path.reshape(-1, 3), x[-1:, :3]])
+    return path[np.argmin(np.linalg.norm(path - target, axis=1))]
+
+
+def compute_metrics(result: SimulationResult) -> dict:
+    """metrics.json content for one run (SI units, radians)."""
+    scenario = result.scenario
+    logs = result.logs
+    times = logs["time"]
+    planner = result.planner
+    impact = result.impact
+    hit = bool(impact[IMPACT_COUNT] >= 1)
+    metrics = {"hit": hit}
+    if planner.failure is not None:
+        metrics["failure"] = planner.failure
+    elif not hit:
+        metrics["failure"] = "the racket missed the ball"
+    target = np.asarray(scenario.batting.target)
+    nan3 = dict(x=None, y=None, z=None, norm=None)
+    metrics["aiming_error"] = nan3
+    metrics["final_state_error"] = None
+    metrics["racket_offset"] = None
+    metrics["batting_time"] = None
+    if hit:
+        t_hit = float(impact[IMPACT_TIME])
+        closest = closest_approach(times, logs["ball_state"], target, t_hit)
+        error = closest - target
+        metrics["aiming_error"] = dict(
+            x=float(error[0]), y=float(error[1]), z=float(error[2]),
+            norm=float(np.linalg.norm(error)))
+        metrics["batting_time"] = t_hit
+        metrics["racket_offset"] = float(np.linalg.norm(
+            impact[IMPACT_POINT][:2]))
+        if planner.terminal is not None:
+            metrics["final_state_error"] = _final_state_error(
+                times, logs["quadrotor_state"], t_hit, planner.terminal)
+    metrics["planning_latency"] = planner.plan_time
+    metrics["return_start_latency"] = (
+        None if not hit or planner.return_time is None
+        else planner.return_time - float(impact[IMPACT_TIME]))
+    metrics["return_time"] = _return_time(
+        times, logs["quadrotor_state"], planner.return_time,
+        scenario.quadrotor.home_position)
+    metrics["sim_time"] = float(times[-1])
+    metrics["sim_wall_time"] = result.sim_wall_time
+    metrics["scenario"] = scenario_to_dict(scenario)
+    return metrics
+
+
+def _final_state_error(times, quadrotor_states, t_hit, terminal) -> dict:
+    """Quadrotor state at the impact minus Eq. 32's terminal state,
+    interpolated linearly between log samples."""
+    q = np.array([np.interp(t_hit, times, quadrotor_states[:, i])
+                  for i in range(12)])
+    v = terminal.racket_velocity
+    return {
+        "x": float(q[0] - terminal.position[0]),
+        "y": float(q[1] - terminal.position[1]),
+        "z": float(q[2] - terminal.position[2]),
+        "vx": float(q[6] - v[0]), "vy": float(q[7] - v[1]),
+        "vz": float(q[8] - v[2]),
+        "theta": float(q[4] - terminal.theta),
+        "phi": float(q[3] - terminal.phi),
+    }
+
+
+def _return_time(times, quadrotor_states, start, home):
+    """s from the return's start until the quadrotor is within
+    HOME_TOLERANCE of home for the rest of the run; None if it never is."""
+    if start is None:
+        return None
+    distance = np.linalg.norm(quadrotor_states[:, :3] - np.asarray(home),
+                              axis=1)
+    away = np.nonzero((distance > HOME_TOLERANCE) | (times < start))[0]
+    if len(away) == 0:
+        return 0.0
+    if away[-1] + 1 >= len(times):
+        return None
+    return float(times[away[-1] + 1] - start)

@@ -1,0 +1,86 @@
+"""Writing a run's outputs: metrics.json, log.npz, figures, and the summary
+table against the paper. Files are written under a temporary name and
+renamed, so an interrupted run leaves no half-written file."""
+
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from quadbat_drake.metrics import PAPER_TABLE_1
+
+
+class OutputError(OSError):
+    """The output directory cannot be used."""
+
+
+def prepare_directory(directory: Path) -> Path:
+    """Creates `directory` and checks that it is writable."""
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=directory):
+            pass
+    except OSError as e:
+        raise OutputError(
+            f"--output-dir {directory}: cannot write there ({e.strerror})"
+        ) from None
+    return directory
+
+
+def write_atomically(path: Path, data: bytes) -> None:
+    """Writes `data` to `path` through a temporary file and a rename."""
+    handle, temporary = tempfile.mkstemp(dir=path.parent,
+                                         prefix=f".{path.name}.")
+    try:
+        with os.fdopen(handle, "wb") as f:
+            f.write(data)
+        os.replace(temporary, path)
+    except BaseException:
+        os.unlink(temporary)
+        raise
+
+
+def write_metrics(metrics: dict, path: Path) -> None:
+    """metrics.json, keys sorted, so equal runs give equal bytes."""
+    text = json.dumps(metrics, indent=2, sort_keys=True) + "\n"
+    write_atomically(path, text.encode())
+
+
+def write_log(logs: dict[str, np.ndarray], path: Path) -> None:
+    """log.npz with every logged signal."""
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **logs)
+    write_atomically(path, buffer.getvalue())
+
+
+def _fmt(value) -> str:
+    return "-" if value is None else f"{value:.3f}"
+
+
+def summary_table(metrics: dict) -> str:
+    """Measured metrics beside the paper's Table 1, as plain text."""
+    lines = [f"{'quantity':<24}{'measured':>10}{'paper':>10}"]
+    final = metrics["final_state_error"] or {}
+    for key, paper in PAPER_TABLE_1["final_state_error"].items():
+        value = final.get(key)
+        lines.append(f"{'final ' + key:<24}"
+                     f"{_fmt(None if value is None else abs(value)):>10}"
+                     f"{paper:>10.3f}")
+    aiming = metrics["aiming_error"]
+    for key in ("x", "y", "z", "norm"):
+        paper = PAPER_TABLE_1["aiming_error"].get(key)
+        value = aiming[key]
+        lines.append(f"{'aiming ' + key:<24}"
+                     f"{_fmt(None if value is None else abs(value)):>10}"
+                     f"{_fmt(paper):>10}")
+    for key in ("batting_time", "planning_latency", "return_start_latency",
+                "return_time"):
+        lines.append(f"{key:<24}{_fmt(metrics[key]):>10}"
+                     f"{PAPER_TABLE_1[key]:>10.3f}")
+    lines.append(f"{'hit':<24}{str(metrics['hit']):>10}")
+    if "failure" in metrics:
+        lines.append(f"failure: {metrics['failure']}")
+    return "\n".join(lines)

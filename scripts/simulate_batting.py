@@ -1,0 +1,71 @@
+#!/usr/bin/env python3
+"""Flies one batting maneuver and writes metrics.json, log.npz and figures.
+
+Exit codes: 0 when the simulation ran (a miss is a result), 2 for a bad
+configuration or argument (one line on stderr), 1 for anything else.
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+from quadbat_drake.metrics import compute_metrics
+from quadbat_drake.outputs import (
+    OutputError,
+    prepare_directory,
+    summary_table,
+    write_log,
+    write_metrics,
+)
+from quadbat_drake.scenario import (
+    DEFAULT_SCENARIO_PATH,
+    ScenarioError,
+    load_scenario,
+    validate,
+)
+from quadbat_drake.simulation import simulate
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        print(f"simulate_batting.py: {message}", file=sys.stderr)
+        sys.exit(2)
+
+
+def main(argv=None) -> int:
+    parser = _Parser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", type=Path, default=DEFAULT_SCENARIO_PATH,
+                        help="scenario YAML (default: the paper's)")
+    parser.add_argument("--output-dir", type=Path,
+                        help="default: outputs/<config file stem>/")
+    parser.add_argument("--seed", type=int, help="overrides the scenario's")
+    parser.add_argument("--no-plots", action="store_true")
+    args = parser.parse_args(argv)
+    try:
+        scenario = load_scenario(args.config)
+        if args.seed is not None:
+            scenario.seed = args.seed
+            validate(scenario)
+        directory = prepare_directory(
+            args.output_dir or Path("outputs") / args.config.stem)
+    except (ScenarioError, OutputError) as e:
+        print(f"simulate_batting.py: {e}", file=sys.stderr)
+        return 2
+
+    result = simulate(scenario=scenario)
+    metrics = compute_metrics(result)
+    write_metrics(metrics, directory / "metrics.json")
+    write_log(result.logs, directory / "log.npz")
+    if not args.no_plots:
+        from quadbat_drake.plotting import save_figures
+        save_figures(result, directory)
+    print(summary_table(metrics))
+    print(f"outputs in {directory}/")
+    return 0
+
+
+if __name__ == "__main__":
+    try:
+        sys.exit(main())
+    except KeyboardInterrupt:
+        sys.exit(1)
