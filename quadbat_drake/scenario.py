@@ -7,6 +7,7 @@ angle in rad; the inertial frame has z up.
 
 import dataclasses
 import math
+import re
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -204,9 +205,21 @@ _RULES = {
     "simulation.max_step": _POSITIVE,
     "simulation.log_rate": _POSITIVE,
 }
-_VECTOR3 = {"quadrotor.initial_position", "quadrotor.home_position",
+_VECTOR3 = ("quadrotor.initial_position", "quadrotor.home_position",
             "quadrotor.inertia", "ball.initial_position",
-            "ball.initial_velocity", "batting.target"}
+            "ball.initial_velocity", "batting.target")
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that also reads exponent floats without a dot or an
+    exponent sign (1e-6, 1.5e3) as numbers, as YAML 1.2 and Drake's
+    yaml_load_typed do; PyYAML's YAML 1.1 rules read them as strings."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."))
 
 
 def _type_name(tp) -> str:
@@ -217,7 +230,7 @@ def _check_raw(raw, cls, prefix: str) -> None:
     """Checks the raw YAML mapping against dataclass `cls`: unknown keys and
     wrong types, with the key path in the message."""
     if not isinstance(raw, dict):
-        where = prefix or "scenario"
+        where = prefix.rstrip(".") or "scenario"
         raise ScenarioError(f"{where}: expected a mapping, got {raw!r}")
     hints = typing.get_type_hints(cls)
     for key, value in raw.items():
@@ -307,14 +320,17 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
 def scenario_from_yaml(text: str, *, source: str = "<string>") -> Scenario:
     """Parses and validates scenario YAML text."""
     try:
-        raw = yaml.safe_load(text)
+        raw = yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark else ""
         raise ScenarioError(f"{source}: invalid YAML{where}") from None
     _check_raw({} if raw is None else raw, Scenario, "")
     try:
-        scenario = yaml_load_typed(schema=Scenario, data=text)
+        # An empty or comment-only file means all defaults; Drake's loader
+        # wants a mapping there.
+        scenario = yaml_load_typed(schema=Scenario,
+                                   data=text if raw is not None else "{}")
     except Exception as e:  # noqa: BLE001 -- the pre-check should catch all
         first = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise ScenarioError(f"{source}: {first}") from None

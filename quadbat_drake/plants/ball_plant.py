@@ -57,10 +57,13 @@ class BallPlant(LeafSystem):
     witness function, max(gap, rho - R): the gap between the ball's surface
     and the racket plane, and the ball centre's distance rho from the racket
     axis beyond the racket radius R. It turns non-positive exactly when the
-    ball's surface reaches the plane while its centre is over the disc. The
-    unrestricted update then reverses the relative normal velocity and
-    scales it by the local COR; the tangential relative velocity is kept
-    (frictionless contact). The racket velocity includes its rotation.
+    ball's surface reaches the plane while its centre is over the disc. A
+    second witness, the gap alone, catches a ball that enters and leaves
+    the disc's cylinder within one integrator step; its crossings off the
+    disc are ignored. The unrestricted update then reverses the relative
+    normal velocity and scales it by the local COR; the tangential relative
+    velocity is kept (frictionless contact). The racket velocity includes
+    its rotation.
 
     ``impact`` holds the impact count, the time (s), the racket-frame
     contact point (m), the ball velocity before and after (m/s) and the COR
@@ -84,13 +87,21 @@ class BallPlant(LeafSystem):
         self._witness = self.MakeWitnessFunction(
             "ball reaches racket", WitnessFunctionDirection.kPositiveThenNonPositive,
             self._contact_witness, UnrestrictedUpdateEvent(self._on_impact))
+        # Drake only sees sign changes between step ends, and a step can
+        # carry the ball into the disc's cylinder and out again; the gap
+        # alone keeps its sign change (a miss off the disc is filtered in
+        # _on_impact).
+        self._plane_witness = self.MakeWitnessFunction(
+            "ball reaches racket plane",
+            WitnessFunctionDirection.kPositiveThenNonPositive,
+            self._plane_witness_value, UnrestrictedUpdateEvent(self._on_impact))
 
     def set_initial_state(self, context, position, velocity) -> None:
         """Sets the ball's position (m) and velocity (m/s)."""
         context.SetContinuousState(np.concatenate([position, velocity]))
 
     def DoGetWitnessFunctions(self, context):
-        return [self._witness]
+        return [self._witness, self._plane_witness]
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         x = context.get_continuous_state_vector().CopyToVector()
@@ -113,6 +124,10 @@ class BallPlant(LeafSystem):
         *_, gap, radial = self._geometry(context)
         return max(gap, radial - self.racket.params.radius)
 
+    def _plane_witness_value(self, context):
+        *_, gap, _ = self._geometry(context)
+        return gap
+
     def _on_impact(self, context, event, state):
         x, q, centre, R, gap, radial = self._geometry(context)
         normal = R[:, 2]
@@ -120,16 +135,20 @@ class BallPlant(LeafSystem):
         relative = x[3:] - self.racket.point_velocity(q, contact)
         approach = relative @ normal
         # The witness also fires when the centre slides over the rim while
-        # the ball is already below the plane; only an approaching ball
-        # whose surface is at the plane is an impact.
-        if approach >= 0 or gap < -self.ball.radius:
+        # the ball is already below the plane, and the plane witness when
+        # the ball passes the plane off the disc; only an approaching ball
+        # whose surface is at the plane over the disc is an impact.
+        if (approach >= 0 or gap < -self.ball.radius
+                or radial > self.racket.params.radius):
             return
         cor = self.racket.restitution(radial)
         v_after = x[3:] - (1.0 + cor) * approach * normal
         state.get_mutable_continuous_state().get_mutable_vector() \
             .SetFromVector(np.concatenate([x[:3], v_after]))
         impact = state.get_mutable_discrete_state(self._impact_index)
-        record = impact.CopyToVector()
+        # From the context, not `state`: both witnesses may fire at once,
+        # and each handler must then write the same single impact.
+        record = context.get_discrete_state(self._impact_index).CopyToVector()
         record[IMPACT_COUNT] += 1
         record[IMPACT_TIME] = context.get_time()
         record[IMPACT_POINT] = R.T @ (contact - centre)

@@ -1,5 +1,7 @@
 """The quadrotor of Section 2.1: Eq. 1 mixing, Eq. 2 dynamics, motor lag."""
 
+import math
+
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_, BasicVector_
@@ -8,8 +10,9 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from quadbat_drake.scenario import GRAVITY, QuadrotorParams
 
 # Rotor i sits on body axis: 1 at +X, 2 at -Y, 3 at -X, 4 at +Y (Eq. 1).
-# Rotors 1 and 3 (X axis) spin counter-clockwise, 2 and 4 clockwise.
-_ROTOR_SPIN = np.array([1.0, -1.0, 1.0, -1.0])
+# Rotors 1 and 3 (X axis) spin one way, 2 and 4 the other; Omega_R of Eq. 2
+# is their signed sum Omega_1 - Omega_2 + Omega_3 - Omega_4, with the signs
+# of U4 = M1 - M2 + M3 - M4.
 
 
 def mixer_matrix(params: QuadrotorParams) -> np.ndarray:
@@ -22,16 +25,6 @@ def mixer_matrix(params: QuadrotorParams) -> np.ndarray:
         [0.0, -L, 0.0, L],
         [-L, 0.0, L, 0.0],
         [k, -k, k, -k],
-    ])
-
-
-def body_z_axis(phi, theta, psi):
-    """Body z axis in the inertial frame for Z-Y-X Euler angles (the thrust
-    direction of Eq. 2)."""
-    return np.array([
-        np.cos(phi) * np.sin(theta) * np.cos(psi) + np.sin(phi) * np.sin(psi),
-        np.cos(phi) * np.sin(theta) * np.sin(psi) - np.sin(phi) * np.cos(psi),
-        np.cos(phi) * np.cos(theta),
     ])
 
 
@@ -67,7 +60,9 @@ def QuadrotorPlant_(T):
             p = self.params
             self._mass = p.mass
             self._inertia = np.asarray(p.inertia, dtype=float)
-            self._unmix = np.linalg.inv(mixer_matrix(p))
+            # math is several times faster than numpy on Python floats.
+            trig = math if T == float else np
+            self._sin, self._cos, self._sqrt = trig.sin, trig.cos, trig.sqrt
             self._has_lag = p.motor_time_constant_up > 0
             num_states = 16 if self._has_lag else 12
             self._hover = p.mass * GRAVITY / 4
@@ -92,74 +87,85 @@ def QuadrotorPlant_(T):
 
         def commanded_rotor_thrusts(self, control):
             """Inverse of Eq. 1, each thrust saturated to [0, max] N."""
-            thrusts = self._unmix @ control
-            top = self.params.max_rotor_thrust
-            return np.array([
-                _clamp(f, 0.0, top) for f in thrusts])
+            U1, U2, U3, U4 = control
+            p = self.params
+            top = p.max_rotor_thrust
+            quarter, roll, pitch = U1 / 4, U2 / (2 * p.arm_length), \
+                U3 / (2 * p.arm_length)
+            yaw = U4 / (4 * p.yaw_moment_coefficient)
+            return [_clamp(quarter - pitch + yaw, top),
+                    _clamp(quarter - roll - yaw, top),
+                    _clamp(quarter + pitch + yaw, top),
+                    _clamp(quarter + roll - yaw, top)]
 
-        def _rotor_thrusts(self, context):
+        def _rotor_thrusts(self, context, x):
             if self._has_lag:
-                x = context.get_continuous_state_vector().CopyToVector()
-                return x[12:]
-            control = self.control_port.Eval(context)
-            return self.commanded_rotor_thrusts(control)
+                return list(x[12:])
+            return self.commanded_rotor_thrusts(
+                self.control_port.Eval(context))
 
         def _calc_state(self, context, output):
             x = context.get_continuous_state_vector().CopyToVector()
             output.SetFromVector(x[:12])
 
         def _calc_rotor_thrusts(self, context, output):
-            output.SetFromVector(self._rotor_thrusts(context))
+            x = context.get_continuous_state_vector().CopyToVector()
+            output.SetFromVector(self._rotor_thrusts(context, x))
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             p = self.params
+            sin, cos, sqrt = self._sin, self._cos, self._sqrt
             x = context.get_continuous_state_vector().CopyToVector()
-            thrusts = self._rotor_thrusts(context)
-            U = mixer_matrix(p) @ thrusts
+            F1, F2, F3, F4 = thrusts = self._rotor_thrusts(context, x)
+            L, k = p.arm_length, p.yaw_moment_coefficient
+            U1 = F1 + F2 + F3 + F4
+            U2, U3 = (F4 - F2) * L, (F3 - F1) * L
+            U4 = (F1 - F2 + F3 - F4) * k
             phi, theta, psi = x[3], x[4], x[5]
             phi_dot, theta_dot, psi_dot = x[9], x[10], x[11]
             Ixx, Iyy, Izz = self._inertia
             if p.gyroscopic:
-                omega_r = sum(
-                    s * _rotor_speed(f, p.thrust_coefficient)
-                    for s, f in zip(_ROTOR_SPIN, thrusts))
-                gyro = p.rotor_inertia * omega_r
+                speed = [sqrt(f / p.thrust_coefficient) if f > 0 else 0.0 * f
+                         for f in thrusts]
+                gyro = p.rotor_inertia * (
+                    speed[0] - speed[1] + speed[2] - speed[3])
             else:
                 gyro = 0.0
-            accel = U[0] / self._mass * body_z_axis(phi, theta, psi)
-            accel[2] = accel[2] - GRAVITY
-            phi_ddot = (U[1] + theta_dot * psi_dot * (Iyy - Izz)
+            a = U1 / self._mass
+            cf, sf, ct, st = cos(phi), sin(phi), cos(theta), sin(theta)
+            cp, sp = cos(psi), sin(psi)
+            phi_ddot = (U2 + theta_dot * psi_dot * (Iyy - Izz)
                         - gyro * theta_dot) / Ixx
-            theta_ddot = (U[2] + phi_dot * psi_dot * (Izz - Ixx)
-                          - gyro * phi_dot) / Iyy
-            psi_ddot = (U[3] + phi_dot * theta_dot * (Ixx - Iyy)) / Izz
-            xdot = [*x[6:12], *accel, phi_ddot, theta_ddot, psi_ddot]
+            # The rotor torque -omega x (J_R Omega_R z_B) does no work, so
+            # its pitch part has the opposite sign of its roll part; Eq. 2
+            # as printed has "-" in both.
+            theta_ddot = (U3 + phi_dot * psi_dot * (Izz - Ixx)
+                          + gyro * phi_dot) / Iyy
+            psi_ddot = (U4 + phi_dot * theta_dot * (Ixx - Iyy)) / Izz
+            xdot = [*x[6:12],
+                    a * (cf * st * cp + sf * sp),
+                    a * (cf * st * sp - sf * cp),
+                    a * cf * ct - GRAVITY,
+                    phi_ddot, theta_ddot, psi_ddot]
             if self._has_lag:
                 command = self.commanded_rotor_thrusts(
                     self.control_port.Eval(context))
+                up, down = p.motor_time_constant_up, \
+                    p.motor_time_constant_down
                 for f_cmd, f in zip(command, thrusts):
-                    tau = (p.motor_time_constant_up if f_cmd > f
-                           else p.motor_time_constant_down)
-                    xdot.append((f_cmd - f) / tau)
-            derivatives.get_mutable_vector().SetFromVector(np.array(xdot))
+                    xdot.append((f_cmd - f) / (up if f_cmd > f else down))
+            derivatives.get_mutable_vector().SetFromVector(xdot)
 
     return Impl
 
 
-def _clamp(value, low, high):
-    """min(max(value, low), high), keeping AutoDiff derivatives inside."""
-    if value < low:
-        return 0.0 * value + low
+def _clamp(value, high):
+    """min(max(value, 0), high), keeping AutoDiff derivatives inside."""
+    if value < 0:
+        return 0.0 * value
     if value > high:
         return 0.0 * value + high
     return value
-
-
-def _rotor_speed(thrust, thrust_coefficient):
-    """Rotor speed (rad/s) from thrust F = k Omega^2; zero at zero thrust."""
-    if thrust <= 0:
-        return 0.0 * thrust
-    return np.sqrt(thrust / thrust_coefficient)
 
 
 QuadrotorPlant = QuadrotorPlant_[None]

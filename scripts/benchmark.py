@@ -1,0 +1,52 @@
+#!/usr/bin/env python3
+"""Times the Simulator run of a scenario (default: the paper's) and prints
+the real-time factor: median over --runs runs after one warm-up run, on
+one pinned CPU core."""
+
+import argparse
+import os
+import platform
+import statistics
+import sys
+from pathlib import Path
+
+from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
+from quadbat_drake.simulation import make_batting_diagram, run
+
+
+def cpu_name() -> str:
+    """The CPU model from /proc/cpuinfo, or what platform knows."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", type=Path, default=DEFAULT_SCENARIO_PATH)
+    parser.add_argument("--runs", type=int, default=7)
+    args = parser.parse_args()
+    if args.runs < 1:
+        parser.error(f"--runs must be at least 1, got {args.runs}")
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    scenario = load_scenario(args.config)
+    diagram = make_batting_diagram(scenario)
+    run(diagram, scenario)  # warm-up
+    walls = [run(diagram, scenario).sim_wall_time for _ in range(args.runs)]
+    median = statistics.median(walls)
+    print(f"machine: {cpu_name()}, "
+          f"{os.cpu_count()} cores, Python {platform.python_version()}")
+    print(f"simulated {scenario.duration:.2f} s; wall per run (s): "
+          + ", ".join(f"{w:.3f}" for w in walls))
+    print(f"median {median:.3f} s -> real-time factor "
+          f"{scenario.duration / median:.1f}x")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

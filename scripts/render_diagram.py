@@ -1,0 +1,39 @@
+#!/usr/bin/env python3
+"""Writes the batting diagram's graph to diagrams/batting_diagram.{dot,svg}.
+
+The SVG is rendered by a system `dot` when one is on PATH, else by the
+`graphviz-pure` command that the project installs.
+"""
+
+import argparse
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from quadbat_drake.outputs import write_atomically
+from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
+from quadbat_drake.simulation import make_batting_diagram
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", type=Path, default=DEFAULT_SCENARIO_PATH)
+    parser.add_argument("--output-dir", type=Path, default=Path("diagrams"))
+    args = parser.parse_args()
+    diagram = make_batting_diagram(load_scenario(args.config))
+    args.output_dir.mkdir(parents=True, exist_ok=True)
+    dot_path = args.output_dir / "batting_diagram.dot"
+    svg_path = args.output_dir / "batting_diagram.svg"
+    write_atomically(dot_path, diagram.GetGraphvizString().encode())
+    renderer = shutil.which("dot") or shutil.which("graphviz-pure") or str(
+        Path(sys.executable).parent / "graphviz-pure")
+    svg = subprocess.run([renderer, "-Tsvg", str(dot_path)], check=True,
+                         capture_output=True).stdout
+    write_atomically(svg_path, svg)
+    print(f"wrote {dot_path} and {svg_path} (rendered by {renderer})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,231 @@
+"""Scenario loading: the shipped paper scenario, partial files, and one-line
+ScenarioError messages that name the key path and the offending value."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from quadbat_drake.planning.ball_flight import predict_plane_crossing
+from quadbat_drake.scenario import (
+    DEFAULT_SCENARIO_PATH, Scenario, ScenarioError, load_scenario,
+    scenario_from_yaml)
+
+
+def _get(scenario, path):
+    value = scenario
+    for part in path.split("."):
+        value = getattr(value, part)
+    return value
+
+
+def _set(scenario, path, value):
+    *parents, leaf = path.split(".")
+    target = scenario
+    for part in parents:
+        target = getattr(target, part)
+    setattr(target, leaf, value)
+
+
+# --- The shipped scenario --------------------------------------------------
+
+# The keys paper_experiment.yaml spells out, with the values of Section 5.
+CONTRACT = {
+    "seed": 0,
+    "duration": 3.5,
+    "quadrotor.initial_position": [0.0, 0.0, 0.4],
+    "quadrotor.home_position": [0.0, 0.0, 0.4],
+    "quadrotor.mass": 0.68,
+    "ball.initial_position": [-1.5, -1.5, 1.0],
+    "ball.initial_velocity": [1.5038, 1.7869, 5.5368],
+    "ball.radius": 0.010,
+    "racket.radius": 0.065,
+    "racket.restitution": 0.7,
+    "batting.height": 0.6,
+    "batting.target": [0.0, 0.0, 0.6],
+    "link.delay": 0.03,
+    "mocap.position_noise": 0.0005,
+    "controller.smith_predictor": True,
+}
+
+
+@pytest.mark.parametrize("path, value", CONTRACT.items(), ids=CONTRACT)
+def test_shipped_file_and_defaults_agree_on_contract_keys(path, value):
+    """The YAML file and the dataclass defaults give the paper's values."""
+    assert _get(load_scenario(), path) == value
+    assert _get(Scenario(), path) == value
+
+
+def test_default_load_equals_dataclass_defaults():
+    """Loading with no path reads the shipped file, and that file changes
+    no default."""
+    assert load_scenario() == Scenario()
+    assert load_scenario(DEFAULT_SCENARIO_PATH) == Scenario()
+
+
+def test_shipped_throw_reaches_the_paper_batting_point():
+    """With drag, the shipped throw descends through z = 0.6 at the
+    paper's batting point (0.20, 0.52), t_r = 1.18 s after the throw. The
+    velocity was rounded to 0.1 mm/s, which moves the crossing by well
+    under 1 mm and 1 ms; 1 cm and 5 ms are the paper's precision."""
+    s = load_scenario()
+    crossing = predict_plane_crossing(
+        s.ball.initial_position, s.ball.initial_velocity, s.batting.height,
+        s.ball)
+    assert crossing is not None
+    assert crossing.time == pytest.approx(1.18, abs=0.005)
+    np.testing.assert_allclose(crossing.position[:2], [0.20, 0.52], atol=0.01)
+    assert crossing.position[2] == pytest.approx(0.6, abs=1e-9)
+    assert crossing.velocity[2] < 0
+
+
+# --- Rejected input --------------------------------------------------------
+
+BAD = [
+    # (YAML text, key path the message must name, value it must show)
+    ("speed: 3.0", "speed", "unknown key"),
+    ("quadrotor: {masss: 0.5}", "quadrotor.masss", "unknown key"),
+    ("ball: {drag: {law: norm}}", "ball.drag", "unknown key"),
+    ("quadrotor: {mass: heavy}", "quadrotor.mass", "'heavy'"),
+    ("ball: {initial_velocity: 5.0}", "ball.initial_velocity", "5.0"),
+    ("duration: true", "duration", "True"),
+    ("seed: 1.5", "seed", "1.5"),
+    ("controller: {smith_predictor: 1}", "controller.smith_predictor", "1"),
+    ("ball: {drag_law: 2}", "ball.drag_law", "2"),
+    ("quadrotor: 3.0", "quadrotor", "3.0"),
+    ("ball: {radius: .nan}", "ball.radius", "nan"),
+    ("link: {delay: .inf}", "link.delay", "inf"),
+    ("batting: {target: [0.0, -.inf, 0.6]}", "batting.target[1]", "-inf"),
+    ("quadrotor: {mass: 0.0}", "quadrotor.mass", "0.0"),
+    ("quadrotor: {mass: -0.68}", "quadrotor.mass", "-0.68"),
+    ("ball: {mass: -0.0046}", "ball.mass", "-0.0046"),
+    ("ball: {radius: 0.0}", "ball.radius", "0.0"),
+    ("racket: {radius: -0.065}", "racket.radius", "-0.065"),
+    ("duration: 0.0", "duration", "0.0"),
+    ("link: {rate: 0.0}", "link.rate", "0.0"),
+    ("mocap: {rate: -200.0}", "mocap.rate", "-200.0"),
+    ("racket: {restitution: 0.0}", "racket.restitution", "0.0"),
+    ("racket: {restitution: 1.5}", "racket.restitution", "1.5"),
+    ("link: {delay: -0.03}", "link.delay", "-0.03"),
+    ("quadrotor: {initial_position: [0.0, 0.4]}",
+     "quadrotor.initial_position", "[0.0, 0.4]"),
+    ("ball: {initial_velocity: [1.0, 2.0, 3.0, 4.0]}",
+     "ball.initial_velocity", "[1.0, 2.0, 3.0, 4.0]"),
+    ("racket: {rim_restitution: 0.8}", "racket.rim_restitution", "0.8"),
+    ("quadrotor: {motor_time_constant_up: 0.0}",
+     "quadrotor.motor_time_constant_up", "0.0 and 0.025"),
+    ("quadrotor: {motor_time_constant_down: 0.0}",
+     "quadrotor.motor_time_constant_up/down", "0.0125 and 0.0"),
+    ("quadrotor: {mass: [0.5}", "<string>", "invalid YAML at line 1"),
+]
+
+
+@pytest.mark.parametrize("text, path, value", BAD,
+                         ids=[f"{p}={v}" for _, p, v in BAD])
+def test_bad_input_names_key_and_value(text, path, value):
+    """Each bad input raises one ScenarioError, on one line, that starts
+    with the key path and shows the offending value."""
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_yaml(text)
+    message = str(info.value)
+    assert message.startswith(path + ":") or message.startswith(path + "/")
+    assert value in message
+    assert "\n" not in message
+
+
+def test_missing_file_is_a_scenario_error(tmp_path):
+    """A path that does not exist names the path, on one line."""
+    missing = tmp_path / "no_such_scenario.yaml"
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(missing)
+    message = str(info.value)
+    assert message.startswith(str(missing))
+    assert "cannot read" in message
+    assert "\n" not in message
+
+
+def test_invalid_yaml_from_file_names_file_and_line(tmp_path):
+    """A file that is not YAML names the file and the line of the error."""
+    path = tmp_path / "broken.yaml"
+    path.write_text("seed: 0\nquadrotor:\n  mass: [0.5\n")
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    assert str(info.value).startswith(f"{path}: invalid YAML at line")
+
+
+# --- Accepted input --------------------------------------------------------
+
+@pytest.mark.parametrize("text, changes", [
+    ("", {}),
+    ("# only a comment\n", {}),
+    ("quadrotor: {mass: 0.5}", {"quadrotor.mass": 0.5}),
+    ("duration: 2", {"duration": 2.0}),
+    ("quadrotor:\n  gyroscopic: false\nlink:\n  delay: 0.0\n",
+     {"quadrotor.gyroscopic": False, "link.delay": 0.0}),
+    ("quadrotor: {motor_time_constant_up: 0.0, motor_time_constant_down: 0}",
+     {"quadrotor.motor_time_constant_up": 0.0,
+      "quadrotor.motor_time_constant_down": 0.0}),
+    ("simulation: {integrator_accuracy: 1e-7}",
+     {"simulation.integrator_accuracy": 1e-7}),
+    ("ball: {initial_velocity: [1, 2, 3.5e0]}",
+     {"ball.initial_velocity": [1.0, 2.0, 3.5]}),
+    ("batting: {apex_height: null}", {"batting.apex_height": None}),
+    ("batting: {apex_height: 0.3}", {"batting.apex_height": 0.3}),
+    ("batting: {apex_height: 1}", {"batting.apex_height": 1.0}),
+    ("controller: {q_diagonal: [50, 1, 50, 1, 100, 1]}",
+     {"controller.q_diagonal": [50.0, 1.0, 50.0, 1.0, 100.0, 1.0]}),
+], ids=lambda x: x if isinstance(x, str) else None)
+def test_partial_file_keeps_other_defaults(text, changes):
+    """A valid partial file sets exactly the keys it names; every other key,
+    including the siblings inside the same section, keeps its default.
+    Numbers come back as floats (1e-7 without a dot included, as Drake's
+    own YAML reader takes it)."""
+    expected = Scenario()
+    for path, value in changes.items():
+        _set(expected, path, value)
+    loaded = scenario_from_yaml(text)
+    assert loaded == expected
+    for path, value in changes.items():
+        assert type(_get(loaded, path)) is type(value)
+
+
+def test_partial_files_do_not_share_state():
+    """Defaults are fresh per load: editing one scenario's lists does not
+    leak into the next."""
+    first = scenario_from_yaml("")
+    first.quadrotor.initial_position[2] = 9.0
+    assert scenario_from_yaml("").quadrotor.initial_position == [0.0, 0.0, 0.4]
+
+
+# --- Property: positive quantities ----------------------------------------
+
+POSITIVE_KEYS = ["quadrotor.mass", "ball.mass", "ball.radius", "racket.radius"]
+
+
+def _yaml_for(path, value):
+    section, key = path.split(".")
+    return f"{section}:\n  {key}: {value!r}\n"
+
+
+@pytest.mark.parametrize("path", POSITIVE_KEYS)
+@settings(max_examples=30, deadline=None, derandomize=True)
+@given(value=st.floats(min_value=0.0, exclude_min=True,
+                       allow_nan=False, allow_infinity=False))
+def test_any_positive_value_round_trips(path, value):
+    """Any finite positive mass or radius written with repr() (which may
+    read 5e-324 or 1e+300) loads back as exactly that float and changes
+    nothing else."""
+    expected = Scenario()
+    _set(expected, path, value)
+    assert scenario_from_yaml(_yaml_for(path, value)) == expected
+
+
+@pytest.mark.parametrize("path", POSITIVE_KEYS)
+@settings(max_examples=30, deadline=None, derandomize=True)
+@given(value=st.floats(max_value=0.0, allow_nan=False, allow_infinity=False))
+def test_any_non_positive_value_is_rejected(path, value):
+    """Any zero or negative mass or radius is rejected, naming the key and
+    the value."""
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_yaml(_yaml_for(path, value))
+    assert str(info.value) == f"{path}: must be positive, got {value!r}"
+
