@@ -24,7 +24,8 @@ class PdAttitudeStabilizer(LeafSystem):
     attitude and rates from ``quadrotor_state`` (12), and holds
     ``control`` = [U1, U2, U3, U4] (N, N m) until the next sample:
     U2 = Ixx kd (kp (phi_d - phi) - phi_dot) (Eq. 11, 20, 21), likewise U3
-    with Iyy and theta, and U4 = Izz kd_yaw (kp_yaw (0 - psi) - psi_dot).
+    with Iyy and theta, and U4 = Izz kd_yaw (kp_yaw (0 - psi) - psi_dot)
+    with psi wrapped to [-pi, pi).
     The collective thrust passes through (Eq. 22). The output starts at
     hover thrust.
     """
@@ -50,8 +51,9 @@ class PdAttitudeStabilizer(LeafSystem):
     def compute_control(self, command, quadrotor_state):
         """[U1, U2, U3, U4] (N, N m) for `command` = [U1, phi_d, theta_d]."""
         q = np.asarray(quadrotor_state)
-        target = np.array([command[1], command[2], 0.0])
-        rate_command = self._kp * (target - q[3:6])
+        error = np.array([command[1] - q[3], command[2] - q[4],
+                          -_wrap(q[5])])
+        rate_command = self._kp * error
         torque = self._inertia * self._kd * (rate_command - q[9:12])
         return np.array([command[0], *torque])
 
@@ -59,3 +61,8 @@ class PdAttitudeStabilizer(LeafSystem):
         discrete_state.set_value(self.compute_control(
             self.command_port.Eval(context),
             self.quadrotor_state_port.Eval(context)))
+
+
+def _wrap(angle: float) -> float:
+    """`angle` (rad) wrapped to [-pi, pi)."""
+    return (angle + np.pi) % (2 * np.pi) - np.pi

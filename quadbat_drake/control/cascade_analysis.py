@@ -8,6 +8,10 @@ motor lag (the rotor lag seen as a torque lag; without lag the torque is
 not a state); the LQR's attitude
 set-point is held for one link period. The closed loop over one link
 period is a linear map whose spectral radius decides stability (< 1).
+Left out: the one stabiliser sample (2 ms) by which the simulated
+stabiliser sees a new LQR command late when both sample at the same
+instant (it moves the radius by under 0.004 for both presets), the radio
+delay, and the larger finite-horizon gains near the batting time.
 """
 
 import numpy as np

@@ -92,8 +92,9 @@ class FiniteHorizonLqr(LeafSystem):
     (rad)] = [thrust_feedforward, phi_ref, theta_ref] - K delta w_perp
     (Eq. 30). K is the finite-horizon gain for the whole number of steps
     left to the batting time (``time_to_go``, s); when that is not
-    positive (hover, return) the stationary gain is used. The command is
-    limited to the thrust range and to +-max_tilt.
+    positive (hover, return) the stationary gain is used. The thrust is
+    limited to [0, 4 max_rotor_thrust] and phi_d, theta_d each to
+    +-max_tilt.
     """
 
     def __init__(self, quadrotor: QuadrotorParams,
@@ -131,7 +132,9 @@ class FiniteHorizonLqr(LeafSystem):
         """K for `time_to_go` s left to the batting time."""
         if not time_to_go > 0:
             return self.stationary_gain
-        steps = int(np.ceil(time_to_go / self._dt - 1e-9))
+        # At least one step left: a time_to_go within rounding of 0 would
+        # otherwise index one past the last gain.
+        steps = max(int(np.ceil(time_to_go / self._dt - 1e-9)), 1)
         return self.gains[max(self._num_steps - steps, 0)]
 
     def compute_command(self, quadrotor_state, reference, thrust_feedforward,
