@@ -19,15 +19,13 @@ class PdAttitudeStabilizer(LeafSystem):
         - control
 
     Every 1/stabilizer_rate s it reads ``command`` = [U1 (N), phi_d,
-    theta_d (rad)], the collective thrust and attitude set-point, and the
-    on-board
-    attitude and rates from ``quadrotor_state`` (12), and holds
-    ``control`` = [U1, U2, U3, U4] (N, N m) until the next sample:
+    theta_d (rad)] and the on-board attitude and rates from
+    ``quadrotor_state`` (12), and holds ``control`` = [U1, U2, U3, U4]
+    (N, N m) until the next sample:
     U2 = Ixx kd (kp (phi_d - phi) - phi_dot) (Eq. 11, 20, 21), likewise U3
     with Iyy and theta, and U4 = Izz kd_yaw (kp_yaw (0 - psi) - psi_dot)
-    with psi wrapped to [-pi, pi).
-    The collective thrust passes through (Eq. 22). The output starts at
-    hover thrust.
+    with psi wrapped to [-pi, pi). The collective thrust passes through
+    (Eq. 22). The output starts at hover thrust.
     """
 
     def __init__(self, quadrotor: QuadrotorParams,
