@@ -71,9 +71,12 @@ def compute_metrics(result: SimulationResult) -> dict:
         metrics["batting_time"] = t_hit
         metrics["racket_offset"] = float(np.linalg.norm(
             impact[IMPACT_POINT][:2]))
-        if planner.terminal is not None:
-            metrics["final_state_error"] = _final_state_error(
-                times, logs["quadrotor_state"], t_hit, planner.terminal)
+    if planner.terminal is not None:
+        # At the impact; after a miss, at the planned batting time.
+        t_final = (float(impact[IMPACT_TIME]) if hit
+                   else planner.terminal.time)
+        metrics["final_state_error"] = _final_state_error(
+            times, logs["quadrotor_state"], t_final, planner.terminal)
     metrics["planning_latency"] = planner.plan_time
     metrics["return_start_latency"] = (
         None if not hit or planner.return_time is None
@@ -81,6 +84,10 @@ def compute_metrics(result: SimulationResult) -> dict:
     metrics["return_time"] = _return_time(
         times, logs["quadrotor_state"], planner.return_time,
         scenario.quadrotor.home_position)
+    q = logs["quadrotor_state"]
+    metrics["max_tilt"] = float(np.abs(q[:, 3:5]).max())
+    metrics["home_error"] = float(np.linalg.norm(
+        q[-1, :3] - np.asarray(scenario.quadrotor.home_position)))
     metrics["sim_time"] = float(times[-1])
     metrics["sim_wall_time"] = result.sim_wall_time
     metrics["scenario"] = scenario_to_dict(scenario)

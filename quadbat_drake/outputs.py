@@ -84,3 +84,16 @@ def summary_table(metrics: dict) -> str:
     if "failure" in metrics:
         lines.append(f"failure: {metrics['failure']}")
     return "\n".join(lines)
+
+
+def replace_readme_block(readme: Path, name: str, text: str) -> None:
+    """Replaces the lines between `<!-- BEGIN name -->` and
+    `<!-- END name -->` in `readme` with `text`."""
+    begin, end = f"<!-- BEGIN {name} -->", f"<!-- END {name} -->"
+    content = readme.read_text()
+    if begin not in content or end not in content:
+        raise ValueError(f"{readme}: no {begin} ... {end} block")
+    head, rest = content.split(begin, 1)
+    _, tail = rest.split(end, 1)
+    write_atomically(readme, f"{head}{begin}\n{text.strip()}\n{end}{tail}"
+                     .encode())

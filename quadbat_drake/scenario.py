@@ -114,6 +114,10 @@ class ControllerParams:
     q_diagonal: typing.Optional[list[float]] = None
     r_diagonal: typing.Optional[list[float]] = None
     terminal_weight: float = 10.0  # Qf = terminal_weight * Q
+    # s; the feed-forward attitude and thrust are taken this far ahead on
+    # the reference. Unset: 1/attitude_kp, the low-frequency lag of the
+    # cascaded PD of Eq. 21 (phi/phi_d ~ 1/(1 + s/kp)).
+    feedforward_lead: typing.Optional[float] = None
     lqr_solver: str = "riccati"  # "riccati" or "drake"
     reference: str = "consistent"  # "consistent" or "paper" (Eq. 19)
     segment_two_duration: float = 0.35  # s, T - t1
@@ -192,6 +196,8 @@ _RULES = {
         lambda v: v is None or (len(v) == 3 and min(v) > 0),
         "must be 3 positive numbers"),
     "controller.terminal_weight": _NON_NEGATIVE,
+    "controller.feedforward_lead": (lambda v: v is None or v >= 0,
+                                    "must be non-negative"),
     "controller.lqr_solver": (lambda v: v in ("riccati", "drake"),
                               "must be 'riccati' or 'drake'"),
     "controller.reference": (lambda v: v in ("consistent", "paper"),

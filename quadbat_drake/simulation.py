@@ -28,7 +28,7 @@ LOGGED = {
     "ball_state": ("ball", "state"),
     "impact": ("ball", "impact"),
     "reference": ("planner", "reference"),
-    "thrust_feedforward": ("planner", "thrust_feedforward"),
+    "feedforward": ("planner", "feedforward"),
     "command": ("lqr", "command"),
     "control": ("stabilizer", "control"),
 }
@@ -61,7 +61,7 @@ def make_batting_diagram(scenario: Scenario) -> Diagram:
         builder.Connect(state, system.GetInputPort("quadrotor_state"))
     builder.Connect(ball.GetOutputPort("state"),
                     planner.GetInputPort("ball_state"))
-    for port in ("reference", "thrust_feedforward", "time_to_go"):
+    for port in ("reference", "feedforward", "time_to_go"):
         builder.Connect(planner.GetOutputPort(port), lqr.GetInputPort(port))
     builder.Connect(lqr.GetOutputPort("command"),
                     stabilizer.GetInputPort("command"))

@@ -185,7 +185,7 @@ def test_structure():
     link rate."""
     lqr = _lqr()
     sizes = {"quadrotor_state": 12, "reference": 8,
-             "thrust_feedforward": 1, "time_to_go": 1}
+             "feedforward": 3, "time_to_go": 1}
     assert lqr.num_input_ports() == len(sizes)
     for name, size in sizes.items():
         assert lqr.GetInputPort(name).size() == size
@@ -240,21 +240,67 @@ def _quad_state(position=(0.2, -0.1, 0.5), velocity=(0.3, 0.1, -0.2)):
     return state
 
 
-def _reference_for(state, phi=0.1, theta=-0.05):
-    """The reference that the quadrotor state tracks exactly."""
+def _reference_for(state, phi=0.23, theta=0.17):
+    """The reference that the quadrotor state tracks exactly. Its attitude
+    entries [6:8] are deliberately unlike the feed-forward attitude used in
+    the tests (FEEDFORWARD): the LQR must not read them."""
     return np.array([state[0], state[6], state[1], state[7], state[2],
                      state[8], phi, theta])
 
 
+# [U1 (N), phi (rad), theta (rad)] fed forward at hover thrust.
+FEEDFORWARD = np.array([HOVER, 0.1, -0.05])
+
+
 @pytest.mark.parametrize("time_to_go", [0.3, -1.0])
-def test_zero_error_passes_feedforward_and_reference_attitude(time_to_go):
-    """With no w_perp error the command is [feedforward thrust, phi_ref,
-    theta_ref], whatever the gain."""
+def test_zero_error_passes_feedforward(time_to_go):
+    """With no w_perp error the command is the feedforward vector [U1,
+    phi, theta] itself, whatever the gain; the attitude comes from the
+    feedforward, not from the reference's [6:8]."""
     state = _quad_state()
-    command = _lqr().compute_command(state, _reference_for(state), 7.1,
-                                     time_to_go)
+    command = _lqr().compute_command(state, _reference_for(state),
+                                     [7.1, 0.1, -0.05], time_to_go)
     np.testing.assert_allclose(command, [7.1, 0.1, -0.05], rtol=0,
                                atol=1e-12)
+    # A different feed-forward attitude comes straight through as well.
+    command = _lqr().compute_command(state, _reference_for(state),
+                                     np.array([7.1, -0.2, 0.3]), time_to_go)
+    np.testing.assert_allclose(command, [7.1, -0.2, 0.3], rtol=0,
+                               atol=1e-12)
+
+
+@pytest.mark.parametrize("time_to_go", [0.3, -1.0])
+def test_reference_attitude_does_not_influence_command(time_to_go):
+    """reference[6:8] is not used: with and without a w_perp error, any
+    reference attitude (including values past max_tilt) gives exactly the
+    same command, both from compute_command and from the system's periodic
+    update through its input ports."""
+    lqr = _lqr()
+    clean = _quad_state()
+    off = clean.copy()
+    off[0:3] += (0.04, -0.03, 0.02)  # a w_perp error on every axis
+    off[6:9] += (-0.05, 0.02, 0.03)
+    attitudes = [(0.0, 0.0), (0.23, 0.17), (-0.4, 0.5), (2.0, -3.0)]
+    for state in (clean, off):
+        base_reference = _reference_for(clean, 0.0, 0.0)
+        expected = lqr.compute_command(state, base_reference, FEEDFORWARD,
+                                       time_to_go)
+        if state is off:  # the error really moves the command
+            assert np.max(np.abs(expected - FEEDFORWARD)) > 1e-3
+        for phi, theta in attitudes:
+            reference = _reference_for(clean, phi, theta)
+            command = lqr.compute_command(state, reference, FEEDFORWARD,
+                                          time_to_go)
+            np.testing.assert_array_equal(command, expected)
+
+            context = lqr.CreateDefaultContext()
+            lqr.GetInputPort("quadrotor_state").FixValue(context, state)
+            lqr.GetInputPort("reference").FixValue(context, reference)
+            lqr.GetInputPort("feedforward").FixValue(context, FEEDFORWARD)
+            lqr.GetInputPort("time_to_go").FixValue(context, [time_to_go])
+            updated = lqr.EvalUniquePeriodicDiscreteUpdate(context)
+            np.testing.assert_array_equal(updated.get_vector(0).value(),
+                                          expected)
 
 
 @pytest.mark.parametrize("time_to_go", [0.3, -1.0])
@@ -267,11 +313,11 @@ def test_correction_signs(time_to_go):
     K = lqr.gain(time_to_go)
     state = _quad_state()
     reference = _reference_for(state)
-    base = np.array([HOVER, 0.1, -0.05])
+    base = FEEDFORWARD
     for index, column, sign in [(0, 2, -1.0), (1, 1, +1.0), (2, 0, -1.0)]:
         moved = state.copy()
         moved[index] += 0.05
-        delta = lqr.compute_command(moved, reference, HOVER,
+        delta = lqr.compute_command(moved, reference, FEEDFORWARD,
                                     time_to_go) - base
         channel = [0, 1, 2].index(column)
         assert np.sign(delta[channel]) == sign
@@ -284,13 +330,15 @@ def test_correction_signs(time_to_go):
     # Velocity errors push the same way as position errors (damping).
     moving = state.copy()
     moving[6] += 0.1
-    theta = lqr.compute_command(moving, reference, HOVER, time_to_go)[2]
+    theta = lqr.compute_command(moving, reference, FEEDFORWARD,
+                                time_to_go)[2]
     assert theta < -0.05
 
 
 def test_command_limits():
     """Thrust is clipped to [0, 4 max_rotor_thrust] and the tilts to
-    +-max_tilt for errors that would ask for more."""
+    +-max_tilt for errors that would ask for more; the unsaturated
+    channels keep the feedforward values."""
     lqr = _lqr()
     state = _quad_state()
     reference = _reference_for(state)
@@ -309,11 +357,20 @@ def test_command_limits():
         moved = state.copy()
         moved[index] += offset
         np.testing.assert_allclose(
-            lqr.compute_command(moved, reference, HOVER, -1.0), expected,
+            lqr.compute_command(moved, reference, FEEDFORWARD, -1.0),
+            expected,
             rtol=0, atol=1e-9)
-    # A feed-forward above the limit is clipped too.
-    assert lqr.compute_command(state, reference, 100.0, -1.0)[0] == \
-        max_thrust
+    # A feed-forward above the limit is clipped too, on every channel.
+    assert lqr.compute_command(state, reference, [100.0, 0.1, -0.05],
+                               -1.0)[0] == max_thrust
+    assert lqr.compute_command(state, reference, [-5.0, 0.1, -0.05],
+                               -1.0)[0] == 0.0
+    np.testing.assert_array_equal(
+        lqr.compute_command(state, reference, [HOVER, 2.0, -2.0], -1.0),
+        [HOVER, tilt, -tilt])
+    np.testing.assert_array_equal(
+        lqr.compute_command(state, reference, [HOVER, -2.0, 2.0], -1.0),
+        [HOVER, -tilt, tilt])
 
 
 @pytest.mark.parametrize("preset", ["paper", "default"])
@@ -346,13 +403,16 @@ def test_output_is_sampled_and_held_at_link_rate():
         PiecewisePolynomial.FirstOrderHold([0.0, 1.0], state_ramp)))
     ttg_source = builder.AddSystem(TrajectorySource(
         PiecewisePolynomial.FirstOrderHold([0.0, 1.0], [[0.5, -0.5]])))
-    reference = np.array([0.0, 0.0, 0.0, 0.0, 0.4, 0.0, 0.0, 0.0])
+    # The reference attitude [6:8] differs from the feed-forward one and
+    # must not show up in the command.
+    reference = np.array([0.0, 0.0, 0.0, 0.0, 0.4, 0.0, 0.3, -0.2])
     reference_source = builder.AddSystem(ConstantVectorSource(reference))
-    thrust_source = builder.AddSystem(ConstantVectorSource([HOVER]))
+    feedforward = np.array([HOVER, 0.02, -0.03])
+    feedforward_source = builder.AddSystem(ConstantVectorSource(feedforward))
     for source, port in [(state_source, "quadrotor_state"),
                          (ttg_source, "time_to_go"),
                          (reference_source, "reference"),
-                         (thrust_source, "thrust_feedforward")]:
+                         (feedforward_source, "feedforward")]:
         builder.Connect(source.get_output_port(), lqr.GetInputPort(port))
     diagram = builder.Build()
     simulator = Simulator(diagram)
@@ -362,7 +422,7 @@ def test_output_is_sampled_and_held_at_link_rate():
     def expected(t):
         state = np.zeros(12)
         state[0], state[6], state[2] = 0.1 * t, 0.1, 0.4
-        return lqr.compute_command(state, reference, HOVER, 0.5 - t)
+        return lqr.compute_command(state, reference, feedforward, 0.5 - t)
 
     dt = 1.0 / RATE
     for k in range(5):

@@ -81,16 +81,17 @@ class FiniteHorizonLqr(LeafSystem):
         input_ports:
         - quadrotor_state
         - reference
-        - thrust_feedforward
+        - feedforward
         - time_to_go
         output_ports:
         - command
 
     Every 1/rate s it forms delta w_perp = w_perp - w_perp_d from
     ``quadrotor_state`` (12) and ``reference`` (8: [x, x_dot, y, y_dot, z,
-    z_dot, phi, theta]) and holds ``command`` = [U1 (N), phi_d, theta_d
-    (rad)] = [thrust_feedforward, phi_ref, theta_ref] - K delta w_perp
-    (Eq. 30). K is the finite-horizon gain for the whole number of steps
+    z_dot, phi, theta]; only the first six are used) and holds
+    ``command`` = [U1 (N), phi_d, theta_d (rad)] = ``feedforward`` - K
+    delta w_perp (Eq. 30), where ``feedforward`` is the reference's
+    [U1, phi, theta]. K is the finite-horizon gain for the whole number of steps
     left to the batting time (``time_to_go``, s); when that is not
     positive (hover, return) the stationary gain is used. The thrust is
     limited to [0, 4 max_rotor_thrust] and phi_d, theta_d each to
@@ -119,8 +120,7 @@ class FiniteHorizonLqr(LeafSystem):
         self.quadrotor_state_port = self.DeclareVectorInputPort(
             "quadrotor_state", 12)
         self.reference_port = self.DeclareVectorInputPort("reference", 8)
-        self.thrust_feedforward_port = self.DeclareVectorInputPort(
-            "thrust_feedforward", 1)
+        self.feedforward_port = self.DeclareVectorInputPort("feedforward", 3)
         self.time_to_go_port = self.DeclareVectorInputPort("time_to_go", 1)
         index = self.DeclareDiscreteState(
             BasicVector([self._hover_thrust, 0.0, 0.0]))
@@ -137,22 +137,21 @@ class FiniteHorizonLqr(LeafSystem):
         steps = max(int(np.ceil(time_to_go / self._dt - 1e-9)), 1)
         return self.gains[max(self._num_steps - steps, 0)]
 
-    def compute_command(self, quadrotor_state, reference, thrust_feedforward,
+    def compute_command(self, quadrotor_state, reference, feedforward,
                         time_to_go):
         """[U1, phi_d, theta_d] for the given inputs (Eq. 30)."""
         q = np.asarray(quadrotor_state)
         w_perp = q[[0, 6, 1, 7, 2, 8]]
         error = w_perp - np.asarray(reference)[:6]
         delta_v = -self.gain(time_to_go) @ error
-        thrust = np.clip(thrust_feedforward + delta_v[0], 0.0,
-                         self._max_thrust)
-        tilt = np.clip(np.asarray(reference)[6:8] + delta_v[1:],
-                       -self._max_tilt, self._max_tilt)
+        command = np.asarray(feedforward) + delta_v
+        thrust = np.clip(command[0], 0.0, self._max_thrust)
+        tilt = np.clip(command[1:], -self._max_tilt, self._max_tilt)
         return np.array([thrust, *tilt])
 
     def _update(self, context, discrete_state):
         discrete_state.set_value(self.compute_command(
             self.quadrotor_state_port.Eval(context),
             self.reference_port.Eval(context),
-            self.thrust_feedforward_port.Eval(context)[0],
+            self.feedforward_port.Eval(context),
             self.time_to_go_port.Eval(context)[0]))

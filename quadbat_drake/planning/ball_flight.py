@@ -118,5 +118,11 @@ def post_batting_velocity(batting_point, target, ball: BallParams, *,
     def apex_miss(t):
         v = velocity_to_reach(batting_point, target, t, ball)
         return apex_height(batting_point, v, ball) - batting_point[2] - apex
-    t = brentq(apex_miss, 0.05, 5.0, xtol=1e-6)
+    # Grow the bracket from short flights: the shooting converges slowly
+    # on long, fast ones (a 5 s flight rises some 30 m) and fails there
+    # for a slightly draggier ball.
+    lo, hi = 0.05, 0.4
+    while hi < 5.0 and apex_miss(hi) < 0:
+        lo, hi = hi, min(2.0 * hi, 5.0)
+    t = brentq(apex_miss, lo, hi, xtol=1e-6)
     return velocity_to_reach(batting_point, target, t, ball)

@@ -85,12 +85,12 @@ def check_feasible(reference: Reference, scenario: Scenario, start: float,
     max_thrust = 4 * scenario.quadrotor.max_rotor_thrust
     max_tilt = scenario.controller.max_tilt
     for t in np.arange(start, end, _FEASIBILITY_SAMPLE):
-        thrust = reference.thrust_at(t)
+        thrust, *attitude = reference.feedforward(t)
         if not 0 < thrust <= max_thrust:
             raise PlanningFailure(
                 f"the reference needs {thrust:.2f} N of thrust at "
                 f"t = {t:.2f} s (limit {max_thrust:.2f} N)")
-        tilt = np.abs(reference.attitude.value(t)).max()
+        tilt = np.abs(attitude).max()
         if tilt > max_tilt:
             raise PlanningFailure(
                 f"the reference needs {tilt:.2f} rad of tilt at t = {t:.2f}"
@@ -108,7 +108,7 @@ class BattingPlanner(LeafSystem):
         - ball_state
         output_ports:
         - reference
-        - thrust_feedforward
+        - feedforward
         - time_to_go
 
     Runs at the link rate. Hovering at the initial position, it plans as
@@ -118,7 +118,9 @@ class BattingPlanner(LeafSystem):
     soon as the ball rises within BAT_RANGE of it near the batting time
     (the bat), or when
     segment two has run out (a miss). Outputs: ``reference`` (8: [x,
-    x_dot, y, y_dot, z, z_dot, phi, theta]), ``thrust_feedforward`` (N),
+    x_dot, y, y_dot, z, z_dot, phi, theta] at the current time),
+    ``feedforward`` ([U1 (N), phi, theta (rad)] of the reference
+    feedforward_lead s ahead, which makes up for the attitude loop's lag),
     and ``time_to_go`` (s to the batting time; -1 outside the batting
     phase).
     """
@@ -126,6 +128,7 @@ class BattingPlanner(LeafSystem):
     def __init__(self, scenario: Scenario):
         super().__init__()
         self.scenario = scenario
+        self._lead = scenario.controller.feedforward_lead
         q = scenario.quadrotor
         self.quadrotor_state_port = self.DeclareVectorInputPort(
             "quadrotor_state", 12)
@@ -141,8 +144,8 @@ class BattingPlanner(LeafSystem):
         self.reference_port = self.DeclareVectorOutputPort(
             "reference", 8, self._calc_reference,
             prerequisites_of_calc=prerequisites)
-        self.thrust_feedforward_port = self.DeclareVectorOutputPort(
-            "thrust_feedforward", 1, self._calc_thrust,
+        self.feedforward_port = self.DeclareVectorOutputPort(
+            "feedforward", 3, self._calc_feedforward,
             prerequisites_of_calc=prerequisites)
         self.time_to_go_port = self.DeclareVectorOutputPort(
             "time_to_go", 1, self._calc_time_to_go,
@@ -197,9 +200,9 @@ class BattingPlanner(LeafSystem):
             self.planner_state(context).reference.output_vector(
                 context.get_time()))
 
-    def _calc_thrust(self, context, output):
-        output.SetFromVector([self.planner_state(context).reference
-                              .thrust_at(context.get_time())])
+    def _calc_feedforward(self, context, output):
+        output.SetFromVector(self.planner_state(context).reference
+                             .feedforward(context.get_time() + self._lead))
 
     def _calc_time_to_go(self, context, output):
         planner = self.planner_state(context)

@@ -34,9 +34,10 @@ class Reference:
         phi, theta = self.attitude.value(t).ravel()
         return np.array([p[0], v[0], p[1], v[1], p[2], v[2], phi, theta])
 
-    def thrust_at(self, t: float) -> float:
-        """Feed-forward collective thrust U1 (N) at time t."""
-        return float(self.thrust.value(t)[0, 0])
+    def feedforward(self, t: float) -> np.ndarray:
+        """[U1 (N), phi, theta (rad)] at time t."""
+        return np.concatenate([self.thrust.value(t).ravel(),
+                               self.attitude.value(t).ravel()])
 
     def acceleration_at(self, t: float) -> np.ndarray:
         """Second derivative of the position reference (m/s^2)."""

@@ -94,7 +94,8 @@ class BallPlant(LeafSystem):
         self._plane_witness = self.MakeWitnessFunction(
             "ball reaches racket plane",
             WitnessFunctionDirection.kPositiveThenNonPositive,
-            self._plane_witness_value, UnrestrictedUpdateEvent(self._on_impact))
+            self._plane_witness_value,
+            UnrestrictedUpdateEvent(self._on_impact))
 
     def set_initial_state(self, context, position, velocity) -> None:
         """Sets the ball's position (m) and velocity (m/s)."""

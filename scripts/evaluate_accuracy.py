@@ -1,0 +1,100 @@
+#!/usr/bin/env python3
+"""Flies the paper's experiment and the four Table 2 targets and prints
+the measured errors beside the paper's Table 1 and Table 2 (markdown);
+--update-readme writes them into README.md's accuracy block."""
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+
+from quadbat_drake.metrics import PAPER_TABLE_1, compute_metrics
+from quadbat_drake.outputs import replace_readme_block
+from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
+from quadbat_drake.simulation import simulate
+
+SCENARIOS = DEFAULT_SCENARIO_PATH.parent
+TABLE_2 = {  # target x* (m): paper's (dx, dy, dz) aiming errors (m)
+    -1.0: (-0.02, -0.06, -0.04), -0.5: (0.03, -0.08, -0.02),
+    0.5: (-0.02, 0.09, -0.06), 1.0: (0.15, 0.04, 0.14),
+}
+
+
+def _table2_path(x: float) -> Path:
+    sign = "minus" if x < 0 else "plus"
+    return SCENARIOS / f"table2_target_x_{sign}_{abs(x):.1f}.yaml"
+
+
+def _f(value, digits=3) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def table_1(metrics: dict, title: str) -> list[str]:
+    final = metrics["final_state_error"] or {}
+    failure = (f", failure: {metrics['failure']}" if "failure" in metrics
+               else "")
+    lines = [f"**{title}**: hit = {metrics['hit']}{failure}, aiming error "
+             f"norm {_f(metrics['aiming_error']['norm'])} m, largest tilt "
+             f"{_f(metrics['max_tilt'])} rad, {_f(metrics['home_error'])} m "
+             "from home at the end", "",
+             "| quantity | measured | paper (Table 1) |", "|---|---|---|"]
+    units = {"x": "m", "y": "m", "z": "m", "vx": "m/s", "vy": "m/s",
+             "vz": "m/s", "theta": "rad", "phi": "rad"}
+    for key, paper in PAPER_TABLE_1["final_state_error"].items():
+        value = final.get(key)
+        lines.append(f"| final-state error {key} ({units[key]}) | "
+                     f"{_f(None if value is None else abs(value))} | "
+                     f"{paper} |")
+    for key in ("x", "y", "z"):
+        paper = PAPER_TABLE_1["aiming_error"].get(key)
+        value = metrics["aiming_error"][key]
+        lines.append(f"| aiming error {key} (m) | "
+                     f"{_f(None if value is None else abs(value))} | "
+                     f"{_f(paper, 2)} |")
+    for key, label in (("batting_time", "t_r"), ("planning_latency", "t_a"),
+                       ("return_start_latency", "t_b"),
+                       ("return_time", "t_h")):
+        lines.append(f"| {label} (s) | {_f(metrics[key])} | "
+                     f"{'< ' if label in ('t_a', 't_b') else ''}"
+                     f"{PAPER_TABLE_1[key]} |")
+    return lines
+
+
+def table_2(results: dict) -> list[str]:
+    lines = ["| target x* (m) | hit | measured dx, dy, dz (m) | norm (m) "
+             "| paper dx, dy, dz (m) |", "|---|---|---|---|---|"]
+    for x, metrics in results.items():
+        a = metrics["aiming_error"]
+        paper = ", ".join(f"{v:.2f}" for v in TABLE_2[x])
+        lines.append(f"| {x:+.1f} | {metrics['hit']} | {_f(a['x'])}, "
+                     f"{_f(a['y'])}, {_f(a['z'])} | {_f(a['norm'])} | "
+                     f"{paper} |")
+    return lines
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--update-readme", action="store_true")
+    args = parser.parse_args()
+    default = load_scenario(DEFAULT_SCENARIO_PATH)
+    lines = table_1(compute_metrics(simulate(scenario=default)),
+                    "Paper experiment (`paper_experiment.yaml`), default "
+                    "preset")
+    paper = dataclasses.replace(default, controller=dataclasses.replace(
+        default.controller, preset="paper"))
+    lines += [""] + table_1(compute_metrics(simulate(scenario=paper)),
+                            "Same throw, `controller.preset: paper`")
+    results = {x: compute_metrics(simulate(scenario=load_scenario(
+        _table2_path(x)))) for x in TABLE_2}
+    lines += ["", "**Table 2 targets** (`table2_target_x_*.yaml`), default "
+              "preset:", ""] + table_2(results)
+    text = "\n".join(lines)
+    print(text)
+    if args.update_readme:
+        replace_readme_block(Path(__file__).resolve().parents[1]
+                             / "README.md", "accuracy", text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
