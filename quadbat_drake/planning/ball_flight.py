@@ -9,7 +9,7 @@ from scipy.optimize import brentq
 from quadbat_drake.plants.ball_plant import ball_acceleration
 from quadbat_drake.scenario import GRAVITY, BallParams
 
-STEP = 0.002  # s, RK4 step: position error far below a micrometre here
+STEP = 0.005  # s, RK4 step: position error far below a micrometre here
 
 
 @dataclass(frozen=True)

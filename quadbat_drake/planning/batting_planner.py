@@ -39,6 +39,11 @@ class PlannerState:
     return_time: float | None = None  # s, when the return started
     failure: str | None = None  # why no batting plan could be made
 
+    def __deepcopy__(self, memo):
+        # Immutable (a new PlannerState replaces it at each change), so the
+        # copies Drake makes of the Context can share it.
+        return self
+
 
 class PlanningFailure(Exception):
     """The batting task is infeasible; the message says why, in words."""

@@ -1,5 +1,7 @@
 """The free-flying ball (Eq. 31) and its impact with the racket."""
 
+import math
+
 import numpy as np
 from pydrake.systems.framework import (
     BasicVector,
@@ -32,13 +34,13 @@ def drag_constant(params: BallParams) -> float:
 
 def ball_acceleration(velocity, params: BallParams) -> np.ndarray:
     """Eq. 31: gravity plus quadratic drag (m/s^2, inertial frame)."""
-    v = np.asarray(velocity, dtype=float)
+    vx, vy, vz = velocity
     k = drag_constant(params)
     if params.drag_law == "elementwise":
-        drag = -k * np.abs(v) * v
-    else:
-        drag = -k * np.linalg.norm(v) * v
-    return drag - np.array([0.0, 0.0, GRAVITY])
+        return np.array([-k * abs(vx) * vx, -k * abs(vy) * vy,
+                         -k * abs(vz) * vz - GRAVITY])
+    ks = k * math.sqrt(vx * vx + vy * vy + vz * vz)
+    return np.array([-ks * vx, -ks * vy, -ks * vz - GRAVITY])
 
 
 class BallPlant(LeafSystem):
@@ -105,9 +107,9 @@ class BallPlant(LeafSystem):
         return [self._witness, self._plane_witness]
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        x = context.get_continuous_state_vector().CopyToVector()
+        x = context.get_continuous_state_vector().CopyToVector().tolist()
         derivatives.get_mutable_vector().SetFromVector(
-            np.concatenate([x[3:], ball_acceleration(x[3:], self.ball)]))
+            [*x[3:], *ball_acceleration(x[3:], self.ball)])
 
     def _geometry(self, context):
         """Ball state, racket centre, R_WB, normal gap (m), radial distance
@@ -121,13 +123,30 @@ class BallPlant(LeafSystem):
         radial = np.linalg.norm(offset - height * normal)
         return x, q, centre, R, height - self.ball.radius, radial
 
+    def _gap_and_radial(self, context):
+        """The normal gap and radial distance of _geometry, in plain float
+        arithmetic (the witnesses are evaluated at every step)."""
+        x = context.get_continuous_state_vector().CopyToVector().tolist()
+        q = self.quadrotor_state_port.Eval(context).tolist()
+        cf, sf = math.cos(q[3]), math.sin(q[3])
+        ct, st = math.cos(q[4]), math.sin(q[4])
+        cp, sp = math.cos(q[5]), math.sin(q[5])
+        nx, ny, nz = cp * st * cf + sp * sf, sp * st * cf - cp * sf, ct * cf
+        offset = self.racket.params.offset
+        dx = x[0] - q[0] - offset * nx
+        dy = x[1] - q[1] - offset * ny
+        dz = x[2] - q[2] - offset * nz
+        height = dx * nx + dy * ny + dz * nz
+        radial = math.sqrt(max(dx * dx + dy * dy + dz * dz - height * height,
+                               0.0))
+        return height - self.ball.radius, radial
+
     def _contact_witness(self, context):
-        *_, gap, radial = self._geometry(context)
+        gap, radial = self._gap_and_radial(context)
         return max(gap, radial - self.racket.params.radius)
 
     def _plane_witness_value(self, context):
-        *_, gap, _ = self._geometry(context)
-        return gap
+        return self._gap_and_radial(context)[0]
 
     def _on_impact(self, context, event, state):
         x, q, centre, R, gap, radial = self._geometry(context)

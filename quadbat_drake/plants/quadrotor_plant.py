@@ -100,7 +100,7 @@ def QuadrotorPlant_(T):
 
         def _rotor_thrusts(self, context, x):
             if self._has_lag:
-                return list(x[12:])
+                return x[12:]
             return self.commanded_rotor_thrusts(
                 self.control_port.Eval(context))
 
@@ -110,12 +110,13 @@ def QuadrotorPlant_(T):
 
         def _calc_rotor_thrusts(self, context, output):
             x = context.get_continuous_state_vector().CopyToVector()
-            output.SetFromVector(self._rotor_thrusts(context, x))
+            output.SetFromVector(list(self._rotor_thrusts(context, x)))
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             p = self.params
             sin, cos, sqrt = self._sin, self._cos, self._sqrt
-            x = context.get_continuous_state_vector().CopyToVector()
+            # A list: Python float arithmetic beats numpy scalars here.
+            x = context.get_continuous_state_vector().CopyToVector().tolist()
             F1, F2, F3, F4 = thrusts = self._rotor_thrusts(context, x)
             L, k = p.arm_length, p.yaw_moment_coefficient
             U1 = F1 + F2 + F3 + F4
