@@ -8,8 +8,10 @@ import os
 import platform
 import statistics
 import sys
+from importlib.metadata import version
 from pathlib import Path
 
+from quadbat_drake.outputs import replace_readme_block
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
 from quadbat_drake.simulation import make_batting_diagram, run
 
@@ -29,6 +31,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", type=Path, default=DEFAULT_SCENARIO_PATH)
     parser.add_argument("--runs", type=int, default=7)
+    parser.add_argument("--update-readme", action="store_true")
     args = parser.parse_args()
     if args.runs < 1:
         parser.error(f"--runs must be at least 1, got {args.runs}")
@@ -39,12 +42,18 @@ def main() -> int:
     run(diagram, scenario)  # warm-up
     walls = [run(diagram, scenario).sim_wall_time for _ in range(args.runs)]
     median = statistics.median(walls)
-    print(f"machine: {cpu_name()}, "
-          f"{os.cpu_count()} cores, Python {platform.python_version()}")
-    print(f"simulated {scenario.duration:.2f} s; wall per run (s): "
-          + ", ".join(f"{w:.3f}" for w in walls))
-    print(f"median {median:.3f} s -> real-time factor "
-          f"{scenario.duration / median:.1f}x")
+    lines = [
+        f"machine: {cpu_name()}, {os.cpu_count()} cores, Python "
+        f"{platform.python_version()}, drake {version('drake')}",
+        f"scenario: {args.config.name}, {scenario.duration:.2f} s simulated",
+        "wall per run (s): " + ", ".join(f"{w:.3f}" for w in walls),
+        f"median {median:.3f} s -> real-time factor "
+        f"{scenario.duration / median:.1f}x"]
+    print("\n".join(lines))
+    if args.update_readme:
+        replace_readme_block(
+            Path(__file__).resolve().parents[1] / "README.md", "speed",
+            "```\n" + "\n".join(lines) + "\n```")
     return 0
 
 

@@ -135,7 +135,7 @@ def _assemble(segments: list[_Segment], mass: float) -> Reference:
 def hover_reference(position, start_time: float, mass: float) -> Reference:
     """Hold `position` (m) at hover thrust from `start_time` s on."""
     p = np.asarray(position, dtype=float)
-    return _assemble([_Segment(start_time, _HOLD, np.array([p]))], mass)
+    return _assemble([_Segment(start_time, 1.0, np.array([p]))], mass)
 
 
 def batting_reference(*, start_time: float, start_position, start_velocity,
