@@ -36,6 +36,10 @@ def write_atomically(path: Path, data: bytes) -> None:
                                          prefix=f".{path.name}.")
     try:
         with os.fdopen(handle, "wb") as f:
+            # mkstemp makes the file 0600; give it the mode open() would.
+            umask = os.umask(0)
+            os.umask(umask)
+            os.fchmod(f.fileno(), 0o666 & ~umask)
             f.write(data)
         os.replace(temporary, path)
     except BaseException:

@@ -114,6 +114,9 @@ def run(diagram: Diagram, scenario: Scenario,
     context = simulator.get_mutable_context()
     context.SetTime(0.0)
     diagram.SetDefaultContext(context)
+    for name in LOGGED:  # the logs are not part of the default context
+        diagram.GetSubsystemByName(f"{name}_logger").FindMutableLog(
+            context).Clear()
     context.SetAccuracy(scenario.simulation.integrator_accuracy)
     simulator.Initialize()
     start = time.perf_counter()

@@ -1,0 +1,323 @@
+"""Tests of the Table 1 metrics: closest approach, final-state error,
+return time, the failure records and the summary table."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.optimize import minimize_scalar
+
+from quadbat_drake.metrics import (
+    HOME_TOLERANCE,
+    PAPER_TABLE_1,
+    _return_time,
+    closest_approach,
+    compute_metrics,
+)
+from quadbat_drake.outputs import summary_table
+from quadbat_drake.plants.ball_plant import (
+    IMPACT_COUNT,
+    IMPACT_TIME,
+    ball_acceleration,
+)
+from quadbat_drake.scenario import GRAVITY, load_scenario
+from quadbat_drake.simulation import simulate
+
+FINAL_KEYS = {"x", "y", "z", "vx", "vy", "vz", "theta", "phi"}
+TOP_KEYS = {"hit", "aiming_error", "final_state_error", "batting_time",
+            "planning_latency", "return_start_latency", "return_time",
+            "racket_offset", "sim_time", "sim_wall_time", "scenario",
+            "max_tilt", "home_error"}
+
+
+@pytest.fixture(scope="module")
+def default_run():
+    """The paper's experiment flown once, and its metrics."""
+    result = simulate(scenario=load_scenario())
+    return result, compute_metrics(result)
+
+
+@pytest.fixture(scope="module")
+def infeasible_metrics():
+    """Metrics of a run whose planner gives up: no tilt is allowed."""
+    scenario = load_scenario()
+    scenario.controller.max_tilt = 0.01
+    return compute_metrics(simulate(scenario=scenario))
+
+
+# --- closest_approach -------------------------------------------------------
+
+def _parabola(t, p0, v0):
+    """Drag-free ballistic path: positions and velocities at times t."""
+    t = np.asarray(t)[:, None]
+    g = np.array([0.0, 0.0, -GRAVITY])
+    return np.hstack([p0 + v0 * t + 0.5 * g * t**2, v0 + g * t])
+
+
+def test_closest_approach_refines_parabola_between_samples():
+    """On a coarsely sampled parabola (100 Hz, ~4 cm apart) the cubic
+    Hermite refinement finds the analytic closest point to < 1 mm (its
+    sub-samples are 1.6 mm apart), where the best raw sample is > 1 cm
+    off."""
+    p0, v0 = np.array([0.0, 0.0, 0.0]), np.array([3.0, 1.0, 2.0])
+    # A target on a normal of the path through t* = 0.2553 s, between the
+    # samples at 0.25 and 0.26 s (and between sub-samples), 5 cm off it.
+    t_star = 0.2553
+    p_star, v_star = _parabola([t_star], p0, v0)[0].reshape(2, 3)
+    normal = np.cross(v_star, [0.0, 0.0, 1.0])
+    target = p_star + 0.05 * normal / np.linalg.norm(normal)
+    # p* is the analytic closest point only if the distance is minimal
+    # there: check with a fine evaluation of the same parabola.
+    fine = _parabola(np.linspace(0.0, 0.6, 600_001), p0, v0)[:, :3]
+    exact = fine[np.argmin(np.linalg.norm(fine - target, axis=1))]
+    assert np.linalg.norm(exact - p_star) < 1e-5
+
+    times = np.arange(0.0, 0.6, 0.01)
+    states = _parabola(times, p0, v0)
+    raw = states[np.argmin(np.linalg.norm(states[:, :3] - target, axis=1)),
+                 :3]
+    found = closest_approach(times, states, target, start_time=0.0)
+    assert np.linalg.norm(raw - p_star) > 0.01
+    assert np.linalg.norm(found - p_star) < 0.001
+
+
+def test_closest_approach_ignores_the_path_before_start_time():
+    """A straight path that passes the target early is only searched after
+    start_time; fewer than two samples left gives None."""
+    times = np.linspace(0.0, 1.0, 11)
+    velocity = np.array([1.0, 0.0, 0.0])
+    states = np.hstack([times[:, None] * velocity, np.tile(velocity,
+                                                           (11, 1))])
+    target = np.array([0.2, 0.1, 0.0])  # closest at t = 0.2 s
+    found = closest_approach(times, states, target, start_time=0.0)
+    np.testing.assert_allclose(found, [0.2, 0.0, 0.0], atol=1e-12)
+    later = closest_approach(times, states, target, start_time=0.5)
+    np.testing.assert_allclose(later, [0.5, 0.0, 0.0], atol=1e-12)
+    assert closest_approach(times, states, target, start_time=0.95) is None
+
+
+# --- compute_metrics on the paper's experiment ------------------------------
+
+def test_metrics_keys(default_run):
+    """metrics.json has every documented key, and no failure on a hit."""
+    _, metrics = default_run
+    assert TOP_KEYS <= set(metrics)
+    assert "failure" not in metrics
+    assert set(metrics["aiming_error"]) == {"x", "y", "z", "norm"}
+    assert set(metrics["final_state_error"]) == FINAL_KEYS
+    assert metrics["scenario"]["batting"]["target"] == [0.0, 0.0, 0.6]
+
+
+def test_final_state_error_is_state_at_impact_minus_terminal(default_run):
+    """Each final-state error is the logged quadrotor state, interpolated
+    linearly at the impact time, minus Eq. 32's terminal state."""
+    result, metrics = default_run
+    t, q = result.logs["time"], result.logs["quadrotor_state"]
+    t_hit = result.impact[IMPACT_TIME]
+    i = np.searchsorted(t, t_hit) - 1
+    w = (t_hit - t[i]) / (t[i + 1] - t[i])
+    state = (1 - w) * q[i] + w * q[i + 1]
+    terminal = result.planner.terminal
+    velocity = terminal.normal_speed * terminal.normal
+    # State order [x, y, z, phi, theta, psi, then their rates].
+    expected = {"x": state[0] - terminal.position[0],
+                "y": state[1] - terminal.position[1],
+                "z": state[2] - terminal.position[2],
+                "vx": state[6] - velocity[0], "vy": state[7] - velocity[1],
+                "vz": state[8] - velocity[2],
+                "phi": state[3] - terminal.phi,
+                "theta": state[4] - terminal.theta}
+    for key, value in expected.items():
+        assert metrics["final_state_error"][key] == pytest.approx(
+            value, abs=1e-12), key
+
+
+def test_aiming_error_matches_an_independent_ball_flight(default_run):
+    """The aiming error equals the closest approach to the target of the
+    batted ball integrated by scipy (DOP853) from the first log sample
+    after the impact."""
+    result, metrics = default_run
+    scenario = result.scenario
+    t, ball = result.logs["time"], result.logs["ball_state"]
+    i = np.searchsorted(t, result.impact[IMPACT_TIME])
+    flight = solve_ivp(
+        lambda _, x: np.concatenate([x[3:], ball_acceleration(
+            x[3:], scenario.ball)]),
+        (t[i], t[-1]), ball[i], method="DOP853", rtol=1e-12, atol=1e-12,
+        dense_output=True)
+    target = np.asarray(scenario.batting.target)
+    grid = np.linspace(t[i], t[-1], 20_001)
+    k = np.argmin(np.linalg.norm(flight.sol(grid)[:3].T - target, axis=1))
+    best = minimize_scalar(
+        lambda s: np.linalg.norm(flight.sol(s)[:3] - target),
+        bounds=(grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]),
+        method="bounded", options={"xatol": 1e-10})
+    error = flight.sol(best.x)[:3] - target
+    aiming = metrics["aiming_error"]
+    # The metric's refinement has 0.1 ms sub-samples (~0.3 mm of path).
+    np.testing.assert_allclose([aiming["x"], aiming["y"], aiming["z"]],
+                               error, atol=5e-4)
+    assert aiming["norm"] == pytest.approx(np.linalg.norm(error), abs=1e-5)
+
+
+def test_timing_metrics(default_run):
+    """Batting time is the impact time, the return starts at the first
+    planner tick after it, and return_time is when the quadrotor settles
+    within HOME_TOLERANCE of home for good."""
+    result, metrics = default_run
+    t_hit = result.impact[IMPACT_TIME]
+    assert metrics["batting_time"] == t_hit
+    assert metrics["planning_latency"] == result.planner.plan_time
+    tick = 1.0 / result.scenario.link.rate
+    assert 0.0 < metrics["return_start_latency"] <= tick + 1e-9
+    assert metrics["return_start_latency"] == pytest.approx(
+        result.planner.return_time - t_hit)
+
+    t, q = result.logs["time"], result.logs["quadrotor_state"]
+    home = np.asarray(result.scenario.quadrotor.home_position)
+    distance = np.linalg.norm(q[:, :3] - home, axis=1)
+    settled = t >= result.planner.return_time + metrics["return_time"]
+    assert settled.any()
+    assert (distance[settled] <= HOME_TOLERANCE).all()
+    assert distance[np.argmax(settled) - 1] > HOME_TOLERANCE
+    assert metrics["home_error"] == pytest.approx(distance[-1])
+    assert metrics["sim_time"] == pytest.approx(result.scenario.duration)
+
+
+def test_max_tilt_and_racket_offset(default_run):
+    """max_tilt is the largest |phi| or |theta| logged; the racket offset
+    is the contact point's distance from the racket axis (< its radius)."""
+    result, metrics = default_run
+    q = result.logs["quadrotor_state"]
+    assert metrics["max_tilt"] == max(np.abs(q[:, 3]).max(),
+                                      np.abs(q[:, 4]).max())
+    assert 0.0 <= metrics["racket_offset"] < result.scenario.racket.radius
+
+
+# --- failures ---------------------------------------------------------------
+
+def test_planner_failure_is_recorded(infeasible_metrics):
+    """With a tilt limit no reference can meet, the planner never commits:
+    no hit, the failure names the limit, and every batting metric is
+    None."""
+    metrics = infeasible_metrics
+    assert metrics["hit"] is False
+    assert "controller.max_tilt" in metrics["failure"]
+    assert metrics["aiming_error"] == dict(x=None, y=None, z=None, norm=None)
+    for key in ("final_state_error", "batting_time", "planning_latency",
+                "return_start_latency", "return_time", "racket_offset"):
+        assert metrics[key] is None, key
+    # It hovers where it started.
+    assert metrics["home_error"] < 0.01
+
+
+def test_racket_miss_is_recorded(default_run):
+    """A run without an impact is a miss by the racket; the final-state
+    error is then taken at the planned batting time."""
+    result, _ = default_run
+    impact = result.impact.copy()
+    impact[:] = 0.0
+    missed = dataclasses.replace(result, impact=impact)
+    metrics = compute_metrics(missed)
+    assert metrics["hit"] is False
+    assert metrics["failure"] == "the racket missed the ball"
+    assert metrics["aiming_error"]["norm"] is None
+    assert metrics["batting_time"] is None
+    assert metrics["return_start_latency"] is None
+
+    t, q = result.logs["time"], result.logs["quadrotor_state"]
+    terminal = result.planner.terminal
+    x_at_plan = np.interp(terminal.time, t, q[:, 0])
+    assert metrics["final_state_error"]["x"] == pytest.approx(
+        x_at_plan - terminal.position[0], abs=1e-12)
+    assert impact[IMPACT_COUNT] == 0
+
+
+# --- _return_time -----------------------------------------------------------
+
+def _path(distances):
+    """Times 0, 1, ... s and states at those distances from home along x."""
+    times = np.arange(len(distances), dtype=float)
+    states = np.zeros((len(distances), 12))
+    states[:, 0] = distances
+    return times, states
+
+
+@pytest.mark.parametrize("distances, start, expected", [
+    # Arrives at t = 4 s and stays.
+    ([0.0, 0.5, 0.5, 0.3, 0.01, 0.0, 0.02], 1.0, 3.0),
+    # Passes through home at t = 2 s, leaves, settles at t = 5 s.
+    ([0.0, 0.5, 0.0, 0.5, 0.2, 0.04, 0.0], 1.0, 4.0),
+    # Still away at the last sample: never reached.
+    ([0.0, 0.5, 0.3, 0.2, 0.1, 0.06], 1.0, None),
+    # Home all along; counted from the first sample at or after start.
+    ([0.0, 0.0, 0.0, 0.0], 1.5, 0.5),
+    ([0.0, 0.0, 0.0, 0.0], 0.0, 0.0),
+    # Exactly at the tolerance counts as home.
+    ([0.0, 0.5, HOME_TOLERANCE, HOME_TOLERANCE], 1.0, 1.0),
+])
+def test_return_time(distances, start, expected):
+    """s from the return's start until within HOME_TOLERANCE for good."""
+    times, states = _path(distances)
+    assert _return_time(times, states, start, [0.0, 0.0, 0.0]) == expected
+
+
+def test_return_time_without_a_return():
+    """No return started: None, even when the quadrotor is at home."""
+    times, states = _path([0.0, 0.0, 0.0])
+    assert _return_time(times, states, None, [0.0, 0.0, 0.0]) is None
+
+
+def test_return_time_uses_the_home_position():
+    """The distance is measured from `home`, not from the origin."""
+    times, states = _path([1.0, 1.0, 0.0])
+    assert _return_time(times, states, 0.0, [1.0, 0.0, 0.0]) is None
+    times, states = _path([0.0, 0.0, 1.0])
+    assert _return_time(times, states, 0.0, [1.0, 0.0, 0.0]) == 2.0
+
+
+# --- summary_table ----------------------------------------------------------
+
+def _rows(table: str) -> dict[str, list[str]]:
+    """Table lines keyed by quantity (the words before the numbers)."""
+    rows = {}
+    for line in table.splitlines()[1:]:
+        name, values = line[:24].strip(), line[24:].split()
+        rows[name] = values
+    return rows
+
+
+def test_summary_table_has_paper_and_measured_values(default_run):
+    """Each row shows |measured| and the paper's Table 1 value."""
+    _, metrics = default_run
+    table = summary_table(metrics)
+    assert table.splitlines()[0].split() == ["quantity", "measured", "paper"]
+    rows = _rows(table)
+    for key, paper in PAPER_TABLE_1["final_state_error"].items():
+        measured = abs(metrics["final_state_error"][key])
+        assert rows[f"final {key}"] == [f"{measured:.3f}", f"{paper:.3f}"]
+    for key in ("x", "z"):
+        measured = abs(metrics["aiming_error"][key])
+        assert rows[f"aiming {key}"] == [
+            f"{measured:.3f}", f"{PAPER_TABLE_1['aiming_error'][key]:.3f}"]
+    assert rows["aiming norm"] == [f"{metrics['aiming_error']['norm']:.3f}",
+                                   "-"]
+    for key in ("batting_time", "planning_latency", "return_start_latency",
+                "return_time"):
+        assert rows[key] == [f"{metrics[key]:.3f}",
+                             f"{PAPER_TABLE_1[key]:.3f}"]
+    assert rows["hit"] == ["True"]
+    assert "failure" not in table
+
+
+def test_summary_table_of_a_failure(infeasible_metrics):
+    """Missing values print as "-" and the failure is the last line."""
+    table = summary_table(infeasible_metrics)
+    rows = _rows(table.rsplit("\n", 1)[0])
+    assert rows["final x"] == ["-", "0.020"]
+    assert rows["aiming norm"] == ["-", "-"]
+    assert rows["batting_time"] == ["-", "1.180"]
+    assert rows["hit"] == ["False"]
+    assert table.splitlines()[-1] == (
+        f"failure: {infeasible_metrics['failure']}")

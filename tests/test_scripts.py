@@ -1,0 +1,223 @@
+"""Tests of the command-line entry points, run as subprocesses."""
+
+import json
+import os
+import subprocess
+import sys
+import xml.etree.ElementTree as ElementTree
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH
+
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+METRICS_KEYS = {"hit", "aiming_error", "final_state_error", "batting_time",
+                "planning_latency", "return_start_latency", "return_time",
+                "racket_offset", "sim_time", "sim_wall_time", "scenario",
+                "max_tilt", "home_error"}
+FINAL_KEYS = {"x", "y", "z", "vx", "vy", "vz", "theta", "phi"}
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+SEED = 3
+
+
+def _script(name, *args, cwd):
+    """Runs scripts/<name> with this interpreter in `cwd`."""
+    return subprocess.run([sys.executable, str(SCRIPTS / name), *args],
+                          cwd=cwd, capture_output=True, text=True,
+                          timeout=120)
+
+
+def _simulate(*args, cwd):
+    return _script("simulate_batting.py", *args, cwd=cwd)
+
+
+def _without_wall_time(path):
+    metrics = json.loads(path.read_text())
+    del metrics["sim_wall_time"]
+    return metrics
+
+
+@pytest.fixture(scope="module")
+def explicit_run(tmp_path_factory):
+    """The paper's experiment, --no-plots, into an explicit directory."""
+    cwd = tmp_path_factory.mktemp("explicit")
+    out = cwd / "out"
+    proc = _simulate("--config", str(DEFAULT_SCENARIO_PATH), "--output-dir",
+                     str(out), "--seed", str(SEED), "--no-plots", cwd=cwd)
+    return proc, out
+
+
+@pytest.fixture(scope="module")
+def default_dir_run(tmp_path_factory):
+    """The same run again, into the default output directory."""
+    cwd = tmp_path_factory.mktemp("default_dir")
+    proc = _simulate("--config", str(DEFAULT_SCENARIO_PATH), "--seed",
+                     str(SEED), "--no-plots", cwd=cwd)
+    return proc, cwd
+
+
+# --- simulate_batting.py ----------------------------------------------------
+
+def test_simulate_writes_metrics_and_log(explicit_run):
+    """Exit 0; metrics.json has the documented keys, log.npz the logged
+    signals with their shapes; no figures with --no-plots."""
+    proc, out = explicit_run
+    assert proc.returncode == 0, proc.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert METRICS_KEYS <= set(metrics)
+    assert set(metrics["final_state_error"]) == FINAL_KEYS
+    assert set(metrics["aiming_error"]) == {"x", "y", "z", "norm"}
+    assert metrics["hit"] is True
+    assert metrics["scenario"]["seed"] == SEED
+
+    scenario = metrics["scenario"]
+    n = round(scenario["duration"] * scenario["simulation"]["log_rate"]) + 1
+    with np.load(out / "log.npz") as log:
+        assert log["time"].shape == (n,)
+        assert log["quadrotor_state"].shape == (n, 12)
+        assert log["ball_state"].shape == (n, 6)
+        assert log["reference"].shape == (n, 8)
+        np.testing.assert_array_equal(log["ball_state"][0, :3],
+                                      scenario["ball"]["initial_position"])
+    assert not list(out.glob("*.png"))
+
+
+def test_simulate_prints_the_summary_table(explicit_run):
+    """stdout is the table against the paper, with the measured values of
+    metrics.json, and where the outputs went."""
+    proc, out = explicit_run
+    metrics = json.loads((out / "metrics.json").read_text())
+    lines = proc.stdout.splitlines()
+    assert lines[0].split() == ["quantity", "measured", "paper"]
+    final_z = abs(metrics["final_state_error"]["z"])
+    assert [line.split()[2:] for line in lines
+            if line.startswith("final z ")] == [[f"{final_z:.3f}", "0.120"]]
+    assert lines[-1] == f"outputs in {out}/"
+    assert proc.stderr == ""
+
+
+def test_output_files_are_not_private(explicit_run):
+    """metrics.json and log.npz get the usual umask mode, not mkstemp's
+    0600."""
+    _, out = explicit_run
+    umask = os.umask(0)
+    os.umask(umask)
+    for name in ("metrics.json", "log.npz"):
+        assert (out / name).stat().st_mode & 0o777 == 0o666 & ~umask, name
+    assert not list(out.glob(".*")), "a temporary file was left behind"
+
+
+def test_default_output_directory_and_reproducibility(explicit_run,
+                                                      default_dir_run):
+    """Without --output-dir the outputs go to outputs/<config stem>/ under
+    the cwd; the same scenario and seed give the same log.npz bytes and
+    the same metrics apart from the wall time."""
+    proc, cwd = default_dir_run
+    assert proc.returncode == 0, proc.stderr
+    out = cwd / "outputs" / DEFAULT_SCENARIO_PATH.stem
+    relative = out.relative_to(cwd)
+    assert proc.stdout.splitlines()[-1] == f"outputs in {relative}/"
+    _, first = explicit_run
+    assert (out / "log.npz").read_bytes() == (first / "log.npz").read_bytes()
+    assert (_without_wall_time(out / "metrics.json")
+            == _without_wall_time(first / "metrics.json"))
+
+
+def test_simulate_with_plots(tmp_path):
+    """Without --no-plots the three figures are written as real PNGs."""
+    proc = _simulate("--output-dir", str(tmp_path), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    for name in ("paths_3d.png", "position_history.png",
+                 "speed_attitude.png"):
+        data = (tmp_path / name).read_bytes()
+        assert data.startswith(PNG_SIGNATURE), name
+        assert len(data) > 20_000, name
+        # IHDR: width and height of the 120 dpi figures.
+        width = int.from_bytes(data[16:20], "big")
+        height = int.from_bytes(data[20:24], "big")
+        assert width >= 600 and height >= 600, name
+
+
+def _write(path, text):
+    path.write_text(text)
+    return str(path)
+
+
+@pytest.mark.parametrize("case", [
+    "unknown_key", "unknown_nested_key", "missing_file", "invalid_yaml",
+    "negative_seed", "non_integer_seed", "unwritable_output_dir",
+    "unknown_option"])
+def test_bad_input_exits_2_with_one_line(tmp_path, case):
+    """Each bad input exits 2 with one line on stderr naming the culprit,
+    no traceback, and writes nothing."""
+    out = tmp_path / "out"
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    args, expected = {
+        "unknown_key": (
+            ["--config", _write(tmp_path / "unknown.yaml",
+                                "seed: 1\nbogus: 2\n")],
+            ["bogus", "unknown key"]),
+        "unknown_nested_key": (
+            ["--config", _write(tmp_path / "nested.yaml",
+                                "controller:\n  kp_typo: 3\n")],
+            ["controller.kp_typo", "unknown key"]),
+        "missing_file": (
+            ["--config", str(tmp_path / "nowhere.yaml")],
+            ["nowhere.yaml", "cannot read"]),
+        "invalid_yaml": (
+            ["--config", _write(tmp_path / "invalid.yaml", "seed: [1\n")],
+            ["invalid.yaml", "invalid YAML at line 2"]),
+        "negative_seed": (["--seed", "-1"], ["seed", "-1"]),
+        "non_integer_seed": (["--seed", "abc"], ["--seed", "'abc'"]),
+        "unwritable_output_dir": (
+            ["--output-dir", str(blocker / "sub")],
+            ["--output-dir", str(blocker / "sub")]),
+        "unknown_option": (["--frobnicate"], ["--frobnicate"]),
+    }[case]
+    if "--output-dir" not in args:
+        args = [*args, "--output-dir", str(out)]
+    proc = _simulate(*args, "--no-plots", cwd=tmp_path)
+    assert proc.returncode == 2
+    assert proc.stdout == ""
+    assert "Traceback" not in proc.stderr
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("simulate_batting.py: ")
+    for word in expected:
+        assert word in lines[0], (word, lines[0])
+    assert not out.exists()
+    assert not (tmp_path / "outputs").exists()
+
+
+# --- render_diagram.py and benchmark.py -------------------------------------
+
+def test_render_diagram(tmp_path):
+    """Writes the Graphviz source of the batting diagram and an SVG of
+    it."""
+    proc = _script("render_diagram.py", "--output-dir", str(tmp_path / "d"),
+                   cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    dot = (tmp_path / "d" / "batting_diagram.dot").read_text()
+    assert dot.lstrip().startswith("digraph")
+    assert "name=batting" in dot
+    svg_path = tmp_path / "d" / "batting_diagram.svg"
+    svg = svg_path.read_text()
+    assert svg.startswith("<?xml")
+    root = ElementTree.parse(svg_path).getroot()
+    assert root.tag == "{http://www.w3.org/2000/svg}svg"
+    for name in ("quadrotor", "ball", "stabilizer", "lqr", "planner",
+                 "quadrotor_state_logger"):
+        assert f"name={name}" in dot, name
+        assert name in svg, name
+
+
+def test_benchmark_rejects_zero_runs(tmp_path):
+    """--runs 0 is a usage error (exit 2), before any simulation."""
+    proc = _script("benchmark.py", "--runs", "0", cwd=tmp_path)
+    assert proc.returncode == 2
+    assert "--runs" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert proc.stdout == ""
