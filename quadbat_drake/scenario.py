@@ -94,9 +94,41 @@ class LinkParams:
 
 @dataclass
 class MocapParams:
-    """Vicon motion capture (Section 5.1)."""
+    """Vicon motion capture (Section 5.1). Vicon's static error is
+    sub-millimetre and its dynamic error under 2 mm (paper-notes)."""
+    enabled: bool = True  # false: the true state is fed back
     rate: float = 200.0  # Hz
     position_noise: float = 0.0005  # m, standard deviation
+    attitude_noise: float = 0.002  # rad, standard deviation
+    latency: float = 0.005  # s, whole frames (rounded to 1/rate)
+    dropout_probability: float = 0.02  # per frame, quadrotor and ball each
+    static_markers: int = 3  # stray points that never move
+    reflections_per_frame: float = 0.3  # mean count of transient points
+    stray_spread: float = 1.5  # m, strays lie within +-spread in x, y
+
+
+@dataclass
+class EstimatorParams:
+    """Ground-station Kalman filters (quadrotor state, ball tracker)."""
+    # Spectral densities of the white jerk noise of the quadrotor's
+    # constant-acceleration filters: (m/s^3)^2 s and (rad/s^3)^2 s.
+    position_process_noise: float = 100.0
+    attitude_process_noise: float = 100000.0
+    ball_process_noise: float = 0.01  # (m/s^2)^2 s, unmodelled ball forces
+    gate_sigmas: float = 5.0  # innovations beyond this are outliers
+    min_ball_speed: float = 0.5  # m/s, slower points are not free-flying
+    max_ball_speed: float = 15.0  # m/s
+    max_missed_frames: int = 5  # Algorithm 1, line 14
+    confirm_samples: int = 10  # samples before a trajectory is predicted
+
+
+@dataclass
+class SmithParams:
+    """The Smith predictor's nominal model (Section 4.3, Fig. 3); unset
+    values are the plant's."""
+    delay: typing.Optional[float] = None  # s, estimated delay
+    mass: typing.Optional[float] = None  # kg, nominal mass
+    filter_time_constant: float = 0.04  # s, low-pass F on the mismatch
 
 
 @dataclass
@@ -145,6 +177,8 @@ class Scenario:
     batting: BattingParams = field(default_factory=BattingParams)
     link: LinkParams = field(default_factory=LinkParams)
     mocap: MocapParams = field(default_factory=MocapParams)
+    estimator: EstimatorParams = field(default_factory=EstimatorParams)
+    smith: SmithParams = field(default_factory=SmithParams)
     controller: ControllerParams = field(default_factory=ControllerParams)
     simulation: SimulationParams = field(default_factory=SimulationParams)
 
@@ -180,6 +214,23 @@ _RULES = {
     "link.delay": _NON_NEGATIVE,
     "mocap.rate": _POSITIVE,
     "mocap.position_noise": _NON_NEGATIVE,
+    "mocap.attitude_noise": _NON_NEGATIVE,
+    "mocap.latency": _NON_NEGATIVE,
+    "mocap.dropout_probability": (lambda v: 0 <= v < 1, "must be in [0, 1)"),
+    "mocap.static_markers": _NON_NEGATIVE,
+    "mocap.reflections_per_frame": _NON_NEGATIVE,
+    "mocap.stray_spread": _NON_NEGATIVE,
+    "estimator.position_process_noise": _POSITIVE,
+    "estimator.attitude_process_noise": _POSITIVE,
+    "estimator.ball_process_noise": _POSITIVE,
+    "estimator.gate_sigmas": _POSITIVE,
+    "estimator.min_ball_speed": _NON_NEGATIVE,
+    "estimator.max_ball_speed": _POSITIVE,
+    "estimator.max_missed_frames": _NON_NEGATIVE,
+    "estimator.confirm_samples": (lambda v: v >= 2, "must be at least 2"),
+    "smith.delay": (lambda v: v is None or v >= 0, "must be non-negative"),
+    "smith.mass": (lambda v: v is None or v > 0, "must be positive"),
+    "smith.filter_time_constant": _NON_NEGATIVE,
     "controller.preset": (lambda v: v in ("default", "paper"),
                           "must be 'default' or 'paper'"),
     "controller.stabilizer_rate": _POSITIVE,

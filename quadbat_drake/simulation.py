@@ -10,27 +10,42 @@ from pydrake.systems.analysis import (
     Simulator,
     SimulatorConfig,
 )
+from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput
 
 from quadbat_drake.control.attitude_stabilizer import PdAttitudeStabilizer
 from quadbat_drake.control.finite_horizon_lqr import FiniteHorizonLqr
 from quadbat_drake.control.presets import resolve_gains
+from quadbat_drake.control.smith_predictor import SmithPredictor
+from quadbat_drake.estimators.ball_tracker import BallTracker
+from quadbat_drake.estimators.perfect_ball_tracker import PerfectBallTracker
+from quadbat_drake.estimators.quadrotor_state_estimator import (
+    QuadrotorStateEstimator,
+)
 from quadbat_drake.planning.batting_planner import BattingPlanner, PlannerState
 from quadbat_drake.plants.ball_plant import BallPlant
 from quadbat_drake.plants.quadrotor_plant import QuadrotorPlant
-from quadbat_drake.scenario import Scenario
+from quadbat_drake.scenario import GRAVITY, Scenario
+from quadbat_drake.sensors.mocap_sensor import MocapSensor, PointFrame, POSE_SIZE
 
-# Logged output ports: log name -> (system name, port name).
+# Logged output ports: log name -> (system name, port name, log rate
+# (Hz) or None for simulation.log_rate). Entries whose system is not in
+# the diagram (perfect sensing, no Smith predictor) are skipped.
 LOGGED = {
-    "quadrotor_state": ("quadrotor", "state"),
-    "rotor_thrusts": ("quadrotor", "rotor_thrusts"),
-    "ball_state": ("ball", "state"),
-    "impact": ("ball", "impact"),
-    "reference": ("planner", "reference"),
-    "feedforward": ("planner", "feedforward"),
-    "command": ("lqr", "command"),
-    "control": ("stabilizer", "control"),
+    "quadrotor_state": ("quadrotor", "state", None),
+    "rotor_thrusts": ("quadrotor", "rotor_thrusts", None),
+    "ball_state": ("ball", "state", None),
+    "impact": ("ball", "impact", None),
+    "reference": ("planner", "desired_state", None),
+    "feedforward": ("planner", "feedforward", None),
+    "command": ("lqr", "command", None),
+    "control": ("stabilizer", "control", None),
+    "estimated_state": ("estimator", "estimated_state", None),
+    "predicted_state": ("smith_predictor", "predicted_state", None),
+    "ball_estimate": ("ball_tracker", "ball_estimate", 100.0),
+    # Each sample is a prediction through the batting plane: log sparsely.
+    "prediction": ("ball_tracker", "prediction", 50.0),
 }
 
 
@@ -40,43 +55,148 @@ def resolve(scenario: Scenario) -> Scenario:
         scenario, controller=resolve_gains(scenario.controller))
 
 
+def link_delay_steps(scenario: Scenario) -> int:
+    """The radio delay in stabiliser samples (the delay line's period)."""
+    return int(round(scenario.link.delay * scenario.controller.stabilizer_rate))
+
+
+def mocap_latency_frames(scenario: Scenario) -> int:
+    """The mocap latency in whole frames."""
+    return int(round(scenario.mocap.latency * scenario.mocap.rate))
+
+
+def smith_delay(scenario: Scenario) -> float:
+    """The Smith predictor's delay estimate (s)."""
+    delay = scenario.smith.delay
+    return scenario.link.delay if delay is None else delay
+
+
+def _add_sensing(builder, scenario, quadrotor, ball):
+    """Mocap, its latency, the state estimator and the ball tracker; or,
+    with mocap disabled, the true state. Returns the (estimated state,
+    ball estimate, prediction) output ports."""
+    if not scenario.mocap.enabled:
+        perfect = builder.AddNamedSystem("ball_tracker",
+                                         PerfectBallTracker(scenario))
+        builder.Connect(ball.GetOutputPort("state"),
+                        perfect.GetInputPort("ball_state"))
+        return (quadrotor.GetOutputPort("state"),
+                perfect.GetOutputPort("ball_estimate"),
+                perfect.GetOutputPort("prediction"))
+    mocap = builder.AddNamedSystem(
+        "mocap", MocapSensor(scenario.mocap, scenario.seed,
+                             scenario.duration))
+    builder.Connect(quadrotor.GetOutputPort("state"),
+                    mocap.GetInputPort("quadrotor_state"))
+    builder.Connect(ball.GetOutputPort("state"),
+                    mocap.GetInputPort("ball_state"))
+    pose, points = (mocap.GetOutputPort("quadrotor_pose"),
+                    mocap.GetOutputPort("points"))
+    frames = mocap_latency_frames(scenario)
+    if frames > 0:
+        period = 1.0 / scenario.mocap.rate
+        pose_delay = builder.AddNamedSystem(
+            "mocap_latency_pose", DiscreteTimeDelay(period, frames, POSE_SIZE))
+        points_delay = builder.AddNamedSystem(
+            "mocap_latency_points", DiscreteTimeDelay(
+                period, frames, AbstractValue.Make(
+                    PointFrame(0.0, np.zeros((0, 3))))))
+        builder.Connect(pose, pose_delay.get_input_port())
+        builder.Connect(points, points_delay.get_input_port())
+        pose, points = (pose_delay.get_output_port(),
+                        points_delay.get_output_port())
+    estimator = builder.AddNamedSystem("estimator", QuadrotorStateEstimator(
+        scenario.quadrotor, scenario.mocap, scenario.estimator))
+    builder.Connect(pose, estimator.GetInputPort("quadrotor_pose"))
+    tracker = builder.AddNamedSystem("ball_tracker", BallTracker(scenario))
+    builder.Connect(points, tracker.GetInputPort("points"))
+    return (estimator.GetOutputPort("estimated_state"),
+            tracker.GetOutputPort("ball_estimate"),
+            tracker.GetOutputPort("prediction"))
+
+
 def make_batting_diagram(scenario: Scenario) -> Diagram:
-    """Plants, stabiliser, LQR and planner, with the true state fed back,
-    and a logger on each port of LOGGED (named "<name>_logger")."""
+    """The whole experiment: plants, sensing (mocap, estimator, ball
+    tracker), planner, Smith predictor, LQR, radio link and on-board
+    stabiliser, with a logger on each port of LOGGED (named
+    "<name>_logger")."""
     scenario = resolve(scenario)
     builder = DiagramBuilder()
     quadrotor = builder.AddNamedSystem(
         "quadrotor", QuadrotorPlant(scenario.quadrotor))
     ball = builder.AddNamedSystem(
         "ball", BallPlant(scenario.ball, scenario.racket))
-    stabilizer = builder.AddNamedSystem("stabilizer", PdAttitudeStabilizer(
-        scenario.quadrotor, scenario.controller))
+    builder.Connect(quadrotor.GetOutputPort("state"),
+                    ball.GetInputPort("quadrotor_state"))
+    estimated_state, ball_estimate, prediction = _add_sensing(
+        builder, scenario, quadrotor, ball)
+
+    use_smith = scenario.controller.smith_predictor
+    planner = builder.AddNamedSystem("planner", BattingPlanner(
+        scenario, preview=smith_delay(scenario) if use_smith else 0.0))
+    builder.Connect(estimated_state, planner.GetInputPort("quadrotor_state"))
+    builder.Connect(ball_estimate, planner.GetInputPort("ball_estimate"))
+    builder.Connect(prediction, planner.GetInputPort("prediction"))
+
     lqr = builder.AddNamedSystem("lqr", FiniteHorizonLqr(
         scenario.quadrotor, scenario.controller, rate=scenario.link.rate,
         max_horizon=scenario.duration))
-    planner = builder.AddNamedSystem("planner", BattingPlanner(scenario))
-
-    state = quadrotor.GetOutputPort("state")
-    for system in (ball, stabilizer, lqr, planner):
-        builder.Connect(state, system.GetInputPort("quadrotor_state"))
-    builder.Connect(ball.GetOutputPort("state"),
-                    planner.GetInputPort("ball_state"))
     for port in ("reference", "feedforward", "time_to_go"):
         builder.Connect(planner.GetOutputPort(port), lqr.GetInputPort(port))
-    builder.Connect(lqr.GetOutputPort("command"),
-                    stabilizer.GetInputPort("command"))
+    if use_smith:
+        smith = scenario.smith
+        predictor = builder.AddNamedSystem("smith_predictor", SmithPredictor(
+            scenario.controller, rate=scenario.link.rate,
+            mass=smith.mass or scenario.quadrotor.mass,
+            delay=smith_delay(scenario),
+            filter_time_constant=smith.filter_time_constant,
+            initial_state=np.concatenate(
+                [scenario.quadrotor.initial_position, np.zeros(9)])))
+        builder.Connect(estimated_state,
+                        predictor.GetInputPort("measured_state"))
+        builder.Connect(lqr.GetOutputPort("command"),
+                        predictor.GetInputPort("command"))
+        builder.Connect(predictor.GetOutputPort("predicted_state"),
+                        lqr.GetInputPort("quadrotor_state"))
+    else:
+        builder.Connect(estimated_state, lqr.GetInputPort("quadrotor_state"))
+
+    stabilizer = builder.AddNamedSystem("stabilizer", PdAttitudeStabilizer(
+        scenario.quadrotor, scenario.controller))
+    command = lqr.GetOutputPort("command")
+    steps = link_delay_steps(scenario)
+    if steps > 0:
+        link = builder.AddNamedSystem("radio_link", DiscreteTimeDelay(
+            1.0 / scenario.controller.stabilizer_rate, steps, 3))
+        builder.Connect(command, link.get_input_port())
+        command = link.get_output_port()
+    builder.Connect(command, stabilizer.GetInputPort("command"))
+    builder.Connect(quadrotor.GetOutputPort("state"),
+                    stabilizer.GetInputPort("quadrotor_state"))
     builder.Connect(stabilizer.GetOutputPort("control"),
                     quadrotor.GetInputPort("control"))
 
-    period = 1.0 / scenario.simulation.log_rate
-    for name, (system, port) in LOGGED.items():
+    for name, (system, port, rate) in LOGGED.items():
+        if not builder.HasSubsystemNamed(system):
+            continue
         logger = LogVectorOutput(
             builder.GetSubsystemByName(system).GetOutputPort(port), builder,
-            period)
+            1.0 / (rate or scenario.simulation.log_rate))
         logger.set_name(f"{name}_logger")
     diagram = builder.Build()
     diagram.set_name("batting")
     return diagram
+
+
+def set_initial_conditions(diagram: Diagram, context,
+                           scenario: Scenario) -> None:
+    """The radio link starts full of hover commands (its default is
+    zeros, which would drop the quadrotor for the delay's length)."""
+    if diagram.HasSubsystemNamed("radio_link"):
+        link = diagram.GetSubsystemByName("radio_link")
+        hover = [scenario.quadrotor.mass * GRAVITY, 0.0, 0.0]
+        link.GetMyMutableContextFromRoot(context).SetDiscreteState(
+            np.tile(hover, link_delay_steps(scenario) + 1))
 
 
 @dataclass
@@ -114,7 +234,10 @@ def run(diagram: Diagram, scenario: Scenario,
     context = simulator.get_mutable_context()
     context.SetTime(0.0)
     diagram.SetDefaultContext(context)
-    for name in LOGGED:  # the logs are not part of the default context
+    set_initial_conditions(diagram, context, scenario)
+    loggers = [name for name in LOGGED
+               if diagram.HasSubsystemNamed(f"{name}_logger")]
+    for name in loggers:  # the logs are not part of the default context
         diagram.GetSubsystemByName(f"{name}_logger").FindMutableLog(
             context).Clear()
     context.SetAccuracy(scenario.simulation.integrator_accuracy)
@@ -124,9 +247,13 @@ def run(diagram: Diagram, scenario: Scenario,
     wall = time.perf_counter() - start
 
     logs = {}
-    for name in LOGGED:
+    for name in loggers:
         log = diagram.GetSubsystemByName(f"{name}_logger").FindLog(context)
-        logs["time"] = log.sample_times().copy()
+        times = log.sample_times().copy()
+        if LOGGED[name][2] is None:
+            logs["time"] = times
+        else:
+            logs[f"{name}_time"] = times
         logs[name] = log.data().T.copy()
     planner = diagram.GetSubsystemByName("planner")
     ball = diagram.GetSubsystemByName("ball")

@@ -9,7 +9,10 @@ from scipy.optimize import brentq
 from quadbat_drake.plants.ball_plant import ball_acceleration
 from quadbat_drake.scenario import GRAVITY, BallParams
 
-STEP = 0.005  # s, RK4 step: position error far below a micrometre here
+# s, RK4 step. Drag changes the velocity on a time scale of 1/(k |v|),
+# about 8 s for the paper's ball at 6 m/s, so the error of a 10 ms step
+# is far below a micrometre (tests/test_ball_flight.py checks 1e-7 m).
+STEP = 0.01
 
 
 @dataclass(frozen=True)
@@ -21,13 +24,14 @@ class PlaneCrossing:
 
 
 def _rk4_step(p, v, dt, ball):
-    def f(v_):
-        return ball_acceleration(v_, ball)
-    k1p, k1v = v, f(v)
-    k2p, k2v = v + 0.5 * dt * k1v, f(v + 0.5 * dt * k1v)
-    k3p, k3v = v + 0.5 * dt * k2v, f(v + 0.5 * dt * k2v)
-    k4p, k4v = v + dt * k3v, f(v + dt * k3v)
-    return (p + dt / 6 * (k1p + 2 * k2p + 2 * k3p + k4p),
+    k1v = ball_acceleration(v, ball)
+    k2p = v + 0.5 * dt * k1v
+    k2v = ball_acceleration(k2p, ball)
+    k3p = v + 0.5 * dt * k2v
+    k3v = ball_acceleration(k3p, ball)
+    k4p = v + dt * k3v
+    k4v = ball_acceleration(k4p, ball)
+    return (p + dt / 6 * (v + 2 * k2p + 2 * k3p + k4p),
             v + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v))
 
 
@@ -50,6 +54,8 @@ def predict_plane_crossing(position, velocity, height, ball: BallParams,
     v = np.array(velocity, dtype=float)
     t = 0.0
     while t < horizon:
+        if p[2] < height and v[2] <= 0:
+            return None  # below the plane and falling: it never rises again
         p_next, v_next = _rk4_step(p, v, STEP, ball)
         if p[2] > height >= p_next[2] and v_next[2] < 0:
             s = _hermite_root(p[2] - height, v[2] * STEP,

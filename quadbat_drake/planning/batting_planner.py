@@ -8,10 +8,19 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from quadbat_drake.estimators.ball_tracker import (
+    ESTIMATE_SIZE,
+    ESTIMATE_STATE,
+    ESTIMATE_VALID,
+    PREDICTION_POSITION,
+    PREDICTION_SIZE,
+    PREDICTION_TIME,
+    PREDICTION_VALID,
+    PREDICTION_VELOCITY,
+)
 from quadbat_drake.planning.ball_flight import (
     PlaneCrossing,
     post_batting_velocity,
-    predict_plane_crossing,
 )
 from quadbat_drake.planning.reference import (
     Reference,
@@ -26,6 +35,10 @@ HOVER, BATTING, RETURNING = "hover", "batting", "returning"
 EXTENSION = 0.1  # s, segment two runs on past T in case the bat is late
 BAT_RANGE = 0.3  # m, a rising ball this close to the quadrotor was batted
 MIN_SEGMENT_ONE = 0.2  # s, shortest time to reach the start of segment two
+REPLAN_PERIOD = 0.1  # s, at most one new plan per this interval
+REPLAN_DISTANCE = 0.005  # m, batting point change that triggers a new plan
+REPLAN_TIME = 0.003  # s, batting time change that triggers a new plan
+REPLAN_CUTOFF = 0.1  # s, no new plan this close to segment two
 _FEASIBILITY_SAMPLE = 0.01  # s
 
 
@@ -35,9 +48,11 @@ class PlannerState:
     phase: str
     reference: Reference
     terminal: TerminalState | None = None
-    plan_time: float | None = None  # s, when the batting plan was committed
+    plan_time: float | None = None  # s, when the first plan was committed
+    replan_time: float | None = None  # s, when the current plan was made
+    replans: int = 0  # plans committed after the first
     return_time: float | None = None  # s, when the return started
-    failure: str | None = None  # why no batting plan could be made
+    failure: str | None = None  # why the last planning attempt failed
 
     def __deepcopy__(self, memo):
         # Immutable (a new PlannerState replaces it at each change), so the
@@ -49,19 +64,14 @@ class PlanningFailure(Exception):
     """The batting task is infeasible; the message says why, in words."""
 
 
-def plan_batting(scenario: Scenario, *, time: float, quadrotor_state,
-                 ball_state) -> tuple[TerminalState, Reference]:
-    """Terminal state (Eq. 32) and reference (Section 4.1) from the ball's
-    state at `time` s; raises PlanningFailure when it cannot be flown."""
+def plan_batting(scenario: Scenario, *, time: float, start,
+                 crossing: PlaneCrossing) -> tuple[TerminalState, Reference]:
+    """Terminal state (Eq. 32) and reference (Section 4.1) starting at
+    `time` s from `start` = (position, velocity, acceleration) for the ball
+    crossing the batting plane at absolute time `crossing.time`; raises
+    PlanningFailure when it cannot be flown."""
     ball = scenario.ball
     controller = scenario.controller
-    crossing = predict_plane_crossing(ball_state[:3], ball_state[3:],
-                                      scenario.batting.height, ball)
-    if crossing is None:
-        raise PlanningFailure(
-            "the ball does not descend through the batting plane")
-    crossing = PlaneCrossing(time + crossing.time, crossing.position,
-                             crossing.velocity)
     velocity_after = post_batting_velocity(
         crossing.position, scenario.batting.target, ball,
         flight_time=scenario.batting.flight_time,
@@ -73,14 +83,22 @@ def plan_batting(scenario: Scenario, *, time: float, quadrotor_state,
         raise PlanningFailure(
             f"the batting point is out of reach in the time left "
             f"({lead:.2f} s for segment one, need {MIN_SEGMENT_ONE} s)")
-    q = np.asarray(quadrotor_state)
     reference = batting_reference(
-        start_time=time, start_position=q[:3], start_velocity=q[6:9],
-        terminal=terminal, mass=scenario.quadrotor.mass,
+        start_time=time, start=start, terminal=terminal,
+        mass=scenario.quadrotor.mass,
         segment_two_duration=controller.segment_two_duration,
         variant=controller.reference, extension=EXTENSION)
     check_feasible(reference, scenario, time, terminal.time + EXTENSION)
     return terminal, reference
+
+
+def crossing_from_prediction(prediction) -> PlaneCrossing | None:
+    """The PlaneCrossing of a tracker `prediction` vector, or None."""
+    if prediction[PREDICTION_VALID] != 1.0:
+        return None
+    return PlaneCrossing(float(prediction[PREDICTION_TIME]),
+                         np.array(prediction[PREDICTION_POSITION]),
+                         np.array(prediction[PREDICTION_VELOCITY]))
 
 
 def check_feasible(reference: Reference, scenario: Scenario, start: float,
@@ -103,41 +121,55 @@ def check_feasible(reference: Reference, scenario: Scenario, start: float,
 
 
 class BattingPlanner(LeafSystem):
-    """Plans the bat from the ball's state, then the return home.
+    """Plans the bat from the ball tracker's prediction, replans as the
+    prediction improves, then flies home.
 
     .. pydrake_system::
 
         name: BattingPlanner
         input_ports:
         - quadrotor_state
-        - ball_state
+        - ball_estimate
+        - prediction
         output_ports:
         - reference
         - feedforward
         - time_to_go
+        - desired_state
 
-    Runs at the link rate. Hovering at the initial position, it plans as
-    soon as it is ticked (``ball_state`` is [p (m), v (m/s)], inertial) and
-    commits the plan if it is feasible; otherwise it keeps hovering and
-    records the reason. While batting, it starts the return to home as
-    soon as the ball rises within BAT_RANGE of it near the batting time
-    (the bat), or when
-    segment two has run out (a miss). Outputs: ``reference`` (8: [x,
-    x_dot, y, y_dot, z, z_dot, phi, theta] at the current time),
-    ``feedforward`` ([U1 (N), phi, theta (rad)] of the reference
-    feedforward_lead s ahead, which makes up for the attitude loop's lag),
-    and ``time_to_go`` (s to the batting time; -1 outside the batting
-    phase).
+    Runs at the link rate. Hovering at the initial position, it plans from
+    the first valid ``prediction`` (BallTracker layout) and commits the
+    plan if it is feasible; otherwise it keeps hovering, records the
+    reason, and tries again every REPLAN_PERIOD s. While batting, until
+    REPLAN_CUTOFF s before segment two, it replans (from the current
+    reference's state, so the reference stays smooth) when the predicted
+    batting point moved more than REPLAN_DISTANCE or its time more than
+    REPLAN_TIME, at most every REPLAN_PERIOD s. It starts the return home
+    when ``ball_estimate`` shows the ball rising within BAT_RANGE of the
+    quadrotor after segment two began (the bat), or when segment two has
+    run out (a miss).
+
+    The controller acts `preview` s ahead of now (the Smith predictor's
+    delay estimate: its state is the one a command sent now meets), so
+    ``reference`` (8: [x, x_dot, y, y_dot, z, z_dot, phi, theta]) is the
+    reference at t + preview, ``feedforward`` ([U1 (N), phi, theta (rad)])
+    at t + preview + feedforward_lead (which makes up for the attitude
+    loop's lag), ``time_to_go`` = T - t - preview (-1 outside the batting
+    phase), and ``desired_state`` is the reference at t, for logs.
     """
 
-    def __init__(self, scenario: Scenario):
+    def __init__(self, scenario: Scenario, *, preview: float = 0.0):
         super().__init__()
         self.scenario = scenario
+        self._preview = preview
         self._lead = scenario.controller.feedforward_lead
         q = scenario.quadrotor
         self.quadrotor_state_port = self.DeclareVectorInputPort(
             "quadrotor_state", 12)
-        self.ball_state_port = self.DeclareVectorInputPort("ball_state", 6)
+        self.ball_estimate_port = self.DeclareVectorInputPort(
+            "ball_estimate", ESTIMATE_SIZE)
+        self.prediction_port = self.DeclareVectorInputPort(
+            "prediction", PREDICTION_SIZE)
         initial = PlannerState(
             HOVER, hover_reference(q.initial_position, 0.0, q.mass))
         self._state_index = self.DeclareAbstractState(
@@ -146,15 +178,13 @@ class BattingPlanner(LeafSystem):
             1.0 / scenario.link.rate, 0.0, self._update)
         prerequisites = {self.abstract_state_ticket(self._state_index),
                          self.time_ticket()}
-        self.reference_port = self.DeclareVectorOutputPort(
-            "reference", 8, self._calc_reference,
-            prerequisites_of_calc=prerequisites)
-        self.feedforward_port = self.DeclareVectorOutputPort(
-            "feedforward", 3, self._calc_feedforward,
-            prerequisites_of_calc=prerequisites)
-        self.time_to_go_port = self.DeclareVectorOutputPort(
-            "time_to_go", 1, self._calc_time_to_go,
-            prerequisites_of_calc=prerequisites)
+        for name, size, calc in (
+                ("reference", 8, self._calc_reference),
+                ("feedforward", 3, self._calc_feedforward),
+                ("time_to_go", 1, self._calc_time_to_go),
+                ("desired_state", 8, self._calc_desired_state)):
+            self.DeclareVectorOutputPort(name, size, calc,
+                                         prerequisites_of_calc=prerequisites)
 
     def planner_state(self, context) -> PlannerState:
         """The PlannerState held in `context`."""
@@ -162,56 +192,110 @@ class BattingPlanner(LeafSystem):
 
     def _update(self, context, state):
         current = self.planner_state(context)
-        t = context.get_time()
-        updated = self._next_state(current, t, context)
+        updated = self._next_state(current, context.get_time(), context)
         if updated is not current:
             state.get_mutable_abstract_state(self._state_index).set_value(
                 updated)
 
+    def _due(self, current: PlannerState, t: float) -> bool:
+        last = current.replan_time
+        return last is None or t - last >= REPLAN_PERIOD - 1e-9
+
     def _next_state(self, current: PlannerState, t: float, context):
-        q = self.quadrotor_state_port.Eval(context)
-        if current.phase == HOVER and current.failure is None:
-            try:
-                terminal, reference = plan_batting(
-                    self.scenario, time=t, quadrotor_state=q,
-                    ball_state=self.ball_state_port.Eval(context))
-            except PlanningFailure as failure:
-                return dataclasses.replace(current, failure=str(failure))
-            return dataclasses.replace(
-                current, phase=BATTING, reference=reference,
-                terminal=terminal, plan_time=t)
+        if current.phase == HOVER:
+            return self._try_first_plan(current, t, context)
         if current.phase == BATTING:
-            ball = self.ball_state_port.Eval(context)
-            batted = (ball[5] > 0
-                      and np.linalg.norm(ball[:3] - q[:3]) < BAT_RANGE
-                      and t > current.terminal.time
-                      - self.scenario.controller.segment_two_duration)
-            if batted or t > current.terminal.time + EXTENSION:
-                home = self.scenario.quadrotor
-                reference = return_reference(
-                    start_time=t, start_position=q[:3],
-                    start_velocity=q[6:9],
-                    start_acceleration=current.reference.acceleration_at(t),
-                    home=home.home_position,
-                    duration=self.scenario.controller.return_duration,
-                    mass=home.mass)
-                return dataclasses.replace(
-                    current, phase=RETURNING, reference=reference,
-                    return_time=t)
+            if self._bat_over(current, t, context):
+                return self._start_return(current, t, context)
+            return self._try_replan(current, t, context)
         return current
 
+    def _try_first_plan(self, current, t, context):
+        if current.failure is not None and not self._due(current, t):
+            return current
+        if self.ball_estimate_port.Eval(context)[ESTIMATE_VALID] != 1.0:
+            return current
+        crossing = crossing_from_prediction(self.prediction_port.Eval(context))
+        q = self.quadrotor_state_port.Eval(context)
+        try:
+            if crossing is None:
+                raise PlanningFailure(
+                    "the ball does not descend through the batting plane")
+            terminal, reference = plan_batting(
+                self.scenario, time=t, crossing=crossing,
+                start=(q[:3], q[6:9], np.zeros(3)))
+        except PlanningFailure as failure:
+            return dataclasses.replace(current, failure=str(failure),
+                                       replan_time=t)
+        return dataclasses.replace(
+            current, phase=BATTING, reference=reference, terminal=terminal,
+            plan_time=t, replan_time=t, failure=None)
+
+    def _try_replan(self, current, t, context):
+        terminal = current.terminal
+        start = t + self._preview
+        cutoff = (terminal.time - self.scenario.controller
+                  .segment_two_duration - REPLAN_CUTOFF)
+        if start > cutoff or not self._due(current, t):
+            return current
+        crossing = crossing_from_prediction(self.prediction_port.Eval(context))
+        if crossing is None or (
+                abs(crossing.time - terminal.time) <= REPLAN_TIME
+                and np.linalg.norm(crossing.position - terminal.ball_position)
+                <= REPLAN_DISTANCE):
+            return current
+        old = current.reference
+        try:
+            terminal, reference = plan_batting(
+                self.scenario, time=start, crossing=crossing,
+                start=(old.position.value(start).ravel(),
+                       old.velocity.value(start).ravel(),
+                       old.acceleration_at(start)))
+        except PlanningFailure:
+            return current  # keep flying the plan that is feasible
+        return dataclasses.replace(
+            current, reference=reference, terminal=terminal, replan_time=t,
+            replans=current.replans + 1)
+
+    def _bat_over(self, current, t, context) -> bool:
+        ball = self.ball_estimate_port.Eval(context)
+        q = self.quadrotor_state_port.Eval(context)
+        p, v = ball[ESTIMATE_STATE][:3], ball[ESTIMATE_STATE][3:]
+        batted = (ball[ESTIMATE_VALID] == 1.0 and v[2] > 0
+                  and np.linalg.norm(p - q[:3]) < BAT_RANGE
+                  and t > current.terminal.time
+                  - self.scenario.controller.segment_two_duration)
+        return batted or t > current.terminal.time + EXTENSION
+
+    def _start_return(self, current, t, context):
+        q = self.quadrotor_state_port.Eval(context)
+        home = self.scenario.quadrotor
+        reference = return_reference(
+            start_time=t, start=(q[:3], q[6:9],
+                                 current.reference.acceleration_at(t)),
+            home=home.home_position,
+            duration=self.scenario.controller.return_duration,
+            mass=home.mass)
+        return dataclasses.replace(current, phase=RETURNING,
+                                   reference=reference, return_time=t)
+
     def _calc_reference(self, context, output):
-        output.SetFromVector(
-            self.planner_state(context).reference.output_vector(
-                context.get_time()))
+        output.SetFromVector(self.planner_state(context).reference
+                             .output_vector(context.get_time()
+                                            + self._preview))
 
     def _calc_feedforward(self, context, output):
-        output.SetFromVector(self.planner_state(context).reference
-                             .feedforward(context.get_time() + self._lead))
+        output.SetFromVector(self.planner_state(context).reference.feedforward(
+            context.get_time() + self._preview + self._lead))
 
     def _calc_time_to_go(self, context, output):
         planner = self.planner_state(context)
         if planner.phase == BATTING:
-            output.SetFromVector([planner.terminal.time - context.get_time()])
+            output.SetFromVector([planner.terminal.time - context.get_time()
+                                  - self._preview])
         else:
             output.SetFromVector([-1.0])
+
+    def _calc_desired_state(self, context, output):
+        output.SetFromVector(self.planner_state(context).reference
+                             .output_vector(context.get_time()))

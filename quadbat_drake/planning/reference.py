@@ -138,7 +138,7 @@ def hover_reference(position, start_time: float, mass: float) -> Reference:
     return _assemble([_Segment(start_time, 1.0, np.array([p]))], mass)
 
 
-def batting_reference(*, start_time: float, start_position, start_velocity,
+def batting_reference(*, start_time: float, start,
                       terminal: TerminalState, mass: float,
                       segment_two_duration: float, variant: str,
                       extension: float) -> Reference:
@@ -152,8 +152,8 @@ def batting_reference(*, start_time: float, start_position, start_velocity,
     normal; the acceleration follows Eq. 2.
     "paper": Eq. 19 as printed, starting at rest, with U10 such that
     z_dot(T) is the z component of Eq. 32's velocity.
-    Segment one is a quintic from the start state to the start of segment
-    two (position, velocity and acceleration).
+    Segment one is a quintic from `start` = (position, velocity,
+    acceleration) to the start of segment two (the same three).
     """
     tau = segment_two_duration
     t1 = terminal.time - tau
@@ -175,16 +175,15 @@ def batting_reference(*, start_time: float, start_position, start_velocity,
     two = _Segment(t1, tau + extension, np.array([p1, v1, 0.5 * accel]),
                    attitude=attitude, thrust=thrust)
     one = _Segment(start_time, t1 - start_time, quintic_coefficients(
-        (start_position, start_velocity, np.zeros(3)), (p1, v1, accel),
-        t1 - start_time))
+        start, (p1, v1, accel), t1 - start_time))
     return _assemble([one, two], mass)
 
 
-def return_reference(*, start_time: float, start_position, start_velocity,
-                     start_acceleration, home, duration: float,
+def return_reference(*, start_time: float, start, home, duration: float,
                      mass: float) -> Reference:
-    """A quintic from the current state to rest at `home` in `duration` s."""
+    """A quintic from `start` = (position, velocity, acceleration) to rest
+    at `home` in `duration` s."""
     one = _Segment(start_time, duration, quintic_coefficients(
-        (start_position, start_velocity, start_acceleration),
+        start,
         (home, np.zeros(3), np.zeros(3)), duration))
     return _assemble([one], mass)

@@ -43,6 +43,18 @@ def ball_acceleration(velocity, params: BallParams) -> np.ndarray:
     return np.array([-ks * vx, -ks * vy, -ks * vz - GRAVITY])
 
 
+def drag_jacobian(velocity, params: BallParams) -> np.ndarray:
+    """d(ball_acceleration)/d(velocity) (1/s, 3x3)."""
+    v = np.asarray(velocity, dtype=float)
+    k = drag_constant(params)
+    if params.drag_law == "elementwise":
+        return np.diag(-2.0 * k * np.abs(v))
+    speed = np.linalg.norm(v)
+    if speed == 0:
+        return np.zeros((3, 3))
+    return -k * (speed * np.eye(3) + np.outer(v, v) / speed)
+
+
 class BallPlant(LeafSystem):
     """Ball in flight (Eq. 31) that bounces off the quadrotor's racket.
 

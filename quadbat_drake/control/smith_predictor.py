@@ -1,0 +1,157 @@
+"""The Smith predictor of Section 4.3 (Fig. 3) against the radio delay."""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from quadbat_drake.scenario import GRAVITY, ControllerParams
+
+SUBSTEPS = 4  # RK4 steps of the nominal model per link period
+
+
+@dataclass(frozen=True)
+class SmithState:
+    """The predictor's abstract state."""
+    time: float  # s, last update (-1: none yet)
+    nominal: np.ndarray  # (12,) delay-free nominal state y_p at `time`
+    history: tuple  # ((t, y_p), ...) over the last delay + one period
+    mismatch: np.ndarray  # (12,) sum of the corrections fed back so far
+    predicted: np.ndarray  # (12,) the corrected y_p, the output
+
+    def __deepcopy__(self, memo):
+        return self  # immutable: the Context's copies can share it
+
+
+def _wrap(angle):
+    return (angle + np.pi) % (2 * np.pi) - np.pi
+
+
+class SmithPredictor(LeafSystem):
+    """Delay-free nominal model, delayed copy, filtered mismatch (Fig. 3).
+
+    .. pydrake_system::
+
+        name: SmithPredictor
+        input_ports:
+        - measured_state
+        - command
+        output_ports:
+        - predicted_state
+
+    The nominal model G_p is the stabilised quadrotor without the radio
+    delay: the attitude follows the PD law of Eq. 21 towards the commanded
+    [phi_d, theta_d] (yaw towards 0), and Eq. 2 without the gyroscopic
+    term moves it under the commanded thrust U1 with the nominal mass. At
+    each link tick (an unrestricted update, so the LQR's update at the same
+    instant sees the new output) it advances G_p over the last link period
+    with the ``command`` held over it (SUBSTEPS RK4 steps), reads the
+    delayed copy y_1 = y_p(t - delay) from its history (linear
+    interpolation), and adds the first-order filtered mismatch F(dy), dy =
+    ``measured_state`` - y_1 (time constant filter_time_constant), back to
+    G_p's state and history: with an integrating plant, an open-loop G_p
+    drifts, and feeding the correction into the model (an observer form of
+    Fig. 3) keeps y_p + F(dy) from lagging that drift. It holds
+    ``predicted_state`` = the corrected y_p (12, the quadrotor state
+    layout): the state the plant will have when a command sent now
+    arrives. The first tick starts G_p at the measurement.
+    """
+
+    def __init__(self, controller: ControllerParams, *, mass: float,
+                 delay: float, filter_time_constant: float, rate: float,
+                 initial_state):
+        super().__init__()
+        self._mass = mass
+        self.delay = delay
+        self._period = 1.0 / rate
+        self._kp = np.array([controller.attitude_kp, controller.attitude_kp,
+                             controller.yaw_kp])
+        self._kd = np.array([controller.attitude_kd, controller.attitude_kd,
+                             controller.yaw_kd])
+        self._blend = (1.0 if filter_time_constant == 0 else
+                       1.0 - math.exp(-self._period / filter_time_constant))
+        x0 = np.asarray(initial_state, dtype=float)
+        initial = SmithState(-1.0, x0, (), np.zeros(12), x0)
+        self._index = self.DeclareAbstractState(AbstractValue.Make(initial))
+        self.measured_state_port = self.DeclareVectorInputPort(
+            "measured_state", 12)
+        self.command_port = self.DeclareVectorInputPort("command", 3)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0,
+                                                    self._update)
+        self.predicted_state_port = self.DeclareVectorOutputPort(
+            "predicted_state", 12, self._calc_output,
+            prerequisites_of_calc={self.abstract_state_ticket(self._index)})
+
+    def nominal_derivatives(self, x, command) -> np.ndarray:
+        """d/dt of the nominal state under `command` [U1, phi_d, theta_d]."""
+        phi, theta, psi = x[3:6]
+        target = np.array([command[1], command[2], 0.0])
+        angular = self._kd * (self._kp * (target - x[3:6]) - x[9:12])
+        a = command[0] / self._mass
+        cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), \
+            math.sin(theta)
+        cp, sp = math.cos(psi), math.sin(psi)
+        accel = [a * (cf * st * cp + sf * sp), a * (cf * st * sp - sf * cp),
+                 a * cf * ct - GRAVITY]
+        return np.concatenate([x[6:12], accel, angular])
+
+    def _advance(self, x, command, duration):
+        """RK4 steps of the nominal model; returns the (t offset, x) list."""
+        h = duration / SUBSTEPS
+        samples = []
+        for i in range(SUBSTEPS):
+            k1 = self.nominal_derivatives(x, command)
+            k2 = self.nominal_derivatives(x + 0.5 * h * k1, command)
+            k3 = self.nominal_derivatives(x + 0.5 * h * k2, command)
+            k4 = self.nominal_derivatives(x + h * k3, command)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            samples.append(((i + 1) * h, x))
+        return samples
+
+    def _delayed(self, history, t):
+        """y_p(t) from the history, linear between samples, clamped."""
+        times = [s[0] for s in history]
+        if t <= times[0]:
+            return history[0][1]
+        for (t0, x0), (t1, x1) in zip(history, history[1:]):
+            if t <= t1:
+                s = (t - t0) / (t1 - t0)
+                return x0 + s * (x1 - x0)
+        return history[-1][1]
+
+    def step(self, state: SmithState, t: float, measured,
+             command) -> SmithState:
+        """The predictor's state after its tick at time t."""
+        measured = np.asarray(measured, dtype=float)
+        if state.time < 0:
+            nominal, history = measured, ((t, measured),)
+        else:
+            samples = self._advance(state.nominal, command, t - state.time)
+            nominal = samples[-1][1]
+            history = state.history + tuple(
+                (state.time + dt, x) for dt, x in samples)
+            oldest = t - self.delay - self._period
+            while len(history) > 2 and history[1][0] <= oldest:
+                history = history[1:]
+        dy = measured - self._delayed(history, t - self.delay)
+        dy[3:6] = _wrap(dy[3:6])
+        # The filtered mismatch goes into the model, not only its output:
+        # the quadrotor integrates, so an open-loop nominal model drifts
+        # and a mismatch that only grows would lag behind F.
+        correction = self._blend * dy
+        history = tuple((ti, xi + correction) for ti, xi in history)
+        nominal = nominal + correction
+        return SmithState(t, nominal, history,
+                          state.mismatch + correction, nominal)
+
+    def _update(self, context, state):
+        state.get_mutable_abstract_state(self._index).set_value(self.step(
+            context.get_abstract_state(self._index).get_value(),
+            context.get_time(), self.measured_state_port.Eval(context),
+            self.command_port.Eval(context)))
+
+    def _calc_output(self, context, output):
+        output.SetFromVector(
+            context.get_abstract_state(self._index).get_value().predicted)

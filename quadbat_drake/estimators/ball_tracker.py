@@ -1,0 +1,263 @@
+"""Algorithm 1: tracking free-flying balls in unlabelled mocap points, and
+predicting where and when the tracked ball crosses the batting plane."""
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from quadbat_drake.planning.ball_flight import predict_plane_crossing
+from quadbat_drake.plants.ball_plant import ball_acceleration, drag_jacobian
+from quadbat_drake.scenario import GRAVITY, Scenario
+from quadbat_drake.sensors.mocap_sensor import PointFrame
+
+# Layout of the `ball_estimate` output.
+ESTIMATE_VALID = 0  # 1 when a confirmed trajectory exists
+ESTIMATE_STATE = slice(1, 7)  # [p (m), v (m/s)] now
+ESTIMATE_STD = slice(7, 13)  # standard deviations of the same
+ESTIMATE_SIZE = 13
+# Layout of the `prediction` output.
+PREDICTION_VALID = 0  # 1 when the tracked ball will descend through it
+PREDICTION_TIME = 1  # s (absolute), batting time
+PREDICTION_POSITION = slice(2, 5)  # m, where it crosses the batting plane
+PREDICTION_VELOCITY = slice(5, 8)  # m/s, its velocity there
+PREDICTION_POSITION_STD = 8  # m, horizontal standard deviation
+PREDICTION_TIME_STD = 9  # s
+PREDICTION_SIZE = 10
+_I3 = np.eye(3)
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """One tracked point (Algorithm 1's T_l) with its EKF on Eq. 31."""
+    label: int
+    time: float  # s, capture time of the last update
+    mean: np.ndarray  # [p, v]
+    covariance: np.ndarray  # 6x6
+    samples: int  # k of Algorithm 1
+    missing: int  # MissingCount
+
+
+@dataclass(frozen=True)
+class TrackerState:
+    """Everything Algorithm 1 carries from one frame to the next."""
+    time: float  # s, capture time of the last frame processed (-1: none)
+    previous_points: np.ndarray  # P_{i-1}, (K, 3)
+    trajectories: tuple  # of Trajectory
+    next_label: int = 0
+
+    def __deepcopy__(self, memo):
+        return self  # immutable: the Context's copies can share it
+
+
+def crossing_prediction(mean, covariance, time: float,
+                        scenario: Scenario) -> np.ndarray:
+    """The `prediction` vector for a ball state [p, v] at `time` s with
+    `covariance` (6x6): Eq. 31 propagated to the batting plane, and the
+    uncertainty of the crossing from the drag-free linearisation."""
+    prediction = np.zeros(PREDICTION_SIZE)
+    crossing = predict_plane_crossing(mean[:3], mean[3:],
+                                      scenario.batting.height, scenario.ball)
+    if crossing is None:
+        return prediction
+    tc, vz = crossing.time, crossing.velocity[2]
+    # d(tc)/d[z0, vz0] from z0 + vz0 t - g t^2 / 2 = height.
+    dt_dz, dt_dvz = -1.0 / vz, -tc / vz
+    J = np.zeros((3, 6))  # rows: x_c, y_c, t_c
+    for row, axis in ((0, 0), (1, 1)):
+        J[row, axis] = 1.0
+        J[row, 3 + axis] = tc
+        J[row, 2] = crossing.velocity[axis] * dt_dz
+        J[row, 5] = crossing.velocity[axis] * dt_dvz
+    J[2, 2], J[2, 5] = dt_dz, dt_dvz
+    sigma = J @ covariance @ J.T
+    prediction[PREDICTION_VALID] = 1.0
+    prediction[PREDICTION_TIME] = time + tc
+    prediction[PREDICTION_POSITION] = crossing.position
+    prediction[PREDICTION_VELOCITY] = crossing.velocity
+    prediction[PREDICTION_POSITION_STD] = np.sqrt(sigma[0, 0] + sigma[1, 1])
+    prediction[PREDICTION_TIME_STD] = np.sqrt(sigma[2, 2])
+    return prediction
+
+
+class BallTracker(LeafSystem):
+    """Algorithm 1 with an extended Kalman filter on Eq. 31.
+
+    .. pydrake_system::
+
+        name: BallTracker
+        input_ports:
+        - points
+        output_ports:
+        - ball_estimate
+        - prediction
+
+    For each new frame of ``points`` (a PointFrame, after the mocap
+    latency; non-finite points are dropped):
+
+    1. every trajectory is predicted to the frame (EKF, Eq. 31 with drag)
+       and, most samples first, takes the nearest point inside its gate
+       (gate_sigmas in the innovation's Mahalanobis distance); one that
+       finds none counts a missed frame and is removed after more than
+       max_missed_frames (lines 6-17);
+    2. a remaining point that lies in the annulus Gamma of some point of
+       the previous frame, between min_ball_speed and max_ball_speed times
+       the frame interval away (S_{i-1} with P_i, lines 3-4), is
+       free-flying: it starts a new trajectory, its velocity from that
+       pair (line 5). Static markers never move far enough; reflections
+       rarely pair up and die unconfirmed.
+
+    The chosen trajectory is the confirmed one (at least confirm_samples
+    samples) with the most samples. ``ball_estimate`` is its state now
+    (ESTIMATE_* layout) and ``prediction`` its batting time and point with
+    their uncertainty (PREDICTION_* layout, line 18); both are zero
+    (invalid) while no trajectory is confirmed. The prediction is worked
+    out when a consumer evaluates it, for the chosen trajectory only.
+    """
+
+    def __init__(self, scenario: Scenario):
+        super().__init__()
+        self.scenario = scenario
+        self._params = scenario.estimator
+        self._ball = scenario.ball
+        self._measurement_variance = max(scenario.mocap.position_noise**2,
+                                         1e-12)
+        initial = TrackerState(-1.0, np.zeros((0, 3)), ())
+        self._index = self.DeclareAbstractState(AbstractValue.Make(initial))
+        self.points_port = self.DeclareAbstractInputPort(
+            "points", AbstractValue.Make(PointFrame(0.0, np.zeros((0, 3)))))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(
+            1.0 / scenario.mocap.rate, 0.0, self._update)
+        prerequisites = {self.abstract_state_ticket(self._index),
+                         self.time_ticket()}
+        self.ball_estimate_port = self.DeclareVectorOutputPort(
+            "ball_estimate", ESTIMATE_SIZE, self._calc_estimate,
+            prerequisites_of_calc=prerequisites)
+        self.prediction_port = self.DeclareVectorOutputPort(
+            "prediction", PREDICTION_SIZE, self._calc_prediction,
+            prerequisites_of_calc=prerequisites)
+
+    def tracker_state(self, context) -> TrackerState:
+        """The TrackerState held in `context`."""
+        return context.get_abstract_state(self._index).get_value()
+
+    # EKF on Eq. 31.
+    def _predict(self, mean, covariance, dt):
+        p, v = mean[:3], mean[3:]
+        a = ball_acceleration(v, self._ball)
+        v_mid = v + 0.5 * dt * a
+        a_mid = ball_acceleration(v_mid, self._ball)
+        mean = np.concatenate([p + dt * v_mid, v + dt * a_mid])
+        F = np.eye(6)
+        F[:3, 3:] = dt * _I3
+        F[3:, 3:] += dt * drag_jacobian(v_mid, self._ball)
+        q = self._params.ball_process_noise
+        Q = np.kron(q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]]),
+                    _I3)
+        return mean, F @ covariance @ F.T + Q
+
+    def _correct(self, mean, covariance, z):
+        S = covariance[:3, :3] + self._measurement_variance * _I3
+        K = covariance[:, :3] @ np.linalg.inv(S)
+        mean = mean + K @ (z - mean[:3])
+        covariance = covariance - K @ covariance[:3, :]
+        return mean, 0.5 * (covariance + covariance.T)
+
+    def _gate_distance(self, mean, covariance, points):
+        """Squared Mahalanobis distances of `points` from the prediction."""
+        S = covariance[:3, :3] + self._measurement_variance * _I3
+        d = points - mean[:3]
+        return np.einsum("ij,jk,ik->i", d, np.linalg.inv(S), d)
+
+    def process_frame(self, state: TrackerState,
+                      frame: PointFrame) -> TrackerState:
+        """Algorithm 1 for one frame."""
+        if not frame.capture_time > state.time:
+            return state
+        points = np.asarray(frame.points, dtype=float).reshape(-1, 3)
+        points = points[np.isfinite(points).all(axis=1)]
+        claimed = np.zeros(len(points), dtype=bool)
+        kept = []
+        for track in sorted(state.trajectories,
+                            key=lambda tr: (-tr.samples, tr.label)):
+            mean, cov = self._predict(track.mean, track.covariance,
+                                      frame.capture_time - track.time)
+            distances = self._gate_distance(mean, cov, points)
+            distances[claimed] = np.inf
+            best = int(np.argmin(distances)) if len(points) else -1
+            if best >= 0 and distances[best] <= self._params.gate_sigmas**2:
+                claimed[best] = True
+                mean, cov = self._correct(mean, cov, points[best])
+                kept.append(Trajectory(track.label, frame.capture_time,
+                                       mean, cov, track.samples + 1, 0))
+            elif track.missing + 1 <= self._params.max_missed_frames:
+                kept.append(dataclasses.replace(
+                    track, missing=track.missing + 1))
+        label = state.next_label
+        if state.time >= 0 and len(state.previous_points):
+            dt = frame.capture_time - state.time
+            low = self._params.min_ball_speed * dt
+            high = self._params.max_ball_speed * dt
+            for i in np.nonzero(~claimed)[0]:
+                gaps = np.linalg.norm(state.previous_points - points[i],
+                                      axis=1)
+                inside = np.nonzero((gaps >= low) & (gaps <= high))[0]
+                if len(inside) == 0:
+                    continue
+                origin = state.previous_points[
+                    inside[np.argmin(gaps[inside])]]
+                velocity = (points[i] - origin) / dt
+                # The pair's midpoint velocity, moved to this frame.
+                velocity = velocity + 0.5 * dt * np.array(
+                    [0.0, 0.0, -GRAVITY])
+                variance = self._measurement_variance
+                cov = np.diag([variance] * 3 + [2 * variance / dt**2
+                                                + (GRAVITY * dt)**2] * 3)
+                cov[:3, 3:] = cov[3:, :3] = np.eye(3) * variance / dt
+                kept.append(Trajectory(label, frame.capture_time,
+                                       np.concatenate([points[i], velocity]),
+                                       cov, 2, 0))
+                label += 1
+        return TrackerState(frame.capture_time, points, tuple(kept), label)
+
+    def _update(self, context, state):
+        current = self.tracker_state(context)
+        updated = self.process_frame(current, self.points_port.Eval(context))
+        if updated is not current:
+            state.get_mutable_abstract_state(self._index).set_value(updated)
+
+    def chosen(self, state: TrackerState) -> Trajectory | None:
+        """The confirmed trajectory with the most samples, if any."""
+        confirmed = [tr for tr in state.trajectories
+                     if tr.samples >= self._params.confirm_samples]
+        if not confirmed:
+            return None
+        return min(confirmed, key=lambda tr: (-tr.samples, tr.label))
+
+    def _now(self, context):
+        track = self.chosen(self.tracker_state(context))
+        if track is None:
+            return None
+        mean, cov = self._predict(track.mean, track.covariance,
+                                  context.get_time() - track.time)
+        return mean, cov
+
+    def _calc_estimate(self, context, output):
+        estimate = np.zeros(ESTIMATE_SIZE)
+        now = self._now(context)
+        if now is not None:
+            mean, cov = now
+            estimate[ESTIMATE_VALID] = 1.0
+            estimate[ESTIMATE_STATE] = mean
+            estimate[ESTIMATE_STD] = np.sqrt(np.diag(cov))
+        output.SetFromVector(estimate)
+
+    def _calc_prediction(self, context, output):
+        now = self._now(context)
+        if now is None:
+            output.SetFromVector(np.zeros(PREDICTION_SIZE))
+        else:
+            output.SetFromVector(crossing_prediction(
+                *now, context.get_time(), self.scenario))

@@ -1,0 +1,51 @@
+"""The ball tracker's outputs from the true ball state (perfect sensing)."""
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from quadbat_drake.estimators.ball_tracker import (
+    ESTIMATE_SIZE,
+    ESTIMATE_STATE,
+    ESTIMATE_VALID,
+    PREDICTION_SIZE,
+    crossing_prediction,
+)
+from quadbat_drake.scenario import Scenario
+
+
+class PerfectBallTracker(LeafSystem):
+    """Stands in for BallTracker when the true state is fed back.
+
+    .. pydrake_system::
+
+        name: PerfectBallTracker
+        input_ports:
+        - ball_state
+        output_ports:
+        - ball_estimate
+        - prediction
+
+    ``ball_estimate`` is the true [p, v] with zero uncertainty and
+    ``prediction`` its crossing of the batting plane (BallTracker's
+    layouts).
+    """
+
+    def __init__(self, scenario: Scenario):
+        super().__init__()
+        self.scenario = scenario
+        self.ball_state_port = self.DeclareVectorInputPort("ball_state", 6)
+        self.ball_estimate_port = self.DeclareVectorOutputPort(
+            "ball_estimate", ESTIMATE_SIZE, self._calc_estimate)
+        self.prediction_port = self.DeclareVectorOutputPort(
+            "prediction", PREDICTION_SIZE, self._calc_prediction)
+
+    def _calc_estimate(self, context, output):
+        estimate = np.zeros(ESTIMATE_SIZE)
+        estimate[ESTIMATE_VALID] = 1.0
+        estimate[ESTIMATE_STATE] = self.ball_state_port.Eval(context)
+        output.SetFromVector(estimate)
+
+    def _calc_prediction(self, context, output):
+        output.SetFromVector(crossing_prediction(
+            self.ball_state_port.Eval(context), np.zeros((6, 6)),
+            context.get_time(), self.scenario))

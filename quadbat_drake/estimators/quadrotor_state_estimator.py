@@ -1,0 +1,145 @@
+"""The ground station's estimate of the quadrotor's state from mocap."""
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from quadbat_drake.scenario import EstimatorParams, MocapParams, QuadrotorParams
+from quadbat_drake.sensors.mocap_sensor import POSE, POSE_TIME, POSE_VALID
+
+_AXES = 6  # x, y, z, phi, theta, psi
+_ANGLES = slice(3, 6)
+_REINITIALISE_AFTER = 20  # consecutive rejected frames: the track is lost
+# Discrete state layout.
+_TIME = 0  # s, capture time of the last processed frame (-1: none yet)
+_MEAN = slice(1, 1 + 3 * _AXES)  # per axis [value, rate, acceleration]
+_COVARIANCE = slice(_MEAN.stop, _MEAN.stop + 9 * _AXES)  # per axis 3x3
+_REJECTED = slice(_COVARIANCE.stop, _COVARIANCE.stop + _AXES)
+_SIZE = _REJECTED.stop
+
+
+def _wrap(angle):
+    return (angle + np.pi) % (2 * np.pi) - np.pi
+
+
+class QuadrotorStateEstimator(LeafSystem):
+    """Constant-acceleration Kalman filter per pose axis, on mocap frames.
+
+    .. pydrake_system::
+
+        name: QuadrotorStateEstimator
+        input_ports:
+        - quadrotor_pose
+        output_ports:
+        - estimated_state
+
+    At each mocap frame it takes ``quadrotor_pose`` (the MocapSensor
+    layout, after its latency) and updates six independent filters (x, y,
+    z, phi, theta, psi) with state [value, rate, acceleration], driven by
+    white jerk noise (position/attitude_process_noise). Frames marked
+    invalid, non-finite values, and innovations beyond gate_sigmas standard
+    deviations are not used (the filter predicts through them); after
+    20 rejected frames in a row an axis restarts from the measurement.
+    ``estimated_state`` (12: pose, then rates) is the estimate predicted
+    from the last frame's capture time to the current time, which also
+    makes up for the mocap latency. Before the first frame it is the
+    quadrotor at rest at its initial position.
+    """
+
+    def __init__(self, quadrotor: QuadrotorParams, mocap: MocapParams,
+                 estimator: EstimatorParams):
+        super().__init__()
+        self._measurement_variance = np.array(
+            [mocap.position_noise**2] * 3 + [mocap.attitude_noise**2] * 3)
+        # Keep the filter well posed for noise-free measurements.
+        self._measurement_variance = np.maximum(self._measurement_variance,
+                                                1e-12)
+        self._jerk_density = np.array(
+            [estimator.position_process_noise] * 3
+            + [estimator.attitude_process_noise] * 3)
+        self._gate = estimator.gate_sigmas
+        initial = np.zeros(_SIZE)
+        initial[_TIME] = -1.0
+        mean = np.zeros((_AXES, 3))
+        mean[:3, 0] = quadrotor.initial_position
+        initial[_MEAN] = mean.ravel()
+        self._index = self.DeclareDiscreteState(BasicVector(initial))
+        self.quadrotor_pose_port = self.DeclareVectorInputPort(
+            "quadrotor_pose", 8)
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / mocap.rate, 0.0,
+                                                self._update)
+        self.estimated_state_port = self.DeclareVectorOutputPort(
+            "estimated_state", 12, self._calc_estimate,
+            prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
+
+    @staticmethod
+    def _transition(dt: float) -> np.ndarray:
+        return np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt],
+                         [0.0, 0.0, 1.0]])
+
+    def _process_noise(self, dt: float) -> np.ndarray:
+        """(6, 3, 3): white-jerk noise integrated over dt."""
+        base = np.array([
+            [dt**5 / 20, dt**4 / 8, dt**3 / 6],
+            [dt**4 / 8, dt**3 / 3, dt**2 / 2],
+            [dt**3 / 6, dt**2 / 2, dt]])
+        return self._jerk_density[:, None, None] * base
+
+    def filter_step(self, x: np.ndarray, pose) -> np.ndarray:
+        """The discrete state after processing one `pose` frame."""
+        x = x.copy()
+        pose = np.asarray(pose)
+        t, last = pose[POSE_TIME], x[_TIME]
+        if pose[POSE_VALID] != 1.0 or not t > last:
+            return x
+        z = pose[POSE]
+        usable = np.isfinite(z)
+        mean = x[_MEAN].reshape(_AXES, 3)
+        cov = x[_COVARIANCE].reshape(_AXES, 3, 3)
+        rejected = x[_REJECTED]
+        if last < 0:  # first frame: start from it where it is usable
+            mean[usable, 0] = z[usable]
+            cov[:] = np.diag([1.0, 4.0, 100.0])
+            cov[:, 0, 0] = self._measurement_variance
+        else:
+            F = self._transition(t - last)
+            mean = mean @ F.T
+            cov = F @ cov @ F.T + self._process_noise(t - last)
+            innovation = np.where(usable, z, 0.0) - mean[:, 0]
+            innovation[_ANGLES] = _wrap(innovation[_ANGLES])
+            S = cov[:, 0, 0] + self._measurement_variance
+            accept = usable & (innovation**2 <= self._gate**2 * S)
+            gain = cov[:, :, 0] / S[:, None]
+            mean[accept] += gain[accept] * innovation[accept, None]
+            rows = cov[accept][:, 0, :]
+            cov[accept] = cov[accept] - gain[accept][:, :, None] \
+                * rows[:, None, :]
+            rejected = np.where(accept, 0.0, rejected + usable)
+            lost = rejected >= _REINITIALISE_AFTER
+            mean[lost] = np.stack([z[lost], np.zeros(lost.sum()),
+                                   np.zeros(lost.sum())], axis=1)
+            cov[lost] = np.diag([1.0, 4.0, 100.0])
+            cov[lost, 0, 0] = self._measurement_variance[lost]
+            rejected[lost] = 0.0
+        x[_TIME] = t
+        x[_MEAN] = mean.ravel()
+        x[_COVARIANCE] = cov.ravel()
+        x[_REJECTED] = rejected
+        return x
+
+    def _update(self, context, discrete_state):
+        discrete_state.set_value(self.filter_step(
+            context.get_discrete_state(self._index).CopyToVector(),
+            self.quadrotor_pose_port.Eval(context)))
+
+    def estimate(self, x: np.ndarray, t: float) -> np.ndarray:
+        """The 12-state estimate at time t from discrete state x."""
+        mean = x[_MEAN].reshape(_AXES, 3)
+        dt = max(t - x[_TIME], 0.0) if x[_TIME] >= 0 else 0.0
+        pose = mean[:, 0] + mean[:, 1] * dt + 0.5 * mean[:, 2] * dt * dt
+        rates = mean[:, 1] + mean[:, 2] * dt
+        return np.concatenate([pose, rates])
+
+    def _calc_estimate(self, context, output):
+        output.SetFromVector(self.estimate(
+            context.get_discrete_state(self._index).CopyToVector(),
+            context.get_time()))
