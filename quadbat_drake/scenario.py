@@ -394,6 +394,17 @@ def scenario_from_yaml(text: str, *, source: str = "<string>") -> Scenario:
     return validate(scenario)
 
 
+def with_perfect_sensing(scenario: Scenario) -> Scenario:
+    """A copy of `scenario` with the true state fed back: no motion
+    capture, no radio delay, no Smith predictor (as perfect_sensing.yaml)."""
+    return dataclasses.replace(
+        scenario,
+        mocap=dataclasses.replace(scenario.mocap, enabled=False),
+        link=dataclasses.replace(scenario.link, delay=0.0),
+        controller=dataclasses.replace(scenario.controller,
+                                       smith_predictor=False))
+
+
 def scenario_to_dict(scenario: Scenario) -> dict:
     """The scenario as plain data (for metrics.json and YAML dumps)."""
     return dataclasses.asdict(scenario)

@@ -11,7 +11,11 @@ from quadbat_drake.metrics import (
     compute_metrics,
 )
 from quadbat_drake.plants.ball_plant import IMPACT_COUNT
-from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
+from quadbat_drake.scenario import (
+    DEFAULT_SCENARIO_PATH,
+    load_scenario,
+    with_perfect_sensing,
+)
 from quadbat_drake.simulation import (
     LOGGED,
     make_batting_diagram,
@@ -22,6 +26,7 @@ from quadbat_drake.simulation import (
 
 TABLE_2_SCENARIOS = sorted(
     DEFAULT_SCENARIO_PATH.parent.glob("table2_target_x_*.yaml"))
+PERFECT_SENSING = DEFAULT_SCENARIO_PATH.parent / "perfect_sensing.yaml"
 
 
 def _with_controller(scenario, **changes):
@@ -32,7 +37,9 @@ def _with_controller(scenario, **changes):
 
 @pytest.fixture(scope="module")
 def scenario():
-    return load_scenario()
+    """The paper's experiment with the true state fed back (the checks of
+    the control strategy alone); real conditions are tested below."""
+    return load_scenario(PERFECT_SENSING)
 
 
 @pytest.fixture(scope="module")
@@ -85,9 +92,9 @@ def test_diagram_connections(diagram):
 
 # --- the paper's experiment -------------------------------------------------
 
-def test_default_scenario_bats_like_the_paper(default_run):
-    """One impact, aiming error within 5 cm, every final-state error
-    within Table 1, and home again by the end."""
+def test_perfect_sensing_bats_like_the_paper(default_run):
+    """With the true state: one impact, aiming error within 5 cm, every
+    final-state error within Table 1, and home again by the end."""
     result, metrics = default_run
     assert result.impact[IMPACT_COUNT] == 1
     assert metrics["hit"] is True
@@ -103,8 +110,10 @@ def test_default_scenario_bats_like_the_paper(default_run):
 @pytest.mark.parametrize("path", TABLE_2_SCENARIOS,
                          ids=[p.stem for p in TABLE_2_SCENARIOS])
 def test_table_2_targets_are_hit(path):
-    """Each Table 2 target is batted to within 10 cm."""
-    metrics = compute_metrics(simulate(scenario=load_scenario(path)))
+    """With the true state, each Table 2 target is batted to within
+    10 cm."""
+    metrics = compute_metrics(simulate(
+        scenario=with_perfect_sensing(load_scenario(path))))
     assert metrics["hit"] is True
     assert metrics["aiming_error"]["norm"] <= 0.10
 

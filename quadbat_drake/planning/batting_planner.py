@@ -38,7 +38,8 @@ MIN_SEGMENT_ONE = 0.2  # s, shortest time to reach the start of segment two
 REPLAN_PERIOD = 0.1  # s, at most one new plan per this interval
 REPLAN_DISTANCE = 0.005  # m, batting point change that triggers a new plan
 REPLAN_TIME = 0.003  # s, batting time change that triggers a new plan
-REPLAN_CUTOFF = 0.1  # s, no new plan this close to segment two
+REPLAN_CUTOFF = 0.3  # s, no new plan this close to segment two (late
+# replans leave transients the LQR cannot settle before the bat)
 _FEASIBILITY_SAMPLE = 0.01  # s
 
 
