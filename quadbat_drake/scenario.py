@@ -114,7 +114,7 @@ class EstimatorParams:
     # constant-acceleration filters: (m/s^3)^2 s and (rad/s^3)^2 s.
     position_process_noise: float = 100.0
     attitude_process_noise: float = 100000.0
-    ball_process_noise: float = 0.01  # (m/s^2)^2 s, unmodelled ball forces
+    ball_process_noise: float = 1e-4  # (m/s^2)^2 s, unmodelled ball forces
     gate_sigmas: float = 5.0  # innovations beyond this are outliers
     min_ball_speed: float = 0.5  # m/s, slower points are not free-flying
     max_ball_speed: float = 15.0  # m/s

@@ -1,0 +1,87 @@
+#!/usr/bin/env python3
+"""The ball tracker's convergence, like the paper's Fig. 7: the predicted
+batting point and time against the time since the throw, in the paper's
+experiment, and the spread of the prediction once converged;
+--update-readme writes the numbers into README.md."""
+
+import argparse
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from quadbat_drake.estimators.ball_tracker import (  # noqa: E402
+    PREDICTION_POSITION,
+    PREDICTION_TIME,
+    PREDICTION_VALID,
+)
+from quadbat_drake.outputs import replace_readme_block  # noqa: E402
+from quadbat_drake.planning.ball_flight import predict_plane_crossing  # noqa: E402
+from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario  # noqa: E402
+from quadbat_drake.simulation import simulate  # noqa: E402
+
+CONVERGED_AFTER = 0.4  # s after the throw (the paper: "after about 0.4 s")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", type=Path, default=DEFAULT_SCENARIO_PATH)
+    parser.add_argument("--output-dir", type=Path,
+                        default=Path("outputs/tracker_convergence"))
+    parser.add_argument("--update-readme", action="store_true")
+    args = parser.parse_args()
+    scenario = load_scenario(args.config)
+    if not scenario.mocap.enabled:
+        parser.error(f"--config {args.config}: mocap.enabled is false, "
+                     "there is no tracker to study")
+    result = simulate(scenario=scenario)
+    truth = predict_plane_crossing(scenario.ball.initial_position,
+                                   scenario.ball.initial_velocity,
+                                   scenario.batting.height, scenario.ball)
+    times = result.logs["prediction_time"]
+    prediction = result.logs["prediction"]
+    impact_time = result.impact[1] if result.impact[0] >= 1 else np.inf
+    valid = (prediction[:, PREDICTION_VALID] == 1.0) & (times < impact_time)
+    t, p = times[valid], prediction[valid]
+    converged = t >= CONVERGED_AFTER
+    position = p[:, PREDICTION_POSITION]
+    spread = position[converged, :2].std(axis=0)
+    bias = position[converged, :2].mean(axis=0) - truth.position[:2]
+    time_spread = p[converged, PREDICTION_TIME].std()
+
+    args.output_dir.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(6, 7))
+    for axis, (label, values, true) in zip(axes, [
+            ("x at the bat (m)", position[:, 0], truth.position[0]),
+            ("y at the bat (m)", position[:, 1], truth.position[1]),
+            ("batting time (s)", p[:, PREDICTION_TIME], truth.time)]):
+        axis.plot(t, values, ".-", label="predicted")
+        axis.axhline(true, color="k", linestyle=":", label="true")
+        axis.set_ylabel(label)
+    axes[0].legend()
+    axes[-1].set_xlabel("time since the throw (s)")
+    fig.tight_layout()
+    figure = args.output_dir / "tracker_convergence.png"
+    fig.savefig(figure, dpi=120)
+
+    text = "\n".join([
+        f"- first prediction {t[0]:.3f} s after the throw "
+        f"(confirm_samples = {scenario.estimator.confirm_samples} frames)",
+        f"- after {CONVERGED_AFTER} s: standard deviation of the predicted "
+        f"batting point x {spread[0]:.4f} m, y {spread[1]:.4f} m, of the "
+        f"batting time {time_spread:.4f} s; mean minus true x "
+        f"{bias[0]:+.4f} m, y {bias[1]:+.4f} m (the paper: about 0.05 m)",
+        f"- figure: `{figure}`"])
+    print(text)
+    if args.update_readme:
+        replace_readme_block(Path(__file__).resolve().parents[1]
+                             / "README.md", "tracker", text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
