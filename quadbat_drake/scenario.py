@@ -154,7 +154,7 @@ class ControllerParams:
     reference: str = "consistent"  # "consistent" or "paper" (Eq. 19)
     segment_two_duration: float = 0.35  # s, T - t1
     return_duration: float = 1.2  # s, batting point to home
-    max_tilt: float = 0.6  # rad, feasibility limit of the reference
+    max_tilt: float = 0.75  # rad, feasibility limit of the reference
 
 
 @dataclass

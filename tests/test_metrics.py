@@ -21,7 +21,11 @@ from quadbat_drake.plants.ball_plant import (
     IMPACT_TIME,
     ball_acceleration,
 )
-from quadbat_drake.scenario import GRAVITY, load_scenario
+from quadbat_drake.scenario import (
+    GRAVITY,
+    load_scenario,
+    with_perfect_sensing,
+)
 from quadbat_drake.simulation import simulate
 
 FINAL_KEYS = {"x", "y", "z", "vx", "vy", "vz", "theta", "phi"}
@@ -33,8 +37,9 @@ TOP_KEYS = {"hit", "aiming_error", "final_state_error", "batting_time",
 
 @pytest.fixture(scope="module")
 def default_run():
-    """The paper's experiment flown once, and its metrics."""
-    result = simulate(scenario=load_scenario())
+    """The paper's experiment with the true state fed back (so the timing
+    is the planner's alone) flown once, and its metrics."""
+    result = simulate(scenario=with_perfect_sensing(load_scenario()))
     return result, compute_metrics(result)
 
 

@@ -47,11 +47,12 @@ def _eq2_of_feedforward(reference, t):
     return _eq2_acceleration(thrust, phi, theta)
 
 
-def _batting(variant):
+def _batting(variant, start_acceleration=np.zeros(3)):
     return batting_reference(
-        start_time=START_TIME, start_position=START_POSITION,
-        start_velocity=START_VELOCITY, terminal=TERMINAL, mass=MASS,
-        segment_two_duration=TAU, variant=variant, extension=EXTENSION)
+        start_time=START_TIME,
+        start=(START_POSITION, START_VELOCITY, start_acceleration),
+        terminal=TERMINAL, mass=MASS, segment_two_duration=TAU,
+        variant=variant, extension=EXTENSION)
 
 
 @pytest.fixture(scope="module")
@@ -162,6 +163,42 @@ def test_starts_at_the_given_state(variant, consistent, paper):
     np.testing.assert_allclose(a, np.zeros(3), rtol=0, atol=1e-12)
     np.testing.assert_allclose(ref.velocity.value(START_TIME).ravel(),
                                START_VELOCITY, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("variant", ["consistent", "paper"])
+def test_starts_at_a_given_acceleration(variant):
+    """`start` is a full (position, velocity, acceleration) triple, as a
+    replan from the current reference needs: a reference from a non-zero
+    acceleration starts with it (1e-9), its feed-forward there is Eq. 2
+    inverted from it (1e-9), it is continuous at t1 and still reaches
+    the same terminal state at T as the one from rest (1e-9), and the
+    start acceleration really changes segment one."""
+    accel = np.array([1.2, -0.8, 2.5])
+    ref = _batting(variant, start_acceleration=accel)
+    rest = _batting(variant)
+    p, v, a = _derivatives(ref.position, START_TIME)
+    np.testing.assert_allclose(p, START_POSITION, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(v, START_VELOCITY, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a, accel, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(ref.acceleration_at(START_TIME), accel,
+                               rtol=0, atol=1e-9)
+    thrust, attitude = thrust_and_attitude(accel, MASS)
+    np.testing.assert_allclose(ref.feedforward(START_TIME),
+                               [thrust, *attitude], rtol=0, atol=1e-9)
+    left = ref.position.slice(0, 1)
+    right = ref.position.slice(1, 1)
+    for x, y in zip(_derivatives(left, T1), _derivatives(right, T1)):
+        np.testing.assert_allclose(x, y, rtol=0, atol=1e-9)
+    for t in (T1, T, T + EXTENSION):
+        np.testing.assert_allclose(ref.position.value(t).ravel(),
+                                   rest.position.value(t).ravel(), rtol=0,
+                                   atol=1e-9)
+        np.testing.assert_allclose(ref.velocity.value(t).ravel(),
+                                   rest.velocity.value(t).ravel(), rtol=0,
+                                   atol=1e-9)
+    mid = 0.5 * (START_TIME + T1)
+    assert np.linalg.norm(ref.position.value(mid).ravel()
+                          - rest.position.value(mid).ravel()) > 1e-3
 
 
 def _second_derivative_bound(reference, start, end, mass=MASS):
@@ -306,9 +343,7 @@ def test_return_reference_from_state_to_rest_at_home():
     start = (np.array([0.2, 0.5, 0.55]), np.array([0.05, 0.06, -0.3]),
              np.array([-1.5, 2.0, -0.7]))
     home = np.array([0.0, 0.0, 0.4])
-    ref = return_reference(start_time=1.2, start_position=start[0],
-                           start_velocity=start[1],
-                           start_acceleration=start[2], home=home,
+    ref = return_reference(start_time=1.2, start=start, home=home,
                            duration=1.2, mass=MASS)
     for got, wanted in zip(_derivatives(ref.position, 1.2), start):
         np.testing.assert_allclose(got, wanted, rtol=0, atol=1e-9)

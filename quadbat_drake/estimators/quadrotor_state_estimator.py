@@ -99,7 +99,8 @@ class QuadrotorStateEstimator(LeafSystem):
         if last < 0:  # first frame: start from it where it is usable
             mean[usable, 0] = z[usable]
             cov[:] = np.diag([1.0, 4.0, 100.0])
-            cov[:, 0, 0] = self._measurement_variance
+            # Unusable axes keep the wide prior (they were not measured).
+            cov[usable, 0, 0] = self._measurement_variance[usable]
         else:
             F = self._transition(t - last)
             mean = mean @ F.T

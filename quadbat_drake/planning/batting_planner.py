@@ -35,6 +35,8 @@ HOVER, BATTING, RETURNING = "hover", "batting", "returning"
 EXTENSION = 0.1  # s, segment two runs on past T in case the bat is late
 BAT_RANGE = 0.3  # m, a rising ball this close to the quadrotor was batted
 MIN_SEGMENT_ONE = 0.2  # s, shortest time to reach the start of segment two
+MIN_SEGMENT_TWO = 0.15  # s, shortest segment two tried when time is short
+SEGMENT_TWO_STEP = 0.05  # s
 REPLAN_PERIOD = 0.1  # s, at most one new plan per this interval
 REPLAN_DISTANCE = 0.005  # m, batting point change that triggers a new plan
 REPLAN_TIME = 0.003  # s, batting time change that triggers a new plan
@@ -79,18 +81,41 @@ def plan_batting(scenario: Scenario, *, time: float, start,
         apex=scenario.batting.apex_height)
     terminal = terminal_state(crossing, velocity_after, scenario.racket,
                               ball.radius)
-    lead = terminal.time - controller.segment_two_duration - time
-    if lead < MIN_SEGMENT_ONE:
-        raise PlanningFailure(
-            f"the batting point is out of reach in the time left "
-            f"({lead:.2f} s for segment one, need {MIN_SEGMENT_ONE} s)")
-    reference = batting_reference(
-        start_time=time, start=start, terminal=terminal,
-        mass=scenario.quadrotor.mass,
-        segment_two_duration=controller.segment_two_duration,
-        variant=controller.reference, extension=EXTENSION)
-    check_feasible(reference, scenario, time, terminal.time + EXTENSION)
-    return terminal, reference
+    failure = None
+    for tau in segment_two_durations(controller.segment_two_duration):
+        lead = terminal.time - tau - time
+        if lead < MIN_SEGMENT_ONE:
+            failure = PlanningFailure(
+                f"the batting point is out of reach in the time left "
+                f"({lead:.2f} s for segment one, need {MIN_SEGMENT_ONE} s)")
+            continue
+        reference = batting_reference(
+            start_time=time, start=start, terminal=terminal,
+            mass=scenario.quadrotor.mass, segment_two_duration=tau,
+            variant=controller.reference, extension=EXTENSION)
+        try:
+            check_feasible(reference, scenario, time,
+                           terminal.time + EXTENSION)
+        except PlanningFailure as infeasible:
+            failure = infeasible
+            continue
+        return terminal, reference
+    raise failure
+
+
+def segment_two_start(reference: Reference) -> float:
+    """t1 (s) of a batting reference, whose breaks are [t0, t1, end of
+    segment two, end of the hold]."""
+    return reference.position.get_segment_times()[1]
+
+
+def segment_two_durations(preferred: float) -> list[float]:
+    """Segment-two durations to try, longest first: `preferred`, then
+    shorter ones down to MIN_SEGMENT_TWO, which leave segment one more
+    time when the bat is near or far away."""
+    shorter = np.arange(preferred - SEGMENT_TWO_STEP, MIN_SEGMENT_TWO - 1e-9,
+                        -SEGMENT_TWO_STEP)
+    return [preferred, *shorter.tolist()]
 
 
 def crossing_from_prediction(prediction) -> PlaneCrossing | None:
@@ -226,8 +251,10 @@ class BattingPlanner(LeafSystem):
                 self.scenario, time=t, crossing=crossing,
                 start=(q[:3], q[6:9], np.zeros(3)))
         except PlanningFailure as failure:
-            return dataclasses.replace(current, failure=str(failure),
-                                       replan_time=t)
+            # Keep the first reason: later attempts only find less time.
+            return dataclasses.replace(
+                current, failure=current.failure or str(failure),
+                replan_time=t)
         return dataclasses.replace(
             current, phase=BATTING, reference=reference, terminal=terminal,
             plan_time=t, replan_time=t, failure=None)
@@ -235,8 +262,7 @@ class BattingPlanner(LeafSystem):
     def _try_replan(self, current, t, context):
         terminal = current.terminal
         start = t + self._preview
-        cutoff = (terminal.time - self.scenario.controller
-                  .segment_two_duration - REPLAN_CUTOFF)
+        cutoff = segment_two_start(current.reference) - REPLAN_CUTOFF
         if start > cutoff or not self._due(current, t):
             return current
         crossing = crossing_from_prediction(self.prediction_port.Eval(context))
@@ -264,8 +290,7 @@ class BattingPlanner(LeafSystem):
         p, v = ball[ESTIMATE_STATE][:3], ball[ESTIMATE_STATE][3:]
         batted = (ball[ESTIMATE_VALID] == 1.0 and v[2] > 0
                   and np.linalg.norm(p - q[:3]) < BAT_RANGE
-                  and t > current.terminal.time
-                  - self.scenario.controller.segment_two_duration)
+                  and t > segment_two_start(current.reference))
         return batted or t > current.terminal.time + EXTENSION
 
     def _start_return(self, current, t, context):

@@ -97,7 +97,8 @@ class MocapSensor(LeafSystem):
         self.quadrotor_state_port = self.DeclareVectorInputPort(
             "quadrotor_state", 12)
         self.ball_state_port = self.DeclareVectorInputPort("ball_state", 6)
-        self._pose_index = self.DeclareDiscreteState(BasicVector(POSE_SIZE))
+        self._pose_index = self.DeclareDiscreteState(
+            BasicVector(np.zeros(POSE_SIZE)))
         self._points_index = self.DeclareAbstractState(AbstractValue.Make(
             PointFrame(0.0, np.zeros((0, 3)))))
         self.DeclarePeriodicUnrestrictedUpdateEvent(
