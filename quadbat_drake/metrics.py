@@ -53,6 +53,8 @@ def compute_metrics(result: SimulationResult) -> dict:
     metrics = {"hit": hit}
     if planner.failure is not None:
         metrics["failure"] = planner.failure
+    elif planner.plan_time is None:
+        metrics["failure"] = "the ball was never tracked"
     elif not hit:
         metrics["failure"] = "the racket missed the ball"
     target = np.asarray(scenario.batting.target)

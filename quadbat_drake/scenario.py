@@ -93,6 +93,17 @@ class LinkParams:
 
 
 @dataclass
+class MocapFaults:
+    """Injected sensor faults, for stress tests (all off by default)."""
+    nan_probability: float = 0.0  # per frame: NaN in the pose and the ball
+    inf_probability: float = 0.0  # per frame: +inf likewise
+    outlier_probability: float = 0.0  # per frame: the ball point jumps
+    outlier_distance: float = 0.3  # m, size of such a jump
+    blackout_start: float = 0.0  # s, start of a burst of empty frames
+    blackout_duration: float = 0.0  # s, 0: no burst
+
+
+@dataclass
 class MocapParams:
     """Vicon motion capture (Section 5.1). Vicon's static error is
     sub-millimetre and its dynamic error under 2 mm (paper-notes)."""
@@ -105,6 +116,9 @@ class MocapParams:
     static_markers: int = 3  # stray points that never move
     reflections_per_frame: float = 0.3  # mean count of transient points
     stray_spread: float = 1.5  # m, strays lie within +-spread in x, y
+    faults: MocapFaults = field(default_factory=MocapFaults)
+
+
 
 
 @dataclass
@@ -220,6 +234,15 @@ _RULES = {
     "mocap.static_markers": _NON_NEGATIVE,
     "mocap.reflections_per_frame": _NON_NEGATIVE,
     "mocap.stray_spread": _NON_NEGATIVE,
+    "mocap.faults.nan_probability": (lambda v: 0 <= v <= 1,
+                                     "must be in [0, 1]"),
+    "mocap.faults.inf_probability": (lambda v: 0 <= v <= 1,
+                                     "must be in [0, 1]"),
+    "mocap.faults.outlier_probability": (lambda v: 0 <= v <= 1,
+                                         "must be in [0, 1]"),
+    "mocap.faults.outlier_distance": _NON_NEGATIVE,
+    "mocap.faults.blackout_start": _NON_NEGATIVE,
+    "mocap.faults.blackout_duration": _NON_NEGATIVE,
     "estimator.position_process_noise": _POSITIVE,
     "estimator.attitude_process_noise": _POSITIVE,
     "estimator.ball_process_noise": _POSITIVE,
@@ -356,11 +379,33 @@ def validate(scenario: Scenario) -> Scenario:
             "quadrotor.motor_time_constant_up/down: both zero (no lag) or "
             f"both positive, got {q.motor_time_constant_up!r} and "
             f"{q.motor_time_constant_down!r}")
+    _check_delays(scenario)
     if scenario.racket.rim_restitution > scenario.racket.restitution:
         raise ScenarioError(
             "racket.rim_restitution: must not exceed racket.restitution, "
             f"got {scenario.racket.rim_restitution!r}")
     return scenario
+
+
+def _check_delays(scenario: Scenario) -> None:
+    """Delays shorter than the run and whole numbers of their sample
+    periods (the delay lines hold whole samples)."""
+    for path, period_path in (
+            ("link.delay", "controller.stabilizer_rate"),
+            ("mocap.latency", "mocap.rate"),
+            ("smith.delay", "controller.stabilizer_rate")):
+        delay = _lookup(scenario, path)
+        if delay is None:
+            continue
+        if delay >= scenario.duration:
+            raise ScenarioError(f"{path}: must be shorter than duration "
+                                f"({scenario.duration} s), got {delay!r}")
+        rate = _lookup(scenario, period_path)
+        samples = delay * rate
+        if abs(samples - round(samples)) > 1e-6:
+            raise ScenarioError(
+                f"{path}: must be a whole number of 1/{period_path} = "
+                f"{1 / rate:g} s samples, got {delay!r}")
 
 
 def load_scenario(path: str | Path | None = None) -> Scenario:

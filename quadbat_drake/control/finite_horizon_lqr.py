@@ -95,7 +95,8 @@ class FiniteHorizonLqr(LeafSystem):
     left to the batting time (``time_to_go``, s); when that is not
     positive (hover, return) the stationary gain is used. The thrust is
     limited to [0, 4 max_rotor_thrust] and phi_d, theta_d each to
-    +-max_tilt.
+    +-max_tilt; a command that is not finite is dropped and the previous
+    one held.
     """
 
     def __init__(self, quadrotor: QuadrotorParams,
@@ -150,8 +151,12 @@ class FiniteHorizonLqr(LeafSystem):
         return np.array([thrust, *tilt])
 
     def _update(self, context, discrete_state):
-        discrete_state.set_value(self.compute_command(
+        command = self.compute_command(
             self.quadrotor_state_port.Eval(context),
             self.reference_port.Eval(context),
             self.feedforward_port.Eval(context),
-            self.time_to_go_port.Eval(context)[0]))
+            self.time_to_go_port.Eval(context)[0])
+        # Last line of defence: a non-finite input never reaches the rotors;
+        # the previous command is held instead.
+        if np.all(np.isfinite(command)):
+            discrete_state.set_value(command)

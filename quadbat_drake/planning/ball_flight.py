@@ -15,6 +15,13 @@ from quadbat_drake.scenario import GRAVITY, BallParams
 STEP = 0.01
 
 
+_SHOOTING_SPEED_LIMIT = 200.0  # m/s, beyond it the shooting has diverged
+
+
+class ShootingFailure(RuntimeError):
+    """The ball cannot be sent where it is asked to go."""
+
+
 @dataclass(frozen=True)
 class PlaneCrossing:
     """The ball descending through a horizontal plane."""
@@ -96,7 +103,11 @@ def velocity_to_reach(start, goal, flight_time, ball: BallParams,
         if np.linalg.norm(miss) < tolerance:
             return v
         v = v - miss / flight_time
-    raise RuntimeError("ball shooting did not converge")
+        if not np.linalg.norm(v) < _SHOOTING_SPEED_LIMIT:
+            break
+    raise ShootingFailure(
+        f"no velocity takes the ball from {np.round(start, 3).tolist()} to "
+        f"{np.round(goal, 3).tolist()} in {flight_time:.3f} s")
 
 
 def apex_height(start, velocity, ball: BallParams) -> float:
@@ -130,5 +141,9 @@ def post_batting_velocity(batting_point, target, ball: BallParams, *,
     lo, hi = 0.05, 0.4
     while hi < 5.0 and apex_miss(hi) < 0:
         lo, hi = hi, min(2.0 * hi, 5.0)
+    if apex_miss(hi) < 0:
+        raise ShootingFailure(
+            f"no path from the batting point to the target has its apex "
+            f"{apex} m above the batting point within 5 s of flight")
     t = brentq(apex_miss, lo, hi, xtol=1e-6)
     return velocity_to_reach(batting_point, target, t, ball)

@@ -20,6 +20,7 @@ from quadbat_drake.estimators.ball_tracker import (
 )
 from quadbat_drake.planning.ball_flight import (
     PlaneCrossing,
+    ShootingFailure,
     post_batting_velocity,
 )
 from quadbat_drake.planning.reference import (
@@ -75,10 +76,13 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     PlanningFailure when it cannot be flown."""
     ball = scenario.ball
     controller = scenario.controller
-    velocity_after = post_batting_velocity(
-        crossing.position, scenario.batting.target, ball,
-        flight_time=scenario.batting.flight_time,
-        apex=scenario.batting.apex_height)
+    try:
+        velocity_after = post_batting_velocity(
+            crossing.position, scenario.batting.target, ball,
+            flight_time=scenario.batting.flight_time,
+            apex=scenario.batting.apex_height)
+    except ShootingFailure as failure:
+        raise PlanningFailure(f"the target cannot be reached: {failure}")
     terminal = terminal_state(crossing, velocity_after, scenario.racket,
                               ball.radius)
     failure = None

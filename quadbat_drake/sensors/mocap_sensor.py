@@ -16,7 +16,7 @@ POSE = slice(2, 8)  # [x, y, z (m), phi, theta, psi (rad)]
 POSE_SIZE = 8
 
 _STRAY_HEIGHT = (0.0, 2.5)  # m, z range of stray points
-_QUADROTOR_STREAM, _BALL_STREAM, _STRAY_STREAM = 0, 1, 2
+_QUADROTOR_STREAM, _BALL_STREAM, _STRAY_STREAM, _FAULT_STREAM = 0, 1, 2, 3
 
 
 @dataclass(frozen=True)
@@ -59,6 +59,11 @@ class _NoiseTables:
         rng = np.random.default_rng([seed, _STRAY_STREAM])
         self.static_markers = _stray_points(rng, params,
                                             params.static_markers)
+        rng = np.random.default_rng([seed, _FAULT_STREAM])
+        self.fault = rng.random((frames, 3))  # NaN, inf, outlier draws
+        direction = rng.normal(size=(frames, 3))
+        self.outlier_direction = direction / np.linalg.norm(
+            direction, axis=1, keepdims=True)
         self.frames = frames
 
 
@@ -81,7 +86,10 @@ class MocapSensor(LeafSystem):
     was dropped from the frame (dropout_probability). ``points`` is a
     PointFrame: the ball's position with position_noise (unless dropped),
     the static markers, and a Poisson number of reflections anywhere in the
-    scene, shuffled. The random numbers of every frame up to `duration` s
+    scene, shuffled. MocapFaults can corrupt frames on purpose (NaN or inf
+    in one pose value and the ball point, a jump of the ball point, a
+    burst of empty frames). The random numbers of every frame up to
+    `duration` s
     are drawn at construction from generators seeded with (seed, stream),
     so a run is a function of the seed and the Context alone. Latency is
     added downstream (DiscreteTimeDelay).
@@ -119,16 +127,31 @@ class MocapSensor(LeafSystem):
         if not 0 <= frame < noise.frames:
             raise ValueError(f"mocap frame at t = {t} s is outside the "
                              "duration the sensor was built for")
+        faults = p.faults
         pose = np.zeros(POSE_SIZE)
         pose[POSE_TIME] = t
+        if faults.blackout_start <= t < (faults.blackout_start
+                                         + faults.blackout_duration):
+            return pose, PointFrame(t, np.zeros((0, 3)))
+        nan, inf, outlier = noise.fault[frame] < [
+            faults.nan_probability, faults.inf_probability,
+            faults.outlier_probability]
+        corrupt = np.nan if nan else np.inf if inf else None
         if noise.pose_dropout[frame] >= p.dropout_probability:
             pose[POSE_VALID] = 1.0
             pose[POSE] = np.asarray(quadrotor_state)[:6] \
                 + noise.pose_noise[frame]
+            if corrupt is not None:
+                pose[POSE][frame % 6] = corrupt
         start, stop = noise.reflection_start[frame:frame + 2]
         points = [noise.static_markers, noise.reflections[start:stop]]
         if noise.ball_dropout[frame] >= p.dropout_probability:
             ball = np.asarray(ball_state)[:3] + noise.ball_noise[frame]
+            if outlier:
+                ball = ball + faults.outlier_distance \
+                    * noise.outlier_direction[frame]
+            if corrupt is not None:
+                ball[frame % 3] = corrupt
             points.append(ball[None])
         points = np.concatenate(points)
         order = np.argsort(noise.order_keys[frame, :len(points)])
