@@ -45,7 +45,7 @@ LOGGED = {
     "predicted_state": ("smith_predictor", "predicted_state", None),
     "ball_estimate": ("ball_tracker", "ball_estimate", 100.0),
     # Each sample is a prediction through the batting plane: log sparsely.
-    "prediction": ("ball_tracker", "prediction", 50.0),
+    "prediction": ("ball_tracker", "prediction", 20.0),
 }
 
 

@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Flies the paper's experiment and the four Table 2 targets and prints
+"""Flies the paper's experiment and the four Table 2 targets, with the true
+state fed back and under the default real flight conditions, and prints
 the measured errors beside the paper's Table 1 and Table 2 (markdown);
 --update-readme writes them into README.md's accuracy block."""
 
@@ -10,7 +11,11 @@ from pathlib import Path
 
 from quadbat_drake.metrics import PAPER_TABLE_1, compute_metrics
 from quadbat_drake.outputs import replace_readme_block
-from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
+from quadbat_drake.scenario import (
+    DEFAULT_SCENARIO_PATH,
+    load_scenario,
+    with_perfect_sensing,
+)
 from quadbat_drake.simulation import simulate
 
 SCENARIOS = DEFAULT_SCENARIO_PATH.parent
@@ -72,22 +77,35 @@ def table_2(results: dict) -> list[str]:
     return lines
 
 
+def section(title: str, base, results_2) -> list[str]:
+    lines = [f"#### {title}", ""]
+    lines += table_1(compute_metrics(simulate(scenario=base)),
+                     "Paper experiment, default preset")
+    paper = dataclasses.replace(base, controller=dataclasses.replace(
+        base.controller, preset="paper"))
+    lines += [""] + table_1(compute_metrics(simulate(scenario=paper)),
+                            "Same throw, `controller.preset: paper`")
+    lines += ["", "Table 2 targets (`table2_target_x_*.yaml`), default "
+              "preset:", ""] + table_2(results_2)
+    return lines
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--update-readme", action="store_true")
     args = parser.parse_args()
-    default = load_scenario(DEFAULT_SCENARIO_PATH)
-    lines = table_1(compute_metrics(simulate(scenario=default)),
-                    "Paper experiment (`paper_experiment.yaml`), default "
-                    "preset")
-    paper = dataclasses.replace(default, controller=dataclasses.replace(
-        default.controller, preset="paper"))
-    lines += [""] + table_1(compute_metrics(simulate(scenario=paper)),
-                            "Same throw, `controller.preset: paper`")
-    results = {x: compute_metrics(simulate(scenario=load_scenario(
-        _table2_path(x)))) for x in TABLE_2}
-    lines += ["", "**Table 2 targets** (`table2_target_x_*.yaml`), default "
-              "preset:", ""] + table_2(results)
+    real = load_scenario(DEFAULT_SCENARIO_PATH)
+    lines = section(
+        "Perfect sensing (true state fed back, no delay, no noise)",
+        with_perfect_sensing(real),
+        {x: compute_metrics(simulate(scenario=with_perfect_sensing(
+            load_scenario(_table2_path(x))))) for x in TABLE_2})
+    lines += [""] + section(
+        "Real flight conditions (the default: mocap noise and latency, "
+        "stray points, dropouts, 30 ms radio delay, Smith predictor, "
+        "tracker in the loop; seed 0)", real,
+        {x: compute_metrics(simulate(scenario=load_scenario(
+            _table2_path(x)))) for x in TABLE_2})
     text = "\n".join(lines)
     print(text)
     if args.update_readme:
