@@ -89,7 +89,9 @@ class BattingParams:
 class LinkParams:
     """Radio link ground station -> quadrotor (XBee, Section 5.1)."""
     rate: float = 50.0  # Hz
-    delay: float = 0.03  # s, command transport delay
+    # s, command transport delay: 0 (then the stabiliser's 2 ms sampling)
+    # or whole stabiliser samples from two up.
+    delay: float = 0.03
 
 
 @dataclass
@@ -111,7 +113,7 @@ class MocapParams:
     rate: float = 200.0  # Hz
     position_noise: float = 0.0005  # m, standard deviation
     attitude_noise: float = 0.002  # rad, standard deviation
-    latency: float = 0.005  # s, whole frames (rounded to 1/rate)
+    latency: float = 0.005  # s, whole frames, at least one
     dropout_probability: float = 0.02  # per frame, quadrotor and ball each
     static_markers: int = 3  # stray points that never move
     reflections_per_frame: float = 0.3  # mean count of transient points
@@ -406,6 +408,18 @@ def _check_delays(scenario: Scenario) -> None:
             raise ScenarioError(
                 f"{path}: must be a whole number of 1/{period_path} = "
                 f"{1 / rate:g} s samples, got {delay!r}")
+    # Sampling alone delays by one sample (mocap: one frame; the radio
+    # link: its own and the stabiliser's sample).
+    rate = scenario.mocap.rate
+    if scenario.mocap.latency * rate < 1 - 1e-6:
+        raise ScenarioError(
+            f"mocap.latency: must be at least one frame (1/mocap.rate = "
+            f"{1 / rate:g} s), got {scenario.mocap.latency!r}")
+    rate = scenario.controller.stabilizer_rate
+    if 0 < scenario.link.delay * rate < 2 - 1e-6:
+        raise ScenarioError(
+            f"link.delay: must be 0 or at least two stabiliser samples "
+            f"({2 / rate:g} s), got {scenario.link.delay!r}")
 
 
 def load_scenario(path: str | Path | None = None) -> Scenario:

@@ -55,20 +55,33 @@ def resolve(scenario: Scenario) -> Scenario:
         scenario, controller=resolve_gains(scenario.controller))
 
 
+# Drake computes the discrete updates of one instant from the state before
+# any of them, so a system that samples another at the same instants sees
+# it one sample late. The delay lines below are shortened by those samples
+# so that the configured delay is the delay end to end.
+
+
 def link_delay_steps(scenario: Scenario) -> int:
-    """The radio delay in stabiliser samples (the delay line's period)."""
-    return int(round(scenario.link.delay * scenario.controller.stabilizer_rate))
+    """Steps of the radio delay line (period 1/stabilizer_rate): the LQR's
+    command reaches the stabiliser's output link.delay s after the LQR
+    computed it, two of those samples being the link's and the
+    stabiliser's own sampling."""
+    return int(round(scenario.link.delay
+                     * scenario.controller.stabilizer_rate)) - 2
 
 
 def mocap_latency_frames(scenario: Scenario) -> int:
-    """The mocap latency in whole frames."""
+    """The mocap latency in whole frames: the age of the newest frame the
+    estimator and the tracker can use."""
     return int(round(scenario.mocap.latency * scenario.mocap.rate))
 
 
 def smith_delay(scenario: Scenario) -> float:
-    """The Smith predictor's delay estimate (s)."""
-    delay = scenario.smith.delay
-    return scenario.link.delay if delay is None else delay
+    """The Smith predictor's delay estimate (s): smith.delay, else the
+    command's transport delay (at least the stabiliser's sampling)."""
+    if scenario.smith.delay is not None:
+        return scenario.smith.delay
+    return max(scenario.link.delay, 1.0 / scenario.controller.stabilizer_rate)
 
 
 def _add_sensing(builder, scenario, quadrotor, ball):
@@ -92,19 +105,23 @@ def _add_sensing(builder, scenario, quadrotor, ball):
                     mocap.GetInputPort("ball_state"))
     pose, points = (mocap.GetOutputPort("quadrotor_pose"),
                     mocap.GetOutputPort("points"))
+    # The estimator samples the sensor one frame late by itself; the point
+    # delay line, an unrestricted update like the sensor's, adds one more.
     frames = mocap_latency_frames(scenario)
-    if frames > 0:
-        period = 1.0 / scenario.mocap.rate
+    period = 1.0 / scenario.mocap.rate
+    if frames > 1:
         pose_delay = builder.AddNamedSystem(
-            "mocap_latency_pose", DiscreteTimeDelay(period, frames, POSE_SIZE))
+            "mocap_latency_pose",
+            DiscreteTimeDelay(period, frames - 1, POSE_SIZE))
+        builder.Connect(pose, pose_delay.get_input_port())
+        pose = pose_delay.get_output_port()
+    if frames > 2:
         points_delay = builder.AddNamedSystem(
             "mocap_latency_points", DiscreteTimeDelay(
-                period, frames, AbstractValue.Make(
-                    PointFrame(0.0, np.zeros((0, 3))))))
-        builder.Connect(pose, pose_delay.get_input_port())
+                period, frames - 2, AbstractValue.Make(
+                    PointFrame(-1.0, np.zeros((0, 3))))))
         builder.Connect(points, points_delay.get_input_port())
-        pose, points = (pose_delay.get_output_port(),
-                        points_delay.get_output_port())
+        points = points_delay.get_output_port()
     estimator = builder.AddNamedSystem("estimator", QuadrotorStateEstimator(
         scenario.quadrotor, scenario.mocap, scenario.estimator))
     builder.Connect(pose, estimator.GetInputPort("quadrotor_pose"))
@@ -165,7 +182,7 @@ def make_batting_diagram(scenario: Scenario) -> Diagram:
         scenario.quadrotor, scenario.controller))
     command = lqr.GetOutputPort("command")
     steps = link_delay_steps(scenario)
-    if steps > 0:
+    if scenario.link.delay > 0:
         link = builder.AddNamedSystem("radio_link", DiscreteTimeDelay(
             1.0 / scenario.controller.stabilizer_rate, steps, 3))
         builder.Connect(command, link.get_input_port())

@@ -110,7 +110,7 @@ class BallTracker(LeafSystem):
        rarely pair up and die unconfirmed.
 
     The chosen trajectory is the confirmed one (at least confirm_samples
-    samples) with the most samples. ``ball_estimate`` is its state now
+    samples, moving at least min_ball_speed) with the most samples. ``ball_estimate`` is its state now
     (ESTIMATE_* layout) and ``prediction`` its batting time and point with
     their uncertainty (PREDICTION_* layout, line 18); both are zero
     (invalid) while no trajectory is confirmed. The prediction is worked
@@ -230,8 +230,12 @@ class BallTracker(LeafSystem):
 
     def chosen(self, state: TrackerState) -> Trajectory | None:
         """The confirmed trajectory with the most samples, if any."""
+        # A confirmed trajectory has enough samples and moves (a marker
+        # whose noise crossed the annulus once stays put).
         confirmed = [tr for tr in state.trajectories
-                     if tr.samples >= self._params.confirm_samples]
+                     if tr.samples >= self._params.confirm_samples
+                     and np.linalg.norm(tr.mean[3:])
+                     >= self._params.min_ball_speed]
         if not confirmed:
             return None
         return min(confirmed, key=lambda tr: (-tr.samples, tr.label))

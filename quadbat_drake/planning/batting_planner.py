@@ -176,8 +176,9 @@ class BattingPlanner(LeafSystem):
     batting point moved more than REPLAN_DISTANCE or its time more than
     REPLAN_TIME, at most every REPLAN_PERIOD s. It starts the return home
     when ``ball_estimate`` shows the ball rising within BAT_RANGE of the
-    quadrotor after segment two began (the bat), or when segment two has
-    run out (a miss).
+    quadrotor after segment two began (the bat), at the first tick past
+    the batting time unless the ball is still seen coming down above the
+    quadrotor, and at the latest when segment two has run out.
 
     The controller acts `preview` s ahead of now (the Smith predictor's
     delay estimate: its state is the one a command sent now meets), so
@@ -289,13 +290,21 @@ class BattingPlanner(LeafSystem):
             replans=current.replans + 1)
 
     def _bat_over(self, current, t, context) -> bool:
+        """The bat is over when the ball rises near the quadrotor after
+        segment two began, or, past the batting time, unless the ball is
+        still seen coming down above it (late); at the latest after
+        EXTENSION."""
         ball = self.ball_estimate_port.Eval(context)
         q = self.quadrotor_state_port.Eval(context)
         p, v = ball[ESTIMATE_STATE][:3], ball[ESTIMATE_STATE][3:]
-        batted = (ball[ESTIMATE_VALID] == 1.0 and v[2] > 0
-                  and np.linalg.norm(p - q[:3]) < BAT_RANGE
-                  and t > segment_two_start(current.reference))
-        return batted or t > current.terminal.time + EXTENSION
+        seen = ball[ESTIMATE_VALID] == 1.0
+        rising_near = (seen and v[2] > 0
+                       and np.linalg.norm(p - q[:3]) < BAT_RANGE
+                       and t > segment_two_start(current.reference))
+        still_coming = seen and v[2] < 0 and p[2] > q[2]
+        past = t > current.terminal.time
+        return (rising_near or (past and not still_coming)
+                or t > current.terminal.time + EXTENSION)
 
     def _start_return(self, current, t, context):
         q = self.quadrotor_state_port.Eval(context)
