@@ -90,9 +90,13 @@ def summary_table(metrics: dict) -> str:
     return "\n".join(lines)
 
 
-def replace_readme_block(readme: Path, name: str, text: str) -> None:
+README = Path(__file__).resolve().parents[1] / "README.md"  # the checkout's
+
+
+def replace_readme_block(name: str, text: str, readme: Path = README) -> None:
     """Replaces the lines between `<!-- BEGIN name -->` and
-    `<!-- END name -->` in `readme` with `text`."""
+    `<!-- END name -->` in `readme` with `text` (the evaluation scripts'
+    --update-readme)."""
     begin, end = f"<!-- BEGIN {name} -->", f"<!-- END {name} -->"
     content = readme.read_text()
     if begin not in content or end not in content:

@@ -27,7 +27,11 @@ from quadbat_drake.planning.batting_planner import BattingPlanner, PlannerState
 from quadbat_drake.plants.ball_plant import BallPlant
 from quadbat_drake.plants.quadrotor_plant import QuadrotorPlant
 from quadbat_drake.scenario import GRAVITY, Scenario
-from quadbat_drake.sensors.mocap_sensor import MocapSensor, PointFrame, POSE_SIZE
+from quadbat_drake.sensors.mocap_sensor import (
+    POSE_SIZE,
+    MocapSensor,
+    PointFrame,
+)
 
 # Logged output ports: log name -> (system name, port name, log rate
 # (Hz) or None for simulation.log_rate). Entries whose system is not in

@@ -60,9 +60,7 @@ def main() -> int:
     lines += [measure(config, args.runs)[0] for config in configs]
     print("\n".join(lines))
     if args.update_readme:
-        replace_readme_block(
-            Path(__file__).resolve().parents[1] / "README.md", "speed",
-            "```\n" + "\n".join(lines) + "\n```")
+        replace_readme_block("speed", "```\n" + "\n".join(lines) + "\n```")
     return 0
 
 

@@ -109,8 +109,7 @@ def main() -> int:
     text = "\n".join(lines)
     print(text)
     if args.update_readme:
-        replace_readme_block(Path(__file__).resolve().parents[1]
-                             / "README.md", "accuracy", text)
+        replace_readme_block("accuracy", text)
     return 0
 
 

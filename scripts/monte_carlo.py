@@ -119,8 +119,7 @@ def main() -> int:
     write_atomically(args.output_dir / "cases.json",
                      (json.dumps(results, indent=1) + "\n").encode())
     if args.update_readme:
-        replace_readme_block(Path(__file__).resolve().parents[1]
-                             / "README.md", "envelope", text)
+        replace_readme_block("envelope", text)
     return 0
 
 

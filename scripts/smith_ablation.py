@@ -83,8 +83,7 @@ def main() -> int:
     fig.savefig(figure, dpi=120)
     print(f"figure: {figure}")
     if args.update_readme:
-        replace_readme_block(Path(__file__).resolve().parents[1]
-                             / "README.md", "smith", text)
+        replace_readme_block("smith", text)
     return 0
 
 

@@ -78,8 +78,7 @@ def main() -> int:
         f"- figure: `{figure}`"])
     print(text)
     if args.update_readme:
-        replace_readme_block(Path(__file__).resolve().parents[1]
-                             / "README.md", "tracker", text)
+        replace_readme_block("tracker", text)
     return 0
 
 

@@ -1,7 +1,11 @@
 """The on-board PD stabiliser of the attitude subspace w = [phi, theta]."""
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, DiscreteStateIndex, LeafSystem
+from pydrake.systems.framework import (
+    BasicVector,
+    DiscreteStateIndex,
+    LeafSystem,
+)
 
 from quadbat_drake.scenario import GRAVITY, ControllerParams, QuadrotorParams
 

@@ -17,7 +17,11 @@ from pydrake.systems.controllers import (
     FiniteHorizonLinearQuadraticRegulator,
     FiniteHorizonLinearQuadraticRegulatorOptions,
 )
-from pydrake.systems.framework import BasicVector, DiscreteStateIndex, LeafSystem
+from pydrake.systems.framework import (
+    BasicVector,
+    DiscreteStateIndex,
+    LeafSystem,
+)
 from pydrake.systems.primitives import LinearSystem
 
 from quadbat_drake.scenario import GRAVITY, ControllerParams, QuadrotorParams
@@ -91,8 +95,8 @@ class FiniteHorizonLqr(LeafSystem):
     z_dot, phi, theta]; only the first six are used) and holds
     ``command`` = [U1 (N), phi_d, theta_d (rad)] = ``feedforward`` - K
     delta w_perp (Eq. 30), where ``feedforward`` is the reference's
-    [U1, phi, theta]. K is the finite-horizon gain for the whole number of steps
-    left to the batting time (``time_to_go``, s); when that is not
+    [U1, phi, theta]. K is the finite-horizon gain for the whole number of
+    steps left to the batting time (``time_to_go``, s); when that is not
     positive (hover, return) the stationary gain is used. The thrust is
     limited to [0, 4 max_rotor_thrust] and phi_d, theta_d each to
     +-max_tilt; a command that is not finite is dropped and the previous

@@ -110,9 +110,10 @@ class BallTracker(LeafSystem):
        rarely pair up and die unconfirmed.
 
     The chosen trajectory is the confirmed one (at least confirm_samples
-    samples, moving at least min_ball_speed) with the most samples. ``ball_estimate`` is its state now
-    (ESTIMATE_* layout) and ``prediction`` its batting time and point with
-    their uncertainty (PREDICTION_* layout, line 18); both are zero
+    samples, moving at least min_ball_speed) with the most samples.
+    ``ball_estimate`` is its state now (ESTIMATE_* layout) and
+    ``prediction`` its batting time and point with their uncertainty
+    (PREDICTION_* layout, line 18); both are zero
     (invalid) while no trajectory is confirmed. The prediction is worked
     out when a consumer evaluates it, for the chosen trajectory only.
     """

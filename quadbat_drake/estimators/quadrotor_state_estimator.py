@@ -3,7 +3,11 @@
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from quadbat_drake.scenario import EstimatorParams, MocapParams, QuadrotorParams
+from quadbat_drake.scenario import (
+    EstimatorParams,
+    MocapParams,
+    QuadrotorParams,
+)
 from quadbat_drake.sensors.mocap_sensor import POSE, POSE_TIME, POSE_VALID
 
 _AXES = 6  # x, y, z, phi, theta, psi

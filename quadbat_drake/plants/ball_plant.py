@@ -99,7 +99,8 @@ class BallPlant(LeafSystem):
         self.impact_port = self.DeclareStateOutputPort(
             "impact", DiscreteStateIndex(self._impact_index))
         self._witness = self.MakeWitnessFunction(
-            "ball reaches racket", WitnessFunctionDirection.kPositiveThenNonPositive,
+            "ball reaches racket",
+            WitnessFunctionDirection.kPositiveThenNonPositive,
             self._contact_witness, UnrestrictedUpdateEvent(self._on_impact))
         # Drake only sees sign changes between step ends, and a step can
         # carry the ball into the disc's cylinder and out again; the gap

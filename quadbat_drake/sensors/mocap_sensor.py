@@ -5,7 +5,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, DiscreteStateIndex, LeafSystem
+from pydrake.systems.framework import (
+    BasicVector,
+    DiscreteStateIndex,
+    LeafSystem,
+)
 
 from quadbat_drake.scenario import MocapParams
 
