@@ -44,11 +44,18 @@ def default_run():
 
 
 @pytest.fixture(scope="module")
-def infeasible_metrics():
-    """Metrics of a run whose planner gives up: no tilt is allowed."""
+def infeasible_run():
+    """A run in the default (real) conditions whose planner gives up: no
+    tilt is allowed. The run and its metrics."""
     scenario = load_scenario()
     scenario.controller.max_tilt = 0.01
-    return compute_metrics(simulate(scenario=scenario))
+    result = simulate(scenario=scenario)
+    return result, compute_metrics(result)
+
+
+@pytest.fixture(scope="module")
+def infeasible_metrics(infeasible_run):
+    return infeasible_run[1]
 
 
 # --- closest_approach -------------------------------------------------------
@@ -202,18 +209,31 @@ def test_max_tilt_and_racket_offset(default_run):
 
 # --- failures ---------------------------------------------------------------
 
-def test_planner_failure_is_recorded(infeasible_metrics):
+def test_planner_failure_is_recorded(infeasible_run):
     """With a tilt limit no reference can meet, the planner never commits:
     no hit, the failure names the limit, and every batting metric is
-    None."""
-    metrics = infeasible_metrics
+    None. The quadrotor hovers where it started: its reference is the
+    initial hover all along, it stays within 1 cm horizontally and 2 cm in
+    all, and ends within 1 cm. (Measured: 3.1 mm horizontally, 9.9 mm in
+    all, 6.8 mm at the end, mostly in z: the motors spin up faster than
+    down (12.5 vs 25 ms), so the noise of the thrust commands raises the
+    mean thrust. With the true state fed back it hovers exactly.)"""
+    result, metrics = infeasible_run
     assert metrics["hit"] is False
     assert "controller.max_tilt" in metrics["failure"]
     assert metrics["aiming_error"] == dict(x=None, y=None, z=None, norm=None)
     for key in ("final_state_error", "batting_time", "planning_latency",
                 "return_start_latency", "return_time", "racket_offset"):
         assert metrics[key] is None, key
-    # It hovers where it started.
+    assert result.planner.phase == "hover"
+    start = np.asarray(result.scenario.quadrotor.initial_position)
+    hover = np.array([start[0], 0.0, start[1], 0.0, start[2], 0.0, 0.0, 0.0])
+    np.testing.assert_array_equal(
+        result.logs["reference"],
+        np.tile(hover, (len(result.logs["time"]), 1)))
+    offset = result.logs["quadrotor_state"][:, :3] - start
+    assert np.linalg.norm(offset[:, :2], axis=1).max() < 0.01
+    assert np.linalg.norm(offset, axis=1).max() < 0.02
     assert metrics["home_error"] < 0.01
 
 
@@ -237,6 +257,27 @@ def test_racket_miss_is_recorded(default_run):
     assert metrics["final_state_error"]["x"] == pytest.approx(
         x_at_plan - terminal.position[0], abs=1e-12)
     assert impact[IMPACT_COUNT] == 0
+
+
+def test_a_second_impact_does_not_replace_the_bat(default_run):
+    """The ball's impact record holds its last impact; when the batted ball
+    falls back onto the racket (the target is above home), the batting
+    metrics still come from the first impact, the bat."""
+    result, metrics = default_run
+    assert result.impact[IMPACT_COUNT] == 1
+    second = result.impact.copy()
+    second[IMPACT_COUNT] = 2
+    second[IMPACT_TIME] = 3.0
+    second[2:] = 0.01  # another contact point and velocities
+    logs = dict(result.logs)
+    logs["impact"] = result.logs["impact"].copy()
+    logs["impact"][logs["time"] >= 3.0] = second
+    bounced = compute_metrics(dataclasses.replace(result, impact=second,
+                                                  logs=logs))
+    for key in ("hit", "aiming_error", "final_state_error", "batting_time",
+                "racket_offset", "return_start_latency", "return_time"):
+        assert bounced[key] == metrics[key], key
+    assert "failure" not in bounced
 
 
 # --- _return_time -----------------------------------------------------------

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH
+from quadbat_drake.simulation import LOGGED
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 METRICS_KEYS = {"hit", "aiming_error", "final_state_error", "batting_time",
@@ -81,6 +82,16 @@ def test_simulate_writes_metrics_and_log(explicit_run):
         assert log["reference"].shape == (n, 8)
         np.testing.assert_array_equal(log["ball_state"][0, :3],
                                       scenario["ball"]["initial_position"])
+        # The default scenario is in real conditions: every LOGGED signal
+        # is there, those with their own rate with their own times.
+        own = {name for name, (_, _, rate) in LOGGED.items() if rate}
+        assert set(log.files) == ({"time", *LOGGED}
+                                  | {f"{name}_time" for name in own})
+        for name, (_, _, rate) in LOGGED.items():
+            rows = (n if rate is None
+                    else round(scenario["duration"] * rate) + 1)
+            assert log[name].shape[0] == rows, name
+        assert log["estimated_state"].shape == (n, 12)
     assert not list(out.glob("*.png"))
 
 
@@ -209,7 +220,8 @@ def test_render_diagram(tmp_path):
     root = ElementTree.parse(svg_path).getroot()
     assert root.tag == "{http://www.w3.org/2000/svg}svg"
     for name in ("quadrotor", "ball", "stabilizer", "lqr", "planner",
-                 "quadrotor_state_logger"):
+                 "quadrotor_state_logger", "mocap", "estimator",
+                 "ball_tracker", "smith_predictor", "radio_link"):
         assert f"name={name}" in dot, name
         assert name in svg, name
 

@@ -4,20 +4,34 @@ import dataclasses
 
 import numpy as np
 import pytest
+from pydrake.systems.primitives import DiscreteTimeDelay_
 
+from quadbat_drake.control.smith_predictor import SmithPredictor
+from quadbat_drake.estimators.ball_tracker import (
+    ESTIMATE_SIZE,
+    ESTIMATE_VALID,
+    PREDICTION_SIZE,
+    BallTracker,
+)
+from quadbat_drake.estimators.perfect_ball_tracker import PerfectBallTracker
+from quadbat_drake.estimators.quadrotor_state_estimator import (
+    QuadrotorStateEstimator,
+)
 from quadbat_drake.metrics import (
     HOME_TOLERANCE,
     PAPER_TABLE_1,
     compute_metrics,
 )
-from quadbat_drake.plants.ball_plant import IMPACT_COUNT
+from quadbat_drake.plants.ball_plant import IMPACT_COUNT, IMPACT_TIME
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     load_scenario,
     with_perfect_sensing,
 )
+from quadbat_drake.sensors.mocap_sensor import MocapSensor
 from quadbat_drake.simulation import (
     LOGGED,
+    link_delay_steps,
     make_batting_diagram,
     make_simulator,
     run,
@@ -54,6 +68,26 @@ def default_run(scenario, diagram):
     return result, compute_metrics(result)
 
 
+@pytest.fixture(scope="module")
+def real_scenario():
+    """The default scenario: the paper's experiment in real flight
+    conditions (mocap noise and latency, radio delay, Smith predictor, ball
+    tracker in the loop)."""
+    return load_scenario()
+
+
+@pytest.fixture(scope="module")
+def real_diagram(real_scenario):
+    return make_batting_diagram(real_scenario)
+
+
+@pytest.fixture(scope="module")
+def real_run(real_scenario, real_diagram):
+    """The default scenario flown once, with its metrics."""
+    result = run(real_diagram, real_scenario)
+    return result, compute_metrics(result)
+
+
 # --- structure --------------------------------------------------------------
 
 def _connections(diagram):
@@ -67,27 +101,160 @@ def _connections(diagram):
     return connections
 
 
-def test_diagram_systems(diagram):
-    """The diagram is "batting" and holds the plants, controllers, planner
-    and one "<name>_logger" per LOGGED signal."""
+# Systems other than the loggers, and every connection between them (input
+# -> output, by name), of the two diagrams.
+PERFECT_SYSTEMS = {"quadrotor", "ball", "ball_tracker", "planner", "lqr",
+                   "stabilizer"}
+REAL_SYSTEMS = PERFECT_SYSTEMS | {"mocap", "estimator", "smith_predictor",
+                                  "radio_link"}
+PERFECT_CONNECTIONS = {
+    ("ball", "quadrotor_state"): ("quadrotor", "state"),
+    ("ball_tracker", "ball_state"): ("ball", "state"),
+    ("planner", "quadrotor_state"): ("quadrotor", "state"),
+    ("planner", "ball_estimate"): ("ball_tracker", "ball_estimate"),
+    ("planner", "prediction"): ("ball_tracker", "prediction"),
+    ("lqr", "quadrotor_state"): ("quadrotor", "state"),
+    ("lqr", "reference"): ("planner", "reference"),
+    ("lqr", "feedforward"): ("planner", "feedforward"),
+    ("lqr", "time_to_go"): ("planner", "time_to_go"),
+    ("stabilizer", "command"): ("lqr", "command"),
+    ("stabilizer", "quadrotor_state"): ("quadrotor", "state"),
+    ("quadrotor", "control"): ("stabilizer", "control"),
+}
+REAL_CONNECTIONS = {  # without mocap latency lines
+    # The racket is wherever the true quadrotor is; so is the on-board
+    # stabiliser's IMU state.
+    ("ball", "quadrotor_state"): ("quadrotor", "state"),
+    ("stabilizer", "quadrotor_state"): ("quadrotor", "state"),
+    ("quadrotor", "control"): ("stabilizer", "control"),
+    # Mocap sees the true bodies.
+    ("mocap", "quadrotor_state"): ("quadrotor", "state"),
+    ("mocap", "ball_state"): ("ball", "state"),
+    ("estimator", "quadrotor_pose"): ("mocap", "quadrotor_pose"),
+    ("ball_tracker", "points"): ("mocap", "points"),
+    # The ground station uses estimates only.
+    ("planner", "quadrotor_state"): ("estimator", "estimated_state"),
+    ("planner", "ball_estimate"): ("ball_tracker", "ball_estimate"),
+    ("planner", "prediction"): ("ball_tracker", "prediction"),
+    ("smith_predictor", "measured_state"): ("estimator", "estimated_state"),
+    ("smith_predictor", "command"): ("lqr", "command"),
+    ("lqr", "quadrotor_state"): ("smith_predictor", "predicted_state"),
+    ("lqr", "reference"): ("planner", "reference"),
+    ("lqr", "feedforward"): ("planner", "feedforward"),
+    ("lqr", "time_to_go"): ("planner", "time_to_go"),
+    # The command crosses the radio link.
+    ("radio_link", "u"): ("lqr", "command"),
+    ("stabilizer", "command"): ("radio_link", "delayed_u"),
+}
+# The mocap latency lines, each inserted between a mocap output and its
+# reader: line -> (mocap port, reading system, its input port). Which lines
+# a latency needs (the samplers add a frame of their own) and their lengths
+# are simulation.py's business, checked end to end by tests/test_delays.py.
+LATENCY_LINES = {
+    "mocap_latency_pose": ("quadrotor_pose", "estimator", "quadrotor_pose"),
+    "mocap_latency_points": ("points", "ball_tracker", "points"),
+}
+# name -> (diagram fixture, real conditions, latency lines it must have;
+# None: the ones it has).
+DIAGRAMS = {"perfect": ("diagram", False, ()),
+            "real": ("real_diagram", True, None),
+            "real_3_frame_latency": ("latency_diagram", True,
+                                     tuple(LATENCY_LINES))}
+
+
+def _expected_structure(diagram, real, lines):
+    """(systems, connections) the diagram must have."""
+    if not real:
+        return PERFECT_SYSTEMS, PERFECT_CONNECTIONS
+    if lines is None:
+        lines = [line for line in LATENCY_LINES
+                 if diagram.HasSubsystemNamed(line)]
+    systems, connections = REAL_SYSTEMS | set(lines), dict(REAL_CONNECTIONS)
+    for line in lines:
+        mocap_port, reader, reader_port = LATENCY_LINES[line]
+        connections[(line, "u")] = ("mocap", mocap_port)
+        connections[(reader, reader_port)] = (line, "delayed_u")
+    return systems, connections
+
+
+def _logged_in(systems):
+    """The LOGGED names whose system is among `systems`."""
+    return {name for name, (system, _, _) in LOGGED.items()
+            if system in systems}
+
+
+@pytest.fixture(scope="module")
+def latency_diagram(real_scenario):
+    """Real conditions with 15 ms (3 frames) of mocap latency."""
+    return make_batting_diagram(dataclasses.replace(
+        real_scenario, mocap=dataclasses.replace(real_scenario.mocap,
+                                                 latency=0.015)))
+
+
+@pytest.mark.parametrize("which", DIAGRAMS)
+def test_diagram_systems(request, which):
+    """The diagram is "batting" and holds exactly the plants, sensing,
+    planner and controllers of its conditions, and one "<name>_logger" per
+    LOGGED signal whose system is there."""
+    fixture, real, lines = DIAGRAMS[which]
+    diagram = request.getfixturevalue(fixture)
+    systems, _ = _expected_structure(diagram, real, lines)
     assert diagram.get_name() == "batting"
     names = {system.get_name() for system in diagram.GetSystems()}
-    assert {"quadrotor", "ball", "stabilizer", "lqr", "planner"} <= names
-    assert {f"{name}_logger" for name in LOGGED} <= names
+    loggers = {name for name in names if name.endswith("_logger")}
+    assert names - loggers == systems
+    assert loggers == {f"{name}_logger" for name in _logged_in(systems)}
 
 
-def test_diagram_connections(diagram):
-    """The control chain planner -> lqr -> stabilizer -> quadrotor, the
-    ball's racket input and each logger are wired by port name."""
+def test_perfect_sensing_diagram_feeds_back_the_true_state(diagram):
+    """mocap.enabled false: the perfect tracker, no estimator, no Smith
+    predictor, no radio link, and so no logs of their signals."""
+    assert isinstance(diagram.GetSubsystemByName("ball_tracker"),
+                      PerfectBallTracker)
+    for absent in ("mocap", "estimator", "smith_predictor", "radio_link"):
+        assert not diagram.HasSubsystemNamed(absent), absent
+    assert not diagram.HasSubsystemNamed("estimated_state_logger")
+    assert not diagram.HasSubsystemNamed("predicted_state_logger")
+
+
+@pytest.mark.parametrize("which", ["real", "real_3_frame_latency"])
+def test_real_diagram_system_types(request, real_scenario, which):
+    """Real conditions fly the sensor, the estimator, the ball tracker
+    (Algorithm 1), the Smith predictor and the radio delay line, whose
+    length is the one the initial conditions fill."""
+    d = request.getfixturevalue(DIAGRAMS[which][0])
+    delay_line = DiscreteTimeDelay_[float]
+    for name, cls in (("mocap", MocapSensor),
+                      ("estimator", QuadrotorStateEstimator),
+                      ("ball_tracker", BallTracker),
+                      ("smith_predictor", SmithPredictor),
+                      ("radio_link", delay_line),
+                      *((line, delay_line) for line in LATENCY_LINES
+                        if d.HasSubsystemNamed(line))):
+        assert isinstance(d.GetSubsystemByName(name), cls), name
+    link = d.GetSubsystemByName("radio_link")
+    # A delay line of N steps holds N + 1 samples.
+    assert (link.GetMyContextFromRoot(d.CreateDefaultContext())
+            .get_discrete_state_vector().size()
+            == 3 * (link_delay_steps(real_scenario) + 1))
+
+
+@pytest.mark.parametrize("which", DIAGRAMS)
+def test_diagram_connections(request, which):
+    """Every input is wired as its conditions say, by port name, and each
+    logger to its LOGGED port."""
+    fixture, real, lines = DIAGRAMS[which]
+    diagram = request.getfixturevalue(fixture)
+    systems, expected = _expected_structure(diagram, real, lines)
     connections = _connections(diagram)
-    assert connections[("stabilizer", "command")] == ("lqr", "command")
-    assert connections[("quadrotor", "control")] == ("stabilizer", "control")
-    for port in ("reference", "feedforward", "time_to_go"):
-        assert connections[("lqr", port)] == ("planner", port)
-    # The racket is wherever the true quadrotor is.
-    assert connections[("ball", "quadrotor_state")] == ("quadrotor", "state")
-    for name, source in LOGGED.items():
-        assert connections[(f"{name}_logger", "data")] == source
+    wiring = {key: source for key, source in connections.items()
+              if not key[0].endswith("_logger")}
+    assert wiring == expected
+    logged = _logged_in(systems)
+    assert len(connections) == len(expected) + len(logged)
+    for name in logged:
+        system, port, _ = LOGGED[name]
+        assert connections[(f"{name}_logger", "data")] == (system, port)
 
 
 # --- the paper's experiment -------------------------------------------------
@@ -149,6 +316,17 @@ def _assert_same_logs(a, b):
                                       err_msg=name)
 
 
+def _assert_same_planner(a, b):
+    """The planners' end states agree: events, replans and the plan."""
+    for field in ("phase", "plan_time", "replan_time", "replans",
+                  "return_time", "failure"):
+        assert getattr(a, field) == getattr(b, field), field
+    for field in ("time", "position", "normal", "phi", "theta"):
+        np.testing.assert_array_equal(getattr(a.terminal, field),
+                                      getattr(b.terminal, field),
+                                      err_msg=field)
+
+
 def test_runs_are_bit_identical(scenario, default_run):
     """A fresh diagram flies exactly the same run again."""
     result, _ = default_run
@@ -203,24 +381,42 @@ def test_paper_preset_misses(scenario):
 
 # --- logs -------------------------------------------------------------------
 
-def test_logs_are_uniformly_sampled(default_run):
-    """Every signal is sampled at simulation.log_rate from 0 s to the end,
-    with the documented sizes."""
-    result, _ = default_run
-    rate = result.scenario.simulation.log_rate
-    assert rate >= 200.0
+# Width of each LOGGED signal.
+LOG_SIZES = {"quadrotor_state": 12, "rotor_thrusts": 4, "ball_state": 6,
+             "impact": 12, "reference": 8, "feedforward": 3, "command": 3,
+             "control": 4, "estimated_state": 12, "predicted_state": 12,
+             "ball_estimate": ESTIMATE_SIZE, "prediction": PREDICTION_SIZE}
+RUNS = {"perfect": ("default_run", PERFECT_SYSTEMS),
+        "real": ("real_run", REAL_SYSTEMS)}
+
+
+@pytest.mark.parametrize("which", RUNS)
+def test_logs_are_uniformly_sampled(request, which):
+    """Each signal whose system is in the diagram is logged from 0 s to the
+    end at its rate (simulation.log_rate, times in "time"; or its own, times
+    in "<name>_time"), with its documented width."""
+    fixture, systems = RUNS[which]
+    result, _ = request.getfixturevalue(fixture)
+    assert LOG_SIZES.keys() == LOGGED.keys()
+    log_rate = result.scenario.simulation.log_rate
+    assert log_rate >= 200.0
+    duration = result.scenario.duration
     logs = result.logs
-    t = logs["time"]
-    n = round(result.scenario.duration * rate) + 1
-    assert t.shape == (n,)
-    assert t[0] == 0.0
-    assert t[-1] == pytest.approx(result.scenario.duration)
-    np.testing.assert_allclose(np.diff(t), 1.0 / rate, rtol=1e-9)
-    assert logs["quadrotor_state"].shape == (n, 12)
-    assert logs["ball_state"].shape == (n, 6)
-    assert logs["reference"].shape == (n, 8)
-    for name in LOGGED:
-        assert logs[name].shape[0] == n, name
+    present = _logged_in(systems)
+    own_rate = {name for name in present if LOGGED[name][2] is not None}
+    assert own_rate == {"ball_estimate", "prediction"}
+    assert logs.keys() == present | {"time"} | {
+        f"{name}_time" for name in own_rate}
+    for name in present:
+        rate = LOGGED[name][2] or log_rate
+        t = logs[f"{name}_time" if name in own_rate else "time"]
+        n = round(duration * rate) + 1
+        assert t.shape == (n,), name
+        assert t[0] == 0.0, name
+        assert t[-1] == pytest.approx(duration), name
+        np.testing.assert_allclose(np.diff(t), 1.0 / rate, rtol=1e-9,
+                                   err_msg=name)
+        assert logs[name].shape == (n, LOG_SIZES[name]), name
 
 
 def test_logs_start_at_the_initial_state(default_run):
@@ -233,3 +429,137 @@ def test_logs_start_at_the_initial_state(default_run):
     np.testing.assert_array_equal(result.logs["ball_state"][0],
                                   [*s.ball.initial_position,
                                    *s.ball.initial_velocity])
+
+
+# --- real flight conditions -------------------------------------------------
+
+def test_real_conditions_bat_like_the_paper(real_scenario, real_diagram,
+                                            real_run):
+    """The default scenario (mocap noise 0.5 mm, 30 ms radio delay, Smith
+    predictor on, ball tracker in the loop): a hit, aiming error within
+    10 cm, every final-state error within Table 1. Measured (seed 0):
+    aiming error (-0.008, 0.065, -0.008) m, norm 0.066 m; final-state
+    errors x 0.0004, y -0.004, z 0.017 m, vx -0.008, vy -0.004, vz 0.010
+    m/s, theta -0.0005, phi -0.0085 rad (Table 1: 0.01); the bat 3 ms
+    before the planned T, and a second impact at 2.01 s when the ball
+    falls back onto the racket."""
+    s = real_scenario
+    assert s.mocap.enabled
+    assert s.mocap.position_noise == 0.0005
+    assert s.link.delay == 0.03
+    assert s.controller.smith_predictor
+    assert isinstance(real_diagram.GetSubsystemByName("ball_tracker"),
+                      BallTracker)
+    result, metrics = real_run
+    assert metrics["hit"] is True
+    assert "failure" not in metrics
+    # The first impact is the bat, at the planned time (the batted ball may
+    # then fall back onto the racket at home, under the target).
+    assert result.impact[IMPACT_COUNT] >= 1
+    assert metrics["batting_time"] == pytest.approx(
+        result.planner.terminal.time, abs=0.01)
+    assert metrics["aiming_error"]["norm"] <= 0.10
+    for key, paper in PAPER_TABLE_1["final_state_error"].items():
+        assert abs(metrics["final_state_error"][key]) <= paper, key
+
+
+def test_real_planning_latency(real_scenario, real_run, default_run):
+    """t_a is measured from the throw (t = 0, where the ball leaves its
+    initial position): the tracker needs estimator.confirm_samples mocap
+    frames before it predicts, so the first plan comes later than with the
+    true ball state (at 0 s), but within the paper's 0.1 s. Measured:
+    0.08 s, the first planner tick after the ball estimate is valid
+    (0.07 s)."""
+    result, metrics = real_run
+    s = result.scenario
+    np.testing.assert_array_equal(result.logs["ball_state"][0, :3],
+                                  real_scenario.ball.initial_position)
+    t_a = metrics["planning_latency"]
+    assert t_a == result.planner.plan_time
+    assert s.estimator.confirm_samples / s.mocap.rate <= t_a
+    assert t_a < PAPER_TABLE_1["planning_latency"]
+    assert default_run[0].planner.plan_time == 0.0
+    # On the planner's (link rate) tick grid.
+    assert t_a * s.link.rate == pytest.approx(round(t_a * s.link.rate))
+    # No trajectory is confirmed at the throw; one is when the plan is made.
+    estimate, times = (result.logs["ball_estimate"],
+                       result.logs["ball_estimate_time"])
+    assert estimate[0, ESTIMATE_VALID] == 0.0
+    assert estimate[np.argmin(np.abs(times - t_a)), ESTIMATE_VALID] == 1.0
+
+
+def test_real_runs_are_bit_identical(real_scenario, real_run):
+    """With noise on, a fresh diagram with the same scenario and seed flies
+    exactly the same run again."""
+    result, _ = real_run
+    again = simulate(scenario=real_scenario)
+    _assert_same_logs(result, again)
+    np.testing.assert_array_equal(again.impact, result.impact)
+    _assert_same_planner(again.planner, result.planner)
+
+
+def test_another_seed_changes_the_noise(real_scenario, real_run):
+    """Another seed draws other mocap noise: the state estimates differ by
+    noise-sized amounts already while hovering before the first plan
+    (measured: up to 3.1 mm), while the throw, and so the ball's flight up
+    to the impact, is the same (to the integrator's rounding: measured
+    9e-12 m). The other seed still hits."""
+    result, _ = real_run
+    other = simulate(scenario=dataclasses.replace(
+        real_scenario, seed=real_scenario.seed + 1))
+    t = result.logs["time"]
+    hover = t < result.planner.plan_time
+    difference = np.abs(other.logs["estimated_state"][hover, :3]
+                        - result.logs["estimated_state"][hover, :3]).max()
+    assert 1e-4 < difference < 0.01
+    before = t < min(result.impact[IMPACT_TIME], other.impact[IMPACT_TIME])
+    np.testing.assert_allclose(other.logs["ball_state"][before],
+                               result.logs["ball_state"][before], rtol=0,
+                               atol=1e-9)
+    assert other.impact[IMPACT_COUNT] == 1
+
+
+def test_second_simulator_on_the_same_real_diagram(real_scenario,
+                                                   real_diagram, real_run):
+    """A second Simulator on the real-conditions diagram already flown
+    gives the same result bit for bit: the noise streams, delay lines,
+    filters and tracker keep no state outside the Context."""
+    result, _ = real_run
+    second = run(real_diagram, real_scenario)
+    _assert_same_logs(result, second)
+    np.testing.assert_array_equal(second.impact, result.impact)
+    _assert_same_planner(second.planner, result.planner)
+
+
+@pytest.mark.parametrize("path", TABLE_2_SCENARIOS,
+                         ids=[p.stem for p in TABLE_2_SCENARIOS])
+def test_table_2_targets_in_real_conditions(path):
+    """Under the default (real) conditions each Table 2 target is hit with
+    each aiming-error component within 15 cm. Measured (x, y, z) m, seed 0:
+    x* = -1.0: (0.070, 0.077, -0.033); -0.5: (0.018, 0.064, -0.012);
+    0.5: (-0.014, 0.065, -0.010); 1.0: (-0.023, 0.063, -0.014)."""
+    scenario = load_scenario(path)
+    assert scenario.mocap.enabled and scenario.link.delay > 0
+    assert scenario.controller.smith_predictor
+    metrics = compute_metrics(simulate(scenario=scenario))
+    assert metrics["hit"] is True
+    for key in ("x", "y", "z"):
+        assert abs(metrics["aiming_error"][key]) <= 0.15, key
+
+
+@pytest.mark.parametrize("which", RUNS)
+def test_commands_are_finite_and_within_limits(request, which):
+    """Throughout the run the LQR's command is finite with thrust in
+    [0, 4 max_rotor_thrust] and |phi_d|, |theta_d| <= max_tilt, and the
+    stabiliser's control is finite. Measured (real conditions): thrust
+    5.4 to 7.4 N, tilt up to 0.24 rad."""
+    fixture, _ = RUNS[which]
+    result, _ = request.getfixturevalue(fixture)
+    command, control = result.logs["command"], result.logs["control"]
+    assert np.isfinite(command).all()
+    assert np.isfinite(control).all()
+    max_thrust = 4 * result.scenario.quadrotor.max_rotor_thrust
+    assert (command[:, 0] >= 0.0).all()
+    assert (command[:, 0] <= max_thrust).all()
+    assert (np.abs(command[:, 1:]) <= result.scenario.controller.max_tilt
+            ).all()
