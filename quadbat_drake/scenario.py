@@ -341,7 +341,11 @@ def _check_type(value, tp, path: str) -> None:
     elif tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ScenarioError(f"{path}: expected a number, got {value!r}")
-        if not math.isfinite(value):
+        try:
+            finite = math.isfinite(value)
+        except OverflowError:  # an integer beyond the float range
+            finite = False
+        if not finite:
             raise ScenarioError(f"{path}: must be finite, got {value!r}")
     elif tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
@@ -430,6 +434,9 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     except OSError as e:
         raise ScenarioError(f"{path}: cannot read scenario file "
                             f"({e.strerror})") from None
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"{path}: invalid YAML (not UTF-8 text at byte "
+                            f"{e.start})") from None
     return scenario_from_yaml(text, source=str(path))
 
 

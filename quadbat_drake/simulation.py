@@ -109,17 +109,21 @@ def _add_sensing(builder, scenario, quadrotor, ball):
                     mocap.GetInputPort("ball_state"))
     pose, points = (mocap.GetOutputPort("quadrotor_pose"),
                     mocap.GetOutputPort("points"))
-    # The estimator samples the sensor one frame late by itself; the point
-    # delay line, an unrestricted update like the sensor's, adds one more.
+    # The sensor's capture is an unrestricted update, which Drake applies
+    # before the discrete ones: the pose delay line latches the new frame
+    # and the estimator, sampling the line, sees it one frame late (frames
+    # - 1 steps, zero for one frame). The tracker and the point delay line
+    # are unrestricted updates like the sensor's: each sees its input one
+    # frame late (frames - 2 steps; none for one frame).
     frames = mocap_latency_frames(scenario)
     period = 1.0 / scenario.mocap.rate
-    if frames > 1:
+    if frames > 0:
         pose_delay = builder.AddNamedSystem(
             "mocap_latency_pose",
             DiscreteTimeDelay(period, frames - 1, POSE_SIZE))
         builder.Connect(pose, pose_delay.get_input_port())
         pose = pose_delay.get_output_port()
-    if frames > 2:
+    if frames > 1:
         points_delay = builder.AddNamedSystem(
             "mocap_latency_points", DiscreteTimeDelay(
                 period, frames - 2, AbstractValue.Make(

@@ -2,7 +2,8 @@
 on the shipped throw, its failures, check_feasible, and the BattingPlanner
 system (ports, state, ticks at the link rate, planning from the ball
 tracker's estimate and prediction, the preview, replanning, the switch to
-the return, hovering on an infeasible task, the feed-forward lead)."""
+the return (the bat, the batting time passed with no ball still coming,
+the extension), hovering on an infeasible task, the feed-forward lead)."""
 
 import dataclasses
 import re
@@ -860,23 +861,134 @@ def test_rising_ball_far_away_or_early_is_no_bat(plan):
     _advance(planner, context, 1.095, 1.145)
     assert planner.planner_state(context).phase == BATTING
 
+    assert 1.145 < plan[0].time  # all before the batting time
     early = plan[0].time - TAU - 0.1
     planner, context = _batting_context(plan, q, ball)
     _advance(planner, context, early - 0.05, early)
     assert planner.planner_state(context).phase == BATTING
 
 
-def test_missed_ball_returns_after_the_extension(plan):
-    """With no bat (the ball still far and falling), the planner keeps
-    batting until T + EXTENSION and returns at the first tick after it."""
-    terminal, _ = plan
-    q, _ = _at_bat(plan)
-    falling = np.array([2.0, 2.0, 0.3, 0.0, 0.0, -3.0])
-    planner, context = _batting_context(plan, q, falling)
-    last = terminal.time + EXTENSION
-    _advance(planner, context, terminal.time, last - 0.001)
-    assert planner.planner_state(context).phase == BATTING
-    _advance(planner, context, last - 0.001, last + PERIOD + 0.001)
+def _ticks_after(time):
+    """The first planner tick strictly after `time` s (kept well clear of
+    it, so the tick is unambiguous)."""
+    tick = (np.floor(time / PERIOD) + 1) * PERIOD
+    assert tick - PERIOD < time - 1e-9 and tick > time + 1e-9
+    return tick
+
+
+def _assert_returning_from(planner, context, tick, q):
+    """The planner switched to the return at `tick`, from state `q`."""
     state = planner.planner_state(context)
     assert state.phase == RETURNING
-    assert last < state.return_time <= last + PERIOD
+    assert state.return_time == pytest.approx(tick, abs=1e-9)
+    ref = state.reference
+    np.testing.assert_allclose(ref.position.value(state.return_time).ravel(),
+                               q[:3], atol=1e-12)
+    np.testing.assert_allclose(ref.velocity.value(state.return_time).ravel(),
+                               q[6:9], atol=1e-12)
+    end = state.return_time + SCENARIO.controller.return_duration
+    np.testing.assert_allclose(ref.position.value(end).ravel(),
+                               QUAD.home_position, atol=1e-9)
+    assert planner.GetOutputPort("time_to_go").Eval(context)[0] == -1.0
+
+
+def _coming(q, offset):
+    """A ball `offset` (m) from the quadrotor, falling at 2 m/s."""
+    return np.concatenate([q[:3] + offset, [0.0, 0.0, -2.0]])
+
+
+# Balls past T that do not hold the return back, and what they show.
+_NOT_COMING = {
+    # Missed: falling, already below the quadrotor (and far from it).
+    "below": lambda q: (np.array([2.0, 2.0, 0.3, 0.0, 0.0, -3.0]), True),
+    # Falling just below the quadrotor, within BAT_RANGE.
+    "just_below": lambda q: (_coming(q, [0.0, 0.0, -0.05]), True),
+    # Lost: the estimate is invalid (its state, still coming, is ignored).
+    "invalid": lambda q: (_coming(q, [0.5, 0.0, 0.4]), False),
+    # Rising beyond BAT_RANGE above it (not the bat, not coming either).
+    "rising_far": lambda q: (np.concatenate([q[:3] + [0.0, 0.0, 0.6],
+                                             [0.0, 0.0, 1.0]]), True),
+}
+
+
+@pytest.mark.parametrize("ball", list(_NOT_COMING))
+def test_past_the_batting_time_the_return_starts_unless_the_ball_is_coming(
+        plan, ball):
+    """No bat seen, and past T the ball is not (validly) seen coming down
+    above the quadrotor: below it, lost, or rising far away. The planner
+    keeps batting through the last tick before T and starts the return
+    at the first tick after T (not after T + EXTENSION), from the
+    quadrotor's state."""
+    terminal, _ = plan
+    q, _ = _at_bat(plan)
+    state, valid = _NOT_COMING[ball](q)
+    assert valid or state[5] < 0 and state[2] > q[2]
+    assert not valid or not (state[5] < 0 and state[2] > q[2])
+    planner, context = _batting_context(
+        plan, q, state, estimate=_estimate(state, valid=valid))
+    tick = _ticks_after(terminal.time)
+    _advance(planner, context, tick - 3.5 * PERIOD, tick - 0.5 * PERIOD)
+    assert planner.planner_state(context).phase == BATTING
+    _advance(planner, context, tick - 0.5 * PERIOD, tick + 0.5 * PERIOD)
+    _assert_returning_from(planner, context, tick, q)
+
+
+@pytest.mark.parametrize("offset", [[0.5, 0.0, 0.4], [0.0, 0.0, 0.1]],
+                         ids=["far", "within_bat_range"])
+def test_a_late_ball_coming_down_above_delays_the_return(plan, offset):
+    """A valid estimate of a ball still falling above the quadrotor (late:
+    far, or already within BAT_RANGE but not yet rising) keeps the planner
+    batting past T, through the last tick before T + EXTENSION; it
+    returns at the first tick after T + EXTENSION at the latest."""
+    terminal, _ = plan
+    q, _ = _at_bat(plan)
+    planner, context = _batting_context(plan, q, _coming(q, offset))
+    last = _ticks_after(terminal.time + EXTENSION)
+    _advance(planner, context, terminal.time - 0.5 * PERIOD,
+             last - 0.5 * PERIOD)
+    state = planner.planner_state(context)
+    assert state.phase == BATTING and state.return_time is None
+    _advance(planner, context, last - 0.5 * PERIOD, last + 0.5 * PERIOD)
+    _assert_returning_from(planner, context, last, q)
+
+
+@pytest.mark.parametrize("then", ["below", "batted", "invalid"])
+def test_a_late_ball_returns_when_it_passes_is_batted_or_is_lost(plan, then):
+    """A late ball coming down above the quadrotor holds the return past T
+    until the tick at which it is seen below the quadrotor, is batted
+    (rising within BAT_RANGE), or its estimate turns invalid: the return
+    starts at exactly that tick (here the third after T, before T +
+    EXTENSION)."""
+    terminal, _ = plan
+    q, batted = _at_bat(plan)
+    coming = _coming(q, [0.0, 0.0, 0.2])
+    planner, context = _batting_context(plan, q, coming)
+    tick = _ticks_after(terminal.time) + 2 * PERIOD
+    assert tick < terminal.time + EXTENSION
+    _advance(planner, context, terminal.time - 0.5 * PERIOD,
+             tick - 0.5 * PERIOD)
+    assert planner.planner_state(context).phase == BATTING
+    estimate = {
+        "below": _estimate(_coming(q, [0.0, 0.0, -0.02])),
+        "batted": _estimate(batted),
+        "invalid": _estimate(coming, valid=False),
+    }[then]
+    planner.ball_estimate_port.FixValue(context, estimate)
+    _advance(planner, context, tick - 0.5 * PERIOD, tick + 0.5 * PERIOD)
+    _assert_returning_from(planner, context, tick, q)
+
+
+def test_before_the_batting_time_only_the_bat_starts_the_return(plan):
+    """Before T, none of the past-T triggers counts: a ball below the
+    quadrotor, an invalid estimate, a ball rising far away leave the
+    planner batting through the last tick before T."""
+    terminal, _ = plan
+    q, _ = _at_bat(plan)
+    tick = _ticks_after(terminal.time)
+    for ball, make in _NOT_COMING.items():
+        state, valid = make(q)
+        planner, context = _batting_context(
+            plan, q, state, estimate=_estimate(state, valid=valid))
+        _advance(planner, context, terminal.time - TAU + 0.005,
+                 tick - 0.5 * PERIOD)
+        assert planner.planner_state(context).phase == BATTING, ball

@@ -1,28 +1,30 @@
 """The radio link and the mocap latency: Drake DiscreteTimeDelay blocks
-configured as simulation.py does, measured alone and in the batting
+measured alone, the same-instant ordering of Drake's updates that
+simulation.py compensates for, and the delays end to end in the batting
 diagram.
 
 What the measurements show (Drake 1.51.1):
 
 - Alone, DiscreteTimeDelay(T, N) delays its *samples* by exactly N T: over
   [kT, (k+1)T) the output is the input sampled at (k - N) T (the buffer
-  has N + 1 entries).
-- Anything that samples the delay's output at the same instants (a
-  LogVectorOutput at period T, or a discrete system at the same rate)
-  reads it before the delay's own update at that instant, so it sees
-  N + 1 samples.
-- In the same way, a delay whose input is another discrete system's state
-  output (the LQR's command) samples the value from before that system's
-  update at the same instant. In the batting diagram the radio link's
-  output therefore lags the LQR's command by link_delay_steps + 1 = 16
-  stabiliser periods (0.032 s, not link.delay = 0.03 s), and the
-  stabiliser applies it one period later still (0.034 s).
-- The mocap pose delay is discrete and the MocapSensor captures in an
-  unrestricted update (Drake applies those first), so the pose delay lags
-  the capture by exactly mocap_latency_frames frames. The PointFrame delay
-  is abstract, hence an unrestricted update simultaneous with the
-  sensor's: it latches the previous frame, so the points lag the capture
-  by one frame more than the pose (10 ms instead of 5 ms).
+  has N + 1 entries; N = 0 is a zero-order hold).
+- Drake computes all the discrete updates of one instant from the state
+  before any of them, so a discrete system sampling another discrete
+  system's state output at the same instants sees it one sample late.
+  Likewise for unrestricted updates among themselves. Unrestricted
+  updates are applied first, though: a discrete update sees the new
+  value of an unrestricted one at the same instant.
+- So in LQR -> radio link -> stabiliser (all discrete) the link adds one
+  sample and the stabiliser another: link_delay_steps = link.delay *
+  stabilizer_rate - 2, and the stabiliser applies an LQR command exactly
+  link.delay after the LQR computed it.
+- The MocapSensor captures in an unrestricted update. The pose delay line
+  (discrete) latches each new frame at once and the estimator (discrete)
+  reads the line one frame late: mocap_latency_frames - 1 steps. The
+  PointFrame delay line is abstract, hence unrestricted like the sensor's
+  capture and the tracker's update: each of them sees its input one frame
+  late, so that line has mocap_latency_frames - 2 steps (no line for one
+  frame).
 """
 
 import dataclasses
@@ -31,7 +33,12 @@ import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import (
+    BasicVector,
+    DiagramBuilder,
+    DiscreteStateIndex,
+    LeafSystem,
+)
 from pydrake.systems.primitives import (
     DiscreteTimeDelay,
     LogVectorOutput,
@@ -40,8 +47,19 @@ from pydrake.systems.primitives import (
 )
 from pydrake.trajectories import PiecewisePolynomial
 
-from quadbat_drake.scenario import GRAVITY, load_scenario
-from quadbat_drake.sensors.mocap_sensor import POSE_SIZE, POSE_TIME, PointFrame
+from quadbat_drake.scenario import (
+    GRAVITY,
+    ScenarioError,
+    load_scenario,
+    scenario_from_yaml,
+    validate,
+)
+from quadbat_drake.sensors.mocap_sensor import (
+    POSE_SIZE,
+    POSE_TIME,
+    POSE_VALID,
+    PointFrame,
+)
 from quadbat_drake.simulation import (
     link_delay_steps,
     make_batting_diagram,
@@ -49,15 +67,20 @@ from quadbat_drake.simulation import (
     mocap_latency_frames,
     resolve,
     set_initial_conditions,
+    smith_delay,
 )
 
 SCENARIO = resolve(load_scenario())
 HOVER = np.array([SCENARIO.quadrotor.mass * GRAVITY, 0.0, 0.0])
+STABILIZER_PERIOD = 1 / SCENARIO.controller.stabilizer_rate  # 2 ms
+FRAME = 1 / SCENARIO.mocap.rate  # 5 ms
 
 
 def _with(scenario, component, **changes):
-    return dataclasses.replace(scenario, **{component: dataclasses.replace(
-        getattr(scenario, component), **changes)})
+    """`scenario` with fields of one section replaced, validated."""
+    return validate(dataclasses.replace(scenario, **{
+        component: dataclasses.replace(getattr(scenario, component),
+                                       **changes)}))
 
 
 def _ramp(size, duration=1.0):
@@ -70,67 +93,156 @@ def _ramp(size, duration=1.0):
         offset, slope)
 
 
+# --- configuration -----------------------------------------------------------
+
 def test_delay_lengths_in_samples():
-    """The default scenario and the 0.02 s variant, at the 500 Hz
-    stabiliser rate and the 200 Hz mocap rate."""
+    """The delay lines are the configured delays less the samples the
+    updates' ordering adds: two stabiliser samples for the link (0.03 s:
+    15 - 2), none below that; whole mocap frames for the latency."""
     assert SCENARIO.controller.stabilizer_rate == 500.0
+    assert SCENARIO.mocap.rate == 200.0
     assert SCENARIO.link.delay == 0.03
-    assert link_delay_steps(SCENARIO) == 15
-    assert link_delay_steps(_with(SCENARIO, "link", delay=0.02)) == 10
-    assert mocap_latency_frames(SCENARIO) == 1
-    assert mocap_latency_frames(_with(SCENARIO, "mocap", latency=0.01)) == 2
+    assert SCENARIO.mocap.latency == 0.005
+    for delay, steps in ((0.03, 13), (0.02, 8), (0.06, 28), (0.004, 0)):
+        assert link_delay_steps(_with(SCENARIO, "link", delay=delay)) \
+            == steps
+    for latency, frames in ((0.005, 1), (0.01, 2), (0.015, 3)):
+        assert mocap_latency_frames(
+            _with(SCENARIO, "mocap", latency=latency)) == frames
 
 
-def test_batting_diagram_delays_are_configured_as_tested_here():
-    """The blocks measured below are built like the diagram's: period,
-    offset 0 and buffer length (N + 1 entries) match."""
-    diagram = make_batting_diagram(SCENARIO)
+def test_smith_delay_is_the_transport_delay():
+    """By default the Smith predictor's delay is link.delay, and the
+    stabiliser's 2 ms sampling without a link; smith.delay overrides."""
+    assert smith_delay(SCENARIO) == 0.03
+    assert smith_delay(_with(SCENARIO, "link", delay=0.02)) == 0.02
+    assert smith_delay(_with(SCENARIO, "link", delay=0.0)) \
+        == STABILIZER_PERIOD
+    assert smith_delay(_with(SCENARIO, "smith", delay=0.01)) == 0.01
+    assert smith_delay(_with(_with(SCENARIO, "link", delay=0.0), "smith",
+                             delay=0.0)) == 0.0
+
+
+@pytest.mark.parametrize("link_delay", [0.0, 0.004, 0.02, 0.03, 0.06])
+def test_radio_link_block(link_delay):
+    """The radio link exists whenever link.delay > 0 (also with no step
+    at 0.004 s) and feeds the stabiliser; without it the LQR does. Period
+    1/stabilizer_rate, offset 0, link_delay_steps + 1 entries of 3."""
+    scenario = _with(SCENARIO, "link", delay=link_delay)
+    diagram = make_batting_diagram(scenario)
+    connections = _connections(diagram)
+    if link_delay == 0:
+        assert not diagram.HasSubsystemNamed("radio_link")
+        assert connections[("stabilizer", "command")] == ("lqr", "command")
+        return
+    link = diagram.GetSubsystemByName("radio_link")
+    assert connections[("radio_link", "u")] == ("lqr", "command")
+    assert connections[("stabilizer", "command")] == \
+        ("radio_link", "delayed_u")
+    event = link.GetUniquePeriodicDiscreteUpdateAttribute()
+    assert event.period_sec() == pytest.approx(STABILIZER_PERIOD,
+                                               rel=1e-12)
+    assert event.offset_sec() == 0.0
+    assert link.get_input_port().size() == 3
+    state = link.GetMyContextFromRoot(diagram.CreateDefaultContext()) \
+        .get_discrete_state(0)
+    assert state.size() == (link_delay_steps(scenario) + 1) * 3
+
+
+@pytest.mark.parametrize("latency", [0.005, 0.01, 0.015])
+def test_mocap_latency_blocks(latency):
+    """The pose delay line (discrete, frames - 1 steps, at 5 ms a
+    zero-order hold) always feeds the estimator; the PointFrame line
+    (abstract: N + 1 frames and the index of the oldest, no discrete
+    state; frames - 2 steps) feeds the tracker from two frames up, the
+    sensor itself at one. Both at the mocap rate, offset 0."""
+    scenario = _with(SCENARIO, "mocap", latency=latency)
+    frames = mocap_latency_frames(scenario)
+    diagram = make_batting_diagram(scenario)
     context = diagram.CreateDefaultContext()
-    expected = {
-        "radio_link": (1 / SCENARIO.controller.stabilizer_rate,
-                       link_delay_steps(SCENARIO)),
-        "mocap_latency_pose": (1 / SCENARIO.mocap.rate,
-                               mocap_latency_frames(SCENARIO)),
-    }
-    for name, (period, steps) in expected.items():
-        block = diagram.GetSubsystemByName(name)
-        event = block.GetUniquePeriodicDiscreteUpdateAttribute()
-        assert event.period_sec() == pytest.approx(period, rel=1e-12)
-        assert event.offset_sec() == 0.0
-        size = block.get_input_port().size()
-        state = block.GetMyContextFromRoot(context).get_discrete_state(0)
-        assert state.size() == (steps + 1) * size
-    assert diagram.GetSubsystemByName("radio_link").get_input_port() \
-        .size() == 3
+    connections = _connections(diagram)
+
+    pose = diagram.GetSubsystemByName("mocap_latency_pose")
+    assert connections[("mocap_latency_pose", "u")] == \
+        ("mocap", "quadrotor_pose")
+    assert connections[("estimator", "quadrotor_pose")] == \
+        ("mocap_latency_pose", "delayed_u")
+    event = pose.GetUniquePeriodicDiscreteUpdateAttribute()
+    assert event.period_sec() == pytest.approx(FRAME, rel=1e-12)
+    assert event.offset_sec() == 0.0
+    assert pose.GetMyContextFromRoot(context).get_discrete_state(0).size() \
+        == frames * POSE_SIZE
+
+    if frames == 1:
+        assert not diagram.HasSubsystemNamed("mocap_latency_points")
+        assert connections[("ball_tracker", "points")] == ("mocap", "points")
+        return
     points = diagram.GetSubsystemByName("mocap_latency_points")
+    assert connections[("mocap_latency_points", "u")] == ("mocap", "points")
+    assert connections[("ball_tracker", "points")] == \
+        ("mocap_latency_points", "delayed_u")
+    # Not a discrete update (its period is measured alone, below).
+    assert points.GetUniquePeriodicDiscreteUpdateAttribute() is None
     points_context = points.GetMyContextFromRoot(context)
-    # Abstract: N + 1 PointFrames and the index of the oldest, no discrete
-    # state, so its update is an unrestricted one (see the module notes).
-    assert points_context.num_abstract_states() \
-        == mocap_latency_frames(SCENARIO) + 2
+    assert points_context.num_abstract_states() == (frames - 2 + 1) + 1
     assert points_context.num_discrete_state_groups() == 0
     assert isinstance(points_context.get_abstract_state(0).get_value(),
                       PointFrame)
 
 
+def _connections(diagram):
+    """(system, input port) -> (system, output port) names."""
+    return {(i[0].get_name(), i[0].get_input_port(i[1]).get_name()):
+            (o[0].get_name(), o[0].get_output_port(o[1]).get_name())
+            for i, o in diagram.connection_map().items()}
+
+
+# --- validation --------------------------------------------------------------
+
+@pytest.mark.parametrize("yaml, key, words", [
+    ("link:\n  delay: 0.002\n", "link.delay", "at least two stabiliser"),
+    ("mocap:\n  latency: 0\n", "mocap.latency", "at least one frame"),
+    ("mocap:\n  latency: 0.0\n", "mocap.latency", "at least one frame"),
+], ids=["link_one_sample", "mocap_no_latency", "mocap_no_latency_float"])
+def test_delays_too_short_for_the_sampling_are_refused(yaml, key, words):
+    """The sampling alone delays a command by two stabiliser samples and a
+    frame by one: a link.delay of one sample and a zero mocap latency
+    cannot be made and are refused, the key named first."""
+    with pytest.raises(ScenarioError, match=rf"^{key}: .*{words}"):
+        scenario_from_yaml(yaml)
+    section, field = key.split(".")
+    value = float(yaml.split(":")[-1])
+    with pytest.raises(ScenarioError, match=rf"^{key}: .*{words}"):
+        _with(load_scenario(), section, **{field: value})
+
+
+@pytest.mark.parametrize("yaml", [
+    "link:\n  delay: 0\n", "link:\n  delay: 0.004\n",
+    "mocap:\n  latency: 0.005\n"])
+def test_the_shortest_delays_are_accepted(yaml):
+    """No link (0), two stabiliser samples and one frame are fine."""
+    scenario_from_yaml(yaml)
+
+
 # --- a delay alone -----------------------------------------------------------
 
 @pytest.mark.parametrize("period, steps, size", [
-    # The radio link (3 commands) at 0.03 s and 0.02 s.
-    (1 / 500, link_delay_steps(SCENARIO), 3),
-    (1 / 500, link_delay_steps(_with(SCENARIO, "link", delay=0.02)), 3),
-    # The mocap pose at 5 ms and 10 ms.
-    (1 / 200, mocap_latency_frames(SCENARIO), POSE_SIZE),
-    (1 / 200, mocap_latency_frames(_with(SCENARIO, "mocap", latency=0.01)),
-     POSE_SIZE),
+    # The radio link (3 commands) at 0.03 s, 0.02 s and 0.004 s.
+    (STABILIZER_PERIOD, 13, 3),
+    (STABILIZER_PERIOD, 8, 3),
+    (STABILIZER_PERIOD, 0, 3),
+    # The mocap pose at 5 ms, 10 ms and 15 ms.
+    (FRAME, 0, POSE_SIZE),
+    (FRAME, 1, POSE_SIZE),
+    (FRAME, 2, POSE_SIZE),
 ])
 def test_vector_delay_holds_the_input_of_exactly_n_samples_ago(
         period, steps, size):
     """Between samples k and k+1 the output is u((k - N) T) (zeros for
     k < N), so the measured delay of the samples is N T exactly (to
-    rounding): 0.03 s, 0.02 s, 5 ms, 10 ms. A LogVectorOutput at the
-    same period records, at kT, the value from before the update at kT:
-    u((k - 1 - N) T), i.e. N + 1 samples in a log."""
+    rounding). A LogVectorOutput at the same period records, at kT, the
+    value from before the update at kT: u((k - 1 - N) T), i.e. N + 1
+    samples in a log."""
     ramp, offset, slope = _ramp(size)
     builder = DiagramBuilder()
     source = builder.AddSystem(TrajectorySource(ramp))
@@ -176,27 +288,26 @@ class _FrameClock(LeafSystem):
         output.set_value(PointFrame(t, np.array([[t, -t, 2 * t]])))
 
 
-@pytest.mark.parametrize("latency", [0.005, 0.01])
-def test_point_frame_delay_holds_the_frame_of_exactly_n_frames_ago(latency):
+@pytest.mark.parametrize("steps", [0, 1, 2])
+def test_point_frame_delay_holds_the_frame_of_exactly_n_frames_ago(steps):
     """The abstract delay alone, fed a time-computed input: over
     [kT, (k+1)T) it holds the frame of (k - N) T, and the model value
-    (an empty frame at 0 s) before."""
-    period = 1 / SCENARIO.mocap.rate
-    frames = mocap_latency_frames(_with(SCENARIO, "mocap", latency=latency))
+    (here an empty frame stamped -1 s, as the diagram's) before."""
     builder = DiagramBuilder()
     source = builder.AddSystem(_FrameClock())
     delay = builder.AddSystem(DiscreteTimeDelay(
-        period, frames, AbstractValue.Make(PointFrame(0.0, np.zeros((0, 3))))))
+        FRAME, steps,
+        AbstractValue.Make(PointFrame(-1.0, np.zeros((0, 3))))))
     builder.Connect(source.get_output_port(), delay.get_input_port())
     simulator = Simulator(builder.Build())
-    for k in range(frames + 8):
-        simulator.AdvanceTo((k + 0.5) * period)
+    for k in range(steps + 8):
+        simulator.AdvanceTo((k + 0.5) * FRAME)
         frame = delay.get_output_port().Eval(
             delay.GetMyContextFromRoot(simulator.get_context()))
-        if k < frames:
-            assert frame.capture_time == 0.0 and len(frame.points) == 0
+        if k < steps:
+            assert frame.capture_time == -1.0 and len(frame.points) == 0
             continue
-        captured = (k - frames) * period
+        captured = (k - steps) * FRAME
         assert frame.capture_time == pytest.approx(captured, abs=1e-12)
         np.testing.assert_allclose(frame.points,
                                    [[captured, -captured, 2 * captured]],
@@ -205,11 +316,12 @@ def test_point_frame_delay_holds_the_frame_of_exactly_n_frames_ago(latency):
 
 def test_a_same_rate_consumer_of_a_discrete_command_adds_a_sample_per_hop():
     """The LQR -> radio link -> stabiliser chain with stand-ins of the same
-    event kind (periodic discrete updates at offset 0, state outputs): a
-    command that changes at 0.02 s (the LQR's second update) leaves the
-    link at 0.052 s (N + 1 = 16 periods) and reaches the stabiliser's
-    state at 0.054 s (N + 2), against the nominal 0.05 s."""
-    period = 1 / SCENARIO.controller.stabilizer_rate
+    event kind (periodic discrete updates at offset 0, state outputs) and
+    the diagram's link_delay_steps (13): a command that changes at 0.02 s
+    (the LQR's second update) leaves the link N + 1 = 14 periods later
+    and reaches the stabiliser's state at N + 2 = 15 periods, 0.03 s =
+    link.delay: the two samples link_delay_steps leaves out."""
+    period = STABILIZER_PERIOD
     steps = link_delay_steps(SCENARIO)
     builder = DiagramBuilder()
     step = builder.AddSystem(TrajectorySource(
@@ -233,119 +345,310 @@ def test_a_same_rate_consumer_of_a_discrete_command_adds_a_sample_per_hop():
                 changed[name] = k * period
     assert changed["lqr"] == pytest.approx(0.02, abs=1e-12)
     assert changed["link"] - changed["lqr"] == pytest.approx(
-        (steps + 1) * period, abs=1e-12)  # 0.032 s
+        (steps + 1) * period, abs=1e-12)  # 0.028 s
     assert changed["stabilizer"] - changed["lqr"] == pytest.approx(
-        (steps + 2) * period, abs=1e-12)  # 0.034 s
+        SCENARIO.link.delay, abs=1e-12)  # 0.03 s
+
+
+class _Capture(LeafSystem):
+    """A MocapSensor stand-in: every T its unrestricted update latches the
+    time into a discrete state (the pose, a state output) and a PointFrame
+    (an abstract state and output), both -1 at first."""
+
+    def __init__(self, period):
+        super().__init__()
+        index = self.DeclareDiscreteState(BasicVector([-1.0]))
+        self._frame = self.DeclareAbstractState(
+            AbstractValue.Make(PointFrame(-1.0, np.zeros((0, 3)))))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0,
+                                                    self._capture)
+        self.DeclareStateOutputPort("pose", DiscreteStateIndex(index))
+        self.DeclareAbstractOutputPort(
+            "points", lambda: AbstractValue.Make(
+                PointFrame(-1.0, np.zeros((0, 3)))),
+            lambda context, output: output.set_value(
+                context.get_abstract_state(self._frame).get_value()))
+
+    def _capture(self, context, state):
+        t = context.get_time()
+        state.get_mutable_discrete_state(0).SetFromVector([t])
+        state.get_mutable_abstract_state(self._frame).set_value(
+            PointFrame(t, np.zeros((0, 3))))
+
+
+class _UnrestrictedLatch(LeafSystem):
+    """A BallTracker stand-in: every T its unrestricted update latches the
+    capture time of the PointFrame at its input."""
+
+    def __init__(self, period):
+        super().__init__()
+        self._index = self.DeclareAbstractState(AbstractValue.Make(-1.0))
+        self.DeclareAbstractInputPort(
+            "points", AbstractValue.Make(PointFrame(-1.0, np.zeros((0, 3)))))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0,
+                                                    self._latch)
+
+    def latched(self, context):
+        return context.get_abstract_state(self._index).get_value()
+
+    def _latch(self, context, state):
+        state.get_mutable_abstract_state(self._index).set_value(
+            self.get_input_port().Eval(context).capture_time)
+
+
+@pytest.mark.parametrize("steps", [None, 0, 1, 2])
+def test_consumers_of_an_unrestricted_capture(steps):
+    """The mocap chain with stand-ins: a discrete consumer (the
+    estimator) of the capture, directly or through a vector delay line of
+    N steps, sees the frame of 0 and N + 1 frames before its update
+    (unrestricted updates are applied first); an unrestricted consumer
+    (the tracker) sees the frame of 1 frame before directly, and N + 2
+    through an abstract delay line (which updates with the capture)."""
+    builder = DiagramBuilder()
+    capture = builder.AddSystem(_Capture(FRAME))
+    estimator = builder.AddSystem(ZeroOrderHold(FRAME, 1))
+    tracker = builder.AddSystem(_UnrestrictedLatch(FRAME))
+    pose, points = capture.GetOutputPort("pose"), \
+        capture.GetOutputPort("points")
+    if steps is not None:
+        pose_delay = builder.AddSystem(DiscreteTimeDelay(FRAME, steps, 1))
+        points_delay = builder.AddSystem(DiscreteTimeDelay(
+            FRAME, steps,
+            AbstractValue.Make(PointFrame(-1.0, np.zeros((0, 3))))))
+        builder.Connect(pose, pose_delay.get_input_port())
+        builder.Connect(points, points_delay.get_input_port())
+        pose, points = pose_delay.get_output_port(), \
+            points_delay.get_output_port()
+    builder.Connect(pose, estimator.get_input_port())
+    builder.Connect(points, tracker.get_input_port())
+    simulator = Simulator(builder.Build())
+    context = simulator.get_context()
+    estimator_lag, tracker_lag = (0, 1) if steps is None else \
+        (steps + 1, steps + 2)
+    for k in range(12):
+        simulator.AdvanceTo((k + 0.5) * FRAME)
+        seen = {
+            "estimator": estimator.get_output_port().Eval(
+                estimator.GetMyContextFromRoot(context))[0],
+            "tracker": tracker.latched(tracker.GetMyContextFromRoot(context)),
+        }
+        for name, lag in (("estimator", estimator_lag),
+                          ("tracker", tracker_lag)):
+            if k >= lag:
+                assert seen[name] == pytest.approx((k - lag) * FRAME,
+                                                   abs=1e-12), name
+            else:  # the initial values (a vector line starts at zeros)
+                assert seen[name] in (-1.0, 0.0), name
 
 
 # --- in the batting diagram --------------------------------------------------
 
-@pytest.fixture(scope="module")
-def batting_samples():
-    """The first 0.12 s of the paper's experiment, sampled at a quarter of
-    each stabiliser period (never on a mocap or LQR sample instant)."""
-    diagram = make_batting_diagram(SCENARIO)
-    simulator = make_simulator(diagram, SCENARIO)
+def _batting(scenario):
+    diagram = make_batting_diagram(scenario)
+    simulator = make_simulator(diagram, scenario)
     context = simulator.get_mutable_context()
-    set_initial_conditions(diagram, context, SCENARIO)
-    systems = {name: diagram.GetSubsystemByName(name) for name in (
-        "lqr", "radio_link", "mocap", "mocap_latency_pose",
-        "mocap_latency_points", "estimator", "ball_tracker")}
+    set_initial_conditions(diagram, context, scenario)
 
-    def output(name, port=None):
-        system = systems[name]
-        port = system.GetOutputPort(port) if port else \
-            system.get_output_port()
-        return port.Eval(system.GetMyContextFromRoot(context))
-
-    period = 1 / SCENARIO.controller.stabilizer_rate
-    samples = {key: [] for key in (
-        "time", "command", "link", "capture", "pose_delay", "points_delay",
-        "estimator", "tracker")}
-    for k in range(60):
-        t = (k + 0.25) * period
-        simulator.AdvanceTo(t)
-        samples["time"].append(t)
-        samples["command"].append(output("lqr", "command").copy())
-        samples["link"].append(output("radio_link").copy())
-        samples["capture"].append(output("mocap", "quadrotor_pose")[POSE_TIME])
-        samples["pose_delay"].append(output("mocap_latency_pose")[POSE_TIME])
-        samples["points_delay"].append(
-            output("mocap_latency_points").capture_time)
-        estimator = systems["estimator"]
-        samples["estimator"].append(estimator.GetMyContextFromRoot(
-            context).get_discrete_state(0).value()[0])
-        tracker = systems["ball_tracker"]
-        samples["tracker"].append(tracker.tracker_state(
-            tracker.GetMyContextFromRoot(context)).time)
-    return {key: np.array(value) for key, value in samples.items()}
+    def output(name, port):
+        system = diagram.GetSubsystemByName(name)
+        return system.GetOutputPort(port).Eval(
+            system.GetMyContextFromRoot(context))
+    return diagram, simulator, context, output
 
 
-def test_radio_link_lags_the_lqr_command_by_one_step_more_than_nominal(
-        batting_samples):
-    """In the batting diagram the radio link's output is the LQR's command
-    of 16 stabiliser periods (0.032 s) earlier, not 15 (link.delay = 0.03
-    s): the link samples the LQR's state output before the LQR's update
-    at the same instant. The LQR's command changes during the run, so 15
-    periods do not match."""
-    steps = link_delay_steps(SCENARIO)
-    command, link = batting_samples["command"], batting_samples["link"]
-    assert np.any(np.diff(command[steps:], axis=0) != 0)
-    np.testing.assert_array_equal(link[steps + 1:], command[:-(steps + 1)])
-    assert not np.array_equal(link[steps:], command[:-steps])
-    # Until then the link plays out the hover commands it was filled with.
-    np.testing.assert_array_equal(link[:steps + 1],
-                                  np.tile(HOVER, (steps + 1, 1)))
+@pytest.mark.parametrize("link_delay", [0.03, 0.02, 0.06, 0.004, 0.0])
+def test_stabiliser_applies_the_lqr_command_exactly_link_delay_later(
+        link_delay):
+    """In the batting diagram (the paper's scenario) the stabiliser's
+    `control` over [kP, (k+1)P) is its control law on the LQR's command
+    of exactly link.delay = D P earlier and the quadrotor's state at kP,
+    exactly; with D one period less or more the commands do not match
+    (they change at every LQR tick). Before D periods it applies the
+    hover commands the link was filled with. Without a link (0 s) the
+    stabiliser's own sampling delays by one period."""
+    scenario = _with(load_scenario(), "link", delay=link_delay)
+    samples = max(int(round(link_delay / STABILIZER_PERIOD)), 1)
+    diagram, simulator, _, output = _batting(scenario)
+    stabilizer = diagram.GetSubsystemByName("stabilizer")
+    period = STABILIZER_PERIOD
+    command, control, state = [], [], []
+    for k in range(samples + 110):
+        simulator.AdvanceTo(k * period)  # before the updates at kP
+        state.append(output("quadrotor", "state").copy())
+        simulator.AdvanceTo((k + 0.5) * period)
+        command.append(output("lqr", "command").copy())
+        control.append(output("stabilizer", "control").copy())
+    command, control = np.array(command), np.array(control)
+    # The LQR's command changes at each of its ticks in the window.
+    ticks = int(round(1 / (SCENARIO.link.rate * period)))  # 10 periods
+    changes = np.nonzero(np.any(np.diff(command, axis=0) != 0, axis=1))[0]
+    np.testing.assert_array_equal(
+        changes + 1, np.arange(1, (len(command) - 1) // ticks + 1) * ticks)
+    expected = [stabilizer.compute_control(
+        command[k - samples] if k >= samples else HOVER, state[k])
+        for k in range(len(control))]
+    np.testing.assert_array_equal(control, expected)
+    # The collective thrust passes through: the delay seen directly.
+    np.testing.assert_array_equal(control[samples:, 0],
+                                  command[:-samples, 0])
+    for wrong in (samples - 1, samples + 1):
+        if wrong > 0:
+            assert not np.array_equal(control[wrong:, 0],
+                                      command[:-wrong, 0])
+    np.testing.assert_array_equal(control[:samples, 0], HOVER[0])
+    # Each time the LQR changes its command (at an LQR tick), the thrust
+    # applied changes to it exactly D periods (link.delay) later.
+    for j in changes + 1:
+        if j + samples < len(control):
+            assert control[j + samples, 0] == command[j, 0] \
+                != control[j + samples - 1, 0]
 
 
-def test_mocap_latency_of_the_pose_and_of_the_points(batting_samples):
-    """Capture time held by each block minus the current frame's capture
-    time: the pose delay lags by exactly mocap_latency_frames (5 ms); the
-    points delay by one frame more (10 ms). The estimator and the ball
-    tracker, updating at the same instants, process the frames of 2 and
-    3 frames before their update (they stamp with the capture time and
-    the estimator predicts to the current time)."""
-    period = 1 / SCENARIO.mocap.rate
-    frames = mocap_latency_frames(SCENARIO)
-    s = batting_samples
-    settled = s["time"] > 0.03
-    # The sensor holds the frame of floor(t / T) T.
-    np.testing.assert_allclose(s["capture"],
-                               np.floor(s["time"] / period) * period,
-                               atol=1e-12)
-    lag = {name: (s["capture"] - s[name])[settled] / period
-           for name in ("pose_delay", "points_delay")}
-    np.testing.assert_allclose(lag["pose_delay"], frames, atol=1e-9)
-    np.testing.assert_allclose(lag["points_delay"], frames + 1, atol=1e-9)
-    # The processed frames; the estimator skips dropped frames (their
-    # time is not taken), so it lags by at least frames + 1.
-    last_update = np.floor(s["time"] / period) * period
-    tracker_lag = (last_update - s["tracker"])[settled] / period
-    np.testing.assert_allclose(tracker_lag, frames + 2, atol=1e-9)
-    estimator_lag = np.round((last_update - s["estimator"])[settled]
-                             / period)
-    assert estimator_lag.min() == frames + 1
-    assert np.mean(estimator_lag == frames + 1) > 0.9
+@pytest.fixture(scope="module", params=[0.005, 0.01, 0.015])
+def mocap_samples(request):
+    """The first 0.25 s of the paper's experiment with mocap.latency 5, 10
+    and 15 ms, sampled mid-frame: the estimator's and the ball tracker's
+    state and the sensor's frames (the frame captured at kT is held over
+    [kT, (k+1)T))."""
+    scenario = _with(load_scenario(), "mocap", latency=request.param)
+    diagram, simulator, context, output = _batting(scenario)
+    estimator = diagram.GetSubsystemByName("estimator")
+    tracker = diagram.GetSubsystemByName("ball_tracker")
+    samples = dict(scenario=scenario, estimator=estimator, tracker=tracker,
+                   pose=[], points=[], estimator_state=[], tracker_state=[])
+    # Before any update.
+    samples["initial_estimator_state"] = estimator.GetMyContextFromRoot(
+        context).get_discrete_state(0).value().copy()
+    samples["initial_tracker_state"] = tracker.tracker_state(
+        tracker.GetMyContextFromRoot(context))
+    for k in range(50):
+        simulator.AdvanceTo((k + 0.5) * FRAME)
+        samples["pose"].append(output("mocap", "quadrotor_pose").copy())
+        samples["points"].append(output("mocap", "points"))
+        samples["estimator_state"].append(estimator.GetMyContextFromRoot(
+            context).get_discrete_state(0).value().copy())
+        samples["tracker_state"].append(tracker.tracker_state(
+            tracker.GetMyContextFromRoot(context)))
+    return samples
+
+
+def test_the_sensor_holds_the_frame_of_the_last_instant(mocap_samples):
+    s = mocap_samples
+    for k, (pose, points) in enumerate(zip(s["pose"], s["points"])):
+        assert pose[POSE_TIME] == pytest.approx(k * FRAME, abs=1e-12)
+        assert points.capture_time == pytest.approx(k * FRAME, abs=1e-12)
+
+
+def test_estimator_processes_the_frame_captured_latency_earlier(
+        mocap_samples):
+    """At its update at kT the estimator takes exactly the frame captured
+    at kT - mocap.latency: its state is filter_step of its previous state
+    with that frame (bit for bit), so the last processed capture time is
+    kT - latency after every valid frame (dropped ones are skipped);
+    before the first such frame it has processed nothing."""
+    s = mocap_samples
+    frames = mocap_latency_frames(s["scenario"])
+    latency = s["scenario"].mocap.latency
+    estimator = s["estimator"]
+    previous = s["initial_estimator_state"]
+    valid = 0
+    for k, state in enumerate(s["estimator_state"]):
+        if k < frames:
+            np.testing.assert_array_equal(state, previous)
+        else:
+            frame = s["pose"][k - frames]
+            assert frame[POSE_TIME] == pytest.approx(k * FRAME - latency,
+                                                     abs=1e-12)
+            np.testing.assert_array_equal(
+                state, estimator.filter_step(previous, frame))
+            if frame[POSE_VALID] == 1.0:
+                valid += 1
+                assert state[0] == frame[POSE_TIME]
+            else:
+                assert state[0] < frame[POSE_TIME]
+        previous = state
+    assert valid > 0.9 * (len(s["estimator_state"]) - frames)
+    # No other lag fits: one frame less or more is a different filter.
+    for wrong in (frames - 1, frames + 1):
+        if wrong < 0:
+            continue
+        assert any(
+            not np.array_equal(s["estimator_state"][k], estimator.filter_step(
+                s["estimator_state"][k - 1], s["pose"][k - wrong]))
+            for k in range(wrong + 1, len(s["pose"])))
+
+
+def _same_tracker_state(a, b):
+    assert a.time == b.time and a.next_label == b.next_label
+    np.testing.assert_array_equal(a.previous_points, b.previous_points)
+    assert len(a.trajectories) == len(b.trajectories)
+    for x, y in zip(a.trajectories, b.trajectories):
+        assert (x.label, x.time, x.samples, x.missing) == \
+            (y.label, y.time, y.samples, y.missing)
+        np.testing.assert_array_equal(x.mean, y.mean)
+        np.testing.assert_array_equal(x.covariance, y.covariance)
+
+
+def test_tracker_processes_the_points_captured_latency_earlier(
+        mocap_samples):
+    """At its update at kT the ball tracker takes exactly the point frame
+    captured at kT - mocap.latency: its state is process_frame of its
+    previous state with that frame (bit for bit) and its time kT -
+    latency. It does track the ball meanwhile (a confirmed trajectory)."""
+    s = mocap_samples
+    frames = mocap_latency_frames(s["scenario"])
+    latency = s["scenario"].mocap.latency
+    tracker = s["tracker"]
+    states = s["tracker_state"]
+    for k in range(frames, len(states)):
+        frame = s["points"][k - frames]
+        assert frame.capture_time == pytest.approx(k * FRAME - latency,
+                                                   abs=1e-12)
+        assert states[k].time == frame.capture_time
+        _same_tracker_state(states[k],
+                            tracker.process_frame(states[k - 1], frame))
+    assert tracker.chosen(states[-1]) is not None
+    for k in range(frames - 1):  # nothing captured reached it yet
+        assert states[k].time < 0
 
 
 # --- initial conditions ------------------------------------------------------
 
-def test_set_initial_conditions_fills_the_link_with_hover_commands():
-    """The default link state is zeros (a thrust-free 0.03 s); after
-    set_initial_conditions every buffer entry, hence the output, is
+@pytest.mark.parametrize("link_delay", [0.03, 0.004])
+def test_set_initial_conditions_fills_the_link_with_hover_commands(
+        link_delay):
+    """The default link state is zeros (a thrust-free link.delay); after
+    set_initial_conditions every buffer entry (link_delay_steps + 1 of
+    them: 14 at 0.03 s, one at 0.004 s), hence the output, is
     [m g, 0, 0]."""
-    scenario = load_scenario()
+    scenario = _with(load_scenario(), "link", delay=link_delay)
     diagram = make_batting_diagram(scenario)
     context = diagram.CreateDefaultContext()
     link = diagram.GetSubsystemByName("radio_link")
     link_context = link.GetMyContextFromRoot(context)
+    steps = link_delay_steps(scenario)
+    assert link_context.get_discrete_state(0).size() == 3 * (steps + 1)
     np.testing.assert_array_equal(
         link.get_output_port().Eval(link_context), np.zeros(3))
     set_initial_conditions(diagram, context, scenario)
     np.testing.assert_allclose(link.get_output_port().Eval(link_context),
                                [scenario.quadrotor.mass * GRAVITY, 0, 0],
                                rtol=1e-15)
-    steps = link_delay_steps(scenario)
     np.testing.assert_array_equal(
         link_context.get_discrete_state(0).value(),
         np.tile(HOVER, steps + 1))
+
+
+def test_set_initial_conditions_without_a_link():
+    """With link.delay = 0 there is no link to fill; the call does
+    nothing (the context is unchanged)."""
+    scenario = _with(load_scenario(), "link", delay=0.0)
+    diagram = make_batting_diagram(scenario)
+    assert not diagram.HasSubsystemNamed("radio_link")
+    context = diagram.CreateDefaultContext()
+    before = context.Clone()
+    set_initial_conditions(diagram, context, scenario)
+    for i in range(context.num_discrete_state_groups()):
+        np.testing.assert_array_equal(
+            context.get_discrete_state(i).value(),
+            before.get_discrete_state(i).value())

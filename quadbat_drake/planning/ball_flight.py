@@ -145,5 +145,9 @@ def post_batting_velocity(batting_point, target, ball: BallParams, *,
         raise ShootingFailure(
             f"no path from the batting point to the target has its apex "
             f"{apex} m above the batting point within 5 s of flight")
+    if apex_miss(lo) > 0:  # even the shortest flight rises higher
+        raise ShootingFailure(
+            f"no path from the batting point to the target has its apex "
+            f"as low as {apex} m above the batting point")
     t = brentq(apex_miss, lo, hi, xtol=1e-6)
     return velocity_to_reach(batting_point, target, t, ball)

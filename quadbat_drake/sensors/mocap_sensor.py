@@ -111,8 +111,9 @@ class MocapSensor(LeafSystem):
         self.ball_state_port = self.DeclareVectorInputPort("ball_state", 6)
         self._pose_index = self.DeclareDiscreteState(
             BasicVector(np.zeros(POSE_SIZE)))
+        # Stamped before any capture, so the first real frame is newer.
         self._points_index = self.DeclareAbstractState(AbstractValue.Make(
-            PointFrame(0.0, np.zeros((0, 3)))))
+            PointFrame(-1.0, np.zeros((0, 3)))))
         self.DeclarePeriodicUnrestrictedUpdateEvent(
             self._period, 0.0, self._capture)
         self.quadrotor_pose_port = self.DeclareStateOutputPort(
