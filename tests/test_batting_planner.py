@@ -1,9 +1,10 @@
 """The ground station's planner (planning/batting_planner.py): plan_batting
 on the shipped throw, its failures, check_feasible, and the BattingPlanner
 system (ports, state, ticks at the link rate, planning from the ball
-tracker's estimate and prediction, the preview, replanning, the switch to
-the return (the bat, the batting time passed with no ball still coming,
-the extension), hovering on an infeasible task, the feed-forward lead)."""
+tracker's estimate and prediction, the preview, replanning and how often
+the prediction is looked at, the switch to the return (the bat, the
+batting time passed with no ball still coming, the extension), hovering on
+an infeasible task, the feed-forward lead)."""
 
 import dataclasses
 import re
@@ -11,6 +12,8 @@ import re
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource
 
 from quadbat_drake.estimators.ball_tracker import (
     ESTIMATE_SIZE,
@@ -44,6 +47,7 @@ from quadbat_drake.planning.batting_planner import (
     check_feasible,
     crossing_from_prediction,
     plan_batting,
+    segment_two_start,
 )
 from quadbat_drake.planning.reference import hover_reference
 from quadbat_drake.scenario import GRAVITY, load_scenario
@@ -544,21 +548,45 @@ def test_preview_shifts_reference_feedforward_and_time_to_go():
 
 # --- BattingPlanner: replanning ----------------------------------------------
 
-MOVE_TIME = 0.105  # s, the prediction changes then
-REPLAN_TICK = 0.12  # s, first tick after it (>= REPLAN_PERIOD after 0)
+MOVE_TIME = 0.105  # s, the prediction changes then (just after a check)
+REPLAN_TICK = 0.2  # s, the next check: REPLAN_PERIOD after the last one
 
 
 def _replan_after_move(prediction, preview=PREVIEW):
-    """A planner that planned at 0 from PREDICTION and sees `prediction`
-    from MOVE_TIME on; returns it after the tick at REPLAN_TICK with its
-    state from before the move."""
+    """A planner that planned at 0 from PREDICTION (and looked at it again,
+    unchanged, at REPLAN_PERIOD) and sees `prediction` from MOVE_TIME on;
+    returns it after the tick at REPLAN_TICK, the next check, with its
+    state from before the move. The ticks between MOVE_TIME and
+    REPLAN_TICK do not look at the prediction: the state stays the same
+    object."""
     planner, context = _planner(preview=preview)
     _advance(planner, context, 0.0, MOVE_TIME)
     before = planner.planner_state(context)
     assert before.phase == BATTING and before.plan_time == 0.0
+    assert before.replan_time == 0.0 and before.replans == 0
+    assert before.check_time == pytest.approx(REPLAN_TICK - REPLAN_PERIOD,
+                                              abs=1e-9)
+    assert MOVE_TIME > before.check_time
     planner.prediction_port.FixValue(context, prediction)
-    _advance(planner, context, MOVE_TIME, REPLAN_TICK + 0.005)
+    _advance(planner, context, MOVE_TIME, REPLAN_TICK - 0.005)
+    assert planner.planner_state(context) is before
+    _advance(planner, context, REPLAN_TICK - 0.005, REPLAN_TICK + 0.005)
     return planner, context, before
+
+
+def _assert_checked_only(state, before, t):
+    """`state` is `before` after a look at the prediction at the tick at
+    `t` s that made no new plan: every field but check_time is the very
+    same object as before's (plan, terminal state, replans, replan_time,
+    failure, ...), and check_time advanced to t."""
+    assert state is not before
+    for field in dataclasses.fields(PlannerState):
+        if field.name != "check_time":
+            assert getattr(state, field.name) is getattr(before, field.name), \
+                field.name
+    assert state == dataclasses.replace(before, check_time=state.check_time)
+    assert state.check_time == pytest.approx(t, abs=1e-9)
+    assert before.check_time is None or state.check_time > before.check_time
 
 
 # Components each below REPLAN_DISTANCE, the distance above it.
@@ -573,7 +601,9 @@ DIAGONAL = 1.2 * REPLAN_DISTANCE * np.array([0.6, 0.8, 0.0])
 def test_moved_prediction_replans_continuously(offset, delay, attempts):
     """A batting point moved by more than REPLAN_DISTANCE (in distance;
     each component less) or a batting time moved by more than REPLAN_TIME
-    makes a new plan at the next due tick, for the moved crossing,
+    between two looks at the prediction makes a new plan at the next look
+    (REPLAN_PERIOD after the last one, not the next tick), for the moved
+    crossing,
     starting at t + preview from the old reference's position, velocity
     and acceleration there (1e-9: the reference stays smooth), and
     reaching the new terminal state. The outputs follow the new plan."""
@@ -586,6 +616,7 @@ def test_moved_prediction_replans_continuously(offset, delay, attempts):
     assert state.replans == 1
     assert state.plan_time == 0.0
     assert state.replan_time == pytest.approx(REPLAN_TICK, abs=1e-9)
+    assert state.check_time == state.replan_time
     start = REPLAN_TICK + PREVIEW
     assert [time for time, _ in attempts] == pytest.approx([0.0, start],
                                                            abs=1e-9)
@@ -642,12 +673,22 @@ def test_moved_prediction_replans_continuously(offset, delay, attempts):
 def test_small_prediction_changes_do_not_replan(offset, delay, attempts):
     """A prediction within REPLAN_DISTANCE and REPLAN_TIME of the plan's
     crossing keeps the plan (no attempt at all), however often it is
-    due."""
+    looked at: each look (every REPLAN_PERIOD) only moves check_time on,
+    and the ticks in between leave the state as it is."""
     planner, context, before = _replan_after_move(
         _moved(PREDICTION, offset, delay))
-    _advance(planner, context, REPLAN_TICK + 0.005, 0.405)
-    assert planner.planner_state(context) is before
-    assert before.replans == 0
+    state = planner.planner_state(context)
+    _assert_checked_only(state, before, REPLAN_TICK)
+    for check in (REPLAN_TICK + REPLAN_PERIOD, REPLAN_TICK + 2 * REPLAN_PERIOD):
+        t = context.get_time()
+        _advance(planner, context, t, check - 0.005)
+        assert planner.planner_state(context) is state
+        _advance(planner, context, check - 0.005, check + 0.005)
+        checked = planner.planner_state(context)
+        _assert_checked_only(checked, state, check)
+        state = checked
+    _assert_checked_only(state, before, 0.4)
+    assert state.replans == 0 and state.replan_time == 0.0
     assert attempts == [(0.0, None)]
 
 
@@ -696,8 +737,8 @@ def test_no_replan_after_the_cutoff(preview, attempts):
 def test_replans_at_most_every_period(attempts):
     """A prediction that drifts at every tick (by 4 mm, over REPLAN_DISTANCE
     within two ticks) is replanned for exactly every REPLAN_PERIOD, at the
-    ticks REPLAN_PERIOD after the last plan, never in between; each new
-    plan continues the last one (1e-9)."""
+    ticks REPLAN_PERIOD after the last look at it (here the last plan),
+    never in between; each new plan continues the last one (1e-9)."""
     ticks_per_period = int(round(REPLAN_PERIOD / PERIOD))
     planner, context = _planner(preview=PREVIEW)
     _advance(planner, context, 0.0, 0.5 * PERIOD)
@@ -716,6 +757,7 @@ def test_replans_at_most_every_period(attempts):
     times = [s.replan_time for s in history]
     assert times == pytest.approx(
         [j * REPLAN_PERIOD for j in range(5)], abs=1e-9)
+    assert [s.check_time for s in history] == times
     assert [s.replans for s in history] == [0, 1, 2, 3, 4]
     assert [time for time, _ in attempts] == pytest.approx(
         [0.0] + [j * REPLAN_PERIOD + PREVIEW for j in range(1, 5)],
@@ -733,6 +775,88 @@ def test_replans_at_most_every_period(attempts):
                                    + ticks * step, rtol=0, atol=1e-12)
 
 
+class _CountingPrediction(LeafSystem):
+    """A `prediction` source, `prediction(t)` at time t, that records the
+    time of every evaluation of its output (with caching disabled, every
+    Eval of the port it feeds)."""
+
+    def __init__(self, prediction):
+        super().__init__()
+        self._prediction = prediction
+        self.times = []
+        self.DeclareVectorOutputPort("prediction", PREDICTION_SIZE,
+                                     self._calc,
+                                     prerequisites_of_calc={
+                                         self.time_ticket()})
+
+    def _calc(self, context, output):
+        self.times.append(context.get_time())
+        output.SetFromVector(self._prediction(context.get_time()))
+
+
+def test_prediction_is_evaluated_at_most_once_per_period():
+    """While batting, the prediction port (in the batting diagram, the
+    tracker's propagation to the batting plane) is evaluated at most once
+    per REPLAN_PERIOD: at the first plan (0), then at each look, every
+    REPLAN_PERIOD from the last one, until the cutoff, and never after
+    (through the return), whether or not the look replans. Here the
+    prediction drifts at every tick, by 3 mm per REPLAN_PERIOD, so every
+    other look replans (6 mm > REPLAN_DISTANCE) and the others do not;
+    each look sets check_time to its tick. Counted at the source of the
+    port, with the diagram's caching disabled."""
+    ticks_per_period = int(round(REPLAN_PERIOD / PERIOD))
+    step = np.array([0.6e-3, 0.0, 0.0])  # m per tick
+    assert ticks_per_period * np.linalg.norm(step) < REPLAN_DISTANCE
+    assert 2 * ticks_per_period * np.linalg.norm(step) > REPLAN_DISTANCE
+    source = _CountingPrediction(
+        lambda t: _moved(PREDICTION, round(t / PERIOD) * step))
+    builder = DiagramBuilder()
+    planner = builder.AddSystem(BattingPlanner(SCENARIO, preview=PREVIEW))
+    builder.AddSystem(source)
+    builder.Connect(source.get_output_port(), planner.prediction_port)
+    for port, value in ((planner.quadrotor_state_port, HOVER_STATE),
+                        (planner.ball_estimate_port, _estimate(THROW))):
+        builder.Connect(builder.AddSystem(ConstantVectorSource(value))
+                        .get_output_port(), port)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    root = simulator.get_mutable_context()
+    root.DisableCaching()
+    context = planner.GetMyContextFromRoot(root)
+    simulator.Initialize()
+    end = _ticks_after(crossing_from_prediction(PREDICTION).time) + PERIOD
+    states = []  # the planner state after each tick
+    for k in range(int(round(end / PERIOD)) + 1):
+        simulator.AdvanceTo((k + 0.5) * PERIOD)
+        states.append(planner.planner_state(context))
+    ticks = [k * PERIOD for k in range(len(states))]
+    assert states[-1].phase == RETURNING  # it ran through the return
+    batting = [s for s in states if s.phase == BATTING]
+    t1 = {segment_two_start(s.reference) for s in batting}
+    assert len(t1) == 1  # the replans kept segment two's start
+    cutoff = t1.pop() - REPLAN_CUTOFF
+    looks = [j * REPLAN_PERIOD
+             for j in range(int(cutoff / REPLAN_PERIOD) + 2)
+             if j * REPLAN_PERIOD + PREVIEW <= cutoff]
+    assert len(looks) >= 4
+    assert source.times == pytest.approx(looks, abs=1e-9)
+    assert np.diff(source.times).min() >= REPLAN_PERIOD - 1e-9
+    # Far fewer evaluations than batting ticks (one a tick before).
+    assert len(batting) > (ticks_per_period - 1) * len(source.times)
+    # Each evaluation was a look recorded at its tick, and only those
+    # ticks changed the state before the return.
+    changed = [t for t, s, previous in zip(ticks[1:], states[1:], states)
+               if s is not previous and s.phase == BATTING]
+    assert changed == pytest.approx(looks[1:], abs=1e-9)
+    assert sorted({s.check_time for s in batting}) == pytest.approx(
+        looks, abs=1e-9)
+    # Every other look replanned; the others only moved check_time on.
+    assert sorted({s.replan_time for s in batting}) == pytest.approx(
+        looks[::2], abs=1e-9)
+    assert states[-1].replans == len(looks[::2]) - 1 >= 1
+    assert states[-1].check_time == pytest.approx(looks[-1], abs=1e-9)
+
+
 @pytest.mark.parametrize("prediction, message", [
     # The ball would cross the plane half MIN_SEGMENT_ONE after the new
     # plan's start: out of reach whatever the segments.
@@ -744,8 +868,10 @@ def test_replans_at_most_every_period(attempts):
 def test_failing_replan_keeps_the_old_plan(prediction, message, attempts):
     """A moved prediction whose new plan fails (out of reach, too much
     tilt), or a prediction gone invalid, leaves the planner state as it
-    was: the old plan, no replan counted, no failure recorded; the outputs
-    follow the old plan. A feasible move afterwards is replanned."""
+    was but for the time of the look (check_time): the old plan, no replan
+    counted, replan_time unchanged, no failure recorded; the outputs follow
+    the old plan. A feasible move afterwards is replanned at the next look,
+    REPLAN_PERIOD later (not at the next tick)."""
     planner, context, before = _replan_after_move(prediction)
     if message is None:
         assert attempts == [(0.0, None)]
@@ -754,21 +880,32 @@ def test_failing_replan_keeps_the_old_plan(prediction, message, attempts):
             [0.0, REPLAN_TICK + PREVIEW], abs=1e-9)
         assert message in attempts[1][1]
     state = planner.planner_state(context)
-    assert state is before
+    _assert_checked_only(state, before, REPLAN_TICK)
     assert state.replans == 0 and state.failure is None
+    assert state.replan_time == 0.0
     t = context.get_time()
     out = _outputs(planner, context, t)
     np.testing.assert_array_equal(out["reference"],
                                   before.reference.output_vector(t + PREVIEW))
     assert out["time_to_go"][0] == pytest.approx(
         before.terminal.time - t - PREVIEW, abs=1e-12)
+    checked = state
     planner.prediction_port.FixValue(context, _moved(PREDICTION, DIAGONAL))
-    _advance(planner, context, t, t + PERIOD)
+    check = REPLAN_TICK + REPLAN_PERIOD
+    _advance(planner, context, t, check - 0.005)
+    assert planner.planner_state(context) is checked
+    _advance(planner, context, check - 0.005, check + 0.005)
     state = planner.planner_state(context)
     assert state.replans == 1 and state.failure is None
+    assert state.replan_time == pytest.approx(check, abs=1e-9)
+    assert state.check_time == state.replan_time
     np.testing.assert_allclose(state.terminal.ball_position,
                                PREDICTION[PREDICTION_POSITION] + DIAGONAL,
                                rtol=0, atol=1e-12)
+    assert [time for time, _ in attempts][-1] == pytest.approx(
+        check + PREVIEW, abs=1e-9)
+    assert attempts[-1][1] is None
+    assert len(attempts) == (2 if message is None else 3)
 
 
 # --- BattingPlanner: the return ----------------------------------------------

@@ -54,6 +54,7 @@ class PlannerState:
     terminal: TerminalState | None = None
     plan_time: float | None = None  # s, when the first plan was committed
     replan_time: float | None = None  # s, when the current plan was made
+    check_time: float | None = None  # s, last look at the prediction
     replans: int = 0  # plans committed after the first
     return_time: float | None = None  # s, when the return started
     failure: str | None = None  # why the last planning attempt failed
@@ -229,7 +230,8 @@ class BattingPlanner(LeafSystem):
                 updated)
 
     def _due(self, current: PlannerState, t: float) -> bool:
-        last = current.replan_time
+        last = (current.check_time if current.check_time is not None
+                else current.replan_time)
         return last is None or t - last >= REPLAN_PERIOD - 1e-9
 
     def _next_state(self, current: PlannerState, t: float, context):
@@ -259,10 +261,10 @@ class BattingPlanner(LeafSystem):
             # Keep the first reason: later attempts only find less time.
             return dataclasses.replace(
                 current, failure=current.failure or str(failure),
-                replan_time=t)
+                replan_time=t, check_time=t)
         return dataclasses.replace(
             current, phase=BATTING, reference=reference, terminal=terminal,
-            plan_time=t, replan_time=t, failure=None)
+            plan_time=t, replan_time=t, check_time=t, failure=None)
 
     def _try_replan(self, current, t, context):
         terminal = current.terminal
@@ -271,11 +273,12 @@ class BattingPlanner(LeafSystem):
         if start > cutoff or not self._due(current, t):
             return current
         crossing = crossing_from_prediction(self.prediction_port.Eval(context))
+        checked = dataclasses.replace(current, check_time=t)
         if crossing is None or (
                 abs(crossing.time - terminal.time) <= REPLAN_TIME
                 and np.linalg.norm(crossing.position - terminal.ball_position)
                 <= REPLAN_DISTANCE):
-            return current
+            return checked
         old = current.reference
         try:
             terminal, reference = plan_batting(
@@ -284,9 +287,9 @@ class BattingPlanner(LeafSystem):
                        old.velocity.value(start).ravel(),
                        old.acceleration_at(start)))
         except PlanningFailure:
-            return current  # keep flying the plan that is feasible
+            return checked  # keep flying the plan that is feasible
         return dataclasses.replace(
-            current, reference=reference, terminal=terminal, replan_time=t,
+            checked, reference=reference, terminal=terminal, replan_time=t,
             replans=current.replans + 1)
 
     def _bat_over(self, current, t, context) -> bool:
