@@ -126,10 +126,13 @@ class MocapParams:
 @dataclass
 class EstimatorParams:
     """Ground-station Kalman filters (quadrotor state, ball tracker)."""
-    # Spectral densities of the white jerk noise of the quadrotor's
-    # constant-acceleration filters: (m/s^3)^2 s and (rad/s^3)^2 s.
+    # Spectral densities of the jerk noise of the quadrotor's filters:
+    # (m/s^3)^2 s and (rad/s^3)^2 s.
     position_process_noise: float = 100.0
     attitude_process_noise: float = 100000.0
+    # s, correlation time of the quadrotor's acceleration (Singer model):
+    # through a gap in the frames the estimate stops trusting it.
+    acceleration_time_constant: float = 0.2
     ball_process_noise: float = 1e-4  # (m/s^2)^2 s, unmodelled ball forces
     gate_sigmas: float = 5.0  # innovations beyond this are outliers
     min_ball_speed: float = 0.5  # m/s, slower points are not free-flying
@@ -202,8 +205,13 @@ class Scenario:
 # Range rules: key path -> (predicate, what the value must be).
 _POSITIVE = (lambda v: v > 0, "must be positive")
 _NON_NEGATIVE = (lambda v: v >= 0, "must be non-negative")
+MAX_DURATION = 600.0  # s, a batting run lasts seconds
+MAX_RATE = 10000.0  # Hz, for any sampled component
+MAX_MOCAP_RATE = 1000.0  # Hz (its noise is drawn up front for the run)
+_RATE = (lambda v: 1 <= v <= MAX_RATE, f"must be in [1, {MAX_RATE:g}] Hz")
 _RULES = {
-    "duration": _POSITIVE,
+    "duration": (lambda v: 0 < v <= MAX_DURATION,
+                 f"must be in (0, {MAX_DURATION:g}] s"),
     "quadrotor.mass": _POSITIVE,
     "quadrotor.arm_length": _POSITIVE,
     "quadrotor.inertia": (lambda v: min(v) > 0, "must be positive"),
@@ -226,15 +234,18 @@ _RULES = {
     "batting.flight_time": _POSITIVE,
     "batting.apex_height": (lambda v: v is None or v > 0,
                             "must be positive"),
-    "link.rate": _POSITIVE,
+    "link.rate": _RATE,
     "link.delay": _NON_NEGATIVE,
-    "mocap.rate": _POSITIVE,
+    "mocap.rate": (lambda v: 1 <= v <= MAX_MOCAP_RATE,
+                   f"must be in [1, {MAX_MOCAP_RATE:g}] Hz"),
     "mocap.position_noise": _NON_NEGATIVE,
     "mocap.attitude_noise": _NON_NEGATIVE,
     "mocap.latency": _NON_NEGATIVE,
     "mocap.dropout_probability": (lambda v: 0 <= v < 1, "must be in [0, 1)"),
-    "mocap.static_markers": _NON_NEGATIVE,
-    "mocap.reflections_per_frame": _NON_NEGATIVE,
+    "mocap.static_markers": (lambda v: 0 <= v <= 1000,
+                             "must be in [0, 1000]"),
+    "mocap.reflections_per_frame": (lambda v: 0 <= v <= 100,
+                                    "must be in [0, 100]"),
     "mocap.stray_spread": _NON_NEGATIVE,
     "mocap.faults.nan_probability": (lambda v: 0 <= v <= 1,
                                      "must be in [0, 1]"),
@@ -248,6 +259,7 @@ _RULES = {
     "estimator.position_process_noise": _POSITIVE,
     "estimator.attitude_process_noise": _POSITIVE,
     "estimator.ball_process_noise": _POSITIVE,
+    "estimator.acceleration_time_constant": _POSITIVE,
     "estimator.gate_sigmas": _POSITIVE,
     "estimator.min_ball_speed": _NON_NEGATIVE,
     "estimator.max_ball_speed": _POSITIVE,
@@ -258,7 +270,7 @@ _RULES = {
     "smith.filter_time_constant": _NON_NEGATIVE,
     "controller.preset": (lambda v: v in ("default", "paper"),
                           "must be 'default' or 'paper'"),
-    "controller.stabilizer_rate": _POSITIVE,
+    "controller.stabilizer_rate": _RATE,
     "controller.attitude_kp": (lambda v: v is None or v > 0,
                                "must be positive"),
     "controller.attitude_kd": (lambda v: v is None or v > 0,
@@ -285,7 +297,7 @@ _RULES = {
     "simulation.integrator_accuracy": (lambda v: 0 < v < 1,
                                        "must be in (0, 1)"),
     "simulation.max_step": _POSITIVE,
-    "simulation.log_rate": _POSITIVE,
+    "simulation.log_rate": _RATE,
 }
 _VECTOR3 = ("quadrotor.initial_position", "quadrotor.home_position",
             "quadrotor.inertia", "ball.initial_position",

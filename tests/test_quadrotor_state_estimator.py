@@ -159,24 +159,37 @@ def test_tracks_a_known_trajectory_from_noisy_poses():
     assert np.all(rate_rms[3:] < 0.35)
 
 
-def test_extrapolation_is_constant_acceleration_from_the_capture_time():
-    """Hand-set state: value + rate dt + acceleration dt^2 / 2, rate +
-    acceleration dt, with dt from the last frame's capture time; never
-    backwards."""
+def test_extrapolation_follows_the_singer_model_from_the_capture_time():
+    """Hand-set state, predicted dt from the last frame's capture time by
+    the Singer model (acceleration decaying with time constant tau):
+    value + rate dt + a tau^2 (e^(-dt/tau) - 1 + dt/tau), rate + a tau
+    (1 - e^(-dt/tau)); angles wrapped; never backwards. Over 5 ms with
+    the default tau it is within 0.1 % of constant acceleration."""
     estimator = _estimator()
+    tau = estimator._tau
     x = _initial_state(estimator)
-    mean = np.array([[1.0, 2.0, 4.0]] * 6) * np.arange(1, 7)[:, None]
+    mean = np.array([[0.1, 2.0, 4.0]] * 6) * np.arange(1, 7)[:, None] / 6
     x[_MEAN] = mean.ravel()
     x[_TIME] = 0.5
     dt = 0.005
+    decay = np.exp(-dt / tau)
     estimate = estimator.estimate(x, 0.5 + dt)
     np.testing.assert_allclose(
-        estimate[:6], mean[:, 0] + mean[:, 1] * dt + 0.5 * mean[:, 2] * dt**2,
-        rtol=1e-14)
-    np.testing.assert_allclose(estimate[6:], mean[:, 1] + mean[:, 2] * dt,
-                               rtol=1e-14)
-    np.testing.assert_array_equal(estimator.estimate(x, 0.4),
-                                  np.concatenate([mean[:, 0], mean[:, 1]]))
+        estimate[:6], mean[:, 0] + mean[:, 1] * dt
+        + mean[:, 2] * tau**2 * (decay - 1 + dt / tau), rtol=1e-12)
+    np.testing.assert_allclose(
+        estimate[6:], mean[:, 1] + mean[:, 2] * tau * (1 - decay),
+        rtol=1e-12)
+    constant = mean[:, 0] + mean[:, 1] * dt + 0.5 * mean[:, 2] * dt**2
+    np.testing.assert_allclose(estimate[:6], constant, rtol=1e-3)
+    # A long gap: the acceleration's contribution to the rate saturates at
+    # a tau instead of growing as a dt.
+    late = estimator.estimate(x, 0.5 + 1.0)
+    np.testing.assert_allclose(late[6:], mean[:, 1] + mean[:, 2] * tau
+                               * (1 - np.exp(-1.0 / tau)), rtol=1e-12)
+    np.testing.assert_allclose(estimator.estimate(x, 0.4),
+                               np.concatenate([mean[:, 0], mean[:, 1]]),
+                               rtol=0, atol=1e-15)
 
 
 def test_prediction_to_capture_plus_latency_makes_up_for_it():
@@ -394,10 +407,9 @@ def test_a_persistent_jump_is_taken_after_the_reinitialisation_count():
 
 def test_yaw_through_plus_minus_pi():
     """Yaw from pi - 0.9 at 3 rad/s, reported wrapped to [-pi, pi): it
-    crosses the wrap at 0.3 s. The innovation is
-    wrapped, so the estimate (continuous, not wrapped) equals the truth
-    modulo 2 pi within 3 sd (measured 4.7 mrad worst over 1.8 s; bound
-    6 mrad) and the yaw rate stays at its normal error (RMS 0.24 rad/s;
+    crosses the wrap at 0.3 s. The innovation and the estimate are
+    wrapped, so the estimate equals the truth modulo 2 pi within 3 sd
+    (measured 4.7 mrad worst over 1.8 s; bound 6 mrad) and the yaw rate stays at its normal error (RMS 0.24 rad/s;
     bound 0.35). Were the -2 pi innovation gated out, the axis would
     restart at rest after 20 frames: a 3 rad/s rate error."""
     estimator = _estimator()
@@ -409,8 +421,9 @@ def test_yaw_through_plus_minus_pi():
     assert np.all(np.abs(rate_errors[settled, 5]) < 1.0)
     assert _rms(rate_errors[settled, 5]) < 0.35
     yaw = np.array([r[2][5] for r in result])
-    assert yaw.max() > np.pi + 1.0  # it did go through the wrap
-    assert np.all(np.abs(np.diff(yaw)) < 0.1)  # and never jumped 2 pi
+    assert yaw.max() < np.pi and yaw.min() >= -np.pi  # kept wrapped
+    step = (np.diff(yaw) + np.pi) % (2 * np.pi) - np.pi
+    assert np.all(np.abs(step) < 0.1)  # moving smoothly, modulo 2 pi
 
 
 # --- in a Simulator ----------------------------------------------------------

@@ -26,7 +26,8 @@ def _wrap(angle):
 
 
 class QuadrotorStateEstimator(LeafSystem):
-    """Constant-acceleration Kalman filter per pose axis, on mocap frames.
+    """Kalman filter per pose axis (Singer acceleration model), on mocap
+    frames.
 
     .. pydrake_system::
 
@@ -38,8 +39,10 @@ class QuadrotorStateEstimator(LeafSystem):
 
     At each mocap frame it takes ``quadrotor_pose`` (the MocapSensor
     layout, after its latency) and updates six independent filters (x, y,
-    z, phi, theta, psi) with state [value, rate, acceleration], driven by
-    white jerk noise (position/attitude_process_noise). Frames marked
+    z, phi, theta, psi) with state [value, rate, acceleration]; the
+    acceleration is a first-order Gauss-Markov process (time constant
+    acceleration_time_constant) driven by jerk noise
+    (position/attitude_process_noise); angles are kept in [-pi, pi). Frames marked
     invalid, non-finite values, and innovations beyond gate_sigmas standard
     deviations are not used (the filter predicts through them); after
     20 rejected frames in a row an axis restarts from the measurement.
@@ -61,6 +64,7 @@ class QuadrotorStateEstimator(LeafSystem):
             [estimator.position_process_noise] * 3
             + [estimator.attitude_process_noise] * 3)
         self._gate = estimator.gate_sigmas
+        self._tau = estimator.acceleration_time_constant
         initial = np.zeros(_SIZE)
         initial[_TIME] = -1.0
         mean = np.zeros((_AXES, 3))
@@ -75,10 +79,15 @@ class QuadrotorStateEstimator(LeafSystem):
             "estimated_state", 12, self._calc_estimate,
             prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
 
-    @staticmethod
-    def _transition(dt: float) -> np.ndarray:
-        return np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt],
-                         [0.0, 0.0, 1.0]])
+    def _transition(self, dt: float) -> np.ndarray:
+        """Singer model: the acceleration decays with time constant tau,
+        so a long gap in the frames does not extrapolate it for long."""
+        tau = self._tau
+        decay = np.exp(-dt / tau)
+        return np.array([
+            [1.0, dt, tau * tau * (decay - 1.0 + dt / tau)],
+            [0.0, 1.0, tau * (1.0 - decay)],
+            [0.0, 0.0, decay]])
 
     def _process_noise(self, dt: float) -> np.ndarray:
         """(6, 3, 3): white-jerk noise integrated over dt."""
@@ -125,6 +134,7 @@ class QuadrotorStateEstimator(LeafSystem):
             cov[lost] = np.diag([1.0, 4.0, 100.0])
             cov[lost, 0, 0] = self._measurement_variance[lost]
             rejected[lost] = 0.0
+        mean[_ANGLES, 0] = _wrap(mean[_ANGLES, 0])
         x[_TIME] = t
         x[_MEAN] = mean.ravel()
         x[_COVARIANCE] = cov.ravel()
@@ -140,9 +150,10 @@ class QuadrotorStateEstimator(LeafSystem):
         """The 12-state estimate at time t from discrete state x."""
         mean = x[_MEAN].reshape(_AXES, 3)
         dt = max(t - x[_TIME], 0.0) if x[_TIME] >= 0 else 0.0
-        pose = mean[:, 0] + mean[:, 1] * dt + 0.5 * mean[:, 2] * dt * dt
-        rates = mean[:, 1] + mean[:, 2] * dt
-        return np.concatenate([pose, rates])
+        predicted = mean @ self._transition(dt).T
+        pose = predicted[:, 0]
+        pose[_ANGLES] = _wrap(pose[_ANGLES])
+        return np.concatenate([pose, predicted[:, 1]])
 
     def _calc_estimate(self, context, output):
         output.SetFromVector(self.estimate(

@@ -1,0 +1,556 @@
+"""Bad input to scripts/simulate_batting.py, atomic outputs, and properties
+of scenario loading over generated values.
+
+tests/test_scripts.py already runs the script on an unknown key (top level
+and nested), a missing file, invalid YAML, a negative and a non-integer
+seed, an output directory under a file and an unknown option;
+tests/test_scenario.py checks many messages of scenario_from_yaml itself
+and that any float mass or radius is accepted or rejected by its sign.
+Here: the remaining kinds of bad scenario files (wrong types, non-finite
+numbers, non-positive quantities, restitution out of (0, 1], bad delays,
+text that is not UTF-8) and arguments, each given to the script's main()
+in-process (fast) and one of each kind also run as a subprocess, checked
+for exit code 2, the exact one-line message, no traceback and no output;
+that an unwritable output directory fails before any simulation; that an
+interrupted write leaves neither the file nor its temporary; and
+hypothesis properties over generated values of several keys.
+"""
+
+import errno
+import importlib.util
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from quadbat_drake import outputs
+from quadbat_drake.outputs import write_log, write_metrics
+from quadbat_drake.scenario import (
+    MAX_DURATION,
+    MAX_MOCAP_RATE,
+    MAX_RATE,
+    Scenario,
+    ScenarioError,
+    scenario_from_yaml,
+)
+
+SCRIPT = (Path(__file__).resolve().parents[1] / "scripts"
+          / "simulate_batting.py")
+PREFIX = "simulate_batting.py: "
+
+
+def _simulate(*args, cwd):
+    return subprocess.run([sys.executable, str(SCRIPT), *args], check=False,
+                          cwd=cwd, capture_output=True, text=True,
+                          timeout=120)
+
+
+def _get(scenario, path):
+    value = scenario
+    for part in path.split("."):
+        value = getattr(value, part)
+    return value
+
+
+def _set(scenario, path, value):
+    *parents, leaf = path.split(".")
+    target = scenario
+    for part in parents:
+        target = getattr(target, part)
+    setattr(target, leaf, value)
+
+
+def _assert_rejected(proc, message):
+    """Exit 2, nothing on stdout, and exactly `message` on one stderr line
+    (no traceback)."""
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stdout == ""
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.splitlines() == [PREFIX + message], proc.stderr
+
+
+# --- bad scenario files, through the script ---------------------------------
+
+HUGE = 10**400  # an integer no float can hold
+# id -> (file content, the exact message after "simulate_batting.py: ";
+# "{path}" is the config file's path).
+BAD_FILES = {
+    "string_for_number": ("quadrotor:\n  mass: heavy\n",
+                          "quadrotor.mass: expected a number, got 'heavy'"),
+    "number_for_list": ("batting:\n  target: 0.6\n",
+                        "batting.target: expected a list, got 0.6"),
+    "bool_for_integer": ("seed: true\n",
+                         "seed: expected an integer, got True"),
+    "nan": ("ball:\n  radius: .nan\n", "ball.radius: must be finite, got nan"),
+    "inf_in_list": ("ball:\n  initial_velocity: [1.5, .inf, 5.5]\n",
+                    "ball.initial_velocity[1]: must be finite, got inf"),
+    "integer_beyond_float_range": (
+        f"duration: {HUGE}\n", f"duration: must be finite, got {HUGE}"),
+    "zero_mass": ("quadrotor:\n  mass: 0\n",
+                  "quadrotor.mass: must be positive, got 0.0"),
+    "negative_ball_mass": ("ball:\n  mass: -0.0046\n",
+                           "ball.mass: must be positive, got -0.0046"),
+    "zero_radius": ("racket:\n  radius: 0.0\n",
+                    "racket.radius: must be positive, got 0.0"),
+    "negative_rate": (
+        "link:\n  rate: -50.0\n",
+        f"link.rate: must be in [1, {MAX_RATE:g}] Hz, got -50.0"),
+    "zero_mocap_rate": (
+        "mocap:\n  rate: 0\n",
+        f"mocap.rate: must be in [1, {MAX_MOCAP_RATE:g}] Hz, got 0.0"),
+    "zero_duration": (
+        "duration: 0\n",
+        f"duration: must be in (0, {MAX_DURATION:g}] s, got 0.0"),
+    "duration_of_days": (
+        "duration: 1.0e6\n",
+        f"duration: must be in (0, {MAX_DURATION:g}] s, got 1000000.0"),
+    "zero_restitution": ("racket:\n  restitution: 0.0\n",
+                         "racket.restitution: must be in (0, 1], got 0.0"),
+    "restitution_above_1": (
+        "racket:\n  restitution: 1.01\n",
+        "racket.restitution: must be in (0, 1], got 1.01"),
+    "negative_delay": ("link:\n  delay: -0.002\n",
+                       "link.delay: must be non-negative, got -0.002"),
+    "delay_beyond_duration": (
+        "duration: 1.0\nlink:\n  delay: 1.5\n",
+        "link.delay: must be shorter than duration (1.0 s), got 1.5"),
+    "latency_equal_to_duration": (
+        "duration: 1.0\nmocap:\n  latency: 1.0\n",
+        "mocap.latency: must be shorter than duration (1.0 s), got 1.0"),
+    "delay_not_whole_samples": (
+        "link:\n  delay: 0.031\n",
+        ("link.delay: must be a whole number of 1/controller.stabilizer_rate"
+         " = 0.002 s samples, got 0.031")),
+    "latency_not_whole_frames": (
+        "mocap:\n  latency: 0.0075\n",
+        ("mocap.latency: must be a whole number of 1/mocap.rate = 0.005 s "
+         "samples, got 0.0075")),
+    "not_utf8": (b"\xff\xfeseed: 1\n",
+                 "{path}: invalid YAML (not UTF-8 text at byte 0)"),
+}
+
+
+@pytest.fixture(scope="module")
+def script():
+    """scripts/simulate_batting.py as a module, to call main() in-process
+    (the same code path as a run, without the interpreter start-up)."""
+    spec = importlib.util.spec_from_file_location("simulate_batting", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _main(script, argv):
+    """main()'s exit code: its return value, or argparse's SystemExit."""
+    try:
+        return script.main(argv)
+    except SystemExit as e:
+        return e.code
+
+
+def _write_config(directory, content):
+    config = directory / "bad.yaml"
+    if isinstance(content, bytes):
+        config.write_bytes(content)
+    else:
+        config.write_text(content)
+    return config
+
+
+# The cases also run as a subprocess (each costs the ~0.8 s of importing
+# Drake): one per kind of problem.
+SUBPROCESS_FILES = ["string_for_number", "nan", "integer_beyond_float_range",
+                    "zero_mass", "zero_restitution", "delay_not_whole_samples",
+                    "not_utf8"]
+
+
+@pytest.mark.parametrize("case", BAD_FILES)
+def test_bad_scenario_file_is_rejected(script, tmp_path, monkeypatch,
+                                       capsys, case):
+    """Each bad file makes main() return 2 with one stderr line naming the
+    key path and the value, before writing anything: no output directory,
+    no default outputs/ directory."""
+    monkeypatch.chdir(tmp_path)
+    content, message = BAD_FILES[case]
+    config = _write_config(tmp_path, content)
+    code = _main(script, ["--config", str(config), "--output-dir",
+                          str(tmp_path / "out"), "--no-plots"])
+    captured = capsys.readouterr()
+    assert code == 2
+    assert captured.out == ""
+    assert captured.err.splitlines() == [
+        PREFIX + message.format(path=config)]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.yaml"]
+
+
+@pytest.mark.parametrize("case", SUBPROCESS_FILES)
+def test_bad_scenario_file_exits_2_with_one_line(tmp_path, case):
+    """As a real run: exit code 2, the one line, no traceback, nothing
+    written."""
+    content, message = BAD_FILES[case]
+    config = _write_config(tmp_path, content)
+    proc = _simulate("--config", str(config), "--output-dir",
+                     str(tmp_path / "out"), "--no-plots", cwd=tmp_path)
+    _assert_rejected(proc, message.format(path=config))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.yaml"]
+
+
+# --- bad arguments -----------------------------------------------------------
+
+def _bad_arguments(tmp_path):
+    """id -> (arguments, exact message); tmp_path/a_file exists."""
+    blocker = tmp_path / "a_file"
+    return {
+        "seed_too_large": (["--seed", str(2**32)],
+                           f"seed: must be in [0, 2^32), got {2**32}"),
+        "seed_without_value": (["--seed"],
+                               "argument --seed: expected one argument"),
+        "float_seed": (["--seed", "1.5"],
+                       "argument --seed: invalid int value: '1.5'"),
+        "config_is_a_directory": (
+            ["--config", str(tmp_path)],
+            f"{tmp_path}: cannot read scenario file (Is a directory)"),
+        "output_dir_is_a_file": (
+            ["--output-dir", str(blocker)],
+            f"--output-dir {blocker}: cannot write there (File exists)"),
+    }
+
+
+BAD_ARGUMENTS = list(_bad_arguments(Path("/")))
+
+
+def _argv(args, tmp_path):
+    if "--output-dir" not in args:
+        args = [*args, "--output-dir", str(tmp_path / "out")]
+    return [*args, "--no-plots"]
+
+
+@pytest.mark.parametrize("case", BAD_ARGUMENTS)
+def test_bad_argument_is_rejected(script, tmp_path, monkeypatch, capsys,
+                                  case):
+    """Arguments tests/test_scripts.py does not try: exit code 2, the exact
+    one-line message, and nothing written."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "a_file").write_text("")
+    args, message = _bad_arguments(tmp_path)[case]
+    code = _main(script, _argv(args, tmp_path))
+    captured = capsys.readouterr()
+    assert code == 2
+    assert captured.out == ""
+    assert captured.err.splitlines() == [PREFIX + message]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]
+    assert (tmp_path / "a_file").read_text() == ""
+
+
+def test_seed_too_large_exits_2_with_one_line(tmp_path):
+    """The --seed override is validated like the file's seed, in a real
+    run too."""
+    args, message = _bad_arguments(tmp_path)["seed_too_large"]
+    proc = _simulate(*_argv(args, tmp_path), cwd=tmp_path)
+    _assert_rejected(proc, message)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_unwritable_output_dir_fails_before_the_simulation(tmp_path):
+    """A valid scenario of 120 s of flight (minutes of computing) with an
+    output directory that cannot be created exits 2 within seconds: the
+    directory is checked before the diagram is even built."""
+    config = tmp_path / "long.yaml"
+    config.write_text("duration: 120.0\n")
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    out = blocker / "out"
+    start = time.perf_counter()
+    proc = _simulate("--config", str(config), "--output-dir", str(out),
+                     "--no-plots", cwd=tmp_path)
+    elapsed = time.perf_counter() - start
+    _assert_rejected(
+        proc, f"--output-dir {out}: cannot write there (Not a directory)")
+    assert elapsed < 15.0  # measured: under 1 s, the imports
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file",
+                                                          "long.yaml"]
+
+
+# --- interrupted writes -----------------------------------------------------
+
+def _fail_replace(error):
+    def replace(src, dst):
+        raise error
+    return replace
+
+
+class _FailingFile:
+    """Wraps a binary file; its write raises `error` after writing half
+    the data (a write cut short)."""
+
+    def __init__(self, f, error):
+        self._f, self._error = f, error
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self._f.close()
+        return False
+
+    def fileno(self):
+        return self._f.fileno()
+
+    def write(self, data):
+        self._f.write(data[:len(data) // 2])
+        self._f.flush()
+        raise self._error
+
+
+@pytest.mark.parametrize("error", [OSError(errno.ENOSPC, "No space left"),
+                                   KeyboardInterrupt()],
+                         ids=["ENOSPC", "KeyboardInterrupt"])
+def test_failed_rename_leaves_no_file(tmp_path, monkeypatch, error):
+    """os.replace failing (a full disk, or Ctrl-C at that moment): the
+    error reaches the caller, and neither metrics.json nor its temporary
+    file is left."""
+    monkeypatch.setattr(outputs.os, "replace", _fail_replace(error))
+    with pytest.raises(type(error)):
+        write_metrics({"hit": False}, tmp_path / "metrics.json")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("error", [OSError(errno.EIO, "I/O error"),
+                                   KeyboardInterrupt()],
+                         ids=["EIO", "KeyboardInterrupt"])
+def test_interrupted_write_keeps_the_old_file(tmp_path, monkeypatch, error):
+    """The write itself cut short after half the bytes: the previous
+    metrics.json is untouched and no temporary file is left. Likewise for
+    log.npz, which did not exist before: it still does not."""
+    real_fdopen = os.fdopen
+    monkeypatch.setattr(outputs.os, "fdopen",
+                        lambda fd, mode: _FailingFile(real_fdopen(fd, mode),
+                                                      error))
+    old = tmp_path / "metrics.json"
+    old.write_text('{"hit": true}\n')
+    with pytest.raises(type(error)):
+        write_metrics({"hit": False, "failure": "x"}, old)
+    with pytest.raises(type(error)):
+        write_log({"time": [0.0, 1.0]}, tmp_path / "log.npz")
+    assert [p.name for p in tmp_path.iterdir()] == ["metrics.json"]
+    assert old.read_text() == '{"hit": true}\n'
+
+
+def test_interrupted_run_leaves_no_outputs(script, tmp_path, monkeypatch):
+    """The script's main() flies a short run, and the rename of
+    metrics.json fails: the error propagates (exit 1 as a script) and the
+    output directory holds nothing, neither metrics.json, nor log.npz
+    (never reached), nor a temporary file."""
+    config = tmp_path / "short.yaml"
+    config.write_text("duration: 0.2\n")
+    out = tmp_path / "out"
+    monkeypatch.setattr(outputs.os, "replace", _fail_replace(
+        OSError(errno.ENOSPC, "No space left on device")))
+    with pytest.raises(OSError, match="No space left"):
+        script.main(["--config", str(config), "--output-dir", str(out),
+                     "--no-plots"])
+    assert out.is_dir()
+    assert list(out.iterdir()) == []
+
+
+# --- properties over generated values ---------------------------------------
+
+def _yaml_number(value) -> str:
+    """`value` as a YAML number: repr for finite floats (5e-324, 1e+300),
+    .nan/.inf for the others, the digits for integers."""
+    if isinstance(value, int):
+        return str(value)
+    if math.isnan(value):
+        return ".nan"
+    if math.isinf(value):
+        return ".inf" if value > 0 else "-.inf"
+    return repr(value)
+
+
+def _yaml_for(path, value) -> str:
+    *parents, leaf = path.split(".")
+    lines = [f"{'  ' * i}{part}:" for i, part in enumerate(parents)]
+    lines.append(f"{'  ' * len(parents)}{leaf}: {_yaml_number(value)}")
+    return "\n".join(lines) + "\n"
+
+
+# Every YAML number: floats including NaN, +-inf, subnormals and huge
+# ones; integers including ones beyond the float range; and, often, numbers
+# near the limits of the keys below (0, 0.03, 0.5, 1, 600 and 10000).
+NUMBERS = st.one_of(st.floats(), st.integers(),
+                    st.sampled_from([HUGE, -HUGE, 0, -0.0, 1, 1.0]),
+                    st.floats(min_value=-0.5, max_value=1.5),
+                    st.floats(min_value=0.0, max_value=0.05),
+                    st.floats(min_value=500.0, max_value=20000.0))
+
+
+def _finite(value) -> bool:
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
+def _positive(x):
+    return None if x > 0 else "must be positive"
+
+
+def _rate(x):
+    return None if 1 <= x <= MAX_RATE else f"must be in [1, {MAX_RATE:g}] Hz"
+
+
+def _duration(x):
+    return (None if 0 < x <= MAX_DURATION
+            else f"must be in (0, {MAX_DURATION:g}] s")
+
+
+def _restitution(x):
+    if not 0 < x <= 1:
+        return "must be in (0, 1]"
+    return None
+
+
+def _open_probability(x):
+    return None if 0 <= x < 1 else "must be in [0, 1)"
+
+
+def _probability(x):
+    return None if 0 <= x <= 1 else "must be in [0, 1]"
+
+
+# key -> the requirement a value x must meet (None: it loads). These keys
+# do not interact with others at their defaults (duration and restitution
+# do, and have their own properties below).
+SIMPLE_KEYS = {
+    "link.rate": _rate,
+    "simulation.log_rate": _rate,
+    "quadrotor.max_rotor_thrust": _positive,
+    "batting.flight_time": _positive,
+    "controller.segment_two_duration": _positive,
+    "mocap.dropout_probability": _open_probability,
+    "mocap.faults.nan_probability": _probability,
+    "mocap.faults.outlier_probability": _probability,
+}
+
+
+def _expect(path, value, requirement):
+    """Loads `value` at `path`: either it loads and changes only that key
+    (to the float of value), or the message is exactly the one
+    ScenarioError must give."""
+    text = _yaml_for(path, value)
+    if not _finite(value):
+        with pytest.raises(ScenarioError) as info:
+            scenario_from_yaml(text)
+        assert str(info.value) == f"{path}: must be finite, got {value!r}"
+        return
+    x = float(value)
+    problem = requirement(x)
+    if problem is None:
+        expected = Scenario()
+        _set(expected, path, x)
+        loaded = scenario_from_yaml(text)
+        assert loaded == expected
+        assert type(_get(loaded, path)) is float
+    else:
+        with pytest.raises(ScenarioError) as info:
+            scenario_from_yaml(text)
+        assert str(info.value) == f"{path}: {problem}, got {x!r}"
+
+
+@pytest.mark.parametrize("path", SIMPLE_KEYS)
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(value=NUMBERS)
+def test_generated_value_loads_or_names_the_key(path, value):
+    """Any YAML number for a rate, duration-like or probability key either
+    loads as exactly that float, or raises one ScenarioError naming the
+    key, its requirement and the value (a non-finite one included; an
+    integer beyond the float range is not finite either)."""
+    _expect(path, value, SIMPLE_KEYS[path])
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(value=NUMBERS)
+def test_generated_restitution_respects_the_rim(value):
+    """racket.restitution is a COR in (0, 1], and not below the rim's
+    (0.5 by default): a value in (0, 0.5) is rejected with the message of
+    racket.rim_restitution, which it would then exceed."""
+    rim = Scenario().racket.rim_restitution
+    text = _yaml_for("racket.restitution", value)
+    if _finite(value) and _restitution(float(value)) is None \
+            and float(value) < rim:
+        with pytest.raises(ScenarioError) as info:
+            scenario_from_yaml(text)
+        assert str(info.value) == (
+            "racket.rim_restitution: must not exceed racket.restitution, "
+            f"got {rim!r}")
+    else:
+        _expect("racket.restitution", value, _restitution)
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(value=NUMBERS)
+def test_generated_duration_must_outlast_the_delays(value):
+    """duration must be in (0, MAX_DURATION] s, and longer than the
+    0.03 s radio delay (the longest default delay): a positive duration up
+    to it is rejected by link.delay's rule, which names the duration."""
+    delay = Scenario().link.delay
+    text = _yaml_for("duration", value)
+    if _finite(value) and 0 < float(value) <= delay:
+        with pytest.raises(ScenarioError) as info:
+            scenario_from_yaml(text)
+        assert str(info.value) == (
+            f"link.delay: must be shorter than duration ({float(value)} s),"
+            f" got {delay!r}")
+    else:
+        _expect("duration", value, _duration)
+
+
+@settings(max_examples=80, deadline=None, derandomize=True)
+@given(samples=st.integers(min_value=-100, max_value=2500),
+       fraction=st.sampled_from([0.0, 0.0, 0.25, 0.5, 0.9]))
+def test_generated_link_delay(samples, fraction):
+    """link.delay = (samples + fraction) stabiliser periods (2 ms): it
+    loads if and only if it is a whole, non-negative number of periods
+    shorter than the 3.5 s duration; otherwise the message says which of
+    the three it breaks, checked in that order."""
+    period = 1.0 / Scenario().controller.stabilizer_rate
+    delay = (samples + fraction) * period
+    text = _yaml_for("link.delay", delay)
+    if delay < 0:
+        problem = "must be non-negative"
+    elif delay >= Scenario().duration:
+        problem = "must be shorter than duration (3.5 s)"
+    elif fraction:
+        problem = ("must be a whole number of 1/controller.stabilizer_rate"
+                   " = 0.002 s samples")
+    else:
+        assert scenario_from_yaml(text).link.delay == delay
+        return
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_yaml(text)
+    assert str(info.value) == f"link.delay: {problem}, got {delay!r}"
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(value=st.one_of(st.integers(), st.floats(allow_nan=False),
+                       st.sampled_from([2**32 - 1, 2**32, HUGE, -1])))
+def test_generated_seed(value):
+    """seed is an integer in [0, 2^32): integers load as themselves or are
+    rejected naming the range; any float, even 2.0, is not an integer."""
+    text = f"seed: {_yaml_number(value)}\n"
+    if isinstance(value, float):
+        message = f"seed: expected an integer, got {value!r}"
+    elif 0 <= value < 2**32:
+        assert scenario_from_yaml(text).seed == value
+        return
+    else:
+        message = f"seed: must be in [0, 2^32), got {value}"
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_yaml(text)
+    assert str(info.value) == message

@@ -1,0 +1,525 @@
+"""Sensor faults: NaN and infinite values, dropped frames and bursts of
+them, jumps (outliers) of the ball point, stray points on and around the
+ball's path. The estimators reject them or ride through them, and no NaN
+ever reaches a command.
+
+Three whole runs inject MocapFaults and stray points (MocapParams) and
+check every logged signal, the commands against their limits, and what
+the run achieved. Property tests (hypothesis) feed generated faulty
+streams to QuadrotorStateEstimator.filter_step and BallTracker.
+process_frame directly. The estimators' single-fault cases (one NaN axis,
+one outlier, a ten-frame burst) are unit-tested in
+tests/test_quadrotor_state_estimator.py and tests/test_ball_tracker.py,
+the fault-free commands in tests/test_simulation.py.
+"""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from quadbat_drake.estimators.ball_tracker import (
+    ESTIMATE_STATE,
+    ESTIMATE_VALID,
+    PREDICTION_POSITION,
+    PREDICTION_POSITION_STD,
+    PREDICTION_TIME,
+    PREDICTION_TIME_STD,
+    PREDICTION_VALID,
+    BallTracker,
+    TrackerState,
+    crossing_prediction,
+)
+from quadbat_drake.estimators.quadrotor_state_estimator import (
+    QuadrotorStateEstimator,
+)
+from quadbat_drake.metrics import compute_metrics
+from quadbat_drake.planning.ball_flight import (
+    predict_plane_crossing,
+    propagate,
+)
+from quadbat_drake.plants.ball_plant import IMPACT_COUNT, IMPACT_TIME
+from quadbat_drake.scenario import Scenario, scenario_from_yaml
+from quadbat_drake.sensors.mocap_sensor import (
+    POSE,
+    POSE_SIZE,
+    POSE_TIME,
+    POSE_VALID,
+    MocapSensor,
+    PointFrame,
+)
+from quadbat_drake.simulation import simulate
+
+DURATION = 2.0  # s: the throw, the bat at about 1.18 s, part of the return
+
+# --- whole runs -------------------------------------------------------------
+
+RUNS = {
+    # A tenth of the frames corrupted: NaN or inf in one pose value and in
+    # the ball point, or the ball point 0.3 m off.
+    "corrupted_frames": (
+        "mocap:\n  faults: {nan_probability: 0.05, inf_probability: 0.05,"
+        " outlier_probability: 0.05}\n"),
+    # 10 % of the frames dropped, all of them for 0.1 s in mid-flight, 20
+    # static markers and 5 reflections a frame (mean) scattered over the
+    # whole 4 m x 4 m area the ball crosses.
+    "dropped_frames_and_strays": (
+        "mocap:\n  dropout_probability: 0.1\n  static_markers: 20\n"
+        "  reflections_per_frame: 5.0\n  stray_spread: 2.0\n"
+        "  faults: {blackout_start: 0.5, blackout_duration: 0.1}\n"),
+    # Everything at once, far beyond a real Vicon: 60 % of the frames
+    # corrupted, 30 % outliers 1 m off, 30 % dropped, 0.3 s blind.
+    "everything_at_once": (
+        "mocap:\n  dropout_probability: 0.3\n  static_markers: 20\n"
+        "  reflections_per_frame: 5.0\n  stray_spread: 2.0\n"
+        "  faults: {nan_probability: 0.3, inf_probability: 0.3,"
+        " outlier_probability: 0.3, outlier_distance: 1.0,"
+        " blackout_start: 0.4, blackout_duration: 0.3}\n"),
+}
+
+
+@pytest.fixture(scope="module")
+def runs():
+    """Each RUNS scenario flown once (about 0.6 s each), with metrics."""
+    flown = {}
+    for name, text in RUNS.items():
+        scenario = scenario_from_yaml(f"duration: {DURATION}\n{text}")
+        result = simulate(scenario=scenario)
+        flown[name] = (scenario, result, compute_metrics(result))
+    return flown
+
+
+def _fault_counts(scenario):
+    """(frames with a NaN, with an inf, with an outlier) that the run's
+    MocapSensor injects: a sensor with the run's seed and faults but no
+    noise, dropouts or strays draws the same faults (each kind of random
+    number has its own stream), so each frame's faults show plainly."""
+    mocap = scenario.mocap
+    plain = type(mocap)(position_noise=0.0, attitude_noise=0.0,
+                        dropout_probability=0.0, static_markers=0,
+                        reflections_per_frame=0.0, faults=mocap.faults)
+    sensor = MocapSensor(plain, scenario.seed, scenario.duration)
+    quadrotor = np.zeros(12)
+    ball = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    nan = inf = outlier = 0
+    for k in range(int(scenario.duration * mocap.rate)):
+        _, frame = sensor.capture(k / mocap.rate, quadrotor, ball)
+        if len(frame.points) == 0:
+            continue  # the blackout
+        point = frame.points[0]
+        nan += bool(np.isnan(point).any())
+        inf += bool(np.isinf(point).any())
+        outlier += bool(np.isfinite(point).all()
+                        and np.linalg.norm(point - ball[:3]) > 0.1)
+    return nan, inf, outlier
+
+
+@pytest.mark.parametrize("name", RUNS)
+def test_no_fault_reaches_a_command(runs, name):
+    """Every logged signal is finite: the estimates, the Smith predictor's
+    state and the planner's reference and feed-forward (the LQR's inputs,
+    so its hold-the-last-command guard is never what saves the run), the
+    commands, the stabiliser's control and the rotor thrusts. The command
+    thrust is in [0, 4 max_rotor_thrust], |phi_d|, |theta_d| <= max_tilt,
+    each rotor thrust in [0, max_rotor_thrust]."""
+    scenario, result, _ = runs[name]
+    logs = result.logs
+    for signal in ("estimated_state", "predicted_state", "ball_estimate",
+                   "prediction", "reference", "feedforward", "command",
+                   "control", "rotor_thrusts", "quadrotor_state",
+                   "ball_state"):
+        assert np.isfinite(logs[signal]).all(), signal
+    max_rotor = scenario.quadrotor.max_rotor_thrust
+    max_tilt = scenario.controller.max_tilt
+    command, control = logs["command"], logs["control"]
+    for thrust in (command[:, 0], control[:, 0]):
+        assert ((0 <= thrust) & (thrust <= 4 * max_rotor)).all()
+    assert (np.abs(command[:, 1:]) <= max_tilt).all()
+    rotors = logs["rotor_thrusts"]
+    assert ((0 <= rotors) & (rotors <= max_rotor)).all()
+
+
+def test_faults_were_injected(runs):
+    """The runs really were corrupted: counts of the frames whose ball
+    point was NaN, inf or an outlier, out of 400 (blackout frames
+    excluded). Measured: 23, 17 and 14; 103, 70 and 58."""
+    counts = {name: _fault_counts(runs[name][0]) for name in runs}
+    assert counts["dropped_frames_and_strays"] == (0, 0, 0)
+    nan, inf, outlier = counts["corrupted_frames"]
+    assert 10 <= nan <= 35 and 10 <= inf <= 35 and 10 <= outlier <= 35
+    nan, inf, outlier = counts["everything_at_once"]
+    assert nan >= 60 and inf >= 30 and outlier >= 40
+
+
+def _tracking_errors(result):
+    """Largest error (m) of the ball estimate against the true ball before
+    the impact, and of the quadrotor position estimate, over the run."""
+    logs = result.logs
+    impacts = logs["impact"]
+    hit = impacts[:, IMPACT_COUNT] >= 1
+    # The first impact: the batted ball may fall back onto the racket.
+    end = impacts[np.argmax(hit), IMPACT_TIME] if hit.any() else np.inf
+    times = logs["ball_estimate_time"]
+    rows = np.round(times * result.scenario.simulation.log_rate).astype(int)
+    valid = (logs["ball_estimate"][:, ESTIMATE_VALID] == 1.0) & (times < end)
+    ball = np.linalg.norm(
+        logs["ball_estimate"][valid][:, ESTIMATE_STATE][:, :3]
+        - logs["ball_state"][rows[valid], :3], axis=1)
+    quadrotor = np.linalg.norm(logs["estimated_state"][:, :3]
+                               - logs["quadrotor_state"][:, :3], axis=1)
+    return ball.max(initial=0.0), quadrotor.max()
+
+
+@pytest.mark.parametrize("name", ["corrupted_frames",
+                                  "dropped_frames_and_strays"])
+def test_faulty_runs_still_bat(runs, name):
+    """With faults at these rates the estimators reject the corrupted
+    points and ride through the gaps: the ball estimate stays within 1 cm
+    of the ball until the impact, the quadrotor estimate within 3 cm, and
+    the ball is batted to within 15 cm of the target. Measured: ball
+    estimate 1.0 / 0.9 mm, quadrotor estimate 3.4 / 12.1 mm (the 0.1 s
+    blind flight), aiming error 1.1 / 4.4 cm."""
+    _, result, metrics = runs[name]
+    ball, quadrotor = _tracking_errors(result)
+    assert ball < 0.01
+    assert quadrotor < 0.03
+    assert metrics["hit"] is True
+    assert "failure" not in metrics
+    assert metrics["aiming_error"]["norm"] < 0.15
+
+
+def test_overwhelming_faults_are_a_result(runs):
+    """When too few frames hold a usable ball point no trajectory is ever
+    confirmed: the run ends with that failure recorded, the quadrotor
+    hovering within 15 cm of its start, on position estimates within 5 cm
+    of the truth (measured: 8.6 cm and 3.0 cm, the 0.3 s blind flight)."""
+    scenario, result, metrics = runs["everything_at_once"]
+    assert metrics["hit"] is False
+    assert metrics["failure"] == "the ball was never tracked"
+    assert metrics["planning_latency"] is None
+    _, quadrotor = _tracking_errors(result)
+    assert quadrotor < 0.05
+    start = np.asarray(scenario.quadrotor.initial_position)
+    offset = result.logs["quadrotor_state"][:, :3] - start
+    assert np.linalg.norm(offset, axis=1).max() < 0.15
+
+
+def test_faults_are_reproducible():
+    """The injected faults are a function of the seed: the same seed gives
+    the same frames, NaN and inf included, bit for bit; another seed puts
+    the faults elsewhere."""
+    faults = scenario_from_yaml(
+        "mocap:\n  faults: {nan_probability: 0.2, inf_probability: 0.2,"
+        " outlier_probability: 0.2}\n").mocap
+    quadrotor = np.zeros(12)
+    ball = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+
+    def frames(seed):
+        sensor = MocapSensor(faults, seed, 0.5)
+        return [sensor.capture(k / faults.rate, quadrotor, ball)
+                for k in range(100)]
+    first, again, other = frames(7), frames(7), frames(8)
+    for (pose_a, points_a), (pose_b, points_b) in zip(first, again):
+        np.testing.assert_array_equal(pose_a, pose_b)
+        np.testing.assert_array_equal(points_a.points, points_b.points)
+
+    def corrupted(run):
+        return [k for k, (pose, _) in enumerate(run)
+                if not np.isfinite(pose).all()]
+    assert corrupted(first) and corrupted(first) != corrupted(other)
+
+
+# --- properties: the quadrotor state estimator -------------------------------
+
+SCENARIO = Scenario()
+ESTIMATOR = QuadrotorStateEstimator(SCENARIO.quadrotor, SCENARIO.mocap,
+                                    SCENARIO.estimator)
+PERIOD = 1.0 / SCENARIO.mocap.rate
+SIGMAS = np.array([SCENARIO.mocap.position_noise] * 3
+                  + [SCENARIO.mocap.attitude_noise] * 3)
+SETTLE, FAULTY, CLEAN = 40, 140, 60  # frames: converge, faults, recovery
+
+
+def _pose_truth(t):
+    """(pose, rates) of a gentle manoeuvre around the hover point."""
+    pose = np.array([0.1 * np.sin(2 * t), 0.05 * t, 0.4 + 0.1 * t * t,
+                     0.1 * np.sin(3 * t), -0.05 * np.cos(2 * t), 0.2 * t])
+    rates = np.array([0.2 * np.cos(2 * t), 0.05, 0.2 * t,
+                      0.3 * np.cos(3 * t), 0.1 * np.sin(2 * t), 0.2])
+    return pose, rates
+
+
+def _fly_estimator(seed, drop, nan, inf, outlier, distance, burst_start,
+                   burst_length, *, settle=SETTLE, isolated=True):
+    """Feeds settle clean frames, FAULTY faulty ones and CLEAN clean ones
+    to filter_step; returns per frame (faulty?, pose error (6), rate error
+    (6)) of the estimate at the capture time, after checking that the
+    state and the estimates (at the capture time, after the latency and
+    50 ms later) are finite."""
+    rng = np.random.default_rng(seed)
+    x = ESTIMATOR.CreateDefaultContext().get_discrete_state(0) \
+        .CopyToVector()
+    last_outlier = -10
+    errors = []
+    for k in range(settle + FAULTY + CLEAN):
+        t = k * PERIOD
+        pose, rates = _pose_truth(t)
+        frame = np.zeros(POSE_SIZE)
+        frame[POSE_VALID], frame[POSE_TIME] = 1.0, t
+        frame[POSE] = pose + rng.normal(0.0, SIGMAS)
+        u, axis, sign = rng.random(4), rng.integers(6), rng.choice([-1, 1])
+        faulty = settle <= k < settle + FAULTY
+        if faulty:
+            j = k - settle
+            if u[0] < drop or burst_start <= j < burst_start + burst_length:
+                frame[POSE_VALID] = 0.0
+            if u[1] < nan:
+                frame[POSE][axis] = np.nan
+            elif u[2] < inf:
+                frame[POSE][axis] = sign * np.inf
+            if u[3] < outlier and (not isolated or k - last_outlier > 2):
+                frame[POSE][rng.integers(6)] += sign * distance
+                last_outlier = k
+        x = ESTIMATOR.filter_step(x, frame)
+        assert np.isfinite(x).all(), k
+        for ahead in (0.0, SCENARIO.mocap.latency, 0.05):
+            assert np.isfinite(ESTIMATOR.estimate(x, t + ahead)).all(), k
+        estimate = ESTIMATOR.estimate(x, t)
+        pose_error = estimate[:6] - pose
+        pose_error[3:] = (pose_error[3:] + np.pi) % (2 * np.pi) - np.pi
+        errors.append((faulty, np.abs(pose_error),
+                       np.abs(estimate[6:] - rates)))
+    return errors
+
+
+FAULT_RATES = {
+    "seed": st.integers(0, 2**16),
+    "drop": st.floats(0.0, 0.5), "nan": st.floats(0.0, 0.3),
+    "inf": st.floats(0.0, 0.3), "burst_start": st.integers(0, FAULTY),
+    "burst_length": st.integers(0, 40)}
+
+
+def _worst(errors, faulty=True):
+    """Largest errors over the (faulty or clean) frames: position (m),
+    attitude (rad), velocity (m/s), attitude rate (rad/s)."""
+    rows = [(e[1][:3].max(), e[1][3:].max(), e[2][:3].max(), e[2][3:].max())
+            for e in errors if e[0] == faulty]
+    return np.max(rows, axis=0)
+
+
+def _assert_recovered(errors):
+    """60 clean frames after the faults the position and velocity
+    estimates are as good as without faults (which give at most 1.3 mm and
+    0.08 m/s here; and 6.6 mrad and 0.83 rad/s for the attitude, the rate
+    noise from the attitude filters' tuning, 1e5 (rad/s^3)^2 s)."""
+    _, pose_error, rate_error = errors[-1]
+    assert pose_error[:3].max() < 0.005
+    assert rate_error[:3].max() < 0.2
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(**FAULT_RATES)
+def test_state_estimator_rides_through_dropped_and_non_finite_poses(
+        seed, drop, nan, inf, burst_start, burst_length):
+    """The MocapSensor's pose faults, after convergence: up to half the
+    frames dropped, a burst of up to 0.2 s of them, up to 30 % NaN and
+    30 % inf in one value. Finite throughout; the position within 10 cm
+    and the velocity within 1 m/s of the truth (measured worst over
+    several hundred random draws: 5.4 cm, 0.47 m/s, during the longest bursts);
+    recovered 60 frames later, attitude included (within 0.02 rad).
+    The attitude during a burst is another matter: see
+    test_attitude_dead_reckoning_through_a_burst."""
+    errors = _fly_estimator(seed, drop, nan, inf, 0.0, 0.0, burst_start,
+                            burst_length)
+    position, attitude, velocity, _ = _worst(errors)
+    assert position < 0.10
+    assert velocity < 1.0
+    assert attitude < 1.5  # measured: 0.88 rad
+    _assert_recovered(errors)
+    assert errors[-1][1][3:].max() < 0.02
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 2**16), drop=st.floats(0.0, 0.3),
+       nan=st.floats(0.0, 0.3), inf=st.floats(0.0, 0.3),
+       outlier=st.floats(0.0, 0.1), distance=st.floats(0.01, 1.0))
+def test_state_estimator_gates_out_isolated_jumps(seed, drop, nan, inf,
+                                                  outlier, distance):
+    """Isolated jumps of 1 cm to 1 m in one pose value among dropped and
+    non-finite frames (no long bursts): the gate rejects them, so the
+    position estimate stays within 1 cm of the truth whatever their size
+    (measured: 2.7 mm; attitude 0.11 rad), and is recovered 60 frames
+    later."""
+    errors = _fly_estimator(seed, drop, nan, inf, outlier, distance, 0, 0)
+    position, attitude, _, _ = _worst(errors)
+    assert position < 0.01
+    assert attitude < 0.3
+    _assert_recovered(errors)
+    assert errors[-1][1][3:].max() < 0.02
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(**FAULT_RATES, outlier=st.floats(0.0, 0.3),
+       distance=st.floats(0.01, 1.0))
+def test_state_estimator_stays_finite_under_any_fault_pattern(
+        seed, drop, nan, inf, outlier, distance, burst_start, burst_length):
+    """Faults from the first frame on (which the filter cannot gate: it
+    starts from it), outliers in runs and after bursts: the state and
+    the estimates stay finite throughout, and 60 clean frames later the
+    position and velocity are recovered (the reinitialisation after 20
+    rejected frames). In between the errors reach metres (measured:
+    2.7 m and 12 m/s after a first-frame outlier of 0.8 m; the attitude
+    does not always recover, see test_attitude_after_an_outlier_that_
+    follows_a_burst), which is why the whole runs above inject outliers in
+    the ball point only, as MocapSensor does."""
+    errors = _fly_estimator(seed, drop, nan, inf, outlier, distance,
+                            burst_start, burst_length, settle=0,
+                            isolated=False)
+    _assert_recovered(errors)
+
+
+def _frames_through_a_burst(yaw_jump):
+    """Settled estimator; then 32 frames (0.16 s) dropped, then one frame
+    with yaw off by `yaw_jump` rad, then 100 clean frames. Returns the
+    estimator's (pose, rate) errors per frame from the burst on."""
+    x = ESTIMATOR.CreateDefaultContext().get_discrete_state(0) \
+        .CopyToVector()
+    rng = np.random.default_rng(96)
+    errors = []
+    for k in range(SETTLE + 32 + 1 + 100):
+        t = k * PERIOD
+        pose, rates = _pose_truth(t)
+        frame = np.zeros(POSE_SIZE)
+        frame[POSE_VALID] = 0.0 if SETTLE <= k < SETTLE + 32 else 1.0
+        frame[POSE_TIME] = t
+        frame[POSE] = pose + rng.normal(0.0, SIGMAS)
+        if k == SETTLE + 32:
+            frame[POSE][5] += yaw_jump
+        x = ESTIMATOR.filter_step(x, frame)
+        estimate = ESTIMATOR.estimate(x, t)
+        if k >= SETTLE:
+            pose_error = estimate[:6] - pose
+            pose_error[3:] = (pose_error[3:] + np.pi) % (2 * np.pi) - np.pi
+            errors.append((np.abs(pose_error), np.abs(estimate[6:] - rates)))
+    return errors
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "known limitation: the attitude filters' rate estimate is as noisy as "
+    "the 1e5 (rad/s^3)^2 s jerk density allows, and dead reckoning "
+    "integrates it: 0.16 s blind, the attitude estimate is off by 0.22 rad "
+    "(0.3 rad with a constant-acceleration model; a faster decay, 0.05 s, "
+    "gives 0.12 rad but costs accuracy in normal flight)"))
+def test_attitude_dead_reckoning_through_a_burst():
+    """Wanted: through 0.16 s without frames, on a gentle manoeuvre whose
+    attitude moves by under 0.02 rad in that time, the attitude estimate
+    stays within 0.1 rad."""
+    errors = _frames_through_a_burst(0.0)[:32]
+    assert max(pose[3:].max() for pose, _ in errors) < 0.1
+
+
+def test_attitude_after_an_outlier_that_follows_a_burst():
+    """A 0.63 rad yaw jump in the first frame after a 0.16 s burst (the
+    gate is wide then, so it is accepted) is forgotten 100 clean frames
+    (0.5 s) later: yaw within 0.02 rad, yaw rate within 2 rad/s. (Before
+    the estimate's angles were wrapped and its acceleration modelled as
+    decaying, the yaw filter span: 1.16 rad and 347 rad/s off.)"""
+    pose_error, rate_error = _frames_through_a_burst(0.63)[-1]
+    assert pose_error[5] < 0.02 and rate_error[5] < 2.0
+
+
+# --- properties: the ball tracker --------------------------------------------
+
+TRACKER = BallTracker(SCENARIO)
+BALL = SCENARIO.ball
+HEIGHT = SCENARIO.batting.height
+BALL_FRAMES, BALL_CLEAN = 100, 30  # 0.5 s of flight, the last 0.15 s clean
+
+
+def _ball_truth():
+    """True [p, v] of the default throw at each frame, and the true plane
+    crossing (absolute time, position) seen from each frame."""
+    p = np.array(BALL.initial_position, float)
+    v = np.array(BALL.initial_velocity, float)
+    states = []
+    for _ in range(BALL_FRAMES):
+        states.append(np.concatenate([p, v]))
+        p, v = propagate(p, v, PERIOD, BALL)
+    crossing = predict_plane_crossing(states[0][:3], states[0][3:], HEIGHT,
+                                      BALL)
+    return np.array(states), crossing.time, crossing.position
+
+
+BALL_STATES, CROSSING_TIME, CROSSING_POSITION = _ball_truth()
+
+
+@settings(max_examples=25, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 2**16), drop=st.floats(0.0, 0.3),
+       nan=st.floats(0.0, 0.2), inf=st.floats(0.0, 0.2),
+       outlier=st.floats(0.0, 0.2), distance=st.floats(0.02, 1.0),
+       burst_start=st.integers(0, BALL_FRAMES - BALL_CLEAN),
+       burst_length=st.integers(0, 15), on_path=st.integers(0, 6),
+       reflections=st.floats(0.0, 3.0))
+def test_ball_tracker_rides_through_faulty_frames(
+        seed, drop, nan, inf, outlier, distance, burst_start, burst_length,
+        on_path, reflections):
+    """The default throw's frames with the ball point dropped (also in a
+    burst of up to 15 frames, longer than max_missed_frames), NaN or inf
+    in one coordinate, or jumped 2 cm to 1 m; up to 6 static markers lying
+    on the ball's path (within 2 mm of it, so the ball passes through
+    them) and up to 3 reflections a frame anywhere. Every trajectory's
+    mean and covariance stay finite; the chosen one is always the ball,
+    within 1 cm of it; its crossing prediction is finite and, when valid,
+    within 5 cm and 10 ms of the truth and within 4 of its own standard
+    deviations (+ 2 mm, 0.5 ms); after 30 clean frames a trajectory is
+    chosen and predicts. Measured worst over 80 random draws: 3.0 cm and
+    4.2 ms (a trajectory restarted after a long burst), 2.2 and 2.7
+    standard deviations.
+    """
+    rng = np.random.default_rng(seed)
+    markers = BALL_STATES[rng.integers(0, BALL_FRAMES, on_path), :3] \
+        + rng.normal(0.0, 0.002, (on_path, 3))
+    state = TrackerState(-1.0, np.zeros((0, 3)), ())
+    chosen = None
+    for k in range(BALL_FRAMES):
+        faulty = k < BALL_FRAMES - BALL_CLEAN
+        ball = BALL_STATES[k, :3] + rng.normal(0.0, SIGMAS[0], 3)
+        u = rng.random(4)
+        if faulty and u[3] < outlier:
+            direction = rng.normal(size=3)
+            ball = ball + distance * direction / np.linalg.norm(direction)
+        if faulty and u[1] < nan:
+            ball[rng.integers(3)] = np.nan
+        elif faulty and u[2] < inf:
+            ball[rng.integers(3)] = rng.choice([-1, 1]) * np.inf
+        points = [markers, rng.uniform([-2.0, -2.0, 0.0], [2.0, 2.0, 2.5],
+                                       (rng.poisson(reflections), 3))]
+        dropped = u[0] < drop or burst_start <= k < burst_start + burst_length
+        if not (faulty and dropped):
+            points.append(ball[None])
+        points = np.concatenate(points)
+        observed = PointFrame(k * PERIOD, points[rng.permutation(len(points))])
+        state = TRACKER.process_frame(state, observed)
+        for track in state.trajectories:
+            assert np.isfinite(track.mean).all()
+            assert np.isfinite(track.covariance).all()
+        chosen = TRACKER.chosen(state)
+        if chosen is None:
+            continue
+        frame = round(chosen.time / PERIOD)
+        assert np.linalg.norm(chosen.mean[:3] - BALL_STATES[frame, :3]) \
+            < 0.01
+        if k % 10 == 0 or k == BALL_FRAMES - 1:  # the prediction is slow
+            prediction = crossing_prediction(chosen.mean, chosen.covariance,
+                                             chosen.time, SCENARIO)
+            assert np.isfinite(prediction).all()
+            if prediction[PREDICTION_VALID] == 1.0:
+                position = np.linalg.norm(prediction[PREDICTION_POSITION]
+                                          - CROSSING_POSITION)
+                timing = abs(prediction[PREDICTION_TIME] - CROSSING_TIME)
+                assert position < 0.05 and timing < 0.01
+                assert position < 4 * prediction[PREDICTION_POSITION_STD] \
+                    + 0.002
+                assert timing < 4 * prediction[PREDICTION_TIME_STD] + 5e-4
+    assert chosen is not None
+    assert prediction[PREDICTION_VALID] == 1.0
