@@ -364,7 +364,8 @@ def _check_type(value, tp, path: str) -> None:
             raise ScenarioError(f"{path}: expected an integer, got {value!r}")
     elif tp is bool:
         if not isinstance(value, bool):
-            raise ScenarioError(f"{path}: expected true or false, got {value!r}")
+            raise ScenarioError(
+                f"{path}: expected true or false, got {value!r}")
     elif tp is str:
         if not isinstance(value, str):
             raise ScenarioError(f"{path}: expected a string, got {value!r}")

@@ -19,6 +19,7 @@ from quadbat_drake.estimators.ball_tracker import (  # noqa: E402
     PREDICTION_TIME,
     PREDICTION_VALID,
 )
+from quadbat_drake.metrics import compute_metrics  # noqa: E402
 from quadbat_drake.outputs import replace_readme_block  # noqa: E402
 from quadbat_drake.planning.ball_flight import predict_plane_crossing  # noqa: E402
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario  # noqa: E402
@@ -44,7 +45,8 @@ def main() -> int:
                                    scenario.batting.height, scenario.ball)
     times = result.logs["prediction_time"]
     prediction = result.logs["prediction"]
-    impact_time = result.impact[1] if result.impact[0] >= 1 else np.inf
+    batting_time = compute_metrics(result)["batting_time"]
+    impact_time = np.inf if batting_time is None else batting_time
     valid = (prediction[:, PREDICTION_VALID] == 1.0) & (times < impact_time)
     t, p = times[valid], prediction[valid]
     converged = t >= CONVERGED_AFTER
@@ -69,7 +71,8 @@ def main() -> int:
     fig.savefig(figure, dpi=120)
 
     text = "\n".join([
-        f"- first prediction {t[0]:.3f} s after the throw "
+        f"- first valid prediction logged (at 20 Hz) {t[0]:.3f} s after "
+        "the throw "
         f"(confirm_samples = {scenario.estimator.confirm_samples} frames)",
         f"- after {CONVERGED_AFTER} s: standard deviation of the predicted "
         f"batting point x {spread[0]:.4f} m, y {spread[1]:.4f} m, of the "

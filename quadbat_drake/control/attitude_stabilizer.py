@@ -7,6 +7,7 @@ from pydrake.systems.framework import (
     LeafSystem,
 )
 
+from quadbat_drake.angles import wrap_angle
 from quadbat_drake.scenario import GRAVITY, ControllerParams, QuadrotorParams
 
 
@@ -54,7 +55,7 @@ class PdAttitudeStabilizer(LeafSystem):
         """[U1, U2, U3, U4] (N, N m) for `command` = [U1, phi_d, theta_d]."""
         q = np.asarray(quadrotor_state)
         error = np.array([command[1] - q[3], command[2] - q[4],
-                          -_wrap(q[5])])
+                          -wrap_angle(q[5])])
         rate_command = self._kp * error
         torque = self._inertia * self._kd * (rate_command - q[9:12])
         return np.array([command[0], *torque])
@@ -63,8 +64,3 @@ class PdAttitudeStabilizer(LeafSystem):
         discrete_state.set_value(self.compute_control(
             self.command_port.Eval(context),
             self.quadrotor_state_port.Eval(context)))
-
-
-def _wrap(angle: float) -> float:
-    """`angle` (rad) wrapped to [-pi, pi)."""
-    return (angle + np.pi) % (2 * np.pi) - np.pi

@@ -7,6 +7,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from quadbat_drake.angles import wrap_angle
 from quadbat_drake.scenario import GRAVITY, ControllerParams
 
 SUBSTEPS = 4  # RK4 steps of the nominal model per link period
@@ -19,14 +20,14 @@ class SmithState:
     nominal: np.ndarray  # (12,) delay-free nominal state y_p at `time`
     history: tuple  # ((t, y_p), ...) over the last delay + one period
     mismatch: np.ndarray  # (12,) sum of the corrections fed back so far
-    predicted: np.ndarray  # (12,) the corrected y_p, the output
+
+    @property
+    def predicted(self) -> np.ndarray:
+        """The output: the corrected nominal state."""
+        return self.nominal
 
     def __deepcopy__(self, memo):
         return self  # immutable: the Context's copies can share it
-
-
-def _wrap(angle):
-    return (angle + np.pi) % (2 * np.pi) - np.pi
 
 
 class SmithPredictor(LeafSystem):
@@ -73,7 +74,7 @@ class SmithPredictor(LeafSystem):
         self._blend = (1.0 if filter_time_constant == 0 else
                        1.0 - math.exp(-self._period / filter_time_constant))
         x0 = np.asarray(initial_state, dtype=float)
-        initial = SmithState(-1.0, x0, (), np.zeros(12), x0)
+        initial = SmithState(-1.0, x0, (), np.zeros(12))
         self._index = self.DeclareAbstractState(AbstractValue.Make(initial))
         self.measured_state_port = self.DeclareVectorInputPort(
             "measured_state", 12)
@@ -136,15 +137,14 @@ class SmithPredictor(LeafSystem):
             while len(history) > 2 and history[1][0] <= oldest:
                 history = history[1:]
         dy = measured - self._delayed(history, t - self.delay)
-        dy[3:6] = _wrap(dy[3:6])
+        dy[3:6] = wrap_angle(dy[3:6])
         # The filtered mismatch goes into the model, not only its output:
         # the quadrotor integrates, so an open-loop nominal model drifts
         # and a mismatch that only grows would lag behind F.
         correction = self._blend * dy
         history = tuple((ti, xi + correction) for ti, xi in history)
         nominal = nominal + correction
-        return SmithState(t, nominal, history,
-                          state.mismatch + correction, nominal)
+        return SmithState(t, nominal, history, state.mismatch + correction)
 
     def _update(self, context, state):
         state.get_mutable_abstract_state(self._index).set_value(self.step(

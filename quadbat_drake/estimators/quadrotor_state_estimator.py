@@ -3,6 +3,7 @@
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from quadbat_drake.angles import wrap_angle
 from quadbat_drake.scenario import (
     EstimatorParams,
     MocapParams,
@@ -19,10 +20,6 @@ _MEAN = slice(1, 1 + 3 * _AXES)  # per axis [value, rate, acceleration]
 _COVARIANCE = slice(_MEAN.stop, _MEAN.stop + 9 * _AXES)  # per axis 3x3
 _REJECTED = slice(_COVARIANCE.stop, _COVARIANCE.stop + _AXES)
 _SIZE = _REJECTED.stop
-
-
-def _wrap(angle):
-    return (angle + np.pi) % (2 * np.pi) - np.pi
 
 
 class QuadrotorStateEstimator(LeafSystem):
@@ -42,9 +39,10 @@ class QuadrotorStateEstimator(LeafSystem):
     z, phi, theta, psi) with state [value, rate, acceleration]; the
     acceleration is a first-order Gauss-Markov process (time constant
     acceleration_time_constant) driven by jerk noise
-    (position/attitude_process_noise); angles are kept in [-pi, pi). Frames marked
-    invalid, non-finite values, and innovations beyond gate_sigmas standard
-    deviations are not used (the filter predicts through them); after
+    (position/attitude_process_noise); angles are kept in [-pi, pi).
+    Frames marked invalid, non-finite values, and innovations beyond
+    gate_sigmas standard deviations are not used (the filter predicts
+    through them); after
     20 rejected frames in a row an axis restarts from the measurement.
     ``estimated_state`` (12: pose, then rates) is the estimate predicted
     from the last frame's capture time to the current time, which also
@@ -119,7 +117,7 @@ class QuadrotorStateEstimator(LeafSystem):
             mean = mean @ F.T
             cov = F @ cov @ F.T + self._process_noise(t - last)
             innovation = np.where(usable, z, 0.0) - mean[:, 0]
-            innovation[_ANGLES] = _wrap(innovation[_ANGLES])
+            innovation[_ANGLES] = wrap_angle(innovation[_ANGLES])
             S = cov[:, 0, 0] + self._measurement_variance
             accept = usable & (innovation**2 <= self._gate**2 * S)
             gain = cov[:, :, 0] / S[:, None]
@@ -134,7 +132,7 @@ class QuadrotorStateEstimator(LeafSystem):
             cov[lost] = np.diag([1.0, 4.0, 100.0])
             cov[lost, 0, 0] = self._measurement_variance[lost]
             rejected[lost] = 0.0
-        mean[_ANGLES, 0] = _wrap(mean[_ANGLES, 0])
+        mean[_ANGLES, 0] = wrap_angle(mean[_ANGLES, 0])
         x[_TIME] = t
         x[_MEAN] = mean.ravel()
         x[_COVARIANCE] = cov.ravel()
@@ -152,7 +150,7 @@ class QuadrotorStateEstimator(LeafSystem):
         dt = max(t - x[_TIME], 0.0) if x[_TIME] >= 0 else 0.0
         predicted = mean @ self._transition(dt).T
         pose = predicted[:, 0]
-        pose[_ANGLES] = _wrap(pose[_ANGLES])
+        pose[_ANGLES] = wrap_angle(pose[_ANGLES])
         return np.concatenate([pose, predicted[:, 1]])
 
     def _calc_estimate(self, context, output):
