@@ -48,7 +48,7 @@ def compute_metrics(result: SimulationResult) -> dict:
     logs = result.logs
     times = logs["time"]
     planner = result.planner
-    impact = _first_impact(logs["impact"], result.impact)
+    impact = result.impact
     hit = bool(impact[IMPACT_COUNT] >= 1)
     metrics = {"hit": hit}
     if planner.failure is not None:
@@ -94,16 +94,6 @@ def compute_metrics(result: SimulationResult) -> dict:
     metrics["sim_wall_time"] = result.sim_wall_time
     metrics["scenario"] = scenario_to_dict(scenario)
     return metrics
-
-
-def _first_impact(impact_log, last):
-    """The record of the first impact, the bat: the ball's `impact` output
-    holds the last one, and the batted ball can fall back onto the
-    racket (the target is above home). Taken from the first logged sample
-    that shows an impact."""
-    if last[IMPACT_COUNT] <= 1:
-        return last
-    return impact_log[np.argmax(impact_log[:, IMPACT_COUNT] >= 1)]
 
 
 def _final_state_error(times, quadrotor_states, t_hit, terminal) -> dict:

@@ -24,7 +24,7 @@ from quadbat_drake.estimators.quadrotor_state_estimator import (
     QuadrotorStateEstimator,
 )
 from quadbat_drake.planning.batting_planner import BattingPlanner, PlannerState
-from quadbat_drake.plants.ball_plant import BallPlant
+from quadbat_drake.plants.ball_plant import IMPACT_COUNT, BallPlant
 from quadbat_drake.plants.quadrotor_plant import QuadrotorPlant
 from quadbat_drake.scenario import GRAVITY, Scenario
 from quadbat_drake.sensors.mocap_sensor import (
@@ -230,7 +230,7 @@ class SimulationResult:
     scenario: Scenario  # resolved
     logs: dict[str, np.ndarray]  # name -> (N, size); "time" -> (N,)
     planner: PlannerState  # at the end of the run
-    impact: np.ndarray  # the ball's impact record at the end
+    impact: np.ndarray  # the ball's record of its first impact (the bat)
     sim_wall_time: float  # s, wall clock of Simulator.AdvanceTo alone
 
 
@@ -286,8 +286,20 @@ def run(diagram: Diagram, scenario: Scenario,
         scenario=scenario, logs=logs,
         planner=planner.planner_state(
             planner.GetMyContextFromRoot(context)),
-        impact=ball.impact_port.Eval(ball.GetMyContextFromRoot(context)),
+        impact=first_impact(
+            logs["impact"],
+            ball.impact_port.Eval(ball.GetMyContextFromRoot(context))),
         sim_wall_time=wall)
+
+
+def first_impact(impact_log: np.ndarray, last: np.ndarray) -> np.ndarray:
+    """The record of the first impact, the bat. The ball's `impact` output
+    holds the last one, and the batted ball can fall back onto the racket
+    (the target is above home); the first logged sample that shows an
+    impact still holds the first."""
+    if last[IMPACT_COUNT] <= 1:
+        return last
+    return impact_log[np.argmax(impact_log[:, IMPACT_COUNT] >= 1)]
 
 
 def simulate(*, scenario: Scenario) -> SimulationResult:

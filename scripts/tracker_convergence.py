@@ -19,9 +19,9 @@ from quadbat_drake.estimators.ball_tracker import (  # noqa: E402
     PREDICTION_TIME,
     PREDICTION_VALID,
 )
-from quadbat_drake.metrics import compute_metrics  # noqa: E402
 from quadbat_drake.outputs import replace_readme_block  # noqa: E402
 from quadbat_drake.planning.ball_flight import predict_plane_crossing  # noqa: E402
+from quadbat_drake.plants.ball_plant import IMPACT_COUNT, IMPACT_TIME  # noqa: E402
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario  # noqa: E402
 from quadbat_drake.simulation import simulate  # noqa: E402
 
@@ -45,8 +45,8 @@ def main() -> int:
                                    scenario.batting.height, scenario.ball)
     times = result.logs["prediction_time"]
     prediction = result.logs["prediction"]
-    batting_time = compute_metrics(result)["batting_time"]
-    impact_time = np.inf if batting_time is None else batting_time
+    impact = result.impact  # the bat
+    impact_time = impact[IMPACT_TIME] if impact[IMPACT_COUNT] >= 1 else np.inf
     valid = (prediction[:, PREDICTION_VALID] == 1.0) & (times < impact_time)
     t, p = times[valid], prediction[valid]
     converged = t >= CONVERGED_AFTER

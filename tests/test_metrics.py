@@ -26,7 +26,7 @@ from quadbat_drake.scenario import (
     load_scenario,
     with_perfect_sensing,
 )
-from quadbat_drake.simulation import simulate
+from quadbat_drake.simulation import first_impact, simulate
 
 FINAL_KEYS = {"x", "y", "z", "vx", "vy", "vz", "theta", "phi"}
 TOP_KEYS = {"hit", "aiming_error", "final_state_error", "batting_time",
@@ -261,8 +261,9 @@ def test_racket_miss_is_recorded(default_run):
 
 def test_a_second_impact_does_not_replace_the_bat(default_run):
     """The ball's impact record holds its last impact; when the batted ball
-    falls back onto the racket (the target is above home), the batting
-    metrics still come from the first impact, the bat."""
+    falls back onto the racket (the target is above home), first_impact
+    still finds the first, the bat, in the impact log, and the batting
+    metrics come from it."""
     result, metrics = default_run
     assert result.impact[IMPACT_COUNT] == 1
     second = result.impact.copy()
@@ -272,8 +273,10 @@ def test_a_second_impact_does_not_replace_the_bat(default_run):
     logs = dict(result.logs)
     logs["impact"] = result.logs["impact"].copy()
     logs["impact"][logs["time"] >= 3.0] = second
-    bounced = compute_metrics(dataclasses.replace(result, impact=second,
-                                                  logs=logs))
+    np.testing.assert_array_equal(first_impact(logs["impact"], second),
+                                  result.impact)
+    bounced = compute_metrics(dataclasses.replace(
+        result, impact=first_impact(logs["impact"], second), logs=logs))
     for key in ("hit", "aiming_error", "final_state_error", "batting_time",
                 "racket_offset", "return_start_latency", "return_time"):
         assert bounced[key] == metrics[key], key

@@ -57,7 +57,7 @@ class PlannerState:
     check_time: float | None = None  # s, last look at the prediction
     replans: int = 0  # plans committed after the first
     return_time: float | None = None  # s, when the return started
-    failure: str | None = None  # why the last planning attempt failed
+    failure: str | None = None  # why planning failed (the first reason)
 
     def __deepcopy__(self, memo):
         # Immutable (a new PlannerState replaces it at each change), so the
