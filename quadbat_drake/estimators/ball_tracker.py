@@ -27,6 +27,11 @@ PREDICTION_POSITION_STD = 8  # m, horizontal standard deviation
 PREDICTION_TIME_STD = 9  # s
 PREDICTION_SIZE = 10
 _I3 = np.eye(3)
+# White-acceleration process noise over dt: q [[dt^3/3 I, dt^2/2 I],
+# [dt^2/2 I, dt I]], from these constant masks.
+_POSITION_BLOCK = np.kron([[1.0, 0.0], [0.0, 0.0]], _I3)
+_CROSS_BLOCKS = np.kron([[0.0, 1.0], [1.0, 0.0]], _I3)
+_VELOCITY_BLOCK = np.kron([[0.0, 0.0], [0.0, 1.0]], _I3)
 
 
 @dataclass(frozen=True)
@@ -155,8 +160,8 @@ class BallTracker(LeafSystem):
         F[:3, 3:] = dt * _I3
         F[3:, 3:] += dt * drag_jacobian(v_mid, self._ball)
         q = self._params.ball_process_noise
-        Q = np.kron(q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]]),
-                    _I3)
+        Q = q * (dt**3 / 3 * _POSITION_BLOCK + dt**2 / 2 * _CROSS_BLOCKS
+                 + dt * _VELOCITY_BLOCK)
         return mean, F @ covariance @ F.T + Q
 
     def _correct(self, mean, covariance, z):

@@ -49,10 +49,12 @@ def drag_jacobian(velocity, params: BallParams) -> np.ndarray:
     k = drag_constant(params)
     if params.drag_law == "elementwise":
         return np.diag(-2.0 * k * np.abs(v))
-    speed = np.linalg.norm(v)
+    speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     if speed == 0:
         return np.zeros((3, 3))
-    return -k * (speed * np.eye(3) + np.outer(v, v) / speed)
+    jacobian = np.multiply.outer(v, v * (-k / speed))
+    jacobian.flat[::4] -= k * speed
+    return jacobian
 
 
 class BallPlant(LeafSystem):
