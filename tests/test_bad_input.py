@@ -26,6 +26,7 @@ import time
 from pathlib import Path
 
 import pytest
+from helpers import get_path, set_path
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -49,21 +50,6 @@ def _simulate(*args, cwd):
     return subprocess.run([sys.executable, str(SCRIPT), *args], check=False,
                           cwd=cwd, capture_output=True, text=True,
                           timeout=120)
-
-
-def _get(scenario, path):
-    value = scenario
-    for part in path.split("."):
-        value = getattr(value, part)
-    return value
-
-
-def _set(scenario, path, value):
-    *parents, leaf = path.split(".")
-    target = scenario
-    for part in parents:
-        target = getattr(target, part)
-    setattr(target, leaf, value)
 
 
 def _assert_rejected(proc, message):
@@ -453,10 +439,10 @@ def _expect(path, value, requirement):
     problem = requirement(x)
     if problem is None:
         expected = Scenario()
-        _set(expected, path, x)
+        set_path(expected, path, x)
         loaded = scenario_from_yaml(text)
         assert loaded == expected
-        assert type(_get(loaded, path)) is float
+        assert type(get_path(loaded, path)) is float
     else:
         with pytest.raises(ScenarioError) as info:
             scenario_from_yaml(text)

@@ -4,6 +4,7 @@ drag 0, against the ballistic formulas."""
 
 import numpy as np
 import pytest
+from helpers import GRAVITY_VECTOR, eq31
 from scipy.integrate import solve_ivp
 
 from quadbat_drake.planning.ball_flight import (
@@ -15,32 +16,15 @@ from quadbat_drake.planning.ball_flight import (
 )
 from quadbat_drake.scenario import GRAVITY, BallParams
 
-GRAVITY_VECTOR = np.array([0.0, 0.0, -GRAVITY])
 REFERENCE = dict(method="DOP853", rtol=1e-12, atol=1e-13)
 BATTING_HEIGHT = 0.6  # m, z of the batting plane (Section 5.3)
 BATTING_POINT = np.array([0.2, 0.52, 0.6])  # m, the paper's (Section 5.3)
 TARGET = np.array([0.0, 0.0, 0.6])  # m, on the batting plane
 
 
-def _eq31(ball: BallParams):
-    """Eq. 31 written out independently of the package:
-    a = -g z - C_d rho pi r^2 / (2 m) * (|v| v or |v_i| v_i)."""
-    k = ball.drag_coefficient * ball.air_density * np.pi * ball.radius**2 \
-        / (2.0 * ball.mass)
-
-    def rhs(_, x):
-        v = x[3:]
-        if ball.drag_law == "elementwise":
-            drag = -k * np.abs(v) * v
-        else:
-            drag = -k * np.linalg.norm(v) * v
-        return np.concatenate([v, drag + GRAVITY_VECTOR])
-    return rhs
-
-
 def _reference_flight(ball, position, velocity, duration):
     x0 = np.concatenate([position, velocity])
-    x = solve_ivp(_eq31(ball), (0.0, duration), x0, **REFERENCE).y[:, -1]
+    x = solve_ivp(eq31(ball), (0.0, duration), x0, **REFERENCE).y[:, -1]
     return x[:3], x[3:]
 
 
@@ -51,7 +35,7 @@ def _reference_event(ball, position, velocity, event, horizon=5.0):
     fn.direction = -1
     fn.terminal = True
     x0 = np.concatenate([position, velocity])
-    sol = solve_ivp(_eq31(ball), (0.0, horizon), x0, events=fn, **REFERENCE)
+    sol = solve_ivp(eq31(ball), (0.0, horizon), x0, events=fn, **REFERENCE)
     if sol.t_events[0].size == 0:
         return None
     return sol.t_events[0][0], sol.y_events[0][0]

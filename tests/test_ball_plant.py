@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from helpers import GRAVITY_VECTOR, eq31
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource
@@ -36,7 +37,6 @@ from quadbat_drake.scenario import (
 )
 
 ACCURACY = 1e-8  # Simulator accuracy for the physics checks
-GRAVITY_VECTOR = np.array([0.0, 0.0, -GRAVITY])
 HOVER = np.array([0.0, 0.0, 0.4])  # m, quadrotor CoM in the impact tests
 DROP = 0.05  # m, fall of the ball's surface onto the racket
 
@@ -115,21 +115,6 @@ def _run(rig, position, velocity, t_final, accuracy=ACCURACY):
 def _parabola(position, velocity, t):
     p0, v0 = np.asarray(position, float), np.asarray(velocity, float)
     return p0 + v0 * t + 0.5 * GRAVITY_VECTOR * t**2, v0 + GRAVITY_VECTOR * t
-
-
-def _eq31(ball: BallParams):
-    """Eq. 31 written out independently of the package."""
-    k = ball.drag_coefficient * ball.air_density * np.pi * ball.radius**2 \
-        / (2.0 * ball.mass)
-
-    def rhs(_, x):
-        v = x[3:]
-        if ball.drag_law == "elementwise":
-            drag = -k * np.abs(v) * v
-        else:
-            drag = -k * np.linalg.norm(v) * v
-        return np.concatenate([v, drag + GRAVITY_VECTOR])
-    return rhs
 
 
 def _drop(rig, radial=0.0, t_after=0.01, accuracy=ACCURACY):
@@ -252,7 +237,7 @@ def test_flight_with_drag_matches_independent_integration(drag_law):
     rig = _still(ball, RacketParams(), _far_away())
     x0 = np.array([*ball.initial_position, *ball.initial_velocity])
     times = [0.3, 0.6, 0.9, 1.2]
-    reference = solve_ivp(_eq31(ball), (0.0, times[-1]), x0, method="DOP853",
+    reference = solve_ivp(eq31(ball), (0.0, times[-1]), x0, method="DOP853",
                           rtol=1e-10, atol=1e-12, t_eval=times).y.T
     rig.plant.set_initial_state(rig.context, x0[:3], x0[3:])
     simulator = Simulator(rig.system, rig.root)

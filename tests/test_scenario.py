@@ -3,12 +3,17 @@ ScenarioError messages that name the key path and the offending value."""
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from quadbat_drake.planning.ball_flight import predict_plane_crossing
 from quadbat_drake.scenario import (
-    DEFAULT_SCENARIO_PATH, Scenario, ScenarioError, load_scenario,
-    scenario_from_yaml)
+    DEFAULT_SCENARIO_PATH,
+    Scenario,
+    ScenarioError,
+    load_scenario,
+    scenario_from_yaml,
+)
 
 
 def _get(scenario, path):
