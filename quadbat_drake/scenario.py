@@ -183,6 +183,9 @@ class SimulationParams:
     integrator_accuracy: float = 1e-4
     max_step: float = 0.002  # s
     log_rate: float = 500.0  # Hz, sampling of log.npz
+    # Hz, sampling of the tracker's `prediction` (each sample propagates
+    # the ball to the batting plane, so it is logged sparsely).
+    prediction_log_rate: float = 10.0
 
 
 @dataclass
@@ -298,6 +301,7 @@ _RULES = {
                                        "must be in (0, 1)"),
     "simulation.max_step": _POSITIVE,
     "simulation.log_rate": _RATE,
+    "simulation.prediction_log_rate": _RATE,
 }
 _VECTOR3 = ("quadrotor.initial_position", "quadrotor.home_position",
             "quadrotor.inertia", "ball.initial_position",

@@ -33,9 +33,10 @@ from quadbat_drake.sensors.mocap_sensor import (
     PointFrame,
 )
 
-# Logged output ports: log name -> (system name, port name, log rate
-# (Hz) or None for simulation.log_rate). Entries whose system is not in
-# the diagram (perfect sensing, no Smith predictor) are skipped.
+# Logged output ports: log name -> (system name, port name, log rate:
+# None for simulation.log_rate, a number of Hz, or the name of the
+# simulation parameter that holds it). Entries whose system is not in the
+# diagram (perfect sensing, no Smith predictor) are skipped.
 LOGGED = {
     "quadrotor_state": ("quadrotor", "state", None),
     "rotor_thrusts": ("quadrotor", "rotor_thrusts", None),
@@ -48,9 +49,16 @@ LOGGED = {
     "estimated_state": ("estimator", "estimated_state", None),
     "predicted_state": ("smith_predictor", "predicted_state", None),
     "ball_estimate": ("ball_tracker", "ball_estimate", 100.0),
-    # Each sample is a prediction through the batting plane: log sparsely.
-    "prediction": ("ball_tracker", "prediction", 20.0),
+    "prediction": ("ball_tracker", "prediction", "prediction_log_rate"),
 }
+
+
+def log_rate(name: str, scenario: Scenario) -> float:
+    """The rate (Hz) at which the LOGGED signal `name` is sampled."""
+    rate = LOGGED[name][2]
+    if isinstance(rate, float):
+        return rate
+    return getattr(scenario.simulation, rate or "log_rate")
 
 
 def resolve(scenario: Scenario) -> Scenario:
@@ -201,12 +209,12 @@ def make_batting_diagram(scenario: Scenario) -> Diagram:
     builder.Connect(stabilizer.GetOutputPort("control"),
                     quadrotor.GetInputPort("control"))
 
-    for name, (system, port, rate) in LOGGED.items():
+    for name, (system, port, _) in LOGGED.items():
         if not builder.HasSubsystemNamed(system):
             continue
         logger = LogVectorOutput(
             builder.GetSubsystemByName(system).GetOutputPort(port), builder,
-            1.0 / (rate or scenario.simulation.log_rate))
+            1.0 / log_rate(name, scenario))
         logger.set_name(f"{name}_logger")
     diagram = builder.Build()
     diagram.set_name("batting")

@@ -16,6 +16,17 @@ from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
 from quadbat_drake.simulation import make_batting_diagram
 
 
+def stable_graphviz(diagram) -> str:
+    """GetGraphvizString with its edges sorted: Drake lists them in an
+    order that changes from run to run, and the committed file should
+    change only when the diagram does."""
+    lines = diagram.GetGraphvizString().splitlines()
+    edges = sorted(line for line in lines if " -> " in line)
+    others = [line for line in lines if " -> " not in line]
+    closing = others.pop()  # the graph's closing brace
+    return "\n".join(others + edges + [closing]) + "\n"
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", type=Path, default=DEFAULT_SCENARIO_PATH)
@@ -25,7 +36,7 @@ def main() -> int:
     args.output_dir.mkdir(parents=True, exist_ok=True)
     dot_path = args.output_dir / "batting_diagram.dot"
     svg_path = args.output_dir / "batting_diagram.svg"
-    write_atomically(dot_path, diagram.GetGraphvizString().encode())
+    write_atomically(dot_path, stable_graphviz(diagram).encode())
     renderer = shutil.which("dot") or shutil.which("graphviz-pure") or str(
         Path(sys.executable).parent / "graphviz-pure")
     svg = subprocess.run([renderer, "-Tsvg", str(dot_path)], check=True,

@@ -26,6 +26,7 @@ from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario  # noqa:
 from quadbat_drake.simulation import simulate  # noqa: E402
 
 CONVERGED_AFTER = 0.4  # s after the throw (the paper: "after about 0.4 s")
+FIGURE_RATE = 50.0  # Hz, predictions logged for the figure
 
 
 def main() -> int:
@@ -39,6 +40,7 @@ def main() -> int:
     if not scenario.mocap.enabled:
         parser.error(f"--config {args.config}: mocap.enabled is false, "
                      "there is no tracker to study")
+    scenario.simulation.prediction_log_rate = FIGURE_RATE
     result = simulate(scenario=scenario)
     truth = predict_plane_crossing(scenario.ball.initial_position,
                                    scenario.ball.initial_velocity,
@@ -71,7 +73,8 @@ def main() -> int:
     fig.savefig(figure, dpi=120)
 
     text = "\n".join([
-        f"- first valid prediction logged (at 20 Hz) {t[0]:.3f} s after "
+        f"- first valid prediction (logged at {FIGURE_RATE:g} Hz) "
+        f"{t[0]:.3f} s after "
         "the throw "
         f"(confirm_samples = {scenario.estimator.confirm_samples} frames)",
         f"- after {CONVERGED_AFTER} s: standard deviation of the predicted "

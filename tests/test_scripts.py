@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH
-from quadbat_drake.simulation import LOGGED
+from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
+from quadbat_drake.simulation import LOGGED, log_rate
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 METRICS_KEYS = {"hit", "aiming_error", "final_state_error", "batting_time",
@@ -87,9 +87,9 @@ def test_simulate_writes_metrics_and_log(explicit_run):
         own = {name for name, (_, _, rate) in LOGGED.items() if rate}
         assert set(log.files) == ({"time", *LOGGED}
                                   | {f"{name}_time" for name in own})
-        for name, (_, _, rate) in LOGGED.items():
-            rows = (n if rate is None
-                    else round(scenario["duration"] * rate) + 1)
+        loaded = load_scenario(DEFAULT_SCENARIO_PATH)
+        for name in LOGGED:
+            rows = round(scenario["duration"] * log_rate(name, loaded)) + 1
             assert log[name].shape[0] == rows, name
         assert log["estimated_state"].shape == (n, 12)
     assert not list(out.glob("*.png"))

@@ -31,6 +31,7 @@ from quadbat_drake.scenario import (
 from quadbat_drake.sensors.mocap_sensor import MocapSensor
 from quadbat_drake.simulation import (
     LOGGED,
+    log_rate as log_rate_of,
     link_delay_steps,
     make_batting_diagram,
     make_simulator,
@@ -408,7 +409,7 @@ def test_logs_are_uniformly_sampled(request, which):
     assert logs.keys() == present | {"time"} | {
         f"{name}_time" for name in own_rate}
     for name in present:
-        rate = LOGGED[name][2] or log_rate
+        rate = log_rate_of(name, result.scenario)
         t = logs[f"{name}_time" if name in own_rate else "time"]
         n = round(duration * rate) + 1
         assert t.shape == (n,), name
