@@ -121,8 +121,6 @@ class MocapParams:
     faults: MocapFaults = field(default_factory=MocapFaults)
 
 
-
-
 @dataclass
 class EstimatorParams:
     """Ground-station Kalman filters (quadrotor state, ball tracker)."""

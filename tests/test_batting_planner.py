@@ -679,7 +679,8 @@ def test_small_prediction_changes_do_not_replan(offset, delay, attempts):
         _moved(PREDICTION, offset, delay))
     state = planner.planner_state(context)
     _assert_checked_only(state, before, REPLAN_TICK)
-    for check in (REPLAN_TICK + REPLAN_PERIOD, REPLAN_TICK + 2 * REPLAN_PERIOD):
+    for check in (REPLAN_TICK + REPLAN_PERIOD,
+                  REPLAN_TICK + 2 * REPLAN_PERIOD):
         t = context.get_time()
         _advance(planner, context, t, check - 0.005)
         assert planner.planner_state(context) is state

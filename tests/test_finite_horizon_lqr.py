@@ -14,8 +14,11 @@ from pydrake.systems.controllers import (
     FiniteHorizonLinearQuadraticRegulatorOptions,
 )
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LinearSystem, \
-    TrajectorySource
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    LinearSystem,
+    TrajectorySource,
+)
 from pydrake.trajectories import PiecewisePolynomial
 
 from quadbat_drake.control.finite_horizon_lqr import (

@@ -6,14 +6,23 @@ import dataclasses
 
 import numpy as np
 import pytest
-from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, \
-    InitializeAutoDiff
+from pydrake.autodiffutils import (
+    AutoDiffXd,
+    ExtractGradient,
+    ExtractValue,
+    InitializeAutoDiff,
+)
 from pydrake.examples import QuadrotorPlant as DrakeQuadrotorPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (
-    Adder, ConstantVectorSource, FirstOrderTaylorApproximation, Linearize,
-    MatrixGain, Sine)
+    Adder,
+    ConstantVectorSource,
+    FirstOrderTaylorApproximation,
+    Linearize,
+    MatrixGain,
+    Sine,
+)
 
 from quadbat_drake.plants.quadrotor_plant import QuadrotorPlant, mixer_matrix
 from quadbat_drake.scenario import GRAVITY, QuadrotorParams

@@ -409,9 +409,10 @@ def test_yaw_through_plus_minus_pi():
     """Yaw from pi - 0.9 at 3 rad/s, reported wrapped to [-pi, pi): it
     crosses the wrap at 0.3 s. The innovation and the estimate are
     wrapped, so the estimate equals the truth modulo 2 pi within 3 sd
-    (measured 4.7 mrad worst over 1.8 s; bound 6 mrad) and the yaw rate stays at its normal error (RMS 0.24 rad/s;
-    bound 0.35). Were the -2 pi innovation gated out, the axis would
-    restart at rest after 20 frames: a 3 rad/s rate error."""
+    (measured 4.7 mrad worst over 1.8 s; bound 6 mrad) and the yaw rate
+    stays at its normal error (RMS 0.24 rad/s; bound 0.35). Were the
+    -2 pi innovation gated out, the axis would restart at rest after 20
+    frames: a 3 rad/s rate error."""
     estimator = _estimator()
     result = _track(estimator, wrap_yaw=True, yaw=np.pi - 0.9, yaw_rate=3.0)
     times, pose_errors, rate_errors = _errors(result)

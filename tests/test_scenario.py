@@ -233,4 +233,3 @@ def test_any_non_positive_value_is_rejected(path, value):
     with pytest.raises(ScenarioError) as info:
         scenario_from_yaml(_yaml_for(path, value))
     assert str(info.value) == f"{path}: must be positive, got {value!r}"
-

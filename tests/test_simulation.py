@@ -31,13 +31,13 @@ from quadbat_drake.scenario import (
 from quadbat_drake.sensors.mocap_sensor import MocapSensor
 from quadbat_drake.simulation import (
     LOGGED,
-    log_rate as log_rate_of,
     link_delay_steps,
     make_batting_diagram,
     make_simulator,
     run,
     simulate,
 )
+from quadbat_drake.simulation import log_rate as log_rate_of
 
 TABLE_2_SCENARIOS = sorted(
     DEFAULT_SCENARIO_PATH.parent.glob("table2_target_x_*.yaml"))
