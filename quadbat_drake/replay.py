@@ -1,0 +1,61 @@
+"""A 3D replay of one run in Meshcat, saved as a standalone HTML file."""
+
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import (
+    Box,
+    Cylinder,
+    Meshcat,
+    MeshcatAnimation,
+    Rgba,
+    Sphere,
+)
+from pydrake.math import RigidTransform, RollPitchYaw
+
+from quadbat_drake.outputs import write_atomically
+from quadbat_drake.scenario import Scenario
+
+FRAMES_PER_SECOND = 30
+
+
+def _add_scene(meshcat: Meshcat, scenario: Scenario) -> None:
+    """The quadrotor (two arms and the racket disc), the ball, the
+    target."""
+    arm = scenario.quadrotor.arm_length
+    grey = Rgba(0.3, 0.3, 0.3, 1.0)
+    meshcat.SetObject("quadrotor/arm_x", Box(2 * arm, 0.02, 0.02), grey)
+    meshcat.SetObject("quadrotor/arm_y", Box(0.02, 2 * arm, 0.02), grey)
+    racket = scenario.racket
+    meshcat.SetObject("quadrotor/racket", Cylinder(racket.radius, 0.005),
+                      Rgba(0.2, 0.4, 0.9, 0.8))
+    meshcat.SetTransform("quadrotor/racket",
+                         RigidTransform([0.0, 0.0, racket.offset]))
+    meshcat.SetObject("ball", Sphere(scenario.ball.radius),
+                      Rgba(0.95, 0.5, 0.1, 1.0))
+    meshcat.SetObject("target", Sphere(0.02), Rgba(0.9, 0.1, 0.1, 1.0))
+    meshcat.SetTransform("target", RigidTransform(scenario.batting.target))
+
+
+def replay_html(logs: dict, scenario: Scenario) -> str:
+    """A standalone HTML page that animates the logged quadrotor and ball
+    at FRAMES_PER_SECOND (play it with the page's animation controls)."""
+    meshcat = Meshcat()
+    _add_scene(meshcat, scenario)
+    times = logs["time"]
+    quadrotor, ball = logs["quadrotor_state"], logs["ball_state"]
+    animation = MeshcatAnimation(FRAMES_PER_SECOND)
+    frames = np.arange(0.0, times[-1], 1.0 / FRAMES_PER_SECOND)
+    for frame, t in enumerate(frames):
+        q = [np.interp(t, times, quadrotor[:, i]) for i in range(6)]
+        p = [np.interp(t, times, ball[:, i]) for i in range(3)]
+        animation.SetTransform(frame, "quadrotor", RigidTransform(
+            RollPitchYaw(q[3], q[4], q[5]), q[:3]))
+        animation.SetTransform(frame, "ball", RigidTransform(p))
+    meshcat.SetAnimation(animation)
+    return meshcat.StaticHtml()
+
+
+def write_replay(logs: dict, scenario: Scenario, path: Path) -> None:
+    """Writes replay_html to `path`."""
+    write_atomically(path, replay_html(logs, scenario).encode())
