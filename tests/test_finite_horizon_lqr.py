@@ -439,3 +439,9 @@ def test_output_is_sampled_and_held_at_link_rate():
                 # Half a sample of drift and count-down changes theta.
                 assert np.max(np.abs(output - expected(t))) > 1e-4
     assert np.all(np.abs(output[1:]) < GAINS.max_tilt)  # not clipped
+
+
+def test_riccati_gains_is_exported_from_control():
+    """The documented entry point quadbat_drake.control.riccati_gains."""
+    import quadbat_drake.control as control
+    assert control.riccati_gains is riccati_gains

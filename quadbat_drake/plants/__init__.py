@@ -1,0 +1,1 @@
+"""Physical plants: the quadrotor, the ball and the racket."""

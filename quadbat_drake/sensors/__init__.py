@@ -1,0 +1,1 @@
+"""Sensors: the motion-capture system."""
