@@ -162,6 +162,16 @@ def _outputs(planner, context, t):
                          "desired_state")}
 
 
+def _assert_hover_outputs(out):
+    """The outputs of a planner hovering at the initial position."""
+    np.testing.assert_allclose(out["reference"], HOVER_OUTPUT, atol=1e-12)
+    np.testing.assert_allclose(out["desired_state"], HOVER_OUTPUT,
+                               atol=1e-12)
+    np.testing.assert_allclose(out["feedforward"], [HOVER_THRUST, 0, 0],
+                               atol=1e-12)
+    assert out["time_to_go"][0] == -1.0
+
+
 # --- plan_batting ------------------------------------------------------------
 
 def test_plan_of_the_shipped_throw(plan):
@@ -349,12 +359,7 @@ def test_before_any_tick_it_hovers(preview):
     assert state.phase == HOVER and state.failure is None
     assert state.replans == 0 and state.replan_time is None
     out = _outputs(planner, context, 0.3)
-    np.testing.assert_allclose(out["reference"], HOVER_OUTPUT, atol=1e-12)
-    np.testing.assert_allclose(out["desired_state"], HOVER_OUTPUT,
-                               atol=1e-12)
-    np.testing.assert_allclose(out["feedforward"], [HOVER_THRUST, 0, 0],
-                               atol=1e-12)
-    assert out["time_to_go"][0] == -1.0
+    _assert_hover_outputs(out)
 
 
 def test_first_tick_commits_the_plan(plan, attempts):
@@ -429,10 +434,7 @@ def test_infeasible_task_keeps_hovering(attempts):
     assert [time for time, _ in attempts] == [0.0]
     assert "tilt" in attempts[0][1]
     out = _outputs(planner, context, context.get_time())
-    np.testing.assert_allclose(out["reference"], HOVER_OUTPUT, atol=1e-12)
-    np.testing.assert_allclose(out["feedforward"], [HOVER_THRUST, 0, 0],
-                               atol=1e-12)
-    assert out["time_to_go"][0] == -1.0
+    _assert_hover_outputs(out)
     _advance(planner, context, REPLAN_PERIOD - 0.01, 2 * REPLAN_PERIOD - 0.01)
     state = planner.planner_state(context)
     assert state.phase == HOVER and "tilt" in state.failure
@@ -455,12 +457,7 @@ def test_no_plan_while_the_ball_estimate_is_invalid(attempts):
     assert state.replan_time is None
     assert attempts == []
     out = _outputs(planner, context, 0.305)
-    np.testing.assert_allclose(out["reference"], HOVER_OUTPUT, atol=1e-12)
-    np.testing.assert_allclose(out["desired_state"], HOVER_OUTPUT,
-                               atol=1e-12)
-    np.testing.assert_allclose(out["feedforward"], [HOVER_THRUST, 0, 0],
-                               atol=1e-12)
-    assert out["time_to_go"][0] == -1.0
+    _assert_hover_outputs(out)
     planner.ball_estimate_port.FixValue(context, _estimate(THROW))
     _advance(planner, context, 0.305, 0.325)
     state = planner.planner_state(context)
