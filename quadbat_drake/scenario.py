@@ -46,6 +46,10 @@ class QuadrotorParams:
     motor_time_constant_up: float = 0.0125  # s, 0 disables lag (RotorS)
     motor_time_constant_down: float = 0.025  # s, 0 disables lag (RotorS)
     gyroscopic: bool = True  # include the J_R Omega_R term of Eq. 2
+    # "torque_priority": a saturating command keeps its roll and pitch
+    # torques and gives up collective thrust, then yaw; "clip": each rotor
+    # thrust clipped alone (Eq. 1 inverted).
+    mixer: str = "torque_priority"
 
 
 @dataclass
@@ -80,8 +84,12 @@ class BattingParams:
     height: float = 0.6  # m, z of the batting plane
     target: list[float] = field(
         default_factory=lambda: [0.0, 0.0, 0.6])  # m, batted ball's goal
-    flight_time: float = 0.8  # s, batting point to target
-    # m above the batting plane; when set, it replaces flight_time.
+    # s, batting point to target, for controller.planner: fixed.
+    flight_time: float = 0.8
+    # s, the flight times controller.planner: optimal chooses among.
+    flight_time_range: list[float] = field(
+        default_factory=lambda: [0.5, 1.1])
+    # m above the batting plane; when set, it replaces the flight time.
     apex_height: typing.Optional[float] = None
 
 
@@ -162,16 +170,36 @@ class ControllerParams:
     # v_hat = [U1 - m g (N), phi (rad), theta (rad)].
     q_diagonal: typing.Optional[list[float]] = None
     r_diagonal: typing.Optional[list[float]] = None
-    terminal_weight: float = 10.0  # Qf = terminal_weight * Q
-    # s; the feed-forward attitude and thrust are taken this far ahead on
-    # the reference. Unset: 1/attitude_kp, the low-frequency lag of the
-    # cascaded PD of Eq. 21 (phi/phi_d ~ 1/(1 + s/kp)).
+    terminal_weight: typing.Optional[float] = None  # Qf = this * Q
+    # The LQR's model of the translational subspace: "hover" (Eq. 25) or
+    # "reference" (Eq. 2 linearised along the reference at every step).
+    lqr_model: typing.Optional[str] = None
+    # What the stabiliser gets besides the attitude set-point: "flatness"
+    # (the reference's Euler-angle rates and accelerations) or "lead" (the
+    # set-point and thrust taken feedforward_lead s ahead, nothing more).
+    feedforward: typing.Optional[str] = None
+    # s, for feedforward: lead. Unset: 1/attitude_kp, the low-frequency
+    # lag of the cascaded PD of Eq. 21 (phi/phi_d ~ 1/(1 + s/kp)).
     feedforward_lead: typing.Optional[float] = None
     lqr_solver: str = "riccati"  # "riccati" or "drake"
     reference: str = "consistent"  # "consistent" or "paper" (Eq. 19)
-    segment_two_duration: float = 0.35  # s, T - t1
+    # "optimal": the batted flight time, the segment-two length and the
+    # start of segment one are chosen per throw for the least peak effort;
+    # "fixed": batting.flight_time and segment_two_duration (shortened
+    # when time is short), segment one starting at once.
+    planner: str = "optimal"
+    segment_two_duration: float = 0.35  # s, T - t1, for planner: fixed
+    segment_two_range: list[float] = field(
+        default_factory=lambda: [0.15, 0.5])  # s, for planner: optimal
     return_duration: float = 1.2  # s, batting point to home
-    max_tilt: float = 0.75  # rad, feasibility limit of the reference
+    # Fraction of max_rotor_thrust kept free at each end of every rotor's
+    # range for the attitude torques: the reference must fit inside, and
+    # the LQR's thrust command is limited to the band it leaves.
+    thrust_margin: float = 0.15
+    # rad, the largest roll or pitch of the reference and of the LQR's
+    # command. Unset: the tilt at which the thrust band's top just holds
+    # the altitude, acos(m g / (4 (1 - thrust_margin) max_rotor_thrust)).
+    max_tilt: typing.Optional[float] = None
 
 
 @dataclass
@@ -228,11 +256,16 @@ _RULES = {
     "ball.air_density": _NON_NEGATIVE,
     "ball.drag_law": (lambda v: v in ("norm", "elementwise"),
                       "must be 'norm' or 'elementwise'"),
+    "quadrotor.mixer": (lambda v: v in ("torque_priority", "clip"),
+                        "must be 'torque_priority' or 'clip'"),
     "racket.radius": _POSITIVE,
     "racket.restitution": (lambda v: 0 < v <= 1, "must be in (0, 1]"),
     "racket.rim_restitution": (lambda v: 0 < v <= 1, "must be in (0, 1]"),
     "racket.offset": _NON_NEGATIVE,
     "batting.flight_time": _POSITIVE,
+    "batting.flight_time_range": (
+        lambda v: len(v) == 2 and 0 < v[0] <= v[1] <= 10,
+        "must be [shortest, longest] with 0 < shortest <= longest <= 10 s"),
     "batting.apex_height": (lambda v: v is None or v > 0,
                             "must be positive"),
     "link.rate": _RATE,
@@ -284,7 +317,19 @@ _RULES = {
     "controller.r_diagonal": (
         lambda v: v is None or (len(v) == 3 and min(v) > 0),
         "must be 3 positive numbers"),
-    "controller.terminal_weight": _NON_NEGATIVE,
+    "controller.terminal_weight": (lambda v: v is None or v >= 0,
+                                   "must be non-negative"),
+    "controller.lqr_model": (lambda v: v in (None, "hover", "reference"),
+                             "must be 'hover' or 'reference'"),
+    "controller.feedforward": (lambda v: v in (None, "flatness", "lead"),
+                               "must be 'flatness' or 'lead'"),
+    "controller.planner": (lambda v: v in ("optimal", "fixed"),
+                           "must be 'optimal' or 'fixed'"),
+    "controller.segment_two_range": (
+        lambda v: len(v) == 2 and 0 < v[0] <= v[1] <= 5,
+        "must be [shortest, longest] with 0 < shortest <= longest <= 5 s"),
+    "controller.thrust_margin": (lambda v: 0 <= v < 0.5,
+                                 "must be in [0, 0.5)"),
     "controller.feedforward_lead": (lambda v: v is None or v >= 0,
                                     "must be non-negative"),
     "controller.lqr_solver": (lambda v: v in ("riccati", "drake"),
@@ -293,7 +338,7 @@ _RULES = {
                              "must be 'consistent' or 'paper'"),
     "controller.segment_two_duration": _POSITIVE,
     "controller.return_duration": _POSITIVE,
-    "controller.max_tilt": (lambda v: 0 < v < math.pi / 2,
+    "controller.max_tilt": (lambda v: v is None or 0 < v < math.pi / 2,
                             "must be in (0, pi/2)"),
     "simulation.integrator_accuracy": (lambda v: 0 < v < 1,
                                        "must be in (0, 1)"),

@@ -14,7 +14,10 @@ from pydrake.systems.analysis import (
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput
 
-from quadbat_drake.control.attitude_stabilizer import PdAttitudeStabilizer
+from quadbat_drake.control.attitude_stabilizer import (
+    COMMAND_SIZE,
+    PdAttitudeStabilizer,
+)
 from quadbat_drake.control.finite_horizon_lqr import FiniteHorizonLqr
 from quadbat_drake.control.presets import resolve_gains
 from quadbat_drake.control.smith_predictor import SmithPredictor
@@ -26,7 +29,8 @@ from quadbat_drake.estimators.quadrotor_state_estimator import (
 from quadbat_drake.planning.batting_planner import BattingPlanner, PlannerState
 from quadbat_drake.plants.ball_plant import IMPACT_COUNT, BallPlant
 from quadbat_drake.plants.quadrotor_plant import QuadrotorPlant
-from quadbat_drake.scenario import GRAVITY, Scenario
+from quadbat_drake.quadrotor_model import hover_thrust
+from quadbat_drake.scenario import Scenario
 from quadbat_drake.sensors.mocap_sensor import (
     POSE_SIZE,
     MocapSensor,
@@ -64,7 +68,8 @@ def log_rate(name: str, scenario: Scenario) -> float:
 def resolve(scenario: Scenario) -> Scenario:
     """The scenario with every preset-derived value filled in."""
     return dataclasses.replace(
-        scenario, controller=resolve_gains(scenario.controller))
+        scenario, controller=resolve_gains(scenario.controller,
+                                           scenario.quadrotor))
 
 
 # Drake computes the discrete updates of one instant from the state before
@@ -165,16 +170,17 @@ def make_batting_diagram(scenario: Scenario) -> Diagram:
         builder, scenario, quadrotor, ball)
 
     use_smith = scenario.controller.smith_predictor
+    preview = smith_delay(scenario) if use_smith else 0.0
     planner = builder.AddNamedSystem("planner", BattingPlanner(
-        scenario, preview=smith_delay(scenario) if use_smith else 0.0))
+        scenario, preview=preview))
     builder.Connect(estimated_state, planner.GetInputPort("quadrotor_state"))
     builder.Connect(ball_estimate, planner.GetInputPort("ball_estimate"))
     builder.Connect(prediction, planner.GetInputPort("prediction"))
 
     lqr = builder.AddNamedSystem("lqr", FiniteHorizonLqr(
         scenario.quadrotor, scenario.controller, rate=scenario.link.rate,
-        max_horizon=scenario.duration))
-    for port in ("reference", "feedforward", "time_to_go"):
+        max_horizon=scenario.duration, preview=preview))
+    for port in ("reference", "feedforward", "time_to_go", "trajectory"):
         builder.Connect(planner.GetOutputPort(port), lqr.GetInputPort(port))
     if use_smith:
         smith = scenario.smith
@@ -200,7 +206,7 @@ def make_batting_diagram(scenario: Scenario) -> Diagram:
     steps = link_delay_steps(scenario)
     if scenario.link.delay > 0:
         link = builder.AddNamedSystem("radio_link", DiscreteTimeDelay(
-            1.0 / scenario.controller.stabilizer_rate, steps, 3))
+            1.0 / scenario.controller.stabilizer_rate, steps, COMMAND_SIZE))
         builder.Connect(command, link.get_input_port())
         command = link.get_output_port()
     builder.Connect(command, stabilizer.GetInputPort("command"))
@@ -227,7 +233,8 @@ def set_initial_conditions(diagram: Diagram, context,
     zeros, which would drop the quadrotor for the delay's length)."""
     if diagram.HasSubsystemNamed("radio_link"):
         link = diagram.GetSubsystemByName("radio_link")
-        hover = [scenario.quadrotor.mass * GRAVITY, 0.0, 0.0]
+        hover = np.zeros(COMMAND_SIZE)
+        hover[0] = hover_thrust(scenario.quadrotor)
         link.GetMyMutableContextFromRoot(context).SetDiscreteState(
             np.tile(hover, link_delay_steps(scenario) + 1))
 

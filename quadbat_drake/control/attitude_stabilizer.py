@@ -8,7 +8,35 @@ from pydrake.systems.framework import (
 )
 
 from quadbat_drake.angles import wrap_angle
-from quadbat_drake.scenario import GRAVITY, ControllerParams, QuadrotorParams
+from quadbat_drake.planning.reference import FEEDFORWARD_SIZE
+from quadbat_drake.quadrotor_model import hover_thrust
+from quadbat_drake.scenario import ControllerParams, QuadrotorParams
+
+COMMAND_SIZE = FEEDFORWARD_SIZE  # [U1, phi_d, theta_d, phi_dot_d,
+# theta_dot_d, phi_ddot_d, theta_ddot_d] (N, rad, rad/s, rad/s^2)
+
+
+def attitude_gains(controller: ControllerParams):
+    """(kp, kd) over [phi, theta, psi] (1/s)."""
+    return (np.array([controller.attitude_kp, controller.attitude_kp,
+                      controller.yaw_kp]),
+            np.array([controller.attitude_kd, controller.attitude_kd,
+                      controller.yaw_kd]))
+
+
+def angular_acceleration_command(command, quadrotor_state, kp,
+                                 kd) -> np.ndarray:
+    """The Euler-angle accelerations (rad/s^2) the stabiliser asks for:
+    kd (kp (w_d - w) + w_dot_d - w_dot) + w_ddot_d on [phi, theta] (Eq. 21
+    with the reference's rates and accelerations fed forward; without
+    them Eq. 21 itself), and kd (kp (0 - psi) - psi_dot) on yaw, psi
+    wrapped to [-pi, pi)."""
+    q = np.asarray(quadrotor_state)
+    c = np.asarray(command)
+    error = np.array([c[1] - q[3], c[2] - q[4], -wrap_angle(q[5])])
+    rates = np.array([c[3], c[4], 0.0])
+    accelerations = np.array([c[5], c[6], 0.0])
+    return kd * (kp * error + rates - q[9:12]) + accelerations
 
 
 class PdAttitudeStabilizer(LeafSystem):
@@ -23,41 +51,35 @@ class PdAttitudeStabilizer(LeafSystem):
         output_ports:
         - control
 
-    Every 1/stabilizer_rate s it reads ``command`` = [U1 (N), phi_d,
-    theta_d (rad)] and the on-board attitude and rates from
+    Every 1/stabilizer_rate s it reads ``command`` (COMMAND_SIZE: [U1 (N),
+    phi_d, theta_d (rad)] and the reference's rates and accelerations of
+    phi and theta) and the on-board attitude and rates from
     ``quadrotor_state`` (12), and holds ``control`` = [U1, U2, U3, U4]
-    (N, N m) until the next sample:
-    U2 = Ixx kd (kp (phi_d - phi) - phi_dot) (Eq. 11, 20, 21), likewise U3
-    with Iyy and theta, and U4 = Izz kd_yaw (kp_yaw (0 - psi) - psi_dot)
-    with psi wrapped to [-pi, pi). The collective thrust passes through
-    (Eq. 22). The output starts at hover thrust.
+    (N, N m) until the next sample: [U2, U3, U4] = diag(Ixx, Iyy, Izz)
+    angular_acceleration_command (Eq. 11, 20, 21). The collective thrust
+    passes through (Eq. 22). The output starts at hover thrust.
     """
 
     def __init__(self, quadrotor: QuadrotorParams,
                  controller: ControllerParams):
         super().__init__()
         self._inertia = np.asarray(quadrotor.inertia, dtype=float)
-        self._kp = np.array([controller.attitude_kp, controller.attitude_kp,
-                             controller.yaw_kp])
-        self._kd = np.array([controller.attitude_kd, controller.attitude_kd,
-                             controller.yaw_kd])
-        self.command_port = self.DeclareVectorInputPort("command", 3)
+        self._kp, self._kd = attitude_gains(controller)
+        self.command_port = self.DeclareVectorInputPort("command",
+                                                        COMMAND_SIZE)
         self.quadrotor_state_port = self.DeclareVectorInputPort(
             "quadrotor_state", 12)
         index = self.DeclareDiscreteState(
-            BasicVector([quadrotor.mass * GRAVITY, 0.0, 0.0, 0.0]))
+            BasicVector([hover_thrust(quadrotor), 0.0, 0.0, 0.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(
             1.0 / controller.stabilizer_rate, 0.0, self._update)
         self.control_port = self.DeclareStateOutputPort(
             "control", DiscreteStateIndex(index))
 
     def compute_control(self, command, quadrotor_state):
-        """[U1, U2, U3, U4] (N, N m) for `command` = [U1, phi_d, theta_d]."""
-        q = np.asarray(quadrotor_state)
-        error = np.array([command[1] - q[3], command[2] - q[4],
-                          -wrap_angle(q[5])])
-        rate_command = self._kp * error
-        torque = self._inertia * self._kd * (rate_command - q[9:12])
+        """[U1, U2, U3, U4] (N, N m) for `command` (COMMAND_SIZE)."""
+        torque = self._inertia * angular_acceleration_command(
+            command, quadrotor_state, self._kp, self._kd)
         return np.array([command[0], *torque])
 
     def _update(self, context, discrete_state):

@@ -4,54 +4,89 @@ Conventions (paper-notes items 1 to 3):
 - w_perp = [x, x_dot, y, y_dot, z, z_dot] (m, m/s), error to the reference.
 - v_hat = [U1 - m g (N), phi (rad), theta (rad)] (text under Eq. 22); the
   columns of B follow that order: x is driven by theta, y by -phi.
-- A, B are the exact zero-order-hold discretisation of Eq. 3 (Eq. 25).
-- K_k = (R + B' P_{k+1} B)^-1 B' P_{k+1} A and
-  P_k = Q + A' P_{k+1} (A - B K_k), P_N = Qf: the usual index convention,
-  the one Drake's FiniteHorizonLinearQuadraticRegulator uses (Eq. 28 writes
-  P_k for P_{k+1}).
+- `controller.lqr_model: hover`: A, B are the exact zero-order-hold
+  discretisation of Eq. 3 (Eq. 25). `reference`: the translation of Eq. 2
+  with v = [U1, phi, theta] and the exact thrust direction, linearised at
+  the reference's thrust and attitude at every step and discretised with
+  a zero-order hold (Eq. 12 along the reference); at hover both agree.
+- K_k = (R + B_k' P_{k+1} B_k)^-1 B_k' P_{k+1} A_k and
+  P_k = Q + A_k' P_{k+1} (A_k - B_k K_k), P_N = Qf: the usual index
+  convention, the one Drake's FiniteHorizonLinearQuadraticRegulator uses
+  (Eq. 28 writes P_k for P_{k+1}).
 """
+
+import math
 
 import numpy as np
 import scipy.linalg
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.common.value import AbstractValue
 from pydrake.systems.controllers import (
     FiniteHorizonLinearQuadraticRegulator,
     FiniteHorizonLinearQuadraticRegulatorOptions,
 )
 from pydrake.systems.framework import (
     BasicVector,
+    BasicVector_,
     DiscreteStateIndex,
     LeafSystem,
+    LeafSystem_,
 )
 from pydrake.systems.primitives import LinearSystem
+from pydrake.systems.scalar_conversion import TemplateSystem
+from pydrake.trajectories import PiecewisePolynomial
 
+from quadbat_drake.control.presets import thrust_band
+from quadbat_drake.planning.reference import (
+    FEEDFORWARD_SIZE,
+    Reference,
+    hover_reference,
+)
+from quadbat_drake.quadrotor_model import (
+    hover_thrust,
+    translational_acceleration,
+    translational_input_jacobian,
+)
 from quadbat_drake.scenario import GRAVITY, ControllerParams, QuadrotorParams
 
+_W_PERP = [0, 6, 1, 7, 2, 8]  # w_perp in the 12-state quadrotor layout
 
-def translational_model(dt: float, mass: float):
-    """(A, B) of Eq. 25 for a sample time `dt` (s) and `mass` (kg)."""
-    A = np.eye(6)
-    A[0, 1] = A[2, 3] = A[4, 5] = dt
-    B = np.zeros((6, 3))
-    B[0, 2], B[1, 2] = GRAVITY * dt**2 / 2, GRAVITY * dt
-    B[2, 1], B[3, 1] = -GRAVITY * dt**2 / 2, -GRAVITY * dt
-    B[4, 0], B[5, 0] = dt**2 / (2 * mass), dt / mass
+
+def translational_model(dt: float, mass: float, nominal_input=None):
+    """(A, B) over a sample time `dt` (s) for `mass` (kg), linearised at
+    `nominal_input` = [U1 (N), phi, theta (rad)] (arrays (..., 3) give
+    (..., 6, 6) and (..., 6, 3)); unset, hover: Eq. 25."""
+    if nominal_input is None:
+        nominal_input = [mass * GRAVITY, 0.0, 0.0]
+    u = np.asarray(nominal_input, dtype=float)
+    J = np.moveaxis(translational_input_jacobian(
+        u[..., 0], u[..., 1], u[..., 2], mass), (0, 1), (-2, -1))
+    A = np.broadcast_to(np.eye(6), u.shape[:-1] + (6, 6)).copy()
+    A[..., [0, 2, 4], [1, 3, 5]] = dt
+    B = np.zeros(u.shape[:-1] + (6, 3))
+    B[..., [0, 2, 4], :] = dt**2 / 2 * J
+    B[..., [1, 3, 5], :] = dt * J
     return A, B
 
 
 def riccati_gains(A, B, Q, R, Qf, N):
-    """Backward Riccati recursion of Eqs. 28-29 over N steps.
+    """Backward Riccati recursion of Eqs. 28-29 over N steps. A is (n, n)
+    or, for a time-varying system, (N, n, n), the system at step k; B
+    likewise (n, m) or (N, n, m).
 
     Returns K with shape (N, m, n), K[k] applied at step k, and the
     cost-to-go P with shape (N + 1, n, n), P[N] = Qf.
     """
-    n, m = B.shape
+    A = np.broadcast_to(A, (N,) + np.shape(A)[-2:])
+    B = np.broadcast_to(B, (N,) + np.shape(B)[-2:])
+    n, m = B.shape[1:]
     K = np.zeros((N, m, n))
     P = np.zeros((N + 1, n, n))
     P[N] = Qf
     for k in range(N - 1, -1, -1):
-        BtP = B.T @ P[k + 1]
-        K[k] = np.linalg.solve(R + BtP @ B, BtP @ A)
-        P[k] = Q + A.T @ P[k + 1] @ (A - B @ K[k])
+        BtP = B[k].T @ P[k + 1]
+        K[k] = np.linalg.solve(R + BtP @ B[k], BtP @ A[k])
+        P[k] = Q + A[k].T @ P[k + 1] @ (A[k] - B[k] @ K[k])
         P[k] = 0.5 * (P[k] + P[k].T)
     return K, P
 
@@ -76,6 +111,72 @@ def infinite_horizon_gain(A, B, Q, R) -> np.ndarray:
     return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
 
 
+@TemplateSystem.define("TranslationalDynamics_", T_list=[float, AutoDiffXd])
+def TranslationalDynamics_(T):
+
+    class Impl(LeafSystem_[T]):
+        """The translational subspace as a discrete-time system, for
+        Drake's LQR: w_perp[k+1] from w_perp[k] under v = [U1, phi, theta]
+        held for `dt` s (Eq. 2 translation at yaw zero, exact for the
+        held input).
+
+        .. pydrake_system::
+
+            name: TranslationalDynamics
+            input_ports:
+            - v
+        """
+
+        def _construct(self, dt=0.02, mass=1.0, converter=None):
+            LeafSystem_[T].__init__(self, converter=converter)
+            self.dt, self.mass = dt, mass
+            self.DeclareVectorInputPort("v", 3)
+            self.DeclareDiscreteState(6)
+            self.DeclarePeriodicDiscreteUpdateEvent(dt, 0.0, self._update)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.dt, other.mass, converter=converter)
+
+        def _update(self, context, discrete_state):
+            w = context.get_discrete_state_vector().CopyToVector()
+            U1, phi, theta = self.get_input_port().Eval(context)
+            trig = math if T == float else np
+            a = translational_acceleration(U1, phi, theta, 0.0, self.mass,
+                                           trig)
+            dt = self.dt
+            nxt = []
+            for axis in range(3):
+                p, v = w[2 * axis], w[2 * axis + 1]
+                nxt += [p + v * dt + a[axis] * dt**2 / 2, v + a[axis] * dt]
+            discrete_state.set_value(BasicVector_[T](nxt).get_value())
+
+    return Impl
+
+
+TranslationalDynamics = TranslationalDynamics_[None]
+
+
+def drake_reference_gains(reference: Reference, times, dt: float,
+                          mass: float, Q, R, Qf) -> np.ndarray:
+    """Gains (N, 3, 6) along `reference` at `times` (N, dt apart) from
+    Drake's discrete FiniteHorizonLinearQuadraticRegulator, linearising
+    TranslationalDynamics about the reference (options.x0, options.u0)."""
+    times = np.asarray(times, dtype=float)
+    grid = np.append(times, times[-1] + dt)
+    states = np.array([reference.output_vector(t)[:6] for t in grid]).T
+    inputs = reference.nominal_inputs(grid).T
+    system = TranslationalDynamics(dt, mass)
+    context = system.CreateDefaultContext()
+    system.get_input_port().FixValue(context, inputs[:, 0])
+    options = FiniteHorizonLinearQuadraticRegulatorOptions()
+    options.Qf = Qf
+    options.x0 = PiecewisePolynomial.FirstOrderHold(grid, states)
+    options.u0 = PiecewisePolynomial.FirstOrderHold(grid, inputs)
+    result = FiniteHorizonLinearQuadraticRegulator(
+        system, context, grid[0], grid[-1], Q, R, options)
+    return np.array([result.K.value(t) for t in times])
+
+
 class FiniteHorizonLqr(LeafSystem):
     """Eq. 27/30: translational LQR at the link rate.
 
@@ -87,79 +188,114 @@ class FiniteHorizonLqr(LeafSystem):
         - reference
         - feedforward
         - time_to_go
+        - trajectory
         output_ports:
         - command
 
     Every 1/rate s it forms delta w_perp = w_perp - w_perp_d from
     ``quadrotor_state`` (12) and ``reference`` (8: [x, x_dot, y, y_dot, z,
     z_dot, phi, theta]; only the first six are used) and holds
-    ``command`` = [U1 (N), phi_d, theta_d (rad)] = ``feedforward`` - K
-    delta w_perp (Eq. 30), where ``feedforward`` is the reference's
-    [U1, phi, theta]. K is the finite-horizon gain for the whole number of
-    steps left to the batting time (``time_to_go``, s); when that is not
-    positive (hover, return) the stationary gain is used. The thrust is
-    limited to [0, 4 max_rotor_thrust] and phi_d, theta_d each to
-    +-max_tilt; a command that is not finite is dropped and the previous
-    one held.
+    ``command`` = ``feedforward`` + [-K delta w_perp, 0, 0, 0, 0] (Eq. 30):
+    [U1 (N), phi_d, theta_d (rad)] corrected, then the reference's
+    Euler-angle rates and accelerations for the stabiliser (the
+    PdAttitudeStabilizer command layout). K is the finite-horizon gain
+    for the whole number of steps left to the batting time
+    (``time_to_go``, s), for `lqr_model` "reference" linearised along
+    ``trajectory`` (the planner's Reference) from now to the batting time;
+    (the reference times of the state it acts on, `preview` s ahead of
+    now, as the planner's); when ``time_to_go`` is not positive (hover,
+    return) the stationary
+    hover gain is used. The thrust is kept in the band of
+    controller.thrust_margin and phi_d, theta_d each within +-max_tilt; a
+    command that is not finite is dropped and the previous one held.
     """
 
     def __init__(self, quadrotor: QuadrotorParams,
                  controller: ControllerParams, *, rate: float,
-                 max_horizon: float):
+                 max_horizon: float, preview: float = 0.0):
         super().__init__()
         self._dt = 1.0 / rate
-        self._hover_thrust = quadrotor.mass * GRAVITY
-        self._max_thrust = 4 * quadrotor.max_rotor_thrust
+        self._preview = preview
+        self._mass = quadrotor.mass
+        self._model = controller.lqr_model
+        self._solver = controller.lqr_solver
+        self._thrust_band = thrust_band(controller, quadrotor)
         self._max_tilt = controller.max_tilt
         A, B = translational_model(self._dt, quadrotor.mass)
-        Q = np.diag(controller.q_diagonal)
-        R = np.diag(controller.r_diagonal)
-        Qf = controller.terminal_weight * Q
+        self._Q = np.diag(controller.q_diagonal)
+        self._R = np.diag(controller.r_diagonal)
+        self._Qf = controller.terminal_weight * self._Q
         self._num_steps = int(np.ceil(max_horizon / self._dt))
-        if controller.lqr_solver == "drake":
-            self.gains = drake_gains(A, B, Q, R, Qf, self._num_steps,
-                                     self._dt)
-        else:
-            self.gains, _ = riccati_gains(A, B, Q, R, Qf, self._num_steps)
-        self.stationary_gain = infinite_horizon_gain(A, B, Q, R)
+        if self._model == "hover":
+            if self._solver == "drake":
+                self.gains = drake_gains(A, B, self._Q, self._R, self._Qf,
+                                         self._num_steps, self._dt)
+            else:
+                self.gains, _ = riccati_gains(A, B, self._Q, self._R,
+                                              self._Qf, self._num_steps)
+        self.stationary_gain = infinite_horizon_gain(A, B, self._Q, self._R)
         self.quadrotor_state_port = self.DeclareVectorInputPort(
             "quadrotor_state", 12)
         self.reference_port = self.DeclareVectorInputPort("reference", 8)
-        self.feedforward_port = self.DeclareVectorInputPort("feedforward", 3)
+        self.feedforward_port = self.DeclareVectorInputPort(
+            "feedforward", FEEDFORWARD_SIZE)
         self.time_to_go_port = self.DeclareVectorInputPort("time_to_go", 1)
-        index = self.DeclareDiscreteState(
-            BasicVector([self._hover_thrust, 0.0, 0.0]))
+        self.trajectory_port = self.DeclareAbstractInputPort(
+            "trajectory", AbstractValue.Make(hover_reference(
+                quadrotor.initial_position, 0.0, quadrotor.mass)))
+        initial = np.zeros(FEEDFORWARD_SIZE)
+        initial[0] = hover_thrust(quadrotor)
+        index = self.DeclareDiscreteState(BasicVector(initial))
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
         self.command_port = self.DeclareStateOutputPort(
             "command", DiscreteStateIndex(index))
 
-    def gain(self, time_to_go: float) -> np.ndarray:
-        """K for `time_to_go` s left to the batting time."""
+    @staticmethod
+    def steps_left(time_to_go: float, dt: float) -> int:
+        """Whole steps left to the batting time (at least one: a
+        time_to_go within rounding of 0 would otherwise index one past
+        the last gain)."""
+        return max(int(np.ceil(time_to_go / dt - 1e-9)), 1)
+
+    def gain(self, time_to_go: float, trajectory: Reference | None = None,
+             now: float = 0.0) -> np.ndarray:
+        """K for `time_to_go` s left to the batting time; for the
+        reference model, along `trajectory` from its time `now` (s)."""
         if not time_to_go > 0:
             return self.stationary_gain
-        # At least one step left: a time_to_go within rounding of 0 would
-        # otherwise index one past the last gain.
-        steps = max(int(np.ceil(time_to_go / self._dt - 1e-9)), 1)
-        return self.gains[max(self._num_steps - steps, 0)]
+        steps = self.steps_left(time_to_go, self._dt)
+        if self._model == "hover":
+            return self.gains[max(self._num_steps - steps, 0)]
+        times = now + self._dt * np.arange(steps)
+        if self._solver == "drake":
+            return drake_reference_gains(trajectory, times, self._dt,
+                                         self._mass, self._Q, self._R,
+                                         self._Qf)[0]
+        A, B = translational_model(self._dt, self._mass,
+                                   trajectory.nominal_inputs(times))
+        K, _ = riccati_gains(A, B, self._Q, self._R, self._Qf, steps)
+        return K[0]
 
     def compute_command(self, quadrotor_state, reference, feedforward,
-                        time_to_go):
-        """[U1, phi_d, theta_d] for the given inputs (Eq. 30)."""
+                        time_to_go, trajectory=None, now=0.0):
+        """The command (PdAttitudeStabilizer layout) for the given inputs
+        (Eq. 30); `now` is the reference time of `quadrotor_state`."""
         q = np.asarray(quadrotor_state)
-        w_perp = q[[0, 6, 1, 7, 2, 8]]
-        error = w_perp - np.asarray(reference)[:6]
-        delta_v = -self.gain(time_to_go) @ error
-        command = np.asarray(feedforward) + delta_v
-        thrust = np.clip(command[0], 0.0, self._max_thrust)
-        tilt = np.clip(command[1:], -self._max_tilt, self._max_tilt)
-        return np.array([thrust, *tilt])
+        error = q[_W_PERP] - np.asarray(reference)[:6]
+        command = np.array(feedforward, dtype=float)
+        command[:3] -= self.gain(time_to_go, trajectory, now) @ error
+        command[0] = np.clip(command[0], *self._thrust_band)
+        command[1:3] = np.clip(command[1:3], -self._max_tilt, self._max_tilt)
+        return command
 
     def _update(self, context, discrete_state):
+        time_to_go = self.time_to_go_port.Eval(context)[0]
         command = self.compute_command(
             self.quadrotor_state_port.Eval(context),
             self.reference_port.Eval(context),
-            self.feedforward_port.Eval(context),
-            self.time_to_go_port.Eval(context)[0])
+            self.feedforward_port.Eval(context), time_to_go,
+            self.trajectory_port.Eval(context),
+            context.get_time() + self._preview)
         # Last line of defence: a non-finite input never reaches the rotors;
         # the previous command is held instead.
         if np.all(np.isfinite(command)):

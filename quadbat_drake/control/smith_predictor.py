@@ -8,7 +8,13 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from quadbat_drake.angles import wrap_angle
-from quadbat_drake.scenario import GRAVITY, ControllerParams
+from quadbat_drake.control.attitude_stabilizer import (
+    COMMAND_SIZE,
+    angular_acceleration_command,
+    attitude_gains,
+)
+from quadbat_drake.quadrotor_model import translational_acceleration
+from quadbat_drake.scenario import ControllerParams
 
 SUBSTEPS = 4  # RK4 steps of the nominal model per link period
 
@@ -43,9 +49,10 @@ class SmithPredictor(LeafSystem):
         - predicted_state
 
     The nominal model G_p is the stabilised quadrotor without the radio
-    delay: the attitude follows the PD law of Eq. 21 towards the commanded
-    [phi_d, theta_d] (yaw towards 0), and Eq. 2 without the gyroscopic
-    term moves it under the commanded thrust U1 with the nominal mass. At
+    delay: the attitude follows the stabiliser's law
+    (angular_acceleration_command) towards the command (yaw towards 0),
+    and the Eq. 2 translation moves it under the commanded thrust U1 with
+    the nominal mass. At
     each link tick (an unrestricted update, so the LQR's update at the same
     instant sees the new output) it advances G_p over the last link period
     with the ``command`` held over it (SUBSTEPS RK4 steps), reads the
@@ -67,10 +74,7 @@ class SmithPredictor(LeafSystem):
         self._mass = mass
         self.delay = delay
         self._period = 1.0 / rate
-        self._kp = np.array([controller.attitude_kp, controller.attitude_kp,
-                             controller.yaw_kp])
-        self._kd = np.array([controller.attitude_kd, controller.attitude_kd,
-                             controller.yaw_kd])
+        self._kp, self._kd = attitude_gains(controller)
         self._blend = (1.0 if filter_time_constant == 0 else
                        1.0 - math.exp(-self._period / filter_time_constant))
         x0 = np.asarray(initial_state, dtype=float)
@@ -78,7 +82,8 @@ class SmithPredictor(LeafSystem):
         self._index = self.DeclareAbstractState(AbstractValue.Make(initial))
         self.measured_state_port = self.DeclareVectorInputPort(
             "measured_state", 12)
-        self.command_port = self.DeclareVectorInputPort("command", 3)
+        self.command_port = self.DeclareVectorInputPort("command",
+                                                        COMMAND_SIZE)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0,
                                                     self._update)
         self.predicted_state_port = self.DeclareVectorOutputPort(
@@ -86,16 +91,10 @@ class SmithPredictor(LeafSystem):
             prerequisites_of_calc={self.abstract_state_ticket(self._index)})
 
     def nominal_derivatives(self, x, command) -> np.ndarray:
-        """d/dt of the nominal state under `command` [U1, phi_d, theta_d]."""
-        phi, theta, psi = x[3:6]
-        target = np.array([command[1], command[2], 0.0])
-        angular = self._kd * (self._kp * (target - x[3:6]) - x[9:12])
-        a = command[0] / self._mass
-        cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), \
-            math.sin(theta)
-        cp, sp = math.cos(psi), math.sin(psi)
-        accel = [a * (cf * st * cp + sf * sp), a * (cf * st * sp - sf * cp),
-                 a * cf * ct - GRAVITY]
+        """d/dt of the nominal state under `command` (COMMAND_SIZE)."""
+        angular = angular_acceleration_command(command, x, self._kp,
+                                               self._kd)
+        accel = translational_acceleration(command[0], *x[3:6], self._mass)
         return np.concatenate([x[6:12], accel, angular])
 
     def _advance(self, x, command, duration):

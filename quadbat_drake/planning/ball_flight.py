@@ -6,7 +6,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from quadbat_drake.plants.ball_plant import ball_acceleration
+from quadbat_drake.plants.ball_plant import (
+    ball_acceleration,
+    ball_accelerations,
+)
 from quadbat_drake.scenario import GRAVITY, BallParams
 
 # s, RK4 step. Drag changes the velocity on a time scale of 1/(k |v|),
@@ -108,6 +111,37 @@ def velocity_to_reach(start, goal, flight_time, ball: BallParams,
     raise ShootingFailure(
         f"no velocity takes the ball from {np.round(start, 3).tolist()} to "
         f"{np.round(goal, 3).tolist()} in {flight_time:.3f} s")
+
+
+def velocities_to_reach(start, goal, flight_times, ball: BallParams,
+                        tolerance: float = 1e-7) -> np.ndarray:
+    """velocity_to_reach for each of `flight_times` (n,) at once: (n, 3)
+    velocities, a row of NaN where the shooting did not converge."""
+    start = np.asarray(start, dtype=float)
+    goal = np.asarray(goal, dtype=float)
+    times = np.asarray(flight_times, dtype=float)[:, None]
+    v = (goal - start) / times + np.array([0.0, 0.0, 0.5 * GRAVITY]) * times
+    # A coarser step than STEP: the error of 0.04 s RK4 steps stays under
+    # a micrometre (tests/test_ball_flight.py) at a quarter of the cost.
+    steps = max(1, int(np.ceil(times.max() / (4 * STEP))))
+    dt = times / steps
+    for _ in range(50):
+        p, w = np.broadcast_to(start, v.shape).copy(), v.copy()
+        for _ in range(steps):
+            k1 = ball_accelerations(w, ball)
+            k2 = ball_accelerations(w + 0.5 * dt * k1, ball)
+            k3 = ball_accelerations(w + 0.5 * dt * k2, ball)
+            k4 = ball_accelerations(w + dt * k3, ball)
+            p = p + dt / 6 * (6 * w + dt * (k1 + k2 + k3))
+            w = w + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        miss = p - goal
+        if np.all(np.linalg.norm(miss, axis=1) < tolerance):
+            break
+        v = v - miss / times
+    converged = (np.linalg.norm(miss, axis=1) < tolerance) & (
+        np.linalg.norm(v, axis=1) < _SHOOTING_SPEED_LIMIT)
+    v[~converged] = np.nan
+    return v
 
 
 def apex_height(start, velocity, ball: BallParams) -> float:

@@ -22,28 +22,51 @@ from quadbat_drake.planning.ball_flight import (
     PlaneCrossing,
     ShootingFailure,
     post_batting_velocity,
+    velocities_to_reach,
+    velocity_to_reach,
+)
+from quadbat_drake.planning.effort import (
+    EffortLimits,
+    describe_excess,
+    effort,
 )
 from quadbat_drake.planning.reference import (
+    FEEDFORWARD_SIZE,
     Reference,
     batting_reference,
+    boundary_coefficients,
+    evaluate,
     hover_reference,
     return_reference,
+    segment_two_start_state,
 )
 from quadbat_drake.planning.terminal_state import TerminalState, terminal_state
-from quadbat_drake.scenario import Scenario
+from quadbat_drake.quadrotor_model import flat_outputs
+from quadbat_drake.scenario import GRAVITY, Scenario
 
 HOVER, BATTING, RETURNING = "hover", "batting", "returning"
 EXTENSION = 0.1  # s, segment two runs on past T in case the bat is late
 BAT_RANGE = 0.3  # m, a rising ball this close to the quadrotor was batted
 MIN_SEGMENT_ONE = 0.2  # s, shortest time to reach the start of segment two
-MIN_SEGMENT_TWO = 0.15  # s, shortest segment two tried when time is short
-SEGMENT_TWO_STEP = 0.05  # s
+MIN_SEGMENT_TWO = 0.15  # s, shortest segment two the fixed planner tries
+SEGMENT_TWO_STEP = 0.05  # s, between the segment-two durations tried
+FLIGHT_TIME_STEP = 0.1  # s, between the batted flight times tried
+START_DELAY_STEP = 0.05  # s, between the start delays tried
+_EFFORT_SAMPLES = 21  # samples of segment one for its peak effort
 REPLAN_PERIOD = 0.1  # s, at most one new plan per this interval
 REPLAN_DISTANCE = 0.005  # m, batting point change that triggers a new plan
 REPLAN_TIME = 0.003  # s, batting time change that triggers a new plan
 REPLAN_CUTOFF = 0.3  # s, no new plan this close to segment two (late
 # replans leave transients the LQR cannot settle before the bat)
-_FEASIBILITY_SAMPLE = 0.01  # s
+
+
+@dataclass(frozen=True)
+class PlanChoice:
+    """What the planner chose for one plan."""
+    flight_time: float | None  # s, batting point to target (None: apex)
+    segment_two_duration: float  # s, T - t1
+    start_delay: float  # s, hold before segment one
+    effort: float  # peak effort of the reference (planning/effort.py)
 
 
 @dataclass(frozen=True)
@@ -58,6 +81,7 @@ class PlannerState:
     replans: int = 0  # plans committed after the first
     return_time: float | None = None  # s, when the return started
     failure: str | None = None  # why planning failed (the first reason)
+    choice: PlanChoice | None = None  # of the current plan
 
     def __deepcopy__(self, memo):
         # Immutable (a new PlannerState replaces it at each change), so the
@@ -69,58 +93,164 @@ class PlanningFailure(Exception):
     """The batting task is infeasible; the message says why, in words."""
 
 
-def plan_batting(scenario: Scenario, *, time: float, start,
-                 crossing: PlaneCrossing) -> tuple[TerminalState, Reference]:
-    """Terminal state (Eq. 32) and reference (Section 4.1) starting at
-    `time` s from `start` = (position, velocity, acceleration) for the ball
-    crossing the batting plane at absolute time `crossing.time`; raises
-    PlanningFailure when it cannot be flown."""
-    ball = scenario.ball
-    controller = scenario.controller
+def flight_times(scenario: Scenario) -> list[float | None]:
+    """Batted flight times to try: None (the apex decides) when
+    batting.apex_height is set, batting.flight_time for the fixed
+    planner, else batting.flight_time_range in FLIGHT_TIME_STEP steps."""
+    if scenario.batting.apex_height is not None:
+        return [None]
+    if scenario.controller.planner == "fixed":
+        return [scenario.batting.flight_time]
+    lo, hi = scenario.batting.flight_time_range
+    return np.arange(lo, hi + 1e-9, FLIGHT_TIME_STEP).tolist() or [lo]
+
+
+def segment_two_durations(scenario: Scenario) -> np.ndarray:
+    """Segment-two durations to try. Fixed planner: segment_two_duration,
+    then shorter ones down to MIN_SEGMENT_TWO, longest first (they leave
+    segment one more time when the bat is near or far away); optimal
+    planner: segment_two_range in SEGMENT_TWO_STEP steps."""
+    c = scenario.controller
+    if c.planner == "fixed":
+        shorter = np.arange(c.segment_two_duration - SEGMENT_TWO_STEP,
+                            MIN_SEGMENT_TWO - 1e-9, -SEGMENT_TWO_STEP)
+        return np.array([c.segment_two_duration, *shorter])
+    lo, hi = c.segment_two_range
+    return np.arange(lo, hi + 1e-9, SEGMENT_TWO_STEP)
+
+
+def _terminals(scenario: Scenario, crossing: PlaneCrossing):
+    """[(flight time, TerminalState)] for each batted flight time that can
+    reach the target; raises PlanningFailure when none can."""
+    ball, batting = scenario.ball, scenario.batting
+    times = flight_times(scenario)
     try:
-        velocity_after = post_batting_velocity(
-            crossing.position, scenario.batting.target, ball,
-            flight_time=scenario.batting.flight_time,
-            apex=scenario.batting.apex_height)
+        if times == [None]:
+            velocities = [post_batting_velocity(
+                crossing.position, batting.target, ball,
+                flight_time=batting.flight_time, apex=batting.apex_height)]
+        elif len(times) == 1:
+            velocities = [velocity_to_reach(crossing.position,
+                                            batting.target, times[0], ball)]
+        else:
+            velocities = velocities_to_reach(crossing.position,
+                                             batting.target, times, ball)
     except ShootingFailure as failure:
         raise PlanningFailure(f"the target cannot be reached: {failure}")
-    terminal = terminal_state(crossing, velocity_after, scenario.racket,
-                              ball.radius)
-    failure = None
-    for tau in segment_two_durations(controller.segment_two_duration):
-        lead = terminal.time - tau - time
-        if lead < MIN_SEGMENT_ONE:
-            failure = PlanningFailure(
+    found = [(t, terminal_state(crossing, v, scenario.racket, ball.radius))
+             for t, v in zip(times, velocities) if np.all(np.isfinite(v))]
+    if not found:
+        raise PlanningFailure(
+            f"the target cannot be reached: no velocity takes the ball from "
+            f"{np.round(crossing.position, 3).tolist()} to "
+            f"{np.round(batting.target, 3).tolist()} in "
+            f"{times[0]:.3f} to {times[-1]:.3f} s")
+    return found
+
+
+def _candidate_efforts(scenario: Scenario, terminal: TerminalState, *,
+                       time: float, start: np.ndarray, taus: np.ndarray,
+                       delays: np.ndarray, limits: EffortLimits):
+    """Peak effort of the reference for each (tau, delay) pair (arrays of
+    one shape), and a function that explains candidate i's excess."""
+    mass = scenario.quadrotor.mass
+    variant = scenario.controller.reference
+    p1, v1, accel, (fixed_thrust, fixed_attitude) = segment_two_start_state(
+        terminal, taus, mass=mass, variant=variant)
+    begin = time + delays
+    duration = terminal.time - taus - begin
+    end = np.stack([p1, v1, accel, np.zeros_like(p1)], axis=-2)
+    coefficients = boundary_coefficients(
+        np.broadcast_to(start, end.shape), end, duration)
+    local = duration[..., None] * np.linspace(0.0, 1.0, _EFFORT_SAMPLES)
+    d = evaluate(coefficients[..., None, :, :], local)
+    thrust, attitude, _, angular = flat_outputs(d[..., 2, :], d[..., 3, :],
+                                                d[..., 4, :], mass)
+    one, rotors = effort(thrust, attitude, angular, limits)
+    if fixed_thrust is None:  # the racket attitude, the constant thrust
+        two_thrust = mass * np.linalg.norm(accel + [0.0, 0.0, GRAVITY],
+                                           axis=-1)
+        two_attitude = np.array([terminal.phi, terminal.theta])
+    else:
+        two_thrust, two_attitude = fixed_thrust, fixed_attitude
+    two, two_rotors = effort(two_thrust, np.broadcast_to(
+        two_attitude, np.shape(two_thrust) + (2,)), np.zeros(
+            np.shape(two_thrust) + (2,)), limits)
+    peak = np.maximum(one.max(axis=-1), two)
+
+    def explain(i) -> str:
+        if two[i] >= one[i].max():
+            return describe_excess(np.broadcast_to(two_thrust, two.shape)[i],
+                                   two_attitude, two_rotors[i],
+                                   terminal.time - taus[i], limits)
+        k = int(np.argmax(one[i]))
+        return describe_excess(thrust[i, k], attitude[i, k], rotors[i, k],
+                               begin[i] + local[i, k], limits)
+    return peak, explain
+
+
+def plan_batting(scenario: Scenario, *, time: float, start,
+                 crossing: PlaneCrossing):
+    """Terminal state (Eq. 32), reference (Section 4.1) and PlanChoice for
+    a plan starting at `time` s from `start` = [p, v, a, jerk] (4, 3), the
+    ball crossing the batting plane at absolute time `crossing.time`;
+    raises PlanningFailure when it cannot be flown.
+
+    Optimal planner: every batted flight time, segment-two duration and,
+    from a reference at rest, start delay (START_DELAY_STEP apart, leaving
+    segment one at least MIN_SEGMENT_ONE) is tried; the one with the least
+    peak effort within the limits wins. Fixed planner: the first of its
+    segment-two durations whose reference is within the limits."""
+    scenario_c = scenario.controller
+    limits = EffortLimits.of(scenario.quadrotor, scenario_c)
+    start = np.asarray(start, dtype=float)
+    at_rest = not np.any(np.abs(start[1:]) > 1e-9)
+    failure, best = None, None
+    for flight_time, terminal in _terminals(scenario, crossing):
+        taus = segment_two_durations(scenario)
+        room = terminal.time - taus - time
+        if room.max() < MIN_SEGMENT_ONE:
+            failure = failure or PlanningFailure(
                 f"the batting point is out of reach in the time left "
-                f"({lead:.2f} s for segment one, need {MIN_SEGMENT_ONE} s)")
+                f"({room.max():.2f} s for segment one, need "
+                f"{MIN_SEGMENT_ONE} s)")
             continue
-        reference = batting_reference(
-            start_time=time, start=start, terminal=terminal,
-            mass=scenario.quadrotor.mass, segment_two_duration=tau,
-            variant=controller.reference, extension=EXTENSION)
-        try:
-            check_feasible(reference, scenario, time,
-                           terminal.time + EXTENSION)
-        except PlanningFailure as infeasible:
-            failure = infeasible
+        delay_step = (START_DELAY_STEP if at_rest
+                      and scenario_c.planner == "optimal" else np.inf)
+        pairs = [(tau, delay) for tau, r in zip(taus, room)
+                 for delay in np.arange(0.0, r - MIN_SEGMENT_ONE + 1e-9,
+                                        delay_step)]
+        tau_grid, delay_grid = (np.array(x) for x in zip(*pairs))
+        peak, explain = _candidate_efforts(
+            scenario, terminal, time=time, start=start, taus=tau_grid,
+            delays=delay_grid, limits=limits)
+        feasible = np.nonzero(peak <= 1.0)[0]
+        if scenario_c.planner == "fixed":
+            i = feasible[0] if len(feasible) else int(np.argmin(peak))
+        else:
+            i = int(np.argmin(peak))
+        if peak[i] > 1.0:
+            failure = failure or PlanningFailure(explain(i))
             continue
-        return terminal, reference
-    raise failure
+        if best is None or peak[i] < best[0].effort:
+            best = (PlanChoice(flight_time, float(tau_grid[i]),
+                               float(delay_grid[i]), float(peak[i])),
+                    terminal)
+    if best is None:
+        raise failure
+    choice, terminal = best
+    reference = batting_reference(
+        start_time=time, start=start, terminal=terminal,
+        mass=scenario.quadrotor.mass,
+        segment_two_duration=choice.segment_two_duration,
+        variant=scenario_c.reference, extension=EXTENSION,
+        start_delay=choice.start_delay)
+    return terminal, reference, choice
 
 
 def segment_two_start(reference: Reference) -> float:
-    """t1 (s) of a batting reference, whose breaks are [t0, t1, end of
-    segment two, end of the hold]."""
-    return reference.position.get_segment_times()[1]
-
-
-def segment_two_durations(preferred: float) -> list[float]:
-    """Segment-two durations to try, longest first: `preferred`, then
-    shorter ones down to MIN_SEGMENT_TWO, which leave segment one more
-    time when the bat is near or far away."""
-    shorter = np.arange(preferred - SEGMENT_TWO_STEP, MIN_SEGMENT_TWO - 1e-9,
-                        -SEGMENT_TWO_STEP)
-    return [preferred, *shorter.tolist()]
+    """t1 (s) of a batting reference, whose last segment is segment two."""
+    return reference.segments[-1].start_time
 
 
 def crossing_from_prediction(prediction) -> PlaneCrossing | None:
@@ -130,25 +260,6 @@ def crossing_from_prediction(prediction) -> PlaneCrossing | None:
     return PlaneCrossing(float(prediction[PREDICTION_TIME]),
                          np.array(prediction[PREDICTION_POSITION]),
                          np.array(prediction[PREDICTION_VELOCITY]))
-
-
-def check_feasible(reference: Reference, scenario: Scenario, start: float,
-                   end: float) -> None:
-    """Raises PlanningFailure if the reference's thrust or tilt leaves the
-    quadrotor's limits anywhere in [start, end] s."""
-    max_thrust = 4 * scenario.quadrotor.max_rotor_thrust
-    max_tilt = scenario.controller.max_tilt
-    for t in np.arange(start, end, _FEASIBILITY_SAMPLE):
-        thrust, *attitude = reference.feedforward(t)
-        if not 0 < thrust <= max_thrust:
-            raise PlanningFailure(
-                f"the reference needs {thrust:.2f} N of thrust at "
-                f"t = {t:.2f} s (limit {max_thrust:.2f} N)")
-        tilt = np.abs(attitude).max()
-        if tilt > max_tilt:
-            raise PlanningFailure(
-                f"the reference needs {tilt:.2f} rad of tilt at t = {t:.2f}"
-                f" s (limit controller.max_tilt = {max_tilt:.2f} rad)")
 
 
 class BattingPlanner(LeafSystem):
@@ -212,9 +323,15 @@ class BattingPlanner(LeafSystem):
                          self.time_ticket()}
         for name, size, calc in (
                 ("reference", 8, self._calc_reference),
-                ("feedforward", 3, self._calc_feedforward),
+                ("feedforward", FEEDFORWARD_SIZE, self._calc_feedforward),
                 ("time_to_go", 1, self._calc_time_to_go),
-                ("desired_state", 8, self._calc_desired_state)):
+                ("desired_state", 8, self._calc_desired_state),
+                ("trajectory", None, self._calc_trajectory)):
+            if size is None:
+                self.DeclareAbstractOutputPort(
+                    name, lambda: AbstractValue.Make(initial.reference),
+                    calc, prerequisites_of_calc=prerequisites)
+                continue
             self.DeclareVectorOutputPort(name, size, calc,
                                          prerequisites_of_calc=prerequisites)
 
@@ -249,14 +366,13 @@ class BattingPlanner(LeafSystem):
         if self.ball_estimate_port.Eval(context)[ESTIMATE_VALID] != 1.0:
             return current
         crossing = crossing_from_prediction(self.prediction_port.Eval(context))
-        q = self.quadrotor_state_port.Eval(context)
         try:
             if crossing is None:
                 raise PlanningFailure(
                     "the ball does not descend through the batting plane")
-            terminal, reference = plan_batting(
+            terminal, reference, choice = plan_batting(
                 self.scenario, time=t, crossing=crossing,
-                start=(q[:3], q[6:9], np.zeros(3)))
+                start=current.reference.state_at(t))
         except PlanningFailure as failure:
             # Keep the first reason: later attempts only find less time.
             return dataclasses.replace(
@@ -264,7 +380,8 @@ class BattingPlanner(LeafSystem):
                 replan_time=t, check_time=t)
         return dataclasses.replace(
             current, phase=BATTING, reference=reference, terminal=terminal,
-            plan_time=t, replan_time=t, check_time=t, failure=None)
+            plan_time=t, replan_time=t, check_time=t, failure=None,
+            choice=choice)
 
     def _try_replan(self, current, t, context):
         terminal = current.terminal
@@ -279,18 +396,15 @@ class BattingPlanner(LeafSystem):
                 and np.linalg.norm(crossing.position - terminal.ball_position)
                 <= REPLAN_DISTANCE):
             return checked
-        old = current.reference
         try:
-            terminal, reference = plan_batting(
+            terminal, reference, choice = plan_batting(
                 self.scenario, time=start, crossing=crossing,
-                start=(old.position.value(start).ravel(),
-                       old.velocity.value(start).ravel(),
-                       old.acceleration_at(start)))
+                start=current.reference.state_at(start))
         except PlanningFailure:
             return checked  # keep flying the plan that is feasible
         return dataclasses.replace(
             checked, reference=reference, terminal=terminal, replan_time=t,
-            replans=current.replans + 1)
+            replans=current.replans + 1, choice=choice)
 
     def _bat_over(self, current, t, context) -> bool:
         """The bat is over when the ball rises near the quadrotor after
@@ -310,11 +424,9 @@ class BattingPlanner(LeafSystem):
                 or t > current.terminal.time + EXTENSION)
 
     def _start_return(self, current, t, context):
-        q = self.quadrotor_state_port.Eval(context)
         home = self.scenario.quadrotor
         reference = return_reference(
-            start_time=t, start=(q[:3], q[6:9],
-                                 current.reference.acceleration_at(t)),
+            start_time=t, start=current.reference.state_at(t),
             home=home.home_position,
             duration=self.scenario.controller.return_duration,
             mass=home.mass)
@@ -337,6 +449,9 @@ class BattingPlanner(LeafSystem):
                                   - self._preview])
         else:
             output.SetFromVector([-1.0])
+
+    def _calc_trajectory(self, context, output):
+        output.set_value(self.planner_state(context).reference)
 
     def _calc_desired_state(self, context, output):
         output.SetFromVector(self.planner_state(context).reference

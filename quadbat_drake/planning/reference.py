@@ -1,71 +1,161 @@
-"""Reference trajectories of Section 4.1 as Drake PiecewisePolynomials.
+"""Reference trajectories of Section 4.1.
 
-A reference holds position (3, m), its derivative velocity (3, m/s),
-attitude [phi, theta] (2, rad) and collective thrust U1 (1, N). Attitude
-and thrust are trajectories of their own because the paper's Eq. 19 does
-not derive them from the acceleration (paper-notes item 4).
+A reference is a piecewise polynomial position (m) against time (s) whose
+acceleration, jerk and snap are continuous where the quadrotor must fly
+them: segment one (and the return home) is the degree-7 polynomial that
+matches position, velocity, acceleration and jerk at both ends, so the
+attitude and the body rates of the reference are continuous at the start
+of a plan, across replans and into segment two. The thrust, attitude,
+Euler-angle rates and accelerations follow from the position by
+differential flatness (`quadrotor_model.flat_outputs`), except on the
+paper's Eq. 19 segment, whose constant attitude and thrust are not those
+of its own acceleration (paper-notes item 4).
 """
 
 from dataclasses import dataclass
+from functools import cache
+from math import factorial
 
 import numpy as np
 from pydrake.polynomial import Polynomial
 from pydrake.trajectories import PiecewisePolynomial
 
 from quadbat_drake.planning.terminal_state import TerminalState
+from quadbat_drake.quadrotor_model import flat_outputs
 from quadbat_drake.scenario import GRAVITY
 
-_FEEDFORWARD_SAMPLE = 0.005  # s, sampling of attitude/thrust on quintics
 _HOLD = 100.0  # s, how long the last value of a reference is held
+DERIVATIVES = 5  # position, velocity, acceleration, jerk, snap
+FEEDFORWARD_SIZE = 7  # [U1, phi, theta, phi_dot, theta_dot, phi_ddot,
+# theta_ddot] (N, rad, rad/s, rad/s^2)
+
+
+@cache
+def _boundary_inverse(order: int) -> np.ndarray:
+    """Inverse of the map from the 2 `order` coefficients of a polynomial
+    on s in [0, 1] to its first `order` derivatives at s = 0 and s = 1."""
+    n = 2 * order
+    M = np.zeros((n, n))
+    for j in range(order):
+        M[j, j] = factorial(j)
+        for k in range(j, n):
+            M[order + j, k] = factorial(k) / factorial(k - j)
+    return np.linalg.inv(M)
+
+
+def boundary_coefficients(start, end, duration) -> np.ndarray:
+    """Coefficients (..., 2 r, dim), lowest order first, in local time t,
+    of the degree 2r - 1 polynomial over `duration` s (shape (...)) whose
+    first r derivatives are `start` at 0 and `end` at `duration`; `start`
+    and `end` have shape (..., r, dim): [p, v, a, ...]."""
+    start = np.asarray(start, dtype=float)
+    end = np.asarray(end, dtype=float)
+    order = start.shape[-2]
+    h = np.asarray(duration, dtype=float)[..., None, None]
+    scale = h ** np.arange(order)[:, None]
+    local = np.concatenate([start * scale, end * scale], axis=-2)
+    c = np.einsum("kj,...jd->...kd", _boundary_inverse(order), local)
+    return c / h ** np.arange(2 * order)[:, None]
+
+
+def evaluate(coefficients: np.ndarray, t) -> np.ndarray:
+    """Position and its derivatives up to snap, (..., DERIVATIVES, dim),
+    of a polynomial (coefficients (..., K, dim), lowest order first) at
+    local times t (...)."""
+    c = np.asarray(coefficients)
+    K = c.shape[-2]
+    t = np.asarray(t, dtype=float)[..., None]
+    powers = t ** np.arange(K)
+    out = []
+    for i in range(DERIVATIVES):
+        if i:
+            c = c[..., 1:, :] * np.arange(1, c.shape[-2])[:, None]
+        if c.shape[-2] == 0:
+            out.append(np.zeros(t.shape[:-1] + (coefficients.shape[-1],)))
+            continue
+        out.append(np.einsum("...k,...kd->...d", powers[..., :c.shape[-2]],
+                             c))
+    return np.stack(out, axis=-2)
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One piece of a reference: a position polynomial in local time and,
+    for Eq. 19, the constant thrust and attitude that replace the flat
+    ones."""
+    start_time: float  # s
+    duration: float  # s
+    coefficients: np.ndarray  # (K, 3), lowest order first
+    thrust: float | None = None  # N
+    attitude: np.ndarray | None = None  # [phi, theta] (rad)
 
 
 @dataclass(frozen=True)
 class Reference:
-    """Desired position, velocity, attitude and thrust against time (s)."""
-    position: PiecewisePolynomial
-    velocity: PiecewisePolynomial
-    attitude: PiecewisePolynomial
-    thrust: PiecewisePolynomial
+    """Desired position against time (s), with the thrust and attitude
+    that fly it; the last segment's end is held."""
+    segments: tuple[Segment, ...]
+    mass: float  # kg, for the thrust
+    position: PiecewisePolynomial  # m, the same polynomials, for users
+
+    def __deepcopy__(self, memo):
+        return self  # immutable: the Context's copies can share it
+
+    @property
+    def velocity(self) -> PiecewisePolynomial:
+        return self.position.derivative(1)
+
+    @property
+    def breaks(self) -> list[float]:
+        """Segment start times, then the end of the last segment."""
+        last = self.segments[-1]
+        return [s.start_time for s in self.segments] + [
+            last.start_time + last.duration]
+
+    def _segment(self, t: float) -> tuple[Segment, float]:
+        for segment in reversed(self.segments):
+            if t >= segment.start_time:
+                return segment, t - segment.start_time
+        return self.segments[0], 0.0
+
+    def derivatives(self, t: float) -> np.ndarray:
+        """(DERIVATIVES, 3): position, velocity, acceleration, jerk and
+        snap at time t (before the first segment: its start; after the
+        last: its end, at rest)."""
+        segment, local = self._segment(t)
+        if local > segment.duration:
+            held = np.zeros((DERIVATIVES, 3))
+            held[0] = evaluate(segment.coefficients, segment.duration)[0]
+            return held
+        return evaluate(segment.coefficients, local)
+
+    def state_at(self, t: float) -> np.ndarray:
+        """(4, 3): [p, v, a, jerk] at t, the start of a plan from here."""
+        return self.derivatives(t)[:4]
 
     def output_vector(self, t: float) -> np.ndarray:
         """[x, x_dot, y, y_dot, z, z_dot, phi, theta] at time t."""
-        p = self.position.value(t).ravel()
-        v = self.velocity.value(t).ravel()
-        phi, theta = self.attitude.value(t).ravel()
-        return np.array([p[0], v[0], p[1], v[1], p[2], v[2], phi, theta])
+        d = self.derivatives(t)
+        phi, theta = self.feedforward(t, d)[1:3]
+        return np.array([d[0, 0], d[1, 0], d[0, 1], d[1, 1], d[0, 2],
+                         d[1, 2], phi, theta])
 
-    def feedforward(self, t: float) -> np.ndarray:
-        """[U1 (N), phi, theta (rad)] at time t."""
-        return np.concatenate([self.thrust.value(t).ravel(),
-                               self.attitude.value(t).ravel()])
+    def feedforward(self, t: float, derivatives=None) -> np.ndarray:
+        """[U1 (N), phi, theta (rad), phi_dot, theta_dot (rad/s),
+        phi_ddot, theta_ddot (rad/s^2)] at time t."""
+        d = self.derivatives(t) if derivatives is None else derivatives
+        segment, local = self._segment(t)
+        if segment.attitude is not None and local <= segment.duration:
+            return np.array([segment.thrust, *segment.attitude, 0.0, 0.0,
+                             0.0, 0.0])
+        thrust, attitude, rates, accelerations = flat_outputs(
+            d[2], d[3], d[4], self.mass)
+        return np.array([thrust, *attitude, *rates, *accelerations])
 
-    def acceleration_at(self, t: float) -> np.ndarray:
-        """Second derivative of the position reference (m/s^2)."""
-        return self.position.EvalDerivative(t, 2).ravel()
-
-
-def thrust_and_attitude(acceleration, mass: float):
-    """U1 (N) and [phi, theta] (rad, yaw zero) that produce `acceleration`
-    under Eq. 2: the thrust vector is m (a + g z_I)."""
-    f = mass * (np.asarray(acceleration) + np.array([0.0, 0.0, GRAVITY]))
-    thrust = np.linalg.norm(f)
-    return thrust, np.array([np.arcsin(-f[1] / thrust),
-                             np.arctan2(f[0], f[2])])
-
-
-def quintic_coefficients(start, end, duration: float) -> np.ndarray:
-    """Coefficients c (6, dim), lowest order first, of the quintic in local
-    time from `start` = (p, v, a) to `end` = (p, v, a) over `duration` s."""
-    p0, v0, a0 = (np.asarray(x, dtype=float) for x in start)
-    p1, v1, a1 = (np.asarray(x, dtype=float) for x in end)
-    h = duration
-    c3 = (20 * (p1 - p0) - (8 * v1 + 12 * v0) * h
-          - (3 * a0 - a1) * h**2) / (2 * h**3)
-    c4 = (30 * (p0 - p1) + (14 * v1 + 16 * v0) * h
-          + (3 * a0 - 2 * a1) * h**2) / (2 * h**4)
-    c5 = (12 * (p1 - p0) - 6 * (v1 + v0) * h
-          - (a0 - a1) * h**2) / (2 * h**5)
-    return np.array([p0, v0, a0 / 2, c3, c4, c5])
+    def nominal_inputs(self, times) -> np.ndarray:
+        """(len(times), 3): [U1, phi, theta] along the reference, the
+        inputs the LQR's reference model is linearised at."""
+        return np.array([self.feedforward(t)[:3] for t in times])
 
 
 def _polynomial_matrix(coefficients) -> np.ndarray:
@@ -74,116 +164,96 @@ def _polynomial_matrix(coefficients) -> np.ndarray:
                      for i in range(coefficients.shape[1])])
 
 
-@dataclass(frozen=True)
-class _Segment:
-    """One piece: its position polynomial (local time) and, for Eq. 19, the
-    constant attitude and thrust that replace the consistent ones."""
-    start_time: float
-    duration: float
-    position: np.ndarray  # (order, 3) coefficients, lowest order first
-    attitude: np.ndarray | None = None  # constant [phi, theta]
-    thrust: float | None = None
-
-
-def _feedforward_samples(segment: _Segment, mass: float):
-    """(times, attitudes, thrusts) sampled along one segment."""
-    count = max(1, int(np.ceil(segment.duration / _FEEDFORWARD_SAMPLE)))
-    local = np.arange(count + 1) * segment.duration / count
-    attitudes, thrusts = [], []
-    for t in local:
-        if segment.attitude is not None:
-            thrust, attitude = segment.thrust, segment.attitude
-        else:
-            accel = sum(k * (k - 1) * segment.position[k] * t**(k - 2)
-                        for k in range(2, segment.position.shape[0]))
-            thrust, attitude = thrust_and_attitude(accel, mass)
-        attitudes.append(attitude)
-        thrusts.append([thrust])
-    return segment.start_time + local, attitudes, thrusts
-
-
-def _assemble(segments: list[_Segment], mass: float) -> Reference:
+def assemble(segments: list[Segment], mass: float) -> Reference:
     """A Reference from consecutive segments; the end position is held."""
-    end = segments[-1].start_time + segments[-1].duration
-    breaks = [s.start_time for s in segments] + [end, end + _HOLD]
-    pieces = [_polynomial_matrix(s.position) for s in segments]
     last = segments[-1]
-    p_end = sum(c * last.duration**k for k, c in enumerate(last.position))
-    pieces.append(_polynomial_matrix(np.array([p_end])))
-    position = PiecewisePolynomial(pieces, breaks)
-    times, attitudes, thrusts = [], [], []
-    for s in segments:
-        t, a, f = _feedforward_samples(s, mass)
-        if times:
-            # Both sides of a break: switch exactly there.
-            t = t.copy()
-            t[0] += 1e-9
-        times.extend(t)
-        attitudes.extend(a)
-        thrusts.extend(f)
-    times.append(end + _HOLD)
-    attitudes.append(attitudes[-1])
-    thrusts.append(thrusts[-1])
-    return Reference(
-        position=position, velocity=position.derivative(1),
-        attitude=PiecewisePolynomial.FirstOrderHold(
-            times, np.array(attitudes).T),
-        thrust=PiecewisePolynomial.FirstOrderHold(
-            times, np.array(thrusts).T))
+    end = last.start_time + last.duration
+    p_end = evaluate(last.coefficients, last.duration)[0]
+    breaks = [s.start_time for s in segments] + [end, end + _HOLD]
+    pieces = [_polynomial_matrix(s.coefficients) for s in segments]
+    pieces.append(_polynomial_matrix(p_end[None, :]))
+    return Reference(tuple(segments), mass,
+                     PiecewisePolynomial(pieces, breaks))
+
+
+def hold(position, start_time: float, duration: float) -> Segment:
+    """A segment resting at `position` (m)."""
+    return Segment(start_time, duration,
+                   np.asarray(position, dtype=float)[None, :])
 
 
 def hover_reference(position, start_time: float, mass: float) -> Reference:
     """Hold `position` (m) at hover thrust from `start_time` s on."""
-    p = np.asarray(position, dtype=float)
-    return _assemble([_Segment(start_time, 1.0, np.array([p]))], mass)
+    return assemble([hold(position, start_time, 1.0)], mass)
 
 
-def batting_reference(*, start_time: float, start,
-                      terminal: TerminalState, mass: float,
-                      segment_two_duration: float, variant: str,
-                      extension: float) -> Reference:
-    """The two segments of Section 4.1, then `extension` s more of segment
-    two (the bat may come a little late).
+def segment_two_start_state(terminal: TerminalState, duration, *,
+                            mass: float, variant: str):
+    """Segment two over its last `duration` s before T (arrays broadcast):
+    returns (p1, v1, a) at t1 = T - duration, and, for "paper", its
+    constant (thrust, [phi, theta]), else (None, None).
 
-    Segment two, [t1, T], has constant attitude and thrust.
-    "consistent" (paper-notes item 4): attitude = the racket normal; the
-    velocity at T is Eq. 32's vector (normal speed times n) and the thrust
-    is the one for which segment two starts with no velocity along the
-    normal; the acceleration follows Eq. 2.
-    "paper": Eq. 19 as printed, starting at rest, with U10 such that
-    z_dot(T) is the z component of Eq. 32's velocity.
-    Segment one is a quintic from `start` = (position, velocity,
-    acceleration) to the start of segment two (the same three).
-    """
-    tau = segment_two_duration
-    t1 = terminal.time - tau
+    "consistent" (paper-notes item 4): constant attitude = the racket
+    normal and constant thrust, chosen so that the velocity at T is Eq. 32's
+    vector (normal speed times n) and segment two starts with no velocity
+    along the normal; the acceleration follows Eq. 2. "paper": Eq. 19 as
+    printed, starting at rest, with U10 such that z_dot(T) is the z
+    component of Eq. 32's velocity."""
+    tau = np.asarray(duration, dtype=float)[..., None]
     gravity = np.array([0.0, 0.0, GRAVITY])
     if variant == "consistent":
         b3 = terminal.body_z
         c = terminal.racket_velocity + tau * gravity
-        thrust = mass * float(c @ b3) / tau
-        v1 = c - (c @ b3) * b3
-        accel = thrust / mass * b3 - gravity
-        attitude = None
+        along = c @ b3
+        v1 = c - along[..., None] * b3
+        accel = (along[..., None] / tau) * b3 - gravity
+        fixed = (None, None)
     else:
         u10 = mass * terminal.racket_velocity[2] / tau
-        v1 = np.zeros(3)
+        v1 = np.zeros(tau.shape[:-1] + (3,))
         accel = u10 / mass * np.array([terminal.theta, -terminal.phi, 1.0])
-        attitude = np.array([terminal.phi, terminal.theta])
-        thrust = mass * GRAVITY + u10
+        fixed = (mass * GRAVITY + u10[..., 0],
+                 np.array([terminal.phi, terminal.theta]))
     p1 = terminal.position - v1 * tau - 0.5 * accel * tau**2
-    two = _Segment(t1, tau + extension, np.array([p1, v1, 0.5 * accel]),
-                   attitude=attitude, thrust=thrust)
-    one = _Segment(start_time, t1 - start_time, quintic_coefficients(
-        start, (p1, v1, accel), t1 - start_time))
-    return _assemble([one, two], mass)
+    return p1, v1, accel, fixed
+
+
+def batting_reference(*, start_time: float, start, terminal: TerminalState,
+                      mass: float, segment_two_duration: float,
+                      variant: str, extension: float,
+                      start_delay: float = 0.0) -> Reference:
+    """The two segments of Section 4.1, then `extension` s more of segment
+    two (the bat may come a little late). `start` = [p, v, a, jerk] (4, 3)
+    at `start_time`; a reference at rest may hold there `start_delay` s
+    before segment one. Segment one is the degree-7 polynomial from there
+    to the start of segment two (its jerk is zero), see
+    segment_two_start_state for segment two."""
+    tau = segment_two_duration
+    t1 = terminal.time - tau
+    p1, v1, accel, (thrust, attitude) = (
+        np.reshape(x, 3) if i < 3 else x for i, x in enumerate(
+            segment_two_start_state(terminal, tau, mass=mass,
+                                    variant=variant)))
+    segments = []
+    begin = start_time
+    start = np.asarray(start, dtype=float)
+    if start_delay > 0:
+        segments.append(hold(start[0], start_time, start_delay))
+        begin += start_delay
+    segments.append(Segment(begin, t1 - begin, boundary_coefficients(
+        start, [p1, v1, accel, np.zeros(3)], t1 - begin)))
+    segments.append(Segment(
+        t1, tau + extension, np.array([p1, v1, 0.5 * accel]),
+        thrust=None if thrust is None else float(np.reshape(thrust, -1)[0]),
+        attitude=attitude))
+    return assemble(segments, mass)
 
 
 def return_reference(*, start_time: float, start, home, duration: float,
                      mass: float) -> Reference:
-    """A quintic from `start` = (position, velocity, acceleration) to rest
-    at `home` in `duration` s."""
-    one = _Segment(start_time, duration, quintic_coefficients(
-        start,
-        (home, np.zeros(3), np.zeros(3)), duration))
-    return _assemble([one], mass)
+    """The degree-7 polynomial from `start` = [p, v, a, jerk] to rest at
+    `home` in `duration` s."""
+    end = np.zeros((4, 3))
+    end[0] = home
+    return assemble([Segment(start_time, duration, boundary_coefficients(
+        start, end, duration))], mass)

@@ -43,6 +43,17 @@ def ball_acceleration(velocity, params: BallParams) -> np.ndarray:
     return np.array([-ks * vx, -ks * vy, -ks * vz - GRAVITY])
 
 
+def ball_accelerations(velocities, params: BallParams) -> np.ndarray:
+    """ball_acceleration for an array of velocities (..., 3)."""
+    v = np.asarray(velocities, dtype=float)
+    k = drag_constant(params)
+    if params.drag_law == "elementwise":
+        drag = -k * np.abs(v) * v
+    else:
+        drag = -k * np.linalg.norm(v, axis=-1, keepdims=True) * v
+    return drag - np.array([0.0, 0.0, GRAVITY])
+
+
 def drag_jacobian(velocity, params: BallParams) -> np.ndarray:
     """d(ball_acceleration)/d(velocity) (1/s, 3x3)."""
     v = np.asarray(velocity, dtype=float)

@@ -7,25 +7,12 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from quadbat_drake.scenario import GRAVITY, QuadrotorParams
-
-# Rotor i sits on body axis: 1 at +X, 2 at -Y, 3 at -X, 4 at +Y (Eq. 1).
-# Rotors 1 and 3 (X axis) spin one way, 2 and 4 the other; Omega_R of Eq. 2
-# is their signed sum Omega_1 - Omega_2 + Omega_3 - Omega_4, with the signs
-# of U4 = M1 - M2 + M3 - M4.
-
-
-def mixer_matrix(params: QuadrotorParams) -> np.ndarray:
-    """M with [U1, U2, U3, U4] = M @ [F1, F2, F3, F4] (Eq. 1), using
-    M_i = yaw_moment_coefficient * F_i for the rotor drag torques."""
-    L = params.arm_length
-    k = params.yaw_moment_coefficient
-    return np.array([
-        [1.0, 1.0, 1.0, 1.0],
-        [0.0, -L, 0.0, L],
-        [-L, 0.0, L, 0.0],
-        [k, -k, k, -k],
-    ])
+from quadbat_drake.quadrotor_model import (
+    allocate_rotor_thrusts,
+    hover_thrust,
+    translational_acceleration,
+)
+from quadbat_drake.scenario import QuadrotorParams
 
 
 @TemplateSystem.define("QuadrotorPlant_", T_list=[float, AutoDiffXd])
@@ -44,7 +31,8 @@ def QuadrotorPlant_(T):
             - rotor_thrusts
 
         ``control`` is [U1 (N), U2, U3, U4 (N m)] of Eq. 1. It is mixed to
-        four rotor thrusts, each saturated to [0, max_rotor_thrust] N, then
+        four rotor thrusts in [0, max_rotor_thrust] N (``quadrotor.mixer``:
+        torque priority or per-rotor clipping), then
         passed through a first-order motor lag (time constant up when the
         thrust rises, down when it falls). With both time constants zero
         the lag is off and the rotor thrusts are not state.
@@ -61,11 +49,10 @@ def QuadrotorPlant_(T):
             self._mass = p.mass
             self._inertia = np.asarray(p.inertia, dtype=float)
             # math is several times faster than numpy on Python floats.
-            trig = math if T == float else np
-            self._sin, self._cos, self._sqrt = trig.sin, trig.cos, trig.sqrt
+            self._trig = math if T == float else np
             self._has_lag = p.motor_time_constant_up > 0
             num_states = 16 if self._has_lag else 12
-            self._hover = p.mass * GRAVITY / 4
+            self._hover = hover_thrust(p) / 4
             initial = np.zeros(num_states)
             initial[:3] = p.initial_position
             if self._has_lag:
@@ -86,17 +73,8 @@ def QuadrotorPlant_(T):
             Impl._construct(self, other.params, converter=converter)
 
         def commanded_rotor_thrusts(self, control):
-            """Inverse of Eq. 1, each thrust saturated to [0, max] N."""
-            U1, U2, U3, U4 = control
-            p = self.params
-            top = p.max_rotor_thrust
-            quarter, roll, pitch = U1 / 4, U2 / (2 * p.arm_length), \
-                U3 / (2 * p.arm_length)
-            yaw = U4 / (4 * p.yaw_moment_coefficient)
-            return [_clamp(quarter - pitch + yaw, top),
-                    _clamp(quarter - roll - yaw, top),
-                    _clamp(quarter + pitch + yaw, top),
-                    _clamp(quarter + roll - yaw, top)]
+            """The mixer: rotor thrusts (N) for `control` (Eq. 1)."""
+            return allocate_rotor_thrusts(control, self.params)
 
         def _rotor_thrusts(self, context, x):
             if self._has_lag:
@@ -114,7 +92,7 @@ def QuadrotorPlant_(T):
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             p = self.params
-            sin, cos, sqrt = self._sin, self._cos, self._sqrt
+            sqrt = self._trig.sqrt
             # A list: Python float arithmetic beats numpy scalars here.
             x = context.get_continuous_state_vector().CopyToVector().tolist()
             F1, F2, F3, F4 = thrusts = self._rotor_thrusts(context, x)
@@ -132,9 +110,6 @@ def QuadrotorPlant_(T):
                     speed[0] - speed[1] + speed[2] - speed[3])
             else:
                 gyro = 0.0
-            a = U1 / self._mass
-            cf, sf, ct, st = cos(phi), sin(phi), cos(theta), sin(theta)
-            cp, sp = cos(psi), sin(psi)
             phi_ddot = (U2 + theta_dot * psi_dot * (Iyy - Izz)
                         - gyro * theta_dot) / Ixx
             # The rotor torque -omega x (J_R Omega_R z_B) does no work, so
@@ -144,9 +119,8 @@ def QuadrotorPlant_(T):
                           + gyro * phi_dot) / Iyy
             psi_ddot = (U4 + phi_dot * theta_dot * (Ixx - Iyy)) / Izz
             xdot = [*x[6:12],
-                    a * (cf * st * cp + sf * sp),
-                    a * (cf * st * sp - sf * cp),
-                    a * cf * ct - GRAVITY,
+                    *translational_acceleration(U1, phi, theta, psi,
+                                                self._mass, self._trig),
                     phi_ddot, theta_ddot, psi_ddot]
             if self._has_lag:
                 command = self.commanded_rotor_thrusts(
@@ -158,15 +132,6 @@ def QuadrotorPlant_(T):
             derivatives.get_mutable_vector().SetFromVector(xdot)
 
     return Impl
-
-
-def _clamp(value, high):
-    """min(max(value, 0), high), keeping AutoDiff derivatives inside."""
-    if value < 0:
-        return 0.0 * value
-    if value > high:
-        return 0.0 * value + high
-    return value
 
 
 QuadrotorPlant = QuadrotorPlant_[None]

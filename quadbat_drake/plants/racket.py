@@ -2,30 +2,8 @@
 
 import numpy as np
 
+from quadbat_drake.quadrotor_model import angular_velocity, body_rotation
 from quadbat_drake.scenario import RacketParams
-
-
-def body_rotation(phi, theta, psi) -> np.ndarray:
-    """R_WB for Z-Y-X Euler angles: R = Rz(psi) Ry(theta) Rx(phi)."""
-    cf, sf = np.cos(phi), np.sin(phi)
-    ct, st = np.cos(theta), np.sin(theta)
-    cp, sp = np.cos(psi), np.sin(psi)
-    return np.array([
-        [cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
-        [sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf],
-        [-st, ct * sf, ct * cf],
-    ])
-
-
-def angular_velocity(quadrotor_state) -> np.ndarray:
-    """Angular velocity (rad/s, inertial frame) from Euler angle rates."""
-    _, theta, psi = quadrotor_state[3:6]
-    phi_dot, theta_dot, psi_dot = quadrotor_state[9:12]
-    return np.array([
-        np.cos(psi) * np.cos(theta) * phi_dot - np.sin(psi) * theta_dot,
-        np.sin(psi) * np.cos(theta) * phi_dot + np.cos(psi) * theta_dot,
-        -np.sin(theta) * phi_dot + psi_dot,
-    ])
 
 
 class Racket:
