@@ -190,12 +190,12 @@ class ControllerParams:
     planner: str = "optimal"
     segment_two_duration: float = 0.35  # s, T - t1, for planner: fixed
     segment_two_range: list[float] = field(
-        default_factory=lambda: [0.15, 0.5])  # s, for planner: optimal
+        default_factory=lambda: [0.1, 0.5])  # s, for planner: optimal
     return_duration: float = 1.2  # s, batting point to home
     # Fraction of max_rotor_thrust kept free at each end of every rotor's
     # range for the attitude torques: the reference must fit inside, and
     # the LQR's thrust command is limited to the band it leaves.
-    thrust_margin: float = 0.15
+    thrust_margin: float = 0.05
     # rad, the largest roll or pitch of the reference and of the LQR's
     # command. Unset: the tilt at which the thrust band's top just holds
     # the altitude, acos(m g / (4 (1 - thrust_margin) max_rotor_thrust)).

@@ -41,7 +41,8 @@ from quadbat_drake.planning.reference import (
     segment_two_start_state,
 )
 from quadbat_drake.planning.terminal_state import TerminalState, terminal_state
-from quadbat_drake.quadrotor_model import flat_outputs
+from quadbat_drake.control.presets import thrust_band
+from quadbat_drake.quadrotor_model import flat_outputs, hover_thrust
 from quadbat_drake.scenario import GRAVITY, Scenario
 
 HOVER, BATTING, RETURNING = "hover", "batting", "returning"
@@ -51,8 +52,11 @@ MIN_SEGMENT_ONE = 0.2  # s, shortest time to reach the start of segment two
 MIN_SEGMENT_TWO = 0.15  # s, shortest segment two the fixed planner tries
 SEGMENT_TWO_STEP = 0.05  # s, between the segment-two durations tried
 FLIGHT_TIME_STEP = 0.1  # s, between the batted flight times tried
-START_DELAY_STEP = 0.05  # s, between the start delays tried
-_EFFORT_SAMPLES = 21  # samples of segment one for its peak effort
+START_DELAY_STEP = 0.1  # s, between the start delays tried
+# Segment-two thrusts tried, relative to the one that holds the altitude.
+SEGMENT_TWO_THRUSTS = np.array([0.5, 1.0, 1.5])
+EFFORT_TOLERANCE = 0.1  # efforts this close count as equal
+_EFFORT_SAMPLES = 16  # samples of segment one for its peak effort
 REPLAN_PERIOD = 0.1  # s, at most one new plan per this interval
 REPLAN_DISTANCE = 0.005  # m, batting point change that triggers a new plan
 REPLAN_TIME = 0.003  # s, batting time change that triggers a new plan
@@ -65,6 +69,7 @@ class PlanChoice:
     """What the planner chose for one plan."""
     flight_time: float | None  # s, batting point to target (None: apex)
     segment_two_duration: float  # s, T - t1
+    segment_two_thrust: float | None  # N (None: the variant's own)
     start_delay: float  # s, hold before segment one
     effort: float  # peak effort of the reference (planning/effort.py)
 
@@ -148,18 +153,39 @@ def _terminals(scenario: Scenario, crossing: PlaneCrossing):
     return found
 
 
+def segment_two_thrusts(scenario: Scenario, terminal: TerminalState):
+    """Segment-two thrusts (N) to try: None (the variant's own: for
+    "consistent", no velocity along the normal at t1), and, for the
+    optimal planner and the consistent reference, SEGMENT_TWO_THRUSTS
+    times the thrust that holds the altitude at the racket's tilt, within
+    the thrust band."""
+    c = scenario.controller
+    if c.planner == "fixed" or c.reference != "consistent":
+        return [None]
+    low, high = thrust_band(c, scenario.quadrotor)
+    hold = hover_thrust(scenario.quadrotor) / max(terminal.body_z[2], 0.1)
+    return [None, *np.clip(hold * SEGMENT_TWO_THRUSTS, low, high)]
+
+
 def _candidate_efforts(scenario: Scenario, terminal: TerminalState, *,
                        time: float, start: np.ndarray, taus: np.ndarray,
-                       delays: np.ndarray, limits: EffortLimits):
-    """Peak effort of the reference for each (tau, delay) pair (arrays of
-    one shape), and a function that explains candidate i's excess."""
+                       delays: np.ndarray, thrusts, limits: EffortLimits):
+    """Peak effort of the reference for each (tau, delay, thrust) triple
+    (arrays of one shape; thrust NaN: the variant's own), and a function
+    that explains candidate i's excess."""
     mass = scenario.quadrotor.mass
     variant = scenario.controller.reference
-    p1, v1, accel, (fixed_thrust, fixed_attitude) = segment_two_start_state(
-        terminal, taus, mass=mass, variant=variant)
+    p1, v1, accel, _, (fixed_thrust, fixed_attitude) = \
+        segment_two_start_state(terminal, taus, mass=mass, variant=variant)
+    if variant == "consistent":
+        own = mass * np.linalg.norm(accel + [0.0, 0.0, GRAVITY], axis=-1)
+        p1, v1, accel, _, _ = segment_two_start_state(
+            terminal, taus, mass=mass, variant=variant,
+            thrust=np.where(np.isnan(thrusts), own, thrusts))
     begin = time + delays
     duration = terminal.time - taus - begin
-    end = np.stack([p1, v1, accel, np.zeros_like(p1)], axis=-2)
+    end = np.stack([p1, v1, accel, np.zeros_like(p1), np.zeros_like(p1)],
+                   axis=-2)
     coefficients = boundary_coefficients(
         np.broadcast_to(start, end.shape), end, duration)
     local = duration[..., None] * np.linspace(0.0, 1.0, _EFFORT_SAMPLES)
@@ -189,6 +215,16 @@ def _candidate_efforts(scenario: Scenario, terminal: TerminalState, *,
     return peak, explain
 
 
+def _least_effort_longest_hold(peak, taus) -> int:
+    """The candidate with the longest segment two among those within
+    EFFORT_TOLERANCE of the least peak effort (the attitude and the LQR
+    settle on segment two's constant attitude before the bat), the least
+    effort among those."""
+    near = np.nonzero(peak <= peak.min() + EFFORT_TOLERANCE)[0]
+    longest = near[taus[near] >= taus[near].max() - 1e-9]
+    return int(longest[np.argmin(peak[longest])])
+
+
 def plan_batting(scenario: Scenario, *, time: float, start,
                  crossing: PlaneCrossing):
     """Terminal state (Eq. 32), reference (Section 4.1) and PlanChoice for
@@ -198,9 +234,11 @@ def plan_batting(scenario: Scenario, *, time: float, start,
 
     Optimal planner: every batted flight time, segment-two duration and,
     from a reference at rest, start delay (START_DELAY_STEP apart, leaving
-    segment one at least MIN_SEGMENT_ONE) is tried; the one with the least
-    peak effort within the limits wins. Fixed planner: the first of its
-    segment-two durations whose reference is within the limits."""
+    segment one at least MIN_SEGMENT_ONE) and segment-two thrust is tried;
+    the one with the least peak effort within the limits wins. Fixed planner: the first of its
+    segment-two durations whose reference is within the limits. Efforts
+    within EFFORT_TOLERANCE count as equal, and the longer segment two
+    wins among them."""
     scenario_c = scenario.controller
     limits = EffortLimits.of(scenario.quadrotor, scenario_c)
     start = np.asarray(start, dtype=float)
@@ -217,34 +255,49 @@ def plan_batting(scenario: Scenario, *, time: float, start,
             continue
         delay_step = (START_DELAY_STEP if at_rest
                       and scenario_c.planner == "optimal" else np.inf)
-        pairs = [(tau, delay) for tau, r in zip(taus, room)
-                 for delay in np.arange(0.0, r - MIN_SEGMENT_ONE + 1e-9,
-                                        delay_step)]
-        tau_grid, delay_grid = (np.array(x) for x in zip(*pairs))
+        thrusts = [np.nan if u is None else u
+                    for u in segment_two_thrusts(scenario, terminal)]
+        triples = [(tau, delay, u) for tau, r in zip(taus, room)
+                   for delay in np.arange(0.0, r - MIN_SEGMENT_ONE + 1e-9,
+                                          delay_step)
+                   for u in thrusts]
+        tau_grid, delay_grid, thrust_grid = (np.array(x)
+                                             for x in zip(*triples))
         peak, explain = _candidate_efforts(
             scenario, terminal, time=time, start=start, taus=tau_grid,
-            delays=delay_grid, limits=limits)
+            delays=delay_grid, thrusts=thrust_grid, limits=limits)
         feasible = np.nonzero(peak <= 1.0)[0]
         if scenario_c.planner == "fixed":
             i = feasible[0] if len(feasible) else int(np.argmin(peak))
         else:
-            i = int(np.argmin(peak))
+            i = _least_effort_longest_hold(peak, tau_grid)
         if peak[i] > 1.0:
             failure = failure or PlanningFailure(explain(i))
             continue
-        if best is None or peak[i] < best[0].effort:
+        if best is None or peak[i] < best[0].effort - EFFORT_TOLERANCE or (
+                peak[i] <= best[0].effort + EFFORT_TOLERANCE
+                and tau_grid[i] > best[0].segment_two_duration + 1e-9):
+            u = float(thrust_grid[i])
             best = (PlanChoice(flight_time, float(tau_grid[i]),
+                               None if np.isnan(u) else u,
                                float(delay_grid[i]), float(peak[i])),
                     terminal)
     if best is None:
         raise failure
     choice, terminal = best
+    tangential = segment_two_start_state(
+        terminal, choice.segment_two_duration, mass=scenario.quadrotor.mass,
+        variant=scenario_c.reference, thrust=choice.segment_two_thrust)[3]
+    terminal = dataclasses.replace(terminal,
+                                   tangential_velocity=np.reshape(tangential,
+                                                                  3))
     reference = batting_reference(
         start_time=time, start=start, terminal=terminal,
         mass=scenario.quadrotor.mass,
         segment_two_duration=choice.segment_two_duration,
         variant=scenario_c.reference, extension=EXTENSION,
-        start_delay=choice.start_delay)
+        start_delay=choice.start_delay,
+        segment_two_thrust=choice.segment_two_thrust)
     return terminal, reference, choice
 
 

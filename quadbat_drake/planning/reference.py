@@ -130,8 +130,9 @@ class Reference:
         return evaluate(segment.coefficients, local)
 
     def state_at(self, t: float) -> np.ndarray:
-        """(4, 3): [p, v, a, jerk] at t, the start of a plan from here."""
-        return self.derivatives(t)[:4]
+        """(5, 3): [p, v, a, jerk, snap] at t, the start of a plan from
+        here."""
+        return self.derivatives(t)
 
     def output_vector(self, t: float) -> np.ndarray:
         """[x, x_dot, y, y_dot, z, z_dot, phi, theta] at time t."""
@@ -188,52 +189,63 @@ def hover_reference(position, start_time: float, mass: float) -> Reference:
 
 
 def segment_two_start_state(terminal: TerminalState, duration, *,
-                            mass: float, variant: str):
+                            mass: float, variant: str, thrust=None):
     """Segment two over its last `duration` s before T (arrays broadcast):
-    returns (p1, v1, a) at t1 = T - duration, and, for "paper", its
-    constant (thrust, [phi, theta]), else (None, None).
+    returns (p1, v1, a) at t1 = T - duration, the racket's tangential
+    velocity at T, and, for "paper", its constant (thrust, [phi, theta]),
+    else (None, None).
 
     "consistent" (paper-notes item 4): constant attitude = the racket
-    normal and constant thrust, chosen so that the velocity at T is Eq. 32's
-    vector (normal speed times n) and segment two starts with no velocity
-    along the normal; the acceleration follows Eq. 2. "paper": Eq. 19 as
-    printed, starting at rest, with U10 such that z_dot(T) is the z
-    component of Eq. 32's velocity."""
+    normal and constant `thrust` (N); the acceleration follows Eq. 2. The
+    velocity at T has Eq. 32's normal component; its tangential part,
+    which the frictionless impact does not see, is chosen so that segment
+    two starts moving along the normal only (no sideways U-turn to make up
+    for the tilted thrust's sideways pull). Unset, the thrust is the one
+    for which segment two starts at rest. "paper": Eq. 19 as printed,
+    starting at rest, with U10 such that z_dot(T) is the z component of
+    Eq. 32's velocity, no tangential velocity."""
     tau = np.asarray(duration, dtype=float)[..., None]
     gravity = np.array([0.0, 0.0, GRAVITY])
+    normal_speed = terminal.normal_speed * terminal.normal @ terminal.body_z
     if variant == "consistent":
         b3 = terminal.body_z
-        c = terminal.racket_velocity + tau * gravity
-        along = c @ b3
-        v1 = c - along[..., None] * b3
-        accel = (along[..., None] / tau) * b3 - gravity
+        if thrust is None:
+            thrust = mass * (normal_speed / tau[..., 0] + GRAVITY * b3[2])
+        accel = (np.asarray(thrust)[..., None] / mass) * b3 - gravity
+        along = accel @ b3
+        v1 = (normal_speed - along[..., None] * tau) * b3
+        tangential = (accel - along[..., None] * b3) * tau
         fixed = (None, None)
     else:
         u10 = mass * terminal.racket_velocity[2] / tau
         v1 = np.zeros(tau.shape[:-1] + (3,))
+        tangential = np.zeros(tau.shape[:-1] + (3,))
         accel = u10 / mass * np.array([terminal.theta, -terminal.phi, 1.0])
         fixed = (mass * GRAVITY + u10[..., 0],
                  np.array([terminal.phi, terminal.theta]))
     p1 = terminal.position - v1 * tau - 0.5 * accel * tau**2
-    return p1, v1, accel, fixed
+    return p1, v1, accel, tangential, fixed
 
 
 def batting_reference(*, start_time: float, start, terminal: TerminalState,
                       mass: float, segment_two_duration: float,
                       variant: str, extension: float,
-                      start_delay: float = 0.0) -> Reference:
+                      start_delay: float = 0.0,
+                      segment_two_thrust: float | None = None) -> Reference:
     """The two segments of Section 4.1, then `extension` s more of segment
     two (the bat may come a little late). `start` = [p, v, a, jerk] (4, 3)
     at `start_time`; a reference at rest may hold there `start_delay` s
     before segment one. Segment one is the degree-7 polynomial from there
-    to the start of segment two (its jerk is zero), see
-    segment_two_start_state for segment two."""
+    to the start of segment two (its jerk is zero); segment two is
+    segment_two_start_state's, with `segment_two_thrust` (N) for
+    "consistent"."""
     tau = segment_two_duration
     t1 = terminal.time - tau
-    p1, v1, accel, (thrust, attitude) = (
-        np.reshape(x, 3) if i < 3 else x for i, x in enumerate(
+    p1, v1, accel, _, (thrust, attitude) = (
+        np.reshape(x, 3) if i < 4 else x for i, x in enumerate(
             segment_two_start_state(terminal, tau, mass=mass,
-                                    variant=variant)))
+                                    variant=variant,
+                                    thrust=segment_two_thrust)))
     segments = []
     begin = start_time
     start = np.asarray(start, dtype=float)
@@ -241,7 +253,7 @@ def batting_reference(*, start_time: float, start, terminal: TerminalState,
         segments.append(hold(start[0], start_time, start_delay))
         begin += start_delay
     segments.append(Segment(begin, t1 - begin, boundary_coefficients(
-        start, [p1, v1, accel, np.zeros(3)], t1 - begin)))
+        start, [p1, v1, accel, np.zeros(3), np.zeros(3)], t1 - begin)))
     segments.append(Segment(
         t1, tau + extension, np.array([p1, v1, 0.5 * accel]),
         thrust=None if thrust is None else float(np.reshape(thrust, -1)[0]),
@@ -253,7 +265,7 @@ def return_reference(*, start_time: float, start, home, duration: float,
                      mass: float) -> Reference:
     """The degree-7 polynomial from `start` = [p, v, a, jerk] to rest at
     `home` in `duration` s."""
-    end = np.zeros((4, 3))
+    end = np.zeros((5, 3))
     end[0] = home
     return assemble([Segment(start_time, duration, boundary_coefficients(
         start, end, duration))], mass)

@@ -1,6 +1,6 @@
 """The quadrotor's terminal state at the batting point (Eq. 32)."""
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -24,6 +24,10 @@ class TerminalState:
     phi: float  # rad, sin^-1(n2)
     theta: float  # rad, tan^-1(n1/n3)
     position: np.ndarray  # m, quadrotor CoM at T
+    # m/s, the racket's velocity across n at T: the frictionless impact
+    # does not see it, so the planner chooses it (zero from Eq. 32).
+    tangential_velocity: np.ndarray = field(
+        default_factory=lambda: np.zeros(3))
 
     @property
     def body_z(self) -> np.ndarray:
@@ -32,8 +36,9 @@ class TerminalState:
 
     @property
     def racket_velocity(self) -> np.ndarray:
-        """Racket velocity at T (m/s): the normal speed times n."""
-        return self.normal_speed * self.normal
+        """Racket velocity at T (m/s): the normal speed times n, plus the
+        chosen tangential velocity."""
+        return self.normal_speed * self.normal + self.tangential_velocity
 
 
 def terminal_state(crossing: PlaneCrossing, velocity_after,
