@@ -55,7 +55,8 @@ FLIGHT_TIME_STEP = 0.1  # s, between the batted flight times tried
 START_DELAY_STEP = 0.1  # s, between the start delays tried
 # Segment-two thrusts tried, relative to the one that holds the altitude.
 SEGMENT_TWO_THRUSTS = np.array([0.5, 1.0, 1.5])
-EFFORT_TOLERANCE = 0.1  # efforts this close count as equal
+EFFORT_TOLERANCE = 0.15  # efforts this close count as equal
+SENSITIVITY_TOLERANCE = 0.1  # relative; aim sensitivities this close too
 _EFFORT_SAMPLES = 16  # samples of segment one for its peak effort
 REPLAN_PERIOD = 0.1  # s, at most one new plan per this interval
 REPLAN_DISTANCE = 0.005  # m, batting point change that triggers a new plan
@@ -215,14 +216,32 @@ def _candidate_efforts(scenario: Scenario, terminal: TerminalState, *,
     return peak, explain
 
 
-def _least_effort_longest_hold(peak, taus) -> int:
-    """The candidate with the longest segment two among those within
-    EFFORT_TOLERANCE of the least peak effort (the attitude and the LQR
-    settle on segment two's constant attitude before the bat), the least
-    effort among those."""
-    near = np.nonzero(peak <= peak.min() + EFFORT_TOLERANCE)[0]
-    longest = near[taus[near] >= taus[near].max() - 1e-9]
-    return int(longest[np.argmin(peak[longest])])
+def aim_sensitivity(terminal: TerminalState, restitution: float,
+                    flight_time: float | None) -> float:
+    """Aiming error per radian of racket attitude error (m/rad), drag-free:
+    tilting the racket by delta turns the rebound by about (1 + COR) times
+    the normal approach speed times delta, for the flight time (for an
+    apex-defined flight, the drag-free time up and down)."""
+    approach = abs(float((terminal.ball_velocity_before
+                          - terminal.racket_velocity) @ terminal.normal))
+    if flight_time is None:
+        flight_time = 2 * max(terminal.ball_velocity_after[2], 0.0) / GRAVITY
+    return (1 + restitution) * approach * flight_time
+
+
+def _select(found):
+    """The chosen (peak, sensitivity, tau, PlanChoice, terminal): among
+    the candidates within EFFORT_TOLERANCE of the least peak effort, the
+    least aim sensitivity (within SENSITIVITY_TOLERANCE of it), then the
+    longest segment two (the loops settle on its constant attitude before
+    the bat), then the least effort."""
+    least = min(f[0] for f in found)
+    near = [f for f in found if f[0] <= least + EFFORT_TOLERANCE]
+    calm = min(f[1] for f in near)
+    near = [f for f in near if f[1] <= calm * (1 + SENSITIVITY_TOLERANCE)]
+    longest = max(f[2] for f in near)
+    near = [f for f in near if f[2] >= longest - 1e-9]
+    return min(near, key=lambda f: f[0])
 
 
 def plan_batting(scenario: Scenario, *, time: float, start,
@@ -236,14 +255,13 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     from a reference at rest, start delay (START_DELAY_STEP apart, leaving
     segment one at least MIN_SEGMENT_ONE) and segment-two thrust is tried;
     the one with the least peak effort within the limits wins. Fixed planner: the first of its
-    segment-two durations whose reference is within the limits. Efforts
-    within EFFORT_TOLERANCE count as equal, and the longer segment two
-    wins among them."""
+    segment-two durations whose reference is within the limits. See
+    _select for how near-equal efforts are decided."""
     scenario_c = scenario.controller
     limits = EffortLimits.of(scenario.quadrotor, scenario_c)
     start = np.asarray(start, dtype=float)
     at_rest = not np.any(np.abs(start[1:]) > 1e-9)
-    failure, best = None, None
+    failure, found = None, []
     for flight_time, terminal in _terminals(scenario, crossing):
         taus = segment_two_durations(scenario)
         room = terminal.time - taus - time
@@ -267,24 +285,21 @@ def plan_batting(scenario: Scenario, *, time: float, start,
             scenario, terminal, time=time, start=start, taus=tau_grid,
             delays=delay_grid, thrusts=thrust_grid, limits=limits)
         feasible = np.nonzero(peak <= 1.0)[0]
-        if scenario_c.planner == "fixed":
-            i = feasible[0] if len(feasible) else int(np.argmin(peak))
-        else:
-            i = _least_effort_longest_hold(peak, tau_grid)
-        if peak[i] > 1.0:
-            failure = failure or PlanningFailure(explain(i))
+        if not len(feasible):
+            failure = failure or PlanningFailure(explain(int(np.argmin(peak))))
             continue
-        if best is None or peak[i] < best[0].effort - EFFORT_TOLERANCE or (
-                peak[i] <= best[0].effort + EFFORT_TOLERANCE
-                and tau_grid[i] > best[0].segment_two_duration + 1e-9):
-            u = float(thrust_grid[i])
-            best = (PlanChoice(flight_time, float(tau_grid[i]),
-                               None if np.isnan(u) else u,
-                               float(delay_grid[i]), float(peak[i])),
-                    terminal)
-    if best is None:
+        if scenario_c.planner == "fixed":
+            feasible = feasible[:1]
+        sensitivity = aim_sensitivity(terminal, scenario.racket.restitution,
+                                      flight_time)
+        found += [(peak[k], sensitivity, tau_grid[k], PlanChoice(
+            flight_time, float(tau_grid[k]),
+            None if np.isnan(thrust_grid[k]) else float(thrust_grid[k]),
+            float(delay_grid[k]), float(peak[k])), terminal)
+            for k in feasible]
+    if not found:
         raise failure
-    choice, terminal = best
+    *_, choice, terminal = _select(found)
     tangential = segment_two_start_state(
         terminal, choice.segment_two_duration, mass=scenario.quadrotor.mass,
         variant=scenario_c.reference, thrust=choice.segment_two_thrust)[3]
