@@ -1,5 +1,7 @@
 """The numbers of the paper's Table 1 and 2, measured on one run."""
 
+import dataclasses
+
 import numpy as np
 
 from quadbat_drake.plants.ball_plant import (
@@ -88,12 +90,29 @@ def compute_metrics(result: SimulationResult) -> dict:
         scenario.quadrotor.home_position)
     q = logs["quadrotor_state"]
     metrics["max_tilt"] = float(np.abs(q[:, 3:5]).max())
+    metrics["longest_rotor_idle"] = longest_idle(times,
+                                                 logs["rotor_thrusts"])
+    metrics["plan"] = (None if planner.choice is None
+                       else dataclasses.asdict(planner.choice))
     metrics["home_error"] = float(np.linalg.norm(
         q[-1, :3] - np.asarray(scenario.quadrotor.home_position)))
     metrics["sim_time"] = float(times[-1])
     metrics["sim_wall_time"] = result.sim_wall_time
     metrics["scenario"] = scenario_to_dict(scenario)
     return metrics
+
+
+def longest_idle(times, rotor_thrusts, floor: float = 1e-3) -> float:
+    """The longest time (s) any rotor sits at (below `floor` N of) zero
+    thrust in the logs: a rotor pinned at 0 N gives no torque."""
+    dt = float(np.median(np.diff(times))) if len(times) > 1 else 0.0
+    longest = 0
+    for column in (np.asarray(rotor_thrusts) <= floor).T:
+        run = 0
+        for idle in column:
+            run = run + 1 if idle else 0
+            longest = max(longest, run)
+    return longest * dt
 
 
 def _final_state_error(times, quadrotor_states, t_hit, terminal) -> dict:

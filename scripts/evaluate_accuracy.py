@@ -1,13 +1,19 @@
 #!/usr/bin/env python3
 """Flies the paper's experiment and the four Table 2 targets, with the true
-state fed back and under the default real flight conditions, and prints
-the measured errors beside the paper's Table 1 and Table 2 (markdown);
---update-readme writes them into README.md's accuracy block."""
+state fed back (one run: nothing is random) and under the default real
+flight conditions (--seeds noise draws each: median, 90th percentile and
+worst), and prints the measured errors beside the paper's Table 1 and
+Table 2 (markdown); --update-readme writes them into README.md's accuracy
+block."""
 
 import argparse
 import dataclasses
+import multiprocessing
+import os
 import sys
 from pathlib import Path
+
+import numpy as np
 
 from quadbat_drake.metrics import PAPER_TABLE_1, compute_metrics
 from quadbat_drake.outputs import replace_readme_block
@@ -90,22 +96,98 @@ def section(title: str, base, results_2) -> list[str]:
     return lines
 
 
+def _metrics(scenario) -> dict:
+    return compute_metrics(simulate(scenario=scenario))
+
+
+def _seeded(scenario, seeds: int):
+    return [dataclasses.replace(scenario, seed=seed) for seed in range(seeds)]
+
+
+def _stats(values) -> str:
+    v = np.asarray(values, dtype=float)
+    return (f"{np.median(v):.3f} / {np.percentile(v, 90):.3f} / "
+            f"{v.max():.3f}")
+
+
+def seeds_section(paper_runs, preset_runs, table2_runs, seeds) -> list[str]:
+    """The real-conditions tables over `seeds` noise draws."""
+    hits = [m for m in paper_runs if m["hit"]]
+    lines = [f"**Paper experiment, default preset, {seeds} seeds**: "
+             f"{len(hits)} of {seeds} hit; aiming error norm median / 90th "
+             "percentile / worst "
+             f"{_stats([m['aiming_error']['norm'] for m in hits])} m; "
+             "largest tilt "
+             f"{max(m['max_tilt'] for m in paper_runs):.3f} rad", "",
+             "| quantity | median over the seeds | paper (Table 1) |",
+             "|---|---|---|"]
+    for key, paper in PAPER_TABLE_1["final_state_error"].items():
+        values = [abs(m["final_state_error"][key]) for m in hits]
+        lines.append(f"| final-state error {key} | "
+                     f"{np.median(values):.3f} | {paper} |")
+    for key in ("x", "y", "z"):
+        values = [abs(m["aiming_error"][key]) for m in hits]
+        paper = PAPER_TABLE_1["aiming_error"].get(key)
+        lines.append(f"| aiming error {key} (m) | {np.median(values):.3f} "
+                     f"| {_f(paper, 2)} |")
+    for key, label in (("batting_time", "t_r"), ("planning_latency", "t_a"),
+                       ("return_start_latency", "t_b"),
+                       ("return_time", "t_h")):
+        values = [m[key] for m in hits if m[key] is not None]
+        lines.append(f"| {label} (s) | "
+                     f"{np.median(values) if values else float('nan'):.3f} "
+                     f"| {'< ' if label in ('t_a', 't_b') else ''}"
+                     f"{PAPER_TABLE_1[key]} |")
+    preset_hits = sum(m["hit"] for m in preset_runs)
+    lines += ["", f"**Same throw, `controller.preset: paper`, {seeds} "
+              f"seeds**: {preset_hits} of {seeds} hit; largest tilt "
+              f"{max(m['max_tilt'] for m in preset_runs):.3f} rad; "
+              "failures: " + "; ".join(sorted({
+                  m["failure"] for m in preset_runs if "failure" in m})), "",
+              f"Table 2 targets, default preset, {seeds} seeds (|aiming "
+              "error| per component, 90th percentile over the seeds; norm "
+              "median / 90th percentile / worst):", "",
+              "| target x* (m) | hits | p90 dx, dy, dz (m) | norm (m) | "
+              "paper dx, dy, dz (m) |", "|---|---|---|---|---|"]
+    for x, runs in table2_runs.items():
+        hit = [m for m in runs if m["hit"]]
+        p90 = [np.percentile([abs(m["aiming_error"][k]) for m in hit], 90)
+               for k in "xyz"] if hit else [float("nan")] * 3
+        paper = ", ".join(f"{v:.2f}" for v in TABLE_2[x])
+        norms = [m["aiming_error"]["norm"] for m in hit] or [float("nan")]
+        lines.append(f"| {x:+.1f} | {len(hit)} of {len(runs)} | "
+                     + ", ".join(f"{v:.3f}" for v in p90)
+                     + f" | {_stats(norms)} | {paper} |")
+    return lines
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=20)
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--update-readme", action="store_true")
     args = parser.parse_args()
+    if args.seeds < 1 or args.jobs < 1:
+        parser.error("--seeds and --jobs must be positive")
     real = load_scenario(DEFAULT_SCENARIO_PATH)
     lines = section(
         "Perfect sensing (true state fed back, no delay, no noise)",
         with_perfect_sensing(real),
         {x: compute_metrics(simulate(scenario=with_perfect_sensing(
             load_scenario(_table2_path(x))))) for x in TABLE_2})
-    lines += [""] + section(
-        "Real flight conditions (the default: mocap noise and latency, "
-        "stray points, dropouts, 30 ms radio delay, Smith predictor, "
-        "tracker in the loop; seed 0)", real,
-        {x: compute_metrics(simulate(scenario=load_scenario(
-            _table2_path(x)))) for x in TABLE_2})
+    paper = dataclasses.replace(real, controller=dataclasses.replace(
+        real.controller, preset="paper"))
+    table2 = {x: load_scenario(_table2_path(x)) for x in TABLE_2}
+    flights = (_seeded(real, args.seeds) + _seeded(paper, args.seeds)
+               + [s for x in TABLE_2 for s in _seeded(table2[x], args.seeds)])
+    with multiprocessing.Pool(args.jobs) as pool:
+        runs = pool.map(_metrics, flights)
+    n = args.seeds
+    lines += ["", "#### Real flight conditions (the default: mocap noise "
+              "and latency, stray points, dropouts, 30 ms radio delay, "
+              "Smith predictor, tracker in the loop)", ""]
+    lines += seeds_section(runs[:n], runs[n:2 * n], {
+        x: runs[(2 + i) * n:(3 + i) * n] for i, x in enumerate(TABLE_2)}, n)
     text = "\n".join(lines)
     print(text)
     if args.update_readme:
