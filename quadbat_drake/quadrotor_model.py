@@ -71,9 +71,11 @@ def allocate_rotor_thrusts(control, params: QuadrotorParams):
     yaw = U4 / (4 * params.yaw_moment_coefficient)
     tilt = [-pitch, -roll, pitch, roll]
     spin = [yaw, -yaw, yaw, -yaw]
+    plain = [quarter + t + s for t, s in zip(tilt, spin)]
     if params.mixer == "clip":
-        return [_clamp(quarter + t + s, 0.0, top)
-                for t, s in zip(tilt, spin)]
+        return [_clamp(f, 0.0, top) for f in plain]
+    if min(plain) >= 0 and max(plain) <= top:  # all four fit: Eq. 1
+        return plain
     span = max(tilt) - min(tilt)
     if span > top:  # even the torques alone do not fit: keep their ratio
         tilt = [t * (top / span) for t in tilt]

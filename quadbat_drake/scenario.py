@@ -171,6 +171,10 @@ class ControllerParams:
     q_diagonal: typing.Optional[list[float]] = None
     r_diagonal: typing.Optional[list[float]] = None
     terminal_weight: typing.Optional[float] = None  # Qf = this * Q
+    # lqr_model reference: Qf's weight on the racket's velocity across its
+    # normal at the bat, relative to the weight along it (the frictionless
+    # impact does not see it).
+    tangential_velocity_weight: float = 0.01
     # The LQR's model of the translational subspace: "hover" (Eq. 25) or
     # "reference" (Eq. 2 linearised along the reference at every step).
     lqr_model: typing.Optional[str] = None
@@ -319,6 +323,8 @@ _RULES = {
         "must be 3 positive numbers"),
     "controller.terminal_weight": (lambda v: v is None or v >= 0,
                                    "must be non-negative"),
+    "controller.tangential_velocity_weight": (lambda v: 0 <= v <= 1,
+                                              "must be in [0, 1]"),
     "controller.lqr_model": (lambda v: v in (None, "hover", "reference"),
                              "must be 'hover' or 'reference'"),
     "controller.feedforward": (lambda v: v in (None, "flatness", "lead"),

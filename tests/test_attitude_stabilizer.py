@@ -1,6 +1,8 @@
-"""PdAttitudeStabilizer: ports and state, the Eq. 21 PD law at
-hand-checkable states, sample-and-hold at the stabiliser rate, and a roll
-step on the QuadrotorPlant with motor lag."""
+"""PdAttitudeStabilizer: ports and state, the Eq. 21 PD law (with the
+reference's rate and acceleration feed-forward) at hand-checkable states,
+sample-and-hold at the stabiliser rate, a roll step on the QuadrotorPlant
+with motor lag, and tracking of a moving attitude reference with and
+without feed-forward."""
 
 import dataclasses
 
@@ -10,12 +12,18 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (
     ConstantVectorSource,
+    Gain,
     LogVectorOutput,
+    Multiplexer,
+    Sine,
     TrajectorySource,
 )
 from pydrake.trajectories import PiecewisePolynomial
 
-from quadbat_drake.control.attitude_stabilizer import PdAttitudeStabilizer
+from quadbat_drake.control.attitude_stabilizer import (
+    COMMAND_SIZE,
+    PdAttitudeStabilizer,
+)
 from quadbat_drake.plants.quadrotor_plant import QuadrotorPlant
 from quadbat_drake.scenario import GRAVITY, Scenario
 from quadbat_drake.simulation import resolve
@@ -34,16 +42,28 @@ def _state(rpy=(0.0, 0.0, 0.0), rpy_dot=(0.0, 0.0, 0.0)):
     return np.array([0.1, -0.2, 0.4, *rpy, 0.3, 0.0, -0.1, *rpy_dot])
 
 
+def _command(thrust, attitude, rates=(0.0, 0.0),
+             accelerations=(0.0, 0.0)):
+    """[U1, phi_d, theta_d, phi_dot_d, theta_dot_d, phi_ddot_d,
+    theta_ddot_d]; no feed-forward unless given."""
+    return np.array([thrust, *attitude, *rates, *accelerations], dtype=float)
+
+
 def _pd_by_hand(command, state, controller=GAINS):
-    """Eq. 21 written out per axis, with the yaw hold."""
+    """Eq. 21 written out per axis with the reference's rate and
+    acceleration fed forward, and the yaw hold."""
     Ixx, Iyy, Izz = QUAD.inertia
     kp, kd = controller.attitude_kp, controller.attitude_kd
+    U1, phi_d, theta_d, phi_dot_d, theta_dot_d, phi_ddot_d, theta_ddot_d = \
+        command
     phi, theta, psi = state[3:6]
     phi_dot, theta_dot, psi_dot = state[9:12]
     return np.array([
-        command[0],
-        Ixx * kd * (kp * (command[1] - phi) - phi_dot),
-        Iyy * kd * (kp * (command[2] - theta) - theta_dot),
+        U1,
+        Ixx * (kd * (kp * (phi_d - phi) + phi_dot_d - phi_dot)
+               + phi_ddot_d),
+        Iyy * (kd * (kp * (theta_d - theta) + theta_dot_d - theta_dot)
+               + theta_ddot_d),
         Izz * controller.yaw_kd * (controller.yaw_kp * (0.0 - psi)
                                    - psi_dot),
     ])
@@ -55,7 +75,8 @@ def test_structure_and_hover_default():
     starts at hover thrust with zero torques."""
     stabilizer = _stabilizer()
     assert stabilizer.num_input_ports() == 2
-    assert stabilizer.GetInputPort("command").size() == 3
+    assert COMMAND_SIZE == 7
+    assert stabilizer.GetInputPort("command").size() == COMMAND_SIZE
     assert stabilizer.GetInputPort("quadrotor_state").size() == 12
     assert stabilizer.num_output_ports() == 1
     assert stabilizer.GetOutputPort("control").size() == 4
@@ -72,16 +93,28 @@ def test_structure_and_hover_default():
 
 
 @pytest.mark.parametrize("command, rpy, rpy_dot", [
-    # Pure angle errors, pure rate damping, and everything at once.
-    ([HOVER, 0.1, 0.0], (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
-    ([HOVER, 0.0, -0.2], (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
-    ([5.0, 0.0, 0.0], (0.0, 0.0, 0.3), (0.0, 0.0, 0.0)),
-    ([HOVER, 0.0, 0.0], (0.0, 0.0, 0.0), (1.0, -2.0, 0.5)),
-    ([7.3, 0.05, -0.08], (0.02, 0.03, -0.1), (0.4, -0.3, 0.2)),
+    # Without feed-forward (Eq. 21 itself): pure angle errors, pure rate
+    # damping, and everything at once.
+    (_command(HOVER, (0.1, 0.0)), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+    (_command(HOVER, (0.0, -0.2)), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+    (_command(5.0, (0.0, 0.0)), (0.0, 0.0, 0.3), (0.0, 0.0, 0.0)),
+    (_command(HOVER, (0.0, 0.0)), (0.0, 0.0, 0.0), (1.0, -2.0, 0.5)),
+    (_command(7.3, (0.05, -0.08)), (0.02, 0.03, -0.1), (0.4, -0.3, 0.2)),
+    # Rate feed-forward alone, acceleration feed-forward alone, and both
+    # with errors and rates.
+    (_command(HOVER, (0.0, 0.0), rates=(0.5, -0.3)), (0.0, 0.0, 0.0),
+     (0.0, 0.0, 0.0)),
+    (_command(HOVER, (0.0, 0.0), accelerations=(12.0, -7.0)),
+     (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+    (_command(7.3, (0.05, -0.08), (0.6, 0.2), (-4.0, 9.0)),
+     (0.02, 0.03, -0.1), (0.4, -0.3, 0.2)),
 ])
 def test_compute_control_matches_eq21(command, rpy, rpy_dot):
-    """U2..U4 equal Ixx kd (kp (phi_d - phi) - phi_dot) and its pitch and
-    yaw analogues; U1 passes through. Pure arithmetic: 1e-12."""
+    """U2 equals Ixx (kd (kp (phi_d - phi) + phi_dot_d - phi_dot)
+    + phi_ddot_d), U3 its pitch analogue, U4 the yaw hold
+    Izz kd_yaw (kp_yaw (0 - psi) - psi_dot); U1 passes through. With the
+    feed-forward entries zero this is Eq. 21 exactly. Pure arithmetic:
+    1e-12."""
     state = _state(rpy, rpy_dot)
     stabilizer = _stabilizer()
     np.testing.assert_allclose(stabilizer.compute_control(command, state),
@@ -93,25 +126,34 @@ def test_compute_control_hand_numbers():
     """Default preset (kp 20, kd 40, yaw 5/10): a 0.1 rad roll error gives
     U2 = 0.007 * 40 * 20 * 0.1 = 0.56 N m; a 1 rad/s pitch rate gives
     U3 = -0.007 * 40 = -0.28 N m; 0.2 rad of yaw gives
-    U4 = -0.012 * 10 * 5 * 0.2 = -0.12 N m."""
+    U4 = -0.012 * 10 * 5 * 0.2 = -0.12 N m. Feeding forward the pitch rate
+    itself (theta_dot_d = 1 rad/s) cancels the damping (U3 = 0), and a
+    roll acceleration of 10 rad/s^2 adds 0.007 * 10 = 0.07 N m."""
     assert (GAINS.attitude_kp, GAINS.attitude_kd) == (20.0, 40.0)
     assert (GAINS.yaw_kp, GAINS.yaw_kd) == (5.0, 10.0)
     state = np.zeros(12)
     state[5] = 0.2
     state[10] = 1.0
-    control = _stabilizer().compute_control([6.0, 0.1, 0.0], state)
+    stabilizer = _stabilizer()
+    control = stabilizer.compute_control(_command(6.0, (0.1, 0.0)), state)
     np.testing.assert_allclose(control, [6.0, 0.56, -0.28, -0.12],
                                rtol=1e-12)
+    control = stabilizer.compute_control(
+        _command(6.0, (0.1, 0.0), rates=(0.0, 1.0),
+                 accelerations=(10.0, 0.0)), state)
+    np.testing.assert_allclose(control, [6.0, 0.63, 0.0, -0.12],
+                               rtol=1e-12, atol=1e-15)
 
 
 def _ramp_diagram(controller, state):
-    """Stabiliser fed a ramp command [m g + t, t, -2 t] and a fixed
-    quadrotor state."""
+    """Stabiliser fed a ramp command [m g + t, t, -2 t, 0.5 t, t, 3 t,
+    -t] (every entry moves) and a fixed quadrotor state."""
     builder = DiagramBuilder()
     stabilizer = builder.AddNamedSystem("stabilizer", _stabilizer(controller))
+    slopes = np.array([1.0, 1.0, -2.0, 0.5, 1.0, 3.0, -1.0])
+    start = _command(HOVER, (0.0, 0.0))
     ramp = PiecewisePolynomial.FirstOrderHold(
-        [0.0, 1.0], np.array([[HOVER, HOVER + 1.0], [0.0, 1.0],
-                              [0.0, -2.0]]))
+        [0.0, 1.0], np.column_stack([start, start + slopes]))
     source = builder.AddSystem(TrajectorySource(ramp))
     fixed = builder.AddSystem(ConstantVectorSource(state))
     builder.Connect(source.get_output_port(),
@@ -153,11 +195,13 @@ def test_output_is_sampled_and_held_at_stabilizer_rate(rate):
 
 def _roll_step_log(duration=1.0):
     """The stabiliser on the QuadrotorPlant (default params, motor lag on)
-    with the command [m g, 0.1, 0]; returns (times, 12-state log)."""
+    with the command [m g, 0.1, 0] and no feed-forward; returns (times,
+    12-state log)."""
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("quadrotor", QuadrotorPlant(QUAD))
     stabilizer = builder.AddNamedSystem("stabilizer", _stabilizer())
-    command = builder.AddSystem(ConstantVectorSource([HOVER, 0.1, 0.0]))
+    command = builder.AddSystem(ConstantVectorSource(
+        _command(HOVER, (0.1, 0.0))))
     builder.Connect(command.get_output_port(),
                     stabilizer.GetInputPort("command"))
     builder.Connect(plant.GetOutputPort("state"),
@@ -199,3 +243,81 @@ def test_roll_step_settles_on_plant_with_motor_lag():
     # The slower yaw hold (kp 5, kd 10: 7 rad/s) brings it back.
     assert abs(psi[-1]) < 5e-4
     assert np.abs(theta).max() < 1e-3
+
+
+# --- Feed-forward of a moving attitude reference ---------------------------
+
+# phi_d = 0.2 sin(2 pi 2 t), theta_d = 0.15 sin(2 pi 1.5 t): well inside
+# the rotor range (peak roll torque 0.007 * 0.2 * 12.6^2 = 0.22 N m, 0.65 N
+# per rotor), fast against the 28 rad/s of the PD loop.
+SWEEP_AMPLITUDE = np.array([0.2, 0.15])  # rad
+SWEEP_FREQUENCY = 2 * np.pi * np.array([2.0, 1.5])  # rad/s
+
+
+def _sweep_errors(feedforward, duration=1.5, settle=0.5):
+    """The stabiliser on the QuadrotorPlant (default params, motor lag on)
+    following the sinusoidal attitude reference at hover thrust, with its
+    exact rates and accelerations fed forward (or zeros); returns the
+    largest |w_d - w| per axis [phi, theta] after `settle` s."""
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("quadrotor", QuadrotorPlant(QUAD))
+    stabilizer = builder.AddNamedSystem("stabilizer", _stabilizer())
+    # Sine's ports: the value, its first and its second derivative.
+    sine = builder.AddSystem(Sine(SWEEP_AMPLITUDE, SWEEP_FREQUENCY,
+                                  np.zeros(2)))
+    thrust = builder.AddSystem(ConstantVectorSource([HOVER]))
+    mux = builder.AddSystem(Multiplexer([1, 2, 2, 2]))
+    builder.Connect(thrust.get_output_port(), mux.get_input_port(0))
+    builder.Connect(sine.get_output_port(0), mux.get_input_port(1))
+    for order in (1, 2):
+        switch = builder.AddSystem(Gain(1.0 if feedforward else 0.0, 2))
+        builder.Connect(sine.get_output_port(order), switch.get_input_port())
+        builder.Connect(switch.get_output_port(),
+                        mux.get_input_port(order + 1))
+    builder.Connect(mux.get_output_port(), stabilizer.GetInputPort("command"))
+    builder.Connect(plant.GetOutputPort("state"),
+                    stabilizer.GetInputPort("quadrotor_state"))
+    builder.Connect(stabilizer.GetOutputPort("control"),
+                    plant.GetInputPort("control"))
+    state_log = LogVectorOutput(plant.GetOutputPort("state"), builder, 0.002)
+    reference_log = LogVectorOutput(sine.get_output_port(0), builder, 0.002)
+    simulator = Simulator(builder.Build())
+    simulator.get_mutable_integrator().set_maximum_step_size(0.002)
+    simulator.AdvanceTo(duration)
+    states = state_log.FindLog(simulator.get_context())
+    reference = reference_log.FindLog(simulator.get_context()).data().T
+    error = reference - states.data().T[:, 3:5]
+    late = states.sample_times() >= settle
+    return np.abs(error[late]).max(axis=0)
+
+
+def test_feedforward_tracks_a_moving_attitude_reference():
+    """Without feed-forward, Eq. 21 closes w'' = kd kp (w_d - w) - kd w',
+    so the error is (s^2 + kd s) / (s^2 + kd s + kd kp) times w_d: at
+    12.6 rad/s (roll) and 9.4 rad/s (pitch) an amplitude of 0.129 and
+    0.072 rad, computed here from the gains; the plant must show it
+    within 10 % (motor lag and sampling are left out of that theory).
+
+    With w_dot_d and w_ddot_d fed forward, the linear error dynamics have
+    no input: what remains is the torque arriving late by the motor lag
+    and half a sample, ~ tau A w^3 acting on the same loop, i.e. at most
+    (tau_down + h/2) A w^3 / |(jw)^2 + kd jw + kd kp| = 0.0127 rad for
+    roll and 0.0041 rad for pitch (the slower, falling time constant as
+    the bound). Measured, after 0.5 s (the start transient, poles at
+    -20 +- 20j rad/s, has decayed by e^-10): without 0.124 / 0.070 rad,
+    with 0.0098 / 0.0032 rad, 13x and 22x smaller."""
+    kp, kd = GAINS.attitude_kp, GAINS.attitude_kd
+    s = 1j * SWEEP_FREQUENCY
+    loop = np.abs(s**2 + kd * s + kd * kp)
+    without_theory = SWEEP_AMPLITUDE * np.abs(s**2 + kd * s) / loop
+    np.testing.assert_allclose(without_theory, [0.129, 0.072], atol=1e-3)
+    lag = QUAD.motor_time_constant_down + 0.5 / GAINS.stabilizer_rate
+    with_bound = lag * SWEEP_AMPLITUDE * SWEEP_FREQUENCY**3 / loop
+    without = _sweep_errors(feedforward=False)
+    with_ff = _sweep_errors(feedforward=True)
+    print(f"\nattitude sweep: max |w_d - w| without feed-forward {without} "
+          f"rad (theory {without_theory}), with {with_ff} rad (bound "
+          f"{with_bound})")
+    np.testing.assert_allclose(without, without_theory, rtol=0.1)
+    assert np.all(with_ff < with_bound)
+    assert np.all(with_ff < 0.1 * without)

@@ -1,6 +1,8 @@
 """QuadrotorPlant: Eq. 1 mixing, Eq. 2 dynamics, Eq. 3 linearisation, motor
-lag, rotor saturation and the gyroscopic term, plus a cross-check against
-Drake's rigid-body `pydrake.examples.QuadrotorPlant`."""
+lag, rotor saturation under both mixers ("clip" and "torque_priority",
+also in closed loop with the attitude stabiliser) and the gyroscopic term,
+plus a cross-check against Drake's rigid-body
+`pydrake.examples.QuadrotorPlant`."""
 
 import dataclasses
 
@@ -20,12 +22,17 @@ from pydrake.systems.primitives import (
     ConstantVectorSource,
     FirstOrderTaylorApproximation,
     Linearize,
+    LogVectorOutput,
     MatrixGain,
     Sine,
 )
 
-from quadbat_drake.plants.quadrotor_plant import QuadrotorPlant, mixer_matrix
-from quadbat_drake.scenario import GRAVITY, QuadrotorParams
+from quadbat_drake.control.attitude_stabilizer import PdAttitudeStabilizer
+from quadbat_drake.control.presets import thrust_band
+from quadbat_drake.plants.quadrotor_plant import QuadrotorPlant
+from quadbat_drake.quadrotor_model import allocate_rotor_thrusts, mixer_matrix
+from quadbat_drake.scenario import GRAVITY, QuadrotorParams, Scenario
+from quadbat_drake.simulation import resolve
 
 DEFAULT = QuadrotorParams()
 NO_LAG = dataclasses.replace(
@@ -215,11 +222,12 @@ def test_motor_lag_rows(direction):
 
 # --- Mixing and saturation -------------------------------------------------
 
-def test_mixing_is_the_inverse_of_eq1():
-    """A control vector inside the rotor limits gives the rotor thrusts of
-    Eq. 1 solved by hand, and, level and at rest, the accelerations
-    U1/m - g, U2/Ixx, U3/Iyy, U4/Izz (rounding only)."""
-    plant = QuadrotorPlant(NO_LAG)
+@pytest.mark.parametrize("mixer", ["clip", "torque_priority"])
+def test_mixing_is_the_inverse_of_eq1(mixer):
+    """A control vector inside the rotor limits gives, with either mixer,
+    the rotor thrusts of Eq. 1 solved by hand, and, level and at rest, the
+    accelerations U1/m - g, U2/Ixx, U3/Iyy, U4/Izz (rounding only)."""
+    plant = QuadrotorPlant(dataclasses.replace(NO_LAG, mixer=mixer))
     U = np.array([7.0, 0.05, -0.03, 0.004])
     F = _unmix_by_hand(U, NO_LAG)
     assert np.all((F > 0) & (F < NO_LAG.max_rotor_thrust))
@@ -231,16 +239,30 @@ def test_mixing_is_the_inverse_of_eq1():
                 U[1] / Ixx, U[2] / Iyy, U[3] / Izz], atol=1e-12)
 
 
-def test_rotor_thrusts_saturate():
-    """A command asking rotor 1 for 8 N (> 6 N) and rotor 3 for -1 N gets
-    6 N and 0 N, and the dynamics see only the clamped thrusts."""
-    p = NO_LAG
+# The rotor thrusts [8, 2, -1, 2] N through Eq. 1: rotor 1 above the 6 N
+# limit, rotor 3 below zero; U2 = 0, U3 = -9 L, U4 = 3 k, U1 = 11 N.
+SATURATING_THRUSTS = np.array([8.0, 2.0, -1.0, 2.0])
+# What each mixer makes of it. "clip": each rotor clamped alone.
+# "torque_priority": the pitch torque alone needs a 9 N spread between
+# rotors 1 and 3, more than the 6 N range, so it is scaled to the largest
+# spread (3 N either way of the collective, roll stays 0: the ratio is
+# kept), the collective moves to the only value that fits (3 N per rotor),
+# and the yaw torque, which would push rotor 1 over 6 N, is given up.
+SATURATED = {"clip": [6.0, 2.0, 0.0, 2.0],
+             "torque_priority": [6.0, 3.0, 0.0, 3.0]}
+
+
+@pytest.mark.parametrize("mixer", ["clip", "torque_priority"])
+def test_rotor_thrusts_saturate(mixer):
+    """The saturating command above gets the rotor thrusts worked out by
+    hand for each mixer (all in [0, 6] N), and the dynamics see only those
+    thrusts. Rounding only (1e-12)."""
+    p = dataclasses.replace(NO_LAG, mixer=mixer)
     plant = QuadrotorPlant(p)
-    U = mixer_matrix(p) @ np.array([8.0, 2.0, -1.0, 2.0])
-    np.testing.assert_allclose(
-        _rotor_thrusts(plant, U), [6.0, 2.0, 0.0, 2.0], rtol=1e-12,
-        atol=1e-12)
-    F = np.array([6.0, 2.0, 0.0, 2.0])
+    U = mixer_matrix(p) @ SATURATING_THRUSTS
+    F = np.array(SATURATED[mixer])
+    np.testing.assert_allclose(_rotor_thrusts(plant, U), F, rtol=1e-12,
+                               atol=1e-12)
     L, k = p.arm_length, p.yaw_moment_coefficient
     Ixx, Iyy, Izz = p.inertia
     d = _derivatives(plant, U, _state())
@@ -252,18 +274,111 @@ def test_rotor_thrusts_saturate():
         atol=1e-12)
 
 
-def test_lagged_thrusts_saturate():
-    """With the lag on the rotors chase the clamped command: a rotor at
+@pytest.mark.parametrize("mixer", ["clip", "torque_priority"])
+def test_lagged_thrusts_saturate(mixer):
+    """With the lag on the rotors chase the saturated command: a rotor at
     max_rotor_thrust asked for more stays put; a rotor asked for a negative
-    thrust decays towards 0 N with tau_down."""
-    p = DEFAULT
+    thrust decays towards 0 N with tau_down; under torque priority rotors 2
+    and 4, at 2 N, rise towards their 3 N with tau_up."""
+    p = dataclasses.replace(DEFAULT, mixer=mixer)
     plant = QuadrotorPlant(p)
-    U = mixer_matrix(p) @ np.array([8.0, 2.0, -1.0, 2.0])
+    U = mixer_matrix(p) @ SATURATING_THRUSTS
     rotors = np.array([6.0, 2.0, 0.5, 2.0])
     d = _derivatives(plant, U, _state(), rotor_state=rotors)
-    np.testing.assert_allclose(
-        d[12:], [0.0, 0.0, -0.5 / p.motor_time_constant_down, 0.0],
-        atol=1e-9)
+    expected = (np.array(SATURATED[mixer]) - rotors) / np.where(
+        np.array(SATURATED[mixer]) > rotors, p.motor_time_constant_up,
+        p.motor_time_constant_down)
+    if mixer == "clip":
+        np.testing.assert_allclose(
+            expected, [0.0, 0.0, -0.5 / p.motor_time_constant_down, 0.0])
+    else:
+        np.testing.assert_allclose(
+            expected, [0.0, 1.0 / p.motor_time_constant_up,
+                       -0.5 / p.motor_time_constant_down,
+                       1.0 / p.motor_time_constant_up])
+    np.testing.assert_allclose(d[12:], expected, atol=1e-9)
+
+
+# --- Saturation in closed loop ---------------------------------------------
+
+ROLL_STEP = 0.3  # rad
+
+
+def _saturating_roll_step(mixer, thrust, duration=0.5):
+    """PdAttitudeStabilizer (default gains) on the QuadrotorPlant (default
+    params, motor lag on, `mixer`) from hover, with the command: collective
+    `thrust`, roll set-point ROLL_STEP, no feed-forward; returns (times,
+    12-state log)."""
+    scenario = resolve(Scenario())
+    quadrotor = dataclasses.replace(scenario.quadrotor, mixer=mixer)
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(QuadrotorPlant(quadrotor))
+    stabilizer = builder.AddSystem(
+        PdAttitudeStabilizer(quadrotor, scenario.controller))
+    command = builder.AddSystem(ConstantVectorSource(
+        [thrust, ROLL_STEP, 0.0, 0.0, 0.0, 0.0, 0.0]))
+    builder.Connect(command.get_output_port(),
+                    stabilizer.GetInputPort("command"))
+    builder.Connect(plant.GetOutputPort("state"),
+                    stabilizer.GetInputPort("quadrotor_state"))
+    builder.Connect(stabilizer.GetOutputPort("control"),
+                    plant.GetInputPort("control"))
+    logger = LogVectorOutput(plant.GetOutputPort("state"), builder, 0.002)
+    simulator = Simulator(builder.Build())
+    simulator.get_mutable_integrator().set_maximum_step_size(0.002)
+    simulator.AdvanceTo(duration)
+    log = logger.FindLog(simulator.get_context())
+    return log.sample_times(), log.data().T
+
+
+@pytest.mark.parametrize("end", ["top", "bottom"])
+def test_torque_priority_reduces_attitude_error_under_saturation(end):
+    """A 0.3 rad roll step while the collective thrust is commanded at the
+    top (22.8 N, climbing) or bottom (1.2 N, falling) of the LQR's thrust
+    band. The first PD torque, 0.007 * 40 * 20 * 0.3 = 1.68 N m, asks
+    rotors 2 and 4 for -+4.9 N around 5.7 N (or 0.3 N) per rotor: the
+    "clip" mixer realises only 0.89 N m of it (checked) and, worse, while
+    braking the roll it can raise the rotor that is already near 6 N (or
+    lower the one near 0 N) only by the 0.3 N left, so it overshoots; its
+    unequal clipping also gives a yaw torque. "torque_priority" gives the
+    first command the largest roll torque there is, 6 N * 0.17 m =
+    1.02 N m (rotors 2 and 4 at 0 and 6 N, checked), and moves the
+    collective to keep the torques while braking.
+
+    Attitude error |[phi - phi_d, theta, psi]|, after phi first reaches
+    the set-point (peak) and from 0.2 s on (late). Measured (clip /
+    torque_priority): top: peak 0.109 / 0.047 rad, late 0.093 / 0.014
+    rad; bottom: peak 0.122 / 0.047 rad, late 0.100 / 0.031 rad."""
+    scenario = resolve(Scenario())
+    thrust = dict(zip(["bottom", "top"],
+                      thrust_band(scenario.controller,
+                                  scenario.quadrotor)))[end]
+    # The first command saturates both mixers.
+    stabilizer = PdAttitudeStabilizer(scenario.quadrotor, scenario.controller)
+    control = stabilizer.compute_control(
+        [thrust, ROLL_STEP, 0.0, 0.0, 0.0, 0.0, 0.0], np.zeros(12))
+    assert control[1] == pytest.approx(1.68)
+    for mixer, roll_torque in [("clip", 0.89), ("torque_priority", 1.02)]:
+        params = dataclasses.replace(scenario.quadrotor, mixer=mixer)
+        realised = mixer_matrix(params) @ allocate_rotor_thrusts(control,
+                                                                 params)
+        assert realised[1] == pytest.approx(roll_torque, abs=0.005)
+
+    errors = {}
+    for mixer in ("clip", "torque_priority"):
+        times, states = _saturating_roll_step(mixer, thrust)
+        error = np.linalg.norm(states[:, 3:6] - [ROLL_STEP, 0.0, 0.0],
+                               axis=1)
+        reached = np.argmax(states[:, 3] >= ROLL_STEP)
+        assert 0 < reached and times[reached] < 0.15  # the step is taken
+        errors[mixer] = (error[reached:].max(), error[times >= 0.2].max())
+    print(f"\nroll step {ROLL_STEP} rad at {thrust:.1f} N: attitude error "
+          "(peak, late) clip %.3f, %.3f, torque_priority %.3f, %.3f rad"
+          % (*errors["clip"], *errors["torque_priority"]))
+    peak_clip, late_clip = errors["clip"]
+    peak_priority, late_priority = errors["torque_priority"]
+    assert peak_priority < peak_clip
+    assert late_priority < late_clip
 
 
 # --- Motor lag in time -----------------------------------------------------

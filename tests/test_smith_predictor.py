@@ -1,8 +1,9 @@
-"""SmithPredictor (Section 4.3, Fig. 3): the nominal model at
-hand-checkable states, the delay-free prediction against a plant that is
-the nominal model behind the link delay, the mismatch feedback under a
-constant disturbance, the bookkeeping of the delay line, and one Drake
-Simulator run against step()."""
+"""SmithPredictor (Section 4.3, Fig. 3): the nominal model (the
+stabiliser's law with the 7-long command's rate and acceleration
+feed-forward) at hand-checkable states, the delay-free prediction against
+a plant that is the nominal model behind the link delay, the mismatch
+feedback under a constant disturbance, the bookkeeping of the delay line,
+and one Drake Simulator run against step()."""
 
 import math
 
@@ -16,6 +17,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
+from quadbat_drake.control.attitude_stabilizer import COMMAND_SIZE
 from quadbat_drake.control.smith_predictor import SUBSTEPS, SmithPredictor
 from quadbat_drake.scenario import GRAVITY, Scenario
 from quadbat_drake.simulation import resolve
@@ -28,7 +30,9 @@ PERIOD = 1.0 / RATE  # s, 20 ms
 DELAY = SCENARIO.link.delay  # s, 30 ms: 1.5 periods, 6 RK4 sub-steps
 TAU = SCENARIO.smith.filter_time_constant  # s, 40 ms
 H = PERIOD / SUBSTEPS  # s, the predictor's RK4 step
-HOVER = np.array([MASS * GRAVITY, 0.0, 0.0])
+# The command layout: [U1 (N), phi_d, theta_d (rad), phi_dot_d, theta_dot_d
+# (rad/s), phi_ddot_d, theta_ddot_d (rad/s^2)]; at hover all but U1 are 0.
+HOVER = np.array([MASS * GRAVITY, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
 X0 = np.r_[0.1, -0.2, 0.4, np.zeros(9)]  # hovering at rest
 TICKS = 50  # 1 s of link ticks
 
@@ -44,25 +48,36 @@ def _initial(predictor):
         0).get_value()
 
 
+# Half-widths of the random commands: thrust, set-point, the fed-forward
+# rates and accelerations (of the size a batting reference asks for).
+SPREAD = np.array([1.0, 0.15, 0.15, 0.5, 0.5, 5.0, 5.0])
+
+
 def _commands(seed=0, count=TICKS + 4):
-    """Random [U1, phi_d, theta_d] around hover, one per link tick."""
+    """Random commands around hover, set-point and feed-forward alike,
+    one per link tick."""
     rng = np.random.default_rng(seed)
-    return HOVER + rng.uniform([-1.0, -0.15, -0.15], [1.0, 0.15, 0.15],
-                               (count, 3))
+    return HOVER + rng.uniform(-SPREAD, SPREAD, (count, COMMAND_SIZE))
 
 
 def _eq2_stabilised(x, command, *, mass=MASS, extra_z=0.0):
     """The stabilised quadrotor written out independently: the cascaded
-    PD of Eq. 21 on the Euler angles (yaw towards 0) and Eq. 2's
-    translation with the thrust along the body z axis of Drake's
-    RollPitchYaw, plus a constant vertical acceleration `extra_z`."""
+    PD of Eq. 21 on the Euler angles (yaw towards 0) with the command's
+    rate and acceleration feed-forward on roll and pitch, kd (kp (w_d -
+    w) + w_dot_d - w_dot) + w_ddot_d, and Eq. 2's translation with the
+    thrust along the body z axis of Drake's RollPitchYaw, plus a constant
+    vertical acceleration `extra_z`. (The yaw here is never near pi, so
+    no wrapping is needed.)"""
     target = np.array([command[1], command[2], 0.0])
+    rates = np.array([command[3], command[4], 0.0])
+    accelerations = np.array([command[5], command[6], 0.0])
     kp = np.array([GAINS.attitude_kp, GAINS.attitude_kp, GAINS.yaw_kp])
     kd = np.array([GAINS.attitude_kd, GAINS.attitude_kd, GAINS.yaw_kd])
     body_z = RollPitchYaw(x[3:6]).ToRotationMatrix().matrix()[:, 2]
     accel = command[0] / mass * body_z + [0.0, 0.0, extra_z - GRAVITY]
     return np.concatenate([x[6:], accel, kd * (kp * (target - x[3:6])
-                                               - x[9:])])
+                                               + rates - x[9:])
+                           + accelerations])
 
 
 def _plant_rk4(derivatives, commands, *, delay=DELAY, steps=None):
@@ -119,7 +134,7 @@ def test_structure():
     the first tick is the initial state."""
     predictor = _predictor()
     assert predictor.GetInputPort("measured_state").size() == 12
-    assert predictor.GetInputPort("command").size() == 3
+    assert predictor.GetInputPort("command").size() == COMMAND_SIZE == 7
     assert predictor.num_output_ports() == 1
     context = predictor.CreateDefaultContext()
     assert context.num_abstract_states() == 1
@@ -147,24 +162,26 @@ def test_hover_is_an_equilibrium():
 def test_nominal_model_at_random_states(seed):
     """At random states and commands the nominal derivatives equal the
     independent _eq2_stabilised (Drake's RollPitchYaw for the thrust
-    direction, Eq. 21 per axis). 1e-12: rounding only."""
+    direction, Eq. 21 per axis with the rate and acceleration
+    feed-forward). 1e-12: rounding only."""
     rng = np.random.default_rng(seed)
     x = rng.normal(size=12) * np.r_[[1.0] * 3, [0.4] * 3, [1.0] * 6]
-    command = HOVER + rng.normal(size=3) * [2.0, 0.3, 0.3]
+    command = HOVER + rng.normal(size=COMMAND_SIZE) * 2 * SPREAD
     np.testing.assert_allclose(
         _predictor().nominal_derivatives(x, command),
         _eq2_stabilised(x, command), rtol=0, atol=1e-12)
 
 
 def test_attitude_set_point_converges_like_the_pd_law():
-    """From rest with yaw 0.2 rad, the command [m g, 0.1, -0.05]: each
+    """From rest with yaw 0.2 rad, the command [m g, 0.1, -0.05] with no
+    feed-forward (so the law is Eq. 21 itself): each
     nominal angle follows the linear PD response phi'' = kd (kp (phi_d -
     phi) - phi'), whose exact solution comes from a matrix exponential,
     to 1e-9 (solve_ivp at 1e-12). Roll and pitch (poles -20 +- 20i with
     the default gains) are within 1e-4 rad of the set-point from 0.5 s
     on, yaw (-5 +- 5i) within 1e-3 rad at 3 s."""
     predictor = _predictor()
-    command = np.array([MASS * GRAVITY, 0.1, -0.05])
+    command = np.array([MASS * GRAVITY, 0.1, -0.05, 0.0, 0.0, 0.0, 0.0])
     x0 = np.zeros(12)
     x0[5] = 0.2
     times = np.linspace(0.0, 3.0, 31)
@@ -186,6 +203,39 @@ def test_attitude_set_point_converges_like_the_pd_law():
     assert abs(solution.y[5, -1]) < 1e-3
 
 
+@pytest.mark.parametrize("feedforward", [True, False])
+def test_feedforward_tracks_a_moving_set_point(feedforward):
+    """A set-point moving as phi_d = 0.1 sin(4 t), theta_d = -0.05 t,
+    started on it (angle and rate): with its rates and accelerations fed
+    forward in the command the nominal attitude stays on it (the PD error
+    obeys e'' = -kd (kp e + e'), which stays 0 from e = e' = 0: 1e-9,
+    solve_ivp at 1e-12). With the set-point alone (Eq. 21 only) the
+    nominal angles lag it, pitch by about the ramp rate / kp once settled
+    (on the ramp theta' = -0.05 rad/s, theta'' = 0, so kd (-kp e + 0.05)
+    = 0): 2.5 mrad with the default gains."""
+    predictor = _predictor()
+    use = 1.0 if feedforward else 0.0
+
+    def command(t):
+        return np.array([MASS * GRAVITY, 0.1 * math.sin(4 * t), -0.05 * t,
+                         use * 0.4 * math.cos(4 * t), use * -0.05,
+                         use * -1.6 * math.sin(4 * t), 0.0])
+    x0 = np.zeros(12)
+    x0[9], x0[10] = 0.4, -0.05  # on the set-point's rates at t = 0
+    times = np.linspace(0.0, 1.0, 11)
+    solution = solve_ivp(lambda t, x: predictor.nominal_derivatives(
+        x, command(t)), (0.0, 1.0), x0, t_eval=times, method="DOP853",
+        rtol=1e-12, atol=1e-12)
+    desired = np.array([command(t)[1:3] for t in times]).T
+    error = solution.y[3:5] - desired
+    if feedforward:
+        assert np.abs(error).max() < 1e-9
+    else:
+        assert np.abs(error).max() > 1e-3
+        assert error[1, -1] == pytest.approx(0.05 / GAINS.attitude_kp,
+                                             rel=1e-3)
+
+
 def test_output_is_the_delay_free_state_with_an_exact_model():
     """The plant IS the nominal model with every command arriving DELAY
     late, integrated with the predictor's own RK4 step (the switches, at
@@ -200,7 +250,7 @@ def test_output_is_the_delay_free_state_with_an_exact_model():
     assert np.abs(errors).max() < 1e-9
     assert np.abs(state.mismatch).max() < 1e-9
     # Not trivially so: the commands swing the attitude over 0.16 rad and
-    # the rates over 4.6 rad/s.
+    # the rates over 4.2 rad/s.
     assert np.ptp(plant[:, 3:6]) > 0.1 and np.ptp(plant[:, 9:]) > 2.0
 
 
@@ -274,7 +324,7 @@ def test_first_tick_starts_at_the_measurement():
     predictor = _predictor()
     measured = np.arange(12) * 0.1
     state = predictor.step(_initial(predictor), 0.7, measured,
-                           [100.0, 1.0, -1.0])
+                           [100.0, 1.0, -1.0, 2.0, -2.0, 30.0, -30.0])
     assert state.time == 0.7
     np.testing.assert_array_equal(state.predicted, measured)
     np.testing.assert_array_equal(state.nominal, measured)
@@ -311,7 +361,7 @@ def test_angle_mismatch_wraps():
     blend = 1.0 - math.exp(-PERIOD / TAU)
     roll = math.pi - 0.005
     x = np.r_[0.0, 0.0, 1.0, roll, 0.0, 0.0, np.zeros(6)]
-    command = [0.0, roll, 0.0]
+    command = [0.0, roll, 0.0, 0.0, 0.0, 0.0, 0.0]
     state = predictor.step(_initial(predictor), 0.0, x, command)
     measured = x.copy()
     measured[3] = roll - 2 * math.pi + 0.01  # = -pi + 0.005
@@ -333,7 +383,7 @@ def test_simulator_output_equals_step():
     knots = np.linspace(0.0, 0.2, 6)
     values = X0[:, None] + 0.05 * rng.normal(size=(12, 6))
     measured = PiecewisePolynomial.CubicShapePreserving(knots, values)
-    command = HOVER + [0.3, 0.05, -0.02]
+    command = HOVER + [0.3, 0.05, -0.02, 0.2, -0.1, 1.0, -2.0]
     builder = DiagramBuilder()
     predictor = builder.AddSystem(_predictor())
     source = builder.AddSystem(TrajectorySource(measured))

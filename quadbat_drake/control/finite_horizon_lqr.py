@@ -43,6 +43,7 @@ from quadbat_drake.planning.reference import (
     hover_reference,
 )
 from quadbat_drake.quadrotor_model import (
+    body_rotation,
     hover_thrust,
     translational_acceleration,
     translational_input_jacobian,
@@ -148,7 +149,8 @@ def TranslationalDynamics_(T):
             for axis in range(3):
                 p, v = w[2 * axis], w[2 * axis + 1]
                 nxt += [p + v * dt + a[axis] * dt**2 / 2, v + a[axis] * dt]
-            discrete_state.set_value(BasicVector_[T](nxt).get_value())
+            discrete_state.get_mutable_vector().SetFromVector(
+                np.array(nxt))
 
     return Impl
 
@@ -168,13 +170,17 @@ def drake_reference_gains(reference: Reference, times, dt: float,
     system = TranslationalDynamics(dt, mass)
     context = system.CreateDefaultContext()
     system.get_input_port().FixValue(context, inputs[:, 0])
+    # Drake's discrete LQR wants its horizon on the system's sample grid
+    # (offset 0); the system is time-invariant, so a local time from 0 is
+    # exact.
+    local = dt * np.arange(len(grid))
     options = FiniteHorizonLinearQuadraticRegulatorOptions()
     options.Qf = Qf
-    options.x0 = PiecewisePolynomial.FirstOrderHold(grid, states)
-    options.u0 = PiecewisePolynomial.FirstOrderHold(grid, inputs)
+    options.x0 = PiecewisePolynomial.FirstOrderHold(local, states)
+    options.u0 = PiecewisePolynomial.FirstOrderHold(local, inputs)
     result = FiniteHorizonLinearQuadraticRegulator(
-        system, context, grid[0], grid[-1], Q, R, options)
-    return np.array([result.K.value(t) for t in times])
+        system, context, 0.0, local[-1], Q, R, options)
+    return np.array([result.K.value(t) for t in local[:-1]])
 
 
 class FiniteHorizonLqr(LeafSystem):
@@ -225,6 +231,7 @@ class FiniteHorizonLqr(LeafSystem):
         self._Q = np.diag(controller.q_diagonal)
         self._R = np.diag(controller.r_diagonal)
         self._Qf = controller.terminal_weight * self._Q
+        self._tangential_weight = controller.tangential_velocity_weight
         self._num_steps = int(np.ceil(max_horizon / self._dt))
         if self._model == "hover":
             if self._solver == "drake":
@@ -267,14 +274,32 @@ class FiniteHorizonLqr(LeafSystem):
         if self._model == "hover":
             return self.gains[max(self._num_steps - steps, 0)]
         times = now + self._dt * np.arange(steps)
+        inputs = trajectory.nominal_inputs(np.append(times,
+                                                     now + steps * self._dt))
+        Qf = self.terminal_cost(inputs[-1])
         if self._solver == "drake":
             return drake_reference_gains(trajectory, times, self._dt,
                                          self._mass, self._Q, self._R,
-                                         self._Qf)[0]
-        A, B = translational_model(self._dt, self._mass,
-                                   trajectory.nominal_inputs(times))
-        K, _ = riccati_gains(A, B, self._Q, self._R, self._Qf, steps)
+                                         Qf)[0]
+        A, B = translational_model(self._dt, self._mass, inputs[:-1])
+        K, _ = riccati_gains(A, B, self._Q, self._R, Qf, steps)
         return K[0]
+
+    def terminal_cost(self, nominal_input) -> np.ndarray:
+        """Qf of the reference model at the batting time: terminal_weight
+        Q, its velocity block turned into the racket's frame and its
+        tangential part scaled by tangential_velocity_weight (the
+        frictionless impact only sees the velocity along the racket
+        normal, body z at the reference's attitude `nominal_input` =
+        [U1, phi, theta])."""
+        b3 = body_rotation(nominal_input[1], nominal_input[2])[:, 2]
+        Qf = self._Qf.copy()
+        speed = np.sqrt(np.diag(Qf)[[1, 3, 5]])
+        along = np.outer(b3, b3)
+        projection = along + self._tangential_weight * (np.eye(3) - along)
+        Qf[np.ix_([1, 3, 5], [1, 3, 5])] = (speed[:, None] * projection
+                                            * speed[None, :])
+        return Qf
 
     def compute_command(self, quadrotor_state, reference, feedforward,
                         time_to_go, trajectory=None, now=0.0):

@@ -38,6 +38,7 @@ from quadbat_drake.planning.reference import (
     evaluate,
     hover_reference,
     return_reference,
+    segment_one_end,
     segment_two_start_state,
 )
 from quadbat_drake.planning.terminal_state import TerminalState, terminal_state
@@ -52,9 +53,12 @@ MIN_SEGMENT_ONE = 0.2  # s, shortest time to reach the start of segment two
 MIN_SEGMENT_TWO = 0.15  # s, shortest segment two the fixed planner tries
 SEGMENT_TWO_STEP = 0.05  # s, between the segment-two durations tried
 FLIGHT_TIME_STEP = 0.1  # s, between the batted flight times tried
-START_DELAY_STEP = 0.1  # s, between the start delays tried
+START_DELAY_STEP = 0.2  # s, between the start delays tried
 # Segment-two thrusts tried, relative to the one that holds the altitude.
 SEGMENT_TWO_THRUSTS = np.array([0.5, 1.0, 1.5])
+# Sideways velocities at t1 tried, in units of segment one's average
+# velocity (0: segment two starts still across the normal).
+CRUISE_FACTORS = (0.0, 0.75, 1.5, 2.25)
 EFFORT_TOLERANCE = 0.15  # efforts this close count as equal
 SENSITIVITY_TOLERANCE = 0.1  # relative; aim sensitivities this close too
 _EFFORT_SAMPLES = 16  # samples of segment one for its peak effort
@@ -71,6 +75,7 @@ class PlanChoice:
     flight_time: float | None  # s, batting point to target (None: apex)
     segment_two_duration: float  # s, T - t1
     segment_two_thrust: float | None  # N (None: the variant's own)
+    cruise: float  # sideways velocity at t1 / average speed of segment one
     start_delay: float  # s, hold before segment one
     effort: float  # peak effort of the reference (planning/effort.py)
 
@@ -168,27 +173,34 @@ def segment_two_thrusts(scenario: Scenario, terminal: TerminalState):
     return [None, *np.clip(hold * SEGMENT_TWO_THRUSTS, low, high)]
 
 
+def cruise_velocity(terminal: TerminalState, start_position, begin,
+                    taus, cruise):
+    """The sideways velocity (m/s) at t1 for a `cruise` factor: `cruise`
+    times the average velocity from `start_position` at `begin` (s) to the
+    batting position at t1 = T - taus (arrays broadcast)."""
+    duration = terminal.time - np.asarray(taus) - np.asarray(begin)
+    travel = terminal.position - np.asarray(start_position)
+    return (np.asarray(cruise) / duration)[..., None] * travel
+
+
 def _candidate_efforts(scenario: Scenario, terminal: TerminalState, *,
                        time: float, start: np.ndarray, taus: np.ndarray,
-                       delays: np.ndarray, thrusts, limits: EffortLimits):
-    """Peak effort of the reference for each (tau, delay, thrust) triple
-    (arrays of one shape; thrust NaN: the variant's own), and a function
-    that explains candidate i's excess."""
+                       delays: np.ndarray, thrusts, cruises,
+                       limits: EffortLimits):
+    """Peak effort of the reference for each (tau, delay, thrust, cruise)
+    candidate (arrays of one shape; thrust NaN: the variant's own), and a
+    function that explains candidate i's excess."""
     mass = scenario.quadrotor.mass
-    variant = scenario.controller.reference
-    p1, v1, accel, _, (fixed_thrust, fixed_attitude) = \
-        segment_two_start_state(terminal, taus, mass=mass, variant=variant)
-    if variant == "consistent":
-        own = mass * np.linalg.norm(accel + [0.0, 0.0, GRAVITY], axis=-1)
-        p1, v1, accel, _, _ = segment_two_start_state(
-            terminal, taus, mass=mass, variant=variant,
-            thrust=np.where(np.isnan(thrusts), own, thrusts))
     begin = time + delays
+    p1, v1, accel, _, (fixed_thrust, fixed_attitude) = \
+        segment_two_start_state(
+            terminal, taus, mass=mass, variant=scenario.controller.reference,
+            thrust=thrusts, sideways=cruise_velocity(terminal, start[0],
+                                                     begin, taus, cruises))
     duration = terminal.time - taus - begin
-    end = np.stack([p1, v1, accel, np.zeros_like(p1), np.zeros_like(p1)],
-                   axis=-2)
+    end = segment_one_end(p1, v1, accel)
     coefficients = boundary_coefficients(
-        np.broadcast_to(start, end.shape), end, duration)
+        np.broadcast_to(start, end.shape[:-2] + start.shape), end, duration)
     local = duration[..., None] * np.linspace(0.0, 1.0, _EFFORT_SAMPLES)
     d = evaluate(coefficients[..., None, :, :], local)
     thrust, attitude, _, angular = flat_outputs(d[..., 2, :], d[..., 3, :],
@@ -275,15 +287,18 @@ def plan_batting(scenario: Scenario, *, time: float, start,
                       and scenario_c.planner == "optimal" else np.inf)
         thrusts = [np.nan if u is None else u
                     for u in segment_two_thrusts(scenario, terminal)]
-        triples = [(tau, delay, u) for tau, r in zip(taus, room)
-                   for delay in np.arange(0.0, r - MIN_SEGMENT_ONE + 1e-9,
-                                          delay_step)
-                   for u in thrusts]
-        tau_grid, delay_grid, thrust_grid = (np.array(x)
-                                             for x in zip(*triples))
+        cruises = (CRUISE_FACTORS if scenario_c.planner == "optimal"
+                   and scenario_c.reference == "consistent" else [0.0])
+        grid = [(tau, delay, u, c) for tau, r in zip(taus, room)
+                for delay in np.arange(0.0, r - MIN_SEGMENT_ONE + 1e-9,
+                                       delay_step)
+                for u in thrusts for c in cruises]
+        tau_grid, delay_grid, thrust_grid, cruise_grid = (
+            np.array(x) for x in zip(*grid))
         peak, explain = _candidate_efforts(
             scenario, terminal, time=time, start=start, taus=tau_grid,
-            delays=delay_grid, thrusts=thrust_grid, limits=limits)
+            delays=delay_grid, thrusts=thrust_grid, cruises=cruise_grid,
+            limits=limits)
         feasible = np.nonzero(peak <= 1.0)[0]
         if not len(feasible):
             failure = failure or PlanningFailure(explain(int(np.argmin(peak))))
@@ -295,14 +310,19 @@ def plan_batting(scenario: Scenario, *, time: float, start,
         found += [(peak[k], sensitivity, tau_grid[k], PlanChoice(
             flight_time, float(tau_grid[k]),
             None if np.isnan(thrust_grid[k]) else float(thrust_grid[k]),
-            float(delay_grid[k]), float(peak[k])), terminal)
+            float(cruise_grid[k]), float(delay_grid[k]), float(peak[k])),
+            terminal)
             for k in feasible]
     if not found:
         raise failure
     *_, choice, terminal = _select(found)
+    sideways = cruise_velocity(
+        terminal, start[0], time + choice.start_delay,
+        choice.segment_two_duration, choice.cruise)
     tangential = segment_two_start_state(
         terminal, choice.segment_two_duration, mass=scenario.quadrotor.mass,
-        variant=scenario_c.reference, thrust=choice.segment_two_thrust)[3]
+        variant=scenario_c.reference, thrust=choice.segment_two_thrust,
+        sideways=sideways)[3]
     terminal = dataclasses.replace(terminal,
                                    tangential_velocity=np.reshape(tangential,
                                                                   3))
@@ -312,7 +332,7 @@ def plan_batting(scenario: Scenario, *, time: float, start,
         segment_two_duration=choice.segment_two_duration,
         variant=scenario_c.reference, extension=EXTENSION,
         start_delay=choice.start_delay,
-        segment_two_thrust=choice.segment_two_thrust)
+        segment_two_thrust=choice.segment_two_thrust, sideways=sideways)
     return terminal, reference, choice
 
 

@@ -31,31 +31,34 @@ FEEDFORWARD_SIZE = 7  # [U1, phi, theta, phi_dot, theta_dot, phi_ddot,
 
 
 @cache
-def _boundary_inverse(order: int) -> np.ndarray:
-    """Inverse of the map from the 2 `order` coefficients of a polynomial
-    on s in [0, 1] to its first `order` derivatives at s = 0 and s = 1."""
-    n = 2 * order
+def _boundary_inverse(start_order: int, end_order: int) -> np.ndarray:
+    """Inverse of the map from the start_order + end_order coefficients of
+    a polynomial on s in [0, 1] to its first start_order derivatives at
+    s = 0 and its first end_order derivatives at s = 1."""
+    n = start_order + end_order
     M = np.zeros((n, n))
-    for j in range(order):
+    for j in range(start_order):
         M[j, j] = factorial(j)
+    for j in range(end_order):
         for k in range(j, n):
-            M[order + j, k] = factorial(k) / factorial(k - j)
+            M[start_order + j, k] = factorial(k) / factorial(k - j)
     return np.linalg.inv(M)
 
 
 def boundary_coefficients(start, end, duration) -> np.ndarray:
-    """Coefficients (..., 2 r, dim), lowest order first, in local time t,
-    of the degree 2r - 1 polynomial over `duration` s (shape (...)) whose
-    first r derivatives are `start` at 0 and `end` at `duration`; `start`
-    and `end` have shape (..., r, dim): [p, v, a, ...]."""
+    """Coefficients (..., r0 + r1, dim), lowest order first, in local time
+    t, of the degree r0 + r1 - 1 polynomial over `duration` s (shape (...))
+    whose first r0 derivatives are `start` at 0 and first r1 derivatives
+    are `end` at `duration`; `start` (..., r0, dim) and `end` (..., r1,
+    dim) list [p, v, a, ...]."""
     start = np.asarray(start, dtype=float)
     end = np.asarray(end, dtype=float)
-    order = start.shape[-2]
+    r0, r1 = start.shape[-2], end.shape[-2]
     h = np.asarray(duration, dtype=float)[..., None, None]
-    scale = h ** np.arange(order)[:, None]
-    local = np.concatenate([start * scale, end * scale], axis=-2)
-    c = np.einsum("kj,...jd->...kd", _boundary_inverse(order), local)
-    return c / h ** np.arange(2 * order)[:, None]
+    local = np.concatenate([start * h ** np.arange(r0)[:, None],
+                            end * h ** np.arange(r1)[:, None]], axis=-2)
+    c = np.einsum("kj,...jd->...kd", _boundary_inverse(r0, r1), local)
+    return c / h ** np.arange(r0 + r1)[:, None]
 
 
 def evaluate(coefficients: np.ndarray, t) -> np.ndarray:
@@ -189,19 +192,21 @@ def hover_reference(position, start_time: float, mass: float) -> Reference:
 
 
 def segment_two_start_state(terminal: TerminalState, duration, *,
-                            mass: float, variant: str, thrust=None):
+                            mass: float, variant: str, thrust=None,
+                            sideways=None):
     """Segment two over its last `duration` s before T (arrays broadcast):
     returns (p1, v1, a) at t1 = T - duration, the racket's tangential
     velocity at T, and, for "paper", its constant (thrust, [phi, theta]),
     else (None, None).
 
     "consistent" (paper-notes item 4): constant attitude = the racket
-    normal and constant `thrust` (N); the acceleration follows Eq. 2. The
-    velocity at T has Eq. 32's normal component; its tangential part,
-    which the frictionless impact does not see, is chosen so that segment
-    two starts moving along the normal only (no sideways U-turn to make up
-    for the tilted thrust's sideways pull). Unset, the thrust is the one
-    for which segment two starts at rest. "paper": Eq. 19 as printed,
+    normal and constant `thrust` (N; None or NaN: the thrust for which
+    segment two starts at rest along the normal); the acceleration follows
+    Eq. 2. The velocity at T has Eq. 32's normal component; its tangential
+    part, which the frictionless impact does not see, is whatever makes
+    segment two start with the tangential velocity `sideways` (m/s, its
+    part across the normal; default zero: no sideways U-turn to make up
+    for the tilted thrust's sideways pull). "paper": Eq. 19 as printed,
     starting at rest, with U10 such that z_dot(T) is the z component of
     Eq. 32's velocity, no tangential velocity."""
     tau = np.asarray(duration, dtype=float)[..., None]
@@ -209,12 +214,15 @@ def segment_two_start_state(terminal: TerminalState, duration, *,
     normal_speed = terminal.normal_speed * terminal.normal @ terminal.body_z
     if variant == "consistent":
         b3 = terminal.body_z
-        if thrust is None:
-            thrust = mass * (normal_speed / tau[..., 0] + GRAVITY * b3[2])
+        at_rest = mass * (normal_speed / tau[..., 0] + GRAVITY * b3[2])
+        thrust = at_rest if thrust is None else np.where(
+            np.isnan(thrust), at_rest, thrust)
         accel = (np.asarray(thrust)[..., None] / mass) * b3 - gravity
         along = accel @ b3
-        v1 = (normal_speed - along[..., None] * tau) * b3
-        tangential = (accel - along[..., None] * b3) * tau
+        drift = np.zeros(3) if sideways is None else np.asarray(sideways)
+        drift = drift - (drift @ b3)[..., None] * b3
+        v1 = (normal_speed - along[..., None] * tau) * b3 + drift
+        tangential = drift + (accel - along[..., None] * b3) * tau
         fixed = (None, None)
     else:
         u10 = mass * terminal.racket_velocity[2] / tau
@@ -227,11 +235,26 @@ def segment_two_start_state(terminal: TerminalState, duration, *,
     return p1, v1, accel, tangential, fixed
 
 
+def segment_one_end(p1, v1, accel) -> np.ndarray:
+    """What segment one must match at t1 (arrays (..., 3) broadcast):
+    segment two's position, velocity and acceleration, and zero jerk and
+    snap, so the attitude, body rates and angular accelerations are
+    continuous there. (Leaving the snap free, a torque step at t1, made
+    more throws infeasible, not fewer: 73 against 88 of 100 envelope
+    throws; zero crackle too: 82.)"""
+    p1 = np.asarray(p1, dtype=float)
+    zeros = np.zeros_like(p1)
+    return np.stack([p1, np.broadcast_to(v1, p1.shape),
+                     np.broadcast_to(accel, p1.shape), zeros, zeros],
+                    axis=-2)
+
+
 def batting_reference(*, start_time: float, start, terminal: TerminalState,
                       mass: float, segment_two_duration: float,
                       variant: str, extension: float,
                       start_delay: float = 0.0,
-                      segment_two_thrust: float | None = None) -> Reference:
+                      segment_two_thrust: float | None = None,
+                      sideways=None) -> Reference:
     """The two segments of Section 4.1, then `extension` s more of segment
     two (the bat may come a little late). `start` = [p, v, a, jerk] (4, 3)
     at `start_time`; a reference at rest may hold there `start_delay` s
@@ -245,7 +268,8 @@ def batting_reference(*, start_time: float, start, terminal: TerminalState,
         np.reshape(x, 3) if i < 4 else x for i, x in enumerate(
             segment_two_start_state(terminal, tau, mass=mass,
                                     variant=variant,
-                                    thrust=segment_two_thrust)))
+                                    thrust=segment_two_thrust,
+                                    sideways=sideways)))
     segments = []
     begin = start_time
     start = np.asarray(start, dtype=float)
@@ -253,7 +277,7 @@ def batting_reference(*, start_time: float, start, terminal: TerminalState,
         segments.append(hold(start[0], start_time, start_delay))
         begin += start_delay
     segments.append(Segment(begin, t1 - begin, boundary_coefficients(
-        start, [p1, v1, accel, np.zeros(3), np.zeros(3)], t1 - begin)))
+        start, segment_one_end(p1, v1, accel), t1 - begin)))
     segments.append(Segment(
         t1, tau + extension, np.array([p1, v1, 0.5 * accel]),
         thrust=None if thrust is None else float(np.reshape(thrust, -1)[0]),
