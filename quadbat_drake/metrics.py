@@ -64,6 +64,7 @@ def compute_metrics(result: SimulationResult) -> dict:
     metrics["aiming_error"] = nan3
     metrics["final_state_error"] = None
     metrics["racket_offset"] = None
+    metrics["aim_cut_short"] = False
     metrics["batting_time"] = None
     if hit:
         t_hit = float(impact[IMPACT_TIME])
@@ -72,6 +73,12 @@ def compute_metrics(result: SimulationResult) -> dict:
         metrics["aiming_error"] = dict(
             x=float(error[0]), y=float(error[1]), z=float(error[2]),
             norm=float(np.linalg.norm(error)))
+        # A run that ends with the ball still closing on the target gives
+        # only an upper bound (its duration is too short for the flight).
+        last = logs["ball_state"][-1]
+        metrics["aim_cut_short"] = bool(
+            np.allclose(closest, last[:3])
+            and float(last[3:] @ (target - last[:3])) > 0)
         metrics["batting_time"] = t_hit
         metrics["racket_offset"] = float(np.linalg.norm(
             impact[IMPACT_POINT][:2]))

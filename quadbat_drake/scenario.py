@@ -451,12 +451,31 @@ def validate(scenario: Scenario) -> Scenario:
             "quadrotor.motor_time_constant_up/down: both zero (no lag) or "
             f"both positive, got {q.motor_time_constant_up!r} and "
             f"{q.motor_time_constant_down!r}")
+    _check_thrust(scenario)
     _check_delays(scenario)
     if scenario.racket.rim_restitution > scenario.racket.restitution:
         raise ScenarioError(
             "racket.rim_restitution: must not exceed racket.restitution, "
             f"got {scenario.racket.rim_restitution!r}")
     return scenario
+
+
+def _check_thrust(scenario: Scenario) -> None:
+    """Four rotors lift the quadrotor, and the LQR's thrust band
+    (controller.thrust_margin) contains the hover thrust."""
+    q = scenario.quadrotor
+    weight = q.mass * GRAVITY
+    if 4 * q.max_rotor_thrust <= weight:
+        raise ScenarioError(
+            f"quadrotor.max_rotor_thrust: four rotors must lift the "
+            f"quadrotor (m g = {weight:.2f} N), got {q.max_rotor_thrust!r}")
+    margin = scenario.controller.thrust_margin
+    limit = weight / (4 * q.max_rotor_thrust)
+    if margin >= min(limit, 1 - limit):
+        raise ScenarioError(
+            f"controller.thrust_margin: the band [m, 1 - m] 4 "
+            f"quadrotor.max_rotor_thrust must contain m g = {weight:.2f} N "
+            f"(m below {min(limit, 1 - limit):.3f}), got {margin!r}")
 
 
 def _check_delays(scenario: Scenario) -> None:

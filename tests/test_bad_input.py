@@ -8,12 +8,16 @@ tests/test_scenario.py checks many messages of scenario_from_yaml itself
 and that any float mass or radius is accepted or rejected by its sign.
 Here: the remaining kinds of bad scenario files (wrong types, non-finite
 numbers, non-positive quantities, restitution out of (0, 1], bad delays,
-text that is not UTF-8) and arguments, each given to the script's main()
-in-process (fast) and one of each kind also run as a subprocess, checked
-for exit code 2, the exact one-line message, no traceback and no output;
-that an unwritable output directory fails before any simulation; that an
-interrupted write leaves neither the file nor its temporary; and
-hypothesis properties over generated values of several keys.
+text that is not UTF-8, unknown names for quadrotor.mixer and
+controller.{lqr_model, feedforward, planner}, malformed
+batting.flight_time_range and controller.segment_two_range, a
+controller.thrust_margin out of [0, 0.5)) and arguments, each given to
+the script's main() in-process (fast) and one of each kind also run as a
+subprocess, checked for exit code 2, the exact one-line message, no
+traceback and no output; that an unwritable output directory fails
+before any simulation; that an interrupted write leaves neither the file
+nor its temporary; and hypothesis properties over generated values of
+several keys.
 """
 
 import errno
@@ -119,6 +123,53 @@ BAD_FILES = {
          "samples, got 0.0075")),
     "not_utf8": (b"\xff\xfeseed: 1\n",
                  "{path}: invalid YAML (not UTF-8 text at byte 0)"),
+    # The keys of the mixer, the LQR's model, the feed-forward and the
+    # planner: a choice among names, two ranges and the thrust margin.
+    "unknown_mixer": (
+        "quadrotor:\n  mixer: priority\n",
+        "quadrotor.mixer: must be 'torque_priority' or 'clip', got "
+        "'priority'"),
+    "number_for_mixer": ("quadrotor:\n  mixer: 3\n",
+                         "quadrotor.mixer: expected a string, got 3"),
+    "unknown_lqr_model": (
+        "controller:\n  lqr_model: linear\n",
+        "controller.lqr_model: must be 'hover' or 'reference', got "
+        "'linear'"),
+    "unknown_feedforward": (
+        "controller:\n  feedforward: none\n",
+        "controller.feedforward: must be 'flatness' or 'lead', got 'none'"),
+    "unknown_planner": (
+        "controller:\n  planner: greedy\n",
+        "controller.planner: must be 'optimal' or 'fixed', got 'greedy'"),
+    "segment_two_range_reversed": (
+        "controller:\n  segment_two_range: [0.5, 0.1]\n",
+        "controller.segment_two_range: must be [shortest, longest] with "
+        "0 < shortest <= longest <= 5 s, got [0.5, 0.1]"),
+    "segment_two_range_of_one": (
+        "controller:\n  segment_two_range: [0.1]\n",
+        "controller.segment_two_range: must be [shortest, longest] with "
+        "0 < shortest <= longest <= 5 s, got [0.1]"),
+    "segment_two_range_from_zero": (
+        "controller:\n  segment_two_range: [0.0, 0.3]\n",
+        "controller.segment_two_range: must be [shortest, longest] with "
+        "0 < shortest <= longest <= 5 s, got [0.0, 0.3]"),
+    "flight_time_range_too_long": (
+        "batting:\n  flight_time_range: [0.5, 11]\n",
+        "batting.flight_time_range: must be [shortest, longest] with "
+        "0 < shortest <= longest <= 10 s, got [0.5, 11.0]"),
+    "negative_flight_time_range": (
+        "batting:\n  flight_time_range: [-0.5, 1.0]\n",
+        "batting.flight_time_range: must be [shortest, longest] with "
+        "0 < shortest <= longest <= 10 s, got [-0.5, 1.0]"),
+    "number_for_flight_time_range": (
+        "batting:\n  flight_time_range: 0.8\n",
+        "batting.flight_time_range: expected a list, got 0.8"),
+    "thrust_margin_of_half": (
+        "controller:\n  thrust_margin: 0.5\n",
+        "controller.thrust_margin: must be in [0, 0.5), got 0.5"),
+    "negative_thrust_margin": (
+        "controller:\n  thrust_margin: -0.01\n",
+        "controller.thrust_margin: must be in [0, 0.5), got -0.01"),
 }
 
 
@@ -153,7 +204,8 @@ def _write_config(directory, content):
 # Drake): one per kind of problem.
 SUBPROCESS_FILES = ["string_for_number", "nan", "integer_beyond_float_range",
                     "zero_mass", "zero_restitution", "delay_not_whole_samples",
-                    "not_utf8"]
+                    "not_utf8", "unknown_planner",
+                    "segment_two_range_reversed"]
 
 
 @pytest.mark.parametrize("case", BAD_FILES)
@@ -410,19 +462,48 @@ def _probability(x):
     return None if 0 <= x <= 1 else "must be in [0, 1]"
 
 
+WEIGHT = Scenario().quadrotor.mass * 9.81  # N
+MARGIN = Scenario().controller.thrust_margin
+
+
+def _rotor_thrust(x):
+    """Positive; four rotors lift m g; the default thrust band (margin
+    MARGIN at each end) still contains m g."""
+    if _positive(x):
+        return _positive(x)
+    if 4 * x <= WEIGHT:
+        return f"four rotors must lift the quadrotor (m g = {WEIGHT:.2f} N)"
+    return None
+
+
 # key -> the requirement a value x must meet (None: it loads). These keys
 # do not interact with others at their defaults (duration and restitution
-# do, and have their own properties below).
+# do, and have their own properties below; a rotor thrust so low that the
+# default thrust band misses hover has its own test).
 SIMPLE_KEYS = {
     "link.rate": _rate,
     "simulation.log_rate": _rate,
-    "quadrotor.max_rotor_thrust": _positive,
+    "quadrotor.max_rotor_thrust": _rotor_thrust,
     "batting.flight_time": _positive,
     "controller.segment_two_duration": _positive,
     "mocap.dropout_probability": _open_probability,
     "mocap.faults.nan_probability": _probability,
     "mocap.faults.outlier_probability": _probability,
+    "controller.thrust_margin": lambda x: _thrust_margin(x),
 }
+
+
+def _thrust_margin(x):
+    """In [0, 0.5), and the band it leaves contains m g (x below the hover
+    share of the default rotors, 0.278)."""
+    if not 0 <= x < 0.5:
+        return "must be in [0, 0.5)"
+    share = WEIGHT / (4 * Scenario().quadrotor.max_rotor_thrust)
+    if x >= min(share, 1 - share):
+        return ("the band [m, 1 - m] 4 quadrotor.max_rotor_thrust must "
+                f"contain m g = {WEIGHT:.2f} N (m below "
+                f"{min(share, 1 - share):.3f})")
+    return None
 
 
 def _expect(path, value, requirement):
@@ -453,11 +534,31 @@ def _expect(path, value, requirement):
 @settings(max_examples=40, deadline=None, derandomize=True)
 @given(value=NUMBERS)
 def test_generated_value_loads_or_names_the_key(path, value):
+    if path == "quadrotor.max_rotor_thrust" and _finite(value) and (
+            4 * float(value) > WEIGHT):
+        share = WEIGHT / (4 * float(value))
+        if MARGIN >= min(share, 1 - share):
+            return  # the band check: test_thrust_band_must_contain_hover
     """Any YAML number for a rate, duration-like or probability key either
     loads as exactly that float, or raises one ScenarioError naming the
     key, its requirement and the value (a non-finite one included; an
     integer beyond the float range is not finite either)."""
     _expect(path, value, SIMPLE_KEYS[path])
+
+
+def test_thrust_band_must_contain_hover():
+    """A thrust margin, or a rotor thrust, that leaves the hover thrust
+    outside the LQR's band is one error naming controller.thrust_margin,
+    the band and the bound."""
+    for text, bound in (("controller:\n  thrust_margin: 0.3\n", 0.278),
+                        ("quadrotor:\n  max_rotor_thrust: 1.7\n", 0.019)):
+        with pytest.raises(ScenarioError) as info:
+            scenario_from_yaml(text)
+        margin = 0.3 if "margin" in text else MARGIN
+        assert str(info.value) == (
+            "controller.thrust_margin: the band [m, 1 - m] 4 "
+            f"quadrotor.max_rotor_thrust must contain m g = {WEIGHT:.2f} N "
+            f"(m below {bound:.3f}), got {margin!r}")
 
 
 @settings(max_examples=60, deadline=None, derandomize=True)

@@ -1,10 +1,13 @@
 """The ground station's planner (planning/batting_planner.py): plan_batting
-on the shipped throw, its failures, check_feasible, and the BattingPlanner
-system (ports, state, ticks at the link rate, planning from the ball
-tracker's estimate and prediction, the preview, replanning and how often
-the prediction is looked at, the switch to the return (the bat, the
-batting time passed with no ball still coming, the extension), hovering on
-an infeasible task, the feed-forward lead)."""
+on the shipped throw (the optimal planner's choice within its ranges, its
+effort against the reference it returns, the fixed planner, the start
+delay, plans from a moving state), its failures and their messages, and
+the BattingPlanner system (ports, state, ticks at the link rate, planning
+from the ball tracker's estimate and prediction, the preview, replanning
+from the reference's state and how often the prediction is looked at, the
+switch to the return (the bat, the batting time passed with no ball still
+coming, the extension), hovering on an infeasible task, the feed-forward
+and its lead)."""
 
 import dataclasses
 import re
@@ -15,6 +18,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
 
+from quadbat_drake.control.presets import thrust_band
 from quadbat_drake.estimators.ball_tracker import (
     ESTIMATE_SIZE,
     ESTIMATE_STATE,
@@ -31,9 +35,12 @@ from quadbat_drake.planning.ball_flight import (
     propagate,
 )
 from quadbat_drake.planning.batting_planner import (
+    _EFFORT_SAMPLES,
     BAT_RANGE,
     BATTING,
+    EFFORT_TOLERANCE,
     EXTENSION,
+    FLIGHT_TIME_STEP,
     HOVER,
     MIN_SEGMENT_ONE,
     REPLAN_CUTOFF,
@@ -41,27 +48,35 @@ from quadbat_drake.planning.batting_planner import (
     REPLAN_PERIOD,
     REPLAN_TIME,
     RETURNING,
+    SEGMENT_TWO_STEP,
+    START_DELAY_STEP,
     BattingPlanner,
+    PlanChoice,
     PlannerState,
     PlanningFailure,
-    check_feasible,
     crossing_from_prediction,
     plan_batting,
     segment_two_start,
 )
-from quadbat_drake.planning.reference import hover_reference
+from quadbat_drake.planning.reference import (
+    FEEDFORWARD_SIZE,
+    batting_reference,
+)
+from quadbat_drake.quadrotor_model import flat_outputs, mixer_matrix
 from quadbat_drake.scenario import GRAVITY, load_scenario
 from quadbat_drake.simulation import resolve, smith_delay
 
 SCENARIO = resolve(load_scenario())
 QUAD = SCENARIO.quadrotor
 HOVER_STATE = np.concatenate([QUAD.initial_position, np.zeros(9)])
-HOVER_START = (np.array(QUAD.initial_position), np.zeros(3), np.zeros(3))
+# [p, v, a, jerk, snap] of the quadrotor hovering at its initial position.
+HOVER_START = np.zeros((5, 3))
+HOVER_START[0] = QUAD.initial_position
 THROW = np.concatenate([SCENARIO.ball.initial_position,
                         SCENARIO.ball.initial_velocity])
 HOVER_THRUST = QUAD.mass * GRAVITY
 HOVER_OUTPUT = [0, 0, 0, 0, 0.4, 0, 0, 0]
-TAU = SCENARIO.controller.segment_two_duration
+HOVER_FEEDFORWARD = [HOVER_THRUST, 0, 0, 0, 0, 0, 0]
 PERIOD = 1.0 / SCENARIO.link.rate  # s
 PREVIEW = smith_delay(SCENARIO)  # s, what the batting diagram uses
 
@@ -72,6 +87,12 @@ def _replace(scenario, **sections):
     return dataclasses.replace(scenario, **{
         name: dataclasses.replace(getattr(scenario, name), **fields)
         for name, fields in sections.items()})
+
+
+def _resolved(**sections):
+    """The shipped scenario with fields replaced, then resolved (so that
+    derived values such as controller.max_tilt follow the change)."""
+    return resolve(_replace(load_scenario(), **sections))
 
 
 def _estimate(ball_state, valid=True):
@@ -103,12 +124,14 @@ def _moved(prediction, offset=(0.0, 0.0, 0.0), delay=0.0):
 
 
 PREDICTION = _prediction(THROW)  # the shipped throw, seen at t = 0
+CROSSING = crossing_from_prediction(PREDICTION)
 
 
 @pytest.fixture(scope="module")
 def plan():
+    """(terminal, reference, choice) for the shipped throw from hover."""
     return plan_batting(SCENARIO, time=0.0, start=HOVER_START,
-                        crossing=_crossing(THROW))
+                        crossing=CROSSING)
 
 
 @pytest.fixture
@@ -155,7 +178,7 @@ def _advance(planner, context, start, end):
 
 
 def _outputs(planner, context, t):
-    """All four outputs at time `t` (the state is left as it is)."""
+    """All four vector outputs at time `t` (the state is left as it is)."""
     context.SetTime(t)
     return {name: planner.GetOutputPort(name).Eval(context).copy()
             for name in ("reference", "feedforward", "time_to_go",
@@ -167,9 +190,46 @@ def _assert_hover_outputs(out):
     np.testing.assert_allclose(out["reference"], HOVER_OUTPUT, atol=1e-12)
     np.testing.assert_allclose(out["desired_state"], HOVER_OUTPUT,
                                atol=1e-12)
-    np.testing.assert_allclose(out["feedforward"], [HOVER_THRUST, 0, 0],
+    np.testing.assert_allclose(out["feedforward"], HOVER_FEEDFORWARD,
                                atol=1e-12)
     assert out["time_to_go"][0] == -1.0
+
+
+def _efforts(scenario, reference, times):
+    """The effort (planning/effort.py's definition, written out here from
+    Eq. 1 and Eq. 20) of the reference's feed-forward at `times`: rotor
+    thrusts from the mixer matrix inverted on [U1, Ixx phi_ddot,
+    Iyy theta_ddot, 0], each as a fraction of the way from hover to its
+    band's edge on its side, and the tilt over max_tilt."""
+    q, c = scenario.quadrotor, scenario.controller
+    ff = np.array([reference.feedforward(t) for t in times])
+    zero = np.zeros(len(ff))
+    torques = np.stack([ff[:, 0], q.inertia[0] * ff[:, 5],
+                        q.inertia[1] * ff[:, 6], zero], axis=1)
+    rotors = torques @ np.linalg.inv(mixer_matrix(q)).T
+    hover = q.mass * GRAVITY / 4
+    low = c.thrust_margin * q.max_rotor_thrust
+    high = (1 - c.thrust_margin) * q.max_rotor_thrust
+    rotor = np.maximum((rotors - hover) / (high - hover),
+                       (hover - rotors) / (hover - low)).max(axis=1)
+    return np.maximum(rotor, np.abs(ff[:, 1:3]).max(axis=1) / c.max_tilt)
+
+
+def _planner_samples(time, terminal, choice):
+    """The times the planner samples a candidate's effort at: 16 across
+    segment one (from the end of the start delay to t1), and segment two
+    (constant; here 5 times across it and its extension)."""
+    begin = time + choice.start_delay
+    t1 = terminal.time - choice.segment_two_duration
+    return np.concatenate([
+        np.linspace(begin, t1, _EFFORT_SAMPLES),
+        np.linspace(t1, terminal.time + EXTENSION - 1e-9, 5)])
+
+
+def _on_grid(value, low, step):
+    """value is low + k step for a whole k >= 0 (to round-off)."""
+    k = (value - low) / step
+    return k > -1e-9 and abs(k - round(k)) < 1e-6
 
 
 # --- plan_batting ------------------------------------------------------------
@@ -178,33 +238,217 @@ def test_plan_of_the_shipped_throw(plan):
     """The shipped throw is batted at the paper's point and time
     ((0.20, 0.52, 0.6), t_r = 1.18 s; the scenario's velocity is rounded
     to 0.1 mm/s, so 1 mm and 1 ms), and the post-batting velocity carries
-    the ball to the target in the flight time (shooting converges to
-    1e-7 m; 1e-6)."""
-    terminal, reference = plan
+    the ball to the target in the chosen flight time (shooting converges
+    to 1e-7 m; 1e-6). The reference starts at the hovering quadrotor (to
+    the snap) and reaches the terminal position at T with the terminal
+    state's racket velocity, whose tangential part (the planner's choice)
+    is across the normal; 1e-9."""
+    terminal, reference, choice = plan
     assert terminal.time == pytest.approx(1.18, abs=1e-3)
     np.testing.assert_allclose(terminal.ball_position, [0.20, 0.52, 0.6],
                                rtol=0, atol=1e-3)
     landed, _ = propagate(terminal.ball_position,
-                          terminal.ball_velocity_after,
-                          SCENARIO.batting.flight_time, SCENARIO.ball)
+                          terminal.ball_velocity_after, choice.flight_time,
+                          SCENARIO.ball)
     np.testing.assert_allclose(landed, SCENARIO.batting.target, rtol=0,
                                atol=1e-6)
     # The ball arriving at the bat is the thrown ball, flown to T.
     p, v = propagate(THROW[:3], THROW[3:], terminal.time, SCENARIO.ball)
     np.testing.assert_allclose(p, terminal.ball_position, atol=1e-6)
     np.testing.assert_allclose(v, terminal.ball_velocity_before, atol=1e-5)
-    # The reference starts at the hovering quadrotor, gets it there and
-    # is within its limits.
-    for k, wanted in enumerate(HOVER_START):
-        np.testing.assert_allclose(reference.position.EvalDerivative(0.0, k)
-                                   .ravel(), wanted, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(reference.position.value(terminal.time)
-                               .ravel(), terminal.position, atol=1e-9)
-    check_feasible(reference, SCENARIO, 0.0, terminal.time + EXTENSION)
-    ff = np.array([reference.feedforward(t)
-                   for t in np.arange(0.0, terminal.time + EXTENSION, 0.01)])
-    assert ff[:, 0].max() <= 4 * QUAD.max_rotor_thrust
-    assert np.abs(ff[:, 1:]).max() <= SCENARIO.controller.max_tilt
+    np.testing.assert_allclose(reference.state_at(0.0), HOVER_START,
+                               rtol=0, atol=1e-9)
+    at_bat = reference.derivatives(terminal.time)
+    np.testing.assert_allclose(at_bat[0], terminal.position, atol=1e-9)
+    np.testing.assert_allclose(at_bat[1], terminal.racket_velocity,
+                               atol=1e-9)
+    assert terminal.tangential_velocity @ terminal.normal == pytest.approx(
+        0.0, abs=1e-12)
+    assert at_bat[1] @ terminal.normal == pytest.approx(
+        terminal.normal_speed, abs=1e-9)
+
+
+def test_optimal_choice_is_within_the_ranges(plan):
+    """The optimal planner's PlanChoice: a batted flight time on the
+    FLIGHT_TIME_STEP grid of batting.flight_time_range, a segment-two
+    duration on the SEGMENT_TWO_STEP grid of controller.segment_two_range,
+    a start delay on the START_DELAY_STEP grid that leaves segment one at
+    least MIN_SEGMENT_ONE, a segment-two thrust (if set) within the thrust
+    band, and a peak effort in [0, 1]. The reference is built from it:
+    segment two starts at T - duration, segment one after the delay."""
+    terminal, reference, choice = plan
+    assert isinstance(choice, PlanChoice)
+    lo, hi = SCENARIO.batting.flight_time_range
+    assert lo - 1e-9 <= choice.flight_time <= hi + 1e-9
+    assert _on_grid(choice.flight_time, lo, FLIGHT_TIME_STEP)
+    lo, hi = SCENARIO.controller.segment_two_range
+    tau = choice.segment_two_duration
+    assert lo - 1e-9 <= tau <= hi + 1e-9
+    assert _on_grid(tau, lo, SEGMENT_TWO_STEP)
+    assert _on_grid(choice.start_delay, 0.0, START_DELAY_STEP)
+    assert (terminal.time - tau - choice.start_delay
+            >= MIN_SEGMENT_ONE - 1e-9)
+    if choice.segment_two_thrust is not None:
+        low, high = thrust_band(SCENARIO.controller, QUAD)
+        assert low <= choice.segment_two_thrust <= high
+    assert 0.0 <= choice.effort <= 1.0
+    assert segment_two_start(reference) == pytest.approx(
+        terminal.time - tau, abs=1e-12)
+    assert reference.segments[-2].start_time == pytest.approx(
+        choice.start_delay, abs=1e-12)
+
+
+# Plans whose effort is checked against their reference: (scenario, plan
+# time, start state, crossing). The moving start has jerk and snap too.
+_MOVING = np.array([[0.05, 0.1, 0.45], [0.3, 0.4, 0.1], [0.5, 0.8, -0.2],
+                    [1.0, -0.5, 0.3], [-2.0, 3.0, 1.0]])
+_EFFORT_CASES = {
+    "shipped": (SCENARIO, 0.0, HOVER_START, CROSSING),
+    "moving_start": (SCENARIO, 0.2, _MOVING, CROSSING),
+    "one_second_earlier": (SCENARIO, 0.0, HOVER_START, dataclasses.replace(
+        CROSSING, time=CROSSING.time + 1.0)),
+    "paper": (_replace(SCENARIO, controller=dict(reference="paper")), 0.0,
+              HOVER_START, CROSSING),
+    "fixed": (_replace(SCENARIO, controller=dict(planner="fixed")), 0.0,
+              HOVER_START, CROSSING),
+}
+# The planner samples segment one at 16 points; the reference's peak
+# effort between them is a little higher. Over these plans, at 0.1 ms:
+# Measured: 0.021 (fixed), 0.009 (paper), 0.0034 (shipped), 0.0014
+# (moving start), 0.0013 (one second earlier). (Not a bound for every
+# throw: brisker plans, e.g. a target at (3.5, -3, 1) planned at 0.4 s,
+# miss up to 0.12.)
+EFFORT_SAMPLING_EXCESS = 0.03
+
+
+@pytest.mark.parametrize("case", list(_EFFORT_CASES))
+def test_choice_effort_is_the_peak_effort_of_the_reference(case):
+    """choice.effort is the reference's own peak effort: at the planner's
+    sample times (16 across segment one, and segment two) the effort of
+    the returned reference's feed-forward, computed here from the mixer
+    matrix, peaks at exactly choice.effort (1e-9), and it is at most 1.
+    Sampled densely (0.1 ms from the plan's start to T + EXTENSION) the
+    peak is at least that and exceeds it by at most
+    EFFORT_SAMPLING_EXCESS: what 16 samples of a degree-9 segment one miss
+    of its peak."""
+    scenario, time, start, crossing = _EFFORT_CASES[case]
+    terminal, reference, choice = plan_batting(scenario, time=time,
+                                               start=start,
+                                               crossing=crossing)
+    assert choice.effort <= 1.0
+    samples = _efforts(scenario, reference,
+                       _planner_samples(time, terminal, choice))
+    assert samples.max() == pytest.approx(choice.effort, abs=1e-9)
+    dense = _efforts(scenario, reference,
+                     np.arange(time, terminal.time + EXTENSION, 1e-4))
+    assert dense.max() >= choice.effort - 1e-9
+    assert dense.max() <= choice.effort + EFFORT_SAMPLING_EXCESS
+
+
+def test_optimal_is_no_worse_than_fixed(plan):
+    """The optimal planner's candidates include the fixed planner's
+    (batting.flight_time, segment_two_duration, no delay, the variant's
+    own thrust), and it picks within EFFORT_TOLERANCE of its least
+    effort: its choice is at most EFFORT_TOLERANCE above the fixed plan's
+    effort. Here it is well below (measured: 0.31 against 0.89)."""
+    fixed = plan_batting(_replace(SCENARIO, controller=dict(planner="fixed")),
+                         time=0.0, start=HOVER_START, crossing=CROSSING)[2]
+    assert plan[2].effort <= fixed.effort + EFFORT_TOLERANCE
+    assert plan[2].effort < fixed.effort - 0.1
+
+
+def test_fixed_planner_uses_the_scenario_values():
+    """controller.planner "fixed" bats with batting.flight_time (the ball
+    reaches the target in it: 1e-6) and controller.segment_two_duration
+    when that plan is within the limits, with no start delay and the
+    variant's own segment-two thrust; segment two starts at
+    T - segment_two_duration (1e-9)."""
+    scenario = _replace(SCENARIO, controller=dict(planner="fixed"))
+    terminal, reference, choice = plan_batting(
+        scenario, time=0.0, start=HOVER_START, crossing=CROSSING)
+    assert choice.flight_time == SCENARIO.batting.flight_time
+    assert choice.segment_two_duration == pytest.approx(
+        SCENARIO.controller.segment_two_duration, abs=1e-12)
+    assert choice.start_delay == 0.0
+    assert choice.segment_two_thrust is None
+    assert choice.effort <= 1.0
+    landed, _ = propagate(terminal.ball_position,
+                          terminal.ball_velocity_after,
+                          SCENARIO.batting.flight_time, SCENARIO.ball)
+    np.testing.assert_allclose(landed, SCENARIO.batting.target, rtol=0,
+                               atol=1e-6)
+    assert segment_two_start(reference) == pytest.approx(
+        terminal.time - SCENARIO.controller.segment_two_duration, abs=1e-9)
+    assert len(reference.segments) == 2  # no hold
+
+
+def test_fixed_planner_shortens_segment_two_when_needed():
+    """The fixed planner tries segment_two_duration, then shorter ones in
+    SEGMENT_TWO_STEP steps, and takes the first within the limits: with
+    segment_two_duration 0.5 s it takes 0.35 s, because the same plan
+    with segment two of 0.5, 0.45 or 0.4 s (built here with
+    batting_reference) needs more than the limits at the planner's sample
+    times (effort above 1), and 0.35 s does not. With 1.05 s, which
+    leaves segment one less than MIN_SEGMENT_ONE, it still plans, with a
+    shorter segment two."""
+    scenario = _replace(SCENARIO, controller=dict(
+        planner="fixed", segment_two_duration=0.5))
+    terminal, _, choice = plan_batting(scenario, time=0.0,
+                                       start=HOVER_START, crossing=CROSSING)
+    assert choice.segment_two_duration == pytest.approx(0.35, abs=1e-9)
+    assert choice.effort <= 1.0
+    for tau, feasible in ((0.5, False), (0.45, False), (0.4, False),
+                          (0.35, True)):
+        reference = batting_reference(
+            start_time=0.0, start=HOVER_START, terminal=terminal,
+            mass=QUAD.mass, segment_two_duration=tau,
+            variant=SCENARIO.controller.reference, extension=EXTENSION)
+        trial = dataclasses.replace(choice, segment_two_duration=tau)
+        peak = _efforts(scenario, reference,
+                        _planner_samples(0.0, terminal, trial)).max()
+        assert (peak <= 1.0) == feasible, (tau, peak)
+    late = _replace(SCENARIO, controller=dict(planner="fixed",
+                                              segment_two_duration=1.05))
+    assert CROSSING.time - 1.05 < MIN_SEGMENT_ONE
+    shortened = plan_batting(late, time=0.0, start=HOVER_START,
+                             crossing=CROSSING)[2]
+    assert shortened.segment_two_duration < 1.05 - 1e-9
+    assert (CROSSING.time - shortened.segment_two_duration
+            >= MIN_SEGMENT_ONE - 1e-9)
+
+
+def test_start_delay_only_from_rest():
+    """From rest, with time to spare (the shipped throw seen 1 s earlier:
+    2.18 s to the bat), the optimal planner holds before segment one
+    (start_delay > 0: a shorter, later segment one is the calmer one
+    here); the reference rests at the start until then (hover
+    feed-forward) and segment one starts from rest. From the same place
+    moving at 1 mm/s there is no delay (a hold would break the velocity):
+    segment one starts at once from that state (1e-9). The fixed planner
+    never delays."""
+    later = dataclasses.replace(CROSSING, time=CROSSING.time + 1.0)
+    _, reference, choice = plan_batting(SCENARIO, time=0.0,
+                                        start=HOVER_START, crossing=later)
+    assert choice.start_delay > 0.0
+    assert len(reference.segments) == 3
+    assert reference.segments[1].start_time == pytest.approx(
+        choice.start_delay, abs=1e-12)
+    for t in np.linspace(0.0, choice.start_delay, 5):
+        np.testing.assert_allclose(reference.state_at(t), HOVER_START,
+                                   rtol=0, atol=1e-9)
+        np.testing.assert_allclose(reference.feedforward(t),
+                                   HOVER_FEEDFORWARD, rtol=0, atol=1e-9)
+    moving = HOVER_START.copy()
+    moving[1] = [0.001, 0.0, 0.0]
+    _, reference, choice = plan_batting(SCENARIO, time=0.0, start=moving,
+                                        crossing=later)
+    assert choice.start_delay == 0.0
+    assert len(reference.segments) == 2
+    np.testing.assert_allclose(reference.state_at(0.0), moving, rtol=0,
+                               atol=1e-9)
+    fixed = plan_batting(_replace(SCENARIO, controller=dict(planner="fixed")),
+                         time=0.0, start=HOVER_START, crossing=later)[2]
+    assert fixed.start_delay == 0.0
 
 
 def test_crossing_from_prediction_round_trips():
@@ -244,11 +488,17 @@ def test_ball_below_the_plane_moving_down_fails():
 
 def test_late_plan_is_out_of_reach():
     """Planning at 1.0 s (ball state flown on to then) leaves less than
-    the shortest segment one before t1 = T - tau."""
+    MIN_SEGMENT_ONE before t1 even for the shortest segment two: the
+    message gives the time left (T - shortest segment two - 1.0 s)."""
     p, v = propagate(THROW[:3], THROW[3:], 1.0, SCENARIO.ball)
-    with pytest.raises(PlanningFailure, match="out of reach"):
+    crossing = _crossing(np.concatenate([p, v]), 1.0)
+    left = crossing.time - SCENARIO.controller.segment_two_range[0] - 1.0
+    assert left < MIN_SEGMENT_ONE
+    with pytest.raises(PlanningFailure, match=re.escape(
+            f"the batting point is out of reach in the time left "
+            f"({left:.2f} s for segment one, need {MIN_SEGMENT_ONE} s)")):
         plan_batting(SCENARIO, time=1.0, start=HOVER_START,
-                     crossing=_crossing(np.concatenate([p, v]), 1.0))
+                     crossing=crossing)
 
 
 def test_plan_from_a_later_time_keeps_absolute_times(plan):
@@ -256,81 +506,112 @@ def test_plan_from_a_later_time_keeps_absolute_times(plan):
     same batting time (absolute, not relative to the plan): 1e-6 s. The
     same through predict_plane_crossing with its time shifted by 0.3 s."""
     p, v = propagate(THROW[:3], THROW[3:], 0.3, SCENARIO.ball)
-    terminal, reference = plan_batting(
+    terminal, reference, _ = plan_batting(
         SCENARIO, time=0.3, start=HOVER_START,
         crossing=_crossing(np.concatenate([p, v]), 0.3))
     assert terminal.time == pytest.approx(plan[0].time, abs=1e-6)
-    np.testing.assert_allclose(reference.position.value(0.3).ravel(),
+    np.testing.assert_allclose(reference.derivatives(0.3)[0],
                                QUAD.initial_position, atol=1e-12)
     direct = predict_plane_crossing(p, v, SCENARIO.batting.height,
                                     SCENARIO.ball)
-    shifted, _ = plan_batting(
+    shifted, _, _ = plan_batting(
         SCENARIO, time=0.3, start=HOVER_START,
         crossing=dataclasses.replace(direct, time=direct.time + 0.3))
     assert shifted.time == pytest.approx(plan[0].time, abs=1e-6)
 
 
 def test_plan_starts_from_the_given_state(plan):
-    """`start` is (position, velocity, acceleration) at `time`: a plan
-    from a moving, accelerating state starts there (1e-9) and still ends
-    at the same terminal state at T (1e-9)."""
-    start = (np.array([0.05, 0.1, 0.45]), np.array([0.3, 0.4, 0.1]),
-             np.array([0.5, 0.8, -0.2]))
-    terminal, reference = plan_batting(SCENARIO, time=0.2, start=start,
-                                       crossing=_crossing(THROW))
-    assert reference.position.start_time() == pytest.approx(0.2, abs=1e-12)
-    for k, wanted in enumerate(start):
-        np.testing.assert_allclose(reference.position.EvalDerivative(0.2, k)
-                                   .ravel(), wanted, rtol=0, atol=1e-9)
+    """`start` is the full [p, v, a, jerk, snap] at `time`: a plan from a
+    moving, accelerating state starts there to the snap (1e-9), so its
+    feed-forward there is the flat outputs of that state (attitude, rates
+    and angular accelerations: no jump; 1e-9), and it still bats the same
+    ball at the same time, reaching its terminal state at T (1e-9)."""
+    terminal, reference, _ = plan_batting(SCENARIO, time=0.2,
+                                          start=_MOVING, crossing=CROSSING)
+    assert reference.segments[0].start_time == pytest.approx(0.2, abs=1e-12)
+    np.testing.assert_allclose(reference.state_at(0.2), _MOVING, rtol=0,
+                               atol=1e-9)
+    thrust, attitude, rates, accelerations = flat_outputs(
+        _MOVING[2], _MOVING[3], _MOVING[4], QUAD.mass)
+    np.testing.assert_allclose(reference.feedforward(0.2),
+                               [thrust, *attitude, *rates, *accelerations],
+                               rtol=0, atol=1e-9)
     assert terminal.time == plan[0].time
-    np.testing.assert_allclose(reference.position.value(terminal.time)
-                               .ravel(), plan[0].position, atol=1e-9)
-    np.testing.assert_allclose(reference.velocity.value(terminal.time)
-                               .ravel(), plan[0].racket_velocity, atol=1e-9)
+    np.testing.assert_array_equal(terminal.ball_position,
+                                  plan[0].ball_position)
+    at_bat = reference.derivatives(terminal.time)
+    np.testing.assert_allclose(at_bat[0], terminal.position, atol=1e-9)
+    np.testing.assert_allclose(at_bat[1], terminal.racket_velocity,
+                               atol=1e-9)
 
 
-@pytest.mark.parametrize("sections", [
-    dict(controller=dict(max_tilt=0.1)),  # the bat itself needs 0.22 rad
-    dict(batting=dict(target=[10.0, 0.0, 0.6])),  # far: a steep dash
-], ids=["small_max_tilt", "far_target"])
-def test_too_much_tilt_fails(sections):
-    """A task needing more tilt than controller.max_tilt is refused, with
-    the limit named."""
-    with pytest.raises(PlanningFailure, match="tilt.*max_tilt"):
-        plan_batting(_replace(SCENARIO, **sections), time=0.0,
-                     start=HOVER_START, crossing=_crossing(THROW))
+_TILT = (r"the reference needs (\d+\.\d\d) rad of tilt at t = \d+\.\d\d s "
+         r"\(limit controller\.max_tilt = (\d+\.\d\d) rad\)")
+_THRUST = (r"the reference needs \d+\.\d\d N of thrust and rotor thrusts "
+           r"from (-?\d+\.\d\d) to (-?\d+\.\d\d) N at t = \d+\.\d\d s "
+           r"\(band (\d+\.\d\d) to (\d+\.\d\d) N, controller\.thrust_margin\)")
 
 
-def test_too_much_thrust_fails(plan):
-    """The shipped plan peaks above 7 N; with 1.75 N per rotor (7.0 N in
-    all, still above the 6.67 N hover) it is refused for thrust."""
-    _, reference = plan
-    peak = max(reference.feedforward(t)[0]
-               for t in np.arange(0.0, plan[0].time, 0.01))
-    assert HOVER_THRUST < 7.0 < peak
-    scenario = _replace(SCENARIO, quadrotor=dict(max_rotor_thrust=1.75))
-    with pytest.raises(PlanningFailure, match="thrust.*limit 7.00 N"):
+def test_too_much_tilt_fails():
+    """A task needing more tilt than controller.max_tilt (0.1 rad: every
+    batted flight time of the range needs a steeper racket) is refused,
+    with the tilt needed, when, and the limit named: "the reference needs
+    X rad of tilt at t = T s (limit controller.max_tilt = 0.10 rad)",
+    X > 0.10."""
+    scenario = _replace(SCENARIO, controller=dict(max_tilt=0.1))
+    with pytest.raises(PlanningFailure) as failure:
         plan_batting(scenario, time=0.0, start=HOVER_START,
-                     crossing=_crossing(THROW))
+                     crossing=CROSSING)
+    match = re.fullmatch(_TILT, str(failure.value))
+    assert match, str(failure.value)
+    assert match[2] == "0.10"
+    assert float(match[1]) > 0.1
 
 
-def test_check_feasible_hover_passes_and_heavy_hover_fails():
-    """Hover thrust is within four rotors' limit; the same hover for a
-    quadrotor too heavy for its rotors is not."""
-    ref = hover_reference(QUAD.initial_position, 0.0, QUAD.mass)
-    check_feasible(ref, SCENARIO, 0.0, 1.0)
-    heavy = 4 * QUAD.max_rotor_thrust / GRAVITY * 1.01
-    with pytest.raises(PlanningFailure, match="thrust"):
-        check_feasible(hover_reference(QUAD.initial_position, 0.0, heavy),
-                       SCENARIO, 0.0, 1.0)
+def test_too_much_thrust_fails():
+    """With 2.0 N rotors (hover needs 1.67 N each; the band is 0.10 to
+    1.90 N, thrust_margin 0.05 of the range kept free at each end) the
+    throw is refused for thrust: "the reference needs U N of thrust and
+    rotor thrusts from a to b N at t = T s (band lo to hi N,
+    controller.thrust_margin)", with a rotor thrust outside the band."""
+    scenario = _resolved(quadrotor=dict(max_rotor_thrust=2.0))
+    with pytest.raises(PlanningFailure) as failure:
+        plan_batting(scenario, time=0.0, start=HOVER_START,
+                     crossing=CROSSING)
+    match = re.fullmatch(_THRUST, str(failure.value))
+    assert match, str(failure.value)
+    low, high, band_low, band_high = (float(x) for x in match.groups())
+    assert (band_low, band_high) == (0.10, 1.90)
+    assert low < band_low or high > band_high
+
+
+@pytest.mark.parametrize("sections, tail", [
+    (dict(batting=dict(target=[1000.0, 0.0, 0.6])), "in 0.500 to 1.100 s"),
+    (dict(batting=dict(target=[1000.0, 0.0, 0.6]),
+          controller=dict(planner="fixed")), "in 0.800 s"),
+    (dict(batting=dict(apex_height=0.001)), "as low as 0.001 m above the "
+     "batting point"),
+], ids=["optimal", "fixed", "apex"])
+def test_unreachable_target_fails(sections, tail):
+    """A target no batted ball reaches (1 km away: every flight time of
+    the range, or the fixed one, needs more than the shooting's speed
+    limit; an apex lower than the target needs) is refused with "the
+    target cannot be reached: ...", the shooting's reason."""
+    with pytest.raises(PlanningFailure) as failure:
+        plan_batting(_replace(SCENARIO, **sections), time=0.0,
+                     start=HOVER_START, crossing=CROSSING)
+    message = str(failure.value)
+    assert message.startswith("the target cannot be reached: ")
+    assert message.endswith(tail)
 
 
 # --- BattingPlanner: structure -----------------------------------------------
 
 def test_ports_and_state():
     """Inputs quadrotor_state (12), ball_estimate (13) and prediction (10);
-    outputs reference (8), feedforward (3), time_to_go (1) and
-    desired_state (8); one abstract state and nothing else."""
+    outputs reference (8), feedforward (FEEDFORWARD_SIZE = 7), time_to_go
+    (1), desired_state (8) and trajectory (abstract: the current
+    Reference itself); one abstract state and nothing else."""
     planner, context = _planner()
     assert [planner.get_input_port(i).get_name()
             for i in range(planner.num_input_ports())] == \
@@ -340,11 +621,15 @@ def test_ports_and_state():
     assert planner.GetInputPort("prediction").size() == PREDICTION_SIZE == 10
     assert [planner.get_output_port(i).get_name()
             for i in range(planner.num_output_ports())] == \
-        ["reference", "feedforward", "time_to_go", "desired_state"]
+        ["reference", "feedforward", "time_to_go", "desired_state",
+         "trajectory"]
     assert planner.GetOutputPort("reference").size() == 8
-    assert planner.GetOutputPort("feedforward").size() == 3
+    assert planner.GetOutputPort("feedforward").size() == FEEDFORWARD_SIZE \
+        == 7
     assert planner.GetOutputPort("time_to_go").size() == 1
     assert planner.GetOutputPort("desired_state").size() == 8
+    assert planner.GetOutputPort("trajectory").Eval(context) is \
+        planner.planner_state(context).reference
     assert context.num_abstract_states() == 1
     assert context.num_discrete_state_groups() == 0
     assert context.num_continuous_states() == 0
@@ -364,8 +649,9 @@ def test_before_any_tick_it_hovers(preview):
 
 def test_first_tick_commits_the_plan(plan, attempts):
     """A short run from t = 0 (ticks at 0, 0.02, 0.04): the tick at 0 plans
-    (once) and commits; the reference and time to go then follow the
-    plan, and an unchanged prediction makes no replan."""
+    (once, from the hover reference's state) and commits the plan and its
+    choice; the reference, trajectory, feed-forward and time to go then
+    follow the plan, and an unchanged prediction makes no replan."""
     planner, context = _planner()
     _advance(planner, context, 0.0, 0.05)
     state = planner.planner_state(context)
@@ -375,47 +661,92 @@ def test_first_tick_commits_the_plan(plan, attempts):
     assert state.failure is None and state.return_time is None
     assert attempts == [(0.0, None)]
     assert state.terminal.time == pytest.approx(plan[0].time, abs=1e-12)
+    assert state.choice == plan[2]
     t = context.get_time()
     assert planner.GetOutputPort("time_to_go").Eval(context)[0] == \
         pytest.approx(state.terminal.time - t, abs=1e-12)
+    for name in ("reference", "desired_state"):
+        np.testing.assert_allclose(
+            planner.GetOutputPort(name).Eval(context),
+            plan[1].output_vector(t), atol=1e-12)
     np.testing.assert_allclose(
-        planner.GetOutputPort("reference").Eval(context),
-        plan[1].output_vector(t), atol=1e-12)
-    np.testing.assert_allclose(
-        planner.GetOutputPort("desired_state").Eval(context),
-        plan[1].output_vector(t), atol=1e-12)
+        planner.GetOutputPort("feedforward").Eval(context),
+        plan[1].feedforward(t), atol=1e-12)
+    assert planner.GetOutputPort("trajectory").Eval(context) is \
+        state.reference
 
 
-def test_feedforward_is_taken_lead_ahead():
-    """feedforward = reference.feedforward(t + feedforward_lead), the lead
-    resolved to 1/attitude_kp (0.05 s) by default; the lead matters here
-    (segment one's thrust changes by more than 1 mN over it)."""
-    lead = SCENARIO.controller.feedforward_lead
-    assert lead == pytest.approx(1.0 / SCENARIO.controller.attitude_kp)
-    assert lead == pytest.approx(0.05)
+def test_first_plan_starts_from_the_hover_reference_not_the_quadrotor(
+        plan):
+    """The first plan starts from the hover reference's state (at rest at
+    the initial position), whatever the estimated quadrotor state: with
+    the quadrotor 10 cm off and drifting, the committed plan is the one
+    from HOVER_START (its reference at rest there at t = 0, 1e-9), so the
+    reference and its feed-forward do not jump when batting begins."""
+    drifting = HOVER_STATE.copy()
+    drifting[:3] += [0.1, -0.05, 0.03]
+    drifting[6:9] = [0.2, 0.1, -0.1]
+    planner, context = _planner(quadrotor_state=drifting)
+    _advance(planner, context, 0.0, 0.01)
+    state = planner.planner_state(context)
+    assert state.phase == BATTING and state.plan_time == 0.0
+    np.testing.assert_allclose(state.reference.state_at(0.0), HOVER_START,
+                               rtol=0, atol=1e-9)
+    np.testing.assert_allclose(state.reference.feedforward(0.0),
+                               HOVER_FEEDFORWARD, rtol=0, atol=1e-9)
+    assert state.choice == plan[2]
+
+
+def test_feedforward_is_the_flat_feedforward_now():
+    """With the default feedforward "flatness" there is no lead
+    (feedforward_lead resolves to 0): the feedforward output is the
+    reference's full feed-forward now, thrust, attitude, Euler-angle
+    rates and accelerations (exactly), and mid segment one the rates and
+    accelerations are not zero."""
+    assert SCENARIO.controller.feedforward == "flatness"
+    assert SCENARIO.controller.feedforward_lead == 0.0
     planner, context = _planner()
     _advance(planner, context, 0.0, 0.3)
     t = context.get_time()
     reference = planner.planner_state(context).reference
     got = planner.GetOutputPort("feedforward").Eval(context)
-    np.testing.assert_allclose(got, reference.feedforward(t + lead),
+    np.testing.assert_array_equal(got, reference.feedforward(t))
+    assert np.abs(got[3:]).max() > 0.1
+
+
+def test_feedforward_is_taken_lead_ahead():
+    """With feedforward "lead" the lead resolves to 1/attitude_kp
+    (0.05 s), and the feed-forward thrust and attitude are the
+    reference's at t + feedforward_lead; the lead matters here (they move
+    by more than 1e-3 over it)."""
+    scenario = _resolved(controller=dict(feedforward="lead"))
+    lead = scenario.controller.feedforward_lead
+    assert lead == pytest.approx(1.0 / scenario.controller.attitude_kp)
+    assert lead == pytest.approx(0.05)
+    planner, context = _planner(scenario)
+    _advance(planner, context, 0.0, 0.3)
+    t = context.get_time()
+    reference = planner.planner_state(context).reference
+    got = planner.GetOutputPort("feedforward").Eval(context)
+    np.testing.assert_allclose(got[:3], reference.feedforward(t + lead)[:3],
                                rtol=0, atol=1e-12)
-    assert np.abs(got - reference.feedforward(t)).max() > 1e-3
+    assert np.abs(got[:3] - reference.feedforward(t)[:3]).max() > 1e-3
 
 
 def test_feedforward_without_lead():
-    """With the paper preset (no lead) the feed-forward is the current
-    value of the reference."""
-    scenario = resolve(_replace(load_scenario(),
-                                controller=dict(preset="paper")))
+    """With the paper preset (feedforward "lead", no lead) the
+    feed-forward thrust and attitude are the current values of the
+    reference."""
+    scenario = _resolved(controller=dict(preset="paper"))
+    assert scenario.controller.feedforward == "lead"
     assert scenario.controller.feedforward_lead == 0.0
     planner, context = _planner(scenario)
     _advance(planner, context, 0.0, 0.3)
     t = context.get_time()
     reference = planner.planner_state(context).reference
     np.testing.assert_allclose(
-        planner.GetOutputPort("feedforward").Eval(context),
-        reference.feedforward(t), rtol=0, atol=1e-12)
+        planner.GetOutputPort("feedforward").Eval(context)[:3],
+        reference.feedforward(t)[:3], rtol=0, atol=1e-12)
 
 
 def test_infeasible_task_keeps_hovering(attempts):
@@ -501,7 +832,8 @@ def test_invalid_prediction_fails_and_retries_after_the_period(attempts):
 
 def test_preview_shifts_reference_feedforward_and_time_to_go():
     """With preview p the planner commits the same plan as without
-    (planned at t from the quadrotor's state), but reference, feedforward
+    (planned at t from the hover reference's state), but reference,
+    feedforward
     and time_to_go are those of the planner without preview p s later:
     the reference at t + p, the feed-forward at t + p + lead, time to go
     T - t - p; desired_state stays the reference at t. Same arithmetic,
@@ -517,7 +849,8 @@ def test_preview_shifts_reference_feedforward_and_time_to_go():
     terminal, reference = state.terminal, state.reference
     plain_state = plain.planner_state(plain_context)
     assert terminal.time == plain_state.terminal.time
-    for t in (0.05, 0.3, 0.6, terminal.time - TAU, terminal.time - 0.01):
+    for t in (0.05, 0.3, 0.6, segment_two_start(reference),
+              terminal.time - 0.01):
         got = _outputs(shifted, shifted_context, t)
         now = _outputs(plain, plain_context, t)
         later = _outputs(plain, plain_context, t + PREVIEW)
@@ -600,10 +933,10 @@ def test_moved_prediction_replans_continuously(offset, delay, attempts):
     each component less) or a batting time moved by more than REPLAN_TIME
     between two looks at the prediction makes a new plan at the next look
     (REPLAN_PERIOD after the last one, not the next tick), for the moved
-    crossing,
-    starting at t + preview from the old reference's position, velocity
-    and acceleration there (1e-9: the reference stays smooth), and
-    reaching the new terminal state. The outputs follow the new plan."""
+    crossing, starting at t + preview from the old reference's state there
+    (position to snap, 1e-9: the reference stays smooth, and so does its
+    feed-forward, attitude, rates and angular accelerations), and reaching
+    the new terminal state. The outputs follow the new plan."""
     assert np.all(np.abs(DIAGONAL) < REPLAN_DISTANCE)
     assert np.linalg.norm(DIAGONAL) > REPLAN_DISTANCE
     moved = _moved(PREDICTION, offset, delay)
@@ -624,29 +957,21 @@ def test_moved_prediction_replans_continuously(offset, delay, attempts):
     np.testing.assert_array_equal(terminal.ball_position, crossing.position)
     np.testing.assert_array_equal(terminal.ball_velocity_before,
                                   crossing.velocity)
-    assert new.position.start_time() == pytest.approx(start, abs=1e-12)
-    for k in (0, 1, 2):
-        np.testing.assert_allclose(
-            new.position.EvalDerivative(start, k).ravel(),
-            old.position.EvalDerivative(start, k).ravel(), rtol=0,
-            atol=1e-9)
-    np.testing.assert_allclose(new.velocity.value(start).ravel(),
-                               old.velocity.value(start).ravel(), rtol=0,
+    assert new.segments[0].start_time == pytest.approx(start, abs=1e-12)
+    np.testing.assert_allclose(new.state_at(start), old.state_at(start),
+                               rtol=0, atol=1e-9)
+    np.testing.assert_allclose(new.feedforward(start),
+                               old.feedforward(start), rtol=0, atol=1e-9)
+    at_bat = new.derivatives(terminal.time)
+    np.testing.assert_allclose(at_bat[0], terminal.position, rtol=0,
                                atol=1e-9)
-    np.testing.assert_allclose(new.acceleration_at(start),
-                               old.acceleration_at(start), rtol=0,
+    np.testing.assert_allclose(at_bat[1], terminal.racket_velocity, rtol=0,
                                atol=1e-9)
-    np.testing.assert_allclose(new.position.value(terminal.time).ravel(),
-                               terminal.position, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(new.velocity.value(terminal.time).ravel(),
-                               terminal.racket_velocity, rtol=0, atol=1e-9)
     # It is the plan made from there, and it differs from the old one.
-    expected_terminal, expected = plan_batting(
-        SCENARIO, time=start, crossing=crossing,
-        start=(old.position.value(start).ravel(),
-               old.velocity.value(start).ravel(),
-               old.acceleration_at(start)))
+    expected_terminal, expected, choice = plan_batting(
+        SCENARIO, time=start, crossing=crossing, start=old.state_at(start))
     assert expected_terminal.time == terminal.time
+    assert state.choice == choice
     for t in (start, 0.5, terminal.time):
         np.testing.assert_allclose(new.output_vector(t),
                                    expected.output_vector(t), rtol=0,
@@ -694,11 +1019,10 @@ def _cutoff_context(prediction, preview):
     """A planner batting with the plan made at 0 from PREDICTION (the
     replan clock at 0, long due), that sees `prediction`."""
     planner, context = _planner(prediction=prediction, preview=preview)
-    terminal, reference = plan_batting(SCENARIO, time=0.0,
-                                       start=HOVER_START,
-                                       crossing=_crossing(THROW))
+    terminal, reference, choice = plan_batting(
+        SCENARIO, time=0.0, start=HOVER_START, crossing=CROSSING)
     state = PlannerState(BATTING, reference, terminal=terminal,
-                         plan_time=0.0, replan_time=0.0)
+                         plan_time=0.0, replan_time=0.0, choice=choice)
     context.SetAbstractState(0, state)
     return planner, context, state
 
@@ -706,14 +1030,15 @@ def _cutoff_context(prediction, preview):
 @pytest.mark.parametrize("preview", [0.0, PREVIEW])
 def test_no_replan_after_the_cutoff(preview, attempts):
     """A new plan would start at t + preview; once that is later than
-    T - tau - REPLAN_CUTOFF (REPLAN_CUTOFF s before segment two) the
+    t1 - REPLAN_CUTOFF (REPLAN_CUTOFF s before segment two) the
     planner no longer replans, however far the prediction moved and
     however long it has been since the last plan: no attempt from the
     first such tick to T. The last tick before the cutoff still replans."""
     moved = _moved(PREDICTION, 4 * DIAGONAL)
     planner, context, state = _cutoff_context(moved, preview)
-    t1 = state.reference.position.get_segment_times()[1]  # segment two
-    assert t1 == pytest.approx(state.terminal.time - TAU, abs=1e-12)
+    t1 = segment_two_start(state.reference)
+    assert t1 == pytest.approx(
+        state.terminal.time - state.choice.segment_two_duration, abs=1e-12)
     cutoff = t1 - REPLAN_CUTOFF
     last = np.floor((cutoff - preview) / PERIOD) * PERIOD  # last tick before
     assert last + preview <= cutoff < last + PERIOD + preview
@@ -736,7 +1061,8 @@ def test_replans_at_most_every_period(attempts):
     """A prediction that drifts at every tick (by 4 mm, over REPLAN_DISTANCE
     within two ticks) is replanned for exactly every REPLAN_PERIOD, at the
     ticks REPLAN_PERIOD after the last look at it (here the last plan),
-    never in between; each new plan continues the last one (1e-9)."""
+    never in between; each new plan continues the last one to the snap
+    (1e-9)."""
     ticks_per_period = int(round(REPLAN_PERIOD / PERIOD))
     planner, context = _planner(preview=PREVIEW)
     _advance(planner, context, 0.0, 0.5 * PERIOD)
@@ -750,8 +1076,7 @@ def test_replans_at_most_every_period(attempts):
         if state is not history[-1]:
             history.append(state)
     assert 4 * REPLAN_PERIOD + PREVIEW < (
-        history[0].reference.position.get_segment_times()[1]
-        - REPLAN_CUTOFF)
+        segment_two_start(history[0].reference) - REPLAN_CUTOFF)
     times = [s.replan_time for s in history]
     assert times == pytest.approx(
         [j * REPLAN_PERIOD for j in range(5)], abs=1e-9)
@@ -762,11 +1087,9 @@ def test_replans_at_most_every_period(attempts):
         abs=1e-9)
     for previous, state in zip(history, history[1:]):
         start = state.replan_time + PREVIEW
-        for k in (0, 1, 2):
-            np.testing.assert_allclose(
-                state.reference.position.EvalDerivative(start, k).ravel(),
-                previous.reference.position.EvalDerivative(start, k).ravel(),
-                rtol=0, atol=1e-9)
+        np.testing.assert_allclose(state.reference.state_at(start),
+                                   previous.reference.state_at(start),
+                                   rtol=0, atol=1e-9)
         ticks = int(round(state.replan_time / PERIOD))
         np.testing.assert_allclose(state.terminal.ball_position,
                                    PREDICTION[PREDICTION_POSITION]
@@ -801,7 +1124,10 @@ def test_prediction_is_evaluated_at_most_once_per_period():
     prediction drifts at every tick, by 3 mm per REPLAN_PERIOD, so every
     other look replans (6 mm > REPLAN_DISTANCE) and the others do not;
     each look sets check_time to its tick. Counted at the source of the
-    port, with the diagram's caching disabled."""
+    port, with the diagram's caching disabled. The fixed planner keeps
+    segment two's length across these replans, so the cutoff stays put
+    (the optimal one may choose another, moving the cutoff with it)."""
+    scenario = _replace(SCENARIO, controller=dict(planner="fixed"))
     ticks_per_period = int(round(REPLAN_PERIOD / PERIOD))
     step = np.array([0.6e-3, 0.0, 0.0])  # m per tick
     assert ticks_per_period * np.linalg.norm(step) < REPLAN_DISTANCE
@@ -809,7 +1135,7 @@ def test_prediction_is_evaluated_at_most_once_per_period():
     source = _CountingPrediction(
         lambda t: _moved(PREDICTION, round(t / PERIOD) * step))
     builder = DiagramBuilder()
-    planner = builder.AddSystem(BattingPlanner(SCENARIO, preview=PREVIEW))
+    planner = builder.AddSystem(BattingPlanner(scenario, preview=PREVIEW))
     builder.AddSystem(source)
     builder.Connect(source.get_output_port(), planner.prediction_port)
     for port, value in ((planner.quadrotor_state_port, HOVER_STATE),
@@ -860,12 +1186,13 @@ def test_prediction_is_evaluated_at_most_once_per_period():
     # plan's start: out of reach whatever the segments.
     (_moved(PREDICTION, delay=REPLAN_TICK + PREVIEW + 0.5 * MIN_SEGMENT_ONE
             - PREDICTION[PREDICTION_TIME]), "out of reach"),
-    (_moved(PREDICTION, [10.0, 0.0, 0.0]), "tilt"),  # a 10 m dash
+    # A 10 m dash: beyond the thrust band or the tilt limit.
+    (_moved(PREDICTION, [10.0, 0.0, 0.0]), "the reference needs"),
     (np.zeros(PREDICTION_SIZE), None),
-], ids=["out_of_reach", "too_much_tilt", "invalid_prediction"])
+], ids=["out_of_reach", "too_far", "invalid_prediction"])
 def test_failing_replan_keeps_the_old_plan(prediction, message, attempts):
-    """A moved prediction whose new plan fails (out of reach, too much
-    tilt), or a prediction gone invalid, leaves the planner state as it
+    """A moved prediction whose new plan fails (out of reach, beyond the
+    limits), or a prediction gone invalid, leaves the planner state as it
     was but for the time of the look (check_time): the old plan, no replan
     counted, replan_time unchanged, no failure recorded; the outputs follow
     the old plan. A feasible move afterwards is replanned at the next look,
@@ -912,19 +1239,19 @@ def _batting_context(plan, quadrotor_state, ball_state, scenario=SCENARIO,
                      estimate=None):
     """A planner whose context is already batting with `plan` (made at 0),
     its prediction still the one planned from."""
-    terminal, reference = plan
+    terminal, reference, choice = plan
     planner, context = _planner(scenario, quadrotor_state, ball_state,
                                 estimate=estimate, prediction=PREDICTION)
     context.SetAbstractState(0, PlannerState(
         BATTING, reference, terminal=terminal, plan_time=0.0,
-        replan_time=0.0))
+        replan_time=0.0, choice=choice))
     return planner, context
 
 
 def _at_bat(plan):
     """Quadrotor at the terminal state; ball just batted, rising beside
     it."""
-    terminal, _ = plan
+    terminal = plan[0]
     q = np.concatenate([terminal.position, [terminal.phi, terminal.theta, 0],
                         terminal.racket_velocity, np.zeros(3)])
     ball = np.concatenate([terminal.ball_position + [0, 0, 0.02],
@@ -936,28 +1263,26 @@ def _at_bat(plan):
 
 def test_rising_ball_near_the_bat_starts_the_return(plan):
     """After t1 = T - tau a rising ball within BAT_RANGE is the bat: the
-    next tick (1.10 s) switches to the return, which starts at the
-    quadrotor's state and ends at rest at home return_duration later."""
+    next tick (1.10 s) switches to the return, which starts from the
+    batting reference's state then (position to snap, 1e-9; not the
+    quadrotor's, which is elsewhere here) and ends at rest at home
+    return_duration later."""
     q, ball = _at_bat(plan)
     planner, context = _batting_context(plan, q, ball)
-    assert plan[0].time - TAU < 1.10 < plan[0].time
+    assert segment_two_start(plan[1]) < 1.10 < plan[0].time
     _advance(planner, context, 1.095, 1.105)
     state = planner.planner_state(context)
     assert state.phase == RETURNING
     assert state.return_time == pytest.approx(1.10, abs=1e-9)
     ref = state.reference
-    np.testing.assert_allclose(ref.position.value(state.return_time).ravel(),
-                               q[:3], atol=1e-12)
-    np.testing.assert_allclose(ref.velocity.value(state.return_time).ravel(),
-                               q[6:9], atol=1e-12)
-    # ... with the batting reference's acceleration then (1e-9).
-    np.testing.assert_allclose(ref.acceleration_at(state.return_time),
-                               plan[1].acceleration_at(state.return_time),
-                               rtol=0, atol=1e-9)
+    np.testing.assert_allclose(ref.state_at(state.return_time),
+                               plan[1].state_at(state.return_time), rtol=0,
+                               atol=1e-9)
+    assert np.linalg.norm(ref.state_at(state.return_time)[0] - q[:3]) > 1e-3
     end = state.return_time + SCENARIO.controller.return_duration
-    np.testing.assert_allclose(ref.position.value(end).ravel(),
-                               QUAD.home_position, atol=1e-9)
-    np.testing.assert_allclose(ref.velocity.value(end + 0.5).ravel(), 0.0,
+    np.testing.assert_allclose(ref.derivatives(end)[0], QUAD.home_position,
+                               atol=1e-9)
+    np.testing.assert_allclose(ref.derivatives(end + 0.5)[1:], 0.0,
                                atol=1e-12)
     assert planner.GetOutputPort("time_to_go").Eval(context)[0] == -1.0
     np.testing.assert_allclose(
@@ -997,7 +1322,7 @@ def test_rising_ball_far_away_or_early_is_no_bat(plan):
     assert planner.planner_state(context).phase == BATTING
 
     assert 1.145 < plan[0].time  # all before the batting time
-    early = plan[0].time - TAU - 0.1
+    early = segment_two_start(plan[1]) - 0.1
     planner, context = _batting_context(plan, q, ball)
     _advance(planner, context, early - 0.05, early)
     assert planner.planner_state(context).phase == BATTING
@@ -1011,19 +1336,19 @@ def _ticks_after(time):
     return tick
 
 
-def _assert_returning_from(planner, context, tick, q):
-    """The planner switched to the return at `tick`, from state `q`."""
+def _assert_returning_from(planner, context, tick, plan):
+    """The planner switched to the return at `tick`, from the state of the
+    plan's batting reference then (position to snap, 1e-9), to home."""
     state = planner.planner_state(context)
     assert state.phase == RETURNING
     assert state.return_time == pytest.approx(tick, abs=1e-9)
     ref = state.reference
-    np.testing.assert_allclose(ref.position.value(state.return_time).ravel(),
-                               q[:3], atol=1e-12)
-    np.testing.assert_allclose(ref.velocity.value(state.return_time).ravel(),
-                               q[6:9], atol=1e-12)
+    np.testing.assert_allclose(ref.state_at(state.return_time),
+                               plan[1].state_at(state.return_time), rtol=0,
+                               atol=1e-9)
     end = state.return_time + SCENARIO.controller.return_duration
-    np.testing.assert_allclose(ref.position.value(end).ravel(),
-                               QUAD.home_position, atol=1e-9)
+    np.testing.assert_allclose(ref.derivatives(end)[0], QUAD.home_position,
+                               atol=1e-9)
     assert planner.GetOutputPort("time_to_go").Eval(context)[0] == -1.0
 
 
@@ -1052,9 +1377,9 @@ def test_past_the_batting_time_the_return_starts_unless_the_ball_is_coming(
     """No bat seen, and past T the ball is not (validly) seen coming down
     above the quadrotor: below it, lost, or rising far away. The planner
     keeps batting through the last tick before T and starts the return
-    at the first tick after T (not after T + EXTENSION), from the
-    quadrotor's state."""
-    terminal, _ = plan
+    at the first tick after T (not after T + EXTENSION), from the batting
+    reference's state."""
+    terminal = plan[0]
     q, _ = _at_bat(plan)
     state, valid = _NOT_COMING[ball](q)
     assert valid or state[5] < 0 and state[2] > q[2]
@@ -1065,7 +1390,7 @@ def test_past_the_batting_time_the_return_starts_unless_the_ball_is_coming(
     _advance(planner, context, tick - 3.5 * PERIOD, tick - 0.5 * PERIOD)
     assert planner.planner_state(context).phase == BATTING
     _advance(planner, context, tick - 0.5 * PERIOD, tick + 0.5 * PERIOD)
-    _assert_returning_from(planner, context, tick, q)
+    _assert_returning_from(planner, context, tick, plan)
 
 
 @pytest.mark.parametrize("offset", [[0.5, 0.0, 0.4], [0.0, 0.0, 0.1]],
@@ -1075,7 +1400,7 @@ def test_a_late_ball_coming_down_above_delays_the_return(plan, offset):
     far, or already within BAT_RANGE but not yet rising) keeps the planner
     batting past T, through the last tick before T + EXTENSION; it
     returns at the first tick after T + EXTENSION at the latest."""
-    terminal, _ = plan
+    terminal = plan[0]
     q, _ = _at_bat(plan)
     planner, context = _batting_context(plan, q, _coming(q, offset))
     last = _ticks_after(terminal.time + EXTENSION)
@@ -1084,7 +1409,7 @@ def test_a_late_ball_coming_down_above_delays_the_return(plan, offset):
     state = planner.planner_state(context)
     assert state.phase == BATTING and state.return_time is None
     _advance(planner, context, last - 0.5 * PERIOD, last + 0.5 * PERIOD)
-    _assert_returning_from(planner, context, last, q)
+    _assert_returning_from(planner, context, last, plan)
 
 
 @pytest.mark.parametrize("then", ["below", "batted", "invalid"])
@@ -1094,7 +1419,7 @@ def test_a_late_ball_returns_when_it_passes_is_batted_or_is_lost(plan, then):
     (rising within BAT_RANGE), or its estimate turns invalid: the return
     starts at exactly that tick (here the third after T, before T +
     EXTENSION)."""
-    terminal, _ = plan
+    terminal = plan[0]
     q, batted = _at_bat(plan)
     coming = _coming(q, [0.0, 0.0, 0.2])
     planner, context = _batting_context(plan, q, coming)
@@ -1110,20 +1435,20 @@ def test_a_late_ball_returns_when_it_passes_is_batted_or_is_lost(plan, then):
     }[then]
     planner.ball_estimate_port.FixValue(context, estimate)
     _advance(planner, context, tick - 0.5 * PERIOD, tick + 0.5 * PERIOD)
-    _assert_returning_from(planner, context, tick, q)
+    _assert_returning_from(planner, context, tick, plan)
 
 
 def test_before_the_batting_time_only_the_bat_starts_the_return(plan):
     """Before T, none of the past-T triggers counts: a ball below the
     quadrotor, an invalid estimate, a ball rising far away leave the
     planner batting through the last tick before T."""
-    terminal, _ = plan
+    terminal = plan[0]
     q, _ = _at_bat(plan)
     tick = _ticks_after(terminal.time)
     for ball, make in _NOT_COMING.items():
         state, valid = make(q)
         planner, context = _batting_context(
             plan, q, state, estimate=_estimate(state, valid=valid))
-        _advance(planner, context, terminal.time - TAU + 0.005,
+        _advance(planner, context, segment_two_start(plan[1]) + 0.005,
                  tick - 0.5 * PERIOD)
         assert planner.planner_state(context).phase == BATTING, ball

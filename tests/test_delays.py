@@ -47,6 +47,7 @@ from pydrake.systems.primitives import (
 )
 from pydrake.trajectories import PiecewisePolynomial
 
+from quadbat_drake.control.attitude_stabilizer import COMMAND_SIZE
 from quadbat_drake.scenario import (
     GRAVITY,
     ScenarioError,
@@ -71,7 +72,10 @@ from quadbat_drake.simulation import (
 )
 
 SCENARIO = resolve(load_scenario())
-HOVER = np.array([SCENARIO.quadrotor.mass * GRAVITY, 0.0, 0.0])
+# [U1, phi_d, theta_d, phi_dot_d, theta_dot_d, phi_ddot_d, theta_ddot_d]:
+# m g and no attitude, rate or acceleration.
+HOVER = np.array([SCENARIO.quadrotor.mass * GRAVITY, 0.0, 0.0, 0.0, 0.0,
+                  0.0, 0.0])
 STABILIZER_PERIOD = 1 / SCENARIO.controller.stabilizer_rate  # 2 ms
 FRAME = 1 / SCENARIO.mocap.rate  # 5 ms
 
@@ -127,7 +131,8 @@ def test_smith_delay_is_the_transport_delay():
 def test_radio_link_block(link_delay):
     """The radio link exists whenever link.delay > 0 (also with no step
     at 0.004 s) and feeds the stabiliser; without it the LQR does. Period
-    1/stabilizer_rate, offset 0, link_delay_steps + 1 entries of 3."""
+    1/stabilizer_rate, offset 0, link_delay_steps + 1 entries of the
+    7-long command."""
     scenario = _with(SCENARIO, "link", delay=link_delay)
     diagram = make_batting_diagram(scenario)
     connections = _connections(diagram)
@@ -143,10 +148,12 @@ def test_radio_link_block(link_delay):
     assert event.period_sec() == pytest.approx(STABILIZER_PERIOD,
                                                rel=1e-12)
     assert event.offset_sec() == 0.0
-    assert link.get_input_port().size() == 3
+    assert COMMAND_SIZE == 7
+    assert link.get_input_port().size() == COMMAND_SIZE
+    assert link.get_output_port().size() == COMMAND_SIZE
     state = link.GetMyContextFromRoot(diagram.CreateDefaultContext()) \
         .get_discrete_state(0)
-    assert state.size() == (link_delay_steps(scenario) + 1) * 3
+    assert state.size() == (link_delay_steps(scenario) + 1) * COMMAND_SIZE
 
 
 @pytest.mark.parametrize("latency", [0.005, 0.01, 0.015])
@@ -216,21 +223,43 @@ def test_delays_too_short_for_the_sampling_are_refused(yaml, key, words):
         _with(load_scenario(), section, **{field: value})
 
 
-@pytest.mark.parametrize("yaml", [
-    "link:\n  delay: 0\n", "link:\n  delay: 0.004\n",
-    "mocap:\n  latency: 0.005\n"])
-def test_the_shortest_delays_are_accepted(yaml):
-    """No link (0), two stabiliser samples and one frame are fine."""
-    scenario_from_yaml(yaml)
+@pytest.mark.parametrize("yaml, key, value, lines", [
+    ("link:\n  delay: 0\n", "link.delay", 0.0, None),
+    ("link:\n  delay: 0.004\n", "link.delay", 0.004, 0),
+    ("mocap:\n  latency: 0.005\n", "mocap.latency", 0.005, 1),
+], ids=["no_link", "link_two_samples", "mocap_one_frame"])
+def test_the_shortest_delays_are_accepted(yaml, key, value, lines):
+    """No link (0), two stabiliser samples and one frame are fine: the
+    scenario keeps the value, and the diagram built from it has no radio
+    link at 0, a link of 0 steps (a hold, 1 buffered command) at 0.004 s,
+    and one mocap frame of latency (a 0-step pose line, no point line)."""
+    scenario = scenario_from_yaml(yaml)
+    section, field = key.split(".")
+    assert getattr(getattr(scenario, section), field) == value
+    diagram = make_batting_diagram(resolve(scenario))
+    context = diagram.CreateDefaultContext()
+    if key == "link.delay":
+        assert diagram.HasSubsystemNamed("radio_link") == (lines is not None)
+        if lines is not None:
+            assert link_delay_steps(scenario) == lines
+            link = diagram.GetSubsystemByName("radio_link")
+            assert link.GetMyContextFromRoot(context).get_discrete_state(
+                0).size() == (lines + 1) * COMMAND_SIZE
+    else:
+        assert mocap_latency_frames(scenario) == lines
+        pose = diagram.GetSubsystemByName("mocap_latency_pose")
+        assert pose.GetMyContextFromRoot(context).get_discrete_state(
+            0).size() == lines * POSE_SIZE
+        assert not diagram.HasSubsystemNamed("mocap_latency_points")
 
 
 # --- a delay alone -----------------------------------------------------------
 
 @pytest.mark.parametrize("period, steps, size", [
-    # The radio link (3 commands) at 0.03 s, 0.02 s and 0.004 s.
-    (STABILIZER_PERIOD, 13, 3),
-    (STABILIZER_PERIOD, 8, 3),
-    (STABILIZER_PERIOD, 0, 3),
+    # The radio link (the 7-long command) at 0.03 s, 0.02 s and 0.004 s.
+    (STABILIZER_PERIOD, 13, 7),
+    (STABILIZER_PERIOD, 8, 7),
+    (STABILIZER_PERIOD, 0, 7),
     # The mocap pose at 5 ms, 10 ms and 15 ms.
     (FRAME, 0, POSE_SIZE),
     (FRAME, 1, POSE_SIZE),
@@ -619,21 +648,22 @@ def test_set_initial_conditions_fills_the_link_with_hover_commands(
         link_delay):
     """The default link state is zeros (a thrust-free link.delay); after
     set_initial_conditions every buffer entry (link_delay_steps + 1 of
-    them: 14 at 0.03 s, one at 0.004 s), hence the output, is
-    [m g, 0, 0]."""
+    them: 14 at 0.03 s, one at 0.004 s), hence the output, is the hover
+    command [m g, 0, 0, 0, 0, 0, 0]."""
     scenario = _with(load_scenario(), "link", delay=link_delay)
     diagram = make_batting_diagram(scenario)
     context = diagram.CreateDefaultContext()
     link = diagram.GetSubsystemByName("radio_link")
     link_context = link.GetMyContextFromRoot(context)
     steps = link_delay_steps(scenario)
-    assert link_context.get_discrete_state(0).size() == 3 * (steps + 1)
+    assert link_context.get_discrete_state(0).size() == \
+        COMMAND_SIZE * (steps + 1)
     np.testing.assert_array_equal(
-        link.get_output_port().Eval(link_context), np.zeros(3))
+        link.get_output_port().Eval(link_context), np.zeros(COMMAND_SIZE))
     set_initial_conditions(diagram, context, scenario)
     np.testing.assert_allclose(link.get_output_port().Eval(link_context),
-                               [scenario.quadrotor.mass * GRAVITY, 0, 0],
-                               rtol=1e-15)
+                               [scenario.quadrotor.mass * GRAVITY, 0, 0, 0,
+                                0, 0, 0], rtol=1e-15)
     np.testing.assert_array_equal(
         link_context.get_discrete_state(0).value(),
         np.tile(HOVER, steps + 1))

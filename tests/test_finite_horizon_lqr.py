@@ -549,9 +549,11 @@ def test_stationary_gain_when_not_batting(controller, time_to_go):
     """time_to_go <= 0 (hover, return) uses the DARE gain of Eq. 25,
     whichever the LQR model and whatever the trajectory."""
     _, K_stationary, _ = _module_gains(controller)
+    # atol: the entries that are zero in exact arithmetic come out of the
+    # DARE at about 1e-12 (gains up to 27).
     np.testing.assert_allclose(
         _lqr(controller).gain(time_to_go, _batting_plan()[1], 0.3),
-        K_stationary, rtol=1e-12, atol=1e-12)
+        K_stationary, rtol=1e-12, atol=1e-10)
 
 
 # (time_to_go, now) along the batting plan (T = 1.18 s): from the plan's
@@ -655,8 +657,9 @@ def test_reference_model_along_hover_is_the_hover_model(time_to_go):
     (1e-12: m g through the flat outputs may differ in the last bit).
     With the default weight (0.01) the horizontal velocity at the end
     (across the level racket's normal) is barely weighed, and the gain
-    differs within reach of the batting time; over a 1 s horizon that has
-    faded (measured 9e-5)."""
+    differs within reach of the batting time, most near it (measured with
+    the default preset's P_N = Q, R = diag(0.01, 30, 30): 2.4e-3 one step
+    before, 2.1e-4 at 0.3 s); over a 1 s horizon that has faded (3.9e-5)."""
     trajectory = hover_reference(QUAD.initial_position, 0.0, QUAD.mass)
     plain = dataclasses.replace(GAINS, tangential_velocity_weight=1.0)
     hover = _lqr(dataclasses.replace(plain, lqr_model="hover"))
@@ -665,7 +668,7 @@ def test_reference_model_along_hover_is_the_hover_model(time_to_go):
         hover.gain(time_to_go), rtol=1e-12, atol=1e-12)
     difference = _rel_error(_lqr(GAINS).gain(time_to_go, trajectory, 0.2),
                             hover.gain(time_to_go))
-    assert difference > (1e-3 if time_to_go <= 0.3 else 1e-5)
+    assert difference > {0.02: 1e-3, 0.3: 1e-4, 1.0: 1e-5}[time_to_go]
 
 
 def _quad_state(position=(0.2, -0.1, 0.5), velocity=(0.3, 0.1, -0.2)):

@@ -34,7 +34,7 @@ SCRIPT = (Path(__file__).resolve().parents[1] / "scripts"
           / "simulate_batting.py")
 DURATION = 1.5  # s
 HOVER_RADIUS = 0.05  # m, "a few cm" from the initial position
-HOVER_TILT = 0.1  # rad. Measured: at most 14 mm and 0.029 rad, the start-up
+HOVER_TILT = 0.1  # rad. Measured: at most 13 mm and 0.029 rad, the start-up
 # transient of the state estimator under mocap noise (blind: exactly 0)
 NUMBER = r"-?\d+\.\d\d"
 # id -> (scenario YAML after "duration: 1.5", the failure it must report
@@ -42,19 +42,30 @@ NUMBER = r"-?\d+\.\d\d"
 # tracker: "unseen", "tracked" (a confirmed estimate, but never a
 # crossing prediction) or "predicted" (a valid crossing prediction)).
 TASKS = {
-    # 10 N in all (1.5 times the hover thrust) cannot fling the ball 3.4 m
-    # up in 0.6 s.
+    # Rotors of 2.5 N (10 N in all, 1.5 times the hover thrust; the band
+    # left by the 5 % thrust margin is 0.125 to 2.375 N each) cannot fling
+    # the ball 2.4 m up in any of the flight times the planner tries
+    # (batting.flight_time_range, 0.5 to 1.1 s): the least demanding plan
+    # needs 10.4 N (measured), more than all four rotors at full thrust.
     "needs_more_thrust": (
         ("quadrotor:\n  max_rotor_thrust: 2.5\n"
-         "batting:\n  target: [0.191, 0.522, 4.0]\n  flight_time: 0.6\n"),
-        (rf"the reference needs {NUMBER} N of thrust at t = {NUMBER} s "
-         r"\(limit 10\.00 N\)"),
+         "batting:\n  target: [0.191, 0.522, 3.0]\n"),
+        (rf"the reference needs {NUMBER} N of thrust and rotor thrusts from "
+         rf"{NUMBER} to {NUMBER} N at t = {NUMBER} s \(band 0\.12 to 2\.38 N, "
+         r"controller\.thrust_margin\)"),
         "predicted"),
-    # 2.8 m sideways in 0.3 s: the racket would have to face sideways.
+    # 2.8 m sideways in 0.4 s (the only flight time allowed): the racket
+    # would have to pitch 0.63 rad, past a max_tilt of 0.5 rad. (The
+    # derived limit, ~1.27 rad, is where the thrust band's top just holds
+    # the altitude; well before the racket faces that far sideways the
+    # rotors run out of their band for the attitude torques, the thrust
+    # failure.)
     "needs_more_tilt": (
-        "batting:\n  target: [3.0, 0.0, 0.6]\n  flight_time: 0.3\n",
+        ("batting:\n  target: [3.0, 0.0, 0.6]\n"
+         "  flight_time_range: [0.4, 0.4]\n"
+         "controller:\n  max_tilt: 0.5\n"),
         (rf"the reference needs {NUMBER} rad of tilt at t = {NUMBER} s "
-         r"\(limit controller\.max_tilt = 0\.75 rad\)"),
+         r"\(limit controller\.max_tilt = 0\.50 rad\)"),
         "predicted"),
     # Thrown from 0.3 m at 1 m/s up: the apex is 0.35 m, below the
     # batting plane at 0.6 m.
@@ -76,12 +87,13 @@ TASKS = {
         (rf"the batting point is out of reach in the time left \({NUMBER} s"
          r" for segment one, need 0\.2 s\)"),
         "predicted"),
-    # 200 m in 0.8 s through air: no launch speed gets there.
+    # 200 m in 0.5 to 1.1 s (batting.flight_time_range) through air: no
+    # launch speed gets there.
     "target_cannot_be_reached": (
         "batting:\n  target: [200.0, 0.0, 0.6]\n",
         (r"the target cannot be reached: no velocity takes the ball from "
          r"\[-?\d+\.\d+, -?\d+\.\d+, 0\.6\] to \[200\.0, 0\.0, 0\.6\] in "
-         r"0\.800 s"),
+         r"0\.500 to 1\.100 s"),
         "predicted"),
     # A target 2.4 m above the plane on a path whose apex is 0.3 m above
     # it. (Before the fix this raised brentq's ValueError inside the
@@ -100,8 +112,11 @@ def test_impossible_task_is_a_result(tmp_path, task):
     and no batting metric (nothing was committed); the summary table ends
     with the same failure; log.npz: the reference is the initial hover
     throughout, the quadrotor stays within HOVER_RADIUS of where it
-    started with |phi|, |theta| <= HOVER_TILT, every command is finite and
-    within the limits; and the ball tracker saw the ball as stated."""
+    started with |phi|, |theta| <= HOVER_TILT, every command is finite,
+    its thrust within the LQR's band (controller.thrust_margin of each
+    rotor's range kept free at each end) and its attitude within max_tilt,
+    with no rate or acceleration fed forward (hover); and the ball tracker
+    saw the ball as stated."""
     text, failure, fate = TASKS[task]
     config = tmp_path / f"{task}.yaml"
     config.write_text(f"duration: {DURATION}\n{text}")
@@ -131,6 +146,7 @@ def test_impossible_task_is_a_result(tmp_path, task):
     scenario = metrics["scenario"]
     start = np.asarray(scenario["quadrotor"]["initial_position"])
     max_thrust = 4 * scenario["quadrotor"]["max_rotor_thrust"]
+    margin = scenario["controller"]["thrust_margin"]
     max_tilt = scenario["controller"]["max_tilt"]
     with np.load(out / "log.npz") as log:
         hover = [start[0], 0.0, start[1], 0.0, start[2], 0.0, 0.0, 0.0]
@@ -143,8 +159,11 @@ def test_impossible_task_is_a_result(tmp_path, task):
         assert np.abs(q[:, 3:5]).max() <= HOVER_TILT
         command = log["command"]
         assert np.isfinite(command).all()
-        assert ((0 <= command[:, 0]) & (command[:, 0] <= max_thrust)).all()
-        assert (np.abs(command[:, 1:]) <= max_tilt).all()
+        assert command.shape[1] == 7
+        assert ((margin * max_thrust <= command[:, 0])
+                & (command[:, 0] <= (1 - margin) * max_thrust)).all()
+        assert (np.abs(command[:, 1:3]) <= max_tilt).all()
+        np.testing.assert_array_equal(command[:, 3:], 0.0)
         estimate, prediction = log["ball_estimate"], log["prediction"]
     seen = (estimate[:, ESTIMATE_VALID] == 1.0).any()
     predicted = (prediction[:, PREDICTION_VALID] == 1.0).any()
@@ -153,24 +172,50 @@ def test_impossible_task_is_a_result(tmp_path, task):
                                  "predicted": (True, True)}[fate]
 
 
-def test_thrust_task_is_impossible_only_for_its_weak_rotors():
-    """The thrust task fails because of the rotors alone: the same target
-    with the default 6 N rotors (24 N in all) gives a feasible plan, and
-    the weak rotors still hover (2.5 N each, 10 N in all, against a
-    6.67 N weight)."""
+def _plan_from_hover(text):
+    """plan_batting at 0.1 s for the scenario `text`, from rest at the
+    initial position, the ball's crossing predicted from its throw."""
     from quadbat_drake.planning.ball_flight import predict_plane_crossing
     from quadbat_drake.planning.batting_planner import plan_batting
-    from quadbat_drake.scenario import GRAVITY, scenario_from_yaml
+    from quadbat_drake.scenario import scenario_from_yaml
     from quadbat_drake.simulation import resolve
 
-    text = TASKS["needs_more_thrust"][0].split("batting:")[1]
-    scenario = resolve(scenario_from_yaml("batting:" + text))
+    scenario = resolve(scenario_from_yaml(text))
     ball = scenario.ball
     crossing = predict_plane_crossing(ball.initial_position,
                                       ball.initial_velocity,
                                       scenario.batting.height, ball)
-    start = np.asarray(scenario.quadrotor.initial_position)
-    terminal, _ = plan_batting(scenario, time=0.1, crossing=crossing,
-                               start=(start, np.zeros(3), np.zeros(3)))
+    start = np.zeros((5, 3))  # [p, v, a, jerk, snap]: at rest
+    start[0] = scenario.quadrotor.initial_position
+    return plan_batting(scenario, time=0.1, crossing=crossing, start=start)
+
+
+def test_thrust_task_is_impossible_only_for_its_weak_rotors():
+    """The thrust task fails because of the rotors alone: the same target
+    with the default 6 N rotors (24 N in all) gives a plan within the
+    limits (peak effort at most 1) that bats hard upwards, while the weak
+    rotors refuse it with the thrust-band reason, yet still hover (2.5 N
+    each, 10 N in all, against a 6.67 N weight)."""
+    from quadbat_drake.planning.batting_planner import PlanningFailure
+    from quadbat_drake.scenario import GRAVITY
+
+    weak = TASKS["needs_more_thrust"][0]
+    text = "batting:" + weak.split("batting:")[1]
+    terminal, _, choice = _plan_from_hover(text)
     assert terminal.racket_velocity[2] > 1.0  # m/s, a hard upward bat
+    assert choice.effort <= 1.0
+    with pytest.raises(PlanningFailure) as failure:
+        _plan_from_hover(weak)
+    assert re.fullmatch(TASKS["needs_more_thrust"][1], str(failure.value))
     assert 4 * 2.5 > Scenario().quadrotor.mass * GRAVITY
+
+
+def test_tilt_task_is_impossible_only_for_its_tilt_limit():
+    """The tilt task fails because of controller.max_tilt alone: without
+    it (the derived limit, ~1.27 rad) the same 0.4 s flight is planned
+    within the limits, its racket pitched past 0.5 rad."""
+    text = TASKS["needs_more_tilt"][0].split("controller:")[0]
+    terminal, _, choice = _plan_from_hover(text)
+    assert choice.flight_time == pytest.approx(0.4)
+    assert choice.effort <= 1.0
+    assert max(abs(terminal.phi), abs(terminal.theta)) > 0.5

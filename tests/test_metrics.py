@@ -14,6 +14,7 @@ from quadbat_drake.metrics import (
     _return_time,
     closest_approach,
     compute_metrics,
+    longest_idle,
 )
 from quadbat_drake.outputs import summary_table
 from quadbat_drake.plants.ball_plant import (
@@ -32,7 +33,9 @@ FINAL_KEYS = {"x", "y", "z", "vx", "vy", "vz", "theta", "phi"}
 TOP_KEYS = {"hit", "aiming_error", "final_state_error", "batting_time",
             "planning_latency", "return_start_latency", "return_time",
             "racket_offset", "sim_time", "sim_wall_time", "scenario",
-            "max_tilt", "home_error"}
+            "max_tilt", "home_error", "longest_rotor_idle", "plan"}
+PLAN_KEYS = {"flight_time", "segment_two_duration", "segment_two_thrust",
+             "start_delay", "effort"}
 
 
 @pytest.fixture(scope="module")
@@ -123,7 +126,11 @@ def test_metrics_keys(default_run):
 
 def test_final_state_error_is_state_at_impact_minus_terminal(default_run):
     """Each final-state error is the logged quadrotor state, interpolated
-    linearly at the impact time, minus Eq. 32's terminal state."""
+    linearly at the impact time, minus the planned terminal state: Eq.
+    32's position, attitude and racket speed along n, plus the velocity
+    across n the planner chose for the racket (the frictionless impact
+    does not see it; here it is not zero, so the check tells the two
+    apart)."""
     result, metrics = default_run
     t, q = result.logs["time"], result.logs["quadrotor_state"]
     t_hit = result.impact[IMPACT_TIME]
@@ -131,7 +138,10 @@ def test_final_state_error_is_state_at_impact_minus_terminal(default_run):
     w = (t_hit - t[i]) / (t[i + 1] - t[i])
     state = (1 - w) * q[i] + w * q[i + 1]
     terminal = result.planner.terminal
-    velocity = terminal.normal_speed * terminal.normal
+    across = terminal.tangential_velocity
+    assert abs(across @ terminal.normal) < 1e-9
+    assert np.linalg.norm(across) > 0.01
+    velocity = terminal.normal_speed * terminal.normal + across
     # State order [x, y, z, phi, theta, psi, then their rates].
     expected = {"x": state[0] - terminal.position[0],
                 "y": state[1] - terminal.position[1],
@@ -197,6 +207,63 @@ def test_timing_metrics(default_run):
     assert metrics["sim_time"] == pytest.approx(result.scenario.duration)
 
 
+def test_plan_is_the_planner_choice(default_run):
+    """metrics["plan"] is the PlanChoice of the plan flown, field by
+    field: a batted flight time in batting.flight_time_range, a
+    segment-two duration in controller.segment_two_range, a start delay
+    that left segment one its 0.2 s, and a peak effort within the limits
+    (at most 1)."""
+    result, metrics = default_run
+    plan = metrics["plan"]
+    choice = result.planner.choice
+    assert PLAN_KEYS <= set(plan)
+    for key in plan:
+        assert plan[key] == getattr(choice, key), key
+    scenario = result.scenario
+    low, high = scenario.batting.flight_time_range
+    assert low - 1e-9 <= plan["flight_time"] <= high + 1e-9
+    low, high = scenario.controller.segment_two_range
+    assert low - 1e-9 <= plan["segment_two_duration"] <= high + 1e-9
+    terminal = result.planner.terminal
+    assert (terminal.time - plan["segment_two_duration"]
+            - result.planner.replan_time - plan["start_delay"]) >= 0.2 - 1e-9
+    assert 0.0 < plan["effort"] <= 1.0
+
+
+def test_plan_of_a_failure_is_none(infeasible_metrics):
+    """No plan was committed: no choice to report."""
+    assert infeasible_metrics["plan"] is None
+
+
+@pytest.mark.parametrize("idle, expected", [
+    # Rotor thrusts (N) at 0.002 s samples, the rotors not listed at 1 N.
+    ({2: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0]}, 0.006),
+    # Below 1e-3 N counts as zero thrust; 2e-3 N does not.
+    ({2: [0.0, 1.0, 0.0, 0.0005, 1.0, 0.0]}, 0.004),
+    ({2: [1.0, 0.002, 1.0, 1.0, 1.0, 1.0]}, 0.0),
+    # Two rotors idle one after the other: each rotor's run counts alone.
+    ({0: [0.0, 0.0, 1.0, 1.0, 1.0, 1.0],
+      1: [1.0, 1.0, 0.0, 0.0, 0.0, 1.0]}, 0.006),
+], ids=["three_samples", "below_the_floor", "above_the_floor",
+        "per_rotor"])
+def test_longest_rotor_idle(idle, expected):
+    """The longest run of samples in which one rotor sits at zero thrust,
+    in seconds (samples times the log period)."""
+    times = np.arange(6) * 0.002
+    thrusts = np.ones((6, 4))
+    for rotor, column in idle.items():
+        thrusts[:, rotor] = column
+    assert longest_idle(times, thrusts) == pytest.approx(expected)
+
+
+def test_no_rotor_idles_in_the_paper_experiment(default_run):
+    """The reference stays inside the rotors' band, so no rotor is ever
+    pinned at zero thrust (where it gives no torque)."""
+    result, metrics = default_run
+    assert metrics["longest_rotor_idle"] == 0.0
+    assert result.logs["rotor_thrusts"].min() > 1e-3
+
+
 def test_max_tilt_and_racket_offset(default_run):
     """max_tilt is the largest |phi| or |theta| logged; the racket offset
     is the contact point's distance from the racket axis (< its radius)."""
@@ -214,8 +281,8 @@ def test_planner_failure_is_recorded(infeasible_run):
     no hit, the failure names the limit, and every batting metric is
     None. The quadrotor hovers where it started: its reference is the
     initial hover all along, it stays within 1 cm horizontally and 2 cm in
-    all, and ends within 1 cm. (Measured: 3.1 mm horizontally, 9.9 mm in
-    all, 6.8 mm at the end, mostly in z: the motors spin up faster than
+    all, and ends within 1 cm. (Measured: 3.0 mm horizontally, 9.7 mm in
+    all, 6.7 mm at the end, mostly in z: the motors spin up faster than
     down (12.5 vs 25 ms), so the noise of the thrust commands raises the
     mean thrust. With the true state fed back it hovers exactly.)"""
     result, metrics = infeasible_run

@@ -1,7 +1,12 @@
 """Reference trajectories of Section 4.1 (planning/reference.py): the
-quintic, thrust and attitude from an acceleration (Eq. 2), the two-segment
-batting reference in its "consistent" and literal Eq. 19 ("paper")
-variants, and the return and hover references."""
+boundary-value polynomial, the two-segment batting reference in its
+"consistent" and literal Eq. 19 ("paper") variants, its continuity to the
+snap (at the start of a plan, across replans and into segment two), the
+feed-forward of differential flatness against Eq. 2, the start delay, and
+the return and hover references."""
+
+import dataclasses
+from math import factorial
 
 import numpy as np
 import pytest
@@ -9,50 +14,58 @@ from numpy.polynomial import polynomial as P
 
 from quadbat_drake.planning.ball_flight import PlaneCrossing
 from quadbat_drake.planning.reference import (
-    _FEEDFORWARD_SAMPLE,
+    DERIVATIVES,
+    FEEDFORWARD_SIZE,
     batting_reference,
+    boundary_coefficients,
+    evaluate,
     hover_reference,
-    quintic_coefficients,
     return_reference,
-    thrust_and_attitude,
+    segment_two_start_state,
 )
 from quadbat_drake.planning.terminal_state import terminal_state
+from quadbat_drake.quadrotor_model import (
+    body_rotation,
+    flat_outputs,
+    translational_acceleration,
+)
 from quadbat_drake.scenario import GRAVITY, RacketParams
 
 MASS = 0.68  # kg
 TAU = 0.35  # s, segment two
 EXTENSION = 0.1  # s
 START_TIME = 0.1  # s
-START_POSITION = np.array([0.0, 0.0, 0.4])
-START_VELOCITY = np.array([0.1, -0.05, 0.02])
+RACKET = RacketParams()
+BALL_RADIUS = 0.010  # m
+# A moving start, as a replan from the middle of a reference has it:
+# [p, v, a, jerk, snap].
+START = np.array([[0.0, 0.0, 0.4], [0.1, -0.05, 0.02], [0.3, -0.2, 0.5],
+                  [1.0, 0.5, -0.8], [-2.0, 3.0, 1.0]])
+REST = np.zeros((DERIVATIVES, 3))
+REST[0] = START[0]
 # A made-up bat (close to the paper's experiment): the ball comes down
 # through (0.2, 0.5, 0.6) at 1.2 s and must leave upwards, back.
-TERMINAL = terminal_state(
-    PlaneCrossing(1.2, np.array([0.2, 0.5, 0.6]), np.array([1.4, 1.6, -6.0])),
-    np.array([-0.3, -0.6, 4.0]), RacketParams(), 0.010)
+CROSSING = PlaneCrossing(1.2, np.array([0.2, 0.5, 0.6]),
+                         np.array([1.4, 1.6, -6.0]))
+V_PLUS = np.array([-0.3, -0.6, 4.0])
+TERMINAL = terminal_state(CROSSING, V_PLUS, RACKET, BALL_RADIUS)
 T = TERMINAL.time
 T1 = T - TAU
 
 
-def _eq2_acceleration(thrust, phi, theta, mass=MASS):
-    """Translational part of Eq. 2 with yaw 0."""
-    return thrust / mass * np.array([np.cos(phi) * np.sin(theta),
-                                     -np.sin(phi),
-                                     np.cos(phi) * np.cos(theta)]) \
-        - np.array([0.0, 0.0, GRAVITY])
+def _eq2(feedforward, mass=MASS):
+    """Eq. 2's translational acceleration (yaw 0) under a feed-forward's
+    thrust and attitude."""
+    thrust, phi, theta = feedforward[:3]
+    return np.array(translational_acceleration(thrust, phi, theta, 0.0,
+                                               mass))
 
 
-def _eq2_of_feedforward(reference, t):
-    thrust, phi, theta = reference.feedforward(t)
-    return _eq2_acceleration(thrust, phi, theta)
-
-
-def _batting(variant, start_acceleration=np.zeros(3)):
+def _batting(variant, start=START, terminal=TERMINAL, **kwargs):
     return batting_reference(
-        start_time=START_TIME,
-        start=(START_POSITION, START_VELOCITY, start_acceleration),
-        terminal=TERMINAL, mass=MASS, segment_two_duration=TAU,
-        variant=variant, extension=EXTENSION)
+        start_time=kwargs.pop("start_time", START_TIME), start=start,
+        terminal=terminal, mass=MASS, segment_two_duration=TAU,
+        variant=variant, extension=EXTENSION, **kwargs)
 
 
 @pytest.fixture(scope="module")
@@ -65,304 +78,541 @@ def paper():
     return _batting("paper")
 
 
-def _derivatives(trajectory, t, orders=(0, 1, 2)):
-    return [trajectory.EvalDerivative(t, k).ravel() for k in orders]
+def _reference(variant, consistent, paper):
+    return consistent if variant == "consistent" else paper
 
 
-# --- quintic and Eq. 2 inversion -------------------------------------------
+def _segment_end(segment):
+    """[p, ..., snap] (5, 3) at the end of a segment, from its polynomial:
+    the left limit at the next break."""
+    return evaluate(segment.coefficients, segment.duration)
 
-def test_quintic_meets_both_boundary_states():
-    """Position, velocity and acceleration of the quintic at local times 0
-    and h equal the requested ones (seeded random 3-D boundary states);
-    round-off only, so 1e-9."""
-    rng = np.random.default_rng(11)
+
+def _chosen_tangential(thrust=None):
+    """The racket's tangential velocity at T that the consistent segment
+    two (of TAU s, with `thrust`) chooses."""
+    return np.reshape(segment_two_start_state(
+        TERMINAL, TAU, mass=MASS, variant="consistent", thrust=thrust)[3], 3)
+
+
+# --- boundary_coefficients and evaluate --------------------------------------
+
+def _numpy_derivatives(c, t, orders):
+    """Derivatives 0 .. orders-1 at t of the polynomial with coefficients
+    c (K, dim), lowest order first, by numpy.polynomial (independent of
+    the package)."""
+    return np.array([[P.polyval(t, P.polyder(c[:, i], k))
+                      for i in range(c.shape[1])] for k in range(orders)])
+
+
+@pytest.mark.parametrize("orders", [(3, 3), (4, 4), (5, 5), (5, 4), (5, 6)],
+                         ids=["quintic", "degree7", "degree9", "5to4",
+                              "5to6"])
+def test_boundary_coefficients_match_every_derivative_at_both_ends(orders):
+    """The degree r0 + r1 - 1 polynomial (r0 + r1 coefficients) has the
+    requested first r0 derivatives at local time 0 and first r1 at the
+    duration (seeded random 3-D boundary states: r = 3, 4, 5 at both
+    ends, and the unequal counts a full start state [p .. snap] against a
+    shorter or longer end condition needs); checked with numpy.polynomial.
+    Round-off: the solve loses about its condition number times eps (the
+    boundary matrix on [0, 1], written out here: 8e2 for the quintic, 4e6
+    for degree 9, 1.5e8 for 5 to 6), so 100 eps cond on values of order
+    one. Measured over 50 seeds: at most 3.6 eps cond (7e-8 for 5 to 6,
+    3.6e-9 for degree 9)."""
+    r0, r1 = orders
+    M = np.zeros((r0 + r1, r0 + r1))
+    for j in range(r0):
+        M[j, j] = factorial(j)
+    for j in range(r1):
+        for k in range(j, r0 + r1):
+            M[r0 + j, k] = factorial(k) / factorial(k - j)
+    tolerance = 100 * np.finfo(float).eps * np.linalg.cond(M)
+    rng = np.random.default_rng(11 + 7 * r0 + r1)
     h = 0.73
-    start = [rng.normal(size=3) for _ in range(3)]
-    end = [rng.normal(size=3) for _ in range(3)]
-    c = quintic_coefficients(start, end, h)
-    assert c.shape == (6, 3)
-    for tau, wanted in ((0.0, start), (h, end)):
-        for k, value in enumerate(wanted):
-            got = np.array([P.polyval(tau, P.polyder(c[:, i], k))
-                            for i in range(3)])
-            np.testing.assert_allclose(got, value, rtol=0, atol=1e-9)
+    start = rng.normal(size=(r0, 3))
+    end = rng.normal(size=(r1, 3))
+    c = boundary_coefficients(start, end, h)
+    assert c.shape == (r0 + r1, 3)
+    np.testing.assert_allclose(_numpy_derivatives(c, 0.0, r0), start,
+                               rtol=0, atol=tolerance)
+    np.testing.assert_allclose(_numpy_derivatives(c, h, r1), end,
+                               rtol=0, atol=tolerance)
 
 
-@pytest.mark.parametrize("acceleration", [
-    [0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [0.0, -1.5, 3.0], [-3.0, 2.5, -4.0]])
-def test_thrust_and_attitude_invert_eq2(acceleration):
-    """The thrust and attitude (yaw 0) returned for an acceleration give
-    that acceleration back under Eq. 2; closed form, so 1e-12."""
-    thrust, (phi, theta) = thrust_and_attitude(acceleration, MASS)
-    assert thrust > 0
-    np.testing.assert_allclose(_eq2_acceleration(thrust, phi, theta),
-                               acceleration, rtol=0, atol=1e-12)
+def test_boundary_coefficients_in_batches():
+    """Batches of boundary states (2, 4, r, 3) and durations (2, 4) give
+    coefficients (2, 4, 2r, 3), each the single problem's (1e-12, the same
+    arithmetic); a duration broadcast over the batch is the same as
+    repeating it."""
+    rng = np.random.default_rng(5)
+    start = rng.normal(size=(2, 4, 5, 3))
+    end = rng.normal(size=(2, 4, 5, 3))
+    durations = rng.uniform(0.2, 1.5, size=(2, 4))
+    c = boundary_coefficients(start, end, durations)
+    assert c.shape == (2, 4, 10, 3)
+    for i in range(2):
+        for j in range(4):
+            np.testing.assert_allclose(
+                c[i, j], boundary_coefficients(start[i, j], end[i, j],
+                                               durations[i, j]),
+                rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(
+        boundary_coefficients(start, end, 0.6),
+        boundary_coefficients(start, end, np.full((2, 4), 0.6)),
+        rtol=0, atol=0)
 
 
-def test_thrust_and_attitude_at_hover():
-    """Zero acceleration is hover: thrust m g, level attitude."""
-    thrust, attitude = thrust_and_attitude(np.zeros(3), MASS)
-    assert thrust == pytest.approx(MASS * GRAVITY, abs=1e-12)
-    np.testing.assert_allclose(attitude, [0.0, 0.0], atol=1e-15)
+def test_evaluate_gives_the_derivatives_up_to_snap():
+    """evaluate returns position .. snap (DERIVATIVES = 5 rows) of a
+    polynomial, also of one of lower degree than the snap needs (a
+    quadratic's jerk and snap are 0), and broadcasts over batches of
+    coefficients and times; against numpy.polynomial, 1e-12."""
+    rng = np.random.default_rng(2)
+    c = rng.normal(size=(8, 3))
+    for t in (0.0, 0.37, 1.2):
+        np.testing.assert_allclose(evaluate(c, t),
+                                   _numpy_derivatives(c, t, DERIVATIVES),
+                                   rtol=1e-12, atol=1e-12)
+    quadratic = rng.normal(size=(3, 3))
+    got = evaluate(quadratic, 0.4)
+    np.testing.assert_allclose(got, _numpy_derivatives(quadratic, 0.4, 5),
+                               rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(got[3:], 0.0)
+    batch = rng.normal(size=(4, 8, 3))
+    times = np.array([0.1, 0.2, 0.3, 0.4])
+    got = evaluate(batch, times)
+    assert got.shape == (4, DERIVATIVES, 3)
+    for k in range(4):
+        np.testing.assert_allclose(got[k], evaluate(batch[k], times[k]),
+                                   rtol=1e-12, atol=1e-12)
 
 
-# --- batting reference, "consistent" -----------------------------------------
+# --- continuity: the start, t1 and replans -----------------------------------
 
-def test_consistent_reaches_the_terminal_state_at_T(consistent):
-    """At T: position = terminal CoM position, velocity = Eq. 32's racket
-    velocity vector, attitude = the Eq. 32 angles. Polynomial evaluation,
-    so 1e-9."""
-    np.testing.assert_allclose(consistent.position.value(T).ravel(),
-                               TERMINAL.position, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(consistent.velocity.value(T).ravel(),
-                               TERMINAL.racket_velocity, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(consistent.attitude.value(T).ravel(),
-                               [TERMINAL.phi, TERMINAL.theta], rtol=0,
-                               atol=1e-9)
-
-
-def test_consistent_segment_two_is_constant_and_obeys_eq2(consistent):
-    """On [t1, T + extension] attitude and thrust are constant, the
-    attitude is the racket normal's, and the acceleration they produce
-    under Eq. 2 is the position's second derivative (paper-notes item 4).
-    The thrust is the one that leaves no velocity along the normal at t1.
-    All exact algebra on polynomials, so 1e-9."""
-    times = np.linspace(T1 + 1e-6, T + EXTENSION - 1e-6, 23)
-    ff = np.array([consistent.feedforward(t) for t in times])
-    np.testing.assert_allclose(ff, np.tile(ff[0], (len(times), 1)), rtol=0,
-                               atol=1e-9)
-    np.testing.assert_allclose(ff[0, 1:], [TERMINAL.phi, TERMINAL.theta],
+@pytest.mark.parametrize("variant", ["consistent", "paper"])
+def test_starts_at_the_given_state_to_the_snap(variant, consistent, paper):
+    """At the start time the reference's position, velocity, acceleration,
+    jerk and snap are the given start state (a moving, accelerating one,
+    as a replan has), and state_at gives them back as (5, 3); before the
+    start it is the start state too. 1e-9 (the degree-9 solve)."""
+    ref = _reference(variant, consistent, paper)
+    state = ref.state_at(START_TIME)
+    assert state.shape == (5, 3)
+    np.testing.assert_allclose(state, START, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(ref.derivatives(START_TIME - 0.05), START,
                                rtol=0, atol=1e-9)
-    for t in times:
-        np.testing.assert_allclose(_eq2_of_feedforward(consistent, t),
-                                   consistent.acceleration_at(t), rtol=0,
-                                   atol=1e-9)
-    v1 = consistent.velocity.value(T1).ravel()
-    assert v1 @ TERMINAL.body_z == pytest.approx(0.0, abs=1e-9)
-
-
-def test_consistent_is_continuous_at_t1(consistent):
-    """Segment one's end and segment two's start agree in position,
-    velocity and acceleration (the quintic's end condition); 1e-9."""
-    assert consistent.position.get_segment_times()[1] == pytest.approx(
-        T1, abs=1e-12)
-    left = consistent.position.slice(0, 1)
-    right = consistent.position.slice(1, 1)
-    for a, b in zip(_derivatives(left, T1), _derivatives(right, T1)):
-        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
 
 
 @pytest.mark.parametrize("variant", ["consistent", "paper"])
-def test_starts_at_the_given_state(variant, consistent, paper):
-    """At the start time the reference is at the given position and
-    velocity, with zero acceleration (a hovering start); 1e-12."""
-    ref = consistent if variant == "consistent" else paper
-    p, v, a = _derivatives(ref.position, START_TIME)
-    np.testing.assert_allclose(p, START_POSITION, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(v, START_VELOCITY, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(a, np.zeros(3), rtol=0, atol=1e-12)
-    np.testing.assert_allclose(ref.velocity.value(START_TIME).ravel(),
-                               START_VELOCITY, rtol=0, atol=1e-12)
+def test_segment_one_meets_segment_two_to_the_snap(variant, consistent,
+                                                   paper):
+    """At t1 = T - tau segment one ends (its polynomial at its duration,
+    the left limit) with the position, velocity, acceleration, jerk and
+    snap that segment two starts with, jerk and snap zero on both sides
+    (segment two is a parabola); 1e-9."""
+    ref = _reference(variant, consistent, paper)
+    one, two = ref.segments[-2], ref.segments[-1]
+    assert two.start_time == pytest.approx(T1, abs=1e-12)
+    assert one.start_time + one.duration == pytest.approx(T1, abs=1e-12)
+    left = _segment_end(one)
+    right = ref.derivatives(T1)
+    np.testing.assert_allclose(left, right, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(left[3:], 0.0, atol=1e-9)
+    np.testing.assert_array_equal(right[3:], 0.0)
+
+
+def _gaps(ref, t, side):
+    """max |feedforward(t + side h) - feedforward(t)| for h = 10, 1 and
+    0.1 us: a continuous feed-forward's gap shrinks with h (tenfold for
+    each step, as it is differentiable on each side), a jump's does not."""
+    return [np.abs(ref.feedforward(t + side * h) - ref.feedforward(t)).max()
+            for h in (1e-5, 1e-6, 1e-7)]
+
+
+def test_consistent_feedforward_is_continuous_at_t1(consistent, paper):
+    """Hence the consistent reference's feed-forward (thrust, attitude,
+    rates and accelerations) does not jump into segment two: the flat
+    outputs of segment one's end (left limit) are segment two's constant
+    racket attitude and thrust with zero rates and accelerations (1e-9),
+    and approaching t1 from before, the gap shrinks tenfold with each
+    tenfold shorter step (ratio < 0.2; measured 0.1). The paper variant,
+    whose Eq. 19 attitude is not its acceleration's, jumps there (0.23,
+    whatever the step): the control that the check can fail."""
+    one = consistent.segments[-2]
+    d = _segment_end(one)
+    thrust, attitude, rates, accelerations = flat_outputs(d[2], d[3], d[4],
+                                                          MASS)
+    left = np.array([thrust, *attitude, *rates, *accelerations])
+    right = consistent.feedforward(T1)
+    np.testing.assert_allclose(left, right, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(right[1:3], [TERMINAL.phi, TERMINAL.theta],
+                               rtol=0, atol=1e-9)
+    np.testing.assert_allclose(right[3:], 0.0, atol=1e-9)
+    gaps = _gaps(consistent, T1, -1)
+    assert gaps[1] < 0.2 * gaps[0] and gaps[2] < 0.2 * gaps[1]
+    assert gaps[2] < 1e-3
+    jumps = _gaps(paper, T1, -1)
+    assert min(jumps) > 0.1
+
+
+def test_plan_from_hover_has_no_feedforward_jump():
+    """A plan from a hover reference's state at t0 starts with the hover
+    feed-forward (m g, level, no rates, no angular accelerations; 1e-9),
+    which the hover reference was giving until then: the first plan does
+    not kick the attitude loop, and after t0 it leaves hover continuously
+    (the gap shrinks tenfold with the step: ratio < 0.2, measured 0.1)."""
+    hover = hover_reference(START[0], 0.0, MASS)
+    t0 = 0.3
+    start = hover.state_at(t0)
+    np.testing.assert_array_equal(start, REST)
+    ref = _batting("consistent", start=start, start_time=t0)
+    hover_ff = hover.feedforward(t0)
+    np.testing.assert_allclose(hover_ff, [MASS * GRAVITY, 0, 0, 0, 0, 0, 0],
+                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ref.feedforward(t0), hover_ff, rtol=0,
+                               atol=1e-9)
+    gaps = _gaps(ref, t0, 1)
+    assert gaps[1] < 0.2 * gaps[0] and gaps[2] < 0.2 * gaps[1]
+    # ... and it is a real plan, which leaves hover soon after.
+    assert np.abs(ref.feedforward(t0 + 0.1) - hover_ff).max() > 0.1
 
 
 @pytest.mark.parametrize("variant", ["consistent", "paper"])
-def test_starts_at_a_given_acceleration(variant):
-    """`start` is a full (position, velocity, acceleration) triple, as a
-    replan from the current reference needs: a reference from a non-zero
-    acceleration starts with it (1e-9), its feed-forward there is Eq. 2
-    inverted from it (1e-9), it is continuous at t1 and still reaches
-    the same terminal state at T as the one from rest (1e-9), and the
-    start acceleration really changes segment one."""
-    accel = np.array([1.2, -0.8, 2.5])
-    ref = _batting(variant, start_acceleration=accel)
-    rest = _batting(variant)
-    p, v, a = _derivatives(ref.position, START_TIME)
-    np.testing.assert_allclose(p, START_POSITION, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(v, START_VELOCITY, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(a, accel, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(ref.acceleration_at(START_TIME), accel,
+def test_replan_from_state_at_is_continuous_to_the_snap(variant):
+    """A replan at t (mid segment one) from reference.state_at(t) for a
+    moved bat (2 cm, 10 ms later) has the old reference's position ..
+    snap at t (1e-9), hence its feed-forward there (thrust, attitude,
+    rates, accelerations: 1e-9), and reaches the new terminal position at
+    the new T (1e-9); it differs from the old reference later on."""
+    old = _batting(variant)
+    t = 0.45
+    moved = terminal_state(
+        dataclasses.replace(CROSSING, time=CROSSING.time + 0.01,
+                            position=CROSSING.position + [0.02, 0.0, 0.0]),
+        V_PLUS, RACKET, BALL_RADIUS)
+    new = _batting(variant, start=old.state_at(t), terminal=moved,
+                   start_time=t)
+    np.testing.assert_allclose(new.derivatives(t), old.derivatives(t),
                                rtol=0, atol=1e-9)
-    thrust, attitude = thrust_and_attitude(accel, MASS)
-    np.testing.assert_allclose(ref.feedforward(START_TIME),
-                               [thrust, *attitude], rtol=0, atol=1e-9)
-    left = ref.position.slice(0, 1)
-    right = ref.position.slice(1, 1)
-    for x, y in zip(_derivatives(left, T1), _derivatives(right, T1)):
-        np.testing.assert_allclose(x, y, rtol=0, atol=1e-9)
-    for t in (T1, T, T + EXTENSION):
-        np.testing.assert_allclose(ref.position.value(t).ravel(),
-                                   rest.position.value(t).ravel(), rtol=0,
-                                   atol=1e-9)
-        np.testing.assert_allclose(ref.velocity.value(t).ravel(),
-                                   rest.velocity.value(t).ravel(), rtol=0,
-                                   atol=1e-9)
-    mid = 0.5 * (START_TIME + T1)
-    assert np.linalg.norm(ref.position.value(mid).ravel()
-                          - rest.position.value(mid).ravel()) > 1e-3
+    np.testing.assert_allclose(new.feedforward(t), old.feedforward(t),
+                               rtol=0, atol=1e-9)
+    np.testing.assert_allclose(new.derivatives(moved.time)[0],
+                               moved.position, rtol=0, atol=1e-9)
+    assert np.linalg.norm(new.derivatives(0.7)[0]
+                          - old.derivatives(0.7)[0]) > 1e-3
 
 
-def _second_derivative_bound(reference, start, end, mass=MASS):
-    """max |f''| over [start, end] of the exact (Eq. 2 inverted) thrust and
-    attitude, by central differences on a 1 ms grid."""
-    h = 1e-3
+# --- flatness: the feed-forward against Eq. 2 --------------------------------
 
-    def exact(t):
-        thrust, attitude = thrust_and_attitude(reference.acceleration_at(t),
-                                               mass)
-        return np.concatenate([[thrust], attitude])
-    f = np.array([exact(t) for t in np.arange(start, end + h / 2, h)])
-    second = (f[2:] - 2 * f[1:-1] + f[:-2]) / h**2
-    return np.abs(second).max(axis=0), f[:, 0].max()
+def _flat_times(ref):
+    """Sample times over each flown segment (not the paper's Eq. 19)."""
+    return np.concatenate([
+        np.linspace(s.start_time, s.start_time + s.duration, 17)
+        for s in ref.segments if s.attitude is None])
 
 
-def test_consistent_segment_one_feedforward_reproduces_acceleration(
-        consistent):
-    """In segment one the feed-forward thrust and attitude are Eq. 2
-    inverted from the quintic's acceleration, sampled every <= 5 ms and
-    linearly interpolated. At the samples they reproduce the acceleration
-    to 1e-9. Between samples the interpolation error of f is at most
-    h^2/8 max|f''|; Eq. 2's acceleration moves by at most |dU|/m +
-    (U/m)(|dphi| + |dtheta|), which bounds the acceleration error (1.5x
-    margin for estimating max|f''| by differences)."""
-    duration = T1 - START_TIME
-    count = int(np.ceil(duration / _FEEDFORWARD_SAMPLE))
-    h = duration / count
-    nodes = START_TIME + np.arange(count) * h  # t1 itself is a break
-    for t in nodes:
-        np.testing.assert_allclose(_eq2_of_feedforward(consistent, t),
-                                   consistent.acceleration_at(t), rtol=0,
-                                   atol=1e-9)
-    f2, thrust_max = _second_derivative_bound(consistent, START_TIME, T1)
-    interp = h**2 / 8 * f2
-    bound = 1.5 * (interp[0] / MASS
-                   + thrust_max / MASS * (interp[1] + interp[2]))
-    errors = [np.linalg.norm(_eq2_of_feedforward(consistent, t)
-                             - consistent.acceleration_at(t))
-              for t in nodes + h / 2]
-    assert max(errors) <= bound
-    # The bound is small: the feed-forward is good to a few mm/s^2.
-    assert bound < 1e-2
+def test_feedforward_attitude_and_thrust_give_the_acceleration(consistent):
+    """On the consistent reference (segment one and segment two) and on a
+    return, the feed-forward thrust and attitude produce the reference's
+    acceleration under Eq. 2 (translational_acceleration with yaw 0):
+    differential flatness, closed form, so 1e-9."""
+    back = return_reference(start_time=1.3, start=consistent.state_at(1.25),
+                            home=[0.0, 0.0, 0.4], duration=1.2, mass=MASS)
+    for ref in (consistent, back):
+        for t in _flat_times(ref):
+            ff = ref.feedforward(t)
+            assert ff.shape == (FEEDFORWARD_SIZE,)
+            np.testing.assert_allclose(_eq2(ff), ref.derivatives(t)[2],
+                                       rtol=0, atol=1e-9)
 
 
-# --- batting reference, "paper" (Eq. 19 as printed) --------------------------
+@pytest.mark.parametrize("variant", ["consistent", "paper"])
+def test_feedforward_rates_are_the_attitude_derivatives(variant, consistent,
+                                                        paper):
+    """The feed-forward's Euler-angle rates and accelerations are the time
+    derivatives of its attitude and rates along segment one: central
+    differences with h = 10 us. Their error falls as h^2 (truncation
+    h^2/6 times the next derivative, which the 1 ms differences put below
+    7e4 rad/s^3 and rad/s^4 on this brisk segment one: 1.2e-6 at most);
+    round-off, about 1e-12 / h, adds up to 1e-6. So 1e-5. Measured:
+    2.1e-6 (angular accelerations near t1), 7e-8 (rates)."""
+    ref = _reference(variant, consistent, paper)
+    one = ref.segments[-2]
+    h = 1e-5
+    errors = []
+    for t in np.linspace(one.start_time + 2 * h,
+                         one.start_time + one.duration - 2 * h, 25):
+        before, now, after = (ref.feedforward(t + s) for s in (-h, 0, h))
+        errors.append(np.abs((after[1:5] - before[1:5]) / (2 * h)
+                             - now[3:7]))
+    errors = np.array(errors)
+    assert errors[:, :2].max() < 1e-5  # rates
+    assert errors[:, 2:].max() < 1e-5  # accelerations
 
-def test_paper_segment_two_is_eq19(paper):
-    """On [t1, T]: constant attitude (phi_d, theta_d), thrust m g + U10 with
-    U10 = m z_dot(T) / tau, velocity (U10/m)(t - t1)[theta_d, -phi_d, 1]
-    (from rest), position ending at the terminal CoM; 1e-9."""
+
+def test_paper_segment_two_outputs_eq19(paper):
+    """On [t1, T] of the paper variant: the feed-forward is Eq. 19's
+    constant attitude (phi_d, theta_d) and thrust m g + U10 with
+    U10 = m z_dot(T) / tau, zero rates and accelerations; the velocity is
+    (U10/m)(t - t1)[theta_d, -phi_d, 1] (from rest), the position ends at
+    the terminal CoM with Eq. 32's z velocity; 1e-9."""
     phi_d, theta_d = TERMINAL.phi, TERMINAL.theta
     u10 = MASS * TERMINAL.racket_velocity[2] / TAU
     shape = np.array([theta_d, -phi_d, 1.0])
     p1 = TERMINAL.position - 0.5 * u10 / MASS * TAU**2 * shape
-    for t in np.linspace(T1 + 1e-6, T, 13):
+    for t in np.linspace(T1, T, 13):
         np.testing.assert_allclose(
-            paper.feedforward(t), [MASS * GRAVITY + u10, phi_d, theta_d],
-            rtol=0, atol=1e-9)
-        np.testing.assert_allclose(paper.velocity.value(t).ravel(),
-                                   u10 / MASS * (t - T1) * shape, rtol=0,
-                                   atol=1e-9)
+            paper.feedforward(t),
+            [MASS * GRAVITY + u10, phi_d, theta_d, 0, 0, 0, 0], rtol=0,
+            atol=1e-9)
+        d = paper.derivatives(t)
+        np.testing.assert_allclose(d[1], u10 / MASS * (t - T1) * shape,
+                                   rtol=0, atol=1e-9)
         np.testing.assert_allclose(
-            paper.position.value(t).ravel(),
-            p1 + 0.5 * u10 / MASS * (t - T1)**2 * shape, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(paper.position.value(T).ravel(),
-                               TERMINAL.position, rtol=0, atol=1e-9)
-    assert paper.velocity.value(T)[2, 0] == pytest.approx(
+            d[0], p1 + 0.5 * u10 / MASS * (t - T1)**2 * shape, rtol=0,
+            atol=1e-9)
+    np.testing.assert_allclose(paper.derivatives(T)[0], TERMINAL.position,
+                               rtol=0, atol=1e-9)
+    assert paper.derivatives(T)[1, 2] == pytest.approx(
         TERMINAL.racket_velocity[2], abs=1e-9)
-    np.testing.assert_allclose(paper.velocity.value(T1).ravel(), 0.0,
-                               atol=1e-9)
+    np.testing.assert_allclose(paper.derivatives(T1)[1], 0.0, atol=1e-9)
 
 
 def test_paper_segment_two_is_inconsistent_with_eq2(paper, consistent):
     """Paper-notes item 4: the attitude and thrust of Eq. 19 do not
     produce Eq. 19's acceleration under Eq. 2. The horizontal gap is
     (U1/m) cos(phi) sin(theta) - (U10/m) theta ~ g theta, here over
-    1 m/s^2 (theta ~ -0.16 rad); the consistent variant has none."""
+    1 m/s^2 (theta ~ -0.17 rad); the consistent variant has none."""
     t = 0.5 * (T1 + T)
-    gap = _eq2_of_feedforward(paper, t) - paper.acceleration_at(t)
+    gap = _eq2(paper.feedforward(t)) - paper.derivatives(t)[2]
     assert np.linalg.norm(gap[:2]) > 1.0
     assert gap[0] == pytest.approx(GRAVITY * TERMINAL.theta,
                                    abs=0.1 * GRAVITY * abs(TERMINAL.theta))
     assert gap[1] == pytest.approx(-GRAVITY * TERMINAL.phi,
                                    abs=0.1 * GRAVITY * abs(TERMINAL.phi))
-    np.testing.assert_allclose(
-        _eq2_of_feedforward(consistent, t), consistent.acceleration_at(t),
-        rtol=0, atol=1e-9)
+    np.testing.assert_allclose(_eq2(consistent.feedforward(t)),
+                               consistent.derivatives(t)[2], rtol=0,
+                               atol=1e-9)
 
 
-def test_paper_segment_one_meets_eq19_start(paper):
-    """Segment one of the paper variant ends where Eq. 19 starts (at rest,
-    with Eq. 19's acceleration), continuously; 1e-9."""
-    left = paper.position.slice(0, 1)
-    right = paper.position.slice(1, 1)
-    for a, b in zip(_derivatives(left, T1), _derivatives(right, T1)):
-        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+# --- the consistent segment two ----------------------------------------------
+
+def test_consistent_ends_at_the_terminal_state(consistent):
+    """At T the consistent reference is at the terminal CoM position with
+    the racket velocity of the terminal state that carries the chosen
+    tangential velocity; its component along n is Eq. 32's normal speed,
+    written out here ((beta v- + v+) . n / (1 + beta)), and the tangential
+    velocity has none. The attitude is the racket normal's (body z = -n).
+    1e-9."""
+    d = consistent.derivatives(T)
+    np.testing.assert_allclose(d[0], TERMINAL.position, rtol=0, atol=1e-9)
+    tangential = _chosen_tangential()
+    chosen = dataclasses.replace(TERMINAL, tangential_velocity=tangential)
+    np.testing.assert_allclose(d[1], chosen.racket_velocity, rtol=0,
+                               atol=1e-9)
+    beta = RACKET.restitution
+    n = TERMINAL.normal
+    eq32 = (beta * CROSSING.velocity + V_PLUS) @ n / (1 + beta)
+    assert d[1] @ n == pytest.approx(eq32, abs=1e-9)
+    assert tangential @ n == pytest.approx(0.0, abs=1e-12)
+    # The tangential velocity is really used here (the chosen one is not
+    # zero), so the check above is not Eq. 32's velocity alone.
+    assert np.linalg.norm(tangential) > 0.1
+    phi, theta = consistent.feedforward(T)[1:3]
+    np.testing.assert_allclose(body_rotation(phi, theta)[:, 2],
+                               TERMINAL.body_z, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("factor", [None, 0.8, 1.5])
+def test_consistent_segment_two_starts_along_the_normal(factor):
+    """Segment two starts (t1) with its velocity along the racket normal
+    only; with the thrust unset it starts at rest (1e-12), with a given
+    thrust (0.8 or 1.5 times the altitude-holding one) moving along it.
+    The thrust and attitude are constant on it (the racket normal's, zero
+    rates), the acceleration is Eq. 2's under them, and it still ends at
+    T at the terminal position with Eq. 32's normal speed. 1e-9."""
+    thrust = (None if factor is None
+              else factor * MASS * GRAVITY / TERMINAL.body_z[2])
+    ref = _batting("consistent", segment_two_thrust=thrust)
+    n = TERMINAL.normal
+    v1 = ref.derivatives(T1)[1]
+    np.testing.assert_allclose(v1 - (v1 @ n) * n, 0.0, atol=1e-12)
+    if factor is None:
+        np.testing.assert_allclose(v1, 0.0, atol=1e-12)
+    else:
+        assert abs(v1 @ n) > 0.05
+    times = np.linspace(T1, T + EXTENSION - 1e-9, 9)
+    ff = np.array([ref.feedforward(t) for t in times])
+    np.testing.assert_allclose(ff, np.tile(ff[0], (len(times), 1)), rtol=0,
+                               atol=1e-9)
+    np.testing.assert_allclose(ff[0, 1:3], [TERMINAL.phi, TERMINAL.theta],
+                               rtol=0, atol=1e-9)
+    np.testing.assert_allclose(ff[0, 3:], 0.0, atol=1e-9)
+    if thrust is not None:
+        assert ff[0, 0] == pytest.approx(thrust, abs=1e-9)
+    for t in times:
+        np.testing.assert_allclose(_eq2(ref.feedforward(t)),
+                                   ref.derivatives(t)[2], rtol=0, atol=1e-9)
+    d = ref.derivatives(T)
+    np.testing.assert_allclose(d[0], TERMINAL.position, rtol=0, atol=1e-9)
+    assert d[1] @ n == pytest.approx(TERMINAL.normal_speed, abs=1e-9)
+    np.testing.assert_allclose(d[1] - (d[1] @ n) * n,
+                               _chosen_tangential(thrust), rtol=0, atol=1e-9)
+
+
+def test_consistent_segment_two_with_a_sideways_start():
+    """`sideways` (m/s) sets segment two's start velocity across the
+    normal (its part along the normal is dropped): v1 is then the given
+    velocity's part across n (with the thrust unset, nothing along n),
+    and segment two still ends at T at the terminal position with Eq. 32's
+    normal speed, its tangential velocity at T being the one
+    segment_two_start_state reports; 1e-9."""
+    n = TERMINAL.normal
+    sideways = np.array([0.4, -0.3, 0.2])
+    across = sideways - (sideways @ n) * n
+    ref = _batting("consistent", sideways=sideways)
+    np.testing.assert_allclose(ref.derivatives(T1)[1], across, rtol=0,
+                               atol=1e-9)
+    d = ref.derivatives(T)
+    np.testing.assert_allclose(d[0], TERMINAL.position, rtol=0, atol=1e-9)
+    assert d[1] @ n == pytest.approx(TERMINAL.normal_speed, abs=1e-9)
+    tangential = np.reshape(segment_two_start_state(
+        TERMINAL, TAU, mass=MASS, variant="consistent",
+        sideways=sideways)[3], 3)
+    np.testing.assert_allclose(d[1] - (d[1] @ n) * n, tangential, rtol=0,
+                               atol=1e-9)
+    # A sideways start changes the tangential velocity at T by as much.
+    np.testing.assert_allclose(tangential - _chosen_tangential(), across,
+                               rtol=0, atol=1e-12)
+
+
+def test_segment_two_start_state_in_batches():
+    """segment_two_start_state broadcasts over arrays of durations and
+    thrusts: (k,) of each give p1, v1, a and the tangential velocity as
+    (k, 3), each row the scalar call's (1e-12). Rows with the thrust unset
+    start at rest."""
+    taus = np.array([0.15, 0.25, 0.4])
+    thrusts = np.array([6.0, 7.5, 9.0])
+    batch = segment_two_start_state(TERMINAL, taus, mass=MASS,
+                                    variant="consistent", thrust=thrusts)
+    for row in batch[:4]:
+        assert np.shape(row) == (3, 3)
+    for k in range(3):
+        single = segment_two_start_state(TERMINAL, taus[k], mass=MASS,
+                                         variant="consistent",
+                                         thrust=thrusts[k])
+        for got, wanted in zip(batch[:4], single[:4]):
+            np.testing.assert_allclose(got[k], np.reshape(wanted, 3),
+                                       rtol=1e-12, atol=1e-12)
+    p1, v1, *_ = segment_two_start_state(TERMINAL, taus, mass=MASS,
+                                         variant="consistent")
+    np.testing.assert_allclose(v1, 0.0, atol=1e-12)
+
+
+# --- the start delay ---------------------------------------------------------
+
+def test_start_delay_holds_then_flies_segment_one():
+    """From rest, `start_delay` s of hold (at the start position, hover
+    feed-forward) come before segment one, which then starts from rest to
+    the snap (1e-9) and still reaches the terminal state at T (1e-9)."""
+    delay = 0.2
+    ref = _batting("consistent", start=REST, start_delay=delay)
+    assert len(ref.segments) == 3
+    assert ref.segments[1].start_time == pytest.approx(START_TIME + delay,
+                                                       abs=1e-12)
+    for t in np.linspace(START_TIME, START_TIME + delay, 7):
+        np.testing.assert_allclose(ref.derivatives(t), REST, rtol=0,
+                                   atol=1e-9)
+        np.testing.assert_allclose(ref.feedforward(t),
+                                   [MASS * GRAVITY, 0, 0, 0, 0, 0, 0],
+                                   rtol=0, atol=1e-9)
+    np.testing.assert_allclose(_segment_end(ref.segments[0]),
+                               ref.derivatives(START_TIME + delay), rtol=0,
+                               atol=1e-9)
+    np.testing.assert_allclose(ref.derivatives(T)[0], TERMINAL.position,
+                               rtol=0, atol=1e-9)
+    # It is later than the plan without the delay.
+    now = _batting("consistent", start=REST)
+    assert np.linalg.norm(now.derivatives(START_TIME + delay)[0]
+                          - START[0]) > 1e-3
 
 
 # --- Reference accessors and the hold ----------------------------------------
 
-def test_output_vector_and_feedforward_layout(consistent):
-    """output_vector is [x, xd, y, yd, z, zd, phi, theta] and feedforward
-    is [U1, phi, theta]: checked against the component trajectories."""
-    for t in (0.3, T1 + 0.1, T):
-        p = consistent.position.value(t).ravel()
-        v = consistent.velocity.value(t).ravel()
-        att = consistent.attitude.value(t).ravel()
-        thrust = consistent.thrust.value(t).ravel()
+def test_output_vector_position_and_nominal_inputs(consistent):
+    """output_vector is [x, xd, y, yd, z, zd, phi, theta] from derivatives
+    and the feed-forward; the `position` PiecewisePolynomial (and its
+    `velocity`) is the same polynomial as derivatives, up to the snap
+    (1e-9); nominal_inputs are the feed-forward's [U1, phi, theta]."""
+    times = [0.3, T1 + 0.1, T]
+    for t in times:
+        d = consistent.derivatives(t)
+        ff = consistent.feedforward(t)
         np.testing.assert_array_equal(
             consistent.output_vector(t),
-            [p[0], v[0], p[1], v[1], p[2], v[2], att[0], att[1]])
-        np.testing.assert_array_equal(consistent.feedforward(t),
-                                      [thrust[0], att[0], att[1]])
-    # And the pieces are what they claim to be: velocity = d position/dt.
-    np.testing.assert_allclose(consistent.velocity.value(0.3).ravel(),
-                               consistent.position.EvalDerivative(0.3, 1)
-                               .ravel(), rtol=0, atol=1e-12)
-
-
-def test_position_held_after_the_last_segment(consistent):
-    """After T + extension the position stays where segment two ended,
-    the velocity is zero and the feed-forward keeps its last value."""
-    end = T + EXTENSION
-    last = consistent.position.slice(1, 1).value(end).ravel()
-    ff_end = consistent.feedforward(end)
-    for t in (end + 0.01, end + 1.0, end + 50.0):
-        np.testing.assert_allclose(consistent.position.value(t).ravel(),
-                                   last, rtol=0, atol=1e-12)
+            [d[0, 0], d[1, 0], d[0, 1], d[1, 1], d[0, 2], d[1, 2], ff[1],
+             ff[2]])
+        for k in range(DERIVATIVES):
+            np.testing.assert_allclose(
+                consistent.position.EvalDerivative(t, k).ravel(), d[k],
+                rtol=0, atol=1e-9)
         np.testing.assert_allclose(consistent.velocity.value(t).ravel(),
-                                   0.0, atol=1e-12)
-        np.testing.assert_allclose(consistent.feedforward(t), ff_end,
+                                   d[1], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(
+        consistent.nominal_inputs(times),
+        [consistent.feedforward(t)[:3] for t in times])
+    assert consistent.breaks == pytest.approx(
+        [START_TIME, T1, T + EXTENSION], abs=1e-12)
+
+
+def test_position_held_at_hover_after_the_last_segment(consistent):
+    """After T + extension the reference rests where segment two ended:
+    velocity .. snap zero, and the feed-forward is hover (m g, level),
+    the flat outputs of rest; the position trajectory holds too."""
+    end = T + EXTENSION
+    last = _segment_end(consistent.segments[-1])[0]
+    for t in (end + 0.01, end + 1.0, end + 50.0):
+        d = consistent.derivatives(t)
+        np.testing.assert_allclose(d[0], last, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(d[1:], 0.0)
+        np.testing.assert_allclose(consistent.position.value(t).ravel(),
+                                   last, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(consistent.feedforward(t),
+                                   [MASS * GRAVITY, 0, 0, 0, 0, 0, 0],
                                    rtol=0, atol=1e-12)
 
 
 # --- return and hover --------------------------------------------------------
 
 def test_return_reference_from_state_to_rest_at_home():
-    """The return starts at the given position, velocity and acceleration
-    and ends at rest at home after `duration`, then holds there at hover
-    thrust with level attitude; 1e-9."""
-    start = (np.array([0.2, 0.5, 0.55]), np.array([0.05, 0.06, -0.3]),
-             np.array([-1.5, 2.0, -0.7]))
+    """The return starts at the given state (position .. snap) and ends at
+    rest at home after `duration` (velocity .. snap zero), then holds there
+    at hover thrust with level attitude; 1e-9."""
+    start = np.array([[0.2, 0.5, 0.55], [0.05, 0.06, -0.3],
+                      [-1.5, 2.0, -0.7], [3.0, -1.0, 2.0],
+                      [10.0, 5.0, -4.0]])
     home = np.array([0.0, 0.0, 0.4])
     ref = return_reference(start_time=1.2, start=start, home=home,
                            duration=1.2, mass=MASS)
-    for got, wanted in zip(_derivatives(ref.position, 1.2), start):
-        np.testing.assert_allclose(got, wanted, rtol=0, atol=1e-9)
-    for got, wanted in zip(_derivatives(ref.position.slice(0, 1), 2.4),
-                           (home, np.zeros(3), np.zeros(3))):
-        np.testing.assert_allclose(got, wanted, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(ref.derivatives(1.2), start, rtol=0,
+                               atol=1e-9)
+    end = np.zeros((DERIVATIVES, 3))
+    end[0] = home
+    np.testing.assert_allclose(_segment_end(ref.segments[0]), end, rtol=0,
+                               atol=1e-9)
     for t in (2.4 + 1e-6, 3.0, 10.0):
-        np.testing.assert_allclose(ref.position.value(t).ravel(), home,
-                                   rtol=0, atol=1e-9)
-        np.testing.assert_allclose(ref.feedforward(t),
-                                   [MASS * GRAVITY, 0.0, 0.0], rtol=0,
+        np.testing.assert_allclose(ref.derivatives(t)[0], home, rtol=0,
                                    atol=1e-9)
+        np.testing.assert_allclose(ref.feedforward(t),
+                                   [MASS * GRAVITY, 0, 0, 0, 0, 0, 0],
+                                   rtol=0, atol=1e-9)
     # Mid-way it is really moving (not a hold from the start).
-    assert np.linalg.norm(ref.position.value(1.8).ravel() - home) > 0.05
+    assert np.linalg.norm(ref.derivatives(1.8)[0] - home) > 0.05
 
 
 def test_hover_reference_holds_position_at_hover_thrust():
-    """Position constant, velocity zero, thrust m g, level attitude at all
-    times from the start on; 1e-12."""
+    """Position constant, velocity zero, thrust m g, level attitude and no
+    rates at all times from the start on; 1e-12."""
     p = [0.1, -0.2, 0.4]
     ref = hover_reference(p, 0.5, MASS)
     for t in (0.5, 0.77, 3.0, 99.0, 150.0):
@@ -370,5 +620,9 @@ def test_hover_reference_holds_position_at_hover_thrust():
             ref.output_vector(t), [0.1, 0, -0.2, 0, 0.4, 0, 0, 0], rtol=0,
             atol=1e-12)
         np.testing.assert_allclose(ref.feedforward(t),
-                                   [MASS * GRAVITY, 0.0, 0.0], rtol=0,
+                                   [MASS * GRAVITY, 0, 0, 0, 0, 0, 0],
+                                   rtol=0, atol=1e-12)
+        expected = np.zeros((DERIVATIVES, 3))
+        expected[0] = p
+        np.testing.assert_allclose(ref.state_at(t), expected, rtol=0,
                                    atol=1e-12)

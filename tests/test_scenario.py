@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 from quadbat_drake.planning.ball_flight import predict_plane_crossing
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
+    GRAVITY,
     Scenario,
     ScenarioError,
     load_scenario,
@@ -218,7 +219,17 @@ def _yaml_for(path, value):
 def test_any_positive_value_round_trips(path, value):
     """Any finite positive mass or radius written with repr() (which may
     read 5e-324 or 1e+300) loads back as exactly that float and changes
-    nothing else."""
+    nothing else; but a quadrotor too heavy for its rotors' thrust band is
+    rejected, naming controller.thrust_margin or the rotor thrust."""
+    if path == "quadrotor.mass":
+        share = value * GRAVITY / (4 * Scenario().quadrotor.max_rotor_thrust)
+        if share >= 1 or Scenario().controller.thrust_margin >= min(
+                share, 1 - share):
+            with pytest.raises(ScenarioError, match=(
+                    r"^(quadrotor\.max_rotor_thrust: four rotors must lift"
+                    r"|controller\.thrust_margin: the band)")):
+                scenario_from_yaml(_yaml_for(path, value))
+            return
     expected = Scenario()
     _set(expected, path, value)
     assert scenario_from_yaml(_yaml_for(path, value)) == expected

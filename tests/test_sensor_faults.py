@@ -18,6 +18,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from quadbat_drake.control.presets import thrust_band
 from quadbat_drake.estimators.ball_tracker import (
     ESTIMATE_STATE,
     ESTIMATE_VALID,
@@ -50,7 +51,15 @@ from quadbat_drake.sensors.mocap_sensor import (
 )
 from quadbat_drake.simulation import simulate
 
-DURATION = 2.0  # s: the throw, the bat at about 1.18 s, part of the return
+# s: the throw, the bat at about 1.18 s and the batted flight to the
+# target (the planner chooses up to batting.flight_time_range's 1.1 s; a
+# run that ends before the ball gets there would measure the aiming error
+# on a flight cut short).
+DURATION = 2.4
+# s, for the run that never bats: the ball's flight down to well below
+# the batting plane (a tracker confirming the ball later still, metres
+# below the floor, would report no crossing instead).
+UNBATTED_DURATION = 2.0
 
 # --- whole runs -------------------------------------------------------------
 
@@ -76,14 +85,17 @@ RUNS = {
         " outlier_probability: 0.3, outlier_distance: 1.0,"
         " blackout_start: 0.4, blackout_duration: 0.3}\n"),
 }
+DURATIONS = {"corrupted_frames": DURATION,
+             "dropped_frames_and_strays": DURATION,
+             "everything_at_once": UNBATTED_DURATION}
 
 
 @pytest.fixture(scope="module")
 def runs():
-    """Each RUNS scenario flown once (about 0.6 s each), with metrics."""
+    """Each RUNS scenario flown once (about 1 s each), with metrics."""
     flown = {}
     for name, text in RUNS.items():
-        scenario = scenario_from_yaml(f"duration: {DURATION}\n{text}")
+        scenario = scenario_from_yaml(f"duration: {DURATIONS[name]}\n{text}")
         result = simulate(scenario=scenario)
         flown[name] = (scenario, result, compute_metrics(result))
     return flown
@@ -120,9 +132,12 @@ def test_no_fault_reaches_a_command(runs, name):
     state and the planner's reference and feed-forward (the LQR's inputs,
     so its hold-the-last-command guard is never what saves the run), the
     commands, the stabiliser's control and the rotor thrusts. The command
-    thrust is in [0, 4 max_rotor_thrust], |phi_d|, |theta_d| <= max_tilt,
-    each rotor thrust in [0, max_rotor_thrust]."""
-    scenario, result, _ = runs[name]
+    thrust is within the LQR's band (controller.thrust_margin of each
+    rotor's range kept free at each end), |phi_d|, |theta_d| <= max_tilt
+    (derived from the band), the stabiliser's thrust in [0, 4
+    max_rotor_thrust], each rotor thrust in [0, max_rotor_thrust]."""
+    _, result, _ = runs[name]
+    scenario = result.scenario  # resolved: max_tilt derived
     logs = result.logs
     for signal in ("estimated_state", "predicted_state", "ball_estimate",
                    "prediction", "reference", "feedforward", "command",
@@ -132,17 +147,21 @@ def test_no_fault_reaches_a_command(runs, name):
     max_rotor = scenario.quadrotor.max_rotor_thrust
     max_tilt = scenario.controller.max_tilt
     command, control = logs["command"], logs["control"]
-    for thrust in (command[:, 0], control[:, 0]):
-        assert ((0 <= thrust) & (thrust <= 4 * max_rotor)).all()
-    assert (np.abs(command[:, 1:]) <= max_tilt).all()
+    low, high = thrust_band(scenario.controller, scenario.quadrotor)
+    assert 0 < low < high < 4 * max_rotor
+    assert ((low <= command[:, 0]) & (command[:, 0] <= high)).all()
+    assert ((0 <= control[:, 0]) & (control[:, 0] <= 4 * max_rotor)).all()
+    assert 0 < max_tilt < np.pi / 2
+    assert (np.abs(command[:, 1:3]) <= max_tilt).all()
     rotors = logs["rotor_thrusts"]
     assert ((0 <= rotors) & (rotors <= max_rotor)).all()
 
 
 def test_faults_were_injected(runs):
     """The runs really were corrupted: counts of the frames whose ball
-    point was NaN, inf or an outlier, out of 400 (blackout frames
-    excluded). Measured: 23, 17 and 14; 103, 70 and 58."""
+    point was NaN, inf or an outlier, out of 480 (corrupted_frames, 2.4 s)
+    and 400 (everything_at_once, 2 s; blackout frames excluded).
+    Measured: 25, 19 and 14; 103, 70 and 58."""
     counts = {name: _fault_counts(runs[name][0]) for name in runs}
     assert counts["dropped_frames_and_strays"] == (0, 0, 0)
     nan, inf, outlier = counts["corrupted_frames"]
@@ -177,8 +196,8 @@ def test_faulty_runs_still_bat(runs, name):
     points and ride through the gaps: the ball estimate stays within 1 cm
     of the ball until the impact, the quadrotor estimate within 3 cm, and
     the ball is batted to within 15 cm of the target. Measured: ball
-    estimate 1.0 / 0.9 mm, quadrotor estimate 3.4 / 12.1 mm (the 0.1 s
-    blind flight), aiming error 1.1 / 4.4 cm."""
+    estimate 0.65 / 0.96 mm, quadrotor estimate 4.9 / 5.4 mm (the 0.1 s
+    blind flight), aiming error 2.8 / 3.2 cm."""
     _, result, metrics = runs[name]
     ball, quadrotor = _tracking_errors(result)
     assert ball < 0.01
@@ -192,7 +211,7 @@ def test_overwhelming_faults_are_a_result(runs):
     """When too few frames hold a usable ball point no trajectory is ever
     confirmed: the run ends with that failure recorded, the quadrotor
     hovering within 15 cm of its start, on position estimates within 5 cm
-    of the truth (measured: 8.6 cm and 3.0 cm, the 0.3 s blind flight)."""
+    of the truth (measured: 5.1 cm and 2.2 cm, the 0.3 s blind flight)."""
     scenario, result, metrics = runs["everything_at_once"]
     assert metrics["hit"] is False
     assert metrics["failure"] == "the ball was never tracked"

@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 from pydrake.systems.primitives import DiscreteTimeDelay_
 
+from quadbat_drake.control.attitude_stabilizer import COMMAND_SIZE
+from quadbat_drake.control.presets import thrust_band
 from quadbat_drake.control.smith_predictor import SmithPredictor
 from quadbat_drake.estimators.ball_tracker import (
     ESTIMATE_SIZE,
@@ -118,6 +120,7 @@ PERFECT_CONNECTIONS = {
     ("lqr", "reference"): ("planner", "reference"),
     ("lqr", "feedforward"): ("planner", "feedforward"),
     ("lqr", "time_to_go"): ("planner", "time_to_go"),
+    ("lqr", "trajectory"): ("planner", "trajectory"),
     ("stabilizer", "command"): ("lqr", "command"),
     ("stabilizer", "quadrotor_state"): ("quadrotor", "state"),
     ("quadrotor", "control"): ("stabilizer", "control"),
@@ -143,6 +146,7 @@ REAL_CONNECTIONS = {  # without mocap latency lines
     ("lqr", "reference"): ("planner", "reference"),
     ("lqr", "feedforward"): ("planner", "feedforward"),
     ("lqr", "time_to_go"): ("planner", "time_to_go"),
+    ("lqr", "trajectory"): ("planner", "trajectory"),
     # The command crosses the radio link.
     ("radio_link", "u"): ("lqr", "command"),
     ("stabilizer", "command"): ("radio_link", "delayed_u"),
@@ -222,7 +226,7 @@ def test_perfect_sensing_diagram_feeds_back_the_true_state(diagram):
 def test_real_diagram_system_types(request, real_scenario, which):
     """Real conditions fly the sensor, the estimator, the ball tracker
     (Algorithm 1), the Smith predictor and the radio delay line, whose
-    length is the one the initial conditions fill."""
+    length is the one the initial conditions fill, of 7-long commands."""
     d = request.getfixturevalue(DIAGRAMS[which][0])
     delay_line = DiscreteTimeDelay_[float]
     for name, cls in (("mocap", MocapSensor),
@@ -237,7 +241,7 @@ def test_real_diagram_system_types(request, real_scenario, which):
     # A delay line of N steps holds N + 1 samples.
     assert (link.GetMyContextFromRoot(d.CreateDefaultContext())
             .get_discrete_state_vector().size()
-            == 3 * (link_delay_steps(real_scenario) + 1))
+            == COMMAND_SIZE * (link_delay_steps(real_scenario) + 1))
 
 
 @pytest.mark.parametrize("which", DIAGRAMS)
@@ -262,7 +266,9 @@ def test_diagram_connections(request, which):
 
 def test_perfect_sensing_bats_like_the_paper(default_run):
     """With the true state: one impact, aiming error within 5 cm, every
-    final-state error within Table 1, and home again by the end."""
+    final-state error within Table 1, and home again by the end.
+    Measured: aiming error 0.6 cm; final-state errors at most 4 mm, 0.013
+    m/s and 0.0005 rad; the bat 0.6 ms before the planned 1.18 s."""
     result, metrics = default_run
     assert result.impact[IMPACT_COUNT] == 1
     assert metrics["hit"] is True
@@ -295,9 +301,11 @@ def test_four_table_2_scenarios_are_shipped():
 
 def test_drake_lqr_flies_the_same_maneuver(scenario, default_run):
     """Drake's finite-horizon LQR and the hand-written Riccati recursion
-    give the same flight. Measured: 1.1e-13 largest difference of any
-    quadrotor state; 1e-9 leaves room for rounding but not for a gain
-    difference (which would show at 1e-4 and above)."""
+    give the same flight, here with the LQR linearised along the
+    reference (Drake linearising TranslationalDynamics about it, the
+    recursion using translational_model). Measured: 3e-14 largest
+    difference of any quadrotor state; 1e-9 leaves room for rounding but
+    not for a gain difference (which would show at 1e-4 and above)."""
     result, _ = default_run
     drake = simulate(scenario=_with_controller(scenario, lqr_solver="drake"))
     assert drake.logs["quadrotor_state"].shape == (
@@ -369,7 +377,8 @@ def test_paper_preset_misses(scenario):
     """Documents what the paper's Section 5.2 gains do here (not a tuning
     target): the cascade of the kp = 10, kd = 12 attitude loop and the LQR
     is unstable (paper-notes item 6), so the quadrotor misses the ball,
-    tilts by ~0.86 rad (measured) and ends ~1 m from home."""
+    tilts past 90 degrees (measured: 1.96 rad, it flips) and ends far
+    from home (measured: 22 m)."""
     paper = simulate(scenario=_with_controller(scenario, preset="paper"))
     metrics = compute_metrics(paper)
     assert paper.scenario.controller.attitude_kp == 10.0
@@ -384,7 +393,7 @@ def test_paper_preset_misses(scenario):
 
 # Width of each LOGGED signal.
 LOG_SIZES = {"quadrotor_state": 12, "rotor_thrusts": 4, "ball_state": 6,
-             "impact": 12, "reference": 8, "feedforward": 3, "command": 3,
+             "impact": 12, "reference": 8, "feedforward": 7, "command": 7,
              "control": 4, "estimated_state": 12, "predicted_state": 12,
              "ball_estimate": ESTIMATE_SIZE, "prediction": PREDICTION_SIZE}
 RUNS = {"perfect": ("default_run", PERFECT_SYSTEMS),
@@ -439,11 +448,12 @@ def test_real_conditions_bat_like_the_paper(real_scenario, real_diagram,
     """The default scenario (mocap noise 0.5 mm, 30 ms radio delay, Smith
     predictor on, ball tracker in the loop): a hit, aiming error within
     10 cm, every final-state error within Table 1. Measured (seed 0):
-    aiming error (-0.008, 0.065, -0.008) m, norm 0.066 m; final-state
-    errors x 0.0004, y -0.004, z 0.017 m, vx -0.008, vy -0.004, vz 0.010
-    m/s, theta -0.0005, phi -0.0085 rad (Table 1: 0.01); the bat 3 ms
-    before the planned T, and a second impact at 2.01 s when the ball
-    falls back onto the racket."""
+    aiming error (-0.004, 0.043, -0.005) m, norm 0.043 m; final-state
+    errors x -0.0009, y -0.003, z 0.020 m, vx -0.008, vy -0.019, vz -0.008
+    m/s, theta -0.0005, phi -0.0041 rad (Table 1: 0.01); the bat 3.6 ms
+    before the planned T, and no second impact (the ball, batted on a
+    0.9 s flight, is still falling towards the target when the run ends
+    at 3.5 s)."""
     s = real_scenario
     assert s.mocap.enabled
     assert s.mocap.position_noise == 0.0005
@@ -504,7 +514,7 @@ def test_another_seed_changes_the_noise(real_scenario, real_run):
     noise-sized amounts already while hovering before the first plan
     (measured: up to 3.1 mm), while the throw, and so the ball's flight up
     to the impact, is the same (to the integrator's rounding: measured
-    9e-12 m). The other seed still hits."""
+    1.2e-11 m). The other seed still hits."""
     result, _ = real_run
     other = simulate(scenario=dataclasses.replace(
         real_scenario, seed=real_scenario.seed + 1))
@@ -537,8 +547,8 @@ def test_second_simulator_on_the_same_real_diagram(real_scenario,
 def test_table_2_targets_in_real_conditions(path):
     """Under the default (real) conditions each Table 2 target is hit with
     each aiming-error component within 15 cm. Measured (x, y, z) m, seed 0:
-    x* = -1.0: (0.070, 0.077, -0.033); -0.5: (0.018, 0.064, -0.012);
-    0.5: (-0.014, 0.065, -0.010); 1.0: (-0.023, 0.063, -0.014)."""
+    x* = -1.0: (0.011, 0.044, -0.008); -0.5: (0.002, 0.045, -0.006);
+    0.5: (-0.006, 0.043, -0.005); 1.0: (-0.011, 0.045, -0.007)."""
     scenario = load_scenario(path)
     assert scenario.mocap.enabled and scenario.link.delay > 0
     assert scenario.controller.smith_predictor
@@ -550,17 +560,22 @@ def test_table_2_targets_in_real_conditions(path):
 
 @pytest.mark.parametrize("which", RUNS)
 def test_commands_are_finite_and_within_limits(request, which):
-    """Throughout the run the LQR's command is finite with thrust in
-    [0, 4 max_rotor_thrust] and |phi_d|, |theta_d| <= max_tilt, and the
-    stabiliser's control is finite. Measured (real conditions): thrust
-    5.4 to 7.4 N, tilt up to 0.24 rad."""
+    """Throughout the run the LQR's command is finite with thrust in the
+    band that leaves each rotor controller.thrust_margin of its range for
+    the torques (1.2 to 22.8 N) and |phi_d|, |theta_d| <= max_tilt (derived
+    from the band: 1.27 rad), and the stabiliser's control is finite.
+    Measured: thrust 5.7 to 8.6 N, tilt up to 0.35 rad with the true
+    state; 6.0 to 7.8 N, 0.30 rad in real conditions."""
     fixture, _ = RUNS[which]
     result, _ = request.getfixturevalue(fixture)
     command, control = result.logs["command"], result.logs["control"]
     assert np.isfinite(command).all()
     assert np.isfinite(control).all()
-    max_thrust = 4 * result.scenario.quadrotor.max_rotor_thrust
-    assert (command[:, 0] >= 0.0).all()
-    assert (command[:, 0] <= max_thrust).all()
-    assert (np.abs(command[:, 1:]) <= result.scenario.controller.max_tilt
-            ).all()
+    scenario = result.scenario
+    low, high = thrust_band(scenario.controller, scenario.quadrotor)
+    assert (low, high) == pytest.approx((1.2, 22.8))
+    assert scenario.controller.max_tilt == pytest.approx(
+        np.arccos(scenario.quadrotor.mass * 9.81 / high), abs=1e-3)
+    assert (command[:, 0] >= low).all()
+    assert (command[:, 0] <= high).all()
+    assert (np.abs(command[:, 1:3]) <= scenario.controller.max_tilt).all()

@@ -17,13 +17,13 @@ PRESETS = {
                   lqr_model="hover", feedforward="lead",
                   feedforward_lead=0.0),
     # Faster attitude loop (paper-notes item 6), a lighter thrust weight
-    # (item 7), heavier attitude weights (fewer attitude corrections near
-    # the bat), Q as in the paper, Qf = 10 Q; the LQR linearised along the
-    # reference and the reference's attitude rates and accelerations fed
-    # forward (the ablation in the README chose both).
+    # (item 7), heavier attitude weights (the attitude at the bat decides
+    # the aim: fewer attitude corrections), Q and P_N = Q as in the paper;
+    # the LQR linearised along the reference and the reference's attitude
+    # rates and accelerations fed forward (the ablation in the README).
     "default": dict(attitude_kp=20.0, attitude_kd=40.0, yaw_kp=5.0,
                     yaw_kd=10.0, q_diagonal=[50.0, 1.0, 50.0, 1.0, 10.0, 1.0],
-                    r_diagonal=[0.01, 10.0, 10.0], terminal_weight=10.0,
+                    r_diagonal=[0.01, 30.0, 30.0], terminal_weight=1.0,
                     lqr_model="reference", feedforward="flatness"),
 }
 

@@ -121,12 +121,24 @@ def velocities_to_reach(start, goal, flight_times, ball: BallParams,
     goal = np.asarray(goal, dtype=float)
     times = np.asarray(flight_times, dtype=float)[:, None]
     v = (goal - start) / times + np.array([0.0, 0.0, 0.5 * GRAVITY]) * times
-    # A coarser step than STEP: the error of 0.04 s RK4 steps stays under
-    # a micrometre (tests/test_ball_flight.py) at a quarter of the cost.
+    # A coarser step than STEP, at a quarter of the cost: with drag acting
+    # on a time scale of seconds, the error of 0.04 s RK4 steps is far
+    # below the shooting tolerance.
     steps = max(1, int(np.ceil(times.max() / (4 * STEP))))
     dt = times / steps
+    with np.errstate(over="ignore", invalid="ignore"):  # diverging rows
+        v = _shoot(start, goal, v, times, dt, steps, ball, tolerance)
+        v[~(np.linalg.norm(v, axis=1) < _SHOOTING_SPEED_LIMIT)] = np.nan
+    return v
+
+
+def _shoot(start, goal, v, times, dt, steps, ball, tolerance):
+    """The shooting iterations of velocities_to_reach; rows that do not
+    converge come back NaN."""
     for _ in range(50):
         p, w = np.broadcast_to(start, v.shape).copy(), v.copy()
+        if not np.all(np.isfinite(v)):
+            break  # some diverged: they stay unconverged
         for _ in range(steps):
             k1 = ball_accelerations(w, ball)
             k2 = ball_accelerations(w + 0.5 * dt * k1, ball)
@@ -138,9 +150,7 @@ def velocities_to_reach(start, goal, flight_times, ball: BallParams,
         if np.all(np.linalg.norm(miss, axis=1) < tolerance):
             break
         v = v - miss / times
-    converged = (np.linalg.norm(miss, axis=1) < tolerance) & (
-        np.linalg.norm(v, axis=1) < _SHOOTING_SPEED_LIMIT)
-    v[~converged] = np.nan
+    v[~(np.linalg.norm(miss, axis=1) < tolerance)] = np.nan
     return v
 
 

@@ -59,6 +59,9 @@ SEGMENT_TWO_THRUSTS = np.array([0.5, 1.0, 1.5])
 # Sideways velocities at t1 tried, in units of segment one's average
 # velocity (0: segment two starts still across the normal).
 CRUISE_FACTORS = (0.0, 0.75, 1.5, 2.25)
+RETURN_STRETCH = (1.0, 1.5, 2.0, 3.0)  # return durations tried
+RETURN_EFFORT = 0.6  # peak effort a return may have
+_RETURN_SAMPLES = 41
 EFFORT_TOLERANCE = 0.15  # efforts this close count as equal
 SENSITIVITY_TOLERANCE = 0.1  # relative; aim sensitivities this close too
 _EFFORT_SAMPLES = 16  # samples of segment one for its peak effort
@@ -259,7 +262,8 @@ def _select(found):
 def plan_batting(scenario: Scenario, *, time: float, start,
                  crossing: PlaneCrossing):
     """Terminal state (Eq. 32), reference (Section 4.1) and PlanChoice for
-    a plan starting at `time` s from `start` = [p, v, a, jerk] (4, 3), the
+    a plan starting at `time` s from `start` = [p, v, a, jerk, snap] (5, 3),
+    the
     ball crossing the batting plane at absolute time `crossing.time`;
     raises PlanningFailure when it cannot be flown.
 
@@ -280,7 +284,7 @@ def plan_batting(scenario: Scenario, *, time: float, start,
         if room.max() < MIN_SEGMENT_ONE:
             failure = failure or PlanningFailure(
                 f"the batting point is out of reach in the time left "
-                f"({room.max():.2f} s for segment one, need "
+                f"({max(room.max(), 0.0):.2f} s for segment one, need "
                 f"{MIN_SEGMENT_ONE} s)")
             continue
         delay_step = (START_DELAY_STEP if at_rest
@@ -336,6 +340,28 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     return terminal, reference, choice
 
 
+def plan_return(scenario: Scenario, *, time: float, start) -> Reference:
+    """The return home from `start` = [p, v, a, jerk, snap] at `time` s:
+    the first of controller.return_duration times RETURN_STRETCH whose
+    peak effort is at most RETURN_EFFORT (leaving the bat fast, a short
+    return would need thrust near zero, where the attitude is ill-defined),
+    else the longest."""
+    q = scenario.quadrotor
+    limits = EffortLimits.of(q, scenario.controller)
+    for stretch in RETURN_STRETCH:
+        duration = scenario.controller.return_duration * stretch
+        reference = return_reference(start_time=time, start=start,
+                                     home=q.home_position,
+                                     duration=duration, mass=q.mass)
+        samples = np.array([reference.feedforward(t) for t in np.linspace(
+            time, time + duration, _RETURN_SAMPLES)])
+        peak, _ = effort(samples[:, 0], samples[:, 1:3], samples[:, 5:7],
+                         limits)
+        if peak.max() <= RETURN_EFFORT:
+            break
+    return reference
+
+
 def segment_two_start(reference: Reference) -> float:
     """t1 (s) of a batting reference, whose last segment is segment two."""
     return reference.segments[-1].start_time
@@ -366,6 +392,7 @@ class BattingPlanner(LeafSystem):
         - feedforward
         - time_to_go
         - desired_state
+        - trajectory
 
     Runs at the link rate. Hovering at the initial position, it plans from
     the first valid ``prediction`` (BallTracker layout) and commits the
@@ -383,10 +410,14 @@ class BattingPlanner(LeafSystem):
     The controller acts `preview` s ahead of now (the Smith predictor's
     delay estimate: its state is the one a command sent now meets), so
     ``reference`` (8: [x, x_dot, y, y_dot, z, z_dot, phi, theta]) is the
-    reference at t + preview, ``feedforward`` ([U1 (N), phi, theta (rad)])
+    reference at t + preview, ``feedforward`` (FEEDFORWARD_SIZE: [U1 (N),
+    phi, theta (rad)], their rates and accelerations; with
+    controller.feedforward "lead" the rates and accelerations are zero)
     at t + preview + feedforward_lead (which makes up for the attitude
     loop's lag), ``time_to_go`` = T - t - preview (-1 outside the batting
-    phase), and ``desired_state`` is the reference at t, for logs.
+    phase), ``desired_state`` is the reference at t, for logs, and
+    ``trajectory`` the Reference itself (for the LQR's reference
+    model).
     """
 
     def __init__(self, scenario: Scenario, *, preview: float = 0.0):
@@ -394,6 +425,7 @@ class BattingPlanner(LeafSystem):
         self.scenario = scenario
         self._preview = preview
         self._lead = scenario.controller.feedforward_lead
+        self._flatness = scenario.controller.feedforward == "flatness"
         q = scenario.quadrotor
         self.quadrotor_state_port = self.DeclareVectorInputPort(
             "quadrotor_state", 12)
@@ -512,14 +544,10 @@ class BattingPlanner(LeafSystem):
                 or t > current.terminal.time + EXTENSION)
 
     def _start_return(self, current, t, context):
-        home = self.scenario.quadrotor
-        reference = return_reference(
-            start_time=t, start=current.reference.state_at(t),
-            home=home.home_position,
-            duration=self.scenario.controller.return_duration,
-            mass=home.mass)
-        return dataclasses.replace(current, phase=RETURNING,
-                                   reference=reference, return_time=t)
+        return dataclasses.replace(
+            current, phase=RETURNING, return_time=t,
+            reference=plan_return(self.scenario, time=t,
+                                  start=current.reference.state_at(t)))
 
     def _calc_reference(self, context, output):
         output.SetFromVector(self.planner_state(context).reference
@@ -527,8 +555,11 @@ class BattingPlanner(LeafSystem):
                                             + self._preview))
 
     def _calc_feedforward(self, context, output):
-        output.SetFromVector(self.planner_state(context).reference.feedforward(
-            context.get_time() + self._preview + self._lead))
+        feedforward = self.planner_state(context).reference.feedforward(
+            context.get_time() + self._preview + self._lead)
+        if not self._flatness:
+            feedforward[3:] = 0.0
+        output.SetFromVector(feedforward)
 
     def _calc_time_to_go(self, context, output):
         planner = self.planner_state(context)

@@ -2,10 +2,11 @@
 
 A reference is a piecewise polynomial position (m) against time (s) whose
 acceleration, jerk and snap are continuous where the quadrotor must fly
-them: segment one (and the return home) is the degree-7 polynomial that
-matches position, velocity, acceleration and jerk at both ends, so the
-attitude and the body rates of the reference are continuous at the start
-of a plan, across replans and into segment two. The thrust, attitude,
+them: segment one (and the return home) is the degree-9 polynomial that
+matches position, velocity, acceleration, jerk and snap at both ends, so
+the attitude, the body rates and the angular accelerations of the
+reference are continuous at the start of a plan, across replans and into
+segment two. The thrust, attitude,
 Euler-angle rates and accelerations follow from the position by
 differential flatness (`quadrotor_model.flat_outputs`), except on the
 paper's Eq. 19 segment, whose constant attitude and thrust are not those
@@ -57,7 +58,7 @@ def boundary_coefficients(start, end, duration) -> np.ndarray:
     h = np.asarray(duration, dtype=float)[..., None, None]
     local = np.concatenate([start * h ** np.arange(r0)[:, None],
                             end * h ** np.arange(r1)[:, None]], axis=-2)
-    c = np.einsum("kj,...jd->...kd", _boundary_inverse(r0, r1), local)
+    c = _boundary_inverse(r0, r1) @ local
     return c / h ** np.arange(r0 + r1)[:, None]
 
 
@@ -76,8 +77,7 @@ def evaluate(coefficients: np.ndarray, t) -> np.ndarray:
         if c.shape[-2] == 0:
             out.append(np.zeros(t.shape[:-1] + (coefficients.shape[-1],)))
             continue
-        out.append(np.einsum("...k,...kd->...d", powers[..., :c.shape[-2]],
-                             c))
+        out.append((powers[..., None, :c.shape[-2]] @ c)[..., 0, :])
     return np.stack(out, axis=-2)
 
 
@@ -256,10 +256,11 @@ def batting_reference(*, start_time: float, start, terminal: TerminalState,
                       segment_two_thrust: float | None = None,
                       sideways=None) -> Reference:
     """The two segments of Section 4.1, then `extension` s more of segment
-    two (the bat may come a little late). `start` = [p, v, a, jerk] (4, 3)
-    at `start_time`; a reference at rest may hold there `start_delay` s
-    before segment one. Segment one is the degree-7 polynomial from there
-    to the start of segment two (its jerk is zero); segment two is
+    two (the bat may come a little late). `start` = [p, v, a, jerk, snap]
+    (5, 3) at `start_time`; a reference at rest may hold there
+    `start_delay` s before segment one. Segment one is the degree-9
+    polynomial from there to the start of segment two (segment_one_end);
+    segment two is
     segment_two_start_state's, with `segment_two_thrust` (N) for
     "consistent"."""
     tau = segment_two_duration
@@ -287,7 +288,7 @@ def batting_reference(*, start_time: float, start, terminal: TerminalState,
 
 def return_reference(*, start_time: float, start, home, duration: float,
                      mass: float) -> Reference:
-    """The degree-7 polynomial from `start` = [p, v, a, jerk] to rest at
+    """The degree-9 polynomial from `start` = [p, v, a, jerk, snap] to rest at
     `home` in `duration` s."""
     end = np.zeros((5, 3))
     end[0] = home
