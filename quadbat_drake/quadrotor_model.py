@@ -145,32 +145,48 @@ def flat_outputs(acceleration, jerk, snap, mass: float):
                 + np.array([0.0, 0.0, GRAVITY]))
     df = mass * np.asarray(jerk, dtype=float)
     ddf = mass * np.asarray(snap, dtype=float)
-    fx, fy, fz = f[..., 0], f[..., 1], f[..., 2]
-    dfx, dfy, dfz = df[..., 0], df[..., 1], df[..., 2]
-    ddfx, ddfy, ddfz = ddf[..., 0], ddf[..., 1], ddf[..., 2]
+    thrust, phi, theta, phi_dot, theta_dot, phi_ddot, theta_ddot = _flat(
+        *np.moveaxis(f, -1, 0), *np.moveaxis(df, -1, 0),
+        *np.moveaxis(ddf, -1, 0), np.arctan2, np.sqrt)
+    stack = np.stack
+    return (thrust, stack([phi, theta], axis=-1),
+            stack([phi_dot, theta_dot], axis=-1),
+            stack([phi_ddot, theta_ddot], axis=-1))
+
+
+def flat_output(acceleration, jerk, snap, mass: float) -> list[float]:
+    """flat_outputs at one instant, in plain floats (several times faster
+    there): [U1, phi, theta, phi_dot, theta_dot, phi_ddot, theta_ddot]."""
+    ax, ay, az = acceleration
+    jx, jy, jz = jerk
+    sx, sy, sz = snap
+    return list(_flat(mass * ax, mass * ay, mass * (az + GRAVITY),
+                      mass * jx, mass * jy, mass * jz,
+                      mass * sx, mass * sy, mass * sz, math.atan2,
+                      math.sqrt))
+
+
+def _flat(fx, fy, fz, dfx, dfy, dfz, ddfx, ddfy, ddfz, atan2, sqrt):
+    """The flatness formulas on the thrust vector's components and their
+    first two derivatives (scalars or arrays; `atan2` and `sqrt` of the
+    matching library): U1, phi, theta and their rates and accelerations."""
     # theta = atan2(fx, fz): D = fx^2 + fz^2, N = fz fx' - fx fz'.
     D = fx * fx + fz * fz
     dD = 2 * (fx * dfx + fz * dfz)
     N = fz * dfx - fx * dfz
     dN = fz * ddfx - fx * ddfz
-    theta = np.arctan2(fx, fz)
     theta_dot = N / D
     theta_ddot = (dN * D - N * dD) / (D * D)
     # phi = atan2(-fy, r), r = sqrt(D): E = |f|^2, M = fy r' - r fy'.
-    r = np.sqrt(D)
+    r = sqrt(D)
     dr = dD / (2 * r)
     ddr = ((dfx * dfx + fx * ddfx + dfz * dfz + fz * ddfz) - dr * dr) / r
     E = D + fy * fy
     dE = dD + 2 * fy * dfy
     M = fy * dr - r * dfy
     dM = fy * ddr - r * ddfy
-    phi = np.arctan2(-fy, r)
-    phi_dot = M / E
-    phi_ddot = (dM * E - M * dE) / (E * E)
-    stack = np.stack
-    return (np.sqrt(E), stack([phi, theta], axis=-1),
-            stack([phi_dot, theta_dot], axis=-1),
-            stack([phi_ddot, theta_ddot], axis=-1))
+    return (sqrt(E), atan2(-fy, r), atan2(fx, fz), M / E, theta_dot,
+            (dM * E - M * dE) / (E * E), theta_ddot)
 
 
 def rotor_thrusts_for(thrust, angular_acceleration,

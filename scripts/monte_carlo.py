@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
+from quadbat_drake.envelope import sample_case
 from quadbat_drake.metrics import compute_metrics
 from quadbat_drake.outputs import replace_readme_block, write_atomically
-from quadbat_drake.envelope import sample_case
 from quadbat_drake.planning.ball_flight import predict_plane_crossing
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
 from quadbat_drake.simulation import simulate

@@ -558,9 +558,12 @@ def test_output_vector_position_and_nominal_inputs(consistent):
                 rtol=0, atol=1e-9)
         np.testing.assert_allclose(consistent.velocity.value(t).ravel(),
                                    d[1], rtol=0, atol=1e-9)
-    np.testing.assert_array_equal(
+    # One time goes through plain floats (math), many through numpy: the
+    # two may differ in the last bit.
+    np.testing.assert_allclose(
         consistent.nominal_inputs(times),
-        [consistent.feedforward(t)[:3] for t in times])
+        [consistent.feedforward(t)[:3] for t in times], rtol=1e-14,
+        atol=1e-15)
     assert consistent.breaks == pytest.approx(
         [START_TIME, T1, T + EXTENSION], abs=1e-12)
 

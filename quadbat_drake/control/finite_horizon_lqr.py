@@ -27,7 +27,6 @@ from pydrake.systems.controllers import (
 )
 from pydrake.systems.framework import (
     BasicVector,
-    BasicVector_,
     DiscreteStateIndex,
     LeafSystem,
     LeafSystem_,
@@ -141,7 +140,7 @@ def TranslationalDynamics_(T):
         def _update(self, context, discrete_state):
             w = context.get_discrete_state_vector().CopyToVector()
             U1, phi, theta = self.get_input_port().Eval(context)
-            trig = math if T == float else np
+            trig = math if T is float else np
             a = translational_acceleration(U1, phi, theta, 0.0, self.mass,
                                            trig)
             dt = self.dt

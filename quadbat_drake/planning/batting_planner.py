@@ -8,6 +8,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from quadbat_drake.control.presets import thrust_band
 from quadbat_drake.estimators.ball_tracker import (
     ESTIMATE_SIZE,
     ESTIMATE_STATE,
@@ -42,7 +43,6 @@ from quadbat_drake.planning.reference import (
     segment_two_start_state,
 )
 from quadbat_drake.planning.terminal_state import TerminalState, terminal_state
-from quadbat_drake.control.presets import thrust_band
 from quadbat_drake.quadrotor_model import flat_outputs, hover_thrust
 from quadbat_drake.scenario import GRAVITY, Scenario
 
@@ -267,12 +267,13 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     ball crossing the batting plane at absolute time `crossing.time`;
     raises PlanningFailure when it cannot be flown.
 
-    Optimal planner: every batted flight time, segment-two duration and,
-    from a reference at rest, start delay (START_DELAY_STEP apart, leaving
-    segment one at least MIN_SEGMENT_ONE) and segment-two thrust is tried;
-    the one with the least peak effort within the limits wins. Fixed planner: the first of its
-    segment-two durations whose reference is within the limits. See
-    _select for how near-equal efforts are decided."""
+    Optimal planner: every batted flight time, segment-two duration,
+    segment-two thrust, sideways velocity at t1 (CRUISE_FACTORS) and, from
+    a reference at rest, start delay (START_DELAY_STEP apart, leaving
+    segment one at least MIN_SEGMENT_ONE) is tried; of those within the
+    limits, _select picks one with about the least peak effort. Fixed
+    planner: the first of its segment-two durations whose reference is
+    within the limits."""
     scenario_c = scenario.controller
     limits = EffortLimits.of(scenario.quadrotor, scenario_c)
     start = np.asarray(start, dtype=float)
@@ -353,8 +354,8 @@ def plan_return(scenario: Scenario, *, time: float, start) -> Reference:
         reference = return_reference(start_time=time, start=start,
                                      home=q.home_position,
                                      duration=duration, mass=q.mass)
-        samples = np.array([reference.feedforward(t) for t in np.linspace(
-            time, time + duration, _RETURN_SAMPLES)])
+        samples = reference.feedforwards(np.linspace(
+            time, time + duration, _RETURN_SAMPLES))
         peak, _ = effort(samples[:, 0], samples[:, 1:3], samples[:, 5:7],
                          limits)
         if peak.max() <= RETURN_EFFORT:

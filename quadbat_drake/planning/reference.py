@@ -22,7 +22,7 @@ from pydrake.polynomial import Polynomial
 from pydrake.trajectories import PiecewisePolynomial
 
 from quadbat_drake.planning.terminal_state import TerminalState
-from quadbat_drake.quadrotor_model import flat_outputs
+from quadbat_drake.quadrotor_model import flat_output, flat_outputs
 from quadbat_drake.scenario import GRAVITY
 
 _HOLD = 100.0  # s, how long the last value of a reference is held
@@ -92,6 +92,28 @@ class Segment:
     thrust: float | None = None  # N
     attitude: np.ndarray | None = None  # [phi, theta] (rad)
 
+    def __post_init__(self):
+        # (DERIVATIVES, K, 3): the coefficients of each derivative, so that
+        # evaluating at a time is one product with its powers.
+        c = np.asarray(self.coefficients, dtype=float)
+        K = c.shape[0]
+        table = np.zeros((DERIVATIVES, K, 3))
+        table[0] = c
+        for i in range(1, DERIVATIVES):
+            table[i, :K - 1] = table[i - 1, 1:] * np.arange(1, K)[:, None]
+        object.__setattr__(self, "table", table)
+
+    def at(self, local) -> np.ndarray:
+        """(len(local), DERIVATIVES, 3) at local times (s), clamped to the
+        segment (past its end: at rest there)."""
+        local = np.maximum(local, 0.0)
+        held = local > self.duration
+        powers = np.minimum(local, self.duration)[:, None] ** np.arange(
+            self.table.shape[1])
+        d = np.einsum("nk,dkc->ndc", powers, self.table)
+        d[held, 1:] = 0.0
+        return d
+
 
 @dataclass(frozen=True)
 class Reference:
@@ -115,22 +137,38 @@ class Reference:
         return [s.start_time for s in self.segments] + [
             last.start_time + last.duration]
 
-    def _segment(self, t: float) -> tuple[Segment, float]:
-        for segment in reversed(self.segments):
-            if t >= segment.start_time:
-                return segment, t - segment.start_time
-        return self.segments[0], 0.0
+    def derivatives_at(self, times) -> tuple[np.ndarray, np.ndarray]:
+        """(len(times), DERIVATIVES, 3): position, velocity, acceleration,
+        jerk and snap at each time (before the first segment: its start;
+        after the last: its end, at rest), and whether each time lies on
+        a segment with a fixed (Eq. 19) attitude."""
+        if np.ndim(times) == 0:  # one time: the loggers' and the LQR's case
+            segment = self.segments[0]
+            for candidate in reversed(self.segments):
+                if times >= candidate.start_time:
+                    segment = candidate
+                    break
+            local = times - segment.start_time
+            return (segment.at(np.array([local])), np.array(
+                [segment.attitude is not None and local <= segment.duration]))
+        times = np.asarray(times, dtype=float)
+        starts = [s.start_time for s in self.segments]
+        index = np.maximum(np.searchsorted(starts, times, side="right") - 1,
+                           0)
+        out = np.zeros((len(times), DERIVATIVES, 3))
+        fixed = np.zeros(len(times), dtype=bool)
+        for i, segment in enumerate(self.segments):
+            on = index == i
+            if on.any():
+                local = times[on] - segment.start_time
+                out[on] = segment.at(local)
+                fixed[on] = (segment.attitude is not None) & (
+                    local <= segment.duration)
+        return out, fixed
 
     def derivatives(self, t: float) -> np.ndarray:
-        """(DERIVATIVES, 3): position, velocity, acceleration, jerk and
-        snap at time t (before the first segment: its start; after the
-        last: its end, at rest)."""
-        segment, local = self._segment(t)
-        if local > segment.duration:
-            held = np.zeros((DERIVATIVES, 3))
-            held[0] = evaluate(segment.coefficients, segment.duration)[0]
-            return held
-        return evaluate(segment.coefficients, local)
+        """(DERIVATIVES, 3) of derivatives_at, at one time t."""
+        return self.derivatives_at(t)[0][0]
 
     def state_at(self, t: float) -> np.ndarray:
         """(5, 3): [p, v, a, jerk, snap] at t, the start of a plan from
@@ -139,27 +177,43 @@ class Reference:
 
     def output_vector(self, t: float) -> np.ndarray:
         """[x, x_dot, y, y_dot, z, z_dot, phi, theta] at time t."""
-        d = self.derivatives(t)
-        phi, theta = self.feedforward(t, d)[1:3]
+        d, fixed = self.derivatives_at(t)
+        phi, theta = self._feedforward(t, d, fixed)[0, 1:3]
+        d = d[0]
         return np.array([d[0, 0], d[1, 0], d[0, 1], d[1, 1], d[0, 2],
                          d[1, 2], phi, theta])
 
-    def feedforward(self, t: float, derivatives=None) -> np.ndarray:
+    def feedforward(self, t: float) -> np.ndarray:
         """[U1 (N), phi, theta (rad), phi_dot, theta_dot (rad/s),
         phi_ddot, theta_ddot (rad/s^2)] at time t."""
-        d = self.derivatives(t) if derivatives is None else derivatives
-        segment, local = self._segment(t)
-        if segment.attitude is not None and local <= segment.duration:
-            return np.array([segment.thrust, *segment.attitude, 0.0, 0.0,
-                             0.0, 0.0])
-        thrust, attitude, rates, accelerations = flat_outputs(
-            d[2], d[3], d[4], self.mass)
-        return np.array([thrust, *attitude, *rates, *accelerations])
+        return self.feedforwards(t)[0]
+
+    def feedforwards(self, times) -> np.ndarray:
+        """(len(times), FEEDFORWARD_SIZE): feedforward at each time."""
+        return self._feedforward(times, *self.derivatives_at(times))
+
+    def _feedforward(self, times, d, fixed) -> np.ndarray:
+        if len(d) == 1:
+            out = np.array([flat_output(d[0, 2], d[0, 3], d[0, 4],
+                                        self.mass)])
+        else:
+            thrust, attitude, rates, accelerations = flat_outputs(
+                d[:, 2], d[:, 3], d[:, 4], self.mass)
+            out = np.column_stack([thrust, attitude, rates, accelerations])
+        if fixed.any():  # Eq. 19's constant attitude and thrust
+            times = np.atleast_1d(np.asarray(times, dtype=float))
+            for segment in self.segments:
+                if segment.attitude is None:
+                    continue
+                on = fixed & (times >= segment.start_time) & (
+                    times <= segment.start_time + segment.duration)
+                out[on] = [segment.thrust, *segment.attitude, 0, 0, 0, 0]
+        return out
 
     def nominal_inputs(self, times) -> np.ndarray:
         """(len(times), 3): [U1, phi, theta] along the reference, the
         inputs the LQR's reference model is linearised at."""
-        return np.array([self.feedforward(t)[:3] for t in times])
+        return self.feedforwards(times)[:, :3]
 
 
 def _polynomial_matrix(coefficients) -> np.ndarray:

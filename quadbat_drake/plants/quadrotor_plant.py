@@ -49,7 +49,7 @@ def QuadrotorPlant_(T):
             self._mass = p.mass
             self._inertia = np.asarray(p.inertia, dtype=float)
             # math is several times faster than numpy on Python floats.
-            self._trig = math if T == float else np
+            self._trig = math if T is float else np
             self._has_lag = p.motor_time_constant_up > 0
             num_states = 16 if self._has_lag else 12
             self._hover = hover_thrust(p) / 4
