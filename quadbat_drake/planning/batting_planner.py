@@ -262,10 +262,9 @@ def _select(found):
 def plan_batting(scenario: Scenario, *, time: float, start,
                  crossing: PlaneCrossing):
     """Terminal state (Eq. 32), reference (Section 4.1) and PlanChoice for
-    a plan starting at `time` s from `start` = [p, v, a, jerk, snap] (5, 3),
-    the
-    ball crossing the batting plane at absolute time `crossing.time`;
-    raises PlanningFailure when it cannot be flown.
+    a plan starting at `time` s from `start` = [p, v, a, jerk, snap]
+    (5, 3), the ball crossing the batting plane at absolute time
+    `crossing.time`; raises PlanningFailure when it cannot be flown.
 
     Optimal planner: every batted flight time, segment-two duration,
     segment-two thrust, sideways velocity at t1 (CRUISE_FACTORS) and, from
@@ -274,8 +273,8 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     limits, _select picks one with about the least peak effort. Fixed
     planner: the first of its segment-two durations whose reference is
     within the limits."""
-    scenario_c = scenario.controller
-    limits = EffortLimits.of(scenario.quadrotor, scenario_c)
+    controller = scenario.controller
+    limits = EffortLimits.of(scenario.quadrotor, controller)
     start = np.asarray(start, dtype=float)
     at_rest = not np.any(np.abs(start[1:]) > 1e-9)
     failure, found = None, []
@@ -289,11 +288,11 @@ def plan_batting(scenario: Scenario, *, time: float, start,
                 f"{MIN_SEGMENT_ONE} s)")
             continue
         delay_step = (START_DELAY_STEP if at_rest
-                      and scenario_c.planner == "optimal" else np.inf)
+                      and controller.planner == "optimal" else np.inf)
         thrusts = [np.nan if u is None else u
                     for u in segment_two_thrusts(scenario, terminal)]
-        cruises = (CRUISE_FACTORS if scenario_c.planner == "optimal"
-                   and scenario_c.reference == "consistent" else [0.0])
+        cruises = (CRUISE_FACTORS if controller.planner == "optimal"
+                   and controller.reference == "consistent" else [0.0])
         grid = [(tau, delay, u, c) for tau, r in zip(taus, room)
                 for delay in np.arange(0.0, r - MIN_SEGMENT_ONE + 1e-9,
                                        delay_step)
@@ -308,7 +307,7 @@ def plan_batting(scenario: Scenario, *, time: float, start,
         if not len(feasible):
             failure = failure or PlanningFailure(explain(int(np.argmin(peak))))
             continue
-        if scenario_c.planner == "fixed":
+        if controller.planner == "fixed":
             feasible = feasible[:1]
         sensitivity = aim_sensitivity(terminal, scenario.racket.restitution,
                                       flight_time)
@@ -326,7 +325,7 @@ def plan_batting(scenario: Scenario, *, time: float, start,
         choice.segment_two_duration, choice.cruise)
     tangential = segment_two_start_state(
         terminal, choice.segment_two_duration, mass=scenario.quadrotor.mass,
-        variant=scenario_c.reference, thrust=choice.segment_two_thrust,
+        variant=controller.reference, thrust=choice.segment_two_thrust,
         sideways=sideways)[3]
     terminal = dataclasses.replace(terminal,
                                    tangential_velocity=np.reshape(tangential,
@@ -335,7 +334,7 @@ def plan_batting(scenario: Scenario, *, time: float, start,
         start_time=time, start=start, terminal=terminal,
         mass=scenario.quadrotor.mass,
         segment_two_duration=choice.segment_two_duration,
-        variant=scenario_c.reference, extension=EXTENSION,
+        variant=controller.reference, extension=EXTENSION,
         start_delay=choice.start_delay,
         segment_two_thrust=choice.segment_two_thrust, sideways=sideways)
     return terminal, reference, choice
