@@ -52,9 +52,9 @@ class SmithPredictor(LeafSystem):
     delay: the attitude follows the stabiliser's law
     (angular_acceleration_command) towards the command (yaw towards 0),
     and the Eq. 2 translation moves it under the commanded thrust U1 with
-    the nominal mass. At
-    each link tick (an unrestricted update, so the LQR's update at the same
-    instant sees the new output) it advances G_p over the last link period
+    the nominal mass. At each link tick (an unrestricted update, so the
+    LQR's update at the same instant sees the new output) it advances G_p
+    over the last link period
     with the ``command`` held over it (SUBSTEPS RK4 steps), reads the
     delayed copy y_1 = y_p(t - delay) from its history (linear
     interpolation), and adds the first-order filtered mismatch F(dy), dy =
