@@ -205,14 +205,14 @@ class FiniteHorizonLqr(LeafSystem):
     Euler-angle rates and accelerations for the stabiliser (the
     PdAttitudeStabilizer command layout). K is the finite-horizon gain
     for the whole number of steps left to the batting time
-    (``time_to_go``, s), for `lqr_model` "reference" linearised along
-    ``trajectory`` (the planner's Reference) from now to the batting time;
-    (the reference times of the state it acts on, `preview` s ahead of
-    now, as the planner's); when ``time_to_go`` is not positive (hover,
-    return) the stationary
-    hover gain is used. The thrust is kept in the band of
-    controller.thrust_margin and phi_d, theta_d each within +-max_tilt; a
-    command that is not finite is dropped and the previous one held.
+    (``time_to_go``, s); for `lqr_model` "reference" it is linearised
+    along ``trajectory`` (the planner's Reference) from the reference
+    time of the state it acts on (`preview` s ahead of now, as the
+    planner's) to the batting time. When ``time_to_go`` is not positive
+    (hover, return) the stationary hover gain is used. The thrust is kept
+    in the band of controller.thrust_margin and phi_d, theta_d each within
+    +-max_tilt; a command that is not finite is dropped and the previous
+    one held.
     """
 
     def __init__(self, quadrotor: QuadrotorParams,
