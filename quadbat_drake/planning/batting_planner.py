@@ -245,7 +245,7 @@ def aim_sensitivity(terminal: TerminalState, restitution: float,
 
 
 def _select(found):
-    """The chosen (peak, sensitivity, tau, PlanChoice, terminal): among
+    """The chosen (peak, sensitivity, tau, ...) candidate: among
     the candidates within EFFORT_TOLERANCE of the least peak effort, the
     least aim sensitivity (within SENSITIVITY_TOLERANCE of it), then the
     longest segment two (the loops settle on its constant attitude before
@@ -277,7 +277,9 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     limits = EffortLimits.of(scenario.quadrotor, controller)
     start = np.asarray(start, dtype=float)
     at_rest = not np.any(np.abs(start[1:]) > 1e-9)
-    failure, found = None, []
+    # found: (peak effort, aim sensitivity, tau, index into grids, index
+    # into that grid's candidates) of each candidate within the limits.
+    failure, found, grids = None, [], []
     for flight_time, terminal in _terminals(scenario, crossing):
         taus = segment_two_durations(scenario)
         room = terminal.time - taus - time
@@ -311,15 +313,19 @@ def plan_batting(scenario: Scenario, *, time: float, start,
             feasible = feasible[:1]
         sensitivity = aim_sensitivity(terminal, scenario.racket.restitution,
                                       flight_time)
-        found += [(peak[k], sensitivity, tau_grid[k], PlanChoice(
-            flight_time, float(tau_grid[k]),
-            None if np.isnan(thrust_grid[k]) else float(thrust_grid[k]),
-            float(cruise_grid[k]), float(delay_grid[k]), float(peak[k])),
-            terminal)
-            for k in feasible]
+        grids.append((flight_time, terminal, tau_grid, thrust_grid,
+                      cruise_grid, delay_grid, peak))
+        found += [(peak[k], sensitivity, tau_grid[k], len(grids) - 1, k)
+                  for k in feasible]
     if not found:
         raise failure
-    *_, choice, terminal = _select(found)
+    *_, j, k = _select(found)
+    flight_time, terminal, tau_grid, thrust_grid, cruise_grid, delay_grid, \
+        peak = grids[j]
+    choice = PlanChoice(
+        flight_time, float(tau_grid[k]),
+        None if np.isnan(thrust_grid[k]) else float(thrust_grid[k]),
+        float(cruise_grid[k]), float(delay_grid[k]), float(peak[k]))
     sideways = cruise_velocity(
         terminal, start[0], time + choice.start_delay,
         choice.segment_two_duration, choice.cruise)
