@@ -1,8 +1,14 @@
 """Helpers shared by several test files (independent of the package's
-own implementations, where they serve as references)."""
+own implementations, where they serve as references), and one closed-loop
+fixture of the package's own systems."""
 
 import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
+from quadbat_drake.control.attitude_stabilizer import PdAttitudeStabilizer
+from quadbat_drake.plants.quadrotor_plant import QuadrotorPlant
 from quadbat_drake.scenario import GRAVITY, BallParams
 
 GRAVITY_VECTOR = np.array([0.0, 0.0, -GRAVITY])
@@ -40,3 +46,26 @@ def set_path(scenario, path: str, value) -> None:
     for part in parents:
         target = getattr(target, part)
     setattr(target, leaf, value)
+
+
+def fly_stabilized(quadrotor, controller, command, duration):
+    """PdAttitudeStabilizer on the QuadrotorPlant from hover, holding the
+    constant `command` (the stabiliser's layout) for `duration` s (2 ms
+    steps at most); returns (times, 12-state log every 2 ms)."""
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("quadrotor", QuadrotorPlant(quadrotor))
+    stabilizer = builder.AddNamedSystem(
+        "stabilizer", PdAttitudeStabilizer(quadrotor, controller))
+    source = builder.AddSystem(ConstantVectorSource(command))
+    builder.Connect(source.get_output_port(),
+                    stabilizer.GetInputPort("command"))
+    builder.Connect(plant.GetOutputPort("state"),
+                    stabilizer.GetInputPort("quadrotor_state"))
+    builder.Connect(stabilizer.GetOutputPort("control"),
+                    plant.GetInputPort("control"))
+    logger = LogVectorOutput(plant.GetOutputPort("state"), builder, 0.002)
+    simulator = Simulator(builder.Build())
+    simulator.get_mutable_integrator().set_maximum_step_size(0.002)
+    simulator.AdvanceTo(duration)
+    log = logger.FindLog(simulator.get_context())
+    return log.sample_times(), log.data().T

@@ -8,6 +8,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from helpers import fly_stabilized
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (
@@ -197,24 +198,8 @@ def _roll_step_log(duration=1.0):
     """The stabiliser on the QuadrotorPlant (default params, motor lag on)
     with the command [m g, 0.1, 0] and no feed-forward; returns (times,
     12-state log)."""
-    builder = DiagramBuilder()
-    plant = builder.AddNamedSystem("quadrotor", QuadrotorPlant(QUAD))
-    stabilizer = builder.AddNamedSystem("stabilizer", _stabilizer())
-    command = builder.AddSystem(ConstantVectorSource(
-        _command(HOVER, (0.1, 0.0))))
-    builder.Connect(command.get_output_port(),
-                    stabilizer.GetInputPort("command"))
-    builder.Connect(plant.GetOutputPort("state"),
-                    stabilizer.GetInputPort("quadrotor_state"))
-    builder.Connect(stabilizer.GetOutputPort("control"),
-                    plant.GetInputPort("control"))
-    logger = LogVectorOutput(plant.GetOutputPort("state"), builder, 0.002)
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    simulator.get_mutable_integrator().set_maximum_step_size(0.002)
-    simulator.AdvanceTo(duration)
-    log = logger.FindLog(simulator.get_context())
-    return log.sample_times(), log.data().T
+    return fly_stabilized(QUAD, GAINS, _command(HOVER, (0.1, 0.0)),
+                          duration)
 
 
 def test_roll_step_settles_on_plant_with_motor_lag():

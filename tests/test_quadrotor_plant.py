@@ -8,6 +8,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from helpers import fly_stabilized
 from pydrake.autodiffutils import (
     AutoDiffXd,
     ExtractGradient,
@@ -22,7 +23,6 @@ from pydrake.systems.primitives import (
     ConstantVectorSource,
     FirstOrderTaylorApproximation,
     Linearize,
-    LogVectorOutput,
     MatrixGain,
     Sine,
 )
@@ -311,24 +311,9 @@ def _saturating_roll_step(mixer, thrust, duration=0.5):
     12-state log)."""
     scenario = resolve(Scenario())
     quadrotor = dataclasses.replace(scenario.quadrotor, mixer=mixer)
-    builder = DiagramBuilder()
-    plant = builder.AddSystem(QuadrotorPlant(quadrotor))
-    stabilizer = builder.AddSystem(
-        PdAttitudeStabilizer(quadrotor, scenario.controller))
-    command = builder.AddSystem(ConstantVectorSource(
-        [thrust, ROLL_STEP, 0.0, 0.0, 0.0, 0.0, 0.0]))
-    builder.Connect(command.get_output_port(),
-                    stabilizer.GetInputPort("command"))
-    builder.Connect(plant.GetOutputPort("state"),
-                    stabilizer.GetInputPort("quadrotor_state"))
-    builder.Connect(stabilizer.GetOutputPort("control"),
-                    plant.GetInputPort("control"))
-    logger = LogVectorOutput(plant.GetOutputPort("state"), builder, 0.002)
-    simulator = Simulator(builder.Build())
-    simulator.get_mutable_integrator().set_maximum_step_size(0.002)
-    simulator.AdvanceTo(duration)
-    log = logger.FindLog(simulator.get_context())
-    return log.sample_times(), log.data().T
+    return fly_stabilized(quadrotor, scenario.controller,
+                          [thrust, ROLL_STEP, 0.0, 0.0, 0.0, 0.0, 0.0],
+                          duration)
 
 
 @pytest.mark.parametrize("end", ["top", "bottom"])
