@@ -114,8 +114,7 @@ def _add_sensing(builder, scenario, quadrotor, ball):
                 perfect.GetOutputPort("ball_estimate"),
                 perfect.GetOutputPort("prediction"))
     mocap = builder.AddNamedSystem(
-        "mocap", MocapSensor(scenario.mocap, scenario.seed,
-                             scenario.duration))
+        "mocap", MocapSensor(scenario.mocap, scenario.seed))
     builder.Connect(quadrotor.GetOutputPort("state"),
                     mocap.GetInputPort("quadrotor_state"))
     builder.Connect(ball.GetOutputPort("state"),
@@ -229,8 +228,20 @@ def make_batting_diagram(scenario: Scenario) -> Diagram:
 
 def set_initial_conditions(diagram: Diagram, context,
                            scenario: Scenario) -> None:
-    """The radio link starts full of hover commands (its default is
-    zeros, which would drop the quadrotor for the delay's length)."""
+    """The case (throw, target, seed) of `scenario` in `context`, and the
+    radio link full of hover commands (its default is zeros, which would
+    drop the quadrotor for the delay's length)."""
+    ball = diagram.GetSubsystemByName("ball")
+    ball.set_initial_state(ball.GetMyMutableContextFromRoot(context),
+                           scenario.ball.initial_position,
+                           scenario.ball.initial_velocity)
+    planner = diagram.GetSubsystemByName("planner")
+    planner.set_target(planner.GetMyMutableContextFromRoot(context),
+                       scenario.batting.target)
+    if diagram.HasSubsystemNamed("mocap"):
+        mocap = diagram.GetSubsystemByName("mocap")
+        mocap.set_seed(mocap.GetMyMutableContextFromRoot(context),
+                       scenario.seed)
     if diagram.HasSubsystemNamed("radio_link"):
         link = diagram.GetSubsystemByName("radio_link")
         hover = np.zeros(COMMAND_SIZE)
@@ -249,62 +260,101 @@ class SimulationResult:
     sim_wall_time: float  # s, wall clock of Simulator.AdvanceTo alone
 
 
-def make_simulator(diagram: Diagram, scenario: Scenario) -> Simulator:
-    """A Simulator on `diagram` with the scenario's integrator settings:
-    error-controlled RK3, because the impact is a witness function."""
-    simulator = Simulator(diagram)
-    config = SimulatorConfig(
+def simulator_config(scenario: Scenario) -> SimulatorConfig:
+    """The scenario's integrator settings: error-controlled RK3, because
+    the impact is a witness function."""
+    return SimulatorConfig(
         integration_scheme="runge_kutta3",
         max_step_size=scenario.simulation.max_step,
         accuracy=scenario.simulation.integrator_accuracy,
         use_error_control=True,
         target_realtime_rate=0.0,
         publish_every_time_step=False)
-    ApplySimulatorConfig(config, simulator)
+
+
+def make_simulator(diagram: Diagram, scenario: Scenario) -> Simulator:
+    """A Simulator on `diagram` with the scenario's integrator settings."""
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(simulator_config(scenario), simulator)
     return simulator
 
 
-def run(diagram: Diagram, scenario: Scenario,
-        simulator: Simulator | None = None) -> SimulationResult:
-    """Simulates `diagram` (from make_batting_diagram) for the scenario's
-    duration from its default context."""
-    scenario = resolve(scenario)
-    if simulator is None:
-        simulator = make_simulator(diagram, scenario)
-    context = simulator.get_mutable_context()
-    context.SetTime(0.0)
-    diagram.SetDefaultContext(context)
-    set_initial_conditions(diagram, context, scenario)
-    loggers = [name for name in LOGGED
-               if diagram.HasSubsystemNamed(f"{name}_logger")]
-    for name in loggers:  # the logs are not part of the default context
-        diagram.GetSubsystemByName(f"{name}_logger").FindMutableLog(
-            context).Clear()
-    context.SetAccuracy(scenario.simulation.integrator_accuracy)
-    simulator.Initialize()
-    start = time.perf_counter()
-    simulator.AdvanceTo(scenario.duration)
-    wall = time.perf_counter() - start
+def with_case(scenario: Scenario, case: Scenario) -> Scenario:
+    """`scenario` with the case of `case`: its throw (ball initial
+    position and velocity), target and seed. Raises ValueError when `case`
+    differs from `scenario` in anything else, which a diagram built for
+    `scenario` could not fly."""
+    flown = dataclasses.replace(
+        scenario, seed=case.seed,
+        ball=dataclasses.replace(
+            scenario.ball, initial_position=list(case.ball.initial_position),
+            initial_velocity=list(case.ball.initial_velocity)),
+        batting=dataclasses.replace(scenario.batting,
+                                    target=list(case.batting.target)))
+    resolved = resolve(case)
+    for section in dataclasses.fields(Scenario):
+        name = section.name
+        if getattr(resolved, name) != getattr(flown, name):
+            raise ValueError(
+                f"{name}: the case differs from the scenario the diagram "
+                "was built for beyond its throw, target and seed")
+    return flown
 
-    logs = {}
-    for name in loggers:
-        log = diagram.GetSubsystemByName(f"{name}_logger").FindLog(context)
-        times = log.sample_times().copy()
-        if LOGGED[name][2] is None:
-            logs["time"] = times
-        else:
-            logs[f"{name}_time"] = times
-        logs[name] = log.data().T.copy()
-    planner = diagram.GetSubsystemByName("planner")
-    ball = diagram.GetSubsystemByName("ball")
-    return SimulationResult(
-        scenario=scenario, logs=logs,
-        planner=planner.planner_state(
-            planner.GetMyContextFromRoot(context)),
-        impact=first_impact(
-            logs["impact"],
-            ball.impact_port.Eval(ball.GetMyContextFromRoot(context))),
-        sim_wall_time=wall)
+
+class BattingSimulation:
+    """The batting diagram and its Simulator, built once for a scenario
+    and flown for any case of it: a throw, a target and a seed, which are
+    set in the Context (a campaign's workers build one each)."""
+
+    def __init__(self, scenario: Scenario):
+        self.scenario = resolve(scenario)
+        self.diagram = make_batting_diagram(self.scenario)
+        self.simulator = make_simulator(self.diagram, self.scenario)
+
+    def fly(self, case: Scenario | None = None) -> SimulationResult:
+        """Flies the scenario, or the throw, target and seed of `case`
+        (see with_case), for the scenario's duration from the default
+        context."""
+        scenario = (self.scenario if case is None
+                    else with_case(self.scenario, case))
+        diagram, simulator = self.diagram, self.simulator
+        context = simulator.get_mutable_context()
+        context.SetTime(0.0)
+        diagram.SetDefaultContext(context)
+        set_initial_conditions(diagram, context, scenario)
+        loggers = [name for name in LOGGED
+                   if diagram.HasSubsystemNamed(f"{name}_logger")]
+        for name in loggers:  # the logs are not part of the default context
+            diagram.GetSubsystemByName(f"{name}_logger").FindMutableLog(
+                context).Clear()
+        context.SetAccuracy(scenario.simulation.integrator_accuracy)
+        # A new integrator: none of the previous case's step sizes.
+        ApplySimulatorConfig(simulator_config(scenario), simulator)
+        simulator.Initialize()
+        start = time.perf_counter()
+        simulator.AdvanceTo(scenario.duration)
+        wall = time.perf_counter() - start
+
+        logs = {}
+        for name in loggers:
+            log = diagram.GetSubsystemByName(f"{name}_logger").FindLog(
+                context)
+            times = log.sample_times().copy()
+            if LOGGED[name][2] is None:
+                logs["time"] = times
+            else:
+                logs[f"{name}_time"] = times
+            logs[name] = log.data().T.copy()
+        planner = diagram.GetSubsystemByName("planner")
+        ball = diagram.GetSubsystemByName("ball")
+        return SimulationResult(
+            scenario=scenario, logs=logs,
+            planner=planner.planner_state(
+                planner.GetMyContextFromRoot(context)),
+            impact=first_impact(
+                logs["impact"],
+                ball.impact_port.Eval(ball.GetMyContextFromRoot(context))),
+            sim_wall_time=wall)
 
 
 def first_impact(impact_log: np.ndarray, last: np.ndarray) -> np.ndarray:
@@ -319,4 +369,4 @@ def first_impact(impact_log: np.ndarray, last: np.ndarray) -> np.ndarray:
 
 def simulate(*, scenario: Scenario) -> SimulationResult:
     """Builds the batting diagram and flies the whole maneuver once."""
-    return run(make_batting_diagram(scenario), scenario)
+    return BattingSimulation(scenario).fly()

@@ -25,7 +25,7 @@ from quadbat_drake.planning.batting_planner import (
 )
 from quadbat_drake.planning.reference import hover_reference
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
-from quadbat_drake.simulation import make_batting_diagram, resolve, run
+from quadbat_drake.simulation import BattingSimulation, resolve
 
 PLAN_TIME = 0.08  # s after the throw: the tracker's first prediction
 
@@ -44,9 +44,9 @@ def cpu_name() -> str:
 def measure(config: Path, runs: int) -> tuple[str, float]:
     """(a line of results, real-time factor) for one scenario file."""
     scenario = load_scenario(config)
-    diagram = make_batting_diagram(scenario)
-    run(diagram, scenario)  # warm-up
-    walls = [run(diagram, scenario).sim_wall_time for _ in range(runs)]
+    simulation = BattingSimulation(scenario)
+    simulation.fly()  # warm-up
+    walls = [simulation.fly().sim_wall_time for _ in range(runs)]
     median = statistics.median(walls)
     factor = scenario.duration / median
     return (f"{config.name}: {scenario.duration:.2f} s simulated, wall per "

@@ -1,6 +1,6 @@
 """MocapSensor: ports, sample-and-hold at the mocap rate in a Simulator,
-the statistics of its noise, dropouts and stray points, seeding, and the
-duration its noise tables cover."""
+the statistics of its noise, dropouts and stray points, and seeding: a
+frame's noise depends on the seed and the frame alone."""
 
 import dataclasses
 
@@ -18,8 +18,10 @@ from quadbat_drake.sensors.mocap_sensor import (
     POSE_SIZE,
     POSE_TIME,
     POSE_VALID,
+    NOISE_BLOCK,
     MocapSensor,
     PointFrame,
+    static_markers,
 )
 
 PARAMS = MocapParams()
@@ -32,8 +34,8 @@ QUADROTOR_STATE = np.array([0.2, -0.1, 0.8, 0.05, -0.03, 1.2,
 BALL_STATE = np.array([0.3, -0.2, 1.0, 1.0, 2.0, 3.0])
 
 
-def _sensor(params=PARAMS, seed=7, frames=FRAMES):
-    return MocapSensor(params, seed, frames / params.rate)
+def _sensor(params=PARAMS, seed=7):
+    return MocapSensor(params, seed)
 
 
 def _frames(sensor, frames=FRAMES, quadrotor=QUADROTOR_STATE,
@@ -100,7 +102,7 @@ def test_samples_and_holds_at_the_mocap_rate():
                                  attitude_noise=0.0)
     quadrotor, ball = _true_states()
     builder = DiagramBuilder()
-    sensor = builder.AddSystem(MocapSensor(params, 0, 0.2))
+    sensor = builder.AddSystem(MocapSensor(params, 0))
     quadrotor_source = builder.AddSystem(TrajectorySource(quadrotor))
     ball_source = builder.AddSystem(TrajectorySource(ball))
     builder.Connect(quadrotor_source.get_output_port(),
@@ -175,8 +177,8 @@ def test_same_seed_same_frames_different_seed_different_noise():
     valid = (poses[:, POSE_VALID] == 1) & (other[:, POSE_VALID] == 1)
     assert valid.sum() > 40
     assert np.all(poses[valid, POSE] != other[valid, POSE])
-    assert not np.array_equal(_sensor(seed=3).static_markers,
-                              _sensor(seed=4).static_markers)
+    assert not np.array_equal(static_markers(PARAMS, 3),
+                              static_markers(PARAMS, 4))
 
 
 def test_a_frame_depends_on_its_time_not_on_the_call_order():
@@ -233,8 +235,8 @@ def test_static_markers_are_the_same_in_every_frame():
     params = dataclasses.replace(PARAMS, dropout_probability=0.0,
                                  static_markers=5,
                                  reflections_per_frame=0.0)
-    sensor = _sensor(params, frames=200)
-    markers = sensor.static_markers
+    sensor = _sensor(params)
+    markers = static_markers(params, sensor.default_seed)
     assert markers.shape == (5, 3)
     assert _inside_spread_box(markers, params)
     _, frames = _frames(sensor, frames=200)
@@ -260,7 +262,8 @@ def test_reflections_vary_per_frame_with_poisson_counts():
     for frame in frames:
         points = np.delete(frame.points, _ball_index(frame), axis=0)
         is_static = (points[:, None, :]
-                     == sensor.static_markers[None]).all(-1).any(-1)
+                     == static_markers(params, sensor.default_seed)[None]
+                     ).all(-1).any(-1)
         assert is_static.sum() == 2
         counts.append(int((~is_static).sum()))
         reflections.append(points[~is_static])
@@ -292,10 +295,28 @@ def test_ball_point_is_at_the_ball_and_the_order_is_shuffled():
 
 # --- duration ----------------------------------------------------------------
 
-def test_capture_outside_the_duration_raises():
-    duration = 1.0
-    sensor = MocapSensor(PARAMS, 0, duration)
-    sensor.capture(duration, QUADROTOR_STATE, BALL_STATE)  # the last frame
-    for t in (2 * duration, duration + 10 / PARAMS.rate, -1 / PARAMS.rate):
-        with pytest.raises(ValueError, match="duration"):
-            sensor.capture(t, QUADROTOR_STATE, BALL_STATE)
+def test_the_noise_does_not_depend_on_how_long_the_sensor_runs():
+    """Frames are drawn in blocks keyed by (seed, block), so a frame far
+    past any duration is drawn too, equal to itself whatever came before,
+    and a frame before the start is an error."""
+    t = 3 * NOISE_BLOCK / PARAMS.rate + 7 / PARAMS.rate
+    first = _sensor().capture(t, QUADROTOR_STATE, BALL_STATE)
+    sensor = _sensor()
+    _frames(sensor, frames=NOISE_BLOCK + 5)
+    again = sensor.capture(t, QUADROTOR_STATE, BALL_STATE)
+    np.testing.assert_array_equal(first[0], again[0])
+    np.testing.assert_array_equal(first[1].points, again[1].points)
+    with pytest.raises(ValueError, match="before the start"):
+        sensor.capture(-1 / PARAMS.rate, QUADROTOR_STATE, BALL_STATE)
+
+
+def test_the_seed_is_a_parameter_of_the_context():
+    """set_seed on a Context changes the draw as a new sensor would."""
+    sensor = _sensor(seed=7)
+    context = sensor.CreateDefaultContext()
+    assert sensor.seed(context) == 7
+    sensor.set_seed(context, 4)
+    assert sensor.seed(context) == 4
+    np.testing.assert_array_equal(
+        sensor.capture(0.1, QUADROTOR_STATE, BALL_STATE, seed=4)[0],
+        _sensor(seed=4).capture(0.1, QUADROTOR_STATE, BALL_STATE)[0])

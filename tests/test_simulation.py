@@ -33,10 +33,9 @@ from quadbat_drake.scenario import (
 from quadbat_drake.sensors.mocap_sensor import MocapSensor
 from quadbat_drake.simulation import (
     LOGGED,
+    BattingSimulation,
     link_delay_steps,
     make_batting_diagram,
-    make_simulator,
-    run,
     simulate,
 )
 from quadbat_drake.simulation import log_rate as log_rate_of
@@ -60,14 +59,19 @@ def scenario():
 
 
 @pytest.fixture(scope="module")
-def diagram(scenario):
-    return make_batting_diagram(scenario)
+def simulation(scenario):
+    return BattingSimulation(scenario)
 
 
 @pytest.fixture(scope="module")
-def default_run(scenario, diagram):
+def diagram(simulation):
+    return simulation.diagram
+
+
+@pytest.fixture(scope="module")
+def default_run(simulation):
     """The paper's experiment flown once, with its metrics."""
-    result = run(diagram, scenario)
+    result = simulation.fly()
     return result, compute_metrics(result)
 
 
@@ -80,14 +84,19 @@ def real_scenario():
 
 
 @pytest.fixture(scope="module")
-def real_diagram(real_scenario):
-    return make_batting_diagram(real_scenario)
+def real_simulation(real_scenario):
+    return BattingSimulation(real_scenario)
 
 
 @pytest.fixture(scope="module")
-def real_run(real_scenario, real_diagram):
+def real_diagram(real_simulation):
+    return real_simulation.diagram
+
+
+@pytest.fixture(scope="module")
+def real_run(real_simulation):
     """The default scenario flown once, with its metrics."""
-    result = run(real_diagram, real_scenario)
+    result = real_simulation.fly()
     return result, compute_metrics(result)
 
 
@@ -344,31 +353,17 @@ def test_runs_are_bit_identical(scenario, default_run):
     np.testing.assert_array_equal(again.impact, result.impact)
 
 
-def test_second_simulator_on_the_same_diagram(scenario, diagram,
-                                              default_run):
-    """A second Simulator on the diagram already flown gives the same
-    result: no state is kept outside the Context."""
+def test_the_same_simulation_flies_again_bit_for_bit(simulation,
+                                                     default_run):
+    """Flying the built diagram and Simulator again gives the same result
+    bit for bit: no state is kept outside the Context, and each flight
+    starts with a new integrator."""
     result, _ = default_run
-    second = run(diagram, scenario)
-    _assert_same_logs(result, second)
-    np.testing.assert_array_equal(second.impact, result.impact)
-    assert second.planner.plan_time == result.planner.plan_time
-    assert second.planner.return_time == result.planner.return_time
-
-
-def test_reused_simulator_starts_afresh(scenario, diagram, default_run):
-    """Running one Simulator twice restarts from the default context with
-    empty logs. (The Simulator's integrator keeps some step-size history,
-    so the ball's path then differs at ~1e-12, not bit for bit.)"""
-    result, _ = default_run
-    simulator = make_simulator(diagram, scenario)
-    run(diagram, scenario, simulator)
-    again = run(diagram, scenario, simulator)
-    assert again.logs.keys() == result.logs.keys()
-    for name in result.logs:
-        np.testing.assert_allclose(again.logs[name], result.logs[name],
-                                   rtol=0, atol=1e-9, err_msg=name)
-    np.testing.assert_array_equal(again.impact[IMPACT_COUNT], 1)
+    again = simulation.fly()
+    _assert_same_logs(result, again)
+    np.testing.assert_array_equal(again.impact, result.impact)
+    assert again.planner.plan_time == result.planner.plan_time
+    assert again.planner.return_time == result.planner.return_time
 
 
 # --- the paper's gains ------------------------------------------------------
@@ -530,16 +525,37 @@ def test_another_seed_changes_the_noise(real_scenario, real_run):
     assert other.impact[IMPACT_COUNT] == 1
 
 
-def test_second_simulator_on_the_same_real_diagram(real_scenario,
-                                                   real_diagram, real_run):
-    """A second Simulator on the real-conditions diagram already flown
-    gives the same result bit for bit: the noise streams, delay lines,
-    filters and tracker keep no state outside the Context."""
+def test_one_real_simulation_flies_many_cases(real_scenario,
+                                              real_simulation, real_run):
+    """A campaign's worker builds the diagram once: after flying another
+    throw, target and seed, the default case flies again bit for bit, and
+    the other case equals a fresh diagram's run of it (the noise streams,
+    delay lines, filters and tracker keep no state outside the Context)."""
     result, _ = real_run
-    second = run(real_diagram, real_scenario)
-    _assert_same_logs(result, second)
-    np.testing.assert_array_equal(second.impact, result.impact)
-    _assert_same_planner(second.planner, result.planner)
+    other = dataclasses.replace(
+        real_scenario, seed=11,
+        ball=dataclasses.replace(real_scenario.ball,
+                                 initial_velocity=[1.45, 1.8, 5.55]),
+        batting=dataclasses.replace(real_scenario.batting,
+                                    target=[0.3, -0.2, 0.6]))
+    flown = real_simulation.fly(other)
+    _assert_same_logs(simulate(scenario=other), flown)
+    assert flown.scenario.batting.target == [0.3, -0.2, 0.6]
+    again = real_simulation.fly()
+    _assert_same_logs(result, again)
+    np.testing.assert_array_equal(again.impact, result.impact)
+    _assert_same_planner(again.planner, result.planner)
+
+
+def test_a_case_that_needs_another_diagram_is_refused(real_scenario,
+                                                      real_simulation):
+    """Only the throw, the target and the seed are set in the Context:
+    a case that differs in anything else names the section."""
+    other = dataclasses.replace(
+        real_scenario, link=dataclasses.replace(real_scenario.link,
+                                                delay=0.04))
+    with pytest.raises(ValueError, match="^link: the case differs"):
+        real_simulation.fly(other)
 
 
 @pytest.mark.parametrize("path", TABLE_2_SCENARIOS,

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem
 
 from quadbat_drake.control.presets import thrust_band
 from quadbat_drake.estimators.ball_tracker import (
@@ -133,22 +133,22 @@ def segment_two_durations(scenario: Scenario) -> np.ndarray:
     return np.arange(lo, hi + 1e-9, SEGMENT_TWO_STEP)
 
 
-def _terminals(scenario: Scenario, crossing: PlaneCrossing):
+def _terminals(scenario: Scenario, crossing: PlaneCrossing, target):
     """[(flight time, TerminalState)] for each batted flight time that can
-    reach the target; raises PlanningFailure when none can."""
+    reach `target` (m); raises PlanningFailure when none can."""
     ball, batting = scenario.ball, scenario.batting
     times = flight_times(scenario)
     try:
         if times == [None]:
             velocities = [post_batting_velocity(
-                crossing.position, batting.target, ball,
+                crossing.position, target, ball,
                 flight_time=batting.flight_time, apex=batting.apex_height)]
         elif len(times) == 1:
-            velocities = [velocity_to_reach(crossing.position,
-                                            batting.target, times[0], ball)]
+            velocities = [velocity_to_reach(crossing.position, target,
+                                            times[0], ball)]
         else:
-            velocities = velocities_to_reach(crossing.position,
-                                             batting.target, times, ball)
+            velocities = velocities_to_reach(crossing.position, target,
+                                             times, ball)
     except ShootingFailure as failure:
         raise PlanningFailure(f"the target cannot be reached: {failure}")
     found = [(t, terminal_state(crossing, v, scenario.racket, ball.radius))
@@ -157,7 +157,7 @@ def _terminals(scenario: Scenario, crossing: PlaneCrossing):
         raise PlanningFailure(
             f"the target cannot be reached: no velocity takes the ball from "
             f"{np.round(crossing.position, 3).tolist()} to "
-            f"{np.round(batting.target, 3).tolist()} in "
+            f"{np.round(target, 3).tolist()} in "
             f"{times[0]:.3f} to {times[-1]:.3f} s")
     return found
 
@@ -260,11 +260,12 @@ def _select(found):
 
 
 def plan_batting(scenario: Scenario, *, time: float, start,
-                 crossing: PlaneCrossing):
+                 crossing: PlaneCrossing, target=None):
     """Terminal state (Eq. 32), reference (Section 4.1) and PlanChoice for
     a plan starting at `time` s from `start` = [p, v, a, jerk, snap]
     (5, 3), the ball crossing the batting plane at absolute time
-    `crossing.time`; raises PlanningFailure when it cannot be flown.
+    `crossing.time`, batted to `target` (m; default batting.target);
+    raises PlanningFailure when it cannot be flown.
 
     Optimal planner: every batted flight time, segment-two duration,
     segment-two thrust, sideways velocity at t1 (CRUISE_FACTORS) and, from
@@ -280,7 +281,9 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     # found: (peak effort, aim sensitivity, tau, index into grids, index
     # into that grid's candidates) of each candidate within the limits.
     failure, found, grids = None, [], []
-    for flight_time, terminal in _terminals(scenario, crossing):
+    if target is None:
+        target = scenario.batting.target
+    for flight_time, terminal in _terminals(scenario, crossing, target):
         taus = segment_two_durations(scenario)
         room = terminal.time - taus - time
         if room.max() < MIN_SEGMENT_ONE:
@@ -411,7 +414,9 @@ class BattingPlanner(LeafSystem):
     when ``ball_estimate`` shows the ball rising within BAT_RANGE of the
     quadrotor after segment two began (the bat), at the first tick past
     the batting time unless the ball is still seen coming down above the
-    quadrotor, and at the latest when segment two has run out.
+    quadrotor, and at the latest when segment two has run out. The target
+    (m) is a numeric parameter (set_target), so one diagram serves many
+    targets.
 
     The controller acts `preview` s ahead of now (the Smith predictor's
     delay estimate: its state is the one a command sent now meets), so
@@ -441,6 +446,8 @@ class BattingPlanner(LeafSystem):
             "prediction", PREDICTION_SIZE)
         initial = PlannerState(
             HOVER, hover_reference(q.initial_position, 0.0, q.mass))
+        self._target_index = self.DeclareNumericParameter(
+            BasicVector(scenario.batting.target))
         self._state_index = self.DeclareAbstractState(
             AbstractValue.Make(initial))
         self.DeclarePeriodicUnrestrictedUpdateEvent(
@@ -460,6 +467,16 @@ class BattingPlanner(LeafSystem):
                 continue
             self.DeclareVectorOutputPort(name, size, calc,
                                          prerequisites_of_calc=prerequisites)
+
+    def set_target(self, context, target) -> None:
+        """Sets the point (m) the ball is to be batted to."""
+        context.get_mutable_numeric_parameter(self._target_index) \
+            .SetFromVector(target)
+
+    def target(self, context) -> np.ndarray:
+        """The target (m) held in `context`."""
+        return context.get_numeric_parameter(
+            self._target_index).CopyToVector()
 
     def planner_state(self, context) -> PlannerState:
         """The PlannerState held in `context`."""
@@ -498,7 +515,8 @@ class BattingPlanner(LeafSystem):
                     "the ball does not descend through the batting plane")
             terminal, reference, choice = plan_batting(
                 self.scenario, time=t, crossing=crossing,
-                start=current.reference.state_at(t))
+                start=current.reference.state_at(t),
+                target=self.target(context))
         except PlanningFailure as failure:
             # Keep the first reason: later attempts only find less time.
             return dataclasses.replace(
@@ -525,7 +543,8 @@ class BattingPlanner(LeafSystem):
         try:
             terminal, reference, choice = plan_batting(
                 self.scenario, time=start, crossing=crossing,
-                start=current.reference.state_at(start))
+                start=current.reference.state_at(start),
+                target=self.target(context))
         except PlanningFailure:
             return checked  # keep flying the plan that is feasible
         return dataclasses.replace(

@@ -21,6 +21,7 @@ POSE_SIZE = 8
 
 _STRAY_HEIGHT = (0.0, 2.5)  # m, z range of stray points
 _QUADROTOR_STREAM, _BALL_STREAM, _STRAY_STREAM, _FAULT_STREAM = 0, 1, 2, 3
+NOISE_BLOCK = 200  # frames whose random numbers are drawn together
 
 
 @dataclass(frozen=True)
@@ -41,17 +42,20 @@ def _stray_points(rng, params: MocapParams, count: int) -> np.ndarray:
     return rng.uniform(low, high, size=(count, 3))
 
 
-class _NoiseTables:
-    """Every random number of frames 0..frames-1, drawn up front from
-    generators seeded with (seed, stream): frame k's noise is row k."""
+class _NoiseBlock:
+    """Every random number of frames [block, block + 1) * NOISE_BLOCK,
+    drawn from generators seeded with (seed, stream, block): frame k's
+    noise is row k % NOISE_BLOCK. A frame's noise depends on the seed and
+    the frame number alone, not on the run's duration."""
 
-    def __init__(self, params: MocapParams, seed: int, frames: int):
-        rng = np.random.default_rng([seed, _QUADROTOR_STREAM])
+    def __init__(self, params: MocapParams, seed: int, block: int):
+        frames = NOISE_BLOCK
+        rng = np.random.default_rng([seed, _QUADROTOR_STREAM, block])
         self.pose_dropout = rng.random(frames)
         self.pose_noise = np.concatenate([
             rng.normal(0.0, params.position_noise, (frames, 3)),
             rng.normal(0.0, params.attitude_noise, (frames, 3))], axis=1)
-        rng = np.random.default_rng([seed, _BALL_STREAM])
+        rng = np.random.default_rng([seed, _BALL_STREAM, block])
         self.ball_dropout = rng.random(frames)
         self.ball_noise = rng.normal(0.0, params.position_noise, (frames, 3))
         counts = rng.poisson(params.reflections_per_frame, frames)
@@ -60,15 +64,17 @@ class _NoiseTables:
         # Sorting uniform keys gives each frame's random point order.
         self.order_keys = rng.random(
             (frames, params.static_markers + int(counts.max(initial=0)) + 1))
-        rng = np.random.default_rng([seed, _STRAY_STREAM])
-        self.static_markers = _stray_points(rng, params,
-                                            params.static_markers)
-        rng = np.random.default_rng([seed, _FAULT_STREAM])
+        rng = np.random.default_rng([seed, _FAULT_STREAM, block])
         self.fault = rng.random((frames, 3))  # NaN, inf, outlier draws
         direction = rng.normal(size=(frames, 3))
         self.outlier_direction = direction / np.linalg.norm(
             direction, axis=1, keepdims=True)
-        self.frames = frames
+
+
+def static_markers(params: MocapParams, seed: int) -> np.ndarray:
+    """The static markers' positions (static_markers, 3) m for `seed`."""
+    rng = np.random.default_rng([seed, _STRAY_STREAM])
+    return _stray_points(rng, params, params.static_markers)
 
 
 class MocapSensor(LeafSystem):
@@ -92,20 +98,22 @@ class MocapSensor(LeafSystem):
     the static markers, and a Poisson number of reflections anywhere in the
     scene, shuffled. MocapFaults can corrupt frames on purpose (NaN or inf
     in one pose value and the ball point, a jump of the ball point, a
-    burst of empty frames). The random numbers of every frame up to
-    `duration` s
-    are drawn at construction from generators seeded with (seed, stream),
-    so a run is a function of the seed and the Context alone. Latency is
-    added downstream (DiscreteTimeDelay).
+    burst of empty frames). The seed is a numeric parameter (set_seed);
+    each frame's random numbers come from generators seeded with (seed,
+    stream, frame // NOISE_BLOCK), so a run is a function of the Context
+    alone, whatever its duration. Latency is added downstream
+    (DiscreteTimeDelay).
     """
 
-    def __init__(self, params: MocapParams, seed: int, duration: float):
+    def __init__(self, params: MocapParams, seed: int = 0):
         super().__init__()
         self.params = params
         self._period = 1.0 / params.rate
-        self._noise = _NoiseTables(
-            params, seed, int(np.ceil(duration * params.rate)) + 2)
-        self.static_markers = self._noise.static_markers
+        self.default_seed = seed
+        self._seed_index = self.DeclareNumericParameter(BasicVector([seed]))
+        # A memo of the pure function (seed, block) -> _NoiseBlock, for the
+        # seed of the latest run only.
+        self._memo_seed, self._blocks, self._markers = None, {}, None
         self.quadrotor_state_port = self.DeclareVectorInputPort(
             "quadrotor_state", 12)
         self.ball_state_port = self.DeclareVectorInputPort("ball_state", 6)
@@ -125,47 +133,70 @@ class MocapSensor(LeafSystem):
             prerequisites_of_calc={
                 self.abstract_state_ticket(self._points_index)})
 
-    def capture(self, t: float, quadrotor_state, ball_state):
-        """(pose vector, PointFrame) of the frame captured at time t."""
-        p, noise = self.params, self._noise
+    def set_seed(self, context, seed: int) -> None:
+        """Sets the seed of every random number of the run."""
+        context.get_mutable_numeric_parameter(self._seed_index).SetAtIndex(
+            0, float(seed))
+
+    def seed(self, context) -> int:
+        """The seed held in `context`."""
+        return int(context.get_numeric_parameter(self._seed_index)[0])
+
+    def _noise(self, seed: int, frame: int):
+        """(noise block of `frame`, row of `frame` in it, static
+        markers)."""
+        if seed != self._memo_seed:
+            self._memo_seed, self._blocks = seed, {}
+            self._markers = static_markers(self.params, seed)
+        block, row = divmod(frame, NOISE_BLOCK)
+        if block not in self._blocks:
+            self._blocks[block] = _NoiseBlock(self.params, seed, block)
+        return self._blocks[block], row, self._markers
+
+    def capture(self, t: float, quadrotor_state, ball_state,
+                seed: int | None = None):
+        """(pose vector, PointFrame) of the frame captured at time t with
+        `seed` (default: the one the sensor was built with)."""
+        seed = self.default_seed if seed is None else seed
+        p = self.params
         frame = int(round(t / self._period))
-        if not 0 <= frame < noise.frames:
-            raise ValueError(f"mocap frame at t = {t} s is outside the "
-                             "duration the sensor was built for")
+        if frame < 0:
+            raise ValueError(f"mocap frame at t = {t} s is before the start")
+        noise, row, markers = self._noise(seed, frame)
         faults = p.faults
         pose = np.zeros(POSE_SIZE)
         pose[POSE_TIME] = t
         if faults.blackout_start <= t < (faults.blackout_start
                                          + faults.blackout_duration):
             return pose, PointFrame(t, np.zeros((0, 3)))
-        nan, inf, outlier = noise.fault[frame] < [
+        nan, inf, outlier = noise.fault[row] < [
             faults.nan_probability, faults.inf_probability,
             faults.outlier_probability]
         corrupt = np.nan if nan else np.inf if inf else None
-        if noise.pose_dropout[frame] >= p.dropout_probability:
+        if noise.pose_dropout[row] >= p.dropout_probability:
             pose[POSE_VALID] = 1.0
             pose[POSE] = np.asarray(quadrotor_state)[:6] \
-                + noise.pose_noise[frame]
+                + noise.pose_noise[row]
             if corrupt is not None:
                 pose[POSE][frame % 6] = corrupt
-        start, stop = noise.reflection_start[frame:frame + 2]
-        points = [noise.static_markers, noise.reflections[start:stop]]
-        if noise.ball_dropout[frame] >= p.dropout_probability:
-            ball = np.asarray(ball_state)[:3] + noise.ball_noise[frame]
+        start, stop = noise.reflection_start[row:row + 2]
+        points = [markers, noise.reflections[start:stop]]
+        if noise.ball_dropout[row] >= p.dropout_probability:
+            ball = np.asarray(ball_state)[:3] + noise.ball_noise[row]
             if outlier:
                 ball = ball + faults.outlier_distance \
-                    * noise.outlier_direction[frame]
+                    * noise.outlier_direction[row]
             if corrupt is not None:
                 ball[frame % 3] = corrupt
             points.append(ball[None])
         points = np.concatenate(points)
-        order = np.argsort(noise.order_keys[frame, :len(points)])
+        order = np.argsort(noise.order_keys[row, :len(points)])
         return pose, PointFrame(t, points[order])
 
     def _capture(self, context, state):
         pose, points = self.capture(
             context.get_time(), self.quadrotor_state_port.Eval(context),
-            self.ball_state_port.Eval(context))
+            self.ball_state_port.Eval(context), self.seed(context))
         state.get_mutable_discrete_state(self._pose_index).SetFromVector(
             pose)
         state.get_mutable_abstract_state(self._points_index).set_value(
