@@ -5,6 +5,7 @@ Hummingbird-class parameters. Every length is in m, time in s, mass in kg,
 angle in rad; the inertial frame has z up.
 """
 
+import copyreg
 import dataclasses
 import math
 import re
@@ -14,6 +15,7 @@ from pathlib import Path
 
 import yaml
 from pydrake.common.yaml import yaml_load_typed
+from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 GRAVITY = 9.81  # m/s^2, the value pydrake.examples.QuadrotorPlant uses.
 
@@ -206,16 +208,40 @@ class ControllerParams:
     max_tilt: typing.Optional[float] = None
 
 
-@dataclass
+def _fixed_step_rk3() -> SimulatorConfig:
+    """RK3 at fixed 2 ms steps, the stabiliser's period: its updates hold
+    the rotor commands constant over each step. The impact is isolated by
+    its witness function to 0.01 accuracy max_step_size (2 ns)."""
+    return SimulatorConfig(
+        integration_scheme="runge_kutta3", max_step_size=0.002,
+        accuracy=1e-4, use_error_control=False, target_realtime_rate=0.0,
+        publish_every_time_step=False)
+
+
+def _simulator_config(fields: dict) -> SimulatorConfig:
+    return SimulatorConfig(**fields)
+
+
+# A scenario pickles (to a campaign's workers, say); pydrake's
+# SimulatorConfig does not, so it is pickled as its fields.
+copyreg.pickle(SimulatorConfig, lambda config: (
+    _simulator_config, (_plain(config),)))
+
+
+@dataclass(eq=False)
 class SimulationParams:
     """Integrator and logging."""
-    # Relative accuracy of the error-controlled RK3 integrator.
-    integrator_accuracy: float = 1e-4
-    max_step: float = 0.002  # s
-    log_rate: float = 500.0  # Hz, sampling of log.npz
+    # Drake's SimulatorConfig of the run.
+    simulator: SimulatorConfig = field(default_factory=_fixed_step_rk3)
+    log_rate: float = 100.0  # Hz, sampling of log.npz
     # Hz, sampling of the tracker's `prediction` (each sample propagates
     # the ball to the batting plane, so it is logged sparsely).
     prediction_log_rate: float = 10.0
+
+    def __eq__(self, other):
+        # Field by field: a SimulatorConfig compares by identity.
+        return (type(other) is SimulationParams
+                and scenario_to_dict(self) == scenario_to_dict(other))
 
 
 @dataclass
@@ -346,9 +372,16 @@ _RULES = {
     "controller.return_duration": _POSITIVE,
     "controller.max_tilt": (lambda v: v is None or 0 < v < math.pi / 2,
                             "must be in (0, pi/2)"),
-    "simulation.integrator_accuracy": (lambda v: 0 < v < 1,
-                                       "must be in (0, 1)"),
-    "simulation.max_step": _POSITIVE,
+    "simulation.simulator.integration_scheme": (
+        lambda v: v in GetIntegrationSchemes(),
+        f"must be one of {', '.join(GetIntegrationSchemes())}"),
+    "simulation.simulator.max_step_size": _POSITIVE,
+    "simulation.simulator.accuracy": (lambda v: 0 < v < 1,
+                                      "must be in (0, 1)"),
+    "simulation.simulator.start_time": (lambda v: v == 0,
+                                        "must be 0 (a run starts at the "
+                                        "throw)"),
+    "simulation.simulator.target_realtime_rate": _NON_NEGATIVE,
     "simulation.log_rate": _RATE,
     "simulation.prediction_log_rate": _RATE,
 }
@@ -373,13 +406,25 @@ def _type_name(tp) -> str:
     return getattr(tp, "__name__", str(tp))
 
 
+def _is_struct(tp) -> bool:
+    """A dataclass or a pydrake struct (SimulatorConfig)."""
+    return dataclasses.is_dataclass(tp) or hasattr(tp, "__fields__")
+
+
+def _field_types(cls) -> dict:
+    """Field name -> type of a dataclass or a pydrake struct."""
+    if dataclasses.is_dataclass(cls):
+        return typing.get_type_hints(cls)
+    return {f.name: f.type for f in cls.__fields__}
+
+
 def _check_raw(raw, cls, prefix: str) -> None:
-    """Checks the raw YAML mapping against dataclass `cls`: unknown keys and
+    """Checks the raw YAML mapping against struct `cls`: unknown keys and
     wrong types, with the key path in the message."""
     if not isinstance(raw, dict):
         where = prefix.rstrip(".") or "scenario"
         raise ScenarioError(f"{where}: expected a mapping, got {raw!r}")
-    hints = typing.get_type_hints(cls)
+    hints = _field_types(cls)
     for key, value in raw.items():
         path = f"{prefix}{key}"
         if key not in hints:
@@ -395,7 +440,7 @@ def _check_type(value, tp, path: str) -> None:
             return
         (tp,) = [a for a in typing.get_args(tp) if a is not type(None)]
         origin = typing.get_origin(tp)
-    if dataclasses.is_dataclass(tp):
+    if _is_struct(tp):
         _check_raw(value, tp, path + ".")
     elif origin is list:
         (item,) = typing.get_args(tp)
@@ -556,6 +601,17 @@ def with_perfect_sensing(scenario: Scenario) -> Scenario:
                                        smith_predictor=False))
 
 
-def scenario_to_dict(scenario: Scenario) -> dict:
-    """The scenario as plain data (for metrics.json and YAML dumps)."""
-    return dataclasses.asdict(scenario)
+def _plain(value):
+    """A pydrake struct as a dict of its fields; other values as they
+    are."""
+    if hasattr(type(value), "__fields__"):
+        return {f.name: getattr(value, f.name)
+                for f in type(value).__fields__}
+    return value
+
+
+def scenario_to_dict(scenario) -> dict:
+    """The scenario (or one of its sections) as plain data (for
+    metrics.json and YAML dumps)."""
+    return dataclasses.asdict(
+        scenario, dict_factory=lambda items: {k: _plain(v) for k, v in items})

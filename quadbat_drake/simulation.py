@@ -6,11 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.analysis import (
-    ApplySimulatorConfig,
-    Simulator,
-    SimulatorConfig,
-)
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput
 
@@ -52,7 +48,7 @@ LOGGED = {
     "control": ("stabilizer", "control", None),
     "estimated_state": ("estimator", "estimated_state", None),
     "predicted_state": ("smith_predictor", "predicted_state", None),
-    "ball_estimate": ("ball_tracker", "ball_estimate", 100.0),
+    "ball_estimate": ("ball_tracker", "ball_estimate", None),
     "prediction": ("ball_tracker", "prediction", "prediction_log_rate"),
 }
 
@@ -161,8 +157,9 @@ def make_batting_diagram(scenario: Scenario) -> Diagram:
     builder = DiagramBuilder()
     quadrotor = builder.AddNamedSystem(
         "quadrotor", QuadrotorPlant(scenario.quadrotor))
-    ball = builder.AddNamedSystem(
-        "ball", BallPlant(scenario.ball, scenario.racket))
+    ball = builder.AddNamedSystem("ball", BallPlant(
+        scenario.ball, scenario.racket,
+        max_step=scenario.simulation.simulator.max_step_size))
     builder.Connect(quadrotor.GetOutputPort("state"),
                     ball.GetInputPort("quadrotor_state"))
     estimated_state, ball_estimate, prediction = _add_sensing(
@@ -260,22 +257,10 @@ class SimulationResult:
     sim_wall_time: float  # s, wall clock of Simulator.AdvanceTo alone
 
 
-def simulator_config(scenario: Scenario) -> SimulatorConfig:
-    """The scenario's integrator settings: error-controlled RK3, because
-    the impact is a witness function."""
-    return SimulatorConfig(
-        integration_scheme="runge_kutta3",
-        max_step_size=scenario.simulation.max_step,
-        accuracy=scenario.simulation.integrator_accuracy,
-        use_error_control=True,
-        target_realtime_rate=0.0,
-        publish_every_time_step=False)
-
-
 def make_simulator(diagram: Diagram, scenario: Scenario) -> Simulator:
-    """A Simulator on `diagram` with the scenario's integrator settings."""
+    """A Simulator on `diagram` with simulation.simulator's settings."""
     simulator = Simulator(diagram)
-    ApplySimulatorConfig(simulator_config(scenario), simulator)
+    ApplySimulatorConfig(scenario.simulation.simulator, simulator)
     return simulator
 
 
@@ -327,9 +312,12 @@ class BattingSimulation:
         for name in loggers:  # the logs are not part of the default context
             diagram.GetSubsystemByName(f"{name}_logger").FindMutableLog(
                 context).Clear()
-        context.SetAccuracy(scenario.simulation.integrator_accuracy)
+        config = scenario.simulation.simulator
+        # Also the witness isolation's tolerance for a fixed-step
+        # integrator (Simulator::GetCurrentWitnessTimeIsolation).
+        context.SetAccuracy(config.accuracy)
         # A new integrator: none of the previous case's step sizes.
-        ApplySimulatorConfig(simulator_config(scenario), simulator)
+        ApplySimulatorConfig(config, simulator)
         simulator.Initialize()
         start = time.perf_counter()
         simulator.AdvanceTo(scenario.duration)

@@ -3,7 +3,8 @@
 and its perfect-sensing variant) and prints the real-time factors: median
 over --runs runs after one warm-up run, on one pinned CPU core; then
 times the batting planner (one plan_batting call, as at each plan and
-replan inside the 50 Hz loop) on --plans envelope throws."""
+replan inside the 50 Hz loop) on --plans envelope throws, and one ball
+tracker frame with 3 and with 100 static markers."""
 
 import argparse
 import os
@@ -17,14 +18,19 @@ from pathlib import Path
 import numpy as np
 
 from quadbat_drake.envelope import sample_case
+from quadbat_drake.estimators.ball_tracker import BallTracker
 from quadbat_drake.outputs import replace_readme_block
-from quadbat_drake.planning.ball_flight import predict_plane_crossing
+from quadbat_drake.planning.ball_flight import (
+    predict_plane_crossing,
+    propagate,
+)
 from quadbat_drake.planning.batting_planner import (
     PlanningFailure,
     plan_batting,
 )
 from quadbat_drake.planning.reference import hover_reference
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
+from quadbat_drake.sensors.mocap_sensor import MocapSensor
 from quadbat_drake.simulation import BattingSimulation, resolve
 
 PLAN_TIME = 0.08  # s after the throw: the tracker's first prediction
@@ -82,6 +88,28 @@ def time_plans(count: int) -> str:
             f"{np.percentile(ms, 90):.1f} ms, worst {ms.max():.1f} ms")
 
 
+def time_tracker(markers: int, frames: int = 400) -> float:
+    """Mean wall time (ms) of one BallTracker frame, the paper's throw seen
+    by the default mocap with `markers` static markers."""
+    scenario = load_scenario(DEFAULT_SCENARIO_PATH)
+    scenario.mocap.static_markers = markers
+    sensor, tracker = MocapSensor(scenario.mocap), BallTracker(scenario)
+    ball = scenario.ball
+    period = 1.0 / scenario.mocap.rate
+    quadrotor = np.concatenate([scenario.quadrotor.initial_position,
+                                np.zeros(9)])
+    state = tracker.tracker_state(tracker.CreateDefaultContext())
+    wall = 0.0
+    for k in range(frames):
+        p, v = propagate(ball.initial_position, ball.initial_velocity,
+                         k * period, ball)
+        _, points = sensor.capture(k * period, quadrotor, [*p, *v])
+        begin = time.perf_counter()
+        state = tracker.process_frame(state, points)
+        wall += time.perf_counter() - begin
+    return 1000 * wall / frames
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", type=Path, action="append",
@@ -103,6 +131,9 @@ def main() -> int:
              f"Python {platform.python_version()}, drake {version('drake')}"]
     lines += [measure(config, args.runs)[0] for config in configs]
     lines.append(time_plans(args.plans))
+    few, many = time_tracker(3), time_tracker(100)
+    lines.append(f"ball tracker, one frame: {few:.3f} ms with 3 static "
+                 f"markers, {many:.3f} ms with 100 ({many / few:.1f}x)")
     print("\n".join(lines))
     if args.update_readme:
         replace_readme_block("speed", "```\n" + "\n".join(lines) + "\n```")

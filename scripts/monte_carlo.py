@@ -1,177 +1,165 @@
 #!/usr/bin/env python3
-"""Monte Carlo campaign over the operating envelope: random throws (1.5 to
-3 m away horizontally, descending through the batting plane 0.9 to 1.6 s
-after the throw, batting points within 0.8 m of home) and targets within
-1.2 m of the batting point, each flown under the scenario's conditions
-with its own seed. Prints the hit rate and the aiming errors, writes
-cases.json and envelope.png (the aiming error over the batting point's
-distance from home and the time to the batting plane, misses marked);
---ablation flies the same cases with each LQR model and each planner too;
---update-readme writes the summary into README.md."""
+"""Monte Carlo campaign over the operating envelope, on Dask: random throws
+(1.5 to 3 m away horizontally, descending through the batting plane 0.9 to
+1.6 s after the throw, batting points within 0.8 m of home) and targets
+within 1.2 m of the batting point, each flown under the scenario's
+conditions with its own seed, on a LocalCluster of --workers processes or
+on the running scheduler at --scheduler. Streams the per-case records to
+cases.jsonl as cases finish (--resume flies only the cases not there yet),
+writes summary.json (rates with 95 % Wilson intervals), campaign.json and
+envelope.png (the aiming error over the batting point's distance from home
+and the time to the batting plane, misses marked) and prints the summary;
+--ablation flies the same cases with each LQR model and each planner too,
+each variant in its own subdirectory; --update-readme writes the summary
+into README.md.
+
+Exit codes: 0 when the campaign ran (misses and failed cases are results),
+2 for a bad configuration or argument (one line on stderr), 1 for anything
+else.
+"""
 
 import argparse
 import dataclasses
-import io
-import json
-import multiprocessing
 import os
 import sys
+import time
 from pathlib import Path
 
-import numpy as np
+from quadbat_drake.campaign import (
+    AIM_LIMIT,
+    CampaignError,
+    envelope_figure,
+    open_client,
+    run_campaign,
+    summarise,
+)
+from quadbat_drake.outputs import (
+    OutputError,
+    prepare_directory,
+    replace_readme_block,
+)
+from quadbat_drake.scenario import (
+    DEFAULT_SCENARIO_PATH,
+    ScenarioError,
+    load_scenario,
+)
 
-from quadbat_drake.envelope import sample_case
-from quadbat_drake.metrics import compute_metrics
-from quadbat_drake.outputs import replace_readme_block, write_atomically
-from quadbat_drake.planning.ball_flight import predict_plane_crossing
-from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
-from quadbat_drake.simulation import simulate
-
-AIM_LIMIT = 0.15  # m
-
-
-# The ablation: name -> controller settings ({hover, reference} LQR
-# crossed with the fixed planner and set-point lead (the planner and
-# feed-forward before the envelope work) or the optimal planner and
-# flatness feed-forward (the default)).
+# The ablation: subdirectory -> (name, controller settings) ({hover,
+# reference} LQR crossed with the fixed planner and set-point lead (the
+# planner and feed-forward before the envelope work) or the optimal planner
+# and flatness feed-forward (the default)).
 VARIANTS = {
-    "reference LQR, optimal planner + flatness (default)": {},
-    "hover LQR, optimal planner + flatness": dict(lqr_model="hover"),
-    "reference LQR, fixed planner + lead": dict(planner="fixed",
-                                               feedforward="lead"),
-    "hover LQR, fixed planner + lead": dict(lqr_model="hover",
-                                           planner="fixed",
-                                           feedforward="lead"),
+    "default": ("reference LQR, optimal planner + flatness (default)", {}),
+    "hover": ("hover LQR, optimal planner + flatness",
+              dict(lqr_model="hover")),
+    "fixed_lead": ("reference LQR, fixed planner + lead",
+                   dict(planner="fixed", feedforward="lead")),
+    "hover_fixed_lead": ("hover LQR, fixed planner + lead",
+                         dict(lqr_model="hover", planner="fixed",
+                              feedforward="lead")),
 }
 
 
-def fly(case):
-    index, scenario = case
-    crossing = predict_plane_crossing(
-        scenario.ball.initial_position, scenario.ball.initial_velocity,
-        scenario.batting.height, scenario.ball)
-    metrics = compute_metrics(simulate(scenario=scenario))
-    home = np.asarray(scenario.quadrotor.home_position)
-    return {"case": index, "hit": metrics["hit"],
-            "failure": metrics.get("failure"),
-            "aiming_error": metrics["aiming_error"],
-            "max_tilt": metrics["max_tilt"],
-            "longest_rotor_idle": metrics["longest_rotor_idle"],
-            "plan": metrics["plan"],
-            "batting_distance": float(np.linalg.norm(
-                crossing.position[:2] - home[:2])),
-            "time_to_plane": crossing.time,
-            "throw": scenario.ball.initial_position,
-            "velocity": scenario.ball.initial_velocity,
-            "target": scenario.batting.target}
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        print(f"monte_carlo.py: {message}", file=sys.stderr)
+        sys.exit(2)
 
 
-def summarise(results) -> dict:
-    """Hit and within-limit counts, aiming-error percentiles of the hits,
-    peak tilt and the median case's longest rotor idle time."""
-    hits = [r for r in results if r["hit"]]
-    norms = np.array([r["aiming_error"]["norm"] for r in hits])
-    worst = np.array([max(abs(r["aiming_error"][k]) for k in "xyz")
-                      for r in hits])
-    nan = float("nan")
-    return dict(
-        cases=len(results), hits=len(hits),
-        within=int(np.sum(worst <= AIM_LIMIT)),
-        median=float(np.median(norms)) if hits else nan,
-        p90=float(np.percentile(norms, 90)) if hits else nan,
-        largest=float(norms.max()) if hits else nan,
-        max_tilt=max(r["max_tilt"] for r in results),
-        idle=float(np.median([r["longest_rotor_idle"] for r in results])),
-        failures=sorted({r["failure"] for r in results if not r["hit"]}))
-
-
-def envelope_figure(results, path: Path) -> None:
-    """Aiming error of each case over the batting point's distance from
-    home and the time to the batting plane; misses marked."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    hits = [r for r in results if r["hit"]]
-    misses = [r for r in results if not r["hit"]]
-    fig, ax = plt.subplots(figsize=(6.4, 4.8))
-    points = ax.scatter([r["batting_distance"] for r in hits],
-                        [r["time_to_plane"] for r in hits],
-                        c=[r["aiming_error"]["norm"] for r in hits],
-                        cmap="viridis", vmin=0.0, vmax=0.3, s=18)
-    ax.scatter([r["batting_distance"] for r in misses],
-               [r["time_to_plane"] for r in misses], marker="x", c="red",
-               s=30, label="miss")
-    fig.colorbar(points, label="aiming error norm (m)")
-    ax.set_xlabel("batting point's horizontal distance from home (m)")
-    ax.set_ylabel("time from the throw to the batting plane (s)")
-    if misses:
-        ax.legend(loc="upper right")
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=120)
-    plt.close(fig)
-    write_atomically(path, buffer.getvalue())
-
-
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--config", type=Path, default=DEFAULT_SCENARIO_PATH)
+def _arguments(argv) -> argparse.Namespace:
+    parser = _Parser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", type=Path, default=DEFAULT_SCENARIO_PATH,
+                        help="scenario YAML (default: the paper's)")
     parser.add_argument("--cases", type=int, default=40)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                        help="LocalCluster worker processes (default: the "
+                             "CPU count)")
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="a running Dask scheduler to submit to")
     parser.add_argument("--output-dir", type=Path,
                         default=Path("outputs/monte_carlo"))
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the cases already in cases.jsonl")
     parser.add_argument("--ablation", action="store_true")
     parser.add_argument("--update-readme", action="store_true")
-    args = parser.parse_args()
-    if args.cases < 1 or args.jobs < 1 or args.seed < 0:
-        parser.error("--cases and --jobs must be positive, --seed "
-                     "non-negative")
-    base = load_scenario(args.config)
-    rng = np.random.default_rng(args.seed)
-    cases = []
-    for i in range(args.cases):
-        case = sample_case(base, rng)
-        cases.append((i, dataclasses.replace(case, seed=args.seed + i)))
-    variants = VARIANTS if args.ablation else {"": {}}
-    rows, all_results = [], {}
-    with multiprocessing.Pool(args.jobs) as pool:
-        for name, settings in variants.items():
-            flown = [(i, dataclasses.replace(case, controller=dataclasses.
-                                             replace(case.controller,
-                                                     **settings)))
-                     for i, case in cases]
-            all_results[name] = results = pool.map(fly, flown)
-            rows.append((name, summarise(results)))
-    summary = rows[0][1]
-    n = args.cases
-    text = "\n".join([
-        f"- {n} cases (seed {args.seed}) from `{args.config.name}`: "
-        f"{summary['hits']} hits ({100 * summary['hits'] / n:.1f} %), "
-        f"{summary['within']} with every aiming-error component within "
-        f"{AIM_LIMIT} m ({100 * summary['within'] / n:.1f} %)",
-        f"- aiming error norm of the hits: median {summary['median']:.3f} "
-        f"m, 90th percentile {summary['p90']:.3f} m, largest "
-        f"{summary['largest']:.3f} m",
-        f"- peak tilt over all cases {summary['max_tilt']:.2f} rad; longest "
-        f"time a rotor sits at 0 N, median case: "
-        f"{1000 * summary['idle']:.0f} ms",
+    args = parser.parse_args(argv)
+    for option, value, least in (("--cases", args.cases, 1),
+                                 ("--workers", args.workers, 1),
+                                 ("--seed", args.seed, 0)):
+        if value < least:
+            parser.error(f"{option}: must be at least {least}, got {value}")
+    return args
+
+
+def _number(value, spec: str = ".3f", scale: float = 1.0) -> str:
+    return "-" if value is None else format(scale * value, spec)
+
+
+def summary_text(summary: dict, config: Path, seed: int) -> str:
+    """The README block of a campaign's summary."""
+    n = summary["cases"]
+    return "\n".join([
+        f"- {n} cases (seed {seed}) from `{config.name}`: "
+        f"{summary['hits']} hits ({100 * summary['hit_rate']:.1f} %), "
+        f"{summary['within_limit']} with every aiming-error component "
+        f"within {AIM_LIMIT} m ({100 * summary['within_limit_rate']:.1f} %)",
+        f"- aiming error norm of the hits: median "
+        f"{_number(summary['median_aim'])} m, 90th percentile "
+        f"{_number(summary['p90_aim'])} m, largest "
+        f"{_number(summary['largest_aim'])} m",
+        f"- peak tilt over all cases {_number(summary['max_tilt'], '.2f')} "
+        f"rad; longest time a rotor sits at 0 N, median case: "
+        f"{_number(summary['median_rotor_idle'], '.0f', 1000)} ms",
         "- misses: " + ("; ".join(summary["failures"])
                         if summary["failures"] else "none")])
+
+
+def ablation_table(rows) -> str:
+    """The ablation's table over (name, summary) rows."""
+    return "\n".join(
+        ["| variant | hits | within 0.15 m | median (m) | 90th pct (m) "
+         "| peak tilt (rad) |", "|---|---|---|---|---|---|"]
+        + [f"| {name} | {100 * s['hit_rate']:.1f} % | "
+           f"{100 * s['within_limit_rate']:.1f} % | "
+           f"{_number(s['median_aim'])} | {_number(s['p90_aim'])} | "
+           f"{_number(s['max_tilt'], '.2f')} |"
+           for name, s in rows])
+
+
+def main(argv=None) -> int:
+    args = _arguments(argv)
+    variants = VARIANTS if args.ablation else {"": VARIANTS["default"]}
+    try:
+        base = load_scenario(args.config)
+        directory = prepare_directory(args.output_dir)
+        with open_client(args.workers, args.scheduler) as client:
+            workers = len(client.nthreads())
+            start = time.perf_counter()
+            rows, flown, flights = [], 0, []
+            for slug, (name, settings) in variants.items():
+                variant = dataclasses.replace(base, controller=dataclasses.
+                                              replace(base.controller,
+                                                      **settings))
+                records, count = run_campaign(
+                    client, variant, seed=args.seed, cases=args.cases,
+                    directory=prepare_directory(directory / slug),
+                    config=args.config, resume=args.resume,
+                    desc=slug or None)
+                rows.append((name, summarise(records)))
+                flown += count
+                flights.append(records)
+            wall = time.perf_counter() - start
+    except (ScenarioError, OutputError, CampaignError) as e:
+        print(f"monte_carlo.py: {e}", file=sys.stderr)
+        return 2
+    envelope_figure(flights[0], directory / "envelope.png")
+    text = summary_text(rows[0][1], args.config, args.seed)
     if args.ablation:
-        text += "\n\n" + "\n".join(
-            ["| variant | hits | within 0.15 m | median (m) | 90th pct (m) "
-             "| peak tilt (rad) |", "|---|---|---|---|---|---|"]
-            + [f"| {name} | {100 * r['hits'] / n:.1f} % | "
-               f"{100 * r['within'] / n:.1f} % | {r['median']:.3f} | "
-               f"{r['p90']:.3f} | {r['max_tilt']:.2f} |"
-               for name, r in rows])
+        text += "\n\n" + ablation_table(rows)
     print(text)
-    args.output_dir.mkdir(parents=True, exist_ok=True)
-    write_atomically(args.output_dir / "cases.json", (json.dumps(
-        all_results if args.ablation else all_results[""], indent=1)
-        + "\n").encode())
-    envelope_figure(next(iter(all_results.values())),
-                    args.output_dir / "envelope.png")
+    print(f"{flown} cases flown in {wall:.1f} s on {workers} workers: "
+          f"{flown / wall:.2f} cases/s")
     if args.update_readme:
         block = "ablation" if args.ablation else "envelope"
         if args.config.resolve() != DEFAULT_SCENARIO_PATH.resolve():
@@ -181,4 +169,7 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except KeyboardInterrupt:
+        sys.exit(1)

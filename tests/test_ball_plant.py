@@ -302,7 +302,7 @@ def test_impact_time_accuracy():
     integrator accuracy. Drake isolates a witness to 0.01 * accuracy * 1 s
     (1e-8 s at the scenario's 1e-6; measured error 7e-9 s); asserted:
     ten times that window, and 1e-4 s whatever the accuracy."""
-    accuracy = load_scenario().simulation.integrator_accuracy
+    accuracy = load_scenario().simulation.simulator.accuracy
     rig = _still(_no_drag(), RacketParams(), _quadrotor_state())
     _, t_hit, _, _, impact = _drop(rig, accuracy=accuracy)
     assert impact[IMPACT_COUNT] == 1
@@ -595,8 +595,8 @@ def test_rim_graze_is_batted_with_the_scenario_step():
     leaves the disc's cylinder 0.05 ms later; it must be batted there,
     with about the rim COR."""
     racket = RacketParams()
-    impact = _oblique_pass(4.0, racket.radius - 0.0002,
-                           max_step=load_scenario().simulation.max_step)
+    step = load_scenario().simulation.simulator.max_step_size
+    impact = _oblique_pass(4.0, racket.radius - 0.0002, max_step=step)
     assert impact[IMPACT_COUNT] == 1
     assert impact[IMPACT_TIME] == pytest.approx(0.5011, abs=1e-6)
     assert impact[IMPACT_RESTITUTION] == pytest.approx(

@@ -14,11 +14,11 @@ from pydrake.trajectories import PiecewisePolynomial
 from quadbat_drake.scenario import MocapParams
 from quadbat_drake.sensors.mocap_sensor import (
     _STRAY_HEIGHT,
+    NOISE_BLOCK,
     POSE,
     POSE_SIZE,
     POSE_TIME,
     POSE_VALID,
-    NOISE_BLOCK,
     MocapSensor,
     PointFrame,
     static_markers,

@@ -445,7 +445,7 @@ def test_behind_the_mocap_sensor_and_its_latency_in_a_simulator():
         PiecewisePolynomial.CubicShapePreserving(grid, states)))
     ball = builder.AddSystem(TrajectorySource(
         PiecewisePolynomial(np.zeros(6))))
-    mocap = builder.AddSystem(MocapSensor(MOCAP, 3, duration))
+    mocap = builder.AddSystem(MocapSensor(MOCAP, 3))
     latency = builder.AddSystem(DiscreteTimeDelay(PERIOD, 1, POSE_SIZE))
     estimator = builder.AddSystem(_estimator())
     builder.Connect(truth.get_output_port(),

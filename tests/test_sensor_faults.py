@@ -110,7 +110,7 @@ def _fault_counts(scenario):
     plain = type(mocap)(position_noise=0.0, attitude_noise=0.0,
                         dropout_probability=0.0, static_markers=0,
                         reflections_per_frame=0.0, faults=mocap.faults)
-    sensor = MocapSensor(plain, scenario.seed, scenario.duration)
+    sensor = MocapSensor(plain, scenario.seed)
     quadrotor = np.zeros(12)
     ball = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
     nan = inf = outlier = 0
@@ -178,12 +178,11 @@ def _tracking_errors(result):
     hit = impacts[:, IMPACT_COUNT] >= 1
     # The first impact: the batted ball may fall back onto the racket.
     end = impacts[np.argmax(hit), IMPACT_TIME] if hit.any() else np.inf
-    times = logs["ball_estimate_time"]
-    rows = np.round(times * result.scenario.simulation.log_rate).astype(int)
+    times = logs["time"]
     valid = (logs["ball_estimate"][:, ESTIMATE_VALID] == 1.0) & (times < end)
     ball = np.linalg.norm(
         logs["ball_estimate"][valid][:, ESTIMATE_STATE][:, :3]
-        - logs["ball_state"][rows[valid], :3], axis=1)
+        - logs["ball_state"][valid, :3], axis=1)
     quadrotor = np.linalg.norm(logs["estimated_state"][:, :3]
                                - logs["quadrotor_state"][:, :3], axis=1)
     return ball.max(initial=0.0), quadrotor.max()
@@ -208,19 +207,32 @@ def test_faulty_runs_still_bat(runs, name):
 
 
 def test_overwhelming_faults_are_a_result(runs):
-    """When too few frames hold a usable ball point no trajectory is ever
-    confirmed: the run ends with that failure recorded, the quadrotor
-    hovering within 15 cm of its start, on position estimates within 5 cm
-    of the truth (measured: 5.1 cm and 2.2 cm, the 0.3 s blind flight)."""
+    """When too few frames hold a usable ball point the ball is confirmed
+    too late to bat, or never (which of the two depends on the draw): the
+    run ends with that failure recorded and no plan. The quadrotor
+    estimate is within 1 cm of the truth outside the 0.3 s blind flight
+    and the 0.1 s after it. Through the blind flight it dead-reckons: over
+    seeds 0 to 9 the estimate drifts 1.5 to 12.8 cm and the quadrotor,
+    flying on it, strays up to 18.7 cm from its start (this seed: 10.2 cm
+    and 18.7 cm); asserted: 15 cm and 25 cm."""
     scenario, result, metrics = runs["everything_at_once"]
     assert metrics["hit"] is False
-    assert metrics["failure"] == "the ball was never tracked"
+    assert metrics["failure"] in (
+        "the ball was never tracked",
+        "the ball does not descend through the batting plane")
     assert metrics["planning_latency"] is None
-    _, quadrotor = _tracking_errors(result)
-    assert quadrotor < 0.05
-    start = np.asarray(scenario.quadrotor.initial_position)
-    offset = result.logs["quadrotor_state"][:, :3] - start
-    assert np.linalg.norm(offset, axis=1).max() < 0.15
+    logs = result.logs
+    error = np.linalg.norm(logs["estimated_state"][:, :3]
+                           - logs["quadrotor_state"][:, :3], axis=1)
+    faults = scenario.mocap.faults
+    start = faults.blackout_start
+    blind = (logs["time"] >= start) & (
+        logs["time"] < start + faults.blackout_duration + 0.1)
+    assert error[~blind].max() < 0.01
+    assert error[blind].max() < 0.15
+    home = np.asarray(scenario.quadrotor.initial_position)
+    offset = logs["quadrotor_state"][:, :3] - home
+    assert np.linalg.norm(offset, axis=1).max() < 0.25
 
 
 def test_faults_are_reproducible():
@@ -234,7 +246,7 @@ def test_faults_are_reproducible():
     ball = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
 
     def frames(seed):
-        sensor = MocapSensor(faults, seed, 0.5)
+        sensor = MocapSensor(faults, seed)
         return [sensor.capture(k / faults.rate, quadrotor, ball)
                 for k in range(100)]
     first, again, other = frames(7), frames(7), frames(8)

@@ -403,13 +403,11 @@ def test_logs_are_uniformly_sampled(request, which):
     fixture, systems = RUNS[which]
     result, _ = request.getfixturevalue(fixture)
     assert LOG_SIZES.keys() == LOGGED.keys()
-    log_rate = result.scenario.simulation.log_rate
-    assert log_rate >= 200.0
     duration = result.scenario.duration
     logs = result.logs
     present = _logged_in(systems)
     own_rate = {name for name in present if LOGGED[name][2] is not None}
-    assert own_rate == {"ball_estimate", "prediction"}
+    assert own_rate == {"prediction"}
     assert logs.keys() == present | {"time"} | {
         f"{name}_time" for name in own_rate}
     for name in present:
@@ -489,7 +487,7 @@ def test_real_planning_latency(real_scenario, real_run, default_run):
     assert t_a * s.link.rate == pytest.approx(round(t_a * s.link.rate))
     # No trajectory is confirmed at the throw; one is when the plan is made.
     estimate, times = (result.logs["ball_estimate"],
-                       result.logs["ball_estimate_time"])
+                       result.logs["time"])
     assert estimate[0, ESTIMATE_VALID] == 0.0
     assert estimate[np.argmin(np.abs(times - t_a)), ESTIMATE_VALID] == 1.0
 

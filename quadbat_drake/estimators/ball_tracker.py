@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
+from scipy.spatial.distance import cdist
 
 from quadbat_drake.planning.ball_flight import predict_plane_crossing
 from quadbat_drake.plants.ball_plant import ball_acceleration, drag_jacobian
@@ -111,8 +112,10 @@ class BallTracker(LeafSystem):
        the previous frame, between min_ball_speed and max_ball_speed times
        the frame interval away (S_{i-1} with P_i, lines 3-4), is
        free-flying: it starts a new trajectory, its velocity from that
-       pair (line 5). Static markers never move far enough; reflections
-       rarely pair up and die unconfirmed.
+       pair (line 5), unless a point of the previous frame lies inside the
+       annulus's inner radius (it stayed: a static marker, even one with
+       another marker in its annulus). Reflections rarely pair up and die
+       unconfirmed.
 
     The chosen trajectory is the confirmed one (at least confirm_samples
     samples, moving at least min_ball_speed) with the most samples.
@@ -206,14 +209,20 @@ class BallTracker(LeafSystem):
             dt = frame.capture_time - state.time
             low = self._params.min_ball_speed * dt
             high = self._params.max_ball_speed * dt
-            for i in np.nonzero(~claimed)[0]:
-                gaps = np.linalg.norm(state.previous_points - points[i],
-                                      axis=1)
-                inside = np.nonzero((gaps >= low) & (gaps <= high))[0]
-                if len(inside) == 0:
-                    continue
+            # Squared distances of the unclaimed points to every previous
+            # point, in one call (hundreds of static markers cost little
+            # more than three).
+            free = np.nonzero(~claimed)[0]
+            gaps = cdist(points[free], state.previous_points, "sqeuclidean")
+            inside = (gaps >= low * low) & (gaps <= high * high)
+            # A point that stayed (a previous point nearer than the
+            # annulus) is a static marker, even when another marker lies
+            # in its annulus.
+            stayed = (gaps < low * low).any(axis=1)
+            for row in np.nonzero(inside.any(axis=1) & ~stayed)[0]:
+                i = free[row]
                 origin = state.previous_points[
-                    inside[np.argmin(gaps[inside])]]
+                    np.argmin(np.where(inside[row], gaps[row], np.inf))]
                 velocity = (points[i] - origin) / dt
                 # The pair's midpoint velocity, moved to this frame.
                 velocity = velocity + 0.5 * dt * np.array(

@@ -1,5 +1,7 @@
 """The ground station's estimate of the quadrotor's state from mocap."""
 
+import functools
+
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
@@ -20,6 +22,34 @@ _MEAN = slice(1, 1 + 3 * _AXES)  # per axis [value, rate, acceleration]
 _COVARIANCE = slice(_MEAN.stop, _MEAN.stop + 9 * _AXES)  # per axis 3x3
 _REJECTED = slice(_COVARIANCE.stop, _COVARIANCE.stop + _AXES)
 _SIZE = _REJECTED.stop
+
+
+# The frame intervals take a dozen distinct values (the capture times'
+# rounding), so the per-interval matrices are computed once each. They
+# are shared: read-only.
+@functools.lru_cache(maxsize=256)
+def singer_transition(dt: float, tau: float) -> np.ndarray:
+    """Singer model over dt (s): the acceleration decays with time constant
+    tau (s), so a long gap in the frames does not extrapolate it for
+    long."""
+    decay = np.exp(-dt / tau)
+    F = np.array([
+        [1.0, dt, tau * tau * (decay - 1.0 + dt / tau)],
+        [0.0, 1.0, tau * (1.0 - decay)],
+        [0.0, 0.0, decay]])
+    F.setflags(write=False)
+    return F
+
+
+@functools.lru_cache(maxsize=256)
+def white_jerk_noise(dt: float) -> np.ndarray:
+    """(3, 3): unit white-jerk noise integrated over dt (s)."""
+    Q = np.array([
+        [dt**5 / 20, dt**4 / 8, dt**3 / 6],
+        [dt**4 / 8, dt**3 / 3, dt**2 / 2],
+        [dt**3 / 6, dt**2 / 2, dt]])
+    Q.setflags(write=False)
+    return Q
 
 
 class QuadrotorStateEstimator(LeafSystem):
@@ -77,23 +107,9 @@ class QuadrotorStateEstimator(LeafSystem):
             "estimated_state", 12, self._calc_estimate,
             prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
 
-    def _transition(self, dt: float) -> np.ndarray:
-        """Singer model: the acceleration decays with time constant tau,
-        so a long gap in the frames does not extrapolate it for long."""
-        tau = self._tau
-        decay = np.exp(-dt / tau)
-        return np.array([
-            [1.0, dt, tau * tau * (decay - 1.0 + dt / tau)],
-            [0.0, 1.0, tau * (1.0 - decay)],
-            [0.0, 0.0, decay]])
-
     def _process_noise(self, dt: float) -> np.ndarray:
         """(6, 3, 3): white-jerk noise integrated over dt."""
-        base = np.array([
-            [dt**5 / 20, dt**4 / 8, dt**3 / 6],
-            [dt**4 / 8, dt**3 / 3, dt**2 / 2],
-            [dt**3 / 6, dt**2 / 2, dt]])
-        return self._jerk_density[:, None, None] * base
+        return self._jerk_density[:, None, None] * white_jerk_noise(dt)
 
     def filter_step(self, x: np.ndarray, pose) -> np.ndarray:
         """The discrete state after processing one `pose` frame."""
@@ -113,7 +129,7 @@ class QuadrotorStateEstimator(LeafSystem):
             # Unusable axes keep the wide prior (they were not measured).
             cov[usable, 0, 0] = self._measurement_variance[usable]
         else:
-            F = self._transition(t - last)
+            F = singer_transition(t - last, self._tau)
             mean = mean @ F.T
             cov = F @ cov @ F.T + self._process_noise(t - last)
             innovation = np.where(usable, z, 0.0) - mean[:, 0]
@@ -148,7 +164,7 @@ class QuadrotorStateEstimator(LeafSystem):
         """The 12-state estimate at time t from discrete state x."""
         mean = x[_MEAN].reshape(_AXES, 3)
         dt = max(t - x[_TIME], 0.0) if x[_TIME] >= 0 else 0.0
-        predicted = mean @ self._transition(dt).T
+        predicted = mean @ singer_transition(dt, self._tau).T
         pose = predicted[:, 0]
         pose[_ANGLES] = wrap_angle(pose[_ANGLES])
         return np.concatenate([pose, predicted[:, 1]])

@@ -24,6 +24,14 @@ IMPACT_VELOCITY_AFTER = slice(8, 11)  # m/s, ball velocity (inertial)
 IMPACT_RESTITUTION = 11  # COR applied
 IMPACT_SIZE = 12
 
+# The impact witnesses' gate: they are active while the ball could reach
+# the racket within WITNESS_STEPS of the longest integrator step, closing
+# at its relative speed plus CLOSING_ACCELERATION (gravity and the
+# quadrotor's own acceleration), with WITNESS_MARGIN to spare.
+WITNESS_STEPS = 5
+CLOSING_ACCELERATION = 40.0  # m/s^2
+WITNESS_MARGIN = 0.1  # m
+
 
 def drag_constant(params: BallParams) -> float:
     """k (1/m) of Eq. 31 with a = -k |v| v: C_d rho S / (2 m_b)."""
@@ -90,17 +98,26 @@ class BallPlant(LeafSystem):
     disc are ignored. The unrestricted update then reverses the relative
     normal velocity and scales it by the local COR; the tangential relative
     velocity is kept (frictionless contact). The racket velocity includes
-    its rotation.
+    its rotation. The witnesses are active only while the ball could reach
+    the racket within WITNESS_STEPS integrator steps of at most `max_step`
+    s (the Simulator's maximum step size; Drake's default is 0.1 s).
 
     ``impact`` holds the impact count, the time (s), the racket-frame
     contact point (m), the ball velocity before and after (m/s) and the COR
     of the last impact (see the IMPACT_* indices).
     """
 
-    def __init__(self, ball: BallParams, racket: RacketParams):
+    def __init__(self, ball: BallParams, racket: RacketParams, *,
+                 max_step: float = 0.1):
         super().__init__()
+        horizon = WITNESS_STEPS * max_step
+        self._gate = (horizon, 0.5 * CLOSING_ACCELERATION * horizon**2
+                      + WITNESS_MARGIN + racket.offset + racket.radius
+                      + ball.radius)
         self.ball = ball
         self.racket = Racket(racket)
+        self._drag_constant = drag_constant(ball)
+        self._elementwise = ball.drag_law == "elementwise"
         self.DeclareContinuousState(
             BasicVector([*ball.initial_position, *ball.initial_velocity]),
             3, 3, 0)
@@ -130,12 +147,27 @@ class BallPlant(LeafSystem):
         context.SetContinuousState(np.concatenate([position, velocity]))
 
     def DoGetWitnessFunctions(self, context):
+        # The witnesses cost a racket pose at every step end, and the ball
+        # is far most of the flight.
+        x = context.get_continuous_state_vector().CopyToVector()
+        q = self.quadrotor_state_port.Eval(context)
+        horizon, reach = self._gate
+        if (np.linalg.norm(x[:3] - q[:3])
+                > np.linalg.norm(x[3:] - q[6:9]) * horizon + reach):
+            return []
         return [self._witness, self._plane_witness]
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        x = context.get_continuous_state_vector().CopyToVector().tolist()
-        derivatives.get_mutable_vector().SetFromVector(
-            [*x[3:], *ball_acceleration(x[3:], self.ball)])
+        _, _, _, vx, vy, vz = \
+            context.get_continuous_state_vector().CopyToVector().tolist()
+        k = self._drag_constant
+        if self._elementwise:
+            a = [-k * abs(vx) * vx, -k * abs(vy) * vy,
+                 -k * abs(vz) * vz - GRAVITY]
+        else:
+            ks = k * math.sqrt(vx * vx + vy * vy + vz * vz)
+            a = [-ks * vx, -ks * vy, -ks * vz - GRAVITY]
+        derivatives.get_mutable_vector().SetFromVector([vx, vy, vz, *a])
 
     def _geometry(self, context):
         """Ball state, racket centre, R_WB, normal gap (m), radial distance

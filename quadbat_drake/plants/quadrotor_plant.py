@@ -53,6 +53,7 @@ def QuadrotorPlant_(T):
             self._has_lag = p.motor_time_constant_up > 0
             num_states = 16 if self._has_lag else 12
             self._hover = hover_thrust(p) / 4
+            self._last_control = self._last_thrusts = None
             initial = np.zeros(num_states)
             initial[:3] = p.initial_position
             if self._has_lag:
@@ -74,7 +75,16 @@ def QuadrotorPlant_(T):
 
         def commanded_rotor_thrusts(self, control):
             """The mixer: rotor thrusts (N) for `control` (Eq. 1)."""
-            return allocate_rotor_thrusts(control, self.params)
+            if T is not float:
+                return allocate_rotor_thrusts(control, self.params)
+            control = tuple(control)
+            # The control is held between the stabiliser's updates: the
+            # last allocation serves every stage of a step.
+            if control != self._last_control:
+                self._last_control = control
+                self._last_thrusts = allocate_rotor_thrusts(control,
+                                                            self.params)
+            return self._last_thrusts
 
         def _rotor_thrusts(self, context, x):
             if self._has_lag:

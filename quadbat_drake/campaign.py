@@ -1,0 +1,305 @@
+"""Monte Carlo campaigns over the operating envelope, on Dask: case i of a
+campaign takes its throw, target and seed from (campaign seed, i) alone,
+is flown on a worker, and its record is streamed to cases.jsonl as it
+finishes; then the summary (rates with 95 % Wilson intervals) and the
+envelope map."""
+
+import contextlib
+import dataclasses
+import io
+import json
+import logging
+from pathlib import Path
+
+import dask
+import numpy as np
+from distributed import Client, LocalCluster, as_completed
+from scipy.stats import binomtest
+from tqdm import tqdm
+
+from quadbat_drake.envelope import sample_case
+from quadbat_drake.metrics import compute_metrics
+from quadbat_drake.outputs import write_atomically
+from quadbat_drake.planning.ball_flight import predict_plane_crossing
+from quadbat_drake.scenario import Scenario, scenario_to_dict
+from quadbat_drake.simulation import BattingSimulation
+
+AIM_LIMIT = 0.15  # m, on every aiming-error component
+CONNECT_TIMEOUT = 10  # s, to reach a running scheduler
+
+
+class CampaignError(ValueError):
+    """A campaign that cannot run: an unreachable scheduler, or a --resume
+    that does not match the campaign in the directory."""
+
+
+def case_scenario(base: Scenario, seed: int, index: int) -> Scenario:
+    """Case `index` of the campaign `seed` over `base`: a random throw and
+    target inside the envelope and its own noise seed, all drawn from
+    (seed, index) alone, so a case does not depend on how the campaign
+    is split."""
+    case = sample_case(base, np.random.default_rng([seed, index]))
+    noise_seed = np.random.SeedSequence([seed, index]).generate_state(1)[0]
+    return dataclasses.replace(case, seed=int(noise_seed))
+
+
+# The worker process's BattingSimulation, built for the first case of a
+# campaign and flown for the others: {scenario as JSON: simulation}.
+_SIMULATION: dict[str, BattingSimulation] = {}
+
+
+def _fly(base: Scenario, case: Scenario) -> dict:
+    """compute_metrics of one flight of `case` on this process's diagram
+    of `base`."""
+    key = json.dumps(scenario_to_dict(base), sort_keys=True)
+    if key not in _SIMULATION:
+        _SIMULATION.clear()  # one campaign's diagram at a time
+        _SIMULATION[key] = BattingSimulation(base)
+    return compute_metrics(_SIMULATION[key].fly(case))
+
+
+def fly_case(base: Scenario, seed: int, index: int) -> dict:
+    """The record of case `index` of the campaign `seed` over `base`
+    (case_record); a case that raises gives a failed record instead."""
+    case = case_scenario(base, seed, index)
+    try:
+        return case_record(case, index, _fly(base, case))
+    except Exception as e:  # noqa: BLE001 -- a failed case, not a crash
+        return failed_record(case, index, e)
+
+
+def case_record(case: Scenario, index: int, metrics: dict) -> dict:
+    """The cases.jsonl record of case `index` from its `metrics`: the hit,
+    the aiming error (m, None on a miss), peak tilt (rad), longest rotor
+    idle time (s) and plan choice, beside the case (_record)."""
+    hit = metrics["hit"]
+    return _record(case, index, hit=hit,
+                   aiming_error=metrics["aiming_error"] if hit else None,
+                   failure=metrics.get("failure"),
+                   max_tilt=metrics["max_tilt"],
+                   longest_rotor_idle=metrics["longest_rotor_idle"],
+                   plan=metrics["plan"], error=None)
+
+
+def failed_record(case: Scenario, index: int, error: Exception) -> dict:
+    """The record of case `index` when flying it raised `error` (or its
+    worker died): a miss with the error's message."""
+    message = str(error) or type(error).__name__
+    return _record(case, index, hit=False, aiming_error=None,
+                   failure=f"error: {type(error).__name__}: "
+                           f"{message.splitlines()[0]}",
+                   max_tilt=None, longest_rotor_idle=None, plan=None,
+                   error=message)
+
+
+def _record(case: Scenario, index: int, *, hit, aiming_error, failure,
+            **outcome) -> dict:
+    """A record: the case's index and seed, `hit`, `aiming_error`,
+    `failure`, its throw (m, m/s), target and predicted batting point (m),
+    the batting point's horizontal distance from home (m), the time from
+    the throw to the batting plane (s), and `outcome`."""
+    ball = case.ball
+    crossing = predict_plane_crossing(ball.initial_position,
+                                      ball.initial_velocity,
+                                      case.batting.height, ball)
+    home = np.asarray(case.quadrotor.home_position)
+    return {"case": index, "seed": case.seed, "hit": hit,
+            "aiming_error": aiming_error, "failure": failure,
+            "throw": ball.initial_position,
+            "velocity": ball.initial_velocity,
+            "target": case.batting.target,
+            "batting_point": crossing.position.tolist(),
+            "batting_distance": float(np.linalg.norm(
+                crossing.position[:2] - home[:2])),
+            "time_to_plane": float(crossing.time), **outcome}
+
+
+@contextlib.contextmanager
+def open_client(workers: int, scheduler: str | None = None):
+    """A Dask client of a new LocalCluster of `workers` single-threaded
+    worker processes or, given `scheduler`, of the running scheduler at
+    that address (CampaignError if it cannot be reached). Quiets
+    distributed's logging to errors."""
+    logging.getLogger("distributed").setLevel(logging.ERROR)
+    # A task that has been running on two workers that died is failed.
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+        if scheduler is None:
+            # No dashboard; the scheduler's HTTP routes on a free port.
+            with LocalCluster(n_workers=workers, threads_per_worker=1,
+                              processes=True, dashboard_address=None,
+                              scheduler_kwargs={"dashboard_address": ":0"},
+                              silence_logs=logging.ERROR) as cluster, \
+                    Client(cluster) as client:
+                yield client
+            return
+        try:
+            client = Client(scheduler, timeout=CONNECT_TIMEOUT)
+        except (OSError, ValueError) as e:
+            raise CampaignError(
+                f"--scheduler {scheduler}: cannot connect ({e})") from None
+        with client:
+            yield client
+
+
+def stream_records(client: Client, base: Scenario, seed: int, indices):
+    """Yields the record of each case in `indices`, flown on `client`'s
+    workers, as it finishes; a task that fails there (its worker died, it
+    was cancelled) gives a failed record."""
+    futures = {client.submit(fly_case, base, seed, i, pure=False,
+                             retries=0): i for i in indices}
+    for future in as_completed(futures):
+        index = futures.pop(future)
+        try:
+            record = future.result()
+        except Exception as e:  # noqa: BLE001 -- KilledWorker and the like
+            record = failed_record(case_scenario(base, seed, index), index,
+                                   e)
+        yield record
+
+
+def run_campaign(client: Client, base: Scenario, *, seed: int, cases: int,
+                 directory: Path, config: Path, resume: bool = False,
+                 desc: str | None = None) -> tuple[list[dict], int]:
+    """Flies cases 0 to `cases` - 1 of the campaign `seed` over `base`
+    (loaded from `config`) on `client`, streaming their records to
+    directory/cases.jsonl, and writes directory/summary.json. With
+    `resume` the cases already in the file are kept and not flown again.
+    Returns every record of the file and the number of cases flown."""
+    path = directory / "cases.jsonl"
+    records = _start(directory, base, seed, cases, config, resume)
+    done = {r["case"] for r in records}
+    todo = [i for i in range(cases) if i not in done]
+    hits = sum(r["hit"] for r in records)
+    with path.open("a") as f, tqdm(total=len(records) + len(todo),
+                                   initial=len(records), desc=desc,
+                                   unit="case") as bar:
+        for record in stream_records(client, base, seed, todo):
+            f.write(json.dumps(record) + "\n")
+            f.flush()
+            records.append(record)
+            hits += record["hit"]
+            bar.set_postfix(hits=f"{100 * hits / len(records):.1f} %",
+                            refresh=False)
+            bar.update()
+    write_atomically(directory / "summary.json", (json.dumps(
+        summarise(records), indent=1) + "\n").encode())
+    return records, len(todo)
+
+
+def _start(directory: Path, base: Scenario, seed: int, cases: int,
+           config: Path, resume: bool) -> list[dict]:
+    """Writes directory/campaign.json and a cases.jsonl of the records to
+    keep: none, or with `resume` the complete ones already there, which
+    are returned."""
+    campaign = json.loads(json.dumps(dict(
+        config=str(config), scenario=scenario_to_dict(base), seed=seed,
+        cases=cases)))
+    path = directory / "cases.jsonl"
+    records = []
+    if resume and path.exists():
+        _check_resume(directory / "campaign.json", campaign)
+        records = read_records(path)
+    write_atomically(path, "".join(json.dumps(r) + "\n"
+                                   for r in records).encode())
+    write_atomically(directory / "campaign.json",
+                     (json.dumps(campaign, indent=1) + "\n").encode())
+    return records
+
+
+def _check_resume(path: Path, campaign: dict) -> None:
+    """CampaignError unless the campaign in `path` has the seed and the
+    scenario of `campaign`."""
+    try:
+        previous = json.loads(path.read_text())
+    except (OSError, ValueError):
+        raise CampaignError(f"--resume: cannot read {path}") from None
+    if previous.get("seed") != campaign["seed"]:
+        raise CampaignError(
+            f"--resume: --seed {campaign['seed']} differs from the "
+            f"campaign's {previous.get('seed')} ({path})")
+    if previous.get("scenario") != campaign["scenario"]:
+        raise CampaignError(
+            f"--resume: the scenario of --config {campaign['config']} "
+            f"differs from the campaign's ({path})")
+
+
+def read_records(path: Path) -> list[dict]:
+    """The records of a cases.jsonl file in file order, without a final
+    line cut short (by a campaign killed while writing it)."""
+    lines = path.read_text().splitlines()
+    records = []
+    for number, line in enumerate(lines, 1):
+        try:
+            records.append(json.loads(line))
+        except json.JSONDecodeError:
+            if number < len(lines):
+                raise CampaignError(
+                    f"{path}: line {number} is not a record") from None
+    return records
+
+
+def summarise(records: list[dict]) -> dict:
+    """Hit and within-AIM_LIMIT counts and rates with 95 % Wilson
+    intervals, aiming-error norm percentiles of the hits (m; None without
+    hits), peak tilt (rad), the median case's longest rotor idle time (s),
+    the count of cases that raised and the distinct failures of the
+    misses."""
+    n = len(records)
+    hits = [r for r in records if r["hit"]]
+    within = sum(max(abs(r["aiming_error"][k]) for k in "xyz") <= AIM_LIMIT
+                 for r in hits)
+    norms = [r["aiming_error"]["norm"] for r in hits]
+    idle = [r["longest_rotor_idle"] for r in records
+            if r["longest_rotor_idle"] is not None]
+    return {
+        "cases": n, "hits": len(hits), "within_limit": within,
+        "hit_rate": len(hits) / n, "hit_rate_ci95": _wilson(len(hits), n),
+        "within_limit_rate": within / n,
+        "within_limit_rate_ci95": _wilson(within, n),
+        "median_aim": _percentile(norms, 50),
+        "p90_aim": _percentile(norms, 90),
+        "largest_aim": _percentile(norms, 100),
+        "max_tilt": max((r["max_tilt"] for r in records
+                         if r["max_tilt"] is not None), default=None),
+        "median_rotor_idle": _percentile(idle, 50),
+        "failed_cases": sum(r["error"] is not None for r in records),
+        "failures": sorted({r["failure"] for r in records if not r["hit"]}),
+    }
+
+
+def _wilson(k: int, n: int) -> list[float]:
+    """95 % Wilson score interval of the rate of `k` in `n`."""
+    ci = binomtest(k, n).proportion_ci(confidence_level=0.95,
+                                       method="wilson")
+    return [float(ci.low), float(ci.high)]
+
+
+def _percentile(values: list[float], q: float) -> float | None:
+    return float(np.percentile(values, q)) if values else None
+
+
+def envelope_figure(records: list[dict], path: Path) -> None:
+    """Aiming error of each case over the batting point's distance from
+    home and the time to the batting plane; misses marked."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    hits = [r for r in records if r["hit"]]
+    misses = [r for r in records if not r["hit"]]
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    points = ax.scatter([r["batting_distance"] for r in hits],
+                        [r["time_to_plane"] for r in hits],
+                        c=[r["aiming_error"]["norm"] for r in hits],
+                        cmap="viridis", vmin=0.0, vmax=0.3, s=18)
+    ax.scatter([r["batting_distance"] for r in misses],
+               [r["time_to_plane"] for r in misses], marker="x", c="red",
+               s=30, label="miss")
+    fig.colorbar(points, label="aiming error norm (m)")
+    ax.set_xlabel("batting point's horizontal distance from home (m)")
+    ax.set_ylabel("time from the throw to the batting plane (s)")
+    if misses:
+        ax.legend(loc="upper right")
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=120)
+    plt.close(fig)
+    write_atomically(path, buffer.getvalue())

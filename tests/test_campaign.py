@@ -1,0 +1,276 @@
+"""Monte Carlo campaigns on Dask (quadbat_drake/campaign.py and
+scripts/monte_carlo.py): the same per-case records on one worker as on
+two, --resume, failed cases (raised or worker died), bad input, and the
+summary's statistics. The campaigns fly 2 s scenarios (the ball is batted
+within them) on a shared two-worker LocalCluster, or as a subprocess."""
+
+import importlib.util
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from quadbat_drake import campaign
+from quadbat_drake.campaign import (
+    CampaignError,
+    case_scenario,
+    fly_case,
+    open_client,
+    read_records,
+    run_campaign,
+    summarise,
+)
+from quadbat_drake.scenario import load_scenario
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "monte_carlo.py"
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+Z95 = 1.959963984540054  # the normal distribution's 97.5 % quantile
+
+
+@pytest.fixture(scope="module")
+def config(tmp_path_factory):
+    """The paper's conditions, 2 s of flight."""
+    path = tmp_path_factory.mktemp("config") / "short.yaml"
+    path.write_text("duration: 2.0\n")
+    return path
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A LocalCluster of two worker processes."""
+    with open_client(2) as client:
+        yield client
+
+
+@pytest.fixture(scope="module")
+def script():
+    """scripts/monte_carlo.py as a module, to call main() in-process."""
+    spec = importlib.util.spec_from_file_location("monte_carlo", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _run(*args):
+    return subprocess.run([sys.executable, str(SCRIPT), *args],
+                          capture_output=True, text=True, timeout=120)
+
+
+def _campaign(client, config, directory, cases, **options):
+    """run_campaign over `config` with seed 0 into `directory`."""
+    directory.mkdir(exist_ok=True)
+    return run_campaign(client, load_scenario(config), seed=0, cases=cases,
+                        directory=directory, config=config, **options)
+
+
+def _by_case(records):
+    return [json.dumps(r) for r in sorted(records, key=lambda r: r["case"])]
+
+
+def test_two_workers_give_the_records_of_one(tmp_path, client, config):
+    """The script on one worker and a campaign on two fly the same cases
+    to the same records; the script writes summary.json, campaign.json and
+    envelope.png and prints the summary and the speed."""
+    proc = _run("--cases", "3", "--workers", "1", "--config", str(config),
+                "--output-dir", str(tmp_path / "one"))
+    assert proc.returncode == 0, proc.stderr
+    one = read_records(tmp_path / "one" / "cases.jsonl")
+    two, flown = _campaign(client, config, tmp_path / "two", 3)
+    assert flown == 3
+    assert _by_case(one) == _by_case(two)
+    assert sorted(r["case"] for r in one) == [0, 1, 2]
+    assert any(r["hit"] for r in one)
+    assert all(r["error"] is None for r in one)
+
+    lines = proc.stdout.splitlines()
+    assert lines[0].startswith(f"- 3 cases (seed 0) from `{config.name}`: ")
+    assert lines[-1].startswith("3 cases flown in ")
+    assert lines[-1].endswith(" cases/s") and " on 1 workers: " in lines[-1]
+    summary = json.loads((tmp_path / "one" / "summary.json").read_text())
+    assert summary == json.loads((tmp_path / "two" /
+                                  "summary.json").read_text())
+    assert summary["cases"] == 3
+    written = json.loads((tmp_path / "one" / "campaign.json").read_text())
+    assert (written["seed"], written["cases"]) == (0, 3)
+    assert written["scenario"]["duration"] == 2.0
+    assert (tmp_path / "one" / "envelope.png").read_bytes().startswith(
+        PNG_SIGNATURE)
+
+
+def _lines(directory):
+    return (directory / "cases.jsonl").read_text().splitlines()
+
+
+def test_resume_flies_only_the_missing_cases(tmp_path, client, config):
+    """--resume extends a campaign without writing a case twice; a final
+    line cut short is dropped and its case flown again; a campaign
+    started afresh replaces the file."""
+    _campaign(client, config, tmp_path, 2)
+    first = _lines(tmp_path)
+    records, flown = _campaign(client, config, tmp_path, 3, resume=True)
+    lines = _lines(tmp_path)
+    assert flown == 1 and len(lines) == 3 and lines[:2] == first
+    assert sorted(json.loads(line)["case"] for line in lines) == [0, 1, 2]
+    assert [json.dumps(r) for r in records] == lines
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["cases"] == 3
+
+    (tmp_path / "cases.jsonl").write_text(
+        "".join(line + "\n" for line in lines[:2]) + lines[2][:40])
+    _, flown = _campaign(client, config, tmp_path, 3, resume=True)
+    assert flown == 1
+    assert _lines(tmp_path) == lines
+
+    _, flown = _campaign(client, config, tmp_path, 1)
+    assert flown == 1 and len(_lines(tmp_path)) == 1
+
+
+def test_resume_of_another_campaign_is_refused(tmp_path, config):
+    """--resume with another seed or another scenario names the option."""
+    base = load_scenario(config)
+    campaign._start(tmp_path, base, 0, 2, config, resume=False)
+    with pytest.raises(CampaignError, match="--seed 1 differs"):
+        campaign._start(tmp_path, base, 1, 2, config, resume=True)
+    base.duration = 2.5
+    with pytest.raises(CampaignError, match="--config .* differs"):
+        campaign._start(tmp_path, base, 0, 2, config, resume=True)
+
+
+def test_read_records_drops_only_a_cut_final_line(tmp_path):
+    path = tmp_path / "cases.jsonl"
+    path.write_text('{"case": 0}\n{"case": 1}\n{"ca')
+    assert read_records(path) == [{"case": 0}, {"case": 1}]
+    path.write_text('{"case": 0}\n{"ca\n{"case": 1}\n')
+    with pytest.raises(CampaignError, match="line 2"):
+        read_records(path)
+
+
+def test_a_case_that_raises_is_a_failed_record(monkeypatch, config):
+    """The case's record says the error; the campaign goes on."""
+    def boom(base, case):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(campaign, "_fly", boom)
+    base = load_scenario(config)
+    record = fly_case(base, 7, 4)
+    case = case_scenario(base, 7, 4)
+    assert record["hit"] is False
+    assert record["error"] == "boom"
+    assert record["failure"] == "error: RuntimeError: boom"
+    assert (record["case"], record["seed"]) == (4, case.seed)
+    assert record["throw"] == case.ball.initial_position
+    assert record["target"] == case.batting.target
+    summary = summarise([record])
+    assert summary["failed_cases"] == 1
+    assert summary["failures"] == ["error: RuntimeError: boom"]
+    json.dumps(summary, allow_nan=False)
+
+
+def _die_on_case_1(base, seed, index):
+    """fly_case, except that case 1 kills its worker process."""
+    if index == 1:
+        os._exit(1)
+    return fly_case(base, seed, index)
+
+
+def test_a_worker_that_dies_is_a_failed_case(tmp_path, client, config,
+                                             monkeypatch):
+    """A case that kills every worker it runs on is a failed record; the
+    other cases are flown."""
+    monkeypatch.setattr(campaign, "fly_case", _die_on_case_1)
+    records, _ = _campaign(client, config, tmp_path, 2)
+    records = sorted(records, key=lambda r: r["case"])
+    assert records[0]["error"] is None
+    assert records[1]["failure"].startswith("error: KilledWorker: ")
+    assert records[1]["hit"] is False
+
+
+def test_unreachable_scheduler_exits_2_with_one_line(tmp_path):
+    proc = _run("--scheduler", "tcp://127.0.0.1:1", "--cases", "1",
+                "--output-dir", str(tmp_path / "out"))
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert proc.stdout == ""
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith(
+        "monte_carlo.py: --scheduler tcp://127.0.0.1:1: cannot connect (")
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--cases", "0"], "--cases: must be at least 1, got 0"),
+    (["--workers", "0"], "--workers: must be at least 1, got 0"),
+    (["--seed", "-1"], "--seed: must be at least 0, got -1"),
+    (["--config", "nowhere.yaml"],
+     "nowhere.yaml: cannot read scenario file (No such file or directory)"),
+    (["--output-dir", "a_file"],
+     "--output-dir a_file: cannot write there (File exists)"),
+])
+def test_bad_input_exits_2_with_one_line(script, tmp_path, monkeypatch,
+                                         capsys, args, message):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "a_file").write_text("")
+    try:
+        code = script.main(args)
+    except SystemExit as e:
+        code = e.code
+    captured = capsys.readouterr()
+    assert code == 2
+    assert captured.out == ""
+    assert captured.err.splitlines() == [f"monte_carlo.py: {message}"]
+
+
+def _hit(x, y, z, tilt=0.5):
+    norm = math.sqrt(x * x + y * y + z * z)
+    return {"hit": True, "aiming_error": dict(x=x, y=y, z=z, norm=norm),
+            "failure": None, "max_tilt": tilt, "longest_rotor_idle": 0.0,
+            "error": None}
+
+
+def _miss(failure, tilt=0.7):
+    return {"hit": False, "aiming_error": None, "failure": failure,
+            "max_tilt": tilt, "longest_rotor_idle": 0.01, "error": None}
+
+
+def _wilson(k, n, z=Z95):
+    """The Wilson score interval, written out."""
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z / (1 + z * z / n) * math.sqrt(p * (1 - p) / n
+                                           + z * z / (4 * n * n))
+    return [centre - half, centre + half]
+
+
+def test_summary_counts_rates_and_percentiles():
+    """Rates with Wilson intervals; within the limit: every component;
+    percentiles over the hits only."""
+    records = [_hit(0.01, 0.0, 0.0), _hit(0.1, -0.14, 0.0),
+               _hit(0.0, 0.0, -0.16), _hit(0.03, 0.04, 0.0),
+               _miss("the racket missed the ball", tilt=0.9),
+               _miss("the racket missed the ball")]
+    summary = summarise(records)
+    assert (summary["cases"], summary["hits"]) == (6, 4)
+    assert summary["within_limit"] == 3
+    assert summary["hit_rate"] == pytest.approx(4 / 6)
+    assert summary["hit_rate_ci95"] == pytest.approx(_wilson(4, 6))
+    assert summary["within_limit_rate_ci95"] == pytest.approx(_wilson(3, 6))
+    norms = sorted([0.01, math.hypot(0.1, 0.14), 0.16, 0.05])
+    assert summary["median_aim"] == pytest.approx((norms[1] + norms[2]) / 2)
+    assert summary["p90_aim"] == pytest.approx(
+        norms[2] + 0.7 * (norms[3] - norms[2]))
+    assert summary["largest_aim"] == pytest.approx(norms[3])
+    assert summary["max_tilt"] == 0.9
+    assert summary["failed_cases"] == 0
+    assert summary["failures"] == ["the racket missed the ball"]
+
+
+def test_summary_without_hits_has_null_percentiles():
+    summary = summarise([_miss("the ball was never tracked")])
+    assert summary["median_aim"] is None and summary["p90_aim"] is None
+    assert summary["hit_rate_ci95"] == pytest.approx(_wilson(0, 1))
+    text = json.dumps(summary, allow_nan=False)
+    assert '"median_aim": null' in text
