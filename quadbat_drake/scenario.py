@@ -3,8 +3,13 @@
 Defaults reproduce the experiment of Section 5.3 of the paper with
 Hummingbird-class parameters. Every length is in m, time in s, mass in kg,
 angle in rad; the inertial frame has z up.
+
+A Scenario is settled when it is built: the controller values it leaves
+unset are derived then (see ControllerParams). Each field's range check
+sits in its metadata (`_checked`); `validate` walks them.
 """
 
+import copy
 import copyreg
 import dataclasses
 import math
@@ -28,91 +33,167 @@ class ScenarioError(ValueError):
     key path and the offending value."""
 
 
+# Range rules: (predicate, what the value must be), kept in the metadata
+# of the field they check (see _checked).
+MAX_DURATION = 600.0  # s, a batting run lasts seconds
+MAX_RATE = 10000.0  # Hz, for any sampled component
+MAX_MOCAP_RATE = 1000.0  # Hz (its noise is drawn up front for the run)
+_POSITIVE = (lambda v: v > 0, "must be positive")
+_NON_NEGATIVE = (lambda v: v >= 0, "must be non-negative")
+_RATE = (lambda v: 1 <= v <= MAX_RATE, f"must be in [1, {MAX_RATE:g}] Hz")
+_PROBABILITY = (lambda v: 0 <= v <= 1, "must be in [0, 1]")
+_COR = (lambda v: 0 < v <= 1, "must be in (0, 1]")
+_VECTOR3 = (lambda v: len(v) == 3, "expected 3 numbers")
+
+
+def _optional(rule):
+    """`rule`, or unset (None)."""
+    ok, requirement = rule
+    return (lambda v: v is None or ok(v), requirement)
+
+
+def _one_of(*choices):
+    """One of `choices`."""
+    return (lambda v: v in choices,
+            "must be " + " or ".join(map(repr, choices)))
+
+
+def _duration_range(longest: float):
+    """[shortest, longest] s, within (0, longest]."""
+    return (lambda v: len(v) == 2 and 0 < v[0] <= v[1] <= longest,
+            f"must be [shortest, longest] with 0 < shortest <= longest <= "
+            f"{longest:g} s")
+
+
+def _checked(default, *rules):
+    """A dataclass field with `default` (a factory when callable) whose
+    value must pass each rule, in order."""
+    if callable(default):
+        return field(default_factory=default, metadata={"rules": rules})
+    return field(default=default, metadata={"rules": rules})
+
+
 @dataclass
 class QuadrotorParams:
     """Rigid body, rotors and motors. Hummingbird values from the RotorS
     `hummingbird.xacro` model (Furrer et al., "RotorS -- A Modular Gazebo
     MAV Simulator Framework", 2016)."""
-    initial_position: list[float] = field(
-        default_factory=lambda: [0.0, 0.0, 0.4])  # m, hovering at t = 0
-    home_position: list[float] = field(
-        default_factory=lambda: [0.0, 0.0, 0.4])  # m, return point
-    mass: float = 0.68  # kg (RotorS)
-    arm_length: float = 0.17  # m, rotor to centre of mass (RotorS)
-    inertia: list[float] = field(
-        default_factory=lambda: [0.007, 0.007, 0.012])  # kg m^2, Ixx Iyy Izz
-    rotor_inertia: float = 3.0e-5  # kg m^2, J_R: 9 g blade, 0.2 m span
-    thrust_coefficient: float = 8.54858e-06  # N/(rad/s)^2 (RotorS)
-    yaw_moment_coefficient: float = 0.016  # m, rotor torque per thrust
-    max_rotor_thrust: float = 6.0  # N, 838 rad/s max speed (RotorS)
-    motor_time_constant_up: float = 0.0125  # s, 0 disables lag (RotorS)
-    motor_time_constant_down: float = 0.025  # s, 0 disables lag (RotorS)
+    initial_position: list[float] = _checked(
+        lambda: [0.0, 0.0, 0.4], _VECTOR3)  # m, hovering at t = 0
+    home_position: list[float] = _checked(
+        lambda: [0.0, 0.0, 0.4], _VECTOR3)  # m, return point
+    mass: float = _checked(0.68, _POSITIVE)  # kg (RotorS)
+    # m, rotor to centre of mass (RotorS)
+    arm_length: float = _checked(0.17, _POSITIVE)
+    inertia: list[float] = _checked(
+        lambda: [0.007, 0.007, 0.012], _VECTOR3,
+        (lambda v: min(v) > 0, "must be positive"))  # kg m^2, Ixx Iyy Izz
+    # kg m^2, J_R: 9 g blade, 0.2 m span
+    rotor_inertia: float = _checked(3.0e-5, _NON_NEGATIVE)
+    # N/(rad/s)^2 (RotorS)
+    thrust_coefficient: float = _checked(8.54858e-06, _POSITIVE)
+    # m, rotor torque per thrust
+    yaw_moment_coefficient: float = _checked(0.016, _POSITIVE)
+    # N, 838 rad/s max speed (RotorS)
+    max_rotor_thrust: float = _checked(6.0, _POSITIVE)
+    # s, 0 disables lag (RotorS)
+    motor_time_constant_up: float = _checked(0.0125, _NON_NEGATIVE)
+    # s, 0 disables lag (RotorS)
+    motor_time_constant_down: float = _checked(0.025, _NON_NEGATIVE)
     gyroscopic: bool = True  # include the J_R Omega_R term of Eq. 2
     # "torque_priority": a saturating command keeps its roll and pitch
     # torques and gives up collective thrust, then yaw; "clip": each rotor
     # thrust clipped alone (Eq. 1 inverted).
-    mixer: str = "torque_priority"
+    mixer: str = _checked("torque_priority",
+                          _one_of("torque_priority", "clip"))
+
+
+def _check_motor_lag(q: QuadrotorParams) -> None:
+    """Both motor time constants zero (no lag) or both positive."""
+    if (q.motor_time_constant_up == 0) != (q.motor_time_constant_down == 0):
+        raise ScenarioError(
+            "quadrotor.motor_time_constant_up/down: both zero (no lag) or "
+            f"both positive, got {q.motor_time_constant_up!r} and "
+            f"{q.motor_time_constant_down!r}")
 
 
 @dataclass
 class BallParams:
     """The 20 mm bouncing ball of Section 5.1 and its drag (Eq. 31)."""
-    initial_position: list[float] = field(
-        default_factory=lambda: [-1.5, -1.5, 1.0])  # m, at the throw
+    initial_position: list[float] = _checked(
+        lambda: [-1.5, -1.5, 1.0], _VECTOR3)  # m, at the throw
     # m/s at the throw; see scenarios/paper_experiment.yaml for its origin.
-    initial_velocity: list[float] = field(
-        default_factory=lambda: [1.5038, 1.7869, 5.5368])
-    radius: float = 0.010  # m
-    mass: float = 0.0046  # kg, solid rubber sphere, 1.1 g/cm^3
-    drag_coefficient: float = 0.47  # smooth sphere, subcritical Reynolds
-    air_density: float = 1.225  # kg/m^3, sea level
+    initial_velocity: list[float] = _checked(
+        lambda: [1.5038, 1.7869, 5.5368], _VECTOR3)
+    radius: float = _checked(0.010, _POSITIVE)  # m
+    # kg, solid rubber sphere, 1.1 g/cm^3
+    mass: float = _checked(0.0046, _POSITIVE)
+    # smooth sphere, subcritical Reynolds
+    drag_coefficient: float = _checked(0.47, _NON_NEGATIVE)
+    air_density: float = _checked(1.225, _NON_NEGATIVE)  # kg/m^3, sea level
     # "norm": a = -k |v| v (drag antiparallel to v); "elementwise": Eq. 31
     # as printed, a_i = -k |v_i| v_i.
-    drag_law: str = "norm"
+    drag_law: str = _checked("norm", _one_of("norm", "elementwise"))
 
 
 @dataclass
 class RacketParams:
     """Racket disc on top of the quadrotor (Section 5.1, Fig. 6)."""
-    radius: float = 0.065  # m
-    restitution: float = 0.7  # COR at the racket's centre
-    rim_restitution: float = 0.5  # COR at the rim, read off Fig. 6
-    offset: float = 0.05  # m, racket face centre above the CoM on body z
+    radius: float = _checked(0.065, _POSITIVE)  # m
+    restitution: float = _checked(0.7, _COR)  # COR at the racket's centre
+    # COR at the rim, read off Fig. 6
+    rim_restitution: float = _checked(0.5, _COR)
+    # m, racket face centre above the CoM on body z
+    offset: float = _checked(0.05, _NON_NEGATIVE)
+
+
+def _check_rim(racket: RacketParams) -> None:
+    """The COR falls from the centre to the rim."""
+    if racket.rim_restitution > racket.restitution:
+        raise ScenarioError(
+            "racket.rim_restitution: must not exceed racket.restitution, "
+            f"got {racket.rim_restitution!r}")
 
 
 @dataclass
 class BattingParams:
     """The batting task."""
     height: float = 0.6  # m, z of the batting plane
-    target: list[float] = field(
-        default_factory=lambda: [0.0, 0.0, 0.6])  # m, batted ball's goal
+    target: list[float] = _checked(
+        lambda: [0.0, 0.0, 0.6], _VECTOR3)  # m, batted ball's goal
     # s, batting point to target, for controller.planner: fixed.
-    flight_time: float = 0.8
+    flight_time: float = _checked(0.8, _POSITIVE)
     # s, the flight times controller.planner: optimal chooses among.
-    flight_time_range: list[float] = field(
-        default_factory=lambda: [0.5, 1.1])
+    flight_time_range: list[float] = _checked(
+        lambda: [0.5, 1.1], _duration_range(10))
     # m above the batting plane; when set, it replaces the flight time.
-    apex_height: typing.Optional[float] = None
+    apex_height: typing.Optional[float] = _checked(None,
+                                                   _optional(_POSITIVE))
 
 
 @dataclass
 class LinkParams:
     """Radio link ground station -> quadrotor (XBee, Section 5.1)."""
-    rate: float = 50.0  # Hz
+    rate: float = _checked(50.0, _RATE)  # Hz
     # s, command transport delay: 0 (then the stabiliser's 2 ms sampling)
     # or whole stabiliser samples from two up.
-    delay: float = 0.03
+    delay: float = _checked(0.03, _NON_NEGATIVE)
 
 
 @dataclass
 class MocapFaults:
     """Injected sensor faults, for stress tests (all off by default)."""
-    nan_probability: float = 0.0  # per frame: NaN in the pose and the ball
-    inf_probability: float = 0.0  # per frame: +inf likewise
-    outlier_probability: float = 0.0  # per frame: the ball point jumps
-    outlier_distance: float = 0.3  # m, size of such a jump
-    blackout_start: float = 0.0  # s, start of a burst of empty frames
-    blackout_duration: float = 0.0  # s, 0: no burst
+    # per frame: NaN in the pose and the ball
+    nan_probability: float = _checked(0.0, _PROBABILITY)
+    # per frame: +inf likewise
+    inf_probability: float = _checked(0.0, _PROBABILITY)
+    # per frame: the ball point jumps
+    outlier_probability: float = _checked(0.0, _PROBABILITY)
+    # m, size of such a jump
+    outlier_distance: float = _checked(0.3, _NON_NEGATIVE)
+    # s, start of a burst of empty frames
+    blackout_start: float = _checked(0.0, _NON_NEGATIVE)
+    blackout_duration: float = _checked(0.0, _NON_NEGATIVE)  # s, 0: no burst
 
 
 @dataclass
@@ -120,14 +201,25 @@ class MocapParams:
     """Vicon motion capture (Section 5.1). Vicon's static error is
     sub-millimetre and its dynamic error under 2 mm (paper-notes)."""
     enabled: bool = True  # false: the true state is fed back
-    rate: float = 200.0  # Hz
-    position_noise: float = 0.0005  # m, standard deviation
-    attitude_noise: float = 0.002  # rad, standard deviation
-    latency: float = 0.005  # s, whole frames, at least one
-    dropout_probability: float = 0.02  # per frame, quadrotor and ball each
-    static_markers: int = 3  # stray points that never move
-    reflections_per_frame: float = 0.3  # mean count of transient points
-    stray_spread: float = 1.5  # m, strays lie within +-spread in x, y
+    rate: float = _checked(200.0, (lambda v: 1 <= v <= MAX_MOCAP_RATE,
+                                   f"must be in [1, {MAX_MOCAP_RATE:g}] Hz"))
+    # m, standard deviation
+    position_noise: float = _checked(0.0005, _NON_NEGATIVE)
+    # rad, standard deviation
+    attitude_noise: float = _checked(0.002, _NON_NEGATIVE)
+    # s, whole frames, at least one
+    latency: float = _checked(0.005, _NON_NEGATIVE)
+    # per frame, quadrotor and ball each
+    dropout_probability: float = _checked(
+        0.02, (lambda v: 0 <= v < 1, "must be in [0, 1)"))
+    # stray points that never move
+    static_markers: int = _checked(
+        3, (lambda v: 0 <= v <= 1000, "must be in [0, 1000]"))
+    # mean count of transient points
+    reflections_per_frame: float = _checked(
+        0.3, (lambda v: 0 <= v <= 100, "must be in [0, 100]"))
+    # m, strays lie within +-spread in x, y
+    stray_spread: float = _checked(1.5, _NON_NEGATIVE)
     faults: MocapFaults = field(default_factory=MocapFaults)
 
 
@@ -136,76 +228,187 @@ class EstimatorParams:
     """Ground-station Kalman filters (quadrotor state, ball tracker)."""
     # Spectral densities of the jerk noise of the quadrotor's filters:
     # (m/s^3)^2 s and (rad/s^3)^2 s.
-    position_process_noise: float = 100.0
-    attitude_process_noise: float = 100000.0
+    position_process_noise: float = _checked(100.0, _POSITIVE)
+    attitude_process_noise: float = _checked(100000.0, _POSITIVE)
     # s, correlation time of the quadrotor's acceleration (Singer model):
     # through a gap in the frames the estimate stops trusting it.
-    acceleration_time_constant: float = 0.2
-    ball_process_noise: float = 1e-4  # (m/s^2)^2 s, unmodelled ball forces
-    gate_sigmas: float = 5.0  # innovations beyond this are outliers
-    min_ball_speed: float = 0.5  # m/s, slower points are not free-flying
-    max_ball_speed: float = 15.0  # m/s
-    max_missed_frames: int = 5  # Algorithm 1, line 14
-    confirm_samples: int = 10  # samples before a trajectory is predicted
+    acceleration_time_constant: float = _checked(0.2, _POSITIVE)
+    # (m/s^2)^2 s, unmodelled ball forces
+    ball_process_noise: float = _checked(1e-4, _POSITIVE)
+    # innovations beyond this are outliers
+    gate_sigmas: float = _checked(5.0, _POSITIVE)
+    # m/s, slower points are not free-flying
+    min_ball_speed: float = _checked(0.5, _NON_NEGATIVE)
+    max_ball_speed: float = _checked(15.0, _POSITIVE)  # m/s
+    max_missed_frames: int = _checked(5, _NON_NEGATIVE)  # Algorithm 1, line 14
+    # samples before a trajectory is predicted
+    confirm_samples: int = _checked(
+        10, (lambda v: v >= 2, "must be at least 2"))
 
 
 @dataclass
 class SmithParams:
     """The Smith predictor's nominal model (Section 4.3, Fig. 3); unset
     values are the plant's."""
-    delay: typing.Optional[float] = None  # s, estimated delay
-    mass: typing.Optional[float] = None  # kg, nominal mass
-    filter_time_constant: float = 0.04  # s, low-pass F on the mismatch
+    # s, estimated delay
+    delay: typing.Optional[float] = _checked(None, _optional(_NON_NEGATIVE))
+    # kg, nominal mass
+    mass: typing.Optional[float] = _checked(None, _optional(_POSITIVE))
+    # s, low-pass F on the mismatch
+    filter_time_constant: float = _checked(0.04, _NON_NEGATIVE)
 
 
 @dataclass
 class ControllerParams:
-    """Stabiliser, LQR and reference; unset gains come from `preset`."""
+    """Stabiliser, LQR and reference. A value left unset (None) is settled
+    when its Scenario is built: taken from `preset`, or derived as its
+    comment says (see _settled)."""
     smith_predictor: bool = True
-    preset: str = "default"  # "default" (stable) or "paper" (Section 5.2)
-    stabilizer_rate: float = 500.0  # Hz, on-board attitude loop
-    attitude_kp: typing.Optional[float] = None  # 1/s, Eq. 21 outer gain
-    attitude_kd: typing.Optional[float] = None  # 1/s, Eq. 21 inner gain
-    yaw_kp: typing.Optional[float] = None  # 1/s
-    yaw_kd: typing.Optional[float] = None  # 1/s
+    # "default" (stable) or "paper" (Section 5.2)
+    preset: str = _checked("default", _one_of("default", "paper"))
+    # Hz, on-board attitude loop
+    stabilizer_rate: float = _checked(500.0, _RATE)
+    # 1/s, Eq. 21 outer gain
+    attitude_kp: typing.Optional[float] = _checked(None,
+                                                   _optional(_POSITIVE))
+    # 1/s, Eq. 21 inner gain
+    attitude_kd: typing.Optional[float] = _checked(None,
+                                                   _optional(_POSITIVE))
+    yaw_kp: typing.Optional[float] = _checked(None, _optional(_POSITIVE))
+    yaw_kd: typing.Optional[float] = _checked(None, _optional(_POSITIVE))
     # Diagonals of Q over [x, x_dot, y, y_dot, z, z_dot] and of R over
     # v_hat = [U1 - m g (N), phi (rad), theta (rad)].
-    q_diagonal: typing.Optional[list[float]] = None
-    r_diagonal: typing.Optional[list[float]] = None
-    terminal_weight: typing.Optional[float] = None  # Qf = this * Q
+    q_diagonal: typing.Optional[list[float]] = _checked(None, _optional((
+        lambda v: len(v) == 6 and min(v) >= 0,
+        "must be 6 non-negative numbers")))
+    r_diagonal: typing.Optional[list[float]] = _checked(None, _optional((
+        lambda v: len(v) == 3 and min(v) > 0, "must be 3 positive numbers")))
+    # Qf = this * Q
+    terminal_weight: typing.Optional[float] = _checked(
+        None, _optional(_NON_NEGATIVE))
     # lqr_model reference: Qf's weight on the racket's velocity across its
     # normal at the bat, relative to the weight along it (the frictionless
     # impact does not see it).
-    tangential_velocity_weight: float = 0.01
+    tangential_velocity_weight: float = _checked(0.01, _PROBABILITY)
     # The LQR's model of the translational subspace: "hover" (Eq. 25) or
     # "reference" (Eq. 2 linearised along the reference at every step).
-    lqr_model: typing.Optional[str] = None
+    lqr_model: typing.Optional[str] = _checked(
+        None, _optional(_one_of("hover", "reference")))
     # What the stabiliser gets besides the attitude set-point: "flatness"
     # (the reference's Euler-angle rates and accelerations) or "lead" (the
     # set-point and thrust taken feedforward_lead s ahead, nothing more).
-    feedforward: typing.Optional[str] = None
+    feedforward: typing.Optional[str] = _checked(
+        None, _optional(_one_of("flatness", "lead")))
     # s, for feedforward: lead. Unset: 1/attitude_kp, the low-frequency
     # lag of the cascaded PD of Eq. 21 (phi/phi_d ~ 1/(1 + s/kp)).
-    feedforward_lead: typing.Optional[float] = None
-    lqr_solver: str = "riccati"  # "riccati" or "drake"
-    reference: str = "consistent"  # "consistent" or "paper" (Eq. 19)
+    feedforward_lead: typing.Optional[float] = _checked(
+        None, _optional(_NON_NEGATIVE))
+    # "riccati" or "drake"
+    lqr_solver: str = _checked("riccati", _one_of("riccati", "drake"))
+    # "consistent" or "paper" (Eq. 19)
+    reference: str = _checked("consistent", _one_of("consistent", "paper"))
     # "optimal": the batted flight time, the segment-two length and the
     # start of segment one are chosen per throw for the least peak effort;
     # "fixed": batting.flight_time and segment_two_duration (shortened
     # when time is short), segment one starting at once.
-    planner: str = "optimal"
-    segment_two_duration: float = 0.35  # s, T - t1, for planner: fixed
-    segment_two_range: list[float] = field(
-        default_factory=lambda: [0.1, 0.5])  # s, for planner: optimal
-    return_duration: float = 1.2  # s, batting point to home
+    planner: str = _checked("optimal", _one_of("optimal", "fixed"))
+    # s, T - t1, for planner: fixed
+    segment_two_duration: float = _checked(0.35, _POSITIVE)
+    # s, for planner: optimal
+    segment_two_range: list[float] = _checked(lambda: [0.1, 0.5],
+                                              _duration_range(5))
+    # s, batting point to home
+    return_duration: float = _checked(1.2, _POSITIVE)
     # Fraction of max_rotor_thrust kept free at each end of every rotor's
     # range for the attitude torques: the reference must fit inside, and
     # the LQR's thrust command is limited to the band it leaves.
-    thrust_margin: float = 0.05
+    thrust_margin: float = _checked(
+        0.05, (lambda v: 0 <= v < 0.5, "must be in [0, 0.5)"))
     # rad, the largest roll or pitch of the reference and of the LQR's
     # command. Unset: the tilt at which the thrust band's top just holds
     # the altitude, acos(m g / (4 (1 - thrust_margin) max_rotor_thrust)).
-    max_tilt: typing.Optional[float] = None
+    max_tilt: typing.Optional[float] = _checked(None, _optional((
+        lambda v: 0 < v < math.pi / 2, "must be in (0, pi/2)")))
+    # Not a setting: what _settled derived (name -> value), so that a copy
+    # (dataclasses.replace) derives afresh each value it still holds; a
+    # value equal to the derived one counts as derived.
+    derived: dataclasses.InitVar[typing.Optional[dict]] = None
+
+    def __post_init__(self, derived):
+        self.derived = derived
+
+
+# Each preset fills the values a scenario leaves unset (None).
+PRESETS = {
+    # Section 5.2 as printed: Eq. 33, Eq. 34, Eq. 29's P_N = Q, Eq. 25's
+    # hover model, Eq. 21 with the attitude set-point alone. The yaw hold
+    # is not in the paper; it uses the attitude gains.
+    "paper": dict(attitude_kp=10.0, attitude_kd=12.0, yaw_kp=10.0,
+                  yaw_kd=12.0, q_diagonal=[50.0, 1.0, 50.0, 1.0, 10.0, 1.0],
+                  r_diagonal=[1.0, 1.0, 1.0], terminal_weight=1.0,
+                  lqr_model="hover", feedforward="lead",
+                  feedforward_lead=0.0),
+    # Faster attitude loop (paper-notes item 6), a lighter thrust weight
+    # (item 7), heavier attitude weights (the attitude at the bat decides
+    # the aim: fewer attitude corrections), Q and P_N = Q as in the paper;
+    # the LQR linearised along the reference and the reference's attitude
+    # rates and accelerations fed forward (the ablation in the README).
+    "default": dict(attitude_kp=20.0, attitude_kd=40.0, yaw_kp=5.0,
+                    yaw_kd=10.0, q_diagonal=[50.0, 1.0, 50.0, 1.0, 10.0, 1.0],
+                    r_diagonal=[0.01, 30.0, 30.0], terminal_weight=1.0,
+                    lqr_model="reference", feedforward="flatness"),
+}
+
+
+def thrust_band(params: ControllerParams,
+                quadrotor: QuadrotorParams) -> tuple[float, float]:
+    """(lowest, highest) collective thrust (N) that leaves every rotor
+    thrust_margin of its range for the torques."""
+    top = 4 * quadrotor.max_rotor_thrust
+    return params.thrust_margin * top, (1 - params.thrust_margin) * top
+
+
+def _settled(controller: ControllerParams,
+             quadrotor: QuadrotorParams) -> ControllerParams:
+    """A copy of `controller` with every unset value derived: from its
+    preset, the lead from the attitude gain and the tilt limit from the
+    thrust band. The values an earlier settling derived
+    (controller.derived) and that the copy still holds are derived again:
+    the preset, the gain or the quadrotor may have changed since."""
+    values = {f.name: getattr(controller, f.name)
+              for f in dataclasses.fields(controller)}
+    for name, value in (controller.derived or {}).items():
+        if values[name] == value:
+            values[name] = None
+    derived = {name: value for name, value in PRESETS[values["preset"]].items()
+               if values[name] is None}
+    values.update(copy.deepcopy(derived))  # a scenario's lists are its own
+    if values["feedforward_lead"] is None:
+        values["feedforward_lead"] = derived["feedforward_lead"] = (
+            1.0 / values["attitude_kp"] if values["feedforward"] == "lead"
+            else 0.0)
+    if values["max_tilt"] is None:
+        values["max_tilt"] = derived["max_tilt"] = math.acos(min(
+            1.0, quadrotor.mass * GRAVITY
+            / thrust_band(controller, quadrotor)[1]))
+    return ControllerParams(**values, derived=derived)
+
+
+def _check_thrust(q: QuadrotorParams, controller: ControllerParams) -> None:
+    """Four rotors lift the quadrotor, and the LQR's thrust band
+    (controller.thrust_margin) contains the hover thrust."""
+    weight = q.mass * GRAVITY
+    if 4 * q.max_rotor_thrust <= weight:
+        raise ScenarioError(
+            f"quadrotor.max_rotor_thrust: four rotors must lift the "
+            f"quadrotor (m g = {weight:.2f} N), got {q.max_rotor_thrust!r}")
+    margin = controller.thrust_margin
+    limit = weight / (4 * q.max_rotor_thrust)
+    if margin >= min(limit, 1 - limit):
+        raise ScenarioError(
+            f"controller.thrust_margin: the band [m, 1 - m] 4 "
+            f"quadrotor.max_rotor_thrust must contain m g = {weight:.2f} N "
+            f"(m below {min(limit, 1 - limit):.3f}), got {margin!r}")
 
 
 def _fixed_step_rk3() -> SimulatorConfig:
@@ -227,16 +430,30 @@ def _simulator_config(fields: dict) -> SimulatorConfig:
 copyreg.pickle(SimulatorConfig, lambda config: (
     _simulator_config, (_plain(config),)))
 
+# The range rules of Drake's SimulatorConfig fields (name -> rule).
+_SIMULATOR_RULES = {
+    "integration_scheme": (
+        lambda v: v in GetIntegrationSchemes(),
+        f"must be one of {', '.join(GetIntegrationSchemes())}"),
+    "max_step_size": _POSITIVE,
+    "accuracy": (lambda v: 0 < v < 1, "must be in (0, 1)"),
+    "start_time": (lambda v: v == 0,
+                   "must be 0 (a run starts at the throw)"),
+    "target_realtime_rate": _NON_NEGATIVE,
+}
+
 
 @dataclass(eq=False)
 class SimulationParams:
     """Integrator and logging."""
     # Drake's SimulatorConfig of the run.
-    simulator: SimulatorConfig = field(default_factory=_fixed_step_rk3)
-    log_rate: float = 100.0  # Hz, sampling of log.npz
+    simulator: SimulatorConfig = field(
+        default_factory=_fixed_step_rk3,
+        metadata={"struct_rules": _SIMULATOR_RULES})
+    log_rate: float = _checked(100.0, _RATE)  # Hz, sampling of log.npz
     # Hz, sampling of the tracker's `prediction` (each sample propagates
     # the ball to the batting plane, so it is logged sparsely).
-    prediction_log_rate: float = 10.0
+    prediction_log_rate: float = _checked(10.0, _RATE)
 
     def __eq__(self, other):
         # Field by field: a SimulatorConfig compares by identity.
@@ -246,9 +463,13 @@ class SimulationParams:
 
 @dataclass
 class Scenario:
-    """One batting experiment."""
-    seed: int = 0  # every noise source derives from it
-    duration: float = 3.5  # s of simulated time from the throw
+    """One batting experiment, settled when built: its controller holds
+    every preset-derived value (for its quadrotor)."""
+    # every noise source derives from it
+    seed: int = _checked(0, (lambda v: 0 <= v < 2**32, "must be in [0, 2^32)"))
+    # s of simulated time from the throw
+    duration: float = _checked(3.5, (lambda v: 0 < v <= MAX_DURATION,
+                                     f"must be in (0, {MAX_DURATION:g}] s"))
     quadrotor: QuadrotorParams = field(default_factory=QuadrotorParams)
     ball: BallParams = field(default_factory=BallParams)
     racket: RacketParams = field(default_factory=RacketParams)
@@ -260,134 +481,77 @@ class Scenario:
     controller: ControllerParams = field(default_factory=ControllerParams)
     simulation: SimulationParams = field(default_factory=SimulationParams)
 
+    def __post_init__(self):
+        self.controller = _settled(self.controller, self.quadrotor)
 
-# Range rules: key path -> (predicate, what the value must be).
-_POSITIVE = (lambda v: v > 0, "must be positive")
-_NON_NEGATIVE = (lambda v: v >= 0, "must be non-negative")
-MAX_DURATION = 600.0  # s, a batting run lasts seconds
-MAX_RATE = 10000.0  # Hz, for any sampled component
-MAX_MOCAP_RATE = 1000.0  # Hz (its noise is drawn up front for the run)
-_RATE = (lambda v: 1 <= v <= MAX_RATE, f"must be in [1, {MAX_RATE:g}] Hz")
-_RULES = {
-    "duration": (lambda v: 0 < v <= MAX_DURATION,
-                 f"must be in (0, {MAX_DURATION:g}] s"),
-    "quadrotor.mass": _POSITIVE,
-    "quadrotor.arm_length": _POSITIVE,
-    "quadrotor.inertia": (lambda v: min(v) > 0, "must be positive"),
-    "quadrotor.rotor_inertia": _NON_NEGATIVE,
-    "quadrotor.thrust_coefficient": _POSITIVE,
-    "quadrotor.yaw_moment_coefficient": _POSITIVE,
-    "quadrotor.max_rotor_thrust": _POSITIVE,
-    "quadrotor.motor_time_constant_up": _NON_NEGATIVE,
-    "quadrotor.motor_time_constant_down": _NON_NEGATIVE,
-    "ball.radius": _POSITIVE,
-    "ball.mass": _POSITIVE,
-    "ball.drag_coefficient": _NON_NEGATIVE,
-    "ball.air_density": _NON_NEGATIVE,
-    "ball.drag_law": (lambda v: v in ("norm", "elementwise"),
-                      "must be 'norm' or 'elementwise'"),
-    "quadrotor.mixer": (lambda v: v in ("torque_priority", "clip"),
-                        "must be 'torque_priority' or 'clip'"),
-    "racket.radius": _POSITIVE,
-    "racket.restitution": (lambda v: 0 < v <= 1, "must be in (0, 1]"),
-    "racket.rim_restitution": (lambda v: 0 < v <= 1, "must be in (0, 1]"),
-    "racket.offset": _NON_NEGATIVE,
-    "batting.flight_time": _POSITIVE,
-    "batting.flight_time_range": (
-        lambda v: len(v) == 2 and 0 < v[0] <= v[1] <= 10,
-        "must be [shortest, longest] with 0 < shortest <= longest <= 10 s"),
-    "batting.apex_height": (lambda v: v is None or v > 0,
-                            "must be positive"),
-    "link.rate": _RATE,
-    "link.delay": _NON_NEGATIVE,
-    "mocap.rate": (lambda v: 1 <= v <= MAX_MOCAP_RATE,
-                   f"must be in [1, {MAX_MOCAP_RATE:g}] Hz"),
-    "mocap.position_noise": _NON_NEGATIVE,
-    "mocap.attitude_noise": _NON_NEGATIVE,
-    "mocap.latency": _NON_NEGATIVE,
-    "mocap.dropout_probability": (lambda v: 0 <= v < 1, "must be in [0, 1)"),
-    "mocap.static_markers": (lambda v: 0 <= v <= 1000,
-                             "must be in [0, 1000]"),
-    "mocap.reflections_per_frame": (lambda v: 0 <= v <= 100,
-                                    "must be in [0, 100]"),
-    "mocap.stray_spread": _NON_NEGATIVE,
-    "mocap.faults.nan_probability": (lambda v: 0 <= v <= 1,
-                                     "must be in [0, 1]"),
-    "mocap.faults.inf_probability": (lambda v: 0 <= v <= 1,
-                                     "must be in [0, 1]"),
-    "mocap.faults.outlier_probability": (lambda v: 0 <= v <= 1,
-                                         "must be in [0, 1]"),
-    "mocap.faults.outlier_distance": _NON_NEGATIVE,
-    "mocap.faults.blackout_start": _NON_NEGATIVE,
-    "mocap.faults.blackout_duration": _NON_NEGATIVE,
-    "estimator.position_process_noise": _POSITIVE,
-    "estimator.attitude_process_noise": _POSITIVE,
-    "estimator.ball_process_noise": _POSITIVE,
-    "estimator.acceleration_time_constant": _POSITIVE,
-    "estimator.gate_sigmas": _POSITIVE,
-    "estimator.min_ball_speed": _NON_NEGATIVE,
-    "estimator.max_ball_speed": _POSITIVE,
-    "estimator.max_missed_frames": _NON_NEGATIVE,
-    "estimator.confirm_samples": (lambda v: v >= 2, "must be at least 2"),
-    "smith.delay": (lambda v: v is None or v >= 0, "must be non-negative"),
-    "smith.mass": (lambda v: v is None or v > 0, "must be positive"),
-    "smith.filter_time_constant": _NON_NEGATIVE,
-    "controller.preset": (lambda v: v in ("default", "paper"),
-                          "must be 'default' or 'paper'"),
-    "controller.stabilizer_rate": _RATE,
-    "controller.attitude_kp": (lambda v: v is None or v > 0,
-                               "must be positive"),
-    "controller.attitude_kd": (lambda v: v is None or v > 0,
-                               "must be positive"),
-    "controller.yaw_kp": (lambda v: v is None or v > 0, "must be positive"),
-    "controller.yaw_kd": (lambda v: v is None or v > 0, "must be positive"),
-    "controller.q_diagonal": (
-        lambda v: v is None or (len(v) == 6 and min(v) >= 0),
-        "must be 6 non-negative numbers"),
-    "controller.r_diagonal": (
-        lambda v: v is None or (len(v) == 3 and min(v) > 0),
-        "must be 3 positive numbers"),
-    "controller.terminal_weight": (lambda v: v is None or v >= 0,
-                                   "must be non-negative"),
-    "controller.tangential_velocity_weight": (lambda v: 0 <= v <= 1,
-                                              "must be in [0, 1]"),
-    "controller.lqr_model": (lambda v: v in (None, "hover", "reference"),
-                             "must be 'hover' or 'reference'"),
-    "controller.feedforward": (lambda v: v in (None, "flatness", "lead"),
-                               "must be 'flatness' or 'lead'"),
-    "controller.planner": (lambda v: v in ("optimal", "fixed"),
-                           "must be 'optimal' or 'fixed'"),
-    "controller.segment_two_range": (
-        lambda v: len(v) == 2 and 0 < v[0] <= v[1] <= 5,
-        "must be [shortest, longest] with 0 < shortest <= longest <= 5 s"),
-    "controller.thrust_margin": (lambda v: 0 <= v < 0.5,
-                                 "must be in [0, 0.5)"),
-    "controller.feedforward_lead": (lambda v: v is None or v >= 0,
-                                    "must be non-negative"),
-    "controller.lqr_solver": (lambda v: v in ("riccati", "drake"),
-                              "must be 'riccati' or 'drake'"),
-    "controller.reference": (lambda v: v in ("consistent", "paper"),
-                             "must be 'consistent' or 'paper'"),
-    "controller.segment_two_duration": _POSITIVE,
-    "controller.return_duration": _POSITIVE,
-    "controller.max_tilt": (lambda v: v is None or 0 < v < math.pi / 2,
-                            "must be in (0, pi/2)"),
-    "simulation.simulator.integration_scheme": (
-        lambda v: v in GetIntegrationSchemes(),
-        f"must be one of {', '.join(GetIntegrationSchemes())}"),
-    "simulation.simulator.max_step_size": _POSITIVE,
-    "simulation.simulator.accuracy": (lambda v: 0 < v < 1,
-                                      "must be in (0, 1)"),
-    "simulation.simulator.start_time": (lambda v: v == 0,
-                                        "must be 0 (a run starts at the "
-                                        "throw)"),
-    "simulation.simulator.target_realtime_rate": _NON_NEGATIVE,
-    "simulation.log_rate": _RATE,
-    "simulation.prediction_log_rate": _RATE,
-}
-_VECTOR3 = ("quadrotor.initial_position", "quadrotor.home_position",
-            "quadrotor.inertia", "ball.initial_position",
-            "ball.initial_velocity", "batting.target")
+
+def _check_delays(scenario: Scenario) -> None:
+    """Delays shorter than the run and whole numbers of their sample
+    periods (the delay lines hold whole samples)."""
+    for path, period_path in (
+            ("link.delay", "controller.stabilizer_rate"),
+            ("mocap.latency", "mocap.rate"),
+            ("smith.delay", "controller.stabilizer_rate")):
+        delay = _lookup(scenario, path)
+        if delay is None:
+            continue
+        if delay >= scenario.duration:
+            raise ScenarioError(f"{path}: must be shorter than duration "
+                                f"({scenario.duration} s), got {delay!r}")
+        rate = _lookup(scenario, period_path)
+        samples = delay * rate
+        if abs(samples - round(samples)) > 1e-6:
+            raise ScenarioError(
+                f"{path}: must be a whole number of 1/{period_path} = "
+                f"{1 / rate:g} s samples, got {delay!r}")
+    # Sampling alone delays by one sample (mocap: one frame; the radio
+    # link: its own and the stabiliser's sample).
+    rate = scenario.mocap.rate
+    if scenario.mocap.latency * rate < 1 - 1e-6:
+        raise ScenarioError(
+            f"mocap.latency: must be at least one frame (1/mocap.rate = "
+            f"{1 / rate:g} s), got {scenario.mocap.latency!r}")
+    rate = scenario.controller.stabilizer_rate
+    if 0 < scenario.link.delay * rate < 2 - 1e-6:
+        raise ScenarioError(
+            f"link.delay: must be 0 or at least two stabiliser samples "
+            f"({2 / rate:g} s), got {scenario.link.delay!r}")
+
+
+def _lookup(scenario: Scenario, path: str):
+    value = scenario
+    for part in path.split("."):
+        value = getattr(value, part)
+    return value
+
+
+def _check_rules(value, path: str, rules) -> None:
+    """Raises ScenarioError for the first rule `value` (at `path`) fails."""
+    for ok, requirement in rules:
+        if not ok(value):
+            raise ScenarioError(f"{path}: {requirement}, got {value!r}")
+
+
+def _check_ranges(section, prefix: str = "") -> None:
+    """Checks every field of the dataclass `section`, and of the sections
+    within, against the rules in its metadata."""
+    for f in dataclasses.fields(section):
+        value, path = getattr(section, f.name), prefix + f.name
+        _check_rules(value, path, f.metadata.get("rules", ()))
+        for name, rule in f.metadata.get("struct_rules", {}).items():
+            _check_rules(getattr(value, name), f"{path}.{name}", [rule])
+        if dataclasses.is_dataclass(value):
+            _check_ranges(value, path + ".")
+
+
+def validate(scenario: Scenario) -> Scenario:
+    """Checks value ranges; raises ScenarioError naming key and value."""
+    _check_ranges(scenario)
+    _check_motor_lag(scenario.quadrotor)
+    _check_thrust(scenario.quadrotor, scenario.controller)
+    _check_delays(scenario)
+    _check_rim(scenario.racket)
+    return scenario
 
 
 class _Loader(yaml.SafeLoader):
@@ -414,7 +578,8 @@ def _is_struct(tp) -> bool:
 def _field_types(cls) -> dict:
     """Field name -> type of a dataclass or a pydrake struct."""
     if dataclasses.is_dataclass(cls):
-        return typing.get_type_hints(cls)
+        hints = typing.get_type_hints(cls)
+        return {f.name: hints[f.name] for f in dataclasses.fields(cls)}
     return {f.name: f.type for f in cls.__fields__}
 
 
@@ -471,93 +636,9 @@ def _check_type(value, tp, path: str) -> None:
         raise AssertionError(f"unhandled scenario type {_type_name(tp)}")
 
 
-def _lookup(scenario: Scenario, path: str):
-    value = scenario
-    for part in path.split("."):
-        value = getattr(value, part)
-    return value
-
-
-def validate(scenario: Scenario) -> Scenario:
-    """Checks value ranges; raises ScenarioError naming key and value."""
-    for path in _VECTOR3:
-        value = _lookup(scenario, path)
-        if len(value) != 3:
-            raise ScenarioError(f"{path}: expected 3 numbers, got {value!r}")
-    for path, (ok, requirement) in _RULES.items():
-        value = _lookup(scenario, path)
-        if not ok(value):
-            raise ScenarioError(f"{path}: {requirement}, got {value!r}")
-    if not 0 <= scenario.seed < 2**32:
-        raise ScenarioError(f"seed: must be in [0, 2^32), got {scenario.seed}")
-    q = scenario.quadrotor
-    if (q.motor_time_constant_up == 0) != (q.motor_time_constant_down == 0):
-        raise ScenarioError(
-            "quadrotor.motor_time_constant_up/down: both zero (no lag) or "
-            f"both positive, got {q.motor_time_constant_up!r} and "
-            f"{q.motor_time_constant_down!r}")
-    _check_thrust(scenario)
-    _check_delays(scenario)
-    if scenario.racket.rim_restitution > scenario.racket.restitution:
-        raise ScenarioError(
-            "racket.rim_restitution: must not exceed racket.restitution, "
-            f"got {scenario.racket.rim_restitution!r}")
-    return scenario
-
-
-def _check_thrust(scenario: Scenario) -> None:
-    """Four rotors lift the quadrotor, and the LQR's thrust band
-    (controller.thrust_margin) contains the hover thrust."""
-    q = scenario.quadrotor
-    weight = q.mass * GRAVITY
-    if 4 * q.max_rotor_thrust <= weight:
-        raise ScenarioError(
-            f"quadrotor.max_rotor_thrust: four rotors must lift the "
-            f"quadrotor (m g = {weight:.2f} N), got {q.max_rotor_thrust!r}")
-    margin = scenario.controller.thrust_margin
-    limit = weight / (4 * q.max_rotor_thrust)
-    if margin >= min(limit, 1 - limit):
-        raise ScenarioError(
-            f"controller.thrust_margin: the band [m, 1 - m] 4 "
-            f"quadrotor.max_rotor_thrust must contain m g = {weight:.2f} N "
-            f"(m below {min(limit, 1 - limit):.3f}), got {margin!r}")
-
-
-def _check_delays(scenario: Scenario) -> None:
-    """Delays shorter than the run and whole numbers of their sample
-    periods (the delay lines hold whole samples)."""
-    for path, period_path in (
-            ("link.delay", "controller.stabilizer_rate"),
-            ("mocap.latency", "mocap.rate"),
-            ("smith.delay", "controller.stabilizer_rate")):
-        delay = _lookup(scenario, path)
-        if delay is None:
-            continue
-        if delay >= scenario.duration:
-            raise ScenarioError(f"{path}: must be shorter than duration "
-                                f"({scenario.duration} s), got {delay!r}")
-        rate = _lookup(scenario, period_path)
-        samples = delay * rate
-        if abs(samples - round(samples)) > 1e-6:
-            raise ScenarioError(
-                f"{path}: must be a whole number of 1/{period_path} = "
-                f"{1 / rate:g} s samples, got {delay!r}")
-    # Sampling alone delays by one sample (mocap: one frame; the radio
-    # link: its own and the stabiliser's sample).
-    rate = scenario.mocap.rate
-    if scenario.mocap.latency * rate < 1 - 1e-6:
-        raise ScenarioError(
-            f"mocap.latency: must be at least one frame (1/mocap.rate = "
-            f"{1 / rate:g} s), got {scenario.mocap.latency!r}")
-    rate = scenario.controller.stabilizer_rate
-    if 0 < scenario.link.delay * rate < 2 - 1e-6:
-        raise ScenarioError(
-            f"link.delay: must be 0 or at least two stabiliser samples "
-            f"({2 / rate:g} s), got {scenario.link.delay!r}")
-
-
 def load_scenario(path: str | Path | None = None) -> Scenario:
-    """Loads and validates a scenario YAML file (default: the paper's)."""
+    """Loads and validates a scenario YAML file (default: the paper's);
+    the Scenario is settled."""
     path = Path(path) if path is not None else DEFAULT_SCENARIO_PATH
     try:
         text = path.read_text()
@@ -571,7 +652,7 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
 
 
 def scenario_from_yaml(text: str, *, source: str = "<string>") -> Scenario:
-    """Parses and validates scenario YAML text."""
+    """Parses and validates scenario YAML text; the Scenario is settled."""
     try:
         raw = yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as e:
@@ -579,15 +660,20 @@ def scenario_from_yaml(text: str, *, source: str = "<string>") -> Scenario:
         where = f" at line {mark.line + 1}" if mark else ""
         raise ScenarioError(f"{source}: invalid YAML{where}") from None
     _check_raw({} if raw is None else raw, Scenario, "")
+    # Drake merges the file into a copy of `defaults`, whose controller
+    # holds no derived value: the file's values are its only settings.
+    defaults = Scenario()
+    defaults.controller = ControllerParams()
     try:
         # An empty or comment-only file means all defaults; Drake's loader
         # wants a mapping there.
-        scenario = yaml_load_typed(schema=Scenario,
-                                   data=text if raw is not None else "{}")
+        loaded = yaml_load_typed(schema=Scenario, defaults=defaults,
+                                 data=text if raw is not None else "{}")
     except Exception as e:  # noqa: BLE001 -- the pre-check should catch all
         first = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise ScenarioError(f"{source}: {first}") from None
-    return validate(scenario)
+    # The settings checked, a new Scenario settles them.
+    return dataclasses.replace(validate(loaded))
 
 
 def with_perfect_sensing(scenario: Scenario) -> Scenario:

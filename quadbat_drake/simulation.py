@@ -15,7 +15,6 @@ from quadbat_drake.control.attitude_stabilizer import (
     PdAttitudeStabilizer,
 )
 from quadbat_drake.control.finite_horizon_lqr import FiniteHorizonLqr
-from quadbat_drake.control.presets import resolve_gains
 from quadbat_drake.control.smith_predictor import SmithPredictor
 from quadbat_drake.estimators.ball_tracker import BallTracker
 from quadbat_drake.estimators.perfect_ball_tracker import PerfectBallTracker
@@ -59,13 +58,6 @@ def log_rate(name: str, scenario: Scenario) -> float:
     if isinstance(rate, float):
         return rate
     return getattr(scenario.simulation, rate or "log_rate")
-
-
-def resolve(scenario: Scenario) -> Scenario:
-    """The scenario with every preset-derived value filled in."""
-    return dataclasses.replace(
-        scenario, controller=resolve_gains(scenario.controller,
-                                           scenario.quadrotor))
 
 
 # Drake computes the discrete updates of one instant from the state before
@@ -153,7 +145,6 @@ def make_batting_diagram(scenario: Scenario) -> Diagram:
     tracker), planner, Smith predictor, LQR, radio link and on-board
     stabiliser, with a logger on each port of LOGGED (named
     "<name>_logger")."""
-    scenario = resolve(scenario)
     builder = DiagramBuilder()
     quadrotor = builder.AddNamedSystem(
         "quadrotor", QuadrotorPlant(scenario.quadrotor))
@@ -250,7 +241,7 @@ def set_initial_conditions(diagram: Diagram, context,
 @dataclass
 class SimulationResult:
     """Logs (sampled at simulation.log_rate) and end state of one run."""
-    scenario: Scenario  # resolved
+    scenario: Scenario  # the one flown
     logs: dict[str, np.ndarray]  # name -> (N, size); "time" -> (N,)
     planner: PlannerState  # at the end of the run
     impact: np.ndarray  # the ball's record of its first impact (the bat)
@@ -276,10 +267,9 @@ def with_case(scenario: Scenario, case: Scenario) -> Scenario:
             initial_velocity=list(case.ball.initial_velocity)),
         batting=dataclasses.replace(scenario.batting,
                                     target=list(case.batting.target)))
-    resolved = resolve(case)
     for section in dataclasses.fields(Scenario):
         name = section.name
-        if getattr(resolved, name) != getattr(flown, name):
+        if getattr(case, name) != getattr(flown, name):
             raise ValueError(
                 f"{name}: the case differs from the scenario the diagram "
                 "was built for beyond its throw, target and seed")
@@ -292,7 +282,7 @@ class BattingSimulation:
     set in the Context (a campaign's workers build one each)."""
 
     def __init__(self, scenario: Scenario):
-        self.scenario = resolve(scenario)
+        self.scenario = scenario
         self.diagram = make_batting_diagram(self.scenario)
         self.simulator = make_simulator(self.diagram, self.scenario)
 

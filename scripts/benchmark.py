@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Times the Simulator run of scenarios (default: the paper's experiment
 and its perfect-sensing variant) and prints the real-time factors: median
-over --runs runs after one warm-up run, on one pinned CPU core; then
+over --runs runs after one warm-up run, on one pinned CPU core (after a
+Dask campaign of --cases cases on 1 and 2 workers, unpinned); then
 times the batting planner (one plan_batting call, as at each plan and
 replan inside the 50 Hz loop) on --plans envelope throws, and one ball
 tracker frame with 3 and with 100 static markers."""
@@ -11,12 +12,14 @@ import os
 import platform
 import statistics
 import sys
+import tempfile
 import time
 from importlib.metadata import version
 from pathlib import Path
 
 import numpy as np
 
+from quadbat_drake.campaign import fly_case, open_client, run_campaign
 from quadbat_drake.envelope import sample_case
 from quadbat_drake.estimators.ball_tracker import BallTracker
 from quadbat_drake.outputs import replace_readme_block
@@ -31,7 +34,7 @@ from quadbat_drake.planning.batting_planner import (
 from quadbat_drake.planning.reference import hover_reference
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
 from quadbat_drake.sensors.mocap_sensor import MocapSensor
-from quadbat_drake.simulation import BattingSimulation, resolve
+from quadbat_drake.simulation import BattingSimulation
 
 PLAN_TIME = 0.08  # s after the throw: the tracker's first prediction
 
@@ -67,7 +70,7 @@ def time_plans(count: int) -> str:
     rng = np.random.default_rng(0)
     walls, refused = [], 0
     for _ in range(count):
-        scenario = resolve(sample_case(base, rng))
+        scenario = sample_case(base, rng)
         ball = scenario.ball
         crossing = predict_plane_crossing(
             ball.initial_position, ball.initial_velocity,
@@ -110,6 +113,36 @@ def time_tracker(markers: int, frames: int = 400) -> float:
     return 1000 * wall / frames
 
 
+def time_campaign(cases: int) -> list[str]:
+    """Lines with a Dask campaign's cases per second on 1 and 2 workers
+    (LocalCluster, cluster start not counted) over `cases` envelope cases
+    of the default scenario, and the per-case overhead: the 1-worker wall
+    per case less that of flying the same cases in this process on a
+    diagram built beforehand (the workers build theirs and import Drake
+    within the campaign)."""
+    base = load_scenario(DEFAULT_SCENARIO_PATH)
+    fly_case(base, 0, cases)  # builds this process's diagram
+    begin = time.perf_counter()
+    for i in range(cases):
+        fly_case(base, 0, i)
+    in_process = (time.perf_counter() - begin) / cases
+    lines = []
+    with tempfile.TemporaryDirectory() as scratch:
+        for workers in (1, 2):
+            with open_client(workers) as client:
+                begin = time.perf_counter()
+                run_campaign(client, base, seed=0, cases=cases,
+                             directory=Path(scratch), config=Path("-"))
+                wall = time.perf_counter() - begin
+            lines.append(f"campaign of {cases} cases on {workers} "
+                         f"worker(s): {cases / wall:.2f} cases/s")
+            if workers == 1:
+                overhead = wall / cases - in_process
+    lines.append(f"in this process {1 / in_process:.2f} cases/s; per-case "
+                 f"overhead of the campaign {1000 * overhead:.0f} ms")
+    return lines
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", type=Path, action="append",
@@ -117,18 +150,22 @@ def main() -> int:
                         "paper's experiment and its perfect-sensing variant")
     parser.add_argument("--runs", type=int, default=7)
     parser.add_argument("--plans", type=int, default=50)
+    parser.add_argument("--cases", type=int, default=20,
+                        help="cases of the campaign timing")
     parser.add_argument("--update-readme", action="store_true")
     args = parser.parse_args()
-    if args.runs < 1 or args.plans < 1:
-        parser.error(f"--runs and --plans must be at least 1, got "
-                     f"{args.runs} and {args.plans}")
+    if min(args.runs, args.plans, args.cases) < 1:
+        parser.error(f"--runs, --plans and --cases must be at least 1, got "
+                     f"{args.runs}, {args.plans} and {args.cases}")
     configs = args.config or [DEFAULT_SCENARIO_PATH,
                               DEFAULT_SCENARIO_PATH.parent
                               / "perfect_sensing.yaml"]
+    lines = [f"machine: {cpu_name()}, {os.cpu_count()} cores, Python "
+             f"{platform.python_version()}, drake {version('drake')}"]
+    # The campaign's workers first, on every core; the rest on one.
+    lines += time_campaign(args.cases)
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-    lines = [f"machine: {cpu_name()}, {os.cpu_count()} cores (one used), "
-             f"Python {platform.python_version()}, drake {version('drake')}"]
     lines += [measure(config, args.runs)[0] for config in configs]
     lines.append(time_plans(args.plans))
     few, many = time_tracker(3), time_tracker(100)

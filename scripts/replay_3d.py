@@ -23,7 +23,7 @@ def main() -> int:
         metrics = json.loads((args.run_dir / "metrics.json").read_text())
         with np.load(args.run_dir / "log.npz") as log:
             logs = {name: log[name] for name in log.files}
-        # JSON is YAML: the resolved scenario loads back as it was.
+        # JSON is YAML: the settled scenario loads back as it was.
         scenario = scenario_from_yaml(json.dumps(metrics["scenario"]))
     except (OSError, ValueError, KeyError, ScenarioError) as e:
         print(f"replay_3d.py: {args.run_dir}: not a simulate_batting.py "

@@ -27,9 +27,8 @@ from quadbat_drake.control.attitude_stabilizer import (
 )
 from quadbat_drake.plants.quadrotor_plant import QuadrotorPlant
 from quadbat_drake.scenario import GRAVITY, Scenario
-from quadbat_drake.simulation import resolve
 
-SCENARIO = resolve(Scenario())
+SCENARIO = Scenario()
 QUAD = SCENARIO.quadrotor
 GAINS = SCENARIO.controller
 HOVER = QUAD.mass * GRAVITY

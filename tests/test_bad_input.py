@@ -20,6 +20,7 @@ nor its temporary; and hypothesis properties over generated values of
 several keys.
 """
 
+import dataclasses
 import errno
 import importlib.util
 import math
@@ -521,6 +522,8 @@ def _expect(path, value, requirement):
     if problem is None:
         expected = Scenario()
         set_path(expected, path, x)
+        # A new Scenario, whose max_tilt follows the thrust band.
+        expected = dataclasses.replace(expected)
         loaded = scenario_from_yaml(text)
         assert loaded == expected
         assert type(get_path(loaded, path)) is float

@@ -18,7 +18,6 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
 
-from quadbat_drake.control.presets import thrust_band
 from quadbat_drake.estimators.ball_tracker import (
     ESTIMATE_SIZE,
     ESTIMATE_STATE,
@@ -63,10 +62,10 @@ from quadbat_drake.planning.reference import (
     batting_reference,
 )
 from quadbat_drake.quadrotor_model import flat_outputs, mixer_matrix
-from quadbat_drake.scenario import GRAVITY, load_scenario
-from quadbat_drake.simulation import resolve, smith_delay
+from quadbat_drake.scenario import GRAVITY, load_scenario, thrust_band
+from quadbat_drake.simulation import smith_delay
 
-SCENARIO = resolve(load_scenario())
+SCENARIO = load_scenario()
 QUAD = SCENARIO.quadrotor
 HOVER_STATE = np.concatenate([QUAD.initial_position, np.zeros(9)])
 # [p, v, a, jerk, snap] of the quadrotor hovering at its initial position.
@@ -87,12 +86,6 @@ def _replace(scenario, **sections):
     return dataclasses.replace(scenario, **{
         name: dataclasses.replace(getattr(scenario, name), **fields)
         for name, fields in sections.items()})
-
-
-def _resolved(**sections):
-    """The shipped scenario with fields replaced, then resolved (so that
-    derived values such as controller.max_tilt follow the change)."""
-    return resolve(_replace(load_scenario(), **sections))
 
 
 def _estimate(ball_state, valid=True):
@@ -574,7 +567,7 @@ def test_too_much_thrust_fails():
     throw is refused for thrust: "the reference needs U N of thrust and
     rotor thrusts from a to b N at t = T s (band lo to hi N,
     controller.thrust_margin)", with a rotor thrust outside the band."""
-    scenario = _resolved(quadrotor=dict(max_rotor_thrust=2.0))
+    scenario = _replace(SCENARIO, quadrotor=dict(max_rotor_thrust=2.0))
     with pytest.raises(PlanningFailure) as failure:
         plan_batting(scenario, time=0.0, start=HOVER_START,
                      crossing=CROSSING)
@@ -699,7 +692,7 @@ def test_first_plan_starts_from_the_hover_reference_not_the_quadrotor(
 
 def test_feedforward_is_the_flat_feedforward_now():
     """With the default feedforward "flatness" there is no lead
-    (feedforward_lead resolves to 0): the feedforward output is the
+    (feedforward_lead is 0): the feedforward output is the
     reference's full feed-forward now, thrust, attitude, Euler-angle
     rates and accelerations (exactly), and mid segment one the rates and
     accelerations are not zero."""
@@ -715,11 +708,11 @@ def test_feedforward_is_the_flat_feedforward_now():
 
 
 def test_feedforward_is_taken_lead_ahead():
-    """With feedforward "lead" the lead resolves to 1/attitude_kp
+    """With feedforward "lead" the lead is 1/attitude_kp
     (0.05 s), and the feed-forward thrust and attitude are the
     reference's at t + feedforward_lead; the lead matters here (they move
     by more than 1e-3 over it)."""
-    scenario = _resolved(controller=dict(feedforward="lead"))
+    scenario = _replace(SCENARIO, controller=dict(feedforward="lead"))
     lead = scenario.controller.feedforward_lead
     assert lead == pytest.approx(1.0 / scenario.controller.attitude_kp)
     assert lead == pytest.approx(0.05)
@@ -737,7 +730,7 @@ def test_feedforward_without_lead():
     """With the paper preset (feedforward "lead", no lead) the
     feed-forward thrust and attitude are the current values of the
     reference."""
-    scenario = _resolved(controller=dict(preset="paper"))
+    scenario = _replace(SCENARIO, controller=dict(preset="paper"))
     assert scenario.controller.feedforward == "lead"
     assert scenario.controller.feedforward_lead == 0.0
     planner, context = _planner(scenario)

@@ -14,12 +14,10 @@ from quadbat_drake.control.cascade_analysis import (
     spectral_radius,
 )
 from quadbat_drake.scenario import GRAVITY, ControllerParams, Scenario
-from quadbat_drake.simulation import resolve
 
 
 def _scenario(preset, **gains):
-    return resolve(Scenario(controller=ControllerParams(preset=preset,
-                                                        **gains)))
+    return Scenario(controller=ControllerParams(preset=preset, **gains))
 
 
 PAPER = _scenario("paper")

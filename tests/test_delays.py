@@ -66,12 +66,11 @@ from quadbat_drake.simulation import (
     make_batting_diagram,
     make_simulator,
     mocap_latency_frames,
-    resolve,
     set_initial_conditions,
     smith_delay,
 )
 
-SCENARIO = resolve(load_scenario())
+SCENARIO = load_scenario()
 # [U1, phi_d, theta_d, phi_dot_d, theta_dot_d, phi_ddot_d, theta_ddot_d]:
 # m g and no attitude, rate or acceleration.
 HOVER = np.array([SCENARIO.quadrotor.mass * GRAVITY, 0.0, 0.0, 0.0, 0.0,
@@ -236,7 +235,7 @@ def test_the_shortest_delays_are_accepted(yaml, key, value, lines):
     scenario = scenario_from_yaml(yaml)
     section, field = key.split(".")
     assert getattr(getattr(scenario, section), field) == value
-    diagram = make_batting_diagram(resolve(scenario))
+    diagram = make_batting_diagram(scenario)
     context = diagram.CreateDefaultContext()
     if key == "link.delay":
         assert diagram.HasSubsystemNamed("radio_link") == (lines is not None)

@@ -44,7 +44,6 @@ from quadbat_drake.control.finite_horizon_lqr import (
     riccati_gains,
     translational_model,
 )
-from quadbat_drake.control.presets import PRESETS, thrust_band
 from quadbat_drake.estimators.ball_tracker import crossing_prediction
 from quadbat_drake.planning.batting_planner import (
     crossing_from_prediction,
@@ -52,14 +51,19 @@ from quadbat_drake.planning.batting_planner import (
 )
 from quadbat_drake.planning.reference import hover_reference
 from quadbat_drake.quadrotor_model import translational_input_jacobian
-from quadbat_drake.scenario import GRAVITY, ControllerParams, Scenario
-from quadbat_drake.simulation import resolve
+from quadbat_drake.scenario import (
+    GRAVITY,
+    PRESETS,
+    ControllerParams,
+    Scenario,
+    thrust_band,
+)
 
 DT = 0.02  # s, the 50 Hz link
 MASS = 0.68  # kg
 RATE = 50.0  # Hz
 HORIZON = 1.0  # s -> 50 steps
-SCENARIO = resolve(Scenario())
+SCENARIO = Scenario()
 QUAD = SCENARIO.quadrotor
 GAINS = SCENARIO.controller  # the default preset: lqr_model "reference"
 HOVER_GAINS = dataclasses.replace(GAINS, lqr_model="hover")  # Eq. 25
@@ -876,8 +880,8 @@ def test_command_limits_along_the_reference(index, offset):
 def test_drake_solver_option_gives_riccati_gains(preset):
     """lqr_model "hover" with lqr_solver "drake" fills the same gain table
     (1e-9 relative)."""
-    base = resolve(Scenario(controller=ControllerParams(preset=preset,
-                                                        lqr_model="hover")))
+    base = Scenario(controller=ControllerParams(preset=preset,
+                                                lqr_model="hover"))
     riccati = _lqr(base.controller)
     drake = _lqr(dataclasses.replace(base.controller, lqr_solver="drake"))
     assert drake.gains.shape == riccati.gains.shape == (50, 3, 6)

@@ -178,9 +178,8 @@ def _plan_from_hover(text):
     from quadbat_drake.planning.ball_flight import predict_plane_crossing
     from quadbat_drake.planning.batting_planner import plan_batting
     from quadbat_drake.scenario import scenario_from_yaml
-    from quadbat_drake.simulation import resolve
 
-    scenario = resolve(scenario_from_yaml(text))
+    scenario = scenario_from_yaml(text)
     ball = scenario.ball
     crossing = predict_plane_crossing(ball.initial_position,
                                       ball.initial_velocity,

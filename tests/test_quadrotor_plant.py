@@ -28,11 +28,14 @@ from pydrake.systems.primitives import (
 )
 
 from quadbat_drake.control.attitude_stabilizer import PdAttitudeStabilizer
-from quadbat_drake.control.presets import thrust_band
 from quadbat_drake.plants.quadrotor_plant import QuadrotorPlant
 from quadbat_drake.quadrotor_model import allocate_rotor_thrusts, mixer_matrix
-from quadbat_drake.scenario import GRAVITY, QuadrotorParams, Scenario
-from quadbat_drake.simulation import resolve
+from quadbat_drake.scenario import (
+    GRAVITY,
+    QuadrotorParams,
+    Scenario,
+    thrust_band,
+)
 
 DEFAULT = QuadrotorParams()
 NO_LAG = dataclasses.replace(
@@ -309,7 +312,7 @@ def _saturating_roll_step(mixer, thrust, duration=0.5):
     params, motor lag on, `mixer`) from hover, with the command: collective
     `thrust`, roll set-point ROLL_STEP, no feed-forward; returns (times,
     12-state log)."""
-    scenario = resolve(Scenario())
+    scenario = Scenario()
     quadrotor = dataclasses.replace(scenario.quadrotor, mixer=mixer)
     return fly_stabilized(quadrotor, scenario.controller,
                           [thrust, ROLL_STEP, 0.0, 0.0, 0.0, 0.0, 0.0],
@@ -334,7 +337,7 @@ def test_torque_priority_reduces_attitude_error_under_saturation(end):
     the set-point (peak) and from 0.2 s on (late). Measured (clip /
     torque_priority): top: peak 0.109 / 0.047 rad, late 0.093 / 0.014
     rad; bottom: peak 0.122 / 0.047 rad, late 0.100 / 0.031 rad."""
-    scenario = resolve(Scenario())
+    scenario = Scenario()
     thrust = dict(zip(["bottom", "top"],
                       thrust_band(scenario.controller,
                                   scenario.quadrotor)))[end]

@@ -1,6 +1,8 @@
 """Scenario loading: the shipped paper scenario, partial files, and one-line
 ScenarioError messages that name the key path and the offending value."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -30,6 +32,16 @@ def _set(scenario, path, value):
     for part in parents:
         target = getattr(target, part)
     setattr(target, leaf, value)
+
+
+def _defaults_with(changes: dict) -> Scenario:
+    """The defaults with `changes` (key path -> value) made, as a new
+    Scenario: the values it derives follow them (the quadrotor's mass sets
+    controller.max_tilt)."""
+    scenario = Scenario()
+    for path, value in changes.items():
+        _set(scenario, path, value)
+    return dataclasses.replace(scenario)
 
 
 # --- The shipped scenario --------------------------------------------------
@@ -66,6 +78,43 @@ def test_default_load_equals_dataclass_defaults():
     no default."""
     assert load_scenario() == Scenario()
     assert load_scenario(DEFAULT_SCENARIO_PATH) == Scenario()
+
+
+def _tilt_limit(quadrotor, margin):
+    """acos(m g / (4 (1 - margin) max_rotor_thrust)), rad."""
+    return np.arccos(quadrotor.mass * GRAVITY
+                     / (4 * (1 - margin) * quadrotor.max_rotor_thrust))
+
+
+def test_a_scenario_is_settled_when_built():
+    """Scenario() and a loaded file hold the default preset's gains, no
+    lead and the thrust band's tilt limit; a copy with another quadrotor,
+    preset or feedforward derives those afresh, and keeps a value set."""
+    for scenario in (Scenario(), scenario_from_yaml("")):
+        c = scenario.controller
+        assert (c.attitude_kp, c.r_diagonal, c.lqr_model, c.feedforward,
+                c.feedforward_lead) == (20.0, [0.01, 30.0, 30.0],
+                                        "reference", "flatness", 0.0)
+        assert c.max_tilt == pytest.approx(
+            _tilt_limit(scenario.quadrotor, 0.05), rel=1e-15)
+    base = Scenario()
+    heavy = dataclasses.replace(
+        base, quadrotor=dataclasses.replace(base.quadrotor, mass=1.2))
+    assert heavy.controller.max_tilt == pytest.approx(
+        _tilt_limit(heavy.quadrotor, 0.05), rel=1e-15)
+    assert heavy.controller.max_tilt < base.controller.max_tilt - 0.1
+
+    def controller(**changes):
+        return dataclasses.replace(base, controller=dataclasses.replace(
+            base.controller, **changes)).controller
+
+    paper = controller(preset="paper")
+    assert (paper.attitude_kp, paper.r_diagonal, paper.lqr_model,
+            paper.feedforward) == (10.0, [1.0, 1.0, 1.0], "hover", "lead")
+    assert controller(feedforward="lead").feedforward_lead == 1 / 20.0
+    kept = controller(preset="paper", attitude_kd=30.0, max_tilt=0.3)
+    assert (kept.attitude_kp, kept.attitude_kd, kept.max_tilt) == (
+        10.0, 30.0, 0.3)
 
 
 def test_shipped_throw_reaches_the_paper_batting_point():
@@ -189,11 +238,8 @@ def test_partial_file_keeps_other_defaults(text, changes):
     including the siblings inside the same section, keeps its default.
     Numbers come back as floats (1e-7 without a dot included, as Drake's
     own YAML reader takes it)."""
-    expected = Scenario()
-    for path, value in changes.items():
-        _set(expected, path, value)
     loaded = scenario_from_yaml(text)
-    assert loaded == expected
+    assert loaded == _defaults_with(changes)
     for path, value in changes.items():
         assert type(_get(loaded, path)) is type(value)
 
@@ -234,9 +280,8 @@ def test_any_positive_value_round_trips(path, value):
                     r"|controller\.thrust_margin: the band)")):
                 scenario_from_yaml(_yaml_for(path, value))
             return
-    expected = Scenario()
-    _set(expected, path, value)
-    assert scenario_from_yaml(_yaml_for(path, value)) == expected
+    assert scenario_from_yaml(_yaml_for(path, value)) == _defaults_with(
+        {path: value})
 
 
 @pytest.mark.parametrize("path", POSITIVE_KEYS)

@@ -18,7 +18,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quadbat_drake.control.presets import thrust_band
 from quadbat_drake.estimators.ball_tracker import (
     ESTIMATE_STATE,
     ESTIMATE_VALID,
@@ -40,7 +39,7 @@ from quadbat_drake.planning.ball_flight import (
     propagate,
 )
 from quadbat_drake.plants.ball_plant import IMPACT_COUNT, IMPACT_TIME
-from quadbat_drake.scenario import Scenario, scenario_from_yaml
+from quadbat_drake.scenario import Scenario, scenario_from_yaml, thrust_band
 from quadbat_drake.sensors.mocap_sensor import (
     POSE,
     POSE_SIZE,
@@ -137,7 +136,7 @@ def test_no_fault_reaches_a_command(runs, name):
     (derived from the band), the stabiliser's thrust in [0, 4
     max_rotor_thrust], each rotor thrust in [0, max_rotor_thrust]."""
     _, result, _ = runs[name]
-    scenario = result.scenario  # resolved: max_tilt derived
+    scenario = result.scenario  # settled: max_tilt derived
     logs = result.logs
     for signal in ("estimated_state", "predicted_state", "ball_estimate",
                    "prediction", "reference", "feedforward", "command",

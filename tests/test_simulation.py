@@ -7,7 +7,6 @@ import pytest
 from pydrake.systems.primitives import DiscreteTimeDelay_
 
 from quadbat_drake.control.attitude_stabilizer import COMMAND_SIZE
-from quadbat_drake.control.presets import thrust_band
 from quadbat_drake.control.smith_predictor import SmithPredictor
 from quadbat_drake.estimators.ball_tracker import (
     ESTIMATE_SIZE,
@@ -28,6 +27,7 @@ from quadbat_drake.plants.ball_plant import IMPACT_COUNT, IMPACT_TIME
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     load_scenario,
+    thrust_band,
     with_perfect_sensing,
 )
 from quadbat_drake.sensors.mocap_sensor import MocapSensor

@@ -20,9 +20,8 @@ from scipy.linalg import expm
 from quadbat_drake.control.attitude_stabilizer import COMMAND_SIZE
 from quadbat_drake.control.smith_predictor import SUBSTEPS, SmithPredictor
 from quadbat_drake.scenario import GRAVITY, Scenario
-from quadbat_drake.simulation import resolve
 
-SCENARIO = resolve(Scenario())
+SCENARIO = Scenario()
 GAINS = SCENARIO.controller
 MASS = SCENARIO.quadrotor.mass
 RATE = SCENARIO.link.rate  # Hz, 50

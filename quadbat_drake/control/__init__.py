@@ -1,5 +1,5 @@
 """Controllers: the on-board attitude stabiliser, the translational LQR
-(with its Riccati recursion), the Smith predictor, gain presets and the
+(with its Riccati recursion), the Smith predictor and the
 cascade's linear analysis."""
 
 from quadbat_drake.control.finite_horizon_lqr import riccati_gains

@@ -29,8 +29,7 @@ def axis_closed_loop(scenario: Scenario, *, axis: str = "x",
     """The closed-loop map over one link period of the `axis` loop ("x":
     pitch drives x, "y": roll drives y, "z": thrust drives z), with the
     stationary LQR gain. `motor_time_constant` defaults to the slower
-    (down) one; 0 removes the lag. The scenario's controller gains must be
-    resolved."""
+    (down) one; 0 removes the lag."""
     q, c = scenario.quadrotor, scenario.controller
     tau = (q.motor_time_constant_down if motor_time_constant is None
            else motor_time_constant)

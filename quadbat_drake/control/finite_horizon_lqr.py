@@ -35,7 +35,6 @@ from pydrake.systems.primitives import LinearSystem
 from pydrake.systems.scalar_conversion import TemplateSystem
 from pydrake.trajectories import PiecewisePolynomial
 
-from quadbat_drake.control.presets import thrust_band
 from quadbat_drake.planning.reference import (
     FEEDFORWARD_SIZE,
     Reference,
@@ -47,7 +46,12 @@ from quadbat_drake.quadrotor_model import (
     translational_acceleration,
     translational_input_jacobian,
 )
-from quadbat_drake.scenario import GRAVITY, ControllerParams, QuadrotorParams
+from quadbat_drake.scenario import (
+    GRAVITY,
+    ControllerParams,
+    QuadrotorParams,
+    thrust_band,
+)
 
 _W_PERP = [0, 6, 1, 7, 2, 8]  # w_perp in the 12-state quadrotor layout
 

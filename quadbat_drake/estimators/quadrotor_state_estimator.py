@@ -136,18 +136,18 @@ class QuadrotorStateEstimator(LeafSystem):
             innovation[_ANGLES] = wrap_angle(innovation[_ANGLES])
             S = cov[:, 0, 0] + self._measurement_variance
             accept = usable & (innovation**2 <= self._gate**2 * S)
-            gain = cov[:, :, 0] / S[:, None]
-            mean[accept] += gain[accept] * innovation[accept, None]
-            rows = cov[accept][:, 0, :]
-            cov[accept] = cov[accept] - gain[accept][:, :, None] \
-                * rows[:, None, :]
+            # The gain of the rejected axes is zero: they only predict.
+            gain = cov[:, :, 0] * (accept / S)[:, None]
+            mean = mean + gain * innovation[:, None]
+            cov = cov - gain[:, :, None] * cov[:, None, 0, :]
             rejected = np.where(accept, 0.0, rejected + usable)
             lost = rejected >= _REINITIALISE_AFTER
-            mean[lost] = np.stack([z[lost], np.zeros(lost.sum()),
-                                   np.zeros(lost.sum())], axis=1)
-            cov[lost] = np.diag([1.0, 4.0, 100.0])
-            cov[lost, 0, 0] = self._measurement_variance[lost]
-            rejected[lost] = 0.0
+            if lost.any():
+                mean[lost] = np.stack([z[lost], np.zeros(lost.sum()),
+                                       np.zeros(lost.sum())], axis=1)
+                cov[lost] = np.diag([1.0, 4.0, 100.0])
+                cov[lost, 0, 0] = self._measurement_variance[lost]
+                rejected[lost] = 0.0
         mean[_ANGLES, 0] = wrap_angle(mean[_ANGLES, 0])
         x[_TIME] = t
         x[_MEAN] = mean.ravel()

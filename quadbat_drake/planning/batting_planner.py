@@ -8,7 +8,6 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from quadbat_drake.control.presets import thrust_band
 from quadbat_drake.estimators.ball_tracker import (
     ESTIMATE_SIZE,
     ESTIMATE_STATE,
@@ -44,7 +43,7 @@ from quadbat_drake.planning.reference import (
 )
 from quadbat_drake.planning.terminal_state import TerminalState, terminal_state
 from quadbat_drake.quadrotor_model import flat_outputs, hover_thrust
-from quadbat_drake.scenario import GRAVITY, Scenario
+from quadbat_drake.scenario import GRAVITY, Scenario, thrust_band
 
 HOVER, BATTING, RETURNING = "hover", "batting", "returning"
 EXTENSION = 0.1  # s, segment two runs on past T in case the bat is late

@@ -15,6 +15,12 @@ from quadbat_drake.quadrotor_model import (
 from quadbat_drake.scenario import QuadrotorParams
 
 
+def _rotor_speed(thrust, thrust_coefficient, sqrt):
+    """Rotor speed (rad/s) of `thrust` (N) = c speed^2; zero at or below
+    zero thrust."""
+    return sqrt(thrust / thrust_coefficient) if thrust > 0 else 0.0 * thrust
+
+
 @TemplateSystem.define("QuadrotorPlant_", T_list=[float, AutoDiffXd])
 def QuadrotorPlant_(T):
 
@@ -47,7 +53,7 @@ def QuadrotorPlant_(T):
             self.params = params if params is not None else QuadrotorParams()
             p = self.params
             self._mass = p.mass
-            self._inertia = np.asarray(p.inertia, dtype=float)
+            self._inertia = tuple(p.inertia)
             # math is several times faster than numpy on Python floats.
             self._trig = math if T is float else np
             self._has_lag = p.motor_time_constant_up > 0
@@ -114,10 +120,10 @@ def QuadrotorPlant_(T):
             phi_dot, theta_dot, psi_dot = x[9], x[10], x[11]
             Ixx, Iyy, Izz = self._inertia
             if p.gyroscopic:
-                speed = [sqrt(f / p.thrust_coefficient) if f > 0 else 0.0 * f
-                         for f in thrusts]
+                c = p.thrust_coefficient
                 gyro = p.rotor_inertia * (
-                    speed[0] - speed[1] + speed[2] - speed[3])
+                    _rotor_speed(F1, c, sqrt) - _rotor_speed(F2, c, sqrt)
+                    + _rotor_speed(F3, c, sqrt) - _rotor_speed(F4, c, sqrt))
             else:
                 gyro = 0.0
             phi_ddot = (U2 + theta_dot * psi_dot * (Iyy - Izz)
