@@ -89,18 +89,28 @@ def smith_delay(scenario: Scenario) -> float:
     return max(scenario.link.delay, 1.0 / scenario.controller.stabilizer_rate)
 
 
-def _add_sensing(builder, scenario, quadrotor, ball):
-    """Mocap, its latency, the state estimator and the ball tracker; or,
-    with mocap disabled, the true state. Returns the (estimated state,
-    ball estimate, prediction) output ports."""
-    if not scenario.mocap.enabled:
-        perfect = builder.AddNamedSystem("ball_tracker",
-                                         PerfectBallTracker(scenario))
-        builder.Connect(ball.GetOutputPort("state"),
-                        perfect.GetInputPort("ball_state"))
-        return (quadrotor.GetOutputPort("state"),
-                perfect.GetOutputPort("ball_estimate"),
-                perfect.GetOutputPort("prediction"))
+# The blocks of the paper's test bed (Fig. 4), each added by one function:
+# the world (the quadrotor and the ball), the motion-capture system, the
+# ground station (estimator, ball tracker, planner, Smith predictor, LQR),
+# the radio link and the on-board stabiliser. The diagram stays flat, so
+# every system keeps its name (the logs and the tests find them by it).
+
+
+def _add_world(builder, scenario):
+    """The quadrotor and the ball plants; returns both."""
+    quadrotor = builder.AddNamedSystem(
+        "quadrotor", QuadrotorPlant(scenario.quadrotor))
+    ball = builder.AddNamedSystem("ball", BallPlant(
+        scenario.ball, scenario.racket,
+        max_step=scenario.simulation.simulator.max_step_size))
+    builder.Connect(quadrotor.GetOutputPort("state"),
+                    ball.GetInputPort("quadrotor_state"))
+    return quadrotor, ball
+
+
+def _add_motion_capture(builder, scenario, quadrotor, ball):
+    """The mocap sensor and its latency lines; returns the (quadrotor
+    pose, points) output ports as the ground station receives them."""
     mocap = builder.AddNamedSystem(
         "mocap", MocapSensor(scenario.mocap, scenario.seed))
     builder.Connect(quadrotor.GetOutputPort("state"),
@@ -130,32 +140,40 @@ def _add_sensing(builder, scenario, quadrotor, ball):
                     PointFrame(-1.0, np.zeros((0, 3))))))
         builder.Connect(points, points_delay.get_input_port())
         points = points_delay.get_output_port()
+    return pose, points
+
+
+def _add_estimators(builder, scenario, quadrotor, ball):
+    """The state estimator and the ball tracker on the mocap frames; or,
+    with mocap disabled, the true quadrotor state and the perfect ball
+    tracker. Returns the (estimated state, ball estimate, prediction)
+    output ports."""
+    if not scenario.mocap.enabled:
+        perfect = builder.AddNamedSystem("ball_tracker", PerfectBallTracker(
+            scenario.ball, scenario.batting.height))
+        builder.Connect(ball.GetOutputPort("state"),
+                        perfect.GetInputPort("ball_state"))
+        return (quadrotor.GetOutputPort("state"),
+                perfect.GetOutputPort("ball_estimate"),
+                perfect.GetOutputPort("prediction"))
+    pose, points = _add_motion_capture(builder, scenario, quadrotor, ball)
     estimator = builder.AddNamedSystem("estimator", QuadrotorStateEstimator(
         scenario.quadrotor, scenario.mocap, scenario.estimator))
     builder.Connect(pose, estimator.GetInputPort("quadrotor_pose"))
-    tracker = builder.AddNamedSystem("ball_tracker", BallTracker(scenario))
+    tracker = builder.AddNamedSystem("ball_tracker", BallTracker(
+        scenario.ball, scenario.batting.height, scenario.mocap,
+        scenario.estimator))
     builder.Connect(points, tracker.GetInputPort("points"))
     return (estimator.GetOutputPort("estimated_state"),
             tracker.GetOutputPort("ball_estimate"),
             tracker.GetOutputPort("prediction"))
 
 
-def make_batting_diagram(scenario: Scenario) -> Diagram:
-    """The whole experiment: plants, sensing (mocap, estimator, ball
-    tracker), planner, Smith predictor, LQR, radio link and on-board
-    stabiliser, with a logger on each port of LOGGED (named
-    "<name>_logger")."""
-    builder = DiagramBuilder()
-    quadrotor = builder.AddNamedSystem(
-        "quadrotor", QuadrotorPlant(scenario.quadrotor))
-    ball = builder.AddNamedSystem("ball", BallPlant(
-        scenario.ball, scenario.racket,
-        max_step=scenario.simulation.simulator.max_step_size))
-    builder.Connect(quadrotor.GetOutputPort("state"),
-                    ball.GetInputPort("quadrotor_state"))
-    estimated_state, ball_estimate, prediction = _add_sensing(
+def _add_ground_station(builder, scenario, quadrotor, ball):
+    """Estimators, planner, Smith predictor (if enabled) and LQR; returns
+    the LQR's command output port."""
+    estimated_state, ball_estimate, prediction = _add_estimators(
         builder, scenario, quadrotor, ball)
-
     use_smith = scenario.controller.smith_predictor
     preview = smith_delay(scenario) if use_smith else 0.0
     planner = builder.AddNamedSystem("planner", BattingPlanner(
@@ -169,39 +187,50 @@ def make_batting_diagram(scenario: Scenario) -> Diagram:
         max_horizon=scenario.duration, preview=preview))
     for port in ("reference", "feedforward", "time_to_go", "trajectory"):
         builder.Connect(planner.GetOutputPort(port), lqr.GetInputPort(port))
-    if use_smith:
-        smith = scenario.smith
-        predictor = builder.AddNamedSystem("smith_predictor", SmithPredictor(
-            scenario.controller, rate=scenario.link.rate,
-            mass=smith.mass or scenario.quadrotor.mass,
-            delay=smith_delay(scenario),
-            filter_time_constant=smith.filter_time_constant,
-            initial_state=np.concatenate(
-                [scenario.quadrotor.initial_position, np.zeros(9)])))
-        builder.Connect(estimated_state,
-                        predictor.GetInputPort("measured_state"))
-        builder.Connect(lqr.GetOutputPort("command"),
-                        predictor.GetInputPort("command"))
-        builder.Connect(predictor.GetOutputPort("predicted_state"),
-                        lqr.GetInputPort("quadrotor_state"))
-    else:
+    if not use_smith:
         builder.Connect(estimated_state, lqr.GetInputPort("quadrotor_state"))
+        return lqr.GetOutputPort("command")
+    smith = scenario.smith
+    predictor = builder.AddNamedSystem("smith_predictor", SmithPredictor(
+        scenario.controller, rate=scenario.link.rate,
+        mass=smith.mass or scenario.quadrotor.mass,
+        delay=smith_delay(scenario),
+        filter_time_constant=smith.filter_time_constant,
+        initial_state=np.concatenate(
+            [scenario.quadrotor.initial_position, np.zeros(9)])))
+    builder.Connect(estimated_state, predictor.GetInputPort("measured_state"))
+    builder.Connect(lqr.GetOutputPort("command"),
+                    predictor.GetInputPort("command"))
+    builder.Connect(predictor.GetOutputPort("predicted_state"),
+                    lqr.GetInputPort("quadrotor_state"))
+    return lqr.GetOutputPort("command")
 
+
+def _add_radio_link(builder, scenario, command):
+    """The link's transport delay (none at link.delay 0); returns the
+    command output port as it arrives on board."""
+    if scenario.link.delay == 0:
+        return command
+    link = builder.AddNamedSystem("radio_link", DiscreteTimeDelay(
+        1.0 / scenario.controller.stabilizer_rate,
+        link_delay_steps(scenario), COMMAND_SIZE))
+    builder.Connect(command, link.get_input_port())
+    return link.get_output_port()
+
+
+def _add_on_board(builder, scenario, command, quadrotor):
+    """The attitude stabiliser, from the received command to the rotors."""
     stabilizer = builder.AddNamedSystem("stabilizer", PdAttitudeStabilizer(
         scenario.quadrotor, scenario.controller))
-    command = lqr.GetOutputPort("command")
-    steps = link_delay_steps(scenario)
-    if scenario.link.delay > 0:
-        link = builder.AddNamedSystem("radio_link", DiscreteTimeDelay(
-            1.0 / scenario.controller.stabilizer_rate, steps, COMMAND_SIZE))
-        builder.Connect(command, link.get_input_port())
-        command = link.get_output_port()
     builder.Connect(command, stabilizer.GetInputPort("command"))
     builder.Connect(quadrotor.GetOutputPort("state"),
                     stabilizer.GetInputPort("quadrotor_state"))
     builder.Connect(stabilizer.GetOutputPort("control"),
                     quadrotor.GetInputPort("control"))
 
+
+def _add_loggers(builder, scenario):
+    """A logger ("<name>_logger") on each port of LOGGED in the diagram."""
     for name, (system, port, _) in LOGGED.items():
         if not builder.HasSubsystemNamed(system):
             continue
@@ -209,6 +238,18 @@ def make_batting_diagram(scenario: Scenario) -> Diagram:
             builder.GetSubsystemByName(system).GetOutputPort(port), builder,
             1.0 / log_rate(name, scenario))
         logger.set_name(f"{name}_logger")
+
+
+def make_batting_diagram(scenario: Scenario) -> Diagram:
+    """The whole experiment: the world, motion capture, the ground station,
+    the radio link and the on-board stabiliser, with a logger on each port
+    of LOGGED (named "<name>_logger")."""
+    builder = DiagramBuilder()
+    quadrotor, ball = _add_world(builder, scenario)
+    command = _add_ground_station(builder, scenario, quadrotor, ball)
+    command = _add_radio_link(builder, scenario, command)
+    _add_on_board(builder, scenario, command, quadrotor)
+    _add_loggers(builder, scenario)
     diagram = builder.Build()
     diagram.set_name("batting")
     return diagram

@@ -96,7 +96,9 @@ def time_tracker(markers: int, frames: int = 400) -> float:
     by the default mocap with `markers` static markers."""
     scenario = load_scenario(DEFAULT_SCENARIO_PATH)
     scenario.mocap.static_markers = markers
-    sensor, tracker = MocapSensor(scenario.mocap), BallTracker(scenario)
+    sensor = MocapSensor(scenario.mocap)
+    tracker = BallTracker(scenario.ball, scenario.batting.height,
+                          scenario.mocap, scenario.estimator)
     ball = scenario.ball
     period = 1.0 / scenario.mocap.rate
     quadrotor = np.concatenate([scenario.quadrotor.initial_position,

@@ -42,6 +42,11 @@ from quadbat_drake.sensors.mocap_sensor import PointFrame
 SCENARIO = Scenario()
 BALL = SCENARIO.ball
 HEIGHT = SCENARIO.batting.height
+
+
+def _tracker(scenario):
+    return BallTracker(scenario.ball, scenario.batting.height,
+                       scenario.mocap, scenario.estimator)
 DT = 1.0 / SCENARIO.mocap.rate  # s, 5 ms between frames
 NOISE = SCENARIO.mocap.position_noise  # m, 0.5 mm
 PARAMS = SCENARIO.estimator
@@ -89,7 +94,7 @@ def _errors(track, state, t):
     """(horizontal error, time error, position std, time std) of a
     trajectory's crossing prediction against the truth at time t."""
     prediction = crossing_prediction(track.mean, track.covariance,
-                                     track.time, SCENARIO)
+                                     track.time, HEIGHT, BALL)
     assert prediction[PREDICTION_VALID] == 1.0
     time, position = _true_crossing(state, t)
     return (np.linalg.norm(prediction[PREDICTION_POSITION][:2]
@@ -121,7 +126,7 @@ def _same_tracks(a: TrackerState, b: TrackerState) -> bool:
 def test_structure():
     """Ports by name and size and one abstract state (the update's timing,
     every 1/mocap.rate s from 0, is checked through a Simulator below)."""
-    tracker = BallTracker(SCENARIO)
+    tracker = _tracker(SCENARIO)
     assert tracker.num_input_ports() == 1
     assert tracker.GetInputPort("points") is not None
     assert tracker.GetOutputPort("ball_estimate").size() == ESTIMATE_SIZE
@@ -143,7 +148,7 @@ def test_converges_on_noisy_throws():
     strictly with time (shorter horizon), the velocity std far below its
     value at the start (0.15 m/s from one pair of points), and the RMS
     error over the seeds at 0.5 s is below the one at 0.05 s."""
-    tracker = BallTracker(SCENARIO)
+    tracker = _tracker(SCENARIO)
     truth = _flight()
     checks = (10, 20, 40, 60, 100)  # frames: 0.05 to 0.5 s
     table = np.zeros((10, len(checks), 4))
@@ -184,7 +189,7 @@ def test_ignores_static_markers():
     another: no trajectory but the ball's is ever created, and the ball's
     trajectory is bit-identical to the run without them. Without a ball
     nothing is ever tracked."""
-    tracker = BallTracker(SCENARIO)
+    tracker = _tracker(SCENARIO)
     truth = _flight()
     balls = _noisy(truth, 0)
     rng = np.random.default_rng(1)
@@ -209,7 +214,7 @@ def test_jittering_static_markers_do_not_displace_the_ball():
     claim the ball's point nor outrank the ball's older trajectory,
     so the chosen trajectory and its prediction are exactly those of the
     run without markers."""
-    tracker = BallTracker(SCENARIO)
+    tracker = _tracker(SCENARIO)
     balls = _noisy(_flight(), 0)
     rng = np.random.default_rng(7)
     jitter = rng.normal(0.0, NOISE, (FRAMES, len(STRAYS), 3))
@@ -236,7 +241,7 @@ def test_survives_dropout_bursts(dropped):
     started. On its return, 10 frames later and at 0.6 s its crossing is
     within 3 sigma (as in the convergence test) of the truth."""
     assert dropped <= PARAMS.max_missed_frames
-    tracker = BallTracker(SCENARIO)
+    tracker = _tracker(SCENARIO)
     truth = _flight()
     balls = _noisy(truth, 2)
     gap = range(40, 40 + dropped)
@@ -265,7 +270,7 @@ def test_long_dropout_restarts_the_trajectory(dropped):
     samples and is chosen confirm_samples - 2 = 8 frames later, with a
     good prediction again."""
     assert dropped > PARAMS.max_missed_frames
-    tracker = BallTracker(SCENARIO)
+    tracker = _tracker(SCENARIO)
     truth = _flight()
     balls = _noisy(truth, 3)
     start = 40
@@ -300,7 +305,7 @@ def test_keeps_two_thrown_balls_apart():
     follows one ball from its start to the end (no swap at the close
     pass), no third trajectory appears, and each prediction is within 3
     sigma of its own ball's crossing."""
-    tracker = BallTracker(SCENARIO)
+    tracker = _tracker(SCENARIO)
     a = _flight()
     meet = 70  # frame of the close pass
     start_b = np.array([1.0, -1.5, 1.0])
@@ -340,7 +345,7 @@ def test_rejects_non_finite_points():
     dropped before anything else: every TrackerState is bit-identical to
     the clean run and previous_points stays finite. A frame with only
     non-finite points counts as a missed frame, and tracking resumes."""
-    tracker = BallTracker(SCENARIO)
+    tracker = _tracker(SCENARIO)
     balls = _noisy(_flight(), 0)
     bad = np.array([[np.nan, 0.0, 1.0], [np.inf, 0.0, 0.0],
                     [0.0, -np.inf, 1.0], [np.nan, np.nan, np.nan]])
@@ -367,7 +372,7 @@ def test_single_outlier_jump_is_ignored(jump):
     counts one missed frame, no trajectory starts, and from one frame
     later on the prediction differs from the run without the outlier by
     less than a quarter of its std (one sample is missing, nothing else)."""
-    tracker = BallTracker(SCENARIO)
+    tracker = _tracker(SCENARIO)
     balls = _noisy(_flight(), 0)
     clean = _run(tracker, [ball[None] for ball in balls])
     history = _run(tracker, [(ball + (jump if k == 50 else 0.0))[None]
@@ -377,10 +382,10 @@ def test_single_outlier_jump_is_ignored(jump):
     for k in (51, 60, FRAMES - 1):
         with_jump = crossing_prediction(
             history[k].trajectories[0].mean,
-            history[k].trajectories[0].covariance, k * DT, SCENARIO)
+            history[k].trajectories[0].covariance, k * DT, HEIGHT, BALL)
         reference = crossing_prediction(
             clean[k].trajectories[0].mean,
-            clean[k].trajectories[0].covariance, k * DT, SCENARIO)
+            clean[k].trajectories[0].covariance, k * DT, HEIGHT, BALL)
         assert np.linalg.norm(with_jump[PREDICTION_POSITION]
                               - reference[PREDICTION_POSITION]) \
             < 0.25 * reference[PREDICTION_POSITION_STD]
@@ -392,7 +397,7 @@ def test_small_outlier_jump_starts_a_short_lived_trajectory():
     prediction is 4 cm off the ball, so it never takes another point and
     is removed after max_missed_frames misses, unconfirmed. The ball's
     trajectory stays the chosen one throughout."""
-    tracker = BallTracker(SCENARIO)
+    tracker = _tracker(SCENARIO)
     balls = _noisy(_flight(), 0)
     history = _run(tracker, [(ball + ([0.04, 0.0, 0.0] if k == 50
                                       else 0.0))[None]
@@ -414,7 +419,7 @@ def test_annulus_rule(speed, starts):
     [min_ball_speed, max_ball_speed] DT. When it does, the start is the
     pair's velocity moved from the midpoint to the new frame (+ a DT/2,
     a = -g) with the two-point covariance."""
-    tracker = BallTracker(SCENARIO)
+    tracker = _tracker(SCENARIO)
     direction = np.array([2.0, -1.0, 2.0]) / 3.0
     velocity = speed * direction
     start = np.array([0.1, 0.2, 1.0])
@@ -443,7 +448,7 @@ def test_each_point_feeds_one_trajectory_most_samples_first():
     same state) and one point inside both gates: the one with more
     samples takes it, the other counts a missed frame and, with no point
     left, is removed after max_missed_frames (it never shares a point)."""
-    tracker = BallTracker(SCENARIO)
+    tracker = _tracker(SCENARIO)
     truth = _flight()
     balls = _noisy(truth, 0)
     history = _run(tracker, [ball[None] for ball in balls[:30]])
@@ -488,14 +493,14 @@ def test_outputs_through_a_drake_context():
     frames = [p[None] for p in _noisy(truth, 0)]
     builder = DiagramBuilder()
     source = builder.AddSystem(_FrameSource(frames))
-    tracker = builder.AddSystem(BallTracker(SCENARIO))
+    tracker = builder.AddSystem(_tracker(SCENARIO))
     builder.Connect(source.get_output_port(), tracker.GetInputPort("points"))
     simulator = Simulator(builder.Build())
     root = simulator.get_mutable_context()
     context = tracker.GetMyContextFromRoot(root)
     estimate_port = tracker.GetOutputPort("ball_estimate")
     prediction_port = tracker.GetOutputPort("prediction")
-    history = _run(BallTracker(SCENARIO), frames)
+    history = _run(_tracker(SCENARIO), frames)
 
     simulator.AdvanceTo(0.0425)  # frames 0 to 8 (k DT, k = 0..8) processed
     assert _same_tracks(tracker.tracker_state(context), history[8])
@@ -528,7 +533,8 @@ def test_outputs_through_a_drake_context():
             4 * estimate[ESTIMATE_STD])
         np.testing.assert_allclose(
             prediction_port.Eval(context),
-            crossing_prediction(mean, cov, t, SCENARIO), rtol=0, atol=1e-12)
+            crossing_prediction(mean, cov, t, HEIGHT, BALL), rtol=0,
+            atol=1e-12)
 
 
 def test_perfect_ball_tracker():
@@ -537,7 +543,7 @@ def test_perfect_ball_tracker():
     zero covariance: the true crossing (at context time + crossing time)
     with zero std. A ball below the plane and falling has a valid estimate
     but no prediction."""
-    tracker = PerfectBallTracker(SCENARIO)
+    tracker = PerfectBallTracker(BALL, HEIGHT)
     assert tracker.GetInputPort("ball_state").size() == 6
     context = tracker.CreateDefaultContext()
     state = _flight()[60]
@@ -550,7 +556,7 @@ def test_perfect_ball_tracker():
     np.testing.assert_array_equal(estimate[ESTIMATE_STD], np.zeros(6))
     np.testing.assert_array_equal(
         prediction, crossing_prediction(state, np.zeros((6, 6)), 0.3,
-                                        SCENARIO))
+                                        HEIGHT, BALL))
     crossing = predict_plane_crossing(state[:3], state[3:], HEIGHT, BALL)
     assert prediction[PREDICTION_VALID] == 1.0
     assert prediction[PREDICTION_TIME] == pytest.approx(0.3 + crossing.time,
@@ -587,7 +593,7 @@ def _crossing_jacobian(mean, ball, step=1e-5):
 
 
 def _tracked(seed=0, frame=60):
-    tracker = BallTracker(SCENARIO)
+    tracker = _tracker(SCENARIO)
     history = _run(tracker, [p[None] for p in _noisy(_flight(), seed)])
     return history[frame].trajectories[0]
 
@@ -602,7 +608,7 @@ def test_crossing_uncertainty_matches_monte_carlo():
     finite-difference Jacobian agrees within 10% for the same reason."""
     track = _tracked()
     prediction = crossing_prediction(track.mean, track.covariance,
-                                     track.time, SCENARIO)
+                                     track.time, HEIGHT, BALL)
     rng = np.random.default_rng(3)
     samples = rng.multivariate_normal(track.mean, track.covariance, 400)
     crossings = np.array([
@@ -640,7 +646,8 @@ def test_crossing_uncertainty_is_exact_without_drag():
     rng = np.random.default_rng(8)
     root = rng.normal(size=(6, 6)) * np.r_[[0.01] * 3, [0.05] * 3]
     covariance = root @ root.T + track.covariance
-    prediction = crossing_prediction(track.mean, covariance, 0.0, scenario)
+    prediction = crossing_prediction(track.mean, covariance, 0.0,
+                                     scenario.batting.height, scenario.ball)
     J = _crossing_jacobian(track.mean, scenario.ball)
     sigma = J @ covariance @ J.T
     assert prediction[PREDICTION_POSITION_STD] == pytest.approx(

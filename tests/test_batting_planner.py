@@ -100,7 +100,8 @@ def _prediction(ball_state, time=0.0, scenario=SCENARIO):
     """The `prediction` vector of a ball in state `ball_state` at `time` s,
     as PerfectBallTracker makes it."""
     return crossing_prediction(np.asarray(ball_state, dtype=float),
-                               np.zeros((6, 6)), time, scenario)
+                               np.zeros((6, 6)), time,
+                               scenario.batting.height, scenario.ball)
 
 
 def _crossing(ball_state, time=0.0):

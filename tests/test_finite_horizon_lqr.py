@@ -83,7 +83,7 @@ def _batting_plan():
     throw = np.concatenate([SCENARIO.ball.initial_position,
                             SCENARIO.ball.initial_velocity])
     crossing = crossing_from_prediction(crossing_prediction(
-        throw, np.zeros((6, 6)), 0.0, SCENARIO))
+        throw, np.zeros((6, 6)), 0.0, SCENARIO.batting.height, SCENARIO.ball))
     start = np.zeros((5, 3))
     start[0] = QUAD.initial_position
     terminal, reference, _ = plan_batting(SCENARIO, time=0.0, start=start,

@@ -460,9 +460,9 @@ def test_attitude_after_an_outlier_that_follows_a_burst():
 
 # --- properties: the ball tracker --------------------------------------------
 
-TRACKER = BallTracker(SCENARIO)
 BALL = SCENARIO.ball
 HEIGHT = SCENARIO.batting.height
+TRACKER = BallTracker(BALL, HEIGHT, SCENARIO.mocap, SCENARIO.estimator)
 BALL_FRAMES, BALL_CLEAN = 100, 30  # 0.5 s of flight, the last 0.15 s clean
 
 
@@ -541,7 +541,7 @@ def test_ball_tracker_rides_through_faulty_frames(
             < 0.01
         if k % 10 == 0 or k == BALL_FRAMES - 1:  # the prediction is slow
             prediction = crossing_prediction(chosen.mean, chosen.covariance,
-                                             chosen.time, SCENARIO)
+                                             chosen.time, HEIGHT, BALL)
             assert np.isfinite(prediction).all()
             if prediction[PREDICTION_VALID] == 1.0:
                 position = np.linalg.norm(prediction[PREDICTION_POSITION]

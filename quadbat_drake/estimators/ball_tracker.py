@@ -11,7 +11,12 @@ from scipy.spatial.distance import cdist
 
 from quadbat_drake.planning.ball_flight import predict_plane_crossing
 from quadbat_drake.plants.ball_plant import ball_acceleration, drag_jacobian
-from quadbat_drake.scenario import GRAVITY, Scenario
+from quadbat_drake.scenario import (
+    GRAVITY,
+    BallParams,
+    EstimatorParams,
+    MocapParams,
+)
 from quadbat_drake.sensors.mocap_sensor import PointFrame
 
 # Layout of the `ball_estimate` output.
@@ -58,14 +63,14 @@ class TrackerState:
         return self  # immutable: the Context's copies can share it
 
 
-def crossing_prediction(mean, covariance, time: float,
-                        scenario: Scenario) -> np.ndarray:
+def crossing_prediction(mean, covariance, time: float, height: float,
+                        ball: BallParams) -> np.ndarray:
     """The `prediction` vector for a ball state [p, v] at `time` s with
-    `covariance` (6x6): Eq. 31 propagated to the batting plane, and the
-    uncertainty of the crossing from the drag-free linearisation."""
+    `covariance` (6x6): Eq. 31 propagated to the batting plane z = height
+    (m), and the uncertainty of the crossing from the drag-free
+    linearisation."""
     prediction = np.zeros(PREDICTION_SIZE)
-    crossing = predict_plane_crossing(mean[:3], mean[3:],
-                                      scenario.batting.height, scenario.ball)
+    crossing = predict_plane_crossing(mean[:3], mean[3:], height, ball)
     if crossing is None:
         return prediction
     tc, vz = crossing.time, crossing.velocity[2]
@@ -126,19 +131,19 @@ class BallTracker(LeafSystem):
     out when a consumer evaluates it, for the chosen trajectory only.
     """
 
-    def __init__(self, scenario: Scenario):
+    def __init__(self, ball: BallParams, batting_height: float,
+                 mocap: MocapParams, estimator: EstimatorParams):
         super().__init__()
-        self.scenario = scenario
-        self._params = scenario.estimator
-        self._ball = scenario.ball
-        self._measurement_variance = max(scenario.mocap.position_noise**2,
-                                         1e-12)
+        self._params = estimator
+        self._ball = ball
+        self._height = batting_height
+        self._measurement_variance = max(mocap.position_noise**2, 1e-12)
         initial = TrackerState(-1.0, np.zeros((0, 3)), ())
         self._index = self.DeclareAbstractState(AbstractValue.Make(initial))
         self.points_port = self.DeclareAbstractInputPort(
             "points", AbstractValue.Make(PointFrame(0.0, np.zeros((0, 3)))))
         self.DeclarePeriodicUnrestrictedUpdateEvent(
-            1.0 / scenario.mocap.rate, 0.0, self._update)
+            1.0 / mocap.rate, 0.0, self._update)
         prerequisites = {self.abstract_state_ticket(self._index),
                          self.time_ticket()}
         self.ball_estimate_port = self.DeclareVectorOutputPort(
@@ -279,4 +284,4 @@ class BallTracker(LeafSystem):
             output.SetFromVector(np.zeros(PREDICTION_SIZE))
         else:
             output.SetFromVector(crossing_prediction(
-                *now, context.get_time(), self.scenario))
+                *now, context.get_time(), self._height, self._ball))

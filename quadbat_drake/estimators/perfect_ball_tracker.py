@@ -10,7 +10,7 @@ from quadbat_drake.estimators.ball_tracker import (
     PREDICTION_SIZE,
     crossing_prediction,
 )
-from quadbat_drake.scenario import Scenario
+from quadbat_drake.scenario import BallParams
 
 
 class PerfectBallTracker(LeafSystem):
@@ -26,13 +26,14 @@ class PerfectBallTracker(LeafSystem):
         - prediction
 
     ``ball_estimate`` is the true [p, v] with zero uncertainty and
-    ``prediction`` its crossing of the batting plane (BallTracker's
-    layouts).
+    ``prediction`` its crossing of the batting plane z = batting_height (m)
+    (BallTracker's layouts).
     """
 
-    def __init__(self, scenario: Scenario):
+    def __init__(self, ball: BallParams, batting_height: float):
         super().__init__()
-        self.scenario = scenario
+        self._ball = ball
+        self._height = batting_height
         self.ball_state_port = self.DeclareVectorInputPort("ball_state", 6)
         self.ball_estimate_port = self.DeclareVectorOutputPort(
             "ball_estimate", ESTIMATE_SIZE, self._calc_estimate)
@@ -48,4 +49,4 @@ class PerfectBallTracker(LeafSystem):
     def _calc_prediction(self, context, output):
         output.SetFromVector(crossing_prediction(
             self.ball_state_port.Eval(context), np.zeros((6, 6)),
-            context.get_time(), self.scenario))
+            context.get_time(), self._height, self._ball))
