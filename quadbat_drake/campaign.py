@@ -20,7 +20,7 @@ from tqdm import tqdm
 from quadbat_drake.envelope import sample_case
 from quadbat_drake.metrics import compute_metrics
 from quadbat_drake.outputs import write_atomically
-from quadbat_drake.planning.ball_flight import predict_plane_crossing
+from quadbat_drake.plants.ball_model import predict_plane_crossing
 from quadbat_drake.scenario import Scenario, scenario_to_dict
 from quadbat_drake.simulation import BattingSimulation
 

@@ -5,10 +5,8 @@ import dataclasses
 
 import numpy as np
 
-from quadbat_drake.planning.ball_flight import (
-    predict_plane_crossing,
-    velocity_to_reach,
-)
+from quadbat_drake.planning.ball_flight import velocity_to_reach
+from quadbat_drake.plants.ball_model import predict_plane_crossing
 from quadbat_drake.scenario import Scenario
 
 THROW_DISTANCE = (1.5, 3.0)  # m, horizontal, throw point to batting point

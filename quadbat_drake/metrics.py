@@ -4,12 +4,16 @@ import dataclasses
 
 import numpy as np
 
-from quadbat_drake.plants.ball_plant import (
-    IMPACT_COUNT,
-    IMPACT_POINT,
-    IMPACT_TIME,
-)
 from quadbat_drake.scenario import scenario_to_dict
+from quadbat_drake.signals import (
+    BALL_POSITION,
+    BALL_VELOCITY,
+    IMPACT_POINT,
+    QUADROTOR_POSITION,
+    Impact,
+    QuadrotorState,
+    size,
+)
 from quadbat_drake.simulation import SimulationResult
 
 HOME_TOLERANCE = 0.05  # m, "reached home": within this and staying there
@@ -36,11 +40,12 @@ def closest_approach(times, states, target, start_time):
         return None
     s = np.linspace(0.0, 1.0, _FINE, endpoint=False)[:, None, None]
     h = np.diff(t)[None, :, None]
-    p0, p1 = x[:-1, :3][None], x[1:, :3][None]
-    v0, v1 = x[:-1, 3:][None] * h, x[1:, 3:][None] * h
+    p, v = x[:, BALL_POSITION], x[:, BALL_VELOCITY]
+    p0, p1 = p[:-1][None], p[1:][None]
+    v0, v1 = v[:-1][None] * h, v[1:][None] * h
     path = ((2 * s**3 - 3 * s**2 + 1) * p0 + (s**3 - 2 * s**2 + s) * v0
             + (-2 * s**3 + 3 * s**2) * p1 + (s**3 - s**2) * v1)
-    path = np.concatenate([path.reshape(-1, 3), x[-1:, :3]])
+    path = np.concatenate([path.reshape(-1, 3), p[-1:]])
     return path[np.argmin(np.linalg.norm(path - target, axis=1))]
 
 
@@ -50,8 +55,8 @@ def compute_metrics(result: SimulationResult) -> dict:
     logs = result.logs
     times = logs["time"]
     planner = result.planner
-    impact = result.impact
-    hit = bool(impact[IMPACT_COUNT] >= 1)
+    impact = Impact(result.impact)
+    hit = bool(impact.count >= 1)
     metrics = {"hit": hit}
     if planner.failure is not None:
         metrics["failure"] = planner.failure
@@ -67,7 +72,7 @@ def compute_metrics(result: SimulationResult) -> dict:
     metrics["aim_cut_short"] = False
     metrics["batting_time"] = None
     if hit:
-        t_hit = float(impact[IMPACT_TIME])
+        t_hit = float(impact.time)
         closest = closest_approach(times, logs["ball_state"], target, t_hit)
         error = closest - target
         metrics["aiming_error"] = dict(
@@ -76,33 +81,35 @@ def compute_metrics(result: SimulationResult) -> dict:
         # A run that ends with the ball still closing on the target gives
         # only an upper bound (its duration is too short for the flight).
         last = logs["ball_state"][-1]
+        p, v = last[BALL_POSITION], last[BALL_VELOCITY]
         metrics["aim_cut_short"] = bool(
-            np.allclose(closest, last[:3])
-            and float(last[3:] @ (target - last[:3])) > 0)
+            np.allclose(closest, p) and float(v @ (target - p)) > 0)
         metrics["batting_time"] = t_hit
         metrics["racket_offset"] = float(np.linalg.norm(
             impact[IMPACT_POINT][:2]))
     if planner.terminal is not None:
         # At the impact; after a miss, at the planned batting time.
-        t_final = (float(impact[IMPACT_TIME]) if hit
+        t_final = (float(impact.time) if hit
                    else planner.terminal.time)
         metrics["final_state_error"] = _final_state_error(
             times, logs["quadrotor_state"], t_final, planner.terminal)
     metrics["planning_latency"] = planner.plan_time
     metrics["return_start_latency"] = (
         None if not hit or planner.return_time is None
-        else planner.return_time - float(impact[IMPACT_TIME]))
+        else planner.return_time - float(impact.time))
     metrics["return_time"] = _return_time(
         times, logs["quadrotor_state"], planner.return_time,
         scenario.quadrotor.home_position)
     q = logs["quadrotor_state"]
-    metrics["max_tilt"] = float(np.abs(q[:, 3:5]).max())
+    states = QuadrotorState(q.T)
+    metrics["max_tilt"] = float(np.abs([states.phi, states.theta]).max())
     metrics["longest_rotor_idle"] = longest_idle(times,
                                                  logs["rotor_thrusts"])
     metrics["plan"] = (None if planner.choice is None
                        else dataclasses.asdict(planner.choice))
     metrics["home_error"] = float(np.linalg.norm(
-        q[-1, :3] - np.asarray(scenario.quadrotor.home_position)))
+        q[-1, QUADROTOR_POSITION]
+        - np.asarray(scenario.quadrotor.home_position)))
     metrics["sim_time"] = float(times[-1])
     metrics["sim_wall_time"] = result.sim_wall_time
     metrics["scenario"] = scenario_to_dict(scenario)
@@ -125,17 +132,16 @@ def longest_idle(times, rotor_thrusts, floor: float = 1e-3) -> float:
 def _final_state_error(times, quadrotor_states, t_hit, terminal) -> dict:
     """Quadrotor state at the impact minus Eq. 32's terminal state,
     interpolated linearly between log samples."""
-    q = np.array([np.interp(t_hit, times, quadrotor_states[:, i])
-                  for i in range(12)])
-    v = terminal.racket_velocity
+    q = QuadrotorState([np.interp(t_hit, times, quadrotor_states[:, i])
+                        for i in range(size(QuadrotorState))])
+    p, v = terminal.position, terminal.racket_velocity
     return {
-        "x": float(q[0] - terminal.position[0]),
-        "y": float(q[1] - terminal.position[1]),
-        "z": float(q[2] - terminal.position[2]),
-        "vx": float(q[6] - v[0]), "vy": float(q[7] - v[1]),
-        "vz": float(q[8] - v[2]),
-        "theta": float(q[4] - terminal.theta),
-        "phi": float(q[3] - terminal.phi),
+        "x": float(q.x - p[0]), "y": float(q.y - p[1]),
+        "z": float(q.z - p[2]),
+        "vx": float(q.x_dot - v[0]), "vy": float(q.y_dot - v[1]),
+        "vz": float(q.z_dot - v[2]),
+        "theta": float(q.theta - terminal.theta),
+        "phi": float(q.phi - terminal.phi),
     }
 
 
@@ -144,8 +150,8 @@ def _return_time(times, quadrotor_states, start, home):
     HOME_TOLERANCE of home for the rest of the run; None if it never is."""
     if start is None:
         return None
-    distance = np.linalg.norm(quadrotor_states[:, :3] - np.asarray(home),
-                              axis=1)
+    distance = np.linalg.norm(
+        quadrotor_states[:, QUADROTOR_POSITION] - np.asarray(home), axis=1)
     away = np.nonzero((distance > HOME_TOLERANCE) | (times < start))[0]
     if len(away) == 0:
         return 0.0

@@ -8,33 +8,41 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from quadbat_drake.plants.ball_plant import IMPACT_COUNT, IMPACT_TIME  # noqa: E402
+from quadbat_drake.signals import (  # noqa: E402
+    BALL_POSITION,
+    BallState,
+    Impact,
+    QuadrotorState,
+    ReferenceState,
+)
 from quadbat_drake.simulation import SimulationResult  # noqa: E402
 
 
 def _impact_time(result: SimulationResult):
-    impact = result.impact
-    return float(impact[IMPACT_TIME]) if impact[IMPACT_COUNT] >= 1 else None
+    impact = Impact(result.impact)
+    return float(impact.time) if impact.count >= 1 else None
 
 
 def plot_paths_3d(result: SimulationResult, path: Path) -> None:
     """Fig. 8: quadrotor and ball paths, target and impact point."""
     logs = result.logs
-    q, b = logs["quadrotor_state"], logs["ball_state"]
+    q, b = QuadrotorState(logs["quadrotor_state"].T), BallState(
+        logs["ball_state"].T)
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
-    ax.plot(q[:, 0], q[:, 1], q[:, 2], label="quadrotor")
-    ax.plot(b[:, 0], b[:, 1], b[:, 2], label="ball")
+    ax.plot(q.x, q.y, q.z, label="quadrotor")
+    ax.plot(b.x, b.y, b.z, label="ball")
     target = result.scenario.batting.target
     ax.scatter(*target, marker="*", s=120, color="tab:red", label="target")
     t_hit = _impact_time(result)
     if t_hit is not None:
         i = (abs(logs["time"] - t_hit)).argmin()
-        ax.scatter(*b[i, :3], marker="o", s=60, color="k", label="impact")
+        ax.scatter(*logs["ball_state"][i, BALL_POSITION], marker="o", s=60,
+                   color="k", label="impact")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
-    ax.set_zlim(0.0, max(2.0, float(b[:, 2].max())))
+    ax.set_zlim(0.0, max(2.0, float(b.z.max())))
     ax.legend()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -43,12 +51,13 @@ def plot_paths_3d(result: SimulationResult, path: Path) -> None:
 def plot_position_history(result: SimulationResult, path: Path) -> None:
     """Fig. 9: quadrotor position and its reference against time."""
     logs = result.logs
-    t, q, ref = logs["time"], logs["quadrotor_state"], logs["reference"]
+    t = logs["time"]
+    q = QuadrotorState(logs["quadrotor_state"].T)
+    ref = ReferenceState(logs["reference"].T)
     fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 7))
-    for axis, (name, i_state, i_ref) in zip(
-            axes, [("x", 0, 0), ("y", 1, 2), ("z", 2, 4)]):
-        axis.plot(t, q[:, i_state], label="quadrotor")
-        axis.plot(t, ref[:, i_ref], "--", label="reference")
+    for axis, name in zip(axes, ["x", "y", "z"]):
+        axis.plot(t, getattr(q, name), label="quadrotor")
+        axis.plot(t, getattr(ref, name), "--", label="reference")
         axis.set_ylabel(f"{name} (m)")
         _mark_impact(axis, result)
     axes[0].legend()
@@ -62,21 +71,22 @@ def plot_speed_attitude(result: SimulationResult, path: Path) -> None:
     """Fig. 10: velocity and attitude; "+" marks the desired value at the
     impact (Eq. 32)."""
     logs = result.logs
-    t, q = logs["time"], logs["quadrotor_state"]
+    t, q = logs["time"], QuadrotorState(logs["quadrotor_state"].T)
     terminal = result.planner.terminal
     t_hit = _impact_time(result)
-    rows = [("vx (m/s)", 6), ("vy (m/s)", 7), ("vz (m/s)", 8),
-            ("phi (rad)", 3), ("theta (rad)", 4)]
+    rows = [("vx (m/s)", "x_dot"), ("vy (m/s)", "y_dot"),
+            ("vz (m/s)", "z_dot"), ("phi (rad)", "phi"),
+            ("theta (rad)", "theta")]
     fig, axes = plt.subplots(len(rows), 1, sharex=True, figsize=(7, 9))
-    for axis, (label, i) in zip(axes, rows):
-        axis.plot(t, q[:, i])
+    for axis, (label, name) in zip(axes, rows):
+        axis.plot(t, getattr(q, name))
         axis.set_ylabel(label)
         _mark_impact(axis, result)
         if terminal is not None and t_hit is not None:
-            desired = {6: terminal.racket_velocity[0],
-                       7: terminal.racket_velocity[1],
-                       8: terminal.racket_velocity[2],
-                       3: terminal.phi, 4: terminal.theta}[i]
+            desired = {"x_dot": terminal.racket_velocity[0],
+                       "y_dot": terminal.racket_velocity[1],
+                       "z_dot": terminal.racket_velocity[2],
+                       "phi": terminal.phi, "theta": terminal.theta}[name]
             axis.plot([terminal.time], [desired], "r+", markersize=14,
                       markeredgewidth=2)
     axes[-1].set_xlabel("time since the throw (s)")

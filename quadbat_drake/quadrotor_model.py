@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from quadbat_drake.scenario import GRAVITY, QuadrotorParams
+from quadbat_drake.signals import QUADROTOR_ATTITUDE, QUADROTOR_EULER_RATES
 
 # Rotor i sits on body axis: 1 at +X, 2 at -Y, 3 at -X, 4 at +Y (Eq. 1).
 # Rotors 1 and 3 (X axis) spin one way, 2 and 4 the other; Omega_R of Eq. 2
@@ -99,8 +100,8 @@ def body_rotation(phi, theta, psi=0.0) -> np.ndarray:
 
 def angular_velocity(quadrotor_state) -> np.ndarray:
     """Angular velocity (rad/s, inertial frame) from Euler angle rates."""
-    _, theta, psi = quadrotor_state[3:6]
-    phi_dot, theta_dot, psi_dot = quadrotor_state[9:12]
+    _, theta, psi = quadrotor_state[QUADROTOR_ATTITUDE]
+    phi_dot, theta_dot, psi_dot = quadrotor_state[QUADROTOR_EULER_RATES]
     return np.array([
         np.cos(psi) * np.cos(theta) * phi_dot - np.sin(psi) * theta_dot,
         np.sin(psi) * np.cos(theta) * phi_dot + np.cos(psi) * theta_dot,

@@ -15,6 +15,12 @@ from pydrake.math import RigidTransform, RollPitchYaw
 
 from quadbat_drake.outputs import write_atomically
 from quadbat_drake.scenario import Scenario
+from quadbat_drake.signals import (
+    BALL_POSITION,
+    QUADROTOR_ATTITUDE,
+    QUADROTOR_POSE,
+    QUADROTOR_POSITION,
+)
 
 FRAMES_PER_SECOND = 30
 
@@ -43,14 +49,15 @@ def replay_html(logs: dict, scenario: Scenario) -> str:
     meshcat = Meshcat()
     _add_scene(meshcat, scenario)
     times = logs["time"]
-    quadrotor, ball = logs["quadrotor_state"], logs["ball_state"]
+    poses = logs["quadrotor_state"][:, QUADROTOR_POSE]
+    positions = logs["ball_state"][:, BALL_POSITION]
     animation = MeshcatAnimation(FRAMES_PER_SECOND)
     frames = np.arange(0.0, times[-1], 1.0 / FRAMES_PER_SECOND)
     for frame, t in enumerate(frames):
-        q = [np.interp(t, times, quadrotor[:, i]) for i in range(6)]
-        p = [np.interp(t, times, ball[:, i]) for i in range(3)]
+        q = np.array([np.interp(t, times, x) for x in poses.T])
+        p = [np.interp(t, times, x) for x in positions.T]
         animation.SetTransform(frame, "quadrotor", RigidTransform(
-            RollPitchYaw(q[3], q[4], q[5]), q[:3]))
+            RollPitchYaw(q[QUADROTOR_ATTITUDE]), q[QUADROTOR_POSITION]))
         animation.SetTransform(frame, "ball", RigidTransform(p))
     meshcat.SetAnimation(animation)
     return meshcat.StaticHtml()

@@ -10,10 +10,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput
 
-from quadbat_drake.control.attitude_stabilizer import (
-    COMMAND_SIZE,
-    PdAttitudeStabilizer,
-)
+from quadbat_drake.control.attitude_stabilizer import PdAttitudeStabilizer
 from quadbat_drake.control.finite_horizon_lqr import FiniteHorizonLqr
 from quadbat_drake.control.smith_predictor import SmithPredictor
 from quadbat_drake.estimators.ball_tracker import BallTracker
@@ -22,14 +19,17 @@ from quadbat_drake.estimators.quadrotor_state_estimator import (
     QuadrotorStateEstimator,
 )
 from quadbat_drake.planning.batting_planner import BattingPlanner, PlannerState
-from quadbat_drake.plants.ball_plant import IMPACT_COUNT, BallPlant
+from quadbat_drake.plants.ball_plant import BallPlant
 from quadbat_drake.plants.quadrotor_plant import QuadrotorPlant
 from quadbat_drake.quadrotor_model import hover_thrust
 from quadbat_drake.scenario import Scenario
-from quadbat_drake.sensors.mocap_sensor import (
-    POSE_SIZE,
-    MocapSensor,
-    PointFrame,
+from quadbat_drake.sensors.mocap_sensor import MocapSensor, PointFrame
+from quadbat_drake.signals import (
+    Command,
+    Impact,
+    QuadrotorPose,
+    size,
+    zeros,
 )
 
 # Logged output ports: log name -> (system name, port name, log rate:
@@ -130,7 +130,7 @@ def _add_motion_capture(builder, scenario, quadrotor, ball):
     if frames > 0:
         pose_delay = builder.AddNamedSystem(
             "mocap_latency_pose",
-            DiscreteTimeDelay(period, frames - 1, POSE_SIZE))
+            DiscreteTimeDelay(period, frames - 1, size(QuadrotorPose)))
         builder.Connect(pose, pose_delay.get_input_port())
         pose = pose_delay.get_output_port()
     if frames > 1:
@@ -213,7 +213,7 @@ def _add_radio_link(builder, scenario, command):
         return command
     link = builder.AddNamedSystem("radio_link", DiscreteTimeDelay(
         1.0 / scenario.controller.stabilizer_rate,
-        link_delay_steps(scenario), COMMAND_SIZE))
+        link_delay_steps(scenario), size(Command)))
     builder.Connect(command, link.get_input_port())
     return link.get_output_port()
 
@@ -273,10 +273,10 @@ def set_initial_conditions(diagram: Diagram, context,
                        scenario.seed)
     if diagram.HasSubsystemNamed("radio_link"):
         link = diagram.GetSubsystemByName("radio_link")
-        hover = np.zeros(COMMAND_SIZE)
-        hover[0] = hover_thrust(scenario.quadrotor)
+        hover = zeros(Command)
+        hover.U1 = hover_thrust(scenario.quadrotor)
         link.GetMyMutableContextFromRoot(context).SetDiscreteState(
-            np.tile(hover, link_delay_steps(scenario) + 1))
+            np.tile(hover[:], link_delay_steps(scenario) + 1))
 
 
 @dataclass
@@ -381,9 +381,9 @@ def first_impact(impact_log: np.ndarray, last: np.ndarray) -> np.ndarray:
     holds the last one, and the batted ball can fall back onto the racket
     (the target is above home); the first logged sample that shows an
     impact still holds the first."""
-    if last[IMPACT_COUNT] <= 1:
+    if Impact(last).count <= 1:
         return last
-    return impact_log[np.argmax(impact_log[:, IMPACT_COUNT] >= 1)]
+    return impact_log[np.argmax(Impact(impact_log.T).count >= 1)]
 
 
 def simulate(*, scenario: Scenario) -> SimulationResult:

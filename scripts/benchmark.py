@@ -23,15 +23,12 @@ from quadbat_drake.campaign import fly_case, open_client, run_campaign
 from quadbat_drake.envelope import sample_case
 from quadbat_drake.estimators.ball_tracker import BallTracker
 from quadbat_drake.outputs import replace_readme_block
-from quadbat_drake.planning.ball_flight import (
-    predict_plane_crossing,
-    propagate,
-)
 from quadbat_drake.planning.batting_planner import (
     PlanningFailure,
     plan_batting,
 )
 from quadbat_drake.planning.reference import hover_reference
+from quadbat_drake.plants.ball_model import predict_plane_crossing, propagate
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
 from quadbat_drake.sensors.mocap_sensor import MocapSensor
 from quadbat_drake.simulation import BattingSimulation

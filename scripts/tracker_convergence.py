@@ -14,15 +14,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from quadbat_drake.estimators.ball_tracker import (  # noqa: E402
-    PREDICTION_POSITION,
-    PREDICTION_TIME,
-    PREDICTION_VALID,
-)
 from quadbat_drake.outputs import replace_readme_block  # noqa: E402
-from quadbat_drake.planning.ball_flight import predict_plane_crossing  # noqa: E402
-from quadbat_drake.plants.ball_plant import IMPACT_COUNT, IMPACT_TIME  # noqa: E402
+from quadbat_drake.plants.ball_model import predict_plane_crossing  # noqa: E402
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario  # noqa: E402
+from quadbat_drake.signals import (  # noqa: E402
+    PREDICTION_POSITION,
+    Impact,
+    Prediction,
+)
 from quadbat_drake.simulation import simulate  # noqa: E402
 
 CONVERGED_AFTER = 0.4  # s after the throw (the paper: "after about 0.4 s")
@@ -47,22 +46,23 @@ def main() -> int:
                                    scenario.batting.height, scenario.ball)
     times = result.logs["prediction_time"]
     prediction = result.logs["prediction"]
-    impact = result.impact  # the bat
-    impact_time = impact[IMPACT_TIME] if impact[IMPACT_COUNT] >= 1 else np.inf
-    valid = (prediction[:, PREDICTION_VALID] == 1.0) & (times < impact_time)
+    impact = Impact(result.impact)  # the bat
+    impact_time = impact.time if impact.count >= 1 else np.inf
+    valid = (Prediction(prediction.T).valid == 1.0) & (times < impact_time)
     t, p = times[valid], prediction[valid]
     converged = t >= CONVERGED_AFTER
     position = p[:, PREDICTION_POSITION]
+    batting_time = Prediction(p.T).time
     spread = position[converged, :2].std(axis=0)
     bias = position[converged, :2].mean(axis=0) - truth.position[:2]
-    time_spread = p[converged, PREDICTION_TIME].std()
+    time_spread = batting_time[converged].std()
 
     args.output_dir.mkdir(parents=True, exist_ok=True)
     fig, axes = plt.subplots(3, 1, sharex=True, figsize=(6, 7))
     for axis, (label, values, true) in zip(axes, [
             ("x at the bat (m)", position[:, 0], truth.position[0]),
             ("y at the bat (m)", position[:, 1], truth.position[1]),
-            ("batting time (s)", p[:, PREDICTION_TIME], truth.time)]):
+            ("batting time (s)", batting_time, truth.time)]):
         axis.plot(t, values, ".-", label="predicted")
         axis.axhline(true, color="k", linestyle=":", label="true")
         axis.set_ylabel(label)

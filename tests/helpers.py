@@ -6,12 +6,15 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+from scipy.integrate import solve_ivp
 
 from quadbat_drake.control.attitude_stabilizer import PdAttitudeStabilizer
 from quadbat_drake.plants.quadrotor_plant import QuadrotorPlant
 from quadbat_drake.scenario import GRAVITY, BallParams
 
 GRAVITY_VECTOR = np.array([0.0, 0.0, -GRAVITY])
+# solve_ivp settings of the reference ball flights.
+REFERENCE = dict(method="DOP853", rtol=1e-12, atol=1e-13)
 
 
 def eq31(ball: BallParams):
@@ -29,6 +32,27 @@ def eq31(ball: BallParams):
             drag = -k * np.linalg.norm(v) * v
         return np.concatenate([v, drag + GRAVITY_VECTOR])
     return rhs
+
+
+def reference_flight(ball, position, velocity, duration):
+    """Position (m) and velocity (m/s) after `duration` s of eq31 flight."""
+    x0 = np.concatenate([position, velocity])
+    x = solve_ivp(eq31(ball), (0.0, duration), x0, **REFERENCE).y[:, -1]
+    return x[:3], x[3:]
+
+
+def reference_event(ball, position, velocity, event, horizon=5.0):
+    """First zero of event(x) with event decreasing on the eq31 flight:
+    (t, state), or None."""
+    def fn(_, x):
+        return event(x)
+    fn.direction = -1
+    fn.terminal = True
+    x0 = np.concatenate([position, velocity])
+    sol = solve_ivp(eq31(ball), (0.0, horizon), x0, events=fn, **REFERENCE)
+    if sol.t_events[0].size == 0:
+        return None
+    return sol.t_events[0][0], sol.y_events[0][0]
 
 
 def get_path(scenario, path: str):
@@ -50,7 +74,7 @@ def set_path(scenario, path: str, value) -> None:
 
 def fly_stabilized(quadrotor, controller, command, duration):
     """PdAttitudeStabilizer on the QuadrotorPlant from hover, holding the
-    constant `command` (the stabiliser's layout) for `duration` s (2 ms
+    constant `command` (the Command layout) for `duration` s (2 ms
     steps at most); returns (times, 12-state log every 2 ms)."""
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("quadrotor", QuadrotorPlant(quadrotor))

@@ -21,12 +21,16 @@ from pydrake.systems.primitives import (
 )
 from pydrake.trajectories import PiecewisePolynomial
 
-from quadbat_drake.control.attitude_stabilizer import (
-    COMMAND_SIZE,
-    PdAttitudeStabilizer,
-)
+from quadbat_drake.control.attitude_stabilizer import PdAttitudeStabilizer
 from quadbat_drake.plants.quadrotor_plant import QuadrotorPlant
 from quadbat_drake.scenario import GRAVITY, Scenario
+from quadbat_drake.signals import (
+    QUADROTOR_ATTITUDE,
+    QUADROTOR_EULER_RATES,
+    Command,
+    QuadrotorState,
+    size,
+)
 
 SCENARIO = Scenario()
 QUAD = SCENARIO.quadrotor
@@ -56,8 +60,8 @@ def _pd_by_hand(command, state, controller=GAINS):
     kp, kd = controller.attitude_kp, controller.attitude_kd
     U1, phi_d, theta_d, phi_dot_d, theta_dot_d, phi_ddot_d, theta_ddot_d = \
         command
-    phi, theta, psi = state[3:6]
-    phi_dot, theta_dot, psi_dot = state[9:12]
+    phi, theta, psi = state[QUADROTOR_ATTITUDE]
+    phi_dot, theta_dot, psi_dot = state[QUADROTOR_EULER_RATES]
     return np.array([
         U1,
         Ixx * (kd * (kp * (phi_d - phi) + phi_dot_d - phi_dot)
@@ -75,8 +79,8 @@ def test_structure_and_hover_default():
     starts at hover thrust with zero torques."""
     stabilizer = _stabilizer()
     assert stabilizer.num_input_ports() == 2
-    assert COMMAND_SIZE == 7
-    assert stabilizer.GetInputPort("command").size() == COMMAND_SIZE
+    assert size(Command) == 7
+    assert stabilizer.GetInputPort("command").size() == size(Command)
     assert stabilizer.GetInputPort("quadrotor_state").size() == 12
     assert stabilizer.num_output_ports() == 1
     assert stabilizer.GetOutputPort("control").size() == 4
@@ -212,7 +216,8 @@ def test_roll_step_settles_on_plant_with_motor_lag():
     1 s; pitch peaks at about 0.2 mrad (bound 1 mrad)."""
     assert QUAD.motor_time_constant_up > 0
     times, states = _roll_step_log()
-    phi, theta, psi = states[:, 3], states[:, 4], states[:, 5]
+    state = QuadrotorState(states.T)
+    phi, theta, psi = state.phi, state.theta, state.psi
     overshoot = (phi.max() - 0.1) / 0.1
     late = times >= 0.5
     print(f"\nroll step 0.1 rad: overshoot {100 * overshoot:.1f} %, "
@@ -270,7 +275,8 @@ def _sweep_errors(feedforward, duration=1.5, settle=0.5):
     simulator.AdvanceTo(duration)
     states = state_log.FindLog(simulator.get_context())
     reference = reference_log.FindLog(simulator.get_context()).data().T
-    error = reference - states.data().T[:, 3:5]
+    state = QuadrotorState(states.data())
+    error = reference - np.column_stack([state.phi, state.theta])
     late = states.sample_times() >= settle
     return np.abs(error[late]).max(axis=0)
 

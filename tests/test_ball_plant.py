@@ -18,22 +18,26 @@ from pydrake.trajectories import PiecewisePolynomial
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from quadbat_drake.plants.ball_plant import (
-    IMPACT_COUNT,
-    IMPACT_POINT,
-    IMPACT_RESTITUTION,
-    IMPACT_SIZE,
-    IMPACT_TIME,
-    IMPACT_VELOCITY_AFTER,
-    IMPACT_VELOCITY_BEFORE,
-    BallPlant,
-)
+from quadbat_drake.plants.ball_plant import BallPlant
 from quadbat_drake.plants.racket import Racket, body_rotation
 from quadbat_drake.scenario import (
     GRAVITY,
     BallParams,
     RacketParams,
     load_scenario,
+)
+from quadbat_drake.signals import (
+    BALL_POSITION,
+    BALL_VELOCITY,
+    IMPACT_POINT,
+    IMPACT_VELOCITY_AFTER,
+    IMPACT_VELOCITY_BEFORE,
+    QUADROTOR_ATTITUDE,
+    QUADROTOR_POSE,
+    QUADROTOR_POSITION,
+    QUADROTOR_RATES,
+    Impact,
+    size,
 )
 
 ACCURACY = 1e-8  # Simulator accuracy for the physics checks
@@ -109,7 +113,8 @@ def _run(rig, position, velocity, t_final, accuracy=ACCURACY):
     rig.plant.set_initial_state(rig.context, position, velocity)
     _simulate(rig.system, rig.root, t_final, accuracy)
     state = rig.plant.state_port.Eval(rig.context)
-    return state[:3], state[3:], rig.plant.impact_port.Eval(rig.context)
+    return (state[BALL_POSITION], state[BALL_VELOCITY],
+            Impact(rig.plant.impact_port.Eval(rig.context)))
 
 
 def _parabola(position, velocity, t):
@@ -140,7 +145,7 @@ def test_ports_and_state_layout():
     assert plant.GetInputPort("quadrotor_state").size() == 12
     assert plant.num_output_ports() == 2
     assert plant.GetOutputPort("state").size() == 6
-    assert plant.GetOutputPort("impact").size() == IMPACT_SIZE
+    assert plant.GetOutputPort("impact").size() == size(Impact)
     context = plant.CreateDefaultContext()
     assert context.num_continuous_states() == 6
     assert context.get_continuous_state().num_q() == 3
@@ -162,7 +167,7 @@ def test_default_state_is_the_scenario_throw():
             plant.state_port.Eval(context),
             [*params.initial_position, *params.initial_velocity])
         np.testing.assert_array_equal(plant.impact_port.Eval(context),
-                                      np.zeros(IMPACT_SIZE))
+                                      np.zeros(size(Impact)))
 
 
 # Free flight and drag --------------------------------------------------
@@ -179,7 +184,7 @@ def test_free_flight_without_drag_is_the_parabola():
                              1.2)
     np.testing.assert_allclose(p, p_ref, rtol=0, atol=1e-9)
     np.testing.assert_allclose(v, v_ref, rtol=0, atol=1e-9)
-    assert impact[IMPACT_COUNT] == 0
+    assert impact.count == 0
 
 
 def _acceleration(ball, velocity):
@@ -187,8 +192,8 @@ def _acceleration(ball, velocity):
     rig = _still(ball, RacketParams(), _far_away())
     rig.plant.set_initial_state(rig.context, [0.0, 0.0, 1.0], velocity)
     derivatives = rig.plant.EvalTimeDerivatives(rig.context).CopyToVector()
-    np.testing.assert_array_equal(derivatives[:3], velocity)
-    return derivatives[3:]
+    np.testing.assert_array_equal(derivatives[BALL_POSITION], velocity)
+    return derivatives[BALL_VELOCITY]
 
 
 def _k(ball):
@@ -239,17 +244,17 @@ def test_flight_with_drag_matches_independent_integration(drag_law):
     times = [0.3, 0.6, 0.9, 1.2]
     reference = solve_ivp(eq31(ball), (0.0, times[-1]), x0, method="DOP853",
                           rtol=1e-10, atol=1e-12, t_eval=times).y.T
-    rig.plant.set_initial_state(rig.context, x0[:3], x0[3:])
+    rig.plant.set_initial_state(rig.context, x0[BALL_POSITION],
+                                x0[BALL_VELOCITY])
     simulator = Simulator(rig.system, rig.root)
     simulator.get_mutable_integrator().set_target_accuracy(ACCURACY)
     rig.root.SetAccuracy(ACCURACY)
     for t, x_ref in zip(times, reference):
         simulator.AdvanceTo(t)
         x = rig.plant.state_port.Eval(rig.context)
-        np.testing.assert_allclose(x[:3], x_ref[:3], rtol=0, atol=1e-5)
-        np.testing.assert_allclose(x[3:], x_ref[3:], rtol=0, atol=1e-5)
-    p_free, _ = _parabola(x0[:3], x0[3:], times[-1])
-    assert np.linalg.norm(p_free - reference[-1][:3]) > 0.03
+        np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-5)
+    p_free, _ = _parabola(x0[BALL_POSITION], x0[BALL_VELOCITY], times[-1])
+    assert np.linalg.norm(p_free - reference[-1][BALL_POSITION]) > 0.03
 
 
 # Impacts ----------------------------------------------------------------
@@ -263,8 +268,8 @@ def test_centred_impact_on_still_level_racket():
     t_after = 0.05
     start, t_hit, p, v, impact = _drop(rig, t_after=t_after)
     v_before = np.array([0.0, 0.0, -GRAVITY * t_hit])
-    assert impact[IMPACT_COUNT] == 1
-    assert impact[IMPACT_RESTITUTION] == 0.7
+    assert impact.count == 1
+    assert impact.restitution == 0.7
     np.testing.assert_allclose(impact[IMPACT_POINT], [0.0, 0.0, 0.0],
                                rtol=0, atol=1e-6)
     np.testing.assert_allclose(impact[IMPACT_VELOCITY_BEFORE], v_before,
@@ -286,8 +291,8 @@ def test_repeated_bounces_are_counted_and_timed():
     t_hit = np.sqrt(2.0 * DROP / GRAVITY)
     t_second = t_hit + 2.0 * 0.7 * t_hit
     *_, impact = _drop(rig, t_after=t_second - t_hit + 0.01)
-    assert impact[IMPACT_COUNT] == 2
-    assert impact[IMPACT_TIME] == pytest.approx(t_second, abs=1e-6)
+    assert impact.count == 2
+    assert impact.time == pytest.approx(t_second, abs=1e-6)
     np.testing.assert_allclose(impact[IMPACT_VELOCITY_BEFORE],
                                [0.0, 0.0, -0.7 * GRAVITY * t_hit],
                                rtol=0, atol=1e-6)
@@ -305,8 +310,8 @@ def test_impact_time_accuracy():
     accuracy = load_scenario().simulation.simulator.accuracy
     rig = _still(_no_drag(), RacketParams(), _quadrotor_state())
     _, t_hit, _, _, impact = _drop(rig, accuracy=accuracy)
-    assert impact[IMPACT_COUNT] == 1
-    error = impact[IMPACT_TIME] - t_hit
+    assert impact.count == 1
+    error = impact.time - t_hit
     assert abs(error) < min(1e-4, 0.1 * accuracy), \
         f"impact time error {error:.3g} s"
 
@@ -323,8 +328,8 @@ def test_impact_on_racket_moving_up():
     _, _, _, _, impact = _drop(rig)
     t_hit = (-V + np.sqrt(V**2 + 2.0 * GRAVITY * DROP)) / GRAVITY
     v_before = -GRAVITY * t_hit
-    assert impact[IMPACT_COUNT] == 1
-    assert impact[IMPACT_TIME] == pytest.approx(t_hit, abs=1e-6)
+    assert impact.count == 1
+    assert impact.time == pytest.approx(t_hit, abs=1e-6)
     np.testing.assert_allclose(impact[IMPACT_POINT], [0.0, 0.0, 0.0],
                                rtol=0, atol=1e-6)
     np.testing.assert_allclose(impact[IMPACT_VELOCITY_BEFORE],
@@ -332,8 +337,8 @@ def test_impact_on_racket_moving_up():
     np.testing.assert_allclose(
         impact[IMPACT_VELOCITY_AFTER],
         [0.0, 0.0, -e * v_before + (1.0 + e) * V], rtol=0, atol=1e-6)
-    assert impact[IMPACT_VELOCITY_AFTER][2] - V == pytest.approx(
-        -e * (impact[IMPACT_VELOCITY_BEFORE][2] - V), abs=1e-12)
+    assert impact.vz_after - V == pytest.approx(
+        -e * (impact.vz_before - V), abs=1e-12)
 
 
 def test_impact_on_tilted_racket():
@@ -354,9 +359,9 @@ def test_impact_on_tilted_racket():
     _, _, impact = _run(rig, start, [0.0, 0.0, 0.0], t_hit + 0.01)
     v_before = np.array([0.0, 0.0, -GRAVITY * t_hit])
     v_after = v_before - 1.7 * (v_before @ n) * n
-    assert impact[IMPACT_COUNT] == 1
-    assert impact[IMPACT_TIME] == pytest.approx(t_hit, abs=1e-6)
-    assert impact[IMPACT_RESTITUTION] == pytest.approx(0.7, abs=1e-9)
+    assert impact.count == 1
+    assert impact.time == pytest.approx(t_hit, abs=1e-6)
+    assert impact.restitution == pytest.approx(0.7, abs=1e-9)
     np.testing.assert_allclose(impact[IMPACT_POINT], [0.0, 0.0, 0.0],
                                rtol=0, atol=1e-6)
     np.testing.assert_allclose(impact[IMPACT_VELOCITY_AFTER], v_after,
@@ -408,9 +413,9 @@ def test_impact_on_rolling_racket_includes_rotation():
     body_y = np.array([0.0, n[2], -n[1]])  # Rx(phi) y
     contact_in_racket = [0.0, (lever - racket.offset * n) @ body_y, 0.0]
 
-    assert impact[IMPACT_COUNT] == 1
-    assert impact[IMPACT_TIME] == pytest.approx(t_hit, abs=1e-6)
-    assert impact[IMPACT_RESTITUTION] == pytest.approx(e, abs=1e-6)
+    assert impact.count == 1
+    assert impact.time == pytest.approx(t_hit, abs=1e-6)
+    assert impact.restitution == pytest.approx(e, abs=1e-6)
     np.testing.assert_allclose(impact[IMPACT_VELOCITY_BEFORE], v,
                                rtol=0, atol=1e-5)
     np.testing.assert_allclose(impact[IMPACT_VELOCITY_AFTER], v_after,
@@ -432,8 +437,9 @@ def test_racket_point_velocity_is_the_derivative_of_the_point():
     racket = Racket(RacketParams())
 
     def point(t):
-        q_t = q[:6] + t * q[6:]
-        return q_t[:3] + body_rotation(*q_t[3:]) @ body_point
+        q_t = q[QUADROTOR_POSE] + t * q[QUADROTOR_RATES]
+        return q_t[QUADROTOR_POSITION] \
+            + body_rotation(*q_t[QUADROTOR_ATTITUDE]) @ body_point
 
     h = 1e-5
     expected = (point(h) - point(-h)) / (2.0 * h)
@@ -465,8 +471,8 @@ def test_off_centre_impacts_use_the_local_restitution(radial):
     rig = _still(_no_drag(), RacketParams(), _quadrotor_state())
     *_, impact = _drop(rig, radial=radial)
     cor = 0.7 - 0.2 * (radial / RacketParams().radius) ** 2
-    assert impact[IMPACT_COUNT] == 1
-    assert impact[IMPACT_RESTITUTION] == pytest.approx(cor, abs=1e-12)
+    assert impact.count == 1
+    assert impact.restitution == pytest.approx(cor, abs=1e-12)
     np.testing.assert_allclose(impact[IMPACT_POINT], [radial, 0.0, 0.0],
                                rtol=0, atol=1e-6)
     np.testing.assert_allclose(impact[IMPACT_VELOCITY_AFTER],
@@ -483,7 +489,7 @@ def test_ball_just_outside_the_rim_passes():
     start, t_hit, p, v, impact = _drop(rig, radial=RacketParams().radius
                                        + 0.003, t_after=0.1)
     p_ref, v_ref = _parabola(start, [0.0, 0.0, 0.0], t_hit + 0.1)
-    assert impact[IMPACT_COUNT] == 0
+    assert impact.count == 0
     np.testing.assert_allclose(p, p_ref, rtol=0, atol=1e-9)
     np.testing.assert_allclose(v, v_ref, rtol=0, atol=1e-9)
     assert p[2] < HOVER[2] + RacketParams().offset - 0.05
@@ -500,7 +506,7 @@ def test_ball_from_below_passes_up_through_the_racket():
     velocity = [0.0, 0.0, 2.0]
     p, v, impact = _run(rig, start, velocity, 0.15)
     p_ref, v_ref = _parabola(start, velocity, 0.15)
-    assert impact[IMPACT_COUNT] == 0
+    assert impact.count == 0
     assert p[2] > HOVER[2] + racket.offset + 0.1
     np.testing.assert_allclose(p, p_ref, rtol=0, atol=1e-9)
     np.testing.assert_allclose(v, v_ref, rtol=0, atol=1e-9)
@@ -534,7 +540,7 @@ def test_rim_crossing_below_the_face_is_not_an_impact(height, vz):
     free-flight state (1e-9: round-off)."""
     start, velocity, p, v, impact = _slide_over_rim(height, vz)
     p_ref, v_ref = _parabola(start, velocity, SLIDE_TIME)
-    assert impact[IMPACT_COUNT] == 0
+    assert impact.count == 0
     np.testing.assert_allclose(p, p_ref, rtol=0, atol=1e-9)
     np.testing.assert_allclose(v, v_ref, rtol=0, atol=1e-9)
 
@@ -546,12 +552,12 @@ def test_ball_clipping_the_rim_while_descending_is_batted():
     rim and the no-impact cases above rest on the impact guard."""
     racket = RacketParams()
     *_, impact = _slide_over_rim(0.005, -0.2)
-    assert impact[IMPACT_COUNT] == 1
-    assert impact[IMPACT_TIME] == pytest.approx(0.01, abs=1e-6)
-    assert impact[IMPACT_POINT][0] == pytest.approx(racket.radius, abs=1e-6)
-    assert impact[IMPACT_RESTITUTION] == pytest.approx(
+    assert impact.count == 1
+    assert impact.time == pytest.approx(0.01, abs=1e-6)
+    assert impact.point_x == pytest.approx(racket.radius, abs=1e-6)
+    assert impact.restitution == pytest.approx(
         racket.rim_restitution, abs=1e-6)
-    assert impact[IMPACT_VELOCITY_AFTER][2] > 0
+    assert impact.vz_after > 0
 
 
 def _oblique_pass(vx, crossing_radial, t_cross=0.5011, max_step=None):
@@ -572,7 +578,7 @@ def _oblique_pass(vx, crossing_radial, t_cross=0.5011, max_step=None):
         simulator.get_mutable_integrator().set_maximum_step_size(max_step)
     rig.root.SetAccuracy(ACCURACY)
     simulator.AdvanceTo(t_cross + 0.05)
-    return rig.plant.impact_port.Eval(rig.context)
+    return Impact(rig.plant.impact_port.Eval(rig.context))
 
 
 def test_fast_oblique_ball_is_batted_whatever_the_step_size():
@@ -582,9 +588,9 @@ def test_fast_oblique_ball_is_batted_whatever_the_step_size():
     max(gap, rho - R) alone then missed the hit). It must be batted: one
     impact at the crossing time (1e-6 s), COR 0.7, v_z reversed x 0.7."""
     impact = _oblique_pass(2.0, 0.0)
-    assert impact[IMPACT_COUNT] == 1
-    assert impact[IMPACT_TIME] == pytest.approx(0.5011, abs=1e-6)
-    assert impact[IMPACT_RESTITUTION] == pytest.approx(0.7, abs=1e-6)
+    assert impact.count == 1
+    assert impact.time == pytest.approx(0.5011, abs=1e-6)
+    assert impact.restitution == pytest.approx(0.7, abs=1e-6)
     np.testing.assert_allclose(impact[IMPACT_VELOCITY_AFTER],
                                [2.0, 0.0, 0.7 * 3.0], rtol=0, atol=1e-5)
 
@@ -597,7 +603,7 @@ def test_rim_graze_is_batted_with_the_scenario_step():
     racket = RacketParams()
     step = load_scenario().simulation.simulator.max_step_size
     impact = _oblique_pass(4.0, racket.radius - 0.0002, max_step=step)
-    assert impact[IMPACT_COUNT] == 1
-    assert impact[IMPACT_TIME] == pytest.approx(0.5011, abs=1e-6)
-    assert impact[IMPACT_RESTITUTION] == pytest.approx(
+    assert impact.count == 1
+    assert impact.time == pytest.approx(0.5011, abs=1e-6)
+    assert impact.restitution == pytest.approx(
         Racket(racket).restitution(racket.radius - 0.0002), abs=1e-6)

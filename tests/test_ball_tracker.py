@@ -1,7 +1,7 @@
 """BallTracker (Algorithm 1 with an EKF on Eq. 31) on synthetic mocap
 frames, PerfectBallTracker, and the uncertainty of crossing_prediction.
 
-Throws are integrated with planning/ball_flight.propagate (drag), sampled
+Throws are integrated with plants/ball_model.propagate (drag), sampled
 at the mocap rate, with seeded Gaussian noise of mocap.position_noise.
 The frames are fed to BallTracker.process_frame directly (fast); one test
 runs the same frames through a Drake Simulator."""
@@ -15,29 +15,26 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from quadbat_drake.estimators.ball_tracker import (
-    ESTIMATE_SIZE,
-    ESTIMATE_STATE,
-    ESTIMATE_STD,
-    ESTIMATE_VALID,
-    PREDICTION_POSITION,
-    PREDICTION_POSITION_STD,
-    PREDICTION_SIZE,
-    PREDICTION_TIME,
-    PREDICTION_TIME_STD,
-    PREDICTION_VALID,
-    PREDICTION_VELOCITY,
     BallTracker,
     TrackerState,
     crossing_prediction,
 )
 from quadbat_drake.estimators.perfect_ball_tracker import PerfectBallTracker
-from quadbat_drake.planning.ball_flight import (
-    predict_plane_crossing,
-    propagate,
-    velocity_to_reach,
-)
+from quadbat_drake.planning.ball_flight import velocity_to_reach
+from quadbat_drake.plants.ball_model import predict_plane_crossing, propagate
 from quadbat_drake.scenario import GRAVITY, Scenario
 from quadbat_drake.sensors.mocap_sensor import PointFrame
+from quadbat_drake.signals import (
+    BALL_POSITION,
+    BALL_VELOCITY,
+    ESTIMATE_STATE,
+    ESTIMATE_STD,
+    PREDICTION_POSITION,
+    PREDICTION_VELOCITY,
+    BallEstimate,
+    Prediction,
+    size,
+)
 
 SCENARIO = Scenario()
 BALL = SCENARIO.ball
@@ -70,7 +67,7 @@ def _flight(position=BALL.initial_position, velocity=BALL.initial_velocity,
 
 def _noisy(states, seed):
     rng = np.random.default_rng(seed)
-    return states[:, :3] + rng.normal(0.0, NOISE, (len(states), 3))
+    return states[:, BALL_POSITION] + rng.normal(0.0, NOISE, (len(states), 3))
 
 
 def _run(tracker, frames):
@@ -86,22 +83,22 @@ def _run(tracker, frames):
 
 def _true_crossing(state, t):
     """(absolute time, position) of the true state's plane crossing."""
-    crossing = predict_plane_crossing(state[:3], state[3:], HEIGHT, BALL)
+    crossing = predict_plane_crossing(state[BALL_POSITION],
+                                      state[BALL_VELOCITY], HEIGHT, BALL)
     return t + crossing.time, crossing.position
 
 
 def _errors(track, state, t):
     """(horizontal error, time error, position std, time std) of a
     trajectory's crossing prediction against the truth at time t."""
-    prediction = crossing_prediction(track.mean, track.covariance,
-                                     track.time, HEIGHT, BALL)
-    assert prediction[PREDICTION_VALID] == 1.0
+    prediction = Prediction(crossing_prediction(
+        track.mean, track.covariance, track.time, HEIGHT, BALL))
+    assert prediction.valid == 1.0
     time, position = _true_crossing(state, t)
     return (np.linalg.norm(prediction[PREDICTION_POSITION][:2]
                            - position[:2]),
-            prediction[PREDICTION_TIME] - time,
-            prediction[PREDICTION_POSITION_STD],
-            prediction[PREDICTION_TIME_STD])
+            prediction.time - time, prediction.position_std,
+            prediction.time_std)
 
 
 def _labels(history):
@@ -129,8 +126,9 @@ def test_structure():
     tracker = _tracker(SCENARIO)
     assert tracker.num_input_ports() == 1
     assert tracker.GetInputPort("points") is not None
-    assert tracker.GetOutputPort("ball_estimate").size() == ESTIMATE_SIZE
-    assert tracker.GetOutputPort("prediction").size() == PREDICTION_SIZE
+    assert tracker.GetOutputPort("ball_estimate").size() \
+        == size(BallEstimate)
+    assert tracker.GetOutputPort("prediction").size() == size(Prediction)
     context = tracker.CreateDefaultContext()
     assert context.num_abstract_states() == 1
     assert context.num_continuous_states() == 0
@@ -162,7 +160,7 @@ def test_converges_on_noisy_throws():
             std = np.sqrt(np.diag(track.covariance))
             np.testing.assert_array_less(np.abs(track.mean - truth[k]),
                                          4 * std)
-            velocity_std[seed, j] = std[3:].max()
+            velocity_std[seed, j] = std[BALL_VELOCITY].max()
     rms_position = np.sqrt(np.mean(table[:, :, 0]**2, axis=0))
     rms_time = np.sqrt(np.mean(table[:, :, 1]**2, axis=0))
     print("\nt (s)  RMS pos (mm)  pos std (mm)  RMS time (ms)  time std (ms)"
@@ -324,8 +322,9 @@ def test_keeps_two_thrown_balls_apart():
     owner = {}
     for k in range(1, FRAMES):
         for track in history[k].trajectories:
-            d_a = np.linalg.norm(track.mean[:3] - a[k, :3])
-            d_b = np.linalg.norm(track.mean[:3] - b[k, :3])
+            p = track.mean[BALL_POSITION]
+            d_a = np.linalg.norm(p - a[k, BALL_POSITION])
+            d_b = np.linalg.norm(p - b[k, BALL_POSITION])
             assert min(d_a, d_b) < 0.003  # on one ball, within the gate
             ball = "a" if d_a < d_b else "b"
             assert owner.setdefault(track.label, ball) == ball
@@ -388,7 +387,7 @@ def test_single_outlier_jump_is_ignored(jump):
             clean[k].trajectories[0].covariance, k * DT, HEIGHT, BALL)
         assert np.linalg.norm(with_jump[PREDICTION_POSITION]
                               - reference[PREDICTION_POSITION]) \
-            < 0.25 * reference[PREDICTION_POSITION_STD]
+            < 0.25 * Prediction(reference).position_std
 
 
 def test_small_outlier_jump_starts_a_short_lived_trajectory():
@@ -429,10 +428,10 @@ def test_annulus_rule(speed, starts):
         return
     track = history[1].trajectories[0]
     assert track.samples == 2 and track.label == 0
-    np.testing.assert_allclose(track.mean[:3], start + DT * velocity,
-                               atol=1e-12)
+    np.testing.assert_allclose(track.mean[BALL_POSITION],
+                               start + DT * velocity, atol=1e-12)
     np.testing.assert_allclose(
-        track.mean[3:], velocity + [0.0, 0.0, -0.5 * GRAVITY * DT],
+        track.mean[BALL_VELOCITY], velocity + [0.0, 0.0, -0.5 * GRAVITY * DT],
         atol=1e-9)
     # Two-point covariance: var(p) = s^2, cov(p, v) = s^2 / DT,
     # var(v) = 2 s^2 / DT^2 plus (g DT)^2 for the model's own error.
@@ -506,9 +505,9 @@ def test_outputs_through_a_drake_context():
     assert _same_tracks(tracker.tracker_state(context), history[8])
     assert tracker.tracker_state(context).trajectories[0].samples == 9
     np.testing.assert_array_equal(estimate_port.Eval(context),
-                                  np.zeros(ESTIMATE_SIZE))
+                                  np.zeros(size(BallEstimate)))
     np.testing.assert_array_equal(prediction_port.Eval(context),
-                                  np.zeros(PREDICTION_SIZE))
+                                  np.zeros(size(Prediction)))
 
     for t in (0.0475, 0.3, 0.3025):
         simulator.AdvanceTo(t)
@@ -518,8 +517,8 @@ def test_outputs_through_a_drake_context():
         state = tracker.tracker_state(context)
         assert state.time == pytest.approx(k * DT)
         assert _same_tracks(state, history[k])
-        estimate = estimate_port.Eval(context)
-        assert estimate[ESTIMATE_VALID] == 1.0
+        estimate = BallEstimate(estimate_port.Eval(context))
+        assert estimate.valid == 1.0
         track = state.trajectories[0]
         mean, cov = tracker._predict(track.mean, track.covariance,
                                      t - track.time)
@@ -527,7 +526,8 @@ def test_outputs_through_a_drake_context():
                                    rtol=0, atol=1e-12)
         np.testing.assert_allclose(estimate[ESTIMATE_STD],
                                    np.sqrt(np.diag(cov)), rtol=1e-12)
-        p, v = propagate(truth[k, :3], truth[k, 3:], t - k * DT, BALL)
+        p, v = propagate(truth[k, BALL_POSITION], truth[k, BALL_VELOCITY],
+                         t - k * DT, BALL)
         np.testing.assert_array_less(
             np.abs(estimate[ESTIMATE_STATE] - np.concatenate([p, v])),
             4 * estimate[ESTIMATE_STD])
@@ -549,32 +549,33 @@ def test_perfect_ball_tracker():
     state = _flight()[60]
     context.SetTime(0.3)
     tracker.GetInputPort("ball_state").FixValue(context, state)
-    estimate = tracker.GetOutputPort("ball_estimate").Eval(context)
-    prediction = tracker.GetOutputPort("prediction").Eval(context)
-    assert estimate[ESTIMATE_VALID] == 1.0
+    estimate = BallEstimate(
+        tracker.GetOutputPort("ball_estimate").Eval(context))
+    prediction = Prediction(tracker.GetOutputPort("prediction").Eval(context))
+    assert estimate.valid == 1.0
     np.testing.assert_array_equal(estimate[ESTIMATE_STATE], state)
     np.testing.assert_array_equal(estimate[ESTIMATE_STD], np.zeros(6))
     np.testing.assert_array_equal(
-        prediction, crossing_prediction(state, np.zeros((6, 6)), 0.3,
-                                        HEIGHT, BALL))
-    crossing = predict_plane_crossing(state[:3], state[3:], HEIGHT, BALL)
-    assert prediction[PREDICTION_VALID] == 1.0
-    assert prediction[PREDICTION_TIME] == pytest.approx(0.3 + crossing.time,
-                                                        abs=1e-12)
+        prediction[:], crossing_prediction(state, np.zeros((6, 6)), 0.3,
+                                           HEIGHT, BALL))
+    crossing = predict_plane_crossing(state[BALL_POSITION],
+                                      state[BALL_VELOCITY], HEIGHT, BALL)
+    assert prediction.valid == 1.0
+    assert prediction.time == pytest.approx(0.3 + crossing.time, abs=1e-12)
     np.testing.assert_allclose(prediction[PREDICTION_POSITION],
                                crossing.position, atol=1e-12)
     np.testing.assert_allclose(prediction[PREDICTION_VELOCITY],
                                crossing.velocity, atol=1e-12)
-    assert prediction[PREDICTION_POSITION_STD] == 0.0
-    assert prediction[PREDICTION_TIME_STD] == 0.0
+    assert prediction.position_std == 0.0
+    assert prediction.time_std == 0.0
 
     tracker.GetInputPort("ball_state").FixValue(
         context, [0.0, 0.0, HEIGHT - 0.1, 1.0, 0.0, -2.0])
-    assert tracker.GetOutputPort("ball_estimate").Eval(context)[
-        ESTIMATE_VALID] == 1.0
+    assert BallEstimate(tracker.GetOutputPort("ball_estimate").Eval(
+        context)).valid == 1.0
     np.testing.assert_array_equal(
         tracker.GetOutputPort("prediction").Eval(context),
-        np.zeros(PREDICTION_SIZE))
+        np.zeros(size(Prediction)))
 
 
 def _crossing_jacobian(mean, ball, step=1e-5):
@@ -586,7 +587,8 @@ def _crossing_jacobian(mean, ball, step=1e-5):
         e[i] = step
         ends = []
         for x in (mean + e, mean - e):
-            c = predict_plane_crossing(x[:3], x[3:], HEIGHT, ball)
+            c = predict_plane_crossing(x[BALL_POSITION], x[BALL_VELOCITY],
+                                       HEIGHT, ball)
             ends.append(np.r_[c.position[:2], c.time])
         J[:, i] = (ends[0] - ends[1]) / (2 * step)
     return J
@@ -607,13 +609,14 @@ def test_crossing_uncertainty_matches_monte_carlo():
     the remaining 0.9 s; 3% with the default ball); the deterministic
     finite-difference Jacobian agrees within 10% for the same reason."""
     track = _tracked()
-    prediction = crossing_prediction(track.mean, track.covariance,
-                                     track.time, HEIGHT, BALL)
+    prediction = Prediction(crossing_prediction(
+        track.mean, track.covariance, track.time, HEIGHT, BALL))
     rng = np.random.default_rng(3)
     samples = rng.multivariate_normal(track.mean, track.covariance, 400)
     crossings = np.array([
         np.r_[c.position[:2], c.time] for c in (
-            predict_plane_crossing(s[:3], s[3:], HEIGHT, BALL)
+            predict_plane_crossing(s[BALL_POSITION], s[BALL_VELOCITY],
+                                   HEIGHT, BALL)
             for s in samples)])
     mc_position = np.sqrt(crossings[:, 0].var(ddof=1)
                           + crossings[:, 1].var(ddof=1))
@@ -622,17 +625,16 @@ def test_crossing_uncertainty_matches_monte_carlo():
     sigma = J @ track.covariance @ J.T
     fd_position, fd_time = np.sqrt(sigma[0, 0] + sigma[1, 1]), \
         np.sqrt(sigma[2, 2])
-    print(f"\nposition std: linearised {1e3 * prediction[8]:.2f} mm, "
+    print(f"\nposition std: linearised "
+          f"{1e3 * prediction.position_std:.2f} mm, "
           f"Monte Carlo {1e3 * mc_position:.2f} mm, "
           f"finite differences {1e3 * fd_position:.2f} mm; "
-          f"time std: {1e3 * prediction[9]:.3f}, {1e3 * mc_time:.3f}, "
-          f"{1e3 * fd_time:.3f} ms")
-    assert prediction[PREDICTION_POSITION_STD] == pytest.approx(
-        mc_position, rel=0.2)
-    assert prediction[PREDICTION_TIME_STD] == pytest.approx(mc_time, rel=0.2)
-    assert prediction[PREDICTION_POSITION_STD] == pytest.approx(
-        fd_position, rel=0.1)
-    assert prediction[PREDICTION_TIME_STD] == pytest.approx(fd_time, rel=0.1)
+          f"time std: {1e3 * prediction.time_std:.3f}, "
+          f"{1e3 * mc_time:.3f}, {1e3 * fd_time:.3f} ms")
+    assert prediction.position_std == pytest.approx(mc_position, rel=0.2)
+    assert prediction.time_std == pytest.approx(mc_time, rel=0.2)
+    assert prediction.position_std == pytest.approx(fd_position, rel=0.1)
+    assert prediction.time_std == pytest.approx(fd_time, rel=0.1)
 
 
 def test_crossing_uncertainty_is_exact_without_drag():
@@ -646,11 +648,11 @@ def test_crossing_uncertainty_is_exact_without_drag():
     rng = np.random.default_rng(8)
     root = rng.normal(size=(6, 6)) * np.r_[[0.01] * 3, [0.05] * 3]
     covariance = root @ root.T + track.covariance
-    prediction = crossing_prediction(track.mean, covariance, 0.0,
-                                     scenario.batting.height, scenario.ball)
+    prediction = Prediction(crossing_prediction(
+        track.mean, covariance, 0.0, scenario.batting.height, scenario.ball))
     J = _crossing_jacobian(track.mean, scenario.ball)
     sigma = J @ covariance @ J.T
-    assert prediction[PREDICTION_POSITION_STD] == pytest.approx(
+    assert prediction.position_std == pytest.approx(
         np.sqrt(sigma[0, 0] + sigma[1, 1]), rel=1e-5)
-    assert prediction[PREDICTION_TIME_STD] == pytest.approx(
-        np.sqrt(sigma[2, 2]), rel=1e-5)
+    assert prediction.time_std == pytest.approx(np.sqrt(sigma[2, 2]),
+                                                rel=1e-5)

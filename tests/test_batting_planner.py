@@ -18,21 +18,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
 
-from quadbat_drake.estimators.ball_tracker import (
-    ESTIMATE_SIZE,
-    ESTIMATE_STATE,
-    ESTIMATE_VALID,
-    PREDICTION_POSITION,
-    PREDICTION_SIZE,
-    PREDICTION_TIME,
-    PREDICTION_VALID,
-    crossing_prediction,
-)
+from quadbat_drake.estimators.ball_tracker import crossing_prediction
 from quadbat_drake.planning import batting_planner
-from quadbat_drake.planning.ball_flight import (
-    predict_plane_crossing,
-    propagate,
-)
 from quadbat_drake.planning.batting_planner import (
     _EFFORT_SAMPLES,
     BAT_RANGE,
@@ -57,12 +44,27 @@ from quadbat_drake.planning.batting_planner import (
     plan_batting,
     segment_two_start,
 )
-from quadbat_drake.planning.reference import (
-    FEEDFORWARD_SIZE,
-    batting_reference,
-)
+from quadbat_drake.planning.reference import batting_reference
+from quadbat_drake.plants.ball_model import predict_plane_crossing, propagate
 from quadbat_drake.quadrotor_model import flat_outputs, mixer_matrix
 from quadbat_drake.scenario import GRAVITY, load_scenario, thrust_band
+from quadbat_drake.signals import (
+    BALL_POSITION,
+    BALL_VELOCITY,
+    COMMAND_DERIVATIVES,
+    COMMAND_INPUTS,
+    ESTIMATE_STATE,
+    PREDICTION_POSITION,
+    QUADROTOR_POSITION,
+    QUADROTOR_VELOCITY,
+    BallEstimate,
+    BallState,
+    Command,
+    Prediction,
+    QuadrotorState,
+    size,
+    zeros,
+)
 from quadbat_drake.simulation import smith_delay
 
 SCENARIO = load_scenario()
@@ -89,11 +91,11 @@ def _replace(scenario, **sections):
 
 
 def _estimate(ball_state, valid=True):
-    """A `ball_estimate` vector (BallTracker layout, no uncertainty)."""
-    estimate = np.zeros(ESTIMATE_SIZE)
-    estimate[ESTIMATE_VALID] = 1.0 if valid else 0.0
+    """A `ball_estimate` vector (BallEstimate layout, no uncertainty)."""
+    estimate = zeros(BallEstimate)
+    estimate.valid = 1.0 if valid else 0.0
     estimate[ESTIMATE_STATE] = ball_state
-    return estimate
+    return estimate[:]
 
 
 def _prediction(ball_state, time=0.0, scenario=SCENARIO):
@@ -113,7 +115,7 @@ def _moved(prediction, offset=(0.0, 0.0, 0.0), delay=0.0):
     batting time by `delay` (s)."""
     moved = np.array(prediction, dtype=float)
     moved[PREDICTION_POSITION] += offset
-    moved[PREDICTION_TIME] += delay
+    Prediction(moved).time += delay
     return moved
 
 
@@ -196,17 +198,18 @@ def _efforts(scenario, reference, times):
     Iyy theta_ddot, 0], each as a fraction of the way from hover to its
     band's edge on its side, and the tilt over max_tilt."""
     q, c = scenario.quadrotor, scenario.controller
-    ff = np.array([reference.feedforward(t) for t in times])
-    zero = np.zeros(len(ff))
-    torques = np.stack([ff[:, 0], q.inertia[0] * ff[:, 5],
-                        q.inertia[1] * ff[:, 6], zero], axis=1)
+    ff = Command(np.array([reference.feedforward(t) for t in times]).T)
+    zero = np.zeros(len(times))
+    torques = np.stack([ff.U1, q.inertia[0] * ff.phi_ddot,
+                        q.inertia[1] * ff.theta_ddot, zero], axis=1)
     rotors = torques @ np.linalg.inv(mixer_matrix(q)).T
     hover = q.mass * GRAVITY / 4
     low = c.thrust_margin * q.max_rotor_thrust
     high = (1 - c.thrust_margin) * q.max_rotor_thrust
     rotor = np.maximum((rotors - hover) / (high - hover),
                        (hover - rotors) / (hover - low)).max(axis=1)
-    return np.maximum(rotor, np.abs(ff[:, 1:3]).max(axis=1) / c.max_tilt)
+    return np.maximum(rotor,
+                      np.abs([ff.phi, ff.theta]).max(axis=0) / c.max_tilt)
 
 
 def _planner_samples(time, terminal, choice):
@@ -247,7 +250,8 @@ def test_plan_of_the_shipped_throw(plan):
     np.testing.assert_allclose(landed, SCENARIO.batting.target, rtol=0,
                                atol=1e-6)
     # The ball arriving at the bat is the thrown ball, flown to T.
-    p, v = propagate(THROW[:3], THROW[3:], terminal.time, SCENARIO.ball)
+    p, v = propagate(THROW[BALL_POSITION], THROW[BALL_VELOCITY],
+                     terminal.time, SCENARIO.ball)
     np.testing.assert_allclose(p, terminal.ball_position, atol=1e-6)
     np.testing.assert_allclose(v, terminal.ball_velocity_before, atol=1e-5)
     np.testing.assert_allclose(reference.state_at(0.0), HOVER_START,
@@ -446,18 +450,19 @@ def test_start_delay_only_from_rest():
 
 
 def test_crossing_from_prediction_round_trips():
-    """crossing_from_prediction reads the PREDICTION_* layout back into
+    """crossing_from_prediction reads the Prediction layout back into
     the PlaneCrossing of predict_plane_crossing, its time made absolute
     (here the throw seen at 0.3 s): exactly. An invalid prediction gives
     None."""
-    p, v = propagate(THROW[:3], THROW[3:], 0.3, SCENARIO.ball)
+    p, v = propagate(THROW[BALL_POSITION], THROW[BALL_VELOCITY],
+                     0.3, SCENARIO.ball)
     crossing = _crossing(np.concatenate([p, v]), 0.3)
     direct = predict_plane_crossing(p, v, SCENARIO.batting.height,
                                     SCENARIO.ball)
     assert crossing.time == 0.3 + direct.time
     np.testing.assert_array_equal(crossing.position, direct.position)
     np.testing.assert_array_equal(crossing.velocity, direct.velocity)
-    assert crossing_from_prediction(np.zeros(PREDICTION_SIZE)) is None
+    assert crossing_from_prediction(np.zeros(size(Prediction))) is None
 
 
 def test_ball_below_the_plane_moving_down_fails():
@@ -465,11 +470,11 @@ def test_ball_below_the_plane_moving_down_fails():
     it downwards: its prediction is invalid, and the planner (with the
     ball estimate valid) makes no plan, and the message says so."""
     ball = np.array([0.0, 0.0, 0.3, 0.0, 0.0, -1.0])
-    assert predict_plane_crossing(ball[:3], ball[3:],
+    assert predict_plane_crossing(ball[BALL_POSITION], ball[BALL_VELOCITY],
                                   SCENARIO.batting.height,
                                   SCENARIO.ball) is None
     prediction = _prediction(ball)
-    assert prediction[PREDICTION_VALID] == 0.0
+    assert Prediction(prediction).valid == 0.0
     assert crossing_from_prediction(prediction) is None
     planner, context = _planner(ball_state=ball)
     _advance(planner, context, 0.0, 0.01)
@@ -484,7 +489,8 @@ def test_late_plan_is_out_of_reach():
     """Planning at 1.0 s (ball state flown on to then) leaves less than
     MIN_SEGMENT_ONE before t1 even for the shortest segment two: the
     message gives the time left (T - shortest segment two - 1.0 s)."""
-    p, v = propagate(THROW[:3], THROW[3:], 1.0, SCENARIO.ball)
+    p, v = propagate(THROW[BALL_POSITION], THROW[BALL_VELOCITY],
+                     1.0, SCENARIO.ball)
     crossing = _crossing(np.concatenate([p, v]), 1.0)
     left = crossing.time - SCENARIO.controller.segment_two_range[0] - 1.0
     assert left < MIN_SEGMENT_ONE
@@ -499,7 +505,8 @@ def test_plan_from_a_later_time_keeps_absolute_times(plan):
     """Planning at 0.3 s from the ball state flown on to 0.3 s gives the
     same batting time (absolute, not relative to the plan): 1e-6 s. The
     same through predict_plane_crossing with its time shifted by 0.3 s."""
-    p, v = propagate(THROW[:3], THROW[3:], 0.3, SCENARIO.ball)
+    p, v = propagate(THROW[BALL_POSITION], THROW[BALL_VELOCITY],
+                     0.3, SCENARIO.ball)
     terminal, reference, _ = plan_batting(
         SCENARIO, time=0.3, start=HOVER_START,
         crossing=_crossing(np.concatenate([p, v]), 0.3))
@@ -603,7 +610,7 @@ def test_unreachable_target_fails(sections, tail):
 
 def test_ports_and_state():
     """Inputs quadrotor_state (12), ball_estimate (13) and prediction (10);
-    outputs reference (8), feedforward (FEEDFORWARD_SIZE = 7), time_to_go
+    outputs reference (8), feedforward (Command, 7), time_to_go
     (1), desired_state (8) and trajectory (abstract: the current
     Reference itself); one abstract state and nothing else."""
     planner, context = _planner()
@@ -611,14 +618,16 @@ def test_ports_and_state():
             for i in range(planner.num_input_ports())] == \
         ["quadrotor_state", "ball_estimate", "prediction"]
     assert planner.GetInputPort("quadrotor_state").size() == 12
-    assert planner.GetInputPort("ball_estimate").size() == ESTIMATE_SIZE == 13
-    assert planner.GetInputPort("prediction").size() == PREDICTION_SIZE == 10
+    assert planner.GetInputPort("ball_estimate").size() \
+        == size(BallEstimate) == 13
+    assert planner.GetInputPort("prediction").size() == size(Prediction) \
+        == 10
     assert [planner.get_output_port(i).get_name()
             for i in range(planner.num_output_ports())] == \
         ["reference", "feedforward", "time_to_go", "desired_state",
          "trajectory"]
     assert planner.GetOutputPort("reference").size() == 8
-    assert planner.GetOutputPort("feedforward").size() == FEEDFORWARD_SIZE \
+    assert planner.GetOutputPort("feedforward").size() == size(Command) \
         == 7
     assert planner.GetOutputPort("time_to_go").size() == 1
     assert planner.GetOutputPort("desired_state").size() == 8
@@ -678,8 +687,8 @@ def test_first_plan_starts_from_the_hover_reference_not_the_quadrotor(
     from HOVER_START (its reference at rest there at t = 0, 1e-9), so the
     reference and its feed-forward do not jump when batting begins."""
     drifting = HOVER_STATE.copy()
-    drifting[:3] += [0.1, -0.05, 0.03]
-    drifting[6:9] = [0.2, 0.1, -0.1]
+    drifting[QUADROTOR_POSITION] += [0.1, -0.05, 0.03]
+    drifting[QUADROTOR_VELOCITY] = [0.2, 0.1, -0.1]
     planner, context = _planner(quadrotor_state=drifting)
     _advance(planner, context, 0.0, 0.01)
     state = planner.planner_state(context)
@@ -705,7 +714,7 @@ def test_feedforward_is_the_flat_feedforward_now():
     reference = planner.planner_state(context).reference
     got = planner.GetOutputPort("feedforward").Eval(context)
     np.testing.assert_array_equal(got, reference.feedforward(t))
-    assert np.abs(got[3:]).max() > 0.1
+    assert np.abs(got[COMMAND_DERIVATIVES]).max() > 0.1
 
 
 def test_feedforward_is_taken_lead_ahead():
@@ -722,9 +731,11 @@ def test_feedforward_is_taken_lead_ahead():
     t = context.get_time()
     reference = planner.planner_state(context).reference
     got = planner.GetOutputPort("feedforward").Eval(context)
-    np.testing.assert_allclose(got[:3], reference.feedforward(t + lead)[:3],
-                               rtol=0, atol=1e-12)
-    assert np.abs(got[:3] - reference.feedforward(t)[:3]).max() > 1e-3
+    np.testing.assert_allclose(
+        got[COMMAND_INPUTS], reference.feedforward(t + lead)[COMMAND_INPUTS],
+        rtol=0, atol=1e-12)
+    assert np.abs(got[COMMAND_INPUTS]
+                  - reference.feedforward(t)[COMMAND_INPUTS]).max() > 1e-3
 
 
 def test_feedforward_without_lead():
@@ -739,8 +750,8 @@ def test_feedforward_without_lead():
     t = context.get_time()
     reference = planner.planner_state(context).reference
     np.testing.assert_allclose(
-        planner.GetOutputPort("feedforward").Eval(context)[:3],
-        reference.feedforward(t)[:3], rtol=0, atol=1e-12)
+        planner.GetOutputPort("feedforward").Eval(context)[COMMAND_INPUTS],
+        reference.feedforward(t)[COMMAND_INPUTS], rtol=0, atol=1e-12)
 
 
 def test_infeasible_task_keeps_hovering(attempts):
@@ -798,7 +809,7 @@ def test_invalid_prediction_fails_and_retries_after_the_period(attempts):
     first tick; it is retried REPLAN_PERIOD later (still failing) and not
     in between, and after a prediction turns valid the plan waits for the
     next retry, REPLAN_PERIOD after the last one."""
-    planner, context = _planner(prediction=np.zeros(PREDICTION_SIZE))
+    planner, context = _planner(prediction=np.zeros(size(Prediction)))
     _advance(planner, context, 0.0, 0.09)  # ticks 0 ... 0.08
     state = planner.planner_state(context)
     assert state.phase == HOVER and state.terminal is None
@@ -1099,7 +1110,7 @@ class _CountingPrediction(LeafSystem):
         super().__init__()
         self._prediction = prediction
         self.times = []
-        self.DeclareVectorOutputPort("prediction", PREDICTION_SIZE,
+        self.DeclareVectorOutputPort("prediction", size(Prediction),
                                      self._calc,
                                      prerequisites_of_calc={
                                          self.time_ticket()})
@@ -1179,10 +1190,10 @@ def test_prediction_is_evaluated_at_most_once_per_period():
     # The ball would cross the plane half MIN_SEGMENT_ONE after the new
     # plan's start: out of reach whatever the segments.
     (_moved(PREDICTION, delay=REPLAN_TICK + PREVIEW + 0.5 * MIN_SEGMENT_ONE
-            - PREDICTION[PREDICTION_TIME]), "out of reach"),
+            - Prediction(PREDICTION).time), "out of reach"),
     # A 10 m dash: beyond the thrust band or the tilt limit.
     (_moved(PREDICTION, [10.0, 0.0, 0.0]), "the reference needs"),
-    (np.zeros(PREDICTION_SIZE), None),
+    (np.zeros(size(Prediction)), None),
 ], ids=["out_of_reach", "too_far", "invalid_prediction"])
 def test_failing_replan_keeps_the_old_plan(prediction, message, attempts):
     """A moved prediction whose new plan fails (out of reach, beyond the
@@ -1250,8 +1261,9 @@ def _at_bat(plan):
                         terminal.racket_velocity, np.zeros(3)])
     ball = np.concatenate([terminal.ball_position + [0, 0, 0.02],
                            terminal.ball_velocity_after])
-    assert np.linalg.norm(ball[:3] - q[:3]) < BAT_RANGE
-    assert ball[5] > 0
+    assert np.linalg.norm(ball[BALL_POSITION] - q[QUADROTOR_POSITION]) \
+        < BAT_RANGE
+    assert BallState(ball).vz > 0
     return q, ball
 
 
@@ -1272,7 +1284,8 @@ def test_rising_ball_near_the_bat_starts_the_return(plan):
     np.testing.assert_allclose(ref.state_at(state.return_time),
                                plan[1].state_at(state.return_time), rtol=0,
                                atol=1e-9)
-    assert np.linalg.norm(ref.state_at(state.return_time)[0] - q[:3]) > 1e-3
+    assert np.linalg.norm(ref.state_at(state.return_time)[0]
+                          - q[QUADROTOR_POSITION]) > 1e-3
     end = state.return_time + SCENARIO.controller.return_duration
     np.testing.assert_allclose(ref.derivatives(end)[0], QUAD.home_position,
                                atol=1e-9)
@@ -1305,7 +1318,7 @@ def test_rising_ball_far_away_or_early_is_no_bat(plan):
     is not valid, does not start the return."""
     q, ball = _at_bat(plan)
     far = ball.copy()
-    far[:3] = q[:3] + [0.0, 0.0, 2 * BAT_RANGE]
+    far[BALL_POSITION] = q[QUADROTOR_POSITION] + [0.0, 0.0, 2 * BAT_RANGE]
     planner, context = _batting_context(plan, q, far)
     _advance(planner, context, 1.095, 1.145)
     assert planner.planner_state(context).phase == BATTING
@@ -1348,7 +1361,7 @@ def _assert_returning_from(planner, context, tick, plan):
 
 def _coming(q, offset):
     """A ball `offset` (m) from the quadrotor, falling at 2 m/s."""
-    return np.concatenate([q[:3] + offset, [0.0, 0.0, -2.0]])
+    return np.concatenate([q[QUADROTOR_POSITION] + offset, [0.0, 0.0, -2.0]])
 
 
 # Balls past T that do not hold the return back, and what they show.
@@ -1360,7 +1373,8 @@ _NOT_COMING = {
     # Lost: the estimate is invalid (its state, still coming, is ignored).
     "invalid": lambda q: (_coming(q, [0.5, 0.0, 0.4]), False),
     # Rising beyond BAT_RANGE above it (not the bat, not coming either).
-    "rising_far": lambda q: (np.concatenate([q[:3] + [0.0, 0.0, 0.6],
+    "rising_far": lambda q: (np.concatenate([q[QUADROTOR_POSITION]
+                                             + [0.0, 0.0, 0.6],
                                              [0.0, 0.0, 1.0]]), True),
 }
 
@@ -1376,8 +1390,9 @@ def test_past_the_batting_time_the_return_starts_unless_the_ball_is_coming(
     terminal = plan[0]
     q, _ = _at_bat(plan)
     state, valid = _NOT_COMING[ball](q)
-    assert valid or state[5] < 0 and state[2] > q[2]
-    assert not valid or not (state[5] < 0 and state[2] > q[2])
+    ball, z = BallState(state), QuadrotorState(q).z
+    assert valid or ball.vz < 0 and ball.z > z
+    assert not valid or not (ball.vz < 0 and ball.z > z)
     planner, context = _batting_context(
         plan, q, state, estimate=_estimate(state, valid=valid))
     tick = _ticks_after(terminal.time)

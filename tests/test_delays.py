@@ -47,7 +47,6 @@ from pydrake.systems.primitives import (
 )
 from pydrake.trajectories import PiecewisePolynomial
 
-from quadbat_drake.control.attitude_stabilizer import COMMAND_SIZE
 from quadbat_drake.scenario import (
     GRAVITY,
     ScenarioError,
@@ -55,12 +54,8 @@ from quadbat_drake.scenario import (
     scenario_from_yaml,
     validate,
 )
-from quadbat_drake.sensors.mocap_sensor import (
-    POSE_SIZE,
-    POSE_TIME,
-    POSE_VALID,
-    PointFrame,
-)
+from quadbat_drake.sensors.mocap_sensor import PointFrame
+from quadbat_drake.signals import Command, QuadrotorPose, size
 from quadbat_drake.simulation import (
     link_delay_steps,
     make_batting_diagram,
@@ -147,12 +142,12 @@ def test_radio_link_block(link_delay):
     assert event.period_sec() == pytest.approx(STABILIZER_PERIOD,
                                                rel=1e-12)
     assert event.offset_sec() == 0.0
-    assert COMMAND_SIZE == 7
-    assert link.get_input_port().size() == COMMAND_SIZE
-    assert link.get_output_port().size() == COMMAND_SIZE
+    assert size(Command) == 7
+    assert link.get_input_port().size() == size(Command)
+    assert link.get_output_port().size() == size(Command)
     state = link.GetMyContextFromRoot(diagram.CreateDefaultContext()) \
         .get_discrete_state(0)
-    assert state.size() == (link_delay_steps(scenario) + 1) * COMMAND_SIZE
+    assert state.size() == (link_delay_steps(scenario) + 1) * size(Command)
 
 
 @pytest.mark.parametrize("latency", [0.005, 0.01, 0.015])
@@ -177,7 +172,7 @@ def test_mocap_latency_blocks(latency):
     assert event.period_sec() == pytest.approx(FRAME, rel=1e-12)
     assert event.offset_sec() == 0.0
     assert pose.GetMyContextFromRoot(context).get_discrete_state(0).size() \
-        == frames * POSE_SIZE
+        == frames * size(QuadrotorPose)
 
     if frames == 1:
         assert not diagram.HasSubsystemNamed("mocap_latency_points")
@@ -243,12 +238,12 @@ def test_the_shortest_delays_are_accepted(yaml, key, value, lines):
             assert link_delay_steps(scenario) == lines
             link = diagram.GetSubsystemByName("radio_link")
             assert link.GetMyContextFromRoot(context).get_discrete_state(
-                0).size() == (lines + 1) * COMMAND_SIZE
+                0).size() == (lines + 1) * size(Command)
     else:
         assert mocap_latency_frames(scenario) == lines
         pose = diagram.GetSubsystemByName("mocap_latency_pose")
         assert pose.GetMyContextFromRoot(context).get_discrete_state(
-            0).size() == lines * POSE_SIZE
+            0).size() == lines * size(QuadrotorPose)
         assert not diagram.HasSubsystemNamed("mocap_latency_points")
 
 
@@ -260,9 +255,9 @@ def test_the_shortest_delays_are_accepted(yaml, key, value, lines):
     (STABILIZER_PERIOD, 8, 7),
     (STABILIZER_PERIOD, 0, 7),
     # The mocap pose at 5 ms, 10 ms and 15 ms.
-    (FRAME, 0, POSE_SIZE),
-    (FRAME, 1, POSE_SIZE),
-    (FRAME, 2, POSE_SIZE),
+    (FRAME, 0, size(QuadrotorPose)),
+    (FRAME, 1, size(QuadrotorPose)),
+    (FRAME, 2, size(QuadrotorPose)),
 ])
 def test_vector_delay_holds_the_input_of_exactly_n_samples_ago(
         period, steps, size):
@@ -563,7 +558,8 @@ def mocap_samples(request):
 def test_the_sensor_holds_the_frame_of_the_last_instant(mocap_samples):
     s = mocap_samples
     for k, (pose, points) in enumerate(zip(s["pose"], s["points"])):
-        assert pose[POSE_TIME] == pytest.approx(k * FRAME, abs=1e-12)
+        assert QuadrotorPose(pose).time == pytest.approx(k * FRAME,
+                                                         abs=1e-12)
         assert points.capture_time == pytest.approx(k * FRAME, abs=1e-12)
 
 
@@ -585,15 +581,16 @@ def test_estimator_processes_the_frame_captured_latency_earlier(
             np.testing.assert_array_equal(state, previous)
         else:
             frame = s["pose"][k - frames]
-            assert frame[POSE_TIME] == pytest.approx(k * FRAME - latency,
-                                                     abs=1e-12)
+            pose = QuadrotorPose(frame)
+            assert pose.time == pytest.approx(k * FRAME - latency,
+                                              abs=1e-12)
             np.testing.assert_array_equal(
                 state, estimator.filter_step(previous, frame))
-            if frame[POSE_VALID] == 1.0:
+            if pose.valid == 1.0:
                 valid += 1
-                assert state[0] == frame[POSE_TIME]
+                assert state[0] == pose.time
             else:
-                assert state[0] < frame[POSE_TIME]
+                assert state[0] < pose.time
         previous = state
     assert valid > 0.9 * (len(s["estimator_state"]) - frames)
     # No other lag fits: one frame less or more is a different filter.
@@ -656,9 +653,9 @@ def test_set_initial_conditions_fills_the_link_with_hover_commands(
     link_context = link.GetMyContextFromRoot(context)
     steps = link_delay_steps(scenario)
     assert link_context.get_discrete_state(0).size() == \
-        COMMAND_SIZE * (steps + 1)
+        size(Command) * (steps + 1)
     np.testing.assert_array_equal(
-        link.get_output_port().Eval(link_context), np.zeros(COMMAND_SIZE))
+        link.get_output_port().Eval(link_context), np.zeros(size(Command)))
     set_initial_conditions(diagram, context, scenario)
     np.testing.assert_allclose(link.get_output_port().Eval(link_context),
                                [scenario.quadrotor.mass * GRAVITY, 0, 0, 0,

@@ -58,6 +58,20 @@ from quadbat_drake.scenario import (
     Scenario,
     thrust_band,
 )
+from quadbat_drake.signals import (
+    COMMAND_ATTITUDE,
+    COMMAND_DERIVATIVES,
+    COMMAND_INPUTS,
+    QUADROTOR_ATTITUDE,
+    QUADROTOR_EULER_RATES,
+    QUADROTOR_POSITION,
+    QUADROTOR_VELOCITY,
+    REFERENCE_W_PERP,
+    Command,
+    QuadrotorState,
+    size,
+    zeros,
+)
 
 DT = 0.02  # s, the 50 Hz link
 MASS = 0.68  # kg
@@ -68,9 +82,6 @@ QUAD = SCENARIO.quadrotor
 GAINS = SCENARIO.controller  # the default preset: lqr_model "reference"
 HOVER_GAINS = dataclasses.replace(GAINS, lqr_model="hover")  # Eq. 25
 HOVER = QUAD.mass * GRAVITY
-# The command and feed-forward layout: [U1 (N), phi, theta (rad), phi_dot,
-# theta_dot (rad/s), phi_ddot, theta_ddot (rad/s^2)].
-FF_SIZE = 7
 
 
 @functools.cache
@@ -391,7 +402,7 @@ def _drake_along(reference, times, Q, R, Qf, dt=DT, mass=MASS):
     options = FiniteHorizonLinearQuadraticRegulatorOptions()
     options.Qf = Qf
     options.x0 = PiecewisePolynomial.FirstOrderHold(local, np.array(
-        [reference.output_vector(t)[:6] for t in grid]).T)
+        [reference.output_vector(t)[REFERENCE_W_PERP] for t in grid]).T)
     options.u0 = PiecewisePolynomial.FirstOrderHold(local, inputs)
     result = FiniteHorizonLinearQuadraticRegulator(
         system, context, local[0], local[-1], Q, R, options)
@@ -489,21 +500,21 @@ def _controller_weights(controller):
 
 def test_structure():
     """Ports by name and size (the trajectory abstract, for the planner's
-    Reference), a command of 7 (the stabiliser's layout), one discrete
+    Reference), a command of 7 (the Command layout), one discrete
     group holding hover thrust, level attitude and no feed-forward at
     start, and one periodic update at the link rate."""
     lqr = _lqr()
     sizes = {"quadrotor_state": 12, "reference": 8,
-             "feedforward": FF_SIZE, "time_to_go": 1}
+             "feedforward": size(Command), "time_to_go": 1}
     assert lqr.num_input_ports() == len(sizes) + 1
-    for name, size in sizes.items():
-        assert lqr.GetInputPort(name).size() == size
+    for name, length in sizes.items():
+        assert lqr.GetInputPort(name).size() == length
     trajectory = lqr.GetInputPort("trajectory")
     assert trajectory.get_data_type() == PortDataType.kAbstractValued
     context = lqr.CreateDefaultContext()
     trajectory.FixValue(context, AbstractValue.Make(_batting_plan()[1]))
     assert lqr.num_output_ports() == 1
-    assert lqr.GetOutputPort("command").size() == FF_SIZE
+    assert lqr.GetOutputPort("command").size() == size(Command)
     assert lqr.num_continuous_states() == 0
     assert lqr.num_discrete_state_groups() == 1
     np.testing.assert_array_equal(
@@ -676,23 +687,24 @@ def test_reference_model_along_hover_is_the_hover_model(time_to_go):
 
 
 def _quad_state(position=(0.2, -0.1, 0.5), velocity=(0.3, 0.1, -0.2)):
-    state = np.zeros(12)
-    state[0:3], state[6:9] = position, velocity
+    state = np.zeros(size(QuadrotorState))
+    state[QUADROTOR_POSITION], state[QUADROTOR_VELOCITY] = position, velocity
     # Attitude and rates are not w_perp: the LQR must ignore them.
-    state[3:6], state[9:12] = (0.05, -0.04, 0.02), (0.3, 0.2, -0.1)
+    state[QUADROTOR_ATTITUDE] = (0.05, -0.04, 0.02)
+    state[QUADROTOR_EULER_RATES] = (0.3, 0.2, -0.1)
     return state
 
 
 def _reference_for(state, phi=0.23, theta=0.17):
-    """The reference that the quadrotor state tracks exactly. Its attitude
-    entries [6:8] are deliberately unlike the feed-forward attitude used in
-    the tests (FEEDFORWARD): the LQR must not read them."""
-    return np.array([state[0], state[6], state[1], state[7], state[2],
-                     state[8], phi, theta])
+    """The reference (ReferenceState) that the quadrotor state tracks
+    exactly. Its attitude entries are deliberately unlike the feed-forward
+    attitude used in the tests (FEEDFORWARD): the LQR must not read
+    them."""
+    q = QuadrotorState(state)
+    return np.array([q.x, q.x_dot, q.y, q.y_dot, q.z, q.z_dot, phi, theta])
 
 
-# [U1 (N), phi, theta (rad), phi_dot, theta_dot (rad/s), phi_ddot,
-# theta_ddot (rad/s^2)] fed forward at hover thrust.
+# A feed-forward (the Command layout) at hover thrust.
 FEEDFORWARD = np.array([HOVER, 0.1, -0.05, 0.4, -0.3, 6.0, -4.0])
 
 # (controller, time_to_go, trajectory, now) for the command tests: the
@@ -750,8 +762,8 @@ def test_reference_attitude_does_not_influence_command(time_to_go):
     trajectory = _batting_plan()[1]
     clean = _quad_state()
     off = clean.copy()
-    off[0:3] += (0.04, -0.03, 0.02)  # a w_perp error on every axis
-    off[6:9] += (-0.05, 0.02, 0.03)
+    off[QUADROTOR_POSITION] += (0.04, -0.03, 0.02)  # a w_perp error
+    off[QUADROTOR_VELOCITY] += (-0.05, 0.02, 0.03)  # on every axis
     attitudes = [(0.0, 0.0), (0.23, 0.17), (-0.4, 0.5), (2.0, -3.0)]
     for state in (clean, off):
         base_reference = _reference_for(clean, 0.0, 0.0)
@@ -797,12 +809,12 @@ def test_correction_signs(time_to_go):
             -K[column, error_column] * 0.05, rel=1e-9)
         others = [i for i in range(3) if i != channel]
         np.testing.assert_allclose(delta[others], 0.0, atol=1e-9)
-        np.testing.assert_array_equal(delta[3:], 0.0)
+        np.testing.assert_array_equal(delta[COMMAND_DERIVATIVES], 0.0)
     # Velocity errors push the same way as position errors (damping).
     moving = state.copy()
-    moving[6] += 0.1
-    theta = lqr.compute_command(moving, reference, FEEDFORWARD,
-                                time_to_go)[2]
+    QuadrotorState(moving).x_dot += 0.1
+    theta = Command(lqr.compute_command(moving, reference, FEEDFORWARD,
+                                        time_to_go)).theta
     assert theta < -0.05
 
 
@@ -821,7 +833,7 @@ def test_command_limits():
     assert (low, high) == pytest.approx((1.2, 22.8), rel=1e-12)
     tilt = GAINS.max_tilt
     assert tilt == pytest.approx(np.arccos(HOVER / high), rel=1e-12)
-    rest = list(FEEDFORWARD[3:])
+    rest = list(FEEDFORWARD[COMMAND_DERIVATIVES])
     cases = [
         # (state index, offset, expected [thrust, phi, theta]).
         (2, -10.0, [high, 0.1, -0.05]),
@@ -835,8 +847,9 @@ def test_command_limits():
         moved = state.copy()
         moved[index] += offset
         command = lqr.compute_command(moved, reference, FEEDFORWARD, -1.0)
-        np.testing.assert_allclose(command[:3], expected, rtol=0, atol=1e-9)
-        np.testing.assert_array_equal(command[3:], rest)
+        np.testing.assert_allclose(command[COMMAND_INPUTS], expected, rtol=0,
+                                   atol=1e-9)
+        np.testing.assert_array_equal(command[COMMAND_DERIVATIVES], rest)
     # A feed-forward outside the limits is clipped too, on every channel;
     # large rates and accelerations are not limited.
     big = [50.0, -60.0, 900.0, -800.0]
@@ -867,13 +880,14 @@ def test_command_limits_along_the_reference(index, offset):
     moved[index] += offset
     command = lqr.compute_command(moved, reference, FEEDFORWARD, 0.3,
                                   _batting_plan()[1], 0.8)
-    assert low <= command[0] <= high
-    assert np.all(np.abs(command[1:3]) <= tilt)
+    assert low <= Command(command).U1 <= high
+    assert np.all(np.abs(command[COMMAND_ATTITUDE]) <= tilt)
     limit = {(2, -10.0): high, (2, 10.0): low, (0, 10.0): -tilt,
              (0, -10.0): tilt, (1, 10.0): tilt, (1, -10.0): -tilt}
     channel = {2: 0, 0: 2, 1: 1}[index]
     assert command[channel] == limit[index, offset]
-    np.testing.assert_array_equal(command[3:], FEEDFORWARD[3:])
+    np.testing.assert_array_equal(command[COMMAND_DERIVATIVES],
+                                  FEEDFORWARD[COMMAND_DERIVATIVES])
 
 
 @pytest.mark.parametrize("preset", ["paper", "default"])
@@ -961,9 +975,9 @@ def test_output_is_sampled_and_held_at_link_rate():
     simulator.Initialize()
 
     def expected(t, preview=PREVIEW):
-        state = np.zeros(12)
-        state[0], state[6], state[2] = 0.1 * t, 0.1, 0.4
-        return lqr.compute_command(state, reference, feedforward,
+        state = zeros(QuadrotorState)
+        state.x, state.x_dot, state.z = 0.1 * t, 0.1, 0.4
+        return lqr.compute_command(state[:], reference, feedforward,
                                    start_to_go - t, trajectory, t + preview)
 
     dt = 1.0 / RATE
@@ -980,8 +994,10 @@ def test_output_is_sampled_and_held_at_link_rate():
         # The gain is taken along the trajectory from the preview on.
         # (measured at least 5e-3 over these samples)
         assert np.max(np.abs(output - expected(k * dt, 0.0))) > 1e-3
-    assert np.all(np.abs(output[1:3]) < GAINS.max_tilt)  # not clipped
-    np.testing.assert_array_equal(output[3:], feedforward[3:])
+    assert np.all(np.abs(output[COMMAND_ATTITUDE])
+                  < GAINS.max_tilt)  # not clipped
+    np.testing.assert_array_equal(output[COMMAND_DERIVATIVES],
+                                  feedforward[COMMAND_DERIVATIVES])
 
 
 def test_riccati_gains_is_exported_from_control():

@@ -24,11 +24,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quadbat_drake.estimators.ball_tracker import (
-    ESTIMATE_VALID,
-    PREDICTION_VALID,
-)
 from quadbat_drake.scenario import Scenario
+from quadbat_drake.signals import (
+    COMMAND_ATTITUDE,
+    COMMAND_DERIVATIVES,
+    BallEstimate,
+    Command,
+    Prediction,
+    size,
+)
 
 SCRIPT = (Path(__file__).resolve().parents[1] / "scripts"
           / "simulate_batting.py")
@@ -159,14 +163,15 @@ def test_impossible_task_is_a_result(tmp_path, task):
         assert np.abs(q[:, 3:5]).max() <= HOVER_TILT
         command = log["command"]
         assert np.isfinite(command).all()
-        assert command.shape[1] == 7
-        assert ((margin * max_thrust <= command[:, 0])
-                & (command[:, 0] <= (1 - margin) * max_thrust)).all()
-        assert (np.abs(command[:, 1:3]) <= max_tilt).all()
-        np.testing.assert_array_equal(command[:, 3:], 0.0)
+        assert command.shape[1] == size(Command) == 7
+        thrust = Command(command.T).U1
+        assert ((margin * max_thrust <= thrust)
+                & (thrust <= (1 - margin) * max_thrust)).all()
+        assert (np.abs(command[:, COMMAND_ATTITUDE]) <= max_tilt).all()
+        np.testing.assert_array_equal(command[:, COMMAND_DERIVATIVES], 0.0)
         estimate, prediction = log["ball_estimate"], log["prediction"]
-    seen = (estimate[:, ESTIMATE_VALID] == 1.0).any()
-    predicted = (prediction[:, PREDICTION_VALID] == 1.0).any()
+    seen = (BallEstimate(estimate.T).valid == 1.0).any()
+    predicted = (Prediction(prediction.T).valid == 1.0).any()
     assert (seen, predicted) == {"unseen": (False, False),
                                  "tracked": (True, False),
                                  "predicted": (True, True)}[fate]
@@ -175,8 +180,8 @@ def test_impossible_task_is_a_result(tmp_path, task):
 def _plan_from_hover(text):
     """plan_batting at 0.1 s for the scenario `text`, from rest at the
     initial position, the ball's crossing predicted from its throw."""
-    from quadbat_drake.planning.ball_flight import predict_plane_crossing
     from quadbat_drake.planning.batting_planner import plan_batting
+    from quadbat_drake.plants.ball_model import predict_plane_crossing
     from quadbat_drake.scenario import scenario_from_yaml
 
     scenario = scenario_from_yaml(text)

@@ -17,15 +17,17 @@ from quadbat_drake.metrics import (
     longest_idle,
 )
 from quadbat_drake.outputs import summary_table
-from quadbat_drake.plants.ball_plant import (
-    IMPACT_COUNT,
-    IMPACT_TIME,
-    ball_acceleration,
-)
+from quadbat_drake.plants.ball_model import ball_acceleration
 from quadbat_drake.scenario import (
     GRAVITY,
     load_scenario,
     with_perfect_sensing,
+)
+from quadbat_drake.signals import (
+    BALL_POSITION,
+    BALL_VELOCITY,
+    Impact,
+    QuadrotorState,
 )
 from quadbat_drake.simulation import first_impact, simulate
 
@@ -133,23 +135,23 @@ def test_final_state_error_is_state_at_impact_minus_terminal(default_run):
     apart)."""
     result, metrics = default_run
     t, q = result.logs["time"], result.logs["quadrotor_state"]
-    t_hit = result.impact[IMPACT_TIME]
+    t_hit = Impact(result.impact).time
     i = np.searchsorted(t, t_hit) - 1
     w = (t_hit - t[i]) / (t[i + 1] - t[i])
-    state = (1 - w) * q[i] + w * q[i + 1]
+    state = QuadrotorState((1 - w) * q[i] + w * q[i + 1])
     terminal = result.planner.terminal
     across = terminal.tangential_velocity
     assert abs(across @ terminal.normal) < 1e-9
     assert np.linalg.norm(across) > 0.01
     velocity = terminal.normal_speed * terminal.normal + across
-    # State order [x, y, z, phi, theta, psi, then their rates].
-    expected = {"x": state[0] - terminal.position[0],
-                "y": state[1] - terminal.position[1],
-                "z": state[2] - terminal.position[2],
-                "vx": state[6] - velocity[0], "vy": state[7] - velocity[1],
-                "vz": state[8] - velocity[2],
-                "phi": state[3] - terminal.phi,
-                "theta": state[4] - terminal.theta}
+    expected = {"x": state.x - terminal.position[0],
+                "y": state.y - terminal.position[1],
+                "z": state.z - terminal.position[2],
+                "vx": state.x_dot - velocity[0],
+                "vy": state.y_dot - velocity[1],
+                "vz": state.z_dot - velocity[2],
+                "phi": state.phi - terminal.phi,
+                "theta": state.theta - terminal.theta}
     for key, value in expected.items():
         assert metrics["final_state_error"][key] == pytest.approx(
             value, abs=1e-12), key
@@ -162,20 +164,21 @@ def test_aiming_error_matches_an_independent_ball_flight(default_run):
     result, metrics = default_run
     scenario = result.scenario
     t, ball = result.logs["time"], result.logs["ball_state"]
-    i = np.searchsorted(t, result.impact[IMPACT_TIME])
+    i = np.searchsorted(t, Impact(result.impact).time)
     flight = solve_ivp(
-        lambda _, x: np.concatenate([x[3:], ball_acceleration(
-            x[3:], scenario.ball)]),
+        lambda _, x: np.concatenate([x[BALL_VELOCITY], ball_acceleration(
+            x[BALL_VELOCITY], scenario.ball)]),
         (t[i], t[-1]), ball[i], method="DOP853", rtol=1e-12, atol=1e-12,
         dense_output=True)
     target = np.asarray(scenario.batting.target)
     grid = np.linspace(t[i], t[-1], 20_001)
-    k = np.argmin(np.linalg.norm(flight.sol(grid)[:3].T - target, axis=1))
+    k = np.argmin(np.linalg.norm(flight.sol(grid)[BALL_POSITION].T - target,
+                                 axis=1))
     best = minimize_scalar(
-        lambda s: np.linalg.norm(flight.sol(s)[:3] - target),
+        lambda s: np.linalg.norm(flight.sol(s)[BALL_POSITION] - target),
         bounds=(grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]),
         method="bounded", options={"xatol": 1e-10})
-    error = flight.sol(best.x)[:3] - target
+    error = flight.sol(best.x)[BALL_POSITION] - target
     aiming = metrics["aiming_error"]
     # The metric's refinement has 0.1 ms sub-samples (~0.3 mm of path).
     np.testing.assert_allclose([aiming["x"], aiming["y"], aiming["z"]],
@@ -188,7 +191,7 @@ def test_timing_metrics(default_run):
     planner tick after it, and return_time is when the quadrotor settles
     within HOME_TOLERANCE of home for good."""
     result, metrics = default_run
-    t_hit = result.impact[IMPACT_TIME]
+    t_hit = Impact(result.impact).time
     assert metrics["batting_time"] == t_hit
     assert metrics["planning_latency"] == result.planner.plan_time
     tick = 1.0 / result.scenario.link.rate
@@ -320,10 +323,10 @@ def test_racket_miss_is_recorded(default_run):
 
     t, q = result.logs["time"], result.logs["quadrotor_state"]
     terminal = result.planner.terminal
-    x_at_plan = np.interp(terminal.time, t, q[:, 0])
+    x_at_plan = np.interp(terminal.time, t, QuadrotorState(q.T).x)
     assert metrics["final_state_error"]["x"] == pytest.approx(
         x_at_plan - terminal.position[0], abs=1e-12)
-    assert impact[IMPACT_COUNT] == 0
+    assert Impact(impact).count == 0
 
 
 def test_a_second_impact_does_not_replace_the_bat(default_run):
@@ -332,10 +335,10 @@ def test_a_second_impact_does_not_replace_the_bat(default_run):
     still finds the first, the bat, in the impact log, and the batting
     metrics come from it."""
     result, metrics = default_run
-    assert result.impact[IMPACT_COUNT] == 1
+    assert Impact(result.impact).count == 1
     second = result.impact.copy()
-    second[IMPACT_COUNT] = 2
-    second[IMPACT_TIME] = 3.0
+    Impact(second).count = 2
+    Impact(second).time = 3.0
     second[2:] = 0.01  # another contact point and velocities
     logs = dict(result.logs)
     logs["impact"] = result.logs["impact"].copy()

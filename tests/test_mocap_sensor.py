@@ -15,13 +15,16 @@ from quadbat_drake.scenario import MocapParams
 from quadbat_drake.sensors.mocap_sensor import (
     _STRAY_HEIGHT,
     NOISE_BLOCK,
-    POSE,
-    POSE_SIZE,
-    POSE_TIME,
-    POSE_VALID,
     MocapSensor,
     PointFrame,
     static_markers,
+)
+from quadbat_drake.signals import (
+    BALL_POSITION,
+    POSE_VALUES,
+    QUADROTOR_POSE,
+    QuadrotorPose,
+    size,
 )
 
 PARAMS = MocapParams()
@@ -53,7 +56,7 @@ def _ball_index(frame, ball=BALL_STATE, radius=0.005):
     """Index of the frame's points within `radius` of the true ball (10
     position_noise sigmas, while strays are uniform over metres), or None.
     """
-    distances = np.linalg.norm(frame.points - ball[:3], axis=1)
+    distances = np.linalg.norm(frame.points - ball[BALL_POSITION], axis=1)
     close = np.nonzero(distances < radius)[0]
     assert len(close) <= 1
     return int(close[0]) if len(close) else None
@@ -67,7 +70,8 @@ def test_ports():
     assert sensor.GetInputPort("quadrotor_state").size() == 12
     assert sensor.GetInputPort("ball_state").size() == 6
     assert sensor.num_output_ports() == 2
-    assert sensor.GetOutputPort("quadrotor_pose").size() == POSE_SIZE == 8
+    assert sensor.GetOutputPort("quadrotor_pose").size() \
+        == size(QuadrotorPose) == 8
     context = sensor.CreateDefaultContext()
     default = sensor.GetOutputPort("points").Eval(context)
     assert isinstance(default, PointFrame)
@@ -77,7 +81,7 @@ def test_ports():
     # Before the first capture the pose is an invalid frame (zeros), not
     # BasicVector's default NaNs.
     pose = sensor.GetOutputPort("quadrotor_pose").Eval(context)
-    np.testing.assert_array_equal(pose, np.zeros(POSE_SIZE))
+    np.testing.assert_array_equal(pose, np.zeros(size(QuadrotorPose)))
 
 
 # --- sampling in a Simulator -------------------------------------------------
@@ -124,21 +128,23 @@ def test_samples_and_holds_at_the_mocap_rate():
             points = sensor.GetOutputPort("points").Eval(context)
             # Float times: Drake's k * period may differ from k / rate in
             # the last bit.
-            assert pose[POSE_TIME] == pytest.approx(k / params.rate,
+            frame_pose = QuadrotorPose(pose)
+            assert frame_pose.time == pytest.approx(k / params.rate,
                                                     abs=1e-12)
-            assert points.capture_time == pose[POSE_TIME]
-            assert pose[POSE_VALID] == 1.0
+            assert points.capture_time == frame_pose.time
+            assert frame_pose.valid == 1.0
             np.testing.assert_allclose(
-                pose[POSE], quadrotor.value(k * period).ravel()[:6],
+                pose[POSE_VALUES],
+                quadrotor.value(k * period).ravel()[QUADROTOR_POSE],
                 atol=1e-12)
             np.testing.assert_allclose(
-                points.points, [ball.value(k * period).ravel()[:3]],
-                atol=1e-12)
+                points.points,
+                [ball.value(k * period).ravel()[BALL_POSITION]], atol=1e-12)
             frame.append(pose.copy())
         assert all(np.array_equal(frame[0], f) for f in frame)
         held.append(frame[0])
     # The true state moved between frames, and so did the held pose.
-    assert np.all(np.diff(np.array(held)[:, 2], axis=0) > 0)
+    assert np.all(np.diff(QuadrotorPose(np.array(held).T).x) > 0)
 
 
 # --- noise ----------------------------------------------------------------
@@ -148,9 +154,9 @@ def test_pose_and_ball_noise_statistics():
     = 0.022 s (bound 4 sd: 0.09 s) and the sample sd has relative sd
     1 / sqrt(2 * 2000) = 1.6 % (bound 5 %, about 3 sd, per axis)."""
     poses, frames = _frames(_sensor(CLEAN))
-    assert np.all(poses[:, POSE_VALID] == 1.0)
-    errors = poses[:, POSE] - QUADROTOR_STATE[:6]
-    ball = np.array([f.points[0] for f in frames]) - BALL_STATE[:3]
+    assert np.all(QuadrotorPose(poses.T).valid == 1.0)
+    errors = poses[:, POSE_VALUES] - QUADROTOR_STATE[QUADROTOR_POSE]
+    ball = np.array([f.points[0] for f in frames]) - BALL_STATE[BALL_POSITION]
     assert all(len(f.points) == 1 for f in frames)
     sigmas = np.array([PARAMS.position_noise] * 3
                       + [PARAMS.attitude_noise] * 3)
@@ -174,9 +180,11 @@ def test_same_seed_same_frames_different_seed_different_noise():
         assert a.capture_time == b.capture_time
         np.testing.assert_array_equal(a.points, b.points)
     other, _ = _frames(_sensor(seed=4), frames=50)
-    valid = (poses[:, POSE_VALID] == 1) & (other[:, POSE_VALID] == 1)
+    valid = (QuadrotorPose(poses.T).valid == 1) \
+        & (QuadrotorPose(other.T).valid == 1)
     assert valid.sum() > 40
-    assert np.all(poses[valid, POSE] != other[valid, POSE])
+    assert np.all(poses[valid][:, POSE_VALUES]
+                  != other[valid][:, POSE_VALUES])
     assert not np.array_equal(static_markers(PARAMS, 3),
                               static_markers(PARAMS, 4))
 
@@ -203,22 +211,22 @@ def test_dropout_fraction():
     p = 0.2
     params = dataclasses.replace(CLEAN, dropout_probability=p)
     poses, frames = _frames(_sensor(params))
-    pose_lost = poses[:, POSE_VALID] == 0.0
+    pose_lost = QuadrotorPose(poses.T).valid == 0.0
     ball_lost = np.array([_ball_index(f) is None for f in frames])
-    assert set(np.unique(poses[:, POSE_VALID])) == {0.0, 1.0}
+    assert set(np.unique(QuadrotorPose(poses.T).valid)) == {0.0, 1.0}
     bound = 4 * np.sqrt(p * (1 - p) / FRAMES)
     assert abs(pose_lost.mean() - p) < bound
     assert abs(ball_lost.mean() - p) < bound
     assert abs((pose_lost & ball_lost).mean() - p * p) < 0.018
     # A dropped pose carries no measurement but still its capture time.
-    assert np.all(poses[pose_lost][:, POSE] == 0.0)
-    np.testing.assert_allclose(poses[:, POSE_TIME],
+    assert np.all(poses[pose_lost][:, POSE_VALUES] == 0.0)
+    np.testing.assert_allclose(QuadrotorPose(poses.T).time,
                                np.arange(FRAMES) / PARAMS.rate)
 
 
 def test_no_dropout_with_probability_zero():
     poses, frames = _frames(_sensor(CLEAN))
-    assert np.all(poses[:, POSE_VALID] == 1.0)
+    assert np.all(QuadrotorPose(poses.T).valid == 1.0)
     assert all(_ball_index(f) is not None for f in frames)
 
 
@@ -288,7 +296,8 @@ def test_ball_point_is_at_the_ball_and_the_order_is_shuffled():
     assert all(len(f.points) == 4 for f in frames)
     ball = np.array([f.points[i] for f, i in zip(frames, indices)])
     # Within 5 sd of position_noise per axis.
-    assert np.all(np.abs(ball - BALL_STATE[:3]) < 5 * PARAMS.position_noise)
+    assert np.all(np.abs(ball - BALL_STATE[BALL_POSITION])
+                  < 5 * PARAMS.position_noise)
     fractions = np.bincount(indices, minlength=4) / FRAMES
     np.testing.assert_allclose(fractions, 0.25, atol=0.04)
 

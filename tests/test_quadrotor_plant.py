@@ -36,6 +36,14 @@ from quadbat_drake.scenario import (
     Scenario,
     thrust_band,
 )
+from quadbat_drake.signals import (
+    QUADROTOR_ATTITUDE,
+    QUADROTOR_EULER_RATES,
+    QUADROTOR_POSITION,
+    QUADROTOR_RATES,
+    QUADROTOR_VELOCITY,
+    QuadrotorState,
+)
 
 DEFAULT = QuadrotorParams()
 NO_LAG = dataclasses.replace(
@@ -128,7 +136,8 @@ def test_hover_is_an_equilibrium(params):
     hover = [params.mass * GRAVITY, 0.0, 0.0, 0.0]
     context = plant.CreateDefaultContext()
     x0 = context.get_continuous_state_vector().CopyToVector()
-    np.testing.assert_array_equal(x0[:3], params.initial_position)
+    np.testing.assert_array_equal(x0[QUADROTOR_POSITION],
+                                  params.initial_position)
     if params.motor_time_constant_up > 0:
         np.testing.assert_allclose(x0[12:], HOVER_THRUST, rtol=1e-15)
     for pose in [_state(), _state(x=(1.0, -2.0, 3.0), rpy=(0, 0, 0.7))]:
@@ -238,7 +247,7 @@ def test_mixing_is_the_inverse_of_eq1(mixer):
     d = _derivatives(plant, U, _state())
     Ixx, Iyy, Izz = NO_LAG.inertia
     np.testing.assert_allclose(
-        d[6:], [0, 0, U[0] / NO_LAG.mass - GRAVITY,
+        d[QUADROTOR_RATES], [0, 0, U[0] / NO_LAG.mass - GRAVITY,
                 U[1] / Ixx, U[2] / Iyy, U[3] / Izz], atol=1e-12)
 
 
@@ -355,9 +364,9 @@ def test_torque_priority_reduces_attitude_error_under_saturation(end):
     errors = {}
     for mixer in ("clip", "torque_priority"):
         times, states = _saturating_roll_step(mixer, thrust)
-        error = np.linalg.norm(states[:, 3:6] - [ROLL_STEP, 0.0, 0.0],
-                               axis=1)
-        reached = np.argmax(states[:, 3] >= ROLL_STEP)
+        error = np.linalg.norm(
+            states[:, QUADROTOR_ATTITUDE] - [ROLL_STEP, 0.0, 0.0], axis=1)
+        reached = np.argmax(QuadrotorState(states.T).phi >= ROLL_STEP)
         assert 0 < reached and times[reached] < 0.15  # the step is taken
         errors[mixer] = (error[reached:].max(), error[times >= 0.2].max())
     print(f"\nroll step {ROLL_STEP} rad at {thrust:.1f} N: attitude error "
@@ -439,7 +448,7 @@ def test_gyroscopic_term_does_no_work():
     _, U, omega_r = _gyro_case(p)
     rates = np.array([0.3, -0.5, 0.7])
     d = _derivatives(QuadrotorPlant(p), U, _state(rpy_dot=rates))
-    power = np.dot(np.multiply(p.inertia, rates), d[9:12])
+    power = np.dot(np.multiply(p.inertia, rates), d[QUADROTOR_EULER_RATES])
     assert power == pytest.approx(np.dot(rates, U[1:]), abs=1e-12)
     Ixx, Iyy, Izz = p.inertia
     assert d[10] == pytest.approx(
@@ -516,16 +525,16 @@ def test_matches_drake_quadrotor_plant():
     ours, drake = _fly_open_loop(p, gain, np.linspace(0.0, T, 51))
     a, w = 0.06, 0.15
     for x in (ours, drake):
-        assert np.abs(x[:, 3:6]).max() < a
-        assert np.abs(x[:, 9:12]).max() < w
+        assert np.abs(x[:, QUADROTOR_ATTITUDE]).max() < a
+        assert np.abs(x[:, QUADROTOR_EULER_RATES]).max() < w
     # The perturbation really moves every attitude angle.
-    assert np.all(np.abs(drake[:, 3:6]).max(axis=0) > 0.02)
+    assert np.all(np.abs(drake[:, QUADROTOR_ATTITUDE]).max(axis=0) > 0.02)
     eps = a * w
     error = np.abs(ours - drake).max(axis=0)
-    assert error[0:3].max() < GRAVITY * eps * T**3 / 6
-    assert error[3:6].max() < eps * T
-    assert error[6:9].max() < GRAVITY * eps * T**2 / 2
-    assert error[9:12].max() < eps
+    assert error[QUADROTOR_POSITION].max() < GRAVITY * eps * T**3 / 6
+    assert error[QUADROTOR_ATTITUDE].max() < eps * T
+    assert error[QUADROTOR_VELOCITY].max() < GRAVITY * eps * T**2 / 2
+    assert error[QUADROTOR_EULER_RATES].max() < eps
 
 
 # --- Scalar conversion -----------------------------------------------------

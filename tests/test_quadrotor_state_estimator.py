@@ -24,12 +24,17 @@ from quadbat_drake.scenario import (
     MocapParams,
     QuadrotorParams,
 )
-from quadbat_drake.sensors.mocap_sensor import (
-    POSE,
-    POSE_SIZE,
-    POSE_TIME,
-    POSE_VALID,
-    MocapSensor,
+from quadbat_drake.sensors.mocap_sensor import MocapSensor
+from quadbat_drake.signals import (
+    POSE_VALUES,
+    QUADROTOR_POSE,
+    QUADROTOR_POSITION,
+    QUADROTOR_RATES,
+    QUADROTOR_VELOCITY,
+    QuadrotorPose,
+    QuadrotorState,
+    size,
+    zeros,
 )
 
 QUAD = QuadrotorParams()
@@ -62,9 +67,9 @@ def _truth(t, yaw=0.0, yaw_rate=0.5):
 
 
 def _pose(t, values, valid=1.0):
-    pose = np.zeros(POSE_SIZE)
-    pose[POSE_VALID], pose[POSE_TIME], pose[POSE] = valid, t, values
-    return pose
+    pose = zeros(QuadrotorPose)
+    pose.valid, pose.time, pose[POSE_VALUES] = valid, t, values
+    return pose[:]
 
 
 def _track(estimator, frames=FRAMES, seed=1, corrupt=None, wrap_yaw=False,
@@ -95,7 +100,8 @@ def _errors(result):
     estimates = np.array([r[2] for r in result])
     poses = np.array([r[3] for r in result])
     rates = np.array([r[4] for r in result])
-    return times, estimates[:, :6] - poses, estimates[:, 6:] - rates
+    return (times, estimates[:, QUADROTOR_POSE] - poses,
+            estimates[:, QUADROTOR_RATES] - rates)
 
 
 def _rms(errors):
@@ -107,7 +113,8 @@ def _rms(errors):
 def test_ports_and_state():
     estimator = _estimator()
     assert estimator.num_input_ports() == 1
-    assert estimator.GetInputPort("quadrotor_pose").size() == POSE_SIZE
+    assert estimator.GetInputPort("quadrotor_pose").size() \
+        == size(QuadrotorPose)
     assert estimator.num_output_ports() == 1
     assert estimator.GetOutputPort("estimated_state").size() == 12
     context = estimator.CreateDefaultContext()
@@ -175,18 +182,19 @@ def test_extrapolation_follows_the_singer_model_from_the_capture_time():
     decay = np.exp(-dt / tau)
     estimate = estimator.estimate(x, 0.5 + dt)
     np.testing.assert_allclose(
-        estimate[:6], mean[:, 0] + mean[:, 1] * dt
+        estimate[QUADROTOR_POSE], mean[:, 0] + mean[:, 1] * dt
         + mean[:, 2] * tau**2 * (decay - 1 + dt / tau), rtol=1e-12)
     np.testing.assert_allclose(
-        estimate[6:], mean[:, 1] + mean[:, 2] * tau * (1 - decay),
+        estimate[QUADROTOR_RATES], mean[:, 1] + mean[:, 2] * tau * (1 - decay),
         rtol=1e-12)
     constant = mean[:, 0] + mean[:, 1] * dt + 0.5 * mean[:, 2] * dt**2
-    np.testing.assert_allclose(estimate[:6], constant, rtol=1e-3)
+    np.testing.assert_allclose(estimate[QUADROTOR_POSE], constant, rtol=1e-3)
     # A long gap: the acceleration's contribution to the rate saturates at
     # a tau instead of growing as a dt.
     late = estimator.estimate(x, 0.5 + 1.0)
-    np.testing.assert_allclose(late[6:], mean[:, 1] + mean[:, 2] * tau
-                               * (1 - np.exp(-1.0 / tau)), rtol=1e-12)
+    np.testing.assert_allclose(late[QUADROTOR_RATES], mean[:, 1]
+                               + mean[:, 2] * tau * (1 - np.exp(-1.0 / tau)),
+                               rtol=1e-12)
     np.testing.assert_allclose(estimator.estimate(x, 0.4),
                                np.concatenate([mean[:, 0], mean[:, 1]]),
                                rtol=0, atol=1e-15)
@@ -206,9 +214,9 @@ def test_prediction_to_capture_plus_latency_makes_up_for_it():
             continue
         pose, rates = _truth(t + latency)
         ahead = estimator.estimate(x, t + latency)
-        predicted.append(ahead[:3] - pose[:3])
-        stale.append(estimate[:3] - pose[:3])
-        rate_errors.append(ahead[6:9] - rates[:3])
+        predicted.append(ahead[QUADROTOR_POSITION] - pose[:3])
+        stale.append(estimate[QUADROTOR_POSITION] - pose[:3])
+        rate_errors.append(ahead[QUADROTOR_VELOCITY] - rates[:3])
     assert np.all(_rms(np.array(predicted)) < 0.00075)
     # The test can tell: x and z move fast enough to lag visibly.
     assert np.all(_rms(np.array(stale))[[0, 2]] > 0.002)
@@ -252,7 +260,7 @@ def test_non_finite_values_are_ignored_for_their_axes():
 
     def corrupt(k, frame):
         if k % 7 == 0 and k > 0:
-            frame[POSE][[0, 5]] = [np.nan, -np.inf]
+            frame[POSE_VALUES][[0, 5]] = [np.nan, -np.inf]
         return frame
 
     times, pose_errors, _ = _errors(_track(estimator, corrupt=corrupt))
@@ -272,7 +280,7 @@ def test_a_long_run_of_non_finite_values_is_predicted_through():
 
     def blind_in_x(k, frame):
         if 200 <= k < 230:
-            frame[POSE][0] = np.nan
+            QuadrotorPose(frame).x = np.nan
         return frame
 
     _, pose_errors, _ = _errors(_track(estimator, corrupt=blind_in_x))
@@ -300,13 +308,13 @@ def test_first_frame_with_a_non_finite_axis_does_not_pin_that_axis():
         if k == 0:
             values[[0, 5]] = np.nan
         x = estimator.filter_step(x, _pose(k * PERIOD, values))
-        estimate = estimator.estimate(x, k * PERIOD)
+        estimate = QuadrotorState(estimator.estimate(x, k * PERIOD))
         if k == 0:
             continue
-        assert abs(estimate[0] - truth[0]) < 3 * MOCAP.position_noise
-        assert abs(estimate[5] - truth[5]) < 3 * MOCAP.attitude_noise
+        assert abs(estimate.x - truth[0]) < 3 * MOCAP.position_noise
+        assert abs(estimate.psi - truth[5]) < 3 * MOCAP.attitude_noise
         # The start-up transient of a rate that begins at 0 with sd 2.
-        assert abs(estimate[6]) < 1.0 and abs(estimate[11]) < 1.0
+        assert abs(estimate.x_dot) < 1.0 and abs(estimate.psi_dot) < 1.0
 
 
 def test_invalid_stale_and_unstamped_frames_are_ignored():
@@ -336,7 +344,7 @@ def test_rides_through_a_burst_of_ten_dropped_frames():
 
     def drop(k, frame):
         if 200 <= k < 210:
-            frame[POSE_VALID] = 0.0
+            QuadrotorPose(frame).valid = 0.0
         return frame
 
     result = _track(estimator, corrupt=drop)
@@ -345,9 +353,11 @@ def test_rides_through_a_burst_of_ten_dropped_frames():
         t, x = result[k][0], result[k][1]
         pose, rates = _truth(t)
         estimate = estimator.estimate(x, t)  # as at a frame time in a run
-        worst_position = max(worst_position,
-                             np.abs(estimate[:3] - pose[:3]).max())
-        worst_rate = max(worst_rate, np.abs(estimate[6:9] - rates[:3]).max())
+        worst_position = max(
+            worst_position,
+            np.abs(estimate[QUADROTOR_POSITION] - pose[:3]).max())
+        worst_rate = max(
+            worst_rate, np.abs(estimate[QUADROTOR_VELOCITY] - rates[:3]).max())
         if 200 <= k < 210:
             assert x[_TIME] == 199 * PERIOD
     assert worst_position < 0.01
@@ -364,7 +374,7 @@ def test_a_single_outlier_is_rejected(axis, jump):
 
     def outlier(k, frame):
         if k == 200:
-            frame[POSE][axis] += jump
+            frame[POSE_VALUES][axis] += jump
         return frame
 
     _, pose_errors, _ = _errors(_track(estimator, corrupt=outlier))
@@ -384,7 +394,7 @@ def test_a_persistent_jump_is_taken_after_the_reinitialisation_count():
 
     def relocate(k, frame):
         if k >= 200:
-            frame[POSE] += offset
+            frame[POSE_VALUES] += offset
         return frame
 
     result = _track(estimator, corrupt=relocate)
@@ -446,7 +456,8 @@ def test_behind_the_mocap_sensor_and_its_latency_in_a_simulator():
     ball = builder.AddSystem(TrajectorySource(
         PiecewisePolynomial(np.zeros(6))))
     mocap = builder.AddSystem(MocapSensor(MOCAP, 3))
-    latency = builder.AddSystem(DiscreteTimeDelay(PERIOD, 1, POSE_SIZE))
+    latency = builder.AddSystem(DiscreteTimeDelay(PERIOD, 1,
+                                                  size(QuadrotorPose)))
     estimator = builder.AddSystem(_estimator())
     builder.Connect(truth.get_output_port(),
                     mocap.GetInputPort("quadrotor_state"))
@@ -464,7 +475,7 @@ def test_behind_the_mocap_sensor_and_its_latency_in_a_simulator():
             estimate = estimator.GetOutputPort("estimated_state").Eval(
                 estimator.GetMyContextFromRoot(simulator.get_context()))
             pose, rates = _truth(t)
-            position_errors.append(estimate[:3] - pose[:3])
-            velocity_errors.append(estimate[6:9] - rates[:3])
+            position_errors.append(estimate[QUADROTOR_POSITION] - pose[:3])
+            velocity_errors.append(estimate[QUADROTOR_VELOCITY] - rates[:3])
     assert np.all(_rms(np.array(position_errors)) < 0.001)
     assert np.all(_rms(np.array(velocity_errors)) < 0.05)

@@ -12,10 +12,8 @@ import numpy as np
 import pytest
 from numpy.polynomial import polynomial as P
 
-from quadbat_drake.planning.ball_flight import PlaneCrossing
 from quadbat_drake.planning.reference import (
     DERIVATIVES,
-    FEEDFORWARD_SIZE,
     batting_reference,
     boundary_coefficients,
     evaluate,
@@ -24,12 +22,20 @@ from quadbat_drake.planning.reference import (
     segment_two_start_state,
 )
 from quadbat_drake.planning.terminal_state import terminal_state
+from quadbat_drake.plants.ball_model import PlaneCrossing
 from quadbat_drake.quadrotor_model import (
     body_rotation,
     flat_outputs,
     translational_acceleration,
 )
 from quadbat_drake.scenario import GRAVITY, RacketParams
+from quadbat_drake.signals import (
+    COMMAND_ATTITUDE,
+    COMMAND_DERIVATIVES,
+    COMMAND_INPUTS,
+    Command,
+    size,
+)
 
 MASS = 0.68  # kg
 TAU = 0.35  # s, segment two
@@ -56,7 +62,7 @@ T1 = T - TAU
 def _eq2(feedforward, mass=MASS):
     """Eq. 2's translational acceleration (yaw 0) under a feed-forward's
     thrust and attitude."""
-    thrust, phi, theta = feedforward[:3]
+    thrust, phi, theta = feedforward[COMMAND_INPUTS]
     return np.array(translational_acceleration(thrust, phi, theta, 0.0,
                                                mass))
 
@@ -245,9 +251,10 @@ def test_consistent_feedforward_is_continuous_at_t1(consistent, paper):
     left = np.array([thrust, *attitude, *rates, *accelerations])
     right = consistent.feedforward(T1)
     np.testing.assert_allclose(left, right, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(right[1:3], [TERMINAL.phi, TERMINAL.theta],
-                               rtol=0, atol=1e-9)
-    np.testing.assert_allclose(right[3:], 0.0, atol=1e-9)
+    np.testing.assert_allclose(right[COMMAND_ATTITUDE],
+                               [TERMINAL.phi, TERMINAL.theta], rtol=0,
+                               atol=1e-9)
+    np.testing.assert_allclose(right[COMMAND_DERIVATIVES], 0.0, atol=1e-9)
     gaps = _gaps(consistent, T1, -1)
     assert gaps[1] < 0.2 * gaps[0] and gaps[2] < 0.2 * gaps[1]
     assert gaps[2] < 1e-3
@@ -321,7 +328,7 @@ def test_feedforward_attitude_and_thrust_give_the_acceleration(consistent):
     for ref in (consistent, back):
         for t in _flat_times(ref):
             ff = ref.feedforward(t)
-            assert ff.shape == (FEEDFORWARD_SIZE,)
+            assert ff.shape == (size(Command),)
             np.testing.assert_allclose(_eq2(ff), ref.derivatives(t)[2],
                                        rtol=0, atol=1e-9)
 
@@ -418,7 +425,7 @@ def test_consistent_ends_at_the_terminal_state(consistent):
     # The tangential velocity is really used here (the chosen one is not
     # zero), so the check above is not Eq. 32's velocity alone.
     assert np.linalg.norm(tangential) > 0.1
-    phi, theta = consistent.feedforward(T)[1:3]
+    phi, theta = consistent.feedforward(T)[COMMAND_ATTITUDE]
     np.testing.assert_allclose(body_rotation(phi, theta)[:, 2],
                                TERMINAL.body_z, rtol=0, atol=1e-9)
 
@@ -445,11 +452,12 @@ def test_consistent_segment_two_starts_along_the_normal(factor):
     ff = np.array([ref.feedforward(t) for t in times])
     np.testing.assert_allclose(ff, np.tile(ff[0], (len(times), 1)), rtol=0,
                                atol=1e-9)
-    np.testing.assert_allclose(ff[0, 1:3], [TERMINAL.phi, TERMINAL.theta],
-                               rtol=0, atol=1e-9)
-    np.testing.assert_allclose(ff[0, 3:], 0.0, atol=1e-9)
+    np.testing.assert_allclose(ff[0, COMMAND_ATTITUDE],
+                               [TERMINAL.phi, TERMINAL.theta], rtol=0,
+                               atol=1e-9)
+    np.testing.assert_allclose(ff[0, COMMAND_DERIVATIVES], 0.0, atol=1e-9)
     if thrust is not None:
-        assert ff[0, 0] == pytest.approx(thrust, abs=1e-9)
+        assert Command(ff[0]).U1 == pytest.approx(thrust, abs=1e-9)
     for t in times:
         np.testing.assert_allclose(_eq2(ref.feedforward(t)),
                                    ref.derivatives(t)[2], rtol=0, atol=1e-9)
@@ -547,11 +555,11 @@ def test_output_vector_position_and_nominal_inputs(consistent):
     times = [0.3, T1 + 0.1, T]
     for t in times:
         d = consistent.derivatives(t)
-        ff = consistent.feedforward(t)
+        ff = Command(consistent.feedforward(t))
         np.testing.assert_array_equal(
             consistent.output_vector(t),
-            [d[0, 0], d[1, 0], d[0, 1], d[1, 1], d[0, 2], d[1, 2], ff[1],
-             ff[2]])
+            [d[0, 0], d[1, 0], d[0, 1], d[1, 1], d[0, 2], d[1, 2], ff.phi,
+             ff.theta])
         for k in range(DERIVATIVES):
             np.testing.assert_allclose(
                 consistent.position.EvalDerivative(t, k).ravel(), d[k],
@@ -562,8 +570,8 @@ def test_output_vector_position_and_nominal_inputs(consistent):
     # two may differ in the last bit.
     np.testing.assert_allclose(
         consistent.nominal_inputs(times),
-        [consistent.feedforward(t)[:3] for t in times], rtol=1e-14,
-        atol=1e-15)
+        [consistent.feedforward(t)[COMMAND_INPUTS] for t in times],
+        rtol=1e-14, atol=1e-15)
     assert consistent.breaks == pytest.approx(
         [START_TIME, T1, T + EXTENSION], abs=1e-12)
 

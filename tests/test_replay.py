@@ -8,6 +8,7 @@ import numpy as np
 
 from quadbat_drake.replay import replay_html
 from quadbat_drake.scenario import Scenario
+from quadbat_drake.signals import BallState, QuadrotorState, size
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -15,12 +16,11 @@ REPO = Path(__file__).resolve().parents[1]
 def _logs(duration: float) -> dict:
     """A quadrotor flying along x and a ball falling, logged at 100 Hz."""
     times = np.arange(0.0, duration + 1e-9, 0.01)
-    quadrotor = np.zeros((len(times), 12))
-    quadrotor[:, 0] = 0.5 * times
-    quadrotor[:, 2] = 0.4
-    quadrotor[:, 4] = 0.1 * np.sin(times)
-    ball = np.zeros((len(times), 6))
-    ball[:, 2] = 2.0 - 0.5 * 9.81 * times**2
+    quadrotor = np.zeros((len(times), size(QuadrotorState)))
+    q = QuadrotorState(quadrotor.T)  # rows of the log, in place
+    q.x, q.z, q.theta = 0.5 * times, 0.4, 0.1 * np.sin(times)
+    ball = np.zeros((len(times), size(BallState)))
+    BallState(ball.T).z = 2.0 - 0.5 * 9.81 * times**2
     return {"time": times, "quadrotor_state": quadrotor, "ball_state": ball}
 
 

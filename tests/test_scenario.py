@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quadbat_drake.planning.ball_flight import predict_plane_crossing
+from quadbat_drake.plants.ball_model import predict_plane_crossing
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     GRAVITY,

@@ -19,13 +19,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from quadbat_drake.estimators.ball_tracker import (
-    ESTIMATE_STATE,
-    ESTIMATE_VALID,
-    PREDICTION_POSITION,
-    PREDICTION_POSITION_STD,
-    PREDICTION_TIME,
-    PREDICTION_TIME_STD,
-    PREDICTION_VALID,
     BallTracker,
     TrackerState,
     crossing_prediction,
@@ -34,19 +27,25 @@ from quadbat_drake.estimators.quadrotor_state_estimator import (
     QuadrotorStateEstimator,
 )
 from quadbat_drake.metrics import compute_metrics
-from quadbat_drake.planning.ball_flight import (
-    predict_plane_crossing,
-    propagate,
-)
-from quadbat_drake.plants.ball_plant import IMPACT_COUNT, IMPACT_TIME
+from quadbat_drake.plants.ball_model import predict_plane_crossing, propagate
 from quadbat_drake.scenario import Scenario, scenario_from_yaml, thrust_band
-from quadbat_drake.sensors.mocap_sensor import (
-    POSE,
-    POSE_SIZE,
-    POSE_TIME,
-    POSE_VALID,
-    MocapSensor,
-    PointFrame,
+from quadbat_drake.sensors.mocap_sensor import MocapSensor, PointFrame
+from quadbat_drake.signals import (
+    BALL_POSITION,
+    BALL_VELOCITY,
+    COMMAND_ATTITUDE,
+    ESTIMATE_STATE,
+    POSE_VALUES,
+    PREDICTION_POSITION,
+    QUADROTOR_POSE,
+    QUADROTOR_POSITION,
+    QUADROTOR_RATES,
+    BallEstimate,
+    Command,
+    Impact,
+    Prediction,
+    QuadrotorPose,
+    zeros,
 )
 from quadbat_drake.simulation import simulate
 
@@ -121,7 +120,8 @@ def _fault_counts(scenario):
         nan += bool(np.isnan(point).any())
         inf += bool(np.isinf(point).any())
         outlier += bool(np.isfinite(point).all()
-                        and np.linalg.norm(point - ball[:3]) > 0.1)
+                        and np.linalg.norm(point - ball[BALL_POSITION])
+                        > 0.1)
     return nan, inf, outlier
 
 
@@ -148,10 +148,11 @@ def test_no_fault_reaches_a_command(runs, name):
     command, control = logs["command"], logs["control"]
     low, high = thrust_band(scenario.controller, scenario.quadrotor)
     assert 0 < low < high < 4 * max_rotor
-    assert ((low <= command[:, 0]) & (command[:, 0] <= high)).all()
+    thrust = Command(command.T).U1
+    assert ((low <= thrust) & (thrust <= high)).all()
     assert ((0 <= control[:, 0]) & (control[:, 0] <= 4 * max_rotor)).all()
     assert 0 < max_tilt < np.pi / 2
-    assert (np.abs(command[:, 1:3]) <= max_tilt).all()
+    assert (np.abs(command[:, COMMAND_ATTITUDE]) <= max_tilt).all()
     rotors = logs["rotor_thrusts"]
     assert ((0 <= rotors) & (rotors <= max_rotor)).all()
 
@@ -173,17 +174,19 @@ def _tracking_errors(result):
     """Largest error (m) of the ball estimate against the true ball before
     the impact, and of the quadrotor position estimate, over the run."""
     logs = result.logs
-    impacts = logs["impact"]
-    hit = impacts[:, IMPACT_COUNT] >= 1
+    impacts = Impact(logs["impact"].T)
+    hit = impacts.count >= 1
     # The first impact: the batted ball may fall back onto the racket.
-    end = impacts[np.argmax(hit), IMPACT_TIME] if hit.any() else np.inf
+    end = impacts.time[np.argmax(hit)] if hit.any() else np.inf
     times = logs["time"]
-    valid = (logs["ball_estimate"][:, ESTIMATE_VALID] == 1.0) & (times < end)
+    valid = (BallEstimate(logs["ball_estimate"].T).valid == 1.0) \
+        & (times < end)
     ball = np.linalg.norm(
-        logs["ball_estimate"][valid][:, ESTIMATE_STATE][:, :3]
-        - logs["ball_state"][valid, :3], axis=1)
-    quadrotor = np.linalg.norm(logs["estimated_state"][:, :3]
-                               - logs["quadrotor_state"][:, :3], axis=1)
+        logs["ball_estimate"][valid][:, ESTIMATE_STATE][:, BALL_POSITION]
+        - logs["ball_state"][valid][:, BALL_POSITION], axis=1)
+    quadrotor = np.linalg.norm(
+        logs["estimated_state"][:, QUADROTOR_POSITION]
+        - logs["quadrotor_state"][:, QUADROTOR_POSITION], axis=1)
     return ball.max(initial=0.0), quadrotor.max()
 
 
@@ -221,8 +224,9 @@ def test_overwhelming_faults_are_a_result(runs):
         "the ball does not descend through the batting plane")
     assert metrics["planning_latency"] is None
     logs = result.logs
-    error = np.linalg.norm(logs["estimated_state"][:, :3]
-                           - logs["quadrotor_state"][:, :3], axis=1)
+    error = np.linalg.norm(logs["estimated_state"][:, QUADROTOR_POSITION]
+                           - logs["quadrotor_state"][:, QUADROTOR_POSITION],
+                           axis=1)
     faults = scenario.mocap.faults
     start = faults.blackout_start
     blind = (logs["time"] >= start) & (
@@ -230,7 +234,7 @@ def test_overwhelming_faults_are_a_result(runs):
     assert error[~blind].max() < 0.01
     assert error[blind].max() < 0.15
     home = np.asarray(scenario.quadrotor.initial_position)
-    offset = logs["quadrotor_state"][:, :3] - home
+    offset = logs["quadrotor_state"][:, QUADROTOR_POSITION] - home
     assert np.linalg.norm(offset, axis=1).max() < 0.25
 
 
@@ -294,31 +298,31 @@ def _fly_estimator(seed, drop, nan, inf, outlier, distance, burst_start,
     for k in range(settle + FAULTY + CLEAN):
         t = k * PERIOD
         pose, rates = _pose_truth(t)
-        frame = np.zeros(POSE_SIZE)
-        frame[POSE_VALID], frame[POSE_TIME] = 1.0, t
-        frame[POSE] = pose + rng.normal(0.0, SIGMAS)
+        frame = zeros(QuadrotorPose)
+        frame.valid, frame.time = 1.0, t
+        frame[POSE_VALUES] = pose + rng.normal(0.0, SIGMAS)
         u, axis, sign = rng.random(4), rng.integers(6), rng.choice([-1, 1])
         faulty = settle <= k < settle + FAULTY
         if faulty:
             j = k - settle
             if u[0] < drop or burst_start <= j < burst_start + burst_length:
-                frame[POSE_VALID] = 0.0
+                frame.valid = 0.0
             if u[1] < nan:
-                frame[POSE][axis] = np.nan
+                frame[POSE_VALUES][axis] = np.nan
             elif u[2] < inf:
-                frame[POSE][axis] = sign * np.inf
+                frame[POSE_VALUES][axis] = sign * np.inf
             if u[3] < outlier and (not isolated or k - last_outlier > 2):
-                frame[POSE][rng.integers(6)] += sign * distance
+                frame[POSE_VALUES][rng.integers(6)] += sign * distance
                 last_outlier = k
-        x = ESTIMATOR.filter_step(x, frame)
+        x = ESTIMATOR.filter_step(x, frame[:])
         assert np.isfinite(x).all(), k
         for ahead in (0.0, SCENARIO.mocap.latency, 0.05):
             assert np.isfinite(ESTIMATOR.estimate(x, t + ahead)).all(), k
         estimate = ESTIMATOR.estimate(x, t)
-        pose_error = estimate[:6] - pose
+        pose_error = estimate[QUADROTOR_POSE] - pose
         pose_error[3:] = (pose_error[3:] + np.pi) % (2 * np.pi) - np.pi
         errors.append((faulty, np.abs(pose_error),
-                       np.abs(estimate[6:] - rates)))
+                       np.abs(estimate[QUADROTOR_RATES] - rates)))
     return errors
 
 
@@ -419,18 +423,19 @@ def _frames_through_a_burst(yaw_jump):
     for k in range(SETTLE + 32 + 1 + 100):
         t = k * PERIOD
         pose, rates = _pose_truth(t)
-        frame = np.zeros(POSE_SIZE)
-        frame[POSE_VALID] = 0.0 if SETTLE <= k < SETTLE + 32 else 1.0
-        frame[POSE_TIME] = t
-        frame[POSE] = pose + rng.normal(0.0, SIGMAS)
+        frame = zeros(QuadrotorPose)
+        frame.valid = 0.0 if SETTLE <= k < SETTLE + 32 else 1.0
+        frame.time = t
+        frame[POSE_VALUES] = pose + rng.normal(0.0, SIGMAS)
         if k == SETTLE + 32:
-            frame[POSE][5] += yaw_jump
-        x = ESTIMATOR.filter_step(x, frame)
+            frame.psi += yaw_jump
+        x = ESTIMATOR.filter_step(x, frame[:])
         estimate = ESTIMATOR.estimate(x, t)
         if k >= SETTLE:
-            pose_error = estimate[:6] - pose
+            pose_error = estimate[QUADROTOR_POSE] - pose
             pose_error[3:] = (pose_error[3:] + np.pi) % (2 * np.pi) - np.pi
-            errors.append((np.abs(pose_error), np.abs(estimate[6:] - rates)))
+            errors.append((np.abs(pose_error),
+                           np.abs(estimate[QUADROTOR_RATES] - rates)))
     return errors
 
 
@@ -475,8 +480,8 @@ def _ball_truth():
     for _ in range(BALL_FRAMES):
         states.append(np.concatenate([p, v]))
         p, v = propagate(p, v, PERIOD, BALL)
-    crossing = predict_plane_crossing(states[0][:3], states[0][3:], HEIGHT,
-                                      BALL)
+    crossing = predict_plane_crossing(states[0][BALL_POSITION],
+                                      states[0][BALL_VELOCITY], HEIGHT, BALL)
     return np.array(states), crossing.time, crossing.position
 
 
@@ -507,13 +512,14 @@ def test_ball_tracker_rides_through_faulty_frames(
     standard deviations.
     """
     rng = np.random.default_rng(seed)
-    markers = BALL_STATES[rng.integers(0, BALL_FRAMES, on_path), :3] \
+    on = rng.integers(0, BALL_FRAMES, on_path)
+    markers = BALL_STATES[on][:, BALL_POSITION] \
         + rng.normal(0.0, 0.002, (on_path, 3))
     state = TrackerState(-1.0, np.zeros((0, 3)), ())
     chosen = None
     for k in range(BALL_FRAMES):
         faulty = k < BALL_FRAMES - BALL_CLEAN
-        ball = BALL_STATES[k, :3] + rng.normal(0.0, SIGMAS[0], 3)
+        ball = BALL_STATES[k, BALL_POSITION] + rng.normal(0.0, SIGMAS[0], 3)
         u = rng.random(4)
         if faulty and u[3] < outlier:
             direction = rng.normal(size=3)
@@ -537,19 +543,18 @@ def test_ball_tracker_rides_through_faulty_frames(
         if chosen is None:
             continue
         frame = round(chosen.time / PERIOD)
-        assert np.linalg.norm(chosen.mean[:3] - BALL_STATES[frame, :3]) \
-            < 0.01
+        assert np.linalg.norm(chosen.mean[BALL_POSITION]
+                              - BALL_STATES[frame, BALL_POSITION]) < 0.01
         if k % 10 == 0 or k == BALL_FRAMES - 1:  # the prediction is slow
-            prediction = crossing_prediction(chosen.mean, chosen.covariance,
-                                             chosen.time, HEIGHT, BALL)
-            assert np.isfinite(prediction).all()
-            if prediction[PREDICTION_VALID] == 1.0:
+            prediction = Prediction(crossing_prediction(
+                chosen.mean, chosen.covariance, chosen.time, HEIGHT, BALL))
+            assert np.isfinite(prediction[:]).all()
+            if prediction.valid == 1.0:
                 position = np.linalg.norm(prediction[PREDICTION_POSITION]
                                           - CROSSING_POSITION)
-                timing = abs(prediction[PREDICTION_TIME] - CROSSING_TIME)
+                timing = abs(prediction.time - CROSSING_TIME)
                 assert position < 0.05 and timing < 0.01
-                assert position < 4 * prediction[PREDICTION_POSITION_STD] \
-                    + 0.002
-                assert timing < 4 * prediction[PREDICTION_TIME_STD] + 5e-4
+                assert position < 4 * prediction.position_std + 0.002
+                assert timing < 4 * prediction.time_std + 5e-4
     assert chosen is not None
-    assert prediction[PREDICTION_VALID] == 1.0
+    assert prediction.valid == 1.0

@@ -6,14 +6,8 @@ import numpy as np
 import pytest
 from pydrake.systems.primitives import DiscreteTimeDelay_
 
-from quadbat_drake.control.attitude_stabilizer import COMMAND_SIZE
 from quadbat_drake.control.smith_predictor import SmithPredictor
-from quadbat_drake.estimators.ball_tracker import (
-    ESTIMATE_SIZE,
-    ESTIMATE_VALID,
-    PREDICTION_SIZE,
-    BallTracker,
-)
+from quadbat_drake.estimators.ball_tracker import BallTracker
 from quadbat_drake.estimators.perfect_ball_tracker import PerfectBallTracker
 from quadbat_drake.estimators.quadrotor_state_estimator import (
     QuadrotorStateEstimator,
@@ -23,7 +17,6 @@ from quadbat_drake.metrics import (
     PAPER_TABLE_1,
     compute_metrics,
 )
-from quadbat_drake.plants.ball_plant import IMPACT_COUNT, IMPACT_TIME
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     load_scenario,
@@ -31,6 +24,14 @@ from quadbat_drake.scenario import (
     with_perfect_sensing,
 )
 from quadbat_drake.sensors.mocap_sensor import MocapSensor
+from quadbat_drake.signals import (
+    COMMAND_ATTITUDE,
+    BallEstimate,
+    Command,
+    Impact,
+    Prediction,
+    size,
+)
 from quadbat_drake.simulation import (
     LOGGED,
     BattingSimulation,
@@ -250,7 +251,7 @@ def test_real_diagram_system_types(request, real_scenario, which):
     # A delay line of N steps holds N + 1 samples.
     assert (link.GetMyContextFromRoot(d.CreateDefaultContext())
             .get_discrete_state_vector().size()
-            == COMMAND_SIZE * (link_delay_steps(real_scenario) + 1))
+            == size(Command) * (link_delay_steps(real_scenario) + 1))
 
 
 @pytest.mark.parametrize("which", DIAGRAMS)
@@ -279,7 +280,7 @@ def test_perfect_sensing_bats_like_the_paper(default_run):
     Measured: aiming error 0.6 cm; final-state errors at most 4 mm, 0.013
     m/s and 0.0005 rad; the bat 0.6 ms before the planned 1.18 s."""
     result, metrics = default_run
-    assert result.impact[IMPACT_COUNT] == 1
+    assert Impact(result.impact).count == 1
     assert metrics["hit"] is True
     assert metrics["aiming_error"]["norm"] <= 0.05
     for key, paper in PAPER_TABLE_1["final_state_error"].items():
@@ -322,7 +323,7 @@ def test_drake_lqr_flies_the_same_maneuver(scenario, default_run):
     np.testing.assert_allclose(drake.logs["quadrotor_state"],
                                result.logs["quadrotor_state"], rtol=0,
                                atol=1e-9)
-    assert drake.impact[IMPACT_COUNT] == 1
+    assert Impact(drake.impact).count == 1
 
 
 # --- reproducibility --------------------------------------------------------
@@ -390,7 +391,8 @@ def test_paper_preset_misses(scenario):
 LOG_SIZES = {"quadrotor_state": 12, "rotor_thrusts": 4, "ball_state": 6,
              "impact": 12, "reference": 8, "feedforward": 7, "command": 7,
              "control": 4, "estimated_state": 12, "predicted_state": 12,
-             "ball_estimate": ESTIMATE_SIZE, "prediction": PREDICTION_SIZE}
+             "ball_estimate": size(BallEstimate),
+             "prediction": size(Prediction)}
 RUNS = {"perfect": ("default_run", PERFECT_SYSTEMS),
         "real": ("real_run", REAL_SYSTEMS)}
 
@@ -459,7 +461,7 @@ def test_real_conditions_bat_like_the_paper(real_scenario, real_diagram,
     assert "failure" not in metrics
     # The first impact is the bat, at the planned time (the batted ball may
     # then fall back onto the racket at home, under the target).
-    assert result.impact[IMPACT_COUNT] >= 1
+    assert Impact(result.impact).count >= 1
     assert metrics["batting_time"] == pytest.approx(
         result.planner.terminal.time, abs=0.01)
     assert metrics["aiming_error"]["norm"] <= 0.10
@@ -488,8 +490,9 @@ def test_real_planning_latency(real_scenario, real_run, default_run):
     # No trajectory is confirmed at the throw; one is when the plan is made.
     estimate, times = (result.logs["ball_estimate"],
                        result.logs["time"])
-    assert estimate[0, ESTIMATE_VALID] == 0.0
-    assert estimate[np.argmin(np.abs(times - t_a)), ESTIMATE_VALID] == 1.0
+    valid = BallEstimate(estimate.T).valid
+    assert valid[0] == 0.0
+    assert valid[np.argmin(np.abs(times - t_a))] == 1.0
 
 
 def test_real_runs_are_bit_identical(real_scenario, real_run):
@@ -516,11 +519,11 @@ def test_another_seed_changes_the_noise(real_scenario, real_run):
     difference = np.abs(other.logs["estimated_state"][hover, :3]
                         - result.logs["estimated_state"][hover, :3]).max()
     assert 1e-4 < difference < 0.01
-    before = t < min(result.impact[IMPACT_TIME], other.impact[IMPACT_TIME])
+    before = t < min(Impact(result.impact).time, Impact(other.impact).time)
     np.testing.assert_allclose(other.logs["ball_state"][before],
                                result.logs["ball_state"][before], rtol=0,
                                atol=1e-9)
-    assert other.impact[IMPACT_COUNT] == 1
+    assert Impact(other.impact).count == 1
 
 
 def test_one_real_simulation_flies_many_cases(real_scenario,
@@ -590,6 +593,8 @@ def test_commands_are_finite_and_within_limits(request, which):
     assert (low, high) == pytest.approx((1.2, 22.8))
     assert scenario.controller.max_tilt == pytest.approx(
         np.arccos(scenario.quadrotor.mass * 9.81 / high), abs=1e-3)
-    assert (command[:, 0] >= low).all()
-    assert (command[:, 0] <= high).all()
-    assert (np.abs(command[:, 1:3]) <= scenario.controller.max_tilt).all()
+    thrust = Command(command.T).U1
+    assert (thrust >= low).all()
+    assert (thrust <= high).all()
+    assert (np.abs(command[:, COMMAND_ATTITUDE])
+            <= scenario.controller.max_tilt).all()

@@ -17,9 +17,16 @@ from pydrake.trajectories import PiecewisePolynomial
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from quadbat_drake.control.attitude_stabilizer import COMMAND_SIZE
 from quadbat_drake.control.smith_predictor import SUBSTEPS, SmithPredictor
 from quadbat_drake.scenario import GRAVITY, Scenario
+from quadbat_drake.signals import (
+    QUADROTOR_ATTITUDE,
+    QUADROTOR_EULER_RATES,
+    QUADROTOR_RATES,
+    Command,
+    QuadrotorState,
+    size,
+)
 
 SCENARIO = Scenario()
 GAINS = SCENARIO.controller
@@ -29,8 +36,7 @@ PERIOD = 1.0 / RATE  # s, 20 ms
 DELAY = SCENARIO.link.delay  # s, 30 ms: 1.5 periods, 6 RK4 sub-steps
 TAU = SCENARIO.smith.filter_time_constant  # s, 40 ms
 H = PERIOD / SUBSTEPS  # s, the predictor's RK4 step
-# The command layout: [U1 (N), phi_d, theta_d (rad), phi_dot_d, theta_dot_d
-# (rad/s), phi_ddot_d, theta_ddot_d (rad/s^2)]; at hover all but U1 are 0.
+# A command (the Command layout) at hover: all but U1 are 0.
 HOVER = np.array([MASS * GRAVITY, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
 X0 = np.r_[0.1, -0.2, 0.4, np.zeros(9)]  # hovering at rest
 TICKS = 50  # 1 s of link ticks
@@ -56,7 +62,7 @@ def _commands(seed=0, count=TICKS + 4):
     """Random commands around hover, set-point and feed-forward alike,
     one per link tick."""
     rng = np.random.default_rng(seed)
-    return HOVER + rng.uniform(-SPREAD, SPREAD, (count, COMMAND_SIZE))
+    return HOVER + rng.uniform(-SPREAD, SPREAD, (count, size(Command)))
 
 
 def _eq2_stabilised(x, command, *, mass=MASS, extra_z=0.0):
@@ -67,16 +73,19 @@ def _eq2_stabilised(x, command, *, mass=MASS, extra_z=0.0):
     thrust along the body z axis of Drake's RollPitchYaw, plus a constant
     vertical acceleration `extra_z`. (The yaw here is never near pi, so
     no wrapping is needed.)"""
-    target = np.array([command[1], command[2], 0.0])
-    rates = np.array([command[3], command[4], 0.0])
-    accelerations = np.array([command[5], command[6], 0.0])
+    c = Command(command)
+    target = np.array([c.phi, c.theta, 0.0])
+    rates = np.array([c.phi_dot, c.theta_dot, 0.0])
+    accelerations = np.array([c.phi_ddot, c.theta_ddot, 0.0])
     kp = np.array([GAINS.attitude_kp, GAINS.attitude_kp, GAINS.yaw_kp])
     kd = np.array([GAINS.attitude_kd, GAINS.attitude_kd, GAINS.yaw_kd])
-    body_z = RollPitchYaw(x[3:6]).ToRotationMatrix().matrix()[:, 2]
-    accel = command[0] / mass * body_z + [0.0, 0.0, extra_z - GRAVITY]
-    return np.concatenate([x[6:], accel, kd * (kp * (target - x[3:6])
-                                               + rates - x[9:])
-                           + accelerations])
+    attitude = x[QUADROTOR_ATTITUDE]
+    body_z = RollPitchYaw(attitude).ToRotationMatrix().matrix()[:, 2]
+    accel = c.U1 / mass * body_z + [0.0, 0.0, extra_z - GRAVITY]
+    return np.concatenate([
+        x[QUADROTOR_RATES], accel,
+        kd * (kp * (target - attitude) + rates - x[QUADROTOR_EULER_RATES])
+        + accelerations])
 
 
 def _plant_rk4(derivatives, commands, *, delay=DELAY, steps=None):
@@ -133,7 +142,7 @@ def test_structure():
     the first tick is the initial state."""
     predictor = _predictor()
     assert predictor.GetInputPort("measured_state").size() == 12
-    assert predictor.GetInputPort("command").size() == COMMAND_SIZE == 7
+    assert predictor.GetInputPort("command").size() == size(Command) == 7
     assert predictor.num_output_ports() == 1
     context = predictor.CreateDefaultContext()
     assert context.num_abstract_states() == 1
@@ -165,7 +174,7 @@ def test_nominal_model_at_random_states(seed):
     feed-forward). 1e-12: rounding only."""
     rng = np.random.default_rng(seed)
     x = rng.normal(size=12) * np.r_[[1.0] * 3, [0.4] * 3, [1.0] * 6]
-    command = HOVER + rng.normal(size=COMMAND_SIZE) * 2 * SPREAD
+    command = HOVER + rng.normal(size=size(Command)) * 2 * SPREAD
     np.testing.assert_allclose(
         _predictor().nominal_derivatives(x, command),
         _eq2_stabilised(x, command), rtol=0, atol=1e-12)
@@ -181,8 +190,8 @@ def test_attitude_set_point_converges_like_the_pd_law():
     on, yaw (-5 +- 5i) within 1e-3 rad at 3 s."""
     predictor = _predictor()
     command = np.array([MASS * GRAVITY, 0.1, -0.05, 0.0, 0.0, 0.0, 0.0])
-    x0 = np.zeros(12)
-    x0[5] = 0.2
+    x0 = np.zeros(size(QuadrotorState))
+    QuadrotorState(x0).psi = 0.2
     times = np.linspace(0.0, 3.0, 31)
     solution = solve_ivp(lambda t, x: predictor.nominal_derivatives(
         x, command), (0.0, 3.0), x0, t_eval=times, method="DOP853",

@@ -5,8 +5,8 @@ of Eq. 2, and the impact law the terminal state is meant to satisfy."""
 import numpy as np
 import pytest
 
-from quadbat_drake.planning.ball_flight import PlaneCrossing
 from quadbat_drake.planning.terminal_state import terminal_state
+from quadbat_drake.plants.ball_model import PlaneCrossing
 from quadbat_drake.scenario import RacketParams
 
 BALL_RADIUS = 0.010  # m

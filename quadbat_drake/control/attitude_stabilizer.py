@@ -8,12 +8,17 @@ from pydrake.systems.framework import (
 )
 
 from quadbat_drake.angles import wrap_angle
-from quadbat_drake.planning.reference import FEEDFORWARD_SIZE
 from quadbat_drake.quadrotor_model import hover_thrust
 from quadbat_drake.scenario import ControllerParams, QuadrotorParams
-
-COMMAND_SIZE = FEEDFORWARD_SIZE  # [U1, phi_d, theta_d, phi_dot_d,
-# theta_dot_d, phi_ddot_d, theta_ddot_d] (N, rad, rad/s, rad/s^2)
+from quadbat_drake.signals import (
+    COMMAND_ATTITUDE,
+    COMMAND_DERIVATIVES,
+    QUADROTOR_ATTITUDE,
+    QUADROTOR_EULER_RATES,
+    Command,
+    QuadrotorState,
+    size,
+)
 
 
 def attitude_gains(controller: ControllerParams):
@@ -31,12 +36,16 @@ def angular_acceleration_command(command, quadrotor_state, kp,
     with the reference's rates and accelerations fed forward; without
     them Eq. 21 itself), and kd (kp (0 - psi) - psi_dot) on yaw, psi
     wrapped to [-pi, pi)."""
-    q = np.asarray(quadrotor_state)
+    # Slices, not views: this runs at every stabiliser tick and in each of
+    # the Smith predictor's model steps.
+    phi, theta, psi = np.asarray(quadrotor_state)[QUADROTOR_ATTITUDE]
+    rates = np.asarray(quadrotor_state)[QUADROTOR_EULER_RATES]
     c = np.asarray(command)
-    error = np.array([c[1] - q[3], c[2] - q[4], -wrap_angle(q[5])])
-    rates = np.array([c[3], c[4], 0.0])
-    accelerations = np.array([c[5], c[6], 0.0])
-    return kd * (kp * error + rates - q[9:12]) + accelerations
+    phi_d, theta_d = c[COMMAND_ATTITUDE]
+    error = np.array([phi_d - phi, theta_d - theta, -wrap_angle(psi)])
+    feedforward = np.zeros((2, 3))
+    feedforward[:, :2] = c[COMMAND_DERIVATIVES].reshape(2, 2)
+    return kd * (kp * error + feedforward[0] - rates) + feedforward[1]
 
 
 class PdAttitudeStabilizer(LeafSystem):
@@ -51,13 +60,14 @@ class PdAttitudeStabilizer(LeafSystem):
         output_ports:
         - control
 
-    Every 1/stabilizer_rate s it reads ``command`` (COMMAND_SIZE: [U1 (N),
-    phi_d, theta_d (rad)] and the reference's rates and accelerations of
-    phi and theta) and the on-board attitude and rates from
-    ``quadrotor_state`` (12), and holds ``control`` = [U1, U2, U3, U4]
-    (N, N m) until the next sample: [U2, U3, U4] = diag(Ixx, Iyy, Izz)
-    angular_acceleration_command (Eq. 11, 20, 21). The collective thrust
-    passes through (Eq. 22). The output starts at hover thrust.
+    Every 1/stabilizer_rate s it reads ``command`` (the Command layout,
+    signals.py: [U1 (N), phi_d, theta_d (rad)] and the reference's rates
+    and accelerations of phi and theta) and the on-board attitude and
+    rates from ``quadrotor_state`` (QuadrotorState), and holds
+    ``control`` = [U1, U2, U3, U4] (N, N m) until the next sample: [U2,
+    U3, U4] = diag(Ixx, Iyy, Izz) angular_acceleration_command (Eq. 11,
+    20, 21). The collective thrust passes through (Eq. 22). The output
+    starts at hover thrust.
     """
 
     def __init__(self, quadrotor: QuadrotorParams,
@@ -66,9 +76,9 @@ class PdAttitudeStabilizer(LeafSystem):
         self._inertia = np.asarray(quadrotor.inertia, dtype=float)
         self._kp, self._kd = attitude_gains(controller)
         self.command_port = self.DeclareVectorInputPort("command",
-                                                        COMMAND_SIZE)
+                                                        size(Command))
         self.quadrotor_state_port = self.DeclareVectorInputPort(
-            "quadrotor_state", 12)
+            "quadrotor_state", size(QuadrotorState))
         index = self.DeclareDiscreteState(
             BasicVector([hover_thrust(quadrotor), 0.0, 0.0, 0.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(
@@ -77,10 +87,10 @@ class PdAttitudeStabilizer(LeafSystem):
             "control", DiscreteStateIndex(index))
 
     def compute_control(self, command, quadrotor_state):
-        """[U1, U2, U3, U4] (N, N m) for `command` (COMMAND_SIZE)."""
+        """[U1, U2, U3, U4] (N, N m) for `command` (Command layout)."""
         torque = self._inertia * angular_acceleration_command(
             command, quadrotor_state, self._kp, self._kd)
-        return np.array([command[0], *torque])
+        return np.array([Command(command).U1, *torque])
 
     def _update(self, context, discrete_state):
         discrete_state.set_value(self.compute_control(

@@ -35,11 +35,7 @@ from pydrake.systems.primitives import LinearSystem
 from pydrake.systems.scalar_conversion import TemplateSystem
 from pydrake.trajectories import PiecewisePolynomial
 
-from quadbat_drake.planning.reference import (
-    FEEDFORWARD_SIZE,
-    Reference,
-    hover_reference,
-)
+from quadbat_drake.planning.reference import Reference, hover_reference
 from quadbat_drake.quadrotor_model import (
     body_rotation,
     hover_thrust,
@@ -52,8 +48,20 @@ from quadbat_drake.scenario import (
     QuadrotorParams,
     thrust_band,
 )
+from quadbat_drake.signals import (
+    COMMAND_ATTITUDE,
+    COMMAND_INPUTS,
+    REFERENCE_W_PERP,
+    Command,
+    QuadrotorState,
+    ReferenceState,
+    size,
+    zeros,
+)
 
-_W_PERP = [0, 6, 1, 7, 2, 8]  # w_perp in the 12-state quadrotor layout
+# w_perp's elements in the QuadrotorState layout.
+_W_PERP = [QuadrotorState.get_fields().index(name)
+           for name in ReferenceState.get_fields()[REFERENCE_W_PERP]]
 
 
 def translational_model(dt: float, mass: float, nominal_input=None):
@@ -168,7 +176,8 @@ def drake_reference_gains(reference: Reference, times, dt: float,
     TranslationalDynamics about the reference (options.x0, options.u0)."""
     times = np.asarray(times, dtype=float)
     grid = np.append(times, times[-1] + dt)
-    states = np.array([reference.output_vector(t)[:6] for t in grid]).T
+    states = np.array([reference.output_vector(t)[REFERENCE_W_PERP]
+                       for t in grid]).T
     inputs = reference.nominal_inputs(grid).T
     system = TranslationalDynamics(dt, mass)
     context = system.CreateDefaultContext()
@@ -202,12 +211,13 @@ class FiniteHorizonLqr(LeafSystem):
         - command
 
     Every 1/rate s it forms delta w_perp = w_perp - w_perp_d from
-    ``quadrotor_state`` (12) and ``reference`` (8: [x, x_dot, y, y_dot, z,
-    z_dot, phi, theta]; only the first six are used) and holds
-    ``command`` = ``feedforward`` + [-K delta w_perp, 0, 0, 0, 0] (Eq. 30):
-    [U1 (N), phi_d, theta_d (rad)] corrected, then the reference's
-    Euler-angle rates and accelerations for the stabiliser (the
-    PdAttitudeStabilizer command layout). K is the finite-horizon gain
+    ``quadrotor_state`` (QuadrotorState) and ``reference`` (the
+    ReferenceState layout of signals.py: [x, x_dot, y, y_dot, z, z_dot,
+    phi, theta]; only w_perp, the first six, is used) and holds
+    ``command`` = ``feedforward`` + [-K delta w_perp, 0, 0, 0, 0] (Eq. 30;
+    both the Command layout): [U1 (N), phi_d, theta_d (rad)] corrected,
+    then the reference's Euler-angle rates and accelerations for the
+    stabiliser. K is the finite-horizon gain
     for the whole number of steps left to the batting time
     (``time_to_go``, s); for `lqr_model` "reference" it is linearised
     along ``trajectory`` (the planner's Reference) from the reference
@@ -245,17 +255,18 @@ class FiniteHorizonLqr(LeafSystem):
                                               self._Qf, self._num_steps)
         self.stationary_gain = infinite_horizon_gain(A, B, self._Q, self._R)
         self.quadrotor_state_port = self.DeclareVectorInputPort(
-            "quadrotor_state", 12)
-        self.reference_port = self.DeclareVectorInputPort("reference", 8)
+            "quadrotor_state", size(QuadrotorState))
+        self.reference_port = self.DeclareVectorInputPort(
+            "reference", size(ReferenceState))
         self.feedforward_port = self.DeclareVectorInputPort(
-            "feedforward", FEEDFORWARD_SIZE)
+            "feedforward", size(Command))
         self.time_to_go_port = self.DeclareVectorInputPort("time_to_go", 1)
         self.trajectory_port = self.DeclareAbstractInputPort(
             "trajectory", AbstractValue.Make(hover_reference(
                 quadrotor.initial_position, 0.0, quadrotor.mass)))
-        initial = np.zeros(FEEDFORWARD_SIZE)
-        initial[0] = hover_thrust(quadrotor)
-        index = self.DeclareDiscreteState(BasicVector(initial))
+        initial = zeros(Command)
+        initial.U1 = hover_thrust(quadrotor)
+        index = self.DeclareDiscreteState(BasicVector(initial[:]))
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
         self.command_port = self.DeclareStateOutputPort(
             "command", DiscreteStateIndex(index))
@@ -306,15 +317,17 @@ class FiniteHorizonLqr(LeafSystem):
 
     def compute_command(self, quadrotor_state, reference, feedforward,
                         time_to_go, trajectory=None, now=0.0):
-        """The command (PdAttitudeStabilizer layout) for the given inputs
-        (Eq. 30); `now` is the reference time of `quadrotor_state`."""
+        """The command (Command layout) for the given inputs (Eq. 30);
+        `now` is the reference time of `quadrotor_state`."""
         q = np.asarray(quadrotor_state)
-        error = q[_W_PERP] - np.asarray(reference)[:6]
-        command = np.array(feedforward, dtype=float)
-        command[:3] -= self.gain(time_to_go, trajectory, now) @ error
-        command[0] = np.clip(command[0], *self._thrust_band)
-        command[1:3] = np.clip(command[1:3], -self._max_tilt, self._max_tilt)
-        return command
+        error = q[_W_PERP] - np.asarray(reference)[REFERENCE_W_PERP]
+        command = Command(np.array(feedforward, dtype=float))
+        command[COMMAND_INPUTS] -= self.gain(time_to_go, trajectory,
+                                             now) @ error
+        command.U1 = np.clip(command.U1, *self._thrust_band)
+        command[COMMAND_ATTITUDE] = np.clip(command[COMMAND_ATTITUDE],
+                                            -self._max_tilt, self._max_tilt)
+        return command[:]
 
     def _update(self, context, discrete_state):
         time_to_go = self.time_to_go_port.Eval(context)[0]

@@ -9,12 +9,18 @@ from pydrake.systems.framework import LeafSystem
 
 from quadbat_drake.angles import wrap_angle
 from quadbat_drake.control.attitude_stabilizer import (
-    COMMAND_SIZE,
     angular_acceleration_command,
     attitude_gains,
 )
 from quadbat_drake.quadrotor_model import translational_acceleration
 from quadbat_drake.scenario import ControllerParams
+from quadbat_drake.signals import (
+    QUADROTOR_ATTITUDE,
+    QUADROTOR_RATES,
+    Command,
+    QuadrotorState,
+    size,
+)
 
 SUBSTEPS = 4  # RK4 steps of the nominal model per link period
 
@@ -23,9 +29,9 @@ SUBSTEPS = 4  # RK4 steps of the nominal model per link period
 class SmithState:
     """The predictor's abstract state."""
     time: float  # s, last update (-1: none yet)
-    nominal: np.ndarray  # (12,) delay-free nominal state y_p at `time`
+    nominal: np.ndarray  # QuadrotorState, delay-free nominal y_p at `time`
     history: tuple  # ((t, y_p), ...) over the last delay + one period
-    mismatch: np.ndarray  # (12,) sum of the corrections fed back so far
+    mismatch: np.ndarray  # QuadrotorState, the corrections fed back so far
 
     @property
     def predicted(self) -> np.ndarray:
@@ -62,8 +68,8 @@ class SmithPredictor(LeafSystem):
     G_p's state and history: with an integrating plant, an open-loop G_p
     drifts, and feeding the correction into the model (an observer form of
     Fig. 3) keeps y_p + F(dy) from lagging that drift. It holds
-    ``predicted_state`` = the corrected y_p (12, the quadrotor state
-    layout): the state the plant will have when a command sent now
+    ``predicted_state`` = the corrected y_p (the QuadrotorState layout,
+    signals.py): the state the plant will have when a command sent now
     arrives. The first tick starts G_p at the measurement.
     """
 
@@ -78,24 +84,25 @@ class SmithPredictor(LeafSystem):
         self._blend = (1.0 if filter_time_constant == 0 else
                        1.0 - math.exp(-self._period / filter_time_constant))
         x0 = np.asarray(initial_state, dtype=float)
-        initial = SmithState(-1.0, x0, (), np.zeros(12))
+        initial = SmithState(-1.0, x0, (), np.zeros(size(QuadrotorState)))
         self._index = self.DeclareAbstractState(AbstractValue.Make(initial))
         self.measured_state_port = self.DeclareVectorInputPort(
-            "measured_state", 12)
+            "measured_state", size(QuadrotorState))
         self.command_port = self.DeclareVectorInputPort("command",
-                                                        COMMAND_SIZE)
+                                                        size(Command))
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0,
                                                     self._update)
         self.predicted_state_port = self.DeclareVectorOutputPort(
-            "predicted_state", 12, self._calc_output,
+            "predicted_state", size(QuadrotorState), self._calc_output,
             prerequisites_of_calc={self.abstract_state_ticket(self._index)})
 
     def nominal_derivatives(self, x, command) -> np.ndarray:
-        """d/dt of the nominal state under `command` (COMMAND_SIZE)."""
+        """d/dt of the nominal state under `command` (Command layout)."""
         angular = angular_acceleration_command(command, x, self._kp,
                                                self._kd)
-        accel = translational_acceleration(command[0], *x[3:6], self._mass)
-        return np.concatenate([x[6:12], accel, angular])
+        accel = translational_acceleration(
+            Command(command).U1, *x[QUADROTOR_ATTITUDE], self._mass)
+        return np.concatenate([x[QUADROTOR_RATES], accel, angular])
 
     def _advance(self, x, command, duration):
         """RK4 steps of the nominal model; returns the (t offset, x) list."""
@@ -136,7 +143,7 @@ class SmithPredictor(LeafSystem):
             while len(history) > 2 and history[1][0] <= oldest:
                 history = history[1:]
         dy = measured - self._delayed(history, t - self.delay)
-        dy[3:6] = wrap_angle(dy[3:6])
+        dy[QUADROTOR_ATTITUDE] = wrap_angle(dy[QUADROTOR_ATTITUDE])
         # The filtered mismatch goes into the model, not only its output:
         # the quadrotor integrates, so an open-loop nominal model drifts
         # and a mismatch that only grows would lag behind F.

@@ -9,8 +9,11 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 from scipy.spatial.distance import cdist
 
-from quadbat_drake.planning.ball_flight import predict_plane_crossing
-from quadbat_drake.plants.ball_plant import ball_acceleration, drag_jacobian
+from quadbat_drake.plants.ball_model import (
+    ball_acceleration,
+    drag_jacobian,
+    predict_plane_crossing,
+)
 from quadbat_drake.scenario import (
     GRAVITY,
     BallParams,
@@ -18,20 +21,19 @@ from quadbat_drake.scenario import (
     MocapParams,
 )
 from quadbat_drake.sensors.mocap_sensor import PointFrame
+from quadbat_drake.signals import (
+    BALL_POSITION,
+    BALL_VELOCITY,
+    ESTIMATE_STATE,
+    ESTIMATE_STD,
+    PREDICTION_POSITION,
+    PREDICTION_VELOCITY,
+    BallEstimate,
+    Prediction,
+    size,
+    zeros,
+)
 
-# Layout of the `ball_estimate` output.
-ESTIMATE_VALID = 0  # 1 when a confirmed trajectory exists
-ESTIMATE_STATE = slice(1, 7)  # [p (m), v (m/s)] now
-ESTIMATE_STD = slice(7, 13)  # standard deviations of the same
-ESTIMATE_SIZE = 13
-# Layout of the `prediction` output.
-PREDICTION_VALID = 0  # 1 when the tracked ball will descend through it
-PREDICTION_TIME = 1  # s (absolute), batting time
-PREDICTION_POSITION = slice(2, 5)  # m, where it crosses the batting plane
-PREDICTION_VELOCITY = slice(5, 8)  # m/s, its velocity there
-PREDICTION_POSITION_STD = 8  # m, horizontal standard deviation
-PREDICTION_TIME_STD = 9  # s
-PREDICTION_SIZE = 10
 _I3 = np.eye(3)
 # White-acceleration process noise over dt: q [[dt^3/3 I, dt^2/2 I],
 # [dt^2/2 I, dt I]], from these constant masks.
@@ -45,7 +47,7 @@ class Trajectory:
     """One tracked point (Algorithm 1's T_l) with its EKF on Eq. 31."""
     label: int
     time: float  # s, capture time of the last update
-    mean: np.ndarray  # [p, v]
+    mean: np.ndarray  # [p, v], the BallState layout
     covariance: np.ndarray  # 6x6
     samples: int  # k of Algorithm 1
     missing: int  # MissingCount
@@ -69,10 +71,11 @@ def crossing_prediction(mean, covariance, time: float, height: float,
     `covariance` (6x6): Eq. 31 propagated to the batting plane z = height
     (m), and the uncertainty of the crossing from the drag-free
     linearisation."""
-    prediction = np.zeros(PREDICTION_SIZE)
-    crossing = predict_plane_crossing(mean[:3], mean[3:], height, ball)
+    prediction = zeros(Prediction)
+    crossing = predict_plane_crossing(mean[BALL_POSITION],
+                                      mean[BALL_VELOCITY], height, ball)
     if crossing is None:
-        return prediction
+        return prediction[:]
     tc, vz = crossing.time, crossing.velocity[2]
     # d(tc)/d[z0, vz0] from z0 + vz0 t - g t^2 / 2 = height.
     dt_dz, dt_dvz = -1.0 / vz, -tc / vz
@@ -84,13 +87,13 @@ def crossing_prediction(mean, covariance, time: float, height: float,
         J[row, 5] = crossing.velocity[axis] * dt_dvz
     J[2, 2], J[2, 5] = dt_dz, dt_dvz
     sigma = J @ covariance @ J.T
-    prediction[PREDICTION_VALID] = 1.0
-    prediction[PREDICTION_TIME] = time + tc
+    prediction.valid = 1.0
+    prediction.time = time + tc
     prediction[PREDICTION_POSITION] = crossing.position
     prediction[PREDICTION_VELOCITY] = crossing.velocity
-    prediction[PREDICTION_POSITION_STD] = np.sqrt(sigma[0, 0] + sigma[1, 1])
-    prediction[PREDICTION_TIME_STD] = np.sqrt(sigma[2, 2])
-    return prediction
+    prediction.position_std = np.sqrt(sigma[0, 0] + sigma[1, 1])
+    prediction.time_std = np.sqrt(sigma[2, 2])
+    return prediction[:]
 
 
 class BallTracker(LeafSystem):
@@ -124,10 +127,10 @@ class BallTracker(LeafSystem):
 
     The chosen trajectory is the confirmed one (at least confirm_samples
     samples, moving at least min_ball_speed) with the most samples.
-    ``ball_estimate`` is its state now (ESTIMATE_* layout) and
-    ``prediction`` its batting time and point with their uncertainty
-    (PREDICTION_* layout, line 18); both are zero
-    (invalid) while no trajectory is confirmed. The prediction is worked
+    ``ball_estimate`` is its state now (the BallEstimate layout,
+    signals.py) and ``prediction`` its batting time and point with their
+    uncertainty (the Prediction layout, line 18); both are zero (invalid)
+    while no trajectory is confirmed. The prediction is worked
     out when a consumer evaluates it, for the chosen trajectory only.
     """
 
@@ -147,10 +150,10 @@ class BallTracker(LeafSystem):
         prerequisites = {self.abstract_state_ticket(self._index),
                          self.time_ticket()}
         self.ball_estimate_port = self.DeclareVectorOutputPort(
-            "ball_estimate", ESTIMATE_SIZE, self._calc_estimate,
+            "ball_estimate", size(BallEstimate), self._calc_estimate,
             prerequisites_of_calc=prerequisites)
         self.prediction_port = self.DeclareVectorOutputPort(
-            "prediction", PREDICTION_SIZE, self._calc_prediction,
+            "prediction", size(Prediction), self._calc_prediction,
             prerequisites_of_calc=prerequisites)
 
     def tracker_state(self, context) -> TrackerState:
@@ -159,7 +162,7 @@ class BallTracker(LeafSystem):
 
     # EKF on Eq. 31.
     def _predict(self, mean, covariance, dt):
-        p, v = mean[:3], mean[3:]
+        p, v = mean[BALL_POSITION], mean[BALL_VELOCITY]
         a = ball_acceleration(v, self._ball)
         v_mid = v + 0.5 * dt * a
         a_mid = ball_acceleration(v_mid, self._ball)
@@ -175,14 +178,14 @@ class BallTracker(LeafSystem):
     def _correct(self, mean, covariance, z):
         S = covariance[:3, :3] + self._measurement_variance * _I3
         K = covariance[:, :3] @ np.linalg.inv(S)
-        mean = mean + K @ (z - mean[:3])
+        mean = mean + K @ (z - mean[BALL_POSITION])
         covariance = covariance - K @ covariance[:3, :]
         return mean, 0.5 * (covariance + covariance.T)
 
     def _gate_distance(self, mean, covariance, points):
         """Squared Mahalanobis distances of `points` from the prediction."""
         S = covariance[:3, :3] + self._measurement_variance * _I3
-        d = points - mean[:3]
+        d = points - mean[BALL_POSITION]
         return np.einsum("ij,jk,ik->i", d, np.linalg.inv(S), d)
 
     def process_frame(self, state: TrackerState,
@@ -254,7 +257,7 @@ class BallTracker(LeafSystem):
         # whose noise crossed the annulus once stays put).
         confirmed = [tr for tr in state.trajectories
                      if tr.samples >= self._params.confirm_samples
-                     and np.linalg.norm(tr.mean[3:])
+                     and np.linalg.norm(tr.mean[BALL_VELOCITY])
                      >= self._params.min_ball_speed]
         if not confirmed:
             return None
@@ -269,19 +272,19 @@ class BallTracker(LeafSystem):
         return mean, cov
 
     def _calc_estimate(self, context, output):
-        estimate = np.zeros(ESTIMATE_SIZE)
+        estimate = zeros(BallEstimate)
         now = self._now(context)
         if now is not None:
             mean, cov = now
-            estimate[ESTIMATE_VALID] = 1.0
+            estimate.valid = 1.0
             estimate[ESTIMATE_STATE] = mean
             estimate[ESTIMATE_STD] = np.sqrt(np.diag(cov))
-        output.SetFromVector(estimate)
+        output.SetFromVector(estimate[:])
 
     def _calc_prediction(self, context, output):
         now = self._now(context)
         if now is None:
-            output.SetFromVector(np.zeros(PREDICTION_SIZE))
+            output.SetFromVector(np.zeros(size(Prediction)))
         else:
             output.SetFromVector(crossing_prediction(
                 *now, context.get_time(), self._height, self._ball))

@@ -3,14 +3,16 @@
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from quadbat_drake.estimators.ball_tracker import (
-    ESTIMATE_SIZE,
-    ESTIMATE_STATE,
-    ESTIMATE_VALID,
-    PREDICTION_SIZE,
-    crossing_prediction,
-)
+from quadbat_drake.estimators.ball_tracker import crossing_prediction
 from quadbat_drake.scenario import BallParams
+from quadbat_drake.signals import (
+    ESTIMATE_STATE,
+    BallEstimate,
+    BallState,
+    Prediction,
+    size,
+    zeros,
+)
 
 
 class PerfectBallTracker(LeafSystem):
@@ -27,24 +29,25 @@ class PerfectBallTracker(LeafSystem):
 
     ``ball_estimate`` is the true [p, v] with zero uncertainty and
     ``prediction`` its crossing of the batting plane z = batting_height (m)
-    (BallTracker's layouts).
+    (BallTracker's BallEstimate and Prediction layouts, signals.py).
     """
 
     def __init__(self, ball: BallParams, batting_height: float):
         super().__init__()
         self._ball = ball
         self._height = batting_height
-        self.ball_state_port = self.DeclareVectorInputPort("ball_state", 6)
+        self.ball_state_port = self.DeclareVectorInputPort(
+            "ball_state", size(BallState))
         self.ball_estimate_port = self.DeclareVectorOutputPort(
-            "ball_estimate", ESTIMATE_SIZE, self._calc_estimate)
+            "ball_estimate", size(BallEstimate), self._calc_estimate)
         self.prediction_port = self.DeclareVectorOutputPort(
-            "prediction", PREDICTION_SIZE, self._calc_prediction)
+            "prediction", size(Prediction), self._calc_prediction)
 
     def _calc_estimate(self, context, output):
-        estimate = np.zeros(ESTIMATE_SIZE)
-        estimate[ESTIMATE_VALID] = 1.0
+        estimate = zeros(BallEstimate)
+        estimate.valid = 1.0
         estimate[ESTIMATE_STATE] = self.ball_state_port.Eval(context)
-        output.SetFromVector(estimate)
+        output.SetFromVector(estimate[:])
 
     def _calc_prediction(self, context, output):
         output.SetFromVector(crossing_prediction(

@@ -11,7 +11,12 @@ from quadbat_drake.scenario import (
     MocapParams,
     QuadrotorParams,
 )
-from quadbat_drake.sensors.mocap_sensor import POSE, POSE_TIME, POSE_VALID
+from quadbat_drake.signals import (
+    POSE_VALUES,
+    QuadrotorPose,
+    QuadrotorState,
+    size,
+)
 
 _AXES = 6  # x, y, z, phi, theta, psi
 _ANGLES = slice(3, 6)
@@ -64,20 +69,20 @@ class QuadrotorStateEstimator(LeafSystem):
         output_ports:
         - estimated_state
 
-    At each mocap frame it takes ``quadrotor_pose`` (the MocapSensor
-    layout, after its latency) and updates six independent filters (x, y,
-    z, phi, theta, psi) with state [value, rate, acceleration]; the
-    acceleration is a first-order Gauss-Markov process (time constant
-    acceleration_time_constant) driven by jerk noise
-    (position/attitude_process_noise); angles are kept in [-pi, pi).
+    At each mocap frame it takes ``quadrotor_pose`` (the QuadrotorPose
+    layout of signals.py, after the mocap latency) and updates six
+    independent filters (x, y, z, phi, theta, psi) with state [value,
+    rate, acceleration]; the acceleration is a first-order Gauss-Markov
+    process (time constant acceleration_time_constant) driven by jerk
+    noise (position/attitude_process_noise); angles are kept in [-pi, pi).
     Frames marked invalid, non-finite values, and innovations beyond
     gate_sigmas standard deviations are not used (the filter predicts
-    through them); after
-    20 rejected frames in a row an axis restarts from the measurement.
-    ``estimated_state`` (12: pose, then rates) is the estimate predicted
-    from the last frame's capture time to the current time, which also
-    makes up for the mocap latency. Before the first frame it is the
-    quadrotor at rest at its initial position.
+    through them); after 20 rejected frames in a row an axis restarts from
+    the measurement. ``estimated_state`` (the QuadrotorState layout: pose,
+    then rates) is the estimate predicted from the last frame's capture
+    time to the current time, which also makes up for the mocap latency.
+    Before the first frame it is the quadrotor at rest at its initial
+    position.
     """
 
     def __init__(self, quadrotor: QuadrotorParams, mocap: MocapParams,
@@ -100,11 +105,11 @@ class QuadrotorStateEstimator(LeafSystem):
         initial[_MEAN] = mean.ravel()
         self._index = self.DeclareDiscreteState(BasicVector(initial))
         self.quadrotor_pose_port = self.DeclareVectorInputPort(
-            "quadrotor_pose", 8)
+            "quadrotor_pose", size(QuadrotorPose))
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / mocap.rate, 0.0,
                                                 self._update)
         self.estimated_state_port = self.DeclareVectorOutputPort(
-            "estimated_state", 12, self._calc_estimate,
+            "estimated_state", size(QuadrotorState), self._calc_estimate,
             prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
 
     def _process_noise(self, dt: float) -> np.ndarray:
@@ -114,11 +119,11 @@ class QuadrotorStateEstimator(LeafSystem):
     def filter_step(self, x: np.ndarray, pose) -> np.ndarray:
         """The discrete state after processing one `pose` frame."""
         x = x.copy()
-        pose = np.asarray(pose)
-        t, last = pose[POSE_TIME], x[_TIME]
-        if pose[POSE_VALID] != 1.0 or not t > last:
+        frame = QuadrotorPose(np.asarray(pose))
+        t, last = frame.time, x[_TIME]
+        if frame.valid != 1.0 or not t > last:
             return x
-        z = pose[POSE]
+        z = frame[POSE_VALUES]
         usable = np.isfinite(z)
         mean = x[_MEAN].reshape(_AXES, 3)
         cov = x[_COVARIANCE].reshape(_AXES, 3, 3)

@@ -1,94 +1,23 @@
-"""Ball flight prediction with drag (Eq. 31): plane crossings and the
-velocity that carries the ball to a point in a given time."""
-
-from dataclasses import dataclass
+"""Shooting with drag (Eq. 31, plants/ball_model.py): the velocity that
+carries the ball to a point in a given time, its apex, and the velocity
+the bat must give it to reach the target."""
 
 import numpy as np
 from scipy.optimize import brentq
 
-from quadbat_drake.plants.ball_plant import (
-    ball_acceleration,
+from quadbat_drake.plants.ball_model import (
+    STEP,
     ball_accelerations,
+    flight_step,
+    propagate,
 )
 from quadbat_drake.scenario import GRAVITY, BallParams
-
-# s, RK4 step. Drag changes the velocity on a time scale of 1/(k |v|),
-# about 8 s for the paper's ball at 6 m/s, so the error of a 10 ms step
-# is far below a micrometre (tests/test_ball_flight.py checks 1e-7 m).
-STEP = 0.01
-
 
 _SHOOTING_SPEED_LIMIT = 200.0  # m/s, beyond it the shooting has diverged
 
 
 class ShootingFailure(RuntimeError):
     """The ball cannot be sent where it is asked to go."""
-
-
-@dataclass(frozen=True)
-class PlaneCrossing:
-    """The ball descending through a horizontal plane."""
-    time: float  # s, from the start of the prediction
-    position: np.ndarray  # m
-    velocity: np.ndarray  # m/s
-
-
-def _rk4_step(p, v, dt, ball):
-    k1v = ball_acceleration(v, ball)
-    k2p = v + 0.5 * dt * k1v
-    k2v = ball_acceleration(k2p, ball)
-    k3p = v + 0.5 * dt * k2v
-    k3v = ball_acceleration(k3p, ball)
-    k4p = v + dt * k3v
-    k4v = ball_acceleration(k4p, ball)
-    return (p + dt / 6 * (v + 2 * k2p + 2 * k3p + k4p),
-            v + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v))
-
-
-def propagate(position, velocity, duration, ball: BallParams):
-    """Ball position (m) and velocity (m/s) after `duration` s of flight."""
-    p = np.array(position, dtype=float)
-    v = np.array(velocity, dtype=float)
-    steps = max(1, int(np.ceil(duration / STEP)))
-    dt = duration / steps
-    for _ in range(steps):
-        p, v = _rk4_step(p, v, dt, ball)
-    return p, v
-
-
-def predict_plane_crossing(position, velocity, height, ball: BallParams,
-                           horizon: float = 5.0):
-    """First descent of the ball through z = `height` within `horizon` s,
-    or None if it does not descend through it."""
-    p = np.array(position, dtype=float)
-    v = np.array(velocity, dtype=float)
-    t = 0.0
-    while t < horizon:
-        if p[2] < height and v[2] <= 0:
-            return None  # below the plane and falling: it never rises again
-        p_next, v_next = _rk4_step(p, v, STEP, ball)
-        if p[2] > height >= p_next[2] and v_next[2] < 0:
-            s = _hermite_root(p[2] - height, v[2] * STEP,
-                              p_next[2] - height, v_next[2] * STEP)
-            dt = s * STEP
-            p_hit, v_hit = _rk4_step(p, v, dt, ball) if dt > 0 else (p, v)
-            return PlaneCrossing(t + dt, p_hit, v_hit)
-        p, v, t = p_next, v_next, t + STEP
-    return None
-
-
-def _hermite_root(z0, dz0, z1, dz1) -> float:
-    """s in [0, 1] where the cubic Hermite interpolant through (z0, dz0)
-    and (z1, dz1) (derivatives per unit s) crosses zero."""
-    def z(s):
-        h00 = 2 * s**3 - 3 * s**2 + 1
-        h10 = s**3 - 2 * s**2 + s
-        h01 = -2 * s**3 + 3 * s**2
-        h11 = s**3 - s**2
-        return h00 * z0 + h10 * dz0 + h01 * z1 + h11 * dz1
-    if z1 == 0:
-        return 1.0
-    return brentq(z, 0.0, 1.0, xtol=1e-12)
 
 
 def velocity_to_reach(start, goal, flight_time, ball: BallParams,
@@ -139,6 +68,8 @@ def _shoot(start, goal, v, times, dt, steps, ball, tolerance):
         p, w = np.broadcast_to(start, v.shape).copy(), v.copy()
         if not np.all(np.isfinite(v)):
             break  # some diverged: they stay unconverged
+        # flight_step on every row at once, its position update in an
+        # equal form that rounds differently.
         for _ in range(steps):
             k1 = ball_accelerations(w, ball)
             k2 = ball_accelerations(w + 0.5 * dt * k1, ball)
@@ -161,7 +92,7 @@ def apex_height(start, velocity, ball: BallParams) -> float:
     p, v = np.array(start, dtype=float), np.array(velocity, dtype=float)
     while v[2] > 0:
         p_prev, v_prev = p, v
-        p, v = _rk4_step(p, v, STEP, ball)
+        p, v = flight_step(p, v, STEP, ball)
     # Vertical velocity is nearly linear over one step: interpolate the apex.
     s = v_prev[2] / (v_prev[2] - v[2])
     return float(p_prev[2] + v_prev[2] * s * STEP * 0.5)

@@ -8,18 +8,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from quadbat_drake.estimators.ball_tracker import (
-    ESTIMATE_SIZE,
-    ESTIMATE_STATE,
-    ESTIMATE_VALID,
-    PREDICTION_POSITION,
-    PREDICTION_SIZE,
-    PREDICTION_TIME,
-    PREDICTION_VALID,
-    PREDICTION_VELOCITY,
-)
 from quadbat_drake.planning.ball_flight import (
-    PlaneCrossing,
     ShootingFailure,
     post_batting_velocity,
     velocities_to_reach,
@@ -31,7 +20,6 @@ from quadbat_drake.planning.effort import (
     effort,
 )
 from quadbat_drake.planning.reference import (
-    FEEDFORWARD_SIZE,
     Reference,
     batting_reference,
     boundary_coefficients,
@@ -42,8 +30,25 @@ from quadbat_drake.planning.reference import (
     segment_two_start_state,
 )
 from quadbat_drake.planning.terminal_state import TerminalState, terminal_state
+from quadbat_drake.plants.ball_model import PlaneCrossing
 from quadbat_drake.quadrotor_model import flat_outputs, hover_thrust
 from quadbat_drake.scenario import GRAVITY, Scenario, thrust_band
+from quadbat_drake.signals import (
+    BALL_POSITION,
+    COMMAND_ATTITUDE,
+    COMMAND_ATTITUDE_ACCELERATIONS,
+    COMMAND_DERIVATIVES,
+    ESTIMATE_STATE,
+    PREDICTION_POSITION,
+    PREDICTION_VELOCITY,
+    QUADROTOR_POSITION,
+    BallEstimate,
+    Command,
+    Prediction,
+    QuadrotorState,
+    ReferenceState,
+    size,
+)
 
 HOVER, BATTING, RETURNING = "hover", "batting", "returning"
 EXTENSION = 0.1  # s, segment two runs on past T in case the bat is late
@@ -363,8 +368,8 @@ def plan_return(scenario: Scenario, *, time: float, start) -> Reference:
                                      duration=duration, mass=q.mass)
         samples = reference.feedforwards(np.linspace(
             time, time + duration, _RETURN_SAMPLES))
-        peak, _ = effort(samples[:, 0], samples[:, 1:3], samples[:, 5:7],
-                         limits)
+        peak, _ = effort(Command(samples.T).U1, samples[:, COMMAND_ATTITUDE],
+                         samples[:, COMMAND_ATTITUDE_ACCELERATIONS], limits)
         if peak.max() <= RETURN_EFFORT:
             break
     return reference
@@ -376,10 +381,12 @@ def segment_two_start(reference: Reference) -> float:
 
 
 def crossing_from_prediction(prediction) -> PlaneCrossing | None:
-    """The PlaneCrossing of a tracker `prediction` vector, or None."""
-    if prediction[PREDICTION_VALID] != 1.0:
+    """The PlaneCrossing of a tracker `prediction` vector (Prediction
+    layout), or None."""
+    prediction = Prediction(prediction)
+    if prediction.valid != 1.0:
         return None
-    return PlaneCrossing(float(prediction[PREDICTION_TIME]),
+    return PlaneCrossing(float(prediction.time),
                          np.array(prediction[PREDICTION_POSITION]),
                          np.array(prediction[PREDICTION_VELOCITY]))
 
@@ -403,7 +410,7 @@ class BattingPlanner(LeafSystem):
         - trajectory
 
     Runs at the link rate. Hovering at the initial position, it plans from
-    the first valid ``prediction`` (BallTracker layout) and commits the
+    the first valid ``prediction`` (Prediction layout) and commits the
     plan if it is feasible; otherwise it keeps hovering, records the
     reason, and tries again every REPLAN_PERIOD s. While batting, until
     REPLAN_CUTOFF s before segment two, it replans (from the current
@@ -419,9 +426,9 @@ class BattingPlanner(LeafSystem):
 
     The controller acts `preview` s ahead of now (the Smith predictor's
     delay estimate: its state is the one a command sent now meets), so
-    ``reference`` (8: [x, x_dot, y, y_dot, z, z_dot, phi, theta]) is the
-    reference at t + preview, ``feedforward`` (FEEDFORWARD_SIZE: [U1 (N),
-    phi, theta (rad)], their rates and accelerations; with
+    ``reference`` (ReferenceState: [x, x_dot, y, y_dot, z, z_dot, phi,
+    theta]) is the reference at t + preview, ``feedforward`` (Command:
+    [U1 (N), phi, theta (rad)], their rates and accelerations; with
     controller.feedforward "lead" the rates and accelerations are zero)
     at t + preview + feedforward_lead (which makes up for the attitude
     loop's lag), ``time_to_go`` = T - t - preview (-1 outside the batting
@@ -438,11 +445,11 @@ class BattingPlanner(LeafSystem):
         self._flatness = scenario.controller.feedforward == "flatness"
         q = scenario.quadrotor
         self.quadrotor_state_port = self.DeclareVectorInputPort(
-            "quadrotor_state", 12)
+            "quadrotor_state", size(QuadrotorState))
         self.ball_estimate_port = self.DeclareVectorInputPort(
-            "ball_estimate", ESTIMATE_SIZE)
+            "ball_estimate", size(BallEstimate))
         self.prediction_port = self.DeclareVectorInputPort(
-            "prediction", PREDICTION_SIZE)
+            "prediction", size(Prediction))
         initial = PlannerState(
             HOVER, hover_reference(q.initial_position, 0.0, q.mass))
         self._target_index = self.DeclareNumericParameter(
@@ -453,18 +460,19 @@ class BattingPlanner(LeafSystem):
             1.0 / scenario.link.rate, 0.0, self._update)
         prerequisites = {self.abstract_state_ticket(self._state_index),
                          self.time_ticket()}
-        for name, size, calc in (
-                ("reference", 8, self._calc_reference),
-                ("feedforward", FEEDFORWARD_SIZE, self._calc_feedforward),
+        for name, length, calc in (
+                ("reference", size(ReferenceState), self._calc_reference),
+                ("feedforward", size(Command), self._calc_feedforward),
                 ("time_to_go", 1, self._calc_time_to_go),
-                ("desired_state", 8, self._calc_desired_state),
+                ("desired_state", size(ReferenceState),
+                 self._calc_desired_state),
                 ("trajectory", None, self._calc_trajectory)):
-            if size is None:
+            if length is None:
                 self.DeclareAbstractOutputPort(
                     name, lambda: AbstractValue.Make(initial.reference),
                     calc, prerequisites_of_calc=prerequisites)
                 continue
-            self.DeclareVectorOutputPort(name, size, calc,
+            self.DeclareVectorOutputPort(name, length, calc,
                                          prerequisites_of_calc=prerequisites)
 
     def set_target(self, context, target) -> None:
@@ -505,7 +513,7 @@ class BattingPlanner(LeafSystem):
     def _try_first_plan(self, current, t, context):
         if current.failure is not None and not self._due(current, t):
             return current
-        if self.ball_estimate_port.Eval(context)[ESTIMATE_VALID] != 1.0:
+        if BallEstimate(self.ball_estimate_port.Eval(context)).valid != 1.0:
             return current
         crossing = crossing_from_prediction(self.prediction_port.Eval(context))
         try:
@@ -555,14 +563,14 @@ class BattingPlanner(LeafSystem):
         segment two began, or, past the batting time, unless the ball is
         still seen coming down above it (late); at the latest after
         EXTENSION."""
-        ball = self.ball_estimate_port.Eval(context)
-        q = self.quadrotor_state_port.Eval(context)
-        p, v = ball[ESTIMATE_STATE][:3], ball[ESTIMATE_STATE][3:]
-        seen = ball[ESTIMATE_VALID] == 1.0
-        rising_near = (seen and v[2] > 0
-                       and np.linalg.norm(p - q[:3]) < BAT_RANGE
+        ball = BallEstimate(self.ball_estimate_port.Eval(context))
+        q = QuadrotorState(self.quadrotor_state_port.Eval(context))
+        near = np.linalg.norm(ball[ESTIMATE_STATE][BALL_POSITION]
+                              - q[QUADROTOR_POSITION]) < BAT_RANGE
+        seen = ball.valid == 1.0
+        rising_near = (seen and ball.vz > 0 and near
                        and t > segment_two_start(current.reference))
-        still_coming = seen and v[2] < 0 and p[2] > q[2]
+        still_coming = seen and ball.vz < 0 and ball.z > q.z
         past = t > current.terminal.time
         return (rising_near or (past and not still_coming)
                 or t > current.terminal.time + EXTENSION)
@@ -582,7 +590,7 @@ class BattingPlanner(LeafSystem):
         feedforward = self.planner_state(context).reference.feedforward(
             context.get_time() + self._preview + self._lead)
         if not self._flatness:
-            feedforward[3:] = 0.0
+            feedforward[COMMAND_DERIVATIVES] = 0.0
         output.SetFromVector(feedforward)
 
     def _calc_time_to_go(self, context, output):

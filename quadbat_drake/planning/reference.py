@@ -24,11 +24,10 @@ from pydrake.trajectories import PiecewisePolynomial
 from quadbat_drake.planning.terminal_state import TerminalState
 from quadbat_drake.quadrotor_model import flat_output, flat_outputs
 from quadbat_drake.scenario import GRAVITY
+from quadbat_drake.signals import COMMAND_ATTITUDE, COMMAND_INPUTS
 
 _HOLD = 100.0  # s, how long the last value of a reference is held
 DERIVATIVES = 5  # position, velocity, acceleration, jerk, snap
-FEEDFORWARD_SIZE = 7  # [U1, phi, theta, phi_dot, theta_dot, phi_ddot,
-# theta_ddot] (N, rad, rad/s, rad/s^2)
 
 
 @cache
@@ -176,20 +175,22 @@ class Reference:
         return self.derivatives(t)
 
     def output_vector(self, t: float) -> np.ndarray:
-        """[x, x_dot, y, y_dot, z, z_dot, phi, theta] at time t."""
+        """The ReferenceState (signals.py) at time t: [x, x_dot, y, y_dot,
+        z, z_dot, phi, theta]."""
         d, fixed = self.derivatives_at(t)
-        phi, theta = self._feedforward(t, d, fixed)[0, 1:3]
+        phi, theta = self._feedforward(t, d, fixed)[0, COMMAND_ATTITUDE]
         d = d[0]
         return np.array([d[0, 0], d[1, 0], d[0, 1], d[1, 1], d[0, 2],
                          d[1, 2], phi, theta])
 
     def feedforward(self, t: float) -> np.ndarray:
-        """[U1 (N), phi, theta (rad), phi_dot, theta_dot (rad/s),
-        phi_ddot, theta_ddot (rad/s^2)] at time t."""
+        """The feedforward at time t, in the Command layout (signals.py):
+        [U1 (N), phi, theta (rad), phi_dot, theta_dot (rad/s), phi_ddot,
+        theta_ddot (rad/s^2)]."""
         return self.feedforwards(t)[0]
 
     def feedforwards(self, times) -> np.ndarray:
-        """(len(times), FEEDFORWARD_SIZE): feedforward at each time."""
+        """(len(times), 7): feedforward at each time."""
         return self._feedforward(times, *self.derivatives_at(times))
 
     def _feedforward(self, times, d, fixed) -> np.ndarray:
@@ -213,7 +214,7 @@ class Reference:
     def nominal_inputs(self, times) -> np.ndarray:
         """(len(times), 3): [U1, phi, theta] along the reference, the
         inputs the LQR's reference model is linearised at."""
-        return self.feedforwards(times)[:, :3]
+        return self.feedforwards(times)[:, COMMAND_INPUTS]
 
 
 def _polynomial_matrix(coefficients) -> np.ndarray:

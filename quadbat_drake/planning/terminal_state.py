@@ -4,7 +4,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from quadbat_drake.planning.ball_flight import PlaneCrossing
+from quadbat_drake.plants.ball_model import PlaneCrossing
 from quadbat_drake.scenario import RacketParams
 
 

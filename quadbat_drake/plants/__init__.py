@@ -1,1 +1,2 @@
-"""Physical plants: the quadrotor, the ball and the racket."""
+"""Physical plants: the quadrotor, the ball (and its model, Eq. 31) and
+the racket."""

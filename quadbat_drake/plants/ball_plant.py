@@ -12,17 +12,24 @@ from pydrake.systems.framework import (
     WitnessFunctionDirection,
 )
 
+from quadbat_drake.plants.ball_model import (
+    acceleration_components,
+    drag_constant,
+)
 from quadbat_drake.plants.racket import Racket
-from quadbat_drake.scenario import GRAVITY, BallParams, RacketParams
-
-# Layout of the `impact` output (and of the discrete state behind it).
-IMPACT_COUNT = 0  # number of impacts so far
-IMPACT_TIME = 1  # s, time of the last impact
-IMPACT_POINT = slice(2, 5)  # m, contact point in the racket frame
-IMPACT_VELOCITY_BEFORE = slice(5, 8)  # m/s, ball velocity (inertial)
-IMPACT_VELOCITY_AFTER = slice(8, 11)  # m/s, ball velocity (inertial)
-IMPACT_RESTITUTION = 11  # COR applied
-IMPACT_SIZE = 12
+from quadbat_drake.scenario import BallParams, RacketParams
+from quadbat_drake.signals import (
+    BALL_POSITION,
+    BALL_VELOCITY,
+    IMPACT_POINT,
+    IMPACT_VELOCITY_AFTER,
+    IMPACT_VELOCITY_BEFORE,
+    QUADROTOR_POSITION,
+    QUADROTOR_VELOCITY,
+    Impact,
+    QuadrotorState,
+    size,
+)
 
 # The impact witnesses' gate: they are active while the ball could reach
 # the racket within WITNESS_STEPS of the longest integrator step, closing
@@ -31,49 +38,6 @@ IMPACT_SIZE = 12
 WITNESS_STEPS = 5
 CLOSING_ACCELERATION = 40.0  # m/s^2
 WITNESS_MARGIN = 0.1  # m
-
-
-def drag_constant(params: BallParams) -> float:
-    """k (1/m) of Eq. 31 with a = -k |v| v: C_d rho S / (2 m_b)."""
-    area = np.pi * params.radius ** 2
-    return 0.5 * params.drag_coefficient * params.air_density * area \
-        / params.mass
-
-
-def ball_acceleration(velocity, params: BallParams) -> np.ndarray:
-    """Eq. 31: gravity plus quadratic drag (m/s^2, inertial frame)."""
-    vx, vy, vz = velocity
-    k = drag_constant(params)
-    if params.drag_law == "elementwise":
-        return np.array([-k * abs(vx) * vx, -k * abs(vy) * vy,
-                         -k * abs(vz) * vz - GRAVITY])
-    ks = k * math.sqrt(vx * vx + vy * vy + vz * vz)
-    return np.array([-ks * vx, -ks * vy, -ks * vz - GRAVITY])
-
-
-def ball_accelerations(velocities, params: BallParams) -> np.ndarray:
-    """ball_acceleration for an array of velocities (..., 3)."""
-    v = np.asarray(velocities, dtype=float)
-    k = drag_constant(params)
-    if params.drag_law == "elementwise":
-        drag = -k * np.abs(v) * v
-    else:
-        drag = -k * np.linalg.norm(v, axis=-1, keepdims=True) * v
-    return drag - np.array([0.0, 0.0, GRAVITY])
-
-
-def drag_jacobian(velocity, params: BallParams) -> np.ndarray:
-    """d(ball_acceleration)/d(velocity) (1/s, 3x3)."""
-    v = np.asarray(velocity, dtype=float)
-    k = drag_constant(params)
-    if params.drag_law == "elementwise":
-        return np.diag(-2.0 * k * np.abs(v))
-    speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-    if speed == 0:
-        return np.zeros((3, 3))
-    jacobian = np.multiply.outer(v, v * (-k / speed))
-    jacobian.flat[::4] -= k * speed
-    return jacobian
 
 
 class BallPlant(LeafSystem):
@@ -88,7 +52,7 @@ class BallPlant(LeafSystem):
         - state
         - impact
 
-    Continuous state [p (m), v (m/s)] in the inertial frame. The impact is a
+    Continuous state: the BallState layout (signals.py). The impact is a
     witness function, max(gap, rho - R): the gap between the ball's surface
     and the racket plane, and the ball centre's distance rho from the racket
     axis beyond the racket radius R. It turns non-positive exactly when the
@@ -104,7 +68,7 @@ class BallPlant(LeafSystem):
 
     ``impact`` holds the impact count, the time (s), the racket-frame
     contact point (m), the ball velocity before and after (m/s) and the COR
-    of the last impact (see the IMPACT_* indices).
+    of the last impact (the Impact layout, signals.py).
     """
 
     def __init__(self, ball: BallParams, racket: RacketParams, *,
@@ -121,9 +85,9 @@ class BallPlant(LeafSystem):
         self.DeclareContinuousState(
             BasicVector([*ball.initial_position, *ball.initial_velocity]),
             3, 3, 0)
-        self._impact_index = self.DeclareDiscreteState(IMPACT_SIZE)
+        self._impact_index = self.DeclareDiscreteState(size(Impact))
         self.quadrotor_state_port = self.DeclareVectorInputPort(
-            "quadrotor_state", 12)
+            "quadrotor_state", size(QuadrotorState))
         self.state_port = self.DeclareStateOutputPort(
             "state", ContinuousStateIndex(0))
         self.impact_port = self.DeclareStateOutputPort(
@@ -152,21 +116,17 @@ class BallPlant(LeafSystem):
         x = context.get_continuous_state_vector().CopyToVector()
         q = self.quadrotor_state_port.Eval(context)
         horizon, reach = self._gate
-        if (np.linalg.norm(x[:3] - q[:3])
-                > np.linalg.norm(x[3:] - q[6:9]) * horizon + reach):
+        if (np.linalg.norm(x[BALL_POSITION] - q[QUADROTOR_POSITION])
+                > np.linalg.norm(x[BALL_VELOCITY] - q[QUADROTOR_VELOCITY])
+                * horizon + reach):
             return []
         return [self._witness, self._plane_witness]
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         _, _, _, vx, vy, vz = \
             context.get_continuous_state_vector().CopyToVector().tolist()
-        k = self._drag_constant
-        if self._elementwise:
-            a = [-k * abs(vx) * vx, -k * abs(vy) * vy,
-                 -k * abs(vz) * vz - GRAVITY]
-        else:
-            ks = k * math.sqrt(vx * vx + vy * vy + vz * vz)
-            a = [-ks * vx, -ks * vy, -ks * vz - GRAVITY]
+        a = acceleration_components(vx, vy, vz, self._drag_constant,
+                                    self._elementwise)
         derivatives.get_mutable_vector().SetFromVector([vx, vy, vz, *a])
 
     def _geometry(self, context):
@@ -175,7 +135,7 @@ class BallPlant(LeafSystem):
         x = context.get_continuous_state_vector().CopyToVector()
         q = self.quadrotor_state_port.Eval(context)
         centre, R = self.racket.frame(q)
-        offset = x[:3] - centre
+        offset = x[BALL_POSITION] - centre
         normal = R[:, 2]
         height = offset @ normal
         radial = np.linalg.norm(offset - height * normal)
@@ -209,8 +169,9 @@ class BallPlant(LeafSystem):
     def _on_impact(self, context, event, state):
         x, q, centre, R, gap, radial = self._geometry(context)
         normal = R[:, 2]
-        contact = x[:3] - self.ball.radius * normal
-        relative = x[3:] - self.racket.point_velocity(q, contact)
+        p, v = x[BALL_POSITION], x[BALL_VELOCITY]
+        contact = p - self.ball.radius * normal
+        relative = v - self.racket.point_velocity(q, contact)
         approach = relative @ normal
         # The witness also fires when the centre slides over the rim while
         # the ball is already below the plane, and the plane witness when
@@ -220,17 +181,18 @@ class BallPlant(LeafSystem):
                 or radial > self.racket.params.radius):
             return
         cor = self.racket.restitution(radial)
-        v_after = x[3:] - (1.0 + cor) * approach * normal
+        v_after = v - (1.0 + cor) * approach * normal
         state.get_mutable_continuous_state().get_mutable_vector() \
-            .SetFromVector(np.concatenate([x[:3], v_after]))
+            .SetFromVector(np.concatenate([p, v_after]))
         impact = state.get_mutable_discrete_state(self._impact_index)
         # From the context, not `state`: both witnesses may fire at once,
         # and each handler must then write the same single impact.
-        record = context.get_discrete_state(self._impact_index).CopyToVector()
-        record[IMPACT_COUNT] += 1
-        record[IMPACT_TIME] = context.get_time()
+        record = Impact(context.get_discrete_state(
+            self._impact_index).CopyToVector())
+        record.count += 1
+        record.time = context.get_time()
         record[IMPACT_POINT] = R.T @ (contact - centre)
-        record[IMPACT_VELOCITY_BEFORE] = x[3:]
+        record[IMPACT_VELOCITY_BEFORE] = v
         record[IMPACT_VELOCITY_AFTER] = v_after
-        record[IMPACT_RESTITUTION] = cor
-        impact.SetFromVector(record)
+        record.restitution = cor
+        impact.SetFromVector(record[:])

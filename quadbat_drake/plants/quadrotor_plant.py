@@ -13,6 +13,12 @@ from quadbat_drake.quadrotor_model import (
     translational_acceleration,
 )
 from quadbat_drake.scenario import QuadrotorParams
+from quadbat_drake.signals import (
+    QUADROTOR_POSITION,
+    QUADROTOR_RATES,
+    QuadrotorState,
+    size,
+)
 
 
 def _rotor_speed(thrust, thrust_coefficient, sqrt):
@@ -43,9 +49,10 @@ def QuadrotorPlant_(T):
         thrust rises, down when it falls). With both time constants zero
         the lag is off and the rotor thrusts are not state.
 
-        Continuous state: [x, y, z, phi, theta, psi] (m, rad; inertial
-        frame, Z-Y-X Euler angles), their rates, then the four rotor thrusts
-        (N) when the lag is on. ``state`` is the first 12 of these.
+        Continuous state: the QuadrotorState layout (signals.py: [x, y, z,
+        phi, theta, psi] (m, rad; inertial frame, Z-Y-X Euler angles), their
+        rates), then the four rotor thrusts (N) when the lag is on.
+        ``state`` is the first 12 of these.
         """
 
         def _construct(self, params=None, converter=None):
@@ -61,14 +68,14 @@ def QuadrotorPlant_(T):
             self._hover = hover_thrust(p) / 4
             self._last_control = self._last_thrusts = None
             initial = np.zeros(num_states)
-            initial[:3] = p.initial_position
+            initial[QUADROTOR_POSITION] = p.initial_position
             if self._has_lag:
                 initial[12:] = self._hover
             self.DeclareContinuousState(BasicVector_[T](initial), 6, 6,
                                         num_states - 12)
             self.control_port = self.DeclareVectorInputPort("control", 4)
             self.state_port = self.DeclareVectorOutputPort(
-                "state", 12, self._calc_state,
+                "state", size(QuadrotorState), self._calc_state,
                 prerequisites_of_calc={self.all_state_ticket()})
             self.rotor_thrusts_port = self.DeclareVectorOutputPort(
                 "rotor_thrusts", 4, self._calc_rotor_thrusts,
@@ -134,7 +141,7 @@ def QuadrotorPlant_(T):
             theta_ddot = (U3 + phi_dot * psi_dot * (Izz - Ixx)
                           + gyro * phi_dot) / Iyy
             psi_ddot = (U4 + phi_dot * theta_dot * (Ixx - Iyy)) / Izz
-            xdot = [*x[6:12],
+            xdot = [*x[QUADROTOR_RATES],
                     *translational_acceleration(U1, phi, theta, psi,
                                                 self._mass, self._trig),
                     phi_ddot, theta_ddot, psi_ddot]

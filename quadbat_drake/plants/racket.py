@@ -4,6 +4,11 @@ import numpy as np
 
 from quadbat_drake.quadrotor_model import angular_velocity, body_rotation
 from quadbat_drake.scenario import RacketParams
+from quadbat_drake.signals import (
+    QUADROTOR_ATTITUDE,
+    QUADROTOR_POSITION,
+    QUADROTOR_VELOCITY,
+)
 
 
 class Racket:
@@ -18,13 +23,14 @@ class Racket:
     def frame(self, quadrotor_state):
         """(centre (m), rotation R_WB) of the racket in the inertial frame."""
         q = np.asarray(quadrotor_state)
-        R = body_rotation(*q[3:6])
-        return q[:3] + self.params.offset * R[:, 2], R
+        R = body_rotation(*q[QUADROTOR_ATTITUDE])
+        return q[QUADROTOR_POSITION] + self.params.offset * R[:, 2], R
 
     def point_velocity(self, quadrotor_state, point) -> np.ndarray:
         """Inertial velocity (m/s) of the racket's material point `point`."""
         q = np.asarray(quadrotor_state)
-        return q[6:9] + np.cross(angular_velocity(q), point - q[:3])
+        return q[QUADROTOR_VELOCITY] + np.cross(
+            angular_velocity(q), point - q[QUADROTOR_POSITION])
 
     def restitution(self, radial_distance: float) -> float:
         """COR at `radial_distance` m from the racket's centre."""

@@ -12,12 +12,16 @@ from pydrake.systems.framework import (
 )
 
 from quadbat_drake.scenario import MocapParams
-
-# Layout of the `quadrotor_pose` output.
-POSE_VALID = 0  # 1 when the quadrotor was seen in this frame, else 0
-POSE_TIME = 1  # s, capture time of the frame
-POSE = slice(2, 8)  # [x, y, z (m), phi, theta, psi (rad)]
-POSE_SIZE = 8
+from quadbat_drake.signals import (
+    BALL_POSITION,
+    POSE_VALUES,
+    QUADROTOR_POSE,
+    BallState,
+    QuadrotorPose,
+    QuadrotorState,
+    size,
+    zeros,
+)
 
 _STRAY_HEIGHT = (0.0, 2.5)  # m, z range of stray points
 _QUADROTOR_STREAM, _BALL_STREAM, _STRAY_STREAM, _FAULT_STREAM = 0, 1, 2, 3
@@ -90,10 +94,11 @@ class MocapSensor(LeafSystem):
         - quadrotor_pose
         - points
 
-    Every 1/rate s it captures a frame: ``quadrotor_pose`` is [valid,
-    capture time (s), x, y, z (m), phi, theta, psi (rad)] with Gaussian
-    noise (position_noise, attitude_noise), valid = 0 when the quadrotor
-    was dropped from the frame (dropout_probability). ``points`` is a
+    Every 1/rate s it captures a frame: ``quadrotor_pose`` (the
+    QuadrotorPose layout, signals.py) is [valid, capture time (s), x, y, z
+    (m), phi, theta, psi (rad)] with Gaussian noise (position_noise,
+    attitude_noise), valid = 0 when the quadrotor was dropped from the
+    frame (dropout_probability). ``points`` is a
     PointFrame: the ball's position with position_noise (unless dropped),
     the static markers, and a Poisson number of reflections anywhere in the
     scene, shuffled. MocapFaults can corrupt frames on purpose (NaN or inf
@@ -115,10 +120,11 @@ class MocapSensor(LeafSystem):
         # seed of the latest run only.
         self._memo_seed, self._blocks, self._markers = None, {}, None
         self.quadrotor_state_port = self.DeclareVectorInputPort(
-            "quadrotor_state", 12)
-        self.ball_state_port = self.DeclareVectorInputPort("ball_state", 6)
+            "quadrotor_state", size(QuadrotorState))
+        self.ball_state_port = self.DeclareVectorInputPort(
+            "ball_state", size(BallState))
         self._pose_index = self.DeclareDiscreteState(
-            BasicVector(np.zeros(POSE_SIZE)))
+            BasicVector(np.zeros(size(QuadrotorPose))))
         # Stamped before any capture, so the first real frame is newer.
         self._points_index = self.DeclareAbstractState(AbstractValue.Make(
             PointFrame(-1.0, np.zeros((0, 3)))))
@@ -164,25 +170,26 @@ class MocapSensor(LeafSystem):
             raise ValueError(f"mocap frame at t = {t} s is before the start")
         noise, row, markers = self._noise(seed, frame)
         faults = p.faults
-        pose = np.zeros(POSE_SIZE)
-        pose[POSE_TIME] = t
+        pose = zeros(QuadrotorPose)
+        pose.time = t
         if faults.blackout_start <= t < (faults.blackout_start
                                          + faults.blackout_duration):
-            return pose, PointFrame(t, np.zeros((0, 3)))
+            return pose[:], PointFrame(t, np.zeros((0, 3)))
         nan, inf, outlier = noise.fault[row] < [
             faults.nan_probability, faults.inf_probability,
             faults.outlier_probability]
         corrupt = np.nan if nan else np.inf if inf else None
         if noise.pose_dropout[row] >= p.dropout_probability:
-            pose[POSE_VALID] = 1.0
-            pose[POSE] = np.asarray(quadrotor_state)[:6] \
+            pose.valid = 1.0
+            pose[POSE_VALUES] = np.asarray(quadrotor_state)[QUADROTOR_POSE] \
                 + noise.pose_noise[row]
             if corrupt is not None:
-                pose[POSE][frame % 6] = corrupt
+                pose[POSE_VALUES][frame % 6] = corrupt
         start, stop = noise.reflection_start[row:row + 2]
         points = [markers, noise.reflections[start:stop]]
         if noise.ball_dropout[row] >= p.dropout_probability:
-            ball = np.asarray(ball_state)[:3] + noise.ball_noise[row]
+            ball = np.asarray(ball_state)[BALL_POSITION] \
+                + noise.ball_noise[row]
             if outlier:
                 ball = ball + faults.outlier_distance \
                     * noise.outlier_direction[row]
@@ -191,7 +198,7 @@ class MocapSensor(LeafSystem):
             points.append(ball[None])
         points = np.concatenate(points)
         order = np.argsort(noise.order_keys[row, :len(points)])
-        return pose, PointFrame(t, points[order])
+        return pose[:], PointFrame(t, points[order])
 
     def _capture(self, context, state):
         pose, points = self.capture(

@@ -1,0 +1,134 @@
+"""The ball's model (Eq. 31), written once: gravity plus quadratic drag,
+and its flight predicted with RK4 (used by the ball plant, the ball
+trackers and the planner)."""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import brentq
+
+from quadbat_drake.scenario import GRAVITY, BallParams
+
+# s, RK4 step. Drag changes the velocity on a time scale of 1/(k |v|),
+# about 8 s for the paper's ball at 6 m/s, so the error of a 10 ms step
+# is far below a micrometre (tests/test_ball_model.py checks 1e-7 m).
+STEP = 0.01
+
+
+def drag_constant(params: BallParams) -> float:
+    """k (1/m) of Eq. 31 with a = -k |v| v: C_d rho S / (2 m_b)."""
+    area = np.pi * params.radius ** 2
+    return 0.5 * params.drag_coefficient * params.air_density * area \
+        / params.mass
+
+
+def acceleration_components(vx, vy, vz, k: float,
+                            elementwise: bool) -> list:
+    """Eq. 31 in plain float arithmetic: [ax, ay, az] (m/s^2, inertial
+    frame) at velocity (vx, vy, vz) (m/s), for drag constant k (1/m) and
+    the elementwise drag law or the norm one."""
+    if elementwise:
+        return [-k * abs(vx) * vx, -k * abs(vy) * vy,
+                -k * abs(vz) * vz - GRAVITY]
+    ks = k * math.sqrt(vx * vx + vy * vy + vz * vz)
+    return [-ks * vx, -ks * vy, -ks * vz - GRAVITY]
+
+
+def ball_acceleration(velocity, params: BallParams) -> np.ndarray:
+    """Eq. 31: gravity plus quadratic drag (m/s^2, inertial frame)."""
+    return np.array(acceleration_components(
+        *velocity, drag_constant(params), params.drag_law == "elementwise"))
+
+
+def ball_accelerations(velocities, params: BallParams) -> np.ndarray:
+    """ball_acceleration for an array of velocities (..., 3)."""
+    v = np.asarray(velocities, dtype=float)
+    k = drag_constant(params)
+    if params.drag_law == "elementwise":
+        drag = -k * np.abs(v) * v
+    else:
+        drag = -k * np.linalg.norm(v, axis=-1, keepdims=True) * v
+    return drag - np.array([0.0, 0.0, GRAVITY])
+
+
+def drag_jacobian(velocity, params: BallParams) -> np.ndarray:
+    """d(ball_acceleration)/d(velocity) (1/s, 3x3)."""
+    v = np.asarray(velocity, dtype=float)
+    k = drag_constant(params)
+    if params.drag_law == "elementwise":
+        return np.diag(-2.0 * k * np.abs(v))
+    speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    if speed == 0:
+        return np.zeros((3, 3))
+    jacobian = np.multiply.outer(v, v * (-k / speed))
+    jacobian.flat[::4] -= k * speed
+    return jacobian
+
+
+@dataclass(frozen=True)
+class PlaneCrossing:
+    """The ball descending through a horizontal plane."""
+    time: float  # s, from the start of the prediction
+    position: np.ndarray  # m
+    velocity: np.ndarray  # m/s
+
+
+def flight_step(p, v, dt, ball: BallParams):
+    """Position (m) and velocity (m/s) after one RK4 step of dt s from
+    position p and velocity v."""
+    k1v = ball_acceleration(v, ball)
+    k2p = v + 0.5 * dt * k1v
+    k2v = ball_acceleration(k2p, ball)
+    k3p = v + 0.5 * dt * k2v
+    k3v = ball_acceleration(k3p, ball)
+    k4p = v + dt * k3v
+    k4v = ball_acceleration(k4p, ball)
+    return (p + dt / 6 * (v + 2 * k2p + 2 * k3p + k4p),
+            v + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v))
+
+
+def propagate(position, velocity, duration, ball: BallParams):
+    """Ball position (m) and velocity (m/s) after `duration` s of flight."""
+    p = np.array(position, dtype=float)
+    v = np.array(velocity, dtype=float)
+    steps = max(1, int(np.ceil(duration / STEP)))
+    dt = duration / steps
+    for _ in range(steps):
+        p, v = flight_step(p, v, dt, ball)
+    return p, v
+
+
+def predict_plane_crossing(position, velocity, height, ball: BallParams,
+                           horizon: float = 5.0):
+    """First descent of the ball through z = `height` within `horizon` s,
+    or None if it does not descend through it."""
+    p = np.array(position, dtype=float)
+    v = np.array(velocity, dtype=float)
+    t = 0.0
+    while t < horizon:
+        if p[2] < height and v[2] <= 0:
+            return None  # below the plane and falling: it never rises again
+        p_next, v_next = flight_step(p, v, STEP, ball)
+        if p[2] > height >= p_next[2] and v_next[2] < 0:
+            s = _hermite_root(p[2] - height, v[2] * STEP,
+                              p_next[2] - height, v_next[2] * STEP)
+            dt = s * STEP
+            p_hit, v_hit = flight_step(p, v, dt, ball) if dt > 0 else (p, v)
+            return PlaneCrossing(t + dt, p_hit, v_hit)
+        p, v, t = p_next, v_next, t + STEP
+    return None
+
+
+def _hermite_root(z0, dz0, z1, dz1) -> float:
+    """s in [0, 1] where the cubic Hermite interpolant through (z0, dz0)
+    and (z1, dz1) (derivatives per unit s) crosses zero."""
+    def z(s):
+        h00 = 2 * s**3 - 3 * s**2 + 1
+        h10 = s**3 - 2 * s**2 + s
+        h01 = -2 * s**3 + 3 * s**2
+        h11 = s**3 - s**2
+        return h00 * z0 + h10 * dz0 + h01 * z1 + h11 * dz1
+    if z1 == 0:
+        return 1.0
+    return brentq(z, 0.0, 1.0, xtol=1e-12)
