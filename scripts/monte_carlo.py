@@ -96,14 +96,21 @@ def _number(value, spec: str = ".3f", scale: float = 1.0) -> str:
     return "-" if value is None else format(scale * value, spec)
 
 
+def _rate(summary: dict, key: str) -> str:
+    """A rate of the summary in %, with its 95 % Wilson interval."""
+    low, high = summary[f"{key}_ci95"]
+    return (f"{100 * summary[key]:.1f} %, 95 % interval {100 * low:.1f} "
+            f"to {100 * high:.1f} %")
+
+
 def summary_text(summary: dict, config: Path, seed: int) -> str:
     """The README block of a campaign's summary."""
     n = summary["cases"]
     return "\n".join([
         f"- {n} cases (seed {seed}) from `{config.name}`: "
-        f"{summary['hits']} hits ({100 * summary['hit_rate']:.1f} %), "
+        f"{summary['hits']} hits ({_rate(summary, 'hit_rate')}), "
         f"{summary['within_limit']} with every aiming-error component "
-        f"within {AIM_LIMIT} m ({100 * summary['within_limit_rate']:.1f} %)",
+        f"within {AIM_LIMIT} m ({_rate(summary, 'within_limit_rate')})",
         f"- aiming error norm of the hits: median "
         f"{_number(summary['median_aim'])} m, 90th percentile "
         f"{_number(summary['p90_aim'])} m, largest "
