@@ -1,11 +1,11 @@
 #!/usr/bin/env python3
-"""Times the Simulator run of scenarios (default: the paper's experiment
-and its perfect-sensing variant) and prints the real-time factors: median
-over --runs runs after one warm-up run, on one pinned CPU core (after a
-Dask campaign of --cases cases on 1 and 2 workers, unpinned); then
-times the batting planner (one plan_batting call, as at each plan and
-replan inside the 50 Hz loop) on --plans envelope throws, and one ball
-tracker frame with 3 and with 100 static markers."""
+"""Times a Dask campaign of --cases envelope cases on 1 and 2 workers;
+then, pinned to one CPU core, the Simulator run of scenarios (default: the
+paper's experiment and its perfect-sensing variant) and prints the
+real-time factors (median over --runs runs after one warm-up run); then
+the batting planner (one plan_batting call, as at each plan and replan
+inside the 50 Hz loop) on --plans envelope throws, and one ball tracker
+frame with 3 and with 100 static markers."""
 
 import argparse
 import os
@@ -114,11 +114,11 @@ def time_tracker(markers: int, frames: int = 400) -> float:
 
 def time_campaign(cases: int) -> list[str]:
     """Lines with a Dask campaign's cases per second on 1 and 2 workers
-    (LocalCluster, cluster start not counted) over `cases` envelope cases
-    of the default scenario, and the per-case overhead: the 1-worker wall
-    per case less that of flying the same cases in this process on a
-    diagram built beforehand (the workers build theirs and import Drake
-    within the campaign)."""
+    (LocalCluster) over `cases` envelope cases of the default scenario,
+    after each worker has flown a warm-up case (it imports Drake and builds
+    its diagram: the start-up, timed apart), and the steady per-case
+    overhead: the 1-worker wall per case less that of flying the same
+    cases in this process."""
     base = load_scenario(DEFAULT_SCENARIO_PATH)
     fly_case(base, 0, cases)  # builds this process's diagram
     begin = time.perf_counter()
@@ -128,13 +128,18 @@ def time_campaign(cases: int) -> list[str]:
     lines = []
     with tempfile.TemporaryDirectory() as scratch:
         for workers in (1, 2):
+            begin = time.perf_counter()
             with open_client(workers) as client:
+                run_campaign(client, base, seed=1, cases=workers,
+                             directory=Path(scratch), config=Path("-"))
+                start_up = time.perf_counter() - begin
                 begin = time.perf_counter()
                 run_campaign(client, base, seed=0, cases=cases,
                              directory=Path(scratch), config=Path("-"))
                 wall = time.perf_counter() - begin
             lines.append(f"campaign of {cases} cases on {workers} "
-                         f"worker(s): {cases / wall:.2f} cases/s")
+                         f"worker(s): {cases / wall:.2f} cases/s (start-up "
+                         f"and a first case per worker: {start_up:.1f} s)")
             if workers == 1:
                 overhead = wall / cases - in_process
     lines.append(f"in this process {1 / in_process:.2f} cases/s; per-case "

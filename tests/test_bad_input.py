@@ -311,7 +311,7 @@ def test_unwritable_output_dir_fails_before_the_simulation(tmp_path):
     elapsed = time.perf_counter() - start
     _assert_rejected(
         proc, f"--output-dir {out}: cannot write there (Not a directory)")
-    assert elapsed < 15.0  # measured: under 1 s, the imports
+    assert elapsed < 15.0  # measured: about 1 s, the imports
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file",
                                                           "long.yaml"]
 

@@ -16,7 +16,7 @@ BATTING_HEIGHT = 0.6  # m, z of the batting plane (Section 5.3)
 def test_propagate_matches_independent_integration(drag_law):
     """propagate() of the scenario throw over 1.1837 s (not a multiple of
     the 10 ms RK4 step) agrees with solve_ivp to 1e-7 m and 1e-7 m/s
-    (measured: about 1e-10)."""
+    (measured: about 1e-10 with the norm law, 2e-8 elementwise)."""
     ball = BallParams(drag_law=drag_law)
     p0, v0 = ball.initial_position, ball.initial_velocity
     p, v = propagate(p0, v0, 1.1837, ball)
@@ -42,7 +42,8 @@ def test_plane_crossing_matches_event_reference(drag_law):
     """The scenario throw descends through the batting plane z = 0.6 (after
     rising above it from z = 1.0): time, position and velocity of the
     crossing agree with a solve_ivp event on z - 0.6 (descending) to
-    1e-7 s, 1e-7 m and 1e-7 m/s (measured: about 1e-11)."""
+    1e-7 s, 1e-7 m and 1e-7 m/s (measured: 1e-11 to 1e-10 with the norm
+    law, up to 4e-9 elementwise)."""
     ball = BallParams(drag_law=drag_law)
     height = BATTING_HEIGHT
     p0, v0 = ball.initial_position, ball.initial_velocity

@@ -305,7 +305,7 @@ def test_impact_time_accuracy():
     """The recorded impact time equals the analytic time at which the
     ball's surface reaches the racket plane (drag 0), at the scenario's
     integrator accuracy. Drake isolates a witness to 0.01 * accuracy * 1 s
-    (1e-8 s at the scenario's 1e-6; measured error 7e-9 s); asserted:
+    (1e-6 s at the scenario's 1e-4; measured error 1.1e-7 s); asserted:
     ten times that window, and 1e-4 s whatever the accuracy."""
     accuracy = load_scenario().simulation.simulator.accuracy
     rig = _still(_no_drag(), RacketParams(), _quadrotor_state())

@@ -665,16 +665,52 @@ def test_set_initial_conditions_fills_the_link_with_hover_commands(
         np.tile(HOVER, steps + 1))
 
 
+def _vectors(diagram, context):
+    """Every vector a Context holds, by (system, kind, index): each
+    subsystem's continuous state, discrete state groups and numeric
+    parameters (set_initial_conditions writes nothing else)."""
+    vectors = {}
+    for system in diagram.GetSystems():
+        own = system.GetMyContextFromRoot(context)
+        name = system.get_name()
+        if own.num_continuous_states():
+            vectors[name, "continuous", 0] = \
+                own.get_continuous_state_vector().CopyToVector()
+        for i in range(own.num_discrete_state_groups()):
+            vectors[name, "discrete", i] = own.get_discrete_state(i).value()
+        for i in range(own.num_numeric_parameter_groups()):
+            vectors[name, "numeric parameter", i] = \
+                own.get_numeric_parameter(i).CopyToVector()
+    return {key: np.array(value) for key, value in vectors.items()}
+
+
+def _changed(before, after):
+    """The keys of two _vectors of one context whose values differ."""
+    return {key for key in before
+            if not np.array_equal(before[key], after[key], equal_nan=True)}
+
+
 def test_set_initial_conditions_without_a_link():
-    """With link.delay = 0 there is no link to fill; the call does
-    nothing (the context is unchanged)."""
+    """With link.delay = 0 there is no link to fill, and with the
+    diagram's own case (throw, target and seed) the call changes nothing:
+    every continuous and discrete state and numeric parameter is as the
+    diagram made it. Another case sets exactly the ball's state, the
+    planner's target and the mocap seed (so the comparison does see what
+    the call writes)."""
     scenario = _with(load_scenario(), "link", delay=0.0)
     diagram = make_batting_diagram(scenario)
     assert not diagram.HasSubsystemNamed("radio_link")
     context = diagram.CreateDefaultContext()
-    before = context.Clone()
+    before = _vectors(diagram, context)
     set_initial_conditions(diagram, context, scenario)
-    for i in range(context.num_discrete_state_groups()):
-        np.testing.assert_array_equal(
-            context.get_discrete_state(i).value(),
-            before.get_discrete_state(i).value())
+    assert _changed(before, _vectors(diagram, context)) == set()
+    other = validate(dataclasses.replace(
+        scenario, seed=scenario.seed + 7,
+        ball=dataclasses.replace(scenario.ball,
+                                 initial_velocity=[1.45, 1.8, 5.55]),
+        batting=dataclasses.replace(scenario.batting,
+                                    target=[0.3, -0.2, 0.6])))
+    set_initial_conditions(diagram, context, other)
+    assert _changed(before, _vectors(diagram, context)) == {
+        ("ball", "continuous", 0), ("planner", "numeric parameter", 0),
+        ("mocap", "numeric parameter", 0)}

@@ -422,7 +422,7 @@ def test_time_varying_riccati_matches_drake_along_batting_reference(preset):
     link step up to the batting time, N = 59) equals Drake's discrete
     FiniteHorizonLinearQuadraticRegulator linearising the independent
     Eq2Translation_ about the same reference (options.x0, options.u0) at
-    every step: gains and cost-to-go within 1e-9 relative (measured 4e-14:
+    every step: gains and cost-to-go within 1e-9 relative (measured 3e-14:
     the same algebra). Not a hover problem in disguise: the hover gains
     differ from these by more than 10 %."""
     batting_time, reference = _batting_plan()
@@ -992,7 +992,7 @@ def test_output_is_sampled_and_held_at_link_rate():
                 # Half a sample of drift and count-down changes theta.
                 assert np.max(np.abs(output - expected(t))) > 1e-4
         # The gain is taken along the trajectory from the preview on.
-        # (measured at least 5e-3 over these samples)
+        # (measured at least 6e-3 over these samples)
         assert np.max(np.abs(output - expected(k * dt, 0.0))) > 1e-3
     assert np.all(np.abs(output[COMMAND_ATTITUDE])
                   < GAINS.max_tilt)  # not clipped

@@ -38,7 +38,7 @@ SCRIPT = (Path(__file__).resolve().parents[1] / "scripts"
           / "simulate_batting.py")
 DURATION = 1.5  # s
 HOVER_RADIUS = 0.05  # m, "a few cm" from the initial position
-HOVER_TILT = 0.1  # rad. Measured: at most 13 mm and 0.029 rad, the start-up
+HOVER_TILT = 0.1  # rad. Measured: at most 8.5 mm and 0.013 rad, the start-up
 # transient of the state estimator under mocap noise (blind: exactly 0)
 NUMBER = r"-?\d+\.\d\d"
 # id -> (scenario YAML after "duration: 1.5", the failure it must report

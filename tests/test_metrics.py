@@ -284,8 +284,8 @@ def test_planner_failure_is_recorded(infeasible_run):
     no hit, the failure names the limit, and every batting metric is
     None. The quadrotor hovers where it started: its reference is the
     initial hover all along, it stays within 1 cm horizontally and 2 cm in
-    all, and ends within 1 cm. (Measured: 3.0 mm horizontally, 9.7 mm in
-    all, 6.7 mm at the end, mostly in z: the motors spin up faster than
+    all, and ends within 1 cm. (Measured: 3.0 mm horizontally, 8.7 mm in
+    all, 7.9 mm at the end, mostly in z: the motors spin up faster than
     down (12.5 vs 25 ms), so the noise of the thrust commands raises the
     mean thrust. With the true state fed back it hovers exactly.)"""
     result, metrics = infeasible_run

@@ -149,11 +149,11 @@ def test_before_any_frame_the_estimate_is_the_initial_position_at_rest():
 
 def test_tracks_a_known_trajectory_from_noisy_poses():
     """After 0.2 s of settling (measured, seed 1: position 0.30-0.33 mm,
-    velocity 2.0-2.2 cm/s, angles 1.6-1.8 mrad, angular rates 0.23-0.24
+    velocity 1.9-2.1 cm/s, angles 1.6-1.8 mrad, angular rates 0.22-0.23
     rad/s RMS). Bounds: the position RMS must beat the 0.5 mm measurement
     noise and the angles the 2 mrad (a filter no better than the raw frame
     is useless); the velocity bound 4 cm/s is under a third of the 14 cm/s
-    of a raw finite difference (sqrt(2) 0.5 mm / 5 ms) and leaves 1.8x
+    of a raw finite difference (sqrt(2) 0.5 mm / 5 ms) and leaves 1.9x
     margin; the angular-rate bound 0.35 rad/s likewise against 0.57 rad/s.
     """
     times, pose_errors, rate_errors = _errors(_track(_estimator()))
@@ -202,7 +202,7 @@ def test_extrapolation_follows_the_singer_model_from_the_capture_time():
 
 def test_prediction_to_capture_plus_latency_makes_up_for_it():
     """estimate(x, capture + 5 ms) against the truth at capture + 5 ms.
-    Measured (seed 1): 0.40-0.43 mm RMS, against 2.2-2.5 mm in x and z for
+    Measured (seed 1): 0.39-0.42 mm RMS, against 2.2-2.5 mm in x and z for
     the estimate at the capture time (|v| 5 ms). Bound 0.75 mm: the
     filtered error (0.33 mm) plus 5 ms of a 2 cm/s rate error, with
     margin, and well under the uncompensated lag."""
@@ -254,8 +254,8 @@ def test_non_finite_values_are_ignored_for_their_axes():
     assert np.all(np.abs(estimate[1:5] - pose[1:5])
                   < np.abs(predicted[1:5] - pose[1:5]))
     # And through a run with such frames (every 7th) the error stays at
-    # its normal size: measured (seed 1) RMS 0.37 mm in x, 2.0 mrad in
-    # psi (0.33 mm, 1.8 mrad undisturbed), worst 1.7 mm. Bounds: RMS
+    # its normal size: measured (seed 1) RMS 0.36 mm in x, 2.0 mrad in
+    # psi (0.33 mm, 1.8 mrad undisturbed), worst 1.6 mm. Bounds: RMS
     # within 10 % of the raw measurement noise, worst under 6 of its sd.
 
     def corrupt(k, frame):
@@ -273,7 +273,7 @@ def test_non_finite_values_are_ignored_for_their_axes():
 def test_a_long_run_of_non_finite_values_is_predicted_through():
     """x = NaN in 30 frames in a row (150 ms): those are not rejections,
     so the axis is never restarted at a non-measurement; it is predicted
-    through (measured worst error 2.6 cm: 150 ms of a ~3 m/s^2
+    through (measured worst error 2.3 cm: 150 ms of a ~3 m/s^2
     acceleration uncertainty; bound 10 cm) and the first finite frame
     after is taken (back within 6 sd 10 frames later)."""
     estimator = _estimator()
@@ -336,7 +336,7 @@ def test_invalid_stale_and_unstamped_frames_are_ignored():
 def test_rides_through_a_burst_of_ten_dropped_frames():
     """Frames 200-209 dropped (50 ms): estimate() keeps predicting from
     the last frame. Measured (seed 1) worst errors within 0.1 s of the
-    burst: 4.6 mm and 0.13 m/s, from the ~3 m/s^2 acceleration
+    burst: 4.4 mm and 0.12 m/s, from the ~3 m/s^2 acceleration
     uncertainty over 50 ms (a t^2 / 2 = 3.8 mm). Bounds 1 cm and 0.25 m/s;
     the filter does not restart (rate errors would be ~0.6 m/s, the true
     speed) and is back to normal errors 10 frames after the burst."""
@@ -369,7 +369,7 @@ def test_rides_through_a_burst_of_ten_dropped_frames():
 @pytest.mark.parametrize("axis, jump", [(0, 0.5), (5, 0.5)])
 def test_a_single_outlier_is_rejected(axis, jump):
     """A 0.5 m (0.5 rad) jump in frame 200 alone: the estimate stays
-    within 3 sd of the truth through it (measured 0.5 mm in x)."""
+    within 3 sd of the truth through it (measured 0.6 mm in x)."""
     estimator = _estimator()
 
     def outlier(k, frame):
@@ -384,7 +384,7 @@ def test_a_single_outlier_is_rejected(axis, jump):
 def test_a_persistent_jump_is_taken_after_the_reinitialisation_count():
     """x measured 0.5 m off from frame 200 on (a relocation): frames
     200-218 are rejected (the estimate follows the old track, within 2 cm
-    after 95 ms of prediction: measured 12 mm); the 20th rejected frame
+    after 95 ms of prediction: measured 11 mm); the 20th rejected frame
     (219) restarts x at the measurement, with rate 0; 0.1 s later the
     velocity is back to normal (RMS < 4 cm/s over the next second). The
     other axes are untouched."""
@@ -420,7 +420,7 @@ def test_yaw_through_plus_minus_pi():
     crosses the wrap at 0.3 s. The innovation and the estimate are
     wrapped, so the estimate equals the truth modulo 2 pi within 3 sd
     (measured 4.7 mrad worst over 1.8 s; bound 6 mrad) and the yaw rate
-    stays at its normal error (RMS 0.24 rad/s; bound 0.35). Were the
+    stays at its normal error (RMS 0.23 rad/s; bound 0.35). Were the
     -2 pi innovation gated out, the axis would restart at rest after 20
     frames: a 3 rad/s rate error."""
     estimator = _estimator()
@@ -445,7 +445,7 @@ def test_behind_the_mocap_sensor_and_its_latency_in_a_simulator():
     dropout and noise). Between frames the output is the truth at the
     current time: the prediction covers the 10-15 ms from capture to now
     (the estimator's update at kT reads the delay's output from before
-    its update, i.e. the frame of (k - 2) T). Measured: 0.6 mm and 3.3
+    its update, i.e. the frame of (k - 2) T). Measured: 0.6 mm and 2.9
     cm/s RMS (worst axis); bounds 1 mm and 5 cm/s."""
     duration = 0.8
     grid = np.arange(0.0, duration + 0.01, 0.001)

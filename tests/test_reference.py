@@ -123,7 +123,7 @@ def test_boundary_coefficients_match_every_derivative_at_both_ends(orders):
     Round-off: the solve loses about its condition number times eps (the
     boundary matrix on [0, 1], written out here: 8e2 for the quintic, 4e6
     for degree 9, 1.5e8 for 5 to 6), so 100 eps cond on values of order
-    one. Measured over 50 seeds: at most 3.6 eps cond (7e-8 for 5 to 6,
+    one. Measured over 50 seeds: at most 3.7 eps cond (7e-8 for 5 to 6,
     3.6e-9 for degree 9)."""
     r0, r1 = orders
     M = np.zeros((r0 + r1, r0 + r1))
@@ -340,9 +340,9 @@ def test_feedforward_rates_are_the_attitude_derivatives(variant, consistent,
     derivatives of its attitude and rates along segment one: central
     differences with h = 10 us. Their error falls as h^2 (truncation
     h^2/6 times the next derivative, which the 1 ms differences put below
-    7e4 rad/s^3 and rad/s^4 on this brisk segment one: 1.2e-6 at most);
+    1.3e5 rad/s^3 and rad/s^4 on this brisk segment one: 2.1e-6 at most);
     round-off, about 1e-12 / h, adds up to 1e-6. So 1e-5. Measured:
-    2.1e-6 (angular accelerations near t1), 7e-8 (rates)."""
+    2.1e-6 (angular accelerations, mid segment one), 7e-8 (rates)."""
     ref = _reference(variant, consistent, paper)
     one = ref.segments[-2]
     h = 1e-5

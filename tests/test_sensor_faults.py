@@ -161,7 +161,7 @@ def test_faults_were_injected(runs):
     """The runs really were corrupted: counts of the frames whose ball
     point was NaN, inf or an outlier, out of 480 (corrupted_frames, 2.4 s)
     and 400 (everything_at_once, 2 s; blackout frames excluded).
-    Measured: 25, 19 and 14; 103, 70 and 58."""
+    Measured: 32, 18 and 19; 105, 73 and 51."""
     counts = {name: _fault_counts(runs[name][0]) for name in runs}
     assert counts["dropped_frames_and_strays"] == (0, 0, 0)
     nan, inf, outlier = counts["corrupted_frames"]
@@ -197,8 +197,8 @@ def test_faulty_runs_still_bat(runs, name):
     points and ride through the gaps: the ball estimate stays within 1 cm
     of the ball until the impact, the quadrotor estimate within 3 cm, and
     the ball is batted to within 15 cm of the target. Measured: ball
-    estimate 0.65 / 0.96 mm, quadrotor estimate 4.9 / 5.4 mm (the 0.1 s
-    blind flight), aiming error 2.8 / 3.2 cm."""
+    estimate 0.65 / 0.79 mm, quadrotor estimate 3.2 / 10.7 mm (the 0.1 s
+    blind flight), aiming error 0.8 / 6.3 cm."""
     _, result, metrics = runs[name]
     ball, quadrotor = _tracking_errors(result)
     assert ball < 0.01
@@ -214,9 +214,11 @@ def test_overwhelming_faults_are_a_result(runs):
     run ends with that failure recorded and no plan. The quadrotor
     estimate is within 1 cm of the truth outside the 0.3 s blind flight
     and the 0.1 s after it. Through the blind flight it dead-reckons: over
-    seeds 0 to 9 the estimate drifts 1.5 to 12.8 cm and the quadrotor,
+    seeds 0 to 9 the estimate drifts 1.7 to 12.8 cm and the quadrotor,
     flying on it, strays up to 18.7 cm from its start (this seed: 10.2 cm
-    and 18.7 cm); asserted: 15 cm and 25 cm."""
+    and 18.7 cm), except that seeds 2 and 6 confirm the ball in time to
+    plan, fly the plan and miss (87 and 89 cm); asserted: 15 cm and
+    25 cm."""
     scenario, result, metrics = runs["everything_at_once"]
     assert metrics["hit"] is False
     assert metrics["failure"] in (
@@ -344,7 +346,7 @@ def _worst(errors, faulty=True):
 def _assert_recovered(errors):
     """60 clean frames after the faults the position and velocity
     estimates are as good as without faults (which give at most 1.3 mm and
-    0.08 m/s here; and 6.6 mrad and 0.83 rad/s for the attitude, the rate
+    0.08 m/s here; and 6.6 mrad and 0.82 rad/s for the attitude, the rate
     noise from the attitude filters' tuning, 1e5 (rad/s^3)^2 s)."""
     _, pose_error, rate_error = errors[-1]
     assert pose_error[:3].max() < 0.005
@@ -443,7 +445,7 @@ def _frames_through_a_burst(yaw_jump):
     "known limitation: the attitude filters' rate estimate is as noisy as "
     "the 1e5 (rad/s^3)^2 s jerk density allows, and dead reckoning "
     "integrates it: 0.16 s blind, the attitude estimate is off by 0.22 rad "
-    "(0.3 rad with a constant-acceleration model; a faster decay, 0.05 s, "
+    "(0.28 rad with a constant-acceleration model; a faster decay, 0.05 s, "
     "gives 0.12 rad but costs accuracy in normal flight)"))
 def test_attitude_dead_reckoning_through_a_burst():
     """Wanted: through 0.16 s without frames, on a gentle manoeuvre whose

@@ -4,6 +4,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.primitives import DiscreteTimeDelay_
 
 from quadbat_drake.control.smith_predictor import SmithPredictor
@@ -26,6 +27,7 @@ from quadbat_drake.scenario import (
 from quadbat_drake.sensors.mocap_sensor import MocapSensor
 from quadbat_drake.signals import (
     COMMAND_ATTITUDE,
+    IMPACT_VELOCITY_AFTER,
     BallEstimate,
     Command,
     Impact,
@@ -277,8 +279,8 @@ def test_diagram_connections(request, which):
 def test_perfect_sensing_bats_like_the_paper(default_run):
     """With the true state: one impact, aiming error within 5 cm, every
     final-state error within Table 1, and home again by the end.
-    Measured: aiming error 0.6 cm; final-state errors at most 4 mm, 0.013
-    m/s and 0.0005 rad; the bat 0.6 ms before the planned 1.18 s."""
+    Measured: aiming error 1.1 cm; final-state errors at most 10 mm,
+    0.003 m/s and 0.0001 rad; the bat 1.2 ms before the planned 1.18 s."""
     result, metrics = default_run
     assert Impact(result.impact).count == 1
     assert metrics["hit"] is True
@@ -313,7 +315,7 @@ def test_drake_lqr_flies_the_same_maneuver(scenario, default_run):
     """Drake's finite-horizon LQR and the hand-written Riccati recursion
     give the same flight, here with the LQR linearised along the
     reference (Drake linearising TranslationalDynamics about it, the
-    recursion using translational_model). Measured: 3e-14 largest
+    recursion using translational_model). Measured: 4e-15 largest
     difference of any quadrotor state; 1e-9 leaves room for rounding but
     not for a gain difference (which would show at 1e-4 and above)."""
     result, _ = default_run
@@ -373,8 +375,8 @@ def test_paper_preset_misses(scenario):
     """Documents what the paper's Section 5.2 gains do here (not a tuning
     target): the cascade of the kp = 10, kd = 12 attitude loop and the LQR
     is unstable (paper-notes item 6), so the quadrotor misses the ball,
-    tilts past 90 degrees (measured: 1.96 rad, it flips) and ends far
-    from home (measured: 22 m)."""
+    tilts past 90 degrees (measured: 2.08 rad, it flips) and ends far
+    from home (measured: 34 m)."""
     paper = simulate(scenario=_with_controller(scenario, preset="paper"))
     metrics = compute_metrics(paper)
     assert paper.scenario.controller.attitude_kp == 10.0
@@ -395,6 +397,26 @@ LOG_SIZES = {"quadrotor_state": 12, "rotor_thrusts": 4, "ball_state": 6,
              "prediction": size(Prediction)}
 RUNS = {"perfect": ("default_run", PERFECT_SYSTEMS),
         "real": ("real_run", REAL_SYSTEMS)}
+
+
+def test_fixed_steps_fly_as_error_controlled_steps(scenario, default_run):
+    """The default integrator, RK3 at fixed 2 ms steps, against Drake's
+    error-controlled RK3 at accuracy 1e-7 on the same maneuver: the impact
+    time within 1e-5 s, the batted velocity within 1e-3 m/s and the aiming
+    error within 1 mm (measured: 4e-8 s, 2e-6 m/s, 3e-7 m)."""
+    result, metrics = default_run
+    fine = dataclasses.replace(scenario, simulation=dataclasses.replace(
+        scenario.simulation, simulator=SimulatorConfig(
+            integration_scheme="runge_kutta3", max_step_size=0.002,
+            accuracy=1e-7, use_error_control=True)))
+    reference = simulate(scenario=fine)
+    assert Impact(reference.impact).time == pytest.approx(
+        Impact(result.impact).time, abs=1e-5)
+    np.testing.assert_allclose(reference.impact[IMPACT_VELOCITY_AFTER],
+                               result.impact[IMPACT_VELOCITY_AFTER],
+                               rtol=0, atol=1e-3)
+    assert compute_metrics(reference)["aiming_error"]["norm"] == \
+        pytest.approx(metrics["aiming_error"]["norm"], abs=1e-3)
 
 
 @pytest.mark.parametrize("which", RUNS)
@@ -443,12 +465,12 @@ def test_real_conditions_bat_like_the_paper(real_scenario, real_diagram,
     """The default scenario (mocap noise 0.5 mm, 30 ms radio delay, Smith
     predictor on, ball tracker in the loop): a hit, aiming error within
     10 cm, every final-state error within Table 1. Measured (seed 0):
-    aiming error (-0.004, 0.043, -0.005) m, norm 0.043 m; final-state
-    errors x -0.0009, y -0.003, z 0.020 m, vx -0.008, vy -0.019, vz -0.008
-    m/s, theta -0.0005, phi -0.0041 rad (Table 1: 0.01); the bat 3.6 ms
+    aiming error (0.010, 0.006, -0.002) m, norm 0.012 m; final-state
+    errors x 0.0028, y 0.004, z 0.016 m, vx 0.003, vy -0.004, vz -0.009
+    m/s, theta -0.00005, phi 0.0008 rad (Table 1: 0.01); the bat 1.4 ms
     before the planned T, and no second impact (the ball, batted on a
-    0.9 s flight, is still falling towards the target when the run ends
-    at 3.5 s)."""
+    0.8 s flight to the target above home, falls past the rim of the
+    returning, tilted racket at 2.0 s)."""
     s = real_scenario
     assert s.mocap.enabled
     assert s.mocap.position_noise == 0.0005
@@ -508,9 +530,9 @@ def test_real_runs_are_bit_identical(real_scenario, real_run):
 def test_another_seed_changes_the_noise(real_scenario, real_run):
     """Another seed draws other mocap noise: the state estimates differ by
     noise-sized amounts already while hovering before the first plan
-    (measured: up to 3.1 mm), while the throw, and so the ball's flight up
-    to the impact, is the same (to the integrator's rounding: measured
-    1.2e-11 m). The other seed still hits."""
+    (measured: up to 2.7 mm), while the throw, and so the ball's flight up
+    to the impact, is the same (to the integrator's rounding; measured:
+    bit for bit). The other seed still hits."""
     result, _ = real_run
     other = simulate(scenario=dataclasses.replace(
         real_scenario, seed=real_scenario.seed + 1))
@@ -564,8 +586,8 @@ def test_a_case_that_needs_another_diagram_is_refused(real_scenario,
 def test_table_2_targets_in_real_conditions(path):
     """Under the default (real) conditions each Table 2 target is hit with
     each aiming-error component within 15 cm. Measured (x, y, z) m, seed 0:
-    x* = -1.0: (0.011, 0.044, -0.008); -0.5: (0.002, 0.045, -0.006);
-    0.5: (-0.006, 0.043, -0.005); 1.0: (-0.011, 0.045, -0.007)."""
+    x* = -1.0: (0.030, 0.006, -0.013); -0.5: (0.021, 0.006, -0.006);
+    0.5: (-0.001, 0.011, -0.002); 1.0: (-0.007, 0.005, -0.002)."""
     scenario = load_scenario(path)
     assert scenario.mocap.enabled and scenario.link.delay > 0
     assert scenario.controller.smith_predictor
@@ -581,8 +603,8 @@ def test_commands_are_finite_and_within_limits(request, which):
     band that leaves each rotor controller.thrust_margin of its range for
     the torques (1.2 to 22.8 N) and |phi_d|, |theta_d| <= max_tilt (derived
     from the band: 1.27 rad), and the stabiliser's control is finite.
-    Measured: thrust 5.7 to 8.6 N, tilt up to 0.35 rad with the true
-    state; 6.0 to 7.8 N, 0.30 rad in real conditions."""
+    Measured: thrust 5.6 to 8.6 N, tilt up to 0.34 rad with the true
+    state; 5.2 to 8.8 N, 0.35 rad in real conditions."""
     fixture, _ = RUNS[which]
     result, _ = request.getfixturevalue(fixture)
     command, control = result.logs["command"], result.logs["control"]
