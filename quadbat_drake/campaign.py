@@ -122,7 +122,13 @@ def open_client(workers: int, scheduler: str | None = None):
     distributed's logging to errors."""
     logging.getLogger("distributed").setLevel(logging.ERROR)
     # A task that has been running on two workers that died is failed.
-    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+    # The workers' statistical profiler and 20 ms event-loop ticks take
+    # the GIL from the simulation (Python), slowing every case: off, and
+    # ticks at 1 s. Workers of a running --scheduler keep their own
+    # configuration.
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1,
+                          "distributed.worker.profile.enabled": False,
+                          "distributed.admin.tick.interval": "1s"}):
         if scheduler is None:
             # No dashboard; the scheduler's HTTP routes on a free port.
             with LocalCluster(n_workers=workers, threads_per_worker=1,

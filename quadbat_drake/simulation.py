@@ -33,9 +33,9 @@ from quadbat_drake.signals import (
 )
 
 # Logged output ports: log name -> (system name, port name, log rate:
-# None for simulation.log_rate, a number of Hz, or the name of the
-# simulation parameter that holds it). Entries whose system is not in the
-# diagram (perfect sensing, no Smith predictor) are skipped.
+# None for simulation.log_rate, or the name of the simulation parameter
+# that holds it). Entries whose system is not in the diagram (perfect
+# sensing, no Smith predictor) are skipped.
 LOGGED = {
     "quadrotor_state": ("quadrotor", "state", None),
     "rotor_thrusts": ("quadrotor", "rotor_thrusts", None),
@@ -54,10 +54,7 @@ LOGGED = {
 
 def log_rate(name: str, scenario: Scenario) -> float:
     """The rate (Hz) at which the LOGGED signal `name` is sampled."""
-    rate = LOGGED[name][2]
-    if isinstance(rate, float):
-        return rate
-    return getattr(scenario.simulation, rate or "log_rate")
+    return getattr(scenario.simulation, LOGGED[name][2] or "log_rate")
 
 
 # Drake computes the discrete updates of one instant from the state before

@@ -5,11 +5,14 @@ paper's experiment and its perfect-sensing variant) and prints the
 real-time factors (median over --runs runs after one warm-up run); then
 the batting planner (one plan_batting call, as at each plan and replan
 inside the 50 Hz loop) on --plans envelope throws, and one ball tracker
-frame with 3 and with 100 static markers."""
+frame with 3 and with 100 static markers; --profile adds where a default
+run's time goes."""
 
 import argparse
+import cProfile
 import os
 import platform
+import pstats
 import statistics
 import sys
 import tempfile
@@ -147,6 +150,37 @@ def time_campaign(cases: int) -> list[str]:
     return lines
 
 
+def profile(config: Path) -> str:
+    """The share of each callback Drake's AdvanceTo makes into Python in
+    one run of `config` (cProfile, cumulative time; the profiler slows
+    Python, so only the shares mean something), with the integrator's
+    step and derivative counts."""
+    simulation = BattingSimulation(load_scenario(config))
+    simulation.fly()
+    profiler = cProfile.Profile()
+    profiler.enable()
+    simulation.fly()
+    profiler.disable()
+    stats = pstats.Stats(profiler).stats
+    advance = next(k for k in stats if "AdvanceTo" in k[2])
+    total = stats[advance][3]
+    shares = {}
+    for (path, _, function), (*_, callers) in stats.items():
+        if advance in callers:
+            name = f"{Path(path).stem}.{function}"
+            shares[name] = shares.get(name, 0.0) + callers[advance][3]
+    shares["Drake framework (AdvanceTo itself)"] = stats[advance][2]
+    integrator = simulation.simulator.get_integrator()
+    lines = [f"profile of {config.name}: "
+             f"{integrator.get_num_steps_taken()} integrator steps, "
+             f"{integrator.get_num_derivative_evaluations()} derivative "
+             "evaluations"]
+    lines += [f"  {100 * t / total:4.1f} %  {name}"
+              for name, t in sorted(shares.items(), key=lambda x: -x[1])
+              if t >= 0.01 * total]
+    return "\n".join(lines)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", type=Path, action="append",
@@ -156,6 +190,8 @@ def main() -> int:
     parser.add_argument("--plans", type=int, default=50)
     parser.add_argument("--cases", type=int, default=20,
                         help="cases of the campaign timing")
+    parser.add_argument("--profile", action="store_true",
+                        help="also print where a default run's time goes")
     parser.add_argument("--update-readme", action="store_true")
     args = parser.parse_args()
     if min(args.runs, args.plans, args.cases) < 1:
@@ -175,6 +211,8 @@ def main() -> int:
     few, many = time_tracker(3), time_tracker(100)
     lines.append(f"ball tracker, one frame: {few:.3f} ms with 3 static "
                  f"markers, {many:.3f} ms with 100 ({many / few:.1f}x)")
+    if args.profile:
+        lines.append(profile(DEFAULT_SCENARIO_PATH))
     print("\n".join(lines))
     if args.update_readme:
         replace_readme_block("speed", "```\n" + "\n".join(lines) + "\n```")
