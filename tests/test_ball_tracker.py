@@ -203,6 +203,18 @@ def test_ignores_static_markers():
                for state in _run(tracker, [STRAYS] * 40))
 
 
+def test_neighbouring_static_markers_start_no_trajectory():
+    """Two static markers 5 cm apart lie in each other's annulus (0.5 to
+    15 m/s times 5 ms: 2.5 to 75 mm); each stayed where it was, so neither
+    starts a trajectory, in any frame."""
+    markers = np.array([[0.5, 0.5, 1.0], [0.55, 0.5, 1.0]])
+    gap = np.linalg.norm(markers[1] - markers[0])
+    params = SCENARIO.estimator
+    assert params.min_ball_speed * DT < gap < params.max_ball_speed * DT
+    assert all(not state.trajectories
+               for state in _run(_tracker(SCENARIO), [markers] * 40))
+
+
 def test_jittering_static_markers_do_not_displace_the_ball():
     """Real static markers jitter by the mocap noise; their gap between
     two frames then exceeds the annulus' inner radius (min_ball_speed DT
