@@ -104,11 +104,11 @@ def time_tracker(markers: int, frames: int = 400) -> float:
     quadrotor = np.concatenate([scenario.quadrotor.initial_position,
                                 np.zeros(9)])
     state = tracker.tracker_state(tracker.CreateDefaultContext())
+    p, v = ball.initial_position, ball.initial_velocity
     wall = 0.0
     for k in range(frames):
-        p, v = propagate(ball.initial_position, ball.initial_velocity,
-                         k * period, ball)
         _, points = sensor.capture(k * period, quadrotor, [*p, *v])
+        p, v = propagate(p, v, period, ball)
         begin = time.perf_counter()
         state = tracker.process_frame(state, points)
         wall += time.perf_counter() - begin

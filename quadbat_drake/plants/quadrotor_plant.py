@@ -21,12 +21,6 @@ from quadbat_drake.signals import (
 )
 
 
-def _rotor_speed(thrust, thrust_coefficient, sqrt):
-    """Rotor speed (rad/s) of `thrust` (N) = c speed^2; zero at or below
-    zero thrust."""
-    return sqrt(thrust / thrust_coefficient) if thrust > 0 else 0.0 * thrust
-
-
 @TemplateSystem.define("QuadrotorPlant_", T_list=[float, AutoDiffXd])
 def QuadrotorPlant_(T):
 
@@ -127,10 +121,10 @@ def QuadrotorPlant_(T):
             phi_dot, theta_dot, psi_dot = x[9], x[10], x[11]
             Ixx, Iyy, Izz = self._inertia
             if p.gyroscopic:
-                c = p.thrust_coefficient
+                speed = [sqrt(f / p.thrust_coefficient) if f > 0 else 0.0 * f
+                         for f in thrusts]
                 gyro = p.rotor_inertia * (
-                    _rotor_speed(F1, c, sqrt) - _rotor_speed(F2, c, sqrt)
-                    + _rotor_speed(F3, c, sqrt) - _rotor_speed(F4, c, sqrt))
+                    speed[0] - speed[1] + speed[2] - speed[3])
             else:
                 gyro = 0.0
             phi_ddot = (U2 + theta_dot * psi_dot * (Iyy - Izz)
