@@ -106,6 +106,23 @@ class QuadrotorParams:
     # thrust clipped alone (Eq. 1 inverted).
     mixer: str = _checked("torque_priority",
                           _one_of("torque_priority", "clip"))
+    # The world's equations of motion: "rigid_body" (Drake's
+    # MultibodyPlant, Newton-Euler) or "paper" (Eq. 2, the controller's
+    # model: Euler-angle accelerations = torque / inertia).
+    dynamics: str = _checked("rigid_body", _one_of("rigid_body", "paper"))
+    # Each rotor's thrust over the one its command asks for (its thrust
+    # coefficient over the nominal one): rotor-to-rotor mismatch.
+    rotor_thrust_gains: list[float] = _checked(
+        lambda: [1.0, 1.0, 1.0, 1.0],
+        (lambda v: len(v) == 4 and min(v) > 0,
+         "must be 4 positive numbers"))
+    # m, body frame: the centre of mass from the body origin (the point
+    # the mocap tracks, the rotors' arms cross and the racket sits above).
+    center_of_mass_offset: list[float] = _checked(lambda: [0.0, 0.0, 0.0],
+                                                  _VECTOR3)
+    # N, inertial frame: a constant force on the centre of mass (wind).
+    disturbance_force: list[float] = _checked(lambda: [0.0, 0.0, 0.0],
+                                              _VECTOR3)
 
 
 def _check_motor_lag(q: QuadrotorParams) -> None:
@@ -235,6 +252,9 @@ class EstimatorParams:
     acceleration_time_constant: float = _checked(0.2, _POSITIVE)
     # (m/s^2)^2 s, unmodelled ball forces
     ball_process_noise: float = _checked(1e-4, _POSITIVE)
+    # The ball tracker's prior on the drag coefficient it identifies: the
+    # model's value, with this standard deviation relative to it.
+    drag_coefficient_std: float = _checked(0.3, _NON_NEGATIVE)
     # innovations beyond this are outliers
     gate_sigmas: float = _checked(5.0, _POSITIVE)
     # m/s, slower points are not free-flying
