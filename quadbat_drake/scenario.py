@@ -268,14 +268,86 @@ class EstimatorParams:
 
 @dataclass
 class SmithParams:
-    """The Smith predictor's nominal model (Section 4.3, Fig. 3); unset
-    values are the plant's."""
+    """The Smith predictor's nominal model (Section 4.3, Fig. 3), on the
+    model's mass (model.quadrotor.mass); an unset delay is the link's."""
     # s, estimated delay
     delay: typing.Optional[float] = _checked(None, _optional(_NON_NEGATIVE))
-    # kg, nominal mass
-    mass: typing.Optional[float] = _checked(None, _optional(_POSITIVE))
     # s, low-pass F on the mismatch
     filter_time_constant: float = _checked(0.04, _NON_NEGATIVE)
+    # s, per inertial axis x, y, z: time constants of the constant-
+    # disturbance estimate (the velocity mismatch integrated into an
+    # acceleration bias that the LQR cancels); 0: none on that axis.
+    disturbance_time_constant: list[float] = _checked(
+        lambda: [3.0, 3.0, 0.3],
+        (lambda v: len(v) == 3 and min(v) >= 0,
+         "must be 3 non-negative numbers"))
+
+
+_POSITIVE_VECTOR3 = (lambda v: len(v) == 3 and min(v) > 0,
+                     "must be 3 positive numbers")
+
+
+@dataclass
+class ModelQuadrotorParams:
+    """The quadrotor as the controller believes it; unset: the world's
+    nominal value (quadrotor.*)."""
+    mass: typing.Optional[float] = _checked(None, _optional(_POSITIVE))  # kg
+    # kg m^2, Ixx Iyy Izz
+    inertia: typing.Optional[list[float]] = _checked(
+        None, _optional(_POSITIVE_VECTOR3))
+
+
+@dataclass
+class ModelBallParams:
+    """The ball as the ground station believes it; unset: ball.*."""
+    drag_coefficient: typing.Optional[float] = _checked(
+        None, _optional(_NON_NEGATIVE))
+    mass: typing.Optional[float] = _checked(None, _optional(_POSITIVE))  # kg
+
+
+@dataclass
+class ModelRacketParams:
+    """The racket as the planner believes it; unset: racket.*."""
+    restitution: typing.Optional[float] = _checked(None, _optional(_COR))
+
+
+@dataclass
+class ModelParams:
+    """What the ground station and the on-board controller believe, beside
+    the world (the quadrotor, ball and racket sections are the world's
+    truth). Each value left unset is the world's nominal one."""
+    quadrotor: ModelQuadrotorParams = field(
+        default_factory=ModelQuadrotorParams)
+    ball: ModelBallParams = field(default_factory=ModelBallParams)
+    racket: ModelRacketParams = field(default_factory=ModelRacketParams)
+
+
+@dataclass
+class UncertaintyParams:
+    """Standard deviations with which the world is drawn around its
+    nominal values from the seed (quadbat_drake/world.py), relative to the
+    nominal value unless a unit is given; each is multiplied by `scale`.
+
+    Defaults: a weighed vehicle and ball (2 %); inertia from a CAD model
+    or a pendulum test (10 %); propellers of one batch (5 % thrust
+    coefficient, rotor to rotor); motor time constants (20 %); 5 mm of
+    centre-of-mass placement; the drag coefficient of a sphere between
+    the textbook smooth-sphere 0.47 and a rubber ball's (15 %); the COR
+    at the racket's centre as a drop test measures it (3 %: the paper
+    measured it, Fig. 6); an indoor draught of 0.05 N."""
+    # multiplies every deviation; 0 switches the draw off
+    scale: float = _checked(1.0, _NON_NEGATIVE)
+    quadrotor_mass: float = _checked(0.02, _NON_NEGATIVE)
+    quadrotor_inertia: float = _checked(0.10, _NON_NEGATIVE)  # each axis
+    rotor_thrust: float = _checked(0.05, _NON_NEGATIVE)  # each rotor
+    motor_time_constant: float = _checked(0.20, _NON_NEGATIVE)
+    # m, each body axis (rigid_body dynamics only: Eq. 2 has no offset)
+    center_of_mass_offset: float = _checked(0.005, _NON_NEGATIVE)
+    ball_drag_coefficient: float = _checked(0.15, _NON_NEGATIVE)
+    ball_mass: float = _checked(0.02, _NON_NEGATIVE)
+    restitution: float = _checked(0.03, _NON_NEGATIVE)  # the rim's alike
+    # N, each horizontal axis of a constant force on the quadrotor
+    wind_force: float = _checked(0.05, _NON_NEGATIVE)
 
 
 @dataclass
@@ -500,9 +572,31 @@ class Scenario:
     smith: SmithParams = field(default_factory=SmithParams)
     controller: ControllerParams = field(default_factory=ControllerParams)
     simulation: SimulationParams = field(default_factory=SimulationParams)
+    model: ModelParams = field(default_factory=ModelParams)
+    uncertainty: UncertaintyParams = field(default_factory=UncertaintyParams)
 
     def __post_init__(self):
-        self.controller = _settled(self.controller, self.quadrotor)
+        self.controller = _settled(self.controller,
+                                   believed(self).quadrotor)
+
+
+def believed(scenario: Scenario) -> Scenario:
+    """`scenario` as the ground station and the on-board controller
+    believe it: the quadrotor, ball and racket with the model's values
+    (model.*) in place of the world's."""
+    model = scenario.model
+
+    def replaced(section, values):
+        values = {name: copy.deepcopy(value)
+                  for name, value in dataclasses.asdict(values).items()
+                  if value is not None}
+        return dataclasses.replace(section, **values) if values else section
+
+    copied = copy.copy(scenario)
+    copied.quadrotor = replaced(scenario.quadrotor, model.quadrotor)
+    copied.ball = replaced(scenario.ball, model.ball)
+    copied.racket = replaced(scenario.racket, model.racket)
+    return copied
 
 
 def _check_delays(scenario: Scenario) -> None:
@@ -564,11 +658,20 @@ def _check_ranges(section, prefix: str = "") -> None:
             _check_ranges(value, path + ".")
 
 
+def _check_center_of_mass(q: QuadrotorParams) -> None:
+    """Eq. 2 has no centre-of-mass offset."""
+    if q.dynamics == "paper" and any(q.center_of_mass_offset):
+        raise ScenarioError(
+            "quadrotor.center_of_mass_offset: needs quadrotor.dynamics: "
+            f"rigid_body (Eq. 2 has none), got {q.center_of_mass_offset!r}")
+
+
 def validate(scenario: Scenario) -> Scenario:
     """Checks value ranges; raises ScenarioError naming key and value."""
     _check_ranges(scenario)
     _check_motor_lag(scenario.quadrotor)
-    _check_thrust(scenario.quadrotor, scenario.controller)
+    _check_center_of_mass(scenario.quadrotor)
+    _check_thrust(believed(scenario).quadrotor, scenario.controller)
     _check_delays(scenario)
     _check_rim(scenario.racket)
     return scenario

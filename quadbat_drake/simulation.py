@@ -22,7 +22,7 @@ from quadbat_drake.planning.batting_planner import BattingPlanner, PlannerState
 from quadbat_drake.plants.ball_plant import BallPlant
 from quadbat_drake.plants.quadrotor_plant import QuadrotorPlant
 from quadbat_drake.quadrotor_model import hover_thrust
-from quadbat_drake.scenario import Scenario
+from quadbat_drake.scenario import Scenario, believed
 from quadbat_drake.sensors.mocap_sensor import MocapSensor, PointFrame
 from quadbat_drake.signals import (
     Command,
@@ -31,6 +31,7 @@ from quadbat_drake.signals import (
     size,
     zeros,
 )
+from quadbat_drake.world import draw_world, world_values
 
 # Logged output ports: log name -> (system name, port name, log rate:
 # None for simulation.log_rate, or the name of the simulation parameter
@@ -47,6 +48,7 @@ LOGGED = {
     "control": ("stabilizer", "control", None),
     "estimated_state": ("estimator", "estimated_state", None),
     "predicted_state": ("smith_predictor", "predicted_state", None),
+    "disturbance": ("smith_predictor", "disturbance", None),
     "ball_estimate": ("ball_tracker", "ball_estimate", None),
     "prediction": ("ball_tracker", "prediction", "prediction_log_rate"),
 }
@@ -93,13 +95,14 @@ def smith_delay(scenario: Scenario) -> float:
 # every system keeps its name (the logs and the tests find them by it).
 
 
-def _add_world(builder, scenario):
-    """The quadrotor and the ball plants; returns both."""
+def _add_world(builder, world):
+    """The quadrotor and the ball plants of the drawn `world`
+    (world.draw_world); returns both."""
     quadrotor = builder.AddNamedSystem(
-        "quadrotor", QuadrotorPlant(scenario.quadrotor))
+        "quadrotor", QuadrotorPlant(world.quadrotor))
     ball = builder.AddNamedSystem("ball", BallPlant(
-        scenario.ball, scenario.racket,
-        max_step=scenario.simulation.simulator.max_step_size))
+        world.ball, world.racket,
+        max_step=world.simulation.simulator.max_step_size))
     builder.Connect(quadrotor.GetOutputPort("state"),
                     ball.GetInputPort("quadrotor_state"))
     return quadrotor, ball
@@ -190,9 +193,10 @@ def _add_ground_station(builder, scenario, quadrotor, ball):
     smith = scenario.smith
     predictor = builder.AddNamedSystem("smith_predictor", SmithPredictor(
         scenario.controller, rate=scenario.link.rate,
-        mass=smith.mass or scenario.quadrotor.mass,
+        mass=scenario.quadrotor.mass,
         delay=smith_delay(scenario),
         filter_time_constant=smith.filter_time_constant,
+        disturbance_time_constant=smith.disturbance_time_constant,
         initial_state=np.concatenate(
             [scenario.quadrotor.initial_position, np.zeros(9)])))
     builder.Connect(estimated_state, predictor.GetInputPort("measured_state"))
@@ -200,6 +204,8 @@ def _add_ground_station(builder, scenario, quadrotor, ball):
                     predictor.GetInputPort("command"))
     builder.Connect(predictor.GetOutputPort("predicted_state"),
                     lqr.GetInputPort("quadrotor_state"))
+    builder.Connect(predictor.GetOutputPort("disturbance"),
+                    lqr.GetInputPort("disturbance"))
     return lqr.GetOutputPort("command")
 
 
@@ -238,14 +244,17 @@ def _add_loggers(builder, scenario):
 
 
 def make_batting_diagram(scenario: Scenario) -> Diagram:
-    """The whole experiment: the world, motion capture, the ground station,
-    the radio link and the on-board stabiliser, with a logger on each port
-    of LOGGED (named "<name>_logger")."""
+    """The whole experiment: the world (drawn around its nominal values,
+    world.draw_world), motion capture, the ground station, the radio link
+    and the on-board stabiliser, the last three on the model's values
+    (scenario.believed), with a logger on each port of LOGGED (named
+    "<name>_logger")."""
     builder = DiagramBuilder()
-    quadrotor, ball = _add_world(builder, scenario)
-    command = _add_ground_station(builder, scenario, quadrotor, ball)
-    command = _add_radio_link(builder, scenario, command)
-    _add_on_board(builder, scenario, command, quadrotor)
+    quadrotor, ball = _add_world(builder, draw_world(scenario))
+    model = believed(scenario)
+    command = _add_ground_station(builder, model, quadrotor, ball)
+    command = _add_radio_link(builder, model, command)
+    _add_on_board(builder, model, command, quadrotor)
     _add_loggers(builder, scenario)
     diagram = builder.Build()
     diagram.set_name("batting")
@@ -271,7 +280,7 @@ def set_initial_conditions(diagram: Diagram, context,
     if diagram.HasSubsystemNamed("radio_link"):
         link = diagram.GetSubsystemByName("radio_link")
         hover = zeros(Command)
-        hover.U1 = hover_thrust(scenario.quadrotor)
+        hover.U1 = hover_thrust(believed(scenario).quadrotor)
         link.GetMyMutableContextFromRoot(context).SetDiscreteState(
             np.tile(hover[:], link_delay_steps(scenario) + 1))
 
@@ -280,6 +289,7 @@ def set_initial_conditions(diagram: Diagram, context,
 class SimulationResult:
     """Logs (sampled at simulation.log_rate) and end state of one run."""
     scenario: Scenario  # the one flown
+    world: dict  # the world drawn for it (world.world_values)
     logs: dict[str, np.ndarray]  # name -> (N, size); "time" -> (N,)
     planner: PlannerState  # at the end of the run
     impact: np.ndarray  # the ball's record of its first impact (the bat)
@@ -315,14 +325,20 @@ def with_case(scenario: Scenario, case: Scenario) -> Scenario:
 
 
 class BattingSimulation:
-    """The batting diagram and its Simulator, built once for a scenario
-    and flown for any case of it: a throw, a target and a seed, which are
-    set in the Context (a campaign's workers build one each)."""
+    """The batting diagram and its Simulator, built for a scenario and
+    flown for any case of it: a throw, a target and a seed, which are set
+    in the Context (a campaign's workers build one each). A case whose
+    seed draws another world (uncertainty.scale > 0) gets a diagram of its
+    own world."""
 
     def __init__(self, scenario: Scenario):
         self.scenario = scenario
-        self.diagram = make_batting_diagram(self.scenario)
-        self.simulator = make_simulator(self.diagram, self.scenario)
+        self._build(scenario)
+
+    def _build(self, scenario: Scenario) -> None:
+        self.world = world_values(draw_world(scenario))
+        self.diagram = make_batting_diagram(scenario)
+        self.simulator = make_simulator(self.diagram, scenario)
 
     def fly(self, case: Scenario | None = None) -> SimulationResult:
         """Flies the scenario, or the throw, target and seed of `case`
@@ -330,6 +346,8 @@ class BattingSimulation:
         context."""
         scenario = (self.scenario if case is None
                     else with_case(self.scenario, case))
+        if world_values(draw_world(scenario)) != self.world:
+            self._build(scenario)
         diagram, simulator = self.diagram, self.simulator
         context = simulator.get_mutable_context()
         context.SetTime(0.0)
@@ -364,7 +382,7 @@ class BattingSimulation:
         planner = diagram.GetSubsystemByName("planner")
         ball = diagram.GetSubsystemByName("ball")
         return SimulationResult(
-            scenario=scenario, logs=logs,
+            scenario=scenario, world=self.world, logs=logs,
             planner=planner.planner_state(
                 planner.GetMyContextFromRoot(context)),
             impact=first_impact(

@@ -53,6 +53,7 @@ from quadbat_drake.signals import (
     COMMAND_INPUTS,
     REFERENCE_W_PERP,
     Command,
+    Disturbance,
     QuadrotorState,
     ReferenceState,
     size,
@@ -207,6 +208,7 @@ class FiniteHorizonLqr(LeafSystem):
         - feedforward
         - time_to_go
         - trajectory
+        - disturbance (optional)
         output_ports:
         - command
 
@@ -217,7 +219,8 @@ class FiniteHorizonLqr(LeafSystem):
     ``command`` = ``feedforward`` + [-K delta w_perp, 0, 0, 0, 0] (Eq. 30;
     both the Command layout): [U1 (N), phi_d, theta_d (rad)] corrected,
     then the reference's Euler-angle rates and accelerations for the
-    stabiliser. K is the finite-horizon gain
+    stabiliser; when ``disturbance`` (the Smith predictor's, the
+    Disturbance layout) is connected, the command cancels it. K is the finite-horizon gain
     for the whole number of steps left to the batting time
     (``time_to_go``, s); for `lqr_model` "reference" it is linearised
     along ``trajectory`` (the planner's Reference) from the reference
@@ -264,6 +267,8 @@ class FiniteHorizonLqr(LeafSystem):
         self.trajectory_port = self.DeclareAbstractInputPort(
             "trajectory", AbstractValue.Make(hover_reference(
                 quadrotor.initial_position, 0.0, quadrotor.mass)))
+        self.disturbance_port = self.DeclareVectorInputPort(
+            "disturbance", size(Disturbance))
         initial = zeros(Command)
         initial.U1 = hover_thrust(quadrotor)
         index = self.DeclareDiscreteState(BasicVector(initial[:]))
@@ -316,14 +321,24 @@ class FiniteHorizonLqr(LeafSystem):
         return Qf
 
     def compute_command(self, quadrotor_state, reference, feedforward,
-                        time_to_go, trajectory=None, now=0.0):
+                        time_to_go, trajectory=None, now=0.0,
+                        disturbance=None):
         """The command (Command layout) for the given inputs (Eq. 30);
-        `now` is the reference time of `quadrotor_state`."""
+        `now` is the reference time of `quadrotor_state`. A
+        `disturbance` (Disturbance layout) is cancelled: its horizontal
+        acceleration through Eq. 2's input Jacobian at the feedforward's
+        [U1, phi, theta], its thrust error by scaling the thrust."""
         q = np.asarray(quadrotor_state)
         error = q[_W_PERP] - np.asarray(reference)[REFERENCE_W_PERP]
         command = Command(np.array(feedforward, dtype=float))
         command[COMMAND_INPUTS] -= self.gain(time_to_go, trajectory,
                                              now) @ error
+        if disturbance is not None and np.any(disturbance):
+            d = Disturbance(disturbance)
+            command[COMMAND_INPUTS] -= np.linalg.solve(
+                translational_input_jacobian(*command[COMMAND_INPUTS],
+                                             self._mass), [d.ax, d.ay, 0.0])
+            command.U1 /= 1.0 + d.thrust_error
         command.U1 = np.clip(command.U1, *self._thrust_band)
         command[COMMAND_ATTITUDE] = np.clip(command[COMMAND_ATTITUDE],
                                             -self._max_tilt, self._max_tilt)
@@ -336,7 +351,9 @@ class FiniteHorizonLqr(LeafSystem):
             self.reference_port.Eval(context),
             self.feedforward_port.Eval(context), time_to_go,
             self.trajectory_port.Eval(context),
-            context.get_time() + self._preview)
+            context.get_time() + self._preview,
+            self.disturbance_port.Eval(context)
+            if self.disturbance_port.HasValue(context) else None)
         # Last line of defence: a non-finite input never reaches the rotors;
         # the previous command is held instead.
         if np.all(np.isfinite(command)):

@@ -12,12 +12,17 @@ from quadbat_drake.control.attitude_stabilizer import (
     angular_acceleration_command,
     attitude_gains,
 )
-from quadbat_drake.quadrotor_model import translational_acceleration
+from quadbat_drake.quadrotor_model import (
+    body_rotation,
+    translational_acceleration,
+)
 from quadbat_drake.scenario import ControllerParams
 from quadbat_drake.signals import (
     QUADROTOR_ATTITUDE,
     QUADROTOR_RATES,
+    QUADROTOR_VELOCITY,
     Command,
+    Disturbance,
     QuadrotorState,
     size,
 )
@@ -32,6 +37,7 @@ class SmithState:
     nominal: np.ndarray  # QuadrotorState, delay-free nominal y_p at `time`
     history: tuple  # ((t, y_p), ...) over the last delay + one period
     mismatch: np.ndarray  # QuadrotorState, the corrections fed back so far
+    disturbance: np.ndarray  # the Disturbance layout
 
     @property
     def predicted(self) -> np.ndarray:
@@ -53,6 +59,7 @@ class SmithPredictor(LeafSystem):
         - command
         output_ports:
         - predicted_state
+        - disturbance
 
     The nominal model G_p is the stabilised quadrotor without the radio
     delay: the attitude follows the stabiliser's law
@@ -71,11 +78,23 @@ class SmithPredictor(LeafSystem):
     ``predicted_state`` = the corrected y_p (the QuadrotorState layout,
     signals.py): the state the plant will have when a command sent now
     arrives. The first tick starts G_p at the measurement.
+
+    Against what the model does not know the velocity mismatch is also
+    integrated into a ``disturbance`` (the Disturbance layout, signals.py)
+    that G_p includes and the LQR cancels (the disturbance observer of
+    offset-free control): its part along the thrust into a thrust error
+    (a wrong mass, weak rotors, the motor lag's mean surplus under noise:
+    errors that scale with the thrust), its horizontal rest into a
+    constant acceleration (wind). With the correction's rate c = blend /
+    period, an integration gain c / tau puts the slow pole of the
+    mismatch's loop near 1 / tau (s^2 + c s + c / tau), for the time
+    constants tau of `disturbance_time_constant` (s: x, y, and along the
+    thrust); 0 switches one off.
     """
 
     def __init__(self, controller: ControllerParams, *, mass: float,
                  delay: float, filter_time_constant: float, rate: float,
-                 initial_state):
+                 initial_state, disturbance_time_constant=(0.0, 0.0, 0.0)):
         super().__init__()
         self._mass = mass
         self.delay = delay
@@ -83,8 +102,12 @@ class SmithPredictor(LeafSystem):
         self._kp, self._kd = attitude_gains(controller)
         self._blend = (1.0 if filter_time_constant == 0 else
                        1.0 - math.exp(-self._period / filter_time_constant))
+        self._disturbance_gain = np.array([
+            0.0 if tau == 0 else self._blend / tau
+            for tau in disturbance_time_constant])
         x0 = np.asarray(initial_state, dtype=float)
-        initial = SmithState(-1.0, x0, (), np.zeros(size(QuadrotorState)))
+        initial = SmithState(-1.0, x0, (), np.zeros(size(QuadrotorState)),
+                             np.zeros(size(Disturbance)))
         self._index = self.DeclareAbstractState(AbstractValue.Make(initial))
         self.measured_state_port = self.DeclareVectorInputPort(
             "measured_state", size(QuadrotorState))
@@ -92,27 +115,37 @@ class SmithPredictor(LeafSystem):
                                                         size(Command))
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0,
                                                     self._update)
+        ticket = {self.abstract_state_ticket(self._index)}
         self.predicted_state_port = self.DeclareVectorOutputPort(
             "predicted_state", size(QuadrotorState), self._calc_output,
-            prerequisites_of_calc={self.abstract_state_ticket(self._index)})
+            prerequisites_of_calc=ticket)
+        self.disturbance_port = self.DeclareVectorOutputPort(
+            "disturbance", size(Disturbance), self._calc_disturbance,
+            prerequisites_of_calc=ticket)
 
-    def nominal_derivatives(self, x, command) -> np.ndarray:
-        """d/dt of the nominal state under `command` (Command layout)."""
+    def nominal_derivatives(self, x, command,
+                            disturbance=(0.0, 0.0, 0.0)) -> np.ndarray:
+        """d/dt of the nominal state under `command` (Command layout) and
+        `disturbance` (Disturbance layout)."""
+        ax, ay, thrust_error = disturbance
         angular = angular_acceleration_command(command, x, self._kp,
                                                self._kd)
-        accel = translational_acceleration(
-            Command(command).U1, *x[QUADROTOR_ATTITUDE], self._mass)
+        accel = np.add(translational_acceleration(
+            Command(command).U1 * (1.0 + thrust_error),
+            *x[QUADROTOR_ATTITUDE], self._mass), (ax, ay, 0.0))
         return np.concatenate([x[QUADROTOR_RATES], accel, angular])
 
-    def _advance(self, x, command, duration):
+    def _advance(self, x, command, duration, disturbance):
         """RK4 steps of the nominal model; returns the (t offset, x) list."""
         h = duration / SUBSTEPS
         samples = []
         for i in range(SUBSTEPS):
-            k1 = self.nominal_derivatives(x, command)
-            k2 = self.nominal_derivatives(x + 0.5 * h * k1, command)
-            k3 = self.nominal_derivatives(x + 0.5 * h * k2, command)
-            k4 = self.nominal_derivatives(x + h * k3, command)
+            k1 = self.nominal_derivatives(x, command, disturbance)
+            k2 = self.nominal_derivatives(x + 0.5 * h * k1, command,
+                                          disturbance)
+            k3 = self.nominal_derivatives(x + 0.5 * h * k2, command,
+                                          disturbance)
+            k4 = self.nominal_derivatives(x + h * k3, command, disturbance)
             x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
             samples.append(((i + 1) * h, x))
         return samples
@@ -135,7 +168,8 @@ class SmithPredictor(LeafSystem):
         if state.time < 0:
             nominal, history = measured, ((t, measured),)
         else:
-            samples = self._advance(state.nominal, command, t - state.time)
+            samples = self._advance(state.nominal, command, t - state.time,
+                                    state.disturbance)
             nominal = samples[-1][1]
             history = state.history + tuple(
                 (state.time + dt, x) for dt, x in samples)
@@ -150,7 +184,21 @@ class SmithPredictor(LeafSystem):
         correction = self._blend * dy
         history = tuple((ti, xi + correction) for ti, xi in history)
         nominal = nominal + correction
-        return SmithState(t, nominal, history, state.mismatch + correction)
+        disturbance = state.disturbance + self._disturbance_gain * \
+            self._disturbance_mismatch(dy, nominal, command)
+        return SmithState(t, nominal, history, state.mismatch + correction,
+                          disturbance)
+
+    def _disturbance_mismatch(self, dy, x, command) -> np.ndarray:
+        """The velocity mismatch `dy` (m/s) in the Disturbance layout: its
+        part along the thrust (body z at the attitude of `x`) over the
+        specific thrust of `command` (s), and the horizontal rest."""
+        b3 = body_rotation(*x[QUADROTOR_ATTITUDE])[:, 2]
+        dv = dy[QUADROTOR_VELOCITY]
+        along = float(dv @ b3)
+        across = dv - along * b3
+        specific_thrust = max(Command(command).U1 / self._mass, 1.0)
+        return np.array([across[0], across[1], along / specific_thrust])
 
     def _update(self, context, state):
         state.get_mutable_abstract_state(self._index).set_value(self.step(
@@ -161,3 +209,7 @@ class SmithPredictor(LeafSystem):
     def _calc_output(self, context, output):
         output.SetFromVector(
             context.get_abstract_state(self._index).get_value().predicted)
+
+    def _calc_disturbance(self, context, output):
+        output.SetFromVector(
+            context.get_abstract_state(self._index).get_value().disturbance)
