@@ -17,6 +17,7 @@ from quadbat_drake.signals import (
 from quadbat_drake.simulation import SimulationResult
 
 HOME_TOLERANCE = 0.05  # m, "reached home": within this and staying there
+HOVER_WINDOW = 0.5  # s, the end of a run over which the hover bias is taken
 _FINE = 20  # sub-samples per log interval for the closest approach
 
 # Table 1 of the paper (m, m/s, rad; aiming errors in m).
@@ -110,10 +111,29 @@ def compute_metrics(result: SimulationResult) -> dict:
     metrics["home_error"] = float(np.linalg.norm(
         q[-1, QUADROTOR_POSITION]
         - np.asarray(scenario.quadrotor.home_position)))
+    metrics["hover_bias"] = hover_bias(
+        times, q, scenario.quadrotor.home_position,
+        None if metrics["return_time"] is None
+        else planner.return_time + metrics["return_time"])
+    metrics["world"] = result.world
     metrics["sim_time"] = float(times[-1])
     metrics["sim_wall_time"] = result.sim_wall_time
     metrics["scenario"] = scenario_to_dict(scenario)
     return metrics
+
+
+def hover_bias(times, quadrotor_states, home, home_time) -> dict | None:
+    """The mean position error (m) from `home` over the last HOVER_WINDOW
+    s of the run, when the quadrotor has been home since `home_time` s
+    before that window began (else None): the steady offset the
+    controller leaves."""
+    if home_time is None or home_time > times[-1] - HOVER_WINDOW:
+        return None
+    window = times >= times[-1] - HOVER_WINDOW
+    bias = (quadrotor_states[window][:, QUADROTOR_POSITION].mean(axis=0)
+            - np.asarray(home))
+    return dict(x=float(bias[0]), y=float(bias[1]), z=float(bias[2]),
+                norm=float(np.linalg.norm(bias)))
 
 
 def longest_idle(times, rotor_thrusts, floor: float = 1e-3) -> float:

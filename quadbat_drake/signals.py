@@ -54,13 +54,18 @@ QuadrotorPose = namedview("QuadrotorPose", [
 ])
 POSE_VALUES = slice(2, 8)  # the QUADROTOR_POSE measured
 
-# The ball tracker's `ball_estimate`: the chosen trajectory's state now.
+# The ball tracker's `ball_estimate`: the chosen trajectory's state now
+# and its drag coefficient.
 BallEstimate = namedview("BallEstimate", [
     "valid",  # 1 when a confirmed trajectory exists
     "x", "y", "z",  # m
     "vx", "vy", "vz",  # m/s
     "x_std", "y_std", "z_std",  # m, standard deviations
     "vx_std", "vy_std", "vz_std",  # m/s
+    # The ball's drag coefficient C_d (Eq. 31) as identified, and its
+    # standard deviation (0: known, as PerfectBallTracker gives it; both
+    # 0 while no trajectory is confirmed).
+    "drag_coefficient", "drag_coefficient_std",
 ])
 ESTIMATE_STATE = slice(1, 7)  # the BallState estimated
 ESTIMATE_STD = slice(7, 13)  # its standard deviations
@@ -113,3 +118,10 @@ ReferenceState = namedview("ReferenceState", [
     "phi", "theta",  # rad
 ])
 REFERENCE_W_PERP = slice(0, 6)  # w_perp of the translational LQR
+
+# The Smith predictor's `disturbance`: what the model does not know, as
+# the LQR cancels it.
+Disturbance = namedview("Disturbance", [
+    "ax", "ay",  # m/s^2, a constant horizontal acceleration (wind)
+    "thrust_error",  # the actual specific thrust over the model's, minus 1
+])

@@ -1,5 +1,7 @@
-"""BallTracker (Algorithm 1 with an EKF on Eq. 31) on synthetic mocap
-frames, PerfectBallTracker, and the uncertainty of crossing_prediction.
+"""BallTracker (Algorithm 1 with an EKF on Eq. 31 and the drag
+coefficient) on synthetic mocap frames, PerfectBallTracker, and the
+uncertainty of crossing_prediction. Identifying a drag coefficient other
+than the model's: tests/test_drag_identification.py.
 
 Throws are integrated with plants/ball_model.propagate (drag), sampled
 at the mocap rate, with seeded Gaussian noise of mocap.position_noise.
@@ -15,9 +17,11 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from quadbat_drake.estimators.ball_tracker import (
+    DRAG_COEFFICIENT,
     BallTracker,
     TrackerState,
     crossing_prediction,
+    with_drag_coefficient,
 )
 from quadbat_drake.estimators.perfect_ball_tracker import PerfectBallTracker
 from quadbat_drake.planning.ball_flight import velocity_to_reach
@@ -142,7 +146,8 @@ def test_converges_on_noisy_throws():
     filter is conservative here (the truth has no process noise; over 30
     seeds the RMS error was about 0.6 sigma), so 3 sigma fails only for a
     biased or overconfident filter. The estimated state is within 4 sigma
-    of the truth at every check. The reported prediction std falls
+    of the truth at every check, and so is the drag coefficient (the
+    model's, the ball's here). The reported prediction std falls
     strictly with time (shorter horizon), the velocity std far below its
     value at the start (0.15 m/s from one pair of points), and the RMS
     error over the seeds at 0.5 s is below the one at 0.05 s."""
@@ -158,8 +163,9 @@ def test_converges_on_noisy_throws():
             assert track.label == 0 and len(history[k].trajectories) == 1
             table[seed, j] = _errors(track, truth[k], k * DT)
             std = np.sqrt(np.diag(track.covariance))
-            np.testing.assert_array_less(np.abs(track.mean - truth[k]),
-                                         4 * std)
+            np.testing.assert_array_less(
+                np.abs(track.mean - np.r_[truth[k], BALL.drag_coefficient]),
+                4 * std)
             velocity_std[seed, j] = std[BALL_VELOCITY].max()
     rms_position = np.sqrt(np.mean(table[:, :, 0]**2, axis=0))
     rms_time = np.sqrt(np.mean(table[:, :, 1]**2, axis=0))
@@ -429,7 +435,8 @@ def test_annulus_rule(speed, starts):
     trajectory only if its gap between frames is in the annulus
     [min_ball_speed, max_ball_speed] DT. When it does, the start is the
     pair's velocity moved from the midpoint to the new frame (+ a DT/2,
-    a = -g) with the two-point covariance."""
+    a = -g) with the two-point covariance, and the drag coefficient's
+    prior: the model's, std drag_coefficient_std times it, uncorrelated."""
     tracker = _tracker(SCENARIO)
     direction = np.array([2.0, -1.0, 2.0]) / 3.0
     velocity = speed * direction
@@ -451,7 +458,14 @@ def test_annulus_rule(speed, starts):
     expected = np.kron([[variance, variance / DT],
                         [variance / DT, 2 * variance / DT**2
                          + (GRAVITY * DT)**2]], np.eye(3))
-    np.testing.assert_allclose(track.covariance, expected, rtol=1e-12)
+    np.testing.assert_allclose(track.covariance[:6, :6], expected,
+                               rtol=1e-12)
+    assert track.mean[DRAG_COEFFICIENT] == BALL.drag_coefficient
+    assert track.covariance[DRAG_COEFFICIENT, DRAG_COEFFICIENT] == \
+        pytest.approx((PARAMS.drag_coefficient_std
+                       * BALL.drag_coefficient)**2, rel=1e-12)
+    assert not track.covariance[DRAG_COEFFICIENT, :6].any()
+    assert not track.covariance[:6, DRAG_COEFFICIENT].any()
 
 
 def test_each_point_feeds_one_trajectory_most_samples_first():
@@ -498,8 +512,9 @@ def test_outputs_through_a_drake_context():
     process_frame's; both outputs are zero before confirmation (9 samples
     at 0.04 s) and valid after; the estimate is the chosen trajectory
     moved to the context time (also between frames) with the std of its
-    propagated covariance, within 4 sigma of the truth there, and the
-    prediction is crossing_prediction of that state."""
+    propagated covariance, within 4 sigma of the truth there, its drag
+    coefficient and that one's std too, and the prediction is
+    crossing_prediction of that state (with its drag coefficient)."""
     truth = _flight()
     frames = [p[None] for p in _noisy(truth, 0)]
     builder = DiagramBuilder()
@@ -534,10 +549,17 @@ def test_outputs_through_a_drake_context():
         track = state.trajectories[0]
         mean, cov = tracker._predict(track.mean, track.covariance,
                                      t - track.time)
-        np.testing.assert_allclose(estimate[ESTIMATE_STATE], mean,
+        np.testing.assert_allclose(estimate[ESTIMATE_STATE], mean[:6],
                                    rtol=0, atol=1e-12)
         np.testing.assert_allclose(estimate[ESTIMATE_STD],
-                                   np.sqrt(np.diag(cov)), rtol=1e-12)
+                                   np.sqrt(np.diag(cov))[:6], rtol=1e-12)
+        assert estimate.drag_coefficient == mean[DRAG_COEFFICIENT]
+        assert estimate.drag_coefficient_std == pytest.approx(
+            np.sqrt(cov[DRAG_COEFFICIENT, DRAG_COEFFICIENT]), rel=1e-12)
+        assert 0 < estimate.drag_coefficient_std \
+            < PARAMS.drag_coefficient_std * BALL.drag_coefficient
+        assert abs(estimate.drag_coefficient - BALL.drag_coefficient) \
+            < 4 * estimate.drag_coefficient_std
         p, v = propagate(truth[k, BALL_POSITION], truth[k, BALL_VELOCITY],
                          t - k * DT, BALL)
         np.testing.assert_array_less(
@@ -550,11 +572,11 @@ def test_outputs_through_a_drake_context():
 
 
 def test_perfect_ball_tracker():
-    """PerfectBallTracker: the estimate is the true state, valid, with
-    zero std; the prediction is crossing_prediction of the true state with
-    zero covariance: the true crossing (at context time + crossing time)
-    with zero std. A ball below the plane and falling has a valid estimate
-    but no prediction."""
+    """PerfectBallTracker: the estimate is the true state and the ball's
+    drag coefficient, valid, with zero std; the prediction is
+    crossing_prediction of the true state with zero covariance: the true
+    crossing (at context time + crossing time) with zero std. A ball
+    below the plane and falling has a valid estimate but no prediction."""
     tracker = PerfectBallTracker(BALL, HEIGHT)
     assert tracker.GetInputPort("ball_state").size() == 6
     context = tracker.CreateDefaultContext()
@@ -567,6 +589,14 @@ def test_perfect_ball_tracker():
     assert estimate.valid == 1.0
     np.testing.assert_array_equal(estimate[ESTIMATE_STATE], state)
     np.testing.assert_array_equal(estimate[ESTIMATE_STD], np.zeros(6))
+    assert estimate.drag_coefficient == BALL.drag_coefficient
+    assert estimate.drag_coefficient_std == 0.0
+    draggy = PerfectBallTracker(
+        dataclasses.replace(BALL, drag_coefficient=0.6), HEIGHT)
+    draggy_context = draggy.CreateDefaultContext()
+    draggy.GetInputPort("ball_state").FixValue(draggy_context, state)
+    assert BallEstimate(draggy.GetOutputPort("ball_estimate").Eval(
+        draggy_context)).drag_coefficient == 0.6
     np.testing.assert_array_equal(
         prediction[:], crossing_prediction(state, np.zeros((6, 6)), 0.3,
                                            HEIGHT, BALL))
@@ -590,19 +620,25 @@ def test_perfect_ball_tracker():
         np.zeros(size(Prediction)))
 
 
+def _crossing(x, ball):
+    """[x_c, y_c, t_c] of predict_plane_crossing for a state [p, v] flown
+    with `ball`'s drag, or [p, v, C_d] flown with C_d."""
+    if len(x) > DRAG_COEFFICIENT:
+        ball = with_drag_coefficient(ball, x[DRAG_COEFFICIENT])
+    c = predict_plane_crossing(x[BALL_POSITION], x[BALL_VELOCITY], HEIGHT,
+                               ball)
+    return np.r_[c.position[:2], c.time]
+
+
 def _crossing_jacobian(mean, ball, step=1e-5):
-    """d[x_c, y_c, t_c]/d[p, v] of predict_plane_crossing by central
-    differences."""
-    J = np.zeros((3, 6))
-    for i in range(6):
-        e = np.zeros(6)
+    """d[x_c, y_c, t_c]/d(mean) of predict_plane_crossing by central
+    differences (mean: [p, v] or [p, v, C_d])."""
+    J = np.zeros((3, len(mean)))
+    for i in range(len(mean)):
+        e = np.zeros(len(mean))
         e[i] = step
-        ends = []
-        for x in (mean + e, mean - e):
-            c = predict_plane_crossing(x[BALL_POSITION], x[BALL_VELOCITY],
-                                       HEIGHT, ball)
-            ends.append(np.r_[c.position[:2], c.time])
-        J[:, i] = (ends[0] - ends[1]) / (2 * step)
+        J[:, i] = (_crossing(mean + e, ball)
+                   - _crossing(mean - e, ball)) / (2 * step)
     return J
 
 
@@ -613,23 +649,23 @@ def _tracked(seed=0, frame=60):
 
 
 def test_crossing_uncertainty_matches_monte_carlo():
-    """crossing_prediction's stds (drag-free linearisation) against 400
-    samples of the tracker's covariance at 0.3 s, each propagated by
-    predict_plane_crossing (drag). Within 20%: the sample std of 400
-    draws is good to about 4% (1/sqrt(2N)), and the drag-free Jacobian
-    overstates the sensitivities by a few % (drag slows the ball over
-    the remaining 0.9 s; 3% with the default ball); the deterministic
-    finite-difference Jacobian agrees within 10% for the same reason."""
+    """crossing_prediction's stds (drag-free linearisation in [p, v],
+    Simpson's rule for the drag coefficient) against 400 samples of the
+    tracker's 7-state covariance at 0.3 s, each propagated by
+    predict_plane_crossing with its own drag coefficient. Within 20%: the
+    sample std of 400 draws is good to about 4% (1/sqrt(2N)), and the
+    drag-free Jacobian overstates the sensitivities by a few % (drag
+    slows the ball over the remaining 0.9 s; 3% with the default ball);
+    the deterministic finite-difference Jacobian agrees within 10% for the
+    same reason. The drag coefficient matters here: its std (6% of it at
+    0.3 s) makes about half of the crossing's variance, and without its
+    column the position std would be 25% short of the Monte Carlo one."""
     track = _tracked()
     prediction = Prediction(crossing_prediction(
         track.mean, track.covariance, track.time, HEIGHT, BALL))
     rng = np.random.default_rng(3)
     samples = rng.multivariate_normal(track.mean, track.covariance, 400)
-    crossings = np.array([
-        np.r_[c.position[:2], c.time] for c in (
-            predict_plane_crossing(s[BALL_POSITION], s[BALL_VELOCITY],
-                                   HEIGHT, BALL)
-            for s in samples)])
+    crossings = np.array([_crossing(s, BALL) for s in samples])
     mc_position = np.sqrt(crossings[:, 0].var(ddof=1)
                           + crossings[:, 1].var(ddof=1))
     mc_time = crossings[:, 2].std(ddof=1)
@@ -637,8 +673,13 @@ def test_crossing_uncertainty_matches_monte_carlo():
     sigma = J @ track.covariance @ J.T
     fd_position, fd_time = np.sqrt(sigma[0, 0] + sigma[1, 1]), \
         np.sqrt(sigma[2, 2])
+    # The same crossing with C_d taken as known (its 6x6 part).
+    known = Prediction(crossing_prediction(
+        track.mean[:6], track.covariance[:6, :6], track.time, HEIGHT,
+        with_drag_coefficient(BALL, track.mean[DRAG_COEFFICIENT])))
     print(f"\nposition std: linearised "
-          f"{1e3 * prediction.position_std:.2f} mm, "
+          f"{1e3 * prediction.position_std:.2f} mm "
+          f"({1e3 * known.position_std:.2f} mm without C_d's), "
           f"Monte Carlo {1e3 * mc_position:.2f} mm, "
           f"finite differences {1e3 * fd_position:.2f} mm; "
           f"time std: {1e3 * prediction.time_std:.3f}, "
@@ -647,6 +688,7 @@ def test_crossing_uncertainty_matches_monte_carlo():
     assert prediction.time_std == pytest.approx(mc_time, rel=0.2)
     assert prediction.position_std == pytest.approx(fd_position, rel=0.1)
     assert prediction.time_std == pytest.approx(fd_time, rel=0.1)
+    assert known.position_std < 0.8 * mc_position
 
 
 def test_crossing_uncertainty_is_exact_without_drag():
@@ -657,12 +699,13 @@ def test_crossing_uncertainty_is_exact_without_drag():
     scenario = dataclasses.replace(
         SCENARIO, ball=dataclasses.replace(BALL, drag_coefficient=0.0))
     track = _tracked()
+    mean = track.mean[:6]  # [p, v]: flown with scenario.ball's drag
     rng = np.random.default_rng(8)
     root = rng.normal(size=(6, 6)) * np.r_[[0.01] * 3, [0.05] * 3]
-    covariance = root @ root.T + track.covariance
+    covariance = root @ root.T + track.covariance[:6, :6]
     prediction = Prediction(crossing_prediction(
-        track.mean, covariance, 0.0, scenario.batting.height, scenario.ball))
-    J = _crossing_jacobian(track.mean, scenario.ball)
+        mean, covariance, 0.0, scenario.batting.height, scenario.ball))
+    J = _crossing_jacobian(mean, scenario.ball)
     sigma = J @ covariance @ J.T
     assert prediction.position_std == pytest.approx(
         np.sqrt(sigma[0, 0] + sigma[1, 1]), rel=1e-5)

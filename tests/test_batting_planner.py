@@ -609,7 +609,7 @@ def test_unreachable_target_fails(sections, tail):
 # --- BattingPlanner: structure -----------------------------------------------
 
 def test_ports_and_state():
-    """Inputs quadrotor_state (12), ball_estimate (13) and prediction (10);
+    """Inputs quadrotor_state (12), ball_estimate (15) and prediction (10);
     outputs reference (8), feedforward (Command, 7), time_to_go
     (1), desired_state (8) and trajectory (abstract: the current
     Reference itself); one abstract state and nothing else."""
@@ -619,7 +619,7 @@ def test_ports_and_state():
         ["quadrotor_state", "ball_estimate", "prediction"]
     assert planner.GetInputPort("quadrotor_state").size() == 12
     assert planner.GetInputPort("ball_estimate").size() \
-        == size(BallEstimate) == 13
+        == size(BallEstimate) == 15
     assert planner.GetInputPort("prediction").size() == size(Prediction) \
         == 10
     assert [planner.get_output_port(i).get_name()

@@ -1,5 +1,6 @@
-"""Algorithm 1: tracking free-flying balls in unlabelled mocap points, and
-predicting where and when the tracked ball crosses the batting plane."""
+"""Algorithm 1: tracking free-flying balls in unlabelled mocap points,
+identifying each ball's drag coefficient, and predicting where and when
+the tracked ball crosses the batting plane."""
 
 import dataclasses
 from dataclasses import dataclass
@@ -10,7 +11,7 @@ from pydrake.systems.framework import LeafSystem
 from scipy.spatial.distance import cdist
 
 from quadbat_drake.plants.ball_model import (
-    ball_acceleration,
+    drag_coefficient_jacobian,
     drag_jacobian,
     predict_plane_crossing,
 )
@@ -34,12 +35,25 @@ from quadbat_drake.signals import (
     zeros,
 )
 
+# A Trajectory's mean: [p, v] (the BallState layout), then the drag
+# coefficient C_d (Eq. 31) identified along with them.
+DRAG_COEFFICIENT = 6
+TRAJECTORY_SIZE = 7
+
 _I3 = np.eye(3)
+_GRAVITY = np.array([0.0, 0.0, -GRAVITY])  # m/s^2
 # White-acceleration process noise over dt: q [[dt^3/3 I, dt^2/2 I],
-# [dt^2/2 I, dt I]], from these constant masks.
-_POSITION_BLOCK = np.kron([[1.0, 0.0], [0.0, 0.0]], _I3)
-_CROSS_BLOCKS = np.kron([[0.0, 1.0], [1.0, 0.0]], _I3)
-_VELOCITY_BLOCK = np.kron([[0.0, 0.0], [0.0, 1.0]], _I3)
+# [dt^2/2 I, dt I]] on [p, v], from these constant masks; none on C_d.
+_POSITION_BLOCK, _CROSS_BLOCKS, _VELOCITY_BLOCK = (
+    np.pad(np.kron(mask, _I3), (0, 1)) for mask in (
+        [[1.0, 0.0], [0.0, 0.0]], [[0.0, 1.0], [1.0, 0.0]],
+        [[0.0, 0.0], [0.0, 1.0]]))
+# Flat indices of d(p_i)/d(v_i) in a 7x7 matrix.
+_POSITION_VELOCITY = np.arange(3) * (TRAJECTORY_SIZE + 1) + 3
+# Gauss-Legendre nodes and weights on [0, 1], for the crossing's
+# sensitivity to C_d (5 nodes: within 0.1% of 16 on the paper's throw).
+_NODES, _WEIGHTS = np.polynomial.legendre.leggauss(5)
+_NODES, _WEIGHTS = 0.5 * (_NODES + 1.0), 0.5 * _WEIGHTS
 
 
 @dataclass(frozen=True)
@@ -47,8 +61,8 @@ class Trajectory:
     """One tracked point (Algorithm 1's T_l) with its EKF on Eq. 31."""
     label: int
     time: float  # s, capture time of the last update
-    mean: np.ndarray  # [p, v], the BallState layout
-    covariance: np.ndarray  # 6x6
+    mean: np.ndarray  # [p, v, C_d]: BallState, then DRAG_COEFFICIENT
+    covariance: np.ndarray  # 7x7
     samples: int  # k of Algorithm 1
     missing: int  # MissingCount
 
@@ -65,13 +79,36 @@ class TrackerState:
         return self  # immutable: the Context's copies can share it
 
 
+def with_drag_coefficient(ball: BallParams,
+                          drag_coefficient: float) -> BallParams:
+    """`ball` with its drag coefficient replaced by `drag_coefficient`,
+    clipped at zero (an estimate a few sigmas off its prior can be
+    negative; drag never pushes)."""
+    return dataclasses.replace(ball,
+                               drag_coefficient=max(float(drag_coefficient),
+                                                    0.0))
+
+
 def crossing_prediction(mean, covariance, time: float, height: float,
                         ball: BallParams) -> np.ndarray:
-    """The `prediction` vector for a ball state [p, v] at `time` s with
-    `covariance` (6x6): Eq. 31 propagated to the batting plane z = height
-    (m), and the uncertainty of the crossing from the drag-free
-    linearisation."""
+    """The `prediction` vector for a ball state at `time` s: Eq. 31
+    propagated to the batting plane z = height (m), and the uncertainty of
+    the crossing from a linearisation.
+
+    `mean` is [p, v] with a 6x6 `covariance`, flown with `ball`'s drag
+    coefficient, or a Trajectory's [p, v, C_d] with its 7x7 covariance,
+    flown with C_d (with_drag_coefficient). The sensitivities to [p, v]
+    are the drag-free ones; the one to C_d is the displacement its drag
+    makes by the crossing, the integral over s of (tc - s) d(a)/d(C_d)
+    (Gauss-Legendre, the velocity interpolated linearly from the start
+    to the crossing; drag's damping of that displacement is left out, as
+    for [p, v]), and the crossing time's shift from its z part. On the
+    paper's throw at 0.3 s these are within 4% (horizontal) and 10%
+    (time) of finite differences of predict_plane_crossing."""
     prediction = zeros(Prediction)
+    identified = len(mean) > DRAG_COEFFICIENT
+    if identified:
+        ball = with_drag_coefficient(ball, mean[DRAG_COEFFICIENT])
     crossing = predict_plane_crossing(mean[BALL_POSITION],
                                       mean[BALL_VELOCITY], height, ball)
     if crossing is None:
@@ -79,7 +116,17 @@ def crossing_prediction(mean, covariance, time: float, height: float,
     tc, vz = crossing.time, crossing.velocity[2]
     # d(tc)/d[z0, vz0] from z0 + vz0 t - g t^2 / 2 = height.
     dt_dz, dt_dvz = -1.0 / vz, -tc / vz
-    J = np.zeros((3, 6))  # rows: x_c, y_c, t_c
+    J = np.zeros((3, len(mean)))  # rows: x_c, y_c, t_c
+    if identified:
+        # d(p(tc))/d(C_d) at the undisturbed crossing time, then the shift
+        # of the crossing time that the change of z makes.
+        v0 = mean[BALL_VELOCITY]
+        velocities = v0 + np.multiply.outer(_NODES, crossing.velocity - v0)
+        dp = (tc * tc) * (_WEIGHTS * (1.0 - _NODES)) @ \
+            drag_coefficient_jacobian(velocities, ball)
+        J[:2, DRAG_COEFFICIENT] = dp[:2] + crossing.velocity[:2] * (
+            dt_dz * dp[2])
+        J[2, DRAG_COEFFICIENT] = dt_dz * dp[2]
     for row, axis in ((0, 0), (1, 1)):
         J[row, axis] = 1.0
         J[row, 3 + axis] = tc
@@ -97,7 +144,8 @@ def crossing_prediction(mean, covariance, time: float, height: float,
 
 
 class BallTracker(LeafSystem):
-    """Algorithm 1 with an extended Kalman filter on Eq. 31.
+    """Algorithm 1 with an extended Kalman filter on Eq. 31 that identifies
+    each ball's drag coefficient.
 
     .. pydrake_system::
 
@@ -111,8 +159,9 @@ class BallTracker(LeafSystem):
     For each new frame of ``points`` (a PointFrame, after the mocap
     latency; non-finite points are dropped):
 
-    1. every trajectory is predicted to the frame (EKF, Eq. 31 with drag)
-       and, most samples first, takes the nearest point inside its gate
+    1. every trajectory is predicted to the frame (EKF on [p, v, C_d],
+       Eq. 31 with the trajectory's own drag coefficient C_d) and, most
+       samples first, takes the nearest point inside its gate
        (gate_sigmas in the innovation's Mahalanobis distance); one that
        finds none counts a missed frame and is removed after more than
        max_missed_frames (lines 6-17);
@@ -120,18 +169,32 @@ class BallTracker(LeafSystem):
        the previous frame, between min_ball_speed and max_ball_speed times
        the frame interval away (S_{i-1} with P_i, lines 3-4), is
        free-flying: it starts a new trajectory, its velocity from that
-       pair (line 5), unless a point of the previous frame lies inside the
-       annulus's inner radius (it stayed: a static marker, even one with
-       another marker in its annulus). Reflections rarely pair up and die
-       unconfirmed.
+       pair (line 5) and its C_d from the prior, unless a point of the
+       previous frame lies inside the annulus's inner radius (it stayed:
+       a static marker, even one with another marker in its annulus).
+       Reflections rarely pair up and die unconfirmed.
+
+    C_d is a state of the filter: its prior is the model's
+    ``ball.drag_coefficient`` with standard deviation
+    ``estimator.drag_coefficient_std`` times it (0: the model's drag is
+    taken as known, and the filter is the 6-state one on [p, v]), and it
+    has no random walk: C_d is a property of the ball, constant over a
+    flight of about a second, and each new trajectory starts again from
+    the prior, so there is nothing to forget; the white acceleration noise
+    (ball_process_noise) already stands for the forces Eq. 31 leaves out,
+    and so bounds how much the positions say about C_d. The positions
+    show only Eq. 31's k = C_d rho S / (2 m): the C_d identified is the
+    one that gives the ball's k with ``ball``'s radius, mass and air
+    density (a world ball 3% lighter shows as a C_d 3% higher).
 
     The chosen trajectory is the confirmed one (at least confirm_samples
     samples, moving at least min_ball_speed) with the most samples.
-    ``ball_estimate`` is its state now (the BallEstimate layout,
-    signals.py) and ``prediction`` its batting time and point with their
-    uncertainty (the Prediction layout, line 18); both are zero (invalid)
-    while no trajectory is confirmed. The prediction is worked
-    out when a consumer evaluates it, for the chosen trajectory only.
+    ``ball_estimate`` is its state now and its C_d, with their standard
+    deviations (the BallEstimate layout, signals.py), and ``prediction``
+    its batting time and point with their uncertainty (the Prediction
+    layout, line 18), flown with that C_d; both are zero (invalid) while
+    no trajectory is confirmed. The prediction is worked out when a
+    consumer evaluates it, for the chosen trajectory only.
     """
 
     def __init__(self, ball: BallParams, batting_height: float,
@@ -139,6 +202,10 @@ class BallTracker(LeafSystem):
         super().__init__()
         self._params = estimator
         self._ball = ball
+        # Eq. 31's drag is linear in C_d: its Jacobians for C_d = 1, scaled.
+        self._unit_drag = dataclasses.replace(ball, drag_coefficient=1.0)
+        self._drag_variance = (estimator.drag_coefficient_std
+                               * ball.drag_coefficient)**2
         self._height = batting_height
         self._measurement_variance = max(mocap.position_noise**2, 1e-12)
         initial = TrackerState(-1.0, np.zeros((0, 3)), ())
@@ -160,20 +227,27 @@ class BallTracker(LeafSystem):
         """The TrackerState held in `context`."""
         return context.get_abstract_state(self._index).get_value()
 
-    # EKF on Eq. 31.
+    # EKF on Eq. 31, state [p, v, C_d]: one midpoint step, a = C_d b(v) - g
+    # z with b = d(a)/d(C_d).
     def _predict(self, mean, covariance, dt):
         p, v = mean[BALL_POSITION], mean[BALL_VELOCITY]
-        a = ball_acceleration(v, self._ball)
-        v_mid = v + 0.5 * dt * a
-        a_mid = ball_acceleration(v_mid, self._ball)
-        mean = np.concatenate([p + dt * v_mid, v + dt * a_mid])
-        F = np.eye(6)
-        F[:3, 3:] = dt * _I3
-        F[3:, 3:] += dt * drag_jacobian(v_mid, self._ball)
+        c = mean[DRAG_COEFFICIENT]
+        v_mid = v + (0.5 * dt) * (
+            c * drag_coefficient_jacobian(v, self._unit_drag) + _GRAVITY)
+        b_mid = drag_coefficient_jacobian(v_mid, self._unit_drag)
+        predicted = np.empty(TRAJECTORY_SIZE)
+        predicted[BALL_POSITION] = p + dt * v_mid
+        predicted[BALL_VELOCITY] = v + dt * (c * b_mid + _GRAVITY)
+        predicted[DRAG_COEFFICIENT] = c
+        F = np.eye(TRAJECTORY_SIZE)
+        F[3:6, 3:6] += (dt * c) * drag_jacobian(v_mid, self._unit_drag)
+        F.flat[_POSITION_VELOCITY] = dt
+        F[:3, DRAG_COEFFICIENT] = (0.5 * dt * dt) * b_mid
+        F[3:6, DRAG_COEFFICIENT] = dt * b_mid
         q = self._params.ball_process_noise
         Q = q * (dt**3 / 3 * _POSITION_BLOCK + dt**2 / 2 * _CROSS_BLOCKS
                  + dt * _VELOCITY_BLOCK)
-        return mean, F @ covariance @ F.T + Q
+        return predicted, F @ covariance @ F.T + Q
 
     def _correct(self, mean, covariance, z):
         S = covariance[:3, :3] + self._measurement_variance * _I3
@@ -237,10 +311,13 @@ class BallTracker(LeafSystem):
                     [0.0, 0.0, -GRAVITY])
                 variance = self._measurement_variance
                 cov = np.diag([variance] * 3 + [2 * variance / dt**2
-                                                + (GRAVITY * dt)**2] * 3)
-                cov[:3, 3:] = cov[3:, :3] = np.eye(3) * variance / dt
+                                                + (GRAVITY * dt)**2] * 3
+                              + [self._drag_variance])
+                cov[:3, 3:6] = cov[3:6, :3] = np.eye(3) * variance / dt
                 kept.append(Trajectory(label, frame.capture_time,
-                                       np.concatenate([points[i], velocity]),
+                                       np.concatenate([
+                                           points[i], velocity,
+                                           [self._ball.drag_coefficient]]),
                                        cov, 2, 0))
                 label += 1
         return TrackerState(frame.capture_time, points, tuple(kept), label)
@@ -276,9 +353,12 @@ class BallTracker(LeafSystem):
         now = self._now(context)
         if now is not None:
             mean, cov = now
+            std = np.sqrt(np.diag(cov))
             estimate.valid = 1.0
-            estimate[ESTIMATE_STATE] = mean
-            estimate[ESTIMATE_STD] = np.sqrt(np.diag(cov))
+            estimate[ESTIMATE_STATE] = mean[:DRAG_COEFFICIENT]
+            estimate[ESTIMATE_STD] = std[:DRAG_COEFFICIENT]
+            estimate.drag_coefficient = mean[DRAG_COEFFICIENT]
+            estimate.drag_coefficient_std = std[DRAG_COEFFICIENT]
         output.SetFromVector(estimate[:])
 
     def _calc_prediction(self, context, output):

@@ -27,7 +27,8 @@ class PerfectBallTracker(LeafSystem):
         - ball_estimate
         - prediction
 
-    ``ball_estimate`` is the true [p, v] with zero uncertainty and
+    ``ball_estimate`` is the true [p, v] and the drag coefficient of
+    ``ball``, all with zero uncertainty, and
     ``prediction`` its crossing of the batting plane z = batting_height (m)
     (BallTracker's BallEstimate and Prediction layouts, signals.py).
     """
@@ -47,6 +48,7 @@ class PerfectBallTracker(LeafSystem):
         estimate = zeros(BallEstimate)
         estimate.valid = 1.0
         estimate[ESTIMATE_STATE] = self.ball_state_port.Eval(context)
+        estimate.drag_coefficient = self._ball.drag_coefficient
         output.SetFromVector(estimate[:])
 
     def _calc_prediction(self, context, output):

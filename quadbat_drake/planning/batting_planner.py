@@ -32,7 +32,12 @@ from quadbat_drake.planning.reference import (
 from quadbat_drake.planning.terminal_state import TerminalState, terminal_state
 from quadbat_drake.plants.ball_model import PlaneCrossing
 from quadbat_drake.quadrotor_model import flat_outputs, hover_thrust
-from quadbat_drake.scenario import GRAVITY, Scenario, thrust_band
+from quadbat_drake.scenario import (
+    GRAVITY,
+    BallParams,
+    Scenario,
+    thrust_band,
+)
 from quadbat_drake.signals import (
     BALL_POSITION,
     COMMAND_ATTITUDE,
@@ -137,10 +142,12 @@ def segment_two_durations(scenario: Scenario) -> np.ndarray:
     return np.arange(lo, hi + 1e-9, SEGMENT_TWO_STEP)
 
 
-def _terminals(scenario: Scenario, crossing: PlaneCrossing, target):
+def _terminals(scenario: Scenario, crossing: PlaneCrossing, target,
+               ball: BallParams):
     """[(flight time, TerminalState)] for each batted flight time that can
-    reach `target` (m); raises PlanningFailure when none can."""
-    ball, batting = scenario.ball, scenario.batting
+    reach `target` (m) flying as `ball`; raises PlanningFailure when none
+    can."""
+    batting = scenario.batting
     times = flight_times(scenario)
     try:
         if times == [None]:
@@ -264,12 +271,15 @@ def _select(found):
 
 
 def plan_batting(scenario: Scenario, *, time: float, start,
-                 crossing: PlaneCrossing, target=None):
+                 crossing: PlaneCrossing, target=None,
+                 ball: BallParams | None = None):
     """Terminal state (Eq. 32), reference (Section 4.1) and PlanChoice for
     a plan starting at `time` s from `start` = [p, v, a, jerk, snap]
     (5, 3), the ball crossing the batting plane at absolute time
-    `crossing.time`, batted to `target` (m; default batting.target);
-    raises PlanningFailure when it cannot be flown.
+    `crossing.time`, batted to `target` (m; default batting.target) on a
+    flight with `ball`'s drag (default scenario.ball; the planner system
+    passes the drag coefficient the tracker identified); raises
+    PlanningFailure when it cannot be flown.
 
     Optimal planner: every batted flight time, segment-two duration,
     segment-two thrust, sideways velocity at t1 (CRUISE_FACTORS) and, from
@@ -287,7 +297,10 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     failure, found, grids = None, [], []
     if target is None:
         target = scenario.batting.target
-    for flight_time, terminal in _terminals(scenario, crossing, target):
+    if ball is None:
+        ball = scenario.ball
+    for flight_time, terminal in _terminals(scenario, crossing, target,
+                                            ball):
         taus = segment_two_durations(scenario)
         room = terminal.time - taus - time
         if room.max() < MIN_SEGMENT_ONE:
@@ -422,7 +435,10 @@ class BattingPlanner(LeafSystem):
     the batting time unless the ball is still seen coming down above the
     quadrotor, and at the latest when segment two has run out. The target
     (m) is a numeric parameter (set_target), so one diagram serves many
-    targets.
+    targets. Each plan shoots the batted ball with the drag coefficient
+    in ``ball_estimate`` at that tick (the tracker's identified one), or
+    scenario.ball's when that is not positive and finite (no confirmed
+    trajectory, or an estimate without one).
 
     The controller acts `preview` s ahead of now (the Smith predictor's
     delay estimate: its state is the one a command sent now meets), so
@@ -496,6 +512,15 @@ class BattingPlanner(LeafSystem):
             state.get_mutable_abstract_state(self._state_index).set_value(
                 updated)
 
+    def _ball(self, context) -> BallParams:
+        """scenario.ball with the drag coefficient of ``ball_estimate``,
+        if that is valid, positive and finite."""
+        estimate = BallEstimate(self.ball_estimate_port.Eval(context))
+        drag = float(estimate.drag_coefficient)
+        if estimate.valid != 1.0 or not 0.0 < drag < np.inf:
+            return self.scenario.ball
+        return dataclasses.replace(self.scenario.ball, drag_coefficient=drag)
+
     def _due(self, current: PlannerState, t: float) -> bool:
         last = (current.check_time if current.check_time is not None
                 else current.replan_time)
@@ -523,7 +548,7 @@ class BattingPlanner(LeafSystem):
             terminal, reference, choice = plan_batting(
                 self.scenario, time=t, crossing=crossing,
                 start=current.reference.state_at(t),
-                target=self.target(context))
+                target=self.target(context), ball=self._ball(context))
         except PlanningFailure as failure:
             # Keep the first reason: later attempts only find less time.
             return dataclasses.replace(
@@ -551,7 +576,7 @@ class BattingPlanner(LeafSystem):
             terminal, reference, choice = plan_batting(
                 self.scenario, time=start, crossing=crossing,
                 start=current.reference.state_at(start),
-                target=self.target(context))
+                target=self.target(context), ball=self._ball(context))
         except PlanningFailure:
             return checked  # keep flying the plan that is feasible
         return dataclasses.replace(

@@ -66,6 +66,27 @@ def drag_jacobian(velocity, params: BallParams) -> np.ndarray:
     return jacobian
 
 
+def drag_constant_per_coefficient(params: BallParams) -> float:
+    """d(k)/d(C_d) (1/m), k of drag_constant: rho S / (2 m_b), whatever
+    params.drag_coefficient is."""
+    return 0.5 * params.air_density * np.pi * params.radius ** 2 \
+        / params.mass
+
+
+def drag_coefficient_jacobian(velocity, params: BallParams) -> np.ndarray:
+    """d(ball_acceleration)/d(drag_coefficient) (m/s^2 per unit C_d) at a
+    velocity (3) or an array of them (..., 3): Eq. 31 is linear in C_d,
+    so this is the drag of a ball with C_d = 1, -rho S / (2 m_b) |v| v
+    ("norm") or its elementwise form."""
+    v = np.asarray(velocity, dtype=float)
+    scale = -drag_constant_per_coefficient(params)
+    if params.drag_law == "elementwise":
+        return scale * np.abs(v) * v
+    if v.ndim > 1:
+        return scale * np.linalg.norm(v, axis=-1, keepdims=True) * v
+    return (scale * math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])) * v
+
+
 @dataclass(frozen=True)
 class PlaneCrossing:
     """The ball descending through a horizontal plane."""
