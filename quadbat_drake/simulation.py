@@ -20,7 +20,7 @@ from quadbat_drake.estimators.quadrotor_state_estimator import (
 )
 from quadbat_drake.planning.batting_planner import BattingPlanner, PlannerState
 from quadbat_drake.plants.ball_plant import BallPlant
-from quadbat_drake.plants.quadrotor_plant import QuadrotorPlant
+from quadbat_drake.plants.quadrotor import make_quadrotor
 from quadbat_drake.quadrotor_model import hover_thrust
 from quadbat_drake.scenario import Scenario, believed
 from quadbat_drake.sensors.mocap_sensor import MocapSensor, PointFrame
@@ -99,7 +99,7 @@ def _add_world(builder, world):
     """The quadrotor and the ball plants of the drawn `world`
     (world.draw_world); returns both."""
     quadrotor = builder.AddNamedSystem(
-        "quadrotor", QuadrotorPlant(world.quadrotor))
+        "quadrotor", make_quadrotor(world.quadrotor, world.racket))
     ball = builder.AddNamedSystem("ball", BallPlant(
         world.ball, world.racket,
         max_step=world.simulation.simulator.max_step_size))

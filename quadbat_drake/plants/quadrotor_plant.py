@@ -7,11 +7,8 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from quadbat_drake.quadrotor_model import (
-    allocate_rotor_thrusts,
-    hover_thrust,
-    translational_acceleration,
-)
+from quadbat_drake.plants.rotors import RotorModel
+from quadbat_drake.quadrotor_model import translational_acceleration
 from quadbat_drake.scenario import QuadrotorParams
 from quadbat_drake.signals import (
     QUADROTOR_POSITION,
@@ -41,12 +38,17 @@ def QuadrotorPlant_(T):
         torque priority or per-rotor clipping), then
         passed through a first-order motor lag (time constant up when the
         thrust rises, down when it falls). With both time constants zero
-        the lag is off and the rotor thrusts are not state.
+        the lag is off and the rotor thrusts are not state. Each rotor
+        gives its lagged thrust times ``rotor_thrust_gains`` (and the
+        reaction torque of that thrust); ``rotor_thrusts`` are these actual
+        thrusts (N). ``disturbance_force`` (N, inertial frame) adds to the
+        thrust and gravity. ``center_of_mass_offset`` has no place in
+        Eq. 2 and is ignored (RigidBodyQuadrotor models it).
 
         Continuous state: the QuadrotorState layout (signals.py: [x, y, z,
         phi, theta, psi] (m, rad; inertial frame, Z-Y-X Euler angles), their
-        rates), then the four rotor thrusts (N) when the lag is on.
-        ``state`` is the first 12 of these.
+        rates), then the four lagged rotor thrusts (N, before the gains)
+        when the lag is on. ``state`` is the first 12 of these.
         """
 
         def _construct(self, params=None, converter=None):
@@ -55,16 +57,18 @@ def QuadrotorPlant_(T):
             p = self.params
             self._mass = p.mass
             self._inertia = tuple(p.inertia)
+            self._disturbance = (
+                tuple(f / p.mass for f in p.disturbance_force)
+                if any(p.disturbance_force) else None)  # m/s^2
             # math is several times faster than numpy on Python floats.
             self._trig = math if T is float else np
-            self._has_lag = p.motor_time_constant_up > 0
+            self.rotors = RotorModel(p, memoize=T is float)
+            self._has_lag = self.rotors.has_lag
             num_states = 16 if self._has_lag else 12
-            self._hover = hover_thrust(p) / 4
-            self._last_control = self._last_thrusts = None
             initial = np.zeros(num_states)
             initial[QUADROTOR_POSITION] = p.initial_position
             if self._has_lag:
-                initial[12:] = self._hover
+                initial[12:] = self.rotors.hover_thrusts
             self.DeclareContinuousState(BasicVector_[T](initial), 6, 6,
                                         num_states - 12)
             self.control_port = self.DeclareVectorInputPort("control", 4)
@@ -80,23 +84,21 @@ def QuadrotorPlant_(T):
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.params, converter=converter)
 
+        def set_initial_state(self, context, state) -> None:
+            """Sets the QuadrotorState `state` in this plant's `context`;
+            the rotor thrusts keep theirs."""
+            x = context.get_mutable_continuous_state_vector()
+            x.SetFromVector(np.concatenate(
+                [np.asarray(state)[:12], x.CopyToVector()[12:]]))
+
         def commanded_rotor_thrusts(self, control):
             """The mixer: rotor thrusts (N) for `control` (Eq. 1)."""
-            if T is not float:
-                return allocate_rotor_thrusts(control, self.params)
-            control = tuple(control)
-            # The control is held between the stabiliser's updates: the
-            # last allocation serves every stage of a step.
-            if control != self._last_control:
-                self._last_control = control
-                self._last_thrusts = allocate_rotor_thrusts(control,
-                                                            self.params)
-            return self._last_thrusts
+            return self.rotors.commanded_thrusts(control)
 
-        def _rotor_thrusts(self, context, x):
+        def _lagged_thrusts(self, context, x):
             if self._has_lag:
                 return x[12:]
-            return self.commanded_rotor_thrusts(
+            return self.rotors.commanded_thrusts(
                 self.control_port.Eval(context))
 
         def _calc_state(self, context, output):
@@ -105,14 +107,15 @@ def QuadrotorPlant_(T):
 
         def _calc_rotor_thrusts(self, context, output):
             x = context.get_continuous_state_vector().CopyToVector()
-            output.SetFromVector(list(self._rotor_thrusts(context, x)))
+            output.SetFromVector(list(self.rotors.actual_thrusts(
+                self._lagged_thrusts(context, x))))
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             p = self.params
-            sqrt = self._trig.sqrt
             # A list: Python float arithmetic beats numpy scalars here.
             x = context.get_continuous_state_vector().CopyToVector().tolist()
-            F1, F2, F3, F4 = thrusts = self._rotor_thrusts(context, x)
+            lagged = self._lagged_thrusts(context, x)
+            F1, F2, F3, F4 = thrusts = self.rotors.actual_thrusts(lagged)
             L, k = p.arm_length, p.yaw_moment_coefficient
             U1 = F1 + F2 + F3 + F4
             U2, U3 = (F4 - F2) * L, (F3 - F1) * L
@@ -121,10 +124,8 @@ def QuadrotorPlant_(T):
             phi_dot, theta_dot, psi_dot = x[9], x[10], x[11]
             Ixx, Iyy, Izz = self._inertia
             if p.gyroscopic:
-                speed = [sqrt(f / p.thrust_coefficient) if f > 0 else 0.0 * f
-                         for f in thrusts]
-                gyro = p.rotor_inertia * (
-                    speed[0] - speed[1] + speed[2] - speed[3])
+                gyro = p.rotor_inertia * self.rotors.signed_speed(
+                    thrusts, self._trig.sqrt)
             else:
                 gyro = 0.0
             phi_ddot = (U2 + theta_dot * psi_dot * (Iyy - Izz)
@@ -135,17 +136,17 @@ def QuadrotorPlant_(T):
             theta_ddot = (U3 + phi_dot * psi_dot * (Izz - Ixx)
                           + gyro * phi_dot) / Iyy
             psi_ddot = (U4 + phi_dot * theta_dot * (Ixx - Iyy)) / Izz
-            xdot = [*x[QUADROTOR_RATES],
-                    *translational_acceleration(U1, phi, theta, psi,
-                                                self._mass, self._trig),
+            acceleration = translational_acceleration(
+                U1, phi, theta, psi, self._mass, self._trig)
+            if self._disturbance is not None:
+                acceleration = [a + d for a, d in zip(acceleration,
+                                                      self._disturbance)]
+            xdot = [*x[QUADROTOR_RATES], *acceleration,
                     phi_ddot, theta_ddot, psi_ddot]
             if self._has_lag:
-                command = self.commanded_rotor_thrusts(
-                    self.control_port.Eval(context))
-                up, down = p.motor_time_constant_up, \
-                    p.motor_time_constant_down
-                for f_cmd, f in zip(command, thrusts):
-                    xdot.append((f_cmd - f) / (up if f_cmd > f else down))
+                xdot += self.rotors.lag_rates(
+                    self.rotors.commanded_thrusts(
+                        self.control_port.Eval(context)), lagged)
             derivatives.get_mutable_vector().SetFromVector(xdot)
 
     return Impl
