@@ -4,12 +4,16 @@ import dataclasses
 
 import numpy as np
 
+from quadbat_drake.estimators.restitution_estimator import (
+    RestitutionEstimate,
+)
 from quadbat_drake.scenario import scenario_to_dict
 from quadbat_drake.signals import (
     BALL_POSITION,
     BALL_VELOCITY,
     IMPACT_POINT,
     QUADROTOR_POSITION,
+    BallEstimate,
     Impact,
     QuadrotorState,
     size,
@@ -116,10 +120,31 @@ def compute_metrics(result: SimulationResult) -> dict:
         None if metrics["return_time"] is None
         else planner.return_time + metrics["return_time"])
     metrics["world"] = result.world
+    metrics["identified"] = identified(result)
     metrics["sim_time"] = float(times[-1])
     metrics["sim_wall_time"] = result.sim_wall_time
     metrics["scenario"] = scenario_to_dict(scenario)
     return metrics
+
+
+def identified(result: SimulationResult) -> dict:
+    """What the ground station identified: the ball's drag coefficient as
+    the tracker held it at the bat (the last valid estimate before the
+    impact, or at the end of the run) and the COR the restitution
+    estimator measured from the batted ball (None before it did)."""
+    logs = result.logs
+    estimates = BallEstimate(logs["ball_estimate"].T)
+    impact = Impact(result.impact)
+    before = logs["time"] < (impact.time if impact.count >= 1 else np.inf)
+    valid = np.nonzero((estimates.valid == 1.0) & before)[0]
+    drag = (float(estimates.drag_coefficient[valid[-1]]) if len(valid)
+            else None)
+    cor = None
+    if "restitution" in logs:
+        last = RestitutionEstimate(logs["restitution"][-1])
+        if last.count >= 1:
+            cor = float(last.mean_restitution)
+    return {"ball_drag_coefficient": drag, "restitution": cor}
 
 
 def hover_bias(times, quadrotor_states, home, home_time) -> dict | None:

@@ -18,6 +18,9 @@ from quadbat_drake.estimators.perfect_ball_tracker import PerfectBallTracker
 from quadbat_drake.estimators.quadrotor_state_estimator import (
     QuadrotorStateEstimator,
 )
+from quadbat_drake.estimators.restitution_estimator import (
+    RestitutionEstimator,
+)
 from quadbat_drake.planning.batting_planner import BattingPlanner, PlannerState
 from quadbat_drake.plants.ball_plant import BallPlant
 from quadbat_drake.plants.quadrotor import make_quadrotor
@@ -51,6 +54,7 @@ LOGGED = {
     "disturbance": ("smith_predictor", "disturbance", None),
     "ball_estimate": ("ball_tracker", "ball_estimate", None),
     "prediction": ("ball_tracker", "prediction", "prediction_log_rate"),
+    "restitution": ("restitution_estimator", "restitution", None),
 }
 
 
@@ -144,18 +148,20 @@ def _add_motion_capture(builder, scenario, quadrotor, ball):
 
 
 def _add_estimators(builder, scenario, quadrotor, ball):
-    """The state estimator and the ball tracker on the mocap frames; or,
-    with mocap disabled, the true quadrotor state and the perfect ball
-    tracker. Returns the (estimated state, ball estimate, prediction)
-    output ports."""
+    """The state estimator, the ball tracker and the COR estimator on the
+    mocap frames; or, with mocap disabled, the true quadrotor state and
+    the perfect ball tracker. Returns the (estimated state, ball estimate,
+    prediction) output ports."""
     if not scenario.mocap.enabled:
         perfect = builder.AddNamedSystem("ball_tracker", PerfectBallTracker(
             scenario.ball, scenario.batting.height))
         builder.Connect(ball.GetOutputPort("state"),
                         perfect.GetInputPort("ball_state"))
-        return (quadrotor.GetOutputPort("state"),
-                perfect.GetOutputPort("ball_estimate"),
-                perfect.GetOutputPort("prediction"))
+        ports = (quadrotor.GetOutputPort("state"),
+                 perfect.GetOutputPort("ball_estimate"),
+                 perfect.GetOutputPort("prediction"))
+        _add_restitution_estimator(builder, scenario, *ports[:2])
+        return ports
     pose, points = _add_motion_capture(builder, scenario, quadrotor, ball)
     estimator = builder.AddNamedSystem("estimator", QuadrotorStateEstimator(
         scenario.quadrotor, scenario.mocap, scenario.estimator))
@@ -164,9 +170,22 @@ def _add_estimators(builder, scenario, quadrotor, ball):
         scenario.ball, scenario.batting.height, scenario.mocap,
         scenario.estimator))
     builder.Connect(points, tracker.GetInputPort("points"))
-    return (estimator.GetOutputPort("estimated_state"),
-            tracker.GetOutputPort("ball_estimate"),
-            tracker.GetOutputPort("prediction"))
+    ports = (estimator.GetOutputPort("estimated_state"),
+             tracker.GetOutputPort("ball_estimate"),
+             tracker.GetOutputPort("prediction"))
+    _add_restitution_estimator(builder, scenario, *ports[:2])
+    return ports
+
+
+def _add_restitution_estimator(builder, scenario, quadrotor_state,
+                               ball_estimate):
+    """The COR estimator, measuring each bat from the estimates."""
+    cor = builder.AddNamedSystem("restitution_estimator",
+                                 RestitutionEstimator(
+                                     scenario.racket, scenario.ball,
+                                     scenario.mocap))
+    builder.Connect(quadrotor_state, cor.GetInputPort("quadrotor_state"))
+    builder.Connect(ball_estimate, cor.GetInputPort("ball_estimate"))
 
 
 def _add_ground_station(builder, scenario, quadrotor, ball):

@@ -1,0 +1,550 @@
+"""Online estimate of the racket's coefficient of restitution (COR) from
+the batted ball: the identification of Section 5.2 (Fig. 6), one
+measurement per bat."""
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.containers import namedview
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from quadbat_drake.angles import wrap_angle
+from quadbat_drake.plants.ball_model import (
+    STEP,
+    drag_constant,
+    flight_step,
+)
+from quadbat_drake.plants.racket import Racket
+from quadbat_drake.scenario import (
+    GRAVITY,
+    BallParams,
+    MocapParams,
+    RacketParams,
+)
+from quadbat_drake.signals import (
+    QUADROTOR_ATTITUDE,
+    QUADROTOR_POSE,
+    QUADROTOR_RATES,
+    BallEstimate,
+    QuadrotorState,
+    size,
+)
+
+# The estimator's `restitution` output. Before the first bat the COR is
+# the model's (the racket's centre value, at radial distance 0) with the
+# prior standard deviation, and the time is -1.
+RestitutionEstimate = namedview("RestitutionEstimate", [
+    "count",  # bats measured so far
+    "restitution",  # COR of the latest bat measured
+    "restitution_std",  # its standard deviation
+    "time",  # s, impact time of that bat
+    "radial_distance",  # m, its contact point's distance from the centre
+    # Inverse-variance weighted mean of the COR of all bats measured (at
+    # their several contact points), and its standard deviation.
+    "mean_restitution", "mean_restitution_std",
+])
+
+_GRAVITY = np.array([0.0, 0.0, -GRAVITY])
+_IMPACT_ITERATIONS = 3  # Newton steps on the trajectories' closest point
+_MIN_JUMP = 1e-3  # m/s, smaller velocity changes are no impact
+
+
+@dataclass
+class RestitutionEstimatorParams:
+    """When a bat is measured, what is not a bat, and the uncertainty of
+    the racket's state (which the QuadrotorState input does not carry)."""
+    # m, a rising ball farther than this from the racket centre when it
+    # first shows is not a batted one (it is first confirmed some 60 ms,
+    # 0.15-0.3 m, after the bat: the tracker re-acquires it)
+    capture_distance: float = 0.5
+    # m/s: the rising ball is measured once the largest of its velocity
+    # standard deviations is below this (the tracker's reaches it about
+    # 40 ms after confirming the ball) and the quadrotor's states reach
+    # smoothing_window past the impact ...
+    velocity_std_threshold: float = 0.005
+    # s ... or this long after it first showed, whatever its uncertainty
+    max_wait: float = 0.25
+    # s, the descending ball must have been seen at most this long before
+    # the rising one
+    max_gap: float = 0.3
+    # m, the two flights must pass this close at the impact time ...
+    max_miss_distance: float = 0.02
+    # m ... with the ball's surface this close to the racket plane, and
+    # its centre at most this far beyond the racket's rim
+    contact_tolerance: float = 0.03
+    # m/s, slowest approach along the normal that is measured (the COR is
+    # a ratio of the separation and approach speeds)
+    min_approach_speed: float = 0.5
+    # The COR before the first bat is the model's (racket.restitution)
+    # with this standard deviation: half the fall from the centre's 0.7 to
+    # the rim's 0.5 of Fig. 6.
+    prior_std: float = 0.1
+    # s, the quadrotor states kept: max_wait after the ball re-appears
+    # (some 60 ms after the bat) and smoothing_window before the bat
+    history_duration: float = 0.5
+    # s, the racket's state at the impact is a least-squares polynomial
+    # of smoothing_degree in time through the estimated pose within this
+    # of the impact (cubic over +-0.12 s: the least error on the
+    # paper_experiment runs; quadratic ones are biased by the jerk, and
+    # wider windows by the attitude's changes)
+    smoothing_window: float = 0.12
+    smoothing_degree: int = 3
+    # Standard deviations of the racket's velocity (m/s, each axis) and of
+    # its normal's direction (rad, each tangent axis), smoothed and, where
+    # the history cannot be smoothed, as the state estimator gives them.
+    # Measured against the true state at the bats of 16 paper_experiment
+    # runs (seeds 0-15, mocap at 200 Hz): the RMS errors of the racket's
+    # normal velocity were 4.0 mm/s smoothed, 29 mm/s filtered, and of the
+    # normal's direction 1.8 mrad and 4.9 mrad (two axes).
+    smoothed_velocity_std: float = 0.005
+    smoothed_normal_std: float = 0.0015
+    filtered_velocity_std: float = 0.03
+    filtered_normal_std: float = 0.004
+    # The normal of the impact: "racket" (body z of the quadrotor's
+    # estimated attitude) or "ball" (the direction of the ball's velocity
+    # change, as Eq. 32 defines it: exact for the frictionless racket, and
+    # known far better than the attitude).
+    normal: str = "racket"
+    # rad, largest angle between the racket normal and the ball's velocity
+    # change that is a bat (a gross check: friction would tilt it)
+    max_normal_angle: float = 0.3
+    max_bats: int = 32  # the latest bats kept in the state
+
+
+@dataclass(frozen=True)
+class BallSample:
+    """One valid ball estimate."""
+    time: float  # s
+    position: np.ndarray  # m
+    velocity: np.ndarray  # m/s
+    velocity_std: np.ndarray  # m/s, each axis
+    drag_coefficient: float  # C_d of Eq. 31, as the tracker has it
+    drag_coefficient_std: float
+
+
+@dataclass(frozen=True)
+class Bat:
+    """One measured bat."""
+    time: float  # s, impact time
+    restitution: float  # COR measured
+    restitution_std: float
+    radial_distance: float  # m, contact point from the racket centre
+    approach_speed: float  # m/s, along the normal, relative to the racket
+    normal: np.ndarray  # the racket normal used (inertial frame)
+
+
+@dataclass(frozen=True)
+class RestitutionState:
+    """Everything the estimator carries from one update to the next."""
+    incoming: BallSample | None = None  # latest descending ball
+    outgoing: BallSample | None = None  # latest rising ball after it
+    rising_since: float = -1.0  # s, when the rising ball first showed
+    # The latest estimated quadrotor states (N, 12) and their times (N,).
+    quadrotor_times: np.ndarray = field(
+        default_factory=lambda: np.zeros(0))
+    quadrotor_states: np.ndarray = field(
+        default_factory=lambda: np.zeros((0, size(QuadrotorState))))
+    bats: tuple = ()  # of Bat, the latest max_bats, oldest first
+    count: int = 0  # bats measured
+    weight_sum: float = 0.0  # sum over the bats of 1 / std^2
+    weighted_sum: float = 0.0  # ... of COR / std^2
+
+    def __deepcopy__(self, memo):
+        return self  # immutable: the Context's copies can share it
+
+
+def closest_approach_time(incoming: BallSample, outgoing: BallSample,
+                          ball: BallParams) -> tuple:
+    """Where the incoming ball's flight, propagated forward, and the
+    outgoing one's, propagated backward, come closest: (time (s), the
+    incoming (position, velocity) then, the outgoing's then), or None when
+    the two flights have the same velocity (the same flight or parallel
+    ones: no impact between them).
+
+    Under gravity alone the gap between the two flights is linear in
+    time (the t^2 terms cancel), so its least-squares zero is closed
+    form; Newton steps with drag (Eq. 31) refine it."""
+    t = drag_free_meeting_time(incoming, outgoing)
+    if t is None:
+        return None
+    for _ in range(_IMPACT_ITERATIONS):
+        before = _fly(incoming, t, ball)
+        after = _fly(outgoing, t, ball)
+        gap = before[0] - after[0]
+        jump = before[1] - after[1]
+        if not jump @ jump > _MIN_JUMP**2:
+            return None
+        t = t - (gap @ jump) / (jump @ jump)
+    return t, _fly(incoming, t, ball), _fly(outgoing, t, ball)
+
+
+def drag_free_meeting_time(incoming: BallSample,
+                           outgoing: BallSample) -> float | None:
+    """The time (s) at which the drag-free flights of the two samples pass
+    closest, or None when they have the same velocity."""
+    # The velocity change between the flights, the same at all times.
+    jump = ((incoming.velocity - _GRAVITY * incoming.time)
+            - (outgoing.velocity - _GRAVITY * outgoing.time))
+    if not jump @ jump > _MIN_JUMP**2:
+        return None
+    gap = _drag_free_origin(incoming) - _drag_free_origin(outgoing)
+    return float(-(gap @ jump) / (jump @ jump))
+
+
+def _drag_free_origin(sample: BallSample) -> np.ndarray:
+    """The position (m) of the drag-free flight through `sample` at time
+    0: gap(t) = origin_in - origin_out + t jump, the t^2 terms cancel."""
+    return (sample.position - sample.velocity * sample.time
+            + 0.5 * _GRAVITY * sample.time**2)
+
+
+def _fly(sample: BallSample, time: float, ball: BallParams):
+    """(position, velocity) of `sample`'s flight at `time` (s), forward or
+    backward, with its drag coefficient."""
+    p, v = sample.position, sample.velocity
+    duration = time - sample.time
+    steps = max(1, math.ceil(abs(duration) / STEP))
+    for _ in range(steps):
+        p, v = flight_step(p, v, duration / steps, ball)
+    return p, v
+
+
+def smoothed_quadrotor_state(times, states, time: float, window: float,
+                             degree: int):
+    """The quadrotor state at `time` from the estimated states at `times`
+    within `window` s of it: a least-squares polynomial of `degree` in
+    time through each pose coordinate (angles unwrapped about the nearest
+    sample), its value the pose and its slope the rates; None when fewer
+    than degree + 2 samples lie in the window or none on one side."""
+    near = np.abs(times - time) <= window
+    tau = (times[near] - time) / window
+    if tau.size < degree + 2 or tau.min() > 0 or tau.max() < 0:
+        return None
+    pose = states[near][:, QUADROTOR_POSE].copy()
+    reference = pose[np.argmin(np.abs(tau)), 3:]
+    pose[:, 3:] = reference + wrap_angle(pose[:, 3:] - reference)
+    basis = np.vander(tau, degree + 1, increasing=True)
+    coefficients = np.linalg.lstsq(basis, pose, rcond=None)[0]
+    state = np.zeros(size(QuadrotorState))
+    state[QUADROTOR_POSE] = coefficients[0]
+    state[QUADROTOR_ATTITUDE] = wrap_angle(state[QUADROTOR_ATTITUDE])
+    state[QUADROTOR_RATES] = coefficients[1] / window
+    return state
+
+
+def interpolated_quadrotor_state(times, states, time: float):
+    """The estimated state linearly interpolated to `time` (angles along
+    the shorter way), or None outside `times`."""
+    if times.size == 0 or not times[0] <= time <= times[-1]:
+        return None
+    k = min(int(np.searchsorted(times, time, side="right")), times.size - 1)
+    if k == 0 or times[k] == times[k - 1]:
+        return states[k].copy()
+    s = (time - times[k - 1]) / (times[k] - times[k - 1])
+    a, b = states[k - 1], states[k]
+    difference = b - a
+    difference[QUADROTOR_ATTITUDE] = wrap_angle(difference[QUADROTOR_ATTITUDE])
+    state = a + s * difference
+    state[QUADROTOR_ATTITUDE] = wrap_angle(state[QUADROTOR_ATTITUDE])
+    return state
+
+
+class RestitutionEstimator(LeafSystem):
+    """Measures the COR of each bat from the tracked ball before and after
+    it and the estimated racket motion (Section 5.2, Fig. 6).
+
+    .. pydrake_system::
+
+        name: RestitutionEstimator
+        input_ports:
+        - ball_estimate
+        - quadrotor_state
+        output_ports:
+        - restitution
+
+    ``ball_estimate`` is the ball tracker's (the BallEstimate layout,
+    signals.py) and ``quadrotor_state`` the ground station's estimated
+    state (QuadrotorState); both are sampled once per mocap frame by an
+    unrestricted update on the abstract RestitutionState.
+
+    The tracker loses the ball at the bat (the velocity jump leaves its
+    gate) and confirms the batted ball as a new trajectory some 60 ms
+    later. The estimator keeps the latest descending ball (vz < 0) and the
+    last history_duration s of quadrotor states. When a rising ball shows
+    within capture_distance of the racket after a descending one, it is
+    followed until its velocity is known to velocity_std_threshold (or for
+    max_wait s), and the bat is then measured:
+
+    1. the impact time t_i is where the descending flight, propagated
+       forward, and the rising one, propagated backward (Eq. 31 with the
+       drag coefficient the tracker has identified, the better known of
+       the two), pass closest; they must pass within max_miss_distance;
+       Drag is not negligible here: the rising ball is measured some
+       0.15 s after the bat, over which drag (0.4 m/s^2 at 4.5 m/s)
+       changes its velocity by about 0.06 m/s; ignoring it biased the COR
+       by -0.002 (one standard deviation) on paper_experiment runs;
+    2. the racket's state at t_i is the estimated pose smoothed by a
+       polynomial fit over +-smoothing_window s (the state estimator's
+       velocity is seven times noisier than the fit's), or interpolated
+       where the history cannot be smoothed; the ball's surface must then
+       touch the racket (contact_tolerance);
+    3. with n the racket normal (body z, or the ball's velocity change:
+       params.normal) and v_r the velocity of the racket's material point
+       at the contact (its rotation included, Racket.point_velocity),
+       e = -((v_out - v_r).n) / ((v_in - v_r).n), measured only when the
+       ball approached at min_approach_speed or faster and leaves;
+    4. its variance is the first-order propagation of the ball
+       velocities' variances along n, of the racket velocity's and
+       normal's (RestitutionEstimatorParams) and of the drag coefficient's
+       over the propagation times. The impact time's uncertainty is left
+       out: a 1 mm position error moves t_i by about 0.1 ms, which changes
+       both relative speeds by about 1 mm/s.
+
+    ``restitution`` (the RestitutionEstimate layout of this module) holds
+    the number of bats measured, the latest bat's COR, its standard
+    deviation, impact time and radial distance of its contact, and the
+    inverse-variance weighted mean over all bats (the COR varies over the
+    racket, Fig. 6: the mean is that of the points hit). Before the first
+    bat the COR is the model's (racket.restitution, at the centre) with
+    standard deviation prior_std. The latest max_bats bats are kept in
+    the state (`bats`), for a Fig. 6 of the run.
+    """
+
+    def __init__(self, racket: RacketParams, ball: BallParams,
+                 mocap: MocapParams,
+                 params: RestitutionEstimatorParams | None = None):
+        super().__init__()
+        self._params = params or RestitutionEstimatorParams()
+        if self._params.normal not in ("racket", "ball"):
+            raise ValueError(f"normal: expected 'racket' or 'ball', got "
+                             f"{self._params.normal!r}")
+        self._racket = Racket(racket)
+        self._ball = ball
+        self._prior = (racket.restitution, self._params.prior_std)
+        self._index = self.DeclareAbstractState(
+            AbstractValue.Make(RestitutionState()))
+        self.ball_estimate_port = self.DeclareVectorInputPort(
+            "ball_estimate", size(BallEstimate))
+        self.quadrotor_state_port = self.DeclareVectorInputPort(
+            "quadrotor_state", size(QuadrotorState))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(
+            1.0 / mocap.rate, 0.0, self._update)
+        self.restitution_port = self.DeclareVectorOutputPort(
+            "restitution", size(RestitutionEstimate), self._calc_output,
+            prerequisites_of_calc={self.abstract_state_ticket(self._index)})
+
+    def restitution_state(self, context) -> RestitutionState:
+        """The RestitutionState held in `context`."""
+        return context.get_abstract_state(self._index).get_value()
+
+    def step(self, state: RestitutionState, time: float, ball_estimate,
+             quadrotor_state) -> RestitutionState:
+        """The state after sampling `ball_estimate` (BallEstimate layout)
+        and `quadrotor_state` (QuadrotorState) at `time` s."""
+        p = self._params
+        state = self._record(state, time, quadrotor_state)
+        sample = _ball_sample(time, ball_estimate)
+        if state.outgoing is not None:  # a batted ball is being followed
+            if sample is not None and sample.velocity[2] > 0:
+                state = dataclasses.replace(state, outgoing=sample)
+                if not self._ready(state, time):
+                    return state
+            elif sample is None and time - state.rising_since < p.max_wait:
+                return state
+            # Measured now: known well enough, waited long enough, or the
+            # ball descends again (the kept rising sample is the last).
+            state = self._measured(state)
+        if sample is None:
+            return state
+        if sample.velocity[2] < 0:
+            return dataclasses.replace(state, incoming=sample)
+        if (sample.velocity[2] > 0 and state.incoming is not None
+                and time - state.incoming.time <= p.max_gap
+                and self._near_racket(state, sample)):
+            state = dataclasses.replace(state, outgoing=sample,
+                                        rising_since=time)
+            if self._ready(state, time):
+                state = self._measured(state)
+        return state
+
+    def measure(self, state: RestitutionState) -> Bat | None:
+        """The bat between state.incoming and state.outgoing, or None when
+        they are not one (see the class docstring)."""
+        p = self._params
+        incoming, outgoing = state.incoming, state.outgoing
+        if incoming is None or outgoing is None:
+            return None
+        # The same ball: the better identified drag coefficient for both.
+        drag, drag_std = min(
+            ((s.drag_coefficient, s.drag_coefficient_std)
+             for s in (incoming, outgoing)), key=lambda c: c[1])
+        ball = dataclasses.replace(self._ball, drag_coefficient=drag)
+        closest = closest_approach_time(incoming, outgoing, ball)
+        if closest is None:
+            return None
+        t, (p_in, v_in), (p_out, v_out) = closest
+        if (not np.isfinite(t) or not incoming.time - p.max_gap <= t
+                <= outgoing.time
+                or np.linalg.norm(p_in - p_out) > p.max_miss_distance):
+            return None
+        q = smoothed_quadrotor_state(state.quadrotor_times,
+                                     state.quadrotor_states, t,
+                                     p.smoothing_window, p.smoothing_degree)
+        velocity_std, normal_std = p.smoothed_velocity_std, \
+            p.smoothed_normal_std
+        if q is None:
+            q = interpolated_quadrotor_state(state.quadrotor_times,
+                                             state.quadrotor_states, t)
+            velocity_std, normal_std = p.filtered_velocity_std, \
+                p.filtered_normal_std
+        if q is None:
+            return None
+        centre, R = self._racket.frame(q)
+        n = R[:, 2]
+        # The frictionless racket changes the ball's velocity along n.
+        jump = v_out - v_in
+        if not (jump @ n > math.cos(p.max_normal_angle)
+                * np.linalg.norm(jump)):
+            return None
+        if p.normal == "ball":
+            n = jump / np.linalg.norm(jump)
+            normal_std = float(np.sqrt(
+                (incoming.velocity_std**2 + outgoing.velocity_std**2).max()
+                / (jump @ jump)))
+        position = 0.5 * (p_in + p_out)
+        contact = position - self._ball.radius * n
+        height = (contact - centre) @ n
+        radial = float(np.linalg.norm(contact - centre - height * n))
+        if (abs(height) > p.contact_tolerance
+                or radial > self._racket.params.radius + p.contact_tolerance):
+            return None
+        racket_velocity = self._racket.point_velocity(q, contact)
+        u_in, u_out = v_in - racket_velocity, v_out - racket_velocity
+        approach, separation = u_in @ n, u_out @ n
+        if not (approach <= -p.min_approach_speed and separation > 0):
+            return None
+        e = -separation / approach
+        # First order: de = -(dA + e dB) / B with A = u_out.n, B = u_in.n;
+        # the racket's velocity enters both, the normal both through the
+        # tangential velocities, the drag coefficient both through the
+        # propagation times.
+        tangential = (u_out + e * u_in) - ((u_out + e * u_in) @ n) * n
+        drag_term = (self._drag_sensitivity(v_out, n, t - outgoing.time)
+                     + e * self._drag_sensitivity(v_in, n, t - incoming.time))
+        variance = (
+            (n**2) @ outgoing.velocity_std**2
+            + e**2 * (n**2) @ incoming.velocity_std**2
+            + (1.0 + e)**2 * velocity_std**2
+            + normal_std**2 * (tangential @ tangential)
+            + (drag_std * drag_term)**2
+        ) / approach**2
+        if not (np.isfinite(e) and np.isfinite(variance)):
+            return None
+        return Bat(float(t), float(e), float(np.sqrt(variance)), radial,
+                   float(-approach), n)
+
+    def _drag_sensitivity(self, velocity, n, duration) -> float:
+        """d(v.n)/d(C_d) (m/s per unit C_d) of a flight's velocity
+        propagated over `duration` s from `velocity` (the norm drag law,
+        to first order in the duration)."""
+        unit = drag_constant(dataclasses.replace(self._ball,
+                                                 drag_coefficient=1.0))
+        return -unit * np.linalg.norm(velocity) * (velocity @ n) * duration
+
+    def output(self, state: RestitutionState) -> np.ndarray:
+        """The `restitution` vector (RestitutionEstimate) of `state`."""
+        estimate = RestitutionEstimate(np.zeros(size(RestitutionEstimate)))
+        estimate.count = state.count
+        if state.count == 0:
+            estimate.restitution, estimate.restitution_std = self._prior
+            estimate.mean_restitution, estimate.mean_restitution_std = \
+                self._prior
+            estimate.time = -1.0
+            return estimate[:]
+        latest = state.bats[-1]
+        estimate.restitution = latest.restitution
+        estimate.restitution_std = latest.restitution_std
+        estimate.time = latest.time
+        estimate.radial_distance = latest.radial_distance
+        estimate.mean_restitution = state.weighted_sum / state.weight_sum
+        estimate.mean_restitution_std = 1.0 / np.sqrt(state.weight_sum)
+        return estimate[:]
+
+    def _record(self, state, time, quadrotor_state):
+        """`state` with `quadrotor_state` appended to the history (when
+        finite and newer) and the history trimmed."""
+        q = np.asarray(quadrotor_state, dtype=float)
+        times, states = state.quadrotor_times, state.quadrotor_states
+        if not (np.isfinite(q).all() and np.isfinite(time)
+                and (times.size == 0 or time > times[-1])):
+            return state
+        keep = times >= time - self._params.history_duration
+        return dataclasses.replace(
+            state, quadrotor_times=np.append(times[keep], time),
+            quadrotor_states=np.vstack([states[keep], q]))
+
+    def _ready(self, state, time) -> bool:
+        """Whether the followed rising ball is measured at `time`: its
+        velocity is known to velocity_std_threshold and the history holds
+        the racket's states to smoothing_window after the (drag-free)
+        impact time, or it was first seen max_wait s ago."""
+        p = self._params
+        if time - state.rising_since >= p.max_wait:
+            return True
+        if state.outgoing.velocity_std.max() > p.velocity_std_threshold:
+            return False
+        impact = drag_free_meeting_time(state.incoming, state.outgoing)
+        return impact is None or time >= impact + p.smoothing_window
+
+    def _near_racket(self, state, sample) -> bool:
+        """Whether `sample` is within capture_distance of the racket's
+        centre in the latest quadrotor state."""
+        if state.quadrotor_times.size == 0:
+            return False
+        centre, _ = self._racket.frame(state.quadrotor_states[-1])
+        return bool(np.linalg.norm(sample.position - centre)
+                    <= self._params.capture_distance)
+
+    def _measured(self, state):
+        """`state` after measuring the bat it follows (if it is one): the
+        bat recorded, the descending and rising balls forgotten."""
+        bat = self.measure(state)
+        state = dataclasses.replace(state, incoming=None, outgoing=None,
+                                    rising_since=-1.0)
+        if bat is None:
+            return state
+        weight = 1.0 / max(bat.restitution_std, 1e-9)**2
+        return dataclasses.replace(
+            state, bats=(state.bats + (bat,))[-self._params.max_bats:],
+            count=state.count + 1,
+            weight_sum=state.weight_sum + weight,
+            weighted_sum=state.weighted_sum + weight * bat.restitution)
+
+    def _update(self, context, state):
+        current = self.restitution_state(context)
+        updated = self.step(current, context.get_time(),
+                            self.ball_estimate_port.Eval(context),
+                            self.quadrotor_state_port.Eval(context))
+        if updated is not current:
+            state.get_mutable_abstract_state(self._index).set_value(updated)
+
+    def _calc_output(self, context, output):
+        output.SetFromVector(self.output(self.restitution_state(context)))
+
+
+def _ball_sample(time: float, ball_estimate) -> BallSample | None:
+    """The BallSample of a valid, finite `ball_estimate`, else None."""
+    b = BallEstimate(np.asarray(ball_estimate, dtype=float))
+    position = np.array([b.x, b.y, b.z])
+    velocity = np.array([b.vx, b.vy, b.vz])
+    velocity_std = np.array([b.vx_std, b.vy_std, b.vz_std])
+    values = np.concatenate([position, velocity, velocity_std,
+                             [b.drag_coefficient, b.drag_coefficient_std]])
+    if b.valid != 1.0 or not np.isfinite(values).all():
+        return None
+    return BallSample(time, position, velocity, velocity_std,
+                      max(float(b.drag_coefficient), 0.0),
+                      float(b.drag_coefficient_std))
