@@ -8,9 +8,10 @@ tests/test_scenario.py checks many messages of scenario_from_yaml itself
 and that any float mass or radius is accepted or rejected by its sign.
 Here: the remaining kinds of bad scenario files (wrong types, non-finite
 numbers, non-positive quantities, restitution out of (0, 1], bad delays,
-text that is not UTF-8, unknown names for quadrotor.mixer and
-controller.{lqr_model, feedforward, planner}, malformed
-batting.flight_time_range and controller.segment_two_range, a
+a negative or infinite uncertainty, a non-positive model mass, a model
+COR out of (0, 1], text that is not UTF-8, unknown names for
+quadrotor.mixer and controller.{lqr_model, feedforward, planner},
+malformed batting.flight_time_range and controller.segment_two_range, a
 controller.thrust_margin out of [0, 0.5)) and arguments, each given to
 the script's main() in-process (fast) and one of each kind also run as a
 subprocess, checked for exit code 2, the exact one-line message, no
@@ -171,6 +172,26 @@ BAD_FILES = {
     "negative_thrust_margin": (
         "controller:\n  thrust_margin: -0.01\n",
         "controller.thrust_margin: must be in [0, 0.5), got -0.01"),
+    # The uncertainty: and model: sections (the world drawn, the values
+    # the controller believes).
+    "negative_uncertainty": (
+        "uncertainty:\n  quadrotor_mass: -0.1\n",
+        "uncertainty.quadrotor_mass: must be non-negative, got -0.1"),
+    "infinite_uncertainty_scale": (
+        "uncertainty:\n  scale: .inf\n",
+        "uncertainty.scale: must be finite, got inf"),
+    "zero_model_mass": (
+        "model:\n  quadrotor:\n    mass: 0\n",
+        "model.quadrotor.mass: must be positive, got 0.0"),
+    "negative_model_mass": (
+        "model:\n  quadrotor:\n    mass: -0.68\n",
+        "model.quadrotor.mass: must be positive, got -0.68"),
+    "zero_model_restitution": (
+        "model:\n  racket:\n    restitution: 0\n",
+        "model.racket.restitution: must be in (0, 1], got 0.0"),
+    "model_restitution_above_1": (
+        "model:\n  racket:\n    restitution: 1.5\n",
+        "model.racket.restitution: must be in (0, 1], got 1.5"),
 }
 
 
@@ -206,7 +227,8 @@ def _write_config(directory, content):
 SUBPROCESS_FILES = ["string_for_number", "nan", "integer_beyond_float_range",
                     "zero_mass", "zero_restitution", "delay_not_whole_samples",
                     "not_utf8", "unknown_planner",
-                    "segment_two_range_reversed"]
+                    "segment_two_range_reversed", "negative_uncertainty",
+                    "negative_model_mass", "model_restitution_above_1"]
 
 
 @pytest.mark.parametrize("case", BAD_FILES)

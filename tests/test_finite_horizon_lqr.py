@@ -4,8 +4,8 @@ Riccati recursion (constant and time-varying) against Drake's
 FiniteHorizonLinearQuadraticRegulator and scipy's DARE, the
 TranslationalDynamics system, and the FiniteHorizonLqr system (ports,
 gain schedule for both LQR models and both solvers, signs, limits,
-feed-forward pass-through, sample-and-hold at the link rate with the
-preview)."""
+feed-forward pass-through, the cancellation of the Smith predictor's
+disturbance, sample-and-hold at the link rate with the preview)."""
 
 import dataclasses
 import functools
@@ -50,7 +50,10 @@ from quadbat_drake.planning.batting_planner import (
     plan_batting,
 )
 from quadbat_drake.planning.reference import hover_reference
-from quadbat_drake.quadrotor_model import translational_input_jacobian
+from quadbat_drake.quadrotor_model import (
+    translational_acceleration,
+    translational_input_jacobian,
+)
 from quadbat_drake.scenario import (
     GRAVITY,
     PRESETS,
@@ -68,6 +71,7 @@ from quadbat_drake.signals import (
     QUADROTOR_VELOCITY,
     REFERENCE_W_PERP,
     Command,
+    Disturbance,
     QuadrotorState,
     size,
     zeros,
@@ -500,12 +504,16 @@ def _controller_weights(controller):
 
 def test_structure():
     """Ports by name and size (the trajectory abstract, for the planner's
-    Reference), a command of 7 (the Command layout), one discrete
+    Reference; the Smith predictor's disturbance, the Disturbance layout,
+    which may stay unconnected), a command of 7 (the Command layout), one
+    discrete
     group holding hover thrust, level attitude and no feed-forward at
     start, and one periodic update at the link rate."""
     lqr = _lqr()
     sizes = {"quadrotor_state": 12, "reference": 8,
-             "feedforward": size(Command), "time_to_go": 1}
+             "feedforward": size(Command), "time_to_go": 1,
+             "disturbance": size(Disturbance)}
+    assert size(Disturbance) == 3
     assert lqr.num_input_ports() == len(sizes) + 1
     for name, length in sizes.items():
         assert lqr.GetInputPort(name).size() == length
@@ -888,6 +896,115 @@ def test_command_limits_along_the_reference(index, offset):
     assert command[channel] == limit[index, offset]
     np.testing.assert_array_equal(command[COMMAND_DERIVATIVES],
                                   FEEDFORWARD[COMMAND_DERIVATIVES])
+
+
+def _eq2(command, thrust_error=0.0):
+    """Eq. 2's acceleration (m/s^2, yaw 0) under the [U1, phi, theta] of
+    `command` with the thrust scaled by 1 + thrust_error."""
+    c = Command(command)
+    return np.array(translational_acceleration(
+        c.U1 * (1.0 + thrust_error), c.phi, c.theta, 0.0, QUAD.mass))
+
+
+def _off_reference():
+    """A state off its reference on every axis (so the LQR corrects) and
+    the reference."""
+    state = _quad_state()
+    reference = _reference_for(state)
+    state[QUADROTOR_POSITION] += (0.04, -0.03, 0.02)
+    return state, reference
+
+
+# Disturbances (the Disturbance layout): a 10 % heavy quadrotor (its
+# thrust_error m_model / m_world - 1) in a draught, and a light one.
+DISTURBANCES = [[0.3, -0.2, 1.0 / 1.1 - 1.0], [-0.5, 0.4, 0.1]]
+
+
+@pytest.mark.parametrize("disturbance", DISTURBANCES)
+@pytest.mark.parametrize("controller, time_to_go, trajectory, now", MODES)
+def test_disturbance_is_cancelled(controller, time_to_go, trajectory, now,
+                                  disturbance):
+    """The command with the disturbance [ax, ay, thrust_error] cancels
+    it: Eq. 2 under its thrust times 1 + thrust_error, plus [ax, ay, 0],
+    is the acceleration the command without the disturbance asks for.
+    The thrust error is undone exactly (a division), the horizontal part
+    through Eq. 2's Jacobian, so to first order: the residual is second
+    order in (ax, ay), at hover (ax^2 + ay^2) / (2 g) along z (the tilt
+    |a| / g costs g (1 - cos) of lift); bound twice that, (ax^2 + ay^2) /
+    g, for the tilted commands here (measured 0.53 of it), and halving
+    (ax, ay) quarters it. Without the cancellation its horizontal part
+    alone would be |(ax, ay)| = 0.36 and 0.64 m/s^2, 15 times the bound or
+    more. The attitude's rates and accelerations are not touched."""
+    lqr = _lqr(controller)
+    trajectory = _trajectory(trajectory)
+    state, reference = _off_reference()
+    plain = lqr.compute_command(state, reference, FEEDFORWARD, time_to_go,
+                                trajectory, now)
+    assert np.abs(plain - FEEDFORWARD).max() > 1e-3  # the LQR corrects
+
+    def residual(d):
+        command = lqr.compute_command(state, reference, FEEDFORWARD,
+                                      time_to_go, trajectory, now,
+                                      disturbance=np.array(d))
+        np.testing.assert_array_equal(command[COMMAND_DERIVATIVES],
+                                      FEEDFORWARD[COMMAND_DERIVATIVES])
+        ax, ay, thrust_error = d
+        return (_eq2(command, thrust_error) + [ax, ay, 0.0]
+                - _eq2(plain))
+    d = Disturbance(np.array(disturbance, dtype=float))
+    horizontal = d.ax**2 + d.ay**2
+    full = residual(d[:])
+    assert np.linalg.norm(full) <= horizontal / GRAVITY
+    half = residual([d.ax / 2, d.ay / 2, d.thrust_error])
+    assert np.linalg.norm(full) / np.linalg.norm(half) == pytest.approx(
+        4.0, rel=0.05)
+    # The thrust error alone: the same attitude, the thrust divided by
+    # 1 + thrust_error (rounding only).
+    command = Command(lqr.compute_command(
+        state, reference, FEEDFORWARD, time_to_go, trajectory, now,
+        disturbance=np.array([0.0, 0.0, d.thrust_error])))
+    np.testing.assert_array_equal(command[COMMAND_ATTITUDE],
+                                  plain[COMMAND_ATTITUDE])
+    assert command.U1 * (1.0 + d.thrust_error) == pytest.approx(
+        Command(plain).U1, rel=1e-14)
+
+
+@pytest.mark.parametrize("controller, time_to_go, trajectory, now", MODES)
+def test_no_disturbance_gives_the_same_command(controller, time_to_go,
+                                               trajectory, now):
+    """A zero disturbance and none (None; the port left unconnected in
+    the system's update) give exactly the command of before the port; a
+    disturbance fixed on the port gives compute_command's with it (and a
+    different command, so the port is read)."""
+    lqr = _lqr(controller)
+    trajectory = _trajectory(trajectory)
+    state, reference = _off_reference()
+    plain = lqr.compute_command(state, reference, FEEDFORWARD, time_to_go,
+                                trajectory, now)
+    for none in (None, np.zeros(3), [0.0, 0.0, 0.0]):
+        np.testing.assert_array_equal(
+            lqr.compute_command(state, reference, FEEDFORWARD, time_to_go,
+                                trajectory, now, disturbance=none), plain)
+    if trajectory is None:
+        trajectory = hover_reference(QUAD.initial_position, 0.0, QUAD.mass)
+    # The system's update works at its context time 0 (with preview 0).
+    at_zero = lqr.compute_command(state, reference, FEEDFORWARD, time_to_go,
+                                  trajectory, 0.0)
+    context = _fixed_context(lqr, state, reference, FEEDFORWARD, time_to_go,
+                             trajectory)
+
+    def updated():
+        return lqr.EvalUniquePeriodicDiscreteUpdate(context).get_vector(
+            0).value()
+    np.testing.assert_array_equal(updated(), at_zero)
+    lqr.GetInputPort("disturbance").FixValue(context, np.zeros(3))
+    np.testing.assert_array_equal(updated(), at_zero)
+    d = np.array(DISTURBANCES[0])
+    lqr.GetInputPort("disturbance").FixValue(context, d)
+    with_d = lqr.compute_command(state, reference, FEEDFORWARD, time_to_go,
+                                 trajectory, 0.0, disturbance=d)
+    np.testing.assert_array_equal(updated(), with_d)
+    assert np.abs(with_d - at_zero).max() > 0.01
 
 
 @pytest.mark.parametrize("preset", ["paper", "default"])

@@ -159,15 +159,16 @@ def test_final_state_error_is_state_at_impact_minus_terminal(default_run):
 
 def test_aiming_error_matches_an_independent_ball_flight(default_run):
     """The aiming error equals the closest approach to the target of the
-    batted ball integrated by scipy (DOP853) from the first log sample
-    after the impact."""
+    batted ball (the world's, as drawn) integrated by scipy (DOP853) from
+    the first log sample after the impact."""
     result, metrics = default_run
     scenario = result.scenario
+    world_ball = dataclasses.replace(scenario.ball, **result.world["ball"])
     t, ball = result.logs["time"], result.logs["ball_state"]
     i = np.searchsorted(t, Impact(result.impact).time)
     flight = solve_ivp(
         lambda _, x: np.concatenate([x[BALL_VELOCITY], ball_acceleration(
-            x[BALL_VELOCITY], scenario.ball)]),
+            x[BALL_VELOCITY], world_ball)]),
         (t[i], t[-1]), ball[i], method="DOP853", rtol=1e-12, atol=1e-12,
         dense_output=True)
     target = np.asarray(scenario.batting.target)

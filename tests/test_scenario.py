@@ -1,5 +1,7 @@
-"""Scenario loading: the shipped paper scenario, partial files, and one-line
-ScenarioError messages that name the key path and the offending value."""
+"""Scenario loading: the shipped paper scenario, partial files (the model:
+and uncertainty: sections included), the scenario as the controller
+believes it (`believed`), and one-line ScenarioError messages that name
+the key path and the offending value."""
 
 import dataclasses
 
@@ -12,10 +14,13 @@ from quadbat_drake.plants.ball_model import predict_plane_crossing
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     GRAVITY,
+    ModelParams,
     Scenario,
     ScenarioError,
+    believed,
     load_scenario,
     scenario_from_yaml,
+    scenario_to_dict,
 )
 
 
@@ -171,6 +176,51 @@ BAD = [
     ("quadrotor: {motor_time_constant_down: 0.0}",
      "quadrotor.motor_time_constant_up/down", "0.0125 and 0.0"),
     ("quadrotor: {mass: [0.5}", "<string>", "invalid YAML at line 1"),
+    # The world-only quadrotor fields and the observer's time constants.
+    ("quadrotor: {dynamics: newton}", "quadrotor.dynamics", "'newton'"),
+    ("quadrotor: {rotor_thrust_gains: [1.0, 1.0, 1.0]}",
+     "quadrotor.rotor_thrust_gains", "[1.0, 1.0, 1.0]"),
+    ("quadrotor: {rotor_thrust_gains: [1.0, 0.0, 1.0, 1.0]}",
+     "quadrotor.rotor_thrust_gains", "[1.0, 0.0, 1.0, 1.0]"),
+    ("quadrotor: {disturbance_force: [0.1, 0.0]}",
+     "quadrotor.disturbance_force", "[0.1, 0.0]"),
+    ("quadrotor: {dynamics: paper, center_of_mass_offset: [0.0, 0.001, 0.0]}",
+     "quadrotor.center_of_mass_offset", "[0.0, 0.001, 0.0]"),
+    ("smith: {mass: 0.7}", "smith.mass", "unknown key"),
+    ("smith: {disturbance_time_constant: [3.0, -3.0, 0.3]}",
+     "smith.disturbance_time_constant", "[3.0, -3.0, 0.3]"),
+    ("smith: {disturbance_time_constant: [3.0, 0.3]}",
+     "smith.disturbance_time_constant", "[3.0, 0.3]"),
+    ("estimator: {drag_coefficient_std: -0.3}",
+     "estimator.drag_coefficient_std", "-0.3"),
+    # uncertainty: relative standard deviations, finite and non-negative.
+    ("uncertainty: {quadrotor_mass: -0.1}", "uncertainty.quadrotor_mass",
+     "-0.1"),
+    ("uncertainty: {scale: -1.0}", "uncertainty.scale", "-1.0"),
+    ("uncertainty: {ball_drag_coefficient: .nan}",
+     "uncertainty.ball_drag_coefficient", "nan"),
+    ("uncertainty: {wind_force: .inf}", "uncertainty.wind_force", "inf"),
+    ("uncertainty: {restitution: -.inf}", "uncertainty.restitution", "-inf"),
+    ("uncertainty: {mass: 0.02}", "uncertainty.mass", "unknown key"),
+    # model: what the controller believes; unset (null) or valid.
+    ("model: {quadrotor: {mass: 0}}", "model.quadrotor.mass", "0.0"),
+    ("model: {quadrotor: {mass: -0.68}}", "model.quadrotor.mass", "-0.68"),
+    ("model: {quadrotor: {mass: .nan}}", "model.quadrotor.mass", "nan"),
+    ("model: {quadrotor: {inertia: [0.007, 0.0, 0.012]}}",
+     "model.quadrotor.inertia", "[0.007, 0.0, 0.012]"),
+    ("model: {quadrotor: {inertia: [0.007, -0.007, 0.012]}}",
+     "model.quadrotor.inertia", "[0.007, -0.007, 0.012]"),
+    ("model: {quadrotor: {inertia: [0.007, 0.012]}}",
+     "model.quadrotor.inertia", "[0.007, 0.012]"),
+    ("model: {ball: {mass: 0.0}}", "model.ball.mass", "0.0"),
+    ("model: {ball: {drag_coefficient: -0.47}}",
+     "model.ball.drag_coefficient", "-0.47"),
+    ("model: {racket: {restitution: 0}}", "model.racket.restitution", "0.0"),
+    ("model: {racket: {restitution: 1.5}}", "model.racket.restitution",
+     "1.5"),
+    ("model: {quadrotor: {masss: 0.7}}", "model.quadrotor.masss",
+     "unknown key"),
+    ("model: {quadrotor: 0.7}", "model.quadrotor", "0.7"),
 ]
 
 
@@ -232,6 +282,31 @@ def test_invalid_yaml_from_file_names_file_and_line(tmp_path):
     ("batting: {apex_height: 1}", {"batting.apex_height": 1.0}),
     ("controller: {q_diagonal: [50, 1, 50, 1, 100, 1]}",
      {"controller.q_diagonal": [50.0, 1.0, 50.0, 1.0, 100.0, 1.0]}),
+    # The model and uncertainty sections, and the world-only fields.
+    ("model: {quadrotor: {mass: 0.75}}", {"model.quadrotor.mass": 0.75}),
+    ("model:\n  quadrotor: {inertia: [0.008, 0.008, 0.013]}\n"
+     "  ball: {drag_coefficient: 0.5, mass: 0.005}\n"
+     "  racket: {restitution: 1}\n",
+     {"model.quadrotor.inertia": [0.008, 0.008, 0.013],
+      "model.ball.drag_coefficient": 0.5, "model.ball.mass": 0.005,
+      "model.racket.restitution": 1.0}),
+    ("model: {quadrotor: {mass: null}, ball: {drag_coefficient: 0}}",
+     {"model.ball.drag_coefficient": 0.0}),
+    ("uncertainty: {scale: 0}", {"uncertainty.scale": 0.0}),
+    ("uncertainty: {scale: 2, quadrotor_mass: 0.05, wind_force: 0}",
+     {"uncertainty.scale": 2.0, "uncertainty.quadrotor_mass": 0.05,
+      "uncertainty.wind_force": 0.0}),
+    ("quadrotor: {dynamics: paper}", {"quadrotor.dynamics": "paper"}),
+    ("quadrotor: {center_of_mass_offset: [0.001, 0, -0.002]}",
+     {"quadrotor.center_of_mass_offset": [0.001, 0.0, -0.002]}),
+    ("quadrotor: {rotor_thrust_gains: [1.05, 0.95, 1, 1],"
+     " disturbance_force: [0.05, -0.02, 0]}",
+     {"quadrotor.rotor_thrust_gains": [1.05, 0.95, 1.0, 1.0],
+      "quadrotor.disturbance_force": [0.05, -0.02, 0.0]}),
+    ("smith: {disturbance_time_constant: [1, 2, 0]}",
+     {"smith.disturbance_time_constant": [1.0, 2.0, 0.0]}),
+    ("estimator: {drag_coefficient_std: 0}",
+     {"estimator.drag_coefficient_std": 0.0}),
 ], ids=lambda x: x if isinstance(x, str) else None)
 def test_partial_file_keeps_other_defaults(text, changes):
     """A valid partial file sets exactly the keys it names; every other key,
@@ -250,6 +325,94 @@ def test_partial_files_do_not_share_state():
     first = scenario_from_yaml("")
     first.quadrotor.initial_position[2] = 9.0
     assert scenario_from_yaml("").quadrotor.initial_position == [0.0, 0.0, 0.4]
+
+
+# --- The model: what the controller believes --------------------------------
+
+def _flat(data, prefix=""):
+    """scenario_to_dict's nested mapping as {key path: value}."""
+    flat = {}
+    for key, value in data.items():
+        if isinstance(value, dict):
+            flat.update(_flat(value, f"{prefix}{key}."))
+        else:
+            flat[prefix + key] = value
+    return flat
+
+
+def _differences(a, b) -> set:
+    """The key paths at which two scenarios (or sections) differ."""
+    fa, fb = _flat(scenario_to_dict(a)), _flat(scenario_to_dict(b))
+    assert fa.keys() == fb.keys()
+    return {path for path in fa if fa[path] != fb[path]}
+
+
+# model.* key path -> a value unlike the world's nominal one.
+MODEL_VALUES = {"model.quadrotor.mass": 0.75,
+                "model.quadrotor.inertia": [0.008, 0.006, 0.011],
+                "model.ball.drag_coefficient": 0.55,
+                "model.ball.mass": 0.005,
+                "model.racket.restitution": 0.8}
+
+
+def test_model_values_cover_the_model_section():
+    """MODEL_VALUES names every field of model: (a new one needs a
+    case in the tests below), and each is unset by default."""
+    paths = {f"model.{section}.{name}"
+             for section, fields in scenario_to_dict(ModelParams()).items()
+             for name in fields}
+    assert paths == MODEL_VALUES.keys()
+    assert all(_get(Scenario(), path) is None for path in paths)
+
+
+def test_believed_without_a_model_is_the_scenario():
+    """No model value set: the scenario believes its world's nominal
+    values, the same sections (the draw of uncertainty: plays no part)."""
+    scenario = Scenario()
+    assert scenario.uncertainty.scale > 0
+    b = believed(scenario)
+    assert b == scenario
+    for name in ("quadrotor", "ball", "racket", "mocap", "controller"):
+        assert getattr(b, name) is getattr(scenario, name)
+
+
+@pytest.mark.parametrize("path", MODEL_VALUES)
+def test_believed_replaces_exactly_the_value_set(path):
+    """One model value set: believed() differs from the scenario in the
+    world's key of that name alone (model.ball.mass -> ball.mass), with
+    that value, and the scenario itself, its world included, is left as
+    it was; the value is the believed scenario's own (a list is
+    copied)."""
+    scenario = _defaults_with({path: MODEL_VALUES[path]})
+    before = scenario_to_dict(scenario)
+    world_path = path.removeprefix("model.")
+    b = believed(scenario)
+    assert _differences(b, scenario) == {world_path}
+    assert _get(b, world_path) == MODEL_VALUES[path]
+    assert _get(scenario, world_path) == _get(Scenario(), world_path)
+    assert scenario_to_dict(scenario) == before
+    if isinstance(MODEL_VALUES[path], list):
+        assert _get(b, world_path) is not _get(scenario, path)
+        _get(b, world_path)[0] = 1.0
+        assert _get(scenario, path) == MODEL_VALUES[path]
+
+
+def test_believed_replaces_all_values_set_together():
+    """Every model value set: the quadrotor, ball and racket sections
+    differ in those keys alone and every other section is the world's
+    own object; the controller is settled for the believed mass (its
+    max_tilt from m_model g), the world keeps its own mass."""
+    scenario = _defaults_with(MODEL_VALUES)
+    b = believed(scenario)
+    assert _differences(b, scenario) == {
+        path.removeprefix("model.") for path in MODEL_VALUES}
+    for f in dataclasses.fields(Scenario):
+        if f.name not in ("quadrotor", "ball", "racket"):
+            assert getattr(b, f.name) is getattr(scenario, f.name), f.name
+    assert scenario.quadrotor.mass == Scenario().quadrotor.mass
+    assert scenario.controller.max_tilt == pytest.approx(
+        _tilt_limit(b.quadrotor, 0.05), rel=1e-15)
+    assert scenario.controller.max_tilt < Scenario().controller.max_tilt
 
 
 # --- Property: positive quantities ----------------------------------------

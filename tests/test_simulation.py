@@ -4,14 +4,19 @@ import dataclasses
 
 import numpy as np
 import pytest
+from helpers import REFERENCE, eq31
 from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.primitives import DiscreteTimeDelay_
+from scipy.integrate import solve_ivp
 
 from quadbat_drake.control.smith_predictor import SmithPredictor
 from quadbat_drake.estimators.ball_tracker import BallTracker
 from quadbat_drake.estimators.perfect_ball_tracker import PerfectBallTracker
 from quadbat_drake.estimators.quadrotor_state_estimator import (
     QuadrotorStateEstimator,
+)
+from quadbat_drake.estimators.restitution_estimator import (
+    RestitutionEstimate,
 )
 from quadbat_drake.metrics import (
     HOME_TOLERANCE,
@@ -30,6 +35,7 @@ from quadbat_drake.signals import (
     IMPACT_VELOCITY_AFTER,
     BallEstimate,
     Command,
+    Disturbance,
     Impact,
     Prediction,
     size,
@@ -42,6 +48,7 @@ from quadbat_drake.simulation import (
     simulate,
 )
 from quadbat_drake.simulation import log_rate as log_rate_of
+from quadbat_drake.world import draw_world, world_values
 
 TABLE_2_SCENARIOS = sorted(
     DEFAULT_SCENARIO_PATH.parent.glob("table2_target_x_*.yaml"))
@@ -54,11 +61,19 @@ def _with_controller(scenario, **changes):
                                                  **changes))
 
 
+def _matched(scenario):
+    """`scenario` in the world the controller believes: no uncertainty
+    draw (the rigid-body world stays)."""
+    return dataclasses.replace(scenario, uncertainty=dataclasses.replace(
+        scenario.uncertainty, scale=0.0))
+
+
 @pytest.fixture(scope="module")
 def scenario():
-    """The paper's experiment with the true state fed back (the checks of
-    the control strategy alone); real conditions are tested below."""
-    return load_scenario(PERFECT_SENSING)
+    """The paper's experiment with the true state fed back, in the world
+    the controller believes (the checks of the control strategy alone);
+    real conditions and model error are tested below."""
+    return _matched(load_scenario(PERFECT_SENSING))
 
 
 @pytest.fixture(scope="module")
@@ -118,13 +133,16 @@ def _connections(diagram):
 
 # Systems other than the loggers, and every connection between them (input
 # -> output, by name), of the two diagrams.
-PERFECT_SYSTEMS = {"quadrotor", "ball", "ball_tracker", "planner", "lqr",
-                   "stabilizer"}
+PERFECT_SYSTEMS = {"quadrotor", "ball", "ball_tracker",
+                   "restitution_estimator", "planner", "lqr", "stabilizer"}
 REAL_SYSTEMS = PERFECT_SYSTEMS | {"mocap", "estimator", "smith_predictor",
                                   "radio_link"}
 PERFECT_CONNECTIONS = {
     ("ball", "quadrotor_state"): ("quadrotor", "state"),
     ("ball_tracker", "ball_state"): ("ball", "state"),
+    ("restitution_estimator", "quadrotor_state"): ("quadrotor", "state"),
+    ("restitution_estimator", "ball_estimate"): ("ball_tracker",
+                                                 "ball_estimate"),
     ("planner", "quadrotor_state"): ("quadrotor", "state"),
     ("planner", "ball_estimate"): ("ball_tracker", "ball_estimate"),
     ("planner", "prediction"): ("ball_tracker", "prediction"),
@@ -151,10 +169,15 @@ REAL_CONNECTIONS = {  # without mocap latency lines
     # The ground station uses estimates only.
     ("planner", "quadrotor_state"): ("estimator", "estimated_state"),
     ("planner", "ball_estimate"): ("ball_tracker", "ball_estimate"),
+    ("restitution_estimator", "quadrotor_state"): ("estimator",
+                                                   "estimated_state"),
+    ("restitution_estimator", "ball_estimate"): ("ball_tracker",
+                                                 "ball_estimate"),
     ("planner", "prediction"): ("ball_tracker", "prediction"),
     ("smith_predictor", "measured_state"): ("estimator", "estimated_state"),
     ("smith_predictor", "command"): ("lqr", "command"),
     ("lqr", "quadrotor_state"): ("smith_predictor", "predicted_state"),
+    ("lqr", "disturbance"): ("smith_predictor", "disturbance"),
     ("lqr", "reference"): ("planner", "reference"),
     ("lqr", "feedforward"): ("planner", "feedforward"),
     ("lqr", "time_to_go"): ("planner", "time_to_go"),
@@ -296,10 +319,10 @@ def test_perfect_sensing_bats_like_the_paper(default_run):
 @pytest.mark.parametrize("path", TABLE_2_SCENARIOS,
                          ids=[p.stem for p in TABLE_2_SCENARIOS])
 def test_table_2_targets_are_hit(path):
-    """With the true state, each Table 2 target is batted to within
-    10 cm."""
+    """With the true state, in the world the controller believes, each
+    Table 2 target is batted to within 10 cm."""
     metrics = compute_metrics(simulate(
-        scenario=with_perfect_sensing(load_scenario(path))))
+        scenario=_matched(with_perfect_sensing(load_scenario(path)))))
     assert metrics["hit"] is True
     assert metrics["aiming_error"]["norm"] <= 0.10
 
@@ -393,8 +416,10 @@ def test_paper_preset_misses(scenario):
 LOG_SIZES = {"quadrotor_state": 12, "rotor_thrusts": 4, "ball_state": 6,
              "impact": 12, "reference": 8, "feedforward": 7, "command": 7,
              "control": 4, "estimated_state": 12, "predicted_state": 12,
+             "disturbance": size(Disturbance),
              "ball_estimate": size(BallEstimate),
-             "prediction": size(Prediction)}
+             "prediction": size(Prediction),
+             "restitution": size(RestitutionEstimate)}
 RUNS = {"perfect": ("default_run", PERFECT_SYSTEMS),
         "real": ("real_run", REAL_SYSTEMS)}
 
@@ -460,17 +485,21 @@ def test_logs_start_at_the_initial_state(default_run):
 
 # --- real flight conditions -------------------------------------------------
 
+@pytest.fixture(scope="module")
+def matched_real_run(real_scenario):
+    """The default conditions in the world the controller believes."""
+    result = simulate(scenario=_matched(real_scenario))
+    return result, compute_metrics(result)
+
+
 def test_real_conditions_bat_like_the_paper(real_scenario, real_diagram,
-                                            real_run):
-    """The default scenario (mocap noise 0.5 mm, 30 ms radio delay, Smith
-    predictor on, ball tracker in the loop): a hit, aiming error within
-    10 cm, every final-state error within Table 1. Measured (seed 0):
-    aiming error (0.010, 0.006, -0.002) m, norm 0.012 m; final-state
-    errors x 0.0028, y 0.004, z 0.016 m, vx 0.003, vy -0.004, vz -0.009
-    m/s, theta -0.00005, phi 0.0008 rad (Table 1: 0.01); the bat 1.4 ms
-    before the planned T, and no second impact (the ball, batted on a
-    0.8 s flight to the target above home, falls past the rim of the
-    returning, tilted racket at 2.0 s)."""
+                                            matched_real_run):
+    """The default conditions (mocap noise 0.5 mm, 30 ms radio delay,
+    Smith predictor on, ball tracker in the loop) in the world the
+    controller believes: a hit, aiming error within 10 cm, every
+    final-state error within Table 1. Measured (seed 0): aiming error
+    norm 0.028 m; final-state errors at most 6 mm, 0.05 m/s and 0.006
+    rad; the bat at the planned T."""
     s = real_scenario
     assert s.mocap.enabled
     assert s.mocap.position_noise == 0.0005
@@ -478,7 +507,7 @@ def test_real_conditions_bat_like_the_paper(real_scenario, real_diagram,
     assert s.controller.smith_predictor
     assert isinstance(real_diagram.GetSubsystemByName("ball_tracker"),
                       BallTracker)
-    result, metrics = real_run
+    result, metrics = matched_real_run
     assert metrics["hit"] is True
     assert "failure" not in metrics
     # The first impact is the bat, at the planned time (the batted ball may
@@ -489,6 +518,25 @@ def test_real_conditions_bat_like_the_paper(real_scenario, real_diagram,
     assert metrics["aiming_error"]["norm"] <= 0.10
     for key, paper in PAPER_TABLE_1["final_state_error"].items():
         assert abs(metrics["final_state_error"][key]) <= paper, key
+
+
+def test_the_default_world_is_batted_and_identified(real_run):
+    """The default scenario draws the world around its nominal values
+    (uncertainty: seed 0 has a ball 3 % lighter with 12 % less drag, a
+    centre of mass 7 mm off, rotors 5 % apart): still a hit within the
+    0.15 m the 20-seed target allows the worst case, the drag identified
+    within 5 % (for the model's ball mass) and the COR within 0.01 of
+    the world's. Measured: aiming error 0.113 m, drag 1.2 % off, COR
+    0.715 against 0.719 at the centre (the contact is off it)."""
+    result, metrics = real_run
+    assert metrics["hit"] is True
+    assert metrics["aiming_error"]["norm"] <= 0.15
+    world, model = result.world["ball"], result.scenario.ball
+    equivalent = world["drag_coefficient"] * model.mass / world["mass"]
+    assert metrics["identified"]["ball_drag_coefficient"] == pytest.approx(
+        equivalent, rel=0.05)
+    assert metrics["identified"]["restitution"] == pytest.approx(
+        result.world["racket"]["restitution"], abs=0.01)
 
 
 def test_real_planning_latency(real_scenario, real_run, default_run):
@@ -527,12 +575,28 @@ def test_real_runs_are_bit_identical(real_scenario, real_run):
     _assert_same_planner(again.planner, result.planner)
 
 
+def _ball_flight_error(result):
+    """Largest difference of the logged ball state, up to the first
+    impact, from Eq. 31 (solve_ivp, tests/helpers.py) flown with the ball
+    of `result.world` (the world drawn for the run)."""
+    world = dataclasses.replace(result.scenario.ball, **result.world["ball"])
+    t = result.logs["time"]
+    before = t < Impact(result.impact).time
+    x0 = np.concatenate([world.initial_position, world.initial_velocity])
+    reference = solve_ivp(eq31(world), (0.0, t[before][-1]), x0,
+                          t_eval=t[before], **REFERENCE).y.T
+    return np.abs(result.logs["ball_state"][before] - reference).max()
+
+
 def test_another_seed_changes_the_noise(real_scenario, real_run):
     """Another seed draws other mocap noise: the state estimates differ by
     noise-sized amounts already while hovering before the first plan
-    (measured: up to 2.7 mm), while the throw, and so the ball's flight up
-    to the impact, is the same (to the integrator's rounding; measured:
-    bit for bit). The other seed still hits."""
+    (measured: up to 2.7 mm; the drawn quadrotors differ too). It draws
+    another world as well (uncertainty.scale 1): the ball of each run
+    flies Eq. 31 with its own world's drag coefficient and mass
+    (result.world) from the same throw, to the integrator's accuracy
+    (measured: 8e-11 m; bound 1e-8), which the other seed's ball misses
+    by over 1 mm. The other seed still hits."""
     result, _ = real_run
     other = simulate(scenario=dataclasses.replace(
         real_scenario, seed=real_scenario.seed + 1))
@@ -541,10 +605,12 @@ def test_another_seed_changes_the_noise(real_scenario, real_run):
     difference = np.abs(other.logs["estimated_state"][hover, :3]
                         - result.logs["estimated_state"][hover, :3]).max()
     assert 1e-4 < difference < 0.01
-    before = t < min(Impact(result.impact).time, Impact(other.impact).time)
-    np.testing.assert_allclose(other.logs["ball_state"][before],
-                               result.logs["ball_state"][before], rtol=0,
-                               atol=1e-9)
+    assert other.world != result.world
+    for run in (result, other):
+        assert run.world == world_values(draw_world(run.scenario))
+        assert _ball_flight_error(run) < 1e-8
+    swapped = dataclasses.replace(other, world=result.world)
+    assert _ball_flight_error(swapped) > 1e-3
     assert Impact(other.impact).count == 1
 
 
@@ -568,6 +634,45 @@ def test_one_real_simulation_flies_many_cases(real_scenario,
     _assert_same_logs(result, again)
     np.testing.assert_array_equal(again.impact, result.impact)
     _assert_same_planner(again.planner, result.planner)
+
+
+def test_a_case_of_another_world_gets_its_own_diagram(real_scenario):
+    """With the world drawn from the seed (uncertainty.scale 1), a
+    BattingSimulation that flies seed 1 (its diagram rebuilt for seed 1's
+    world) and then seed 0 again (rebuilt once more) flies seed 0 exactly
+    as a fresh BattingSimulation of it does, and each result's world is
+    world_values(draw_world(its scenario)); the two worlds differ, and so
+    do their logs (the test fails if seed 0 flew in seed 1's world). A
+    case of the same world (another throw) keeps the diagram, and so does
+    another seed when the draw is off (scale 0). On 0.3 s of the default
+    scenario (the hover, the first plan and the start of the manoeuvre)."""
+    short = dataclasses.replace(real_scenario, duration=0.3)
+    seed_1 = dataclasses.replace(short, seed=1)
+    simulation = BattingSimulation(short)
+    built = simulation.diagram
+    one = simulation.fly(seed_1)
+    assert simulation.diagram is not built
+    zero = simulation.fly(short)
+    fresh = BattingSimulation(short).fly()
+    _assert_same_logs(zero, fresh)
+    np.testing.assert_array_equal(zero.impact, fresh.impact)
+    assert zero.world == fresh.world == world_values(draw_world(short))
+    assert one.world == world_values(draw_world(seed_1))
+    assert one.world != zero.world
+    for name in ("quadrotor_state", "ball_state"):
+        assert np.abs(one.logs[name] - zero.logs[name]).max() > 1e-4, name
+    rebuilt = simulation.diagram
+    throw = dataclasses.replace(short, ball=dataclasses.replace(
+        short.ball, initial_velocity=[1.45, 1.8, 5.55]))
+    assert simulation.fly(throw).world == zero.world
+    assert simulation.diagram is rebuilt
+    nominal = dataclasses.replace(short, uncertainty=dataclasses.replace(
+        short.uncertainty, scale=0.0))
+    simulation = BattingSimulation(nominal)
+    built = simulation.diagram
+    flown = simulation.fly(dataclasses.replace(nominal, seed=1))
+    assert simulation.diagram is built
+    assert flown.world == world_values(nominal)
 
 
 def test_a_case_that_needs_another_diagram_is_refused(real_scenario,

@@ -2,8 +2,10 @@
 stabiliser's law with the 7-long command's rate and acceleration
 feed-forward) at hand-checkable states, the delay-free prediction against
 a plant that is the nominal model behind the link delay, the mismatch
-feedback under a constant disturbance, the bookkeeping of the delay line,
-and one Drake Simulator run against step()."""
+feedback under a constant disturbance, the disturbance observer (a wrong
+mass, a constant horizontal acceleration, and off when its time constants
+are 0), the bookkeeping of the delay line, and one Drake Simulator run
+against step()."""
 
 import math
 
@@ -23,7 +25,9 @@ from quadbat_drake.signals import (
     QUADROTOR_ATTITUDE,
     QUADROTOR_EULER_RATES,
     QUADROTOR_RATES,
+    QUADROTOR_VELOCITY,
     Command,
+    Disturbance,
     QuadrotorState,
     size,
 )
@@ -40,12 +44,19 @@ H = PERIOD / SUBSTEPS  # s, the predictor's RK4 step
 HOVER = np.array([MASS * GRAVITY, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
 X0 = np.r_[0.1, -0.2, 0.4, np.zeros(9)]  # hovering at rest
 TICKS = 50  # 1 s of link ticks
+# s, the shipped disturbance observer's time constants: x, y, along thrust
+OBSERVER = tuple(SCENARIO.smith.disturbance_time_constant)
+NO_OBSERVER = (0.0, 0.0, 0.0)
 
 
-def _predictor(*, delay=DELAY, tau=TAU, mass=MASS):
+def _predictor(*, delay=DELAY, tau=TAU, mass=MASS, disturbance=None):
+    """The predictor; `disturbance`: its disturbance_time_constant (unset:
+    the constructor's default)."""
+    extra = ({} if disturbance is None
+             else {"disturbance_time_constant": disturbance})
     return SmithPredictor(GAINS, mass=mass, delay=delay,
                           filter_time_constant=tau, rate=RATE,
-                          initial_state=X0)
+                          initial_state=X0, **extra)
 
 
 def _initial(predictor):
@@ -138,18 +149,25 @@ def _fly(predictor, plant, commands, ticks=TICKS):
 
 
 def test_structure():
-    """Ports by name and size, one abstract state, and the output before
-    the first tick is the initial state."""
-    predictor = _predictor()
+    """Ports by name and size (the disturbance in the Disturbance layout:
+    [ax, ay, thrust_error]), one abstract state, and the outputs before
+    the first tick are the initial state and no disturbance."""
+    predictor = _predictor(disturbance=OBSERVER)
+    assert predictor.num_input_ports() == 2
     assert predictor.GetInputPort("measured_state").size() == 12
     assert predictor.GetInputPort("command").size() == size(Command) == 7
-    assert predictor.num_output_ports() == 1
+    assert predictor.num_output_ports() == 2
+    assert predictor.GetOutputPort("predicted_state").size() == 12
+    assert predictor.GetOutputPort("disturbance").size() == size(
+        Disturbance) == 3
     context = predictor.CreateDefaultContext()
     assert context.num_abstract_states() == 1
     assert context.num_continuous_states() == 0
     assert context.num_discrete_state_groups() == 0
     np.testing.assert_array_equal(
         predictor.GetOutputPort("predicted_state").Eval(context), X0)
+    np.testing.assert_array_equal(
+        predictor.GetOutputPort("disturbance").Eval(context), np.zeros(3))
 
 
 def test_hover_is_an_equilibrium():
@@ -325,6 +343,140 @@ def test_corrects_a_constant_disturbance(disturbance):
     assert unfiltered[-1, 8] == pytest.approx(-disturbance * DELAY, abs=1e-9)
 
 
+def _observe(predictor, derivatives, commands, ticks):
+    """_fly over `ticks` link ticks against the plant `derivatives`
+    (_plant_rk4): the disturbance estimate (Disturbance layout) and
+    predicted(t_k) - plant(t_k + delay) at each tick k = 0..ticks."""
+    plant = _plant_rk4(derivatives, commands,
+                       steps=SUBSTEPS * (ticks + 2))
+    state = _initial(predictor)
+    ahead = round(predictor.delay / H)
+    disturbances, errors = [], []
+    for k in range(ticks + 1):
+        state = predictor.step(state, k * PERIOD, plant[SUBSTEPS * k],
+                               HOVER if k == 0 else commands[k - 1])
+        disturbances.append(state.disturbance)
+        errors.append(state.predicted - plant[SUBSTEPS * k + ahead])
+    return np.array(disturbances), np.array(errors)
+
+
+def _with_acceleration(ax, ay, *, mass=MASS):
+    """_eq2_stabilised (of `mass`) plus a constant horizontal acceleration
+    (m/s^2)."""
+    def derivatives(x, u):
+        dx = _eq2_stabilised(x, u, mass=mass)
+        dx[QUADROTOR_VELOCITY] += [ax, ay, 0.0]
+        return dx
+    return derivatives
+
+
+def test_observer_estimates_a_wrong_mass_as_thrust_error():
+    """The plant is 10 % heavier than the predictor's model (the random
+    commands of _commands, thrust +-1 N and set-points +-0.15 rad about
+    hover): its specific thrust is m_model / m_world times the model's, so
+    the thrust_error estimate converges to m_model / m_world - 1 = -1/11
+    = -0.0909 with the shipped time constant along the thrust (0.3 s):
+    within 3 % after three time constants (measured 1.8 %), within 1e-4
+    after 2 s (measured 8e-6: the commands' ripple); the horizontal
+    estimates stay below 3e-3 m/s^2 throughout (measured 7.5e-4, in the
+    transient) against the plant's 0.9 m/s^2 shortfall. The prediction
+    then carries no steady velocity error (measured 1e-5 m/s over the
+    last 10 ticks), where without the observer the lag of the
+    proportional feedback leaves one over 0.05 m/s (about the shortfall
+    times DELAY + PERIOD (1 - b) / b)."""
+    ticks = 100  # 2 s
+    commands = _commands(3, ticks + 4)
+    heavier = 1.1 * MASS
+
+    def plant(x, u):
+        return _eq2_stabilised(x, u, mass=heavier)
+    expected = MASS / heavier - 1.0
+    assert expected == pytest.approx(-0.0909, abs=1e-4)
+    tau = OBSERVER[2]
+    d, errors = _observe(_predictor(disturbance=OBSERVER), plant, commands,
+                         ticks)
+    estimate = Disturbance(d.T)
+    three_tau = round(3 * tau / PERIOD)
+    assert estimate.thrust_error[three_tau] == pytest.approx(expected,
+                                                             rel=0.03)
+    assert estimate.thrust_error[-1] == pytest.approx(expected, abs=1e-4)
+    assert np.abs(d[:, :2]).max() < 3e-3
+    _, open_loop = _observe(_predictor(disturbance=NO_OBSERVER), plant,
+                            commands, ticks)
+    velocity = np.abs(errors[-10:, QUADROTOR_VELOCITY]).max()
+    without = np.abs(open_loop[-10:, QUADROTOR_VELOCITY]).max()
+    print(f"\nthrust_error {estimate.thrust_error[three_tau]:.5f} at 3 tau,"
+          f" {estimate.thrust_error[-1]:.6f} at 2 s; velocity error "
+          f"{velocity:.1e} m/s, without the observer {without:.3f} m/s")
+    assert velocity < 1e-3
+    assert without > 0.05
+
+
+def test_observer_estimates_a_constant_horizontal_acceleration():
+    """The plant has a constant horizontal acceleration (0.2, -0.15)
+    m/s^2 (wind) the model lacks, under random commands. With the shipped
+    3 s time constants in x and y the estimate follows the slow pole of
+    s^2 + c s + c / tau (c = blend / PERIOD = 19.7 /s: 0.34 /s, about
+    1 / tau): after one time constant about 1 - 1/e = 63 % of the truth
+    (measured 64 %; band 55 to 72 %), after five within 1.5 % (measured
+    0.6 %), while thrust_error stays below 3e-3 (measured 7.5e-4: the
+    random tilts put a little of the wind along the thrust)."""
+    ax, ay = 0.2, -0.15
+    tau = OBSERVER[0]
+    assert OBSERVER[1] == tau
+    ticks = round(5 * tau / PERIOD)  # 15 s
+    d, _ = _observe(_predictor(disturbance=OBSERVER),
+                    _with_acceleration(ax, ay), _commands(5, ticks + 4),
+                    ticks)
+    one_tau = round(tau / PERIOD)
+    share = d[one_tau, :2] / [ax, ay]
+    print(f"\nafter one time constant {share}, after five "
+          f"{d[-1, :2] / [ax, ay]}")
+    assert np.all((0.55 < share) & (share < 0.72))
+    np.testing.assert_allclose(d[-1, :2], [ax, ay], rtol=0.015)
+    assert np.abs(Disturbance(d.T).thrust_error).max() < 3e-3
+
+
+def test_observer_off_changes_nothing():
+    """With every time constant 0 (the constructor's default) the
+    disturbance stays exactly zero against a plant with a wrong mass and
+    wind, and every tick's state (prediction, model, history, mismatch)
+    is bit for bit that of the default predictor: the predictor of before
+    the observer, which the tests above pin down. One time constant 0
+    switches its axis alone off: (0, 0, 0.3) leaves ax and ay exactly 0
+    and still moves thrust_error; and a running observer does change the
+    prediction (so the comparison can fail)."""
+    commands = _commands(6)
+    trajectory = _plant_rk4(_with_acceleration(0.2, -0.15, mass=1.1 * MASS),
+                            commands)
+
+    def run(predictor):
+        states = [_initial(predictor)]
+        for k in range(TICKS + 1):
+            states.append(predictor.step(
+                states[-1], k * PERIOD, trajectory[SUBSTEPS * k],
+                HOVER if k == 0 else commands[k - 1]))
+        return states
+    default = run(_predictor())
+    off = run(_predictor(disturbance=NO_OBSERVER))
+    for a, b in zip(default, off):
+        assert a.time == b.time
+        np.testing.assert_array_equal(a.disturbance, np.zeros(3))
+        np.testing.assert_array_equal(b.disturbance, np.zeros(3))
+        np.testing.assert_array_equal(a.predicted, b.predicted)
+        np.testing.assert_array_equal(a.nominal, b.nominal)
+        np.testing.assert_array_equal(a.mismatch, b.mismatch)
+        assert len(a.history) == len(b.history)
+        for (ta, xa), (tb, xb) in zip(a.history, b.history):
+            assert ta == tb
+            np.testing.assert_array_equal(xa, xb)
+    thrust_only = run(_predictor(disturbance=(0.0, 0.0, OBSERVER[2])))
+    assert all(not s.disturbance[:2].any() for s in thrust_only)
+    assert thrust_only[-1].disturbance[2] < -0.05
+    on = run(_predictor(disturbance=OBSERVER))
+    assert np.abs(on[-1].predicted - off[-1].predicted).max() > 1e-3
+
+
 def test_first_tick_starts_at_the_measurement():
     """Whatever the initial state, the first tick (at any time) sets the
     model, its one-sample history and the output to the measurement, with
@@ -385,15 +537,16 @@ def test_simulator_output_equals_step():
     """In a Drake Simulator with a moving measurement (a cubic through
     random points) and a constant command, the update fires at every
     link tick from 0 (AdvanceTo(t) leaves the one at t itself for later),
-    and the output port equals the predicted state of step() replayed on
-    the same inputs at those ticks; so does the whole state."""
+    and the output ports equal the predicted state and the disturbance of
+    step() replayed on the same inputs at those ticks (the shipped
+    observer running); so does the whole state."""
     rng = np.random.default_rng(4)
     knots = np.linspace(0.0, 0.2, 6)
     values = X0[:, None] + 0.05 * rng.normal(size=(12, 6))
     measured = PiecewisePolynomial.CubicShapePreserving(knots, values)
     command = HOVER + [0.3, 0.05, -0.02, 0.2, -0.1, 1.0, -2.0]
     builder = DiagramBuilder()
-    predictor = builder.AddSystem(_predictor())
+    predictor = builder.AddSystem(_predictor(disturbance=OBSERVER))
     source = builder.AddSystem(TrajectorySource(measured))
     builder.Connect(source.get_output_port(),
                     predictor.GetInputPort("measured_state"))
@@ -413,5 +566,9 @@ def test_simulator_output_equals_step():
         state.predicted, rtol=0, atol=1e-12)
     np.testing.assert_allclose(in_context.mismatch, state.mismatch,
                                rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        predictor.GetOutputPort("disturbance").Eval(context),
+        state.disturbance, rtol=0, atol=1e-12)
     assert len(in_context.history) == len(state.history)
     assert np.abs(state.mismatch).max() > 1e-3  # the feedback was used
+    assert np.abs(state.disturbance).max() > 1e-3  # and the observer
