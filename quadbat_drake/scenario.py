@@ -328,26 +328,31 @@ class UncertaintyParams:
     nominal values from the seed (quadbat_drake/world.py), relative to the
     nominal value unless a unit is given; each is multiplied by `scale`.
 
-    Defaults: a weighed vehicle and ball (2 %); inertia from a CAD model
-    or a pendulum test (10 %); propellers of one batch (5 % thrust
-    coefficient, rotor to rotor); motor time constants (20 %); 5 mm of
-    centre-of-mass placement; the drag coefficient of a sphere between
-    the textbook smooth-sphere 0.47 and a rubber ball's (15 %); the COR
-    at the racket's centre as a drop test measures it (3 %: the paper
-    measured it, Fig. 6); an indoor draught of 0.05 N."""
+    Defaults, for a vehicle trimmed in hover before the experiment (a run
+    starts at the throw, so the trims are not flown): the mass weighed
+    (2 %, battery and wiring), the inertia from a CAD model or a pendulum
+    test (10 %), the motor time constants from a step test (20 %), what
+    the trims leave of the rotor-to-rotor thrust mismatch (2 %, against
+    about 5 % for untrimmed propellers of one batch) and of the centre of
+    mass placement (2 mm); a still lab (0.02 N of draught); the ball's
+    mass weighed (2 %); its drag coefficient from the smooth-sphere
+    textbook value (15 %: rubber balls span about 0.4 to 0.55); the COR
+    at the racket's centre from a drop test of the racket (2 %; the paper
+    measured it, Fig. 6). scripts/sensitivity.py measures what larger
+    errors do."""
     # multiplies every deviation; 0 switches the draw off
     scale: float = _checked(1.0, _NON_NEGATIVE)
     quadrotor_mass: float = _checked(0.02, _NON_NEGATIVE)
     quadrotor_inertia: float = _checked(0.10, _NON_NEGATIVE)  # each axis
-    rotor_thrust: float = _checked(0.05, _NON_NEGATIVE)  # each rotor
+    rotor_thrust: float = _checked(0.02, _NON_NEGATIVE)  # each rotor
     motor_time_constant: float = _checked(0.20, _NON_NEGATIVE)
     # m, each body axis (rigid_body dynamics only: Eq. 2 has no offset)
-    center_of_mass_offset: float = _checked(0.005, _NON_NEGATIVE)
+    center_of_mass_offset: float = _checked(0.002, _NON_NEGATIVE)
     ball_drag_coefficient: float = _checked(0.15, _NON_NEGATIVE)
     ball_mass: float = _checked(0.02, _NON_NEGATIVE)
-    restitution: float = _checked(0.03, _NON_NEGATIVE)  # the rim's alike
+    restitution: float = _checked(0.02, _NON_NEGATIVE)  # the rim's alike
     # N, each horizontal axis of a constant force on the quadrotor
-    wind_force: float = _checked(0.05, _NON_NEGATIVE)
+    wind_force: float = _checked(0.02, _NON_NEGATIVE)
 
 
 @dataclass
@@ -486,14 +491,22 @@ def _settled(controller: ControllerParams,
     return ControllerParams(**values, derived=derived)
 
 
-def _check_thrust(q: QuadrotorParams, controller: ControllerParams) -> None:
-    """Four rotors lift the quadrotor, and the LQR's thrust band
-    (controller.thrust_margin) contains the hover thrust."""
+def _check_thrust(q: QuadrotorParams, controller: ControllerParams,
+                  model_mass: float) -> None:
+    """Four rotors lift the quadrotor (the world's and the model's), and
+    the LQR's thrust band (controller.thrust_margin) contains the hover
+    thrust the model believes."""
     weight = q.mass * GRAVITY
     if 4 * q.max_rotor_thrust <= weight:
         raise ScenarioError(
             f"quadrotor.max_rotor_thrust: four rotors must lift the "
             f"quadrotor (m g = {weight:.2f} N), got {q.max_rotor_thrust!r}")
+    if 4 * q.max_rotor_thrust <= model_mass * GRAVITY:
+        raise ScenarioError(
+            f"model.quadrotor.mass: four rotors of quadrotor."
+            f"max_rotor_thrust ({q.max_rotor_thrust!r} N) must lift it, "
+            f"got {model_mass!r}")
+    weight = model_mass * GRAVITY
     margin = controller.thrust_margin
     limit = weight / (4 * q.max_rotor_thrust)
     if margin >= min(limit, 1 - limit):
@@ -595,7 +608,11 @@ def believed(scenario: Scenario) -> Scenario:
     copied = copy.copy(scenario)
     copied.quadrotor = replaced(scenario.quadrotor, model.quadrotor)
     copied.ball = replaced(scenario.ball, model.ball)
-    copied.racket = replaced(scenario.racket, model.racket)
+    racket = replaced(scenario.racket, model.racket)
+    # The model keeps the world's rim COR, at most its own centre's.
+    copied.racket = (racket if racket.rim_restitution <= racket.restitution
+                     else dataclasses.replace(
+                         racket, rim_restitution=racket.restitution))
     return copied
 
 
@@ -671,7 +688,8 @@ def validate(scenario: Scenario) -> Scenario:
     _check_ranges(scenario)
     _check_motor_lag(scenario.quadrotor)
     _check_center_of_mass(scenario.quadrotor)
-    _check_thrust(believed(scenario).quadrotor, scenario.controller)
+    _check_thrust(scenario.quadrotor, scenario.controller,
+                  believed(scenario).quadrotor.mass)
     _check_delays(scenario)
     _check_rim(scenario.racket)
     return scenario

@@ -73,8 +73,10 @@ def draw_world(scenario: Scenario) -> Scenario:
 
 
 def world_values(world: Scenario) -> dict:
-    """The drawn values of a world (for metrics.json's `world`): with them
-    in the scenario and uncertainty.scale 0, a case flies the same world."""
+    """The drawn values of a world (for metrics.json's `world`). A case
+    flies again exactly with them in its quadrotor, ball and racket
+    sections, uncertainty.scale 0, and the model's values set (model.*:
+    the nominal ones it believed, else it would believe the drawn)."""
     q = world.quadrotor
     return {
         "quadrotor": {name: getattr(q, name) for name in (

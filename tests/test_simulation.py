@@ -523,11 +523,11 @@ def test_real_conditions_bat_like_the_paper(real_scenario, real_diagram,
 def test_the_default_world_is_batted_and_identified(real_run):
     """The default scenario draws the world around its nominal values
     (uncertainty: seed 0 has a ball 3 % lighter with 12 % less drag, a
-    centre of mass 7 mm off, rotors 5 % apart): still a hit within the
+    centre of mass 3 mm off, rotors 5 % apart): still a hit within the
     0.15 m the 20-seed target allows the worst case, the drag identified
     within 5 % (for the model's ball mass) and the COR within 0.01 of
-    the world's. Measured: aiming error 0.113 m, drag 1.2 % off, COR
-    0.715 against 0.719 at the centre (the contact is off it)."""
+    the world's. Measured: aiming error 0.059 m, drag 1.2 % off, COR
+    0.710 against 0.712 at the centre (the contact is off it)."""
     result, metrics = real_run
     assert metrics["hit"] is True
     assert metrics["aiming_error"]["norm"] <= 0.15

@@ -17,6 +17,7 @@ from quadbat_drake.scenario import (
     ModelParams,
     Scenario,
     UncertaintyParams,
+    _check_ranges,
     believed,
     scenario_to_dict,
     validate,
@@ -215,8 +216,9 @@ def test_clipping_keeps_every_value_physical():
     half of them: 1 + 10 z < 0.1 for z < -0.09); the COR (a factor on
     it too) lies in [MIN_FACTOR 0.7, 1], inside (0, 1], with both ends
     reached, and the rim's at most the centre's; every drawn world,
-    believing the nominal values, is a valid scenario (its range rules
-    hold). A racket of nominal COR 0.05 (rim 0.04) reaches the floor
+    believing the nominal values, keeps every range rule (a world this
+    heavy may not lift off: validate refuses such a file, a draw is
+    flown as drawn). A racket of nominal COR 0.05 (rim 0.04) reaches the floor
     MIN_RESTITUTION instead of MIN_FACTOR 0.05."""
     seeds = range(200)
     masses = np.array([_values(_scenario(seed=seed, quadrotor_mass=10.0))[
@@ -230,7 +232,7 @@ def test_clipping_keeps_every_value_physical():
     for seed in seeds:
         scenario = _scenario(seed=seed, **HUGE)
         world = draw_world(scenario)
-        validate(_pinned(world, scenario))
+        _check_ranges(_pinned(world, scenario))
         values = _flat(world_values(world))
         for key in RELATIVE - {"racket.restitution",
                                "racket.rim_restitution"}:

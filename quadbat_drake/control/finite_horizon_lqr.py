@@ -220,8 +220,9 @@ class FiniteHorizonLqr(LeafSystem):
     both the Command layout): [U1 (N), phi_d, theta_d (rad)] corrected,
     then the reference's Euler-angle rates and accelerations for the
     stabiliser; when ``disturbance`` (the Smith predictor's, the
-    Disturbance layout) is connected, the command cancels it. K is the finite-horizon gain
-    for the whole number of steps left to the batting time
+    Disturbance layout) is connected, the command cancels it. K is the
+    finite-horizon gain for the whole number of steps left to the batting
+    time
     (``time_to_go``, s); for `lqr_model` "reference" it is linearised
     along ``trajectory`` (the planner's Reference) from the reference
     time of the state it acts on (`preview` s ahead of now, as the
@@ -326,8 +327,9 @@ class FiniteHorizonLqr(LeafSystem):
         """The command (Command layout) for the given inputs (Eq. 30);
         `now` is the reference time of `quadrotor_state`. A
         `disturbance` (Disturbance layout) is cancelled: its horizontal
-        acceleration through Eq. 2's input Jacobian at the feedforward's
-        [U1, phi, theta], its thrust error by scaling the thrust."""
+        acceleration through Eq. 2's input Jacobian at the corrected
+        command's [U1, phi, theta], its thrust error by scaling the
+        thrust."""
         q = np.asarray(quadrotor_state)
         error = q[_W_PERP] - np.asarray(reference)[REFERENCE_W_PERP]
         command = Command(np.array(feedforward, dtype=float))
