@@ -22,7 +22,7 @@ from quadbat_drake.simulation import SimulationResult
 
 HOME_TOLERANCE = 0.05  # m, "reached home": within this and staying there
 HOVER_WINDOW = 0.5  # s, the end of a run over which the hover bias is taken
-_FINE = 20  # sub-samples per log interval for the closest approach
+_FINE = 100  # sub-samples per 10 ms log interval: 0.1 ms, 0.4 mm of path
 
 # Table 1 of the paper (m, m/s, rad; aiming errors in m).
 PAPER_TABLE_1 = {

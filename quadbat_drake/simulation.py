@@ -219,6 +219,11 @@ def _add_ground_station(builder, scenario, quadrotor, ball):
         initial_state=np.concatenate(
             [scenario.quadrotor.initial_position, np.zeros(9)])))
     builder.Connect(estimated_state, predictor.GetInputPort("measured_state"))
+    if builder.HasSubsystemNamed("estimator"):
+        builder.Connect(
+            builder.GetSubsystemByName("estimator").GetOutputPort(
+                "measurement_time"),
+            predictor.GetInputPort("measurement_time"))
     builder.Connect(lqr.GetOutputPort("command"),
                     predictor.GetInputPort("command"))
     builder.Connect(predictor.GetOutputPort("predicted_state"),

@@ -78,10 +78,14 @@ TASKS = {
          "  initial_velocity: [1.0, 1.0, 1.0]\n"),
         r"the ball does not descend through the batting plane",
         "tracked"),
-    # Motion capture blind for the whole run.
+    # Motion capture blind for the whole run: the quadrotor flies on a
+    # dead-reckoned estimate, so in the world the controller believes
+    # (drawn, a draught or a centre-of-mass offset carries it off: seed 0
+    # strays 9.6 cm in the 2 s).
     "ball_never_seen": (
         ("mocap:\n  faults:\n    blackout_start: 0.0\n"
-         f"    blackout_duration: {DURATION}\n"),
+         f"    blackout_duration: {DURATION}\n"
+         "uncertainty:\n  scale: 0.0\n"),
         r"the ball was never tracked",
         "unseen"),
     # Falling through the plane about 0.14 s after the throw.

@@ -181,7 +181,8 @@ def test_aiming_error_matches_an_independent_ball_flight(default_run):
         method="bounded", options={"xatol": 1e-10})
     error = flight.sol(best.x)[BALL_POSITION] - target
     aiming = metrics["aiming_error"]
-    # The metric's refinement has 0.1 ms sub-samples (~0.3 mm of path).
+    # The metric refines the 10 ms log into 0.1 ms sub-samples (about
+    # 0.4 mm of path).
     np.testing.assert_allclose([aiming["x"], aiming["y"], aiming["z"]],
                                error, atol=5e-4)
     assert aiming["norm"] == pytest.approx(np.linalg.norm(error), abs=1e-5)

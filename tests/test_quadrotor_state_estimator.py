@@ -115,9 +115,12 @@ def test_ports_and_state():
     assert estimator.num_input_ports() == 1
     assert estimator.GetInputPort("quadrotor_pose").size() \
         == size(QuadrotorPose)
-    assert estimator.num_output_ports() == 1
+    assert estimator.num_output_ports() == 2
     assert estimator.GetOutputPort("estimated_state").size() == 12
+    assert estimator.GetOutputPort("measurement_time").size() == 1
     context = estimator.CreateDefaultContext()
+    assert estimator.GetOutputPort("measurement_time").Eval(context)[0] \
+        == -1.0
     assert context.num_discrete_state_groups() == 1
     assert context.num_abstract_states() == 0
     # Time, [value, rate, acceleration] and a 3x3 covariance per axis, and

@@ -134,7 +134,8 @@ def test_no_fault_reaches_a_command(runs, name):
     thrust is within the LQR's band (controller.thrust_margin of each
     rotor's range kept free at each end), |phi_d|, |theta_d| <= max_tilt
     (derived from the band), the stabiliser's thrust in [0, 4
-    max_rotor_thrust], each rotor thrust in [0, max_rotor_thrust]."""
+    max_rotor_thrust], each rotor thrust in [0, max_rotor_thrust] times
+    its drawn thrust gain."""
     _, result, _ = runs[name]
     scenario = result.scenario  # settled: max_tilt derived
     logs = result.logs
@@ -153,8 +154,9 @@ def test_no_fault_reaches_a_command(runs, name):
     assert ((0 <= control[:, 0]) & (control[:, 0] <= 4 * max_rotor)).all()
     assert 0 < max_tilt < np.pi / 2
     assert (np.abs(command[:, COMMAND_ATTITUDE]) <= max_tilt).all()
-    rotors = logs["rotor_thrusts"]
-    assert ((0 <= rotors) & (rotors <= max_rotor)).all()
+    rotors = logs["rotor_thrusts"]  # what each drawn rotor gives
+    gains = np.asarray(result.world["quadrotor"]["rotor_thrust_gains"])
+    assert ((0 <= rotors) & (rotors <= max_rotor * gains)).all()
 
 
 def test_faults_were_injected(runs):

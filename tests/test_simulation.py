@@ -176,6 +176,8 @@ REAL_CONNECTIONS = {  # without mocap latency lines
     ("planner", "prediction"): ("ball_tracker", "prediction"),
     ("smith_predictor", "measured_state"): ("estimator", "estimated_state"),
     ("smith_predictor", "command"): ("lqr", "command"),
+    ("smith_predictor", "measurement_time"): ("estimator",
+                                              "measurement_time"),
     ("lqr", "quadrotor_state"): ("smith_predictor", "predicted_state"),
     ("lqr", "disturbance"): ("smith_predictor", "disturbance"),
     ("lqr", "reference"): ("planner", "reference"),

@@ -19,7 +19,14 @@ from pydrake.trajectories import PiecewisePolynomial
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from quadbat_drake.control.smith_predictor import SUBSTEPS, SmithPredictor
+from quadbat_drake.control.smith_predictor import (
+    MAX_INTEGRATED_MISMATCH,
+    MAX_MEASUREMENT_AGE,
+    SETTLE_TIME,
+    SUBSTEPS,
+    SmithPredictor,
+    SmithState,
+)
 from quadbat_drake.scenario import GRAVITY, Scenario
 from quadbat_drake.signals import (
     QUADROTOR_ATTITUDE,
@@ -150,12 +157,14 @@ def _fly(predictor, plant, commands, ticks=TICKS):
 
 def test_structure():
     """Ports by name and size (the disturbance in the Disturbance layout:
-    [ax, ay, thrust_error]), one abstract state, and the outputs before
-    the first tick are the initial state and no disturbance."""
+    [ax, ay, thrust_error]; the optional measurement time), one abstract
+    state, and the outputs before the first tick are the initial state
+    and no disturbance."""
     predictor = _predictor(disturbance=OBSERVER)
-    assert predictor.num_input_ports() == 2
+    assert predictor.num_input_ports() == 3
     assert predictor.GetInputPort("measured_state").size() == 12
     assert predictor.GetInputPort("command").size() == size(Command) == 7
+    assert predictor.GetInputPort("measurement_time").size() == 1
     assert predictor.num_output_ports() == 2
     assert predictor.GetOutputPort("predicted_state").size() == 12
     assert predictor.GetOutputPort("disturbance").size() == size(
@@ -572,3 +581,44 @@ def test_simulator_output_equals_step():
     assert len(in_context.history) == len(state.history)
     assert np.abs(state.mismatch).max() > 1e-3  # the feedback was used
     assert np.abs(state.disturbance).max() > 1e-3  # and the observer
+
+
+def test_observer_holds_through_a_measurement_gap():
+    """While the measurement is older than MAX_MEASUREMENT_AGE (a mocap
+    blackout: the estimate is dead-reckoned) and for SETTLE_TIME after it
+    is fresh again, the disturbance estimate holds; with fresh
+    measurements it integrates. A mismatch larger than
+    MAX_INTEGRATED_MISMATCH (a transient) is not integrated either."""
+    predictor = _predictor(disturbance=OBSERVER)
+    state = predictor.step(SmithState(-1.0, X0, (), np.zeros(12),
+                                      np.zeros(3)), 0.0, X0, HOVER, 0.0)
+    rising = X0.copy()
+    rising[8] = 0.05  # m/s up: the model's thrust is too weak
+    t = 0.0
+    for _ in range(5):
+        t += PERIOD
+        state = predictor.step(state, t, rising, HOVER, t)
+    assert Disturbance(state.disturbance).thrust_error > 0
+    gap_start, held = t, None
+    for _ in range(8):  # blind: the last frame at gap_start
+        t += PERIOD
+        state = predictor.step(state, t, rising, HOVER, gap_start)
+        if t - gap_start <= MAX_MEASUREMENT_AGE:
+            continue  # a frame or two late: still fresh
+        if held is None:
+            held = state.disturbance.copy()
+        np.testing.assert_array_equal(state.disturbance, held)
+    assert held is not None
+    resumed = t
+    while t - resumed < SETTLE_TIME - 1e-9:
+        np.testing.assert_array_equal(state.disturbance, held)
+        t += PERIOD
+        state = predictor.step(state, t, rising, HOVER, t)
+    t += PERIOD
+    state = predictor.step(state, t, rising, HOVER, t)
+    assert not np.array_equal(state.disturbance, held)
+    jump = X0.copy()
+    jump[8] = 2 * MAX_INTEGRATED_MISMATCH + 1.0  # far beyond any bias
+    before = state.disturbance.copy()
+    state = predictor.step(state, t + PERIOD, jump, HOVER, t + PERIOD)
+    np.testing.assert_array_equal(state.disturbance, before)

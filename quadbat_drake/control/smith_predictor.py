@@ -28,6 +28,15 @@ from quadbat_drake.signals import (
 )
 
 SUBSTEPS = 4  # RK4 steps of the nominal model per link period
+MAX_MEASUREMENT_AGE = 0.05  # s, older: the estimate is dead-reckoned
+SETTLE_TIME = 0.5  # s of fresh measurements before integrating again
+# m/s: a larger velocity mismatch is a transient (a gap's drift, a
+# reacquired estimate), which the filtered correction handles; a constant
+# force of 1 m/s^2 leaves about 0.05 m/s
+MAX_INTEGRATED_MISMATCH = 0.2
+# the disturbance the observer may estimate: the Disturbance layout's
+# bounds (m/s^2, m/s^2, and a thrust error of +-30 %)
+DISTURBANCE_LIMIT = np.array([2.0, 2.0, 0.3])
 
 
 @dataclass(frozen=True)
@@ -38,6 +47,8 @@ class SmithState:
     history: tuple  # ((t, y_p), ...) over the last delay + one period
     mismatch: np.ndarray  # QuadrotorState, the corrections fed back so far
     disturbance: np.ndarray  # the Disturbance layout
+    # s, since when the measurement has been fresh (None: it is stale)
+    fresh_since: float | None = -math.inf
 
     @property
     def predicted(self) -> np.ndarray:
@@ -57,6 +68,7 @@ class SmithPredictor(LeafSystem):
         input_ports:
         - measured_state
         - command
+        - measurement_time (optional)
         output_ports:
         - predicted_state
         - disturbance
@@ -89,7 +101,13 @@ class SmithPredictor(LeafSystem):
     period, an integration gain c / tau puts the slow pole of the
     mismatch's loop near 1 / tau (s^2 + c s + c / tau), for the time
     constants tau of `disturbance_time_constant` (s: x, y, and along the
-    thrust); 0 switches one off.
+    thrust); 0 switches one off. The integration holds while the
+    measurement is dead-reckoned (``measurement_time``, the capture time
+    of the estimator's last frame, more than MAX_MEASUREMENT_AGE s old),
+    for SETTLE_TIME s after it is fresh again, and while the velocity
+    mismatch exceeds MAX_INTEGRATED_MISMATCH: a drifting estimate and its
+    jump back are no constant force. The estimate stays within
+    DISTURBANCE_LIMIT.
     """
 
     def __init__(self, controller: ControllerParams, *, mass: float,
@@ -113,6 +131,8 @@ class SmithPredictor(LeafSystem):
             "measured_state", size(QuadrotorState))
         self.command_port = self.DeclareVectorInputPort("command",
                                                         size(Command))
+        self.measurement_time_port = self.DeclareVectorInputPort(
+            "measurement_time", 1)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0,
                                                     self._update)
         ticket = {self.abstract_state_ticket(self._index)}
@@ -161,9 +181,10 @@ class SmithPredictor(LeafSystem):
                 return x0 + s * (x1 - x0)
         return history[-1][1]
 
-    def step(self, state: SmithState, t: float, measured,
-             command) -> SmithState:
-        """The predictor's state after its tick at time t."""
+    def step(self, state: SmithState, t: float, measured, command,
+             measurement_time: float | None = None) -> SmithState:
+        """The predictor's state after its tick at time t, the measurement
+        taken at `measurement_time` s (None: now; negative: none yet)."""
         measured = np.asarray(measured, dtype=float)
         if state.time < 0:
             nominal, history = measured, ((t, measured),)
@@ -184,10 +205,22 @@ class SmithPredictor(LeafSystem):
         correction = self._blend * dy
         history = tuple((ti, xi + correction) for ti, xi in history)
         nominal = nominal + correction
-        disturbance = state.disturbance + self._disturbance_gain * \
-            self._disturbance_mismatch(dy, nominal, command)
+        # Before the first frame (time -1) the estimate is the initial
+        # hover, which is where the quadrotor starts: not a gap.
+        fresh = (measurement_time is None or measurement_time < 0
+                 or t - measurement_time <= MAX_MEASUREMENT_AGE)
+        fresh_since = (None if not fresh else t if state.fresh_since is None
+                       else state.fresh_since)
+        disturbance = state.disturbance
+        if (fresh_since is not None and t - fresh_since >= SETTLE_TIME
+                and np.linalg.norm(dy[QUADROTOR_VELOCITY])
+                <= MAX_INTEGRATED_MISMATCH):
+            disturbance = np.clip(
+                disturbance + self._disturbance_gain
+                * self._disturbance_mismatch(dy, nominal, command),
+                -DISTURBANCE_LIMIT, DISTURBANCE_LIMIT)
         return SmithState(t, nominal, history, state.mismatch + correction,
-                          disturbance)
+                          disturbance, fresh_since)
 
     def _disturbance_mismatch(self, dy, x, command) -> np.ndarray:
         """The velocity mismatch `dy` (m/s) in the Disturbance layout: its
@@ -204,7 +237,9 @@ class SmithPredictor(LeafSystem):
         state.get_mutable_abstract_state(self._index).set_value(self.step(
             context.get_abstract_state(self._index).get_value(),
             context.get_time(), self.measured_state_port.Eval(context),
-            self.command_port.Eval(context)))
+            self.command_port.Eval(context),
+            self.measurement_time_port.Eval(context)[0]
+            if self.measurement_time_port.HasValue(context) else None))
 
     def _calc_output(self, context, output):
         output.SetFromVector(

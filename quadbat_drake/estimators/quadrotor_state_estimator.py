@@ -68,6 +68,7 @@ class QuadrotorStateEstimator(LeafSystem):
         - quadrotor_pose
         output_ports:
         - estimated_state
+        - measurement_time
 
     At each mocap frame it takes ``quadrotor_pose`` (the QuadrotorPose
     layout of signals.py, after the mocap latency) and updates six
@@ -82,7 +83,9 @@ class QuadrotorStateEstimator(LeafSystem):
     then rates) is the estimate predicted from the last frame's capture
     time to the current time, which also makes up for the mocap latency.
     Before the first frame it is the quadrotor at rest at its initial
-    position.
+    position. ``measurement_time`` is the capture time (s) of the last
+    frame used (-1 before the first): how long the estimate has been
+    dead-reckoned.
     """
 
     def __init__(self, quadrotor: QuadrotorParams, mocap: MocapParams,
@@ -111,6 +114,9 @@ class QuadrotorStateEstimator(LeafSystem):
         self.estimated_state_port = self.DeclareVectorOutputPort(
             "estimated_state", size(QuadrotorState), self._calc_estimate,
             prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
+        self.measurement_time_port = self.DeclareVectorOutputPort(
+            "measurement_time", 1, self._calc_measurement_time,
+            prerequisites_of_calc={self.xd_ticket()})
 
     def _process_noise(self, dt: float) -> np.ndarray:
         """(6, 3, 3): white-jerk noise integrated over dt."""
@@ -173,6 +179,10 @@ class QuadrotorStateEstimator(LeafSystem):
         pose = predicted[:, 0]
         pose[_ANGLES] = wrap_angle(pose[_ANGLES])
         return np.concatenate([pose, predicted[:, 1]])
+
+    def _calc_measurement_time(self, context, output):
+        output.SetFromVector(
+            [context.get_discrete_state(self._index).GetAtIndex(_TIME)])
 
     def _calc_estimate(self, context, output):
         output.SetFromVector(self.estimate(
