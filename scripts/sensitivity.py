@@ -145,9 +145,9 @@ def _median(values, digits: int) -> str:
     return f"{np.median(v):.{digits}f}" if v else "-"
 
 
-def _worst(values) -> str:
+def _worst(values, spec: str = ".1%") -> str:
     v = [x for x in values if x is not None]
-    return f"{max(v):.1%}" if v else "-"
+    return format(max(v), spec) if v else "-"
 
 
 def main() -> int:
@@ -180,7 +180,7 @@ def main() -> int:
              f"standard deviation of the batting point {SPREAD_TIME} s "
              f"after the throw, median (paper: about {PAPER_SPREAD} m).",
              "Final z error at the bat and hover bias (the mean offset "
-             "from home over the run's last 0.5 s): medians; drag "
+             "from home over the run's last 0.5 s): median / worst; drag "
              "identified: the tracker's relative error at the bat, worst.",
              "", "| world off the model | by | hits | aiming error (m) | "
              "prediction spread (m) | final z error (m) | hover bias (m) "
@@ -194,8 +194,10 @@ def main() -> int:
             f"| {name} | {label} | {len(hits)} of {n} | "
             f"{_stats([r['aim'] for r in hits])} | "
             f"{_median(spreads, 4)} | "
-            f"{_median([r['z_error'] for r in chunk], 4)} | "
-            f"{_median([r['hover_bias'] for r in chunk], 4)} | "
+            f"{_median([r['z_error'] for r in chunk], 4)} / "
+            f"{_worst([r['z_error'] for r in chunk], '.4f')} | "
+            f"{_median([r['hover_bias'] for r in chunk], 4)} / "
+            f"{_worst([r['hover_bias'] for r in chunk], '.4f')} | "
             f"{_worst([r['drag_error'] for r in chunk])} |")
         figure_rows.append((f"{name} {label}",
                             [r["aim"] for r in hits]))
