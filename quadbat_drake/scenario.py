@@ -46,6 +46,12 @@ _COR = (lambda v: 0 < v <= 1, "must be in (0, 1]")
 _VECTOR3 = (lambda v: len(v) == 3, "expected 3 numbers")
 
 
+# Principal moments of inertia of a rigid body: each at most the sum of
+# the other two (to rounding: a clipped draw meets it with equality).
+_TRIANGLE = (lambda v: 2 * max(v) <= sum(v) * (1 + 1e-12),
+             "must each be at most the sum of the other two")
+
+
 def _optional(rule):
     """`rule`, or unset (None)."""
     ok, requirement = rule
@@ -87,7 +93,8 @@ class QuadrotorParams:
     arm_length: float = _checked(0.17, _POSITIVE)
     inertia: list[float] = _checked(
         lambda: [0.007, 0.007, 0.012], _VECTOR3,
-        (lambda v: min(v) > 0, "must be positive"))  # kg m^2, Ixx Iyy Izz
+        (lambda v: min(v) > 0, "must be positive"),
+        _TRIANGLE)  # kg m^2, Ixx Iyy Izz
     # kg m^2, J_R: 9 g blade, 0.2 m span
     rotor_inertia: float = _checked(3.0e-5, _NON_NEGATIVE)
     # N/(rad/s)^2 (RotorS)
@@ -294,7 +301,7 @@ class ModelQuadrotorParams:
     mass: typing.Optional[float] = _checked(None, _optional(_POSITIVE))  # kg
     # kg m^2, Ixx Iyy Izz
     inertia: typing.Optional[list[float]] = _checked(
-        None, _optional(_POSITIVE_VECTOR3))
+        None, _optional(_POSITIVE_VECTOR3), _optional(_TRIANGLE))
 
 
 @dataclass

@@ -6,8 +6,10 @@ with (seed, WORLD_STREAM), whether its standard deviation is zero or
 not: changing one deviation leaves the others' draws alone. A relative
 deviation multiplies its nominal value by 1 + sigma z (z standard
 normal), clipped to at least MIN_FACTOR: a mass, an inertia, a thrust
-coefficient or a time constant stays positive. A COR is clipped to
-(0, 1], the rim's to at most the centre's.
+coefficient or a time constant stays positive. A principal moment of
+inertia is clipped to at most the sum of the other two (a rigid body's
+triangle inequality); a COR to (0, 1], the rim's to at most the
+centre's.
 """
 
 import dataclasses
@@ -49,9 +51,10 @@ def draw_world(scenario: Scenario) -> Scenario:
     (drag,) = factors(u.ball_drag_coefficient)
     (ball_mass,) = factors(u.ball_mass)
     (cor,) = factors(u.restitution)
+    inertia = [i * f for i, f in zip(q.inertia, inertia)]
+    inertia = [min(moment, sum(inertia) - moment) for moment in inertia]
     quadrotor = dataclasses.replace(
-        q, mass=q.mass * mass,
-        inertia=[i * f for i, f in zip(q.inertia, inertia)],
+        q, mass=q.mass * mass, inertia=inertia,
         rotor_thrust_gains=[g * f for g, f in
                             zip(q.rotor_thrust_gains, gains)],
         motor_time_constant_up=q.motor_time_constant_up * lag,

@@ -338,3 +338,17 @@ def test_world_values_fly_the_same_world_again(seed, deviations):
         assert get_path(believed(pinned), key) == get_path(
             believed(scenario), key), key
     assert pinned.controller == scenario.controller
+
+
+def test_drawn_inertia_is_a_rigid_body():
+    """Over 2000 seeds at twice the default inertia deviation, each drawn
+    principal moment is at most the sum of the other two (the triangle
+    inequality Drake's SpatialInertia checks); some draws are clipped to
+    it, and those stay valid scenarios."""
+    clipped = 0
+    for seed in range(2000):
+        scenario = _scenario(seed=seed, quadrotor_inertia=0.2)
+        inertia = draw_world(scenario).quadrotor.inertia
+        assert 2 * max(inertia) <= sum(inertia) * (1 + 1e-12)
+        clipped += 2 * max(inertia) == pytest.approx(sum(inertia))
+    assert clipped > 0
