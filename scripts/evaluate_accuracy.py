@@ -1,10 +1,11 @@
 #!/usr/bin/env python3
 """Flies the paper's experiment and the four Table 2 targets, with the true
-state fed back (one run: nothing is random) and under the default real
-flight conditions (--seeds noise draws each: median, 90th percentile and
-worst), and prints the measured errors beside the paper's Table 1 and
-Table 2 (markdown); --update-readme writes them into README.md's accuracy
-block."""
+state fed back in the world the controller believes (one run: nothing is
+random) and under the default real flight conditions (--seeds draws of
+the noise and of the world around its nominal values: median, 90th
+percentile and worst), and prints the measured errors beside the
+paper's Table 1 and Table 2 (markdown); --update-readme writes them into
+README.md's accuracy block."""
 
 import argparse
 import dataclasses
@@ -96,6 +97,13 @@ def section(title: str, base, results_2) -> list[str]:
     return lines
 
 
+def _perfect(scenario):
+    """`scenario` with perfect sensing and no draw of the world."""
+    perfect = with_perfect_sensing(scenario)
+    return dataclasses.replace(perfect, uncertainty=dataclasses.replace(
+        perfect.uncertainty, scale=0.0))
+
+
 def _metrics(scenario) -> dict:
     return compute_metrics(simulate(scenario=scenario))
 
@@ -171,9 +179,9 @@ def main() -> int:
         parser.error("--seeds and --jobs must be positive")
     real = load_scenario(DEFAULT_SCENARIO_PATH)
     lines = section(
-        "Perfect sensing (true state fed back, no delay, no noise)",
-        with_perfect_sensing(real),
-        {x: compute_metrics(simulate(scenario=with_perfect_sensing(
+        "Perfect sensing (true state fed back, no delay, no noise, the "
+        "world the controller believes)", _perfect(real),
+        {x: compute_metrics(simulate(scenario=_perfect(
             load_scenario(_table2_path(x))))) for x in TABLE_2})
     paper = dataclasses.replace(real, controller=dataclasses.replace(
         real.controller, preset="paper"))
@@ -185,7 +193,8 @@ def main() -> int:
     n = args.seeds
     lines += ["", "#### Real flight conditions (the default: mocap noise "
               "and latency, stray points, dropouts, 30 ms radio delay, "
-              "Smith predictor, tracker in the loop)", ""]
+              "Smith predictor, tracker in the loop, the world drawn "
+              "around the model)", ""]
     lines += seeds_section(runs[:n], runs[n:2 * n], {
         x: runs[(2 + i) * n:(3 + i) * n] for i, x in enumerate(TABLE_2)}, n)
     text = "\n".join(lines)
