@@ -72,6 +72,18 @@ def set_path(scenario, path: str, value) -> None:
     setattr(target, leaf, value)
 
 
+def flatten(data: dict, prefix: str = "") -> dict:
+    """A nested mapping (scenario_to_dict, world_values) as {key path:
+    value}."""
+    flat = {}
+    for key, value in data.items():
+        if isinstance(value, dict):
+            flat.update(flatten(value, f"{prefix}{key}."))
+        else:
+            flat[prefix + key] = value
+    return flat
+
+
 def fly_stabilized(quadrotor, controller, command, duration):
     """PdAttitudeStabilizer on the QuadrotorPlant from hover, holding the
     constant `command` (the Command layout) for `duration` s (2 ms

@@ -7,6 +7,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from helpers import flatten
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -329,20 +330,9 @@ def test_partial_files_do_not_share_state():
 
 # --- The model: what the controller believes --------------------------------
 
-def _flat(data, prefix=""):
-    """scenario_to_dict's nested mapping as {key path: value}."""
-    flat = {}
-    for key, value in data.items():
-        if isinstance(value, dict):
-            flat.update(_flat(value, f"{prefix}{key}."))
-        else:
-            flat[prefix + key] = value
-    return flat
-
-
 def _differences(a, b) -> set:
     """The key paths at which two scenarios (or sections) differ."""
-    fa, fb = _flat(scenario_to_dict(a)), _flat(scenario_to_dict(b))
+    fa, fb = flatten(scenario_to_dict(a)), flatten(scenario_to_dict(b))
     assert fa.keys() == fb.keys()
     return {path for path in fa if fa[path] != fb[path]}
 

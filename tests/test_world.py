@@ -11,7 +11,7 @@ import json
 
 import numpy as np
 import pytest
-from helpers import get_path, set_path
+from helpers import flatten, get_path, set_path
 
 from quadbat_drake.scenario import (
     ModelParams,
@@ -63,21 +63,9 @@ def _scenario(*, seed=0, dynamics=None, **deviations) -> Scenario:
         uncertainty=dataclasses.replace(NOMINAL.uncertainty, **deviations))
 
 
-def _flat(values, prefix=""):
-    """A nested mapping (world_values, scenario_to_dict) as {key path:
-    value}."""
-    flat = {}
-    for key, value in values.items():
-        if isinstance(value, dict):
-            flat.update(_flat(value, f"{prefix}{key}."))
-        else:
-            flat[prefix + key] = value
-    return flat
-
-
 def _values(scenario) -> dict:
     """world_values of the world drawn for `scenario`, flat."""
-    return _flat(world_values(draw_world(scenario)))
+    return flatten(world_values(draw_world(scenario)))
 
 
 def _differences(a: dict, b: dict) -> set:
@@ -141,8 +129,8 @@ def test_same_seed_same_world_other_seed_another():
     assert world_values(world) == world_values(draw_world(scenario))
     assert world_values(world) == world_values(draw_world(_scenario(seed=3)))
     drawn = set(_values(scenario))
-    assert _differences(_flat(scenario_to_dict(world)),
-                        _flat(scenario_to_dict(scenario))) == drawn | {
+    assert _differences(flatten(scenario_to_dict(world)),
+                        flatten(scenario_to_dict(scenario))) == drawn | {
         "controller.max_tilt"}
     values, other = _values(scenario), _values(_scenario(seed=4))
     for key in drawn:
@@ -233,7 +221,7 @@ def test_clipping_keeps_every_value_physical():
         scenario = _scenario(seed=seed, **HUGE)
         world = draw_world(scenario)
         _check_ranges(_pinned(world, scenario))
-        values = _flat(world_values(world))
+        values = flatten(world_values(world))
         for key in RELATIVE - {"racket.restitution",
                                "racket.rim_restitution"}:
             ratio = (np.asarray(values[key])
@@ -321,7 +309,7 @@ def test_world_values_fly_the_same_world_again(seed, deviations):
     world = draw_world(scenario)
     values = world_values(world)
     replay = copy.deepcopy(scenario)
-    for key, value in _flat(values).items():
+    for key, value in flatten(values).items():
         set_path(replay, key, copy.deepcopy(value))
     replay = dataclasses.replace(replay, uncertainty=dataclasses.replace(
         replay.uncertainty, scale=0.0))
