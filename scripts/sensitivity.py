@@ -157,7 +157,7 @@ def main() -> int:
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--output-dir", type=Path,
-                        default=Path("out/sensitivity"))
+                        default=Path("outputs/sensitivity"))
     parser.add_argument("--update-readme", action="store_true")
     args = parser.parse_args()
     if args.seeds < 1 or args.jobs < 1:
