@@ -10,10 +10,12 @@ from scipy.optimize import minimize_scalar
 
 from quadbat_drake.metrics import (
     HOME_TOLERANCE,
+    HOVER_WINDOW,
     PAPER_TABLE_1,
     _return_time,
     closest_approach,
     compute_metrics,
+    hover_bias,
     longest_idle,
 )
 from quadbat_drake.outputs import summary_table
@@ -442,3 +444,26 @@ def test_summary_table_of_a_failure(infeasible_metrics):
     assert rows["hit"] == ["False"]
     assert table.splitlines()[-1] == (
         f"failure: {infeasible_metrics['failure']}")
+
+
+def test_hover_bias_is_the_mean_offset_over_the_last_window():
+    """hover_bias averages the position error from home over the last
+    HOVER_WINDOW s: a quadrotor 3 mm high with 1 mm of noise there (and
+    far away before the window) gives (0, 0, 0.003) to the noise's
+    standard error; None when it was not home before the window began."""
+    times = np.arange(0.0, 3.5 + 1e-9, 0.01)
+    home = np.array([0.0, 0.0, 0.4])
+    states = np.zeros((len(times), 12))
+    states[:, :3] = home + [0.0, 0.0, 0.003]
+    rng = np.random.default_rng(0)
+    window = times >= times[-1] - HOVER_WINDOW
+    states[window, :3] += rng.normal(0.0, 0.001, (window.sum(), 3))
+    states[~window, :3] += 1.0  # away: not in the window
+    bias = hover_bias(times, states, home, home_time=2.0)
+    error = 3 * 0.001 / np.sqrt(window.sum())
+    assert bias["z"] == pytest.approx(0.003, abs=error)
+    assert abs(bias["x"]) < error and abs(bias["y"]) < error
+    assert bias["norm"] == pytest.approx(np.linalg.norm(
+        [bias["x"], bias["y"], bias["z"]]))
+    assert hover_bias(times, states, home, home_time=3.2) is None
+    assert hover_bias(times, states, home, home_time=None) is None
