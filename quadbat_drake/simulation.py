@@ -148,20 +148,18 @@ def _add_motion_capture(builder, scenario, quadrotor, ball):
 
 
 def _add_estimators(builder, scenario, quadrotor, ball):
-    """The state estimator, the ball tracker and the COR estimator on the
-    mocap frames; or, with mocap disabled, the true quadrotor state and
-    the perfect ball tracker. Returns the (estimated state, ball estimate,
-    prediction) output ports."""
+    """The state estimator and the ball tracker on the mocap frames; or,
+    with mocap disabled, the true quadrotor state and the perfect ball
+    tracker. Returns the (estimated state, ball estimate, prediction)
+    output ports."""
     if not scenario.mocap.enabled:
         perfect = builder.AddNamedSystem("ball_tracker", PerfectBallTracker(
             scenario.ball, scenario.batting.height))
         builder.Connect(ball.GetOutputPort("state"),
                         perfect.GetInputPort("ball_state"))
-        ports = (quadrotor.GetOutputPort("state"),
-                 perfect.GetOutputPort("ball_estimate"),
-                 perfect.GetOutputPort("prediction"))
-        _add_restitution_estimator(builder, scenario, *ports[:2])
-        return ports
+        return (quadrotor.GetOutputPort("state"),
+                perfect.GetOutputPort("ball_estimate"),
+                perfect.GetOutputPort("prediction"))
     pose, points = _add_motion_capture(builder, scenario, quadrotor, ball)
     estimator = builder.AddNamedSystem("estimator", QuadrotorStateEstimator(
         scenario.quadrotor, scenario.mocap, scenario.estimator))
@@ -170,11 +168,9 @@ def _add_estimators(builder, scenario, quadrotor, ball):
         scenario.ball, scenario.batting.height, scenario.mocap,
         scenario.estimator))
     builder.Connect(points, tracker.GetInputPort("points"))
-    ports = (estimator.GetOutputPort("estimated_state"),
-             tracker.GetOutputPort("ball_estimate"),
-             tracker.GetOutputPort("prediction"))
-    _add_restitution_estimator(builder, scenario, *ports[:2])
-    return ports
+    return (estimator.GetOutputPort("estimated_state"),
+            tracker.GetOutputPort("ball_estimate"),
+            tracker.GetOutputPort("prediction"))
 
 
 def _add_restitution_estimator(builder, scenario, quadrotor_state,
@@ -189,10 +185,13 @@ def _add_restitution_estimator(builder, scenario, quadrotor_state,
 
 
 def _add_ground_station(builder, scenario, quadrotor, ball):
-    """Estimators, planner, Smith predictor (if enabled) and LQR; returns
-    the LQR's command output port."""
+    """Estimators (the COR estimator on their outputs), planner, Smith
+    predictor (if enabled) and LQR; returns the LQR's command output
+    port."""
     estimated_state, ball_estimate, prediction = _add_estimators(
         builder, scenario, quadrotor, ball)
+    _add_restitution_estimator(builder, scenario, estimated_state,
+                               ball_estimate)
     use_smith = scenario.controller.smith_predictor
     preview = smith_delay(scenario) if use_smith else 0.0
     planner = builder.AddNamedSystem("planner", BattingPlanner(
