@@ -21,11 +21,14 @@ from quadbat_drake.estimators.ball_tracker import (
     BallTracker,
     TrackerState,
     crossing_prediction,
-    with_drag_coefficient,
 )
 from quadbat_drake.estimators.perfect_ball_tracker import PerfectBallTracker
 from quadbat_drake.planning.ball_flight import velocity_to_reach
-from quadbat_drake.plants.ball_model import predict_plane_crossing, propagate
+from quadbat_drake.plants.ball_model import (
+    predict_plane_crossing,
+    propagate,
+    with_drag_coefficient,
+)
 from quadbat_drake.scenario import GRAVITY, Scenario
 from quadbat_drake.sensors.mocap_sensor import PointFrame
 from quadbat_drake.signals import (

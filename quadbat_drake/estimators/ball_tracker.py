@@ -14,6 +14,7 @@ from quadbat_drake.plants.ball_model import (
     drag_coefficient_jacobian,
     drag_jacobian,
     predict_plane_crossing,
+    with_drag_coefficient,
 )
 from quadbat_drake.scenario import (
     GRAVITY,
@@ -77,16 +78,6 @@ class TrackerState:
 
     def __deepcopy__(self, memo):
         return self  # immutable: the Context's copies can share it
-
-
-def with_drag_coefficient(ball: BallParams,
-                          drag_coefficient: float) -> BallParams:
-    """`ball` with its drag coefficient replaced by `drag_coefficient`,
-    clipped at zero (an estimate a few sigmas off its prior can be
-    negative; drag never pushes)."""
-    return dataclasses.replace(ball,
-                               drag_coefficient=max(float(drag_coefficient),
-                                                    0.0))
 
 
 def crossing_prediction(mean, covariance, time: float, height: float,

@@ -30,7 +30,10 @@ from quadbat_drake.planning.reference import (
     segment_two_start_state,
 )
 from quadbat_drake.planning.terminal_state import TerminalState, terminal_state
-from quadbat_drake.plants.ball_model import PlaneCrossing
+from quadbat_drake.plants.ball_model import (
+    PlaneCrossing,
+    with_drag_coefficient,
+)
 from quadbat_drake.quadrotor_model import flat_outputs, hover_thrust
 from quadbat_drake.scenario import (
     GRAVITY,
@@ -519,7 +522,7 @@ class BattingPlanner(LeafSystem):
         drag = float(estimate.drag_coefficient)
         if estimate.valid != 1.0 or not 0.0 < drag < np.inf:
             return self.scenario.ball
-        return dataclasses.replace(self.scenario.ball, drag_coefficient=drag)
+        return with_drag_coefficient(self.scenario.ball, drag)
 
     def _due(self, current: PlannerState, t: float) -> bool:
         last = (current.check_time if current.check_time is not None

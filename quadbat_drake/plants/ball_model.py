@@ -2,6 +2,7 @@
 and its flight predicted with RK4 (used by the ball plant, the ball
 trackers and the planner)."""
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -14,6 +15,16 @@ from quadbat_drake.scenario import GRAVITY, BallParams
 # about 8 s for the paper's ball at 6 m/s, so the error of a 10 ms step
 # is far below a micrometre (tests/test_ball_model.py checks 1e-7 m).
 STEP = 0.01
+
+
+def with_drag_coefficient(ball: BallParams,
+                          drag_coefficient: float) -> BallParams:
+    """`ball` with its drag coefficient replaced by `drag_coefficient`,
+    clipped at zero (an estimate a few sigmas off its prior can be
+    negative; drag never pushes)."""
+    return dataclasses.replace(ball,
+                               drag_coefficient=max(float(drag_coefficient),
+                                                    0.0))
 
 
 def drag_constant(params: BallParams) -> float:
