@@ -25,6 +25,20 @@ def test_propagate_matches_independent_integration(drag_law):
     np.testing.assert_allclose(v, v_ref, rtol=0, atol=1e-7)
 
 
+@pytest.mark.parametrize("drag_law", ["norm", "elementwise"])
+def test_propagate_runs_backward_in_steps(drag_law):
+    """A negative duration flies the ball backward in steps of at most
+    STEP, like a positive one: back from where 1.1837 s of flight took
+    it, it is at the throw again to 1e-7 m and 1e-7 m/s (one step of the
+    whole 1.18 s, as a step count from the signed duration gave, is off
+    by about 3 cm)."""
+    ball = BallParams(drag_law=drag_law)
+    p0, v0 = ball.initial_position, ball.initial_velocity
+    p, v = propagate(*propagate(p0, v0, 1.1837, ball), -1.1837, ball)
+    np.testing.assert_allclose(p, p0, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(v, v0, rtol=0, atol=1e-7)
+
+
 def test_propagate_without_drag_is_the_parabola():
     """With drag 0, RK4 is exact for the parabola (round-off: 1e-12)."""
     ball = BallParams(drag_coefficient=0.0)

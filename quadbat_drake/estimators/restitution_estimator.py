@@ -13,9 +13,8 @@ from pydrake.systems.framework import LeafSystem
 
 from quadbat_drake.angles import wrap_angle
 from quadbat_drake.plants.ball_model import (
-    STEP,
-    drag_constant,
-    flight_step,
+    drag_constant_per_coefficient,
+    propagate,
 )
 from quadbat_drake.plants.racket import Racket
 from quadbat_drake.scenario import (
@@ -203,13 +202,9 @@ def _drag_free_origin(sample: BallSample) -> np.ndarray:
 
 def _fly(sample: BallSample, time: float, ball: BallParams):
     """(position, velocity) of `sample`'s flight at `time` (s), forward or
-    backward, with its drag coefficient."""
-    p, v = sample.position, sample.velocity
-    duration = time - sample.time
-    steps = max(1, math.ceil(abs(duration) / STEP))
-    for _ in range(steps):
-        p, v = flight_step(p, v, duration / steps, ball)
-    return p, v
+    backward, with `ball`'s drag coefficient."""
+    return propagate(sample.position, sample.velocity, time - sample.time,
+                     ball)
 
 
 def smoothed_quadrotor_state(times, states, time: float, window: float,
@@ -450,8 +445,7 @@ class RestitutionEstimator(LeafSystem):
         """d(v.n)/d(C_d) (m/s per unit C_d) of a flight's velocity
         propagated over `duration` s from `velocity` (the norm drag law,
         to first order in the duration)."""
-        unit = drag_constant(dataclasses.replace(self._ball,
-                                                 drag_coefficient=1.0))
+        unit = drag_constant_per_coefficient(self._ball)
         return -unit * np.linalg.norm(velocity) * (velocity @ n) * duration
 
     def output(self, state: RestitutionState) -> np.ndarray:

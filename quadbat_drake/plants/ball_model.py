@@ -121,10 +121,11 @@ def flight_step(p, v, dt, ball: BallParams):
 
 
 def propagate(position, velocity, duration, ball: BallParams):
-    """Ball position (m) and velocity (m/s) after `duration` s of flight."""
+    """Ball position (m) and velocity (m/s) after `duration` s of flight
+    (backward for a negative one), in steps of at most STEP."""
     p = np.array(position, dtype=float)
     v = np.array(velocity, dtype=float)
-    steps = max(1, int(np.ceil(duration / STEP)))
+    steps = max(1, int(np.ceil(abs(duration) / STEP)))
     dt = duration / steps
     for _ in range(steps):
         p, v = flight_step(p, v, dt, ball)
