@@ -36,6 +36,7 @@ class ScenarioError(ValueError):
 # Range rules: (predicate, what the value must be), kept in the metadata
 # of the field they check (see _checked).
 MAX_DURATION = 600.0  # s, a batting run lasts seconds
+MAX_JUGGLING_DURATION = 86400.0  # s, a juggling run lasts a bat a second
 MAX_RATE = 10000.0  # Hz, for any sampled component
 MAX_MOCAP_RATE = 1000.0  # Hz (its noise is drawn up front for the run)
 _POSITIVE = (lambda v: v > 0, "must be positive")
@@ -193,6 +194,32 @@ class BattingParams:
     # m above the batting plane; when set, it replaces the flight time.
     apex_height: typing.Optional[float] = _checked(None,
                                                    _optional(_POSITIVE))
+
+
+@dataclass
+class JugglingParams:
+    """Batting the same ball again and again (scripts/juggle.py): each bat
+    sends it up to apex_height above the batting plane and back down
+    through the plane at batting_point, until `bats` bats or a miss."""
+    enabled: bool = False
+    # m above the batting plane (batting.height), the apex of each bat
+    apex_height: float = _checked(1.0, _POSITIVE)
+    # m, x and y on the batting plane where each bat is to send the ball
+    batting_point: list[float] = _checked(
+        lambda: [0.0, 0.0], (lambda v: len(v) == 2, "expected 2 numbers"))
+    bats: int = _checked(200, (lambda v: v >= 1, "must be at least 1"))
+    # s, a run with no bat this long after the previous one (or the throw)
+    # has missed
+    max_bat_interval: float = _checked(3.0, _POSITIVE)
+    # Learning from bat to bat (off: each bat knows only its own flight):
+    # the COR measured on the bats so far, the drag coefficient carried
+    # from one flight to the next, and the aim corrected by aim_gain times
+    # each bat's observed apex and landing errors.
+    learning: bool = True
+    aim_gain: float = _checked(
+        0.3, (lambda v: 0 < v < 1, "must be in (0, 1)"))
+    # m, the largest aim correction (horizontal, and of the apex)
+    max_aim_correction: float = _checked(0.3, _POSITIVE)
 
 
 @dataclass
@@ -579,13 +606,14 @@ class Scenario:
     every preset-derived value (for its quadrotor)."""
     # every noise source derives from it
     seed: int = _checked(0, (lambda v: 0 <= v < 2**32, "must be in [0, 2^32)"))
-    # s of simulated time from the throw
-    duration: float = _checked(3.5, (lambda v: 0 < v <= MAX_DURATION,
-                                     f"must be in (0, {MAX_DURATION:g}] s"))
+    # s of simulated time from the throw (juggling: the longest run); in
+    # (0, MAX_DURATION], or (0, MAX_JUGGLING_DURATION] for juggling
+    duration: float = 3.5
     quadrotor: QuadrotorParams = field(default_factory=QuadrotorParams)
     ball: BallParams = field(default_factory=BallParams)
     racket: RacketParams = field(default_factory=RacketParams)
     batting: BattingParams = field(default_factory=BattingParams)
+    juggling: JugglingParams = field(default_factory=JugglingParams)
     link: LinkParams = field(default_factory=LinkParams)
     mocap: MocapParams = field(default_factory=MocapParams)
     estimator: EstimatorParams = field(default_factory=EstimatorParams)
@@ -690,9 +718,20 @@ def _check_center_of_mass(q: QuadrotorParams) -> None:
             f"rigid_body (Eq. 2 has none), got {q.center_of_mass_offset!r}")
 
 
+def _check_duration(scenario: Scenario) -> None:
+    """A batting run lasts at most MAX_DURATION, a juggling one at most
+    MAX_JUGGLING_DURATION."""
+    longest = (MAX_JUGGLING_DURATION if scenario.juggling.enabled
+               else MAX_DURATION)
+    if not 0 < scenario.duration <= longest:
+        raise ScenarioError(f"duration: must be in (0, {longest:g}] s, got "
+                            f"{scenario.duration!r}")
+
+
 def validate(scenario: Scenario) -> Scenario:
     """Checks value ranges; raises ScenarioError naming key and value."""
     _check_ranges(scenario)
+    _check_duration(scenario)
     _check_motor_lag(scenario.quadrotor)
     _check_center_of_mass(scenario.quadrotor)
     _check_thrust(scenario.quadrotor, scenario.controller,

@@ -125,3 +125,14 @@ Disturbance = namedview("Disturbance", [
     "ax", "ay",  # m/s^2, a constant horizontal acceleration (wind)
     "thrust_error",  # the actual specific thrust over the model's, minus 1
 ])
+
+# The juggling learner's `aim`: what the planner aims the next bat at.
+Aim = namedview("Aim", [
+    "x", "y", "z",  # m, the target: where the ball is to come down
+    "apex_height",  # m above the batting point
+    "restitution",  # the racket's COR the planner assumes
+    "bats",  # bats observed so far (apex and landing)
+    # m, the latest bat's observed errors: landing (x, y) and apex
+    "landing_error_x", "landing_error_y", "apex_error",
+])
+AIM_TARGET = slice(0, 3)

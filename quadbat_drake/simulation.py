@@ -22,6 +22,7 @@ from quadbat_drake.estimators.restitution_estimator import (
     RestitutionEstimator,
 )
 from quadbat_drake.planning.batting_planner import BattingPlanner, PlannerState
+from quadbat_drake.planning.juggling_learner import JugglingLearner
 from quadbat_drake.plants.ball_plant import BallPlant
 from quadbat_drake.plants.quadrotor import make_quadrotor
 from quadbat_drake.quadrotor_model import hover_thrust
@@ -55,6 +56,7 @@ LOGGED = {
     "ball_estimate": ("ball_tracker", "ball_estimate", None),
     "prediction": ("ball_tracker", "prediction", "prediction_log_rate"),
     "restitution": ("restitution_estimator", "restitution", None),
+    "aim": ("learner", "aim", None),
 }
 
 
@@ -164,9 +166,11 @@ def _add_estimators(builder, scenario, quadrotor, ball):
     estimator = builder.AddNamedSystem("estimator", QuadrotorStateEstimator(
         scenario.quadrotor, scenario.mocap, scenario.estimator))
     builder.Connect(pose, estimator.GetInputPort("quadrotor_pose"))
+    juggling = scenario.juggling
     tracker = builder.AddNamedSystem("ball_tracker", BallTracker(
         scenario.ball, scenario.batting.height, scenario.mocap,
-        scenario.estimator))
+        scenario.estimator,
+        learn_drag=juggling.enabled and juggling.learning))
     builder.Connect(points, tracker.GetInputPort("points"))
     return (estimator.GetOutputPort("estimated_state"),
             tracker.GetOutputPort("ball_estimate"),
@@ -175,13 +179,26 @@ def _add_estimators(builder, scenario, quadrotor, ball):
 
 def _add_restitution_estimator(builder, scenario, quadrotor_state,
                                ball_estimate):
-    """The COR estimator, measuring each bat from the estimates."""
+    """The COR estimator, measuring each bat from the estimates; returns
+    its `restitution` output port."""
     cor = builder.AddNamedSystem("restitution_estimator",
                                  RestitutionEstimator(
                                      scenario.racket, scenario.ball,
                                      scenario.mocap))
     builder.Connect(quadrotor_state, cor.GetInputPort("quadrotor_state"))
     builder.Connect(ball_estimate, cor.GetInputPort("ball_estimate"))
+    return cor.GetOutputPort("restitution")
+
+
+def _add_learner(builder, scenario, ball_estimate, prediction,
+                 restitution, planner):
+    """Juggling: the learner that aims the planner's next bat."""
+    learner = builder.AddNamedSystem("learner", JugglingLearner(scenario))
+    builder.Connect(ball_estimate, learner.GetInputPort("ball_estimate"))
+    builder.Connect(prediction, learner.GetInputPort("prediction"))
+    builder.Connect(restitution, learner.GetInputPort("restitution"))
+    builder.Connect(learner.GetOutputPort("aim"),
+                    planner.GetInputPort("aim"))
 
 
 def _add_ground_station(builder, scenario, quadrotor, ball):
@@ -190,8 +207,8 @@ def _add_ground_station(builder, scenario, quadrotor, ball):
     port."""
     estimated_state, ball_estimate, prediction = _add_estimators(
         builder, scenario, quadrotor, ball)
-    _add_restitution_estimator(builder, scenario, estimated_state,
-                               ball_estimate)
+    restitution = _add_restitution_estimator(builder, scenario,
+                                             estimated_state, ball_estimate)
     use_smith = scenario.controller.smith_predictor
     preview = smith_delay(scenario) if use_smith else 0.0
     planner = builder.AddNamedSystem("planner", BattingPlanner(
@@ -199,10 +216,16 @@ def _add_ground_station(builder, scenario, quadrotor, ball):
     builder.Connect(estimated_state, planner.GetInputPort("quadrotor_state"))
     builder.Connect(ball_estimate, planner.GetInputPort("ball_estimate"))
     builder.Connect(prediction, planner.GetInputPort("prediction"))
+    if scenario.juggling.enabled:
+        _add_learner(builder, scenario, ball_estimate, prediction,
+                     restitution, planner)
 
+    # A juggling bat is planned at most max_bat_interval s ahead.
+    horizon = (scenario.juggling.max_bat_interval
+               if scenario.juggling.enabled else scenario.duration)
     lqr = builder.AddNamedSystem("lqr", FiniteHorizonLqr(
         scenario.quadrotor, scenario.controller, rate=scenario.link.rate,
-        max_horizon=scenario.duration, preview=preview))
+        max_horizon=min(horizon, scenario.duration), preview=preview))
     for port in ("reference", "feedforward", "time_to_go", "trajectory"):
         builder.Connect(planner.GetOutputPort(port), lqr.GetInputPort(port))
     if not use_smith:
@@ -367,6 +390,16 @@ class BattingSimulation:
         """Flies the scenario, or the throw, target and seed of `case`
         (see with_case), for the scenario's duration from the default
         context."""
+        scenario = self.start(case)
+        start = time.perf_counter()
+        self.simulator.AdvanceTo(scenario.duration)
+        wall = time.perf_counter() - start
+        return self.result(scenario, self.drain_logs(), wall)
+
+    def start(self, case: Scenario | None = None) -> Scenario:
+        """Sets up a flight of the scenario (or of `case`, see with_case)
+        at time 0 from the default context; returns the scenario flown.
+        Advance it with `simulator.AdvanceTo`."""
         scenario = (self.scenario if case is None
                     else with_case(self.scenario, case))
         if world_values(draw_world(scenario)) != self.world:
@@ -376,11 +409,7 @@ class BattingSimulation:
         context.SetTime(0.0)
         diagram.SetDefaultContext(context)
         set_initial_conditions(diagram, context, scenario)
-        loggers = [name for name in LOGGED
-                   if diagram.HasSubsystemNamed(f"{name}_logger")]
-        for name in loggers:  # the logs are not part of the default context
-            diagram.GetSubsystemByName(f"{name}_logger").FindMutableLog(
-                context).Clear()
+        self.drain_logs()  # the logs are not part of the default context
         config = scenario.simulation.simulator
         # Also the witness isolation's tolerance for a fixed-step
         # integrator (Simulator::GetCurrentWitnessTimeIsolation).
@@ -388,22 +417,34 @@ class BattingSimulation:
         # A new integrator: none of the previous case's step sizes.
         ApplySimulatorConfig(config, simulator)
         simulator.Initialize()
-        start = time.perf_counter()
-        simulator.AdvanceTo(scenario.duration)
-        wall = time.perf_counter() - start
+        return scenario
 
+    def drain_logs(self) -> dict[str, np.ndarray]:
+        """The samples logged since the last drain, and the loggers
+        emptied (a long run keeps no more than a drain's worth in
+        Drake's logs): name -> (N, size), "time" -> (N,) (the logs at
+        simulation.log_rate), "<name>_time" for the others."""
+        context = self.simulator.get_context()
         logs = {}
-        for name in loggers:
-            log = diagram.GetSubsystemByName(f"{name}_logger").FindLog(
-                context)
+        for name in LOGGED:
+            if not self.diagram.HasSubsystemNamed(f"{name}_logger"):
+                continue
+            log = self.diagram.GetSubsystemByName(
+                f"{name}_logger").FindMutableLog(context)
             times = log.sample_times().copy()
-            if LOGGED[name][2] is None:
-                logs["time"] = times
-            else:
-                logs[f"{name}_time"] = times
+            logs["time" if LOGGED[name][2] is None else f"{name}_time"] = \
+                times
             logs[name] = log.data().T.copy()
-        planner = diagram.GetSubsystemByName("planner")
-        ball = diagram.GetSubsystemByName("ball")
+            log.Clear()
+        return logs
+
+    def result(self, scenario: Scenario, logs: dict,
+               wall: float) -> SimulationResult:
+        """The SimulationResult of the flight now in the context, with
+        its `logs` and `wall` s of AdvanceTo."""
+        context = self.simulator.get_context()
+        planner = self.diagram.GetSubsystemByName("planner")
+        ball = self.diagram.GetSubsystemByName("ball")
         return SimulationResult(
             scenario=scenario, world=self.world, logs=logs,
             planner=planner.planner_state(

@@ -33,6 +33,7 @@ from quadbat_drake.sensors.mocap_sensor import MocapSensor
 from quadbat_drake.signals import (
     COMMAND_ATTITUDE,
     IMPACT_VELOCITY_AFTER,
+    Aim,
     BallEstimate,
     Command,
     Disturbance,
@@ -421,7 +422,8 @@ LOG_SIZES = {"quadrotor_state": 12, "rotor_thrusts": 4, "ball_state": 6,
              "disturbance": size(Disturbance),
              "ball_estimate": size(BallEstimate),
              "prediction": size(Prediction),
-             "restitution": size(RestitutionEstimate)}
+             "restitution": size(RestitutionEstimate),
+             "aim": size(Aim)}
 RUNS = {"perfect": ("default_run", PERFECT_SYSTEMS),
         "real": ("real_run", REAL_SYSTEMS)}
 

@@ -49,6 +49,9 @@ _POSITION_BLOCK, _CROSS_BLOCKS, _VELOCITY_BLOCK = (
     np.pad(np.kron(mask, _I3), (0, 1)) for mask in (
         [[1.0, 0.0], [0.0, 0.0]], [[0.0, 1.0], [1.0, 0.0]],
         [[0.0, 0.0], [0.0, 1.0]]))
+# With learn_drag, the variance a carried C_d gains from one flight to the
+# next, relative to the model's C_d squared: a little room to adapt.
+DRAG_DRIFT = 0.02
 # Flat indices of d(p_i)/d(v_i) in a 7x7 matrix.
 _POSITION_VELOCITY = np.arange(3) * (TRAJECTORY_SIZE + 1) + 3
 # Gauss-Legendre nodes and weights on [0, 1], for the crossing's
@@ -75,6 +78,8 @@ class TrackerState:
     previous_points: np.ndarray  # P_{i-1}, (K, 3)
     trajectories: tuple  # of Trajectory
     next_label: int = 0
+    # (mean, variance) of the C_d a new trajectory starts from (learn_drag)
+    drag_prior: tuple | None = None
 
     def __deepcopy__(self, memo):
         return self  # immutable: the Context's copies can share it
@@ -171,7 +176,11 @@ class BallTracker(LeafSystem):
     taken as known, and the filter is the 6-state one on [p, v]), and it
     has no random walk: C_d is a property of the ball, constant over a
     flight of about a second, and each new trajectory starts again from
-    the prior, so there is nothing to forget; the white acceleration noise
+    the prior, so there is nothing to forget. With `learn_drag` (juggling
+    one ball), a new trajectory starts instead from the C_d of the chosen
+    trajectory, or of the last one chosen, its variance grown by
+    (DRAG_DRIFT times the model's C_d)^2: each flight refines the last
+    one's estimate. The white acceleration noise
     (ball_process_noise) already stands for the forces Eq. 31 leaves out,
     and so bounds how much the positions say about C_d. The positions
     show only Eq. 31's k = C_d rho S / (2 m): the C_d identified is the
@@ -189,9 +198,13 @@ class BallTracker(LeafSystem):
     """
 
     def __init__(self, ball: BallParams, batting_height: float,
-                 mocap: MocapParams, estimator: EstimatorParams):
+                 mocap: MocapParams, estimator: EstimatorParams, *,
+                 learn_drag: bool = False):
         super().__init__()
         self._params = estimator
+        self._learn_drag = learn_drag
+        self._drag_drift = ((DRAG_DRIFT * ball.drag_coefficient)**2
+                            if estimator.drag_coefficient_std > 0 else 0.0)
         self._ball = ball
         # Eq. 31's drag is linear in C_d: its Jacobians for C_d = 1, scaled.
         self._unit_drag = dataclasses.replace(ball, drag_coefficient=1.0)
@@ -278,6 +291,14 @@ class BallTracker(LeafSystem):
                 kept.append(dataclasses.replace(
                     track, missing=track.missing + 1))
         label = state.next_label
+        prior = (self._ball.drag_coefficient, self._drag_variance)
+        if self._learn_drag:
+            chosen = self.chosen(TrackerState(state.time, points,
+                                              tuple(kept)))
+            prior = (state.drag_prior or prior) if chosen is None else (
+                chosen.mean[DRAG_COEFFICIENT],
+                chosen.covariance[DRAG_COEFFICIENT, DRAG_COEFFICIENT]
+                + self._drag_drift)
         if state.time >= 0 and len(state.previous_points):
             dt = frame.capture_time - state.time
             low = self._params.min_ball_speed * dt
@@ -303,15 +324,16 @@ class BallTracker(LeafSystem):
                 variance = self._measurement_variance
                 cov = np.diag([variance] * 3 + [2 * variance / dt**2
                                                 + (GRAVITY * dt)**2] * 3
-                              + [self._drag_variance])
+                              + [prior[1]])
                 cov[:3, 3:6] = cov[3:6, :3] = np.eye(3) * variance / dt
                 kept.append(Trajectory(label, frame.capture_time,
                                        np.concatenate([
                                            points[i], velocity,
-                                           [self._ball.drag_coefficient]]),
+                                           [prior[0]]]),
                                        cov, 2, 0))
                 label += 1
-        return TrackerState(frame.capture_time, points, tuple(kept), label)
+        return TrackerState(frame.capture_time, points, tuple(kept), label,
+                            prior if self._learn_drag else None)
 
     def _update(self, context, state):
         current = self.tracker_state(context)

@@ -32,16 +32,19 @@ from quadbat_drake.planning.reference import (
 from quadbat_drake.planning.terminal_state import TerminalState, terminal_state
 from quadbat_drake.plants.ball_model import (
     PlaneCrossing,
+    predict_plane_crossing,
     with_drag_coefficient,
 )
 from quadbat_drake.quadrotor_model import flat_outputs, hover_thrust
 from quadbat_drake.scenario import (
     GRAVITY,
     BallParams,
+    RacketParams,
     Scenario,
     thrust_band,
 )
 from quadbat_drake.signals import (
+    AIM_TARGET,
     BALL_POSITION,
     COMMAND_ATTITUDE,
     COMMAND_ATTITUDE_ACCELERATIONS,
@@ -50,6 +53,7 @@ from quadbat_drake.signals import (
     PREDICTION_POSITION,
     PREDICTION_VELOCITY,
     QUADROTOR_POSITION,
+    Aim,
     BallEstimate,
     Command,
     Prediction,
@@ -82,6 +86,9 @@ REPLAN_DISTANCE = 0.005  # m, batting point change that triggers a new plan
 REPLAN_TIME = 0.003  # s, batting time change that triggers a new plan
 REPLAN_CUTOFF = 0.3  # s, no new plan this close to segment two (late
 # replans leave transients the LQR cannot settle before the bat)
+# s, juggling: a predicted crossing this soon after the last bat is the
+# batted ball's old flight, coasting in the tracker
+MIN_BAT_INTERVAL = 0.2
 
 
 @dataclass(frozen=True)
@@ -146,17 +153,17 @@ def segment_two_durations(scenario: Scenario) -> np.ndarray:
 
 
 def _terminals(scenario: Scenario, crossing: PlaneCrossing, target,
-               ball: BallParams):
+               ball: BallParams, apex: float | None, racket: RacketParams):
     """[(flight time, TerminalState)] for each batted flight time that can
-    reach `target` (m) flying as `ball`; raises PlanningFailure when none
-    can."""
-    batting = scenario.batting
-    times = flight_times(scenario)
+    reach `target` (m) flying as `ball` (on the path whose apex is `apex`
+    m above the batting point, when set) off `racket`; raises
+    PlanningFailure when none can."""
+    times = [None] if apex is not None else flight_times(scenario)
     try:
         if times == [None]:
             velocities = [post_batting_velocity(
                 crossing.position, target, ball,
-                flight_time=batting.flight_time, apex=batting.apex_height)]
+                flight_time=scenario.batting.flight_time, apex=apex)]
         elif len(times) == 1:
             velocities = [velocity_to_reach(crossing.position, target,
                                             times[0], ball)]
@@ -165,7 +172,7 @@ def _terminals(scenario: Scenario, crossing: PlaneCrossing, target,
                                              times, ball)
     except ShootingFailure as failure:
         raise PlanningFailure(f"the target cannot be reached: {failure}")
-    found = [(t, terminal_state(crossing, v, scenario.racket, ball.radius))
+    found = [(t, terminal_state(crossing, v, racket, ball.radius))
              for t, v in zip(times, velocities) if np.all(np.isfinite(v))]
     if not found:
         raise PlanningFailure(
@@ -275,14 +282,18 @@ def _select(found):
 
 def plan_batting(scenario: Scenario, *, time: float, start,
                  crossing: PlaneCrossing, target=None,
-                 ball: BallParams | None = None):
+                 ball: BallParams | None = None, apex: float | None = None,
+                 restitution: float | None = None):
     """Terminal state (Eq. 32), reference (Section 4.1) and PlanChoice for
     a plan starting at `time` s from `start` = [p, v, a, jerk, snap]
     (5, 3), the ball crossing the batting plane at absolute time
     `crossing.time`, batted to `target` (m; default batting.target) on a
     flight with `ball`'s drag (default scenario.ball; the planner system
-    passes the drag coefficient the tracker identified); raises
-    PlanningFailure when it cannot be flown.
+    passes the drag coefficient the tracker identified) whose apex is
+    `apex` m above the batting point (default batting.apex_height; unset:
+    the flight time decides), off a racket whose COR is `restitution`
+    (default racket.restitution); raises PlanningFailure when it cannot be
+    flown.
 
     Optimal planner: every batted flight time, segment-two duration,
     segment-two thrust, sideways velocity at t1 (CRUISE_FACTORS) and, from
@@ -302,8 +313,13 @@ def plan_batting(scenario: Scenario, *, time: float, start,
         target = scenario.batting.target
     if ball is None:
         ball = scenario.ball
+    if apex is None:
+        apex = scenario.batting.apex_height
+    racket = (scenario.racket if restitution is None
+              else dataclasses.replace(scenario.racket,
+                                       restitution=restitution))
     for flight_time, terminal in _terminals(scenario, crossing, target,
-                                            ball):
+                                            ball, apex, racket):
         taus = segment_two_durations(scenario)
         room = terminal.time - taus - time
         if room.max() < MIN_SEGMENT_ONE:
@@ -334,7 +350,7 @@ def plan_batting(scenario: Scenario, *, time: float, start,
             continue
         if controller.planner == "fixed":
             feasible = feasible[:1]
-        sensitivity = aim_sensitivity(terminal, scenario.racket.restitution,
+        sensitivity = aim_sensitivity(terminal, racket.restitution,
                                       flight_time)
         grids.append((flight_time, terminal, tau_grid, thrust_grid,
                       cruise_grid, delay_grid, peak))
@@ -418,6 +434,7 @@ class BattingPlanner(LeafSystem):
         - quadrotor_state
         - ball_estimate
         - prediction
+        - aim (optional)
         output_ports:
         - reference
         - feedforward
@@ -442,6 +459,15 @@ class BattingPlanner(LeafSystem):
     in ``ball_estimate`` at that tick (the tracker's identified one), or
     scenario.ball's when that is not positive and finite (no confirmed
     trajectory, or an estimate without one).
+
+    Juggling (juggling.enabled), each bat is aimed by ``aim`` (the Aim
+    layout, from the JugglingLearner: target, apex height and COR) instead
+    of the target parameter. When a bat is over, the next one is planned
+    at once, from segment two's extension at t + preview, for the flight
+    the bat was planned to give the ball, and replanned as the tracker
+    re-acquires it (a crossing predicted more than MIN_BAT_INTERVAL s
+    after the last bat); if that plan fails, the return home is flown and
+    the next bat planned from it.
 
     The controller acts `preview` s ahead of now (the Smith predictor's
     delay estimate: its state is the one a command sent now meets), so
@@ -469,6 +495,8 @@ class BattingPlanner(LeafSystem):
             "ball_estimate", size(BallEstimate))
         self.prediction_port = self.DeclareVectorInputPort(
             "prediction", size(Prediction))
+        self._juggling = scenario.juggling.enabled
+        self.aim_port = self.DeclareVectorInputPort("aim", size(Aim))
         initial = PlannerState(
             HOVER, hover_reference(q.initial_position, 0.0, q.mass))
         self._target_index = self.DeclareNumericParameter(
@@ -529,29 +557,80 @@ class BattingPlanner(LeafSystem):
                 else current.replan_time)
         return last is None or t - last >= REPLAN_PERIOD - 1e-9
 
+    def _plan(self, context, *, time, start, crossing):
+        """plan_batting with the aim of ``aim`` when juggling, else the
+        target parameter, and the identified drag."""
+        aim = {"target": self.target(context)}
+        if self._juggling:
+            given = Aim(self.aim_port.Eval(context))
+            aim = {"target": np.array(given[AIM_TARGET]),
+                   "apex": float(given.apex_height),
+                   "restitution": float(given.restitution)}
+        return plan_batting(self.scenario, time=time, start=start,
+                            crossing=crossing, ball=self._ball(context),
+                            **aim)
+
     def _next_state(self, current: PlannerState, t: float, context):
         if current.phase == HOVER:
             return self._try_first_plan(current, t, context)
         if current.phase == BATTING:
-            if self._bat_over(current, t, context):
-                return self._start_return(current, t, context)
-            return self._try_replan(current, t, context)
+            if not self._bat_over(current, t, context):
+                return self._try_replan(current, t, context)
+            if self._juggling:
+                # Segment two's extension flies on until the next bat is
+                # planned from it, or has run out.
+                planned = self._try_next_bat(current, t, context)
+                if (planned is not current
+                        or t < current.terminal.time + EXTENSION):
+                    return planned
+            return self._start_return(current, t, context)
+        if self._juggling:
+            return self._try_next_bat(current, t, context)
         return current
 
-    def _try_first_plan(self, current, t, context):
+    def _try_next_bat(self, current, t, context):
+        """Juggling: the next bat's plan, from the reference at t +
+        preview, for the batted ball as the tracker predicts it (a
+        crossing MIN_BAT_INTERVAL after the last bat) or, until it has
+        re-acquired the ball, for the flight the last bat was planned to
+        give it."""
+        crossing = crossing_from_prediction(self.prediction_port.Eval(context))
+        terminal = current.terminal
+        if (crossing is None
+                or crossing.time < terminal.time + MIN_BAT_INTERVAL):
+            if current.phase != BATTING:
+                return current
+            crossing = predict_plane_crossing(
+                terminal.ball_position, terminal.ball_velocity_after,
+                self.scenario.batting.height, self._ball(context))
+            if crossing is None:
+                return current
+            crossing = dataclasses.replace(
+                crossing, time=terminal.time + crossing.time)
+        return self._try_first_plan(current, t, context,
+                                    start_time=t + self._preview,
+                                    crossing=crossing)
+
+    def _try_first_plan(self, current, t, context, *, start_time=None,
+                        crossing=None):
+        """A plan from the reference at `start_time` (default now) for
+        `crossing` (default the tracker's prediction)."""
         if current.failure is not None and not self._due(current, t):
             return current
         if BallEstimate(self.ball_estimate_port.Eval(context)).valid != 1.0:
             return current
-        crossing = crossing_from_prediction(self.prediction_port.Eval(context))
+        if start_time is None:
+            start_time = t
+        if crossing is None:
+            crossing = crossing_from_prediction(
+                self.prediction_port.Eval(context))
         try:
             if crossing is None:
                 raise PlanningFailure(
                     "the ball does not descend through the batting plane")
-            terminal, reference, choice = plan_batting(
-                self.scenario, time=t, crossing=crossing,
-                start=current.reference.state_at(t),
-                target=self.target(context), ball=self._ball(context))
+            terminal, reference, choice = self._plan(
+                context, time=start_time, crossing=crossing,
+                start=current.reference.state_at(start_time))
         except PlanningFailure as failure:
             # Keep the first reason: later attempts only find less time.
             return dataclasses.replace(
@@ -559,7 +638,8 @@ class BattingPlanner(LeafSystem):
                 replan_time=t, check_time=t)
         return dataclasses.replace(
             current, phase=BATTING, reference=reference, terminal=terminal,
-            plan_time=t, replan_time=t, check_time=t, failure=None,
+            plan_time=current.plan_time if current.plan_time is not None
+            else t, replan_time=t, check_time=t, failure=None,
             choice=choice)
 
     def _try_replan(self, current, t, context):
@@ -570,16 +650,17 @@ class BattingPlanner(LeafSystem):
             return current
         crossing = crossing_from_prediction(self.prediction_port.Eval(context))
         checked = dataclasses.replace(current, check_time=t)
-        if crossing is None or (
+        # A crossing already past is the last bat's ball (juggling: the
+        # tracker still coasting its incoming flight).
+        if crossing is None or crossing.time <= start or (
                 abs(crossing.time - terminal.time) <= REPLAN_TIME
                 and np.linalg.norm(crossing.position - terminal.ball_position)
                 <= REPLAN_DISTANCE):
             return checked
         try:
-            terminal, reference, choice = plan_batting(
-                self.scenario, time=start, crossing=crossing,
-                start=current.reference.state_at(start),
-                target=self.target(context), ball=self._ball(context))
+            terminal, reference, choice = self._plan(
+                context, time=start, crossing=crossing,
+                start=current.reference.state_at(start))
         except PlanningFailure:
             return checked  # keep flying the plan that is feasible
         return dataclasses.replace(

@@ -1,0 +1,34 @@
+# Juggling (scripts/juggle.py): the paper's test bed and real conditions,
+# with the default model uncertainty; the ball is thrown once and batted
+# again and again, each bat sending it 1 m above the batting plane and
+# back down through it above home. Keys left out take the defaults of
+# quadbat_drake/scenario.py; juggle.py sets duration from --bats.
+seed: 0
+quadrotor:
+  initial_position: [0.0, 0.0, 0.4]
+  home_position: [0.0, 0.0, 0.4]
+  mass: 0.68
+ball:
+  initial_position: [-1.0, -1.0, 1.0]
+  # Crosses z = 0.6 descending at (0, 0) 1.0 s after the throw, 1.43 m
+  # above the plane at its apex: velocity_to_reach([-1, -1, 1], [0, 0,
+  # 0.6], 1.0, ball), rounded to 0.1 mm/s.
+  initial_velocity: [1.0278, 1.0278, 4.5497]
+  radius: 0.010
+racket:
+  radius: 0.065
+  restitution: 0.85
+  rim_restitution: 0.7
+batting:
+  height: 0.6
+  target: [0.0, 0.0, 0.6]
+juggling:
+  enabled: true
+  apex_height: 1.0
+  batting_point: [0.0, 0.0]
+link:
+  delay: 0.03
+mocap:
+  position_noise: 0.0005
+controller:
+  smith_predictor: true
