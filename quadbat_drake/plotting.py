@@ -1,12 +1,15 @@
 """Figures like the paper's Fig. 8 (3D paths), 9 (position history) and 10
-(speed and attitude), from one run's logs."""
+(speed and attitude), from one run's logs; and a juggling run's per-bat
+errors and 3D paths."""
 
 from pathlib import Path
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from quadbat_drake.signals import (  # noqa: E402
     BALL_POSITION,
@@ -109,4 +112,89 @@ def save_figures(result: SimulationResult, directory: Path) -> list[Path]:
             (plot_paths_3d, plot_position_history, plot_speed_attitude),
             paths):
         plot(result, path)
+    return paths
+
+
+def _per_bat(values) -> np.ndarray:
+    """A per-bat series with None (not measured) as NaN."""
+    return np.array([np.nan if v is None else v for v in values], float)
+
+
+def plot_bat_errors(result: SimulationResult, metrics: dict,
+                    path: Path) -> None:
+    """Per bat: the apex (signed) and landing errors (m), the aim
+    correction the planner held (m, from juggling.batting_point and
+    juggling.apex_height), and the COR it assumed beside the applied and
+    the world's."""
+    juggling = result.scenario.juggling
+    bats = metrics["bats"]
+    index = np.arange(1, len(bats) + 1)
+    aims = [b["aim"] for b in bats]
+    target = np.array([[np.nan] * 2 if a is None else a["target"][:2]
+                       for a in aims]).reshape(-1, 2) - juggling.batting_point
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 8))
+    axes[0].plot(index, _per_bat(b["apex_error"] for b in bats), ".-",
+                 label="apex error")
+    axes[0].plot(index, _per_bat(b["landing_error"] for b in bats), ".-",
+                 label="landing error")
+    axes[0].axhline(0.0, color="gray", linewidth=0.8)
+    axes[0].set_ylabel("error (m)")
+    axes[1].plot(index, target[:, 0], ".-", label="aim x")
+    axes[1].plot(index, target[:, 1], ".-", label="aim y")
+    axes[1].plot(index, _per_bat(None if a is None else a["apex_height"]
+                                 for a in aims) - juggling.apex_height,
+                 ".-", label="aim apex")
+    axes[1].axhline(0.0, color="gray", linewidth=0.8)
+    axes[1].set_ylabel("aim correction (m)")
+    axes[2].plot(index, _per_bat(None if a is None else a["restitution"]
+                                 for a in aims), ".-", label="assumed")
+    axes[2].plot(index, _per_bat(b["restitution"] for b in bats), ".",
+                 label="applied (at the contact point)")
+    axes[2].axhline(metrics["world"]["racket"]["restitution"],
+                    color="tab:red", linewidth=0.8, linestyle="--",
+                    label="world (racket centre)")
+    axes[2].set_ylabel("COR")
+    for axis in axes:
+        axis.legend(fontsize="small")
+    axes[-1].set_xlabel("bat")
+    axes[-1].set_xlim(0.5, max(len(bats), 1) + 0.5)
+    axes[-1].xaxis.set_major_locator(MaxNLocator(integer=True))
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_juggling_paths_3d(result: SimulationResult, metrics: dict,
+                           path: Path) -> None:
+    """Quadrotor and ball paths over the whole run, each bat's batting
+    point and the one aimed at."""
+    logs = result.logs
+    q, b = QuadrotorState(logs["quadrotor_state"].T), BallState(
+        logs["ball_state"].T)
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(q.x, q.y, q.z, linewidth=0.6, label="quadrotor")
+    ax.plot(b.x, b.y, b.z, linewidth=0.6, label="ball")
+    if metrics["bats"]:
+        points = np.array([bat["batting_point"] for bat in metrics["bats"]])
+        ax.scatter(*points.T, marker="o", s=12, color="k", label="bats")
+    scenario = result.scenario
+    ax.scatter(*scenario.juggling.batting_point, scenario.batting.height,
+               marker="*", s=120, color="tab:red", label="batting point")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    ax.set_zlim(0.0, max(2.0, float(b.z.max())))
+    ax.legend()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def save_juggling_figures(result: SimulationResult, metrics: dict,
+                          directory: Path) -> list[Path]:
+    """Writes a juggling run's figures (`metrics`: juggling_metrics) into
+    `directory`; returns their paths."""
+    paths = [directory / "bat_errors.png", directory / "paths_3d.png"]
+    for plot, path in zip((plot_bat_errors, plot_juggling_paths_3d), paths):
+        plot(result, metrics, path)
     return paths

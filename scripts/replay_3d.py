@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Writes a 3D replay (Meshcat, standalone HTML) of a run that
-simulate_batting.py saved: RUN_DIR/log.npz and metrics.json in,
-RUN_DIR/replay.html out."""
+simulate_batting.py or juggle.py saved: RUN_DIR/log.npz and metrics.json
+in, RUN_DIR/replay.html out."""
 
 import argparse
 import json
@@ -17,7 +17,8 @@ from quadbat_drake.scenario import ScenarioError, scenario_from_yaml
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run_dir", type=Path,
-                        help="a simulate_batting.py output directory")
+                        help="a simulate_batting.py or juggle.py output "
+                             "directory")
     args = parser.parse_args()
     try:
         metrics = json.loads((args.run_dir / "metrics.json").read_text())
@@ -27,7 +28,7 @@ def main() -> int:
         scenario = scenario_from_yaml(json.dumps(metrics["scenario"]))
     except (OSError, ValueError, KeyError, ScenarioError) as e:
         print(f"replay_3d.py: {args.run_dir}: not a simulate_batting.py "
-              f"output directory ({e})", file=sys.stderr)
+              f"or juggle.py output directory ({e})", file=sys.stderr)
         return 2
     path = args.run_dir / "replay.html"
     write_replay(logs, scenario, path)

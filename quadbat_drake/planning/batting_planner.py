@@ -381,7 +381,8 @@ def plan_batting(scenario: Scenario, *, time: float, start,
         segment_two_duration=choice.segment_two_duration,
         variant=controller.reference, extension=EXTENSION,
         start_delay=choice.start_delay,
-        segment_two_thrust=choice.segment_two_thrust, sideways=sideways)
+        segment_two_thrust=choice.segment_two_thrust, sideways=sideways,
+        coast=scenario.juggling.enabled)
     return terminal, reference, choice
 
 
@@ -408,8 +409,11 @@ def plan_return(scenario: Scenario, *, time: float, start) -> Reference:
 
 
 def segment_two_start(reference: Reference) -> float:
-    """t1 (s) of a batting reference, whose last segment is segment two."""
-    return reference.segments[-1].start_time
+    """t1 (s) of a batting reference: the start of segment two, its last
+    segment of constant acceleration (three coefficients; a juggling
+    reference's coast after it has two)."""
+    return [segment for segment in reference.segments
+            if len(segment.coefficients) == 3][-1].start_time
 
 
 def crossing_from_prediction(prediction) -> PlaneCrossing | None:
@@ -463,8 +467,9 @@ class BattingPlanner(LeafSystem):
     Juggling (juggling.enabled), each bat is aimed by ``aim`` (the Aim
     layout, from the JugglingLearner: target, apex height and COR) instead
     of the target parameter. When a bat is over, the next one is planned
-    at once, from segment two's extension at t + preview, for the flight
-    the bat was planned to give the ball, and replanned as the tracker
+    at once, from the reference at t + preview (the extension, at the
+    batting velocity: see batting_reference's `coast`), for the flight the
+    bat was planned to give the ball, and replanned as the tracker
     re-acquires it (a crossing predicted more than MIN_BAT_INTERVAL s
     after the last bat); if that plan fails, the return home is flown and
     the next bat planned from it.
@@ -577,12 +582,10 @@ class BattingPlanner(LeafSystem):
             if not self._bat_over(current, t, context):
                 return self._try_replan(current, t, context)
             if self._juggling:
-                # Segment two's extension flies on until the next bat is
-                # planned from it, or has run out.
                 planned = self._try_next_bat(current, t, context)
-                if (planned is not current
-                        or t < current.terminal.time + EXTENSION):
+                if planned.terminal is not current.terminal:
                     return planned
+                current = planned  # with the reason it failed, if it did
             return self._start_return(current, t, context)
         if self._juggling:
             return self._try_next_bat(current, t, context)

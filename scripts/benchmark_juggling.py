@@ -1,0 +1,60 @@
+#!/usr/bin/env python3
+"""Times one juggling run of --bats bats (default scenario, --seed),
+pinned to one CPU core: its real-time factor, the bats it made, and its
+memory (peak resident set, and the bytes its logs hold per simulated
+second and per bat)."""
+
+import argparse
+import dataclasses
+import os
+import platform
+import resource
+import sys
+from importlib.metadata import version
+from pathlib import Path
+
+from quadbat_drake.juggling import juggle
+from quadbat_drake.scenario import load_scenario
+
+CONFIG = Path(__file__).resolve().parents[1] / "quadbat_drake" / \
+    "scenarios" / "juggling.yaml"
+
+
+def _rss_mib() -> float:
+    """Peak resident set size of this process so far (MiB; Linux: KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", type=Path, default=CONFIG)
+    parser.add_argument("--bats", type=int, default=200)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    scenario = dataclasses.replace(load_scenario(args.config),
+                                   seed=args.seed)
+    before = _rss_mib()
+    result, made, failure = juggle(scenario, bats=args.bats)
+    peak = _rss_mib()
+    sim_time = float(result.logs["time"][-1])
+    log_bytes = sum(a.nbytes for a in result.logs.values())
+    cpu = platform.processor() or platform.machine()
+    print(f"machine: {cpu}, {os.cpu_count()} cores, Python "
+          f"{platform.python_version()}, drake {version('drake')}; one "
+          "core")
+    print(f"{args.config.name} seed {args.seed}: {made} of {args.bats} "
+          f"bats ({failure or 'all made'}), {sim_time:.1f} s simulated in "
+          f"{result.sim_wall_time:.1f} s: real-time factor "
+          f"{sim_time / result.sim_wall_time:.2f}")
+    per_second = log_bytes / sim_time
+    print(f"memory: peak RSS {peak:.0f} MiB ({before:.0f} MiB before the "
+          f"run); logs {log_bytes / 2**20:.1f} MiB, "
+          f"{per_second / 2**10:.1f} KiB per simulated s, "
+          f"{per_second * sim_time / max(made, 1) / 2**10:.1f} KiB per bat")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

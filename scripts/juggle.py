@@ -1,0 +1,106 @@
+#!/usr/bin/env python3
+"""Juggles a ball bat after bat; writes metrics.json, log.npz and figures.
+
+Exit codes: 0 when the simulation ran (a miss is a result), 2 for a bad
+configuration or argument (one line on stderr), 1 for anything else.
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+from quadbat_drake.juggling import juggle, juggling_duration, juggling_metrics
+from quadbat_drake.outputs import (
+    OutputError,
+    prepare_directory,
+    write_log,
+    write_metrics,
+)
+from quadbat_drake.scenario import (
+    DEFAULT_SCENARIO_PATH,
+    ScenarioError,
+    load_scenario,
+    validate,
+)
+
+DEFAULT_CONFIG = DEFAULT_SCENARIO_PATH.with_name("juggling.yaml")
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        print(f"juggle.py: {message}", file=sys.stderr)
+        sys.exit(2)
+
+
+def _fmt(summary: dict | None, key: str) -> str:
+    return "-" if summary is None else f"{summary[key]:.3f}"
+
+
+def _summary_lines(metrics: dict) -> list[str]:
+    """The run in a few lines: bats made, failure, error statistics (m),
+    re-acquisition (s) and the real-time factor."""
+    lines = [f"consecutive bats {metrics['consecutive_bats']} / "
+             f"{metrics['requested_bats']}",
+             f"failure: {metrics['failure'] or 'none'}",
+             f"{'':<24}{'median':>8}{'p90':>8}{'max':>8}"]
+    for label, key in (("|apex error| (m)", "apex_error"),
+                       ("landing error (m)", "landing_error"),
+                       ("re-acquired after (s)", "reacquired_after")):
+        summary = metrics[key]
+        lines.append(f"{label:<24}" + "".join(
+            f"{_fmt(summary, k):>8}" for k in ("median", "p90", "max")))
+    lines.append(f"real-time factor {metrics['real_time_factor']:.2f}")
+    return lines
+
+
+def main(argv=None) -> int:
+    parser = _Parser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
+                        help="scenario YAML with juggling.enabled: true "
+                             "(default: scenarios/juggling.yaml)")
+    parser.add_argument("--output-dir", type=Path,
+                        help="default: outputs/<config file stem>/")
+    parser.add_argument("--seed", type=int, help="overrides the scenario's")
+    parser.add_argument("--bats", type=int,
+                        help="overrides juggling.bats (at least 1)")
+    parser.add_argument("--no-plots", action="store_true")
+    args = parser.parse_args(argv)
+    try:
+        scenario = load_scenario(args.config)
+        if not scenario.juggling.enabled:
+            raise ScenarioError(
+                f"{args.config}: juggling.enabled is false (a batting "
+                "scenario: fly it with simulate_batting.py)")
+        if args.seed is not None:
+            scenario.seed = args.seed
+        if args.bats is not None:
+            scenario.juggling.bats = args.bats
+        # The duration juggle() will fly, checked (juggling.bats first).
+        scenario.duration = juggling_duration(scenario,
+                                              scenario.juggling.bats)
+        validate(scenario)
+        directory = prepare_directory(
+            args.output_dir or Path("outputs") / args.config.stem)
+    except (ScenarioError, OutputError) as e:
+        print(f"juggle.py: {e}", file=sys.stderr)
+        return 2
+
+    # tqdm's bar (on stderr) only on a terminal: juggle() draws it whenever
+    # asked, into a log file too.
+    result, made, failure = juggle(scenario, progress=sys.stderr.isatty())
+    metrics = juggling_metrics(result, made, failure)
+    write_metrics(metrics, directory / "metrics.json")
+    write_log(result.logs, directory / "log.npz")
+    if not args.no_plots:
+        from quadbat_drake.plotting import save_juggling_figures
+        save_juggling_figures(result, metrics, directory)
+    print("\n".join(_summary_lines(metrics)))
+    print(f"outputs in {directory}/")
+    return 0
+
+
+if __name__ == "__main__":
+    try:
+        sys.exit(main())
+    except KeyboardInterrupt:
+        sys.exit(1)
