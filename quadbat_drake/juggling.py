@@ -95,7 +95,8 @@ def juggle(scenario: Scenario, *, bats: int | None = None,
     The run's duration is juggling_duration's."""
     bats = bats if bats is not None else scenario.juggling.bats
     scenario = dataclasses.replace(
-        scenario, duration=juggling_duration(scenario, bats))
+        scenario, duration=juggling_duration(scenario, bats),
+        juggling=dataclasses.replace(scenario.juggling, bats=bats))
     simulation = BattingSimulation(scenario)
     simulation.start()
     watch = _Watch(scenario, bats)
@@ -134,6 +135,7 @@ def _position_at(times, states, t):
 
 
 def _summary(values) -> dict | None:
+    """Median, 90th percentile and largest of |values| (None left out)."""
     values = np.abs([v for v in values if v is not None])
     if not len(values):
         return None
@@ -222,10 +224,11 @@ def juggling_metrics(result: SimulationResult, made: int,
         "requested_bats": result.scenario.juggling.bats,
         "failure": failure,
         "bats": bats,
-        "apex_error": _summary([b["apex_error"] for b in bats]),
+        "abs_apex_error": _summary([b["apex_error"] for b in bats]),
         "landing_error": _summary([b["landing_error"] for b in bats]),
         "reacquired_after": _summary([b["reacquired_after"] for b in bats]),
-        "max_tilt": float(np.abs(logs["quadrotor_state"][:, 3:5]).max()),
+        "max_tilt": float(np.abs(logs["quadrotor_state"][
+            :, QUADROTOR_ATTITUDE][:, :2]).max()),
         "max_offset_from_home": float(np.linalg.norm(
             logs["quadrotor_state"][:, QUADROTOR_POSITION]
             - result.scenario.quadrotor.home_position, axis=1).max()),

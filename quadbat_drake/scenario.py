@@ -721,8 +721,15 @@ def _check_center_of_mass(q: QuadrotorParams) -> None:
 def _check_duration(scenario: Scenario) -> None:
     """A batting run lasts at most MAX_DURATION, a juggling one at most
     MAX_JUGGLING_DURATION."""
-    longest = (MAX_JUGGLING_DURATION if scenario.juggling.enabled
-               else MAX_DURATION)
+    juggling = scenario.juggling
+    longest = MAX_JUGGLING_DURATION if juggling.enabled else MAX_DURATION
+    if (juggling.enabled and (juggling.bats + 1) * juggling.max_bat_interval
+            > MAX_JUGGLING_DURATION):
+        most = int(MAX_JUGGLING_DURATION / juggling.max_bat_interval) - 1
+        raise ScenarioError(
+            f"juggling.bats: must be at most {most} (up to "
+            f"juggling.max_bat_interval each, and the throw, in "
+            f"{MAX_JUGGLING_DURATION:g} s), got {juggling.bats!r}")
     if not 0 < scenario.duration <= longest:
         raise ScenarioError(f"duration: must be in (0, {longest:g}] s, got "
                             f"{scenario.duration!r}")

@@ -43,7 +43,7 @@ def _summary_lines(metrics: dict) -> list[str]:
              f"{metrics['requested_bats']}",
              f"failure: {metrics['failure'] or 'none'}",
              f"{'':<24}{'median':>8}{'p90':>8}{'max':>8}"]
-    for label, key in (("|apex error| (m)", "apex_error"),
+    for label, key in (("|apex error| (m)", "abs_apex_error"),
                        ("landing error (m)", "landing_error"),
                        ("re-acquired after (s)", "reacquired_after")):
         summary = metrics[key]

@@ -57,6 +57,7 @@ from quadbat_drake.signals import (
     PREDICTION_POSITION,
     QUADROTOR_POSITION,
     QUADROTOR_VELOCITY,
+    Aim,
     BallEstimate,
     BallState,
     Command,
@@ -609,14 +610,16 @@ def test_unreachable_target_fails(sections, tail):
 # --- BattingPlanner: structure -----------------------------------------------
 
 def test_ports_and_state():
-    """Inputs quadrotor_state (12), ball_estimate (15) and prediction (10);
-    outputs reference (8), feedforward (Command, 7), time_to_go
-    (1), desired_state (8) and trajectory (abstract: the current
-    Reference itself); one abstract state and nothing else."""
+    """Inputs quadrotor_state (12), ball_estimate (15), prediction (10) and
+    aim (9, read when juggling); outputs reference (8), feedforward
+    (Command, 7), time_to_go (1), desired_state (8) and trajectory
+    (abstract: the current Reference itself); one abstract state and
+    nothing else."""
     planner, context = _planner()
     assert [planner.get_input_port(i).get_name()
             for i in range(planner.num_input_ports())] == \
-        ["quadrotor_state", "ball_estimate", "prediction"]
+        ["quadrotor_state", "ball_estimate", "prediction", "aim"]
+    assert planner.GetInputPort("aim").size() == size(Aim) == 9
     assert planner.GetInputPort("quadrotor_state").size() == 12
     assert planner.GetInputPort("ball_estimate").size() \
         == size(BallEstimate) == 15

@@ -155,7 +155,7 @@ def test_the_throw_is_not_a_bat():
 def test_descending_rising_descending_is_one_bat():
     """Descending, then rising (batted), then descending: one bat at the
     first descending estimate, with apex error = z + vz^2/(2 g) - height
-    - apex_height (0.04 m here) and landing error = the prediction's x y
+    - apex_height (0.025 m here) and landing error = the prediction's x y
     - batting_point ((0.03, -0.02) m); further descending estimates do
     not count it again, and it takes a rise to count the next."""
     learner = JugglingLearner(_learner_scenario())
@@ -769,7 +769,7 @@ def test_run_makes_the_bats(run):
     metrics = juggling_metrics(result, made, failure)
     assert metrics["consecutive_bats"] == BATS
     assert metrics["failure"] is None
-    assert metrics["apex_error"]["max"] < 0.15
+    assert metrics["abs_apex_error"]["max"] < 0.15
 
 
 def test_run_learner_in_the_loop(run):
@@ -818,3 +818,12 @@ def test_run_is_deterministic(run):
     assert again.logs.keys() == result.logs.keys()
     for name, values in result.logs.items():
         assert np.array_equal(again.logs[name], values), name
+
+
+def test_metrics_requested_bats_are_the_bats_juggled(run):
+    """The metrics of juggle(scenario, bats=3) request 3 bats, as their
+    scenario does (juggling.yaml asks for 200)."""
+    result, made, failure, _ = run
+    metrics = juggling_metrics(result, made, failure)
+    assert metrics["requested_bats"] == BATS
+    assert metrics["scenario"]["juggling"]["bats"] == BATS

@@ -60,4 +60,5 @@ def test_replay_script(tmp_path):
     assert bad.returncode == 2
     lines = [line for line in bad.stderr.splitlines()
              if not line.startswith("INFO:drake")]
-    assert len(lines) == 1 and "not a simulate_batting.py output" in lines[0]
+    assert len(lines) == 1
+    assert "not a simulate_batting.py or juggle.py output" in lines[0]

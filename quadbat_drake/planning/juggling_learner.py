@@ -21,7 +21,6 @@ from quadbat_drake.signals import (
     zeros,
 )
 
-
 # m, the most of one bat's error a correction step takes: a bat off the
 # rim or mistimed is an outlier, not the systematic error being learnt
 MAX_ERROR_STEP = 0.1
@@ -69,8 +68,9 @@ class JugglingLearner(LeafSystem):
     plane against juggling.apex_height, and the tracker's predicted
     crossing of the batting plane against juggling.batting_point. With
     juggling.learning, each observation takes juggling.aim_gain times its
-    errors (each clipped to MAX_ERROR_STEP) off the correction (an integrator on the bat's output error,
-    clipped to juggling.max_aim_correction), and ``aim`` (the Aim layout)
+    errors (each clipped to MAX_ERROR_STEP) off the correction (an
+    integrator on the bat's output error, clipped to
+    juggling.max_aim_correction), and ``aim`` (the Aim layout)
     carries the COR measured so far (the ``restitution`` input's mean, once
     a bat is measured). The correction takes effect from the next bat
     planned: the bat after the observed ball's (each bat is planned before
