@@ -83,12 +83,13 @@ def test_simulate_writes_metrics_and_log(explicit_run):
         np.testing.assert_array_equal(log["ball_state"][0, :3],
                                       scenario["ball"]["initial_position"])
         # The default scenario is in real conditions: every LOGGED signal
-        # is there, those with their own rate with their own times.
+        # but the juggling learner's is there, those with their own rate
+        # with their own times.
         own = {name for name, (_, _, rate) in LOGGED.items() if rate}
-        assert set(log.files) == ({"time", *LOGGED}
+        assert set(log.files) == ({"time", *LOGGED} - {"aim"}
                                   | {f"{name}_time" for name in own})
         loaded = load_scenario(DEFAULT_SCENARIO_PATH)
-        for name in LOGGED:
+        for name in LOGGED.keys() - {"aim"}:
             rows = round(scenario["duration"] * log_rate(name, loaded)) + 1
             assert log[name].shape[0] == rows, name
         assert log["estimated_state"].shape == (n, 12)
