@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Writes the batting diagram's graph to diagrams/batting_diagram.{dot,svg}.
+"""Writes the batting diagram's graph to diagrams/batting_diagram.{dot,svg}
+(for another --config, diagrams/<its stem>_diagram.{dot,svg}).
 
 The SVG is rendered by a system `dot` when one is on PATH, else by the
 `graphviz-pure` command that the project installs.
@@ -34,8 +35,10 @@ def main() -> int:
     args = parser.parse_args()
     diagram = make_batting_diagram(load_scenario(args.config))
     args.output_dir.mkdir(parents=True, exist_ok=True)
-    dot_path = args.output_dir / "batting_diagram.dot"
-    svg_path = args.output_dir / "batting_diagram.svg"
+    stem = ("batting" if args.config == DEFAULT_SCENARIO_PATH
+            else args.config.stem)
+    dot_path = args.output_dir / f"{stem}_diagram.dot"
+    svg_path = args.output_dir / f"{stem}_diagram.svg"
     write_atomically(dot_path, stable_graphviz(diagram).encode())
     renderer = shutil.which("dot") or shutil.which("graphviz-pure") or str(
         Path(sys.executable).parent / "graphviz-pure")

@@ -17,6 +17,10 @@ ball:
   radius: 0.010
 racket:
   radius: 0.065
+  # A livelier racket than the paper's 0.7 (Fig. 6): each bat must give
+  # back the (1 - COR) of the ball's energy it loses, and with 0.7 the
+  # stroke between bats needs more than the rotors' band allows the
+  # planner (juggling_paper_racket.yaml flies it; README, Juggling).
   restitution: 0.85
   rim_restitution: 0.7
 batting:
@@ -32,3 +36,10 @@ mocap:
   position_noise: 0.0005
 controller:
   smith_predictor: true
+smith:
+  # The vertical strokes of juggling (about 1 m/s each way, every 0.9 s)
+  # read as a thrust error to the default 0.3 s vertical time constant:
+  # 10 to 16 % (motor lag and the attitude loop, not mass), which left the
+  # racket 0.17 m/s slow at some bats. At 3 s, as horizontally, the median
+  # apex error over seeds 0-5 fell from 10-19 mm to 5-6 mm (100 bats).
+  disturbance_time_constant: [3.0, 3.0, 3.0]

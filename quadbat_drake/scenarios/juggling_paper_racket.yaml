@@ -1,0 +1,40 @@
+# juggling.yaml with the paper's racket (Fig. 6: COR 0.7 at the centre,
+# 0.5 at the rim) instead of its livelier one, for comparison (README,
+# Juggling). juggle.py sets duration from --bats.
+seed: 0
+quadrotor:
+  initial_position: [0.0, 0.0, 0.4]
+  home_position: [0.0, 0.0, 0.4]
+  mass: 0.68
+ball:
+  initial_position: [-1.0, -1.0, 1.0]
+  # Crosses z = 0.6 descending at (0, 0) 1.0 s after the throw, 1.43 m
+  # above the plane at its apex: velocity_to_reach([-1, -1, 1], [0, 0,
+  # 0.6], 1.0, ball), rounded to 0.1 mm/s.
+  initial_velocity: [1.0278, 1.0278, 4.5497]
+  radius: 0.010
+racket:
+  radius: 0.065
+  # The paper's racket (Fig. 6), for comparison with juggling.yaml.
+  restitution: 0.7
+  rim_restitution: 0.5
+batting:
+  height: 0.6
+  target: [0.0, 0.0, 0.6]
+juggling:
+  enabled: true
+  apex_height: 1.0
+  batting_point: [0.0, 0.0]
+link:
+  delay: 0.03
+mocap:
+  position_noise: 0.0005
+controller:
+  smith_predictor: true
+smith:
+  # The vertical strokes of juggling (about 1 m/s each way, every 0.9 s)
+  # read as a thrust error to the default 0.3 s vertical time constant:
+  # 10 to 16 % (motor lag and the attitude loop, not mass), which left the
+  # racket 0.17 m/s slow at some bats. At 3 s, as horizontally, the median
+  # apex error over seeds 0-5 fell from 10-19 mm to 5-6 mm (100 bats).
+  disturbance_time_constant: [3.0, 3.0, 3.0]
