@@ -5,6 +5,7 @@ import dataclasses
 import time
 
 import numpy as np
+from tqdm import tqdm
 
 from quadbat_drake.metrics import identified
 from quadbat_drake.plants.ball_model import predict_plane_crossing
@@ -101,7 +102,6 @@ def juggle(scenario: Scenario, *, bats: int | None = None,
     simulation.start()
     watch = _Watch(scenario, bats)
     drains, wall = [], 0.0
-    from tqdm import tqdm
     with tqdm(total=bats, unit="bat", disable=not progress,
               leave=False) as bar:
         t, over = 0.0, False

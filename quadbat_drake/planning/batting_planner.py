@@ -577,7 +577,7 @@ class BattingPlanner(LeafSystem):
 
     def _next_state(self, current: PlannerState, t: float, context):
         if current.phase == HOVER:
-            return self._try_first_plan(current, t, context)
+            return self._try_plan(current, t, context)
         if current.phase == BATTING:
             if not self._bat_over(current, t, context):
                 return self._try_replan(current, t, context)
@@ -610,11 +610,11 @@ class BattingPlanner(LeafSystem):
                 return current
             crossing = dataclasses.replace(
                 crossing, time=terminal.time + crossing.time)
-        return self._try_first_plan(current, t, context,
+        return self._try_plan(current, t, context,
                                     start_time=t + self._preview,
                                     crossing=crossing)
 
-    def _try_first_plan(self, current, t, context, *, start_time=None,
+    def _try_plan(self, current, t, context, *, start_time=None,
                         crossing=None):
         """A plan from the reference at `start_time` (default now) for
         `crossing` (default the tracker's prediction)."""
