@@ -26,6 +26,17 @@ def _impact_time(result: SimulationResult):
     return float(impact.time) if impact.count >= 1 else None
 
 
+def _finish_paths_3d(fig, ax, ball: BallState, path: Path) -> None:
+    """Labels and limits of a 3D path figure; writes it to `path`."""
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    ax.set_zlim(0.0, max(2.0, float(ball.z.max())))
+    ax.legend()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def plot_paths_3d(result: SimulationResult, path: Path) -> None:
     """Fig. 8: quadrotor and ball paths, target and impact point."""
     logs = result.logs
@@ -42,13 +53,7 @@ def plot_paths_3d(result: SimulationResult, path: Path) -> None:
         i = (abs(logs["time"] - t_hit)).argmin()
         ax.scatter(*logs["ball_state"][i, BALL_POSITION], marker="o", s=60,
                    color="k", label="impact")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_zlabel("z (m)")
-    ax.set_zlim(0.0, max(2.0, float(b.z.max())))
-    ax.legend()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _finish_paths_3d(fig, ax, b, path)
 
 
 def plot_position_history(result: SimulationResult, path: Path) -> None:
@@ -181,13 +186,7 @@ def plot_juggling_paths_3d(result: SimulationResult, metrics: dict,
     scenario = result.scenario
     ax.scatter(*scenario.juggling.batting_point, scenario.batting.height,
                marker="*", s=120, color="tab:red", label="batting point")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_zlabel("z (m)")
-    ax.set_zlim(0.0, max(2.0, float(b.z.max())))
-    ax.legend()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _finish_paths_3d(fig, ax, b, path)
 
 
 def save_juggling_figures(result: SimulationResult, metrics: dict,

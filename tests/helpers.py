@@ -105,3 +105,19 @@ def fly_stabilized(quadrotor, controller, command, duration):
     simulator.AdvanceTo(duration)
     log = logger.FindLog(simulator.get_context())
     return log.sample_times(), log.data().T
+
+
+def assert_user_error(proc, script: str, expected, out, cwd) -> None:
+    """A script's bad-input exit: code 2, nothing on stdout, one line on
+    stderr starting "`script`: " and holding each of `expected`, no
+    traceback, and no output written (neither `out` nor cwd/outputs)."""
+    assert proc.returncode == 2
+    assert proc.stdout == ""
+    assert "Traceback" not in proc.stderr
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith(f"{script}: ")
+    for word in expected:
+        assert word in lines[0], (word, lines[0])
+    assert not out.exists()
+    assert not (cwd / "outputs").exists()

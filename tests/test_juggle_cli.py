@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import assert_user_error
 
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH
 
@@ -136,13 +137,4 @@ def test_bad_input_exits_2_with_one_line(tmp_path, case):
     if "--output-dir" not in args:
         args = [*args, "--output-dir", str(out)]
     proc = _juggle(*args, "--no-plots", cwd=tmp_path)
-    assert proc.returncode == 2
-    assert proc.stdout == ""
-    assert "Traceback" not in proc.stderr
-    lines = proc.stderr.splitlines()
-    assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith("juggle.py: ")
-    for word in expected:
-        assert word in lines[0], (word, lines[0])
-    assert not out.exists()
-    assert not (tmp_path / "outputs").exists()
+    assert_user_error(proc, "juggle.py", expected, out, tmp_path)
