@@ -21,7 +21,9 @@ from quadbat_drake.signals import (
     QUADROTOR_POSITION,
     Aim,
     BallEstimate,
+    BallState,
     Impact,
+    QuadrotorState,
 )
 from quadbat_drake.simulation import BattingSimulation, SimulationResult
 from quadbat_drake.world import draw_world
@@ -56,27 +58,29 @@ class _Watch:
         if not len(times):
             return False
         impacts = Impact(logs["impact"].T)
-        balls, quadrotors = logs["ball_state"], logs["quadrotor_state"]
         for k in range(len(times)):
             if impacts.count[k] > self.bats:
                 self.bats = int(impacts.count[k])
                 self.last_bat, self.highest = float(impacts.time[k]), -np.inf
-            self.highest = max(self.highest, balls[k, 2])
-            self.failure = self._failure(times[k], balls[k], quadrotors[k])
+            ball = BallState(logs["ball_state"][k])
+            self.highest = max(self.highest, ball.z)
+            self.failure = self._failure(
+                times[k], ball, QuadrotorState(logs["quadrotor_state"][k]))
             if self.failure is not None:
                 return True
-            if (self.bats >= self.requested and balls[k, 5] < 0
+            if (self.bats >= self.requested and ball.vz < 0
                     and times[k] > self.last_bat):
                 return True
         return False
 
-    def _failure(self, t, ball, quadrotor) -> str | None:
+    def _failure(self, t, ball: BallState,
+                 quadrotor: QuadrotorState) -> str | None:
         juggling = self.scenario.juggling
-        if np.abs(quadrotor[QUADROTOR_ATTITUDE][:2]).max() > TUMBLE_TILT:
+        if max(abs(quadrotor.phi), abs(quadrotor.theta)) > TUMBLE_TILT:
             return f"the quadrotor tumbled at {t:.2f} s"
-        if ball[2] < quadrotor[2] - MISS_DEPTH and ball[5] < 0:
+        if ball.z < quadrotor.z - MISS_DEPTH and ball.vz < 0:
             return f"the racket missed the ball at {t:.2f} s"
-        if self.bats and ball[5] < 0 and t > self.last_bat:
+        if self.bats and ball.vz < 0 and t > self.last_bat:
             rise = self.highest - self.scenario.batting.height
             if rise < MIN_APEX_FRACTION * juggling.apex_height:
                 return (f"bat {self.bats} sent the ball only {rise:.2f} m "
@@ -157,6 +161,7 @@ def bat_metrics(result: SimulationResult, made: int) -> list[dict]:
     scenario = result.scenario
     logs = result.logs
     times, balls = logs["time"], logs["ball_state"]
+    flight = BallState(balls.T)
     impacts = Impact(logs["impact"].T)
     estimates = BallEstimate(logs["ball_estimate"].T)
     height = scenario.batting.height
@@ -173,10 +178,10 @@ def bat_metrics(result: SimulationResult, made: int) -> list[dict]:
         position = _position_at(times, balls, t)
         v_after = np.array(impact[IMPACT_VELOCITY_AFTER])
         after = np.arange(k, end)
-        top = after[np.argmax(balls[after, 2])] if len(after) else None
+        top = after[np.argmax(flight.z[after])] if len(after) else None
         apex = None
         if top is not None and top < after[-1]:  # the ball came down
-            apex = float(balls[top, 2] + balls[top, 5]**2 / (2 * GRAVITY)
+            apex = float(flight.z[top] + flight.vz[top]**2 / (2 * GRAVITY)
                          - height)
         crossing = predict_plane_crossing(position, v_after, height, ball)
         landing = None if crossing is None else crossing.position[:2]
