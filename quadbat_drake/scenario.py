@@ -36,7 +36,7 @@ class ScenarioError(ValueError):
 # Range rules: (predicate, what the value must be), kept in the metadata
 # of the field they check (see _checked).
 MAX_DURATION = 600.0  # s, a batting run lasts seconds
-MAX_JUGGLING_DURATION = 86400.0  # s, a juggling run lasts a bat a second
+MAX_JUGGLING_DURATION = 86400.0  # s, a day: juggling takes about 1 s a bat
 MAX_RATE = 10000.0  # Hz, for any sampled component
 MAX_MOCAP_RATE = 1000.0  # Hz (its noise is drawn up front for the run)
 _POSITIVE = (lambda v: v > 0, "must be positive")
