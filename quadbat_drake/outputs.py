@@ -5,6 +5,7 @@ renamed, so an interrupted run leaves no half-written file."""
 import io
 import json
 import os
+import platform
 import tempfile
 from pathlib import Path
 
@@ -105,3 +106,14 @@ def replace_readme_block(name: str, text: str, readme: Path = README) -> None:
     _, tail = rest.split(end, 1)
     write_atomically(readme, f"{head}{begin}\n{text.strip()}\n{end}{tail}"
                      .encode())
+
+
+def cpu_name() -> str:
+    """The CPU model from /proc/cpuinfo, or what platform knows."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()

@@ -25,7 +25,7 @@ import numpy as np
 from quadbat_drake.campaign import fly_case, open_client, run_campaign
 from quadbat_drake.envelope import sample_case
 from quadbat_drake.estimators.ball_tracker import BallTracker
-from quadbat_drake.outputs import replace_readme_block
+from quadbat_drake.outputs import cpu_name, replace_readme_block
 from quadbat_drake.planning.batting_planner import (
     PlanningFailure,
     plan_batting,
@@ -37,17 +37,6 @@ from quadbat_drake.sensors.mocap_sensor import MocapSensor
 from quadbat_drake.simulation import BattingSimulation
 
 PLAN_TIME = 0.08  # s after the throw: the tracker's first prediction
-
-
-def cpu_name() -> str:
-    """The CPU model from /proc/cpuinfo, or what platform knows."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def measure(config: Path, runs: int) -> tuple[str, float]:

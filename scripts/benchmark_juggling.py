@@ -14,6 +14,7 @@ from importlib.metadata import version
 from pathlib import Path
 
 from quadbat_drake.juggling import juggle
+from quadbat_drake.outputs import cpu_name
 from quadbat_drake.scenario import load_scenario
 
 CONFIG = Path(__file__).resolve().parents[1] / "quadbat_drake" / \
@@ -40,8 +41,7 @@ def main() -> int:
     peak = _rss_mib()
     sim_time = float(result.logs["time"][-1])
     log_bytes = sum(a.nbytes for a in result.logs.values())
-    cpu = platform.processor() or platform.machine()
-    print(f"machine: {cpu}, {os.cpu_count()} cores, Python "
+    print(f"machine: {cpu_name()}, {os.cpu_count()} cores, Python "
           f"{platform.python_version()}, drake {version('drake')}; one "
           "core")
     print(f"{args.config.name} seed {args.seed}: {made} of {args.bats} "
