@@ -2,6 +2,10 @@
 own implementations, where they serve as references), and one closed-loop
 fixture of the package's own systems."""
 
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -13,6 +17,7 @@ from quadbat_drake.plants.quadrotor_plant import QuadrotorPlant
 from quadbat_drake.scenario import GRAVITY, BallParams
 
 GRAVITY_VECTOR = np.array([0.0, 0.0, -GRAVITY])
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 # solve_ivp settings of the reference ball flights.
 REFERENCE = dict(method="DOP853", rtol=1e-12, atol=1e-13)
 
@@ -121,3 +126,10 @@ def assert_user_error(proc, script: str, expected, out, cwd) -> None:
         assert word in lines[0], (word, lines[0])
     assert not out.exists()
     assert not (cwd / "outputs").exists()
+
+
+def run_script(name, *args, cwd):
+    """Runs scripts/<name> with this interpreter in `cwd`."""
+    return subprocess.run([sys.executable, str(SCRIPTS / name), *args],
+                          cwd=cwd, capture_output=True, text=True,
+                          timeout=120)

@@ -2,17 +2,13 @@
 its figures and 3D replay, and bad input (exit 2, one stderr line)."""
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import assert_user_error
+from helpers import assert_user_error, run_script
 
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH
 
-SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 CONFIG = DEFAULT_SCENARIO_PATH.with_name("juggling.yaml")
 BATS = 2
 SEED = 5
@@ -22,14 +18,8 @@ WALL_CLOCK = ("sim_wall_time", "real_time_factor")
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
-def _script(name, *args, cwd):
-    return subprocess.run([sys.executable, str(SCRIPTS / name), *args],
-                          cwd=cwd, capture_output=True, text=True,
-                          timeout=120)
-
-
 def _juggle(*args, cwd):
-    return _script("juggle.py", *args, cwd=cwd)
+    return run_script("juggle.py", *args, cwd=cwd)
 
 
 def _without_wall_clock(path):
@@ -109,7 +99,7 @@ def test_figures_and_replay(default_dir_run):
     assert proc.returncode == 0, proc.stderr
     for name in ("bat_errors.png", "paths_3d.png"):
         assert (out / name).read_bytes()[:8] == PNG_SIGNATURE, name
-    replay = _script("replay_3d.py", str(out), cwd=out)
+    replay = run_script("replay_3d.py", str(out), cwd=out)
     assert replay.returncode == 0, replay.stderr
     assert (out / "replay.html").stat().st_size > 100_000
 

@@ -2,19 +2,15 @@
 
 import json
 import os
-import subprocess
-import sys
 import xml.etree.ElementTree as ElementTree
-from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import assert_user_error
+from helpers import assert_user_error, run_script
 
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
 from quadbat_drake.simulation import LOGGED, log_rate
 
-SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 METRICS_KEYS = {"hit", "aiming_error", "final_state_error", "batting_time",
                 "planning_latency", "return_start_latency", "return_time",
                 "racket_offset", "sim_time", "sim_wall_time", "scenario",
@@ -24,15 +20,8 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 SEED = 3
 
 
-def _script(name, *args, cwd):
-    """Runs scripts/<name> with this interpreter in `cwd`."""
-    return subprocess.run([sys.executable, str(SCRIPTS / name), *args],
-                          cwd=cwd, capture_output=True, text=True,
-                          timeout=120)
-
-
 def _simulate(*args, cwd):
-    return _script("simulate_batting.py", *args, cwd=cwd)
+    return run_script("simulate_batting.py", *args, cwd=cwd)
 
 
 def _without_wall_time(path):
@@ -201,7 +190,7 @@ def test_bad_input_exits_2_with_one_line(tmp_path, case):
 def test_render_diagram(tmp_path):
     """Writes the Graphviz source of the batting diagram and an SVG of
     it."""
-    proc = _script("render_diagram.py", "--output-dir", str(tmp_path / "d"),
+    proc = run_script("render_diagram.py", "--output-dir", str(tmp_path / "d"),
                    cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     dot = (tmp_path / "d" / "batting_diagram.dot").read_text()
@@ -221,7 +210,7 @@ def test_render_diagram(tmp_path):
 
 def test_benchmark_rejects_zero_runs(tmp_path):
     """--runs 0 is a usage error (exit 2), before any simulation."""
-    proc = _script("benchmark.py", "--runs", "0", cwd=tmp_path)
+    proc = run_script("benchmark.py", "--runs", "0", cwd=tmp_path)
     assert proc.returncode == 2
     assert "--runs" in proc.stderr
     assert "Traceback" not in proc.stderr
