@@ -110,9 +110,18 @@ class JugglingLearner(LeafSystem):
         """The LearnerState held in `context`."""
         return context.get_abstract_state(self._index).get_value()
 
+    @staticmethod
+    def passes_apex(state: LearnerState, estimate: BallEstimate) -> bool:
+        """Whether this tick's estimate shows a batted ball coming down:
+        the tick it is observed."""
+        return estimate.valid == 1.0 and estimate.vz <= 0 and state.rising
+
     def observe(self, state: LearnerState, estimate: BallEstimate,
-                prediction: Prediction) -> LearnerState:
-        """The state after one tick's ball estimate and prediction."""
+                prediction: Prediction | None) -> LearnerState:
+        """The state after one tick's ball estimate and prediction (read
+        only when the tick passes_apex; None will do otherwise)."""
+        if self.passes_apex(state, estimate):
+            return self._observed(state, estimate, prediction)
         if estimate.valid != 1.0:
             return state
         if estimate.vz > 0:
@@ -120,9 +129,13 @@ class JugglingLearner(LeafSystem):
                 return dataclasses.replace(state, descending=False,
                                            rising=True)
             return state
-        if not state.rising:
-            return (state if state.descending
-                    else dataclasses.replace(state, descending=True))
+        return (state if state.descending
+                else dataclasses.replace(state, descending=True))
+
+    def _observed(self, state: LearnerState, estimate: BallEstimate,
+                  prediction: Prediction) -> LearnerState:
+        """A batted ball past its apex observed, and the correction
+        learnt from it."""
         apex_error = (observed_apex(estimate) - self._height
                       - self._nominal[3])
         landing_error = (np.array(prediction[PREDICTION_POSITION][:2])
@@ -145,9 +158,12 @@ class JugglingLearner(LeafSystem):
 
     def _update(self, context, state):
         current = self.learner_state(context)
-        updated = self.observe(
-            current, BallEstimate(self.ball_estimate_port.Eval(context)),
-            Prediction(self.prediction_port.Eval(context)))
+        estimate = BallEstimate(self.ball_estimate_port.Eval(context))
+        # The prediction flies the ball to the batting plane (about 1 ms):
+        # only at the tick it is read.
+        prediction = (Prediction(self.prediction_port.Eval(context))
+                      if self.passes_apex(current, estimate) else None)
+        updated = self.observe(current, estimate, prediction)
         if updated is not current:
             state.get_mutable_abstract_state(self._index).set_value(updated)
 
