@@ -6,7 +6,6 @@ envelope map."""
 
 import contextlib
 import dataclasses
-import io
 import json
 import logging
 from pathlib import Path
@@ -19,7 +18,7 @@ from tqdm import tqdm
 
 from quadbat_drake.envelope import sample_case
 from quadbat_drake.metrics import compute_metrics
-from quadbat_drake.outputs import write_atomically
+from quadbat_drake.outputs import write_atomically, write_figure
 from quadbat_drake.plants.ball_model import predict_plane_crossing
 from quadbat_drake.scenario import Scenario, scenario_to_dict
 from quadbat_drake.simulation import BattingSimulation
@@ -305,7 +304,4 @@ def envelope_figure(records: list[dict], path: Path) -> None:
     ax.set_ylabel("time from the throw to the batting plane (s)")
     if misses:
         ax.legend(loc="upper right")
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=120)
-    plt.close(fig)
-    write_atomically(path, buffer.getvalue())
+    write_figure(fig, path)

@@ -2,10 +2,12 @@
 table against the paper. Files are written under a temporary name and
 renamed, so an interrupted run leaves no half-written file."""
 
+import argparse
 import io
 import json
 import os
 import platform
+import sys
 import tempfile
 from pathlib import Path
 
@@ -16,6 +18,16 @@ from quadbat_drake.metrics import PAPER_TABLE_1
 
 class OutputError(OSError):
     """The output directory cannot be used."""
+
+
+class ScriptParser(argparse.ArgumentParser):
+    """The scripts' argument parser: a bad argument is one line on stderr,
+    "<prog>: message", and exit code 2, like every user error of theirs
+    (pass `prog`: the script's file name)."""
+
+    def error(self, message):
+        print(f"{self.prog}: {message}", file=sys.stderr)
+        sys.exit(2)
 
 
 def prepare_directory(directory: Path) -> Path:
@@ -46,6 +58,16 @@ def write_atomically(path: Path, data: bytes) -> None:
     except BaseException:
         os.unlink(temporary)
         raise
+
+
+def write_figure(figure, path: Path, dpi: int = 120) -> None:
+    """A matplotlib figure as a PNG at `path`, written atomically; closes
+    it."""
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=dpi)
+    import matplotlib.pyplot as plt  # matplotlib only where figures are
+    plt.close(figure)
+    write_atomically(path, buffer.getvalue())
 
 
 def write_metrics(metrics: dict, path: Path) -> None:

@@ -9,7 +9,6 @@ into README.md's juggling block."""
 
 import argparse
 import dataclasses
-import io
 import json
 import os
 import sys
@@ -27,6 +26,7 @@ from quadbat_drake.outputs import (  # noqa: E402
     prepare_directory,
     replace_readme_block,
     write_atomically,
+    write_figure,
 )
 from quadbat_drake.scenario import load_scenario  # noqa: E402
 
@@ -109,10 +109,7 @@ def plot_learning(results, bats, path: Path) -> None:
     for axis in axes:
         axis.grid(True, alpha=0.3)
     figure.tight_layout()
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=110)
-    plt.close(figure)
-    write_atomically(path, buffer.getvalue())
+    write_figure(figure, path, dpi=110)
 
 
 def main(argv=None) -> int:

@@ -5,13 +5,13 @@ Exit codes: 0 when the simulation ran (a miss is a result), 2 for a bad
 configuration or argument (one line on stderr), 1 for anything else.
 """
 
-import argparse
 import sys
 from pathlib import Path
 
 from quadbat_drake.juggling import juggle, juggling_duration, juggling_metrics
 from quadbat_drake.outputs import (
     OutputError,
+    ScriptParser,
     prepare_directory,
     write_log,
     write_metrics,
@@ -24,12 +24,6 @@ from quadbat_drake.scenario import (
 )
 
 DEFAULT_CONFIG = DEFAULT_SCENARIO_PATH.with_name("juggling.yaml")
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        print(f"juggle.py: {message}", file=sys.stderr)
-        sys.exit(2)
 
 
 def _fmt(summary: dict | None, key: str) -> str:
@@ -54,7 +48,8 @@ def _summary_lines(metrics: dict) -> list[str]:
 
 
 def main(argv=None) -> int:
-    parser = _Parser(description=__doc__.splitlines()[0])
+    parser = ScriptParser(prog="juggle.py",
+                          description=__doc__.splitlines()[0])
     parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
                         help="scenario YAML with juggling.enabled: true "
                              "(default: scenarios/juggling.yaml)")

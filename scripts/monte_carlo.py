@@ -35,6 +35,7 @@ from quadbat_drake.campaign import (
 )
 from quadbat_drake.outputs import (
     OutputError,
+    ScriptParser,
     prepare_directory,
     replace_readme_block,
 )
@@ -60,14 +61,9 @@ VARIANTS = {
 }
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        print(f"monte_carlo.py: {message}", file=sys.stderr)
-        sys.exit(2)
-
-
 def _arguments(argv) -> argparse.Namespace:
-    parser = _Parser(description=__doc__.splitlines()[0])
+    parser = ScriptParser(prog="monte_carlo.py",
+                          description=__doc__.splitlines()[0])
     parser.add_argument("--config", type=Path, default=DEFAULT_SCENARIO_PATH,
                         help="scenario YAML (default: the paper's)")
     parser.add_argument("--cases", type=int, default=40)

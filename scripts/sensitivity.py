@@ -10,7 +10,6 @@ README.md's sensitivity block."""
 
 import argparse
 import dataclasses
-import io
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
@@ -26,7 +25,7 @@ from quadbat_drake.metrics import compute_metrics  # noqa: E402
 from quadbat_drake.outputs import (  # noqa: E402
     prepare_directory,
     replace_readme_block,
-    write_atomically,
+    write_figure,
 )
 from quadbat_drake.scenario import believed, load_scenario  # noqa: E402
 from quadbat_drake.signals import Prediction  # noqa: E402
@@ -218,10 +217,7 @@ def _figure(rows, path: Path) -> None:
     ax.set_xscale("log")
     ax.grid(True, axis="x", alpha=0.3)
     fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=120)
-    plt.close(fig)
-    write_atomically(path, buffer.getvalue())
+    write_figure(fig, path)
 
 
 if __name__ == "__main__":

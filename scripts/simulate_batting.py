@@ -5,13 +5,13 @@ Exit codes: 0 when the simulation ran (a miss is a result), 2 for a bad
 configuration or argument (one line on stderr), 1 for anything else.
 """
 
-import argparse
 import sys
 from pathlib import Path
 
 from quadbat_drake.metrics import compute_metrics
 from quadbat_drake.outputs import (
     OutputError,
+    ScriptParser,
     prepare_directory,
     summary_table,
     write_log,
@@ -26,14 +26,9 @@ from quadbat_drake.scenario import (
 from quadbat_drake.simulation import simulate
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        print(f"simulate_batting.py: {message}", file=sys.stderr)
-        sys.exit(2)
-
-
 def main(argv=None) -> int:
-    parser = _Parser(description=__doc__.splitlines()[0])
+    parser = ScriptParser(prog="simulate_batting.py",
+                          description=__doc__.splitlines()[0])
     parser.add_argument("--config", type=Path, default=DEFAULT_SCENARIO_PATH,
                         help="scenario YAML (default: the paper's)")
     parser.add_argument("--output-dir", type=Path,
