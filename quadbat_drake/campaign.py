@@ -20,8 +20,9 @@ from quadbat_drake.envelope import sample_case
 from quadbat_drake.metrics import compute_metrics
 from quadbat_drake.outputs import write_atomically, write_figure
 from quadbat_drake.plants.ball_model import predict_plane_crossing
-from quadbat_drake.scenario import Scenario, scenario_to_dict
+from quadbat_drake.scenario import Scenario, model_values, scenario_to_dict
 from quadbat_drake.simulation import BattingSimulation
+from quadbat_drake.world import draw_world, world_values
 
 AIM_LIMIT = 0.15  # m, on every aiming-error component
 CONNECT_TIMEOUT = 10  # s, to reach a running scheduler
@@ -70,14 +71,16 @@ def fly_case(base: Scenario, seed: int, index: int) -> dict:
 def case_record(case: Scenario, index: int, metrics: dict) -> dict:
     """The cases.jsonl record of case `index` from its `metrics`: the hit,
     the aiming error (m, None on a miss), peak tilt (rad), longest rotor
-    idle time (s) and plan choice, beside the case (_record)."""
+    idle time (s), plan choice, and the `world` flown and the `model`
+    believed, beside the case (_record)."""
     hit = metrics["hit"]
     return _record(case, index, hit=hit,
                    aiming_error=metrics["aiming_error"] if hit else None,
                    failure=metrics.get("failure"),
                    max_tilt=metrics["max_tilt"],
                    longest_rotor_idle=metrics["longest_rotor_idle"],
-                   plan=metrics["plan"], error=None)
+                   plan=metrics["plan"], world=metrics["world"],
+                   model=metrics["model"], error=None)
 
 
 def failed_record(case: Scenario, index: int, error: Exception) -> dict:
@@ -88,7 +91,8 @@ def failed_record(case: Scenario, index: int, error: Exception) -> dict:
                    failure=f"error: {type(error).__name__}: "
                            f"{message.splitlines()[0]}",
                    max_tilt=None, longest_rotor_idle=None, plan=None,
-                   error=message)
+                   world=world_values(draw_world(case)),
+                   model=model_values(case), error=message)
 
 
 def _record(case: Scenario, index: int, *, hit, aiming_error, failure,

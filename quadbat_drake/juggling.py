@@ -7,9 +7,16 @@ import time
 import numpy as np
 from tqdm import tqdm
 
-from quadbat_drake.metrics import identified
+from quadbat_drake.estimators.restitution_estimator import (
+    RestitutionEstimate,
+)
 from quadbat_drake.plants.ball_model import predict_plane_crossing
-from quadbat_drake.scenario import GRAVITY, Scenario, scenario_to_dict
+from quadbat_drake.scenario import (
+    GRAVITY,
+    Scenario,
+    model_values,
+    scenario_to_dict,
+)
 from quadbat_drake.signals import (
     AIM_TARGET,
     BALL_POSITION,
@@ -25,7 +32,11 @@ from quadbat_drake.signals import (
     Impact,
     QuadrotorState,
 )
-from quadbat_drake.simulation import BattingSimulation, SimulationResult
+from quadbat_drake.simulation import (
+    BattingSimulation,
+    SimulationResult,
+    end_time,
+)
 from quadbat_drake.world import draw_world
 
 CHECK_PERIOD = 0.1  # s of simulated time between the run's checks
@@ -48,7 +59,8 @@ class _Watch:
         self.scenario = scenario
         self.requested = bats
         self.bats = 0  # impacts so far
-        self.last_bat = 0.0  # s, time of the latest (the throw at first)
+        # s, time of the latest (the throw at first)
+        self.last_bat = scenario.ball.release_time
         self.highest = -np.inf  # m, the ball's highest z since then
         self.failure = None
 
@@ -76,10 +88,11 @@ class _Watch:
     def _failure(self, t, ball: BallState,
                  quadrotor: QuadrotorState) -> str | None:
         juggling = self.scenario.juggling
+        since_release = t - self.scenario.ball.release_time
         if max(abs(quadrotor.phi), abs(quadrotor.theta)) > TUMBLE_TILT:
-            return f"the quadrotor tumbled at {t:.2f} s"
+            return f"the quadrotor tumbled at {since_release:.2f} s"
         if ball.z < quadrotor.z - MISS_DEPTH and ball.vz < 0:
-            return f"the racket missed the ball at {t:.2f} s"
+            return f"the racket missed the ball at {since_release:.2f} s"
         if self.bats and ball.vz < 0 and t > self.last_bat:
             rise = self.highest - self.scenario.batting.height
             if rise < MIN_APEX_FRACTION * juggling.apex_height:
@@ -87,7 +100,8 @@ class _Watch:
                         f"above the batting plane")
         if t - self.last_bat > juggling.max_bat_interval:
             return (f"no bat within juggling.max_bat_interval = "
-                    f"{juggling.max_bat_interval:g} s at {t:.2f} s")
+                    f"{juggling.max_bat_interval:g} s at "
+                    f"{since_release:.2f} s")
         return None
 
 
@@ -108,9 +122,9 @@ def juggle(scenario: Scenario, *, bats: int | None = None,
     drains, wall = [], 0.0
     with tqdm(total=bats, unit="bat", disable=not progress,
               leave=False) as bar:
-        t, over = 0.0, False
-        while not over and t < scenario.duration:
-            t = min(t + CHECK_PERIOD, scenario.duration)
+        t, over, end = 0.0, False, end_time(scenario)
+        while not over and t < end:
+            t = min(t + CHECK_PERIOD, end)
             start = time.perf_counter()
             simulation.simulator.AdvanceTo(t)
             wall += time.perf_counter() - start
@@ -149,8 +163,9 @@ def _summary(values) -> dict | None:
 
 
 def bat_metrics(result: SimulationResult, made: int) -> list[dict]:
-    """One record per bat: its time (s), batting point (m, the ball's
-    centre), racket offset (m, contact point from the racket centre), the
+    """One record per bat: its time (s from the release), batting point
+    (m, the ball's centre), racket offset (m, contact point from the
+    racket centre), the
     COR applied, the apex reached (m above the batting plane; None when
     the run ended first) and its error from juggling.apex_height, where
     the batted ball crosses the batting plane descending (as it flew off
@@ -190,7 +205,7 @@ def bat_metrics(result: SimulationResult, made: int) -> list[dict]:
                             & (estimates.vz > 0))[0]
         aim = Aim(logs["aim"][k]) if "aim" in logs else None
         records.append({
-            "time": t,
+            "time": t - result.scenario.ball.release_time,
             "batting_point": position.tolist(),
             "racket_offset": float(np.linalg.norm(impact[IMPACT_POINT][:2])),
             "restitution": float(impact.restitution),
@@ -238,6 +253,7 @@ def juggling_metrics(result: SimulationResult, made: int,
             logs["quadrotor_state"][:, QUADROTOR_POSITION]
             - result.scenario.quadrotor.home_position, axis=1).max()),
         "world": result.world,
+        "model": model_values(result.scenario),
         "identified": identified_now(result),
         "sim_time": sim_time,
         "sim_wall_time": result.sim_wall_time,
@@ -247,11 +263,15 @@ def juggling_metrics(result: SimulationResult, made: int,
 
 
 def identified_now(result: SimulationResult) -> dict:
-    """The drag coefficient and COR the ground station held at the end of
-    the run (metrics.identified takes the drag at the first bat)."""
+    """The drag coefficient and COR (the mean over the bats) the ground
+    station held at the end of the run (metrics.identified takes both at
+    the first bat)."""
     logs = result.logs
     estimates = BallEstimate(logs["ball_estimate"].T)
     valid = np.nonzero(estimates.valid == 1.0)[0]
-    return {**identified(result), "ball_drag_coefficient": (
+    cor = RestitutionEstimate(logs["restitution"][-1])
+    return {"ball_drag_coefficient": (
         float(estimates.drag_coefficient[valid[-1]]) if len(valid)
-        else None)}
+        else None),
+        "restitution": (float(cor.mean_restitution) if cor.count >= 1
+                        else None)}

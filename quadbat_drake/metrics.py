@@ -7,7 +7,7 @@ import numpy as np
 from quadbat_drake.estimators.restitution_estimator import (
     RestitutionEstimate,
 )
-from quadbat_drake.scenario import scenario_to_dict
+from quadbat_drake.scenario import model_values, scenario_to_dict
 from quadbat_drake.signals import (
     BALL_POSITION,
     BALL_VELOCITY,
@@ -21,6 +21,7 @@ from quadbat_drake.signals import (
 from quadbat_drake.simulation import SimulationResult
 
 HOME_TOLERANCE = 0.05  # m, "reached home": within this and staying there
+RETURN_LIMIT = 2.0  # s from the bat: home by then, or the maneuver failed
 HOVER_WINDOW = 0.5  # s, the end of a run over which the hover bias is taken
 _FINE = 100  # sub-samples per 10 ms log interval: 0.1 ms, 0.4 mm of path
 
@@ -55,14 +56,19 @@ def closest_approach(times, states, target, start_time):
 
 
 def compute_metrics(result: SimulationResult) -> dict:
-    """metrics.json content for one run (SI units, radians)."""
+    """metrics.json content for one run (SI units, radians; every time in
+    s from the release, ball.release_time, which it also records). A bat
+    followed by a tumble (a tilt beyond controller.max_tilt) or by a
+    return that is not home within RETURN_LIMIT s is a hit with a
+    `failure`: the maneuver includes the return."""
     scenario = result.scenario
     logs = result.logs
     times = logs["time"]
+    release = scenario.ball.release_time
     planner = result.planner
     impact = Impact(result.impact)
     hit = bool(impact.count >= 1)
-    metrics = {"hit": hit}
+    metrics = {"hit": hit, "release_time": release}
     if planner.failure is not None:
         metrics["failure"] = planner.failure
     elif planner.plan_time is None:
@@ -89,7 +95,7 @@ def compute_metrics(result: SimulationResult) -> dict:
         p, v = last[BALL_POSITION], last[BALL_VELOCITY]
         metrics["aim_cut_short"] = bool(
             np.allclose(closest, p) and float(v @ (target - p)) > 0)
-        metrics["batting_time"] = t_hit
+        metrics["batting_time"] = t_hit - release
         metrics["racket_offset"] = float(np.linalg.norm(
             impact[IMPACT_POINT][:2]))
     if planner.terminal is not None:
@@ -98,7 +104,8 @@ def compute_metrics(result: SimulationResult) -> dict:
                    else planner.terminal.time)
         metrics["final_state_error"] = _final_state_error(
             times, logs["quadrotor_state"], t_final, planner.terminal)
-    metrics["planning_latency"] = planner.plan_time
+    metrics["planning_latency"] = (None if planner.plan_time is None
+                                   else planner.plan_time - release)
     metrics["return_start_latency"] = (
         None if not hit or planner.return_time is None
         else planner.return_time - float(impact.time))
@@ -119,12 +126,47 @@ def compute_metrics(result: SimulationResult) -> dict:
         times, q, scenario.quadrotor.home_position,
         None if metrics["return_time"] is None
         else planner.return_time + metrics["return_time"])
+    if hit and "failure" not in metrics:
+        failure = _after_the_bat(
+            times, q, float(impact.time), scenario,
+            None if metrics["return_time"] is None
+            else planner.return_time + metrics["return_time"])
+        if failure is not None:
+            metrics["failure"] = failure
     metrics["world"] = result.world
+    metrics["model"] = model_values(scenario)
     metrics["identified"] = identified(result)
     metrics["sim_time"] = float(times[-1])
     metrics["sim_wall_time"] = result.sim_wall_time
     metrics["scenario"] = scenario_to_dict(scenario)
     return metrics
+
+
+def _after_the_bat(times, quadrotor_states, t_hit, scenario,
+                   home_time) -> str | None:
+    """Why the maneuver failed after the bat at `t_hit` s (sim time): a
+    tilt beyond controller.max_tilt, or not home (HOME_TOLERANCE) by
+    RETURN_LIMIT s after it (`home_time`: when it was home for good, None:
+    never); None when the return held."""
+    after = times >= t_hit
+    states = QuadrotorState(quadrotor_states[after].T)
+    tilt = np.maximum(np.abs(states.phi), np.abs(states.theta))
+    limit = scenario.controller.max_tilt
+    release = scenario.ball.release_time
+    if tilt.max() > limit:
+        k = int(np.argmax(tilt > limit))
+        return (f"tumbled after the bat at t = "
+                f"{times[after][k] - release:.2f} s ({tilt[k]:.2f} rad, "
+                f"controller.max_tilt = {limit:.2f} rad)")
+    if home_time is None or home_time - t_hit > RETURN_LIMIT:
+        distance = np.linalg.norm(
+            quadrotor_states[:, QUADROTOR_POSITION]
+            - np.asarray(scenario.quadrotor.home_position), axis=1)
+        k = int(np.argmin(np.abs(times - (t_hit + RETURN_LIMIT))))
+        return (f"not home {RETURN_LIMIT:g} s after the bat "
+                f"({distance[k]:.2f} m away at t = {times[k] - release:.2f}"
+                " s)")
+    return None
 
 
 def identified(result: SimulationResult) -> dict:
@@ -141,9 +183,11 @@ def identified(result: SimulationResult) -> dict:
             else None)
     cor = None
     if "restitution" in logs:
-        last = RestitutionEstimate(logs["restitution"][-1])
-        if last.count >= 1:
-            cor = float(last.mean_restitution)
+        # The bat's own, not a later bounce of the ball on the racket.
+        estimates = RestitutionEstimate(logs["restitution"].T)
+        measured = np.nonzero(estimates.count == 1)[0]
+        if len(measured):
+            cor = float(estimates.restitution[measured[0]])
     return {"ball_drag_coefficient": drag, "restitution": cor}
 
 

@@ -150,6 +150,12 @@ class BallParams:
     # m/s at the throw; see scenarios/paper_experiment.yaml for its origin.
     initial_velocity: list[float] = _checked(
         lambda: [1.5038, 1.7869, 5.5368], _VECTOR3)
+    # s from the start of the run to the throw: until then the ball is
+    # held at rest at initial_position and the quadrotor hovers at home
+    # with every estimator and observer running, as on real hardware
+    # before a throw; 0: the run starts at the throw. Every time in
+    # metrics.json and every figure counts from the release.
+    release_time: float = _checked(2.0, _NON_NEGATIVE)
     radius: float = _checked(0.010, _POSITIVE)  # m
     # kg, solid rubber sphere, 1.1 g/cm^3
     mass: float = _checked(0.0046, _POSITIVE)
@@ -315,6 +321,10 @@ class SmithParams:
         lambda: [3.0, 3.0, 0.3],
         (lambda v: len(v) == 3 and min(v) >= 0,
          "must be 3 non-negative numbers"))
+    # true: that estimate is made while the planner's reference is at rest
+    # (the hover before the throw, home after the return) and held while
+    # it moves; false: it is made throughout.
+    hold_disturbance_while_maneuvering: bool = True
 
 
 _POSITIVE_VECTOR3 = (lambda v: len(v) == 3 and min(v) > 0,
@@ -405,6 +415,10 @@ class ControllerParams:
     # 1/s, Eq. 21 inner gain
     attitude_kd: typing.Optional[float] = _checked(None,
                                                    _optional(_POSITIVE))
+    # 1/s, the stabiliser's integral of the attitude error against torque
+    # biases (0: Eq. 21 alone)
+    attitude_ki: typing.Optional[float] = _checked(None,
+                                                   _optional(_NON_NEGATIVE))
     yaw_kp: typing.Optional[float] = _checked(None, _optional(_POSITIVE))
     yaw_kd: typing.Optional[float] = _checked(None, _optional(_POSITIVE))
     # Diagonals of Q over [x, x_dot, y, y_dot, z, z_dot] and of R over
@@ -474,7 +488,8 @@ PRESETS = {
     # Section 5.2 as printed: Eq. 33, Eq. 34, Eq. 29's P_N = Q, Eq. 25's
     # hover model, Eq. 21 with the attitude set-point alone. The yaw hold
     # is not in the paper; it uses the attitude gains.
-    "paper": dict(attitude_kp=10.0, attitude_kd=12.0, yaw_kp=10.0,
+    "paper": dict(attitude_kp=10.0, attitude_kd=12.0, attitude_ki=0.0,
+                  yaw_kp=10.0,
                   yaw_kd=12.0, q_diagonal=[50.0, 1.0, 50.0, 1.0, 10.0, 1.0],
                   r_diagonal=[1.0, 1.0, 1.0], terminal_weight=1.0,
                   lqr_model="hover", feedforward="lead",
@@ -484,7 +499,8 @@ PRESETS = {
     # the aim: fewer attitude corrections), Q and P_N = Q as in the paper;
     # the LQR linearised along the reference and the reference's attitude
     # rates and accelerations fed forward (the ablation in the README).
-    "default": dict(attitude_kp=20.0, attitude_kd=40.0, yaw_kp=5.0,
+    "default": dict(attitude_kp=20.0, attitude_kd=40.0, attitude_ki=2.0,
+                    yaw_kp=5.0,
                     yaw_kd=10.0, q_diagonal=[50.0, 1.0, 50.0, 1.0, 10.0, 1.0],
                     r_diagonal=[0.01, 30.0, 30.0], terminal_weight=1.0,
                     lqr_model="reference", feedforward="flatness"),
@@ -577,7 +593,7 @@ _SIMULATOR_RULES = {
     "max_step_size": _POSITIVE,
     "accuracy": (lambda v: 0 < v < 1, "must be in (0, 1)"),
     "start_time": (lambda v: v == 0,
-                   "must be 0 (a run starts at the throw)"),
+                   "must be 0 (a run starts with the hover before the throw)"),
     "target_realtime_rate": _NON_NEGATIVE,
 }
 
@@ -606,8 +622,9 @@ class Scenario:
     every preset-derived value (for its quadrotor)."""
     # every noise source derives from it
     seed: int = _checked(0, (lambda v: 0 <= v < 2**32, "must be in [0, 2^32)"))
-    # s of simulated time from the throw (juggling: the longest run); in
-    # (0, MAX_DURATION], or (0, MAX_JUGGLING_DURATION] for juggling
+    # s of simulated time from the release (ball.release_time; juggling:
+    # the longest run); in (0, MAX_DURATION], or (0, MAX_JUGGLING_DURATION]
+    # for juggling
     duration: float = 3.5
     quadrotor: QuadrotorParams = field(default_factory=QuadrotorParams)
     ball: BallParams = field(default_factory=BallParams)
@@ -649,6 +666,28 @@ def believed(scenario: Scenario) -> Scenario:
                      else dataclasses.replace(
                          racket, rim_restitution=racket.restitution))
     return copied
+
+
+def model_values(scenario: Scenario) -> dict:
+    """What the ground station and the on-board controller believe of the
+    world, key by key of the model section (for metrics.json's `model`,
+    beside the drawn `world`): section -> name -> value."""
+    beliefs = believed(scenario)
+    return {section.name: {
+        name: copy.deepcopy(getattr(getattr(beliefs, section.name), name))
+        for name in (f.name for f in dataclasses.fields(section.type))}
+        for section in dataclasses.fields(ModelParams)}
+
+
+def with_model_pinned(scenario: Scenario) -> Scenario:
+    """`scenario` with every model.* value set to what it believes now,
+    so that a study which then moves a world value (quadrotor.mass, ...)
+    flies a model that does not follow it (a new Scenario, settled)."""
+    values = model_values(scenario)
+    model = ModelParams(**{
+        section.name: section.type(**values[section.name])
+        for section in dataclasses.fields(ModelParams)})
+    return dataclasses.replace(scenario, model=model)
 
 
 def _check_delays(scenario: Scenario) -> None:
@@ -733,6 +772,10 @@ def _check_duration(scenario: Scenario) -> None:
     if not 0 < scenario.duration <= longest:
         raise ScenarioError(f"duration: must be in (0, {longest:g}] s, got "
                             f"{scenario.duration!r}")
+    if scenario.ball.release_time > MAX_DURATION:
+        raise ScenarioError(f"ball.release_time: must be at most "
+                            f"{MAX_DURATION:g} s, got "
+                            f"{scenario.ball.release_time!r}")
 
 
 def validate(scenario: Scenario) -> Scenario:

@@ -86,6 +86,12 @@ def mocap_latency_frames(scenario: Scenario) -> int:
     return int(round(scenario.mocap.latency * scenario.mocap.rate))
 
 
+def end_time(scenario: Scenario) -> float:
+    """The simulated time (s) at which a run ends: the hover before the
+    release (ball.release_time), then `duration`."""
+    return scenario.ball.release_time + scenario.duration
+
+
 def smith_delay(scenario: Scenario) -> float:
     """The Smith predictor's delay estimate (s): smith.delay, else the
     command's transport delay (at least the stabiliser's sampling)."""
@@ -238,6 +244,7 @@ def _add_ground_station(builder, scenario, quadrotor, ball):
         delay=smith_delay(scenario),
         filter_time_constant=smith.filter_time_constant,
         disturbance_time_constant=smith.disturbance_time_constant,
+        hold_while_maneuvering=smith.hold_disturbance_while_maneuvering,
         initial_state=np.concatenate(
             [scenario.quadrotor.initial_position, np.zeros(9)])))
     builder.Connect(estimated_state, predictor.GetInputPort("measured_state"))
@@ -248,6 +255,8 @@ def _add_ground_station(builder, scenario, quadrotor, ball):
             predictor.GetInputPort("measurement_time"))
     builder.Connect(lqr.GetOutputPort("command"),
                     predictor.GetInputPort("command"))
+    builder.Connect(planner.GetOutputPort("reference"),
+                    predictor.GetInputPort("reference"))
     builder.Connect(predictor.GetOutputPort("predicted_state"),
                     lqr.GetInputPort("quadrotor_state"))
     builder.Connect(predictor.GetOutputPort("disturbance"),
@@ -388,11 +397,11 @@ class BattingSimulation:
 
     def fly(self, case: Scenario | None = None) -> SimulationResult:
         """Flies the scenario, or the throw, target and seed of `case`
-        (see with_case), for the scenario's duration from the default
-        context."""
+        (see with_case), from the default context: the hover before the
+        release, then the scenario's duration."""
         scenario = self.start(case)
         start = time.perf_counter()
-        self.simulator.AdvanceTo(scenario.duration)
+        self.simulator.AdvanceTo(end_time(scenario))
         wall = time.perf_counter() - start
         return self.result(scenario, self.drain_logs(), wall)
 

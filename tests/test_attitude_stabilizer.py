@@ -2,7 +2,9 @@
 reference's rate and acceleration feed-forward) at hand-checkable states,
 sample-and-hold at the stabiliser rate, a roll step on the QuadrotorPlant
 with motor lag, and tracking of a moving attitude reference with and
-without feed-forward."""
+without feed-forward (all with the integral off: GAINS); then the
+integral against a torque bias (a centre of mass off the rotors' centre
+on the rigid-body plant), held while the reference turns."""
 
 import dataclasses
 
@@ -21,9 +23,14 @@ from pydrake.systems.primitives import (
 )
 from pydrake.trajectories import PiecewisePolynomial
 
-from quadbat_drake.control.attitude_stabilizer import PdAttitudeStabilizer
+from quadbat_drake.control.attitude_stabilizer import (
+    MAX_INTEGRAL,
+    TURN_RATE,
+    PdAttitudeStabilizer,
+)
+from quadbat_drake.plants.quadrotor import make_quadrotor
 from quadbat_drake.plants.quadrotor_plant import QuadrotorPlant
-from quadbat_drake.scenario import GRAVITY, Scenario
+from quadbat_drake.scenario import GRAVITY, RacketParams, Scenario
 from quadbat_drake.signals import (
     QUADROTOR_ATTITUDE,
     QUADROTOR_EULER_RATES,
@@ -34,7 +41,7 @@ from quadbat_drake.signals import (
 
 SCENARIO = Scenario()
 QUAD = SCENARIO.quadrotor
-GAINS = SCENARIO.controller
+GAINS = dataclasses.replace(SCENARIO.controller, attitude_ki=0.0)  # Eq. 21
 HOVER = QUAD.mass * GRAVITY
 
 
@@ -74,9 +81,10 @@ def _pd_by_hand(command, state, controller=GAINS):
 
 
 def test_structure_and_hover_default():
-    """Ports by name and size, one discrete group of 4, no continuous
-    state, a single periodic update at 1/stabilizer_rate, and the output
-    starts at hover thrust with zero torques."""
+    """Ports by name and size, discrete groups of 4 (the control) and 3
+    (the integral, zero), no continuous state, a single periodic update at
+    1/stabilizer_rate, and the output starts at hover thrust with zero
+    torques."""
     stabilizer = _stabilizer()
     assert stabilizer.num_input_ports() == 2
     assert size(Command) == 7
@@ -85,9 +93,11 @@ def test_structure_and_hover_default():
     assert stabilizer.num_output_ports() == 1
     assert stabilizer.GetOutputPort("control").size() == 4
     assert stabilizer.num_continuous_states() == 0
-    assert stabilizer.num_discrete_state_groups() == 1
+    assert stabilizer.num_discrete_state_groups() == 2
     context = stabilizer.CreateDefaultContext()
     assert context.get_discrete_state(0).size() == 4
+    np.testing.assert_array_equal(context.get_discrete_state(1).value(),
+                                  np.zeros(3))
     timing = stabilizer.GetUniquePeriodicDiscreteUpdateAttribute()
     assert timing.period_sec() == pytest.approx(1.0 / GAINS.stabilizer_rate)
     assert timing.offset_sec() == 0.0
@@ -311,3 +321,70 @@ def test_feedforward_tracks_a_moving_attitude_reference():
     np.testing.assert_allclose(without, without_theory, rtol=0.1)
     assert np.all(with_ff < with_bound)
     assert np.all(with_ff < 0.1 * without)
+
+
+def _pitch_under_torque_bias(controller, duration=3.0):
+    """Pitch (rad) over the last 0.5 s of a hover command on the
+    rigid-body plant whose centre of mass is 2 cm ahead (+x body) of the
+    rotors' centre: the thrust then pitches it up by about
+    0.02 m g / Iyy = 19 rad/s^2."""
+    quadrotor = dataclasses.replace(QUAD, dynamics="rigid_body",
+                                    center_of_mass_offset=[0.02, 0.0, 0.0])
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem(
+        "quadrotor", make_quadrotor(quadrotor, RacketParams()))
+    stabilizer = builder.AddNamedSystem(
+        "stabilizer", PdAttitudeStabilizer(QUAD, controller))
+    source = builder.AddSystem(ConstantVectorSource(_command(HOVER,
+                                                             (0.0, 0.0))))
+    builder.Connect(source.get_output_port(),
+                    stabilizer.GetInputPort("command"))
+    builder.Connect(plant.GetOutputPort("state"),
+                    stabilizer.GetInputPort("quadrotor_state"))
+    builder.Connect(stabilizer.GetOutputPort("control"),
+                    plant.GetInputPort("control"))
+    logger = LogVectorOutput(plant.GetOutputPort("state"), builder, 0.01)
+    simulator = Simulator(builder.Build())
+    simulator.get_mutable_integrator().set_maximum_step_size(0.002)
+    simulator.AdvanceTo(duration)
+    log = logger.FindLog(simulator.get_context())
+    late = log.sample_times() >= duration - 0.5
+    return QuadrotorState(log.data())[QUADROTOR_ATTITUDE][1][late]
+
+
+def test_integral_removes_a_torque_bias():
+    """Eq. 21 alone leaves the steady pitch error torque / (Iyy kd kp) =
+    0.02 m g / (Iyy kd kp) = 0.024 rad under the centre-of-mass offset
+    (to 15 %: the rigid body's Newton-Euler and the motor lag); with the
+    default integral (ki 2/s) it is gone to within 2 % of that by 2.5 s."""
+    bias = 0.02 * QUAD.mass * GRAVITY / (
+        QUAD.inertia[1] * GAINS.attitude_kd * GAINS.attitude_kp)
+    without = _pitch_under_torque_bias(GAINS)
+    np.testing.assert_allclose(without, bias, rtol=0.15)
+    with_integral = _pitch_under_torque_bias(SCENARIO.controller)
+    assert SCENARIO.controller.attitude_ki == 2.0
+    assert np.abs(with_integral).max() < 0.02 * bias
+
+
+def test_integral_holds_while_the_reference_turns():
+    """The integral adds period x attitude error per sample, clipped to
+    MAX_INTEGRAL, and nothing while a feed-forward rate exceeds
+    TURN_RATE; with ki 0 it stays zero."""
+    stabilizer = PdAttitudeStabilizer(QUAD, SCENARIO.controller)
+    state = _state((0.01, -0.02, 0.03))
+    period = 1.0 / SCENARIO.controller.stabilizer_rate
+    command = _command(HOVER, (0.05, 0.0))
+    np.testing.assert_allclose(
+        stabilizer.integrate(np.zeros(3), command, state),
+        period * np.array([0.04, 0.02, -0.03]), rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(
+        stabilizer.integrate(np.full(3, MAX_INTEGRAL - 1e-5), command,
+                             state),
+        [MAX_INTEGRAL, MAX_INTEGRAL, MAX_INTEGRAL - 1e-5 - 0.03 * period])
+    turning = _command(HOVER, (0.05, 0.0), rates=(0.0, 2 * TURN_RATE))
+    np.testing.assert_array_equal(
+        stabilizer.integrate(np.full(3, 0.01), turning, state),
+        np.full(3, 0.01))
+    off = PdAttitudeStabilizer(QUAD, GAINS)
+    np.testing.assert_array_equal(off.integrate(np.zeros(3), command,
+                                                state), np.zeros(3))

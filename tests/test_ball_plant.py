@@ -4,8 +4,12 @@ Hand-checkable states use drag_coefficient = 0 so that the flight is an
 exact parabola, which the error-controlled RK3 integrator reproduces to
 round-off; then every tolerance below only has to cover the witness
 isolation window (0.01 * accuracy * 1 s in Drake's Simulator).
+
+The flight and impact tests throw the ball at t = 0 (release_time 0, see
+_ball); the hold before a later release has its own tests at the end.
 """
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,8 +49,13 @@ HOVER = np.array([0.0, 0.0, 0.4])  # m, quadrotor CoM in the impact tests
 DROP = 0.05  # m, fall of the ball's surface onto the racket
 
 
+def _ball(**kwargs) -> BallParams:
+    """BallParams thrown at t = 0: released at once, not held at rest."""
+    return BallParams(**{"release_time": 0.0, **kwargs})
+
+
 def _no_drag(**kwargs) -> BallParams:
-    return BallParams(drag_coefficient=0.0, **kwargs)
+    return _ball(drag_coefficient=0.0, **kwargs)
 
 
 def _quadrotor_state(position=HOVER, angles=(0.0, 0.0, 0.0),
@@ -153,21 +162,33 @@ def test_ports_and_state_layout():
 
 
 def test_default_state_is_the_scenario_throw():
-    """The default context holds the scenario's throw; the impact record
-    starts empty. A second, non-default BallParams guards against values
-    typed into the plant."""
+    """The default context holds the scenario's throw: the scenario's ball
+    (released at 2 s) at rest at initial_position, not yet released, the
+    throw's velocity in the plant's one numeric parameter; a ball released
+    at t = 0 already flying with it. The impact record starts empty. A
+    second, non-default BallParams guards against values typed into the
+    plant."""
     ball = load_scenario().ball
+    assert ball.release_time == 2.0
     other = BallParams(initial_position=[0.1, 0.2, 0.3],
-                       initial_velocity=[-1.0, 2.0, -3.0])
-    for params in (ball, other):
+                       initial_velocity=[-1.0, 2.0, -3.0], release_time=0.0)
+    for params, velocity, released in (
+            (ball, [0.0, 0.0, 0.0], 0.0),
+            (other, other.initial_velocity, 1.0)):
         plant = BallPlant(params, RacketParams())
         context = plant.CreateDefaultContext()
         plant.quadrotor_state_port.FixValue(context, _far_away())
-        np.testing.assert_array_equal(
-            plant.state_port.Eval(context),
-            [*params.initial_position, *params.initial_velocity])
+        np.testing.assert_array_equal(plant.state_port.Eval(context),
+                                      [*params.initial_position, *velocity])
         np.testing.assert_array_equal(plant.impact_port.Eval(context),
                                       np.zeros(size(Impact)))
+        assert context.num_numeric_parameter_groups() == 1
+        np.testing.assert_array_equal(
+            context.get_numeric_parameter(0).value(),
+            params.initial_velocity)
+        assert context.num_discrete_state_groups() == 2
+        np.testing.assert_array_equal(context.get_discrete_state(1).value(),
+                                      [released])
 
 
 # Free flight and drag --------------------------------------------------
@@ -204,14 +225,14 @@ def _k(ball):
 def test_at_rest_the_ball_falls_with_g():
     """Zero velocity means zero drag: the acceleration is exactly -g z."""
     np.testing.assert_array_equal(
-        _acceleration(BallParams(), [0.0, 0.0, 0.0]), GRAVITY_VECTOR)
+        _acceleration(_ball(), [0.0, 0.0, 0.0]), GRAVITY_VECTOR)
 
 
 def test_norm_drag_is_antiparallel_with_quadratic_magnitude():
     """drag_law 'norm': a + g z is antiparallel to v with magnitude
     C_d rho pi r^2 |v|^2 / (2 m); v = (3, -4, 12) has |v| = 13 m/s.
     1e-12 covers round-off only."""
-    ball = BallParams(drag_law="norm")
+    ball = _ball(drag_law="norm")
     v = np.array([3.0, -4.0, 12.0])
     drag = _acceleration(ball, v) - GRAVITY_VECTOR
     assert drag @ v < 0
@@ -224,7 +245,7 @@ def test_norm_drag_is_antiparallel_with_quadratic_magnitude():
 def test_elementwise_drag_opposes_each_component():
     """drag_law 'elementwise' (Eq. 31 as printed): component i is
     -k |v_i| v_i with k = C_d rho pi r^2 / (2 m), so it opposes v_i."""
-    ball = BallParams(drag_law="elementwise")
+    ball = _ball(drag_law="elementwise")
     v = np.array([3.0, -4.0, 12.0])
     drag = _acceleration(ball, v) - GRAVITY_VECTOR
     assert drag @ v < 0
@@ -238,7 +259,7 @@ def test_flight_with_drag_matches_independent_integration(drag_law):
     solve_ivp (DOP853, rtol 1e-10) of a hand-written Eq. 31 to 1e-5 m and
     1e-5 m/s at four times of a 1.2 s flight. Drag moves the ball by
     several cm over that flight, so a wrong law fails by far."""
-    ball = BallParams(drag_law=drag_law)
+    ball = _ball(drag_law=drag_law)
     rig = _still(ball, RacketParams(), _far_away())
     x0 = np.array([*ball.initial_position, *ball.initial_velocity])
     times = [0.3, 0.6, 0.9, 1.2]
@@ -607,3 +628,130 @@ def test_rim_graze_is_batted_with_the_scenario_step():
     assert impact.time == pytest.approx(0.5011, abs=1e-6)
     assert impact.restitution == pytest.approx(
         Racket(racket).restitution(racket.radius - 0.0002), abs=1e-6)
+
+
+# The release --------------------------------------------------------------
+
+RELEASE = 0.5  # s
+HOLD_TIMES = [0.0, 0.1, 0.25, 0.4, 0.4999, RELEASE]  # s, in the hold
+FLIGHT_TIMES = [1e-6, 0.3, 0.6, 0.9, 1.2]  # s after the release
+
+
+def _simulator(rig):
+    """A Simulator of `rig` with the physics checks' accuracy."""
+    simulator = Simulator(rig.system, rig.root)
+    simulator.get_mutable_integrator().set_target_accuracy(ACCURACY)
+    rig.root.SetAccuracy(ACCURACY)
+    return simulator
+
+
+def _released(rig):
+    """The plant's discrete `released` flag (its second group)."""
+    return rig.context.get_discrete_state(1).value()[0]
+
+
+def _assert_held(rig, simulator, position, times):
+    """At each of `times` (s) the ball is exactly at `position`, at rest,
+    with zero derivatives and not yet released."""
+    for t in times:
+        simulator.AdvanceTo(t)
+        np.testing.assert_array_equal(rig.plant.state_port.Eval(rig.context),
+                                      [*position, 0.0, 0.0, 0.0])
+        np.testing.assert_array_equal(
+            rig.plant.EvalTimeDerivatives(rig.context).CopyToVector(),
+            np.zeros(6))
+        assert _released(rig) == 0.0
+
+
+def _assert_flies_as_thrown(rig, simulator, position, velocity, ball):
+    """After the release at RELEASE the ball's state at RELEASE + tau is
+    that of a ball released at t = 0 (release_time 0, otherwise `ball`),
+    thrown from `position` with `velocity` and simulated alike for tau,
+    at each tau of FLIGHT_TIMES. The two integrations take different
+    steps (the held one starts the flight from the hold's long steps):
+    1e-9 m and m/s covers that at ACCURACY (measured 1.3e-11 with drag,
+    round-off without)."""
+    thrown = _still(dataclasses.replace(ball, release_time=0.0),
+                    RacketParams(), _far_away())
+    thrown.plant.set_initial_state(thrown.context, position, velocity)
+    reference = _simulator(thrown)
+    for tau in FLIGHT_TIMES:
+        simulator.AdvanceTo(RELEASE + tau)
+        reference.AdvanceTo(tau)
+        assert _released(rig) == 1.0
+        np.testing.assert_allclose(
+            rig.plant.state_port.Eval(rig.context),
+            thrown.plant.state_port.Eval(thrown.context), rtol=0, atol=1e-9)
+    assert Impact(rig.plant.impact_port.Eval(rig.context)).count == 0
+
+
+@pytest.mark.parametrize("drag_coefficient",
+                         [BallParams().drag_coefficient, 0.0])
+def test_ball_is_held_at_rest_until_the_release(drag_coefficient):
+    """Released at 0.5 s, the ball stays exactly at initial_position with
+    zero velocity (and zero derivatives) up to the release instant, then
+    flies exactly as the throw from that state released at t = 0 does
+    over the same flight time; without drag that is the parabola from
+    0.5 s (1e-9: round-off)."""
+    ball = BallParams(drag_coefficient=drag_coefficient,
+                      release_time=RELEASE)
+    rig = _still(ball, RacketParams(), _far_away())
+    simulator = _simulator(rig)
+    _assert_held(rig, simulator, ball.initial_position, HOLD_TIMES)
+    _assert_flies_as_thrown(rig, simulator, ball.initial_position,
+                            ball.initial_velocity, ball)
+    if drag_coefficient == 0.0:
+        p_ref, v_ref = _parabola(ball.initial_position,
+                                 ball.initial_velocity, FLIGHT_TIMES[-1])
+        x = rig.plant.state_port.Eval(rig.context)
+        np.testing.assert_allclose(x[BALL_POSITION], p_ref, rtol=0,
+                                   atol=1e-9)
+        np.testing.assert_allclose(x[BALL_VELOCITY], v_ref, rtol=0,
+                                   atol=1e-9)
+
+
+def test_set_initial_state_before_the_release_holds_the_new_throw():
+    """set_initial_state before the release, at t = 0 and again in the
+    middle of the hold, moves the ball to the new position at rest and
+    stores the new velocity (the numeric parameter), not the state's; the
+    release then throws it from the last position set with the last
+    velocity set, exactly as a ball released at t = 0 from there."""
+    ball = BallParams(release_time=RELEASE)
+    rig = _still(ball, RacketParams(), _far_away())
+    first = ([0.2, -0.3, 1.5], [-0.5, 1.0, 4.0])
+    second = ([-0.4, 0.6, 1.2], [1.0, -0.8, 5.0])
+    rig.plant.set_initial_state(rig.context, *first)
+    np.testing.assert_array_equal(rig.context.get_numeric_parameter(0)
+                                  .value(), first[1])
+    simulator = _simulator(rig)
+    _assert_held(rig, simulator, first[0], [0.0, 0.1, 0.25])
+    rig.plant.set_initial_state(rig.context, *second)
+    np.testing.assert_array_equal(rig.context.get_numeric_parameter(0)
+                                  .value(), second[1])
+    _assert_held(rig, simulator, second[0], [0.25, 0.4, 0.4999, RELEASE])
+    _assert_flies_as_thrown(rig, simulator, *second, ball)
+
+
+def test_ball_released_at_zero_flies_at_once():
+    """release_time 0: the default context is the throw itself, already
+    released, its derivatives the flight's ([v, -g z], drag 0), and the
+    ball flies the parabola from t = 0 (1e-9: round-off) without any
+    set_initial_state."""
+    ball = _no_drag()
+    rig = _still(ball, RacketParams(), _far_away())
+    x0 = [*ball.initial_position, *ball.initial_velocity]
+    np.testing.assert_array_equal(rig.plant.state_port.Eval(rig.context), x0)
+    assert _released(rig) == 1.0
+    np.testing.assert_array_equal(
+        rig.plant.EvalTimeDerivatives(rig.context).CopyToVector(),
+        [*ball.initial_velocity, *GRAVITY_VECTOR])
+    simulator = _simulator(rig)
+    for t in [0.01, 0.3, 1.2]:
+        simulator.AdvanceTo(t)
+        p_ref, v_ref = _parabola(ball.initial_position,
+                                 ball.initial_velocity, t)
+        x = rig.plant.state_port.Eval(rig.context)
+        np.testing.assert_allclose(x[BALL_POSITION], p_ref, rtol=0,
+                                   atol=1e-9)
+        np.testing.assert_allclose(x[BALL_VELOCITY], v_ref, rtol=0,
+                                   atol=1e-9)

@@ -81,6 +81,13 @@ def _with(scenario, component, **changes):
                                        **changes)}))
 
 
+def _thrown_at_once(scenario):
+    """`scenario` with the ball thrown at t = 0 (ball.release_time 0): no
+    hover before the throw, so the first samples are of the batting
+    flight itself."""
+    return _with(scenario, "ball", release_time=0.0)
+
+
 def _ramp(size, duration=1.0):
     """u(t) = offset + slope t, a distinct line per element, offset away
     from 0 so that the delay's initial zeros are never mistaken for it."""
@@ -488,8 +495,13 @@ def test_stabiliser_applies_the_lqr_command_exactly_link_delay_later(
     exactly; with D one period less or more the commands do not match
     (they change at every LQR tick). Before D periods it applies the
     hover commands the link was filled with. Without a link (0 s) the
-    stabiliser's own sampling delays by one period."""
-    scenario = _with(load_scenario(), "link", delay=link_delay)
+    stabiliser's own sampling delays by one period. The control law
+    includes the attitude error's integral (controller.attitude_ki),
+    replayed here sample by sample from zero with the same commands and
+    states. The ball is thrown at t = 0: the window is the flight's
+    start."""
+    scenario = _thrown_at_once(_with(load_scenario(), "link",
+                                     delay=link_delay))
     samples = max(int(round(link_delay / STABILIZER_PERIOD)), 1)
     diagram, simulator, _, output = _batting(scenario)
     stabilizer = diagram.GetSubsystemByName("stabilizer")
@@ -507,9 +519,13 @@ def test_stabiliser_applies_the_lqr_command_exactly_link_delay_later(
     changes = np.nonzero(np.any(np.diff(command, axis=0) != 0, axis=1))[0]
     np.testing.assert_array_equal(
         changes + 1, np.arange(1, (len(command) - 1) // ticks + 1) * ticks)
-    expected = [stabilizer.compute_control(
-        command[k - samples] if k >= samples else HOVER, state[k])
-        for k in range(len(control))]
+    integral, expected = np.zeros(3), []
+    for k in range(len(control)):
+        applied = command[k - samples] if k >= samples else HOVER
+        integral = stabilizer.integrate(integral, applied, state[k])
+        expected.append(stabilizer.compute_control(applied, state[k],
+                                                   integral))
+    assert scenario.controller.attitude_ki > 0 and np.any(integral != 0)
     np.testing.assert_array_equal(control, expected)
     # The collective thrust passes through: the delay seen directly.
     np.testing.assert_array_equal(control[samples:, 0],
@@ -529,11 +545,12 @@ def test_stabiliser_applies_the_lqr_command_exactly_link_delay_later(
 
 @pytest.fixture(scope="module", params=[0.005, 0.01, 0.015])
 def mocap_samples(request):
-    """The first 0.25 s of the paper's experiment with mocap.latency 5, 10
-    and 15 ms, sampled mid-frame: the estimator's and the ball tracker's
-    state and the sensor's frames (the frame captured at kT is held over
-    [kT, (k+1)T))."""
-    scenario = _with(load_scenario(), "mocap", latency=request.param)
+    """The first 0.25 s of the paper's experiment (the ball thrown at
+    t = 0) with mocap.latency 5, 10 and 15 ms, sampled mid-frame: the
+    estimator's and the ball tracker's state and the sensor's frames (the
+    frame captured at kT is held over [kT, (k+1)T))."""
+    scenario = _thrown_at_once(_with(load_scenario(), "mocap",
+                                     latency=request.param))
     diagram, simulator, context, output = _batting(scenario)
     estimator = diagram.GetSubsystemByName("estimator")
     tracker = diagram.GetSubsystemByName("ball_tracker")
@@ -690,14 +707,20 @@ def _changed(before, after):
             if not np.array_equal(before[key], after[key], equal_nan=True)}
 
 
-def test_set_initial_conditions_without_a_link():
+@pytest.mark.parametrize("release_time", [2.0, 0.0])
+def test_set_initial_conditions_without_a_link(release_time):
     """With link.delay = 0 there is no link to fill, and with the
     diagram's own case (throw, target and seed) the call changes nothing:
     every continuous and discrete state and numeric parameter is as the
-    diagram made it. Another case sets exactly the ball's state, the
+    diagram made it. Another case sets exactly the ball's throw, the
     planner's target and the mocap seed (so the comparison does see what
-    the call writes)."""
+    the call writes). The throw's velocity is the ball's numeric
+    parameter; the ball's state takes it only if the ball is already
+    flying (release_time 0): the default scenario's ball, released at
+    2 s, stays at rest at its (unchanged) position."""
     scenario = _with(load_scenario(), "link", delay=0.0)
+    assert scenario.ball.release_time == 2.0
+    scenario = _with(scenario, "ball", release_time=release_time)
     diagram = make_batting_diagram(scenario)
     assert not diagram.HasSubsystemNamed("radio_link")
     context = diagram.CreateDefaultContext()
@@ -711,6 +734,8 @@ def test_set_initial_conditions_without_a_link():
         batting=dataclasses.replace(scenario.batting,
                                     target=[0.3, -0.2, 0.6])))
     set_initial_conditions(diagram, context, other)
-    assert _changed(before, _vectors(diagram, context)) == {
-        ("ball", "continuous", 0), ("planner", "numeric parameter", 0),
+    flying = {("ball", "continuous", 0)} if release_time == 0.0 else set()
+    assert _changed(before, _vectors(diagram, context)) == flying | {
+        ("ball", "numeric parameter", 0),
+        ("planner", "numeric parameter", 0),
         ("mocap", "numeric parameter", 0)}

@@ -191,13 +191,17 @@ def test_aiming_error_matches_an_independent_ball_flight(default_run):
 
 
 def test_timing_metrics(default_run):
-    """Batting time is the impact time, the return starts at the first
-    planner tick after it, and return_time is when the quadrotor settles
-    within HOME_TOLERANCE of home for good."""
+    """Batting time is the impact time and the planning latency the
+    first plan's time, both from the release; the return starts at the
+    first planner tick after the bat, and return_time is when the
+    quadrotor settles within HOME_TOLERANCE of home for good."""
     result, metrics = default_run
     t_hit = Impact(result.impact).time
-    assert metrics["batting_time"] == t_hit
-    assert metrics["planning_latency"] == result.planner.plan_time
+    release = result.scenario.ball.release_time
+    assert release > 0
+    assert metrics["release_time"] == release
+    assert metrics["batting_time"] == t_hit - release
+    assert metrics["planning_latency"] == result.planner.plan_time - release
     tick = 1.0 / result.scenario.link.rate
     assert 0.0 < metrics["return_start_latency"] <= tick + 1e-9
     assert metrics["return_start_latency"] == pytest.approx(
@@ -211,7 +215,8 @@ def test_timing_metrics(default_run):
     assert (distance[settled] <= HOME_TOLERANCE).all()
     assert distance[np.argmax(settled) - 1] > HOME_TOLERANCE
     assert metrics["home_error"] == pytest.approx(distance[-1])
-    assert metrics["sim_time"] == pytest.approx(result.scenario.duration)
+    assert metrics["sim_time"] == pytest.approx(release
+                                                + result.scenario.duration)
 
 
 def test_plan_is_the_planner_choice(default_run):
@@ -342,11 +347,11 @@ def test_a_second_impact_does_not_replace_the_bat(default_run):
     assert Impact(result.impact).count == 1
     second = result.impact.copy()
     Impact(second).count = 2
-    Impact(second).time = 3.0
+    Impact(second).time = later = result.scenario.ball.release_time + 3.0
     second[2:] = 0.01  # another contact point and velocities
     logs = dict(result.logs)
     logs["impact"] = result.logs["impact"].copy()
-    logs["impact"][logs["time"] >= 3.0] = second
+    logs["impact"][logs["time"] >= later] = second
     np.testing.assert_array_equal(first_impact(logs["impact"], second),
                                   result.impact)
     bounced = compute_metrics(dataclasses.replace(

@@ -51,7 +51,9 @@ from quadbat_drake.signals import (
     size,
 )
 
-BALL = BallParams()
+# Thrown at t = 0 (no hold before the release): the bat is flown from
+# the first frame.
+BALL = BallParams(release_time=0.0)
 MOCAP = MocapParams()
 DT = 1.0 / MOCAP.rate  # s, one frame
 # The racket's COR is uniform, so the truth is 0.7 wherever it is hit.

@@ -44,6 +44,7 @@ from quadbat_drake.signals import (
 from quadbat_drake.simulation import (
     LOGGED,
     BattingSimulation,
+    end_time,
     link_delay_steps,
     make_batting_diagram,
     simulate,
@@ -177,6 +178,7 @@ REAL_CONNECTIONS = {  # without mocap latency lines
     ("planner", "prediction"): ("ball_tracker", "prediction"),
     ("smith_predictor", "measured_state"): ("estimator", "estimated_state"),
     ("smith_predictor", "command"): ("lqr", "command"),
+    ("smith_predictor", "reference"): ("planner", "reference"),
     ("smith_predictor", "measurement_time"): ("estimator",
                                               "measurement_time"),
     ("lqr", "quadrotor_state"): ("smith_predictor", "predicted_state"),
@@ -451,12 +453,15 @@ def test_fixed_steps_fly_as_error_controlled_steps(scenario, default_run):
 @pytest.mark.parametrize("which", RUNS)
 def test_logs_are_uniformly_sampled(request, which):
     """Each signal whose system is in the diagram is logged from 0 s to the
-    end at its rate (simulation.log_rate, times in "time"; or its own, times
-    in "<name>_time"), with its documented width."""
+    end (the hover before the release and the duration after it) at its
+    rate (simulation.log_rate, times in "time"; or its own, times in
+    "<name>_time"), with its documented width."""
     fixture, systems = RUNS[which]
     result, _ = request.getfixturevalue(fixture)
     assert LOG_SIZES.keys() == LOGGED.keys()
-    duration = result.scenario.duration
+    duration = end_time(result.scenario)
+    assert duration == result.scenario.ball.release_time + \
+        result.scenario.duration
     logs = result.logs
     present = _logged_in(systems)
     own_rate = {name for name in present if LOGGED[name][2] is not None}
@@ -476,15 +481,19 @@ def test_logs_are_uniformly_sampled(request, which):
 
 
 def test_logs_start_at_the_initial_state(default_run):
-    """The first samples are the scenario's initial quadrotor and ball
-    states (so logs[i] belongs with time[i])."""
+    """The first samples are the scenario's initial quadrotor state and
+    the ball held at rest at its initial position (so logs[i] belongs
+    with time[i]); it is there until the release and thrown then."""
     result, _ = default_run
     s = result.scenario
     np.testing.assert_array_equal(result.logs["quadrotor_state"][0, :3],
                                   s.quadrotor.initial_position)
-    np.testing.assert_array_equal(result.logs["ball_state"][0],
-                                  [*s.ball.initial_position,
-                                   *s.ball.initial_velocity])
+    t, ball = result.logs["time"], result.logs["ball_state"]
+    held = t <= s.ball.release_time
+    np.testing.assert_array_equal(
+        ball[held], np.tile([*s.ball.initial_position, 0.0, 0.0, 0.0],
+                            (held.sum(), 1)))
+    assert np.all(ball[~held][0, 3:5] != 0.0)
 
 
 # --- real flight conditions -------------------------------------------------
@@ -518,7 +527,8 @@ def test_real_conditions_bat_like_the_paper(real_scenario, real_diagram,
     # then fall back onto the racket at home, under the target).
     assert Impact(result.impact).count >= 1
     assert metrics["batting_time"] == pytest.approx(
-        result.planner.terminal.time, abs=0.01)
+        result.planner.terminal.time - result.scenario.ball.release_time,
+        abs=0.01)
     assert metrics["aiming_error"]["norm"] <= 0.10
     for key, paper in PAPER_TABLE_1["final_state_error"].items():
         assert abs(metrics["final_state_error"][key]) <= paper, key
@@ -544,29 +554,31 @@ def test_the_default_world_is_batted_and_identified(real_run):
 
 
 def test_real_planning_latency(real_scenario, real_run, default_run):
-    """t_a is measured from the throw (t = 0, where the ball leaves its
-    initial position): the tracker needs estimator.confirm_samples mocap
-    frames before it predicts, so the first plan comes later than with the
-    true ball state (at 0 s), but within the paper's 0.1 s. Measured:
-    0.08 s, the first planner tick after the ball estimate is valid
-    (0.07 s)."""
+    """t_a is measured from the throw (ball.release_time, where the ball
+    leaves its initial position): the tracker needs
+    estimator.confirm_samples mocap frames before it predicts, so the
+    first plan comes later than with the true ball state (at the
+    release), but within the paper's 0.1 s. Measured: 0.06 s, the first
+    planner tick after the ball estimate is valid."""
     result, metrics = real_run
     s = result.scenario
     np.testing.assert_array_equal(result.logs["ball_state"][0, :3],
                                   real_scenario.ball.initial_position)
     t_a = metrics["planning_latency"]
-    assert t_a == result.planner.plan_time
+    assert t_a == result.planner.plan_time - s.ball.release_time
     assert s.estimator.confirm_samples / s.mocap.rate <= t_a
     assert t_a < PAPER_TABLE_1["planning_latency"]
-    assert default_run[0].planner.plan_time == 0.0
+    assert default_run[1]["planning_latency"] == pytest.approx(
+        1.0 / s.link.rate)
     # On the planner's (link rate) tick grid.
     assert t_a * s.link.rate == pytest.approx(round(t_a * s.link.rate))
-    # No trajectory is confirmed at the throw; one is when the plan is made.
+    # No trajectory is confirmed while the ball is held or at the throw;
+    # one is when the plan is made.
     estimate, times = (result.logs["ball_estimate"],
                        result.logs["time"])
     valid = BallEstimate(estimate.T).valid
-    assert valid[0] == 0.0
-    assert valid[np.argmin(np.abs(times - t_a))] == 1.0
+    assert not valid[times <= s.ball.release_time].any()
+    assert valid[np.argmin(np.abs(times - result.planner.plan_time))] == 1.0
 
 
 def test_real_runs_are_bit_identical(real_scenario, real_run):
@@ -585,10 +597,11 @@ def _ball_flight_error(result):
     of `result.world` (the world drawn for the run)."""
     world = dataclasses.replace(result.scenario.ball, **result.world["ball"])
     t = result.logs["time"]
-    before = t < Impact(result.impact).time
+    # The sample at the release instant is logged before the release.
+    before = (t < Impact(result.impact).time) & (t > world.release_time)
     x0 = np.concatenate([world.initial_position, world.initial_velocity])
-    reference = solve_ivp(eq31(world), (0.0, t[before][-1]), x0,
-                          t_eval=t[before], **REFERENCE).y.T
+    reference = solve_ivp(eq31(world), (world.release_time, t[before][-1]),
+                          x0, t_eval=t[before], **REFERENCE).y.T
     return np.abs(result.logs["ball_state"][before] - reference).max()
 
 

@@ -161,7 +161,7 @@ def test_structure():
     state, and the outputs before the first tick are the initial state
     and no disturbance."""
     predictor = _predictor(disturbance=OBSERVER)
-    assert predictor.num_input_ports() == 3
+    assert predictor.num_input_ports() == 4
     assert predictor.GetInputPort("measured_state").size() == 12
     assert predictor.GetInputPort("command").size() == size(Command) == 7
     assert predictor.GetInputPort("measurement_time").size() == 1

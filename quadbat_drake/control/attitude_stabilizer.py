@@ -48,8 +48,18 @@ def angular_acceleration_command(command, quadrotor_state, kp,
     return kd * (kp * error + feedforward[0] - rates) + feedforward[1]
 
 
+# rad/s: while the reference turns the attitude faster than this (the
+# command's feed-forward rates), the integral holds: a tracking lag is no
+# bias.
+TURN_RATE = 0.05
+# rad s: the integral's bound, per axis (at the default gains a torque of
+# about 0.1 N m about roll or pitch, 0.2 N m about yaw)
+MAX_INTEGRAL = 0.05
+
+
 class PdAttitudeStabilizer(LeafSystem):
-    """Eq. 21 on [phi, theta] plus a yaw hold, sampled on board.
+    """Eq. 21 on [phi, theta] plus a yaw hold, sampled on board, with an
+    integral of the attitude error against torque biases.
 
     .. pydrake_system::
 
@@ -65,9 +75,16 @@ class PdAttitudeStabilizer(LeafSystem):
     and accelerations of phi and theta) and the on-board attitude and
     rates from ``quadrotor_state`` (QuadrotorState), and holds
     ``control`` = [U1, U2, U3, U4] (N, N m) until the next sample: [U2,
-    U3, U4] = diag(Ixx, Iyy, Izz) angular_acceleration_command (Eq. 11,
-    20, 21). The collective thrust passes through (Eq. 22). The output
-    starts at hover thrust.
+    U3, U4] = diag(Ixx, Iyy, Izz) (angular_acceleration_command (Eq. 11,
+    20, 21) + kd kp ki s), s the integral of the attitude error [phi_d -
+    phi, theta_d - theta, -psi] (rad s, a second discrete state group).
+    A torque the model does not know (a centre of mass off the rotors'
+    centre, rotors of unequal thrust) would otherwise leave a steady
+    attitude error of torque / (I kd kp); the integral (controller.
+    attitude_ki, 1/s; 0: Eq. 21 alone) removes it. It holds while the
+    reference turns (a feed-forward rate above TURN_RATE) and stays within
+    MAX_INTEGRAL. The collective thrust passes through (Eq. 22). The
+    output starts at hover thrust.
     """
 
     def __init__(self, quadrotor: QuadrotorParams,
@@ -75,24 +92,48 @@ class PdAttitudeStabilizer(LeafSystem):
         super().__init__()
         self._inertia = np.asarray(quadrotor.inertia, dtype=float)
         self._kp, self._kd = attitude_gains(controller)
+        self._ki = controller.attitude_ki
+        self._period = 1.0 / controller.stabilizer_rate
         self.command_port = self.DeclareVectorInputPort("command",
                                                         size(Command))
         self.quadrotor_state_port = self.DeclareVectorInputPort(
             "quadrotor_state", size(QuadrotorState))
         index = self.DeclareDiscreteState(
             BasicVector([hover_thrust(quadrotor), 0.0, 0.0, 0.0]))
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            1.0 / controller.stabilizer_rate, 0.0, self._update)
+        self._integral_index = self.DeclareDiscreteState(3)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0,
+                                                self._update)
         self.control_port = self.DeclareStateOutputPort(
             "control", DiscreteStateIndex(index))
 
-    def compute_control(self, command, quadrotor_state):
-        """[U1, U2, U3, U4] (N, N m) for `command` (Command layout)."""
-        torque = self._inertia * angular_acceleration_command(
+    def compute_control(self, command, quadrotor_state,
+                        integral=(0.0, 0.0, 0.0)):
+        """[U1, U2, U3, U4] (N, N m) for `command` (Command layout) and
+        the attitude error's `integral` (rad s)."""
+        torque = self._inertia * (angular_acceleration_command(
             command, quadrotor_state, self._kp, self._kd)
+            + self._kd * self._kp * self._ki * np.asarray(integral))
         return np.array([Command(command).U1, *torque])
 
+    def integrate(self, integral, command, quadrotor_state) -> np.ndarray:
+        """The integral (rad s) one sample on: the attitude error added
+        unless the reference turns, clipped to MAX_INTEGRAL."""
+        c = np.asarray(command)
+        if self._ki == 0 or np.max(np.abs(
+                c[COMMAND_DERIVATIVES][:2])) > TURN_RATE:
+            return np.asarray(integral)
+        phi, theta, psi = np.asarray(quadrotor_state)[QUADROTOR_ATTITUDE]
+        phi_d, theta_d = c[COMMAND_ATTITUDE]
+        error = np.array([phi_d - phi, theta_d - theta, -wrap_angle(psi)])
+        return np.clip(integral + self._period * error, -MAX_INTEGRAL,
+                       MAX_INTEGRAL)
+
     def _update(self, context, discrete_state):
-        discrete_state.set_value(self.compute_control(
-            self.command_port.Eval(context),
-            self.quadrotor_state_port.Eval(context)))
+        command = self.command_port.Eval(context)
+        state = self.quadrotor_state_port.Eval(context)
+        integral = self.integrate(
+            context.get_discrete_state(self._integral_index).value(),
+            command, state)
+        discrete_state.set_value(0, self.compute_control(command, state,
+                                                         integral))
+        discrete_state.set_value(self._integral_index, integral)

@@ -24,6 +24,7 @@ from quadbat_drake.signals import (
     Command,
     Disturbance,
     QuadrotorState,
+    ReferenceState,
     size,
 )
 
@@ -37,6 +38,8 @@ MAX_INTEGRATED_MISMATCH = 0.2
 # the disturbance the observer may estimate: the Disturbance layout's
 # bounds (m/s^2, m/s^2, and a thrust error of +-30 %)
 DISTURBANCE_LIMIT = np.array([2.0, 2.0, 0.3])
+# m/s and rad: a reference slower and more level than this is at rest
+AT_REST = 1e-6
 
 
 @dataclass(frozen=True)
@@ -69,6 +72,7 @@ class SmithPredictor(LeafSystem):
         - measured_state
         - command
         - measurement_time (optional)
+        - reference (optional)
         output_ports:
         - predicted_state
         - disturbance
@@ -106,14 +110,21 @@ class SmithPredictor(LeafSystem):
     of the estimator's last frame, more than MAX_MEASUREMENT_AGE s old),
     for SETTLE_TIME s after it is fresh again, and while the velocity
     mismatch exceeds MAX_INTEGRATED_MISMATCH: a drifting estimate and its
-    jump back are no constant force. The estimate stays within
+    jump back are no constant force. With `hold_while_maneuvering` it
+    also holds while the planner's ``reference`` (ReferenceState) moves:
+    the estimate is made in the hover before the throw (and at rest
+    after the return) and held through the maneuver, whose transients
+    (motor lag, the attitude loop's lag, mocap noise through the
+    observer) are no constant force either. The estimate stays within
     DISTURBANCE_LIMIT.
     """
 
     def __init__(self, controller: ControllerParams, *, mass: float,
                  delay: float, filter_time_constant: float, rate: float,
-                 initial_state, disturbance_time_constant=(0.0, 0.0, 0.0)):
+                 initial_state, disturbance_time_constant=(0.0, 0.0, 0.0),
+                 hold_while_maneuvering: bool = False):
         super().__init__()
+        self._hold_while_maneuvering = hold_while_maneuvering
         self._mass = mass
         self.delay = delay
         self._period = 1.0 / rate
@@ -133,6 +144,8 @@ class SmithPredictor(LeafSystem):
                                                         size(Command))
         self.measurement_time_port = self.DeclareVectorInputPort(
             "measurement_time", 1)
+        self.reference_port = self.DeclareVectorInputPort(
+            "reference", size(ReferenceState))
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0,
                                                     self._update)
         ticket = {self.abstract_state_ticket(self._index)}
@@ -182,9 +195,11 @@ class SmithPredictor(LeafSystem):
         return history[-1][1]
 
     def step(self, state: SmithState, t: float, measured, command,
-             measurement_time: float | None = None) -> SmithState:
+             measurement_time: float | None = None,
+             maneuvering: bool = False) -> SmithState:
         """The predictor's state after its tick at time t, the measurement
-        taken at `measurement_time` s (None: now; negative: none yet)."""
+        taken at `measurement_time` s (None: now; negative: none yet),
+        while the reference moves (`maneuvering`) or not."""
         measured = np.asarray(measured, dtype=float)
         if state.time < 0:
             nominal, history = measured, ((t, measured),)
@@ -213,6 +228,7 @@ class SmithPredictor(LeafSystem):
                        else state.fresh_since)
         disturbance = state.disturbance
         if (fresh_since is not None and t - fresh_since >= SETTLE_TIME
+                and not (maneuvering and self._hold_while_maneuvering)
                 and np.linalg.norm(dy[QUADROTOR_VELOCITY])
                 <= MAX_INTEGRATED_MISMATCH):
             disturbance = np.clip(
@@ -234,12 +250,19 @@ class SmithPredictor(LeafSystem):
         return np.array([across[0], across[1], along / specific_thrust])
 
     def _update(self, context, state):
+        maneuvering = False
+        if self.reference_port.HasValue(context):
+            reference = ReferenceState(self.reference_port.Eval(context))
+            maneuvering = bool(np.any(np.abs([
+                reference.x_dot, reference.y_dot, reference.z_dot,
+                reference.phi, reference.theta]) > AT_REST))
         state.get_mutable_abstract_state(self._index).set_value(self.step(
             context.get_abstract_state(self._index).get_value(),
             context.get_time(), self.measured_state_port.Eval(context),
             self.command_port.Eval(context),
             self.measurement_time_port.Eval(context)[0]
-            if self.measurement_time_port.HasValue(context) else None))
+            if self.measurement_time_port.HasValue(context) else None,
+            maneuvering))
 
     def _calc_output(self, context, output):
         output.SetFromVector(

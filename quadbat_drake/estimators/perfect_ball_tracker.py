@@ -6,6 +6,7 @@ from pydrake.systems.framework import LeafSystem
 from quadbat_drake.estimators.ball_tracker import crossing_prediction
 from quadbat_drake.scenario import BallParams
 from quadbat_drake.signals import (
+    BALL_VELOCITY,
     ESTIMATE_STATE,
     BallEstimate,
     BallState,
@@ -30,7 +31,8 @@ class PerfectBallTracker(LeafSystem):
     ``ball_estimate`` is the true [p, v] and the drag coefficient of
     ``ball``, all with zero uncertainty, and
     ``prediction`` its crossing of the batting plane z = batting_height (m)
-    (BallTracker's BallEstimate and Prediction layouts, signals.py).
+    (BallTracker's BallEstimate and Prediction layouts, signals.py); both
+    are invalid (zeros) while the ball is held at rest before its release.
     """
 
     def __init__(self, ball: BallParams, batting_height: float):
@@ -46,12 +48,20 @@ class PerfectBallTracker(LeafSystem):
 
     def _calc_estimate(self, context, output):
         estimate = zeros(BallEstimate)
-        estimate.valid = 1.0
-        estimate[ESTIMATE_STATE] = self.ball_state_port.Eval(context)
-        estimate.drag_coefficient = self._ball.drag_coefficient
+        state = self.ball_state_port.Eval(context)
+        if _in_flight(state):
+            estimate.valid = 1.0
+            estimate[ESTIMATE_STATE] = state
+            estimate.drag_coefficient = self._ball.drag_coefficient
         output.SetFromVector(estimate[:])
 
     def _calc_prediction(self, context, output):
+        state = self.ball_state_port.Eval(context)
         output.SetFromVector(crossing_prediction(
-            self.ball_state_port.Eval(context), np.zeros((6, 6)),
-            context.get_time(), self._height, self._ball))
+            state, np.zeros((6, 6)), context.get_time(), self._height,
+            self._ball) if _in_flight(state) else zeros(Prediction)[:])
+
+
+def _in_flight(ball_state) -> bool:
+    """A ball that moves: not the one held at rest before the release."""
+    return bool(np.any(np.asarray(ball_state)[BALL_VELOCITY] != 0.0))

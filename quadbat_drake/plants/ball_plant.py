@@ -7,6 +7,7 @@ from pydrake.systems.framework import (
     BasicVector,
     ContinuousStateIndex,
     DiscreteStateIndex,
+    EventStatus,
     LeafSystem,
     UnrestrictedUpdateEvent,
     WitnessFunctionDirection,
@@ -17,7 +18,12 @@ from quadbat_drake.plants.ball_model import (
     drag_constant,
 )
 from quadbat_drake.plants.racket import Racket
-from quadbat_drake.scenario import BallParams, RacketParams
+from quadbat_drake.scenario import (
+    MAX_DURATION,
+    MAX_JUGGLING_DURATION,
+    BallParams,
+    RacketParams,
+)
 from quadbat_drake.signals import (
     BALL_POSITION,
     BALL_VELOCITY,
@@ -38,6 +44,8 @@ from quadbat_drake.signals import (
 WITNESS_STEPS = 5
 CLOSING_ACCELERATION = 40.0  # m/s^2
 WITNESS_MARGIN = 0.1  # m
+# s, the release event's period: longer than any run and its hover
+RELEASE_PERIOD = 2 * (MAX_DURATION + MAX_JUGGLING_DURATION)
 
 
 class BallPlant(LeafSystem):
@@ -69,6 +77,11 @@ class BallPlant(LeafSystem):
     ``impact`` holds the impact count, the time (s), the racket-frame
     contact point (m), the ball velocity before and after (m/s) and the COR
     of the last impact (the Impact layout, signals.py).
+
+    Until ``ball.release_time`` s the ball is held at rest (zero
+    derivatives; a discrete flag, not the time, decides, so no integrator
+    stage straddles the release); an unrestricted update at that instant
+    gives it the throw's velocity (set_initial_state).
     """
 
     def __init__(self, ball: BallParams, racket: RacketParams, *,
@@ -82,10 +95,21 @@ class BallPlant(LeafSystem):
         self.racket = Racket(racket)
         self._drag_constant = drag_constant(ball)
         self._elementwise = ball.drag_law == "elementwise"
-        self.DeclareContinuousState(
-            BasicVector([*ball.initial_position, *ball.initial_velocity]),
-            3, 3, 0)
+        self._release_time = ball.release_time
+        held = ball.release_time > 0
+        self.DeclareContinuousState(BasicVector([
+            *ball.initial_position,
+            *(np.zeros(3) if held else ball.initial_velocity)]), 3, 3, 0)
         self._impact_index = self.DeclareDiscreteState(size(Impact))
+        # 1 once the ball flies; the throw's velocity (m/s) as a parameter
+        self._released_index = self.DeclareDiscreteState(
+            BasicVector([0.0 if held else 1.0]))
+        self._throw_index = self.DeclareNumericParameter(
+            BasicVector(ball.initial_velocity))
+        if held:
+            # One release: the event recurs only after the longest run.
+            self.DeclarePeriodicUnrestrictedUpdateEvent(
+                RELEASE_PERIOD, ball.release_time, self._release)
         self.quadrotor_state_port = self.DeclareVectorInputPort(
             "quadrotor_state", size(QuadrotorState))
         self.state_port = self.DeclareStateOutputPort(
@@ -107,8 +131,25 @@ class BallPlant(LeafSystem):
             UnrestrictedUpdateEvent(self._on_impact))
 
     def set_initial_state(self, context, position, velocity) -> None:
-        """Sets the ball's position (m) and velocity (m/s)."""
-        context.SetContinuousState(np.concatenate([position, velocity]))
+        """Sets the ball's position (m) and the throw's velocity (m/s):
+        held at rest there until the release, if it is still to come."""
+        context.get_mutable_numeric_parameter(self._throw_index) \
+            .SetFromVector(velocity)
+        held = context.get_discrete_state(self._released_index)[0] == 0.0
+        context.SetContinuousState(np.concatenate(
+            [position, np.zeros(3) if held else velocity]))
+
+    def _release(self, context, state):
+        if context.get_discrete_state(self._released_index)[0] == 1.0:
+            return EventStatus.DidNothing()
+        x = context.get_continuous_state_vector().CopyToVector()
+        x[BALL_VELOCITY] = context.get_numeric_parameter(
+            self._throw_index).value()
+        state.get_mutable_continuous_state().get_mutable_vector() \
+            .SetFromVector(x)
+        state.get_mutable_discrete_state(self._released_index) \
+            .SetFromVector([1.0])
+        return EventStatus.Succeeded()
 
     def DoGetWitnessFunctions(self, context):
         # The witnesses cost a racket pose at every step end, and the ball
@@ -123,6 +164,9 @@ class BallPlant(LeafSystem):
         return [self._witness, self._plane_witness]
 
     def DoCalcTimeDerivatives(self, context, derivatives):
+        if context.get_discrete_state(self._released_index)[0] == 0.0:
+            derivatives.get_mutable_vector().SetZero()
+            return
         _, _, _, vx, vy, vz = \
             context.get_continuous_state_vector().CopyToVector().tolist()
         a = acceleration_components(vx, vy, vz, self._drag_constant,

@@ -1,0 +1,58 @@
+"""The sensitivity study's rows (quadbat_drake/sensitivity.py): the world
+moves, the model does not."""
+
+import dataclasses
+
+from helpers import flatten
+
+from quadbat_drake.scenario import Scenario, model_values
+from quadbat_drake.sensitivity import (
+    ABSOLUTE,
+    EXTRA,
+    FACTORS,
+    PARAMETERS,
+    perturbations,
+)
+from quadbat_drake.world import draw_world, world_values
+
+NOMINAL_MODEL = model_values(Scenario())
+
+
+def _rows():
+    return list(perturbations(Scenario()))
+
+
+def test_every_row_believes_the_nominal_model():
+    """In every row, the moved ones and the drawn ones alike, the
+    controller believes the nominal quadrotor, ball and COR (a model left
+    unset would follow the moved world: a matched run)."""
+    for name, by, scenario in _rows():
+        assert model_values(scenario) == NOMINAL_MODEL, (name, by)
+
+
+def test_each_row_moves_its_world_parameter_alone():
+    """A single-parameter row's world differs from the matched row's in
+    its own section only, and does differ; the draw is off there and on
+    in the drawn rows."""
+    rows = _rows()
+    (_, _, matched), *others = rows
+    assert matched.uncertainty.scale == 0
+    matched_world = flatten(world_values(draw_world(matched)))
+    count = sum(len(FACTORS + EXTRA.get(name, ())) for name in PARAMETERS)
+    count += len(FACTORS) * len(ABSOLUTE)
+    single = others[:count]
+    sections = {name: section for name, (section, *_) in
+                {**PARAMETERS, **ABSOLUTE}.items()}
+    for name, by, scenario in single:
+        assert scenario.uncertainty.scale == 0
+        world = flatten(world_values(draw_world(scenario)))
+        moved = {key.split(".")[0] for key in world
+                 if world[key] != matched_world[key]}
+        assert moved == {sections[name]}, (name, by)
+        for section in {"quadrotor", "ball", "racket"} - moved:
+            assert getattr(scenario, section) == getattr(matched, section)
+    drawn = others[count:]
+    assert [s.uncertainty.scale for _, _, s in drawn] == [1.0, 2.0]
+    for _, _, scenario in drawn:
+        assert dataclasses.replace(scenario, uncertainty=matched.uncertainty,
+                                   model=matched.model) == matched
