@@ -126,11 +126,51 @@ class QuadrotorParams:
          "must be 4 positive numbers"))
     # m, body frame: the centre of mass from the body origin (the point
     # the mocap tracks, the rotors' arms cross and the racket sits above).
+    # Its norm at most arm_length / 2: an offset of half an arm along one
+    # leaves the far rotor idle in a hover that holds yaw (T1 - T3 =
+    # m g d / L with T1 + T3 = m g / 2), a longer one needs it to pull
+    # down (_check_loads).
     center_of_mass_offset: list[float] = _checked(lambda: [0.0, 0.0, 0.0],
                                                   _VECTOR3)
     # N, inertial frame: a constant force on the centre of mass (wind).
+    # Its magnitude at most min(m g, 4 max_rotor_thrust - m g), the
+    # largest force the rotors can hold the quadrotor still against
+    # whatever its direction: the thrust that does, m g z - F, then points
+    # up and is at most m g + |F| (_check_loads).
     disturbance_force: list[float] = _checked(lambda: [0.0, 0.0, 0.0],
                                               _VECTOR3)
+
+
+def max_center_of_mass_offset(q: QuadrotorParams) -> float:
+    """The largest norm (m) of quadrotor.center_of_mass_offset."""
+    return q.arm_length / 2
+
+
+def max_disturbance_force(q: QuadrotorParams) -> float:
+    """The largest magnitude (N) of quadrotor.disturbance_force (none, 0,
+    for rotors that cannot lift the quadrotor)."""
+    weight = q.mass * GRAVITY
+    return max(min(weight, 4 * q.max_rotor_thrust - weight), 0.0)
+
+
+def _check_loads(q: QuadrotorParams) -> None:
+    """The rotors can hover the quadrotor with its centre-of-mass offset
+    and against its disturbance force (the bounds in their comments;
+    to rounding: a clipped draw meets them with equality); after
+    _check_thrust."""
+    most = max_center_of_mass_offset(q)
+    if math.hypot(*q.center_of_mass_offset) > most * (1 + 1e-12):
+        raise ScenarioError(
+            f"quadrotor.center_of_mass_offset: its norm must be at most "
+            f"quadrotor.arm_length / 2 = {most:g} m (the far rotor idles "
+            f"there in hover), got {q.center_of_mass_offset!r}")
+    most = max_disturbance_force(q)
+    if math.hypot(*q.disturbance_force) > most * (1 + 1e-12):
+        raise ScenarioError(
+            f"quadrotor.disturbance_force: its magnitude must be at most "
+            f"min(m g, 4 quadrotor.max_rotor_thrust - m g) = {most:.2f} N "
+            f"(what the rotors can hover against in any direction), got "
+            f"{q.disturbance_force!r}")
 
 
 def _check_motor_lag(q: QuadrotorParams) -> None:
@@ -373,7 +413,12 @@ class UncertaintyParams:
     textbook value (15 %: rubber balls span about 0.4 to 0.55); the COR
     at the racket's centre from a drop test of the racket (2 %; the paper
     measured it, Fig. 6). scripts/sensitivity.py measures what larger
-    errors do."""
+    errors do.
+
+    At the defaults a draw comes nowhere near the bounds of
+    quadrotor.center_of_mass_offset and quadrotor.disturbance_force (42
+    and 330 standard deviations away); world.py clips larger draws to
+    them."""
     # multiplies every deviation; 0 switches the draw off
     scale: float = _checked(1.0, _NON_NEGATIVE)
     quadrotor_mass: float = _checked(0.02, _NON_NEGATIVE)
@@ -743,6 +788,7 @@ def validate(scenario: Scenario) -> Scenario:
     _check_center_of_mass(scenario.quadrotor)
     _check_thrust(scenario.quadrotor, scenario.controller,
                   believed(scenario).quadrotor.mass)
+    _check_loads(scenario.quadrotor)
     _check_delays(scenario)
     _check_rim(scenario.racket)
     return scenario
@@ -751,7 +797,40 @@ def validate(scenario: Scenario) -> Scenario:
 class _Loader(yaml.SafeLoader):
     """SafeLoader that also reads exponent floats without a dot or an
     exponent sign (1e-6, 1.5e3) as numbers, as YAML 1.2 and Drake's
-    yaml_load_typed do; PyYAML's YAML 1.1 rules read them as strings."""
+    yaml_load_typed do; PyYAML's YAML 1.1 rules read them as strings.
+    A key given twice in one mapping is a ScenarioError naming its path
+    and both lines (PyYAML, and Drake, would keep the last)."""
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self._paths = {}  # node -> key path of the mapping ("ball.")
+
+    def _name(self, node, path: str) -> None:
+        """Records the key path of the mappings in `node`, at `path`."""
+        if isinstance(node, yaml.MappingNode):
+            self._paths[node] = path + "."
+        elif isinstance(node, yaml.SequenceNode):
+            for i, item in enumerate(node.value):
+                self._name(item, f"{path}[{i}]")
+
+    def construct_mapping(self, node, deep=False):
+        # A parent mapping is constructed before its children, so each
+        # names its own before they are.
+        path = self._paths.get(node, "")
+        lines = {}
+        for key_node, value_node in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue  # `<<`: its keys may be overridden
+            key = self.construct_object(key_node)
+            if not isinstance(key, typing.Hashable):
+                break  # SafeLoader's error: invalid YAML
+            line = key_node.start_mark.line + 1
+            if key in lines:
+                raise ScenarioError(f"{path}{key}: duplicate key (lines "
+                                    f"{lines[key]} and {line})")
+            lines[key] = line
+            self._name(value_node, f"{path}{key}")
+        return super().construct_mapping(node, deep=deep)
 
 
 _Loader.add_implicit_resolver(

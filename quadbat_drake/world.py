@@ -9,14 +9,23 @@ normal), clipped to at least MIN_FACTOR: a mass, an inertia, a thrust
 coefficient or a time constant stays positive. A principal moment of
 inertia is clipped to at most the sum of the other two (a rigid body's
 triangle inequality); a COR to (0, 1], the rim's to at most the
-centre's.
+centre's; the centre-of-mass offset and the wind to the norms the
+rotors can hover with (scenario.max_center_of_mass_offset and
+max_disturbance_force, of the drawn quadrotor), along their drawn
+directions. A drawn world thus keeps every range rule and those bounds
+(not that the rotors lift it: a heavy draw is flown as drawn).
 """
 
 import dataclasses
+import math
 
 import numpy as np
 
-from quadbat_drake.scenario import Scenario
+from quadbat_drake.scenario import (
+    Scenario,
+    max_center_of_mass_offset,
+    max_disturbance_force,
+)
 
 WORLD_STREAM = 4  # beside the mocap's noise streams 0 to 3
 MIN_FACTOR = 0.1  # the smallest factor a relative draw applies
@@ -63,6 +72,11 @@ def draw_world(scenario: Scenario) -> Scenario:
                                zip(q.center_of_mass_offset, offset)],
         disturbance_force=[f + d for f, d in
                            zip(q.disturbance_force, wind)])
+    quadrotor.center_of_mass_offset = _within(
+        quadrotor.center_of_mass_offset,
+        max_center_of_mass_offset(quadrotor))
+    quadrotor.disturbance_force = _within(quadrotor.disturbance_force,
+                                          max_disturbance_force(quadrotor))
     restitution = min(max(racket.restitution * cor, MIN_RESTITUTION), 1.0)
     return dataclasses.replace(
         scenario, quadrotor=quadrotor,
@@ -73,6 +87,13 @@ def draw_world(scenario: Scenario) -> Scenario:
             racket, restitution=restitution,
             rim_restitution=min(max(racket.rim_restitution * cor,
                                     MIN_RESTITUTION), restitution)))
+
+
+def _within(vector: list[float], most: float) -> list[float]:
+    """`vector` shortened to the norm `most` if longer."""
+    norm = math.hypot(*vector)
+    return (vector if norm <= most
+            else [v * (most / norm) for v in vector])
 
 
 def world_values(world: Scenario) -> dict:

@@ -258,6 +258,96 @@ def test_invalid_yaml_from_file_names_file_and_line(tmp_path):
     assert str(info.value).startswith(f"{path}: invalid YAML at line")
 
 
+# A key given twice (PyYAML and Drake would keep the last): the key path
+# and both lines.
+DUPLICATES = {
+    "top level": ("ball:\n  radius: 0.01\nseed: 1\nball:\n  mass: 0.004\n",
+                  "ball: duplicate key (lines 1 and 4)"),
+    "nested": ("seed: 0\nball:\n  radius: 0.01\n  mass: 0.004\n"
+               "  radius: 0.02\n",
+               "ball.radius: duplicate key (lines 3 and 5)"),
+    "two levels down": (
+        "model:\n  ball: {mass: 0.005}\n  quadrotor:\n    mass: 0.7\n"
+        "    mass: 0.8\n",
+        "model.quadrotor.mass: duplicate key (lines 4 and 5)"),
+    "flow mapping": ("duration: 2\nracket: {radius: 0.06, radius: 0.07}\n",
+                     "racket.radius: duplicate key (lines 2 and 2)"),
+    "drake struct": (
+        "simulation:\n  simulator:\n    accuracy: 0.001\n"
+        "    max_step_size: 0.001\n    accuracy: 0.01\n",
+        "simulation.simulator.accuracy: duplicate key (lines 3 and 5)"),
+    "in a list": ("batting:\n  target: [{x: 1, x: 2}]\n",
+                  "batting.target[0].x: duplicate key (lines 2 and 2)"),
+    "the same value": ("seed: 3\nseed: 3\n",
+                       "seed: duplicate key (lines 1 and 2)"),
+}
+
+
+@pytest.mark.parametrize("case", DUPLICATES)
+def test_duplicate_key_names_its_path_and_lines(case):
+    text, message = DUPLICATES[case]
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_yaml(text)
+    assert str(info.value) == message
+
+
+def test_merge_key_may_be_overridden():
+    """A `<<` merge key's values are overridden by the mapping's own keys
+    (YAML's merge), which is no duplicate."""
+    loaded = scenario_from_yaml(
+        "quadrotor: &world {mass: 0.7}\n"
+        "model:\n  quadrotor:\n    <<: *world\n    mass: 0.8\n")
+    assert (loaded.quadrotor.mass, loaded.model.quadrotor.mass) == (0.7, 0.8)
+
+
+# (text, None when it loads, else the exact message). The bounds: the
+# centre-of-mass offset's norm at most quadrotor.arm_length / 2 (0.085 m
+# by default), the disturbance force's magnitude at most min(m g, 4
+# max_rotor_thrust - m g): m g = 6.67 N for the default 0.68 kg, the spare
+# thrust 24 - 19.62 = 4.38 N for a 2 kg quadrotor.
+LOADS = [
+    ("quadrotor: {center_of_mass_offset: [0.085, 0.0, 0.0]}", None),
+    ("quadrotor: {center_of_mass_offset: [0.0, 0.0, -0.085]}", None),
+    ("quadrotor: {arm_length: 0.3, center_of_mass_offset: [0.1, 0.1, 0.0]}",
+     None),
+    ("quadrotor: {center_of_mass_offset: [0.0, 0.0851, 0.0]}",
+     "quadrotor.center_of_mass_offset: its norm must be at most "
+     "quadrotor.arm_length / 2 = 0.085 m (the far rotor idles there in "
+     "hover), got [0.0, 0.0851, 0.0]"),
+    ("quadrotor: {center_of_mass_offset: [0.05, 0.05, 0.05]}",
+     "quadrotor.center_of_mass_offset: its norm must be at most "
+     "quadrotor.arm_length / 2 = 0.085 m (the far rotor idles there in "
+     "hover), got [0.05, 0.05, 0.05]"),
+    ("quadrotor: {disturbance_force: [0.0, 0.0, 6.67]}", None),
+    ("quadrotor: {disturbance_force: [0.0, 0.0, -6.68]}",
+     "quadrotor.disturbance_force: its magnitude must be at most "
+     "min(m g, 4 quadrotor.max_rotor_thrust - m g) = 6.67 N (what the "
+     "rotors can hover against in any direction), got [0.0, 0.0, -6.68]"),
+    ("quadrotor: {disturbance_force: [4.0, 4.0, 4.0]}",
+     "quadrotor.disturbance_force: its magnitude must be at most "
+     "min(m g, 4 quadrotor.max_rotor_thrust - m g) = 6.67 N (what the "
+     "rotors can hover against in any direction), got [4.0, 4.0, 4.0]"),
+    ("quadrotor: {mass: 2.0, disturbance_force: [4.3, 0.0, 0.0]}", None),
+    ("quadrotor: {mass: 2.0, disturbance_force: [0.0, 4.4, 0.0]}",
+     "quadrotor.disturbance_force: its magnitude must be at most "
+     "min(m g, 4 quadrotor.max_rotor_thrust - m g) = 4.38 N (what the "
+     "rotors can hover against in any direction), got [0.0, 4.4, 0.0]"),
+    # The deviations are not bounded (world.py clips the draws).
+    ("uncertainty: {center_of_mass_offset: 1.0, wind_force: 100}", None),
+]
+
+
+@pytest.mark.parametrize("text, message", LOADS,
+                         ids=[text for text, _ in LOADS])
+def test_loads_within_their_bounds(text, message):
+    if message is None:
+        scenario_from_yaml(text)
+        return
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_yaml(text)
+    assert str(info.value) == message
+
+
 # --- Accepted input --------------------------------------------------------
 
 @pytest.mark.parametrize("text, changes", [
