@@ -25,7 +25,11 @@ from quadbat_drake.signals import (
     Impact,
     QuadrotorState,
 )
-from quadbat_drake.simulation import BattingSimulation, SimulationResult
+from quadbat_drake.simulation import (
+    BattingSimulation,
+    SimulationResult,
+    divergence_failure,
+)
 from quadbat_drake.world import draw_world
 
 CHECK_PERIOD = 0.1  # s of simulated time between the run's checks
@@ -94,9 +98,11 @@ class _Watch:
 def juggle(scenario: Scenario, *, bats: int | None = None,
            progress: bool = False) -> tuple[SimulationResult, int, str | None]:
     """Flies a juggling scenario until `bats` bats (default juggling.bats)
-    or the first failure, checking every CHECK_PERIOD s; with `progress`, a
-    tqdm bar of the bats on stderr. Returns the result (logs of the whole
-    run), the consecutive bats and the failure (None when all were made).
+    or the first failure (a divergence of the simulation among them),
+    checking every CHECK_PERIOD s; with `progress`, a tqdm bar of the bats
+    on stderr. Returns the result (logs of the whole run, up to a
+    divergence), the consecutive bats and the failure (None when all were
+    made).
     The run's duration is juggling_duration's."""
     bats = bats if bats is not None else scenario.juggling.bats
     scenario = dataclasses.replace(
@@ -112,20 +118,23 @@ def juggle(scenario: Scenario, *, bats: int | None = None,
         while not over and t < scenario.duration:
             t = min(t + CHECK_PERIOD, scenario.duration)
             start = time.perf_counter()
-            simulation.simulator.AdvanceTo(t)
+            diverged_at = simulation.advance(t)
             wall += time.perf_counter() - start
-            drains.append(simulation.drain_logs())
-            over = watch.update(drains[-1])
+            drains.append(simulation.drain_logs(until=diverged_at))
+            over = watch.update(drains[-1]) or diverged_at is not None
             bar.update(min(watch.bats, bats) - bar.n)
     logs = {name: np.concatenate([d[name] for d in drains])
             for name in drains[0]}
     made = min(watch.bats, bats)
     failure = watch.failure
     if failure is None and watch.bats < bats:
-        failure = f"the run reached its duration ({scenario.duration:g} s)"
+        failure = (divergence_failure(diverged_at) if diverged_at is not None
+                   else f"the run reached its duration "
+                        f"({scenario.duration:g} s)")
     if failure is not None and failure.startswith("bat "):
         made -= 1  # the bat that sent the ball too low does not count
-    return simulation.result(scenario, logs, wall), made, failure
+    return (simulation.result(scenario, logs, wall, diverged_at), made,
+            failure)
 
 
 def _position_at(times, states, t):

@@ -18,7 +18,7 @@ from quadbat_drake.signals import (
     QuadrotorState,
     size,
 )
-from quadbat_drake.simulation import SimulationResult
+from quadbat_drake.simulation import SimulationResult, divergence_failure
 
 HOME_TOLERANCE = 0.05  # m, "reached home": within this and staying there
 HOVER_WINDOW = 0.5  # s, the end of a run over which the hover bias is taken
@@ -55,7 +55,8 @@ def closest_approach(times, states, target, start_time):
 
 
 def compute_metrics(result: SimulationResult) -> dict:
-    """metrics.json content for one run (SI units, radians)."""
+    """metrics.json content for one run (SI units, radians); a run that
+    diverged has that `failure`, and its metrics are those of its logs."""
     scenario = result.scenario
     logs = result.logs
     times = logs["time"]
@@ -63,7 +64,9 @@ def compute_metrics(result: SimulationResult) -> dict:
     impact = Impact(result.impact)
     hit = bool(impact.count >= 1)
     metrics = {"hit": hit}
-    if planner.failure is not None:
+    if result.diverged_at is not None:
+        metrics["failure"] = divergence_failure(result.diverged_at)
+    elif planner.failure is not None:
         metrics["failure"] = planner.failure
     elif planner.plan_time is None:
         metrics["failure"] = "the ball was never tracked"

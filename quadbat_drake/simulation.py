@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus
 from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput
 
 from quadbat_drake.control.attitude_stabilizer import PdAttitudeStabilizer
@@ -340,12 +340,37 @@ class SimulationResult:
     planner: PlannerState  # at the end of the run
     impact: np.ndarray  # the ball's record of its first impact (the bat)
     sim_wall_time: float  # s, wall clock of Simulator.AdvanceTo alone
+    # s, when the run diverged and stopped (the logs end before it; see
+    # BattingSimulation.advance); None when it flew its whole duration
+    diverged_at: float | None = None
+
+
+def divergence_failure(time: float) -> str:
+    """The `failure` of a run that diverged at `time` s."""
+    return f"the simulation diverged at t = {time:.3f} s"
+
+
+# The monitor's answer at almost every step, made once: making it anew
+# cost about 40 us a step, 5 % of a run.
+_SUCCEEDED = EventStatus.Succeeded()
+
+
+def _finite_state(context) -> bool:
+    """Whether the quadrotor's and the ball's state (the diagram's whole
+    continuous state) in the root `context` is finite."""
+    return bool(np.isfinite(
+        context.get_continuous_state_vector().CopyToVector()).all())
 
 
 def make_simulator(diagram: Diagram, scenario: Scenario) -> Simulator:
-    """A Simulator on `diagram` with simulation.simulator's settings."""
+    """A Simulator on `diagram` with simulation.simulator's settings,
+    stopping at the first step that leaves the quadrotor's or the ball's
+    state non-finite."""
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulation.simulator, simulator)
+    simulator.set_monitor(lambda context: (
+        _SUCCEEDED if _finite_state(context)
+        else EventStatus.ReachedTermination(diagram, "non-finite state")))
     return simulator
 
 
@@ -392,9 +417,27 @@ class BattingSimulation:
         context."""
         scenario = self.start(case)
         start = time.perf_counter()
-        self.simulator.AdvanceTo(scenario.duration)
+        diverged_at = self.advance(scenario.duration)
         wall = time.perf_counter() - start
-        return self.result(scenario, self.drain_logs(), wall)
+        return self.result(scenario, self.drain_logs(until=diverged_at),
+                           wall, diverged_at)
+
+    def advance(self, until: float) -> float | None:
+        """Advances the flight to `until` s. Returns None, or the time (s)
+        at which it diverged and stopped: the step that left the
+        quadrotor's or the ball's state non-finite (the simulator's
+        monitor), or the evaluation that raised on it (Drake's NaN check
+        of the forces on the rigid body, a Python system's math on an
+        infinite state; other errors propagate)."""
+        context = self.simulator.get_context()
+        try:
+            self.simulator.AdvanceTo(until)
+        except (RuntimeError, ArithmeticError, ValueError) as e:
+            nan_force = isinstance(e, RuntimeError) and "NaN" in str(e)
+            if not nan_force and _finite_state(context):
+                raise
+            return context.get_time()
+        return None if _finite_state(context) else context.get_time()
 
     def start(self, case: Scenario | None = None) -> Scenario:
         """Sets up a flight of the scenario (or of `case`, see with_case)
@@ -419,10 +462,11 @@ class BattingSimulation:
         simulator.Initialize()
         return scenario
 
-    def drain_logs(self) -> dict[str, np.ndarray]:
-        """The samples logged since the last drain, and the loggers
-        emptied (a long run keeps no more than a drain's worth in
-        Drake's logs): name -> (N, size), "time" -> (N,) (the logs at
+    def drain_logs(self, until: float | None = None) -> dict[str, np.ndarray]:
+        """The samples logged since the last drain (those before `until`
+        s, when given: a diverged run's), and the loggers emptied (a
+        long run keeps no more than a drain's worth in Drake's logs):
+        name -> (N, size), "time" -> (N,) (the logs at
         simulation.log_rate), "<name>_time" for the others."""
         context = self.simulator.get_context()
         logs = {}
@@ -432,16 +476,18 @@ class BattingSimulation:
             log = self.diagram.GetSubsystemByName(
                 f"{name}_logger").FindMutableLog(context)
             times = log.sample_times().copy()
+            keep = slice(None) if until is None else times < until
             logs["time" if LOGGED[name][2] is None else f"{name}_time"] = \
-                times
-            logs[name] = log.data().T.copy()
+                times[keep]
+            logs[name] = log.data().T[keep].copy()
             log.Clear()
         return logs
 
-    def result(self, scenario: Scenario, logs: dict,
-               wall: float) -> SimulationResult:
+    def result(self, scenario: Scenario, logs: dict, wall: float,
+               diverged_at: float | None = None) -> SimulationResult:
         """The SimulationResult of the flight now in the context, with
-        its `logs` and `wall` s of AdvanceTo."""
+        its `logs`, `wall` s of AdvanceTo and the time it `diverged_at`
+        (s, see advance)."""
         context = self.simulator.get_context()
         planner = self.diagram.GetSubsystemByName("planner")
         ball = self.diagram.GetSubsystemByName("ball")
@@ -452,7 +498,7 @@ class BattingSimulation:
             impact=first_impact(
                 logs["impact"],
                 ball.impact_port.Eval(ball.GetMyContextFromRoot(context))),
-            sim_wall_time=wall)
+            sim_wall_time=wall, diverged_at=diverged_at)
 
 
 def first_impact(impact_log: np.ndarray, last: np.ndarray) -> np.ndarray:

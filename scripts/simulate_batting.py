@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """Flies one batting maneuver and writes metrics.json, log.npz and figures.
 
-Exit codes: 0 when the simulation ran (a miss is a result), 2 for a bad
-configuration or argument (one line on stderr), 1 for anything else.
+Exit codes: 0 when the simulation ran (a miss, or a run that diverged, is
+a result), 2 for a bad configuration or argument (one line on stderr), 1
+for anything else.
 """
 
 import sys
@@ -38,6 +39,10 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         scenario = load_scenario(args.config)
+        if scenario.juggling.enabled:
+            raise ScenarioError(
+                f"{args.config}: juggling.enabled is true (a juggling "
+                "scenario: fly it with juggle.py)")
         if args.seed is not None:
             scenario.seed = args.seed
             validate(scenario)

@@ -12,44 +12,66 @@ a negative or infinite uncertainty, a non-positive model mass, a model
 COR out of (0, 1], text that is not UTF-8, unknown names for
 quadrotor.mixer and controller.{lqr_model, feedforward, planner},
 malformed batting.flight_time_range and controller.segment_two_range, a
-controller.thrust_margin out of [0, 0.5)) and arguments, each given to
-the script's main() in-process (fast) and one of each kind also run as a
-subprocess, checked for exit code 2, the exact one-line message, no
-traceback and no output; that an unwritable output directory fails
-before any simulation; that an interrupted write leaves neither the file
-nor its temporary; and hypothesis properties over generated values of
-several keys.
+controller.thrust_margin out of [0, 0.5), a key given twice, a juggling
+scenario, a centre-of-mass offset or a disturbance force the rotors
+cannot hover with) and arguments, each
+given to the script's main() in-process (fast) and one of each kind also
+run as a subprocess, checked for exit code 2, the exact one-line
+message, no traceback and no output; that an unwritable output
+directory fails before any simulation; that an interrupted write
+leaves neither the file nor its temporary; that a run that diverges
+(through Drake's NaN check, a math error or a non-finite state) is a
+result, of simulate(), the script (exit 0), juggle() and a campaign
+case, and that a world drawn beyond the bounds a file must keep is
+clipped to them; and hypothesis properties over generated values of several
+keys.
 """
 
 import dataclasses
 import errno
 import importlib.util
+import json
 import math
 import os
+import re
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from helpers import get_path, set_path
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quadbat_drake import outputs
+from quadbat_drake import campaign, outputs
+from quadbat_drake.juggling import juggle, juggling_metrics
+from quadbat_drake.metrics import compute_metrics
 from quadbat_drake.outputs import write_log, write_metrics
 from quadbat_drake.scenario import (
+    DEFAULT_SCENARIO_PATH,
+    GRAVITY,
     MAX_DURATION,
     MAX_MOCAP_RATE,
     MAX_RATE,
     Scenario,
     ScenarioError,
+    load_scenario,
     scenario_from_yaml,
+    validate,
 )
+from quadbat_drake.simulation import (
+    BattingSimulation,
+    divergence_failure,
+    simulate,
+)
+from quadbat_drake.world import draw_world
 
 SCRIPT = (Path(__file__).resolve().parents[1] / "scripts"
           / "simulate_batting.py")
 PREFIX = "simulate_batting.py: "
+JUGGLING = DEFAULT_SCENARIO_PATH.with_name("juggling.yaml")
 
 
 def _simulate(*args, cwd):
@@ -192,6 +214,29 @@ BAD_FILES = {
     "model_restitution_above_1": (
         "model:\n  racket:\n    restitution: 1.5\n",
         "model.racket.restitution: must be in (0, 1], got 1.5"),
+    # A key given twice, at the top and further down.
+    "duplicate_section": ("ball:\n  radius: 0.01\nseed: 1\nball:\n"
+                          "  mass: 0.004\n",
+                          "ball: duplicate key (lines 1 and 4)"),
+    "duplicate_key": ("seed: 0\nball:\n  radius: 0.01\n  mass: 0.004\n"
+                      "  radius: 0.02\n",
+                      "ball.radius: duplicate key (lines 3 and 5)"),
+    # A juggling scenario is juggle.py's.
+    "juggling_scenario": (
+        "juggling:\n  enabled: true\n",
+        "{path}: juggling.enabled is true (a juggling scenario: fly it "
+        "with juggle.py)"),
+    # Loads the rotors cannot hover against, and absurd draws.
+    "center_of_mass_beyond_half_an_arm": (
+        "quadrotor:\n  center_of_mass_offset: [0.06, 0.0, -0.07]\n",
+        "quadrotor.center_of_mass_offset: its norm must be at most "
+        "quadrotor.arm_length / 2 = 0.085 m (the far rotor idles there in "
+        "hover), got [0.06, 0.0, -0.07]"),
+    "disturbance_beyond_the_rotors": (
+        "quadrotor:\n  disturbance_force: [5.0, 0.0, 5.0]\n",
+        "quadrotor.disturbance_force: its magnitude must be at most "
+        "min(m g, 4 quadrotor.max_rotor_thrust - m g) = 6.67 N (what the "
+        "rotors can hover against in any direction), got [5.0, 0.0, 5.0]"),
 }
 
 
@@ -228,7 +273,9 @@ SUBPROCESS_FILES = ["string_for_number", "nan", "integer_beyond_float_range",
                     "zero_mass", "zero_restitution", "delay_not_whole_samples",
                     "not_utf8", "unknown_planner",
                     "segment_two_range_reversed", "negative_uncertainty",
-                    "negative_model_mass", "model_restitution_above_1"]
+                    "negative_model_mass", "model_restitution_above_1",
+                    "duplicate_key", "juggling_scenario",
+                    "disturbance_beyond_the_rotors"]
 
 
 @pytest.mark.parametrize("case", BAD_FILES)
@@ -336,6 +383,172 @@ def test_unwritable_output_dir_fails_before_the_simulation(tmp_path):
     assert elapsed < 15.0  # measured: about 1 s, the imports
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file",
                                                           "long.yaml"]
+
+
+# --- runs that diverge -------------------------------------------------------
+
+# Valid scenarios whose simulation diverges within a few steps, through
+# each way a divergence shows: a world drawn at a million times the
+# default deviations (the issue's case) and motors with a 10 us lag,
+# integrated at the 2 ms steps of RK3 (|1 - h/tau + ...| = 1.3e6 a step),
+# on the rigid body (Drake's check raises "Spatial force applied on body
+# body contains NaN") and on the Eq. 2 plant (math.cos of an infinite
+# angle raises ValueError); a ball thrown at 1e200 m/s, whose drag
+# overflows to a NaN state that raises nothing (the simulator's monitor
+# stops the run).
+LAG = "quadrotor: {motor_time_constant_up: 1.0e-5, "
+DIVERGING = {
+    "absurd_uncertainty_scale": "duration: 0.5\nuncertainty: {scale: 1e6}\n",
+    "rigid_body_nan_force": (
+        "duration: 0.5\n" + LAG + "motor_time_constant_down: 1.0e-5}\n"),
+    "eq2_math_error": (
+        "duration: 0.5\n" + LAG + "motor_time_constant_down: 1.0e-5, "
+        "dynamics: paper}\n"),
+    "ball_nan_state": (
+        "duration: 0.5\nball: {initial_velocity: [0.0, 0.0, 1.0e200]}\n"),
+}
+DIVERGED = re.compile(r"the simulation diverged at t = (\d+\.\d{3}) s")
+
+
+def _assert_logs_before(logs, t):
+    """Every sample logged before `t` s, the states finite, one at least
+    (t = 0)."""
+    assert len(logs["time"]) >= 1
+    assert logs["time"].max() < t
+    assert logs["prediction_time"].max(initial=0.0) < t
+    for name in ("quadrotor_state", "ball_state"):
+        assert len(logs[name]) == len(logs["time"])
+        assert np.isfinite(logs[name]).all(), name
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
+@pytest.mark.parametrize("case", DIVERGING)
+def test_diverging_run_is_a_result(case):
+    """simulate() stops where the run diverged (within the first 50 ms:
+    measured 2 to 8 ms) and returns the logs before it; compute_metrics
+    gives that failure, in valid JSON."""
+    result = simulate(scenario=scenario_from_yaml(DIVERGING[case]))
+    t = result.diverged_at
+    assert 0 < t < 0.05
+    _assert_logs_before(result.logs, t)
+    metrics = compute_metrics(result)
+    assert metrics["failure"] == divergence_failure(t) == (
+        f"the simulation diverged at t = {t:.3f} s")
+    assert metrics["hit"] is False
+    json.dumps(metrics, allow_nan=False)
+
+
+def test_diverging_run_exits_0_with_the_failure(tmp_path):
+    """simulate_batting.py on a diverging run: exit code 0, no traceback,
+    the failure printed and in metrics.json, and log.npz of the samples
+    before it."""
+    config = _write_config(tmp_path, DIVERGING["absurd_uncertainty_scale"])
+    out = tmp_path / "out"
+    proc = _simulate("--config", str(config), "--output-dir", str(out),
+                     "--no-plots", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    match = DIVERGED.fullmatch(metrics["failure"])
+    assert match, metrics["failure"]
+    assert f"failure: {metrics['failure']}" in proc.stdout.splitlines()
+    assert metrics["hit"] is False
+    with np.load(out / "log.npz") as logs:
+        _assert_logs_before(dict(logs), float(match.group(1)) + 0.0005)
+
+
+class _Raising:
+    """Stands in for a Simulator: AdvanceTo raises `error`; the context is
+    `simulator`'s."""
+
+    def __init__(self, simulator, error):
+        self._simulator, self._error = simulator, error
+
+    def AdvanceTo(self, t):  # noqa: N802 -- Drake's name
+        raise self._error
+
+    def get_context(self):
+        return self._simulator.get_context()
+
+
+def test_only_a_divergence_is_caught():
+    """advance() takes for a divergence Drake's NaN error, or an error with
+    the state non-finite; any other error, on a finite state, propagates
+    (even a ValueError or a RuntimeError)."""
+    simulation = BattingSimulation(scenario_from_yaml("duration: 0.5\n"))
+    simulation.start()
+    simulator = simulation.simulator
+    nan = RuntimeError("Spatial force applied on body body contains NaN.")
+    simulation.simulator = _Raising(simulator, nan)
+    assert simulation.advance(0.1) == 0.0
+    for error in (RuntimeError("boom"), ValueError("math domain error"),
+                  ZeroDivisionError("float division by zero")):
+        simulation.simulator = _Raising(simulator, error)
+        with pytest.raises(type(error), match=str(error)):
+            simulation.advance(0.1)
+    state = simulator.get_mutable_context().get_mutable_continuous_state()
+    state.SetFromVector(np.full(state.size(), np.inf))
+    assert simulation.advance(0.1) == 0.0  # the ZeroDivisionError, now
+
+
+def test_diverging_juggling_run_is_a_result():
+    """juggle() stops at the divergence with no bat made and that failure;
+    juggling_metrics keeps it."""
+    base = load_scenario(JUGGLING)
+    scenario = dataclasses.replace(base, quadrotor=dataclasses.replace(
+        base.quadrotor, motor_time_constant_up=1e-5,
+        motor_time_constant_down=1e-5))
+    result, made, failure = juggle(scenario, bats=3)
+    t = result.diverged_at
+    assert 0 < t < 0.05
+    assert (made, failure) == (0, divergence_failure(t))
+    _assert_logs_before(result.logs, t)
+    metrics = juggling_metrics(result, made, failure)
+    assert (metrics["consecutive_bats"], metrics["failure"]) == (0, failure)
+
+
+def test_diverging_campaign_case_records_the_failure():
+    """A campaign case that diverges is a record with that failure, not an
+    error (it used to be "error: RuntimeError: Spatial force ...")."""
+    base = scenario_from_yaml(DIVERGING["rigid_body_nan_force"])
+    record = campaign.fly_case(base, 7, 4)
+    assert record["error"] is None
+    assert record["hit"] is False
+    assert DIVERGED.fullmatch(record["failure"]), record["failure"]
+    assert campaign.summarise([record])["failures"] == [record["failure"]]
+
+
+def test_world_drawn_beyond_the_bounds_is_clipped_to_them():
+    """The uncertainty's deviations in units are not bounded: drawn at
+    0.2 m and 20 N, seed 0's centre of mass lies 0.30 m from the body
+    origin and its wind is 10.9 N (measured unclipped), beyond what a file
+    may set. world.py shortens both to the bounds, along their drawn
+    directions, so the world validates; it flies to a miss."""
+    scenario = scenario_from_yaml(
+        "duration: 0.5\n"
+        "uncertainty: {center_of_mass_offset: 0.2, wind_force: 20.0}\n")
+    world = draw_world(scenario)
+    q = world.quadrotor
+    unclipped = draw_world(dataclasses.replace(
+        scenario, quadrotor=dataclasses.replace(
+            scenario.quadrotor, arm_length=10.0, mass=10.0,
+            max_rotor_thrust=60.0)))
+    for vector, most in ((q.center_of_mass_offset, q.arm_length / 2),
+                         (q.disturbance_force, q.mass * GRAVITY)):
+        assert math.hypot(*vector) == pytest.approx(most, rel=1e-12)
+    for clipped, drawn in (
+            (q.center_of_mass_offset,
+             unclipped.quadrotor.center_of_mass_offset),
+            (q.disturbance_force, unclipped.quadrotor.disturbance_force)):
+        assert math.hypot(*drawn) > 1.5 * math.hypot(*clipped)
+        np.testing.assert_allclose(
+            np.divide(clipped, math.hypot(*clipped)),
+            np.divide(drawn, math.hypot(*drawn)), rtol=1e-12)
+    validate(dataclasses.replace(world, uncertainty=dataclasses.replace(
+        world.uncertainty, scale=0.0)))
+    result = simulate(scenario=scenario)
+    assert result.diverged_at is None
+    assert compute_metrics(result)["failure"] == "the racket missed the ball"
 
 
 # --- interrupted writes -----------------------------------------------------
