@@ -18,7 +18,7 @@ from quadbat_drake.signals import (
     QuadrotorState,
     size,
 )
-from quadbat_drake.simulation import SimulationResult
+from quadbat_drake.simulation import SimulationResult, divergence_failure
 
 HOME_TOLERANCE = 0.05  # m, "reached home": within this and staying there
 RETURN_LIMIT = 2.0  # s from the bat: home by then, or the maneuver failed
@@ -60,7 +60,8 @@ def compute_metrics(result: SimulationResult) -> dict:
     s from the release, ball.release_time, which it also records). A bat
     followed by a tumble (a tilt beyond controller.max_tilt) or by a
     return that is not home within RETURN_LIMIT s is a hit with a
-    `failure`: the maneuver includes the return."""
+    `failure`: the maneuver includes the return. A run that diverged has
+    that `failure`, and its metrics are those of its logs."""
     scenario = result.scenario
     logs = result.logs
     times = logs["time"]
@@ -69,7 +70,9 @@ def compute_metrics(result: SimulationResult) -> dict:
     impact = Impact(result.impact)
     hit = bool(impact.count >= 1)
     metrics = {"hit": hit, "release_time": release}
-    if planner.failure is not None:
+    if result.diverged_at is not None:
+        metrics["failure"] = divergence_failure(result.diverged_at - release)
+    elif planner.failure is not None:
         metrics["failure"] = planner.failure
     elif planner.plan_time is None:
         metrics["failure"] = "the ball was never tracked"
