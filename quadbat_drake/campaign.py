@@ -251,10 +251,12 @@ def summarise(records: list[dict]) -> dict:
     """Hit and within-AIM_LIMIT counts and rates with 95 % Wilson
     intervals, aiming-error norm percentiles of the hits (m; None without
     hits), peak tilt (rad), the median case's longest rotor idle time (s),
-    the count of cases that raised and the distinct failures of the
-    misses."""
+    the count of cases that raised, the distinct failures of the misses,
+    and apart from the hits the bats whose return failed (a tumble, or
+    not home within metrics.RETURN_LIMIT) with their distinct failures."""
     n = len(records)
     hits = [r for r in records if r["hit"]]
+    returns_failed = [r for r in hits if r["failure"] is not None]
     within = sum(max(abs(r["aiming_error"][k]) for k in "xyz") <= AIM_LIMIT
                  for r in hits)
     norms = [r["aiming_error"]["norm"] for r in hits]
@@ -273,6 +275,11 @@ def summarise(records: list[dict]) -> dict:
         "median_rotor_idle": _percentile(idle, 50),
         "failed_cases": sum(r["error"] is not None for r in records),
         "failures": sorted({r["failure"] for r in records if not r["hit"]}),
+        "returns_failed": len(returns_failed),
+        # their kinds: the messages without their times and distances
+        "return_failures": sorted({
+            r["failure"].split(" at t =")[0].split(" (")[0]
+            for r in returns_failed}),
     }
 
 

@@ -2,7 +2,8 @@
 """Times one juggling run of --bats bats (default scenario, --seed),
 pinned to one CPU core: its real-time factor, the bats it made, and its
 memory (peak resident set, and the bytes its logs hold per simulated
-second and per bat)."""
+second and per bat); --update-readme writes README.md's block of that
+bat count."""
 
 import argparse
 import dataclasses
@@ -14,7 +15,7 @@ from importlib.metadata import version
 from pathlib import Path
 
 from quadbat_drake.juggling import juggle
-from quadbat_drake.outputs import cpu_name
+from quadbat_drake.outputs import cpu_name, replace_readme_block
 from quadbat_drake.scenario import load_scenario
 
 CONFIG = Path(__file__).resolve().parents[1] / "quadbat_drake" / \
@@ -31,6 +32,8 @@ def main() -> int:
     parser.add_argument("--config", type=Path, default=CONFIG)
     parser.add_argument("--bats", type=int, default=200)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--update-readme", action="store_true",
+                        help="README.md's 'juggling speed BATS' block")
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
@@ -41,18 +44,23 @@ def main() -> int:
     peak = _rss_mib()
     sim_time = float(result.logs["time"][-1])
     log_bytes = sum(a.nbytes for a in result.logs.values())
-    print(f"machine: {cpu_name()}, {os.cpu_count()} cores, Python "
-          f"{platform.python_version()}, drake {version('drake')}; one "
-          "core")
-    print(f"{args.config.name} seed {args.seed}: {made} of {args.bats} "
-          f"bats ({failure or 'all made'}), {sim_time:.1f} s simulated in "
-          f"{result.sim_wall_time:.1f} s: real-time factor "
-          f"{sim_time / result.sim_wall_time:.2f}")
     per_second = log_bytes / sim_time
-    print(f"memory: peak RSS {peak:.0f} MiB ({before:.0f} MiB before the "
-          f"run); logs {log_bytes / 2**20:.1f} MiB, "
-          f"{per_second / 2**10:.1f} KiB per simulated s, "
-          f"{per_second * sim_time / max(made, 1) / 2**10:.1f} KiB per bat")
+    lines = [
+        f"$ benchmark_juggling.py --bats {args.bats}",
+        f"machine: {cpu_name()}, {os.cpu_count()} cores, Python "
+        f"{platform.python_version()}, drake {version('drake')}; one core",
+        f"{args.config.name} seed {args.seed}: {made} of {args.bats} bats "
+        f"({failure or 'all made'}), {sim_time:.1f} s simulated in "
+        f"{result.sim_wall_time:.1f} s: real-time factor "
+        f"{sim_time / result.sim_wall_time:.2f}",
+        f"memory: peak RSS {peak:.0f} MiB ({before:.0f} MiB before the "
+        f"run); logs {log_bytes / 2**20:.1f} MiB, "
+        f"{per_second / 2**10:.1f} KiB per simulated s, "
+        f"{per_second * sim_time / max(made, 1) / 2**10:.1f} KiB per bat"]
+    print("\n".join(lines))
+    if args.update_readme:
+        replace_readme_block(f"juggling speed {args.bats}",
+                             "```\n" + "\n".join(lines) + "\n```")
     return 0
 
 

@@ -141,7 +141,10 @@ def main(argv=None) -> int:
     text = table(results, args.bats)
     print(text)
     if args.update_readme:
-        replace_readme_block("juggling", text)
+        block = "juggling"  # another scenario's block is named after it
+        if args.config.resolve() != CONFIG.resolve():
+            block += f" {args.config.stem}"
+        replace_readme_block(block, text)
     return 0
 
 

@@ -115,7 +115,10 @@ def summary_text(summary: dict, config: Path, seed: int) -> str:
         f"rad; longest time a rotor sits at 0 N, median case: "
         f"{_number(summary['median_rotor_idle'], '.0f', 1000)} ms",
         "- misses: " + ("; ".join(summary["failures"])
-                        if summary["failures"] else "none")])
+                        if summary["failures"] else "none"),
+        f"- bats whose return failed (counted among the hits above): "
+        f"{summary['returns_failed']}"
+        + ("".join(f"; {f}" for f in summary["return_failures"]))])
 
 
 def ablation_table(rows) -> str:

@@ -5,6 +5,7 @@ experiment, and the spread of the prediction once converged;
 --update-readme writes the numbers into README.md."""
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -14,7 +15,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from quadbat_drake.outputs import replace_readme_block  # noqa: E402
+from quadbat_drake.outputs import (  # noqa: E402
+    replace_readme_block,
+    write_figure,
+)
 from quadbat_drake.plants.ball_model import predict_plane_crossing  # noqa: E402
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario  # noqa: E402
 from quadbat_drake.signals import (  # noqa: E402
@@ -24,7 +28,7 @@ from quadbat_drake.signals import (  # noqa: E402
 )
 from quadbat_drake.simulation import simulate  # noqa: E402
 
-CONVERGED_AFTER = 0.4  # s after the throw (the paper: "after about 0.4 s")
+CONVERGED_AFTER = 0.4  # s after the release (the paper: "after about 0.4 s")
 FIGURE_RATE = 50.0  # Hz, predictions logged for the figure
 
 
@@ -41,18 +45,21 @@ def main() -> int:
                      "there is no tracker to study")
     scenario.simulation.prediction_log_rate = FIGURE_RATE
     result = simulate(scenario=scenario)
-    truth = predict_plane_crossing(scenario.ball.initial_position,
-                                   scenario.ball.initial_velocity,
-                                   scenario.batting.height, scenario.ball)
-    times = result.logs["prediction_time"]
+    # The truth is the ball of the world drawn for the run, not the model's.
+    world_ball = dataclasses.replace(scenario.ball, **result.world["ball"])
+    truth = predict_plane_crossing(world_ball.initial_position,
+                                   world_ball.initial_velocity,
+                                   scenario.batting.height, world_ball)
+    release = scenario.ball.release_time
+    times = result.logs["prediction_time"] - release
     prediction = result.logs["prediction"]
     impact = Impact(result.impact)  # the bat
-    impact_time = impact.time if impact.count >= 1 else np.inf
+    impact_time = impact.time - release if impact.count >= 1 else np.inf
     valid = (Prediction(prediction.T).valid == 1.0) & (times < impact_time)
     t, p = times[valid], prediction[valid]
     converged = t >= CONVERGED_AFTER
     position = p[:, PREDICTION_POSITION]
-    batting_time = Prediction(p.T).time
+    batting_time = Prediction(p.T).time - release
     spread = position[converged, :2].std(axis=0)
     bias = position[converged, :2].mean(axis=0) - truth.position[:2]
     time_spread = batting_time[converged].std()
@@ -70,7 +77,7 @@ def main() -> int:
     axes[-1].set_xlabel("time since the throw (s)")
     fig.tight_layout()
     figure = args.output_dir / "tracker_convergence.png"
-    fig.savefig(figure, dpi=120)
+    write_figure(fig, figure, dpi=120)
 
     text = "\n".join([
         f"- first valid prediction (logged at {FIGURE_RATE:g} Hz) "
@@ -80,7 +87,8 @@ def main() -> int:
         f"- after {CONVERGED_AFTER} s: standard deviation of the predicted "
         f"batting point x {spread[0]:.4f} m, y {spread[1]:.4f} m, of the "
         f"batting time {time_spread:.4f} s; mean minus true x "
-        f"{bias[0]:+.4f} m, y {bias[1]:+.4f} m (the paper: about 0.05 m)",
+        f"{bias[0]:+.4f} m, y {bias[1]:+.4f} m, against the drawn world's "
+        "crossing (the paper: about 0.05 m)",
         f"- figure: `{figure}`"])
     print(text)
     if args.update_readme:

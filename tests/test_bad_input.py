@@ -395,7 +395,10 @@ def test_unwritable_output_dir_fails_before_the_simulation(tmp_path):
 # body contains NaN") and on the Eq. 2 plant (math.cos of an infinite
 # angle raises ValueError); a ball thrown at 1e200 m/s, whose drag
 # overflows to a NaN state that raises nothing (the simulator's monitor
-# stops the run).
+# stops the run). Each flies the default hover before the throw
+# (ball.release_time): the quadrotor's cases diverge in it, from the start
+# of the run (a failure time before the release, negative), the ball's
+# from its release.
 LAG = "quadrotor: {motor_time_constant_up: 1.0e-5, "
 DIVERGING = {
     "absurd_uncertainty_scale": "duration: 0.5\nuncertainty: {scale: 1e6}\n",
@@ -407,7 +410,13 @@ DIVERGING = {
     "ball_nan_state": (
         "duration: 0.5\nball: {initial_velocity: [0.0, 0.0, 1.0e200]}\n"),
 }
-DIVERGED = re.compile(r"the simulation diverged at t = (\d+\.\d{3}) s")
+# the time in s from the release (negative: in the hover before it)
+DIVERGED = re.compile(r"the simulation diverged at t = (-?\d+\.\d{3}) s")
+RELEASE = Scenario().ball.release_time  # s, the default hover
+# s of simulated time from which each case diverges: the run's start, or
+# the release for the ball
+DIVERGES_FROM = {case: RELEASE if case == "ball_nan_state" else 0.0
+                 for case in DIVERGING}
 
 
 def _assert_logs_before(logs, t):
@@ -424,24 +433,27 @@ def _assert_logs_before(logs, t):
 @pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
 @pytest.mark.parametrize("case", DIVERGING)
 def test_diverging_run_is_a_result(case):
-    """simulate() stops where the run diverged (within the first 50 ms:
-    measured 2 to 8 ms) and returns the logs before it; compute_metrics
-    gives that failure, in valid JSON."""
-    result = simulate(scenario=scenario_from_yaml(DIVERGING[case]))
+    """simulate() stops where the run diverged (within the first 50 ms of
+    the run, or of the release for the ball: measured 2 to 8 ms) and
+    returns the logs before it; compute_metrics gives that failure, its
+    time from the release (ball.release_time), in valid JSON."""
+    scenario = scenario_from_yaml(DIVERGING[case])
+    assert scenario.ball.release_time == RELEASE > 0.0
+    result = simulate(scenario=scenario)
     t = result.diverged_at
-    assert 0 < t < 0.05
+    assert 0 < t - DIVERGES_FROM[case] < 0.05
     _assert_logs_before(result.logs, t)
     metrics = compute_metrics(result)
-    assert metrics["failure"] == divergence_failure(t) == (
-        f"the simulation diverged at t = {t:.3f} s")
+    assert metrics["failure"] == divergence_failure(t - RELEASE) == (
+        f"the simulation diverged at t = {t - RELEASE:.3f} s")
     assert metrics["hit"] is False
     json.dumps(metrics, allow_nan=False)
 
 
 def test_diverging_run_exits_0_with_the_failure(tmp_path):
     """simulate_batting.py on a diverging run: exit code 0, no traceback,
-    the failure printed and in metrics.json, and log.npz of the samples
-    before it."""
+    the failure printed and in metrics.json (its time from the release;
+    log.npz's in simulated time), and log.npz of the samples before it."""
     config = _write_config(tmp_path, DIVERGING["absurd_uncertainty_scale"])
     out = tmp_path / "out"
     proc = _simulate("--config", str(config), "--output-dir", str(out),
@@ -454,7 +466,8 @@ def test_diverging_run_exits_0_with_the_failure(tmp_path):
     assert f"failure: {metrics['failure']}" in proc.stdout.splitlines()
     assert metrics["hit"] is False
     with np.load(out / "log.npz") as logs:
-        _assert_logs_before(dict(logs), float(match.group(1)) + 0.0005)
+        _assert_logs_before(dict(logs),
+                            RELEASE + float(match.group(1)) + 0.0005)
 
 
 class _Raising:
@@ -492,8 +505,9 @@ def test_only_a_divergence_is_caught():
 
 
 def test_diverging_juggling_run_is_a_result():
-    """juggle() stops at the divergence with no bat made and that failure;
-    juggling_metrics keeps it."""
+    """juggle() stops at the divergence (in the hover before the throw,
+    within 50 ms of the start) with no bat made and that failure, its
+    time from the release; juggling_metrics keeps it."""
     base = load_scenario(JUGGLING)
     scenario = dataclasses.replace(base, quadrotor=dataclasses.replace(
         base.quadrotor, motor_time_constant_up=1e-5,
@@ -501,7 +515,9 @@ def test_diverging_juggling_run_is_a_result():
     result, made, failure = juggle(scenario, bats=3)
     t = result.diverged_at
     assert 0 < t < 0.05
-    assert (made, failure) == (0, divergence_failure(t))
+    release = scenario.ball.release_time
+    assert release > 0.0
+    assert (made, failure) == (0, divergence_failure(t - release))
     _assert_logs_before(result.logs, t)
     metrics = juggling_metrics(result, made, failure)
     assert (metrics["consecutive_bats"], metrics["failure"]) == (0, failure)

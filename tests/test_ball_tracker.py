@@ -623,6 +623,30 @@ def test_perfect_ball_tracker():
         np.zeros(size(Prediction)))
 
 
+def test_perfect_ball_tracker_ignores_the_held_ball():
+    """The ball held at rest before its release (ball.release_time), even
+    above the batting plane where a fall would cross it: no estimate and
+    no prediction (zeros, invalid); the same ball moving at 1 mm/s is
+    seen and predicted."""
+    tracker = PerfectBallTracker(BALL, HEIGHT)
+    context = tracker.CreateDefaultContext()
+    context.SetTime(1.0)
+    held = [-1.0, -1.0, HEIGHT + 0.4, 0.0, 0.0, 0.0]
+    tracker.GetInputPort("ball_state").FixValue(context, held)
+    np.testing.assert_array_equal(
+        tracker.GetOutputPort("ball_estimate").Eval(context),
+        np.zeros(size(BallEstimate)))
+    np.testing.assert_array_equal(
+        tracker.GetOutputPort("prediction").Eval(context),
+        np.zeros(size(Prediction)))
+    tracker.GetInputPort("ball_state").FixValue(
+        context, [*held[:5], -0.001])
+    assert BallEstimate(tracker.GetOutputPort("ball_estimate").Eval(
+        context)).valid == 1.0
+    assert Prediction(tracker.GetOutputPort("prediction").Eval(
+        context)).valid == 1.0
+
+
 def _crossing(x, ball):
     """[x_c, y_c, t_c] of predict_plane_crossing for a state [p, v] flown
     with `ball`'s drag, or [p, v, C_d] flown with C_d."""

@@ -547,27 +547,40 @@ def test_plan_starts_from_the_given_state(plan):
                                atol=1e-9)
 
 
-_TILT = (r"the reference needs (\d+\.\d\d) rad of tilt at t = \d+\.\d\d s "
+_TILT = (r"the reference needs (\d+\.\d\d) rad of tilt at t = (\d+\.\d\d) s "
          r"\(limit controller\.max_tilt = (\d+\.\d\d) rad\)")
 _THRUST = (r"the reference needs \d+\.\d\d N of thrust and rotor thrusts "
-           r"from (-?\d+\.\d\d) to (-?\d+\.\d\d) N at t = \d+\.\d\d s "
+           r"from (-?\d+\.\d\d) to (-?\d+\.\d\d) N at t = (\d+\.\d\d) s "
            r"\(band (\d+\.\d\d) to (\d+\.\d\d) N, controller\.thrust_margin\)")
+RELEASE = SCENARIO.ball.release_time  # s of hover before the throw
+
+
+def _refusal_at_release(scenario):
+    """The PlanningFailure message of the shipped throw planned, as the
+    planner system does, at its release (simulated time
+    ball.release_time, the crossing CROSSING.time s after it)."""
+    assert RELEASE > 0.0  # else the message's time would not show the shift
+    with pytest.raises(PlanningFailure) as failure:
+        plan_batting(scenario, time=RELEASE, start=HOVER_START,
+                     crossing=dataclasses.replace(
+                         CROSSING, time=CROSSING.time + RELEASE))
+    return str(failure.value)
 
 
 def test_too_much_tilt_fails():
     """A task needing more tilt than controller.max_tilt (0.1 rad: every
     batted flight time of the range needs a steeper racket) is refused,
-    with the tilt needed, when, and the limit named: "the reference needs
+    with the tilt needed, when (s from the release, within the plan:
+    from 0 to the batting time) and the limit named: "the reference needs
     X rad of tilt at t = T s (limit controller.max_tilt = 0.10 rad)",
     X > 0.10."""
-    scenario = _replace(SCENARIO, controller=dict(max_tilt=0.1))
-    with pytest.raises(PlanningFailure) as failure:
-        plan_batting(scenario, time=0.0, start=HOVER_START,
-                     crossing=CROSSING)
-    match = re.fullmatch(_TILT, str(failure.value))
-    assert match, str(failure.value)
-    assert match[2] == "0.10"
+    message = _refusal_at_release(
+        _replace(SCENARIO, controller=dict(max_tilt=0.1)))
+    match = re.fullmatch(_TILT, message)
+    assert match, message
+    assert match[3] == "0.10"
     assert float(match[1]) > 0.1
+    assert 0.0 <= float(match[2]) <= CROSSING.time
 
 
 def test_too_much_thrust_fails():
@@ -575,16 +588,16 @@ def test_too_much_thrust_fails():
     1.90 N, thrust_margin 0.05 of the range kept free at each end) the
     throw is refused for thrust: "the reference needs U N of thrust and
     rotor thrusts from a to b N at t = T s (band lo to hi N,
-    controller.thrust_margin)", with a rotor thrust outside the band."""
-    scenario = _replace(SCENARIO, quadrotor=dict(max_rotor_thrust=2.0))
-    with pytest.raises(PlanningFailure) as failure:
-        plan_batting(scenario, time=0.0, start=HOVER_START,
-                     crossing=CROSSING)
-    match = re.fullmatch(_THRUST, str(failure.value))
-    assert match, str(failure.value)
-    low, high, band_low, band_high = (float(x) for x in match.groups())
+    controller.thrust_margin)", with a rotor thrust outside the band, T
+    in s from the release, within the plan (0 to the batting time)."""
+    message = _refusal_at_release(
+        _replace(SCENARIO, quadrotor=dict(max_rotor_thrust=2.0)))
+    match = re.fullmatch(_THRUST, message)
+    assert match, message
+    low, high, when, band_low, band_high = (float(x) for x in match.groups())
     assert (band_low, band_high) == (0.10, 1.90)
     assert low < band_low or high > band_high
+    assert 0.0 <= when <= CROSSING.time
 
 
 @pytest.mark.parametrize("sections, tail", [

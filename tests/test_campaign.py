@@ -2,7 +2,10 @@
 scripts/monte_carlo.py): the same per-case records on one worker as on
 two, --resume, failed cases (raised or worker died), bad input, and the
 summary's statistics. The campaigns fly 2 s scenarios (the ball is batted
-within them) on a shared two-worker LocalCluster, or as a subprocess."""
+within them), thrown at the start of the run (ball.release_time 0: the
+hover before the throw is the same in every case, and tests of the
+records need not pay for it), on a shared two-worker LocalCluster, or as
+a subprocess."""
 
 import importlib.util
 import json
@@ -33,9 +36,9 @@ Z95 = 1.959963984540054  # the normal distribution's 97.5 % quantile
 
 @pytest.fixture(scope="module")
 def config(tmp_path_factory):
-    """The paper's conditions, 2 s of flight."""
+    """The paper's conditions, 2 s of flight from a throw at t = 0."""
     path = tmp_path_factory.mktemp("config") / "short.yaml"
-    path.write_text("duration: 2.0\n")
+    path.write_text("duration: 2.0\nball: {release_time: 0.0}\n")
     return path
 
 

@@ -11,10 +11,13 @@ tilt limit too tight for any plan (controller.max_tilt = 0.01) in
 tests/test_metrics.py; here the task itself is impossible, in whole runs
 under the default (real) sensing.
 
-Each run is 1.5 s of flight (the default throw crosses the plane at
-1.18 s), about 1.5 s of computing with the interpreter start-up.
+Each run is the default hover before the throw (ball.release_time,
+2 s) and 1.5 s of flight from it (the default throw crosses the plane at
+1.18 s), about 3 s of computing with the interpreter start-up; every
+time in metrics.json and in the failures counts from the release.
 """
 
+import dataclasses
 import json
 import re
 import subprocess
@@ -36,11 +39,14 @@ from quadbat_drake.signals import (
 
 SCRIPT = (Path(__file__).resolve().parents[1] / "scripts"
           / "simulate_batting.py")
-DURATION = 1.5  # s
+DURATION = 1.5  # s of flight from the release
+RELEASE = Scenario().ball.release_time  # s of hover before it (the default)
+RUN = RELEASE + DURATION  # s of simulated time
 HOVER_RADIUS = 0.05  # m, "a few cm" from the initial position
 HOVER_TILT = 0.1  # rad. Measured: at most 8.5 mm and 0.013 rad, the start-up
 # transient of the state estimator under mocap noise (blind: exactly 0)
 NUMBER = r"-?\d+\.\d\d"
+TIME = r"\d+\.\d\d"  # s from the release: the planner plans after it
 # id -> (scenario YAML after "duration: 1.5", the failure it must report
 # (a regular expression, matched in full), the ball's fate in the
 # tracker: "unseen", "tracked" (a confirmed estimate, but never a
@@ -55,7 +61,7 @@ TASKS = {
         ("quadrotor:\n  max_rotor_thrust: 2.5\n"
          "batting:\n  target: [0.191, 0.522, 3.0]\n"),
         (rf"the reference needs {NUMBER} N of thrust and rotor thrusts from "
-         rf"{NUMBER} to {NUMBER} N at t = {NUMBER} s \(band 0\.12 to 2\.38 N, "
+         rf"{NUMBER} to {NUMBER} N at t = {TIME} s \(band 0\.12 to 2\.38 N, "
          r"controller\.thrust_margin\)"),
         "predicted"),
     # 2.8 m sideways in 0.4 s (the only flight time allowed): the racket
@@ -68,7 +74,7 @@ TASKS = {
         ("batting:\n  target: [3.0, 0.0, 0.6]\n"
          "  flight_time_range: [0.4, 0.4]\n"
          "controller:\n  max_tilt: 0.5\n"),
-        (rf"the reference needs {NUMBER} rad of tilt at t = {NUMBER} s "
+        (rf"the reference needs {NUMBER} rad of tilt at t = {TIME} s "
          r"\(limit controller\.max_tilt = 0\.50 rad\)"),
         "predicted"),
     # Thrown from 0.3 m at 1 m/s up: the apex is 0.35 m, below the
@@ -78,13 +84,15 @@ TASKS = {
          "  initial_velocity: [1.0, 1.0, 1.0]\n"),
         r"the ball does not descend through the batting plane",
         "tracked"),
-    # Motion capture blind for the whole run: the quadrotor flies on a
+    # Motion capture blind for the whole run (the hover before the throw
+    # included: the blackout counts from the run's start): the quadrotor
+    # flies on a
     # dead-reckoned estimate, so in the world the controller believes
     # (drawn, a draught or a centre-of-mass offset carries it off: seed 0
     # strays 9.6 cm in the 2 s).
     "ball_never_seen": (
         ("mocap:\n  faults:\n    blackout_start: 0.0\n"
-         f"    blackout_duration: {DURATION}\n"
+         f"    blackout_duration: {RUN}\n"
          "uncertainty:\n  scale: 0.0\n"),
         r"the ball was never tracked",
         "unseen"),
@@ -147,7 +155,8 @@ def test_impossible_task_is_a_result(tmp_path, task):
         assert metrics[key] is None, key
     assert metrics["aiming_error"] == {"x": None, "y": None, "z": None,
                                        "norm": None}
-    assert metrics["sim_time"] == DURATION
+    assert metrics["release_time"] == RELEASE
+    assert metrics["sim_time"] == RUN
     assert metrics["max_tilt"] <= HOVER_TILT
     assert metrics["home_error"] <= HOVER_RADIUS
 
@@ -182,8 +191,9 @@ def test_impossible_task_is_a_result(tmp_path, task):
 
 
 def _plan_from_hover(text):
-    """plan_batting at 0.1 s for the scenario `text`, from rest at the
-    initial position, the ball's crossing predicted from its throw."""
+    """plan_batting 0.1 s after the release for the scenario `text`, from
+    rest at the initial position, the ball's crossing predicted from its
+    throw at ball.release_time (a failure's times count from it)."""
     from quadbat_drake.planning.batting_planner import plan_batting
     from quadbat_drake.plants.ball_model import predict_plane_crossing
     from quadbat_drake.scenario import scenario_from_yaml
@@ -195,7 +205,10 @@ def _plan_from_hover(text):
                                       scenario.batting.height, ball)
     start = np.zeros((5, 3))  # [p, v, a, jerk, snap]: at rest
     start[0] = scenario.quadrotor.initial_position
-    return plan_batting(scenario, time=0.1, crossing=crossing, start=start)
+    release = ball.release_time
+    crossing = dataclasses.replace(crossing, time=release + crossing.time)
+    return plan_batting(scenario, time=release + 0.1, crossing=crossing,
+                        start=start)
 
 
 def test_thrust_task_is_impossible_only_for_its_weak_rotors():

@@ -8,6 +8,7 @@ import pytest
 from helpers import assert_user_error, run_script
 
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH
+from quadbat_drake.signals import Impact
 
 CONFIG = DEFAULT_SCENARIO_PATH.with_name("juggling.yaml")
 BATS = 2
@@ -51,8 +52,10 @@ def default_dir_run(tmp_path_factory):
 
 def test_juggle_writes_metrics_and_log(explicit_run):
     """Exit 0; every requested bat made, each with its record; the flown
-    scenario holds the seed, the bats and juggle()'s duration; log.npz
-    covers the run; the summary on stdout."""
+    scenario holds the seed, the bats and juggle()'s duration; the bats'
+    times count from the release (ball.release_time; sim_time, and
+    log.npz's times, from the start of the run, the hover included);
+    log.npz covers the run; the summary on stdout."""
     proc, out = explicit_run
     assert proc.returncode == 0, proc.stderr
     metrics = json.loads((out / "metrics.json").read_text())
@@ -64,7 +67,9 @@ def test_juggle_writes_metrics_and_log(explicit_run):
     assert scenario["seed"] == SEED and juggling["bats"] == BATS
     assert scenario["duration"] == (BATS + 1) * juggling["max_bat_interval"]
     times = [bat["time"] for bat in metrics["bats"]]
-    assert 0 < times[0] < times[1] <= metrics["sim_time"]
+    release = scenario["ball"]["release_time"]
+    assert release > 0.0  # the default hover before the throw
+    assert 0 < times[0] < times[1] <= metrics["sim_time"] - release
     for bat in metrics["bats"]:
         assert BAT_KEYS <= set(bat)
         # The ball's centre on the batting plane, within the racket.
@@ -78,6 +83,11 @@ def test_juggle_writes_metrics_and_log(explicit_run):
     with np.load(out / "log.npz") as log:
         assert log["time"][-1] == pytest.approx(metrics["sim_time"])
         assert log["ball_state"].shape == (len(log["time"]), 6)
+        impacts = Impact(log["impact"].T)
+        bat_times = [float(impacts.time[np.argmax(impacts.count >= n)])
+                     for n in range(1, BATS + 1)]
+    assert times == pytest.approx([t - release for t in bat_times],
+                                  abs=1e-12)
     assert f"consecutive bats {BATS} / {BATS}" in proc.stdout
     assert proc.stdout.rstrip().endswith(f"outputs in {out}/")
     assert not list(out.glob("*.png"))

@@ -597,15 +597,20 @@ def test_bad_juggling_values(line, message):
 
 WATCH_DT = 0.01  # s between log samples
 QUAD_Z = 0.4  # m, the quadrotor's CoM (home)
+# s of simulated time, the throw in the watched logs (the scenario's
+# ball.release_time: the watch's failures count from it)
+RELEASE = SCENARIO.ball.release_time
 
 
 def _juggled(rises, tail=0.5):
-    """Synthetic logs: the ball thrown up from the batting plane to
-    rises[0] m above it at t = 0, batted at each return to the plane to
+    """Synthetic logs: the ball held at rest on the batting plane until
+    RELEASE s (the hover before the throw), thrown up from it to
+    rises[0] m above it then, batted at each return to the plane to
     the next rise, then falling on for `tail` s after the last return
     (no bat there); the quadrotor level at QUAD_Z. Samples at odd
-    multiples of 5 ms. Returns (logs, bat times)."""
-    starts, speeds, t = [0.0], [], 0.0
+    multiples of 5 ms. Returns (logs, bat times (s, simulated time))."""
+    assert RELEASE > 0.0  # else the hover and the shift go untested
+    starts, speeds, t = [RELEASE], [], RELEASE
     for rise in rises:
         speeds.append(np.sqrt(2 * GRAVITY * rise))
         t += 2 * speeds[-1] / GRAVITY
@@ -613,14 +618,17 @@ def _juggled(rises, tail=0.5):
     times = np.arange(0.5 * WATCH_DT, starts[-1] + tail, WATCH_DT)
     segment = np.minimum(np.searchsorted(starts, times, side="right") - 1,
                          len(rises) - 1)
-    tau = times - np.take(starts, segment)
-    v0 = np.take(speeds, segment)
+    held = times < RELEASE
+    segment[held] = 0
+    tau = np.where(held, 0.0, times - np.take(starts, segment))
+    v0 = np.where(held, 0.0, np.take(speeds, segment))
     balls = np.zeros((len(times), 6))
     balls[:, 2] = HEIGHT + v0 * tau - 0.5 * GRAVITY * tau**2
     balls[:, 5] = v0 - GRAVITY * tau
     impacts = np.zeros((len(times), size(Impact)))
     impacts[:, 0] = segment  # count: the bats before this sample
-    impacts[:, 1] = np.take(starts, segment)  # time of the last (0: none)
+    # time of the last (0: none)
+    impacts[:, 1] = np.where(segment > 0, np.take(starts, segment), 0.0)
     quadrotors = np.zeros((len(times), 12))
     quadrotors[:, 2] = QUAD_Z
     return ({"time": times, "impact": impacts, "ball_state": balls,
@@ -669,28 +677,30 @@ def test_watch_ends_at_the_requested_bats():
 def test_watch_missed_ball():
     """The thrown ball never batted: a miss at the first descending sample
     more than MISS_DEPTH (0.2 m) below the quadrotor's CoM (0.995 s
-    after the throw), and not before: the run ends there."""
+    after the throw), and not before: the run ends there, its time in
+    the failure counted from the release."""
     logs, _ = _juggled([1.0], tail=1.0)
     watch, end = _watch(logs, 3, chunk=1)
     k = _first(logs["ball_state"][:, 2] < QUAD_Z - MISS_DEPTH)
     assert end == k
-    t = logs["time"][k]
+    t = logs["time"][k] - RELEASE
     assert watch.failure == f"the racket missed the ball at {t:.2f} s"
     assert t == pytest.approx(0.995)
 
 
 def test_watch_no_bat_within_max_bat_interval():
     """A throw high enough not to come down for 5 s: failure at the first
-    sample more than max_bat_interval (3 s) after it; after a bat at
-    0.9 s sending it as high, 3 s after that bat."""
+    sample more than max_bat_interval (3 s) after it (not counting the
+    hover before it); after a bat at 0.9 s sending it as high, 3 s after
+    that bat; the times in the failure from the release."""
     interval = SCENARIO.juggling.max_bat_interval
-    for rises, since in (([30.0], 0.0), ([1.0, 30.0], None)):
+    for rises, since in (([30.0], RELEASE), ([1.0, 30.0], None)):
         logs, bat_times = _juggled(rises)
         if since is None:
             since = bat_times[0]
         watch, _ = _watch(logs, 3)
         times = logs["time"]
-        t = times[_first(times - since > interval)]
+        t = times[_first(times - since > interval)] - RELEASE
         assert watch.failure == (
             f"no bat within juggling.max_bat_interval = {interval:g} s "
             f"at {t:.2f} s")
@@ -716,16 +726,17 @@ def test_watch_low_bat():
 @pytest.mark.parametrize("axis, tilt, tumbled", [
     (0, 1.6, True), (1, -1.6, True), (0, 1.5, False), (2, 3.0, False)])
 def test_watch_tumble(axis, tilt, tumbled):
-    """Roll or pitch beyond pi/2 at one sample is a tumble there, ending
-    the run; 1.5 rad of roll, or yaw, is not."""
+    """Roll or pitch beyond pi/2 at one sample (0.505 s after the throw)
+    is a tumble there, ending the run, its time from the release; 1.5 rad
+    of roll, or yaw, is not."""
     logs, _ = _juggled([1.0, 1.0, 1.0])
-    k = 50
+    k = int(np.searchsorted(logs["time"], RELEASE)) + 50
     logs["quadrotor_state"][k, QUADROTOR_ATTITUDE.start + axis] = tilt
     watch, end = _watch(logs, 2, chunk=1)
     if tumbled:
         assert end == k
         assert watch.failure == (f"the quadrotor tumbled at "
-                                 f"{logs['time'][k]:.2f} s")
+                                 f"{logs['time'][k] - RELEASE:.2f} s")
     else:
         assert watch.failure is None and watch.bats == 2
 
@@ -745,7 +756,9 @@ def run():
 
 def test_run_makes_the_bats(run):
     """3 bats made, no failure; the run's duration is juggling_duration's
-    (12 s) though it ends soon after the third bat (3.3 s); 3 records,
+    (12 s from the release) though it ends soon after the third bat
+    (3.3 s after the release, ball.release_time); 3 records, their times
+    from the release,
     apex errors within 0.15 m and landing errors within 0.1 m
     (measured: at most 0.02 and 0.06 m), the ball re-acquired rising
     0.02 to 0.15 s after each bat (measured: about 0.06 s)."""
@@ -753,8 +766,14 @@ def test_run_makes_the_bats(run):
     assert made == BATS
     assert failure is None
     assert result.scenario.duration == juggling_duration(SCENARIO, BATS)
-    assert result.logs["time"][-1] < BATS * 1.5
+    release = result.scenario.ball.release_time
+    assert release == RELEASE > 0.0
+    assert result.logs["time"][-1] < release + BATS * 1.5
     assert len(records) == BATS
+    impacts = Impact(result.logs["impact"].T)
+    assert [record["time"] for record in records] == [
+        float(impacts.time[_first(impacts.count >= n)]) - release
+        for n in range(1, BATS + 1)]
     for record in records:
         print(f"\nbat at {record['time']:.3f} s: apex error "
               f"{record['apex_error']:+.4f} m, landing error "

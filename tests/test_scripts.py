@@ -14,7 +14,7 @@ from quadbat_drake.simulation import LOGGED, log_rate
 METRICS_KEYS = {"hit", "aiming_error", "final_state_error", "batting_time",
                 "planning_latency", "return_start_latency", "return_time",
                 "racket_offset", "sim_time", "sim_wall_time", "scenario",
-                "max_tilt", "home_error"}
+                "max_tilt", "home_error", "release_time"}
 FINAL_KEYS = {"x", "y", "z", "vx", "vy", "vz", "theta", "phi"}
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 SEED = 3
@@ -53,7 +53,9 @@ def default_dir_run(tmp_path_factory):
 
 def test_simulate_writes_metrics_and_log(explicit_run):
     """Exit 0; metrics.json has the documented keys, log.npz the logged
-    signals with their shapes; no figures with --no-plots."""
+    signals with their shapes over the whole run (the hover before the
+    release, ball.release_time, then `duration`: sim_time); no figures
+    with --no-plots."""
     proc, out = explicit_run
     assert proc.returncode == 0, proc.stderr
     metrics = json.loads((out / "metrics.json").read_text())
@@ -64,14 +66,24 @@ def test_simulate_writes_metrics_and_log(explicit_run):
     assert metrics["scenario"]["seed"] == SEED
 
     scenario = metrics["scenario"]
-    n = round(scenario["duration"] * scenario["simulation"]["log_rate"]) + 1
+    release = scenario["ball"]["release_time"]
+    assert metrics["release_time"] == release > 0.0  # the default hover
+    run = release + scenario["duration"]  # s of simulated time
+    assert metrics["sim_time"] == pytest.approx(run, abs=1e-9)
+    assert 0.0 < metrics["batting_time"] < scenario["duration"]
+    n = round(run * scenario["simulation"]["log_rate"]) + 1
     with np.load(out / "log.npz") as log:
         assert log["time"].shape == (n,)
         assert log["quadrotor_state"].shape == (n, 12)
         assert log["ball_state"].shape == (n, 6)
         assert log["reference"].shape == (n, 8)
-        np.testing.assert_array_equal(log["ball_state"][0, :3],
-                                      scenario["ball"]["initial_position"])
+        held = log["time"] < release  # the ball at rest until the throw
+        assert held.sum() == round(release * scenario["simulation"]
+                                   ["log_rate"])
+        np.testing.assert_array_equal(
+            log["ball_state"][held, :3],
+            np.tile(scenario["ball"]["initial_position"], (held.sum(), 1)))
+        np.testing.assert_array_equal(log["ball_state"][held, 3:], 0.0)
         # The default scenario is in real conditions: every LOGGED signal
         # but the juggling learner's is there, those with their own rate
         # with their own times.
@@ -80,7 +92,7 @@ def test_simulate_writes_metrics_and_log(explicit_run):
                                   | {f"{name}_time" for name in own})
         loaded = load_scenario(DEFAULT_SCENARIO_PATH)
         for name in LOGGED.keys() - {"aim"}:
-            rows = round(scenario["duration"] * log_rate(name, loaded)) + 1
+            rows = round(run * log_rate(name, loaded)) + 1
             assert log[name].shape[0] == rows, name
         assert log["estimated_state"].shape == (n, 12)
     assert not list(out.glob("*.png"))

@@ -49,7 +49,10 @@ from quadbat_drake.signals import (
 )
 from quadbat_drake.simulation import simulate
 
-# s: the throw, the bat at about 1.18 s and the batted flight to the
+# s of flight from the release (each run first hovers for the default
+# ball.release_time; blackouts, in simulated time from the run's start,
+# are set from it): the throw, the bat at about 1.18 s and the batted
+# flight to the
 # target (the planner chooses up to batting.flight_time_range's 1.1 s; a
 # run that ends before the ball gets there would measure the aiming error
 # on a flight cut short).
@@ -58,6 +61,7 @@ DURATION = 2.4
 # the batting plane (a tracker confirming the ball later still, metres
 # below the floor, would report no crossing instead).
 UNBATTED_DURATION = 2.0
+RELEASE = Scenario().ball.release_time  # s, the default hover
 
 # --- whole runs -------------------------------------------------------------
 
@@ -73,15 +77,17 @@ RUNS = {
     "dropped_frames_and_strays": (
         "mocap:\n  dropout_probability: 0.1\n  static_markers: 20\n"
         "  reflections_per_frame: 5.0\n  stray_spread: 2.0\n"
-        "  faults: {blackout_start: 0.5, blackout_duration: 0.1}\n"),
+        f"  faults: {{blackout_start: {RELEASE + 0.5},"
+        " blackout_duration: 0.1}\n"),
     # Everything at once, far beyond a real Vicon: 60 % of the frames
-    # corrupted, 30 % outliers 1 m off, 30 % dropped, 0.3 s blind.
+    # corrupted, 30 % outliers 1 m off, 30 % dropped, 0.3 s blind (0.4 s
+    # after the release).
     "everything_at_once": (
         "mocap:\n  dropout_probability: 0.3\n  static_markers: 20\n"
         "  reflections_per_frame: 5.0\n  stray_spread: 2.0\n"
         "  faults: {nan_probability: 0.3, inf_probability: 0.3,"
         " outlier_probability: 0.3, outlier_distance: 1.0,"
-        " blackout_start: 0.4, blackout_duration: 0.3}\n"),
+        f" blackout_start: {RELEASE + 0.4}, blackout_duration: 0.3}}\n"),
 }
 DURATIONS = {"corrupted_frames": DURATION,
              "dropped_frames_and_strays": DURATION,
@@ -101,7 +107,8 @@ def runs():
 
 def _fault_counts(scenario):
     """(frames with a NaN, with an inf, with an outlier) that the run's
-    MocapSensor injects: a sensor with the run's seed and faults but no
+    MocapSensor injects in the flight (the `duration` s from the
+    release): a sensor with the run's seed and faults but no
     noise, dropouts or strays draws the same faults (each kind of random
     number has its own stream), so each frame's faults show plainly."""
     mocap = scenario.mocap
@@ -112,7 +119,8 @@ def _fault_counts(scenario):
     quadrotor = np.zeros(12)
     ball = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
     nan = inf = outlier = 0
-    for k in range(int(scenario.duration * mocap.rate)):
+    first = round(scenario.ball.release_time * mocap.rate)
+    for k in range(first, first + int(scenario.duration * mocap.rate)):
         _, frame = sensor.capture(k / mocap.rate, quadrotor, ball)
         if len(frame.points) == 0:
             continue  # the blackout
@@ -161,9 +169,10 @@ def test_no_fault_reaches_a_command(runs, name):
 
 def test_faults_were_injected(runs):
     """The runs really were corrupted: counts of the frames whose ball
-    point was NaN, inf or an outlier, out of 480 (corrupted_frames, 2.4 s)
-    and 400 (everything_at_once, 2 s; blackout frames excluded).
-    Measured: 32, 18 and 19; 105, 73 and 51."""
+    point was NaN, inf or an outlier in the flight (from the release), out
+    of 480 (corrupted_frames, 2.4 s) and 400 (everything_at_once, 2 s;
+    blackout frames excluded).
+    Measured: 20, 25 and 20; 108, 74 and 59."""
     counts = {name: _fault_counts(runs[name][0]) for name in runs}
     assert counts["dropped_frames_and_strays"] == (0, 0, 0)
     nan, inf, outlier = counts["corrupted_frames"]

@@ -326,17 +326,21 @@ class FiniteHorizonLqr(LeafSystem):
                         disturbance=None):
         """The command (Command layout) for the given inputs (Eq. 30);
         `now` is the reference time of `quadrotor_state`. A
-        `disturbance` (Disturbance layout) is cancelled: its horizontal
-        acceleration through Eq. 2's input Jacobian at the corrected
-        command's [U1, phi, theta], its thrust error by scaling the
-        thrust."""
+        `disturbance` (Disturbance layout) is cancelled: the part of its
+        horizontal acceleration that the `trajectory` was not planned
+        for (Reference.disturbance) through Eq. 2's input Jacobian at the
+        corrected command's [U1, phi, theta], its thrust error by scaling
+        the thrust."""
         q = np.asarray(quadrotor_state)
         error = q[_W_PERP] - np.asarray(reference)[REFERENCE_W_PERP]
         command = Command(np.array(feedforward, dtype=float))
         command[COMMAND_INPUTS] -= self.gain(time_to_go, trajectory,
                                              now) @ error
         if disturbance is not None and np.any(disturbance):
-            d = Disturbance(disturbance)
+            d = Disturbance(np.array(disturbance, dtype=float))
+            if trajectory is not None:
+                d.ax -= trajectory.disturbance[0]
+                d.ay -= trajectory.disturbance[1]
             command[COMMAND_INPUTS] -= np.linalg.solve(
                 translational_input_jacobian(*command[COMMAND_INPUTS],
                                              self._mass), [d.ax, d.ay, 0.0])

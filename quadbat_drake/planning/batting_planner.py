@@ -213,8 +213,10 @@ def _candidate_efforts(scenario: Scenario, terminal: TerminalState, *,
                        limits: EffortLimits):
     """Peak effort of the reference for each (tau, delay, thrust, cruise)
     candidate (arrays of one shape; thrust NaN: the variant's own), and a
-    function that explains candidate i's excess."""
+    function that explains candidate i's excess (its time in s from the
+    release, ball.release_time, as metrics.json counts)."""
     mass = scenario.quadrotor.mass
+    release = scenario.ball.release_time
     begin = time + delays
     p1, v1, accel, _, (fixed_thrust, fixed_attitude) = \
         segment_two_start_state(
@@ -245,10 +247,11 @@ def _candidate_efforts(scenario: Scenario, terminal: TerminalState, *,
         if two[i] >= one[i].max():
             return describe_excess(np.broadcast_to(two_thrust, two.shape)[i],
                                    two_attitude, two_rotors[i],
-                                   terminal.time - taus[i], limits)
+                                   terminal.time - taus[i] - release,
+                                   limits)
         k = int(np.argmax(one[i]))
         return describe_excess(thrust[i, k], attitude[i, k], rotors[i, k],
-                               begin[i] + local[i, k], limits)
+                               begin[i] + local[i, k] - release, limits)
     return peak, explain
 
 

@@ -13,7 +13,7 @@ paper's Eq. 19 segment, whose constant attitude and thrust are not those
 of its own acceleration (paper-notes item 4).
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache
 from math import factorial
 
@@ -117,10 +117,13 @@ class Segment:
 @dataclass(frozen=True)
 class Reference:
     """Desired position against time (s), with the thrust and attitude
-    that fly it; the last segment's end is held."""
+    that fly it in a world that adds the constant acceleration
+    `disturbance` (m/s^2, inertial frame: wind, as the Smith predictor
+    estimates it) to Eq. 2's; the last segment's end is held."""
     segments: tuple[Segment, ...]
     mass: float  # kg, for the thrust
     position: PiecewisePolynomial  # m, the same polynomials, for users
+    disturbance: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def __deepcopy__(self, memo):
         return self  # immutable: the Context's copies can share it
@@ -194,12 +197,13 @@ class Reference:
         return self._feedforward(times, *self.derivatives_at(times))
 
     def _feedforward(self, times, d, fixed) -> np.ndarray:
+        # The thrust flies the acceleration the disturbance does not give.
         if len(d) == 1:
-            out = np.array([flat_output(d[0, 2], d[0, 3], d[0, 4],
-                                        self.mass)])
+            out = np.array([flat_output(d[0, 2] - self.disturbance,
+                                        d[0, 3], d[0, 4], self.mass)])
         else:
             thrust, attitude, rates, accelerations = flat_outputs(
-                d[:, 2], d[:, 3], d[:, 4], self.mass)
+                d[:, 2] - self.disturbance, d[:, 3], d[:, 4], self.mass)
             out = np.column_stack([thrust, attitude, rates, accelerations])
         if fixed.any():  # Eq. 19's constant attitude and thrust
             times = np.atleast_1d(np.asarray(times, dtype=float))
@@ -223,8 +227,10 @@ def _polynomial_matrix(coefficients) -> np.ndarray:
                      for i in range(coefficients.shape[1])])
 
 
-def assemble(segments: list[Segment], mass: float) -> Reference:
-    """A Reference from consecutive segments; the end position is held."""
+def assemble(segments: list[Segment], mass: float,
+             disturbance=(0.0, 0.0, 0.0)) -> Reference:
+    """A Reference from consecutive segments, flown under `disturbance`
+    (m/s^2); the end position is held."""
     last = segments[-1]
     end = last.start_time + last.duration
     p_end = evaluate(last.coefficients, last.duration)[0]
@@ -232,7 +238,8 @@ def assemble(segments: list[Segment], mass: float) -> Reference:
     pieces = [_polynomial_matrix(s.coefficients) for s in segments]
     pieces.append(_polynomial_matrix(p_end[None, :]))
     return Reference(tuple(segments), mass,
-                     PiecewisePolynomial(pieces, breaks))
+                     PiecewisePolynomial(pieces, breaks),
+                     np.asarray(disturbance, dtype=float))
 
 
 def hold(position, start_time: float, duration: float) -> Segment:
@@ -241,14 +248,16 @@ def hold(position, start_time: float, duration: float) -> Segment:
                    np.asarray(position, dtype=float)[None, :])
 
 
-def hover_reference(position, start_time: float, mass: float) -> Reference:
-    """Hold `position` (m) at hover thrust from `start_time` s on."""
-    return assemble([hold(position, start_time, 1.0)], mass)
+def hover_reference(position, start_time: float, mass: float,
+                    disturbance=(0.0, 0.0, 0.0)) -> Reference:
+    """Hold `position` (m) from `start_time` s on, at hover thrust (tilted
+    against a `disturbance`, m/s^2)."""
+    return assemble([hold(position, start_time, 1.0)], mass, disturbance)
 
 
 def segment_two_start_state(terminal: TerminalState, duration, *,
                             mass: float, variant: str, thrust=None,
-                            sideways=None):
+                            sideways=None, disturbance=(0.0, 0.0, 0.0)):
     """Segment two over its last `duration` s before T (arrays broadcast):
     returns (p1, v1, a) at t1 = T - duration, the racket's tangential
     velocity at T, and, for "paper", its constant (thrust, [phi, theta]),
@@ -261,7 +270,9 @@ def segment_two_start_state(terminal: TerminalState, duration, *,
     part, which the frictionless impact does not see, is whatever makes
     segment two start with the tangential velocity `sideways` (m/s, its
     part across the normal; default zero: no sideways U-turn to make up
-    for the tilted thrust's sideways pull). "paper": Eq. 19 as printed,
+    for the tilted thrust's sideways pull); the `disturbance` (m/s^2, a
+    constant acceleration the world adds: wind) is in the acceleration,
+    so that the attitude held is the racket's. "paper": Eq. 19 as printed,
     starting at rest, with U10 such that z_dot(T) is the z component of
     Eq. 32's velocity, no tangential velocity."""
     tau = np.asarray(duration, dtype=float)[..., None]
@@ -269,10 +280,13 @@ def segment_two_start_state(terminal: TerminalState, duration, *,
     normal_speed = terminal.normal_speed * terminal.normal @ terminal.body_z
     if variant == "consistent":
         b3 = terminal.body_z
-        at_rest = mass * (normal_speed / tau[..., 0] + GRAVITY * b3[2])
+        disturbance = np.asarray(disturbance, dtype=float)
+        at_rest = mass * (normal_speed / tau[..., 0] + GRAVITY * b3[2]
+                          - disturbance @ b3)
         thrust = at_rest if thrust is None else np.where(
             np.isnan(thrust), at_rest, thrust)
-        accel = (np.asarray(thrust)[..., None] / mass) * b3 - gravity
+        accel = ((np.asarray(thrust)[..., None] / mass) * b3 - gravity
+                 + disturbance)
         along = accel @ b3
         drift = np.zeros(3) if sideways is None else np.asarray(sideways)
         drift = drift - (drift @ b3)[..., None] * b3
@@ -309,7 +323,8 @@ def batting_reference(*, start_time: float, start, terminal: TerminalState,
                       variant: str, extension: float,
                       start_delay: float = 0.0,
                       segment_two_thrust: float | None = None,
-                      sideways=None, coast: bool = False) -> Reference:
+                      sideways=None, coast: bool = False,
+                      disturbance=(0.0, 0.0, 0.0)) -> Reference:
     """The two segments of Section 4.1, then `extension` s more of segment
     two (the bat may come a little late), or, with `coast`, `extension` s
     at the batting velocity, level at hover thrust (juggling: the next
@@ -320,7 +335,7 @@ def batting_reference(*, start_time: float, start, terminal: TerminalState,
     polynomial from there to the start of segment two (segment_one_end);
     segment two is
     segment_two_start_state's, with `segment_two_thrust` (N) for
-    "consistent"."""
+    "consistent"; all of it flown under `disturbance` (m/s^2)."""
     tau = segment_two_duration
     t1 = terminal.time - tau
     p1, v1, accel, _, (thrust, attitude) = (
@@ -328,7 +343,8 @@ def batting_reference(*, start_time: float, start, terminal: TerminalState,
             segment_two_start_state(terminal, tau, mass=mass,
                                     variant=variant,
                                     thrust=segment_two_thrust,
-                                    sideways=sideways)))
+                                    sideways=sideways,
+                                    disturbance=disturbance)))
     segments = []
     begin = start_time
     start = np.asarray(start, dtype=float)
@@ -345,14 +361,14 @@ def batting_reference(*, start_time: float, start, terminal: TerminalState,
     if coast:
         segments.append(Segment(terminal.time, extension, np.array(
             [p1 + v1 * tau + 0.5 * accel * tau**2, v1 + accel * tau])))
-    return assemble(segments, mass)
+    return assemble(segments, mass, disturbance)
 
 
 def return_reference(*, start_time: float, start, home, duration: float,
-                     mass: float) -> Reference:
+                     mass: float, disturbance=(0.0, 0.0, 0.0)) -> Reference:
     """The degree-9 polynomial from `start` = [p, v, a, jerk, snap] to rest at
-    `home` in `duration` s."""
+    `home` in `duration` s, flown under `disturbance` (m/s^2)."""
     end = np.zeros((5, 3))
     end[0] = home
     return assemble([Segment(start_time, duration, boundary_coefficients(
-        start, end, duration))], mass)
+        start, end, duration))], mass, disturbance)
