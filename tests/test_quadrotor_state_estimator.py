@@ -1,8 +1,9 @@
 """QuadrotorStateEstimator: ports and state, the estimate before any
 frame, tracking of a known trajectory from noisy poses, the prediction to
 the current time that makes up for the mocap latency, faults (non-finite
-values, dropped frames, outliers, a relocation) and the yaw wrap; and the
-estimator behind the MocapSensor in a Simulator."""
+values, dropped frames, outliers, one let in after a gap and rolled
+back, a relocation) and the yaw wrap; and the estimator behind the
+MocapSensor in a Simulator."""
 
 import dataclasses
 
@@ -123,9 +124,11 @@ def test_ports_and_state():
         == -1.0
     assert context.num_discrete_state_groups() == 1
     assert context.num_abstract_states() == 0
-    # Time, [value, rate, acceleration] and a 3x3 covariance per axis, and
-    # a rejection count per axis.
-    assert context.get_discrete_state(0).size() == 1 + 6 * (3 + 9 + 1)
+    # Time; per axis [value, rate, acceleration] and a 3x3 covariance,
+    # twice (the estimate and the one without the last frame taken), the
+    # last frame's fit and a rejection count.
+    assert context.get_discrete_state(0).size() \
+        == 1 + 6 * (2 * (3 + 9) + 1 + 1)
     event = estimator.GetUniquePeriodicDiscreteUpdateAttribute()
     assert event.period_sec() == PERIOD and event.offset_sec() == 0.0
 
@@ -382,6 +385,38 @@ def test_a_single_outlier_is_rejected(axis, jump):
 
     _, pose_errors, _ = _errors(_track(estimator, corrupt=outlier))
     assert np.all(np.abs(pose_errors[195:230, axis]) < 3 * SIGMAS[axis])
+
+
+def test_an_outlier_let_in_after_a_gap_is_rolled_back():
+    """Frames 200-204 dropped (25 ms, which widens the yaw gate), then
+    frame 205 with yaw 0.06 rad off: it is taken. Frame 206 is rejected
+    but fits the estimate without frame 205, so frame 205 is rolled back:
+    from 206 on the yaw estimate is that of a run with frame 205 dropped
+    (measured within 6 urad and 2.2 mrad/s) and within 3 sd of the truth.
+    (Without the roll-back the 3 rad/s rate kick of frame 205 had the
+    gate reject the true frames until it had grown: 0.23 rad off.)"""
+    estimator = _estimator()
+
+    def faults(jump, dropped):
+        def corrupt(k, frame):
+            if 200 <= k < 205 or (dropped and k == 205):
+                QuadrotorPose(frame).valid = 0.0
+            if k == 205:
+                frame[POSE_VALUES][5] += jump
+            return frame
+        return corrupt
+
+    _, pose_errors, rate_errors = _errors(
+        _track(estimator, corrupt=faults(0.06, dropped=False)))
+    _, without, rates_without = _errors(
+        _track(estimator, corrupt=faults(0.0, dropped=True)))
+    assert pose_errors[205, 5] > 0.05  # taken
+    after = slice(206, None)
+    np.testing.assert_allclose(pose_errors[after, 5], without[after, 5],
+                               atol=1e-4)
+    np.testing.assert_allclose(rate_errors[after, 5],
+                               rates_without[after, 5], atol=0.01)
+    assert np.all(np.abs(pose_errors[after, 5]) < 3 * MOCAP.attitude_noise)
 
 
 def test_a_persistent_jump_is_taken_after_the_reinitialisation_count():
