@@ -15,7 +15,7 @@ the fault-free commands in tests/test_simulation.py.
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, seed, settings
 from hypothesis import strategies as st
 
 from quadbat_drake.estimators.ball_tracker import (
@@ -355,39 +355,49 @@ def _assert_recovered(errors):
     assert rate_error[:3].max() < 0.2
 
 
-@settings(max_examples=40, deadline=None, derandomize=True)
+@seed(0)
+@settings(max_examples=40, deadline=None, database=None)
 @given(**FAULT_RATES)
 def test_state_estimator_rides_through_dropped_and_non_finite_poses(
         seed, drop, nan, inf, burst_start, burst_length):
     """The MocapSensor's pose faults, after convergence: up to half the
     frames dropped, a burst of up to 0.2 s of them, up to 30 % NaN and
     30 % inf in one value. Finite throughout; the position within 10 cm
-    and the velocity within 1 m/s of the truth (measured worst over
-    several hundred random draws: 5.4 cm, 0.47 m/s, during the longest bursts);
-    recovered 60 frames later, attitude included (within 0.02 rad).
-    The attitude during a burst is another matter: see
-    test_attitude_dead_reckoning_through_a_burst."""
+    and the velocity within 1 m/s of the truth (measured worst over 4,000
+    draws, seeds 0 to 19, 200 each: 4.3 cm, 0.34 m/s, attitude 0.92 rad,
+    during the longest bursts); recovered 60 frames later, attitude
+    included (within 0.02 rad). The attitude during a burst is another
+    matter: see test_attitude_dead_reckoning_through_a_burst."""
     errors = _fly_estimator(seed, drop, nan, inf, 0.0, 0.0, burst_start,
                             burst_length)
     position, attitude, velocity, _ = _worst(errors)
     assert position < 0.10
     assert velocity < 1.0
-    assert attitude < 1.5  # measured: 0.88 rad
+    assert attitude < 1.5
     _assert_recovered(errors)
     assert errors[-1][1][3:].max() < 0.02
 
 
-@settings(max_examples=40, deadline=None, derandomize=True)
+@seed(0)
+@settings(max_examples=40, deadline=None, database=None)
 @given(seed=st.integers(0, 2**16), drop=st.floats(0.0, 0.3),
        nan=st.floats(0.0, 0.3), inf=st.floats(0.0, 0.3),
        outlier=st.floats(0.0, 0.1), distance=st.floats(0.01, 1.0))
+# A yaw jump let in after four frames without yaw: 1.49 rad before the
+# roll-back, 0.095 rad with it.
+@example(seed=22290, drop=0.137, nan=0.229, inf=0.175, outlier=0.04,
+         distance=0.098)
 def test_state_estimator_gates_out_isolated_jumps(seed, drop, nan, inf,
                                                   outlier, distance):
     """Isolated jumps of 1 cm to 1 m in one pose value among dropped and
-    non-finite frames (no long bursts): the gate rejects them, so the
-    position estimate stays within 1 cm of the truth whatever their size
-    (measured: 2.7 mm; attitude 0.11 rad), and is recovered 60 frames
-    later."""
+    non-finite frames (no long bursts): the gate rejects them, or rolls
+    back one it let in after a gap at the next frame, so the position
+    estimate stays within 1 cm of the truth whatever their size, and is
+    recovered 60 frames later. Measured worst over 4,000 draws (seeds 0
+    to 19, 200 each): 3.9 mm; attitude 0.12 rad. (Before the roll-back
+    an angle jump let in after a gap kicked the rate, the gate then shut
+    out the true frames, and 3 of those draws broke the bound, the worst
+    0.60 rad; 1.49 rad in a uniform draw.)"""
     errors = _fly_estimator(seed, drop, nan, inf, outlier, distance, 0, 0)
     position, attitude, _, _ = _worst(errors)
     assert position < 0.01
@@ -396,7 +406,8 @@ def test_state_estimator_gates_out_isolated_jumps(seed, drop, nan, inf,
     assert errors[-1][1][3:].max() < 0.02
 
 
-@settings(max_examples=40, deadline=None, derandomize=True)
+@seed(0)
+@settings(max_examples=40, deadline=None, database=None)
 @given(**FAULT_RATES, outlier=st.floats(0.0, 0.3),
        distance=st.floats(0.01, 1.0))
 def test_state_estimator_stays_finite_under_any_fault_pattern(
@@ -404,16 +415,18 @@ def test_state_estimator_stays_finite_under_any_fault_pattern(
     """Faults from the first frame on (which the filter cannot gate: it
     starts from it), outliers in runs and after bursts: the state and
     the estimates stay finite throughout, and 60 clean frames later the
-    position and velocity are recovered (the reinitialisation after 20
-    rejected frames). In between the errors reach metres (measured:
-    2.7 m and 12 m/s after a first-frame outlier of 0.8 m; the attitude
-    does not always recover, see test_attitude_after_an_outlier_that_
-    follows_a_burst), which is why the whole runs above inject outliers in
-    the ball point only, as MocapSensor does."""
+    pose and velocity are recovered (the roll-back of an outlier let in,
+    the reinitialisation after 20 rejected frames). In between the errors
+    reach a metre, which is why the whole runs above inject outliers in
+    the ball point only, as MocapSensor does. Measured worst over 4,000
+    draws (seeds 0 to 19, 200 each): 1.0 m, 10 m/s, 1.15 rad, and 5.9
+    mrad at the end; before the roll-back, 4.6 m, 18 m/s, and attitudes
+    still off by up to pi at the end."""
     errors = _fly_estimator(seed, drop, nan, inf, outlier, distance,
                             burst_start, burst_length, settle=0,
                             isolated=False)
     _assert_recovered(errors)
+    assert errors[-1][1][3:].max() < 0.02
 
 
 def _frames_through_a_burst(yaw_jump):
@@ -444,11 +457,16 @@ def _frames_through_a_burst(yaw_jump):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "known limitation: the attitude filters' rate estimate is as noisy as "
-    "the 1e5 (rad/s^3)^2 s jerk density allows, and dead reckoning "
-    "integrates it: 0.16 s blind, the attitude estimate is off by 0.22 rad "
-    "(0.28 rad with a constant-acceleration model; a faster decay, 0.05 s, "
-    "gives 0.12 rad but costs accuracy in normal flight)"))
+    "known limitation of the 1e5 (rad/s^3)^2 s attitude jerk density: 0.16 s "
+    "blind, phi is off by 0.215 rad (bound 0.1): its acceleration estimate "
+    "at the last frame is 16.3 rad/s^2 off (the filter's own sd: 36), "
+    "extrapolated by the Singer model (0.2 s) about 0.16 rad, its rate "
+    "0.32 rad/s off, 0.05 rad; the filter's own predicted sd is 0.40 rad. "
+    "Passing needs a density of 1e3 (0.031 rad; 1e4 gives 0.107), a "
+    "retuning that changes the measurements across the suite (the "
+    "estimator's own tests still pass, the default flight aims within "
+    "5.89 cm instead of 5.88), or the commanded attitude as an input, "
+    "which the estimator does not have"))
 def test_attitude_dead_reckoning_through_a_burst():
     """Wanted: through 0.16 s without frames, on a gentle manoeuvre whose
     attitude moves by under 0.02 rad in that time, the attitude estimate
@@ -459,12 +477,16 @@ def test_attitude_dead_reckoning_through_a_burst():
 
 def test_attitude_after_an_outlier_that_follows_a_burst():
     """A 0.63 rad yaw jump in the first frame after a 0.16 s burst (the
-    gate is wide then, so it is accepted) is forgotten 100 clean frames
-    (0.5 s) later: yaw within 0.02 rad, yaw rate within 2 rad/s. (Before
-    the estimate's angles were wrapped and its acceleration modelled as
-    decaying, the yaw filter span: 1.16 rad and 347 rad/s off.)"""
-    pose_error, rate_error = _frames_through_a_burst(0.63)[-1]
-    assert pose_error[5] < 0.02 and rate_error[5] < 2.0
+    gate is wide then, so it is accepted) is rolled back at the next
+    frame: from then on yaw within 0.02 rad, yaw rate within 2 rad/s
+    (measured 3.5 mrad, 0.66 rad/s). (Before the estimate's angles were
+    wrapped and its acceleration modelled as decaying, the yaw filter
+    spun: 1.16 rad and 347 rad/s off; before the roll-back it took the
+    100 clean frames to forget the jump.)"""
+    errors = _frames_through_a_burst(0.63)
+    assert errors[32][0][5] > 0.5  # taken
+    for pose_error, rate_error in errors[33:]:
+        assert pose_error[5] < 0.02 and rate_error[5] < 2.0
 
 
 # --- properties: the ball tracker --------------------------------------------
@@ -492,7 +514,8 @@ def _ball_truth():
 BALL_STATES, CROSSING_TIME, CROSSING_POSITION = _ball_truth()
 
 
-@settings(max_examples=25, deadline=None, derandomize=True)
+@seed(0)
+@settings(max_examples=25, deadline=None, database=None)
 @given(seed=st.integers(0, 2**16), drop=st.floats(0.0, 0.3),
        nan=st.floats(0.0, 0.2), inf=st.floats(0.0, 0.2),
        outlier=st.floats(0.0, 0.2), distance=st.floats(0.02, 1.0),
