@@ -33,7 +33,7 @@ from pathlib import Path
 
 import pytest
 from helpers import get_path, set_path
-from hypothesis import given, settings
+from hypothesis import given, seed, settings
 from hypothesis import strategies as st
 
 from quadbat_drake import outputs
@@ -556,7 +556,8 @@ def _expect(path, value, requirement):
 
 
 @pytest.mark.parametrize("path", SIMPLE_KEYS)
-@settings(max_examples=40, deadline=None, derandomize=True)
+@seed(0)
+@settings(max_examples=40, deadline=None, database=None)
 @given(value=NUMBERS)
 def test_generated_value_loads_or_names_the_key(path, value):
     if path == "quadrotor.max_rotor_thrust" and _finite(value) and (
@@ -586,7 +587,8 @@ def test_thrust_band_must_contain_hover():
             f"(m below {bound:.3f}), got {margin!r}")
 
 
-@settings(max_examples=60, deadline=None, derandomize=True)
+@seed(0)
+@settings(max_examples=60, deadline=None, database=None)
 @given(value=NUMBERS)
 def test_generated_restitution_respects_the_rim(value):
     """racket.restitution is a COR in (0, 1], and not below the rim's
@@ -605,7 +607,8 @@ def test_generated_restitution_respects_the_rim(value):
         _expect("racket.restitution", value, _restitution)
 
 
-@settings(max_examples=60, deadline=None, derandomize=True)
+@seed(0)
+@settings(max_examples=60, deadline=None, database=None)
 @given(value=NUMBERS)
 def test_generated_duration_must_outlast_the_delays(value):
     """duration must be in (0, MAX_DURATION] s, and longer than the
@@ -623,7 +626,8 @@ def test_generated_duration_must_outlast_the_delays(value):
         _expect("duration", value, _duration)
 
 
-@settings(max_examples=80, deadline=None, derandomize=True)
+@seed(0)
+@settings(max_examples=80, deadline=None, database=None)
 @given(samples=st.integers(min_value=-100, max_value=2500),
        fraction=st.sampled_from([0.0, 0.0, 0.25, 0.5, 0.9]))
 def test_generated_link_delay(samples, fraction):
@@ -649,7 +653,8 @@ def test_generated_link_delay(samples, fraction):
     assert str(info.value) == f"link.delay: {problem}, got {delay!r}"
 
 
-@settings(max_examples=60, deadline=None, derandomize=True)
+@seed(0)
+@settings(max_examples=60, deadline=None, database=None)
 @given(value=st.one_of(st.integers(), st.floats(allow_nan=False),
                        st.sampled_from([2**32 - 1, 2**32, HUGE, -1])))
 def test_generated_seed(value):

@@ -8,7 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 from helpers import flatten
-from hypothesis import given, settings
+from hypothesis import given, seed, settings
 from hypothesis import strategies as st
 
 from quadbat_drake.plants.ball_model import predict_plane_crossing
@@ -416,7 +416,8 @@ def _yaml_for(path, value):
 
 
 @pytest.mark.parametrize("path", POSITIVE_KEYS)
-@settings(max_examples=30, deadline=None, derandomize=True)
+@seed(0)
+@settings(max_examples=30, deadline=None, database=None)
 @given(value=st.floats(min_value=0.0, exclude_min=True,
                        allow_nan=False, allow_infinity=False))
 def test_any_positive_value_round_trips(path, value):
@@ -438,7 +439,8 @@ def test_any_positive_value_round_trips(path, value):
 
 
 @pytest.mark.parametrize("path", POSITIVE_KEYS)
-@settings(max_examples=30, deadline=None, derandomize=True)
+@seed(0)
+@settings(max_examples=30, deadline=None, database=None)
 @given(value=st.floats(max_value=0.0, allow_nan=False, allow_infinity=False))
 def test_any_non_positive_value_is_rejected(path, value):
     """Any zero or negative mass or radius is rejected, naming the key and
