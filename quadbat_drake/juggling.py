@@ -203,7 +203,9 @@ def bat_metrics(result: SimulationResult, made: int) -> list[dict]:
         after = np.arange(k, end)
         top = after[np.argmax(flight.z[after])] if len(after) else None
         apex = None
-        if top is not None and top < after[-1]:  # the ball came down
+        # The ball came down (the top before the last sample, or the last
+        # sample already falling: the run stops at the first one).
+        if top is not None and (top < after[-1] or flight.vz[top] < 0):
             apex = float(flight.z[top] + flight.vz[top]**2 / (2 * GRAVITY)
                          - height)
         crossing = predict_plane_crossing(position, v_after, height, ball)
@@ -243,11 +245,13 @@ def bat_metrics(result: SimulationResult, made: int) -> list[dict]:
 
 def juggling_metrics(result: SimulationResult, made: int,
                      failure: str | None) -> dict:
-    """metrics.json of a juggling run (SI units)."""
+    """metrics.json of a juggling run (SI units; times from the release,
+    ball.release_time, which it also records)."""
     bats = bat_metrics(result, made)
     logs = result.logs
     sim_time = float(logs["time"][-1])
     return {
+        "release_time": result.scenario.ball.release_time,
         "consecutive_bats": made,
         "requested_bats": result.scenario.juggling.bats,
         "failure": failure,

@@ -148,9 +148,9 @@ def compute_metrics(result: SimulationResult) -> dict:
 def _after_the_bat(times, quadrotor_states, t_hit, scenario,
                    home_time) -> str | None:
     """Why the maneuver failed after the bat at `t_hit` s (sim time): a
-    tilt beyond controller.max_tilt, or not home (HOME_TOLERANCE) by
-    RETURN_LIMIT s after it (`home_time`: when it was home for good, None:
-    never); None when the return held."""
+    tilt beyond controller.max_tilt, or, in a run lasting RETURN_LIMIT s
+    after the bat, not home (HOME_TOLERANCE) by then (`home_time`: when
+    it was home for good, None: never); None when the return held."""
     after = times >= t_hit
     states = QuadrotorState(quadrotor_states[after].T)
     tilt = np.maximum(np.abs(states.phi), np.abs(states.theta))
@@ -161,6 +161,8 @@ def _after_the_bat(times, quadrotor_states, t_hit, scenario,
         return (f"tumbled after the bat at t = "
                 f"{times[after][k] - release:.2f} s ({tilt[k]:.2f} rad, "
                 f"controller.max_tilt = {limit:.2f} rad)")
+    if times[-1] - t_hit < RETURN_LIMIT:
+        return None  # the run ends too soon to judge the return
     if home_time is None or home_time - t_hit > RETURN_LIMIT:
         distance = np.linalg.norm(
             quadrotor_states[:, QUADROTOR_POSITION]

@@ -358,7 +358,7 @@ class SmithParams:
     # disturbance estimate (the velocity mismatch integrated into an
     # acceleration bias that the LQR cancels); 0: none on that axis.
     disturbance_time_constant: list[float] = _checked(
-        lambda: [3.0, 3.0, 0.3],
+        lambda: [1.0, 1.0, 0.3],
         (lambda v: len(v) == 3 and min(v) >= 0,
          "must be 3 non-negative numbers"))
     # true: that estimate is made while the planner's reference is at rest
@@ -669,8 +669,10 @@ class Scenario:
     seed: int = _checked(0, (lambda v: 0 <= v < 2**32, "must be in [0, 2^32)"))
     # s of simulated time from the release (ball.release_time; juggling:
     # the longest run); in (0, MAX_DURATION], or (0, MAX_JUGGLING_DURATION]
-    # for juggling
-    duration: float = 3.5
+    # for juggling. 4 s: a bat up to 1.6 s after the throw (the envelope)
+    # and the 2 s in which the return must bring the quadrotor home
+    # (metrics.RETURN_LIMIT).
+    duration: float = 4.0
     quadrotor: QuadrotorParams = field(default_factory=QuadrotorParams)
     ball: BallParams = field(default_factory=BallParams)
     racket: RacketParams = field(default_factory=RacketParams)
@@ -994,13 +996,14 @@ def scenario_from_yaml(text: str, *, source: str = "<string>") -> Scenario:
 
 def with_perfect_sensing(scenario: Scenario) -> Scenario:
     """A copy of `scenario` with the true state fed back: no motion
-    capture, no radio delay, no Smith predictor (as perfect_sensing.yaml)."""
+    capture, no radio delay; the Smith predictor, at the stabiliser's own
+    sampling, kept for its disturbance estimate (as perfect_sensing.yaml)."""
     return dataclasses.replace(
         scenario,
         mocap=dataclasses.replace(scenario.mocap, enabled=False),
         link=dataclasses.replace(scenario.link, delay=0.0),
         controller=dataclasses.replace(scenario.controller,
-                                       smith_predictor=False))
+                                       smith_predictor=True))
 
 
 def _plain(value):

@@ -161,8 +161,10 @@ def _add_estimators(builder, scenario, quadrotor, ball):
     tracker. Returns the (estimated state, ball estimate, prediction)
     output ports."""
     if not scenario.mocap.enabled:
+        # The true ball: its state and the world's drag (ball.ball), as a
+        # tracker that had identified it exactly would predict.
         perfect = builder.AddNamedSystem("ball_tracker", PerfectBallTracker(
-            scenario.ball, scenario.batting.height))
+            ball.ball, scenario.batting.height))
         builder.Connect(ball.GetOutputPort("state"),
                         perfect.GetInputPort("ball_state"))
         return (quadrotor.GetOutputPort("state"),
@@ -261,6 +263,8 @@ def _add_ground_station(builder, scenario, quadrotor, ball):
                     lqr.GetInputPort("quadrotor_state"))
     builder.Connect(predictor.GetOutputPort("disturbance"),
                     lqr.GetInputPort("disturbance"))
+    builder.Connect(predictor.GetOutputPort("disturbance"),
+                    planner.GetInputPort("disturbance"))
     return lqr.GetOutputPort("command")
 
 

@@ -2,8 +2,9 @@
 """Flies the paper's experiment and the four Table 2 targets, with the true
 state fed back in the world the controller believes (one run: nothing is
 random) and under the default real flight conditions (--seeds draws of
-the noise and of the world around its nominal values: median, 90th
-percentile and worst), and prints the measured errors beside the
+the noise and of the world around its nominal values, from
+--first-seed: median, 90th percentile and worst; the default seeds 100
+on are not the development seeds 0 to 19), and prints the measured errors beside the
 paper's Table 1 and Table 2 (markdown); --update-readme writes them into
 README.md's accuracy block."""
 
@@ -108,8 +109,9 @@ def _metrics(scenario) -> dict:
     return compute_metrics(simulate(scenario=scenario))
 
 
-def _seeded(scenario, seeds: int):
-    return [dataclasses.replace(scenario, seed=seed) for seed in range(seeds)]
+def _seeded(scenario, seeds: int, first: int):
+    return [dataclasses.replace(scenario, seed=seed)
+            for seed in range(first, first + seeds)]
 
 
 def _stats(values) -> str:
@@ -118,10 +120,13 @@ def _stats(values) -> str:
             f"{v.max():.3f}")
 
 
-def seeds_section(paper_runs, preset_runs, table2_runs, seeds) -> list[str]:
-    """The real-conditions tables over `seeds` noise draws."""
+def seeds_section(paper_runs, preset_runs, table2_runs, seeds,
+                  first) -> list[str]:
+    """The real-conditions tables over `seeds` noise draws from seed
+    `first`."""
     hits = [m for m in paper_runs if m["hit"]]
-    lines = [f"**Paper experiment, default preset, {seeds} seeds**: "
+    lines = [f"**Paper experiment, default preset, {seeds} seeds "
+             f"({first} to {first + seeds - 1})**: "
              f"{len(hits)} of {seeds} hit; aiming error norm median / 90th "
              "percentile / worst "
              f"{_stats([m['aiming_error']['norm'] for m in hits])} m; "
@@ -172,11 +177,13 @@ def seeds_section(paper_runs, preset_runs, table2_runs, seeds) -> list[str]:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=20)
+    parser.add_argument("--first-seed", type=int, default=100)
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--update-readme", action="store_true")
     args = parser.parse_args()
-    if args.seeds < 1 or args.jobs < 1:
-        parser.error("--seeds and --jobs must be positive")
+    if args.seeds < 1 or args.jobs < 1 or args.first_seed < 0:
+        parser.error("--seeds and --jobs must be positive, --first-seed "
+                     "non-negative")
     real = load_scenario(DEFAULT_SCENARIO_PATH)
     lines = section(
         "Perfect sensing (true state fed back, no delay, no noise, the "
@@ -186,8 +193,11 @@ def main() -> int:
     paper = dataclasses.replace(real, controller=dataclasses.replace(
         real.controller, preset="paper"))
     table2 = {x: load_scenario(_table2_path(x)) for x in TABLE_2}
-    flights = (_seeded(real, args.seeds) + _seeded(paper, args.seeds)
-               + [s for x in TABLE_2 for s in _seeded(table2[x], args.seeds)])
+    first = args.first_seed
+    flights = (_seeded(real, args.seeds, first)
+               + _seeded(paper, args.seeds, first)
+               + [s for x in TABLE_2
+                  for s in _seeded(table2[x], args.seeds, first)])
     with multiprocessing.Pool(args.jobs) as pool:
         runs = pool.map(_metrics, flights)
     n = args.seeds
@@ -196,7 +206,8 @@ def main() -> int:
               "Smith predictor, tracker in the loop, the world drawn "
               "around the model)", ""]
     lines += seeds_section(runs[:n], runs[n:2 * n], {
-        x: runs[(2 + i) * n:(3 + i) * n] for i, x in enumerate(TABLE_2)}, n)
+        x: runs[(2 + i) * n:(3 + i) * n] for i, x in enumerate(TABLE_2)}, n,
+        first)
     text = "\n".join(lines)
     print(text)
     if args.update_readme:

@@ -63,13 +63,17 @@ def main() -> int:
     parser.add_argument("--config", type=Path, default=None,
                         help="scenario YAML (default: the paper's)")
     parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--first-seed", type=int, default=100,
+                        help="the first seed of each row (0 to 19 were "
+                             "the development seeds)")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--output-dir", type=Path,
                         default=Path("outputs/sensitivity"))
     parser.add_argument("--update-readme", action="store_true")
     args = parser.parse_args()
-    if args.seeds < 1 or args.jobs < 1:
-        parser.error("--seeds and --jobs must be positive")
+    if args.seeds < 1 or args.jobs < 1 or args.first_seed < 0:
+        parser.error("--seeds and --jobs must be positive, --first-seed "
+                     "non-negative")
     try:
         base = load_scenario(args.config)
         directory = prepare_directory(args.output_dir)
@@ -77,19 +81,20 @@ def main() -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     rows = list(perturbations(base))
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
     flights = [dataclasses.replace(scenario, seed=seed)
-               for _, _, scenario in rows for seed in range(args.seeds)]
+               for _, _, scenario in rows for seed in seeds]
     with ProcessPoolExecutor(args.jobs) as pool:
         runs = list(pool.map(measure, flights, chunksize=2))
     n = args.seeds
     records = [{"row": name, "by": label, "seed": seed, **run}
                for i, (name, label, _) in enumerate(rows)
-               for seed, run in enumerate(runs[i * n:(i + 1) * n])]
+               for seed, run in zip(seeds, runs[i * n:(i + 1) * n])]
     write_atomically(directory / "runs.jsonl", "".join(
         json.dumps(r) + "\n" for r in records).encode())
     lines = [f"Paper experiment, default real conditions, {n} seeds per "
-             "row; aiming error norm median / 90th percentile / worst over "
-             "the hits; prediction spread: the tracker's horizontal "
+             f"row ({seeds[0]} to {seeds[-1]}); aiming error norm median / "
+             "90th percentile / worst over the hits; prediction spread: the tracker's horizontal "
              f"standard deviation of the batting point {SPREAD_TIME} s "
              f"after the release, median (paper: about {PAPER_SPREAD} m). "
              "The model is pinned at the nominal values in every row "

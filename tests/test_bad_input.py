@@ -862,7 +862,7 @@ def test_generated_duration_must_outlast_the_delays(value):
 def test_generated_link_delay(samples, fraction):
     """link.delay = (samples + fraction) stabiliser periods (2 ms): it
     loads if and only if it is a whole, non-negative number of periods
-    shorter than the 3.5 s duration; otherwise the message says which of
+    shorter than the default duration; otherwise the message says which of
     the three it breaks, checked in that order."""
     period = 1.0 / Scenario().controller.stabilizer_rate
     delay = (samples + fraction) * period
@@ -870,7 +870,7 @@ def test_generated_link_delay(samples, fraction):
     if delay < 0:
         problem = "must be non-negative"
     elif delay >= Scenario().duration:
-        problem = "must be shorter than duration (3.5 s)"
+        problem = f"must be shorter than duration ({Scenario().duration} s)"
     elif fraction:
         problem = ("must be a whole number of 1/controller.stabilizer_rate"
                    " = 0.002 s samples")

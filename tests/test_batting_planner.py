@@ -61,6 +61,7 @@ from quadbat_drake.signals import (
     BallEstimate,
     BallState,
     Command,
+    Disturbance,
     Prediction,
     QuadrotorState,
     size,
@@ -631,8 +632,10 @@ def test_ports_and_state():
     planner, context = _planner()
     assert [planner.get_input_port(i).get_name()
             for i in range(planner.num_input_ports())] == \
-        ["quadrotor_state", "ball_estimate", "prediction", "aim"]
+        ["quadrotor_state", "ball_estimate", "prediction", "aim",
+         "disturbance"]
     assert planner.GetInputPort("aim").size() == size(Aim) == 9
+    assert planner.GetInputPort("disturbance").size() == size(Disturbance)
     assert planner.GetInputPort("quadrotor_state").size() == 12
     assert planner.GetInputPort("ball_estimate").size() \
         == size(BallEstimate) == 15
@@ -1477,3 +1480,36 @@ def test_before_the_batting_time_only_the_bat_starts_the_return(plan):
         _advance(planner, context, segment_two_start(plan[1]) + 0.005,
                  tick - 0.5 * PERIOD)
         assert planner.planner_state(context).phase == BATTING, ball
+
+
+def test_a_plan_in_wind_holds_the_racket_attitude(plan):
+    """Planned for a constant horizontal acceleration d (wind: 0.3 m/s^2
+    along x, -0.1 along y), the reference reaches its terminal state and
+    holds Eq. 32's racket attitude over segment two, its thrust vector
+    m (a + g z - d) (flatness under d) along the racket normal; the plan
+    made without wind, flown in it, would need its attitude off by about
+    |d| / g to follow it (what the LQR's cancellation did before)."""
+    d = np.array([0.3, -0.1, 0.0])
+    terminal, reference, _ = plan_batting(SCENARIO, time=0.0,
+                                          start=HOVER_START,
+                                          crossing=CROSSING, disturbance=d)
+    np.testing.assert_array_equal(reference.disturbance, d)
+    t1 = segment_two_start(reference)
+    times = np.linspace(t1, terminal.time, 7)
+    inputs = reference.nominal_inputs(times)
+    np.testing.assert_allclose(inputs[:, 1:], np.tile(
+        [terminal.phi, terminal.theta], (7, 1)), atol=1e-9)
+    np.testing.assert_allclose(reference.state_at(terminal.time)[0],
+                               terminal.position, atol=1e-9)
+    accelerations = reference.derivatives_at(times)[0][:, 2]
+    thrust_vectors = SCENARIO.quadrotor.mass * (
+        accelerations - d + [0.0, 0.0, GRAVITY])
+    np.testing.assert_allclose(thrust_vectors / np.linalg.norm(
+        thrust_vectors, axis=1)[:, None], np.tile(terminal.body_z, (7, 1)),
+        atol=1e-9)
+    calm_terminal, calm, _ = plan
+    calm_times = np.linspace(segment_two_start(calm), calm_terminal.time, 7)
+    windy_calm = dataclasses.replace(calm, disturbance=d)
+    tilt_error = np.abs(windy_calm.nominal_inputs(calm_times)[:, 1:]
+                        - calm.nominal_inputs(calm_times)[:, 1:]).max()
+    assert 0.5 * 0.3 / GRAVITY < tilt_error < 2 * 0.3 / GRAVITY

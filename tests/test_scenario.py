@@ -55,7 +55,7 @@ def _defaults_with(changes: dict) -> Scenario:
 # The keys paper_experiment.yaml spells out, with the values of Section 5.
 CONTRACT = {
     "seed": 0,
-    "duration": 3.5,
+    "duration": 4.0,
     "quadrotor.initial_position": [0.0, 0.0, 0.4],
     "quadrotor.home_position": [0.0, 0.0, 0.4],
     "quadrotor.mass": 0.68,

@@ -136,9 +136,9 @@ def _connections(diagram):
 # Systems other than the loggers, and every connection between them (input
 # -> output, by name), of the two diagrams.
 PERFECT_SYSTEMS = {"quadrotor", "ball", "ball_tracker",
-                   "restitution_estimator", "planner", "lqr", "stabilizer"}
-REAL_SYSTEMS = PERFECT_SYSTEMS | {"mocap", "estimator", "smith_predictor",
-                                  "radio_link"}
+                   "restitution_estimator", "planner", "smith_predictor",
+                   "lqr", "stabilizer"}
+REAL_SYSTEMS = PERFECT_SYSTEMS | {"mocap", "estimator", "radio_link"}
 PERFECT_CONNECTIONS = {
     ("ball", "quadrotor_state"): ("quadrotor", "state"),
     ("ball_tracker", "ball_state"): ("ball", "state"),
@@ -148,7 +148,12 @@ PERFECT_CONNECTIONS = {
     ("planner", "quadrotor_state"): ("quadrotor", "state"),
     ("planner", "ball_estimate"): ("ball_tracker", "ball_estimate"),
     ("planner", "prediction"): ("ball_tracker", "prediction"),
-    ("lqr", "quadrotor_state"): ("quadrotor", "state"),
+    ("smith_predictor", "measured_state"): ("quadrotor", "state"),
+    ("smith_predictor", "command"): ("lqr", "command"),
+    ("smith_predictor", "reference"): ("planner", "reference"),
+    ("lqr", "quadrotor_state"): ("smith_predictor", "predicted_state"),
+    ("lqr", "disturbance"): ("smith_predictor", "disturbance"),
+    ("planner", "disturbance"): ("smith_predictor", "disturbance"),
     ("lqr", "reference"): ("planner", "reference"),
     ("lqr", "feedforward"): ("planner", "feedforward"),
     ("lqr", "time_to_go"): ("planner", "time_to_go"),
@@ -183,6 +188,7 @@ REAL_CONNECTIONS = {  # without mocap latency lines
                                               "measurement_time"),
     ("lqr", "quadrotor_state"): ("smith_predictor", "predicted_state"),
     ("lqr", "disturbance"): ("smith_predictor", "disturbance"),
+    ("planner", "disturbance"): ("smith_predictor", "disturbance"),
     ("lqr", "reference"): ("planner", "reference"),
     ("lqr", "feedforward"): ("planner", "feedforward"),
     ("lqr", "time_to_go"): ("planner", "time_to_go"),
@@ -252,14 +258,15 @@ def test_diagram_systems(request, which):
 
 
 def test_perfect_sensing_diagram_feeds_back_the_true_state(diagram):
-    """mocap.enabled false: the perfect tracker, no estimator, no Smith
-    predictor, no radio link, and so no logs of their signals."""
+    """mocap.enabled false: the perfect tracker, no estimator, no radio
+    link, and so no logs of their signals; the Smith predictor at the
+    stabiliser's 2 ms sampling, for its disturbance estimate."""
     assert isinstance(diagram.GetSubsystemByName("ball_tracker"),
                       PerfectBallTracker)
-    for absent in ("mocap", "estimator", "smith_predictor", "radio_link"):
+    for absent in ("mocap", "estimator", "radio_link"):
         assert not diagram.HasSubsystemNamed(absent), absent
     assert not diagram.HasSubsystemNamed("estimated_state_logger")
-    assert not diagram.HasSubsystemNamed("predicted_state_logger")
+    assert diagram.GetSubsystemByName("smith_predictor").delay == 0.002
 
 
 @pytest.mark.parametrize("which", ["real", "real_3_frame_latency"])

@@ -38,7 +38,7 @@ MAX_INTEGRATED_MISMATCH = 0.2
 # the disturbance the observer may estimate: the Disturbance layout's
 # bounds (m/s^2, m/s^2, and a thrust error of +-30 %)
 DISTURBANCE_LIMIT = np.array([2.0, 2.0, 0.3])
-# m/s and rad: a reference slower and more level than this is at rest
+# m/s: a reference slower than this is at rest
 AT_REST = 1e-6
 
 
@@ -254,8 +254,8 @@ class SmithPredictor(LeafSystem):
         if self.reference_port.HasValue(context):
             reference = ReferenceState(self.reference_port.Eval(context))
             maneuvering = bool(np.any(np.abs([
-                reference.x_dot, reference.y_dot, reference.z_dot,
-                reference.phi, reference.theta]) > AT_REST))
+                reference.x_dot, reference.y_dot, reference.z_dot])
+                > AT_REST))
         state.get_mutable_abstract_state(self._index).set_value(self.step(
             context.get_abstract_state(self._index).get_value(),
             context.get_time(), self.measured_state_port.Eval(context),

@@ -56,6 +56,7 @@ from quadbat_drake.signals import (
     Aim,
     BallEstimate,
     Command,
+    Disturbance,
     Prediction,
     QuadrotorState,
     ReferenceState,
@@ -210,11 +211,12 @@ def cruise_velocity(terminal: TerminalState, start_position, begin,
 def _candidate_efforts(scenario: Scenario, terminal: TerminalState, *,
                        time: float, start: np.ndarray, taus: np.ndarray,
                        delays: np.ndarray, thrusts, cruises,
-                       limits: EffortLimits):
+                       limits: EffortLimits, disturbance: np.ndarray):
     """Peak effort of the reference for each (tau, delay, thrust, cruise)
-    candidate (arrays of one shape; thrust NaN: the variant's own), and a
-    function that explains candidate i's excess (its time in s from the
-    release, ball.release_time, as metrics.json counts)."""
+    candidate (arrays of one shape; thrust NaN: the variant's own) flown
+    under `disturbance` (m/s^2), and a function that explains candidate
+    i's excess (its time in s from the release, ball.release_time, as
+    metrics.json counts)."""
     mass = scenario.quadrotor.mass
     release = scenario.ball.release_time
     begin = time + delays
@@ -222,19 +224,20 @@ def _candidate_efforts(scenario: Scenario, terminal: TerminalState, *,
         segment_two_start_state(
             terminal, taus, mass=mass, variant=scenario.controller.reference,
             thrust=thrusts, sideways=cruise_velocity(terminal, start[0],
-                                                     begin, taus, cruises))
+                                                     begin, taus, cruises),
+            disturbance=disturbance)
     duration = terminal.time - taus - begin
     end = segment_one_end(p1, v1, accel)
     coefficients = boundary_coefficients(
         np.broadcast_to(start, end.shape[:-2] + start.shape), end, duration)
     local = duration[..., None] * np.linspace(0.0, 1.0, _EFFORT_SAMPLES)
     d = evaluate(coefficients[..., None, :, :], local)
-    thrust, attitude, _, angular = flat_outputs(d[..., 2, :], d[..., 3, :],
-                                                d[..., 4, :], mass)
+    thrust, attitude, _, angular = flat_outputs(
+        d[..., 2, :] - disturbance, d[..., 3, :], d[..., 4, :], mass)
     one, rotors = effort(thrust, attitude, angular, limits)
     if fixed_thrust is None:  # the racket attitude, the constant thrust
-        two_thrust = mass * np.linalg.norm(accel + [0.0, 0.0, GRAVITY],
-                                           axis=-1)
+        two_thrust = mass * np.linalg.norm(
+            accel - disturbance + [0.0, 0.0, GRAVITY], axis=-1)
         two_attitude = np.array([terminal.phi, terminal.theta])
     else:
         two_thrust, two_attitude = fixed_thrust, fixed_attitude
@@ -286,7 +289,7 @@ def _select(found):
 def plan_batting(scenario: Scenario, *, time: float, start,
                  crossing: PlaneCrossing, target=None,
                  ball: BallParams | None = None, apex: float | None = None,
-                 restitution: float | None = None):
+                 restitution: float | None = None, disturbance=None):
     """Terminal state (Eq. 32), reference (Section 4.1) and PlanChoice for
     a plan starting at `time` s from `start` = [p, v, a, jerk, snap]
     (5, 3), the ball crossing the batting plane at absolute time
@@ -295,7 +298,10 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     passes the drag coefficient the tracker identified) whose apex is
     `apex` m above the batting point (default batting.apex_height; unset:
     the flight time decides), off a racket whose COR is `restitution`
-    (default racket.restitution); raises PlanningFailure when it cannot be
+    (default racket.restitution), in a world that adds the constant
+    acceleration `disturbance` (m/s^2, inertial; default none: the Smith
+    predictor's estimate of the wind, so that the racket attitude held
+    in segment two is Eq. 32's); raises PlanningFailure when it cannot be
     flown.
 
     Optimal planner: every batted flight time, segment-two duration,
@@ -308,6 +314,8 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     controller = scenario.controller
     limits = EffortLimits.of(scenario.quadrotor, controller)
     start = np.asarray(start, dtype=float)
+    disturbance = (np.zeros(3) if disturbance is None
+                   else np.asarray(disturbance, dtype=float))
     at_rest = not np.any(np.abs(start[1:]) > 1e-9)
     # found: (peak effort, aim sensitivity, tau, index into grids, index
     # into that grid's candidates) of each candidate within the limits.
@@ -346,7 +354,7 @@ def plan_batting(scenario: Scenario, *, time: float, start,
         peak, explain = _candidate_efforts(
             scenario, terminal, time=time, start=start, taus=tau_grid,
             delays=delay_grid, thrusts=thrust_grid, cruises=cruise_grid,
-            limits=limits)
+            limits=limits, disturbance=disturbance)
         feasible = np.nonzero(peak <= 1.0)[0]
         if not len(feasible):
             failure = failure or PlanningFailure(explain(int(np.argmin(peak))))
@@ -374,7 +382,7 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     tangential = segment_two_start_state(
         terminal, choice.segment_two_duration, mass=scenario.quadrotor.mass,
         variant=controller.reference, thrust=choice.segment_two_thrust,
-        sideways=sideways)[3]
+        sideways=sideways, disturbance=disturbance)[3]
     terminal = dataclasses.replace(terminal,
                                    tangential_velocity=np.reshape(tangential,
                                                                   3))
@@ -385,12 +393,14 @@ def plan_batting(scenario: Scenario, *, time: float, start,
         variant=controller.reference, extension=EXTENSION,
         start_delay=choice.start_delay,
         segment_two_thrust=choice.segment_two_thrust, sideways=sideways,
-        coast=scenario.juggling.enabled)
+        coast=scenario.juggling.enabled, disturbance=disturbance)
     return terminal, reference, choice
 
 
-def plan_return(scenario: Scenario, *, time: float, start) -> Reference:
-    """The return home from `start` = [p, v, a, jerk, snap] at `time` s:
+def plan_return(scenario: Scenario, *, time: float, start,
+                disturbance=(0.0, 0.0, 0.0)) -> Reference:
+    """The return home from `start` = [p, v, a, jerk, snap] at `time` s,
+    flown under `disturbance` (m/s^2):
     the first of controller.return_duration times RETURN_STRETCH whose
     peak effort is at most RETURN_EFFORT (leaving the bat fast, a short
     return would need thrust near zero, where the attitude is ill-defined),
@@ -401,7 +411,8 @@ def plan_return(scenario: Scenario, *, time: float, start) -> Reference:
         duration = scenario.controller.return_duration * stretch
         reference = return_reference(start_time=time, start=start,
                                      home=q.home_position,
-                                     duration=duration, mass=q.mass)
+                                     duration=duration, mass=q.mass,
+                                     disturbance=disturbance)
         samples = reference.feedforwards(np.linspace(
             time, time + duration, _RETURN_SAMPLES))
         peak, _ = effort(Command(samples.T).U1, samples[:, COMMAND_ATTITUDE],
@@ -442,6 +453,7 @@ class BattingPlanner(LeafSystem):
         - ball_estimate
         - prediction
         - aim (optional)
+        - disturbance (optional)
         output_ports:
         - reference
         - feedforward
@@ -465,7 +477,11 @@ class BattingPlanner(LeafSystem):
     targets. Each plan shoots the batted ball with the drag coefficient
     in ``ball_estimate`` at that tick (the tracker's identified one), or
     scenario.ball's when that is not positive and finite (no confirmed
-    trajectory, or an estimate without one).
+    trajectory, or an estimate without one), and for the horizontal
+    acceleration of ``disturbance`` (the Smith predictor's Disturbance:
+    a wind the model does not know) at that tick: the reference then
+    flies Eq. 32's racket attitude in the wind, instead of the LQR
+    tilting the racket to cancel it.
 
     Juggling (juggling.enabled), each bat is aimed by ``aim`` (the Aim
     layout, from the JugglingLearner: target, apex height and COR) instead
@@ -505,6 +521,8 @@ class BattingPlanner(LeafSystem):
             "prediction", size(Prediction))
         self._juggling = scenario.juggling.enabled
         self.aim_port = self.DeclareVectorInputPort("aim", size(Aim))
+        self.disturbance_port = self.DeclareVectorInputPort(
+            "disturbance", size(Disturbance))
         initial = PlannerState(
             HOVER, hover_reference(q.initial_position, 0.0, q.mass))
         self._target_index = self.DeclareNumericParameter(
@@ -576,7 +594,15 @@ class BattingPlanner(LeafSystem):
                    "restitution": float(given.restitution)}
         return plan_batting(self.scenario, time=time, start=start,
                             crossing=crossing, ball=self._ball(context),
-                            **aim)
+                            disturbance=self._disturbance(context), **aim)
+
+    def _disturbance(self, context) -> np.ndarray:
+        """The horizontal acceleration (m/s^2, inertial) of
+        ``disturbance``, zeros when it is not connected."""
+        if not self.disturbance_port.HasValue(context):
+            return np.zeros(3)
+        d = Disturbance(self.disturbance_port.Eval(context))
+        return np.array([d.ax, d.ay, 0.0])
 
     def _next_state(self, current: PlannerState, t: float, context):
         if current.phase == HOVER:
@@ -694,7 +720,8 @@ class BattingPlanner(LeafSystem):
         return dataclasses.replace(
             current, phase=RETURNING, return_time=t,
             reference=plan_return(self.scenario, time=t,
-                                  start=current.reference.state_at(t)))
+                                  start=current.reference.state_at(t),
+                                  disturbance=self._disturbance(context)))
 
     def _calc_reference(self, context, output):
         output.SetFromVector(self.planner_state(context).reference

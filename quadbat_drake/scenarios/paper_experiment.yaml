@@ -2,7 +2,7 @@
 # (-1.5, -1.5, 1.0), batted on the plane z = 0.6 towards (0, 0, 0.6).
 # Keys left out take the defaults of quadbat_drake/scenario.py.
 seed: 0
-duration: 3.5
+duration: 4.0
 quadrotor:
   initial_position: [0.0, 0.0, 0.4]
   home_position: [0.0, 0.0, 0.4]
