@@ -31,10 +31,3 @@ mocap:
   position_noise: 0.0005
 controller:
   smith_predictor: true
-smith:
-  # The vertical strokes of juggling (about 1 m/s each way, every 0.9 s)
-  # read as a thrust error to the default 0.3 s vertical time constant:
-  # 10 to 16 % (motor lag and the attitude loop, not mass), which left the
-  # racket 0.17 m/s slow at some bats. At 3 s, as horizontally, the median
-  # apex error over seeds 0-5 fell from 10-19 mm to 5-6 mm (100 bats).
-  disturbance_time_constant: [3.0, 3.0, 3.0]
