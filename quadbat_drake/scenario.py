@@ -361,10 +361,14 @@ class SmithParams:
         lambda: [1.0, 1.0, 0.3],
         (lambda v: len(v) == 3 and min(v) >= 0,
          "must be 3 non-negative numbers"))
-    # true: that estimate is made while the planner's reference is at rest
-    # (the hover before the throw, home after the return) and held while
-    # it moves; false: it is made throughout.
-    hold_disturbance_while_maneuvering: bool = True
+    # Per axis x, y, along the thrust: true, that estimate is made while
+    # the planner's reference is at rest (the hover before the throw, home
+    # after the return) and held while it moves; false, it is made
+    # throughout. A wind is constant; the thrust error is not (the motor
+    # lag's mean surplus grows with the maneuver's thrust changes).
+    hold_disturbance_while_maneuvering: list[bool] = _checked(
+        lambda: [True, True, False],
+        (lambda v: len(v) == 3, "expected 3 booleans"))
 
 
 _POSITIVE_VECTOR3 = (lambda v: len(v) == 3 and min(v) > 0,

@@ -8,7 +8,8 @@ tracker's prediction spread 0.4 s after the release beside the paper's
 5 cm (quadbat_drake/sensitivity.py). Prints a markdown table; writes
 DIR/runs.jsonl (one record per run: its row, seed, world, model and
 results) and DIR/sensitivity.png; --update-readme puts the table into
-README.md's sensitivity block."""
+README.md's sensitivity block and the figure into
+diagrams/sensitivity.png."""
 
 import argparse
 import dataclasses
@@ -25,6 +26,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from quadbat_drake.outputs import (  # noqa: E402
+    README,
     prepare_directory,
     replace_readme_block,
     write_atomically,
@@ -126,6 +128,7 @@ def main() -> int:
     _figure(figure_rows, directory / "sensitivity.png")
     if args.update_readme:
         replace_readme_block("sensitivity", text)
+        _figure(figure_rows, README.parent / "diagrams" / "sensitivity.png")
     return 0
 
 

@@ -424,16 +424,16 @@ def test_observer_estimates_a_wrong_mass_as_thrust_error():
 def test_observer_estimates_a_constant_horizontal_acceleration():
     """The plant has a constant horizontal acceleration (0.2, -0.15)
     m/s^2 (wind) the model lacks, under random commands. With the shipped
-    3 s time constants in x and y the estimate follows the slow pole of
-    s^2 + c s + c / tau (c = blend / PERIOD = 19.7 /s: 0.34 /s, about
+    1 s time constants in x and y the estimate follows the slow pole of
+    s^2 + c s + c / tau (c = blend / PERIOD = 19.7 /s: 1.05 /s, about
     1 / tau): after one time constant about 1 - 1/e = 63 % of the truth
-    (measured 64 %; band 55 to 72 %), after five within 1.5 % (measured
-    0.6 %), while thrust_error stays below 3e-3 (measured 7.5e-4: the
-    random tilts put a little of the wind along the thrust)."""
+    (measured 65 %; band 55 to 72 %), after five within 1.5 % (measured
+    0.5 %), while thrust_error stays below 3e-3 (the random tilts put a
+    little of the wind along the thrust)."""
     ax, ay = 0.2, -0.15
     tau = OBSERVER[0]
     assert OBSERVER[1] == tau
-    ticks = round(5 * tau / PERIOD)  # 15 s
+    ticks = round(5 * tau / PERIOD)  # 5 s
     d, _ = _observe(_predictor(disturbance=OBSERVER),
                     _with_acceleration(ax, ay), _commands(5, ticks + 4),
                     ticks)
@@ -622,3 +622,37 @@ def test_observer_holds_through_a_measurement_gap():
     before = state.disturbance.copy()
     state = predictor.step(state, t + PERIOD, jump, HOVER, t + PERIOD)
     np.testing.assert_array_equal(state.disturbance, before)
+
+
+def test_observer_holds_while_the_reference_moves():
+    """Held on x and y (hold_while_maneuvering), the estimate of a wind
+    stops where it is while `maneuvering` (the planner's reference moves:
+    ticks 50 to 99 here) and goes on converging once the reference is at
+    rest again; not held, maneuvering changes nothing."""
+    ax, ay = 0.2, -0.15
+    ticks = 3 * TICKS
+    commands = _commands(7, ticks + 4)
+    plant = _plant_rk4(_with_acceleration(ax, ay), commands,
+                       steps=SUBSTEPS * (ticks + 2))
+    estimates = {}
+    for hold in (True, False):
+        predictor = SmithPredictor(
+            GAINS, mass=MASS, delay=DELAY, filter_time_constant=TAU,
+            rate=RATE, initial_state=X0, disturbance_time_constant=OBSERVER,
+            hold_while_maneuvering=(hold, hold, False))
+        state, history = _initial(predictor), []
+        for k in range(ticks + 1):
+            state = predictor.step(
+                state, k * PERIOD, plant[SUBSTEPS * k],
+                HOVER if k == 0 else commands[k - 1],
+                maneuvering=TICKS <= k < 2 * TICKS)
+            history.append(state.disturbance)
+        estimates[hold] = np.array(history)
+    held = estimates[True]
+    assert np.abs(held[TICKS - 1, :2]).min() > 0.05
+    np.testing.assert_array_equal(held[TICKS:2 * TICKS, :2],
+                                  np.tile(held[TICKS - 1, :2], (TICKS, 1)))
+    assert (np.abs(held[-1, :2] - [ax, ay]).max()
+            < 0.5 * np.abs(held[TICKS - 1, :2] - [ax, ay]).max())
+    free = estimates[False]
+    assert np.abs(free[2 * TICKS - 1] - free[TICKS - 1]).max() > 0.01

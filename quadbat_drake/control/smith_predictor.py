@@ -110,21 +110,22 @@ class SmithPredictor(LeafSystem):
     of the estimator's last frame, more than MAX_MEASUREMENT_AGE s old),
     for SETTLE_TIME s after it is fresh again, and while the velocity
     mismatch exceeds MAX_INTEGRATED_MISMATCH: a drifting estimate and its
-    jump back are no constant force. With `hold_while_maneuvering` it
-    also holds while the planner's ``reference`` (ReferenceState) moves:
-    the estimate is made in the hover before the throw (and at rest
-    after the return) and held through the maneuver, whose transients
-    (motor lag, the attitude loop's lag, mocap noise through the
-    observer) are no constant force either. The estimate stays within
-    DISTURBANCE_LIMIT.
+    jump back are no constant force. On the axes of
+    `hold_while_maneuvering` (x, y, along the thrust) it also holds while
+    the planner's ``reference`` (ReferenceState) moves: the estimate is
+    made in the hover before the throw (and at rest after the return)
+    and held through the maneuver, whose transients (motor lag, the
+    attitude loop's lag, mocap noise through the observer) are no
+    constant force either. The estimate stays within DISTURBANCE_LIMIT.
     """
 
     def __init__(self, controller: ControllerParams, *, mass: float,
                  delay: float, filter_time_constant: float, rate: float,
                  initial_state, disturbance_time_constant=(0.0, 0.0, 0.0),
-                 hold_while_maneuvering: bool = False):
+                 hold_while_maneuvering=(False, False, False)):
         super().__init__()
-        self._hold_while_maneuvering = hold_while_maneuvering
+        self._hold_while_maneuvering = np.asarray(hold_while_maneuvering,
+                                                  dtype=bool)
         self._mass = mass
         self.delay = delay
         self._period = 1.0 / rate
@@ -228,11 +229,13 @@ class SmithPredictor(LeafSystem):
                        else state.fresh_since)
         disturbance = state.disturbance
         if (fresh_since is not None and t - fresh_since >= SETTLE_TIME
-                and not (maneuvering and self._hold_while_maneuvering)
                 and np.linalg.norm(dy[QUADROTOR_VELOCITY])
                 <= MAX_INTEGRATED_MISMATCH):
+            gain = (self._disturbance_gain if not maneuvering else
+                    np.where(self._hold_while_maneuvering, 0.0,
+                             self._disturbance_gain))
             disturbance = np.clip(
-                disturbance + self._disturbance_gain
+                disturbance + gain
                 * self._disturbance_mismatch(dy, nominal, command),
                 -DISTURBANCE_LIMIT, DISTURBANCE_LIMIT)
         return SmithState(t, nominal, history, state.mismatch + correction,

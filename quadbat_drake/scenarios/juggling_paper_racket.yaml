@@ -31,3 +31,11 @@ mocap:
   position_noise: 0.0005
 controller:
   smith_predictor: true
+smith:
+  # Juggling's reference never rests between bats: the disturbance is
+  # estimated in the hover before the throw and held on every axis. Made
+  # throughout along the thrust, juggling's vertical strokes read as a
+  # thrust error of 10 to 16 % (motor lag and the attitude loop, not
+  # mass), which left the racket 0.17 m/s slow at some bats (README,
+  # Juggling).
+  hold_disturbance_while_maneuvering: [true, true, true]
