@@ -1,6 +1,7 @@
 """The sensitivity study: the world moved off the model one parameter at a
 time (the model pinned at the nominal values, the uncertainty draw off),
-then every parameter drawn together, and what one run of it measured."""
+then every parameter drawn together (and all but the COR, which one bat
+cannot learn), and what one run of it measured."""
 
 import dataclasses
 from typing import Iterator
@@ -88,6 +89,10 @@ def perturbations(base: Scenario) -> Iterator[tuple[str, str, Scenario]]:
         yield "all (drawn)", f"{scale:g}x default uncertainty", \
             dataclasses.replace(nominal, uncertainty=dataclasses.replace(
                 base.uncertainty, scale=scale))
+    # What one bat cannot learn: the same draws but the COR's.
+    yield "all but the COR (drawn)", "1x default uncertainty", \
+        dataclasses.replace(nominal, uncertainty=dataclasses.replace(
+            base.uncertainty, scale=1.0, restitution=0.0))
 
 
 def measure(scenario: Scenario) -> dict:

@@ -89,12 +89,14 @@ def flatten(data: dict, prefix: str = "") -> dict:
     return flat
 
 
-def fly_stabilized(quadrotor, controller, command, duration):
-    """PdAttitudeStabilizer on the QuadrotorPlant from hover, holding the
-    constant `command` (the Command layout) for `duration` s (2 ms
-    steps at most); returns (times, 12-state log every 2 ms)."""
+def fly_stabilized(quadrotor, controller, command, duration, plant=None):
+    """PdAttitudeStabilizer on the QuadrotorPlant (or `plant`, a system
+    with its ports) from hover, holding the constant `command` (the
+    Command layout) for `duration` s (2 ms steps at most); returns
+    (times, 12-state log every 2 ms)."""
     builder = DiagramBuilder()
-    plant = builder.AddNamedSystem("quadrotor", QuadrotorPlant(quadrotor))
+    plant = builder.AddNamedSystem(
+        "quadrotor", plant if plant is not None else QuadrotorPlant(quadrotor))
     stabilizer = builder.AddNamedSystem(
         "stabilizer", PdAttitudeStabilizer(quadrotor, controller))
     source = builder.AddSystem(ConstantVectorSource(command))

@@ -330,26 +330,10 @@ def _pitch_under_torque_bias(controller, duration=3.0):
     0.02 m g / Iyy = 19 rad/s^2."""
     quadrotor = dataclasses.replace(QUAD, dynamics="rigid_body",
                                     center_of_mass_offset=[0.02, 0.0, 0.0])
-    builder = DiagramBuilder()
-    plant = builder.AddNamedSystem(
-        "quadrotor", make_quadrotor(quadrotor, RacketParams()))
-    stabilizer = builder.AddNamedSystem(
-        "stabilizer", PdAttitudeStabilizer(QUAD, controller))
-    source = builder.AddSystem(ConstantVectorSource(_command(HOVER,
-                                                             (0.0, 0.0))))
-    builder.Connect(source.get_output_port(),
-                    stabilizer.GetInputPort("command"))
-    builder.Connect(plant.GetOutputPort("state"),
-                    stabilizer.GetInputPort("quadrotor_state"))
-    builder.Connect(stabilizer.GetOutputPort("control"),
-                    plant.GetInputPort("control"))
-    logger = LogVectorOutput(plant.GetOutputPort("state"), builder, 0.01)
-    simulator = Simulator(builder.Build())
-    simulator.get_mutable_integrator().set_maximum_step_size(0.002)
-    simulator.AdvanceTo(duration)
-    log = logger.FindLog(simulator.get_context())
-    late = log.sample_times() >= duration - 0.5
-    return QuadrotorState(log.data())[QUADROTOR_ATTITUDE][1][late]
+    times, states = fly_stabilized(
+        QUAD, controller, _command(HOVER, (0.0, 0.0)), duration,
+        plant=make_quadrotor(quadrotor, RacketParams()))
+    return QuadrotorState(states.T).theta[times >= duration - 0.5]
 
 
 def test_integral_removes_a_torque_bias():

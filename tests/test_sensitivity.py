@@ -52,7 +52,11 @@ def test_each_row_moves_its_world_parameter_alone():
         for section in {"quadrotor", "ball", "racket"} - moved:
             assert getattr(scenario, section) == getattr(matched, section)
     drawn = others[count:]
-    assert [s.uncertainty.scale for _, _, s in drawn] == [1.0, 2.0]
+    assert [s.uncertainty.scale for _, _, s in drawn] == [1.0, 2.0, 1.0]
     for _, _, scenario in drawn:
         assert dataclasses.replace(scenario, uncertainty=matched.uncertainty,
                                    model=matched.model) == matched
+    *_, (_, _, no_cor) = drawn
+    assert no_cor.uncertainty.restitution == 0.0
+    assert no_cor.uncertainty.quadrotor_mass == Scenario().uncertainty \
+        .quadrotor_mass > 0
