@@ -3,9 +3,9 @@
 default real conditions, with one world parameter at a time set off the
 model's value (the model pinned at the nominal values, the uncertainty
 draw off), then all of them drawn together (the default uncertainty,
-twice it, and the default without the COR's); hit rate and aiming error over --seeds seeds, and the
-tracker's prediction spread 0.4 s after the release beside the paper's
-5 cm (quadbat_drake/sensitivity.py). Prints a markdown table; writes
+twice it, and the default without the COR's); hit rate and aiming error
+over --seeds seeds, and the tracker's prediction spread 0.4 s after the
+release beside the paper's 5 cm (quadbat_drake/sensitivity.py). Prints a markdown table; writes
 DIR/runs.jsonl (one record per run: its row, seed, world, model and
 results) and DIR/sensitivity.png; --update-readme puts the table into
 README.md's sensitivity block and the figure into
