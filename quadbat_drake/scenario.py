@@ -226,6 +226,17 @@ def _check_rim(racket: RacketParams) -> None:
             f"got {racket.rim_restitution!r}")
 
 
+def _check_model_rim(scenario) -> None:
+    """The model's COR falls from the centre to the rim too."""
+    model = scenario.model.racket
+    centre = (model.restitution if model.restitution is not None
+              else scenario.racket.restitution)
+    if model.rim_restitution is not None and model.rim_restitution > centre:
+        raise ScenarioError(
+            "model.racket.rim_restitution: must not exceed the model's "
+            f"COR at the centre ({centre!r}), got {model.rim_restitution!r}")
+
+
 @dataclass
 class BattingParams:
     """The batting task."""
@@ -397,6 +408,8 @@ class ModelBallParams:
 class ModelRacketParams:
     """The racket as the planner believes it; unset: racket.*."""
     restitution: typing.Optional[float] = _checked(None, _optional(_COR))
+    rim_restitution: typing.Optional[float] = _checked(None,
+                                                       _optional(_COR))
 
 
 @dataclass
@@ -712,7 +725,7 @@ def believed(scenario: Scenario) -> Scenario:
     copied.quadrotor = replaced(scenario.quadrotor, model.quadrotor)
     copied.ball = replaced(scenario.ball, model.ball)
     racket = replaced(scenario.racket, model.racket)
-    # The model keeps the world's rim COR, at most its own centre's.
+    # An unset rim COR is the world's, at most the model's centre's.
     copied.racket = (racket if racket.rim_restitution <= racket.restitution
                      else dataclasses.replace(
                          racket, rim_restitution=racket.restitution))
@@ -840,6 +853,7 @@ def validate(scenario: Scenario) -> Scenario:
     _check_loads(scenario.quadrotor)
     _check_delays(scenario)
     _check_rim(scenario.racket)
+    _check_model_rim(scenario)
     return scenario
 
 

@@ -214,6 +214,11 @@ BAD_FILES = {
     "model_restitution_above_1": (
         "model:\n  racket:\n    restitution: 1.5\n",
         "model.racket.restitution: must be in (0, 1], got 1.5"),
+    "model_rim_above_its_centre": (
+        "model:\n  racket:\n    restitution: 0.6\n    rim_restitution: "
+        "0.65\n",
+        "model.racket.rim_restitution: must not exceed the model's COR at "
+        "the centre (0.6), got 0.65"),
     # A key given twice, at the top and further down.
     "duplicate_section": ("ball:\n  radius: 0.01\nseed: 1\nball:\n"
                           "  mass: 0.004\n",

@@ -432,7 +432,8 @@ MODEL_VALUES = {"model.quadrotor.mass": 0.75,
                 "model.quadrotor.inertia": [0.008, 0.006, 0.011],
                 "model.ball.drag_coefficient": 0.55,
                 "model.ball.mass": 0.005,
-                "model.racket.restitution": 0.8}
+                "model.racket.restitution": 0.8,
+                "model.racket.rim_restitution": 0.45}
 
 
 def test_model_values_cover_the_model_section():
