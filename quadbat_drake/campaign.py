@@ -21,7 +21,7 @@ from quadbat_drake.metrics import compute_metrics
 from quadbat_drake.outputs import write_atomically, write_figure
 from quadbat_drake.plants.ball_model import predict_plane_crossing
 from quadbat_drake.scenario import Scenario, model_values, scenario_to_dict
-from quadbat_drake.simulation import BattingSimulation
+from quadbat_drake.simulation import fly_shared
 from quadbat_drake.world import draw_world, world_values
 
 AIM_LIMIT = 0.15  # m, on every aiming-error component
@@ -43,19 +43,10 @@ def case_scenario(base: Scenario, seed: int, index: int) -> Scenario:
     return dataclasses.replace(case, seed=int(noise_seed))
 
 
-# The worker process's BattingSimulation, built for the first case of a
-# campaign and flown for the others: {scenario as JSON: simulation}.
-_SIMULATION: dict[str, BattingSimulation] = {}
-
-
-def _fly(base: Scenario, case: Scenario) -> dict:
+def _fly(case: Scenario) -> dict:
     """compute_metrics of one flight of `case` on this process's diagram
-    of `base`."""
-    key = json.dumps(scenario_to_dict(base), sort_keys=True)
-    if key not in _SIMULATION:
-        _SIMULATION.clear()  # one campaign's diagram at a time
-        _SIMULATION[key] = BattingSimulation(base)
-    return compute_metrics(_SIMULATION[key].fly(case))
+    (fly_shared: built once per campaign)."""
+    return compute_metrics(fly_shared(case))
 
 
 def fly_case(base: Scenario, seed: int, index: int) -> dict:
@@ -63,7 +54,7 @@ def fly_case(base: Scenario, seed: int, index: int) -> dict:
     (case_record); a case that raises gives a failed record instead."""
     case = case_scenario(base, seed, index)
     try:
-        return case_record(case, index, _fly(base, case))
+        return case_record(case, index, _fly(case))
     except Exception as e:  # noqa: BLE001 -- a failed case, not a crash
         return failed_record(case, index, e)
 

@@ -11,7 +11,7 @@ import numpy as np
 from quadbat_drake.metrics import compute_metrics
 from quadbat_drake.scenario import Scenario, believed, with_model_pinned
 from quadbat_drake.signals import Prediction
-from quadbat_drake.simulation import simulate
+from quadbat_drake.simulation import fly_shared
 
 FACTORS = (0.8, 0.9, 1.1, 1.2)  # world value over the model's
 EXTRA = {"ball drag coefficient": (1.3,)}  # drag 30 % above the model
@@ -102,7 +102,7 @@ def measure(scenario: Scenario) -> dict:
     after the release, the drag coefficient's relative identification
     error at the bat, the final z error at the bat (m) and the hover bias
     norm (m)."""
-    result = simulate(scenario=scenario)
+    result = fly_shared(scenario)
     metrics = compute_metrics(result)
     times = result.logs["prediction_time"]
     prediction = Prediction(result.logs["prediction"][np.searchsorted(

@@ -1,5 +1,6 @@
 """The batting diagram and one Simulator run of the whole maneuver."""
 
+import copy
 import dataclasses
 import time
 from dataclasses import dataclass
@@ -26,7 +27,7 @@ from quadbat_drake.planning.juggling_learner import JugglingLearner
 from quadbat_drake.plants.ball_plant import BallPlant
 from quadbat_drake.plants.quadrotor import make_quadrotor
 from quadbat_drake.quadrotor_model import hover_thrust
-from quadbat_drake.scenario import Scenario, believed
+from quadbat_drake.scenario import Scenario, believed, model_values
 from quadbat_drake.sensors.mocap_sensor import MocapSensor, PointFrame
 from quadbat_drake.signals import (
     Command,
@@ -35,7 +36,7 @@ from quadbat_drake.signals import (
     size,
     zeros,
 )
-from quadbat_drake.world import draw_world, world_values
+from quadbat_drake.world import DRAWN_FIELDS, draw_world, world_values
 
 # Logged output ports: log name -> (system name, port name, log rate:
 # None for simulation.log_rate, or the name of the simulation parameter
@@ -320,11 +321,28 @@ def make_batting_diagram(scenario: Scenario) -> Diagram:
     return diagram
 
 
+def set_world(diagram: Diagram, context, world: Scenario) -> None:
+    """The drawn values of `world` (world.draw_world) in the plants of
+    `diagram` (and the perfect ball tracker's truth) in `context`."""
+    quadrotor = diagram.GetSubsystemByName("quadrotor")
+    quadrotor.set_world(quadrotor.GetMyMutableContextFromRoot(context),
+                        world.quadrotor)
+    ball = diagram.GetSubsystemByName("ball")
+    ball.set_world(ball.GetMyMutableContextFromRoot(context), world.ball,
+                   world.racket)
+    tracker = diagram.GetSubsystemByName("ball_tracker")
+    if isinstance(tracker, PerfectBallTracker):
+        tracker.set_world(tracker.GetMyMutableContextFromRoot(context),
+                          world.ball)
+
+
 def set_initial_conditions(diagram: Diagram, context,
                            scenario: Scenario) -> None:
-    """The case (throw, target, seed) of `scenario` in `context`, and the
-    radio link full of hover commands (its default is zeros, which would
-    drop the quadrotor for the delay's length)."""
+    """The case of `scenario` in `context`: its world (drawn from its
+    seed), throw, target and seed; and the radio link full of hover
+    commands (its default is zeros, which would drop the quadrotor for
+    the delay's length)."""
+    set_world(diagram, context, draw_world(scenario))
     ball = diagram.GetSubsystemByName("ball")
     ball.set_initial_state(ball.GetMyMutableContextFromRoot(context),
                            scenario.ball.initial_position,
@@ -389,14 +407,23 @@ def make_simulator(diagram: Diagram, scenario: Scenario) -> Simulator:
 
 def with_case(scenario: Scenario, case: Scenario) -> Scenario:
     """`scenario` with the case of `case`: its throw (ball initial
-    position and velocity), target and seed. Raises ValueError when `case`
-    differs from `scenario` in anything else, which a diagram built for
-    `scenario` could not fly."""
+    position and velocity), target, seed and world (the values a world
+    draws in its quadrotor, ball and racket sections, world.DRAWN_FIELDS,
+    and its uncertainty). Raises ValueError when `case` differs from
+    `scenario` in anything else, or believes other values (model_values),
+    which a diagram built for `scenario` could not fly."""
+    def world(section, **throw):
+        drawn = {name: copy.deepcopy(getattr(getattr(case, section), name))
+                 for name in DRAWN_FIELDS[section]}
+        return dataclasses.replace(getattr(scenario, section), **drawn,
+                                   **throw)
+
     flown = dataclasses.replace(
-        scenario, seed=case.seed,
-        ball=dataclasses.replace(
-            scenario.ball, initial_position=list(case.ball.initial_position),
-            initial_velocity=list(case.ball.initial_velocity)),
+        scenario, seed=case.seed, uncertainty=case.uncertainty,
+        quadrotor=world("quadrotor"), racket=world("racket"),
+        ball=world("ball",
+                   initial_position=list(case.ball.initial_position),
+                   initial_velocity=list(case.ball.initial_velocity)),
         batting=dataclasses.replace(scenario.batting,
                                     target=list(case.batting.target)))
     for section in dataclasses.fields(Scenario):
@@ -404,22 +431,22 @@ def with_case(scenario: Scenario, case: Scenario) -> Scenario:
         if getattr(case, name) != getattr(flown, name):
             raise ValueError(
                 f"{name}: the case differs from the scenario the diagram "
-                "was built for beyond its throw, target and seed")
+                "was built for beyond its throw, target, seed and world")
+    if model_values(flown) != model_values(scenario):
+        raise ValueError(
+            "model: the case believes other values than the scenario the "
+            "diagram was built for (pin model.* to fly another world)")
     return flown
 
 
 class BattingSimulation:
-    """The batting diagram and its Simulator, built for a scenario and
-    flown for any case of it: a throw, a target and a seed, which are set
-    in the Context (a campaign's workers build one each). A case whose
-    seed draws another world (uncertainty.scale > 0) gets a diagram of its
-    own world."""
+    """The batting diagram and its Simulator, built once for a scenario
+    and flown for any case of it: a throw, a target and a seed, and the
+    world the seed draws, which are set in the Context (a campaign's
+    workers build one each)."""
 
     def __init__(self, scenario: Scenario):
         self.scenario = scenario
-        self._build(scenario)
-
-    def _build(self, scenario: Scenario) -> None:
         self.world = world_values(draw_world(scenario))
         self.diagram = make_batting_diagram(scenario)
         self.simulator = make_simulator(self.diagram, scenario)
@@ -458,8 +485,7 @@ class BattingSimulation:
         Advance it with `simulator.AdvanceTo`."""
         scenario = (self.scenario if case is None
                     else with_case(self.scenario, case))
-        if world_values(draw_world(scenario)) != self.world:
-            self._build(scenario)
+        self.world = world_values(draw_world(scenario))
         diagram, simulator = self.diagram, self.simulator
         context = simulator.get_mutable_context()
         context.SetTime(0.0)
@@ -527,3 +553,28 @@ def first_impact(impact_log: np.ndarray, last: np.ndarray) -> np.ndarray:
 def simulate(*, scenario: Scenario) -> SimulationResult:
     """Builds the batting diagram and flies the whole maneuver once."""
     return BattingSimulation(scenario).fly()
+
+
+# This process's BattingSimulations, the last flown last (fly_shared).
+_SHARED: list[BattingSimulation] = []
+MAX_SHARED = 4  # a study flies a few scenario files, each many cases
+
+
+def fly_shared(scenario: Scenario) -> SimulationResult:
+    """Flies `scenario` on a diagram this process already built for a
+    scenario of which it is a case (with_case: another throw, target,
+    seed or world), else on a new one, kept for the next call: the same
+    result as simulate(scenario=scenario), bit for bit, without a build
+    per case."""
+    for simulation in reversed(_SHARED):
+        try:
+            with_case(simulation.scenario, scenario)
+        except ValueError:
+            continue
+        _SHARED.remove(simulation)
+        break
+    else:
+        simulation = BattingSimulation(scenario)
+        del _SHARED[:-MAX_SHARED + 1]
+    _SHARED.append(simulation)
+    return simulation.fly(scenario)

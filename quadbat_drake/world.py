@@ -96,19 +96,21 @@ def _within(vector: list[float], most: float) -> list[float]:
             else [v * (most / norm) for v in vector])
 
 
+# The values a world draws: section -> fields.
+DRAWN_FIELDS = {
+    "quadrotor": ("mass", "inertia", "rotor_thrust_gains",
+                  "motor_time_constant_up", "motor_time_constant_down",
+                  "center_of_mass_offset", "disturbance_force"),
+    "ball": ("drag_coefficient", "mass"),
+    "racket": ("restitution", "rim_restitution"),
+}
+
+
 def world_values(world: Scenario) -> dict:
     """The drawn values of a world (for metrics.json's `world`). A case
     flies again exactly with them in its quadrotor, ball and racket
     sections, uncertainty.scale 0, and the model's values set (model.*:
     the nominal ones it believed, else it would believe the drawn)."""
-    q = world.quadrotor
-    return {
-        "quadrotor": {name: getattr(q, name) for name in (
-            "mass", "inertia", "rotor_thrust_gains",
-            "motor_time_constant_up", "motor_time_constant_down",
-            "center_of_mass_offset", "disturbance_force")},
-        "ball": {"drag_coefficient": world.ball.drag_coefficient,
-                 "mass": world.ball.mass},
-        "racket": {"restitution": world.racket.restitution,
-                   "rim_restitution": world.racket.rim_restitution},
-    }
+    return {section: {name: getattr(getattr(world, section), name)
+                      for name in names}
+            for section, names in DRAWN_FIELDS.items()}

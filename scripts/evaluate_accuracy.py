@@ -24,7 +24,7 @@ from quadbat_drake.scenario import (
     load_scenario,
     with_perfect_sensing,
 )
-from quadbat_drake.simulation import simulate
+from quadbat_drake.simulation import fly_shared
 
 SCENARIOS = DEFAULT_SCENARIO_PATH.parent
 TABLE_2 = {  # target x* (m): paper's (dx, dy, dz) aiming errors (m)
@@ -87,11 +87,11 @@ def table_2(results: dict) -> list[str]:
 
 def section(title: str, base, results_2) -> list[str]:
     lines = [f"#### {title}", ""]
-    lines += table_1(compute_metrics(simulate(scenario=base)),
+    lines += table_1(compute_metrics(fly_shared(base)),
                      "Paper experiment, default preset")
     paper = dataclasses.replace(base, controller=dataclasses.replace(
         base.controller, preset="paper"))
-    lines += [""] + table_1(compute_metrics(simulate(scenario=paper)),
+    lines += [""] + table_1(compute_metrics(fly_shared(paper)),
                             "Same throw, `controller.preset: paper`")
     lines += ["", "Table 2 targets (`table2_target_x_*.yaml`), default "
               "preset:", ""] + table_2(results_2)
@@ -106,7 +106,7 @@ def _perfect(scenario):
 
 
 def _metrics(scenario) -> dict:
-    return compute_metrics(simulate(scenario=scenario))
+    return compute_metrics(fly_shared(scenario))
 
 
 def _seeded(scenario, seeds: int, first: int):
@@ -188,7 +188,7 @@ def main() -> int:
     lines = section(
         "Perfect sensing (true state fed back, no delay, no noise, the "
         "world the controller believes)", _perfect(real),
-        {x: compute_metrics(simulate(scenario=_perfect(
+        {x: compute_metrics(fly_shared(_perfect(
             load_scenario(_table2_path(x))))) for x in TABLE_2})
     paper = dataclasses.replace(real, controller=dataclasses.replace(
         real.controller, preset="paper"))

@@ -22,6 +22,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
+from quadbat_drake.plants.ball_model import drag_constant
 from quadbat_drake.plants.ball_plant import BallPlant
 from quadbat_drake.plants.racket import Racket, body_rotation
 from quadbat_drake.scenario import (
@@ -164,7 +165,8 @@ def test_ports_and_state_layout():
 def test_default_state_is_the_scenario_throw():
     """The default context holds the scenario's throw: the scenario's ball
     (released at 2 s) at rest at initial_position, not yet released, the
-    throw's velocity in the plant's one numeric parameter; a ball released
+    throw's velocity in the plant's first numeric parameter, the world's
+    drag constant and COR (centre, rim) in its second; a ball released
     at t = 0 already flying with it. The impact record starts empty. A
     second, non-default BallParams guards against values typed into the
     plant."""
@@ -182,10 +184,13 @@ def test_default_state_is_the_scenario_throw():
                                       [*params.initial_position, *velocity])
         np.testing.assert_array_equal(plant.impact_port.Eval(context),
                                       np.zeros(size(Impact)))
-        assert context.num_numeric_parameter_groups() == 1
+        assert context.num_numeric_parameter_groups() == 2
         np.testing.assert_array_equal(
             context.get_numeric_parameter(0).value(),
             params.initial_velocity)
+        np.testing.assert_array_equal(
+            context.get_numeric_parameter(1).value(),
+            [drag_constant(params), 0.7, 0.5])
         assert context.num_discrete_state_groups() == 2
         np.testing.assert_array_equal(context.get_discrete_state(1).value(),
                                       [released])
@@ -499,6 +504,28 @@ def test_off_centre_impacts_use_the_local_restitution(radial):
     np.testing.assert_allclose(impact[IMPACT_VELOCITY_AFTER],
                                -cor * impact[IMPACT_VELOCITY_BEFORE],
                                rtol=1e-12, atol=0)
+
+
+def test_a_world_set_in_the_context_is_flown_as_if_built():
+    """A plant built for the nominal ball and racket, with another
+    world's drag (ball 40 % draggier, 10 % lighter) and COR (0.6 / 0.45)
+    set in its context (set_world), bats a ball dropped 3 cm off the axis
+    exactly as a plant built for that world does: the same state and
+    record, bit for bit; and not as the nominal plant does."""
+    ball = _ball(drag_coefficient=0.658, mass=0.00414)
+    racket = dataclasses.replace(RacketParams(), restitution=0.6,
+                                 rim_restitution=0.45)
+    reused = _still(_ball(), RacketParams(), _quadrotor_state())
+    reused.plant.set_world(reused.context, ball, racket)
+    built = _still(ball, racket, _quadrotor_state())
+    nominal = _still(_ball(), RacketParams(), _quadrotor_state())
+    flown = [_drop(rig, radial=0.03, t_after=0.2)
+             for rig in (reused, built, nominal)]
+    for a, b in zip(flown[0][2:4], flown[1][2:4]):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(flown[0][4][:], flown[1][4][:])
+    assert flown[0][4].restitution != flown[2][4].restitution
+    assert np.abs(flown[0][2] - flown[2][2]).max() > 1e-3
 
 
 def test_ball_just_outside_the_rim_passes():

@@ -57,7 +57,8 @@ def _state(x=(0.0, 0.0, 0.4), rpy=(0.0, 0.0, 0.0), v=(0.0, 0.0, 0.0),
 
 def _context(quadrotor, state, control, lagged=None):
     """A context of `quadrotor` (either plant) at QuadrotorState `state`
-    with `control` fixed and, if given, the lagged rotor thrusts."""
+    with `control` fixed and, if given, the lagged rotor thrusts (the
+    rigid body's Rotors hold them times their gains)."""
     context = quadrotor.CreateDefaultContext()
     quadrotor.set_initial_state(context, state)
     if lagged is not None:
@@ -67,7 +68,8 @@ def _context(quadrotor, state, control, lagged=None):
         else:
             rotors = quadrotor.GetSubsystemByName("rotors")
             quadrotor.GetMutableSubsystemContext(
-                rotors, context).SetContinuousState(lagged)
+                rotors, context).SetContinuousState(
+                    np.multiply(quadrotor.params.rotor_thrust_gains, lagged))
     quadrotor.GetInputPort("control").FixValue(context, control)
     return context
 
@@ -223,10 +225,11 @@ def test_make_quadrotor():
 @pytest.mark.parametrize("mixer", ["clip", "torque_priority"])
 def test_rotors_lag_as_eq2_plant(mixer):
     """The rotors in front of the propellers are the Eq. 2 plant's: with
-    a command that saturates the mixer and rotors away from it, the lagged
-    thrusts' derivatives (tau up or down by the sign of command - thrust)
-    and the actual thrusts (gains on) are the same in both, bit for bit
-    (the same RotorModel)."""
+    a command that saturates the mixer and rotors away from it, the
+    actual thrusts (gains on) are the same in both, bit for bit (the same
+    RotorModel), and their derivatives the gains times the lagged
+    thrusts' (tau up or down by the sign of command - thrust) to
+    round-off (the rigid body's rotors integrate the actual thrusts)."""
     params = dataclasses.replace(DEFAULT, mixer=mixer,
                                  rotor_thrust_gains=[1.1, 0.9, 1.0, 1.05])
     U = mixer_matrix(params) @ np.array([7.0, 2.0, -1.0, 3.0])
@@ -239,7 +242,9 @@ def test_rotors_lag_as_eq2_plant(mixer):
         rotors, rigid_context)).CopyToVector()
     expected = paper.EvalTimeDerivatives(paper_context).CopyToVector()[12:]
     assert np.abs(expected).min() > 1  # every rotor is moving
-    np.testing.assert_array_equal(rates, expected)
+    np.testing.assert_allclose(
+        rates, np.multiply(params.rotor_thrust_gains, expected),
+        rtol=1e-14, atol=0)
     np.testing.assert_array_equal(
         rigid.GetOutputPort("rotor_thrusts").Eval(rigid_context),
         paper.GetOutputPort("rotor_thrusts").Eval(paper_context))

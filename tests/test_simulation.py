@@ -27,6 +27,7 @@ from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     load_scenario,
     thrust_band,
+    with_model_pinned,
     with_perfect_sensing,
 )
 from quadbat_drake.sensors.mocap_sensor import MocapSensor
@@ -660,49 +661,77 @@ def test_one_real_simulation_flies_many_cases(real_scenario,
     _assert_same_planner(again.planner, result.planner)
 
 
-def test_a_case_of_another_world_gets_its_own_diagram(real_scenario):
-    """With the world drawn from the seed (uncertainty.scale 1), a
-    BattingSimulation that flies seed 1 (its diagram rebuilt for seed 1's
-    world) and then seed 0 again (rebuilt once more) flies seed 0 exactly
-    as a fresh BattingSimulation of it does, and each result's world is
+def test_one_diagram_flies_every_drawn_world(real_scenario):
+    """With the world drawn from the seed (uncertainty.scale 1), the
+    diagram a BattingSimulation built for seed 0 flies seed 1 in seed 1's
+    world and then seed 0 again, each exactly (bit for bit) as a fresh
+    BattingSimulation of its own scenario does, and each result's world is
     world_values(draw_world(its scenario)); the two worlds differ, and so
-    do their logs (the test fails if seed 0 flew in seed 1's world). A
-    case of the same world (another throw) keeps the diagram, and so does
-    another seed when the draw is off (scale 0). On 0.3 s of the default
-    scenario (the hover, the first plan and the start of the manoeuvre)."""
-    short = dataclasses.replace(real_scenario, duration=0.3)
-    seed_1 = dataclasses.replace(short, seed=1)
-    simulation = BattingSimulation(short)
-    built = simulation.diagram
-    one = simulation.fly(seed_1)
-    assert simulation.diagram is not built
-    zero = simulation.fly(short)
-    fresh = BattingSimulation(short).fly()
-    _assert_same_logs(zero, fresh)
-    np.testing.assert_array_equal(zero.impact, fresh.impact)
-    assert zero.world == fresh.world == world_values(draw_world(short))
-    assert one.world == world_values(draw_world(seed_1))
-    assert one.world != zero.world
-    for name in ("quadrotor_state", "ball_state"):
-        assert np.abs(one.logs[name] - zero.logs[name]).max() > 1e-4, name
-    rebuilt = simulation.diagram
-    throw = dataclasses.replace(short, ball=dataclasses.replace(
-        short.ball, initial_velocity=[1.45, 1.8, 5.55]))
-    assert simulation.fly(throw).world == zero.world
-    assert simulation.diagram is rebuilt
-    nominal = dataclasses.replace(short, uncertainty=dataclasses.replace(
-        short.uncertainty, scale=0.0))
-    simulation = BattingSimulation(nominal)
-    built = simulation.diagram
-    flown = simulation.fly(dataclasses.replace(nominal, seed=1))
-    assert simulation.diagram is built
-    assert flown.world == world_values(nominal)
+    do their logs (the test fails if seed 0 flew in seed 1's world). On
+    the first 0.3 s of the default scenario's throw (no hover: the first
+    plan, the ball's flight and the start of the manoeuvre), and on the
+    Eq. 2 world and perfect sensing (their own plants and ball tracker);
+    the COR, set at an impact, is BallPlant's test."""
+    short = dataclasses.replace(real_scenario, duration=0.3,
+                                ball=dataclasses.replace(real_scenario.ball,
+                                                         release_time=0.0))
+    for scenario in (short, _with_uncertainty(load_scenario(
+            DEFAULT_SCENARIO_PATH.parent / "paper_world.yaml"), short),
+            with_perfect_sensing(short)):
+        seed_1 = dataclasses.replace(scenario, seed=1)
+        simulation = BattingSimulation(scenario)
+        built = simulation.diagram
+        one = simulation.fly(seed_1)
+        zero = simulation.fly(scenario)
+        assert simulation.diagram is built
+        for flown, fresh in ((one, BattingSimulation(seed_1).fly()),
+                             (zero, BattingSimulation(scenario).fly())):
+            _assert_same_logs(flown, fresh)
+            np.testing.assert_array_equal(flown.impact, fresh.impact)
+            assert flown.world == fresh.world == world_values(
+                draw_world(flown.scenario))
+        assert one.world != zero.world
+        for name in ("quadrotor_state", "ball_state"):
+            assert np.abs(one.logs[name] - zero.logs[name]).max() > 1e-5, \
+                name
+
+
+def _with_uncertainty(scenario, like):
+    """`scenario` flown as `like` (its duration and ball), with `like`'s
+    uncertainty (so that its seed draws a world)."""
+    return dataclasses.replace(scenario, duration=like.duration,
+                               ball=like.ball, uncertainty=like.uncertainty)
+
+
+def test_another_world_flies_on_the_diagram_when_the_model_is_pinned(
+        real_scenario):
+    """A case that moves world values (a heavier quadrotor, a wind, a
+    livelier racket) flies on a diagram built for the nominal world, as
+    a fresh diagram of it does, when the model is pinned (a sensitivity
+    row); with the model unset it would believe the moved values, and is
+    refused naming the model. On the first 0.3 s of the throw."""
+    short = dataclasses.replace(real_scenario, duration=0.3,
+                                ball=dataclasses.replace(real_scenario.ball,
+                                                         release_time=0.0))
+    pinned = with_model_pinned(short)
+    moved = dataclasses.replace(
+        pinned,
+        quadrotor=dataclasses.replace(pinned.quadrotor, mass=0.75,
+                                      disturbance_force=[0.1, 0.0, 0.0]),
+        racket=dataclasses.replace(pinned.racket, restitution=0.8))
+    flown = BattingSimulation(pinned).fly(moved)
+    _assert_same_logs(flown, simulate(scenario=moved))
+    assert flown.world == world_values(draw_world(moved)) != world_values(
+        draw_world(pinned))
+    unpinned = dataclasses.replace(short, quadrotor=moved.quadrotor)
+    with pytest.raises(ValueError, match="^model: the case believes"):
+        BattingSimulation(short).fly(unpinned)
 
 
 def test_a_case_that_needs_another_diagram_is_refused(real_scenario,
                                                       real_simulation):
-    """Only the throw, the target and the seed are set in the Context:
-    a case that differs in anything else names the section."""
+    """Only the throw, the target, the seed and the world are set in the
+    Context: a case that differs in anything else names the section."""
     other = dataclasses.replace(
         real_scenario, link=dataclasses.replace(real_scenario.link,
                                                 delay=0.04))

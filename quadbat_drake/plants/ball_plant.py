@@ -1,5 +1,6 @@
 """The free-flying ball (Eq. 31) and its impact with the racket."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -48,6 +49,12 @@ WITNESS_MARGIN = 0.1  # m
 RELEASE_PERIOD = 2 * (MAX_DURATION + MAX_JUGGLING_DURATION)
 
 
+def ball_world(ball: BallParams, racket: RacketParams) -> list[float]:
+    """BallPlant's world parameter: the drag constant k (1/m, Eq. 31) of
+    `ball`, the COR at the centre of `racket` and at its rim."""
+    return [drag_constant(ball), racket.restitution, racket.rim_restitution]
+
+
 class BallPlant(LeafSystem):
     """Ball in flight (Eq. 31) that bounces off the quadrotor's racket.
 
@@ -82,6 +89,10 @@ class BallPlant(LeafSystem):
     derivatives; a discrete flag, not the time, decides, so no integrator
     stage straddles the release); an unrestricted update at that instant
     gives it the throw's velocity (set_initial_state).
+
+    Numeric parameters: the throw's velocity, and the values a world draws
+    (ball_world: the drag constant of `ball`, the COR at the racket's
+    centre and rim), which set_world sets.
     """
 
     def __init__(self, ball: BallParams, racket: RacketParams, *,
@@ -93,7 +104,6 @@ class BallPlant(LeafSystem):
                       + ball.radius)
         self.ball = ball
         self.racket = Racket(racket)
-        self._drag_constant = drag_constant(ball)
         self._elementwise = ball.drag_law == "elementwise"
         self._release_time = ball.release_time
         held = ball.release_time > 0
@@ -106,6 +116,8 @@ class BallPlant(LeafSystem):
             BasicVector([0.0 if held else 1.0]))
         self._throw_index = self.DeclareNumericParameter(
             BasicVector(ball.initial_velocity))
+        self._world_index = self.DeclareNumericParameter(
+            BasicVector(ball_world(ball, racket)))
         if held:
             # One release: the event recurs only after the longest run.
             self.DeclarePeriodicUnrestrictedUpdateEvent(
@@ -129,6 +141,12 @@ class BallPlant(LeafSystem):
             WitnessFunctionDirection.kPositiveThenNonPositive,
             self._plane_witness_value,
             UnrestrictedUpdateEvent(self._on_impact))
+
+    def set_world(self, context, ball: BallParams,
+                  racket: RacketParams) -> None:
+        """The ball's drag and the racket's COR of a world in `context`."""
+        context.get_mutable_numeric_parameter(self._world_index) \
+            .SetFromVector(ball_world(ball, racket))
 
     def set_initial_state(self, context, position, velocity) -> None:
         """Sets the ball's position (m) and the throw's velocity (m/s):
@@ -169,9 +187,10 @@ class BallPlant(LeafSystem):
             return
         _, _, _, vx, vy, vz = \
             context.get_continuous_state_vector().CopyToVector().tolist()
-        a = acceleration_components(vx, vy, vz, self._drag_constant,
-                                    self._elementwise)
-        derivatives.get_mutable_vector().SetFromVector([vx, vy, vz, *a])
+        a = acceleration_components(
+            vx, vy, vz, context.get_numeric_parameter(self._world_index)[0],
+            self._elementwise)
+        derivatives.SetFromVector([vx, vy, vz, *a])
 
     def _geometry(self, context):
         """Ball state, racket centre, R_WB, normal gap (m), radial distance
@@ -224,7 +243,11 @@ class BallPlant(LeafSystem):
         if (approach >= 0 or gap < -self.ball.radius
                 or radial > self.racket.params.radius):
             return
-        cor = self.racket.restitution(radial)
+        _, centre_cor, rim_cor = context.get_numeric_parameter(
+            self._world_index).value().tolist()
+        cor = Racket(dataclasses.replace(
+            self.racket.params, restitution=centre_cor,
+            rim_restitution=rim_cor)).restitution(radial)
         v_after = v - (1.0 + cor) * approach * normal
         state.get_mutable_continuous_state().get_mutable_vector() \
             .SetFromVector(np.concatenate([p, v_after]))

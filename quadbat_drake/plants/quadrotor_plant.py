@@ -7,7 +7,7 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from quadbat_drake.plants.rotors import RotorModel
+from quadbat_drake.plants.rotors import RotorModel, RotorModels, rotor_world
 from quadbat_drake.quadrotor_model import translational_acceleration
 from quadbat_drake.scenario import QuadrotorParams
 from quadbat_drake.signals import (
@@ -16,6 +16,14 @@ from quadbat_drake.signals import (
     QuadrotorState,
     size,
 )
+
+
+def plant_world(params: QuadrotorParams) -> list[float]:
+    """QuadrotorPlant's numeric parameter: the mass (kg), the principal
+    moments of inertia (kg m^2), the wind (N, inertial frame) and the
+    rotor_world of `params`."""
+    return [params.mass, *params.inertia, *params.disturbance_force,
+            *rotor_world(params)]
 
 
 @TemplateSystem.define("QuadrotorPlant_", T_list=[float, AutoDiffXd])
@@ -45,6 +53,10 @@ def QuadrotorPlant_(T):
         thrust and gravity. ``center_of_mass_offset`` has no place in
         Eq. 2 and is ignored (RigidBodyQuadrotor models it).
 
+        Numeric parameter: the values a world draws (plant_world: mass,
+        inertia, wind, rotor_world), set by set_world, so one diagram
+        flies any world; the lag stays on or off as built.
+
         Continuous state: the QuadrotorState layout (signals.py: [x, y, z,
         phi, theta, psi] (m, rad; inertial frame, Z-Y-X Euler angles), their
         rates), then the four lagged rotor thrusts (N, before the gains)
@@ -55,20 +67,17 @@ def QuadrotorPlant_(T):
             LeafSystem_[T].__init__(self, converter=converter)
             self.params = params if params is not None else QuadrotorParams()
             p = self.params
-            self._mass = p.mass
-            self._inertia = tuple(p.inertia)
-            self._disturbance = (
-                tuple(f / p.mass for f in p.disturbance_force)
-                if any(p.disturbance_force) else None)  # m/s^2
             # math is several times faster than numpy on Python floats.
             self._trig = math if T is float else np
-            self.rotors = RotorModel(p, memoize=T is float)
-            self._has_lag = self.rotors.has_lag
+            self._rotors = RotorModels(p, memoize=T is float)
+            self._has_lag = RotorModel(p).has_lag
+            self._world_index = self.DeclareNumericParameter(
+                BasicVector_[T](plant_world(p)))
             num_states = 16 if self._has_lag else 12
             initial = np.zeros(num_states)
             initial[QUADROTOR_POSITION] = p.initial_position
             if self._has_lag:
-                initial[12:] = self.rotors.hover_thrusts
+                initial[12:] = RotorModel(p).hover_thrusts
             self.DeclareContinuousState(BasicVector_[T](initial), 6, 6,
                                         num_states - 12)
             self.control_port = self.DeclareVectorInputPort("control", 4)
@@ -79,7 +88,8 @@ def QuadrotorPlant_(T):
                 "rotor_thrusts", 4, self._calc_rotor_thrusts,
                 prerequisites_of_calc={
                     self.all_state_ticket() if self._has_lag
-                    else self.control_port.ticket()})
+                    else self.control_port.ticket(),
+                    self.all_parameters_ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.params, converter=converter)
@@ -91,15 +101,34 @@ def QuadrotorPlant_(T):
             x.SetFromVector(np.concatenate(
                 [np.asarray(state)[:12], x.CopyToVector()[12:]]))
 
-        def commanded_rotor_thrusts(self, control):
-            """The mixer: rotor thrusts (N) for `control` (Eq. 1)."""
-            return self.rotors.commanded_thrusts(control)
+        def set_world(self, context, params: QuadrotorParams) -> None:
+            """The drawn values of `params` in this plant's `context`, and
+            the lagged rotor thrusts at its hover."""
+            rotors = RotorModel(params)
+            if rotors.has_lag != self._has_lag:
+                raise ValueError(
+                    "quadrotor.motor_time_constant_up: the motor lag cannot "
+                    "be switched in a built diagram")
+            context.get_mutable_numeric_parameter(self._world_index) \
+                .SetFromVector(plant_world(params))
+            if self._has_lag:
+                x = context.get_mutable_continuous_state_vector()
+                x.SetFromVector(np.concatenate(
+                    [x.CopyToVector()[:12], rotors.hover_thrusts]))
 
-        def _lagged_thrusts(self, context, x):
+        def _world(self, context):
+            """(mass (kg), inertia (kg m^2), wind (N), RotorModel) of the
+            world in `context`."""
+            w = context.get_numeric_parameter(self._world_index) \
+                .CopyToVector().tolist()
+            key = (w[7:] if T is float
+                   else [v.value() for v in w[7:]])
+            return w[0], w[1:4], w[4:7], self._rotors(key)
+
+        def _lagged_thrusts(self, context, x, rotors):
             if self._has_lag:
                 return x[12:]
-            return self.rotors.commanded_thrusts(
-                self.control_port.Eval(context))
+            return rotors.commanded_thrusts(self.control_port.Eval(context))
 
         def _calc_state(self, context, output):
             x = context.get_continuous_state_vector().CopyToVector()
@@ -107,24 +136,26 @@ def QuadrotorPlant_(T):
 
         def _calc_rotor_thrusts(self, context, output):
             x = context.get_continuous_state_vector().CopyToVector()
-            output.SetFromVector(list(self.rotors.actual_thrusts(
-                self._lagged_thrusts(context, x))))
+            rotors = self._world(context)[3]
+            output.SetFromVector(list(rotors.actual_thrusts(
+                self._lagged_thrusts(context, x, rotors))))
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             p = self.params
+            mass, inertia, wind, rotors = self._world(context)
             # A list: Python float arithmetic beats numpy scalars here.
             x = context.get_continuous_state_vector().CopyToVector().tolist()
-            lagged = self._lagged_thrusts(context, x)
-            F1, F2, F3, F4 = thrusts = self.rotors.actual_thrusts(lagged)
+            lagged = self._lagged_thrusts(context, x, rotors)
+            F1, F2, F3, F4 = thrusts = rotors.actual_thrusts(lagged)
             L, k = p.arm_length, p.yaw_moment_coefficient
             U1 = F1 + F2 + F3 + F4
             U2, U3 = (F4 - F2) * L, (F3 - F1) * L
             U4 = (F1 - F2 + F3 - F4) * k
             phi, theta, psi = x[3], x[4], x[5]
             phi_dot, theta_dot, psi_dot = x[9], x[10], x[11]
-            Ixx, Iyy, Izz = self._inertia
+            Ixx, Iyy, Izz = inertia
             if p.gyroscopic:
-                gyro = p.rotor_inertia * self.rotors.signed_speed(
+                gyro = p.rotor_inertia * rotors.signed_speed(
                     thrusts, self._trig.sqrt)
             else:
                 gyro = 0.0
@@ -137,17 +168,17 @@ def QuadrotorPlant_(T):
                           + gyro * phi_dot) / Iyy
             psi_ddot = (U4 + phi_dot * theta_dot * (Ixx - Iyy)) / Izz
             acceleration = translational_acceleration(
-                U1, phi, theta, psi, self._mass, self._trig)
-            if self._disturbance is not None:
-                acceleration = [a + d for a, d in zip(acceleration,
-                                                      self._disturbance)]
+                U1, phi, theta, psi, mass, self._trig)
+            if any(f != 0 for f in wind):
+                acceleration = [a + f / mass
+                                for a, f in zip(acceleration, wind)]
             xdot = [*x[QUADROTOR_RATES], *acceleration,
                     phi_ddot, theta_ddot, psi_ddot]
             if self._has_lag:
-                xdot += self.rotors.lag_rates(
-                    self.rotors.commanded_thrusts(
+                xdot += rotors.lag_rates(
+                    rotors.commanded_thrusts(
                         self.control_port.Eval(context)), lagged)
-            derivatives.get_mutable_vector().SetFromVector(xdot)
+            derivatives.SetFromVector(xdot)
 
     return Impl
 

@@ -26,10 +26,19 @@ from pydrake.multibody.tree import (
     RotationalInertia,
     SpatialInertia,
 )
-from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import ConstantValueSource
+from pydrake.systems.framework import (
+    BasicVector,
+    Diagram,
+    DiagramBuilder,
+    LeafSystem,
+)
 
-from quadbat_drake.plants.rotors import RotorModel, Rotors
+from quadbat_drake.plants.rotors import (
+    RotorModel,
+    RotorModels,
+    Rotors,
+    rotor_world,
+)
 from quadbat_drake.quadrotor_model import angular_velocity
 from quadbat_drake.scenario import GRAVITY, QuadrotorParams, RacketParams
 from quadbat_drake.signals import (
@@ -121,15 +130,24 @@ class BodyOriginState(LeafSystem):
         output.SetFromVector([*x[4:7], *angles, *x[10:13], *rates])
 
 
-class GyroscopicTorque(LeafSystem):
-    """The spinning rotors' gyroscopic torque on the body,
-    -omega x (J_R Omega_R z_B), with Omega_R the signed sum of the rotor
-    speeds (RotorModel.signed_speed): the term of Eq. 2, for the rigid
-    body's true angular velocity omega.
+def body_forces_world(params: QuadrotorParams) -> list[float]:
+    """BodyForces' numeric parameter: the rotor_world of `params`, the
+    wind (N, inertial frame) and the centre-of-mass offset (m, body
+    frame), where the wind acts."""
+    return [*rotor_world(params), *params.disturbance_force,
+            *params.center_of_mass_offset]
+
+
+class BodyForces(LeafSystem):
+    """The forces on the body beside the propellers': the spinning rotors'
+    gyroscopic torque, -omega x (J_R Omega_R z_B), with Omega_R the signed
+    sum of the rotor speeds (RotorModel.signed_speed), the term of Eq. 2
+    for the rigid body's true angular velocity omega (when `gyroscopic`);
+    and the constant wind at the centre of mass.
 
     .. pydrake_system::
 
-        name: GyroscopicTorque
+        name: BodyForces
         input_ports:
         - rotor_thrusts
         - plant_state
@@ -137,11 +155,12 @@ class GyroscopicTorque(LeafSystem):
         - spatial_forces
 
     ``rotor_thrusts`` are the actual thrusts (N); ``plant_state`` the
-    MultibodyPlant's (PLANT_STATE_SIZE); ``spatial_forces`` one
-    ExternallyAppliedSpatialForce on `body_index`, a pure torque (N m,
-    inertial frame).
+    MultibodyPlant's (PLANT_STATE_SIZE); ``spatial_forces`` the
+    ExternallyAppliedSpatialForces on `body_index`: the gyroscopic torque
+    (N m, inertial frame), then the wind (N, inertial frame) at the centre
+    of mass. Numeric parameter: body_forces_world (set_world).
 
-    The sign is QuadrotorPlant's: the rotors' angular momentum is
+    The torque's sign is QuadrotorPlant's: the rotors' angular momentum is
     J_R Omega_R z_B, rotors 1 and 3 spinning about +z_B (the paper's
     counterclockwise X-axis rotors). Eq. 1's U4 = k (F1 - F2 + F3 - F4)
     has their drag torques turn the body about +z_B as well, which a
@@ -152,12 +171,17 @@ class GyroscopicTorque(LeafSystem):
 
     def __init__(self, params: QuadrotorParams, body_index):
         super().__init__()
-        self._rotors = RotorModel(params, memoize=False)
-        self._rotor_inertia = params.rotor_inertia
-        # The output's template: each calc writes its torque, and
+        self._rotors = RotorModels(params, memoize=False)
+        self._rotor_inertia = (params.rotor_inertia if params.gyroscopic
+                               else 0.0)
+        self._body_index = body_index
+        # The output's template for the torque: each calc writes it, and
         # set_value copies it into the output (no state is kept here).
-        self._force = ExternallyAppliedSpatialForce()
-        self._force.body_index = body_index
+        self._gyroscopic = ExternallyAppliedSpatialForce()
+        self._gyroscopic.body_index = body_index
+        self._worlds = {}  # parameter -> (RotorModel, wind force)
+        self._world_index = self.DeclareNumericParameter(
+            BasicVector(body_forces_world(params)))
         self.rotor_thrusts_port = self.DeclareVectorInputPort(
             "rotor_thrusts", 4)
         self.plant_state_port = self.DeclareVectorInputPort(
@@ -166,23 +190,51 @@ class GyroscopicTorque(LeafSystem):
             "spatial_forces",
             lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
             self._calc_spatial_forces,
-            prerequisites_of_calc={self.all_input_ports_ticket()})
+            prerequisites_of_calc={self.all_input_ports_ticket(),
+                                   self.all_parameters_ticket()})
 
-    def torque(self, rotor_thrusts, plant_state) -> list[float]:
-        """The torque (N m, inertial frame)."""
+    def set_world(self, context, params: QuadrotorParams) -> None:
+        """The rotors, wind and centre of mass of `params` in `context`."""
+        context.get_mutable_numeric_parameter(self._world_index) \
+            .SetFromVector(body_forces_world(params))
+
+    def _world(self, context):
+        """(RotorModel, wind ExternallyAppliedSpatialForce) of the world in
+        `context`, made once per world (a SpatialForce costs about 7 us,
+        and the wind is constant)."""
+        key = tuple(context.get_numeric_parameter(self._world_index)
+                    .value().tolist())
+        world = self._worlds.get(key)
+        if world is None:
+            if len(self._worlds) >= RotorModels.MAX_MODELS:
+                self._worlds.clear()
+            wind = ExternallyAppliedSpatialForce()
+            wind.body_index = self._body_index
+            wind.p_BoBq_B = key[9:12]
+            wind.F_Bq_W = SpatialForce([0.0, 0.0, 0.0], key[6:9])
+            world = self._worlds[key] = (self._rotors(key[:6]), wind)
+        return world
+
+    def torque(self, rotors: RotorModel, rotor_thrusts,
+               plant_state) -> list[float]:
+        """The gyroscopic torque (N m, inertial frame) of `rotors`."""
+        if self._rotor_inertia == 0:
+            return [0.0, 0.0, 0.0]
         x = plant_state
         zx, zy, zz = _body_z(x)
-        h = self._rotor_inertia * self._rotors.signed_speed(rotor_thrusts)
+        h = self._rotor_inertia * rotors.signed_speed(rotor_thrusts)
         wx, wy, wz = x[7], x[8], x[9]
         return [h * (wz * zy - wy * zz), h * (wx * zz - wz * zx),
                 h * (wy * zx - wx * zy)]
 
     def _calc_spatial_forces(self, context, output):
-        self._force.F_Bq_W = SpatialForce(np.array([
-            *self.torque(self.rotor_thrusts_port.Eval(context).tolist(),
+        rotors, wind = self._world(context)
+        self._gyroscopic.F_Bq_W = SpatialForce(np.array([
+            *self.torque(rotors,
+                         self.rotor_thrusts_port.Eval(context).tolist(),
                          self.plant_state_port.Eval(context).tolist()),
             0.0, 0.0, 0.0]))
-        output.set_value([self._force])
+        output.set_value([self._gyroscopic, wind])
 
 
 class RigidBodyQuadrotor(Diagram):
@@ -208,15 +260,17 @@ class RigidBodyQuadrotor(Diagram):
     `plant`, a continuous MultibodyPlant under gravity GRAVITY along -z:
     mass `mass`, rotational inertia diag(`inertia`) about the centre of
     mass, which sits at `center_of_mass_offset` (body frame) from the body
-    origin. GyroscopicTorque (when `gyroscopic`) and the constant
-    `disturbance_force` (inertial frame, at the centre of mass) join the
-    propellers' forces. With `racket` the body carries a frame "racket"
-    `racket.offset` m above its origin along body z (the racket face's
-    centre, as the Racket places it).
+    origin. BodyForces (the gyroscopic torque, when `gyroscopic`, and the
+    constant `disturbance_force`, inertial frame, at the centre of mass)
+    join the propellers' forces. With `racket` the body carries a frame
+    "racket" `racket.offset` m above its origin along body z (the racket
+    face's centre, as the Racket places it).
 
     Continuous state: the plant's [q, v] (PLANT_STATE_SIZE), then the four
     lagged rotor thrusts (N) when the lag is on. The default context
     hovers at `initial_position`, level, with the rotors at hover thrust.
+    The values a world draws are parameters in the Context (set_world):
+    one diagram flies any world of its structure.
     Float only (no AutoDiff): it is the world, not a model to linearise.
     """
 
@@ -250,34 +304,21 @@ class RigidBodyQuadrotor(Diagram):
                         propellers.get_command_input_port())
         builder.Connect(plant.get_body_poses_output_port(),
                         propellers.get_body_poses_input_port())
-        forces = [propellers.get_spatial_forces_output_port()]
-        if params.gyroscopic and params.rotor_inertia > 0:
-            gyroscopic = builder.AddNamedSystem(
-                "gyroscopic_torque", GyroscopicTorque(params, body.index()))
-            builder.Connect(rotors.GetOutputPort("rotor_thrusts"),
-                            gyroscopic.GetInputPort("rotor_thrusts"))
-            builder.Connect(plant.get_state_output_port(),
-                            gyroscopic.GetInputPort("plant_state"))
-            forces.append(gyroscopic.GetOutputPort("spatial_forces"))
-        if any(params.disturbance_force):
-            wind = ExternallyAppliedSpatialForce()
-            wind.body_index = body.index()
-            wind.p_BoBq_B = params.center_of_mass_offset
-            wind.F_Bq_W = SpatialForce([0.0, 0.0, 0.0],
-                                       params.disturbance_force)
-            source = builder.AddNamedSystem(
-                "disturbance_force",
-                ConstantValueSource(AbstractValue.Make([wind])))
-            forces.append(source.get_output_port())
-        if len(forces) > 1:
-            multiplexer = builder.AddNamedSystem(
-                "applied_forces",
-                ExternallyAppliedSpatialForceMultiplexer(len(forces)))
-            for i, port in enumerate(forces):
-                builder.Connect(port, multiplexer.get_input_port(i))
-            forces = [multiplexer.get_output_port()]
-        builder.Connect(forces[0],
+        body_forces = builder.AddNamedSystem(
+            "body_forces", BodyForces(params, body.index()))
+        builder.Connect(rotors.GetOutputPort("rotor_thrusts"),
+                        body_forces.GetInputPort("rotor_thrusts"))
+        builder.Connect(plant.get_state_output_port(),
+                        body_forces.GetInputPort("plant_state"))
+        multiplexer = builder.AddNamedSystem(
+            "applied_forces", ExternallyAppliedSpatialForceMultiplexer(2))
+        builder.Connect(propellers.get_spatial_forces_output_port(),
+                        multiplexer.get_input_port(0))
+        builder.Connect(body_forces.GetOutputPort("spatial_forces"),
+                        multiplexer.get_input_port(1))
+        builder.Connect(multiplexer.get_output_port(),
                         plant.get_applied_spatial_force_input_port())
+        self.rotors, self.body_forces = rotors, body_forces
 
         state = builder.AddNamedSystem("body_origin_state", BodyOriginState())
         builder.Connect(plant.get_state_output_port(),
@@ -287,6 +328,21 @@ class RigidBodyQuadrotor(Diagram):
         builder.ExportOutput(rotors.GetOutputPort("rotor_thrusts"),
                              "rotor_thrusts")
         builder.BuildInto(self)
+
+    def set_world(self, context, params: QuadrotorParams) -> None:
+        """The drawn values of `params` in this diagram's `context`: the
+        body's mass, inertia and centre of mass, the rotors' gains and
+        time constants (their thrusts at its hover) and the wind."""
+        self.body.SetSpatialInertiaInBodyFrame(
+            self.GetMutableSubsystemContext(self.plant, context),
+            SpatialInertia.MakeFromCentralInertia(
+                params.mass, params.center_of_mass_offset,
+                RotationalInertia(*params.inertia)))
+        self.rotors.set_world(
+            self.GetMutableSubsystemContext(self.rotors, context), params)
+        self.body_forces.set_world(
+            self.GetMutableSubsystemContext(self.body_forces, context),
+            params)
 
     def set_initial_state(self, context, state) -> None:
         """Sets the QuadrotorState `state` of the body origin in this

@@ -5,9 +5,14 @@ plants: `RotorModel` is the arithmetic (any scalar type), `Rotors` the
 Drake system that the rigid-body quadrotor puts in front of its
 propellers (the Eq. 2 plant keeps the rotor states in its own state)."""
 
+import dataclasses
 import math
 
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import (
+    BasicVector,
+    ContinuousStateIndex,
+    LeafSystem,
+)
 
 from quadbat_drake.quadrotor_model import allocate_rotor_thrusts, hover_thrust
 from quadbat_drake.scenario import QuadrotorParams
@@ -60,6 +65,15 @@ class RotorModel:
         return [(c - f) / (up if c > f else down)
                 for c, f in zip(commanded, lagged)]
 
+    def actual_rates(self, commanded, actual) -> list:
+        """d/dt of the actual thrusts (N/s): each rotor's gain times its
+        lagged thrust's rate (lag_rates), from the commanded and the
+        actual thrusts."""
+        up = self.params.motor_time_constant_up
+        down = self.params.motor_time_constant_down
+        return [(c - a) / (up if c > a else down)
+                for c, a in zip(self.actual_thrusts(commanded), actual)]
+
     def actual_thrusts(self, lagged) -> list:
         """The thrusts the rotors give (N): lagged times the gains."""
         if self._unit_gains:
@@ -75,6 +89,38 @@ class RotorModel:
         return s[0] - s[1] + s[2] - s[3]
 
 
+def rotor_world(params: QuadrotorParams) -> list[float]:
+    """The rotors' values a world draws, as a numeric parameter: the four
+    thrust gains, then the motor time constants up and down (s)."""
+    return [*params.rotor_thrust_gains, params.motor_time_constant_up,
+            params.motor_time_constant_down]
+
+
+class RotorModels:
+    """RotorModel of `params` with the values of a rotor_world parameter
+    in place of its own: one model per distinct parameter (a run keeps
+    one), so a system reads its world from the Context at the cost of a
+    lookup."""
+
+    MAX_MODELS = 16  # a campaign flies one world after another
+
+    def __init__(self, params: QuadrotorParams, memoize: bool = True):
+        self._params, self._memoize = params, memoize
+        self._models = {}
+
+    def __call__(self, world) -> RotorModel:
+        key = tuple(world)
+        model = self._models.get(key)
+        if model is None:
+            if len(self._models) >= self.MAX_MODELS:
+                self._models.clear()
+            model = self._models[key] = RotorModel(dataclasses.replace(
+                self._params, rotor_thrust_gains=list(key[:4]),
+                motor_time_constant_up=key[4],
+                motor_time_constant_down=key[5]), memoize=self._memoize)
+        return model
+
+
 class Rotors(LeafSystem):
     """Mixer, saturation, motor lag and thrust gains of the four rotors.
 
@@ -88,38 +134,62 @@ class Rotors(LeafSystem):
 
     ``control`` is [U1 (N), U2, U3, U4 (N m)] of Eq. 1; ``rotor_thrusts``
     are the four actual thrusts (N, rotors 1..4 at +X, -Y, -X, +Y; see
-    RotorModel). Continuous state: the four lagged thrusts (N), hover
-    thrust / 4 each by default; none when both motor time constants are
-    zero (then ``rotor_thrusts`` feeds ``control`` through).
+    RotorModel). Continuous state: the four actual thrusts (N), each its
+    gain times the lag's thrust (the lag is linear, so the gain commutes
+    with it), at hover by default; ``rotor_thrusts`` is that state, read
+    without a call into Python. None when both motor time constants are
+    zero (then ``rotor_thrusts`` feeds ``control`` through). Numeric
+    parameter: the rotor_world of `params` (set_world sets another's; the
+    lag stays on or off as built).
     """
 
     def __init__(self, params: QuadrotorParams):
         super().__init__()
-        self.model = RotorModel(params)
+        model = RotorModel(params)
+        self.has_lag = model.has_lag
+        self._models = RotorModels(params)
+        self._world_index = self.DeclareNumericParameter(
+            BasicVector(rotor_world(params)))
         self.control_port = self.DeclareVectorInputPort("control", 4)
-        if self.model.has_lag:
-            self.DeclareContinuousState(
-                BasicVector(self.model.hover_thrusts))
-            prerequisite = self.xc_ticket()
+        if self.has_lag:
+            self.DeclareContinuousState(BasicVector(
+                model.actual_thrusts(model.hover_thrusts)))
+            self.rotor_thrusts_port = self.DeclareStateOutputPort(
+                "rotor_thrusts", ContinuousStateIndex(0))
         else:
-            prerequisite = self.control_port.ticket()
-        self.rotor_thrusts_port = self.DeclareVectorOutputPort(
-            "rotor_thrusts", 4, self._calc_rotor_thrusts,
-            prerequisites_of_calc={prerequisite})
+            self.rotor_thrusts_port = self.DeclareVectorOutputPort(
+                "rotor_thrusts", 4, self._calc_rotor_thrusts,
+                prerequisites_of_calc={self.control_port.ticket(),
+                                       self.all_parameters_ticket()})
 
-    def _lagged(self, context) -> list:
-        if self.model.has_lag:
-            return context.get_continuous_state_vector().CopyToVector() \
-                .tolist()
-        return self.model.commanded_thrusts(self.control_port.Eval(context))
+    def set_world(self, context, params: QuadrotorParams) -> None:
+        """The rotors of `params` in this system's `context`: their gains
+        and time constants, and their thrusts at its hover."""
+        model = RotorModel(params)
+        if model.has_lag != self.has_lag:
+            raise ValueError("quadrotor.motor_time_constant_up: the motor "
+                             "lag cannot be switched in a built diagram")
+        context.get_mutable_numeric_parameter(self._world_index) \
+            .SetFromVector(rotor_world(params))
+        if self.has_lag:
+            context.SetContinuousState(
+                model.actual_thrusts(model.hover_thrusts))
+
+    def model(self, context) -> RotorModel:
+        """The RotorModel of the world in `context`."""
+        return self._models(context.get_numeric_parameter(
+            self._world_index).value().tolist())
 
     def _calc_rotor_thrusts(self, context, output):
-        output.SetFromVector(self.model.actual_thrusts(self._lagged(context)))
+        model = self.model(context)
+        output.SetFromVector(model.actual_thrusts(
+            model.commanded_thrusts(self.control_port.Eval(context))))
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        if not self.model.has_lag:
+        if not self.has_lag:
             return
-        commanded = self.model.commanded_thrusts(
-            self.control_port.Eval(context))
-        derivatives.get_mutable_vector().SetFromVector(
-            self.model.lag_rates(commanded, self._lagged(context)))
+        model = self.model(context)
+        commanded = model.commanded_thrusts(self.control_port.Eval(context))
+        derivatives.SetFromVector(model.actual_rates(
+            commanded,
+            context.get_continuous_state_vector().CopyToVector().tolist()))
