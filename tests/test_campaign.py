@@ -154,7 +154,7 @@ def test_read_records_drops_only_a_cut_final_line(tmp_path):
 
 def test_a_case_that_raises_is_a_failed_record(monkeypatch, config):
     """The case's record says the error; the campaign goes on."""
-    def boom(base, case):
+    def boom(case):
         raise RuntimeError("boom")
 
     monkeypatch.setattr(campaign, "_fly", boom)

@@ -712,12 +712,15 @@ def test_set_initial_conditions_without_a_link(release_time):
     """With link.delay = 0 there is no link to fill, and with the
     diagram's own case (throw, target and seed) the call changes nothing:
     every continuous and discrete state and numeric parameter is as the
-    diagram made it. Another case sets exactly the ball's throw, the
-    planner's target and the mocap seed (so the comparison does see what
-    the call writes). The throw's velocity is the ball's numeric
-    parameter; the ball's state takes it only if the ball is already
-    flying (release_time 0): the default scenario's ball, released at
-    2 s, stays at rest at its (unchanged) position."""
+    diagram made it. Another case (another seed, so another drawn world)
+    makes the context that of the case's own diagram, setting exactly the
+    ball's throw, the planner's target, the mocap seed and the world: the
+    ball's drag and COR, and the quadrotor's parameters and rotor
+    thrusts (so the comparison does see what the call writes). The
+    throw's velocity is the ball's numeric parameter; the ball's state
+    takes it only if the ball is already flying (release_time 0): the
+    default scenario's ball, released at 2 s, stays at rest at its
+    (unchanged) position."""
     scenario = _with(load_scenario(), "link", delay=0.0)
     assert scenario.ball.release_time == 2.0
     scenario = _with(scenario, "ball", release_time=release_time)
@@ -734,8 +737,16 @@ def test_set_initial_conditions_without_a_link(release_time):
         batting=dataclasses.replace(scenario.batting,
                                     target=[0.3, -0.2, 0.6])))
     set_initial_conditions(diagram, context, other)
+    after = _vectors(diagram, context)
+    own = make_batting_diagram(other)
+    own_context = own.CreateDefaultContext()
+    set_initial_conditions(own, own_context, other)
+    assert _changed(after, _vectors(own, own_context)) == set()
+    changed = _changed(before, after)
     flying = {("ball", "continuous", 0)} if release_time == 0.0 else set()
-    assert _changed(before, _vectors(diagram, context)) == flying | {
+    assert {key for key in changed if key[0] != "quadrotor"} == flying | {
         ("ball", "numeric parameter", 0),
+        ("ball", "numeric parameter", 1),
         ("planner", "numeric parameter", 0),
         ("mocap", "numeric parameter", 0)}
+    assert ("quadrotor", "continuous", 0) in changed
