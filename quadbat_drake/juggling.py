@@ -10,6 +10,7 @@ from tqdm import tqdm
 from quadbat_drake.estimators.restitution_estimator import (
     RestitutionEstimate,
 )
+from quadbat_drake.metrics import planner_compute
 from quadbat_drake.plants.ball_model import predict_plane_crossing
 from quadbat_drake.scenario import (
     GRAVITY,
@@ -269,6 +270,7 @@ def juggling_metrics(result: SimulationResult, made: int,
         "identified": identified_now(result),
         "sim_time": sim_time,
         "sim_wall_time": result.sim_wall_time,
+        "planner_compute": planner_compute(result.planner.compute),
         "real_time_factor": sim_time / result.sim_wall_time,
         "scenario": scenario_to_dict(result.scenario),
     }

@@ -141,8 +141,18 @@ def compute_metrics(result: SimulationResult) -> dict:
     metrics["identified"] = identified(result)
     metrics["sim_time"] = float(times[-1])
     metrics["sim_wall_time"] = result.sim_wall_time
+    metrics["planner_compute"] = planner_compute(planner.compute)
     metrics["scenario"] = scenario_to_dict(scenario)
     return metrics
+
+
+def planner_compute(walls) -> dict:
+    """The count, median and largest (ms) of the planner's wall times
+    `walls` (s, PlannerState.compute); None for no plan."""
+    ms = 1000 * np.asarray(walls, dtype=float)
+    return {"count": len(ms),
+            "median": float(np.median(ms)) if len(ms) else None,
+            "max": float(ms.max()) if len(ms) else None}
 
 
 def _after_the_bat(times, quadrotor_states, t_hit, scenario,

@@ -34,7 +34,7 @@ from quadbat_drake.planning.reference import hover_reference
 from quadbat_drake.plants.ball_model import predict_plane_crossing, propagate
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
 from quadbat_drake.sensors.mocap_sensor import MocapSensor
-from quadbat_drake.simulation import BattingSimulation
+from quadbat_drake.simulation import BattingSimulation, end_time
 
 PLAN_TIME = 0.08  # s after the throw: the tracker's first prediction
 
@@ -46,8 +46,9 @@ def measure(config: Path, runs: int) -> tuple[str, float]:
     simulation.fly()  # warm-up
     walls = [simulation.fly().sim_wall_time for _ in range(runs)]
     median = statistics.median(walls)
-    factor = scenario.duration / median
-    return (f"{config.name}: {scenario.duration:.2f} s simulated, wall per "
+    simulated = end_time(scenario)  # the hover before the throw included
+    factor = simulated / median
+    return (f"{config.name}: {simulated:.2f} s simulated, wall per "
             "run " + ", ".join(f"{w:.3f}" for w in walls) + f" s, median "
             f"{median:.3f} s -> {factor:.1f}x faster than real time"), factor
 
@@ -77,7 +78,8 @@ def time_plans(count: int) -> str:
     ms = 1000 * np.array(walls)
     return (f"plan_batting on {count} envelope throws ({refused} refused): "
             f"median {np.median(ms):.1f} ms, 90th percentile "
-            f"{np.percentile(ms, 90):.1f} ms, worst {ms.max():.1f} ms")
+            f"{np.percentile(ms, 90):.1f} ms, 99th percentile "
+            f"{np.percentile(ms, 99):.1f} ms, worst {ms.max():.1f} ms")
 
 
 def time_tracker(markers: int, frames: int = 400) -> float:
@@ -141,9 +143,10 @@ def time_campaign(cases: int) -> list[str]:
 
 def profile(config: Path) -> str:
     """The share of each callback Drake's AdvanceTo makes into Python in
-    one run of `config` (cProfile, cumulative time; the profiler slows
-    Python, so only the shares mean something), with the integrator's
-    step and derivative counts."""
+    one run of `config` (cProfile, cumulative time), its calls and its
+    time per call (the profiler slows Python, so the shares and the
+    ratios of the per-call times mean more than their values), with the
+    integrator's step and derivative counts."""
     simulation = BattingSimulation(load_scenario(config))
     simulation.fly()
     profiler = cProfile.Profile()
@@ -153,20 +156,23 @@ def profile(config: Path) -> str:
     stats = pstats.Stats(profiler).stats
     advance = next(k for k in stats if "AdvanceTo" in k[2])
     total = stats[advance][3]
-    shares = {}
+    shares, calls = {}, {}
     for (path, _, function), (*_, callers) in stats.items():
         if advance in callers:
             name = f"{Path(path).stem}.{function}"
             shares[name] = shares.get(name, 0.0) + callers[advance][3]
+            calls[name] = calls.get(name, 0) + callers[advance][0]
     shares["Drake framework (AdvanceTo itself)"] = stats[advance][2]
     integrator = simulation.simulator.get_integrator()
     lines = [f"profile of {config.name}: "
              f"{integrator.get_num_steps_taken()} integrator steps, "
              f"{integrator.get_num_derivative_evaluations()} derivative "
              "evaluations"]
-    lines += [f"  {100 * t / total:4.1f} %  {name}"
-              for name, t in sorted(shares.items(), key=lambda x: -x[1])
-              if t >= 0.01 * total]
+    lines += [f"  {100 * t / total:4.1f} %  {name}" + (
+        f" ({calls[name]} calls, {1e6 * t / calls[name]:.0f} us each)"
+        if name in calls else "")
+        for name, t in sorted(shares.items(), key=lambda x: -x[1])
+        if t >= 0.01 * total]
     return "\n".join(lines)
 
 
@@ -176,7 +182,7 @@ def main() -> int:
                         help="scenario file (repeatable); default: the "
                         "paper's experiment and its perfect-sensing variant")
     parser.add_argument("--runs", type=int, default=7)
-    parser.add_argument("--plans", type=int, default=50)
+    parser.add_argument("--plans", type=int, default=300)
     parser.add_argument("--cases", type=int, default=20,
                         help="cases of the campaign timing")
     parser.add_argument("--profile", action="store_true",

@@ -15,7 +15,7 @@ BATS = 2
 SEED = 5
 BAT_KEYS = {"time", "batting_point", "racket_offset", "apex", "apex_error",
             "landing_error"}
-WALL_CLOCK = ("sim_wall_time", "real_time_factor")
+WALL_CLOCK = ("sim_wall_time", "real_time_factor", "planner_compute")
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 

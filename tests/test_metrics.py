@@ -37,7 +37,8 @@ FINAL_KEYS = {"x", "y", "z", "vx", "vy", "vz", "theta", "phi"}
 TOP_KEYS = {"hit", "aiming_error", "final_state_error", "batting_time",
             "planning_latency", "return_start_latency", "return_time",
             "racket_offset", "sim_time", "sim_wall_time", "scenario",
-            "max_tilt", "home_error", "longest_rotor_idle", "plan"}
+            "max_tilt", "home_error", "longest_rotor_idle", "plan",
+            "planner_compute"}
 PLAN_KEYS = {"flight_time", "segment_two_duration", "segment_two_thrust",
              "start_delay", "effort"}
 
@@ -126,6 +127,18 @@ def test_metrics_keys(default_run):
     assert set(metrics["aiming_error"]) == {"x", "y", "z", "norm"}
     assert set(metrics["final_state_error"]) == FINAL_KEYS
     assert metrics["scenario"]["batting"]["target"] == [0.0, 0.0, 0.6]
+
+
+def test_planner_compute_times_each_plan(default_run):
+    """planner_compute counts a wall time for the first plan and each
+    replan (one more than the planner's replans here: none was refused),
+    each positive and far below a second; the median at most the
+    largest."""
+    result, metrics = default_run
+    compute = metrics["planner_compute"]
+    assert compute["count"] == len(result.planner.compute) \
+        == result.planner.replans + 1
+    assert 0 < compute["median"] <= compute["max"] < 1000
 
 
 def test_final_state_error_is_state_at_impact_minus_terminal(default_run):

@@ -14,7 +14,7 @@ from quadbat_drake.simulation import LOGGED, log_rate
 METRICS_KEYS = {"hit", "aiming_error", "final_state_error", "batting_time",
                 "planning_latency", "return_start_latency", "return_time",
                 "racket_offset", "sim_time", "sim_wall_time", "scenario",
-                "max_tilt", "home_error", "release_time"}
+                "max_tilt", "home_error", "release_time", "planner_compute"}
 FINAL_KEYS = {"x", "y", "z", "vx", "vy", "vz", "theta", "phi"}
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 SEED = 3
@@ -26,7 +26,7 @@ def _simulate(*args, cwd):
 
 def _without_wall_time(path):
     metrics = json.loads(path.read_text())
-    del metrics["sim_wall_time"]
+    del metrics["sim_wall_time"], metrics["planner_compute"]
     return metrics
 
 

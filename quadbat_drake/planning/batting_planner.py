@@ -3,6 +3,7 @@ and the return home."""
 
 import dataclasses
 from dataclasses import dataclass
+from time import perf_counter
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -116,6 +117,9 @@ class PlannerState:
     return_time: float | None = None  # s, when the return started
     failure: str | None = None  # why planning failed (the first reason)
     choice: PlanChoice | None = None  # of the current plan
+    # s, wall time of each plan_batting call (plans, replans, refusals):
+    # what the planner would cost a ground station's tick
+    compute: tuple[float, ...] = ()
 
     def __deepcopy__(self, memo):
         # Immutable (a new PlannerState replaces it at each change), so the
@@ -422,6 +426,15 @@ def plan_return(scenario: Scenario, *, time: float, start,
     return reference
 
 
+def _timed(current: PlannerState, begin: float,
+           planned: bool = True) -> tuple[float, ...]:
+    """current.compute with the wall time (s) since perf_counter() was
+    `begin`, if a plan was `planned`."""
+    if not planned:
+        return current.compute
+    return current.compute + (perf_counter() - begin,)
+
+
 def segment_two_start(reference: Reference) -> float:
     """t1 (s) of a batting reference: the start of segment two, its last
     segment of constant acceleration (three coefficients; a juggling
@@ -656,6 +669,7 @@ class BattingPlanner(LeafSystem):
         if crossing is None:
             crossing = crossing_from_prediction(
                 self.prediction_port.Eval(context))
+        begin = perf_counter()
         try:
             if crossing is None:
                 raise PlanningFailure(
@@ -667,12 +681,13 @@ class BattingPlanner(LeafSystem):
             # Keep the first reason: later attempts only find less time.
             return dataclasses.replace(
                 current, failure=current.failure or str(failure),
-                replan_time=t, check_time=t)
+                replan_time=t, check_time=t,
+                compute=_timed(current, begin, crossing is not None))
         return dataclasses.replace(
             current, phase=BATTING, reference=reference, terminal=terminal,
             plan_time=current.plan_time if current.plan_time is not None
             else t, replan_time=t, check_time=t, failure=None,
-            choice=choice)
+            choice=choice, compute=_timed(current, begin))
 
     def _try_replan(self, current, t, context):
         terminal = current.terminal
@@ -689,15 +704,19 @@ class BattingPlanner(LeafSystem):
                 and np.linalg.norm(crossing.position - terminal.ball_position)
                 <= REPLAN_DISTANCE):
             return checked
+        begin = perf_counter()
         try:
             terminal, reference, choice = self._plan(
                 context, time=start, crossing=crossing,
                 start=current.reference.state_at(start))
         except PlanningFailure:
-            return checked  # keep flying the plan that is feasible
+            # keep flying the plan that is feasible
+            return dataclasses.replace(checked,
+                                       compute=_timed(current, begin))
         return dataclasses.replace(
             checked, reference=reference, terminal=terminal, replan_time=t,
-            replans=current.replans + 1, choice=choice)
+            replans=current.replans + 1, choice=choice,
+            compute=_timed(current, begin))
 
     def _bat_over(self, current, t, context) -> bool:
         """The bat is over when the ball rises near the quadrotor after
