@@ -930,15 +930,19 @@ def _replan_after_move(prediction, preview=PREVIEW):
 
 def _assert_checked_only(state, before, t):
     """`state` is `before` after a look at the prediction at the tick at
-    `t` s that made no new plan: every field but check_time is the very
-    same object as before's (plan, terminal state, replans, replan_time,
-    failure, ...), and check_time advanced to t."""
+    `t` s that made no new plan: every field but check_time and compute
+    is the very same object as before's (plan, terminal state, replans,
+    replan_time, failure, ...), check_time advanced to t, and compute
+    has before's wall times and, if the look tried a plan, its own."""
     assert state is not before
     for field in dataclasses.fields(PlannerState):
-        if field.name != "check_time":
+        if field.name not in ("check_time", "compute"):
             assert getattr(state, field.name) is getattr(before, field.name), \
                 field.name
-    assert state == dataclasses.replace(before, check_time=state.check_time)
+    assert state.compute[:len(before.compute)] == before.compute
+    assert len(state.compute) - len(before.compute) in (0, 1)
+    assert state == dataclasses.replace(before, check_time=state.check_time,
+                                        compute=state.compute)
     assert state.check_time == pytest.approx(t, abs=1e-9)
     assert before.check_time is None or state.check_time > before.check_time
 
