@@ -410,8 +410,9 @@ def with_case(scenario: Scenario, case: Scenario) -> Scenario:
     position and velocity), target, seed and world (the values a world
     draws in its quadrotor, ball and racket sections, world.DRAWN_FIELDS,
     and its uncertainty). Raises ValueError when `case` differs from
-    `scenario` in anything else, or believes other values (model_values),
-    which a diagram built for `scenario` could not fly."""
+    `scenario` in anything else, switches the motor lag on or off, or
+    believes other values (model_values), which a diagram built for
+    `scenario` could not fly."""
     def world(section, **throw):
         drawn = {name: copy.deepcopy(getattr(getattr(case, section), name))
                  for name in DRAWN_FIELDS[section]}
@@ -432,6 +433,11 @@ def with_case(scenario: Scenario, case: Scenario) -> Scenario:
             raise ValueError(
                 f"{name}: the case differs from the scenario the diagram "
                 "was built for beyond its throw, target, seed and world")
+    if ((case.quadrotor.motor_time_constant_up > 0)
+            != (scenario.quadrotor.motor_time_constant_up > 0)):
+        raise ValueError(
+            "quadrotor.motor_time_constant_up: the case's motor lag is on "
+            "where the diagram's is off, or off where it is on")
     if model_values(flown) != model_values(scenario):
         raise ValueError(
             "model: the case believes other values than the scenario the "

@@ -49,6 +49,7 @@ from quadbat_drake.simulation import (
     link_delay_steps,
     make_batting_diagram,
     simulate,
+    with_case,
 )
 from quadbat_drake.simulation import log_rate as log_rate_of
 from quadbat_drake.world import draw_world, world_values
@@ -731,12 +732,22 @@ def test_another_world_flies_on_the_diagram_when_the_model_is_pinned(
 def test_a_case_that_needs_another_diagram_is_refused(real_scenario,
                                                       real_simulation):
     """Only the throw, the target, the seed and the world are set in the
-    Context: a case that differs in anything else names the section."""
+    Context: a case that differs in anything else names the section, and
+    one whose motors have no lag (a world value, but a state the diagram
+    has) names the time constant; fly_shared builds such a case a
+    diagram of its own instead."""
     other = dataclasses.replace(
         real_scenario, link=dataclasses.replace(real_scenario.link,
                                                 delay=0.04))
     with pytest.raises(ValueError, match="^link: the case differs"):
         real_simulation.fly(other)
+    pinned = with_model_pinned(real_scenario)
+    no_lag = dataclasses.replace(pinned, quadrotor=dataclasses.replace(
+        pinned.quadrotor, motor_time_constant_up=0.0,
+        motor_time_constant_down=0.0))
+    with pytest.raises(ValueError,
+                       match="^quadrotor.motor_time_constant_up: the case"):
+        with_case(pinned, no_lag)
 
 
 @pytest.mark.parametrize("path", TABLE_2_SCENARIOS,
