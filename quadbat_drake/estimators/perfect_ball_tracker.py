@@ -76,9 +76,12 @@ class PerfectBallTracker(LeafSystem):
 
     def _calc_prediction(self, context, output):
         state = self.ball_state_port.Eval(context)
+        if not _in_flight(state):
+            output.SetFromVector(zeros(Prediction)[:])
+            return
         output.SetFromVector(crossing_prediction(
             state, np.zeros((6, 6)), context.get_time(), self._height,
-            self._world_ball(context)) if _in_flight(state) else zeros(Prediction)[:])
+            self._world_ball(context)))
 
 
 def _in_flight(ball_state) -> bool:

@@ -70,14 +70,15 @@ def QuadrotorPlant_(T):
             # math is several times faster than numpy on Python floats.
             self._trig = math if T is float else np
             self._rotors = RotorModels(p, memoize=T is float)
-            self._has_lag = RotorModel(p).has_lag
+            rotors = RotorModel(p)
+            self._has_lag = rotors.has_lag
             self._world_index = self.DeclareNumericParameter(
                 BasicVector_[T](plant_world(p)))
             num_states = 16 if self._has_lag else 12
             initial = np.zeros(num_states)
             initial[QUADROTOR_POSITION] = p.initial_position
             if self._has_lag:
-                initial[12:] = RotorModel(p).hover_thrusts
+                initial[12:] = rotors.hover_thrusts
             self.DeclareContinuousState(BasicVector_[T](initial), 6, 6,
                                         num_states - 12)
             self.control_port = self.DeclareVectorInputPort("control", 4)

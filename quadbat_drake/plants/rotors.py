@@ -65,15 +65,6 @@ class RotorModel:
         return [(c - f) / (up if c > f else down)
                 for c, f in zip(commanded, lagged)]
 
-    def actual_rates(self, commanded, actual) -> list:
-        """d/dt of the actual thrusts (N/s): each rotor's gain times its
-        lagged thrust's rate (lag_rates), from the commanded and the
-        actual thrusts."""
-        up = self.params.motor_time_constant_up
-        down = self.params.motor_time_constant_down
-        return [(c - a) / (up if c > a else down)
-                for c, a in zip(self.actual_thrusts(commanded), actual)]
-
     def actual_thrusts(self, lagged) -> list:
         """The thrusts the rotors give (N): lagged times the gains."""
         if self._unit_gains:
@@ -190,6 +181,7 @@ class Rotors(LeafSystem):
             return
         model = self.model(context)
         commanded = model.commanded_thrusts(self.control_port.Eval(context))
-        derivatives.SetFromVector(model.actual_rates(
-            commanded,
+        # The lag of the actual thrusts: the gains commute with it.
+        derivatives.SetFromVector(model.lag_rates(
+            model.actual_thrusts(commanded),
             context.get_continuous_state_vector().CopyToVector().tolist()))
