@@ -16,6 +16,7 @@ from quadbat_drake.planning.reference import (
     DERIVATIVES,
     batting_reference,
     boundary_coefficients,
+    boundary_samples,
     evaluate,
     hover_reference,
     return_reference,
@@ -191,6 +192,26 @@ def test_evaluate_gives_the_derivatives_up_to_snap():
     for k in range(4):
         np.testing.assert_allclose(got[k], evaluate(batch[k], times[k]),
                                    rtol=1e-12, atol=1e-12)
+
+
+def test_boundary_samples_are_the_boundary_polynomial_sampled():
+    """boundary_samples (the planner's candidates, one matrix product) is
+    boundary_coefficients evaluated at equally spaced times, every
+    stride-th of them, for a batch of boundary values and durations
+    (relative 1e-10 of the largest value: snaps reach 1e5 over short
+    segments)."""
+    rng = np.random.default_rng(5)
+    start = rng.normal(size=(6, 5, 3))
+    end = rng.normal(size=(6, 5, 3))
+    duration = rng.uniform(0.3, 1.5, 6)
+    coefficients = boundary_coefficients(start, end, duration)
+    times = duration[:, None] * np.linspace(0.0, 1.0, 16)
+    expected = evaluate(coefficients[:, None], times)
+    for stride in (1, 5):
+        got = boundary_samples(start, end, duration, 16, stride)
+        assert got.shape == (6, len(range(0, 16, stride)), DERIVATIVES, 3)
+        np.testing.assert_allclose(got, expected[:, ::stride], rtol=0,
+                                   atol=1e-10 * np.abs(expected).max())
 
 
 # --- continuity: the start, t1 and replans -----------------------------------

@@ -7,7 +7,7 @@ from scipy.optimize import brentq
 
 from quadbat_drake.plants.ball_model import (
     STEP,
-    ball_accelerations,
+    drag_constant,
     flight_step,
     propagate,
 )
@@ -64,6 +64,7 @@ def velocities_to_reach(start, goal, flight_times, ball: BallParams,
 def _shoot(start, goal, v, times, dt, steps, ball, tolerance):
     """The shooting iterations of velocities_to_reach; rows that do not
     converge come back NaN."""
+    accelerations = _accelerations(ball)
     for _ in range(50):
         p, w = np.broadcast_to(start, v.shape).copy(), v.copy()
         if not np.all(np.isfinite(v)):
@@ -71,10 +72,10 @@ def _shoot(start, goal, v, times, dt, steps, ball, tolerance):
         # flight_step on every row at once, its position update in an
         # equal form that rounds differently.
         for _ in range(steps):
-            k1 = ball_accelerations(w, ball)
-            k2 = ball_accelerations(w + 0.5 * dt * k1, ball)
-            k3 = ball_accelerations(w + 0.5 * dt * k2, ball)
-            k4 = ball_accelerations(w + dt * k3, ball)
+            k1 = accelerations(w)
+            k2 = accelerations(w + 0.5 * dt * k1)
+            k3 = accelerations(w + 0.5 * dt * k2)
+            k4 = accelerations(w + dt * k3)
             p = p + dt / 6 * (6 * w + dt * (k1 + k2 + k3))
             w = w + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         miss = p - goal
@@ -83,6 +84,19 @@ def _shoot(start, goal, v, times, dt, steps, ball, tolerance):
         v = v - miss / times
     v[~(np.linalg.norm(miss, axis=1) < tolerance)] = np.nan
     return v
+
+
+def _accelerations(ball: BallParams):
+    """ball_accelerations for rows of velocities (n, 3), its constants
+    computed once: the same arithmetic, a third of the cost in the
+    shooting's inner loop."""
+    k = drag_constant(ball)
+    gravity = np.array([0.0, 0.0, GRAVITY])
+    if ball.drag_law == "elementwise":
+        return lambda w: -k * np.abs(w) * w - gravity
+    add = np.add.reduce
+    return lambda w: -k * np.sqrt(add(w * w, axis=-1, keepdims=True)) * w \
+        - gravity
 
 
 def apex_height(start, velocity, ball: BallParams) -> float:

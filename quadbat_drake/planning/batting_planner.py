@@ -23,8 +23,7 @@ from quadbat_drake.planning.effort import (
 from quadbat_drake.planning.reference import (
     Reference,
     batting_reference,
-    boundary_coefficients,
-    evaluate,
+    boundary_samples,
     hover_reference,
     return_reference,
     segment_one_end,
@@ -83,6 +82,7 @@ _RETURN_SAMPLES = 41
 EFFORT_TOLERANCE = 0.15  # efforts this close count as equal
 SENSITIVITY_TOLERANCE = 0.1  # relative; aim sensitivities this close too
 _EFFORT_SAMPLES = 16  # samples of segment one for its peak effort
+_COARSE_STRIDE = 5  # of them, every 5th first (s = 0, 1/3, 2/3, 1)
 REPLAN_PERIOD = 0.1  # s, at most one new plan per this interval
 REPLAN_DISTANCE = 0.005  # m, batting point change that triggers a new plan
 REPLAN_TIME = 0.003  # s, batting time change that triggers a new plan
@@ -220,7 +220,10 @@ def _candidate_efforts(scenario: Scenario, terminal: TerminalState, *,
     candidate (arrays of one shape; thrust NaN: the variant's own) flown
     under `disturbance` (m/s^2), and a function that explains candidate
     i's excess (its time in s from the release, ball.release_time, as
-    metrics.json counts)."""
+    metrics.json counts). Segment one is sampled at every
+    _COARSE_STRIDE-th of its _EFFORT_SAMPLES first: a candidate already
+    above 1 there is infeasible, and only the others are sampled in
+    full (their peaks are then above 1 only where it was seen)."""
     mass = scenario.quadrotor.mass
     release = scenario.ball.release_time
     begin = time + delays
@@ -232,13 +235,7 @@ def _candidate_efforts(scenario: Scenario, terminal: TerminalState, *,
             disturbance=disturbance)
     duration = terminal.time - taus - begin
     end = segment_one_end(p1, v1, accel)
-    coefficients = boundary_coefficients(
-        np.broadcast_to(start, end.shape[:-2] + start.shape), end, duration)
-    local = duration[..., None] * np.linspace(0.0, 1.0, _EFFORT_SAMPLES)
-    d = evaluate(coefficients[..., None, :, :], local)
-    thrust, attitude, _, angular = flat_outputs(
-        d[..., 2, :] - disturbance, d[..., 3, :], d[..., 4, :], mass)
-    one, rotors = effort(thrust, attitude, angular, limits)
+    starts = np.broadcast_to(start, end.shape[:-2] + start.shape)
     if fixed_thrust is None:  # the racket attitude, the constant thrust
         two_thrust = mass * np.linalg.norm(
             accel - disturbance + [0.0, 0.0, GRAVITY], axis=-1)
@@ -248,17 +245,35 @@ def _candidate_efforts(scenario: Scenario, terminal: TerminalState, *,
     two, two_rotors = effort(two_thrust, np.broadcast_to(
         two_attitude, np.shape(two_thrust) + (2,)), np.zeros(
             np.shape(two_thrust) + (2,)), limits)
-    peak = np.maximum(one.max(axis=-1), two)
+
+    def segment_one(index, stride=1):
+        """Effort, thrust, attitude and rotor thrusts of segment one of
+        candidates `index` at every stride-th sample, and the local
+        times (s) of the samples."""
+        d = boundary_samples(starts[index], end[index], duration[index],
+                             _EFFORT_SAMPLES, stride)
+        thrust, attitude, _, angular = flat_outputs(
+            d[..., 2, :] - disturbance, d[..., 3, :], d[..., 4, :], mass)
+        one, rotors = effort(thrust, attitude, angular, limits)
+        return one, thrust, attitude, rotors
+
+    peak = np.maximum(segment_one(slice(None), _COARSE_STRIDE)[0].max(
+        axis=-1), two)
+    kept = np.nonzero(peak <= 1.0)[0]
+    if len(kept):
+        peak[kept] = np.maximum(segment_one(kept)[0].max(axis=-1), two[kept])
 
     def explain(i) -> str:
-        if two[i] >= one[i].max():
+        one, thrust, attitude, rotors = (x[0] for x in segment_one([i]))
+        if two[i] >= one.max():
             return describe_excess(np.broadcast_to(two_thrust, two.shape)[i],
                                    two_attitude, two_rotors[i],
                                    terminal.time - taus[i] - release,
                                    limits)
-        k = int(np.argmax(one[i]))
-        return describe_excess(thrust[i, k], attitude[i, k], rotors[i, k],
-                               begin[i] + local[i, k] - release, limits)
+        k = int(np.argmax(one))
+        local = duration[i] * np.linspace(0.0, 1.0, _EFFORT_SAMPLES)[k]
+        return describe_excess(thrust[k], attitude[k], rotors[k],
+                               begin[i] + local - release, limits)
     return peak, explain
 
 

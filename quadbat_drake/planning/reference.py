@@ -61,6 +61,50 @@ def boundary_coefficients(start, end, duration) -> np.ndarray:
     return c / h ** np.arange(r0 + r1)[:, None]
 
 
+@cache
+def _boundary_sampler(start_order: int, end_order: int,
+                      samples: int) -> np.ndarray:
+    """(DERIVATIVES * samples, start_order + end_order): the map from the
+    boundary values of boundary_coefficients, in local time s in [0, 1],
+    to the polynomial's derivatives (in s) at `samples` equally spaced s."""
+    n = start_order + end_order
+    s = np.linspace(0.0, 1.0, samples)[:, None]
+    k = np.arange(n)
+    rows = []
+    for i in range(DERIVATIVES):
+        falling = np.array([factorial(j) / factorial(j - i) if j >= i else 0.0
+                            for j in k])
+        rows.append(falling * s ** np.maximum(k - i, 0))
+    return np.concatenate(rows) @ _boundary_inverse(start_order, end_order)
+
+
+def boundary_samples(start, end, duration, samples: int,
+                     stride: int = 1) -> np.ndarray:
+    """Position and its derivatives up to snap, (..., n, DERIVATIVES,
+    dim), at every `stride`-th of `samples` equally spaced times over
+    `duration` s (shape (...)) of the boundary_coefficients polynomial from
+    `start` (..., r0, dim) to `end` (..., r1, dim): one matrix product for
+    every polynomial at once (the planner's candidates)."""
+    start = np.asarray(start, dtype=float)
+    end = np.asarray(end, dtype=float)
+    r0, r1 = start.shape[-2], end.shape[-2]
+    h = np.asarray(duration, dtype=float)[..., None, None]
+    local = np.concatenate([start * h ** np.arange(r0)[:, None],
+                            end * h ** np.arange(r1)[:, None]], axis=-2)
+    batch, dim = local.shape[:-2], local.shape[-1]
+    flat = np.moveaxis(local, -2, 0).reshape(r0 + r1, -1)
+    sampler = _boundary_sampler(r0, r1, samples).reshape(
+        DERIVATIVES, samples, r0 + r1)[:, ::stride]
+    n = sampler.shape[1]
+    d = (sampler.reshape(-1, r0 + r1) @ flat).reshape(
+        (DERIVATIVES, n) + batch + (dim,))
+    # d/dt = d/ds / duration: (DERIVATIVES, 1, ..., 1) factors
+    rate = 1.0 / np.asarray(duration, dtype=float)[..., None]
+    d *= np.moveaxis(rate ** np.arange(DERIVATIVES), -1, 0)[:, None, ...,
+                                                             None]
+    return np.moveaxis(d, (0, 1), (-2, -3))
+
+
 def evaluate(coefficients: np.ndarray, t) -> np.ndarray:
     """Position and its derivatives up to snap, (..., DERIVATIVES, dim),
     of a polynomial (coefficients (..., K, dim), lowest order first) at
