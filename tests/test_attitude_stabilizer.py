@@ -27,9 +27,11 @@ from quadbat_drake.control.attitude_stabilizer import (
     MAX_INTEGRAL,
     TURN_RATE,
     PdAttitudeStabilizer,
+    command_at_yaw,
 )
 from quadbat_drake.plants.quadrotor import make_quadrotor
 from quadbat_drake.plants.quadrotor_plant import QuadrotorPlant
+from quadbat_drake.quadrotor_model import body_rotation
 from quadbat_drake.scenario import GRAVITY, RacketParams, Scenario
 from quadbat_drake.signals import (
     QUADROTOR_ATTITUDE,
@@ -62,12 +64,13 @@ def _command(thrust, attitude, rates=(0.0, 0.0),
 
 def _pd_by_hand(command, state, controller=GAINS):
     """Eq. 21 written out per axis with the reference's rate and
-    acceleration fed forward, and the yaw hold."""
+    acceleration fed forward, the command taken at the vehicle's yaw
+    (command_at_yaw), and the yaw hold."""
     Ixx, Iyy, Izz = QUAD.inertia
     kp, kd = controller.attitude_kp, controller.attitude_kd
-    U1, phi_d, theta_d, phi_dot_d, theta_dot_d, phi_ddot_d, theta_ddot_d = \
-        command
     phi, theta, psi = state[QUADROTOR_ATTITUDE]
+    U1, phi_d, theta_d, phi_dot_d, theta_dot_d, phi_ddot_d, theta_ddot_d = \
+        command_at_yaw(command, psi)
     phi_dot, theta_dot, psi_dot = state[QUADROTOR_EULER_RATES]
     return np.array([
         U1,
@@ -136,26 +139,55 @@ def test_compute_control_matches_eq21(command, rpy, rpy_dot):
                                atol=1e-12)
 
 
+@pytest.mark.parametrize("psi", [0.3, -1.1, 2.5])
+def test_command_at_yaw_points_the_thrust_as_at_yaw_zero(psi):
+    """At yaw psi the re-expressed roll and pitch point the thrust where
+    the command points it at yaw zero (R(phi', theta', psi) e_z =
+    R(phi, theta, 0) e_z, 1e-12), and its rates and accelerations are
+    the command's tilt vector [theta, -phi] turned by -psi; at yaw zero
+    the command is unchanged."""
+    command = _command(7.3, (0.4, -0.6), (0.6, 0.2), (-4.0, 9.0))
+    np.testing.assert_array_equal(command_at_yaw(command, 0.0), command)
+    turned = Command(command_at_yaw(command, psi))
+    np.testing.assert_allclose(
+        body_rotation(turned.phi, turned.theta, psi)[:, 2],
+        body_rotation(command[1], command[2])[:, 2], rtol=0, atol=1e-12)
+    c, s = np.cos(psi), np.sin(psi)
+    for got, (phi, theta) in (((turned.phi_dot, turned.theta_dot),
+                               (0.6, 0.2)),
+                              ((turned.phi_ddot, turned.theta_ddot),
+                               (-4.0, 9.0))):
+        np.testing.assert_allclose(
+            [got[1], -got[0]],
+            [c * theta + s * -phi, -s * theta + c * -phi], rtol=1e-12)
+    assert turned.U1 == command[0]
+
+
 def test_compute_control_hand_numbers():
     """Default preset (kp 20, kd 40, yaw 5/10): a 0.1 rad roll error gives
     U2 = 0.007 * 40 * 20 * 0.1 = 0.56 N m; a 1 rad/s pitch rate gives
     U3 = -0.007 * 40 = -0.28 N m; 0.2 rad of yaw gives
-    U4 = -0.012 * 10 * 5 * 0.2 = -0.12 N m. Feeding forward the pitch rate
-    itself (theta_dot_d = 1 rad/s) cancels the damping (U3 = 0), and a
-    roll acceleration of 10 rad/s^2 adds 0.007 * 10 = 0.07 N m."""
+    U4 = -0.012 * 10 * 5 * 0.2 = -0.12 N m (with a level command, which
+    the yaw does not turn). Feeding forward the pitch rate itself
+    (theta_dot_d = 1 rad/s) cancels the damping (U3 = 0), and a roll
+    acceleration of 10 rad/s^2 adds 0.007 * 10 = 0.07 N m."""
     assert (GAINS.attitude_kp, GAINS.attitude_kd) == (20.0, 40.0)
     assert (GAINS.yaw_kp, GAINS.yaw_kd) == (5.0, 10.0)
     state = np.zeros(12)
-    state[5] = 0.2
     state[10] = 1.0
     stabilizer = _stabilizer()
     control = stabilizer.compute_control(_command(6.0, (0.1, 0.0)), state)
-    np.testing.assert_allclose(control, [6.0, 0.56, -0.28, -0.12],
+    np.testing.assert_allclose(control, [6.0, 0.56, -0.28, 0.0],
                                rtol=1e-12)
     control = stabilizer.compute_control(
         _command(6.0, (0.1, 0.0), rates=(0.0, 1.0),
                  accelerations=(10.0, 0.0)), state)
-    np.testing.assert_allclose(control, [6.0, 0.63, 0.0, -0.12],
+    np.testing.assert_allclose(control, [6.0, 0.63, 0.0, 0.0],
+                               rtol=1e-12, atol=1e-15)
+    yawed = np.zeros(12)
+    yawed[5] = 0.2
+    control = stabilizer.compute_control(_command(6.0, (0.0, 0.0)), yawed)
+    np.testing.assert_allclose(control, [6.0, 0.0, 0.0, -0.12],
                                rtol=1e-12, atol=1e-15)
 
 
@@ -351,16 +383,18 @@ def test_integral_removes_a_torque_bias():
 
 
 def test_integral_holds_while_the_reference_turns():
-    """The integral adds period x attitude error per sample, clipped to
-    MAX_INTEGRAL, and nothing while a feed-forward rate exceeds
+    """The integral adds period x attitude error (against the command at
+    the vehicle's yaw) per sample, clipped to MAX_INTEGRAL, and nothing while a feed-forward rate exceeds
     TURN_RATE; with ki 0 it stays zero."""
     stabilizer = PdAttitudeStabilizer(QUAD, SCENARIO.controller)
     state = _state((0.01, -0.02, 0.03))
     period = 1.0 / SCENARIO.controller.stabilizer_rate
     command = _command(HOVER, (0.05, 0.0))
+    phi_d, theta_d = command_at_yaw(command, 0.03)[1:3]  # at the yaw
     np.testing.assert_allclose(
         stabilizer.integrate(np.zeros(3), command, state),
-        period * np.array([0.04, 0.02, -0.03]), rtol=0, atol=1e-15)
+        period * np.array([phi_d - 0.01, theta_d + 0.02, -0.03]), rtol=0,
+        atol=1e-15)
     np.testing.assert_array_equal(
         stabilizer.integrate(np.full(3, MAX_INTEGRAL - 1e-5), command,
                              state),

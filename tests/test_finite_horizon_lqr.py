@@ -673,6 +673,28 @@ def test_reference_model_gain_is_drakes_along_the_trajectory(case, weight):
     assert _rel_error(gain, hover.gain(time_to_go)) > 0.01
 
 
+def test_reference_model_ticks_along_one_plan_reuse_its_recursion():
+    """Ticks dt apart on one trajectory (the LQR's 50 Hz along a plan)
+    take the gains of the first tick's recursion: each equals a fresh
+    LQR's gain at that tick (relative 1e-12: the same recursion on the
+    same grid); another trajectory object is solved afresh."""
+    T, reference = _batting_plan()
+    lqr = _lqr()
+    now = 0.3
+    first = lqr.gain(T - now, reference, now)
+    memo = lqr._plan_gains
+    for k in range(1, 6):
+        t = now + k * DT
+        np.testing.assert_allclose(lqr.gain(T - t, reference, t),
+                                   _lqr().gain(T - t, reference, t),
+                                   rtol=1e-12, atol=1e-12)
+        assert lqr._plan_gains is memo
+    replanned = dataclasses.replace(reference)
+    np.testing.assert_allclose(lqr.gain(T - now, replanned, now), first,
+                               rtol=1e-12, atol=1e-12)
+    assert lqr._plan_gains[0] is replanned
+
+
 @pytest.mark.parametrize("time_to_go", [0.02, 0.3, 1.0])
 def test_reference_model_along_hover_is_the_hover_model(time_to_go):
     """Along a hover reference the reference model's nominal is [m g, 0,

@@ -197,8 +197,8 @@ def test_evaluate_gives_the_derivatives_up_to_snap():
 def test_boundary_samples_are_the_boundary_polynomial_sampled():
     """boundary_samples (the planner's candidates, one matrix product) is
     boundary_coefficients evaluated at equally spaced times, every
-    stride-th of them, for a batch of boundary values and durations
-    (relative 1e-10 of the largest value: snaps reach 1e5 over short
+    stride-th of them, for a batch of boundary values and durations, or
+    one duration for all (relative 1e-10 of the largest value: snaps reach 1e5 over short
     segments)."""
     rng = np.random.default_rng(5)
     start = rng.normal(size=(6, 5, 3))
@@ -212,6 +212,9 @@ def test_boundary_samples_are_the_boundary_polynomial_sampled():
         assert got.shape == (6, len(range(0, 16, stride)), DERIVATIVES, 3)
         np.testing.assert_allclose(got, expected[:, ::stride], rtol=0,
                                    atol=1e-10 * np.abs(expected).max())
+    one = boundary_samples(start, end, duration[0], 16)  # one duration
+    np.testing.assert_allclose(
+        one[0], expected[0], rtol=0, atol=1e-10 * np.abs(expected).max())
 
 
 # --- continuity: the start, t1 and replans -----------------------------------

@@ -227,3 +227,18 @@ def test_benchmark_rejects_zero_runs(tmp_path):
     assert "--runs" in proc.stderr
     assert "Traceback" not in proc.stderr
     assert proc.stdout == ""
+
+
+def test_speed_floor_times_its_three_diagrams(tmp_path):
+    """speed_floor.py prints the machine and a real-time factor for each
+    of its diagrams, Drake's alone first; --runs 0 is a usage error."""
+    proc = run_script("speed_floor.py", "--runs", "1", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert lines[0].startswith("machine: ")
+    assert [line.split(":")[0] for line in lines[1:]] == [
+        "Drake", "+ Python events", "+ Python on the integrator's path"]
+    assert all("faster than real time" in line for line in lines[1:])
+    proc = run_script("speed_floor.py", "--runs", "0", cwd=tmp_path)
+    assert proc.returncode == 2
+    assert "--runs" in proc.stderr and "Traceback" not in proc.stderr

@@ -508,20 +508,31 @@ def test_logs_start_at_the_initial_state(default_run):
 # --- real flight conditions -------------------------------------------------
 
 @pytest.fixture(scope="module")
-def matched_real_run(real_scenario):
-    """The default conditions in the world the controller believes."""
-    result = simulate(scenario=_matched(real_scenario))
-    return result, compute_metrics(result)
+def matched_real_runs(real_scenario):
+    """The default conditions in the world the controller believes, seeds
+    0 to 4 (MATCHED_SEEDS): (result, metrics) of each."""
+    matched = _matched(real_scenario)
+    simulation = BattingSimulation(matched)
+    runs = []
+    for seed in MATCHED_SEEDS:
+        result = simulation.fly(dataclasses.replace(matched, seed=seed))
+        runs.append((result, compute_metrics(result)))
+    return runs
+
+
+MATCHED_SEEDS = range(5)
 
 
 def test_real_conditions_bat_like_the_paper(real_scenario, real_diagram,
-                                            matched_real_run):
+                                            matched_real_runs):
     """The default conditions (mocap noise 0.5 mm, 30 ms radio delay,
     Smith predictor on, ball tracker in the loop) in the world the
-    controller believes: a hit, aiming error within 10 cm, every
-    final-state error within Table 1. Measured (seed 0): aiming error
-    norm 0.028 m; final-state errors at most 6 mm, 0.05 m/s and 0.006
-    rad; the bat at the planned T."""
+    controller believes, over the noise of five seeds: every one a hit at
+    the planned T within 10 cm, and the median of each final-state error
+    within Table 1 (one seed is one draw of the noise: the racket's y
+    velocity at the bat, about 0.04 m/s, is 0.026 to 0.041 m/s over
+    these seeds). Measured medians: aiming error 0.012 m; final-state
+    errors 6 mm, 0.04 m/s and 0.001 rad at most."""
     s = real_scenario
     assert s.mocap.enabled
     assert s.mocap.position_noise == 0.0005
@@ -529,18 +540,19 @@ def test_real_conditions_bat_like_the_paper(real_scenario, real_diagram,
     assert s.controller.smith_predictor
     assert isinstance(real_diagram.GetSubsystemByName("ball_tracker"),
                       BallTracker)
-    result, metrics = matched_real_run
-    assert metrics["hit"] is True
-    assert "failure" not in metrics
-    # The first impact is the bat, at the planned time (the batted ball may
-    # then fall back onto the racket at home, under the target).
-    assert Impact(result.impact).count >= 1
-    assert metrics["batting_time"] == pytest.approx(
-        result.planner.terminal.time - result.scenario.ball.release_time,
-        abs=0.01)
-    assert metrics["aiming_error"]["norm"] <= 0.10
+    for result, metrics in matched_real_runs:
+        assert metrics["hit"] is True
+        assert "failure" not in metrics
+        # The first impact is the bat, at the planned time (the batted ball
+        # may then fall back onto the racket at home, under the target).
+        assert Impact(result.impact).count >= 1
+        assert metrics["batting_time"] == pytest.approx(
+            result.planner.terminal.time - result.scenario.ball.release_time,
+            abs=0.01)
+        assert metrics["aiming_error"]["norm"] <= 0.10
     for key, paper in PAPER_TABLE_1["final_state_error"].items():
-        assert abs(metrics["final_state_error"][key]) <= paper, key
+        assert np.median([abs(m["final_state_error"][key])
+                          for _, m in matched_real_runs]) <= paper, key
 
 
 def test_the_default_world_is_batted_and_identified(real_run):

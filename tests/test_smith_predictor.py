@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 import pytest
-from pydrake.math import RollPitchYaw
+from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
@@ -87,17 +87,31 @@ def _eq2_stabilised(x, command, *, mass=MASS, extra_z=0.0):
     """The stabilised quadrotor written out independently: the cascaded
     PD of Eq. 21 on the Euler angles (yaw towards 0) with the command's
     rate and acceleration feed-forward on roll and pitch, kd (kp (w_d -
-    w) + w_dot_d - w_dot) + w_ddot_d, and Eq. 2's translation with the
+    w) + w_dot_d - w_dot) + w_ddot_d, the command taken at the vehicle's
+    yaw, and Eq. 2's translation with the
     thrust along the body z axis of Drake's RollPitchYaw, plus a constant
     vertical acceleration `extra_z`. (The yaw here is never near pi, so
     no wrapping is needed.)"""
     c = Command(command)
-    target = np.array([c.phi, c.theta, 0.0])
-    rates = np.array([c.phi_dot, c.theta_dot, 0.0])
-    accelerations = np.array([c.phi_ddot, c.theta_ddot, 0.0])
+    attitude = x[QUADROTOR_ATTITUDE]
+    # The command's roll and pitch at the vehicle's yaw: the attitude
+    # whose thrust axis is the command's at yaw zero; the rates turned as
+    # the tilt vector [theta, -phi].
+    psi = attitude[2]
+    axis = (RotationMatrix.MakeZRotation(-psi) @ RollPitchYaw(
+        c.phi, c.theta, 0.0).ToRotationMatrix()).matrix()[:, 2]
+    target = np.array([np.arctan2(-axis[1], np.hypot(axis[0], axis[2])),
+                       np.arctan2(axis[0], axis[2]), 0.0])
+    turn = np.array([[np.cos(psi), np.sin(psi)],
+                     [-np.sin(psi), np.cos(psi)]])
+
+    def turned(phi, theta):
+        tilt = turn @ [theta, -phi]
+        return np.array([-tilt[1], tilt[0], 0.0])
+    rates = turned(c.phi_dot, c.theta_dot)
+    accelerations = turned(c.phi_ddot, c.theta_ddot)
     kp = np.array([GAINS.attitude_kp, GAINS.attitude_kp, GAINS.yaw_kp])
     kd = np.array([GAINS.attitude_kd, GAINS.attitude_kd, GAINS.yaw_kd])
-    attitude = x[QUADROTOR_ATTITUDE]
     body_z = RollPitchYaw(attitude).ToRotationMatrix().matrix()[:, 2]
     accel = c.U1 / mass * body_z + [0.0, 0.0, extra_z - GRAVITY]
     return np.concatenate([
@@ -208,34 +222,39 @@ def test_nominal_model_at_random_states(seed):
 
 
 def test_attitude_set_point_converges_like_the_pd_law():
-    """From rest with yaw 0.2 rad, the command [m g, 0.1, -0.05] with no
-    feed-forward (so the law is Eq. 21 itself): each
-    nominal angle follows the linear PD response phi'' = kd (kp (phi_d -
-    phi) - phi'), whose exact solution comes from a matrix exponential,
-    to 1e-9 (solve_ivp at 1e-12). Roll and pitch (poles -20 +- 20i with
-    the default gains) are within 1e-4 rad of the set-point from 0.5 s
-    on, yaw (-5 +- 5i) within 1e-3 rad at 3 s."""
+    """From rest, the command [m g, 0.1, -0.05] with no feed-forward (so
+    the law is Eq. 21 itself), and from rest at yaw 0.2 rad the level
+    command (which the yaw does not turn): each nominal angle follows
+    the linear PD response phi'' = kd (kp (phi_d - phi) - phi'), whose
+    exact solution comes from a matrix exponential, to 1e-9 (solve_ivp
+    at 1e-12). Roll and pitch (poles -20 +- 20i with the default gains)
+    are within 1e-4 rad of the set-point from 0.5 s on, yaw (-5 +- 5i)
+    within 1e-3 rad at 3 s."""
     predictor = _predictor()
-    command = np.array([MASS * GRAVITY, 0.1, -0.05, 0.0, 0.0, 0.0, 0.0])
-    x0 = np.zeros(size(QuadrotorState))
-    QuadrotorState(x0).psi = 0.2
     times = np.linspace(0.0, 3.0, 31)
-    solution = solve_ivp(lambda t, x: predictor.nominal_derivatives(
-        x, command), (0.0, 3.0), x0, t_eval=times, method="DOP853",
-        rtol=1e-12, atol=1e-12)
-    targets = (command[1], command[2], 0.0)
     gains = ((GAINS.attitude_kp, GAINS.attitude_kd),
              (GAINS.attitude_kp, GAINS.attitude_kd),
              (GAINS.yaw_kp, GAINS.yaw_kd))
-    for axis, (target, (kp, kd)) in enumerate(zip(targets, gains)):
-        # Error e = angle - target: [e, e']' = [[0, 1], [-kd kp, -kd]] [e, e'].
-        A = np.array([[0.0, 1.0], [-kd * kp, -kd]])
-        e0 = np.array([x0[3 + axis] - target, 0.0])
-        exact = np.array([(expm(A * t) @ e0)[0] + target for t in times])
-        np.testing.assert_allclose(solution.y[3 + axis], exact, atol=1e-9)
-    assert np.all(np.abs(solution.y[3:5, times >= 0.5]
-                         - np.array(targets[:2])[:, None]) < 1e-4)
-    assert abs(solution.y[5, -1]) < 1e-3
+    for tilt, yaw in (((0.1, -0.05), 0.0), ((0.0, 0.0), 0.2)):
+        command = np.array([MASS * GRAVITY, *tilt, 0.0, 0.0, 0.0, 0.0])
+        x0 = np.zeros(size(QuadrotorState))
+        QuadrotorState(x0).psi = yaw
+        solution = solve_ivp(lambda t, x: predictor.nominal_derivatives(
+            x, command), (0.0, 3.0), x0, t_eval=times, method="DOP853",
+            rtol=1e-12, atol=1e-12)
+        targets = (*tilt, 0.0)
+        for axis, (target, (kp, kd)) in enumerate(zip(targets, gains)):
+            # Error e = angle - target:
+            # [e, e']' = [[0, 1], [-kd kp, -kd]] [e, e'].
+            A = np.array([[0.0, 1.0], [-kd * kp, -kd]])
+            e0 = np.array([x0[3 + axis] - target, 0.0])
+            exact = np.array([(expm(A * t) @ e0)[0] + target
+                              for t in times])
+            np.testing.assert_allclose(solution.y[3 + axis], exact,
+                                       atol=1e-9)
+        assert np.all(np.abs(solution.y[3:5, times >= 0.5]
+                             - np.array(targets[:2])[:, None]) < 1e-4)
+        assert abs(solution.y[5, -1]) < 1e-3
 
 
 @pytest.mark.parametrize("feedforward", [True, False])

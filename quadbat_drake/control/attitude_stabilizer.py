@@ -1,5 +1,7 @@
 """The on-board PD stabiliser of the attitude subspace w = [phi, theta]."""
 
+import math
+
 import numpy as np
 from pydrake.systems.framework import (
     BasicVector,
@@ -29,20 +31,50 @@ def attitude_gains(controller: ControllerParams):
                       controller.yaw_kd]))
 
 
+def command_at_yaw(command, psi: float) -> np.ndarray:
+    """`command` (Command layout), whose roll and pitch are the ground
+    station's at yaw zero, re-expressed at the vehicle's yaw `psi` (rad):
+    the attitude that points the thrust the same way (Z-Y-X Euler angles),
+    its rates and accelerations turned by -psi. At psi = 0 it is
+    `command`; off it, the tilt the LQR asks for still pushes the way it
+    means (a yaw the rotors cannot hold while saturated would otherwise
+    turn the position loop's pushes with it)."""
+    c = np.array(command, dtype=float)
+    if psi == 0.0:
+        return c
+    cos, sin = math.cos(psi), math.sin(psi)
+    phi, theta = c[COMMAND_ATTITUDE]
+    # the thrust direction at yaw zero, turned by -psi about z
+    bx = math.cos(phi) * math.sin(theta)
+    by = -math.sin(phi)
+    bz = math.cos(phi) * math.cos(theta)
+    bx, by = cos * bx + sin * by, -sin * bx + cos * by
+    c[COMMAND_ATTITUDE] = [math.atan2(-by, math.hypot(bx, bz)),
+                           math.atan2(bx, bz)]
+    # [phi, theta] rates and accelerations: a tilt vector [theta, -phi]
+    # turned by -psi
+    d = c[COMMAND_DERIVATIVES].reshape(2, 2)
+    c[COMMAND_DERIVATIVES] = np.column_stack([
+        cos * d[:, 0] + sin * d[:, 1], cos * d[:, 1] - sin * d[:, 0]]).ravel()
+    return c
+
+
 def angular_acceleration_command(command, quadrotor_state, kp,
                                  kd) -> np.ndarray:
     """The Euler-angle accelerations (rad/s^2) the stabiliser asks for:
     kd (kp (w_d - w) + w_dot_d - w_dot) + w_ddot_d on [phi, theta] (Eq. 21
     with the reference's rates and accelerations fed forward; without
-    them Eq. 21 itself), and kd (kp (0 - psi) - psi_dot) on yaw, psi
+    them Eq. 21 itself), w_d the command at the vehicle's yaw
+    (command_at_yaw), and kd (kp (0 - psi) - psi_dot) on yaw, psi
     wrapped to [-pi, pi)."""
     # Slices, not views: this runs at every stabiliser tick and in each of
     # the Smith predictor's model steps.
     phi, theta, psi = np.asarray(quadrotor_state)[QUADROTOR_ATTITUDE]
     rates = np.asarray(quadrotor_state)[QUADROTOR_EULER_RATES]
-    c = np.asarray(command)
+    psi = wrap_angle(psi)
+    c = command_at_yaw(command, float(psi))
     phi_d, theta_d = c[COMMAND_ATTITUDE]
-    error = np.array([phi_d - phi, theta_d - theta, -wrap_angle(psi)])
+    error = np.array([phi_d - phi, theta_d - theta, -psi])
     feedforward = np.zeros((2, 3))
     feedforward[:, :2] = c[COMMAND_DERIVATIVES].reshape(2, 2)
     return kd * (kp * error + feedforward[0] - rates) + feedforward[1]
@@ -123,8 +155,9 @@ class PdAttitudeStabilizer(LeafSystem):
                 c[COMMAND_DERIVATIVES][:2])) > TURN_RATE:
             return np.asarray(integral)
         phi, theta, psi = np.asarray(quadrotor_state)[QUADROTOR_ATTITUDE]
-        phi_d, theta_d = c[COMMAND_ATTITUDE]
-        error = np.array([phi_d - phi, theta_d - theta, -wrap_angle(psi)])
+        psi = wrap_angle(psi)
+        phi_d, theta_d = command_at_yaw(c, float(psi))[COMMAND_ATTITUDE]
+        error = np.array([phi_d - phi, theta_d - theta, -psi])
         return np.clip(integral + self._period * error, -MAX_INTEGRAL,
                        MAX_INTEGRAL)
 

@@ -258,6 +258,13 @@ class FiniteHorizonLqr(LeafSystem):
                 self.gains, _ = riccati_gains(A, B, self._Q, self._R,
                                               self._Qf, self._num_steps)
         self.stationary_gain = infinite_horizon_gain(A, B, self._Q, self._R)
+        # The reference model's gains to the batting time along the last
+        # trajectory, (trajectory, end (s), K (N, 3, 6))): a later tick on
+        # the same trajectory and end takes its gain from there (the same
+        # recursion on the same grid) instead of solving it again. A memo
+        # of a pure function, not state: it holds the trajectory it was
+        # computed for and is used only for that very object.
+        self._plan_gains = None
         self.quadrotor_state_port = self.DeclareVectorInputPort(
             "quadrotor_state", size(QuadrotorState))
         self.reference_port = self.DeclareVectorInputPort(
@@ -293,16 +300,22 @@ class FiniteHorizonLqr(LeafSystem):
         steps = self.steps_left(time_to_go, self._dt)
         if self._model == "hover":
             return self.gains[max(self._num_steps - steps, 0)]
+        end = now + steps * self._dt
+        plan = self._plan_gains
+        if (plan is not None and plan[0] is trajectory
+                and abs(plan[1] - end) < 0.5 * self._dt
+                and steps <= len(plan[2])):
+            return plan[2][len(plan[2]) - steps]
         times = now + self._dt * np.arange(steps)
-        inputs = trajectory.nominal_inputs(np.append(times,
-                                                     now + steps * self._dt))
+        inputs = trajectory.nominal_inputs(np.append(times, end))
         Qf = self.terminal_cost(inputs[-1])
         if self._solver == "drake":
-            return drake_reference_gains(trajectory, times, self._dt,
-                                         self._mass, self._Q, self._R,
-                                         Qf)[0]
-        A, B = translational_model(self._dt, self._mass, inputs[:-1])
-        K, _ = riccati_gains(A, B, self._Q, self._R, Qf, steps)
+            K = drake_reference_gains(trajectory, times, self._dt,
+                                      self._mass, self._Q, self._R, Qf)
+        else:
+            A, B = translational_model(self._dt, self._mass, inputs[:-1])
+            K, _ = riccati_gains(A, B, self._Q, self._R, Qf, steps)
+        self._plan_gains = (trajectory, end, K)
         return K[0]
 
     def terminal_cost(self, nominal_input) -> np.ndarray:

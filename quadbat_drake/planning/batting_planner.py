@@ -78,6 +78,9 @@ SEGMENT_TWO_THRUSTS = np.array([0.5, 1.0, 1.5])
 CRUISE_FACTORS = (0.0, 0.75, 1.5, 2.25)
 RETURN_STRETCH = (1.0, 1.5, 2.0, 3.0)  # return durations tried
 RETURN_EFFORT = 0.6  # peak effort a return may have
+# The returns a batting plan must leave one of within RETURN_EFFORT: those
+# home within metrics.RETURN_LIMIT (2 s) of the bat.
+RETURN_CHECK = RETURN_STRETCH[:2]
 _RETURN_SAMPLES = 41
 EFFORT_TOLERANCE = 0.15  # efforts this close count as equal
 SENSITIVITY_TOLERANCE = 0.1  # relative; aim sensitivities this close too
@@ -220,7 +223,8 @@ def _candidate_efforts(scenario: Scenario, terminal: TerminalState, *,
     candidate (arrays of one shape; thrust NaN: the variant's own) flown
     under `disturbance` (m/s^2), and a function that explains candidate
     i's excess (its time in s from the release, ball.release_time, as
-    metrics.json counts). Segment one is sampled at every
+    metrics.json counts), and each candidate's [p, v, a] (m, m/s, m/s^2)
+    at the bat. Segment one is sampled at every
     _COARSE_STRIDE-th of its _EFFORT_SAMPLES first: a candidate already
     above 1 there is infeasible, and only the others are sampled in
     full (their peaks are then above 1 only where it was seen)."""
@@ -262,6 +266,10 @@ def _candidate_efforts(scenario: Scenario, terminal: TerminalState, *,
     kept = np.nonzero(peak <= 1.0)[0]
     if len(kept):
         peak[kept] = np.maximum(segment_one(kept)[0].max(axis=-1), two[kept])
+    # [p, v, a] at the bat, where the return starts
+    bat = np.stack(np.broadcast_arrays(
+        terminal.position, v1 + accel * np.asarray(taus)[..., None], accel),
+        axis=-2)
 
     def explain(i) -> str:
         one, thrust, attitude, rotors = (x[0] for x in segment_one([i]))
@@ -274,7 +282,31 @@ def _candidate_efforts(scenario: Scenario, terminal: TerminalState, *,
         local = duration[i] * np.linspace(0.0, 1.0, _EFFORT_SAMPLES)[k]
         return describe_excess(thrust[k], attitude[k], rotors[k],
                                begin[i] + local - release, limits)
-    return peak, explain
+    return peak, bat, explain
+
+
+def return_efforts(scenario: Scenario, bat, limits: EffortLimits,
+                   disturbance) -> np.ndarray:
+    """The least peak effort of a return home (return_reference, at
+    controller.return_duration times each of RETURN_CHECK) from each bat
+    state `bat` (..., 3, 3) = [p, v, a], flown under `disturbance`
+    (m/s^2): a bat from which every return home in time needs more than
+    RETURN_EFFORT leaves the vehicle to dive or to tumble."""
+    q = scenario.quadrotor
+    start = np.concatenate([bat, np.zeros(bat.shape[:-2] + (2, 3))],
+                           axis=-2)
+    end = np.zeros((5, 3))
+    end[0] = q.home_position
+    least = np.full(bat.shape[:-2], np.inf)
+    for stretch in RETURN_CHECK:
+        d = boundary_samples(start, np.broadcast_to(end, start.shape),
+                             scenario.controller.return_duration * stretch,
+                             _EFFORT_SAMPLES)
+        thrust, attitude, _, angular = flat_outputs(
+            d[..., 2, :] - disturbance, d[..., 3, :], d[..., 4, :], q.mass)
+        least = np.minimum(least, effort(thrust, attitude, angular,
+                                         limits)[0].max(axis=-1))
+    return least
 
 
 def aim_sensitivity(terminal: TerminalState, restitution: float,
@@ -291,13 +323,15 @@ def aim_sensitivity(terminal: TerminalState, restitution: float,
 
 
 def _select(found):
-    """The chosen (peak, sensitivity, tau, ...) candidate: among
-    the candidates within EFFORT_TOLERANCE of the least peak effort, the
-    least aim sensitivity (within SENSITIVITY_TOLERANCE of it), then the
-    longest segment two (the loops settle on its constant attitude before
-    the bat), then the least effort."""
+    """The chosen (peak, sensitivity, tau, ..., returnable) candidate:
+    among the candidates within EFFORT_TOLERANCE of the least peak
+    effort, those whose bat leaves a return (when there are any), then
+    the least aim sensitivity (within SENSITIVITY_TOLERANCE of it), then
+    the longest segment two (the loops settle on its constant attitude
+    before the bat), then the least effort."""
     least = min(f[0] for f in found)
     near = [f for f in found if f[0] <= least + EFFORT_TOLERANCE]
+    near = [f for f in near if f[-1]] or near
     calm = min(f[1] for f in near)
     near = [f for f in near if f[1] <= calm * (1 + SENSITIVITY_TOLERANCE)]
     longest = max(f[2] for f in near)
@@ -327,7 +361,9 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     segment-two thrust, sideways velocity at t1 (CRUISE_FACTORS) and, from
     a reference at rest, start delay (START_DELAY_STEP apart, leaving
     segment one at least MIN_SEGMENT_ONE) is tried; of those within the
-    limits, _select picks one with about the least peak effort. Fixed
+    limits, _select picks one with about the least peak effort, whose
+    bat leaves a return home within RETURN_EFFORT (return_efforts) if
+    one such does. Fixed
     planner: the first of its segment-two durations whose reference is
     within the limits."""
     controller = scenario.controller
@@ -337,7 +373,8 @@ def plan_batting(scenario: Scenario, *, time: float, start,
                    else np.asarray(disturbance, dtype=float))
     at_rest = not np.any(np.abs(start[1:]) > 1e-9)
     # found: (peak effort, aim sensitivity, tau, index into grids, index
-    # into that grid's candidates) of each candidate within the limits.
+    # into that grid's candidates, whether its bat leaves a return) of
+    # each candidate within the limits.
     failure, found, grids = None, [], []
     if target is None:
         target = scenario.batting.target
@@ -370,7 +407,7 @@ def plan_batting(scenario: Scenario, *, time: float, start,
                 for u in thrusts for c in cruises]
         tau_grid, delay_grid, thrust_grid, cruise_grid = (
             np.array(x) for x in zip(*grid))
-        peak, explain = _candidate_efforts(
+        peak, bat, explain = _candidate_efforts(
             scenario, terminal, time=time, start=start, taus=tau_grid,
             delays=delay_grid, thrusts=thrust_grid, cruises=cruise_grid,
             limits=limits, disturbance=disturbance)
@@ -384,11 +421,16 @@ def plan_batting(scenario: Scenario, *, time: float, start,
                                       flight_time)
         grids.append((flight_time, terminal, tau_grid, thrust_grid,
                       cruise_grid, delay_grid, peak))
-        found += [(peak[k], sensitivity, tau_grid[k], len(grids) - 1, k)
-                  for k in feasible]
+        # juggling does not return after a bat
+        returnable = (np.ones(len(feasible), dtype=bool)
+                      if scenario.juggling.enabled else return_efforts(
+                          scenario, bat[feasible], limits, disturbance)
+                      <= RETURN_EFFORT)
+        found += [(peak[k], sensitivity, tau_grid[k], len(grids) - 1, k, r)
+                  for k, r in zip(feasible, returnable)]
     if not found:
         raise failure
-    *_, j, k = _select(found)
+    *_, j, k, _ = _select(found)
     flight_time, terminal, tau_grid, thrust_grid, cruise_grid, delay_grid, \
         peak = grids[j]
     choice = PlanChoice(

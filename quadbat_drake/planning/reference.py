@@ -99,7 +99,7 @@ def boundary_samples(start, end, duration, samples: int,
     d = (sampler.reshape(-1, r0 + r1) @ flat).reshape(
         (DERIVATIVES, n) + batch + (dim,))
     # d/dt = d/ds / duration: (DERIVATIVES, 1, ..., 1) factors
-    rate = 1.0 / np.asarray(duration, dtype=float)[..., None]
+    rate = 1.0 / np.broadcast_to(duration, batch)[..., None]
     d *= np.moveaxis(rate ** np.arange(DERIVATIVES), -1, 0)[:, None, ...,
                                                              None]
     return np.moveaxis(d, (0, 1), (-2, -3))

@@ -1,0 +1,259 @@
+#!/usr/bin/env python3
+"""The speed floor of the batting diagram: its physics and its event
+structure with trivial callbacks, timed on one pinned core (median of
+--runs runs after a warm-up, each simulating the scenario's hover and
+flight), so the real run's figure (scripts/benchmark.py) has something to
+be measured against.
+
+Three diagrams, each adding to the one before:
+- Drake: the quadrotor as a MultibodyPlant body with four Propellers, its
+  rotor lag a LinearSystem, the ball an AffineSystem (gravity, no drag),
+  the radio and mocap delay lines and the project's loggers at their
+  rates; no Python at all.
+- + Python events: a trivial Python system (it copies a vector) for each
+  of the project's Python systems with periodic events, at its rate and
+  of its update kind: motion capture, state estimator, ball tracker and
+  COR estimator at the mocap rate, planner, LQR and Smith predictor at
+  the link rate, the stabiliser at its rate.
+- + Python on the integrator's path: the ball's derivative, the rotor
+  lag's derivative and the body forces as trivial Python systems, the
+  three Python calls the project makes at each derivative evaluation.
+"""
+
+import os
+import platform
+import statistics
+import sys
+import time
+from importlib.metadata import version
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import (
+    ExternallyAppliedSpatialForce,
+    ExternallyAppliedSpatialForceMultiplexer,
+    MultibodyPlant,
+    Propeller,
+    PropellerInfo,
+)
+from pydrake.multibody.tree import RotationalInertia, SpatialInertia
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import (
+    BasicVector,
+    ContinuousStateIndex,
+    DiagramBuilder,
+    LeafSystem,
+)
+from pydrake.systems.primitives import (
+    AffineSystem,
+    ConstantVectorSource,
+    DiscreteTimeDelay,
+    LinearSystem,
+    LogVectorOutput,
+)
+
+from quadbat_drake.outputs import ScriptParser, cpu_name, replace_readme_block
+from quadbat_drake.plants.rigid_body_quadrotor import rotor_positions
+from quadbat_drake.quadrotor_model import hover_thrust
+from quadbat_drake.scenario import GRAVITY, Scenario, load_scenario
+from quadbat_drake.simulation import (
+    LOGGED,
+    end_time,
+    link_delay_steps,
+    log_rate,
+    mocap_latency_frames,
+)
+
+DIAGRAMS = ("Drake", "+ Python events", "+ Python on the integrator's path")
+
+
+class TrivialEvents(LeafSystem):
+    """A periodic discrete or unrestricted update that copies its input
+    into its state: the cost of a Python event and nothing else."""
+
+    def __init__(self, name: str, rate: float, size: int,
+                 unrestricted: bool):
+        super().__init__()
+        self.set_name(name)
+        self._input = self.DeclareVectorInputPort("u", size)
+        index = self.DeclareDiscreteState(size)
+        self.DeclareStateOutputPort("y", index)
+        if unrestricted:
+            self.DeclarePeriodicUnrestrictedUpdateEvent(
+                1.0 / rate, 0.0, self._unrestricted)
+        else:
+            self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate, 0.0,
+                                                    self._discrete)
+
+    def _discrete(self, context, discrete_state):
+        discrete_state.set_value(self._input.Eval(context))
+
+    def _unrestricted(self, context, state):
+        state.get_mutable_discrete_state().set_value(
+            self._input.Eval(context))
+
+
+class TrivialDerivatives(LeafSystem):
+    """Continuous states whose derivative is a Python call, x' = u - x,
+    and whose output is the state (no Python call, as the project's
+    plants)."""
+
+    def __init__(self, name: str, initial):
+        super().__init__()
+        self.set_name(name)
+        self._input = self.DeclareVectorInputPort("u", len(initial))
+        self.DeclareContinuousState(BasicVector(initial))
+        self.DeclareStateOutputPort("y", ContinuousStateIndex(0))
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        derivatives.get_mutable_vector().SetFromVector(
+            self._input.Eval(context)
+            - context.get_continuous_state_vector().value())
+
+
+class TrivialForces(LeafSystem):
+    """A Python spatial-force output on the integrator's path (zero)."""
+
+    def __init__(self, body_index):
+        super().__init__()
+        self.set_name("body_forces")
+        self._input = self.DeclareVectorInputPort("rotor_thrusts", 4)
+        self._force = ExternallyAppliedSpatialForce()
+        self._force.body_index = body_index
+        self.DeclareAbstractOutputPort(
+            "spatial_forces",
+            lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
+            self._output)
+
+    def _output(self, context, output):
+        self._input.Eval(context)
+        output.set_value([self._force])
+
+
+def make_floor_diagram(scenario: Scenario, level: int):
+    """DIAGRAMS[level] for `scenario`'s vehicle, rates and loggers."""
+    q, c = scenario.quadrotor, scenario.controller
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("plant", MultibodyPlant(0.0))
+    body = plant.AddRigidBody("body", SpatialInertia.MakeFromCentralInertia(
+        q.mass, np.zeros(3), RotationalInertia(*q.inertia)))
+    plant.SetDefaultFloatingBaseBodyPose(body, RigidTransform(
+        q.initial_position))
+    plant.Finalize()
+    k = q.yaw_moment_coefficient
+    propellers = builder.AddNamedSystem("propellers", Propeller([
+        PropellerInfo(body.index(), RigidTransform(p), 1.0, moment)
+        for p, moment in zip(rotor_positions(q), [k, -k, k, -k])]))
+    builder.Connect(plant.get_body_poses_output_port(),
+                    propellers.get_body_poses_input_port())
+    hover = np.full(4, hover_thrust(q) / 4)
+    command = builder.AddNamedSystem("command", ConstantVectorSource(hover))
+    ball_initial = [*scenario.ball.initial_position,
+                    *scenario.ball.initial_velocity]
+    if level < 2:
+        tau = q.motor_time_constant_up
+        rotors = builder.AddNamedSystem("rotors", LinearSystem(
+            -np.eye(4) / tau, np.eye(4) / tau, np.eye(4), np.zeros((4, 4))))
+        ball = builder.AddNamedSystem("ball", AffineSystem(
+            np.block([[np.zeros((3, 3)), np.eye(3)], [np.zeros((3, 6))]]),
+            np.zeros((6, 0)), [0, 0, 0, 0, 0, -GRAVITY], np.eye(6),
+            np.zeros((6, 0)), np.zeros(6)))
+        builder.Connect(propellers.get_spatial_forces_output_port(),
+                        plant.get_applied_spatial_force_input_port())
+    else:
+        rotors = builder.AddSystem(TrivialDerivatives("rotors", hover))
+        ball = builder.AddSystem(TrivialDerivatives("ball", ball_initial))
+        builder.Connect(ball.get_output_port(), ball.get_input_port())
+        forces = builder.AddSystem(TrivialForces(body.index()))
+        builder.Connect(rotors.get_output_port(), forces.get_input_port())
+        mux = builder.AddSystem(ExternallyAppliedSpatialForceMultiplexer(2))
+        builder.Connect(propellers.get_spatial_forces_output_port(),
+                        mux.get_input_port(0))
+        builder.Connect(forces.get_output_port(), mux.get_input_port(1))
+        builder.Connect(mux.get_output_port(),
+                        plant.get_applied_spatial_force_input_port())
+    builder.Connect(command.get_output_port(), rotors.get_input_port())
+    builder.Connect(rotors.get_output_port(),
+                    propellers.get_command_input_port())
+    # The delay lines and the loggers, as the project's.
+    state = plant.get_state_output_port()
+    mocap = 1.0 / scenario.mocap.rate
+    builder.AddNamedSystem("mocap_latency_pose", DiscreteTimeDelay(
+        mocap, max(mocap_latency_frames(scenario), 1), 13))
+    builder.Connect(state, builder.GetSubsystemByName(
+        "mocap_latency_pose").get_input_port())
+    radio = builder.AddNamedSystem("radio_link", DiscreteTimeDelay(
+        1.0 / c.stabilizer_rate, max(link_delay_steps(scenario), 1), 4))
+    builder.Connect(rotors.get_output_port(), radio.get_input_port())
+    for name in LOGGED:
+        if name == "aim" and not scenario.juggling.enabled:
+            continue
+        source = state if name != "ball_state" else ball.get_output_port()
+        LogVectorOutput(source, builder, 1.0 / log_rate(name, scenario))
+    if level >= 1:
+        for name, rate, unrestricted in (
+                ("mocap", scenario.mocap.rate, True),
+                ("estimator", scenario.mocap.rate, False),
+                ("ball_tracker", scenario.mocap.rate, True),
+                ("restitution_estimator", scenario.mocap.rate, True),
+                ("planner", scenario.link.rate, True),
+                ("lqr", scenario.link.rate, False),
+                ("smith_predictor", scenario.link.rate, True),
+                ("stabilizer", c.stabilizer_rate, False)):
+            events = builder.AddSystem(TrivialEvents(name, rate, 13,
+                                                     unrestricted))
+            builder.Connect(state, events.get_input_port())
+    return builder.Build()
+
+
+def time_floor(scenario: Scenario, level: int, runs: int) -> str:
+    """A line with the median wall time (s) of `runs` runs of
+    DIAGRAMS[level] after a warm-up, and its real-time factor."""
+    diagram = make_floor_diagram(scenario, level)
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    if level < 2:
+        diagram.GetSubsystemByName("ball").GetMyMutableContextFromRoot(
+            context).SetContinuousState(
+                [*scenario.ball.initial_position,
+                 *scenario.ball.initial_velocity])
+    simulated = end_time(scenario)
+    walls = []
+    for _ in range(runs + 1):
+        context.SetTime(0.0)
+        diagram.SetDefaultContext(context)
+        ApplySimulatorConfig(scenario.simulation.simulator, simulator)
+        simulator.Initialize()
+        start = time.perf_counter()
+        simulator.AdvanceTo(simulated)
+        walls.append(time.perf_counter() - start)
+    median = statistics.median(walls[1:])
+    return (f"{DIAGRAMS[level]}: {simulated:.2f} s simulated, median wall "
+            f"{median:.3f} s -> {simulated / median:.1f}x faster than real "
+            f"time")
+
+
+def main() -> int:
+    parser = ScriptParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=7)
+    parser.add_argument("--update-readme", action="store_true")
+    args = parser.parse_args()
+    if args.runs < 1:
+        parser.error(f"--runs must be at least 1, got {args.runs}")
+    scenario = load_scenario()
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    lines = [f"machine: {cpu_name()}, one core, Python "
+             f"{platform.python_version()}, drake {version('drake')}"]
+    lines += [time_floor(scenario, level, args.runs)
+              for level in range(len(DIAGRAMS))]
+    print("\n".join(lines))
+    if args.update_readme:
+        replace_readme_block("speed floor",
+                             "```\n" + "\n".join(lines) + "\n```")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
