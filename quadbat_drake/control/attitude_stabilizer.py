@@ -39,24 +39,27 @@ def command_at_yaw(command, psi: float) -> np.ndarray:
     `command`; off it, the tilt the LQR asks for still pushes the way it
     means (a yaw the rotors cannot hold while saturated would otherwise
     turn the position loop's pushes with it)."""
-    c = np.array(command, dtype=float)
+    # In plain floats: the stabiliser calls it at 500 Hz, the Smith
+    # predictor at each of its model steps.
+    U1, phi, theta, phi_dot, theta_dot, phi_ddot, theta_ddot = np.asarray(
+        command, dtype=float).tolist()
     if psi == 0.0:
-        return c
+        return np.array([U1, phi, theta, phi_dot, theta_dot, phi_ddot,
+                         theta_ddot])
     cos, sin = math.cos(psi), math.sin(psi)
-    phi, theta = c[COMMAND_ATTITUDE]
     # the thrust direction at yaw zero, turned by -psi about z
     bx = math.cos(phi) * math.sin(theta)
     by = -math.sin(phi)
     bz = math.cos(phi) * math.cos(theta)
     bx, by = cos * bx + sin * by, -sin * bx + cos * by
-    c[COMMAND_ATTITUDE] = [math.atan2(-by, math.hypot(bx, bz)),
-                           math.atan2(bx, bz)]
     # [phi, theta] rates and accelerations: a tilt vector [theta, -phi]
     # turned by -psi
-    d = c[COMMAND_DERIVATIVES].reshape(2, 2)
-    c[COMMAND_DERIVATIVES] = np.column_stack([
-        cos * d[:, 0] + sin * d[:, 1], cos * d[:, 1] - sin * d[:, 0]]).ravel()
-    return c
+    return np.array([U1, math.atan2(-by, math.hypot(bx, bz)),
+                     math.atan2(bx, bz),
+                     cos * phi_dot + sin * theta_dot,
+                     cos * theta_dot - sin * phi_dot,
+                     cos * phi_ddot + sin * theta_ddot,
+                     cos * theta_ddot - sin * phi_ddot])
 
 
 def angular_acceleration_command(command, quadrotor_state, kp,

@@ -51,14 +51,23 @@ def boundary_coefficients(start, end, duration) -> np.ndarray:
     whose first r0 derivatives are `start` at 0 and first r1 derivatives
     are `end` at `duration`; `start` (..., r0, dim) and `end` (..., r1,
     dim) list [p, v, a, ...]."""
+    local, r0, r1 = _local_boundary(start, end, duration)
+    c = _boundary_inverse(r0, r1) @ local
+    h = np.asarray(duration, dtype=float)[..., None, None]
+    return c / h ** np.arange(r0 + r1)[:, None]
+
+
+def _local_boundary(start, end, duration):
+    """(values (..., r0 + r1, dim), r0, r1): `start` (..., r0, dim) and
+    `end` (..., r1, dim), [p, v, a, ...], in local time s = t / duration
+    (the k-th derivative times duration^k), stacked."""
     start = np.asarray(start, dtype=float)
     end = np.asarray(end, dtype=float)
     r0, r1 = start.shape[-2], end.shape[-2]
     h = np.asarray(duration, dtype=float)[..., None, None]
-    local = np.concatenate([start * h ** np.arange(r0)[:, None],
-                            end * h ** np.arange(r1)[:, None]], axis=-2)
-    c = _boundary_inverse(r0, r1) @ local
-    return c / h ** np.arange(r0 + r1)[:, None]
+    return np.concatenate([start * h ** np.arange(r0)[:, None],
+                           end * h ** np.arange(r1)[:, None]],
+                          axis=-2), r0, r1
 
 
 @cache
@@ -85,12 +94,7 @@ def boundary_samples(start, end, duration, samples: int,
     `duration` s (shape (...)) of the boundary_coefficients polynomial from
     `start` (..., r0, dim) to `end` (..., r1, dim): one matrix product for
     every polynomial at once (the planner's candidates)."""
-    start = np.asarray(start, dtype=float)
-    end = np.asarray(end, dtype=float)
-    r0, r1 = start.shape[-2], end.shape[-2]
-    h = np.asarray(duration, dtype=float)[..., None, None]
-    local = np.concatenate([start * h ** np.arange(r0)[:, None],
-                            end * h ** np.arange(r1)[:, None]], axis=-2)
+    local, r0, r1 = _local_boundary(start, end, duration)
     batch, dim = local.shape[:-2], local.shape[-1]
     flat = np.moveaxis(local, -2, 0).reshape(r0 + r1, -1)
     sampler = _boundary_sampler(r0, r1, samples).reshape(
