@@ -224,10 +224,10 @@ def _candidate_efforts(scenario: Scenario, terminal: TerminalState, *,
     under `disturbance` (m/s^2), and a function that explains candidate
     i's excess (its time in s from the release, ball.release_time, as
     metrics.json counts), and each candidate's [p, v, a] (m, m/s, m/s^2)
-    at the bat. Segment one is sampled at every
-    _COARSE_STRIDE-th of its _EFFORT_SAMPLES first: a candidate already
-    above 1 there is infeasible, and only the others are sampled in
-    full (their peaks are then above 1 only where it was seen)."""
+    at the bat. Segment one is sampled at every _COARSE_STRIDE-th of its
+    _EFFORT_SAMPLES first: a candidate already above 1 there is
+    infeasible and keeps that coarse peak; only the others are sampled
+    in full."""
     mass = scenario.quadrotor.mass
     release = scenario.ball.release_time
     begin = time + delays
@@ -251,15 +251,11 @@ def _candidate_efforts(scenario: Scenario, terminal: TerminalState, *,
             np.shape(two_thrust) + (2,)), limits)
 
     def segment_one(index, stride=1):
-        """Effort, thrust, attitude and rotor thrusts of segment one of
-        candidates `index` at every stride-th sample, and the local
-        times (s) of the samples."""
-        d = boundary_samples(starts[index], end[index], duration[index],
-                             _EFFORT_SAMPLES, stride)
-        thrust, attitude, _, angular = flat_outputs(
-            d[..., 2, :] - disturbance, d[..., 3, :], d[..., 4, :], mass)
-        one, rotors = effort(thrust, attitude, angular, limits)
-        return one, thrust, attitude, rotors
+        """_sampled_effort of segment one of candidates `index` at every
+        stride-th of its samples."""
+        return _sampled_effort(boundary_samples(
+            starts[index], end[index], duration[index], _EFFORT_SAMPLES,
+            stride), mass, limits, disturbance)
 
     peak = np.maximum(segment_one(slice(None), _COARSE_STRIDE)[0].max(
         axis=-1), two)
@@ -302,11 +298,19 @@ def return_efforts(scenario: Scenario, bat, limits: EffortLimits,
         d = boundary_samples(start, np.broadcast_to(end, start.shape),
                              scenario.controller.return_duration * stretch,
                              _EFFORT_SAMPLES)
-        thrust, attitude, _, angular = flat_outputs(
-            d[..., 2, :] - disturbance, d[..., 3, :], d[..., 4, :], q.mass)
-        least = np.minimum(least, effort(thrust, attitude, angular,
-                                         limits)[0].max(axis=-1))
+        least = np.minimum(least, _sampled_effort(
+            d, q.mass, limits, disturbance)[0].max(axis=-1))
     return least
+
+
+def _sampled_effort(d, mass: float, limits: EffortLimits, disturbance):
+    """(effort, thrust (N), attitude (rad), rotor thrusts (N)) at each
+    sample of a reference's derivatives `d` (..., DERIVATIVES, 3), flown
+    by a vehicle of `mass` (kg) under `disturbance` (m/s^2)."""
+    thrust, attitude, _, angular = flat_outputs(
+        d[..., 2, :] - disturbance, d[..., 3, :], d[..., 4, :], mass)
+    peak, rotors = effort(thrust, attitude, angular, limits)
+    return peak, thrust, attitude, rotors
 
 
 def aim_sensitivity(terminal: TerminalState, restitution: float,
@@ -363,9 +367,8 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     segment one at least MIN_SEGMENT_ONE) is tried; of those within the
     limits, _select picks one with about the least peak effort, whose
     bat leaves a return home within RETURN_EFFORT (return_efforts) if
-    one such does. Fixed
-    planner: the first of its segment-two durations whose reference is
-    within the limits."""
+    one such does. Fixed planner: the first of its segment-two durations
+    whose reference is within the limits."""
     controller = scenario.controller
     limits = EffortLimits.of(scenario.quadrotor, controller)
     start = np.asarray(start, dtype=float)
