@@ -259,7 +259,7 @@ class FiniteHorizonLqr(LeafSystem):
                                               self._Qf, self._num_steps)
         self.stationary_gain = infinite_horizon_gain(A, B, self._Q, self._R)
         # The reference model's gains to the batting time along the last
-        # trajectory, (trajectory, end (s), K (N, 3, 6))): a later tick on
+        # trajectory, (trajectory, end (s), K (N, 3, 6)): a later tick on
         # the same trajectory and end takes its gain from there (the same
         # recursion on the same grid) instead of solving it again. A memo
         # of a pure function, not state: it holds the trajectory it was
