@@ -213,16 +213,16 @@ def time_floor(scenario: Scenario, level: int, runs: int) -> str:
     diagram = make_floor_diagram(scenario, level)
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
-    if level < 2:
-        diagram.GetSubsystemByName("ball").GetMyMutableContextFromRoot(
-            context).SetContinuousState(
-                [*scenario.ball.initial_position,
-                 *scenario.ball.initial_velocity])
     simulated = end_time(scenario)
     walls = []
     for _ in range(runs + 1):
         context.SetTime(0.0)
         diagram.SetDefaultContext(context)
+        if level < 2:  # the AffineSystem's default state is zero
+            diagram.GetSubsystemByName("ball").GetMyMutableContextFromRoot(
+                context).SetContinuousState(
+                    [*scenario.ball.initial_position,
+                     *scenario.ball.initial_velocity])
         ApplySimulatorConfig(scenario.simulation.simulator, simulator)
         simulator.Initialize()
         start = time.perf_counter()
