@@ -88,10 +88,10 @@ def _eq2_stabilised(x, command, *, mass=MASS, extra_z=0.0):
     PD of Eq. 21 on the Euler angles (yaw towards 0) with the command's
     rate and acceleration feed-forward on roll and pitch, kd (kp (w_d -
     w) + w_dot_d - w_dot) + w_ddot_d, the command taken at the vehicle's
-    yaw, and Eq. 2's translation with the
-    thrust along the body z axis of Drake's RollPitchYaw, plus a constant
-    vertical acceleration `extra_z`. (The yaw here is never near pi, so
-    no wrapping is needed.)"""
+    yaw, and Eq. 2's translation with the thrust along the body z axis of
+    Drake's RollPitchYaw, plus a constant vertical acceleration
+    `extra_z`. (The yaw here is never near pi, so no wrapping is
+    needed.)"""
     c = Command(command)
     attitude = x[QUADROTOR_ATTITUDE]
     # The command's roll and pitch at the vehicle's yaw: the attitude
