@@ -7,7 +7,7 @@ from scipy.optimize import brentq
 
 from quadbat_drake.plants.ball_model import (
     STEP,
-    drag_constant,
+    accelerations_for,
     flight_step,
     propagate,
 )
@@ -64,7 +64,7 @@ def velocities_to_reach(start, goal, flight_times, ball: BallParams,
 def _shoot(start, goal, v, times, dt, steps, ball, tolerance):
     """The shooting iterations of velocities_to_reach; rows that do not
     converge come back NaN."""
-    accelerations = _accelerations(ball)
+    accelerations = accelerations_for(ball)
     for _ in range(50):
         p, w = np.broadcast_to(start, v.shape).copy(), v.copy()
         if not np.all(np.isfinite(v)):
@@ -84,19 +84,6 @@ def _shoot(start, goal, v, times, dt, steps, ball, tolerance):
         v = v - miss / times
     v[~(np.linalg.norm(miss, axis=1) < tolerance)] = np.nan
     return v
-
-
-def _accelerations(ball: BallParams):
-    """ball_accelerations for rows of velocities (n, 3), its constants
-    computed once: the same arithmetic, a third of the cost in the
-    shooting's inner loop."""
-    k = drag_constant(ball)
-    gravity = np.array([0.0, 0.0, GRAVITY])
-    if ball.drag_law == "elementwise":
-        return lambda w: -k * np.abs(w) * w - gravity
-    add = np.add.reduce
-    return lambda w: -k * np.sqrt(add(w * w, axis=-1, keepdims=True)) * w \
-        - gravity
 
 
 def apex_height(start, velocity, ball: BallParams) -> float:

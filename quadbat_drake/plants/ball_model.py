@@ -54,13 +54,19 @@ def ball_acceleration(velocity, params: BallParams) -> np.ndarray:
 
 def ball_accelerations(velocities, params: BallParams) -> np.ndarray:
     """ball_acceleration for an array of velocities (..., 3)."""
-    v = np.asarray(velocities, dtype=float)
+    return accelerations_for(params)(np.asarray(velocities, dtype=float))
+
+
+def accelerations_for(params: BallParams):
+    """ball_accelerations as a function of the velocities alone, its
+    constants computed once (the shooting's inner loop calls it)."""
     k = drag_constant(params)
+    gravity = np.array([0.0, 0.0, GRAVITY])
     if params.drag_law == "elementwise":
-        drag = -k * np.abs(v) * v
-    else:
-        drag = -k * np.linalg.norm(v, axis=-1, keepdims=True) * v
-    return drag - np.array([0.0, 0.0, GRAVITY])
+        return lambda v: -k * np.abs(v) * v - gravity
+    add = np.add.reduce  # np.linalg.norm's own sum, without its checks
+    return lambda v: -k * np.sqrt(add(v * v, axis=-1, keepdims=True)) * v \
+        - gravity
 
 
 def drag_jacobian(velocity, params: BallParams) -> np.ndarray:
