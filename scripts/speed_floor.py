@@ -15,9 +15,10 @@ Three diagrams, each adding to the one before:
   of its update kind: motion capture, state estimator, ball tracker and
   COR estimator at the mocap rate, planner, LQR and Smith predictor at
   the link rate, the stabiliser at its rate.
-- + Python on the integrator's path: the ball's derivative, the rotor
-  lag's derivative and the body forces as trivial Python systems, the
-  three Python calls the project makes at each derivative evaluation.
+- + Python on the integrator's path: the ball's derivative as a trivial
+  Python system, the one Python call the project makes at each
+  derivative evaluation (the rotors' lag and gyroscopic torque are
+  Drake's SymbolicVectorSystem, C++).
 """
 
 import os
@@ -28,15 +29,8 @@ import time
 from importlib.metadata import version
 
 import numpy as np
-from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.multibody.plant import (
-    ExternallyAppliedSpatialForce,
-    ExternallyAppliedSpatialForceMultiplexer,
-    MultibodyPlant,
-    Propeller,
-    PropellerInfo,
-)
+from pydrake.multibody.plant import MultibodyPlant, Propeller, PropellerInfo
 from pydrake.multibody.tree import RotationalInertia, SpatialInertia
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import (
@@ -112,25 +106,6 @@ class TrivialDerivatives(LeafSystem):
             - context.get_continuous_state_vector().value())
 
 
-class TrivialForces(LeafSystem):
-    """A Python spatial-force output on the integrator's path (zero)."""
-
-    def __init__(self, body_index):
-        super().__init__()
-        self.set_name("body_forces")
-        self._input = self.DeclareVectorInputPort("rotor_thrusts", 4)
-        self._force = ExternallyAppliedSpatialForce()
-        self._force.body_index = body_index
-        self.DeclareAbstractOutputPort(
-            "spatial_forces",
-            lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
-            self._output)
-
-    def _output(self, context, output):
-        self._input.Eval(context)
-        output.set_value([self._force])
-
-
 def make_floor_diagram(scenario: Scenario, level: int):
     """DIAGRAMS[level] for `scenario`'s vehicle, rates and loggers."""
     q, c = scenario.quadrotor, scenario.controller
@@ -151,28 +126,19 @@ def make_floor_diagram(scenario: Scenario, level: int):
     command = builder.AddNamedSystem("command", ConstantVectorSource(hover))
     ball_initial = [*scenario.ball.initial_position,
                     *scenario.ball.initial_velocity]
+    tau = q.motor_time_constant_up
+    rotors = builder.AddNamedSystem("rotors", LinearSystem(
+        -np.eye(4) / tau, np.eye(4) / tau, np.eye(4), np.zeros((4, 4))))
+    builder.Connect(propellers.get_spatial_forces_output_port(),
+                    plant.get_applied_spatial_force_input_port())
     if level < 2:
-        tau = q.motor_time_constant_up
-        rotors = builder.AddNamedSystem("rotors", LinearSystem(
-            -np.eye(4) / tau, np.eye(4) / tau, np.eye(4), np.zeros((4, 4))))
         ball = builder.AddNamedSystem("ball", AffineSystem(
             np.block([[np.zeros((3, 3)), np.eye(3)], [np.zeros((3, 6))]]),
             np.zeros((6, 0)), [0, 0, 0, 0, 0, -GRAVITY], np.eye(6),
             np.zeros((6, 0)), np.zeros(6)))
-        builder.Connect(propellers.get_spatial_forces_output_port(),
-                        plant.get_applied_spatial_force_input_port())
     else:
-        rotors = builder.AddSystem(TrivialDerivatives("rotors", hover))
         ball = builder.AddSystem(TrivialDerivatives("ball", ball_initial))
         builder.Connect(ball.get_output_port(), ball.get_input_port())
-        forces = builder.AddSystem(TrivialForces(body.index()))
-        builder.Connect(rotors.get_output_port(), forces.get_input_port())
-        mux = builder.AddSystem(ExternallyAppliedSpatialForceMultiplexer(2))
-        builder.Connect(propellers.get_spatial_forces_output_port(),
-                        mux.get_input_port(0))
-        builder.Connect(forces.get_output_port(), mux.get_input_port(1))
-        builder.Connect(mux.get_output_port(),
-                        plant.get_applied_spatial_force_input_port())
     builder.Connect(command.get_output_port(), rotors.get_input_port())
     builder.Connect(rotors.get_output_port(),
                     propellers.get_command_input_port())

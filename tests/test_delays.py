@@ -715,8 +715,9 @@ def test_set_initial_conditions_without_a_link(release_time):
     diagram made it. Another case (another seed, so another drawn world)
     makes the context that of the case's own diagram, setting exactly the
     ball's throw, the planner's target, the mocap seed and the world: the
-    ball's drag and COR, and the quadrotor's parameters and rotor
-    thrusts (so the comparison does see what the call writes). The
+    ball's drag and COR, and the quadrotor's parameters, its hover's
+    rotor thrusts among them, from which its motors' state departs (so
+    the comparison does see what the call writes). The
     throw's velocity is the ball's numeric parameter; the ball's state
     takes it only if the ball is already flying (release_time 0): the
     default scenario's ball, released at 2 s, stays at rest at its
@@ -749,4 +750,8 @@ def test_set_initial_conditions_without_a_link(release_time):
         ("ball", "numeric parameter", 1),
         ("planner", "numeric parameter", 0),
         ("mocap", "numeric parameter", 0)}
-    assert ("quadrotor", "continuous", 0) in changed
+    # Four of the quadrotor's parameter groups: the body's spatial
+    # inertia, the mixer's rotors, the motors' world and the wind; its
+    # state (the motors depart from the hover of each world) stays.
+    assert sorted(key[1:] for key in changed if key[0] == "quadrotor") == [
+        ("numeric parameter", i) for i in (2, 4, 5, 6)]

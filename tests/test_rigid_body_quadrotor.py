@@ -58,7 +58,7 @@ def _state(x=(0.0, 0.0, 0.4), rpy=(0.0, 0.0, 0.0), v=(0.0, 0.0, 0.0),
 def _context(quadrotor, state, control, lagged=None):
     """A context of `quadrotor` (either plant) at QuadrotorState `state`
     with `control` fixed and, if given, the lagged rotor thrusts (the
-    rigid body's Rotors hold them times their gains)."""
+    rigid body's motors hold them times their gains)."""
     context = quadrotor.CreateDefaultContext()
     quadrotor.set_initial_state(context, state)
     if lagged is not None:
@@ -66,10 +66,9 @@ def _context(quadrotor, state, control, lagged=None):
             x = context.get_mutable_continuous_state_vector()
             x.SetFromVector(np.concatenate([x.CopyToVector()[:12], lagged]))
         else:
-            rotors = quadrotor.GetSubsystemByName("rotors")
-            quadrotor.GetMutableSubsystemContext(
-                rotors, context).SetContinuousState(
-                    np.multiply(quadrotor.params.rotor_thrust_gains, lagged))
+            quadrotor.motors.set_rotor_thrusts(
+                quadrotor.motors.GetMyMutableContextFromRoot(context),
+                np.multiply(quadrotor.params.rotor_thrust_gains, lagged))
     quadrotor.GetInputPort("control").FixValue(context, control)
     return context
 
@@ -148,7 +147,11 @@ def test_ports():
     """The QuadrotorPlant's ports, by name and size; the rotor lag is four
     continuous states beside the plant's 13 (quaternion, position, spatial
     velocity), none when off, and then rotor_thrusts feed control through
-    (and state never does)."""
+    (and state never does). The rigid body's rotor_thrusts report a feed-
+    through with the lag on as well: its motors are one
+    SymbolicVectorSystem, one input port (control's thrusts beside the
+    plant state) and one output (the thrusts beside the body forces), so
+    Drake sees the control reach them; only a logger reads them."""
     for params, states in [(DEFAULT, 17), (NO_LAG, 13)]:
         for quadrotor in _both(params):
             assert quadrotor.num_input_ports() == 1
@@ -158,8 +161,9 @@ def test_ports():
             assert quadrotor.GetOutputPort("state").size() == 12
             assert quadrotor.GetOutputPort("rotor_thrusts").size() == 4
             control = quadrotor.GetInputPort("control").get_index()
-            for name, feeds in [("state", False),
-                                ("rotor_thrusts", params is NO_LAG)]:
+            rigid = isinstance(quadrotor, RigidBodyQuadrotor)
+            for name, feeds in [("state", False), ("rotor_thrusts",
+                                                   params is NO_LAG or rigid)]:
                 assert quadrotor.HasDirectFeedthrough(
                     control, quadrotor.GetOutputPort(name).get_index()) \
                     == feeds
@@ -235,11 +239,11 @@ def test_rotors_lag_as_eq2_plant(mixer):
     U = mixer_matrix(params) @ np.array([7.0, 2.0, -1.0, 3.0])
     lagged = [5.0, 2.5, 0.5, 2.0]
     rigid, paper = _both(params)
-    rotors = rigid.GetSubsystemByName("rotors")
+    law = rigid.motors.law
     rigid_context = _context(rigid, TILTED, U, lagged)
     paper_context = _context(paper, TILTED, U, lagged)
-    rates = rotors.EvalTimeDerivatives(rigid.GetSubsystemContext(
-        rotors, rigid_context)).CopyToVector()
+    rates = law.EvalTimeDerivatives(law.GetMyContextFromRoot(
+        rigid_context)).CopyToVector()
     expected = paper.EvalTimeDerivatives(paper_context).CopyToVector()[12:]
     assert np.abs(expected).min() > 1  # every rotor is moving
     np.testing.assert_allclose(

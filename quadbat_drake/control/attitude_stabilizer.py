@@ -24,11 +24,11 @@ from quadbat_drake.signals import (
 
 
 def attitude_gains(controller: ControllerParams):
-    """(kp, kd) over [phi, theta, psi] (1/s)."""
-    return (np.array([controller.attitude_kp, controller.attitude_kp,
-                      controller.yaw_kp]),
-            np.array([controller.attitude_kd, controller.attitude_kd,
-                      controller.yaw_kd]))
+    """(kp, kd) over [phi, theta, psi] (1/s), tuples of floats."""
+    return ((controller.attitude_kp, controller.attitude_kp,
+             controller.yaw_kp),
+            (controller.attitude_kd, controller.attitude_kd,
+             controller.yaw_kd))
 
 
 def command_at_yaw(command, psi: float) -> np.ndarray:
@@ -63,24 +63,26 @@ def command_at_yaw(command, psi: float) -> np.ndarray:
 
 
 def angular_acceleration_command(command, quadrotor_state, kp,
-                                 kd) -> np.ndarray:
+                                 kd) -> list[float]:
     """The Euler-angle accelerations (rad/s^2) the stabiliser asks for:
     kd (kp (w_d - w) + w_dot_d - w_dot) + w_ddot_d on [phi, theta] (Eq. 21
     with the reference's rates and accelerations fed forward; without
     them Eq. 21 itself), w_d the command at the vehicle's yaw
     (command_at_yaw), and kd (kp (0 - psi) - psi_dot) on yaw, psi
     wrapped to [-pi, pi)."""
-    # Slices, not views: this runs at every stabiliser tick and in each of
+    # In plain floats: this runs at every stabiliser tick and in each of
     # the Smith predictor's model steps.
-    phi, theta, psi = np.asarray(quadrotor_state)[QUADROTOR_ATTITUDE]
-    rates = np.asarray(quadrotor_state)[QUADROTOR_EULER_RATES]
+    x = np.asarray(quadrotor_state, dtype=float).tolist()
+    phi, theta, psi = x[QUADROTOR_ATTITUDE]
     psi = wrap_angle(psi)
-    c = command_at_yaw(command, float(psi))
-    phi_d, theta_d = c[COMMAND_ATTITUDE]
-    error = np.array([phi_d - phi, theta_d - theta, -psi])
-    feedforward = np.zeros((2, 3))
-    feedforward[:, :2] = c[COMMAND_DERIVATIVES].reshape(2, 2)
-    return kd * (kp * error + feedforward[0] - rates) + feedforward[1]
+    _, phi_d, theta_d, *feedforward = command_at_yaw(command, psi).tolist()
+    error = (phi_d - phi, theta_d - theta, -psi)
+    rates = x[QUADROTOR_EULER_RATES]
+    # [phi, theta]'s feed-forward rates, then accelerations; none on yaw
+    rate_ff = (feedforward[0], feedforward[1], 0.0)
+    acceleration_ff = (feedforward[2], feedforward[3], 0.0)
+    return [d * (p * e + f - r) + a for p, d, e, f, r, a in zip(
+        kp, kd, error, rate_ff, rates, acceleration_ff)]
 
 
 # rad/s: while the reference turns the attitude faster than this (the
@@ -125,7 +127,7 @@ class PdAttitudeStabilizer(LeafSystem):
     def __init__(self, quadrotor: QuadrotorParams,
                  controller: ControllerParams):
         super().__init__()
-        self._inertia = np.asarray(quadrotor.inertia, dtype=float)
+        self._inertia = tuple(map(float, quadrotor.inertia))
         self._kp, self._kd = attitude_gains(controller)
         self._ki = controller.attitude_ki
         self._period = 1.0 / controller.stabilizer_rate
@@ -145,24 +147,29 @@ class PdAttitudeStabilizer(LeafSystem):
                         integral=(0.0, 0.0, 0.0)):
         """[U1, U2, U3, U4] (N, N m) for `command` (Command layout) and
         the attitude error's `integral` (rad s)."""
-        torque = self._inertia * (angular_acceleration_command(
+        acceleration = angular_acceleration_command(
             command, quadrotor_state, self._kp, self._kd)
-            + self._kd * self._kp * self._ki * np.asarray(integral))
-        return np.array([Command(command).U1, *torque])
+        return np.array([float(command[0]), *(
+            inertia * (a + kd * kp * self._ki * s) for inertia, a, kd, kp, s
+            in zip(self._inertia, acceleration, self._kd, self._kp,
+                   np.asarray(integral, dtype=float).tolist()))])
 
     def integrate(self, integral, command, quadrotor_state) -> np.ndarray:
         """The integral (rad s) one sample on: the attitude error added
         unless the reference turns, clipped to MAX_INTEGRAL."""
-        c = np.asarray(command)
-        if self._ki == 0 or np.max(np.abs(
-                c[COMMAND_DERIVATIVES][:2])) > TURN_RATE:
+        c = np.asarray(command, dtype=float).tolist()
+        phi_rate, theta_rate = c[COMMAND_DERIVATIVES][:2]
+        if self._ki == 0 or max(abs(phi_rate), abs(theta_rate)) > TURN_RATE:
             return np.asarray(integral)
-        phi, theta, psi = np.asarray(quadrotor_state)[QUADROTOR_ATTITUDE]
+        phi, theta, psi = np.asarray(quadrotor_state,
+                                     dtype=float).tolist()[QUADROTOR_ATTITUDE]
         psi = wrap_angle(psi)
-        phi_d, theta_d = command_at_yaw(c, float(psi))[COMMAND_ATTITUDE]
-        error = np.array([phi_d - phi, theta_d - theta, -psi])
-        return np.clip(integral + self._period * error, -MAX_INTEGRAL,
-                       MAX_INTEGRAL)
+        phi_d, theta_d = command_at_yaw(c, psi).tolist()[COMMAND_ATTITUDE]
+        error = (phi_d - phi, theta_d - theta, -psi)
+        return np.array([
+            min(max(s + self._period * e, -MAX_INTEGRAL), MAX_INTEGRAL)
+            for s, e in zip(np.asarray(integral, dtype=float).tolist(),
+                            error)])
 
     def _update(self, context, discrete_state):
         command = self.command_port.Eval(context)

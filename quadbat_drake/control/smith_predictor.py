@@ -158,30 +158,37 @@ class SmithPredictor(LeafSystem):
             prerequisites_of_calc=ticket)
 
     def nominal_derivatives(self, x, command,
-                            disturbance=(0.0, 0.0, 0.0)) -> np.ndarray:
-        """d/dt of the nominal state under `command` (Command layout) and
-        `disturbance` (Disturbance layout)."""
+                            disturbance=(0.0, 0.0, 0.0)) -> list[float]:
+        """d/dt of the nominal state `x` (a list) under `command` (Command
+        layout, a list) and `disturbance` (Disturbance layout)."""
+        # In plain floats: 16 calls per link tick.
         ax, ay, thrust_error = disturbance
         angular = angular_acceleration_command(command, x, self._kp,
                                                self._kd)
-        accel = np.add(translational_acceleration(
-            Command(command).U1 * (1.0 + thrust_error),
-            *x[QUADROTOR_ATTITUDE], self._mass), (ax, ay, 0.0))
-        return np.concatenate([x[QUADROTOR_RATES], accel, angular])
+        phi, theta, psi = x[QUADROTOR_ATTITUDE]
+        accel = translational_acceleration(
+            command[0] * (1.0 + thrust_error), phi, theta, psi, self._mass)
+        return [*x[QUADROTOR_RATES], accel[0] + ax, accel[1] + ay,
+                accel[2] + 0.0, *angular]
 
     def _advance(self, x, command, duration, disturbance):
         """RK4 steps of the nominal model; returns the (t offset, x) list."""
         h = duration / SUBSTEPS
+        x = np.asarray(x, dtype=float).tolist()
+        command = np.asarray(command, dtype=float).tolist()
+        disturbance = np.asarray(disturbance, dtype=float).tolist()
+        f = self.nominal_derivatives
         samples = []
         for i in range(SUBSTEPS):
-            k1 = self.nominal_derivatives(x, command, disturbance)
-            k2 = self.nominal_derivatives(x + 0.5 * h * k1, command,
-                                          disturbance)
-            k3 = self.nominal_derivatives(x + 0.5 * h * k2, command,
-                                          disturbance)
-            k4 = self.nominal_derivatives(x + h * k3, command, disturbance)
-            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            samples.append(((i + 1) * h, x))
+            k1 = f(x, command, disturbance)
+            k2 = f([a + 0.5 * h * b for a, b in zip(x, k1)], command,
+                   disturbance)
+            k3 = f([a + 0.5 * h * b for a, b in zip(x, k2)], command,
+                   disturbance)
+            k4 = f([a + h * b for a, b in zip(x, k3)], command, disturbance)
+            x = [a + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4)
+                 for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]
+            samples.append(((i + 1) * h, np.array(x)))
         return samples
 
     def _delayed(self, history, t):

@@ -1,7 +1,8 @@
 """The world's quadrotor as a rigid body: Drake's MultibodyPlant (Newton-
 Euler about the centre of mass) with four Propellers, the rotors' mixer,
 saturation, motor lag and thrust gains in front, and the gyroscopic
-rotor torque and a constant wind force applied beside the propellers'.
+rotor torque and a constant wind force applied beside the propellers';
+all but the mixer in Drake's C++ systems.
 
 Eq. 2 takes the Euler-angle rates for body rates and the torques about
 the body origin for torques about the centre of mass; this plant does
@@ -11,8 +12,9 @@ Its ports are the QuadrotorPlant's."""
 import math
 
 import numpy as np
-from pydrake.common.value import AbstractValue
+from pydrake import symbolic
 from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce, SpatialVelocity
 from pydrake.multibody.plant import (
     ExternallyAppliedSpatialForce,
@@ -32,13 +34,14 @@ from pydrake.systems.framework import (
     DiagramBuilder,
     LeafSystem,
 )
-
-from quadbat_drake.plants.rotors import (
-    RotorModel,
-    RotorModels,
-    Rotors,
-    rotor_world,
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    Demultiplexer,
+    Multiplexer,
+    SymbolicVectorSystem,
 )
+
+from quadbat_drake.plants.rotors import Mixer, RotorModel
 from quadbat_drake.quadrotor_model import angular_velocity
 from quadbat_drake.scenario import GRAVITY, QuadrotorParams, RacketParams
 from quadbat_drake.signals import (
@@ -67,14 +70,6 @@ def rotor_moment_ratios(params: QuadrotorParams) -> list[float]:
     with the signs of U4 = k (F1 - F2 + F3 - F4)."""
     k = params.yaw_moment_coefficient
     return [k, -k, k, -k]
-
-
-def _body_z(x):
-    """Body z in the inertial frame (R_WB's third column) from the plant
-    state `x` (a list; the quaternion need not be unit)."""
-    w, a, b, c = x[0], x[1], x[2], x[3]
-    s = 2.0 / (w * w + a * a + b * b + c * c)
-    return s * (a * c + w * b), s * (b * c - w * a), 1.0 - s * (a * a + b * b)
 
 
 def _euler_angles_and_rates(x):
@@ -130,111 +125,223 @@ class BodyOriginState(LeafSystem):
         output.SetFromVector([*x[4:7], *angles, *x[10:13], *rates])
 
 
-def body_forces_world(params: QuadrotorParams) -> list[float]:
-    """BodyForces' numeric parameter: the rotor_world of `params`, the
-    wind (N, inertial frame) and the centre-of-mass offset (m, body
-    frame), where the wind acts."""
-    return [*rotor_world(params), *params.disturbance_force,
-            *params.center_of_mass_offset]
+def _hover_thrusts(params: QuadrotorParams) -> list[float]:
+    """The four actual thrusts (N) of a hover in the world of `params`."""
+    model = RotorModel(params)
+    return model.actual_thrusts(model.hover_thrusts)
 
 
-class BodyForces(LeafSystem):
-    """The forces on the body beside the propellers': the spinning rotors'
-    gyroscopic torque, -omega x (J_R Omega_R z_B), with Omega_R the signed
-    sum of the rotor speeds (RotorModel.signed_speed), the term of Eq. 2
-    for the rigid body's true angular velocity omega (when `gyroscopic`);
-    and the constant wind at the centre of mass.
+def motors_world(params: QuadrotorParams) -> list[float]:
+    """The world's values the motors read: the motor time constants up and
+    down (s), the rotors' thrust gains and their actual thrusts at hover
+    (N), from which the motors' state departs."""
+    return [params.motor_time_constant_up, params.motor_time_constant_down,
+            *params.rotor_thrust_gains, *_hover_thrusts(params)]
+
+
+MOTORS_WORLD_SIZE = 10
+
+
+def motors_law(params: QuadrotorParams) -> dict:
+    """The motors and the rotors' gyroscopic torque as symbolic
+    expressions (the keywords of Drake's SymbolicVectorSystem).
+
+    Input: [commanded thrusts (4, N; the Mixer's), the body's quaternion
+    (4; [qw, qx, qy, qz] of R_WB, not necessarily unit), its angular
+    velocity (3, rad/s, inertial frame), motors_world
+    (MOTORS_WORLD_SIZE)]. State, when the lag is on: each actual
+    thrust's departure (N) from its value at the hover of `params`, so
+    that the default state hovers; the thrust follows its command with
+    the time constant up when the command is above it, down when below
+    (RotorModel.lag_rates; the gains commute with the linear lag).
+    Without the lag the thrusts are the commanded ones. Output: [actual
+    thrusts (4, N), the free body's generalized forces (6): the torque
+    (N m), then the force (zero), inertial frame]. The torque is, when
+    `gyroscopic`, the spinning rotors' -omega x (J_R Omega_R z_B),
+    Omega_R the signed sum of the rotor speeds (RotorModel.signed_speed)
+    and omega the body's true angular velocity."""
+    commanded = symbolic.MakeVectorVariable(4, "commanded")
+    w, a, b, c = quaternion = symbolic.MakeVectorVariable(4, "q")
+    omega = symbolic.MakeVectorVariable(3, "omega")
+    world = symbolic.MakeVectorVariable(MOTORS_WORLD_SIZE, "world")
+    up, down, gains, hover = world[0], world[1], world[2:6], world[6:10]
+    law = dict(input=[*commanded, *quaternion, *omega, *world])
+    if RotorModel(params).has_lag:
+        departure = symbolic.MakeVectorVariable(4, "departure")
+        thrusts = [h + d for h, d in zip(hover, departure)]
+        law.update(state=departure, dynamics=[
+            symbolic.max(c - f, 0.0) / up + symbolic.min(c - f, 0.0) / down
+            for c, f in zip(commanded, thrusts)])
+    else:
+        thrusts = list(commanded)
+    torque = [0.0, 0.0, 0.0]
+    if params.gyroscopic and params.rotor_inertia > 0:
+        k = params.thrust_coefficient
+        speed = [symbolic.if_then_else(f > 0, symbolic.sqrt(f / (g * k)),
+                                       0.0)
+                 for f, g in zip(thrusts, gains)]
+        # J_R Omega_R / |q|^2, and z_B |q|^2 (R_WB's third column).
+        h = params.rotor_inertia * (speed[0] - speed[1] + speed[2]
+                                    - speed[3]) / (w * w + a * a + b * b
+                                                   + c * c)
+        zx, zy, zz = 2 * (a * c + w * b), 2 * (b * c - w * a), \
+            w * w - a * a - b * b + c * c
+        wx, wy, wz = omega
+        # -omega x (J_R Omega_R z_B) = J_R Omega_R (z_B x omega).
+        torque = [h * (zy * wz - zz * wy), h * (zz * wx - zx * wz),
+                  h * (zx * wy - zy * wx)]
+    law["output"] = [*thrusts, *torque, 0.0, 0.0, 0.0]
+    return law
+
+
+class StatelessSymbolicSystem(LeafSystem):
+    """The output of a SymbolicVectorSystem law that has no state,
+    evaluated in Python: in drake 1.51 a SymbolicVectorSystem without
+    state stops any diagram's derivative evaluation (its
+    DoCalcTimeDerivatives demands dynamics). One vector input, one
+    vector output, as SymbolicVectorSystem's."""
+
+    def __init__(self, input, output):
+        super().__init__()
+        self._variables, self._output = list(input), np.array(output)
+        self.DeclareVectorInputPort("u0", len(self._variables))
+        self.DeclareVectorOutputPort("y0", len(output), self._calc_output)
+
+    def _calc_output(self, context, output):
+        u = self.get_input_port().Eval(context)
+        output.SetFromVector(symbolic.Evaluate(
+            self._output, dict(zip(self._variables, u))).ravel())
+
+
+class Motors(Diagram):
+    """The rotors' motors and their gyroscopic torque (motors_law).
 
     .. pydrake_system::
 
-        name: BodyForces
+        name: Motors
         input_ports:
-        - rotor_thrusts
+        - commanded_thrusts
         - plant_state
+        output_ports:
+        - rotor_thrusts
+        - generalized_forces
+
+    ``commanded_thrusts`` are the Mixer's (N); ``plant_state`` the
+    MultibodyPlant's (PLANT_STATE_SIZE); ``rotor_thrusts`` the actual
+    thrusts (N); ``generalized_forces`` the free body's (torque, N m,
+    then force, N, inertial frame). Inside: the "law", Drake's
+    SymbolicVectorSystem (C++ on the integrator's path) when the lag is
+    on, fed with the inputs (the plant state's quaternion and angular
+    velocity, picked by a Demultiplexer) and the "world" (motors_world,
+    a ConstantVectorSource, so a parameter in the Context; set_world).
+
+    The gyroscopic torque's sign is QuadrotorPlant's: the rotors' angular
+    momentum is J_R Omega_R z_B, rotors 1 and 3 spinning about +z_B (the
+    paper's counterclockwise X-axis rotors). Eq. 1's U4 = k (F1 - F2 +
+    F3 - F4) has their drag torques turn the body about +z_B as well,
+    which a rotor spinning about +z_B would not do: the paper's spin
+    directions and its U4 disagree, and with U4 taken as right the term's
+    sign would flip. It is small either way (Omega_R is zero at equal
+    speeds).
+    """
+
+    def __init__(self, params: QuadrotorParams):
+        super().__init__()
+        law = motors_law(params)
+        self.has_lag = "state" in law
+        builder = DiagramBuilder()
+        self.law = builder.AddNamedSystem(
+            "law", SymbolicVectorSystem(**law) if self.has_lag
+            else StatelessSymbolicSystem(law["input"], law["output"]))
+        self.world = builder.AddNamedSystem(
+            "world", ConstantVectorSource(motors_world(params)))
+        # The plant state's [quaternion, position, angular velocity,
+        # velocity].
+        plant_state = builder.AddNamedSystem(
+            "plant_state", Demultiplexer([4, 3, 3, 3]))
+        builder.ExportInput(plant_state.get_input_port(), "plant_state")
+        inputs = builder.AddNamedSystem("inputs", Multiplexer(
+            [4, 4, 3, MOTORS_WORLD_SIZE]))
+        builder.ExportInput(inputs.get_input_port(0), "commanded_thrusts")
+        builder.Connect(plant_state.get_output_port(0),
+                        inputs.get_input_port(1))
+        builder.Connect(plant_state.get_output_port(2),
+                        inputs.get_input_port(2))
+        builder.Connect(self.world.get_output_port(),
+                        inputs.get_input_port(3))
+        builder.Connect(inputs.get_output_port(), self.law.get_input_port())
+        outputs = builder.AddNamedSystem("outputs", Demultiplexer([4, 6]))
+        builder.Connect(self.law.get_output_port(), outputs.get_input_port())
+        builder.ExportOutput(outputs.get_output_port(0), "rotor_thrusts")
+        builder.ExportOutput(outputs.get_output_port(1),
+                             "generalized_forces")
+        builder.BuildInto(self)
+
+    def set_world(self, context, params: QuadrotorParams) -> None:
+        """The motors and gains of `params` in this diagram's `context`,
+        the thrusts at its hover."""
+        if RotorModel(params).has_lag != self.has_lag:
+            raise ValueError("quadrotor.motor_time_constant_up: the motor "
+                             "lag cannot be switched in a built diagram")
+        self.world.get_mutable_source_value(self.GetMutableSubsystemContext(
+            self.world, context)).SetFromVector(motors_world(params))
+        if self.has_lag:
+            self.GetMutableSubsystemContext(self.law, context) \
+                .SetContinuousState(np.zeros(4))
+
+    def set_rotor_thrusts(self, context, thrusts) -> None:
+        """The actual thrusts (N) of the motors in `context`."""
+        hover = self.world.get_source_value(self.GetSubsystemContext(
+            self.world, context)).value()[6:10]
+        self.GetMutableSubsystemContext(self.law, context) \
+            .SetContinuousState(np.subtract(thrusts, hover))
+
+
+def wind_world(params: QuadrotorParams) -> list[float]:
+    """The world's values the Wind reads: the wind (N, inertial frame) and
+    the centre-of-mass offset (m, body frame), where it acts."""
+    return [*params.disturbance_force, *params.center_of_mass_offset]
+
+
+class Wind(LeafSystem):
+    """The constant wind force at the centre of mass.
+
+    .. pydrake_system::
+
+        name: Wind
         output_ports:
         - spatial_forces
 
-    ``rotor_thrusts`` are the actual thrusts (N); ``plant_state`` the
-    MultibodyPlant's (PLANT_STATE_SIZE); ``spatial_forces`` the
-    ExternallyAppliedSpatialForces on `body_index`: the gyroscopic torque
-    (N m, inertial frame), then the wind (N, inertial frame) at the centre
-    of mass. Numeric parameter: body_forces_world (set_world).
-
-    The torque's sign is QuadrotorPlant's: the rotors' angular momentum is
-    J_R Omega_R z_B, rotors 1 and 3 spinning about +z_B (the paper's
-    counterclockwise X-axis rotors). Eq. 1's U4 = k (F1 - F2 + F3 - F4)
-    has their drag torques turn the body about +z_B as well, which a
-    rotor spinning about +z_B would not do: the paper's spin directions
-    and its U4 disagree, and with U4 taken as right the term's sign would
-    flip. It is small either way (Omega_R is zero at equal speeds).
+    ``spatial_forces``: one ExternallyAppliedSpatialForce on `body_index`,
+    the wind (N, inertial frame) at the centre of mass. Numeric
+    parameter: wind_world (set_world). The output depends on the
+    parameter alone, so Drake computes it once per world and the
+    integrator's stages read the cached value.
     """
 
     def __init__(self, params: QuadrotorParams, body_index):
         super().__init__()
-        self._rotors = RotorModels(params, memoize=False)
-        self._rotor_inertia = (params.rotor_inertia if params.gyroscopic
-                               else 0.0)
         self._body_index = body_index
-        # The output's template for the torque: each calc writes it, and
-        # set_value copies it into the output (no state is kept here).
-        self._gyroscopic = ExternallyAppliedSpatialForce()
-        self._gyroscopic.body_index = body_index
-        self._worlds = {}  # parameter -> (RotorModel, wind force)
         self._world_index = self.DeclareNumericParameter(
-            BasicVector(body_forces_world(params)))
-        self.rotor_thrusts_port = self.DeclareVectorInputPort(
-            "rotor_thrusts", 4)
-        self.plant_state_port = self.DeclareVectorInputPort(
-            "plant_state", PLANT_STATE_SIZE)
-        self.spatial_forces_port = self.DeclareAbstractOutputPort(
+            BasicVector(wind_world(params)))
+        self.DeclareAbstractOutputPort(
             "spatial_forces",
             lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
             self._calc_spatial_forces,
-            prerequisites_of_calc={self.all_input_ports_ticket(),
-                                   self.all_parameters_ticket()})
+            prerequisites_of_calc={self.all_parameters_ticket()})
 
     def set_world(self, context, params: QuadrotorParams) -> None:
-        """The rotors, wind and centre of mass of `params` in `context`."""
+        """The wind and centre of mass of `params` in `context`."""
         context.get_mutable_numeric_parameter(self._world_index) \
-            .SetFromVector(body_forces_world(params))
-
-    def _world(self, context):
-        """(RotorModel, wind ExternallyAppliedSpatialForce) of the world in
-        `context`, made once per world (a SpatialForce costs about 7 us,
-        and the wind is constant)."""
-        key = tuple(context.get_numeric_parameter(self._world_index)
-                    .value().tolist())
-        world = self._worlds.get(key)
-        if world is None:
-            if len(self._worlds) >= RotorModels.MAX_MODELS:
-                self._worlds.clear()
-            wind = ExternallyAppliedSpatialForce()
-            wind.body_index = self._body_index
-            wind.p_BoBq_B = key[9:12]
-            wind.F_Bq_W = SpatialForce([0.0, 0.0, 0.0], key[6:9])
-            world = self._worlds[key] = (self._rotors(key[:6]), wind)
-        return world
-
-    def torque(self, rotors: RotorModel, rotor_thrusts,
-               plant_state) -> list[float]:
-        """The gyroscopic torque (N m, inertial frame) of `rotors`."""
-        if self._rotor_inertia == 0:
-            return [0.0, 0.0, 0.0]
-        x = plant_state
-        zx, zy, zz = _body_z(x)
-        h = self._rotor_inertia * rotors.signed_speed(rotor_thrusts)
-        wx, wy, wz = x[7], x[8], x[9]
-        return [h * (wz * zy - wy * zz), h * (wx * zz - wz * zx),
-                h * (wy * zx - wx * zy)]
+            .SetFromVector(wind_world(params))
 
     def _calc_spatial_forces(self, context, output):
-        rotors, wind = self._world(context)
-        self._gyroscopic.F_Bq_W = SpatialForce(np.array([
-            *self.torque(rotors,
-                         self.rotor_thrusts_port.Eval(context).tolist(),
-                         self.plant_state_port.Eval(context).tolist()),
-            0.0, 0.0, 0.0]))
-        output.set_value([self._gyroscopic, wind])
+        world = context.get_numeric_parameter(self._world_index).value()
+        wind = ExternallyAppliedSpatialForce()
+        wind.body_index = self._body_index
+        wind.p_BoBq_B = world[3:6]
+        wind.F_Bq_W = SpatialForce([0.0, 0.0, 0.0], world[0:3])
+        output.set_value([wind])
 
 
 class RigidBodyQuadrotor(Diagram):
@@ -254,20 +361,25 @@ class RigidBodyQuadrotor(Diagram):
     the mocap tracks, where the arms cross; BodyOriginState);
     ``rotor_thrusts`` the four actual thrusts (N).
 
-    Inside: Rotors (mixer, saturation, motor lag, gains) drive four
-    Propellers (thrust along body z at rotor_positions, reaction torque
-    rotor_moment_ratios times the thrust) on the body "body" of
-    `plant`, a continuous MultibodyPlant under gravity GRAVITY along -z:
-    mass `mass`, rotational inertia diag(`inertia`) about the centre of
-    mass, which sits at `center_of_mass_offset` (body frame) from the body
-    origin. BodyForces (the gyroscopic torque, when `gyroscopic`, and the
-    constant `disturbance_force`, inertial frame, at the centre of mass)
-    join the propellers' forces. With `racket` the body carries a frame
-    "racket" `racket.offset` m above its origin along body z (the racket
-    face's centre, as the Racket places it).
+    Inside: the "mixer" (Mixer: Eq. 1, saturation, gains) commands the
+    "motors" (Motors: the lag, and the gyroscopic torque, when
+    `gyroscopic`, as the plant's generalized forces), whose thrusts drive
+    four "propellers" (thrust along body z at
+    rotor_positions, reaction torque rotor_moment_ratios times the
+    thrust) on the body "body" of `plant`, a continuous MultibodyPlant
+    under gravity GRAVITY along -z: mass `mass`, rotational inertia
+    diag(`inertia`) about the centre of mass, which sits at
+    `center_of_mass_offset` (body frame) from the body origin; the
+    "wind" (Wind: the constant `disturbance_force`, inertial frame, at
+    the centre of mass) joins the propellers' forces. The mixer and the
+    wind are Python, called once per new control and once per world; the
+    integrator's path is Drake's C++. With `racket` the body carries a frame "racket"
+    `racket.offset` m above its origin along body z (the racket face's
+    centre, as the Racket places it).
 
-    Continuous state: the plant's [q, v] (PLANT_STATE_SIZE), then the four
-    lagged rotor thrusts (N) when the lag is on. The default context
+    Continuous state: the plant's [q, v] (PLANT_STATE_SIZE), then, when
+    the lag is on, the four actual rotor thrusts' departures (N) from
+    those of the hover of `params` (Motors). The default context
     hovers at `initial_position`, level, with the rotors at hover thrust.
     The values a world draws are parameters in the Context (set_world):
     one diagram flies any world of its structure.
@@ -295,37 +407,39 @@ class RigidBodyQuadrotor(Diagram):
         plant.Finalize()
         self.plant, self.body = plant, body
 
-        rotors = builder.AddNamedSystem("rotors", Rotors(params))
+        mixer = builder.AddNamedSystem("mixer", Mixer(params))
+        motors = builder.AddNamedSystem("motors", Motors(params))
+        builder.Connect(mixer.GetOutputPort("commanded_thrusts"),
+                        motors.GetInputPort("commanded_thrusts"))
+        builder.Connect(plant.get_state_output_port(),
+                        motors.GetInputPort("plant_state"))
+        builder.Connect(motors.GetOutputPort("generalized_forces"),
+                        plant.get_applied_generalized_force_input_port())
         propellers = builder.AddNamedSystem("propellers", Propeller([
             PropellerInfo(body.index(), RigidTransform(p), 1.0, moment)
             for p, moment in zip(rotor_positions(params),
                                  rotor_moment_ratios(params))]))
-        builder.Connect(rotors.GetOutputPort("rotor_thrusts"),
+        builder.Connect(motors.GetOutputPort("rotor_thrusts"),
                         propellers.get_command_input_port())
         builder.Connect(plant.get_body_poses_output_port(),
                         propellers.get_body_poses_input_port())
-        body_forces = builder.AddNamedSystem(
-            "body_forces", BodyForces(params, body.index()))
-        builder.Connect(rotors.GetOutputPort("rotor_thrusts"),
-                        body_forces.GetInputPort("rotor_thrusts"))
-        builder.Connect(plant.get_state_output_port(),
-                        body_forces.GetInputPort("plant_state"))
-        multiplexer = builder.AddNamedSystem(
+        wind = builder.AddNamedSystem("wind", Wind(params, body.index()))
+        forces = builder.AddNamedSystem(
             "applied_forces", ExternallyAppliedSpatialForceMultiplexer(2))
         builder.Connect(propellers.get_spatial_forces_output_port(),
-                        multiplexer.get_input_port(0))
-        builder.Connect(body_forces.GetOutputPort("spatial_forces"),
-                        multiplexer.get_input_port(1))
-        builder.Connect(multiplexer.get_output_port(),
+                        forces.get_input_port(0))
+        builder.Connect(wind.GetOutputPort("spatial_forces"),
+                        forces.get_input_port(1))
+        builder.Connect(forces.get_output_port(),
                         plant.get_applied_spatial_force_input_port())
-        self.rotors, self.body_forces = rotors, body_forces
+        self.mixer, self.motors, self.wind = mixer, motors, wind
 
         state = builder.AddNamedSystem("body_origin_state", BodyOriginState())
         builder.Connect(plant.get_state_output_port(),
                         state.GetInputPort("plant_state"))
-        builder.ExportInput(rotors.GetInputPort("control"), "control")
+        builder.ExportInput(mixer.GetInputPort("control"), "control")
         builder.ExportOutput(state.GetOutputPort("state"), "state")
-        builder.ExportOutput(rotors.GetOutputPort("rotor_thrusts"),
+        builder.ExportOutput(motors.GetOutputPort("rotor_thrusts"),
                              "rotor_thrusts")
         builder.BuildInto(self)
 
@@ -338,11 +452,12 @@ class RigidBodyQuadrotor(Diagram):
             SpatialInertia.MakeFromCentralInertia(
                 params.mass, params.center_of_mass_offset,
                 RotationalInertia(*params.inertia)))
-        self.rotors.set_world(
-            self.GetMutableSubsystemContext(self.rotors, context), params)
-        self.body_forces.set_world(
-            self.GetMutableSubsystemContext(self.body_forces, context),
-            params)
+        self.mixer.set_world(
+            self.GetMutableSubsystemContext(self.mixer, context), params)
+        self.motors.set_world(
+            self.GetMutableSubsystemContext(self.motors, context), params)
+        self.wind.set_world(
+            self.GetMutableSubsystemContext(self.wind, context), params)
 
     def set_initial_state(self, context, state) -> None:
         """Sets the QuadrotorState `state` of the body origin in this

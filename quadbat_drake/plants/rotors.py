@@ -1,18 +1,14 @@
 """The four rotors between the control and the body (Section 2.1): Eq. 1
 mixing with saturation, first-order motor lag, per-rotor thrust gains and
 the rotor speeds of the gyroscopic term. Written once for both quadrotor
-plants: `RotorModel` is the arithmetic (any scalar type), `Rotors` the
-Drake system that the rigid-body quadrotor puts in front of its
-propellers (the Eq. 2 plant keeps the rotor states in its own state)."""
+plants: `RotorModel` is the arithmetic (any scalar type), `Mixer` the
+Drake system that the rigid-body quadrotor puts in front of its motors
+(the Eq. 2 plant keeps the rotor states in its own state)."""
 
 import dataclasses
 import math
 
-from pydrake.systems.framework import (
-    BasicVector,
-    ContinuousStateIndex,
-    LeafSystem,
-)
+from pydrake.systems.framework import BasicVector, LeafSystem
 
 from quadbat_drake.quadrotor_model import allocate_rotor_thrusts, hover_thrust
 from quadbat_drake.scenario import QuadrotorParams
@@ -112,76 +108,45 @@ class RotorModels:
         return model
 
 
-class Rotors(LeafSystem):
-    """Mixer, saturation, motor lag and thrust gains of the four rotors.
+class Mixer(LeafSystem):
+    """Eq. 1 mixing, saturation and the thrust gains: the thrusts the
+    rotors are commanded to reach.
 
     .. pydrake_system::
 
-        name: Rotors
+        name: Mixer
         input_ports:
         - control
         output_ports:
-        - rotor_thrusts
+        - commanded_thrusts
 
-    ``control`` is [U1 (N), U2, U3, U4 (N m)] of Eq. 1; ``rotor_thrusts``
-    are the four actual thrusts (N, rotors 1..4 at +X, -Y, -X, +Y; see
-    RotorModel). Continuous state: the four actual thrusts (N), each its
-    gain times the lag's thrust (the lag is linear, so the gain commutes
-    with it), at hover by default; ``rotor_thrusts`` is that state, read
-    without a call into Python. None when both motor time constants are
-    zero (then ``rotor_thrusts`` feeds ``control`` through). Numeric
-    parameter: the rotor_world of `params` (set_world sets another's; the
-    lag stays on or off as built).
+    ``control`` is [U1 (N), U2, U3, U4 (N m)] of Eq. 1;
+    ``commanded_thrusts`` the four actual thrusts (N, rotors 1..4 at +X,
+    -Y, -X, +Y) the rotors would give at once (RotorModel: the allocation
+    times the gains). A pure function of the control, cached by Drake:
+    the control is held between the stabiliser's updates, so this Python
+    call is made once per new control, not at each of the integrator's
+    stages. Numeric parameter: the rotor_world of `params` (set_world).
     """
 
     def __init__(self, params: QuadrotorParams):
         super().__init__()
-        model = RotorModel(params)
-        self.has_lag = model.has_lag
-        self._models = RotorModels(params)
+        self._models = RotorModels(params, memoize=False)
         self._world_index = self.DeclareNumericParameter(
             BasicVector(rotor_world(params)))
         self.control_port = self.DeclareVectorInputPort("control", 4)
-        if self.has_lag:
-            self.DeclareContinuousState(BasicVector(
-                model.actual_thrusts(model.hover_thrusts)))
-            self.rotor_thrusts_port = self.DeclareStateOutputPort(
-                "rotor_thrusts", ContinuousStateIndex(0))
-        else:
-            self.rotor_thrusts_port = self.DeclareVectorOutputPort(
-                "rotor_thrusts", 4, self._calc_rotor_thrusts,
-                prerequisites_of_calc={self.control_port.ticket(),
-                                       self.all_parameters_ticket()})
+        self.DeclareVectorOutputPort(
+            "commanded_thrusts", 4, self._calc_commanded_thrusts,
+            prerequisites_of_calc={self.control_port.ticket(),
+                                   self.all_parameters_ticket()})
 
     def set_world(self, context, params: QuadrotorParams) -> None:
-        """The rotors of `params` in this system's `context`: their gains
-        and time constants, and their thrusts at its hover."""
-        model = RotorModel(params)
-        if model.has_lag != self.has_lag:
-            raise ValueError("quadrotor.motor_time_constant_up: the motor "
-                             "lag cannot be switched in a built diagram")
+        """The rotor_world of `params` in `context`."""
         context.get_mutable_numeric_parameter(self._world_index) \
             .SetFromVector(rotor_world(params))
-        if self.has_lag:
-            context.SetContinuousState(
-                model.actual_thrusts(model.hover_thrusts))
 
-    def model(self, context) -> RotorModel:
-        """The RotorModel of the world in `context`."""
-        return self._models(context.get_numeric_parameter(
+    def _calc_commanded_thrusts(self, context, output):
+        model = self._models(context.get_numeric_parameter(
             self._world_index).value().tolist())
-
-    def _calc_rotor_thrusts(self, context, output):
-        model = self.model(context)
         output.SetFromVector(model.actual_thrusts(
             model.commanded_thrusts(self.control_port.Eval(context))))
-
-    def DoCalcTimeDerivatives(self, context, derivatives):
-        if not self.has_lag:
-            return
-        model = self.model(context)
-        commanded = model.commanded_thrusts(self.control_port.Eval(context))
-        # The lag of the actual thrusts: the gains commute with it.
-        derivatives.SetFromVector(model.lag_rates(
-            model.actual_thrusts(commanded),
-            context.get_continuous_state_vector().CopyToVector().tolist()))
