@@ -158,10 +158,16 @@ class SmithPredictor(LeafSystem):
             prerequisites_of_calc=ticket)
 
     def nominal_derivatives(self, x, command,
-                            disturbance=(0.0, 0.0, 0.0)) -> list[float]:
-        """d/dt of the nominal state `x` (a list) under `command` (Command
-        layout, a list) and `disturbance` (Disturbance layout)."""
-        # In plain floats: 16 calls per link tick.
+                            disturbance=(0.0, 0.0, 0.0)) -> np.ndarray:
+        """d/dt of the nominal state `x` under `command` (Command layout)
+        and `disturbance` (Disturbance layout)."""
+        return np.array(self._derivatives(
+            *(np.asarray(v, dtype=float).tolist()
+              for v in (x, command, disturbance))))
+
+    def _derivatives(self, x, command, disturbance) -> list[float]:
+        """nominal_derivatives in plain floats (lists in and out): 16
+        calls per link tick."""
         ax, ay, thrust_error = disturbance
         angular = angular_acceleration_command(command, x, self._kp,
                                                self._kd)
@@ -177,7 +183,7 @@ class SmithPredictor(LeafSystem):
         x = np.asarray(x, dtype=float).tolist()
         command = np.asarray(command, dtype=float).tolist()
         disturbance = np.asarray(disturbance, dtype=float).tolist()
-        f = self.nominal_derivatives
+        f = self._derivatives
         samples = []
         for i in range(SUBSTEPS):
             k1 = f(x, command, disturbance)
