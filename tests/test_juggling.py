@@ -38,14 +38,17 @@ from quadbat_drake.juggling import (
     juggling_duration,
     juggling_metrics,
 )
-from quadbat_drake.planning.ball_flight import apex_height
 from quadbat_drake.planning.batting_planner import plan_batting
 from quadbat_drake.planning.juggling_learner import (
     MAX_ERROR_STEP,
     JugglingLearner,
     LearnerState,
 )
-from quadbat_drake.plants.ball_model import predict_plane_crossing, propagate
+from quadbat_drake.plants.ball_model import (
+    apex_height,
+    predict_plane_crossing,
+    propagate,
+)
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     GRAVITY,

@@ -62,25 +62,36 @@ def command_at_yaw(command, psi: float) -> np.ndarray:
                      cos * theta_ddot - sin * phi_ddot])
 
 
-def angular_acceleration_command(command, quadrotor_state, kp,
-                                 kd) -> list[float]:
+def attitude_error(command, quadrotor_state):
+    """(error, turned, rates): the attitude error [phi_d - phi, theta_d -
+    theta, -psi] (rad), psi wrapped to [-pi, pi), with w_d the command at
+    the vehicle's yaw (command_at_yaw); that command (a list, Command
+    layout); the Euler rates of `quadrotor_state` (rad/s). Plain floats:
+    the stabiliser and each of the Smith predictor's model steps call
+    it."""
+    x = np.asarray(quadrotor_state, dtype=float).tolist()
+    phi, theta, psi = x[QUADROTOR_ATTITUDE]
+    psi = wrap_angle(psi)
+    turned = command_at_yaw(command, psi).tolist()
+    phi_d, theta_d = turned[COMMAND_ATTITUDE]
+    return ((phi_d - phi, theta_d - theta, -psi), turned,
+            x[QUADROTOR_EULER_RATES])
+
+
+def angular_acceleration_command(command, quadrotor_state, kp, kd,
+                                 error=None) -> list[float]:
     """The Euler-angle accelerations (rad/s^2) the stabiliser asks for:
     kd (kp (w_d - w) + w_dot_d - w_dot) + w_ddot_d on [phi, theta] (Eq. 21
     with the reference's rates and accelerations fed forward; without
     them Eq. 21 itself), w_d the command at the vehicle's yaw
     (command_at_yaw), and kd (kp (0 - psi) - psi_dot) on yaw, psi
-    wrapped to [-pi, pi)."""
-    # In plain floats: this runs at every stabiliser tick and in each of
-    # the Smith predictor's model steps.
-    x = np.asarray(quadrotor_state, dtype=float).tolist()
-    phi, theta, psi = x[QUADROTOR_ATTITUDE]
-    psi = wrap_angle(psi)
-    _, phi_d, theta_d, *feedforward = command_at_yaw(command, psi).tolist()
-    error = (phi_d - phi, theta_d - theta, -psi)
-    rates = x[QUADROTOR_EULER_RATES]
+    wrapped to [-pi, pi). `error`: attitude_error's, if the caller has
+    it."""
+    error, turned, rates = error or attitude_error(command, quadrotor_state)
+    phi_dot, theta_dot, phi_ddot, theta_ddot = turned[COMMAND_DERIVATIVES]
     # [phi, theta]'s feed-forward rates, then accelerations; none on yaw
-    rate_ff = (feedforward[0], feedforward[1], 0.0)
-    acceleration_ff = (feedforward[2], feedforward[3], 0.0)
+    rate_ff = (phi_dot, theta_dot, 0.0)
+    acceleration_ff = (phi_ddot, theta_ddot, 0.0)
     return [d * (p * e + f - r) + a for p, d, e, f, r, a in zip(
         kp, kd, error, rate_ff, rates, acceleration_ff)]
 
@@ -144,39 +155,39 @@ class PdAttitudeStabilizer(LeafSystem):
             "control", DiscreteStateIndex(index))
 
     def compute_control(self, command, quadrotor_state,
-                        integral=(0.0, 0.0, 0.0)):
+                        integral=(0.0, 0.0, 0.0), error=None):
         """[U1, U2, U3, U4] (N, N m) for `command` (Command layout) and
-        the attitude error's `integral` (rad s)."""
+        the attitude error's `integral` (rad s). `error`: attitude_error's,
+        if the caller has it."""
         acceleration = angular_acceleration_command(
-            command, quadrotor_state, self._kp, self._kd)
+            command, quadrotor_state, self._kp, self._kd, error)
         return np.array([float(command[0]), *(
             inertia * (a + kd * kp * self._ki * s) for inertia, a, kd, kp, s
             in zip(self._inertia, acceleration, self._kd, self._kp,
                    np.asarray(integral, dtype=float).tolist()))])
 
-    def integrate(self, integral, command, quadrotor_state) -> np.ndarray:
+    def integrate(self, integral, command, quadrotor_state,
+                  error=None) -> np.ndarray:
         """The integral (rad s) one sample on: the attitude error added
-        unless the reference turns, clipped to MAX_INTEGRAL."""
-        c = np.asarray(command, dtype=float).tolist()
-        phi_rate, theta_rate = c[COMMAND_DERIVATIVES][:2]
+        unless the reference turns, clipped to MAX_INTEGRAL. `error`:
+        attitude_error's, if the caller has it."""
+        phi_rate, theta_rate = np.asarray(
+            command, dtype=float)[COMMAND_DERIVATIVES][:2].tolist()
         if self._ki == 0 or max(abs(phi_rate), abs(theta_rate)) > TURN_RATE:
             return np.asarray(integral)
-        phi, theta, psi = np.asarray(quadrotor_state,
-                                     dtype=float).tolist()[QUADROTOR_ATTITUDE]
-        psi = wrap_angle(psi)
-        phi_d, theta_d = command_at_yaw(c, psi).tolist()[COMMAND_ATTITUDE]
-        error = (phi_d - phi, theta_d - theta, -psi)
+        error = (error or attitude_error(command, quadrotor_state))[0]
         return np.array([
             min(max(s + self._period * e, -MAX_INTEGRAL), MAX_INTEGRAL)
             for s, e in zip(np.asarray(integral, dtype=float).tolist(),
                             error)])
 
     def _update(self, context, discrete_state):
-        command = self.command_port.Eval(context)
+        command = self.command_port.Eval(context).tolist()
         state = self.quadrotor_state_port.Eval(context)
+        error = attitude_error(command, state)
         integral = self.integrate(
             context.get_discrete_state(self._integral_index).value(),
-            command, state)
-        discrete_state.set_value(0, self.compute_control(command, state,
-                                                         integral))
+            command, state, error)
+        discrete_state.set_value(0, self.compute_control(
+            command, state, integral, error))
         discrete_state.set_value(self._integral_index, integral)

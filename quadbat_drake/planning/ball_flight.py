@@ -1,5 +1,5 @@
 """Shooting with drag (Eq. 31, plants/ball_model.py): the velocity that
-carries the ball to a point in a given time, its apex, and the velocity
+carries the ball to a point in a given time and the velocity
 the bat must give it to reach the target."""
 
 import numpy as np
@@ -8,7 +8,7 @@ from scipy.optimize import brentq
 from quadbat_drake.plants.ball_model import (
     STEP,
     accelerations_for,
-    flight_step,
+    apex_height,
     propagate,
 )
 from quadbat_drake.scenario import GRAVITY, BallParams
@@ -84,19 +84,6 @@ def _shoot(start, goal, v, times, dt, steps, ball, tolerance):
         v = v - miss / times
     v[~(np.linalg.norm(miss, axis=1) < tolerance)] = np.nan
     return v
-
-
-def apex_height(start, velocity, ball: BallParams) -> float:
-    """Highest z (m) the ball reaches from `start` with `velocity`."""
-    if velocity[2] <= 0:
-        return float(start[2])
-    p, v = np.array(start, dtype=float), np.array(velocity, dtype=float)
-    while v[2] > 0:
-        p_prev, v_prev = p, v
-        p, v = flight_step(p, v, STEP, ball)
-    # Vertical velocity is nearly linear over one step: interpolate the apex.
-    s = v_prev[2] / (v_prev[2] - v[2])
-    return float(p_prev[2] + v_prev[2] * s * STEP * 0.5)
 
 
 def post_batting_velocity(batting_point, target, ball: BallParams, *,

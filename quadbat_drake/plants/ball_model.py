@@ -112,51 +112,85 @@ class PlaneCrossing:
     velocity: np.ndarray  # m/s
 
 
+def _stepper(ball: BallParams):
+    """One RK4 step of the flight in plain floats, its constants computed
+    once: (p, v, dt) -> (p, v), p and v lists of 3 floats (m, m/s)."""
+    k, elementwise = drag_constant(ball), ball.drag_law == "elementwise"
+
+    def accelerate(v):
+        return acceleration_components(v[0], v[1], v[2], k, elementwise)
+
+    def step(p, v, dt):
+        k1v = accelerate(v)
+        k2p = [a + 0.5 * dt * b for a, b in zip(v, k1v)]
+        k2v = accelerate(k2p)
+        k3p = [a + 0.5 * dt * b for a, b in zip(v, k2v)]
+        k3v = accelerate(k3p)
+        k4p = [a + dt * b for a, b in zip(v, k3v)]
+        k4v = accelerate(k4p)
+        return ([a + dt / 6 * (b + 2 * c + 2 * d + e)
+                 for a, b, c, d, e in zip(p, v, k2p, k3p, k4p)],
+                [a + dt / 6 * (b + 2 * c + 2 * d + e)
+                 for a, b, c, d, e in zip(v, k1v, k2v, k3v, k4v)])
+    return step
+
+
+def _floats(x) -> list:
+    return np.asarray(x, dtype=float).tolist()
+
+
 def flight_step(p, v, dt, ball: BallParams):
     """Position (m) and velocity (m/s) after one RK4 step of dt s from
     position p and velocity v."""
-    k1v = ball_acceleration(v, ball)
-    k2p = v + 0.5 * dt * k1v
-    k2v = ball_acceleration(k2p, ball)
-    k3p = v + 0.5 * dt * k2v
-    k3v = ball_acceleration(k3p, ball)
-    k4p = v + dt * k3v
-    k4v = ball_acceleration(k4p, ball)
-    return (p + dt / 6 * (v + 2 * k2p + 2 * k3p + k4p),
-            v + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v))
+    p, v = _stepper(ball)(_floats(p), _floats(v), dt)
+    return np.array(p), np.array(v)
 
 
 def propagate(position, velocity, duration, ball: BallParams):
     """Ball position (m) and velocity (m/s) after `duration` s of flight
     (backward for a negative one), in steps of at most STEP."""
-    p = np.array(position, dtype=float)
-    v = np.array(velocity, dtype=float)
+    step = _stepper(ball)
+    p, v = _floats(position), _floats(velocity)
     steps = max(1, int(np.ceil(abs(duration) / STEP)))
     dt = duration / steps
     for _ in range(steps):
-        p, v = flight_step(p, v, dt, ball)
-    return p, v
+        p, v = step(p, v, dt)
+    return np.array(p), np.array(v)
 
 
 def predict_plane_crossing(position, velocity, height, ball: BallParams,
                            horizon: float = 5.0):
     """First descent of the ball through z = `height` within `horizon` s,
     or None if it does not descend through it."""
-    p = np.array(position, dtype=float)
-    v = np.array(velocity, dtype=float)
+    step = _stepper(ball)
+    p, v = _floats(position), _floats(velocity)
     t = 0.0
     while t < horizon:
         if p[2] < height and v[2] <= 0:
             return None  # below the plane and falling: it never rises again
-        p_next, v_next = flight_step(p, v, STEP, ball)
+        p_next, v_next = step(p, v, STEP)
         if p[2] > height >= p_next[2] and v_next[2] < 0:
             s = _hermite_root(p[2] - height, v[2] * STEP,
                               p_next[2] - height, v_next[2] * STEP)
             dt = s * STEP
-            p_hit, v_hit = flight_step(p, v, dt, ball) if dt > 0 else (p, v)
-            return PlaneCrossing(t + dt, p_hit, v_hit)
+            p_hit, v_hit = step(p, v, dt) if dt > 0 else (p, v)
+            return PlaneCrossing(t + dt, np.array(p_hit), np.array(v_hit))
         p, v, t = p_next, v_next, t + STEP
     return None
+
+
+def apex_height(start, velocity, ball: BallParams) -> float:
+    """Highest z (m) the ball reaches from `start` with `velocity`."""
+    if velocity[2] <= 0:
+        return float(start[2])
+    step = _stepper(ball)
+    p, v = _floats(start), _floats(velocity)
+    while v[2] > 0:
+        p_prev, v_prev = p, v
+        p, v = step(p, v, STEP)
+    # Vertical velocity is nearly linear over one step: interpolate the apex.
+    s = v_prev[2] / (v_prev[2] - v[2])
+    return float(p_prev[2] + v_prev[2] * s * STEP * 0.5)
 
 
 def _hermite_root(z0, dz0, z1, dz1) -> float:

@@ -149,4 +149,5 @@ class Mixer(LeafSystem):
         model = self._models(context.get_numeric_parameter(
             self._world_index).value().tolist())
         output.SetFromVector(model.actual_thrusts(
-            model.commanded_thrusts(self.control_port.Eval(context))))
+            model.commanded_thrusts(self.control_port.Eval(context)
+                                    .tolist())))
