@@ -2,7 +2,7 @@
 Euler about the centre of mass) with four Propellers, the rotors' mixer,
 saturation, motor lag and thrust gains in front, and the gyroscopic
 rotor torque and a constant wind force applied beside the propellers';
-all but the mixer in Drake's C++ systems.
+on the integrator's path all of it Drake's C++ systems.
 
 Eq. 2 takes the Euler-angle rates for body rates and the torques about
 the body origin for torques about the centre of mass; this plant does
@@ -13,8 +13,8 @@ import math
 
 import numpy as np
 from pydrake import symbolic
-from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.math import SpatialForce, SpatialVelocity
 from pydrake.multibody.plant import (
     ExternallyAppliedSpatialForce,
@@ -150,8 +150,8 @@ def motors_law(params: QuadrotorParams) -> dict:
     (4; [qw, qx, qy, qz] of R_WB, not necessarily unit), its angular
     velocity (3, rad/s, inertial frame), motors_world
     (MOTORS_WORLD_SIZE)]. State, when the lag is on: each actual
-    thrust's departure (N) from its value at the hover of `params`, so
-    that the default state hovers; the thrust follows its command with
+    thrust's departure (N) from its hover value in motors_world, so that
+    the default state hovers; the thrust follows its command with
     the time constant up when the command is above it, down when below
     (RotorModel.lag_rates; the gains commute with the linear lag).
     Without the lag the thrusts are the commanded ones. Output: [actual
@@ -161,7 +161,7 @@ def motors_law(params: QuadrotorParams) -> dict:
     Omega_R the signed sum of the rotor speeds (RotorModel.signed_speed)
     and omega the body's true angular velocity."""
     commanded = symbolic.MakeVectorVariable(4, "commanded")
-    w, a, b, c = quaternion = symbolic.MakeVectorVariable(4, "q")
+    qw, qx, qy, qz = quaternion = symbolic.MakeVectorVariable(4, "q")
     omega = symbolic.MakeVectorVariable(3, "omega")
     world = symbolic.MakeVectorVariable(MOTORS_WORLD_SIZE, "world")
     up, down, gains, hover = world[0], world[1], world[2:6], world[6:10]
@@ -182,10 +182,10 @@ def motors_law(params: QuadrotorParams) -> dict:
                  for f, g in zip(thrusts, gains)]
         # J_R Omega_R / |q|^2, and z_B |q|^2 (R_WB's third column).
         h = params.rotor_inertia * (speed[0] - speed[1] + speed[2]
-                                    - speed[3]) / (w * w + a * a + b * b
-                                                   + c * c)
-        zx, zy, zz = 2 * (a * c + w * b), 2 * (b * c - w * a), \
-            w * w - a * a - b * b + c * c
+                                    - speed[3]) / (qw * qw + qx * qx
+                                                   + qy * qy + qz * qz)
+        zx, zy, zz = 2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), \
+            qw * qw - qx * qx - qy * qy + qz * qz
         wx, wy, wz = omega
         # -omega x (J_R Omega_R z_B) = J_R Omega_R (z_B x omega).
         torque = [h * (zy * wz - zz * wy), h * (zz * wx - zx * wz),
@@ -364,22 +364,22 @@ class RigidBodyQuadrotor(Diagram):
     Inside: the "mixer" (Mixer: Eq. 1, saturation, gains) commands the
     "motors" (Motors: the lag, and the gyroscopic torque, when
     `gyroscopic`, as the plant's generalized forces), whose thrusts drive
-    four "propellers" (thrust along body z at
-    rotor_positions, reaction torque rotor_moment_ratios times the
-    thrust) on the body "body" of `plant`, a continuous MultibodyPlant
-    under gravity GRAVITY along -z: mass `mass`, rotational inertia
-    diag(`inertia`) about the centre of mass, which sits at
-    `center_of_mass_offset` (body frame) from the body origin; the
+    four "propellers" (thrust along body z at rotor_positions, reaction
+    torque rotor_moment_ratios times the thrust) on the body "body" of
+    `plant`, a continuous MultibodyPlant under gravity GRAVITY along -z:
+    mass `mass`, rotational inertia diag(`inertia`) about the centre of
+    mass, which sits at `center_of_mass_offset` (body frame) from the
+    body origin; the
     "wind" (Wind: the constant `disturbance_force`, inertial frame, at
     the centre of mass) joins the propellers' forces. The mixer and the
     wind are Python, called once per new control and once per world; the
-    integrator's path is Drake's C++. With `racket` the body carries a frame "racket"
-    `racket.offset` m above its origin along body z (the racket face's
-    centre, as the Racket places it).
+    integrator's path is Drake's C++. With `racket` the body carries a
+    frame "racket" `racket.offset` m above its origin along body z (the
+    racket face's centre, as the Racket places it).
 
     Continuous state: the plant's [q, v] (PLANT_STATE_SIZE), then, when
     the lag is on, the four actual rotor thrusts' departures (N) from
-    those of the hover of `params` (Motors). The default context
+    those of the world's hover (Motors). The default context
     hovers at `initial_position`, level, with the rotors at hover thrust.
     The values a world draws are parameters in the Context (set_world):
     one diagram flies any world of its structure.
