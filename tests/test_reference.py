@@ -196,10 +196,10 @@ def test_evaluate_gives_the_derivatives_up_to_snap():
 
 def test_boundary_samples_are_the_boundary_polynomial_sampled():
     """boundary_samples (the planner's candidates, one matrix product) is
-    boundary_coefficients evaluated at equally spaced times, every
-    stride-th of them, for a batch of boundary values and durations, or
-    one duration for all (relative 1e-10 of the largest value: snaps reach 1e5 over short
-    segments)."""
+    boundary_coefficients evaluated at equally spaced times, all, every
+    5th or two picked of them, for a batch of boundary values and
+    durations, or one duration for all (relative 1e-10 of the largest
+    value: snaps reach 1e5 over short segments)."""
     rng = np.random.default_rng(5)
     start = rng.normal(size=(6, 5, 3))
     end = rng.normal(size=(6, 5, 3))
@@ -207,10 +207,10 @@ def test_boundary_samples_are_the_boundary_polynomial_sampled():
     coefficients = boundary_coefficients(start, end, duration)
     times = duration[:, None] * np.linspace(0.0, 1.0, 16)
     expected = evaluate(coefficients[:, None], times)
-    for stride in (1, 5):
-        got = boundary_samples(start, end, duration, 16, stride)
-        assert got.shape == (6, len(range(0, 16, stride)), DERIVATIVES, 3)
-        np.testing.assert_allclose(got, expected[:, ::stride], rtol=0,
+    for which in (slice(None), slice(None, None, 5), [5, 10]):
+        got = boundary_samples(start, end, duration, 16, which)
+        assert got.shape == (6, len(np.arange(16)[which]), DERIVATIVES, 3)
+        np.testing.assert_allclose(got, expected[:, which], rtol=0,
                                    atol=1e-10 * np.abs(expected).max())
     one = boundary_samples(start, end, duration[0], 16)  # one duration
     np.testing.assert_allclose(

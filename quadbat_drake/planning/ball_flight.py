@@ -23,67 +23,102 @@ class ShootingFailure(RuntimeError):
 def velocity_to_reach(start, goal, flight_time, ball: BallParams,
                       tolerance: float = 1e-7) -> np.ndarray:
     """Initial velocity (m/s) that takes the ball from `start` to `goal`
-    (m) in `flight_time` s, with drag. Shooting: start from the drag-free
-    answer and correct by the miss divided by the flight time."""
+    (m) in `flight_time` s, with drag: velocities_to_reach for one flight
+    time, its flights integrated in plain floats (propagate), which beats
+    numpy for a single row."""
     start = np.asarray(start, dtype=float)
     goal = np.asarray(goal, dtype=float)
-    v = (goal - start) / flight_time \
-        + np.array([0.0, 0.0, 0.5 * GRAVITY * flight_time])
-    for _ in range(50):
-        p, _ = propagate(start, v, flight_time, ball)
-        miss = p - goal
-        if np.linalg.norm(miss) < tolerance:
-            return v
-        v = v - miss / flight_time
-        if not np.linalg.norm(v) < _SHOOTING_SPEED_LIMIT:
-            break
-    raise ShootingFailure(
-        f"no velocity takes the ball from {np.round(start, 3).tolist()} to "
-        f"{np.round(goal, 3).tolist()} in {flight_time:.3f} s")
+
+    def land(velocities):
+        return np.array([propagate(start, v, flight_time, ball,
+                                   SHOOTING_STEP)[0] for v in velocities])
+    v = _shoot(land, _drag_free(start, goal, np.array([[flight_time]])),
+               goal, tolerance)[0]
+    if not np.all(np.isfinite(v)):
+        raise ShootingFailure(
+            f"no velocity takes the ball from {np.round(start, 3).tolist()} "
+            f"to {np.round(goal, 3).tolist()} in {flight_time:.3f} s")
+    return v
+
+
+# s, the shooting's RK4 step: with drag acting on a time scale of seconds,
+# its error (1e-7 m on a 3 s flight of the paper's ball) is far below the
+# aim; STEP's would cost four times as much.
+SHOOTING_STEP = 4 * STEP
+# m/s, the velocity perturbation of the finite-difference Jacobian: the
+# landing point is nearly linear in the velocity (its curvature is the
+# drag's), so the Jacobian is good to about 1e-6 and the rounding of the
+# differences is below 1e-11.
+_JACOBIAN_STEP = 1e-4
 
 
 def velocities_to_reach(start, goal, flight_times, ball: BallParams,
                         tolerance: float = 1e-7) -> np.ndarray:
-    """velocity_to_reach for each of `flight_times` (n,) at once: (n, 3)
-    velocities, a row of NaN where the shooting did not converge."""
+    """The initial velocity (m/s) that takes the ball from `start` to
+    `goal` (m) in each of `flight_times` (n,) s, with drag, at once:
+    (n, 3), a row of NaN where the shooting did not converge within
+    `tolerance` (m). The flights of all rows are integrated together, in
+    SHOOTING_STEP RK4 steps (_land)."""
     start = np.asarray(start, dtype=float)
     goal = np.asarray(goal, dtype=float)
     times = np.asarray(flight_times, dtype=float)[:, None]
-    v = (goal - start) / times + np.array([0.0, 0.0, 0.5 * GRAVITY]) * times
-    # A coarser step than STEP, at a quarter of the cost: with drag acting
-    # on a time scale of seconds, the error of 0.04 s RK4 steps is far
-    # below the shooting tolerance.
-    steps = max(1, int(np.ceil(times.max() / (4 * STEP))))
-    dt = times / steps
+    steps = max(1, int(np.ceil(times.max() / SHOOTING_STEP)))
+    accelerations = accelerations_for(ball)
+
+    def land(velocities):
+        return _land(start, velocities,
+                     np.tile(times, (len(velocities) // len(times), 1)),
+                     steps, accelerations)
+    return _shoot(land, _drag_free(start, goal, times), goal, tolerance)
+
+
+def _drag_free(start, goal, times):
+    """The velocities (n, 3) that reach `goal` in `times` ((n, 1), s)
+    without drag: the shooting's first guess."""
+    return (goal - start) / times \
+        + np.array([0.0, 0.0, 0.5 * GRAVITY]) * times
+
+
+def _shoot(land, v, goal, tolerance):
+    """Newton's method on the landing points `land` ((n, 3) velocities ->
+    (n, 3) positions) from the velocities `v`, with the Jacobian by finite
+    differences at `v` (a chord method: the Jacobian is kept; the drag
+    bends the map little). Rows that do not come within `tolerance` (m)
+    of `goal`, or diverge, come back NaN."""
+    n = len(v)
     with np.errstate(over="ignore", invalid="ignore"):  # diverging rows
-        v = _shoot(start, goal, v, times, dt, steps, ball, tolerance)
+        # The flights and, for each axis, the flights perturbed along it.
+        landed = land(np.concatenate(
+            [v, *(v + _JACOBIAN_STEP * e for e in np.eye(3))]))
+        p = landed[:n]
+        jacobian = np.stack([(landed[(j + 1) * n:(j + 2) * n] - p)
+                             / _JACOBIAN_STEP for j in range(3)], axis=-1)
+        for _ in range(50):
+            converged = np.linalg.norm(p - goal, axis=1) < tolerance
+            if converged.all() or not np.all(np.isfinite(p)):
+                break
+            v = v - np.linalg.solve(jacobian, (p - goal)[..., None])[..., 0]
+            p = land(v)
+        v[~converged] = np.nan
         v[~(np.linalg.norm(v, axis=1) < _SHOOTING_SPEED_LIMIT)] = np.nan
     return v
 
 
-def _shoot(start, goal, v, times, dt, steps, ball, tolerance):
-    """The shooting iterations of velocities_to_reach; rows that do not
-    converge come back NaN."""
-    accelerations = accelerations_for(ball)
-    for _ in range(50):
-        p, w = np.broadcast_to(start, v.shape).copy(), v.copy()
-        if not np.all(np.isfinite(v)):
-            break  # some diverged: they stay unconverged
-        # flight_step on every row at once, its position update in an
-        # equal form that rounds differently.
-        for _ in range(steps):
-            k1 = accelerations(w)
-            k2 = accelerations(w + 0.5 * dt * k1)
-            k3 = accelerations(w + 0.5 * dt * k2)
-            k4 = accelerations(w + dt * k3)
-            p = p + dt / 6 * (6 * w + dt * (k1 + k2 + k3))
-            w = w + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        miss = p - goal
-        if np.all(np.linalg.norm(miss, axis=1) < tolerance):
-            break
-        v = v - miss / times
-    v[~(np.linalg.norm(miss, axis=1) < tolerance)] = np.nan
-    return v
+def _land(start, v, times, steps, accelerations):
+    """Where the ball is after each of `times` ((n, 1), s) from `start`
+    with each of the velocities `v` (n, 3), in `steps` RK4 steps each (the
+    flight_step of every row at once, its position update in an equal
+    form that rounds differently)."""
+    dt = times / steps
+    p, w = np.broadcast_to(start, v.shape).copy(), v.copy()
+    for _ in range(steps):
+        k1 = accelerations(w)
+        k2 = accelerations(w + 0.5 * dt * k1)
+        k3 = accelerations(w + 0.5 * dt * k2)
+        k4 = accelerations(w + dt * k3)
+        p = p + dt / 6 * (6 * w + dt * (k1 + k2 + k3))
+        w = w + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return p
 
 
 def post_batting_velocity(batting_point, target, ball: BallParams, *,

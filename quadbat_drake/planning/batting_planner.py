@@ -85,7 +85,10 @@ _RETURN_SAMPLES = 41
 EFFORT_TOLERANCE = 0.15  # efforts this close count as equal
 SENSITIVITY_TOLERANCE = 0.1  # relative; aim sensitivities this close too
 _EFFORT_SAMPLES = 16  # samples of segment one for its peak effort
-_COARSE_STRIDE = 5  # of them, every 5th first (s = 0, 1/3, 2/3, 1)
+# Of them, those of the lower bound every candidate gets (s = 1/3, 2/3;
+# s = 0 is the start, s = 1 segment two's start, whose effort is there).
+_COARSE = [5, 10]
+_REFINE_BATCH = 32  # candidates whose peak effort is evaluated at once
 REPLAN_PERIOD = 0.1  # s, at most one new plan per this interval
 REPLAN_DISTANCE = 0.005  # m, batting point change that triggers a new plan
 REPLAN_TIME = 0.003  # s, batting time change that triggers a new plan
@@ -219,15 +222,14 @@ def _candidate_efforts(scenario: Scenario, terminal: TerminalState, *,
                        time: float, start: np.ndarray, taus: np.ndarray,
                        delays: np.ndarray, thrusts, cruises,
                        limits: EffortLimits, disturbance: np.ndarray):
-    """Peak effort of the reference for each (tau, delay, thrust, cruise)
-    candidate (arrays of one shape; thrust NaN: the variant's own) flown
-    under `disturbance` (m/s^2), and a function that explains candidate
-    i's excess (its time in s from the release, ball.release_time, as
-    metrics.json counts), and each candidate's [p, v, a] (m, m/s, m/s^2)
-    at the bat. Segment one is sampled at every _COARSE_STRIDE-th of its
-    _EFFORT_SAMPLES first: a candidate already above 1 there is
-    infeasible and keeps that coarse peak; only the others are sampled
-    in full."""
+    """For each (tau, delay, thrust, cruise) candidate (arrays of one
+    shape; thrust NaN: the variant's own) flown under `disturbance`
+    (m/s^2): a lower bound of the reference's peak effort (segment one
+    at its _COARSE samples, and segment two), a function that gives the
+    peak effort of candidates `index` (segment one at all its
+    _EFFORT_SAMPLES), a function that explains candidate i's excess (its
+    time in s from the release, ball.release_time, as metrics.json
+    counts), and each candidate's [p, v, a] (m, m/s, m/s^2) at the bat."""
     mass = scenario.quadrotor.mass
     release = scenario.ball.release_time
     begin = time + delays
@@ -250,18 +252,18 @@ def _candidate_efforts(scenario: Scenario, terminal: TerminalState, *,
         two_attitude, np.shape(two_thrust) + (2,)), np.zeros(
             np.shape(two_thrust) + (2,)), limits)
 
-    def segment_one(index, stride=1):
-        """_sampled_effort of segment one of candidates `index` at every
-        stride-th of its samples."""
+    def segment_one(index, which=slice(None)):
+        """_sampled_effort of segment one of candidates `index` at its
+        samples `which`."""
         return _sampled_effort(boundary_samples(
             starts[index], end[index], duration[index], _EFFORT_SAMPLES,
-            stride), mass, limits, disturbance)
+            which), mass, limits, disturbance)
 
-    peak = np.maximum(segment_one(slice(None), _COARSE_STRIDE)[0].max(
-        axis=-1), two)
-    kept = np.nonzero(peak <= 1.0)[0]
-    if len(kept):
-        peak[kept] = np.maximum(segment_one(kept)[0].max(axis=-1), two[kept])
+    def peaks(index):
+        return np.maximum(segment_one(index)[0].max(axis=-1), two[index])
+
+    lower = np.maximum(segment_one(slice(None), _COARSE)[0].max(axis=-1),
+                       two)
     # [p, v, a] at the bat, where the return starts
     bat = np.stack(np.broadcast_arrays(
         terminal.position, v1 + accel * np.asarray(taus)[..., None], accel),
@@ -278,7 +280,36 @@ def _candidate_efforts(scenario: Scenario, terminal: TerminalState, *,
         local = duration[i] * np.linspace(0.0, 1.0, _EFFORT_SAMPLES)[k]
         return describe_excess(thrust[k], attitude[k], rotors[k],
                                begin[i] + local - release, limits)
-    return peak, bat, explain
+    return lower, peaks, bat, explain
+
+
+def _refine(lowers, peaks, bound_of) -> list[np.ndarray]:
+    """The peak efforts (NaN: not evaluated) of the candidates of each
+    terminal, whose lower bounds are `lowers` and whose peaks `peaks`
+    gives (one of each per terminal): evaluated in the order of their
+    lower bounds, in batches of _REFINE_BATCH, while the next lower bound
+    is at most bound_of(the least peak so far within 1, or inf). Those
+    left cannot be that close to the least."""
+    found = [np.full(len(lower), np.nan) for lower in lowers]
+    if not lowers:
+        return found
+    terminal = np.concatenate([np.full(len(lower), j)
+                               for j, lower in enumerate(lowers)])
+    index = np.concatenate([np.arange(len(lower)) for lower in lowers])
+    lower = np.concatenate(lowers)
+    order = np.argsort(lower, kind="stable")
+    best, i = np.inf, 0
+    while i < len(order) and lower[order[i]] <= bound_of(best):
+        batch = order[i:i + _REFINE_BATCH]
+        batch = batch[lower[batch] <= bound_of(best)]
+        for j in np.unique(terminal[batch]):
+            mine = index[batch[terminal[batch] == j]]
+            found[j][mine] = peaks[j](mine)
+            feasible = found[j][mine][found[j][mine] <= 1.0]
+            if len(feasible):
+                best = min(best, feasible.min())
+        i += len(batch)
+    return found
 
 
 def return_efforts(scenario: Scenario, bat, limits: EffortLimits,
@@ -324,6 +355,23 @@ def aim_sensitivity(terminal: TerminalState, restitution: float,
     if flight_time is None:
         flight_time = 2 * max(terminal.ball_velocity_after[2], 0.0) / GRAVITY
     return (1 + restitution) * approach * flight_time
+
+
+def _with_returns(scenario: Scenario, found, grids, limits: EffortLimits,
+                  disturbance) -> list:
+    """`found` with, last in each, whether the candidate's bat leaves a
+    return home within RETURN_EFFORT (return_efforts): checked for those
+    _select can choose (within EFFORT_TOLERANCE of the least effort);
+    juggling does not return after a bat."""
+    if scenario.juggling.enabled:
+        return [(*f, True) for f in found]
+    least = min(f[0] for f in found)
+    near = [i for i, f in enumerate(found)
+            if f[0] <= least + EFFORT_TOLERANCE]
+    bats = np.stack([grids[found[i][3]][-1][2][found[i][4]] for i in near])
+    returns = dict(zip(near, return_efforts(scenario, bats, limits,
+                                            disturbance) <= RETURN_EFFORT))
+    return [(*f, bool(returns.get(i, False))) for i, f in enumerate(found)]
 
 
 def _select(found):
@@ -375,10 +423,6 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     disturbance = (np.zeros(3) if disturbance is None
                    else np.asarray(disturbance, dtype=float))
     at_rest = not np.any(np.abs(start[1:]) > 1e-9)
-    # found: (peak effort, aim sensitivity, tau, index into grids, index
-    # into that grid's candidates, whether its bat leaves a return) of
-    # each candidate within the limits.
-    failure, found, grids = None, [], []
     if target is None:
         target = scenario.batting.target
     if ball is None:
@@ -388,16 +432,21 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     racket = (scenario.racket if restitution is None
               else dataclasses.replace(scenario.racket,
                                        restitution=restitution))
+    # failures: why each batted flight time cannot be flown (None: it has
+    # candidates); grids: (flight_time, terminal, tau, thrust, cruise and
+    # delay of each candidate, _candidate_efforts) of those it has
+    failures, grids = [], []
     for flight_time, terminal in _terminals(scenario, crossing, target,
                                             ball, apex, racket):
         taus = segment_two_durations(scenario)
         room = terminal.time - taus - time
         if room.max() < MIN_SEGMENT_ONE:
-            failure = failure or PlanningFailure(
+            failures.append(PlanningFailure(
                 f"the batting point is out of reach in the time left "
                 f"({max(room.max(), 0.0):.2f} s for segment one, need "
-                f"{MIN_SEGMENT_ONE} s)")
+                f"{MIN_SEGMENT_ONE} s)"))
             continue
+        failures.append(len(grids))
         delay_step = (START_DELAY_STEP if at_rest
                       and controller.planner == "optimal" else np.inf)
         thrusts = [np.nan if u is None else u
@@ -410,32 +459,39 @@ def plan_batting(scenario: Scenario, *, time: float, start,
                 for u in thrusts for c in cruises]
         tau_grid, delay_grid, thrust_grid, cruise_grid = (
             np.array(x) for x in zip(*grid))
-        peak, bat, explain = _candidate_efforts(
-            scenario, terminal, time=time, start=start, taus=tau_grid,
-            delays=delay_grid, thrusts=thrust_grid, cruises=cruise_grid,
-            limits=limits, disturbance=disturbance)
-        feasible = np.nonzero(peak <= 1.0)[0]
-        if not len(feasible):
-            failure = failure or PlanningFailure(explain(int(np.argmin(peak))))
-            continue
-        if controller.planner == "fixed":
-            feasible = feasible[:1]
+        grids.append((flight_time, terminal, tau_grid, thrust_grid,
+                      cruise_grid, delay_grid, _candidate_efforts(
+                          scenario, terminal, time=time, start=start,
+                          taus=tau_grid, delays=delay_grid,
+                          thrusts=thrust_grid, cruises=cruise_grid,
+                          limits=limits, disturbance=disturbance)))
+    fixed = controller.planner == "fixed"
+    # The peak efforts of the candidates that can be near the least
+    # (fixed planner: of all within the limits, the first of which it
+    # takes).
+    peaks = _refine([g[-1][0] for g in grids], [g[-1][1] for g in grids],
+                    (lambda best: 1.0) if fixed else
+                    (lambda best: min(best + EFFORT_TOLERANCE, 1.0)))
+    # found: (peak effort, aim sensitivity, tau, index into grids, index
+    # into that grid's candidates) of each candidate within the limits
+    found = []
+    for j, ((flight_time, terminal, tau_grid, *_), peak) in enumerate(
+            zip(grids, peaks)):
+        feasible = np.nonzero(peak <= 1.0)[0][:1 if fixed else None]
         sensitivity = aim_sensitivity(terminal, racket.restitution,
                                       flight_time)
-        grids.append((flight_time, terminal, tau_grid, thrust_grid,
-                      cruise_grid, delay_grid, peak))
-        # juggling does not return after a bat
-        returnable = (np.ones(len(feasible), dtype=bool)
-                      if scenario.juggling.enabled else return_efforts(
-                          scenario, bat[feasible], limits, disturbance)
-                      <= RETURN_EFFORT)
-        found += [(peak[k], sensitivity, tau_grid[k], len(grids) - 1, k, r)
-                  for k, r in zip(feasible, returnable)]
+        found += [(peak[k], sensitivity, tau_grid[k], j, k)
+                  for k in feasible]
     if not found:
-        raise failure
+        raise next(f if isinstance(f, PlanningFailure) else PlanningFailure(
+            grids[f][-1][3](int(np.nanargmin(np.where(
+                np.isnan(peaks[f]), grids[f][-1][0], peaks[f])))))
+            for f in failures)
+    found = _with_returns(scenario, found, grids, limits, disturbance)
     *_, j, k, _ = _select(found)
     flight_time, terminal, tau_grid, thrust_grid, cruise_grid, delay_grid, \
-        peak = grids[j]
+        _ = grids[j]
+    peak = peaks[j]
     choice = PlanChoice(
         flight_time, float(tau_grid[k]),
         None if np.isnan(thrust_grid[k]) else float(thrust_grid[k]),

@@ -88,17 +88,18 @@ def _boundary_sampler(start_order: int, end_order: int,
 
 
 def boundary_samples(start, end, duration, samples: int,
-                     stride: int = 1) -> np.ndarray:
+                     which=slice(None)) -> np.ndarray:
     """Position and its derivatives up to snap, (..., n, DERIVATIVES,
-    dim), at every `stride`-th of `samples` equally spaced times over
-    `duration` s (shape (...)) of the boundary_coefficients polynomial from
-    `start` (..., r0, dim) to `end` (..., r1, dim): one matrix product for
-    every polynomial at once (the planner's candidates)."""
+    dim), at the times `which` (a slice or indices) of `samples` equally
+    spaced times over `duration` s (shape (...)) of the
+    boundary_coefficients polynomial from `start` (..., r0, dim) to `end`
+    (..., r1, dim): one matrix product for every polynomial at once (the
+    planner's candidates)."""
     local, r0, r1 = _local_boundary(start, end, duration)
     batch, dim = local.shape[:-2], local.shape[-1]
     flat = np.moveaxis(local, -2, 0).reshape(r0 + r1, -1)
     sampler = _boundary_sampler(r0, r1, samples).reshape(
-        DERIVATIVES, samples, r0 + r1)[:, ::stride]
+        DERIVATIVES, samples, r0 + r1)[:, which]
     n = sampler.shape[1]
     d = (sampler.reshape(-1, r0 + r1) @ flat).reshape(
         (DERIVATIVES, n) + batch + (dim,))

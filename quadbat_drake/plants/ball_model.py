@@ -146,12 +146,13 @@ def flight_step(p, v, dt, ball: BallParams):
     return np.array(p), np.array(v)
 
 
-def propagate(position, velocity, duration, ball: BallParams):
+def propagate(position, velocity, duration, ball: BallParams,
+              most: float = STEP):
     """Ball position (m) and velocity (m/s) after `duration` s of flight
-    (backward for a negative one), in steps of at most STEP."""
+    (backward for a negative one), in RK4 steps of at most `most` s."""
     step = _stepper(ball)
     p, v = _floats(position), _floats(velocity)
-    steps = max(1, int(np.ceil(abs(duration) / STEP)))
+    steps = max(1, int(np.ceil(abs(duration) / most)))
     dt = duration / steps
     for _ in range(steps):
         p, v = step(p, v, dt)
