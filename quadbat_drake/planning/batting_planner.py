@@ -218,96 +218,117 @@ def cruise_velocity(terminal: TerminalState, start_position, begin,
     return (np.asarray(cruise) / duration)[..., None] * travel
 
 
-def _candidate_efforts(scenario: Scenario, terminal: TerminalState, *,
-                       time: float, start: np.ndarray, taus: np.ndarray,
-                       delays: np.ndarray, thrusts, cruises,
-                       limits: EffortLimits, disturbance: np.ndarray):
-    """For each (tau, delay, thrust, cruise) candidate (arrays of one
-    shape; thrust NaN: the variant's own) flown under `disturbance`
-    (m/s^2): a lower bound of the reference's peak effort (segment one
-    at its _COARSE samples, and segment two), a function that gives the
-    peak effort of candidates `index` (segment one at all its
-    _EFFORT_SAMPLES), a function that explains candidate i's excess (its
-    time in s from the release, ball.release_time, as metrics.json
-    counts), and each candidate's [p, v, a] (m, m/s, m/s^2) at the bat."""
-    mass = scenario.quadrotor.mass
-    release = scenario.ball.release_time
-    begin = time + delays
-    p1, v1, accel, _, (fixed_thrust, fixed_attitude) = \
-        segment_two_start_state(
-            terminal, taus, mass=mass, variant=scenario.controller.reference,
-            thrust=thrusts, sideways=cruise_velocity(terminal, start[0],
-                                                     begin, taus, cruises),
-            disturbance=disturbance)
-    duration = terminal.time - taus - begin
-    end = segment_one_end(p1, v1, accel)
-    starts = np.broadcast_to(start, end.shape[:-2] + start.shape)
-    if fixed_thrust is None:  # the racket attitude, the constant thrust
-        two_thrust = mass * np.linalg.norm(
-            accel - disturbance + [0.0, 0.0, GRAVITY], axis=-1)
-        two_attitude = np.array([terminal.phi, terminal.theta])
-    else:
-        two_thrust, two_attitude = fixed_thrust, fixed_attitude
-    two, two_rotors = effort(two_thrust, np.broadcast_to(
-        two_attitude, np.shape(two_thrust) + (2,)), np.zeros(
-            np.shape(two_thrust) + (2,)), limits)
+@dataclass
+class _Candidates:
+    """The candidate plans of one plan_batting call, every batted flight
+    time's together, a row each: which terminal (index into the call's),
+    its (tau, delay, thrust, cruise) (thrust NaN: the variant's own),
+    segment one's start (the plan's, (5, 3)) and end ((n, 5, 3): segment
+    two's start), begin and duration (s), segment two's effort, thrust
+    (N), attitude (rad) and rotor thrusts (N), and [p, v, a] (m, m/s,
+    m/s^2) at the bat, where the return starts."""
+    terminal: np.ndarray
+    tau: np.ndarray
+    delay: np.ndarray
+    thrust: np.ndarray
+    cruise: np.ndarray
+    start: np.ndarray
+    end: np.ndarray
+    begin: np.ndarray
+    duration: np.ndarray
+    two: np.ndarray
+    two_thrust: np.ndarray
+    two_attitude: np.ndarray
+    two_rotors: np.ndarray
+    bat: np.ndarray
 
-    def segment_one(index, which=slice(None)):
+    def segment_one(self, index, which=slice(None), *, mass: float,
+                    limits: EffortLimits, disturbance):
         """_sampled_effort of segment one of candidates `index` at its
-        samples `which`."""
+        samples `which` of _EFFORT_SAMPLES."""
         return _sampled_effort(boundary_samples(
-            starts[index], end[index], duration[index], _EFFORT_SAMPLES,
-            which), mass, limits, disturbance)
-
-    def peaks(index):
-        return np.maximum(segment_one(index)[0].max(axis=-1), two[index])
-
-    lower = np.maximum(segment_one(slice(None), _COARSE)[0].max(axis=-1),
-                       two)
-    # [p, v, a] at the bat, where the return starts
-    bat = np.stack(np.broadcast_arrays(
-        terminal.position, v1 + accel * np.asarray(taus)[..., None], accel),
-        axis=-2)
-
-    def explain(i) -> str:
-        one, thrust, attitude, rotors = (x[0] for x in segment_one([i]))
-        if two[i] >= one.max():
-            return describe_excess(np.broadcast_to(two_thrust, two.shape)[i],
-                                   two_attitude, two_rotors[i],
-                                   terminal.time - taus[i] - release,
-                                   limits)
-        k = int(np.argmax(one))
-        local = duration[i] * np.linspace(0.0, 1.0, _EFFORT_SAMPLES)[k]
-        return describe_excess(thrust[k], attitude[k], rotors[k],
-                               begin[i] + local - release, limits)
-    return lower, peaks, bat, explain
+            np.broadcast_to(self.start, self.end[index].shape),
+            self.end[index], self.duration[index], _EFFORT_SAMPLES, which),
+            mass, limits, disturbance)
 
 
-def _refine(lowers, peaks, bound_of) -> list[np.ndarray]:
-    """The peak efforts (NaN: not evaluated) of the candidates of each
-    terminal, whose lower bounds are `lowers` and whose peaks `peaks`
-    gives (one of each per terminal): evaluated in the order of their
-    lower bounds, in batches of _REFINE_BATCH, while the next lower bound
-    is at most bound_of(the least peak so far within 1, or inf). Those
-    left cannot be that close to the least."""
-    found = [np.full(len(lower), np.nan) for lower in lowers]
-    if not lowers:
-        return found
-    terminal = np.concatenate([np.full(len(lower), j)
-                               for j, lower in enumerate(lowers)])
-    index = np.concatenate([np.arange(len(lower)) for lower in lowers])
-    lower = np.concatenate(lowers)
+def _candidates(scenario: Scenario, terminals, grids, *, time: float,
+                start: np.ndarray, limits: EffortLimits,
+                disturbance: np.ndarray) -> _Candidates:
+    """_Candidates of `grids`, one (tau, delay, thrust, cruise) array
+    tuple per TerminalState of `terminals`, flown under `disturbance`
+    (m/s^2) from `start` at `time` s."""
+    mass = scenario.quadrotor.mass
+    rows = []
+    for j, (terminal, (taus, delays, thrusts, cruises)) in enumerate(
+            zip(terminals, grids)):
+        begin = time + delays
+        p1, v1, accel, _, (fixed_thrust, fixed_attitude) = \
+            segment_two_start_state(
+                terminal, taus, mass=mass,
+                variant=scenario.controller.reference, thrust=thrusts,
+                sideways=cruise_velocity(terminal, start[0], begin, taus,
+                                         cruises),
+                disturbance=disturbance)
+        if fixed_thrust is None:  # the racket attitude, the constant thrust
+            two_thrust = mass * np.linalg.norm(
+                accel - disturbance + [0.0, 0.0, GRAVITY], axis=-1)
+            two_attitude = np.array([terminal.phi, terminal.theta])
+        else:
+            two_thrust, two_attitude = fixed_thrust, fixed_attitude
+        rows.append((
+            np.full(len(taus), j), taus, delays, thrusts, cruises,
+            segment_one_end(p1, v1, accel), begin,
+            terminal.time - taus - begin,
+            np.broadcast_to(two_thrust, taus.shape),
+            np.broadcast_to(two_attitude, taus.shape + (2,)),
+            np.stack(np.broadcast_arrays(
+                terminal.position, v1 + accel * taus[:, None], accel),
+                axis=-2)))
+    (terminal, tau, delay, thrust, cruise, end, begin, duration, two_thrust,
+     two_attitude, bat) = (np.concatenate(x) for x in zip(*rows))
+    two, two_rotors = effort(two_thrust, two_attitude,
+                             np.zeros_like(two_attitude), limits)
+    return _Candidates(terminal, tau, delay, thrust, cruise, start, end,
+                       begin, duration, two, two_thrust, two_attitude,
+                       two_rotors, bat)
+
+
+def _explain(candidates: _Candidates, i: int, terminals, *,
+             scenario: Scenario, limits: EffortLimits, disturbance) -> str:
+    """Why candidate `i` is beyond the limits: the first excess of its
+    reference, at its time in s from the release (ball.release_time, as
+    metrics.json counts)."""
+    c, release = candidates, scenario.ball.release_time
+    one, thrust, attitude, rotors = (x[0] for x in c.segment_one(
+        [i], mass=scenario.quadrotor.mass, limits=limits,
+        disturbance=disturbance))
+    if c.two[i] >= one.max():
+        return describe_excess(
+            c.two_thrust[i], c.two_attitude[i], c.two_rotors[i],
+            terminals[c.terminal[i]].time - c.tau[i] - release, limits)
+    k = int(np.argmax(one))
+    local = c.duration[i] * np.linspace(0.0, 1.0, _EFFORT_SAMPLES)[k]
+    return describe_excess(thrust[k], attitude[k], rotors[k],
+                           c.begin[i] + local - release, limits)
+
+
+def _refine(lower, peaks, bound_of) -> np.ndarray:
+    """The peak efforts (NaN: not evaluated) of candidates whose lower
+    bounds are `lower` and whose peaks `peaks(index)` gives: evaluated in
+    the order of their lower bounds, _REFINE_BATCH at a time, while the
+    next lower bound is at most bound_of(the least peak so far within 1,
+    or inf). Those left cannot be that close to the least."""
+    found = np.full(len(lower), np.nan)
     order = np.argsort(lower, kind="stable")
     best, i = np.inf, 0
     while i < len(order) and lower[order[i]] <= bound_of(best):
         batch = order[i:i + _REFINE_BATCH]
         batch = batch[lower[batch] <= bound_of(best)]
-        for j in np.unique(terminal[batch]):
-            mine = index[batch[terminal[batch] == j]]
-            found[j][mine] = peaks[j](mine)
-            feasible = found[j][mine][found[j][mine] <= 1.0]
-            if len(feasible):
-                best = min(best, feasible.min())
+        found[batch] = peaks(batch)
+        feasible = found[batch][found[batch] <= 1.0]
+        if len(feasible):
+            best = min(best, feasible.min())
         i += len(batch)
     return found
 
@@ -357,20 +378,21 @@ def aim_sensitivity(terminal: TerminalState, restitution: float,
     return (1 + restitution) * approach * flight_time
 
 
-def _with_returns(scenario: Scenario, found, grids, limits: EffortLimits,
+def _with_returns(scenario: Scenario, found, bats, limits: EffortLimits,
                   disturbance) -> list:
-    """`found` with, last in each, whether the candidate's bat leaves a
-    return home within RETURN_EFFORT (return_efforts): checked for those
-    _select can choose (within EFFORT_TOLERANCE of the least effort);
-    juggling does not return after a bat."""
+    """`found` with, last in each, whether the candidate's bat (`bats`, by
+    its index, last in each of `found`) leaves a return home within
+    RETURN_EFFORT (return_efforts): checked for those _select can choose
+    (within EFFORT_TOLERANCE of the least effort); juggling does not
+    return after a bat."""
     if scenario.juggling.enabled:
         return [(*f, True) for f in found]
     least = min(f[0] for f in found)
     near = [i for i, f in enumerate(found)
             if f[0] <= least + EFFORT_TOLERANCE]
-    bats = np.stack([grids[found[i][3]][-1][2][found[i][4]] for i in near])
-    returns = dict(zip(near, return_efforts(scenario, bats, limits,
-                                            disturbance) <= RETURN_EFFORT))
+    returns = dict(zip(near, return_efforts(
+        scenario, bats[[found[i][-1] for i in near]], limits, disturbance)
+        <= RETURN_EFFORT))
     return [(*f, bool(returns.get(i, False))) for i, f in enumerate(found)]
 
 
@@ -432,10 +454,9 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     racket = (scenario.racket if restitution is None
               else dataclasses.replace(scenario.racket,
                                        restitution=restitution))
-    # failures: why each batted flight time cannot be flown (None: it has
-    # candidates); grids: (flight_time, terminal, tau, thrust, cruise and
-    # delay of each candidate, _candidate_efforts) of those it has
-    failures, grids = [], []
+    # failures: why each batted flight time cannot be flown, or, for those
+    # with candidates, the index of its (tau, delay, thrust, cruise) grid
+    failures, flights, terminals, grids = [], [], [], []
     for flight_time, terminal in _terminals(scenario, crossing, target,
                                             ball, apex, racket):
         taus = segment_two_durations(scenario)
@@ -457,45 +478,54 @@ def plan_batting(scenario: Scenario, *, time: float, start,
                 for delay in np.arange(0.0, r - MIN_SEGMENT_ONE + 1e-9,
                                        delay_step)
                 for u in thrusts for c in cruises]
-        tau_grid, delay_grid, thrust_grid, cruise_grid = (
-            np.array(x) for x in zip(*grid))
-        grids.append((flight_time, terminal, tau_grid, thrust_grid,
-                      cruise_grid, delay_grid, _candidate_efforts(
-                          scenario, terminal, time=time, start=start,
-                          taus=tau_grid, delays=delay_grid,
-                          thrusts=thrust_grid, cruises=cruise_grid,
-                          limits=limits, disturbance=disturbance)))
+        flights.append(flight_time)
+        terminals.append(terminal)
+        grids.append(tuple(np.array(x) for x in zip(*grid)))
+    if not grids:
+        raise failures[0]
+    mass = scenario.quadrotor.mass
+    candidates = _candidates(scenario, terminals, grids, time=time,
+                             start=start, limits=limits,
+                             disturbance=disturbance)
+    options = dict(mass=mass, limits=limits, disturbance=disturbance)
+    lower = np.maximum(candidates.segment_one(
+        slice(None), _COARSE, **options)[0].max(axis=-1), candidates.two)
     fixed = controller.planner == "fixed"
     # The peak efforts of the candidates that can be near the least
     # (fixed planner: of all within the limits, the first of which it
     # takes).
-    peaks = _refine([g[-1][0] for g in grids], [g[-1][1] for g in grids],
-                    (lambda best: 1.0) if fixed else
-                    (lambda best: min(best + EFFORT_TOLERANCE, 1.0)))
-    # found: (peak effort, aim sensitivity, tau, index into grids, index
-    # into that grid's candidates) of each candidate within the limits
+    peak = _refine(lower, lambda index: np.maximum(candidates.segment_one(
+        index, **options)[0].max(axis=-1), candidates.two[index]),
+        (lambda best: 1.0) if fixed else
+        (lambda best: min(best + EFFORT_TOLERANCE, 1.0)))
+    # found: (peak effort, aim sensitivity, tau, index into candidates) of
+    # each candidate within the limits
     found = []
-    for j, ((flight_time, terminal, tau_grid, *_), peak) in enumerate(
-            zip(grids, peaks)):
-        feasible = np.nonzero(peak <= 1.0)[0][:1 if fixed else None]
+    for j, (flight_time, terminal) in enumerate(zip(flights, terminals)):
+        feasible = np.nonzero((candidates.terminal == j)
+                              & (peak <= 1.0))[0][:1 if fixed else None]
         sensitivity = aim_sensitivity(terminal, racket.restitution,
                                       flight_time)
-        found += [(peak[k], sensitivity, tau_grid[k], j, k)
+        found += [(peak[k], sensitivity, candidates.tau[k], k)
                   for k in feasible]
     if not found:
+        known = np.where(np.isnan(peak), lower, peak)
         raise next(f if isinstance(f, PlanningFailure) else PlanningFailure(
-            grids[f][-1][3](int(np.nanargmin(np.where(
-                np.isnan(peaks[f]), grids[f][-1][0], peaks[f])))))
+            _explain(candidates, int(np.flatnonzero(
+                candidates.terminal == f)[np.argmin(
+                    known[candidates.terminal == f])]), terminals,
+                scenario=scenario, limits=limits, disturbance=disturbance))
             for f in failures)
-    found = _with_returns(scenario, found, grids, limits, disturbance)
-    *_, j, k, _ = _select(found)
-    flight_time, terminal, tau_grid, thrust_grid, cruise_grid, delay_grid, \
-        _ = grids[j]
-    peak = peaks[j]
+    found = _with_returns(scenario, found, candidates.bat, limits,
+                          disturbance)
+    *_, k, _ = _select(found)
+    terminal = terminals[candidates.terminal[k]]
     choice = PlanChoice(
-        flight_time, float(tau_grid[k]),
-        None if np.isnan(thrust_grid[k]) else float(thrust_grid[k]),
-        float(cruise_grid[k]), float(delay_grid[k]), float(peak[k]))
+        flights[candidates.terminal[k]], float(candidates.tau[k]),
+        None if np.isnan(candidates.thrust[k])
+        else float(candidates.thrust[k]),
+        float(candidates.cruise[k]), float(candidates.delay[k]),
+        float(peak[k]))
     sideways = cruise_velocity(
         terminal, start[0], time + choice.start_delay,
         choice.segment_two_duration, choice.cruise)
