@@ -22,6 +22,8 @@ from quadbat_drake.estimators.ball_tracker import crossing_prediction
 from quadbat_drake.planning import batting_planner
 from quadbat_drake.planning.batting_planner import (
     _EFFORT_SAMPLES,
+    _REFINE_BATCH,
+    _refine,
     BAT_RANGE,
     BATTING,
     EFFORT_TOLERANCE,
@@ -232,6 +234,45 @@ def _on_grid(value, low, step):
 
 
 # --- plan_batting ------------------------------------------------------------
+
+@pytest.mark.parametrize("seed", range(6))
+def test_bound_ordered_search_finds_every_choosable_candidate(seed):
+    """_refine, given lower bounds of the candidates' peak efforts,
+    evaluates every candidate that _select could choose (peak within 1
+    and within EFFORT_TOLERANCE of the least such peak) with its exact
+    peak, so the choice is the exhaustive one's; the others it evaluates
+    (or not) are beyond that band. The bounds are drawn below the peaks
+    (some equal, some far below), the peaks around the band's edge."""
+    rng = np.random.default_rng(seed)
+    n = 20 * _REFINE_BATCH + 7  # enough that a bound too tight shows
+    peaks = rng.uniform(0.2, 1.4, n)
+    lower = peaks - rng.choice([0.0, 0.02, 0.3], n) * rng.uniform(0, 1, n)
+    calls = []
+
+    def evaluate(index):
+        calls.append(len(index))
+        return peaks[index]
+    found = _refine(lower, evaluate,
+                    lambda best: min(best + EFFORT_TOLERANCE, 1.0))
+    least = peaks[peaks <= 1.0].min()
+    band = (peaks <= 1.0) & (peaks <= least + EFFORT_TOLERANCE)
+    np.testing.assert_array_equal(found[band], peaks[band])
+    evaluated = ~np.isnan(found)
+    np.testing.assert_array_equal(found[evaluated], peaks[evaluated])
+    assert np.nanmin(np.where(found <= 1.0, found, np.nan)) == least
+    assert evaluated.sum() < n  # the bounds did spare some
+    assert max(calls) <= _REFINE_BATCH
+
+
+def test_bound_ordered_search_without_a_feasible_candidate():
+    """With no peak within 1, every candidate whose bound is within 1 is
+    evaluated (the planner then explains the least one's excess)."""
+    peaks = np.array([1.2, 1.5, 1.1, 3.0])
+    lower = np.array([0.9, 1.6, 1.05, 0.5])
+    found = _refine(lower, lambda index: peaks[index], lambda best: 1.0)
+    np.testing.assert_array_equal(found[[0, 3]], peaks[[0, 3]])
+    assert np.isnan(found[[1, 2]]).all()
+
 
 def test_plan_of_the_shipped_throw(plan):
     """The shipped throw is batted at the paper's point and time

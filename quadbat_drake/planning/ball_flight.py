@@ -1,6 +1,6 @@
 """Shooting with drag (Eq. 31, plants/ball_model.py): the velocity that
-carries the ball to a point in a given time and the velocity
-the bat must give it to reach the target."""
+carries the ball to a point in a given time, and the velocity the bat
+must give it to reach the target."""
 
 import numpy as np
 from scipy.optimize import brentq
@@ -45,10 +45,11 @@ def velocity_to_reach(start, goal, flight_time, ball: BallParams,
 # its error (1e-7 m on a 3 s flight of the paper's ball) is far below the
 # aim; STEP's would cost four times as much.
 SHOOTING_STEP = 4 * STEP
-# m/s, the velocity perturbation of the finite-difference Jacobian: the
-# landing point is nearly linear in the velocity (its curvature is the
-# drag's), so the Jacobian is good to about 1e-6 and the rounding of the
-# differences is below 1e-11.
+# m/s, the velocity perturbation of the finite-difference Jacobian: its
+# truncation (the drag's curvature) and rounding are far below the change
+# of the Jacobian from the drag-free start to the answer, which sets the
+# chord method's rate (each iteration's miss a few hundred times smaller
+# than the last: three integrations reach 1e-7 m on the envelope).
 _JACOBIAN_STEP = 1e-4
 
 

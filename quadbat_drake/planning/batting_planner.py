@@ -508,14 +508,14 @@ def plan_batting(scenario: Scenario, *, time: float, start,
                                       flight_time)
         found += [(peak[k], sensitivity, candidates.tau[k], k)
                   for k in feasible]
-    if not found:
-        known = np.where(np.isnan(peak), lower, peak)
-        raise next(f if isinstance(f, PlanningFailure) else PlanningFailure(
-            _explain(candidates, int(np.flatnonzero(
-                candidates.terminal == f)[np.argmin(
-                    known[candidates.terminal == f])]), terminals,
-                scenario=scenario, limits=limits, disturbance=disturbance))
-            for f in failures)
+    if not found:  # the first flight time's reason
+        if isinstance(failures[0], PlanningFailure):
+            raise failures[0]
+        mine = np.flatnonzero(candidates.terminal == failures[0])
+        known = np.where(np.isnan(peak), lower, peak)[mine]
+        raise PlanningFailure(_explain(
+            candidates, int(mine[np.argmin(known)]), terminals,
+            scenario=scenario, limits=limits, disturbance=disturbance))
     found = _with_returns(scenario, found, candidates.bat, limits,
                           disturbance)
     *_, k, _ = _select(found)
