@@ -222,16 +222,19 @@ def cruise_velocity(terminal: TerminalState, start_position, begin,
 class _Candidates:
     """The candidate plans of one plan_batting call, every batted flight
     time's together, a row each: which terminal (index into the call's),
-    its (tau, delay, thrust, cruise) (thrust NaN: the variant's own),
-    segment one's start (the plan's, (5, 3)) and end ((n, 5, 3): segment
-    two's start), begin and duration (s), segment two's effort, thrust
-    (N), attitude (rad) and rotor thrusts (N), and [p, v, a] (m, m/s,
-    m/s^2) at the bat, where the return starts."""
+    its (tau, delay, thrust, cruise) (thrust NaN: the variant's own), its
+    batting time (s), segment one's start (the plan's, (5, 3)) and end
+    ((n, 5, 3): segment two's start), begin and duration (s), segment
+    two's effort, thrust (N), attitude (rad) and rotor thrusts (N), and
+    [p, v, a] (m, m/s, m/s^2) at the bat, where the return starts; all
+    flown by a vehicle of `mass` (kg) within `limits` under `disturbance`
+    (m/s^2)."""
     terminal: np.ndarray
     tau: np.ndarray
     delay: np.ndarray
     thrust: np.ndarray
     cruise: np.ndarray
+    bat_time: np.ndarray
     start: np.ndarray
     end: np.ndarray
     begin: np.ndarray
@@ -241,15 +244,43 @@ class _Candidates:
     two_attitude: np.ndarray
     two_rotors: np.ndarray
     bat: np.ndarray
+    mass: float
+    limits: EffortLimits
+    disturbance: np.ndarray
 
-    def segment_one(self, index, which=slice(None), *, mass: float,
-                    limits: EffortLimits, disturbance):
+    def segment_one(self, index, which=slice(None)):
         """_sampled_effort of segment one of candidates `index` at its
         samples `which` of _EFFORT_SAMPLES."""
         return _sampled_effort(boundary_samples(
             np.broadcast_to(self.start, self.end[index].shape),
             self.end[index], self.duration[index], _EFFORT_SAMPLES, which),
-            mass, limits, disturbance)
+            self.mass, self.limits, self.disturbance)
+
+    def lower_bounds(self) -> np.ndarray:
+        """A lower bound of each candidate's peak effort: segment one at
+        its _COARSE samples, and segment two."""
+        return np.maximum(self.segment_one(slice(None), _COARSE)[0].max(
+            axis=-1), self.two)
+
+    def peaks(self, index) -> np.ndarray:
+        """The peak effort of candidates `index`: segment one at all its
+        samples, and segment two."""
+        return np.maximum(self.segment_one(index)[0].max(axis=-1),
+                          self.two[index])
+
+    def explain(self, i: int, release: float) -> str:
+        """Why candidate `i` is beyond the limits: the first excess of its
+        reference, at its time in s from `release` (ball.release_time, as
+        metrics.json counts)."""
+        one, thrust, attitude, rotors = (x[0] for x in self.segment_one([i]))
+        if self.two[i] >= one.max():
+            return describe_excess(
+                self.two_thrust[i], self.two_attitude[i], self.two_rotors[i],
+                self.bat_time[i] - self.tau[i] - release, self.limits)
+        k = int(np.argmax(one))
+        local = self.duration[i] * np.linspace(0.0, 1.0, _EFFORT_SAMPLES)[k]
+        return describe_excess(thrust[k], attitude[k], rotors[k],
+                               self.begin[i] + local - release, self.limits)
 
 
 def _candidates(scenario: Scenario, terminals, grids, *, time: float,
@@ -278,6 +309,7 @@ def _candidates(scenario: Scenario, terminals, grids, *, time: float,
             two_thrust, two_attitude = fixed_thrust, fixed_attitude
         rows.append((
             np.full(len(taus), j), taus, delays, thrusts, cruises,
+            np.full(len(taus), terminal.time),
             segment_one_end(p1, v1, accel), begin,
             terminal.time - taus - begin,
             np.broadcast_to(two_thrust, taus.shape),
@@ -285,32 +317,13 @@ def _candidates(scenario: Scenario, terminals, grids, *, time: float,
             np.stack(np.broadcast_arrays(
                 terminal.position, v1 + accel * taus[:, None], accel),
                 axis=-2)))
-    (terminal, tau, delay, thrust, cruise, end, begin, duration, two_thrust,
-     two_attitude, bat) = (np.concatenate(x) for x in zip(*rows))
+    (terminal, tau, delay, thrust, cruise, bat_time, end, begin, duration,
+     two_thrust, two_attitude, bat) = (np.concatenate(x) for x in zip(*rows))
     two, two_rotors = effort(two_thrust, two_attitude,
                              np.zeros_like(two_attitude), limits)
-    return _Candidates(terminal, tau, delay, thrust, cruise, start, end,
-                       begin, duration, two, two_thrust, two_attitude,
-                       two_rotors, bat)
-
-
-def _explain(candidates: _Candidates, i: int, terminals, *,
-             scenario: Scenario, limits: EffortLimits, disturbance) -> str:
-    """Why candidate `i` is beyond the limits: the first excess of its
-    reference, at its time in s from the release (ball.release_time, as
-    metrics.json counts)."""
-    c, release = candidates, scenario.ball.release_time
-    one, thrust, attitude, rotors = (x[0] for x in c.segment_one(
-        [i], mass=scenario.quadrotor.mass, limits=limits,
-        disturbance=disturbance))
-    if c.two[i] >= one.max():
-        return describe_excess(
-            c.two_thrust[i], c.two_attitude[i], c.two_rotors[i],
-            terminals[c.terminal[i]].time - c.tau[i] - release, limits)
-    k = int(np.argmax(one))
-    local = c.duration[i] * np.linspace(0.0, 1.0, _EFFORT_SAMPLES)[k]
-    return describe_excess(thrust[k], attitude[k], rotors[k],
-                           c.begin[i] + local - release, limits)
+    return _Candidates(terminal, tau, delay, thrust, cruise, bat_time, start,
+                       end, begin, duration, two, two_thrust, two_attitude,
+                       two_rotors, bat, mass, limits, disturbance)
 
 
 def _refine(lower, peaks, bound_of) -> np.ndarray:
@@ -483,21 +496,17 @@ def plan_batting(scenario: Scenario, *, time: float, start,
         grids.append(tuple(np.array(x) for x in zip(*grid)))
     if not grids:
         raise failures[0]
-    mass = scenario.quadrotor.mass
     candidates = _candidates(scenario, terminals, grids, time=time,
                              start=start, limits=limits,
                              disturbance=disturbance)
-    options = dict(mass=mass, limits=limits, disturbance=disturbance)
-    lower = np.maximum(candidates.segment_one(
-        slice(None), _COARSE, **options)[0].max(axis=-1), candidates.two)
+    lower = candidates.lower_bounds()
     fixed = controller.planner == "fixed"
     # The peak efforts of the candidates that can be near the least
     # (fixed planner: of all within the limits, the first of which it
     # takes).
-    peak = _refine(lower, lambda index: np.maximum(candidates.segment_one(
-        index, **options)[0].max(axis=-1), candidates.two[index]),
-        (lambda best: 1.0) if fixed else
-        (lambda best: min(best + EFFORT_TOLERANCE, 1.0)))
+    peak = _refine(lower, candidates.peaks,
+                   (lambda best: 1.0) if fixed else
+                   (lambda best: min(best + EFFORT_TOLERANCE, 1.0)))
     # found: (peak effort, aim sensitivity, tau, index into candidates) of
     # each candidate within the limits
     found = []
@@ -513,9 +522,8 @@ def plan_batting(scenario: Scenario, *, time: float, start,
             raise failures[0]
         mine = np.flatnonzero(candidates.terminal == failures[0])
         known = np.where(np.isnan(peak), lower, peak)[mine]
-        raise PlanningFailure(_explain(
-            candidates, int(mine[np.argmin(known)]), terminals,
-            scenario=scenario, limits=limits, disturbance=disturbance))
+        raise PlanningFailure(candidates.explain(
+            int(mine[np.argmin(known)]), scenario.ball.release_time))
     found = _with_returns(scenario, found, candidates.bat, limits,
                           disturbance)
     *_, k, _ = _select(found)

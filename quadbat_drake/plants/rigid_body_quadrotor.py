@@ -140,6 +140,7 @@ def motors_world(params: QuadrotorParams) -> list[float]:
 
 
 MOTORS_WORLD_SIZE = 10
+MOTORS_HOVER = slice(6, 10)  # of motors_world: the thrusts at hover
 
 
 def motors_law(params: QuadrotorParams) -> dict:
@@ -164,7 +165,8 @@ def motors_law(params: QuadrotorParams) -> dict:
     qw, qx, qy, qz = quaternion = symbolic.MakeVectorVariable(4, "q")
     omega = symbolic.MakeVectorVariable(3, "omega")
     world = symbolic.MakeVectorVariable(MOTORS_WORLD_SIZE, "world")
-    up, down, gains, hover = world[0], world[1], world[2:6], world[6:10]
+    up, down, gains, hover = world[0], world[1], world[2:6], \
+        world[MOTORS_HOVER]
     law = dict(input=[*commanded, *quaternion, *omega, *world])
     if RotorModel(params).has_lag:
         departure = symbolic.MakeVectorVariable(4, "departure")
@@ -292,7 +294,7 @@ class Motors(Diagram):
     def set_rotor_thrusts(self, context, thrusts) -> None:
         """The actual thrusts (N) of the motors in `context`."""
         hover = self.world.get_source_value(self.GetSubsystemContext(
-            self.world, context)).value()[6:10]
+            self.world, context)).value()[MOTORS_HOVER]
         self.GetMutableSubsystemContext(self.law, context) \
             .SetContinuousState(np.subtract(thrusts, hover))
 
