@@ -39,13 +39,16 @@ def command_at_yaw(command, psi: float) -> np.ndarray:
     `command`; off it, the tilt the LQR asks for still pushes the way it
     means (a yaw the rotors cannot hold while saturated would otherwise
     turn the position loop's pushes with it)."""
-    # In plain floats: the stabiliser calls it at 500 Hz, the Smith
-    # predictor at each of its model steps.
-    U1, phi, theta, phi_dot, theta_dot, phi_ddot, theta_ddot = np.asarray(
-        command, dtype=float).tolist()
+    return np.array(_turned(np.asarray(command, dtype=float).tolist(),
+                            psi))
+
+
+def _turned(command: list, psi: float) -> list:
+    """command_at_yaw in plain floats (lists in and out): the stabiliser
+    calls it at 500 Hz, the Smith predictor at each of its model steps."""
     if psi == 0.0:
-        return np.array([U1, phi, theta, phi_dot, theta_dot, phi_ddot,
-                         theta_ddot])
+        return command
+    U1, phi, theta, phi_dot, theta_dot, phi_ddot, theta_ddot = command
     cos, sin = math.cos(psi), math.sin(psi)
     # the thrust direction at yaw zero, turned by -psi about z
     bx = math.cos(phi) * math.sin(theta)
@@ -54,12 +57,10 @@ def command_at_yaw(command, psi: float) -> np.ndarray:
     bx, by = cos * bx + sin * by, -sin * bx + cos * by
     # [phi, theta] rates and accelerations: a tilt vector [theta, -phi]
     # turned by -psi
-    return np.array([U1, math.atan2(-by, math.hypot(bx, bz)),
-                     math.atan2(bx, bz),
-                     cos * phi_dot + sin * theta_dot,
-                     cos * theta_dot - sin * phi_dot,
-                     cos * phi_ddot + sin * theta_ddot,
-                     cos * theta_ddot - sin * phi_ddot])
+    return [U1, math.atan2(-by, math.hypot(bx, bz)), math.atan2(bx, bz),
+            cos * phi_dot + sin * theta_dot, cos * theta_dot - sin * phi_dot,
+            cos * phi_ddot + sin * theta_ddot,
+            cos * theta_ddot - sin * phi_ddot]
 
 
 def attitude_error(command, quadrotor_state):
@@ -68,14 +69,20 @@ def attitude_error(command, quadrotor_state):
     the vehicle's yaw (command_at_yaw); that command (a list, Command
     layout); the Euler rates of `quadrotor_state` (rad/s). Plain floats:
     the stabiliser and each of the Smith predictor's model steps call
-    it."""
-    x = np.asarray(quadrotor_state, dtype=float).tolist()
+    it, with lists (other sequences are converted)."""
+    x = _floats(quadrotor_state)
     phi, theta, psi = x[QUADROTOR_ATTITUDE]
     psi = wrap_angle(psi)
-    turned = command_at_yaw(command, psi).tolist()
+    turned = _turned(_floats(command), psi)
     phi_d, theta_d = turned[COMMAND_ATTITUDE]
     return ((phi_d - phi, theta_d - theta, -psi), turned,
             x[QUADROTOR_EULER_RATES])
+
+
+def _floats(values) -> list:
+    """`values` as a list of floats (a list is taken as it is)."""
+    return values if isinstance(values, list) else np.asarray(
+        values, dtype=float).tolist()
 
 
 def angular_acceleration_command(command, quadrotor_state, kp, kd,

@@ -3,6 +3,8 @@ identifying each ball's drag coefficient, and predicting where and when
 the tracked ball crosses the batting plane."""
 
 import dataclasses
+import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -12,7 +14,9 @@ from scipy.spatial.distance import cdist
 
 from quadbat_drake.plants.ball_model import (
     drag_coefficient_jacobian,
-    drag_jacobian,
+    drag_components,
+    drag_constant,
+    drag_jacobian_rows,
     predict_plane_crossing,
     with_drag_coefficient,
 )
@@ -42,7 +46,6 @@ DRAG_COEFFICIENT = 6
 TRAJECTORY_SIZE = 7
 
 _I3 = np.eye(3)
-_GRAVITY = np.array([0.0, 0.0, -GRAVITY])  # m/s^2
 # White-acceleration process noise over dt: q [[dt^3/3 I, dt^2/2 I],
 # [dt^2/2 I, dt I]] on [p, v], from these constant masks; none on C_d.
 _POSITION_BLOCK, _CROSS_BLOCKS, _VELOCITY_BLOCK = (
@@ -52,12 +55,21 @@ _POSITION_BLOCK, _CROSS_BLOCKS, _VELOCITY_BLOCK = (
 # With learn_drag, the variance a carried C_d gains from one flight to the
 # next, relative to the model's C_d squared: a little room to adapt.
 DRAG_DRIFT = 0.02
-# Flat indices of d(p_i)/d(v_i) in a 7x7 matrix.
-_POSITION_VELOCITY = np.arange(3) * (TRAJECTORY_SIZE + 1) + 3
 # Gauss-Legendre nodes and weights on [0, 1], for the crossing's
 # sensitivity to C_d (5 nodes: within 0.1% of 16 on the paper's throw).
 _NODES, _WEIGHTS = np.polynomial.legendre.leggauss(5)
 _NODES, _WEIGHTS = 0.5 * (_NODES + 1.0), 0.5 * _WEIGHTS
+
+
+# The frame intervals take a few distinct values, so Q is computed once
+# for each; shared, read-only.
+@functools.lru_cache(maxsize=256)
+def white_acceleration_noise(dt: float) -> np.ndarray:
+    """(7, 7): unit white-acceleration noise on [p, v] over dt (s)."""
+    Q = (dt**3 / 3 * _POSITION_BLOCK + dt**2 / 2 * _CROSS_BLOCKS
+         + dt * _VELOCITY_BLOCK)
+    Q.setflags(write=False)
+    return Q
 
 
 @dataclass(frozen=True)
@@ -206,8 +218,11 @@ class BallTracker(LeafSystem):
         self._drag_drift = ((DRAG_DRIFT * ball.drag_coefficient)**2
                             if estimator.drag_coefficient_std > 0 else 0.0)
         self._ball = ball
-        # Eq. 31's drag is linear in C_d: its Jacobians for C_d = 1, scaled.
-        self._unit_drag = dataclasses.replace(ball, drag_coefficient=1.0)
+        # Eq. 31's drag is linear in C_d: the drag constant of C_d = 1,
+        # scaled by each trajectory's C_d.
+        self._unit_drag_constant = drag_constant(
+            dataclasses.replace(ball, drag_coefficient=1.0))
+        self._elementwise = ball.drag_law == "elementwise"
         self._drag_variance = (estimator.drag_coefficient_std
                                * ball.drag_coefficient)**2
         self._height = batting_height
@@ -232,39 +247,45 @@ class BallTracker(LeafSystem):
         return context.get_abstract_state(self._index).get_value()
 
     # EKF on Eq. 31, state [p, v, C_d]: one midpoint step, a = C_d b(v) - g
-    # z with b = d(a)/d(C_d).
+    # z with b = d(a)/d(C_d), in plain floats (the matrices are 7x7).
     def _predict(self, mean, covariance, dt):
-        p, v = mean[BALL_POSITION], mean[BALL_VELOCITY]
-        c = mean[DRAG_COEFFICIENT]
-        v_mid = v + (0.5 * dt) * (
-            c * drag_coefficient_jacobian(v, self._unit_drag) + _GRAVITY)
-        b_mid = drag_coefficient_jacobian(v_mid, self._unit_drag)
-        predicted = np.empty(TRAJECTORY_SIZE)
-        predicted[BALL_POSITION] = p + dt * v_mid
-        predicted[BALL_VELOCITY] = v + dt * (c * b_mid + _GRAVITY)
-        predicted[DRAG_COEFFICIENT] = c
-        F = np.eye(TRAJECTORY_SIZE)
-        F[3:6, 3:6] += (dt * c) * drag_jacobian(v_mid, self._unit_drag)
-        F.flat[_POSITION_VELOCITY] = dt
-        F[:3, DRAG_COEFFICIENT] = (0.5 * dt * dt) * b_mid
-        F[3:6, DRAG_COEFFICIENT] = dt * b_mid
-        q = self._params.ball_process_noise
-        Q = q * (dt**3 / 3 * _POSITION_BLOCK + dt**2 / 2 * _CROSS_BLOCKS
-                 + dt * _VELOCITY_BLOCK)
-        return predicted, F @ covariance @ F.T + Q
+        px, py, pz, vx, vy, vz, c = mean.tolist()
+        h = 0.5 * dt
+        k, elementwise = self._unit_drag_constant, self._elementwise
+        bx, by, bz = drag_components(vx, vy, vz, k, elementwise)
+        mx = vx + h * (c * bx)
+        my = vy + h * (c * by)
+        mz = vz + h * (c * bz - GRAVITY)
+        bx, by, bz = drag_components(mx, my, mz, k, elementwise)
+        predicted = np.array([
+            px + dt * mx, py + dt * my, pz + dt * mz,
+            vx + dt * (c * bx), vy + dt * (c * by),
+            vz + dt * (c * bz - GRAVITY), c])
+        (j00, j01, j02), (j10, j11, j12), (j20, j21, j22) = \
+            drag_jacobian_rows(mx, my, mz, k, elementwise)
+        f, g = dt * c, 0.5 * dt * dt
+        F = np.array([
+            [1.0, 0.0, 0.0, dt, 0.0, 0.0, g * bx],
+            [0.0, 1.0, 0.0, 0.0, dt, 0.0, g * by],
+            [0.0, 0.0, 1.0, 0.0, 0.0, dt, g * bz],
+            [0.0, 0.0, 0.0, 1.0 + f * j00, f * j01, f * j02, dt * bx],
+            [0.0, 0.0, 0.0, f * j10, 1.0 + f * j11, f * j12, dt * by],
+            [0.0, 0.0, 0.0, f * j20, f * j21, 1.0 + f * j22, dt * bz],
+            [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]])
+        return predicted, F @ covariance @ F.T + (
+            self._params.ball_process_noise * white_acceleration_noise(dt))
 
-    def _correct(self, mean, covariance, z):
-        S = covariance[:3, :3] + self._measurement_variance * _I3
-        K = covariance[:, :3] @ np.linalg.inv(S)
+    def _innovation_inverse(self, covariance):
+        """The inverse of the position innovation's covariance (3x3)."""
+        return np.linalg.inv(covariance[:3, :3]
+                             + self._measurement_variance * _I3)
+
+    @staticmethod
+    def _correct(mean, covariance, z, inverse):
+        K = covariance[:, :3] @ inverse
         mean = mean + K @ (z - mean[BALL_POSITION])
         covariance = covariance - K @ covariance[:3, :]
         return mean, 0.5 * (covariance + covariance.T)
-
-    def _gate_distance(self, mean, covariance, points):
-        """Squared Mahalanobis distances of `points` from the prediction."""
-        S = covariance[:3, :3] + self._measurement_variance * _I3
-        d = points - mean[BALL_POSITION]
-        return np.einsum("ij,jk,ik->i", d, np.linalg.inv(S), d)
 
     def process_frame(self, state: TrackerState,
                       frame: PointFrame) -> TrackerState:
@@ -279,12 +300,17 @@ class BallTracker(LeafSystem):
                             key=lambda tr: (-tr.samples, tr.label)):
             mean, cov = self._predict(track.mean, track.covariance,
                                       frame.capture_time - track.time)
-            distances = self._gate_distance(mean, cov, points)
+            # Squared Mahalanobis distances of the points from the
+            # prediction.
+            inverse = self._innovation_inverse(cov)
+            offsets = points - mean[BALL_POSITION]
+            distances = ((offsets @ inverse) * offsets).sum(axis=1)
             distances[claimed] = np.inf
             best = int(np.argmin(distances)) if len(points) else -1
             if best >= 0 and distances[best] <= self._params.gate_sigmas**2:
                 claimed[best] = True
-                mean, cov = self._correct(mean, cov, points[best])
+                mean, cov = self._correct(mean, cov, points[best],
+                                          inverse)
                 kept.append(Trajectory(track.label, frame.capture_time,
                                        mean, cov, track.samples + 1, 0))
             elif track.missing + 1 <= self._params.max_missed_frames:
@@ -347,7 +373,7 @@ class BallTracker(LeafSystem):
         # whose noise crossed the annulus once stays put).
         confirmed = [tr for tr in state.trajectories
                      if tr.samples >= self._params.confirm_samples
-                     and np.linalg.norm(tr.mean[BALL_VELOCITY])
+                     and math.hypot(*tr.mean[BALL_VELOCITY].tolist())
                      >= self._params.min_ball_speed]
         if not confirmed:
             return None

@@ -23,18 +23,17 @@ _ANGLES = slice(3, 6)
 _REINITIALISE_AFTER = 20  # consecutive rejected frames: the track is lost
 # Covariance of an axis not yet measured ((m or rad), per s, per s^2).
 _WIDE_PRIOR = np.diag([1.0, 4.0, 100.0])
-# Discrete state layout.
+# Discrete state layout: per axis [value, rate, acceleration] and its
+# 3x3 covariance, twice: the estimate, then the same without the last
+# frame each axis took, predicted alongside.
 _TIME = 0  # s, capture time of the last processed frame (-1: none yet)
-_MEAN = slice(1, 1 + 3 * _AXES)  # per axis [value, rate, acceleration]
-_COVARIANCE = slice(_MEAN.stop, _MEAN.stop + 9 * _AXES)  # per axis 3x3
-# The same without the last frame each axis took, predicted alongside.
-_ALTERNATIVE_MEAN = slice(_COVARIANCE.stop, _COVARIANCE.stop + 3 * _AXES)
-_ALTERNATIVE_COVARIANCE = slice(_ALTERNATIVE_MEAN.stop,
-                                _ALTERNATIVE_MEAN.stop + 9 * _AXES)
+_MEANS = slice(1, 1 + 2 * 3 * _AXES)  # (2, _AXES, 3)
+_MEAN = slice(_MEANS.start, _MEANS.start + 3 * _AXES)  # the estimate's
+_COVARIANCES = slice(_MEANS.stop, _MEANS.stop + 2 * 9 * _AXES)
 # Per axis, innovation^2 / its variance of the last frame taken.
-_FIT = slice(_ALTERNATIVE_COVARIANCE.stop,
-             _ALTERNATIVE_COVARIANCE.stop + _AXES)
+_FIT = slice(_COVARIANCES.stop, _COVARIANCES.stop + _AXES)
 _REJECTED = slice(_FIT.stop, _FIT.stop + _AXES)
+_EACH_AXIS = np.arange(_AXES)
 _SIZE = _REJECTED.stop
 
 
@@ -117,9 +116,9 @@ class QuadrotorStateEstimator(LeafSystem):
         self._tau = estimator.acceleration_time_constant
         initial = np.zeros(_SIZE)
         initial[_TIME] = -1.0
-        mean = np.zeros((_AXES, 3))
-        mean[:3, 0] = quadrotor.initial_position
-        initial[_MEAN] = mean.ravel()
+        means = np.zeros((2, _AXES, 3))
+        means[:, :3, 0] = quadrotor.initial_position
+        initial[_MEANS] = means.ravel()
         self._index = self.DeclareDiscreteState(BasicVector(initial))
         self.quadrotor_pose_port = self.DeclareVectorInputPort(
             "quadrotor_pose", size(QuadrotorPose))
@@ -137,10 +136,11 @@ class QuadrotorStateEstimator(LeafSystem):
         return self._jerk_density[:, None, None] * white_jerk_noise(dt)
 
     def _innovation(self, mean, cov, z, usable):
-        """(innovation, its variance) of frame values z per axis."""
-        innovation = np.where(usable, z, 0.0) - mean[:, 0]
-        innovation[_ANGLES] = wrap_angle(innovation[_ANGLES])
-        return innovation, cov[:, 0, 0] + self._measurement_variance
+        """(innovation, its variance) of frame values z per axis, for
+        means (..., _AXES, 3) and covariances (..., _AXES, 3, 3)."""
+        innovation = np.where(usable, z, 0.0) - mean[..., 0]
+        innovation[..., _ANGLES] = wrap_angle(innovation[..., _ANGLES])
+        return innovation, cov[..., 0, 0] + self._measurement_variance
 
     def filter_step(self, x: np.ndarray, pose) -> np.ndarray:
         """The discrete state after processing one `pose` frame."""
@@ -151,62 +151,54 @@ class QuadrotorStateEstimator(LeafSystem):
             return x
         z = frame[POSE_VALUES]
         usable = np.isfinite(z)
-        mean = x[_MEAN].reshape(_AXES, 3)
-        cov = x[_COVARIANCE].reshape(_AXES, 3, 3)
+        means = x[_MEANS].reshape(2, _AXES, 3)
+        covs = x[_COVARIANCES].reshape(2, _AXES, 3, 3)
         if last < 0:  # first frame: start from it where it is usable
             # Unusable axes keep the wide prior (they were not measured).
-            cov = np.repeat(_WIDE_PRIOR[None], _AXES, axis=0)
-            innovation, S = self._innovation(mean, cov, z, usable)
+            covs = np.repeat(_WIDE_PRIOR[None, None], 2 * _AXES,
+                             axis=0).reshape(2, _AXES, 3, 3)
+            means = means.copy()
+            innovation, S = self._innovation(means[0], covs[0], z, usable)
             fit = innovation**2 / S
-            alternative_mean, alternative_cov = mean.copy(), cov.copy()
-            self._restart(mean, cov, z, usable)
+            self._restart(means[0], covs[0], z, usable)
             rejected = np.zeros(_AXES)
         else:
+            # Both estimates predicted at once, then the innovations.
             F = singer_transition(t - last, self._tau)
-            Q = self._process_noise(t - last)
-            mean, cov = mean @ F.T, F @ cov @ F.T + Q
-            alternative_mean = x[_ALTERNATIVE_MEAN].reshape(_AXES, 3) @ F.T
-            alternative_cov = F @ x[_ALTERNATIVE_COVARIANCE].reshape(
-                _AXES, 3, 3) @ F.T + Q
-            innovation, S = self._innovation(mean, cov, z, usable)
+            means = means @ F.T
+            covs = F @ covs @ F.T + self._process_noise(t - last)
+            innovations, variances = self._innovation(means, covs, z,
+                                                      usable)
+            fits = innovations**2 / variances
             gate = self._gate**2
-            accept = usable & (innovation**2 <= gate * S)
+            accept = usable & (fits[0] <= gate)
             # A frame rejected here that the estimate without the last
             # frame taken fits better than that frame fitted: that frame
             # was the outlier (one accepted while a gap had widened the
             # gate), so the axis rolls it back and takes this one.
-            other, other_S = self._innovation(alternative_mean,
-                                              alternative_cov, z, usable)
-            other_fit = other**2 / other_S
-            roll_back = usable & ~accept & (other_fit <= gate) \
-                & (other_fit < x[_FIT])
-            prior_mean = np.where(roll_back[:, None], alternative_mean, mean)
-            prior_cov = np.where(roll_back[:, None, None], alternative_cov,
-                                 cov)
-            innovation = np.where(roll_back, other, innovation)
-            S = np.where(roll_back, other_S, S)
+            roll_back = usable & ~accept & (fits[1] <= gate) \
+                & (fits[1] < x[_FIT])
+            prior = roll_back.astype(np.intp), _EACH_AXIS
+            prior_mean, prior_cov = means[prior], covs[prior]
+            innovation, S = innovations[prior], variances[prior]
             taken = accept | roll_back
             # The gain of the rejected axes is zero: they only predict.
             gain = prior_cov[:, :, 0] * (taken / S)[:, None]
-            mean = prior_mean + gain * innovation[:, None]
-            cov = prior_cov - gain[:, :, None] * prior_cov[:, None, 0, :]
+            means[0] = prior_mean + gain * innovation[:, None]
+            covs[0] = prior_cov - gain[:, :, None] * prior_cov[:, None, 0, :]
             rejected = np.where(taken, 0.0, x[_REJECTED] + usable)
             lost = rejected >= _REINITIALISE_AFTER
-            self._restart(mean, cov, z, lost)
-            rejected[lost] = 0.0
-            taken |= lost
-            alternative_mean = np.where(taken[:, None], prior_mean,
-                                        alternative_mean)
-            alternative_cov = np.where(taken[:, None, None], prior_cov,
-                                       alternative_cov)
-            fit = np.where(taken, innovation**2 / S, x[_FIT])
-        mean[_ANGLES, 0] = wrap_angle(mean[_ANGLES, 0])
-        alternative_mean[_ANGLES, 0] = wrap_angle(alternative_mean[_ANGLES, 0])
+            if lost.any():
+                self._restart(means[0], covs[0], z, lost)
+                rejected[lost] = 0.0
+                taken |= lost
+            means[1][taken] = prior_mean[taken]
+            covs[1][taken] = prior_cov[taken]
+            fit = np.where(taken, fits[prior], x[_FIT])
+        means[:, _ANGLES, 0] = wrap_angle(means[:, _ANGLES, 0])
         x[_TIME] = t
-        x[_MEAN] = mean.ravel()
-        x[_COVARIANCE] = cov.ravel()
-        x[_ALTERNATIVE_MEAN] = alternative_mean.ravel()
-        x[_ALTERNATIVE_COVARIANCE] = alternative_cov.ravel()
+        x[_MEANS] = means.ravel()
+        x[_COVARIANCES] = covs.ravel()
         x[_FIT] = fit
         x[_REJECTED] = rejected
         return x

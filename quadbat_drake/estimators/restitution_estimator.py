@@ -24,6 +24,10 @@ from quadbat_drake.scenario import (
     RacketParams,
 )
 from quadbat_drake.signals import (
+    BALL_POSITION,
+    BALL_VELOCITY,
+    ESTIMATE_STATE,
+    ESTIMATE_STD,
     QUADROTOR_ATTITUDE,
     QUADROTOR_POSE,
     QUADROTOR_RATES,
@@ -472,13 +476,15 @@ class RestitutionEstimator(LeafSystem):
         finite and newer) and the history trimmed."""
         q = np.asarray(quadrotor_state, dtype=float)
         times, states = state.quadrotor_times, state.quadrotor_states
-        if not (np.isfinite(q).all() and np.isfinite(time)
-                and (times.size == 0 or time > times[-1])):
+        if not (math.isfinite(time) and (times.size == 0 or time > times[-1])
+                and np.isfinite(q).all()):
             return state
-        keep = times >= time - self._params.history_duration
+        # The times increase: the history kept is a tail.
+        first = np.searchsorted(times,
+                                time - self._params.history_duration)
         return dataclasses.replace(
-            state, quadrotor_times=np.append(times[keep], time),
-            quadrotor_states=np.vstack([states[keep], q]))
+            state, quadrotor_times=np.append(times[first:], time),
+            quadrotor_states=np.vstack([states[first:], q]))
 
     def _ready(self, state, time) -> bool:
         """Whether the followed rising ball is measured at `time`: its
@@ -530,15 +536,12 @@ class RestitutionEstimator(LeafSystem):
 
 
 def _ball_sample(time: float, ball_estimate) -> BallSample | None:
-    """The BallSample of a valid, finite `ball_estimate`, else None."""
+    """The BallSample of a valid `ball_estimate` whose values are all
+    finite, else None."""
     b = BallEstimate(np.asarray(ball_estimate, dtype=float))
-    position = np.array([b.x, b.y, b.z])
-    velocity = np.array([b.vx, b.vy, b.vz])
-    velocity_std = np.array([b.vx_std, b.vy_std, b.vz_std])
-    values = np.concatenate([position, velocity, velocity_std,
-                             [b.drag_coefficient, b.drag_coefficient_std]])
-    if b.valid != 1.0 or not np.isfinite(values).all():
+    if b.valid != 1.0 or not np.isfinite(b[1:]).all():
         return None
-    return BallSample(time, position, velocity, velocity_std,
-                      max(float(b.drag_coefficient), 0.0),
+    state, std = b[ESTIMATE_STATE], b[ESTIMATE_STD]
+    return BallSample(time, state[BALL_POSITION], state[BALL_VELOCITY],
+                      std[BALL_VELOCITY], max(float(b.drag_coefficient), 0.0),
                       float(b.drag_coefficient_std))

@@ -162,6 +162,14 @@ class Segment:
         d[held, 1:] = 0.0
         return d
 
+    def at_time(self, local: float) -> np.ndarray:
+        """(DERIVATIVES, 3): `at` for one local time (s)."""
+        d = min(max(local, 0.0), self.duration) ** np.arange(
+            self.table.shape[1]) @ self.table
+        if local > self.duration:
+            d[1:] = 0.0
+        return d
+
 
 @dataclass(frozen=True)
 class Reference:
@@ -193,15 +201,6 @@ class Reference:
         jerk and snap at each time (before the first segment: its start;
         after the last: its end, at rest), and whether each time lies on
         a segment with a fixed (Eq. 19) attitude."""
-        if np.ndim(times) == 0:  # one time: the loggers' and the LQR's case
-            segment = self.segments[0]
-            for candidate in reversed(self.segments):
-                if times >= candidate.start_time:
-                    segment = candidate
-                    break
-            local = times - segment.start_time
-            return (segment.at(np.array([local])), np.array(
-                [segment.attitude is not None and local <= segment.duration]))
         times = np.asarray(times, dtype=float)
         starts = [s.start_time for s in self.segments]
         index = np.maximum(np.searchsorted(starts, times, side="right") - 1,
@@ -217,9 +216,21 @@ class Reference:
                     local <= segment.duration)
         return out, fixed
 
+    def _at_time(self, t: float) -> tuple[np.ndarray, Segment, bool]:
+        """derivatives_at for one time t, with the segment t lies on and
+        whether its attitude is fixed there."""
+        segment = self.segments[0]
+        for candidate in reversed(self.segments):
+            if t >= candidate.start_time:
+                segment = candidate
+                break
+        local = t - segment.start_time
+        return (segment.at_time(local), segment,
+                segment.attitude is not None and local <= segment.duration)
+
     def derivatives(self, t: float) -> np.ndarray:
         """(DERIVATIVES, 3) of derivatives_at, at one time t."""
-        return self.derivatives_at(t)[0][0]
+        return self._at_time(t)[0]
 
     def state_at(self, t: float) -> np.ndarray:
         """(5, 3): [p, v, a, jerk, snap] at t, the start of a plan from
@@ -229,9 +240,9 @@ class Reference:
     def output_vector(self, t: float) -> np.ndarray:
         """The ReferenceState (signals.py) at time t: [x, x_dot, y, y_dot,
         z, z_dot, phi, theta]."""
-        d, fixed = self.derivatives_at(t)
-        phi, theta = self._feedforward(t, d, fixed)[0, COMMAND_ATTITUDE]
-        d = d[0]
+        d, segment, fixed = self._at_time(t)
+        phi, theta = (segment.attitude if fixed else
+                      self._flat_at(d)[COMMAND_ATTITUDE])
         return np.array([d[0, 0], d[1, 0], d[0, 1], d[1, 1], d[0, 2],
                          d[1, 2], phi, theta])
 
@@ -239,23 +250,27 @@ class Reference:
         """The feedforward at time t, in the Command layout (signals.py):
         [U1 (N), phi, theta (rad), phi_dot, theta_dot (rad/s), phi_ddot,
         theta_ddot (rad/s^2)]."""
-        return self.feedforwards(t)[0]
+        d, segment, fixed = self._at_time(t)
+        if fixed:
+            return np.array([segment.thrust, *segment.attitude,
+                             0.0, 0.0, 0.0, 0.0])
+        return np.array(self._flat_at(d))
+
+    def _flat_at(self, d) -> list:
+        """flat_output of derivatives d (DERIVATIVES, 3), the thrust
+        flying the acceleration the disturbance does not give."""
+        return flat_output((d[2] - self.disturbance).tolist(),
+                           d[3].tolist(), d[4].tolist(), self.mass)
 
     def feedforwards(self, times) -> np.ndarray:
         """(len(times), 7): feedforward at each time."""
-        return self._feedforward(times, *self.derivatives_at(times))
-
-    def _feedforward(self, times, d, fixed) -> np.ndarray:
+        times = np.asarray(times, dtype=float)
+        d, fixed = self.derivatives_at(times)
         # The thrust flies the acceleration the disturbance does not give.
-        if len(d) == 1:
-            out = np.array([flat_output(d[0, 2] - self.disturbance,
-                                        d[0, 3], d[0, 4], self.mass)])
-        else:
-            thrust, attitude, rates, accelerations = flat_outputs(
-                d[:, 2] - self.disturbance, d[:, 3], d[:, 4], self.mass)
-            out = np.column_stack([thrust, attitude, rates, accelerations])
+        thrust, attitude, rates, accelerations = flat_outputs(
+            d[:, 2] - self.disturbance, d[:, 3], d[:, 4], self.mass)
+        out = np.column_stack([thrust, attitude, rates, accelerations])
         if fixed.any():  # Eq. 19's constant attitude and thrust
-            times = np.atleast_1d(np.asarray(times, dtype=float))
             for segment in self.segments:
                 if segment.attitude is None:
                     continue

@@ -34,16 +34,37 @@ def drag_constant(params: BallParams) -> float:
         / params.mass
 
 
+def drag_components(vx, vy, vz, k: float, elementwise: bool) -> list:
+    """Eq. 31's drag alone in plain float arithmetic: [ax, ay, az] (m/s^2,
+    inertial frame) at velocity (vx, vy, vz) (m/s), for drag constant k
+    (1/m) and the elementwise drag law or the norm one."""
+    if elementwise:
+        return [-k * abs(vx) * vx, -k * abs(vy) * vy, -k * abs(vz) * vz]
+    ks = k * math.sqrt(vx * vx + vy * vy + vz * vz)
+    return [-ks * vx, -ks * vy, -ks * vz]
+
+
 def acceleration_components(vx, vy, vz, k: float,
                             elementwise: bool) -> list:
-    """Eq. 31 in plain float arithmetic: [ax, ay, az] (m/s^2, inertial
-    frame) at velocity (vx, vy, vz) (m/s), for drag constant k (1/m) and
-    the elementwise drag law or the norm one."""
+    """Eq. 31 in plain float arithmetic: drag_components plus gravity."""
+    ax, ay, az = drag_components(vx, vy, vz, k, elementwise)
+    return [ax, ay, az - GRAVITY]
+
+
+def drag_jacobian_rows(vx, vy, vz, k: float, elementwise: bool) -> list:
+    """d(drag_components)/d(velocity) (1/s) in plain floats: three rows."""
     if elementwise:
-        return [-k * abs(vx) * vx, -k * abs(vy) * vy,
-                -k * abs(vz) * vz - GRAVITY]
-    ks = k * math.sqrt(vx * vx + vy * vy + vz * vz)
-    return [-ks * vx, -ks * vy, -ks * vz - GRAVITY]
+        return [[-2.0 * k * abs(vx), 0.0, 0.0],
+                [0.0, -2.0 * k * abs(vy), 0.0],
+                [0.0, 0.0, -2.0 * k * abs(vz)]]
+    speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+    if speed == 0:
+        return [[0.0] * 3 for _ in range(3)]
+    ratio = -k / speed
+    rows = [[a * (b * ratio) for b in (vx, vy, vz)] for a in (vx, vy, vz)]
+    for i in range(3):
+        rows[i][i] -= k * speed
+    return rows
 
 
 def ball_acceleration(velocity, params: BallParams) -> np.ndarray:
@@ -67,20 +88,6 @@ def accelerations_for(params: BallParams):
     add = np.add.reduce  # np.linalg.norm's own sum, without its checks
     return lambda v: -k * np.sqrt(add(v * v, axis=-1, keepdims=True)) * v \
         - gravity
-
-
-def drag_jacobian(velocity, params: BallParams) -> np.ndarray:
-    """d(ball_acceleration)/d(velocity) (1/s, 3x3)."""
-    v = np.asarray(velocity, dtype=float)
-    k = drag_constant(params)
-    if params.drag_law == "elementwise":
-        return np.diag(-2.0 * k * np.abs(v))
-    speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-    if speed == 0:
-        return np.zeros((3, 3))
-    jacobian = np.multiply.outer(v, v * (-k / speed))
-    jacobian.flat[::4] -= k * speed
-    return jacobian
 
 
 def drag_constant_per_coefficient(params: BallParams) -> float:
