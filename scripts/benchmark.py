@@ -6,13 +6,12 @@ real-time factors (median over --runs runs after one warm-up run); then
 the batting planner (one plan_batting call, as at each plan and replan
 inside the 50 Hz loop) on --plans envelope throws, and one ball tracker
 frame with 3 and with 100 static markers; --profile adds where a default
-run's time goes."""
+run's time goes (each Python callback's calls and exclusive time per
+call)."""
 
 import argparse
-import cProfile
 import os
 import platform
-import pstats
 import statistics
 import sys
 import tempfile
@@ -21,6 +20,7 @@ from importlib.metadata import version
 from pathlib import Path
 
 import numpy as np
+from pydrake.systems.framework import LeafSystem
 
 from quadbat_drake.campaign import fly_case, open_client, run_campaign
 from quadbat_drake.envelope import sample_case
@@ -141,38 +141,104 @@ def time_campaign(cases: int) -> list[str]:
     return lines
 
 
-def profile(config: Path) -> str:
-    """The share of each callback Drake's AdvanceTo makes into Python in
-    one run of `config` (cProfile, cumulative time), its calls and its
-    time per call (the profiler slows Python, so the shares and the
-    ratios of the per-call times mean more than their values), with the
-    integrator's step and derivative counts."""
-    simulation = BattingSimulation(load_scenario(config))
-    simulation.fly()
-    profiler = cProfile.Profile()
-    profiler.enable()
-    simulation.fly()
-    profiler.disable()
-    stats = pstats.Stats(profiler).stats
-    advance = next(k for k in stats if "AdvanceTo" in k[2])
-    total = stats[advance][3]
-    shares, calls = {}, {}
-    for (path, _, function), (*_, callers) in stats.items():
-        if advance in callers:
-            name = f"{Path(path).stem}.{function}"
-            shares[name] = shares.get(name, 0.0) + callers[advance][3]
-            calls[name] = calls.get(name, 0) + callers[advance][0]
-    shares["Drake framework (AdvanceTo itself)"] = stats[advance][2]
+class CallbackClock:
+    """The exclusive wall time of every Python callback a diagram built
+    while it is installed makes (a LeafSystem method handed to a Declare
+    or Make call: outputs, events, witnesses, and the derivative and
+    witness overrides of the project's systems): each call's time less
+    that of the callbacks it evaluates through its input ports."""
+
+    OVERRIDES = ("DoCalcTimeDerivatives", "DoGetWitnessFunctions")
+
+    def __init__(self):
+        self.costs = {}  # name -> [calls, seconds]
+        self._stack = []
+        self._restore = []
+
+    def _wrap(self, name, callback):
+        costs, stack = self.costs, self._stack
+        entry = costs.setdefault(name, [0, 0.0])
+        clock = time.perf_counter
+
+        def timed(*args):
+            stack.append(0.0)
+            begin = clock()
+            try:
+                return callback(*args)
+            finally:
+                spent = clock() - begin
+                nested = stack.pop()
+                entry[0] += 1
+                entry[1] += spent - nested
+                if stack:
+                    stack[-1] += spent
+        return timed
+
+    def __enter__(self):
+        def declaring(original):
+            def declare(system, *args, **kwargs):
+                args = [self._wrap(f"{type(system).__name__}."
+                                   f"{a.__func__.__name__}", a)
+                        if isinstance(getattr(a, "__self__", None),
+                                      LeafSystem) else a for a in args]
+                return original(system, *args, **kwargs)
+            return declare
+        for name in dir(LeafSystem):
+            if name.startswith(("Declare", "Make")):
+                original = getattr(LeafSystem, name)
+                setattr(LeafSystem, name, declaring(original))
+                self._restore.append((LeafSystem, name, original))
+        for cls in _project_systems():
+            for name in self.OVERRIDES:
+                if name in vars(cls):
+                    original = vars(cls)[name]
+                    setattr(cls, name, self._wrap(
+                        f"{cls.__name__}.{name}", original))
+                    self._restore.append((cls, name, original))
+        return self
+
+    def __exit__(self, *_):
+        for owner, name, original in reversed(self._restore):
+            setattr(owner, name, original)
+        self._restore.clear()
+
+
+def _project_systems():
+    """The LeafSystem classes of the quadbat_drake package."""
+    found, todo = [], [LeafSystem]
+    while todo:
+        for sub in todo.pop().__subclasses__():
+            todo.append(sub)
+            if sub.__module__.startswith("quadbat_drake."):
+                found.append(sub)
+    return found
+
+
+def callback_costs(config: Path) -> str:
+    """Where one run of `config` spends its time: each Python callback's
+    calls, exclusive time per call and share of the run (CallbackClock,
+    after a warm-up run), the rest being Drake's own stepping and its
+    C++ systems, with the integrator's step and derivative counts."""
+    scenario = load_scenario(config)
+    clock = CallbackClock()
+    with clock:
+        simulation = BattingSimulation(scenario)
+        simulation.fly()
+        for entry in clock.costs.values():
+            entry[:] = [0, 0.0]
+        wall = simulation.fly().sim_wall_time
     integrator = simulation.simulator.get_integrator()
-    lines = [f"profile of {config.name}: "
-             f"{integrator.get_num_steps_taken()} integrator steps, "
-             f"{integrator.get_num_derivative_evaluations()} derivative "
-             "evaluations"]
-    lines += [f"  {100 * t / total:4.1f} %  {name}" + (
-        f" ({calls[name]} calls, {1e6 * t / calls[name]:.0f} us each)"
-        if name in calls else "")
-        for name, t in sorted(shares.items(), key=lambda x: -x[1])
-        if t >= 0.01 * total]
+    python = sum(seconds for _, seconds in clock.costs.values())
+    lines = [f"where a run of {config.name} goes ({wall:.2f} s, with the "
+             f"clock on each callback; {integrator.get_num_steps_taken()} "
+             f"integrator steps, {integrator.get_num_derivative_evaluations()}"
+             f" derivative evaluations): Python callbacks {python:.2f} s, "
+             f"Drake's stepping and C++ systems {wall - python:.2f} s"]
+    lines += [f"  {100 * seconds / wall:4.1f} %  {name} ({calls} calls, "
+              f"{1e6 * seconds / calls:.0f} us each)"
+              for name, (calls, seconds) in sorted(
+                  clock.costs.items(), key=lambda item: -item[1][1])
+              if seconds >= 0.005 * wall]
     return "\n".join(lines)
 
 
@@ -186,7 +252,8 @@ def main() -> int:
     parser.add_argument("--cases", type=int, default=20,
                         help="cases of the campaign timing")
     parser.add_argument("--profile", action="store_true",
-                        help="also print where a default run's time goes")
+                        help="also print where a default run's time goes: "
+                        "each Python callback's calls and time per call")
     parser.add_argument("--update-readme", action="store_true")
     args = parser.parse_args()
     if min(args.runs, args.plans, args.cases) < 1:
@@ -207,7 +274,7 @@ def main() -> int:
     lines.append(f"ball tracker, one frame: {few:.3f} ms with 3 static "
                  f"markers, {many:.3f} ms with 100 ({many / few:.1f}x)")
     if args.profile:
-        lines.append(profile(DEFAULT_SCENARIO_PATH))
+        lines.append(callback_costs(DEFAULT_SCENARIO_PATH))
     print("\n".join(lines))
     if args.update_readme:
         replace_readme_block("speed", "```\n" + "\n".join(lines) + "\n```")

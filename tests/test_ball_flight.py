@@ -26,7 +26,7 @@ GOALS = [([0.2, 0.52, 0.6], [0.0, 0.0, 0.6], 0.8),
 def test_velocity_to_reach_with_drag(start, goal, flight_time):
     """With drag, the ball launched with velocity_to_reach is at the goal
     after flight_time by an independent solve_ivp (1e-6 m; the shooting
-    stops at 1e-7 m, RK4 adds about 1e-10)."""
+    stops at 1e-7 m, its RK4 steps of SHOOTING_STEP add up to 3e-7)."""
     ball = BallParams()
     v = velocity_to_reach(start, goal, flight_time, ball)
     p, _ = reference_flight(ball, np.array(start), v, flight_time)

@@ -42,9 +42,10 @@ def velocity_to_reach(start, goal, flight_time, ball: BallParams,
 
 
 # s, the shooting's RK4 step: with drag acting on a time scale of seconds,
-# its error (1e-7 m on a 3 s flight of the paper's ball) is far below the
-# aim; STEP's would cost four times as much.
-SHOOTING_STEP = 4 * STEP
+# its error (3e-7 m on the 1 to 1.6 s flights of the envelope, 1.5e-6 m on
+# a 3 s flight of the paper's ball) is far below the aim; half of it
+# would cost twice as much.
+SHOOTING_STEP = 8 * STEP
 # m/s, the velocity perturbation of the finite-difference Jacobian: its
 # truncation (the drag's curvature) and rounding are far below the change
 # of the Jacobian from the drag-free start to the answer, which sets the
