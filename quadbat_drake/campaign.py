@@ -6,6 +6,7 @@ envelope map."""
 
 import contextlib
 import dataclasses
+import functools
 import json
 import logging
 from pathlib import Path
@@ -141,86 +142,118 @@ def open_client(workers: int, scheduler: str | None = None):
             yield client
 
 
-def stream_records(client: Client, base: Scenario, seed: int, indices):
-    """Yields the record of each case in `indices`, flown on `client`'s
+def stream_records(client: Client, task, indices, failed):
+    """Yields the record task(i) of each i in `indices`, run on `client`'s
     workers, as it finishes; a task that fails there (its worker died, it
-    was cancelled) gives a failed record."""
-    futures = {client.submit(fly_case, base, seed, i, pure=False,
-                             retries=0): i for i in indices}
+    was cancelled) gives the record failed(i, error)."""
+    futures = {client.submit(task, i, pure=False, retries=0): i
+               for i in indices}
     for future in as_completed(futures):
         index = futures.pop(future)
         try:
             record = future.result()
         except Exception as e:  # noqa: BLE001 -- KilledWorker and the like
-            record = failed_record(case_scenario(base, seed, index), index,
-                                   e)
+            record = failed(index, e)
         yield record
+
+
+def run_records(client: Client, task, count: int, *, directory: Path,
+                identity: dict, resume: bool = False, failed,
+                extendable: str = "cases", records_file: str = "cases.jsonl",
+                desc: str | None = None, unit: str = "case",
+                postfix=None) -> tuple[list[dict], int]:
+    """Runs task(i) (a record: a dict whose "case" is i) for i in 0 to
+    `count` - 1 on `client`, streaming the records to
+    directory/`records_file` as they finish, behind a tqdm bar of `unit`s
+    (postfix(records): its text). The campaign's `identity` (a dict of
+    JSON values: config, scenario and options) goes to
+    directory/campaign.json; with `resume`, the records of the same
+    identity already in the file are kept and not run again (every key
+    but "config" and `extendable`, the one that may grow, must match).
+    failed(i, error): the record of a task that raised on its worker.
+    Returns every record of the file and the number run."""
+    path = directory / records_file
+    records = _start(directory, identity, path, resume, extendable)
+    done = {r["case"] for r in records}
+    todo = [i for i in range(count) if i not in done]
+    with path.open("a") as f, tqdm(total=len(records) + len(todo),
+                                   initial=len(records), desc=desc,
+                                   unit=unit) as bar:
+        for record in stream_records(client, task, todo, failed):
+            f.write(json.dumps(record) + "\n")
+            f.flush()
+            records.append(record)
+            if postfix is not None:
+                bar.set_postfix_str(postfix(records), refresh=False)
+            bar.update()
+    return records, len(todo)
 
 
 def run_campaign(client: Client, base: Scenario, *, seed: int, cases: int,
                  directory: Path, config: Path, resume: bool = False,
                  desc: str | None = None) -> tuple[list[dict], int]:
     """Flies cases 0 to `cases` - 1 of the campaign `seed` over `base`
-    (loaded from `config`) on `client`, streaming their records to
-    directory/cases.jsonl, and writes directory/summary.json. With
-    `resume` the cases already in the file are kept and not flown again.
-    Returns every record of the file and the number of cases flown."""
-    path = directory / "cases.jsonl"
-    records = _start(directory, base, seed, cases, config, resume)
-    done = {r["case"] for r in records}
-    todo = [i for i in range(cases) if i not in done]
-    hits = sum(r["hit"] for r in records)
-    with path.open("a") as f, tqdm(total=len(records) + len(todo),
-                                   initial=len(records), desc=desc,
-                                   unit="case") as bar:
-        for record in stream_records(client, base, seed, todo):
-            f.write(json.dumps(record) + "\n")
-            f.flush()
-            records.append(record)
-            hits += record["hit"]
-            bar.set_postfix(hits=f"{100 * hits / len(records):.1f} %",
-                            refresh=False)
-            bar.update()
+    (loaded from `config`) on `client` (run_records: streamed to
+    directory/cases.jsonl, `resume` keeps the cases flown), and writes
+    directory/summary.json. Returns every record of the file and the
+    number of cases flown."""
+    records, flown = run_records(
+        client, functools.partial(fly_case, base, seed), cases,
+        directory=directory, identity=campaign_identity(base, seed, cases,
+                                                        config),
+        resume=resume, desc=desc,
+        failed=lambda i, e: failed_record(case_scenario(base, seed, i), i,
+                                          e),
+        postfix=lambda records: f"hits="
+        f"{100 * sum(r['hit'] for r in records) / len(records):.1f} %")
     write_atomically(directory / "summary.json", (json.dumps(
         summarise(records), indent=1) + "\n").encode())
-    return records, len(todo)
+    return records, flown
 
 
-def _start(directory: Path, base: Scenario, seed: int, cases: int,
-           config: Path, resume: bool) -> list[dict]:
-    """Writes directory/campaign.json and a cases.jsonl of the records to
-    keep: none, or with `resume` the complete ones already there, which
-    are returned."""
-    campaign = json.loads(json.dumps(dict(
-        config=str(config), scenario=scenario_to_dict(base), seed=seed,
-        cases=cases)))
-    path = directory / "cases.jsonl"
+def campaign_identity(base: Scenario, seed: int, cases: int,
+                      config: Path) -> dict:
+    """The identity of a campaign (run_records): its scenario file and
+    scenario, seed and number of cases."""
+    return dict(config=str(config), scenario=scenario_to_dict(base),
+                seed=seed, cases=cases)
+
+
+def _start(directory: Path, identity: dict, path: Path, resume: bool,
+           extendable: str = "cases") -> list[dict]:
+    """Writes directory/campaign.json and a `path` of the records to keep:
+    none, or with `resume` the complete ones already there, which are
+    returned."""
+    identity = json.loads(json.dumps(identity))
     records = []
     if resume and path.exists():
-        _check_resume(directory / "campaign.json", campaign)
+        _check_resume(directory / "campaign.json", identity, extendable)
         records = read_records(path)
     write_atomically(path, "".join(json.dumps(r) + "\n"
                                    for r in records).encode())
     write_atomically(directory / "campaign.json",
-                     (json.dumps(campaign, indent=1) + "\n").encode())
+                     (json.dumps(identity, indent=1) + "\n").encode())
     return records
 
 
-def _check_resume(path: Path, campaign: dict) -> None:
-    """CampaignError unless the campaign in `path` has the seed and the
-    scenario of `campaign`."""
+def _check_resume(path: Path, identity: dict, extendable: str) -> None:
+    """CampaignError unless the campaign in `path` has the `identity`
+    (all but its config and `extendable`), naming the first option that
+    differs."""
     try:
         previous = json.loads(path.read_text())
     except (OSError, ValueError):
         raise CampaignError(f"--resume: cannot read {path}") from None
-    if previous.get("seed") != campaign["seed"]:
+    for key, value in identity.items():
+        if key in ("config", extendable) or previous.get(key) == value:
+            continue
+        if key == "scenario":
+            raise CampaignError(
+                f"--resume: the scenario of --config {identity['config']} "
+                f"differs from the campaign's ({path})")
         raise CampaignError(
-            f"--resume: --seed {campaign['seed']} differs from the "
-            f"campaign's {previous.get('seed')} ({path})")
-    if previous.get("scenario") != campaign["scenario"]:
-        raise CampaignError(
-            f"--resume: the scenario of --config {campaign['config']} "
-            f"differs from the campaign's ({path})")
+            f"--resume: --{key} {value} differs from the campaign's "
+            f"{previous.get(key)} ({path})")
 
 
 def read_records(path: Path) -> list[dict]:

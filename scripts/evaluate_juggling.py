@@ -1,18 +1,21 @@
 #!/usr/bin/env python3
-"""Juggling over many seeds, with learning on and off: the default
-juggling scenario (real conditions, the default model uncertainty), --bats
-bats asked of each of --seeds seeds. Prints a markdown table (runs that
-made every bat, consecutive bats, apex and landing errors); writes
-DIR/results.json and DIR/juggling_learning.png (the learning curve: the
-median error at each bat over the seeds); --update-readme puts the table
-into README.md's juggling block."""
+"""Juggling over many seeds, with learning on and off, on Dask: the
+default juggling scenario (real conditions, the default model
+uncertainty), --bats bats asked of each of --seeds seeds, on a
+LocalCluster of --workers processes or on the running scheduler at
+--scheduler. Streams one record per run to DIR/runs.jsonl as runs finish
+(--resume runs only those not there yet; more --seeds extend them),
+writes DIR/campaign.json and DIR/juggling_learning.png (the learning
+curve: the median error at each bat over the seeds) and prints a
+markdown table (runs that made every bat, consecutive bats, apex and
+landing errors); --update-readme puts the table into README.md's juggling
+block (another scenario's block is named after its file).
+Exit codes: 0 when the runs ran (failed runs are results), 2 for a bad
+configuration or argument (one line on stderr), 1 for anything else."""
 
-import argparse
-import dataclasses
-import json
+import functools
 import os
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import matplotlib
@@ -21,37 +24,30 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from quadbat_drake.juggling import juggle, juggling_metrics  # noqa: E402
+from quadbat_drake.campaign import (  # noqa: E402
+    CampaignError,
+    open_client,
+    run_records,
+)
+from quadbat_drake.juggling import (  # noqa: E402
+    evaluation_run,
+    failed_evaluation_run,
+)
 from quadbat_drake.outputs import (  # noqa: E402
+    OutputError,
+    ScriptParser,
     prepare_directory,
     replace_readme_block,
-    write_atomically,
     write_figure,
 )
-from quadbat_drake.scenario import load_scenario  # noqa: E402
+from quadbat_drake.scenario import (  # noqa: E402
+    ScenarioError,
+    load_scenario,
+    scenario_to_dict,
+)
 
 CONFIG = Path(__file__).resolve().parents[1] / "quadbat_drake" / \
     "scenarios" / "juggling.yaml"
-
-
-def _run(args):
-    """One seed, learning on or off: its summary and per-bat errors."""
-    config, seed, learning, bats = args
-    scenario = load_scenario(config)
-    scenario = dataclasses.replace(
-        scenario, seed=seed, juggling=dataclasses.replace(
-            scenario.juggling, learning=learning))
-    result, made, failure = juggle(scenario, bats=bats)
-    metrics = juggling_metrics(result, made, failure)
-    return {
-        "seed": seed, "learning": learning,
-        "consecutive_bats": made, "failure": failure,
-        "apex_error": [b["apex_error"] for b in metrics["bats"]],
-        "landing_error": [b["landing_error"] for b in metrics["bats"]],
-        "reacquired_after": metrics["reacquired_after"],
-        "sim_time": metrics["sim_time"],
-        "sim_wall_time": metrics["sim_wall_time"],
-    }
 
 
 def _errors(runs, key):
@@ -112,31 +108,62 @@ def plot_learning(results, bats, path: Path) -> None:
     write_figure(figure, path, dpi=110)
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+LEARNING = {"both": (True, False), "on": (True,), "off": (False,)}
+
+
+def _arguments(argv):
+    parser = ScriptParser(prog="evaluate_juggling.py",
+                          description=__doc__.splitlines()[0])
     parser.add_argument("--config", type=Path, default=CONFIG)
     parser.add_argument("--seeds", type=int, default=20)
     parser.add_argument("--bats", type=int, default=200)
-    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
-    parser.add_argument("--learning", choices=("both", "on", "off"),
+    parser.add_argument("--learning", choices=tuple(LEARNING),
                         default="both")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                        help="LocalCluster worker processes (default: the "
+                             "CPU count)")
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="a running Dask scheduler to submit to")
     parser.add_argument("--output-dir", type=Path,
                         default=Path("outputs") / "juggling_evaluation")
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the runs already in runs.jsonl")
     parser.add_argument("--update-readme", action="store_true")
     args = parser.parse_args(argv)
-    if args.seeds < 1 or args.bats < 1 or args.jobs < 1:
-        print("evaluate_juggling.py: --seeds, --bats and --jobs must be "
-              "at least 1", file=sys.stderr)
+    for option, value in (("--seeds", args.seeds), ("--bats", args.bats),
+                          ("--workers", args.workers)):
+        if value < 1:
+            parser.error(f"{option}: must be at least 1, got {value}")
+    return args
+
+
+def main(argv=None) -> int:
+    args = _arguments(argv)
+    modes = LEARNING[args.learning]
+    try:
+        scenario = load_scenario(args.config)
+        if not scenario.juggling.enabled:
+            raise ScenarioError(
+                f"{args.config}: juggling.enabled is false (a batting "
+                "scenario: evaluate it with evaluate_accuracy.py)")
+        directory = prepare_directory(args.output_dir)
+        with open_client(args.workers, args.scheduler) as client:
+            results, _ = run_records(
+                client, functools.partial(evaluation_run, scenario, modes,
+                                          args.bats),
+                args.seeds * len(modes), directory=directory,
+                identity=dict(config=str(args.config),
+                              scenario=scenario_to_dict(scenario),
+                              seeds=args.seeds, bats=args.bats,
+                              learning=args.learning),
+                extendable="seeds", resume=args.resume,
+                failed=functools.partial(failed_evaluation_run, scenario,
+                                         modes),
+                records_file="runs.jsonl", unit="run")
+    except (ScenarioError, OutputError, CampaignError) as e:
+        print(f"evaluate_juggling.py: {e}", file=sys.stderr)
         return 2
-    directory = prepare_directory(args.output_dir)
-    modes = {"both": (True, False), "on": (True,), "off": (False,)}
-    tasks = [(args.config, seed, learning, args.bats)
-             for learning in modes[args.learning]
-             for seed in range(args.seeds)]
-    with ProcessPoolExecutor(args.jobs) as pool:
-        results = list(pool.map(_run, tasks))
-    write_atomically(directory / "results.json",
-                     (json.dumps(results, indent=1) + "\n").encode())
+    results.sort(key=lambda r: r["case"])
     plot_learning(results, args.bats, directory / "juggling_learning.png")
     text = table(results, args.bats)
     print(text)

@@ -135,12 +135,18 @@ def test_resume_flies_only_the_missing_cases(tmp_path, client, config):
 def test_resume_of_another_campaign_is_refused(tmp_path, config):
     """--resume with another seed or another scenario names the option."""
     base = load_scenario(config)
-    campaign._start(tmp_path, base, 0, 2, config, resume=False)
+    path = tmp_path / "cases.jsonl"
+
+    def start(seed, cases, resume):
+        campaign._start(tmp_path, campaign.campaign_identity(
+            base, seed, cases, config), path, resume)
+    start(0, 2, resume=False)
+    start(0, 3, resume=True)  # more cases: the campaign extended
     with pytest.raises(CampaignError, match="--seed 1 differs"):
-        campaign._start(tmp_path, base, 1, 2, config, resume=True)
+        start(1, 3, resume=True)
     base.duration = 2.5
     with pytest.raises(CampaignError, match="--config .* differs"):
-        campaign._start(tmp_path, base, 0, 2, config, resume=True)
+        start(0, 3, resume=True)
 
 
 def test_read_records_drops_only_a_cut_final_line(tmp_path):

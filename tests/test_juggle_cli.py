@@ -138,3 +138,60 @@ def test_bad_input_exits_2_with_one_line(tmp_path, case):
         args = [*args, "--output-dir", str(out)]
     proc = _juggle(*args, "--no-plots", cwd=tmp_path)
     assert_user_error(proc, "juggle.py", expected, out, tmp_path)
+
+
+# --- evaluate_juggling.py: juggling over seeds on the campaign machinery ---
+
+def _evaluate(*args, cwd):
+    return run_script("evaluate_juggling.py", "--bats", "1", "--workers",
+                      "2", "--learning", "on", *args, cwd=cwd)
+
+
+def test_evaluation_streams_one_record_per_run_and_resumes(tmp_path):
+    """Two seeds on two workers: runs.jsonl has a record per run with its
+    seed, learning, bats and the world flown and the model believed, and
+    the table is printed; --resume with a third seed runs only that one
+    and keeps the first two records as they were; --resume with other
+    --bats is refused naming the option (exit 2)."""
+    out = tmp_path / "eval"
+    proc = _evaluate("--seeds", "2", "--output-dir", str(out), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    first = (out / "runs.jsonl").read_text().splitlines()
+    records = sorted(map(json.loads, first), key=lambda r: r["case"])
+    assert [(r["case"], r["seed"], r["learning"]) for r in records] == [
+        (0, 0, True), (1, 1, True)]
+    for r in records:
+        assert r["error"] is None and r["consecutive_bats"] == 1
+        assert len(r["apex_error"]) == 1
+        assert r["model"]["racket"]["restitution"] == 0.85  # juggling.yaml
+        assert r["world"]["racket"]["restitution"] != 0.85  # drawn
+    assert "| on | 2 of 2 |" in proc.stdout
+    assert (out / "juggling_learning.png").read_bytes().startswith(
+        PNG_SIGNATURE)
+
+    proc = _evaluate("--seeds", "3", "--resume", "--output-dir", str(out),
+                     cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    lines = (out / "runs.jsonl").read_text().splitlines()
+    assert lines[:2] == first and len(lines) == 3
+    assert json.loads(lines[2])["seed"] == 2
+
+    proc = run_script("evaluate_juggling.py", "--bats", "2", "--seeds", "3",
+                      "--learning", "on", "--resume", "--output-dir",
+                      str(out), cwd=tmp_path)
+    assert proc.returncode == 2
+    assert "--bats 2 differs" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("args, expected", [
+    (("--config", str(DEFAULT_SCENARIO_PATH)),
+     ("juggling.enabled is false",)),
+    (("--workers", "0"), ("--workers: must be at least 1, got 0",)),
+    (("--seeds", "0"), ("--seeds: must be at least 1, got 0",)),
+])
+def test_evaluation_bad_input(tmp_path, args, expected):
+    out = tmp_path / "out"
+    proc = run_script("evaluate_juggling.py", *args, "--output-dir",
+                      str(out), cwd=tmp_path)
+    assert_user_error(proc, "evaluate_juggling.py", expected, out, tmp_path)
