@@ -738,3 +738,30 @@ def test_crossing_uncertainty_is_exact_without_drag():
         np.sqrt(sigma[0, 0] + sigma[1, 1]), rel=1e-5)
     assert prediction.time_std == pytest.approx(np.sqrt(sigma[2, 2]),
                                                 rel=1e-5)
+
+
+def test_a_ball_keeps_its_trajectory_through_its_apex():
+    """A ball thrown straight up (3 m/s, apex 0.46 m above its start) is
+    slower than min_ball_speed for about 0.1 s around its apex; having
+    flown more than FLOWN_DISTANCE from where it started, its trajectory
+    stays chosen there (one label, no frame without a chosen trajectory
+    once it is confirmed), and the estimate tracks the truth through
+    it. Jittering static markers beside it are never chosen."""
+    tracker = _tracker(SCENARIO)
+    truth = _flight([0.0, 0.0, 0.6], [0.0, 0.0, 3.0], frames=120)
+    slow = np.linalg.norm(truth[:, BALL_VELOCITY], axis=1) \
+        < PARAMS.min_ball_speed
+    assert slow.sum() >= 15  # 75 ms or more below the gate's speed
+    balls = _noisy(truth, 3)
+    rng = np.random.default_rng(4)
+    frames = [np.vstack([STRAYS + rng.normal(0.0, NOISE, STRAYS.shape),
+                         ball[None]]) for ball in balls]
+    history = _run(tracker, frames)
+    chosen = [tracker.chosen(state) for state in history]
+    first = next(k for k, c in enumerate(chosen) if c is not None)
+    assert first < 10
+    assert all(c is not None for c in chosen[first:])
+    assert {c.label for c in chosen[first:]} == {chosen[first].label}
+    for k in np.nonzero(slow)[0]:
+        np.testing.assert_allclose(chosen[k].mean[BALL_POSITION],
+                                   truth[k, BALL_POSITION], atol=3e-3)

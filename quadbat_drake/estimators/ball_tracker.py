@@ -52,6 +52,10 @@ _POSITION_BLOCK, _CROSS_BLOCKS, _VELOCITY_BLOCK = (
     np.pad(np.kron(mask, _I3), (0, 1)) for mask in (
         [[1.0, 0.0], [0.0, 0.0]], [[0.0, 1.0], [1.0, 0.0]],
         [[0.0, 0.0], [0.0, 1.0]]))
+# m: a confirmed trajectory this far from where it started is a ball in
+# flight even while slower than min_ball_speed (through its apex); a
+# static marker's jitter, a few noise sigmas, never takes it there.
+FLOWN_DISTANCE = 0.05
 # With learn_drag, the variance a carried C_d gains from one flight to the
 # next, relative to the model's C_d squared: a little room to adapt.
 DRAG_DRIFT = 0.02
@@ -81,6 +85,7 @@ class Trajectory:
     covariance: np.ndarray  # 7x7
     samples: int  # k of Algorithm 1
     missing: int  # MissingCount
+    origin: np.ndarray  # m, the point it started from
 
 
 @dataclass(frozen=True)
@@ -200,7 +205,9 @@ class BallTracker(LeafSystem):
     density (a world ball 3% lighter shows as a C_d 3% higher).
 
     The chosen trajectory is the confirmed one (at least confirm_samples
-    samples, moving at least min_ball_speed) with the most samples.
+    samples, moving at least min_ball_speed or FLOWN_DISTANCE from where
+    it started: a ball keeps its trajectory through its apex) with the
+    most samples.
     ``ball_estimate`` is its state now and its C_d, with their standard
     deviations (the BallEstimate layout, signals.py), and ``prediction``
     its batting time and point with their uncertainty (the Prediction
@@ -312,7 +319,8 @@ class BallTracker(LeafSystem):
                 mean, cov = self._correct(mean, cov, points[best],
                                           inverse)
                 kept.append(Trajectory(track.label, frame.capture_time,
-                                       mean, cov, track.samples + 1, 0))
+                                       mean, cov, track.samples + 1, 0,
+                                       track.origin))
             elif track.missing + 1 <= self._params.max_missed_frames:
                 kept.append(dataclasses.replace(
                     track, missing=track.missing + 1))
@@ -356,7 +364,7 @@ class BallTracker(LeafSystem):
                                        np.concatenate([
                                            points[i], velocity,
                                            [prior[0]]]),
-                                       cov, 2, 0))
+                                       cov, 2, 0, points[i]))
                 label += 1
         return TrackerState(frame.capture_time, points, tuple(kept), label,
                             prior if self._learn_drag else None)
@@ -369,12 +377,17 @@ class BallTracker(LeafSystem):
 
     def chosen(self, state: TrackerState) -> Trajectory | None:
         """The confirmed trajectory with the most samples, if any."""
-        # A confirmed trajectory has enough samples and moves (a marker
-        # whose noise crossed the annulus once stays put).
+        # A confirmed trajectory has enough samples and moves, or has
+        # flown FLOWN_DISTANCE from where it started, as a ball through
+        # its apex (a marker whose noise crossed the annulus stays put).
+        def flying(tr):
+            return (math.hypot(*tr.mean[BALL_VELOCITY].tolist())
+                    >= self._params.min_ball_speed
+                    or math.dist(tr.mean[BALL_POSITION].tolist(),
+                                 tr.origin.tolist()) >= FLOWN_DISTANCE)
         confirmed = [tr for tr in state.trajectories
                      if tr.samples >= self._params.confirm_samples
-                     and math.hypot(*tr.mean[BALL_VELOCITY].tolist())
-                     >= self._params.min_ball_speed]
+                     and flying(tr)]
         if not confirmed:
             return None
         return min(confirmed, key=lambda tr: (-tr.samples, tr.label))
