@@ -98,3 +98,22 @@ def test_post_batting_velocity_with_apex(ball, apex):
     _, x_land = reference_event(ball, BATTING_POINT, v,
                                  lambda x: x[2] - TARGET[2])
     np.testing.assert_allclose(x_land[:3], TARGET, rtol=0, atol=1e-3)
+
+
+def test_post_batting_velocity_with_apex_to_a_higher_target():
+    """A target 0.15 m above the batting point and an apex 0.25 m above
+    it: the ball's apex is there within 1 mm, and it comes down through
+    the target's plane at the target (the search starts from the
+    drag-free path, which reaches the target descending; a search that
+    assumed the apex to grow with the flight time from 0.05 s refused
+    this one)."""
+    ball = BallParams()
+    target = BATTING_POINT + np.array([-0.1, 0.1, 0.15])
+    v = post_batting_velocity(BATTING_POINT, target, ball, flight_time=0.8,
+                              apex=0.25)
+    _, x_apex = reference_event(ball, BATTING_POINT, v, lambda x: x[5])
+    assert x_apex[2] - BATTING_POINT[2] == pytest.approx(0.25, abs=1e-3)
+    # The first descending crossing of the target's plane.
+    _, x_land = reference_event(ball, BATTING_POINT, v,
+                                lambda x: x[2] - target[2])
+    np.testing.assert_allclose(x_land[:3], target, rtol=0, atol=1e-3)

@@ -106,6 +106,64 @@ def _shoot(land, v, goal, tolerance):
     return v
 
 
+# s: the apex's flight time is found to this (brentq's xtol before the
+# secant)
+_APEX_TIME_TOLERANCE = 1e-6
+_SECANT_ITERATIONS = 8
+
+
+def _drag_free_apex_time(batting_point, target, apex: float) -> float:
+    """The flight time (s) of the drag-free path from the batting point up
+    to `apex` m above it and down to the target's height: the apex root
+    search's first guess (drag changes it by about a percent)."""
+    fall = max(apex + batting_point[2] - target[2], 0.0)
+    return float(np.sqrt(2.0 * apex / GRAVITY) + np.sqrt(2.0 * fall
+                                                         / GRAVITY))
+
+
+def _secant_root(f, t0: float) -> float | None:
+    """The root of the smooth, monotone f (of a flight time, s) by the
+    secant method from t0 and 1.01 t0, to _APEX_TIME_TOLERANCE; None when
+    it leaves [0.05, 5] s, fails to shoot or does not converge (then the
+    bracketing search decides)."""
+    try:
+        t1 = 1.01 * t0
+        f0, f1 = f(t0), f(t1)
+        for _ in range(_SECANT_ITERATIONS):
+            if f1 == f0:
+                return None
+            t0, t1 = t1, t1 - f1 * (t1 - t0) / (f1 - f0)
+            if not 0.05 <= t1 <= 5.0:
+                return None
+            if abs(t1 - t0) < _APEX_TIME_TOLERANCE:
+                return t1
+            f0, f1 = f1, f(t1)
+    except ShootingFailure:
+        pass
+    return None
+
+
+def _bracketed_apex_time(apex_miss, apex: float) -> float:
+    """The flight time (s) where apex_miss crosses zero, bracketed from
+    short flights and found by brentq; ShootingFailure when no flight
+    within 5 s has the apex."""
+    # Grow the bracket from short flights: the shooting converges slowly
+    # on long, fast ones (a 5 s flight rises some 30 m) and fails there
+    # for a slightly draggier ball.
+    lo, hi = 0.05, 0.4
+    while hi < 5.0 and apex_miss(hi) < 0:
+        lo, hi = hi, min(2.0 * hi, 5.0)
+    if apex_miss(hi) < 0:
+        raise ShootingFailure(
+            f"no path from the batting point to the target has its apex "
+            f"{apex} m above the batting point within 5 s of flight")
+    if apex_miss(lo) > 0:  # even the shortest flight rises higher
+        raise ShootingFailure(
+            f"no path from the batting point to the target has its apex "
+            f"as low as {apex} m above the batting point")
+    return brentq(apex_miss, lo, hi, xtol=_APEX_TIME_TOLERANCE)
+
+
 def _land(start, v, times, steps, accelerations):
     """Where the ball is after each of `times` ((n, 1), s) from `start`
     with each of the velocities `v` (n, 3), in `steps` RK4 steps each (the
@@ -135,19 +193,8 @@ def post_batting_velocity(batting_point, target, ball: BallParams, *,
     def apex_miss(t):
         v = velocity_to_reach(batting_point, target, t, ball)
         return apex_height(batting_point, v, ball) - batting_point[2] - apex
-    # Grow the bracket from short flights: the shooting converges slowly
-    # on long, fast ones (a 5 s flight rises some 30 m) and fails there
-    # for a slightly draggier ball.
-    lo, hi = 0.05, 0.4
-    while hi < 5.0 and apex_miss(hi) < 0:
-        lo, hi = hi, min(2.0 * hi, 5.0)
-    if apex_miss(hi) < 0:
-        raise ShootingFailure(
-            f"no path from the batting point to the target has its apex "
-            f"{apex} m above the batting point within 5 s of flight")
-    if apex_miss(lo) > 0:  # even the shortest flight rises higher
-        raise ShootingFailure(
-            f"no path from the batting point to the target has its apex "
-            f"as low as {apex} m above the batting point")
-    t = brentq(apex_miss, lo, hi, xtol=1e-6)
+    t = _secant_root(apex_miss, _drag_free_apex_time(batting_point, target,
+                                                     apex))
+    if t is None:
+        t = _bracketed_apex_time(apex_miss, apex)
     return velocity_to_reach(batting_point, target, t, ball)
