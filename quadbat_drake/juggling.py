@@ -291,7 +291,6 @@ def identified_now(result: SimulationResult) -> dict:
                         else None)}
 
 
-
 def evaluation_case(scenario: Scenario, learning_modes: tuple,
                     index: int) -> Scenario:
     """Run `index` of a juggling evaluation over `scenario`: seed

@@ -106,8 +106,7 @@ def _shoot(land, v, goal, tolerance):
     return v
 
 
-# s: the apex's flight time is found to this (brentq's xtol before the
-# secant)
+# s: the apex searches find the flight time to this
 _APEX_TIME_TOLERANCE = 1e-6
 _SECANT_ITERATIONS = 8
 
@@ -115,14 +114,15 @@ _SECANT_ITERATIONS = 8
 def _drag_free_apex_time(batting_point, target, apex: float) -> float:
     """The flight time (s) of the drag-free path from the batting point up
     to `apex` m above it and down to the target's height: the apex root
-    search's first guess (drag changes it by about a percent)."""
+    search's first guess (drag changes it by 1e-6 to 1e-5 relative for
+    apexes of 0.5 to 1.5 m)."""
     fall = max(apex + batting_point[2] - target[2], 0.0)
     return float(np.sqrt(2.0 * apex / GRAVITY) + np.sqrt(2.0 * fall
                                                          / GRAVITY))
 
 
 def _secant_root(f, t0: float) -> float | None:
-    """The root of the smooth, monotone f (of a flight time, s) by the
+    """The root of the smooth f (of a flight time, s) near t0 by the
     secant method from t0 and 1.01 t0, to _APEX_TIME_TOLERANCE; None when
     it leaves [0.05, 5] s, fails to shoot or does not converge (then the
     bracketing search decides)."""
