@@ -987,6 +987,21 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     return scenario_from_yaml(text, source=str(path))
 
 
+def load_task_scenario(path: str | Path, *, juggling: bool,
+                       instead: str) -> Scenario:
+    """load_scenario for a script of one task: a batting scenario
+    (`juggling` false) or a juggling one. One of the other task is a
+    ScenarioError naming juggling.enabled and `instead`, what to do with
+    it."""
+    scenario = load_scenario(path)
+    enabled = scenario.juggling.enabled
+    if enabled != juggling:
+        raise ScenarioError(
+            f"{path}: juggling.enabled is {str(enabled).lower()} (a "
+            f"{'juggling' if enabled else 'batting'} scenario: {instead})")
+    return scenario
+
+
 def scenario_from_yaml(text: str, *, source: str = "<string>") -> Scenario:
     """Parses and validates scenario YAML text; the Scenario is settled."""
     try:

@@ -42,7 +42,7 @@ from quadbat_drake.outputs import (  # noqa: E402
 )
 from quadbat_drake.scenario import (  # noqa: E402
     ScenarioError,
-    load_scenario,
+    load_task_scenario,
     scenario_to_dict,
 )
 
@@ -141,11 +141,9 @@ def main(argv=None) -> int:
     args = _arguments(argv)
     modes = LEARNING[args.learning]
     try:
-        scenario = load_scenario(args.config)
-        if not scenario.juggling.enabled:
-            raise ScenarioError(
-                f"{args.config}: juggling.enabled is false (a batting "
-                "scenario: evaluate it with evaluate_accuracy.py)")
+        scenario = load_task_scenario(
+            args.config, juggling=True,
+            instead="evaluate it with evaluate_accuracy.py")
         directory = prepare_directory(args.output_dir)
         with open_client(args.workers, args.scheduler) as client:
             results, _ = run_records(

@@ -19,7 +19,7 @@ from quadbat_drake.outputs import (
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     ScenarioError,
-    load_scenario,
+    load_task_scenario,
     validate,
 )
 
@@ -61,11 +61,9 @@ def main(argv=None) -> int:
     parser.add_argument("--no-plots", action="store_true")
     args = parser.parse_args(argv)
     try:
-        scenario = load_scenario(args.config)
-        if not scenario.juggling.enabled:
-            raise ScenarioError(
-                f"{args.config}: juggling.enabled is false (a batting "
-                "scenario: fly it with simulate_batting.py)")
+        scenario = load_task_scenario(
+            args.config, juggling=True,
+            instead="fly it with simulate_batting.py")
         if args.seed is not None:
             scenario.seed = args.seed
         if args.bats is not None:

@@ -21,7 +21,7 @@ from quadbat_drake.outputs import (
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     ScenarioError,
-    load_scenario,
+    load_task_scenario,
     validate,
 )
 from quadbat_drake.simulation import simulate
@@ -38,11 +38,8 @@ def main(argv=None) -> int:
     parser.add_argument("--no-plots", action="store_true")
     args = parser.parse_args(argv)
     try:
-        scenario = load_scenario(args.config)
-        if scenario.juggling.enabled:
-            raise ScenarioError(
-                f"{args.config}: juggling.enabled is true (a juggling "
-                "scenario: fly it with juggle.py)")
+        scenario = load_task_scenario(args.config, juggling=False,
+                                      instead="fly it with juggle.py")
         if args.seed is not None:
             scenario.seed = args.seed
             validate(scenario)
