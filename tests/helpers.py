@@ -135,3 +135,10 @@ def run_script(name, *args, cwd):
     return subprocess.run([sys.executable, str(SCRIPTS / name), *args],
                           cwd=cwd, capture_output=True, text=True,
                           timeout=120)
+
+
+def segment_two_start(reference) -> float:
+    """t1 (s) of a single throw's batting reference: the start of segment
+    two, its last segment of constant acceleration (three coefficients)."""
+    return [segment for segment in reference.segments
+            if len(segment.coefficients) == 3][-1].start_time

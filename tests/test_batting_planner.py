@@ -18,6 +18,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
 
+from helpers import segment_two_start
 from quadbat_drake.estimators.ball_tracker import crossing_prediction
 from quadbat_drake.planning import batting_planner
 from quadbat_drake.planning.batting_planner import (
@@ -44,7 +45,6 @@ from quadbat_drake.planning.batting_planner import (
     PlanningFailure,
     crossing_from_prediction,
     plan_batting,
-    segment_two_start,
 )
 from quadbat_drake.planning.reference import batting_reference
 from quadbat_drake.plants.ball_model import predict_plane_crossing, propagate

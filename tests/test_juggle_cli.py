@@ -163,8 +163,8 @@ def test_evaluation_streams_one_record_per_run_and_resumes(tmp_path):
     for r in records:
         assert r["error"] is None and r["consecutive_bats"] == 1
         assert len(r["apex_error"]) == 1
-        assert r["model"]["racket"]["restitution"] == 0.85  # juggling.yaml
-        assert r["world"]["racket"]["restitution"] != 0.85  # drawn
+        assert r["model"]["racket"]["restitution"] == 0.7  # juggling.yaml
+        assert r["world"]["racket"]["restitution"] != 0.7  # drawn
     assert "| on | 2 of 2 |" in proc.stdout
     assert (out / "juggling_learning.png").read_bytes().startswith(
         PNG_SIGNATURE)

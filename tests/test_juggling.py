@@ -79,7 +79,7 @@ GAIN = SCENARIO.juggling.aim_gain  # 0.3
 LIMIT = SCENARIO.juggling.max_aim_correction  # m, 0.3
 # Off the origin, so that the nominal aim cannot be mistaken for zeros.
 POINT = np.array([0.1, -0.05])  # m, juggling.batting_point of the learner
-MODEL_COR = 0.8  # model.racket.restitution, the world's being 0.85
+MODEL_COR = 0.8  # model.racket.restitution, the world's being 0.7
 
 
 def _learner_scenario(**juggling):
@@ -309,7 +309,7 @@ def _aim(learner, context):
 def test_aim_is_nominal_before_any_bat(learning):
     """The default context's aim: target (batting_point, batting.height),
     apex juggling.apex_height, the model's COR (0.8, not the world's
-    0.85), no bat, no error."""
+    0.7), no bat, no error."""
     learner = JugglingLearner(_learner_scenario(learning=learning))
     aim = _aim(learner, _aim_context(learner))
     np.testing.assert_array_equal(aim[AIM_TARGET], [*POINT, HEIGHT])
@@ -541,11 +541,11 @@ def test_plan_batting_restitution():
     0.40, -0.07, -0.34 m/s for 0.7, 0.85, 0.95: the racket pushes, then
     gives way); unset, it is racket.restitution's."""
     terminals = {cor: _terminal(apex=APEX, restitution=cor)
-                 for cor in (0.7, 0.85, 0.95)}
+                 for cor in (0.5, 0.7, 0.85)}
     speeds = []
     for cor, terminal in terminals.items():
         np.testing.assert_allclose(terminal.ball_velocity_after,
-                                   terminals[0.85].ball_velocity_after,
+                                   terminals[0.7].ball_velocity_after,
                                    atol=1e-12)
         n, u = terminal.normal, terminal.racket_velocity
         assert (terminal.ball_velocity_after - u) @ n == pytest.approx(
@@ -553,9 +553,9 @@ def test_plan_batting_restitution():
         speeds.append(float(u @ terminal.body_z))
     print(f"\nracket speed along its normal: {np.round(speeds, 3)} m/s")
     assert speeds[0] > speeds[1] > speeds[2]
-    assert SCENARIO.racket.restitution == 0.85
+    assert SCENARIO.racket.restitution == 0.7
     default = _terminal(apex=APEX)
-    assert default.normal_speed == terminals[0.85].normal_speed
+    assert default.normal_speed == terminals[0.7].normal_speed
 
 
 # --- the juggling section of the scenario ------------------------------------

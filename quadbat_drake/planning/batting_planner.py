@@ -20,6 +20,14 @@ from quadbat_drake.planning.effort import (
     describe_excess,
     effort,
 )
+from quadbat_drake.planning.juggling_stroke import (
+    accelerations,
+    catch_state,
+    levels,
+    normal_thrust,
+    periodic_fall,
+    stroke_reference,
+)
 from quadbat_drake.planning.reference import (
     Reference,
     batting_reference,
@@ -76,6 +84,10 @@ SEGMENT_TWO_THRUSTS = np.array([0.5, 1.0, 1.5])
 # Sideways velocities at t1 tried, in units of segment one's average
 # velocity (0: segment two starts still across the normal).
 CRUISE_FACTORS = (0.0, 0.75, 1.5, 2.25)
+# Juggling strokes tried (planning/juggling_stroke.py): push and ramp
+# durations (s); the fall takes the rest of the time to the bat.
+PUSH_DURATIONS = (0.0, 0.05, 0.1, 0.15, 0.2)
+RAMP_DURATIONS = (0.06, 0.08, 0.1, 0.12)
 RETURN_STRETCH = (1.0, 1.5, 2.0, 3.0)  # return durations tried
 RETURN_EFFORT = 0.6  # peak effort a return may have
 # The returns a batting plan must leave one of within RETURN_EFFORT: those
@@ -103,11 +115,21 @@ MIN_BAT_INTERVAL = 0.2
 class PlanChoice:
     """What the planner chose for one plan."""
     flight_time: float | None  # s, batting point to target (None: apex)
-    segment_two_duration: float  # s, T - t1
+    # s, T - t1: the attitude is the racket's from t1 (juggling: the
+    # catch ramp, the push and the ramp to the bat)
+    segment_two_duration: float
     segment_two_thrust: float | None  # N (None: the variant's own)
     cruise: float  # sideways velocity at t1 / average speed of segment one
     start_delay: float  # s, hold before segment one
     effort: float  # peak effort of the reference (planning/effort.py)
+    ramp_duration: float | None = None  # s, juggling: each stroke ramp
+
+    @property
+    def push_duration(self) -> float | None:
+        """s, juggling: the stroke's push at constant thrust."""
+        if self.ramp_duration is None:
+            return None
+        return self.segment_two_duration - 2 * self.ramp_duration
 
 
 @dataclass(frozen=True)
@@ -131,6 +153,12 @@ class PlannerState:
         # Immutable (a new PlannerState replaces it at each change), so the
         # copies Drake makes of the Context can share it.
         return self
+
+    @property
+    def segment_two_start(self) -> float:
+        """t1 (s) of the current plan: the attitude is the racket's from
+        then to the bat."""
+        return self.terminal.time - self.choice.segment_two_duration
 
 
 class PlanningFailure(Exception):
@@ -228,7 +256,10 @@ class _Candidates:
     two's effort, thrust (N), attitude (rad) and rotor thrusts (N), and
     [p, v, a] (m, m/s, m/s^2) at the bat, where the return starts; all
     flown by a vehicle of `mass` (kg) within `limits` under `disturbance`
-    (m/s^2)."""
+    (m/s^2). A juggling stroke's candidate has its ramp duration (s;
+    NaN for a single throw's), segment one is its fall, segment two
+    from the catch ramp to the bat, whose effort is its push's or its
+    fall's, the larger."""
     terminal: np.ndarray
     tau: np.ndarray
     delay: np.ndarray
@@ -247,6 +278,7 @@ class _Candidates:
     mass: float
     limits: EffortLimits
     disturbance: np.ndarray
+    ramp: np.ndarray
 
     def segment_one(self, index, which=slice(None)):
         """_sampled_effort of segment one of candidates `index` at its
@@ -323,7 +355,72 @@ def _candidates(scenario: Scenario, terminals, grids, *, time: float,
                              np.zeros_like(two_attitude), limits)
     return _Candidates(terminal, tau, delay, thrust, cruise, bat_time, start,
                        end, begin, duration, two, two_thrust, two_attitude,
-                       two_rotors, bat, mass, limits, disturbance)
+                       two_rotors, bat, mass, limits, disturbance,
+                       np.full(len(tau), np.nan))
+
+
+def next_bat_interval(scenario: Scenario, terminal: TerminalState,
+                      ball: BallParams) -> float:
+    """s from the bat of `terminal` until the ball, flying as `ball`,
+    comes back down through the batting plane (drag-free if it does not:
+    twice its rise)."""
+    crossing = predict_plane_crossing(
+        terminal.ball_position, terminal.ball_velocity_after,
+        scenario.batting.height, ball)
+    if crossing is None:
+        return 2 * max(terminal.ball_velocity_after[2], 0.0) / GRAVITY
+    return crossing.time
+
+
+def _stroke_candidates(scenario: Scenario, terminals, *, time: float,
+                       start: np.ndarray, limits: EffortLimits,
+                       disturbance: np.ndarray,
+                       ball: BallParams) -> _Candidates:
+    """_Candidates of the juggling strokes (planning/juggling_stroke.py)
+    to each of `terminals` from `start` at `time` s, one per push of
+    PUSH_DURATIONS and ramp of RAMP_DURATIONS that leaves the fall at
+    least MIN_SEGMENT_ONE; flown under `disturbance` (m/s^2). Segment
+    two's effort is the largest of the push's, the bat's and the
+    follow-through's fall (towards the next bat, the ball flying as
+    `ball`)."""
+    mass = scenario.quadrotor.mass
+    lag = scenario.quadrotor.motor_time_constant_down
+    push, ramp = (x.ravel() for x in np.meshgrid(
+        PUSH_DURATIONS, RAMP_DURATIONS, indexing="ij"))
+    rows = []
+    for j, terminal in enumerate(terminals):
+        fall = terminal.time - time - push - 2 * ramp
+        keep = fall >= MIN_SEGMENT_ONE
+        p, h, fall = push[keep], ramp[keep], fall[keep]
+        A, f = levels(start, time, terminal, p, h, lag)
+        follow = periodic_fall(terminal, next_bat_interval(
+            scenario, terminal, ball), p, h, lag)
+        level_thrusts = np.stack([normal_thrust(terminal, x, mass) for x in
+                                  (A, np.zeros_like(A), follow)], -1)
+        attitude = np.array([terminal.phi, terminal.theta])
+        level_effort, level_rotors = effort(
+            level_thrusts, np.broadcast_to(attitude, level_thrusts.shape
+                                           + (2,)),
+            np.zeros(level_thrusts.shape + (2,)), limits)
+        worst = np.argmax(np.nan_to_num(level_effort, nan=np.inf), axis=-1)
+        pick = np.arange(len(p))
+        rows.append((
+            np.full(len(p), j), p + 2 * h, level_thrusts[:, 0], h,
+            np.full(len(p), terminal.time),
+            catch_state(terminal, p, h, A, f, disturbance, lag), fall,
+            level_effort[pick, worst], level_thrusts[pick, worst],
+            np.broadcast_to(attitude, (len(p), 2)),
+            level_rotors[pick, worst],
+            np.broadcast_to(np.stack([
+                terminal.position, terminal.racket_velocity,
+                accelerations(terminal, 0.0, disturbance)]), (len(p), 3, 3))))
+    (terminal, tau, thrust, ramp, bat_time, end, duration, two, two_thrust,
+     two_attitude, two_rotors, bat) = (np.concatenate(x) for x in zip(*rows))
+    zeros = np.zeros(len(tau))
+    return _Candidates(terminal, tau, zeros, thrust, zeros, bat_time, start,
+                       end, np.full(len(tau), time), duration, two,
+                       two_thrust, two_attitude, two_rotors, bat, mass,
+                       limits, disturbance, ramp)
 
 
 def _refine(lower, peaks, bound_of) -> np.ndarray:
@@ -467,12 +564,14 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     racket = (scenario.racket if restitution is None
               else dataclasses.replace(scenario.racket,
                                        restitution=restitution))
+    juggling = scenario.juggling.enabled
     # failures: why each batted flight time cannot be flown, or, for those
     # with candidates, the index of its (tau, delay, thrust, cruise) grid
     failures, flights, terminals, grids = [], [], [], []
     for flight_time, terminal in _terminals(scenario, crossing, target,
                                             ball, apex, racket):
-        taus = segment_two_durations(scenario)
+        taus = (np.array([PUSH_DURATIONS[0] + 2 * RAMP_DURATIONS[0]])
+                if juggling else segment_two_durations(scenario))
         room = terminal.time - taus - time
         if room.max() < MIN_SEGMENT_ONE:
             failures.append(PlanningFailure(
@@ -481,6 +580,10 @@ def plan_batting(scenario: Scenario, *, time: float, start,
                 f"{MIN_SEGMENT_ONE} s)"))
             continue
         failures.append(len(grids))
+        flights.append(flight_time)
+        terminals.append(terminal)
+        if juggling:
+            continue
         delay_step = (START_DELAY_STEP if at_rest
                       and controller.planner == "optimal" else np.inf)
         thrusts = [np.nan if u is None else u
@@ -491,14 +594,17 @@ def plan_batting(scenario: Scenario, *, time: float, start,
                 for delay in np.arange(0.0, r - MIN_SEGMENT_ONE + 1e-9,
                                        delay_step)
                 for u in thrusts for c in cruises]
-        flights.append(flight_time)
-        terminals.append(terminal)
         grids.append(tuple(np.array(x) for x in zip(*grid)))
-    if not grids:
+    if not terminals:
         raise failures[0]
-    candidates = _candidates(scenario, terminals, grids, time=time,
-                             start=start, limits=limits,
-                             disturbance=disturbance)
+    if juggling:
+        candidates = _stroke_candidates(scenario, terminals, time=time,
+                                        start=start, limits=limits,
+                                        disturbance=disturbance, ball=ball)
+    else:
+        candidates = _candidates(scenario, terminals, grids, time=time,
+                                 start=start, limits=limits,
+                                 disturbance=disturbance)
     lower = candidates.lower_bounds()
     fixed = controller.planner == "fixed"
     # The peak efforts of the candidates that can be near the least
@@ -528,12 +634,20 @@ def plan_batting(scenario: Scenario, *, time: float, start,
                           disturbance)
     *_, k, _ = _select(found)
     terminal = terminals[candidates.terminal[k]]
+    ramp = None if np.isnan(candidates.ramp[k]) else float(candidates.ramp[k])
     choice = PlanChoice(
         flights[candidates.terminal[k]], float(candidates.tau[k]),
         None if np.isnan(candidates.thrust[k])
         else float(candidates.thrust[k]),
         float(candidates.cruise[k]), float(candidates.delay[k]),
-        float(peak[k]))
+        float(peak[k]), ramp)
+    if juggling:
+        return terminal, stroke_reference(
+            start_time=time, start=start, terminal=terminal,
+            mass=scenario.quadrotor.mass, push=choice.push_duration,
+            ramp=ramp, period=next_bat_interval(scenario, terminal, ball),
+            lag=scenario.quadrotor.motor_time_constant_down,
+            disturbance=disturbance), choice
     sideways = cruise_velocity(
         terminal, start[0], time + choice.start_delay,
         choice.segment_two_duration, choice.cruise)
@@ -551,7 +665,7 @@ def plan_batting(scenario: Scenario, *, time: float, start,
         variant=controller.reference, extension=EXTENSION,
         start_delay=choice.start_delay,
         segment_two_thrust=choice.segment_two_thrust, sideways=sideways,
-        coast=scenario.juggling.enabled, disturbance=disturbance)
+        disturbance=disturbance)
     return terminal, reference, choice
 
 
@@ -587,14 +701,6 @@ def _timed(current: PlannerState, begin: float,
     if not planned:
         return current.compute
     return current.compute + (perf_counter() - begin,)
-
-
-def segment_two_start(reference: Reference) -> float:
-    """t1 (s) of a batting reference: the start of segment two, its last
-    segment of constant acceleration (three coefficients; a juggling
-    reference's coast after it has two)."""
-    return [segment for segment in reference.segments
-            if len(segment.coefficients) == 3][-1].start_time
 
 
 def crossing_from_prediction(prediction) -> PlaneCrossing | None:
@@ -653,9 +759,9 @@ class BattingPlanner(LeafSystem):
     Juggling (juggling.enabled), each bat is aimed by ``aim`` (the Aim
     layout, from the JugglingLearner: target, apex height and COR) instead
     of the target parameter. When a bat is over, the next one is planned
-    at once, from the reference at t + preview (the extension, at the
-    batting velocity: see batting_reference's `coast`), for the flight the
-    bat was planned to give the ball, and replanned as the tracker
+    at once, from the reference at t + preview (the stroke's follow-through:
+    planning/juggling_stroke.py), for the flight the bat was planned to
+    give the ball, and replanned as the tracker
     re-acquires it (a crossing predicted more than MIN_BAT_INTERVAL s
     after the last bat); if that plan fails, the return home is flown and
     the next bat planned from it.
@@ -789,7 +895,9 @@ class BattingPlanner(LeafSystem):
 
     def _try_next_bat(self, current, t, context):
         """Juggling: the next bat's plan, from the reference at t +
-        preview, for the batted ball as the tracker predicts it (a
+        preview or, after a bat, at the end of its release ramp if that
+        is later (the fall, where the stroke's jerk and snap are zero),
+        for the batted ball as the tracker predicts it (a
         crossing MIN_BAT_INTERVAL after the last bat) or, until it has
         re-acquired the ball, for the flight the last bat was planned to
         give it."""
@@ -806,21 +914,27 @@ class BattingPlanner(LeafSystem):
                 return current
             crossing = dataclasses.replace(
                 crossing, time=terminal.time + crossing.time)
-        return self._try_plan(current, t, context,
-                                    start_time=t + self._preview,
-                                    crossing=crossing)
+        start_time = t + self._preview
+        if current.phase == BATTING:
+            start_time = max(start_time, terminal.time
+                             + current.choice.ramp_duration)
+        return self._try_plan(current, t, context, start_time=start_time,
+                              crossing=crossing)
 
     def _try_plan(self, current, t, context, *, start_time=None,
-                        crossing=None):
-        """A plan from the reference at `start_time` (default now) for
-        `crossing` (default the tracker's prediction)."""
+                  crossing=None):
+        """A plan from the reference at `start_time` (default now; when
+        given, the current reference is flown until then) for `crossing`
+        (default the tracker's prediction, if the ball is seen)."""
         if current.failure is not None and not self._due(current, t):
             return current
-        if BallEstimate(self.ball_estimate_port.Eval(context)).valid != 1.0:
-            return current
-        if start_time is None:
+        later = start_time is not None
+        if not later:
             start_time = t
         if crossing is None:
+            if BallEstimate(
+                    self.ball_estimate_port.Eval(context)).valid != 1.0:
+                return current
             crossing = crossing_from_prediction(
                 self.prediction_port.Eval(context))
         begin = perf_counter()
@@ -837,6 +951,8 @@ class BattingPlanner(LeafSystem):
                 current, failure=current.failure or str(failure),
                 replan_time=t, check_time=t,
                 compute=_timed(current, begin, crossing is not None))
+        if later:
+            reference = current.reference.followed_by(reference)
         return dataclasses.replace(
             current, phase=BATTING, reference=reference, terminal=terminal,
             plan_time=current.plan_time if current.plan_time is not None
@@ -846,7 +962,7 @@ class BattingPlanner(LeafSystem):
     def _try_replan(self, current, t, context):
         terminal = current.terminal
         start = t + self._preview
-        cutoff = segment_two_start(current.reference) - REPLAN_CUTOFF
+        cutoff = current.segment_two_start - REPLAN_CUTOFF
         if start > cutoff or not self._due(current, t):
             return current
         crossing = crossing_from_prediction(self.prediction_port.Eval(context))
@@ -883,7 +999,7 @@ class BattingPlanner(LeafSystem):
                               - q[QUADROTOR_POSITION]) < BAT_RANGE
         seen = ball.valid == 1.0
         rising_near = (seen and ball.vz > 0 and near
-                       and t > segment_two_start(current.reference))
+                       and t > current.segment_two_start)
         still_coming = seen and ball.vz < 0 and ball.z > q.z
         past = t > current.terminal.time
         return (rising_near or (past and not still_coming)

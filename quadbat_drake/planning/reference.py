@@ -13,6 +13,7 @@ paper's Eq. 19 segment, whose constant attitude and thrust are not those
 of its own acceleration (paper-notes item 4).
 """
 
+import dataclasses
 from dataclasses import dataclass, field
 from functools import cache
 from math import factorial
@@ -287,6 +288,15 @@ class Reference:
                 out[on] = [segment.thrust, *segment.attitude, 0, 0, 0, 0]
         return out
 
+    def followed_by(self, later: "Reference") -> "Reference":
+        """This reference until `later` begins, then `later`."""
+        begin = later.segments[0].start_time
+        kept = [dataclasses.replace(
+            s, duration=min(s.duration, begin - s.start_time))
+            for s in self.segments if s.start_time < begin]
+        return assemble(kept + list(later.segments), later.mass,
+                        later.disturbance)
+
     def nominal_inputs(self, times) -> np.ndarray:
         """(len(times), 3): [U1, phi, theta] along the reference, the
         inputs the LQR's reference model is linearised at."""
@@ -395,13 +405,10 @@ def batting_reference(*, start_time: float, start, terminal: TerminalState,
                       variant: str, extension: float,
                       start_delay: float = 0.0,
                       segment_two_thrust: float | None = None,
-                      sideways=None, coast: bool = False,
+                      sideways=None,
                       disturbance=(0.0, 0.0, 0.0)) -> Reference:
     """The two segments of Section 4.1, then `extension` s more of segment
-    two (the bat may come a little late), or, with `coast`, `extension` s
-    at the batting velocity, level at hover thrust (juggling: the next
-    bat's plan starts from there, and a plan from segment two's push
-    would have to undo it first). `start` = [p, v, a, jerk, snap]
+    two (the bat may come a little late). `start` = [p, v, a, jerk, snap]
     (5, 3) at `start_time`; a reference at rest may hold there
     `start_delay` s before segment one. Segment one is the degree-9
     polynomial from there to the start of segment two (segment_one_end);
@@ -426,13 +433,9 @@ def batting_reference(*, start_time: float, start, terminal: TerminalState,
     segments.append(Segment(begin, t1 - begin, boundary_coefficients(
         start, segment_one_end(p1, v1, accel), t1 - begin)))
     segments.append(Segment(
-        t1, tau + (0.0 if coast else extension),
-        np.array([p1, v1, 0.5 * accel]),
+        t1, tau + extension, np.array([p1, v1, 0.5 * accel]),
         thrust=None if thrust is None else float(np.reshape(thrust, -1)[0]),
         attitude=attitude))
-    if coast:
-        segments.append(Segment(terminal.time, extension, np.array(
-            [p1 + v1 * tau + 0.5 * accel * tau**2, v1 + accel * tau])))
     return assemble(segments, mass, disturbance)
 
 

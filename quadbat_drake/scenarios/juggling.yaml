@@ -1,6 +1,6 @@
-# Juggling (scripts/juggle.py): the paper's test bed and real conditions,
-# with the default model uncertainty; the ball is thrown once and batted
-# again and again, each bat sending it 1 m above the batting plane and
+# Juggling (scripts/juggle.py): the paper's test bed, racket and real
+# conditions, with the default model uncertainty; the ball is thrown once
+# and batted again and again, each bat sending it 1 m above the batting plane and
 # back down through it above home. Keys left out take the defaults of
 # quadbat_drake/scenario.py; juggle.py sets duration from --bats.
 seed: 0
@@ -17,12 +17,12 @@ ball:
   radius: 0.010
 racket:
   radius: 0.065
-  # A livelier racket than the paper's 0.7 (Fig. 6): each bat must give
-  # back the (1 - COR) of the ball's energy it loses, and with 0.7 the
-  # stroke between bats needs more than the rotors' band allows the
-  # planner (juggling_paper_racket.yaml flies it; README, Juggling).
-  restitution: 0.85
-  rim_restitution: 0.7
+  # The paper's racket (Fig. 6). Each bat must give back the (1 - COR)
+  # of the ball's energy it loses: the racket meets the ball moving up at
+  # about 0.8 m/s (planning/juggling_stroke.py; juggling_lively.yaml
+  # flies a livelier racket).
+  restitution: 0.7
+  rim_restitution: 0.5
 batting:
   height: 0.6
   target: [0.0, 0.0, 0.6]

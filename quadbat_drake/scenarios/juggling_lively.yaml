@@ -1,6 +1,6 @@
-# juggling.yaml with the paper's racket (Fig. 6: COR 0.7 at the centre,
-# 0.5 at the rim) instead of its livelier one, for comparison (README,
-# Juggling). juggle.py sets duration from --bats.
+# juggling.yaml with a livelier racket than the paper's (COR 0.85 at the
+# centre, 0.7 at the rim): the racket meets the ball moving up at about
+# 0.4 m/s (README, Juggling). juggle.py sets duration from --bats.
 seed: 0
 quadrotor:
   initial_position: [0.0, 0.0, 0.4]
@@ -15,9 +15,8 @@ ball:
   radius: 0.010
 racket:
   radius: 0.065
-  # The paper's racket (Fig. 6), for comparison with juggling.yaml.
-  restitution: 0.7
-  rim_restitution: 0.5
+  restitution: 0.85
+  rim_restitution: 0.7
 batting:
   height: 0.6
   target: [0.0, 0.0, 0.6]

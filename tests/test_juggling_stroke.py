@@ -1,0 +1,192 @@
+"""The juggling stroke (planning/juggling_stroke.py): its pieces meet to
+the snap, it reaches the bat's state with zero vertical acceleration at
+the racket normal, its follow-through is the periodic stroke's, and the
+planner juggles the paper's racket bat after bat within the band."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from quadbat_drake.planning.ball_flight import post_batting_velocity
+from quadbat_drake.planning.batting_planner import (
+    PlanningFailure,
+    next_bat_interval,
+    plan_batting,
+)
+from quadbat_drake.planning.juggling_stroke import (
+    FOLLOW_THROUGH,
+    accelerations,
+    levels,
+    periodic_fall,
+    stroke_reference,
+)
+from quadbat_drake.planning.reference import DERIVATIVES, hover_reference
+from quadbat_drake.planning.terminal_state import terminal_state
+from quadbat_drake.plants.ball_model import (
+    PlaneCrossing,
+    predict_plane_crossing,
+)
+from quadbat_drake.scenario import (
+    DEFAULT_SCENARIO_PATH,
+    GRAVITY,
+    load_scenario,
+)
+
+SCENARIO = load_scenario(DEFAULT_SCENARIO_PATH.with_name("juggling.yaml"))
+MASS = SCENARIO.quadrotor.mass
+APEX = 1.0  # m above the batting plane
+HEIGHT = SCENARIO.batting.height
+SPEED = np.sqrt(2 * GRAVITY * APEX)  # m/s, drag-free, at the plane
+
+
+def _terminal(time, restitution=0.7, drift=(0.03, -0.02)):
+    """A bat at `time` s of a ball falling from APEX with a little
+    horizontal `drift` (m/s), sent back up to APEX over (0, 0)."""
+    crossing = PlaneCrossing(time, np.array([0.02, -0.01, HEIGHT]),
+                             np.array([*drift, -SPEED]))
+    velocity = post_batting_velocity(crossing.position, [0, 0, HEIGHT],
+                                     SCENARIO.ball, flight_time=None,
+                                     apex=APEX)
+    racket = dataclasses.replace(SCENARIO.racket, restitution=restitution)
+    return terminal_state(crossing, velocity, racket,
+                          SCENARIO.ball.radius)
+
+
+START = hover_reference([0, 0, 0.4], 0.0, MASS).state_at(0.0)
+WIND = [0.2, -0.1, 0.0]  # m/s^2
+
+
+def _stroke(push=0.1, ramp=0.08, lag=0.0):
+    terminal = _terminal(1.2)
+    return terminal, stroke_reference(
+        start_time=0.0, start=START, terminal=terminal, mass=MASS,
+        push=push, ramp=ramp, period=0.9, lag=lag, disturbance=WIND)
+
+
+@pytest.mark.parametrize("push", [0.0, 0.1])
+def test_the_pieces_meet_to_the_snap(push):
+    """At every joint of the stroke, position to snap agree on both sides
+    within 1e-6 (relative to the size of each derivative)."""
+    _, reference = _stroke(push=push)
+    for left, right in zip(reference.segments, reference.segments[1:]):
+        assert left.start_time + left.duration == pytest.approx(
+            right.start_time, abs=1e-12)
+        before = left.at_time(left.duration)
+        after = right.at_time(0.0)
+        for k in range(DERIVATIVES):
+            scale = max(1.0, np.abs(before[k]).max())
+            assert np.abs(before[k] - after[k]).max() <= 1e-6 * scale
+
+
+def test_the_bat_is_met_at_the_top_of_the_racket_speed():
+    """At T: the bat's position and racket velocity (1e-9), zero vertical
+    acceleration, jerk and snap (the racket speed's maximum: a ball 10 ms
+    late or early meets the same speed within 5e-4 m/s, measured 1.7e-4,
+    where the push's acceleration would add 0.1 m/s), and the attitude
+    the racket normal from the catch ramp to the end of the
+    follow-through."""
+    terminal, reference = _stroke()
+    d = reference.state_at(terminal.time)
+    assert d[0] == pytest.approx(terminal.position, abs=1e-9)
+    assert d[1] == pytest.approx(terminal.racket_velocity, abs=1e-9)
+    assert d[2:, 2] == pytest.approx([0.0, 0.0, 0.0], abs=1e-6)
+    catch = terminal.time - 0.1 - 2 * 0.08
+    times = np.linspace(catch, terminal.time + 0.08 + FOLLOW_THROUGH - 1e-6,
+                        50)
+    attitude = reference.feedforwards(times)[:, 1:3]
+    assert attitude == pytest.approx(
+        np.tile([terminal.phi, terminal.theta], (50, 1)), abs=1e-9)
+    speed = [reference.state_at(terminal.time + dt)[1, 2]
+             for dt in (-0.01, 0.01)]
+    assert speed == pytest.approx([d[1, 2]] * 2, abs=5e-4)
+
+
+def test_the_rotors_lag_is_taken_off_the_bat_velocity():
+    """With rotors lagging the thrust by 25 ms, the reference meets the
+    bat at the racket velocity less 25 ms of the push's acceleration
+    over the bat's (1e-9 m/s): the lagging vehicle arrives at it."""
+    terminal, reference = _stroke(lag=0.025)
+    A, _ = levels(START, 0.0, terminal, 0.1, 0.08, 0.025)
+    expected = terminal.racket_velocity - 0.025 * (
+        accelerations(terminal, A, WIND) - accelerations(terminal, 0.0, WIND))
+    assert reference.state_at(terminal.time)[1] == pytest.approx(
+        expected, abs=1e-9)
+    assert reference.state_at(terminal.time)[0] == pytest.approx(
+        terminal.position, abs=1e-9)
+
+
+def test_the_follow_through_falls_into_the_periodic_stroke():
+    """The stroke planned from the follow-through's fall to a bat like the
+    last, one period later, falls at the follow-through's acceleration:
+    periodic_fall is the fixed point of levels (1e-9 m/s^2)."""
+    terminal, reference = _stroke()
+    ramp, push, period = 0.08, 0.1, 0.9
+    begin = terminal.time + ramp
+    start = reference.state_at(begin)
+    follow = periodic_fall(terminal, period, push, ramp)
+    assert start[2, 2] == pytest.approx(follow, abs=1e-9)
+    _, fall = levels(start, begin,
+                     dataclasses.replace(terminal,
+                                         time=terminal.time + period),
+                     push, ramp)
+    assert fall == pytest.approx(follow, abs=1e-9)
+
+
+def test_no_fall_left_is_nan():
+    """A push and ramps longer than the time to the bat leave no fall:
+    NaN, not a stroke."""
+    A, f = levels(START, 0.0, _terminal(0.3), np.array([0.1, 0.2]),
+                  np.array([0.05, 0.1]))
+    assert np.isfinite(A[0]) and np.isfinite(f[0])
+    assert np.isnan(A[1]) and np.isnan(f[1])
+
+
+@pytest.mark.parametrize("restitution", [0.7, 0.5])
+def test_the_paper_racket_is_juggled_bat_after_bat(restitution):
+    """Eight bats planned one after the other, each from the last one's
+    follow-through at the end of its release ramp, for the ball the last
+    bat sent up (drag included): every plan within the band (effort at
+    most 1), the paper's centre (0.7) and rim (0.5). The stroke of
+    before (a coast after the bat, then the single throw's segments)
+    failed the second bat at a COR of 0.5."""
+    scenario = dataclasses.replace(SCENARIO, racket=dataclasses.replace(
+        SCENARIO.racket, restitution=restitution))
+    crossing = PlaneCrossing(3.0, np.array([0.0, 0.0, HEIGHT]),
+                             np.array([0.02, 0.0, -SPEED]))
+    time, start = 2.0, hover_reference([0, 0, 0.4], 0.0, MASS).state_at(2.0)
+    efforts = []
+    for _ in range(8):
+        try:
+            terminal, reference, choice = plan_batting(
+                scenario, time=time, start=start, crossing=crossing,
+                target=[0.0, 0.0, HEIGHT], apex=APEX)
+        except PlanningFailure as failure:
+            pytest.fail(f"bat {len(efforts) + 1}: {failure}")
+        efforts.append(choice.effort)
+        flight = predict_plane_crossing(
+            terminal.ball_position, terminal.ball_velocity_after, HEIGHT,
+            scenario.ball)
+        assert flight.time == next_bat_interval(scenario, terminal,
+                                                scenario.ball)
+        crossing = dataclasses.replace(flight,
+                                       time=terminal.time + flight.time)
+        time = terminal.time + choice.ramp_duration
+        start = reference.state_at(time)
+    assert max(efforts) <= 1.0
+
+
+def test_a_later_plan_follows_the_current_reference():
+    """Reference.followed_by: the current reference until the later one
+    begins (the segment across its start cut there), then the later."""
+    _, first = _stroke()
+    begin = first.segments[2].start_time + 0.01
+    later = hover_reference([0.3, 0.0, 0.5], begin, MASS)
+    joined = first.followed_by(later)
+    before = np.linspace(0.0, begin - 1e-6, 20)
+    assert joined.derivatives_at(before)[0] == pytest.approx(
+        first.derivatives_at(before)[0], abs=1e-12)
+    after = np.linspace(begin, begin + 0.5, 20)
+    assert joined.derivatives_at(after)[0] == pytest.approx(
+        later.derivatives_at(after)[0], abs=1e-12)
+    assert len(joined.segments) == 3 + len(later.segments)
