@@ -258,8 +258,7 @@ class _Candidates:
     flown by a vehicle of `mass` (kg) within `limits` under `disturbance`
     (m/s^2). A juggling stroke's candidate has its ramp duration (s;
     NaN for a single throw's), segment one is its fall, segment two
-    from the catch ramp to the bat, whose effort is its push's or its
-    fall's, the larger."""
+    from the catch ramp to the bat (_stroke_candidates: its effort)."""
     terminal: np.ndarray
     tau: np.ndarray
     delay: np.ndarray
@@ -372,29 +371,27 @@ def next_bat_interval(scenario: Scenario, terminal: TerminalState,
     return crossing.time
 
 
-def _stroke_candidates(scenario: Scenario, terminals, *, time: float,
-                       start: np.ndarray, limits: EffortLimits,
-                       disturbance: np.ndarray,
-                       ball: BallParams) -> _Candidates:
+def _stroke_candidates(scenario: Scenario, terminals, periods, *,
+                       time: float, start: np.ndarray, limits: EffortLimits,
+                       disturbance: np.ndarray) -> _Candidates:
     """_Candidates of the juggling strokes (planning/juggling_stroke.py)
     to each of `terminals` from `start` at `time` s, one per push of
     PUSH_DURATIONS and ramp of RAMP_DURATIONS that leaves the fall at
     least MIN_SEGMENT_ONE; flown under `disturbance` (m/s^2). Segment
     two's effort is the largest of the push's, the bat's and the
-    follow-through's fall (towards the next bat, the ball flying as
-    `ball`)."""
+    follow-through's fall (towards the next bat, `periods` s after each
+    terminal's: next_bat_interval)."""
     mass = scenario.quadrotor.mass
     lag = scenario.quadrotor.motor_time_constant_down
     push, ramp = (x.ravel() for x in np.meshgrid(
         PUSH_DURATIONS, RAMP_DURATIONS, indexing="ij"))
     rows = []
-    for j, terminal in enumerate(terminals):
+    for j, (terminal, period) in enumerate(zip(terminals, periods)):
         fall = terminal.time - time - push - 2 * ramp
         keep = fall >= MIN_SEGMENT_ONE
         p, h, fall = push[keep], ramp[keep], fall[keep]
         A, f = levels(start, time, terminal, p, h, lag)
-        follow = periodic_fall(terminal, next_bat_interval(
-            scenario, terminal, ball), p, h, lag)
+        follow = periodic_fall(terminal, period, p, h, lag)
         level_thrusts = np.stack([normal_thrust(terminal, x, mass) for x in
                                   (A, np.zeros_like(A), follow)], -1)
         attitude = np.array([terminal.phi, terminal.theta])
@@ -598,9 +595,12 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     if not terminals:
         raise failures[0]
     if juggling:
-        candidates = _stroke_candidates(scenario, terminals, time=time,
-                                        start=start, limits=limits,
-                                        disturbance=disturbance, ball=ball)
+        periods = [next_bat_interval(scenario, terminal, ball)
+                   for terminal in terminals]
+        candidates = _stroke_candidates(scenario, terminals, periods,
+                                        time=time, start=start,
+                                        limits=limits,
+                                        disturbance=disturbance)
     else:
         candidates = _candidates(scenario, terminals, grids, time=time,
                                  start=start, limits=limits,
@@ -645,7 +645,7 @@ def plan_batting(scenario: Scenario, *, time: float, start,
         return terminal, stroke_reference(
             start_time=time, start=start, terminal=terminal,
             mass=scenario.quadrotor.mass, push=choice.push_duration,
-            ramp=ramp, period=next_bat_interval(scenario, terminal, ball),
+            ramp=ramp, period=periods[candidates.terminal[k]],
             lag=scenario.quadrotor.motor_time_constant_down,
             disturbance=disturbance), choice
     sideways = cruise_velocity(
