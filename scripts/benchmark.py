@@ -243,7 +243,7 @@ def callback_costs(config: Path) -> str:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--config", type=Path, action="append",
                         help="scenario file (repeatable); default: the "
                         "paper's experiment and its perfect-sensing variant")

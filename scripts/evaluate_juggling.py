@@ -113,7 +113,7 @@ LEARNING = {"both": (True, False), "on": (True,), "off": (False,)}
 
 def _arguments(argv):
     parser = ScriptParser(prog="evaluate_juggling.py",
-                          description=__doc__.splitlines()[0])
+                          description=__doc__.split("\n\n")[0])
     parser.add_argument("--config", type=Path, default=CONFIG)
     parser.add_argument("--seeds", type=int, default=20)
     parser.add_argument("--bats", type=int, default=200)

@@ -49,7 +49,7 @@ def _summary_lines(metrics: dict) -> list[str]:
 
 def main(argv=None) -> int:
     parser = ScriptParser(prog="juggle.py",
-                          description=__doc__.splitlines()[0])
+                          description=__doc__.split("\n\n")[0])
     parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
                         help="scenario YAML with juggling.enabled: true "
                              "(default: scenarios/juggling.yaml)")

@@ -63,7 +63,7 @@ VARIANTS = {
 
 def _arguments(argv) -> argparse.Namespace:
     parser = ScriptParser(prog="monte_carlo.py",
-                          description=__doc__.splitlines()[0])
+                          description=__doc__.split("\n\n")[0])
     parser.add_argument("--config", type=Path, default=DEFAULT_SCENARIO_PATH,
                         help="scenario YAML (default: the paper's)")
     parser.add_argument("--cases", type=int, default=40)

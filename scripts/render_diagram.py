@@ -29,7 +29,7 @@ def stable_graphviz(diagram) -> str:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--config", type=Path, default=DEFAULT_SCENARIO_PATH)
     parser.add_argument("--output-dir", type=Path, default=Path("diagrams"))
     args = parser.parse_args()

@@ -15,7 +15,7 @@ from quadbat_drake.scenario import ScenarioError, scenario_from_yaml
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("run_dir", type=Path,
                         help="a simulate_batting.py or juggle.py output "
                              "directory")

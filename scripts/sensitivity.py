@@ -61,7 +61,7 @@ def _worst(values, spec: str = ".1%") -> str:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--config", type=Path, default=None,
                         help="scenario YAML (default: the paper's)")
     parser.add_argument("--seeds", type=int, default=10)

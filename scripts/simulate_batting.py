@@ -29,7 +29,7 @@ from quadbat_drake.simulation import simulate
 
 def main(argv=None) -> int:
     parser = ScriptParser(prog="simulate_batting.py",
-                          description=__doc__.splitlines()[0])
+                          description=__doc__.split("\n\n")[0])
     parser.add_argument("--config", type=Path, default=DEFAULT_SCENARIO_PATH,
                         help="scenario YAML (default: the paper's)")
     parser.add_argument("--output-dir", type=Path,

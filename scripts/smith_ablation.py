@@ -38,7 +38,7 @@ def attitude_error(metrics: dict):
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--config", type=Path, default=DEFAULT_SCENARIO_PATH)
     parser.add_argument("--output-dir", type=Path,
                         default=Path("outputs/smith_ablation"))

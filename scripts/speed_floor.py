@@ -201,7 +201,7 @@ def time_floor(scenario: Scenario, level: int, runs: int) -> str:
 
 
 def main() -> int:
-    parser = ScriptParser(description=__doc__.splitlines()[0])
+    parser = ScriptParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=int, default=7)
     parser.add_argument("--update-readme", action="store_true")
     args = parser.parse_args()

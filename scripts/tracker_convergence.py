@@ -33,7 +33,7 @@ FIGURE_RATE = 50.0  # Hz, predictions logged for the figure
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--config", type=Path, default=DEFAULT_SCENARIO_PATH)
     parser.add_argument("--output-dir", type=Path,
                         default=Path("outputs/tracker_convergence"))
