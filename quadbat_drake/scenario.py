@@ -506,8 +506,10 @@ class ControllerParams:
     # set-point and thrust taken feedforward_lead s ahead, nothing more).
     feedforward: typing.Optional[str] = _checked(
         None, _optional(_one_of("flatness", "lead")))
-    # s, for feedforward: lead. Unset: 1/attitude_kp, the low-frequency
-    # lag of the cascaded PD of Eq. 21 (phi/phi_d ~ 1/(1 + s/kp)).
+    # s, how far ahead of the reference the feedforward is taken. Unset:
+    # for feedforward: lead, 1/attitude_kp, the low-frequency lag of the
+    # cascaded PD of Eq. 21 (phi/phi_d ~ 1/(1 + s/kp)); for flatness, 0
+    # (juggling.yaml sets the rotors' time constant).
     feedforward_lead: typing.Optional[float] = _checked(
         None, _optional(_NON_NEGATIVE))
     # "riccati" or "drake"

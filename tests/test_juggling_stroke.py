@@ -16,12 +16,16 @@ from quadbat_drake.planning.batting_planner import (
 )
 from quadbat_drake.planning.juggling_stroke import (
     FOLLOW_THROUGH,
-    accelerations,
+    drift_free_ratio,
     levels,
-    periodic_fall,
+    periodic_levels,
     stroke_reference,
 )
-from quadbat_drake.planning.reference import DERIVATIVES, hover_reference
+from quadbat_drake.planning.reference import (
+    DERIVATIVES,
+    boundary_samples,
+    hover_reference,
+)
 from quadbat_drake.planning.terminal_state import terminal_state
 from quadbat_drake.plants.ball_model import (
     PlaneCrossing,
@@ -57,11 +61,11 @@ START = hover_reference([0, 0, 0.4], 0.0, MASS).state_at(0.0)
 WIND = [0.2, -0.1, 0.0]  # m/s^2
 
 
-def _stroke(push=0.1, ramp=0.08, lag=0.0):
+def _stroke(push=0.1, ramp=0.08):
     terminal = _terminal(1.2)
     return terminal, stroke_reference(
         start_time=0.0, start=START, terminal=terminal, mass=MASS,
-        push=push, ramp=ramp, period=0.9, lag=lag, disturbance=WIND)
+        push=push, ramp=ramp, period=0.9, disturbance=WIND)
 
 
 @pytest.mark.parametrize("push", [0.0, 0.1])
@@ -102,29 +106,71 @@ def test_the_bat_is_met_at_the_top_of_the_racket_speed():
     assert speed == pytest.approx([d[1, 2]] * 2, abs=5e-4)
 
 
-def test_the_rotors_lag_is_taken_off_the_bat_velocity():
-    """With rotors lagging the thrust by 25 ms, the reference meets the
-    bat at the racket velocity less 25 ms of the push's acceleration
-    over the bat's (1e-9 m/s): the lagging vehicle arrives at it."""
-    terminal, reference = _stroke(lag=0.025)
-    A, _ = levels(START, 0.0, terminal, 0.1, 0.08, 0.025)
-    expected = terminal.racket_velocity - 0.025 * (
-        accelerations(terminal, A, WIND) - accelerations(terminal, 0.0, WIND))
-    assert reference.state_at(terminal.time)[1] == pytest.approx(
-        expected, abs=1e-9)
-    assert reference.state_at(terminal.time)[0] == pytest.approx(
-        terminal.position, abs=1e-9)
+def test_the_drift_free_ratio_is_the_least_mean_square_snap():
+    """From [0, v, a, 0, 0] to rest at the start over 1 s, the degree-9
+    piece's mean square snap is least at v = -drift_free_ratio() a (about
+    0.213), less than at 0.9 and 1.1 times it and a fifth of v = 0's."""
+    def mean_square_snap(v):
+        start = np.array([[0.0], [v], [1.0], [0.0], [0.0]])
+        snap = boundary_samples(start, np.zeros((5, 1)), 1.0, 401)[:, 4, 0]
+        return float(np.mean(snap**2))
+    k = drift_free_ratio()
+    assert k == pytest.approx(0.213, abs=1e-3)
+    best = mean_square_snap(-k)
+    assert best < mean_square_snap(-0.9 * k)
+    assert best < mean_square_snap(-1.1 * k)
+    assert best < 0.2 * mean_square_snap(0.0)
+
+
+def test_a_slanted_bat_leaves_the_next_fall_little_to_level():
+    """The thrown ball's first bat (1 m/s sideways on each axis: the racket
+    tilted 0.1 rad): the racket's velocity across its normal (exactly
+    across it) gives the vehicle, where the next plan starts, a sideways
+    velocity within 5 % of -drift_free_ratio() times its sideways
+    acceleration times the next fall (measured 2 %), and the next stroke
+    needs at least 0.1 less effort than after the same bat without it
+    (measured 0.57 against 0.69)."""
+    crossing = PlaneCrossing(3.0, np.array([0.0, 0.0, HEIGHT]),
+                             np.array([0.97, 0.97, -5.14]))
+    start = hover_reference([0, 0, 0.4], 0.0, MASS).state_at(2.0)
+    terminal, reference, choice = plan_batting(
+        SCENARIO, time=2.0, start=start, crossing=crossing,
+        target=[0.0, 0.0, HEIGHT], apex=APEX)
+    assert terminal.tangential_velocity @ terminal.normal == pytest.approx(
+        0.0, abs=1e-12)
+    assert np.abs(terminal.tangential_velocity[:2]).min() > 0.1
+    push, ramp = choice.push_duration, choice.ramp_duration
+    period = next_bat_interval(SCENARIO, terminal, SCENARIO.ball)
+    begin = terminal.time + ramp
+    released = reference.state_at(begin)
+    drift_free = (-drift_free_ratio() * released[2, :2]
+                  * (period - push - 3 * ramp))
+    assert released[1, :2] == pytest.approx(drift_free, rel=0.05)
+    flight = predict_plane_crossing(
+        terminal.ball_position, terminal.ball_velocity_after, HEIGHT,
+        SCENARIO.ball)
+    untilted = stroke_reference(
+        start_time=2.0, start=start, mass=MASS, push=push, ramp=ramp,
+        period=period, terminal=dataclasses.replace(
+            terminal, tangential_velocity=np.zeros(3)))
+    efforts = [plan_batting(
+        SCENARIO, time=begin, start=r.state_at(begin),
+        crossing=dataclasses.replace(flight,
+                                     time=terminal.time + flight.time),
+        target=[0.0, 0.0, HEIGHT], apex=APEX)[2].effort
+        for r in (reference, untilted)]
+    assert efforts[0] <= efforts[1] - 0.1
 
 
 def test_the_follow_through_falls_into_the_periodic_stroke():
     """The stroke planned from the follow-through's fall to a bat like the
     last, one period later, falls at the follow-through's acceleration:
-    periodic_fall is the fixed point of levels (1e-9 m/s^2)."""
+    periodic_levels is the fixed point of levels (1e-9 m/s^2)."""
     terminal, reference = _stroke()
     ramp, push, period = 0.08, 0.1, 0.9
     begin = terminal.time + ramp
     start = reference.state_at(begin)
-    follow = periodic_fall(terminal, period, push, ramp)
+    follow = periodic_levels(terminal, period, push, ramp)[1]
     assert start[2, 2] == pytest.approx(follow, abs=1e-9)
     _, fall = levels(start, begin,
                      dataclasses.replace(terminal,

@@ -23,9 +23,10 @@ from quadbat_drake.planning.effort import (
 from quadbat_drake.planning.juggling_stroke import (
     accelerations,
     catch_state,
+    drift_free_terminal,
     levels,
     normal_thrust,
-    periodic_fall,
+    periodic_levels,
     stroke_reference,
 )
 from quadbat_drake.planning.reference import (
@@ -377,12 +378,12 @@ def _stroke_candidates(scenario: Scenario, terminals, periods, *,
     """_Candidates of the juggling strokes (planning/juggling_stroke.py)
     to each of `terminals` from `start` at `time` s, one per push of
     PUSH_DURATIONS and ramp of RAMP_DURATIONS that leaves the fall at
-    least MIN_SEGMENT_ONE; flown under `disturbance` (m/s^2). Segment
-    two's effort is the largest of the push's, the bat's and the
+    least MIN_SEGMENT_ONE, with the racket's drift_free_terminal velocity
+    across its normal; flown under `disturbance` (m/s^2). Segment two's
+    effort is the largest of the push's, the bat's and the
     follow-through's fall (towards the next bat, `periods` s after each
     terminal's: next_bat_interval)."""
     mass = scenario.quadrotor.mass
-    lag = scenario.quadrotor.motor_time_constant_down
     push, ramp = (x.ravel() for x in np.meshgrid(
         PUSH_DURATIONS, RAMP_DURATIONS, indexing="ij"))
     rows = []
@@ -390,8 +391,9 @@ def _stroke_candidates(scenario: Scenario, terminals, periods, *,
         fall = terminal.time - time - push - 2 * ramp
         keep = fall >= MIN_SEGMENT_ONE
         p, h, fall = push[keep], ramp[keep], fall[keep]
-        A, f = levels(start, time, terminal, p, h, lag)
-        follow = periodic_fall(terminal, period, p, h, lag)
+        shaped = drift_free_terminal(terminal, p, h, period, disturbance)
+        A, f = levels(start, time, shaped, p, h)
+        follow = periodic_levels(shaped, period, p, h)[1]
         level_thrusts = np.stack([normal_thrust(terminal, x, mass) for x in
                                   (A, np.zeros_like(A), follow)], -1)
         attitude = np.array([terminal.phi, terminal.theta])
@@ -404,13 +406,13 @@ def _stroke_candidates(scenario: Scenario, terminals, periods, *,
         rows.append((
             np.full(len(p), j), p + 2 * h, level_thrusts[:, 0], h,
             np.full(len(p), terminal.time),
-            catch_state(terminal, p, h, A, f, disturbance, lag), fall,
+            catch_state(shaped, p, h, A, f, disturbance), fall,
             level_effort[pick, worst], level_thrusts[pick, worst],
             np.broadcast_to(attitude, (len(p), 2)),
             level_rotors[pick, worst],
-            np.broadcast_to(np.stack([
-                terminal.position, terminal.racket_velocity,
-                accelerations(terminal, 0.0, disturbance)]), (len(p), 3, 3))))
+            np.stack(np.broadcast_arrays(
+                terminal.position, shaped.racket_velocity,
+                accelerations(terminal, 0.0, disturbance)), axis=-2)))
     (terminal, tau, thrust, ramp, bat_time, end, duration, two, two_thrust,
      two_attitude, two_rotors, bat) = (np.concatenate(x) for x in zip(*rows))
     zeros = np.zeros(len(tau))
@@ -642,11 +644,13 @@ def plan_batting(scenario: Scenario, *, time: float, start,
         float(candidates.cruise[k]), float(candidates.delay[k]),
         float(peak[k]), ramp)
     if juggling:
+        terminal = drift_free_terminal(
+            terminal, choice.push_duration, ramp,
+            periods[candidates.terminal[k]], disturbance)
         return terminal, stroke_reference(
             start_time=time, start=start, terminal=terminal,
             mass=scenario.quadrotor.mass, push=choice.push_duration,
             ramp=ramp, period=periods[candidates.terminal[k]],
-            lag=scenario.quadrotor.motor_time_constant_down,
             disturbance=disturbance), choice
     sideways = cruise_velocity(
         terminal, start[0], time + choice.start_delay,

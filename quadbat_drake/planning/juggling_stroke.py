@@ -19,7 +19,17 @@ degree-9 piece from the plan's start (planning/reference.py's segment
 one). A and f are the two the bat's height and speed fix once the planner
 has chosen the shape: how long to push, how long each ramp (the fall
 takes the rest of the time).
+
+A slanted racket (the first bat, of a thrown ball) leaves the vehicle
+tilted, accelerating sideways, when the next plan starts. The impact does
+not see the racket's velocity across its normal, so the stroke chooses it
+(`drift_free_terminal`): the sideways velocity at the end of the
+release ramp that lets the next fall level the vehicle with the least
+snap (`drift_free_ratio`), instead of chasing its own drift.
 """
+
+import dataclasses
+from functools import cache
 
 import numpy as np
 
@@ -28,12 +38,29 @@ from quadbat_drake.planning.reference import (
     Segment,
     assemble,
     boundary_coefficients,
+    boundary_samples,
 )
 from quadbat_drake.planning.terminal_state import TerminalState
 from quadbat_drake.scenario import GRAVITY
 
 FOLLOW_THROUGH = 0.3  # s of fall after the release ramp, until the next plan
 _SEVENTH = 1.0 / 7.0  # the smoothstep's position integral, over h^2 dv
+_DRIFT_SAMPLES = 401
+
+
+@cache
+def drift_free_ratio() -> float:
+    """k for which the degree-9 piece from [0, v, a, 0, 0] to rest at the
+    start's position over D s has the least mean square snap when
+    v = -k a D (about 0.21; its peak snap is then a fifth of v = 0's)."""
+    def snap(v, a):
+        start = np.zeros((5, 1))
+        start[1:3, 0] = v, a
+        return boundary_samples(start, np.zeros((5, 1)), 1.0,
+                                _DRIFT_SAMPLES)[:, 4, 0]
+    by_velocity, by_acceleration = snap(1.0, 0.0), snap(0.0, 1.0)
+    return float(by_velocity @ by_acceleration
+                 / (by_velocity @ by_velocity))
 
 
 def _ramp_end(p, v, a0, a1, h):
@@ -104,12 +131,10 @@ def _vertical_bat(z, v, a, A, f, fall, push, ramp):
     return np.stack(_ramp_end(z, v, A, 0.0, ramp), axis=-1)
 
 
-def levels(start, begin: float, terminal: TerminalState, push, ramp,
-           lag: float = 0.0):
+def levels(start, begin: float, terminal: TerminalState, push, ramp):
     """(A, f) (m/s^2, arrays like `push` and `ramp`): the push and fall
     accelerations that take the racket from `start` = [p, v, a, ...] at
-    `begin` s to the bat's height and vertical speed at terminal.time,
-    flown by rotors that lag the thrust by `lag` s (bat_velocity);
+    `begin` s to the bat's height and vertical speed at terminal.time;
     NaN where no fall is left."""
     start = np.asarray(start, dtype=float)
     push, ramp = np.broadcast_arrays(np.asarray(push, dtype=float),
@@ -117,38 +142,56 @@ def levels(start, begin: float, terminal: TerminalState, push, ramp,
     fall = terminal.time - begin - push - 2 * ramp
     return _solve(
         lambda A, f: _vertical_bat(start[0, 2], start[1, 2], start[2, 2],
-                                   A, f, fall, push, ramp)
-        + [0.0, 1.0] * (lag * np.asarray(A))[..., None],
-        [terminal.position[2], terminal.racket_velocity[2]], fall)
+                                   A, f, fall, push, ramp),
+        np.stack(np.broadcast_arrays(terminal.position[2],
+                                     terminal.racket_velocity[..., 2]),
+                 axis=-1), fall)
 
 
-def periodic_fall(terminal: TerminalState, period, push, ramp,
-                  lag: float = 0.0):
-    """The fall acceleration f (m/s^2) of the stroke that, released
-    after the bat of `terminal`, meets the racket's height and vertical
-    speed again `period` s later (the next bat, if it is like this one):
-    the follow-through's, from which the next plan starts."""
+def periodic_levels(terminal: TerminalState, period, push, ramp):
+    """(A, f) (m/s^2): the push and fall accelerations of the stroke
+    that, released after the bat of `terminal`, meets the racket's height
+    and vertical speed again `period` s later (the next bat, if it is
+    like this one): f is the follow-through's, from which the next plan
+    starts."""
     push, ramp, period = np.broadcast_arrays(*(
         np.asarray(x, dtype=float) for x in (push, ramp, period)))
-    z, u = terminal.position[2], terminal.racket_velocity[2]
+    z, u = terminal.position[2], terminal.racket_velocity[..., 2]
     fall = period - push - 3 * ramp
     return _solve(
-        lambda A, f: _vertical_bat(*_ramp_end(z, u - lag * A, 0.0, f, ramp),
-                                   f, A, f, fall, push, ramp)
-        + [0.0, 1.0] * (lag * np.asarray(A))[..., None],
-        [z, u], fall)[1]
+        lambda A, f: _vertical_bat(*_ramp_end(z, u, 0.0, f, ramp),
+                                   f, A, f, fall, push, ramp),
+        np.stack(np.broadcast_arrays(z, u), axis=-1), fall)
 
 
-def bat_velocity(terminal: TerminalState, a_push, a_bat, lag: float):
-    """The reference's velocity (m/s) at the bat: the racket's, less what
-    rotors lagging the thrust by `lag` s add to it as the acceleration
-    falls from `a_push` to `a_bat` (m/s^2) just before (the vehicle
-    flies the reference's acceleration `lag` s late)."""
-    return terminal.racket_velocity - lag * (a_push - a_bat)
+def drift_free_terminal(terminal: TerminalState, push, ramp, period,
+                        disturbance) -> TerminalState:
+    """`terminal` with the racket's velocity across its normal at the bat
+    (m/s; (..., 3) for arrays of shapes `push`, `ramp`, s) for which, at
+    the end of the release ramp into the fall for the next bat `period` s
+    later (where the next plan starts), the sideways velocity is
+    -drift_free_ratio() times the sideways acceleration times the next
+    fall's duration (the same stroke again), under `disturbance`
+    (m/s^2). It is found from the fall of the bat without it, which it
+    changes by a fraction of a percent."""
+    untilted = dataclasses.replace(terminal,
+                                   tangential_velocity=np.zeros(3))
+    push, ramp = np.broadcast_arrays(np.asarray(push, dtype=float),
+                                     np.asarray(ramp, dtype=float))
+    a_bat, a_next = (accelerations(untilted, x, disturbance) for x in
+                     (np.zeros_like(push), periodic_levels(
+                         untilted, period, push, ramp)[1]))
+    released = (untilted.racket_velocity
+                + (a_bat + a_next) * ramp[..., None] / 2)
+    fall = (np.asarray(period) - push - 3 * ramp)[..., None]
+    sideways = (-drift_free_ratio() * a_next * fall - released)[..., :2]
+    n = terminal.normal
+    return dataclasses.replace(terminal, tangential_velocity=np.concatenate(
+        [sideways, -(sideways @ n[:2])[..., None] / n[2]], axis=-1))
 
 
-def catch_state(terminal: TerminalState, push, ramp, A, f, disturbance,
-                lag: float = 0.0) -> np.ndarray:
+def catch_state(terminal: TerminalState, push, ramp, A, f,
+                disturbance) -> np.ndarray:
     """(..., 5, 3): [p, v, a, jerk, snap] where the catch ramp begins,
     push + 2 ramp s before the bat, found back from the bat: what the
     fall must end at."""
@@ -156,8 +199,7 @@ def catch_state(terminal: TerminalState, push, ramp, A, f, disturbance,
     a_push = accelerations(terminal, A, disturbance)
     a_fall = accelerations(terminal, f, disturbance)
     a_bat = accelerations(terminal, 0.0, disturbance)
-    p, v = _ramp_start(terminal.position,
-                       bat_velocity(terminal, a_push, a_bat, lag), a_push,
+    p, v = _ramp_start(terminal.position, terminal.racket_velocity, a_push,
                        a_bat, ramp)
     v = v - a_push * push
     p = p - v * push - a_push * push**2 / 2
@@ -168,19 +210,18 @@ def catch_state(terminal: TerminalState, push, ramp, A, f, disturbance,
 
 def stroke_reference(*, start_time: float, start, terminal: TerminalState,
                      mass: float, push: float, ramp: float, period: float,
-                     lag: float = 0.0,
                      disturbance=(0.0, 0.0, 0.0)) -> Reference:
     """The stroke from `start` = [p, v, a, jerk, snap] (5, 3) at
     `start_time` s to the bat of `terminal` and on through the release
-    ramp and FOLLOW_THROUGH s of the periodic_fall for the next bat
+    ramp and FOLLOW_THROUGH s of the periodic_levels fall for the next bat
     `period` s later, with a push of `push` s and ramps of `ramp` s,
     flown under `disturbance` (m/s^2)."""
     A, f = (float(x) for x in levels(start, start_time, terminal, push,
-                                     ramp, lag))
-    catch = catch_state(terminal, push, ramp, A, f, disturbance, lag)
+                                     ramp))
+    catch = catch_state(terminal, push, ramp, A, f, disturbance)
     a_push, a_bat, a_next = (accelerations(terminal, x, disturbance) for x in
-                             (A, 0.0, periodic_fall(
-                                 terminal, period, push, ramp, lag)))
+                             (A, 0.0, periodic_levels(
+                                 terminal, period, push, ramp)[1]))
     t = terminal.time - push - 2 * ramp
     segments = [Segment(start_time, t - start_time, boundary_coefficients(
         start, catch, t - start_time))]

@@ -36,6 +36,13 @@ mocap:
   position_noise: 0.0005
 controller:
   smith_predictor: true
+  # The reference's thrust and attitude are sent one rotor time constant
+  # ahead (quadrotor.motor_time_constant_down, 25 ms by default), so that
+  # rotors lagging them fly the stroke's push and its bat on time: without
+  # it the racket met the ball up to 0.16 m/s off its planned speed and
+  # 5 cm off its planned height after the first, slanted, bat (README,
+  # Juggling).
+  feedforward_lead: 0.025
 smith:
   # Juggling's reference never rests between bats: the disturbance is
   # estimated in the hover before the throw and held on every axis. Made

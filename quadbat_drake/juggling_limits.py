@@ -1,0 +1,128 @@
+"""How low a racket COR the rotors can juggle to a given apex, from the
+model: the bound of the rotors' band and the bound of the juggling
+stroke's family, beside which scripts/juggling_limit.py sets the lowest
+COR its flights juggle.
+
+A racket of COR e that meets a ball coming down at w_in and must send it
+back up at w_out moves up at u = (w_out - e w_in) / (1 + e) at the bat,
+and must be back at the same height and speed one flight P later. The
+band bounds the vertical acceleration to [-a_down, a_up] (every rotor at
+the bottom, at the top of controller.thrust_margin's band): the fastest
+periodic racket decelerates, then accelerates, bang-bang, reaching
+u_max = a_down a_up P / (2 (a_down + a_up)). The stroke family
+(planning/juggling_stroke.py) is smoother, so it needs a livelier racket:
+its periodic stroke of some push and ramp the planner tries
+(PUSH_DURATIONS, RAMP_DURATIONS) must stay within the band (effort at
+most 1) at its push and fall levels, vertically (no correction on it).
+"""
+
+import dataclasses
+
+import numpy as np
+
+from quadbat_drake.planning.ball_flight import post_batting_velocity
+from quadbat_drake.planning.batting_planner import (
+    MIN_SEGMENT_ONE,
+    PUSH_DURATIONS,
+    RAMP_DURATIONS,
+)
+from quadbat_drake.planning.effort import EffortLimits, effort
+from quadbat_drake.planning.juggling_stroke import (
+    normal_thrust,
+    periodic_levels,
+)
+from quadbat_drake.planning.terminal_state import terminal_state
+from quadbat_drake.plants.ball_model import predict_plane_crossing
+from quadbat_drake.scenario import GRAVITY, Scenario, believed
+
+# The rim's COR over the centre's of the paper's racket (Fig. 6: 0.5/0.7).
+RIM_RATIO = 0.5 / 0.7
+_BISECTIONS = 40
+
+
+def with_racket(scenario: Scenario, restitution: float) -> Scenario:
+    """`scenario` with a racket of COR `restitution` at its centre and
+    RIM_RATIO times that at its rim, in the world and in the model (a
+    racket measured before it is flown)."""
+    racket = dict(restitution=restitution,
+                  rim_restitution=RIM_RATIO * restitution)
+    return dataclasses.replace(
+        scenario, racket=dataclasses.replace(scenario.racket, **racket),
+        model=dataclasses.replace(scenario.model, racket=dataclasses.replace(
+            scenario.model.racket, **racket)))
+
+
+def periodic_bat(scenario: Scenario, apex: float,
+                 restitution: float):
+    """(TerminalState, period (s)) of a ball juggled straight up and down
+    over the batting point, `apex` m above the batting plane, off a
+    racket of COR `restitution`, as the model flies it (drag included)."""
+    model = believed(scenario)
+    point = np.array([*scenario.juggling.batting_point,
+                      scenario.batting.height])
+    after = post_batting_velocity(point, point, model.ball, flight_time=None,
+                                  apex=apex)
+    flight = predict_plane_crossing(point, after, point[2], model.ball)
+    racket = dataclasses.replace(model.racket, restitution=restitution)
+    return (terminal_state(flight, after, racket, model.ball.radius),
+            flight.time)
+
+
+def _lowest(feasible) -> float:
+    """The lowest COR in [0, 1] for which feasible(COR) holds, by
+    bisection (feasible holds above it); 1 if it does not at 1."""
+    low, high = 0.0, 1.0
+    if not feasible(high):
+        return high
+    for _ in range(_BISECTIONS):
+        middle = (low + high) / 2
+        low, high = (low, middle) if feasible(middle) else (middle, high)
+    return high
+
+
+def _vertical_band(scenario: Scenario) -> tuple[float, float]:
+    """(a_down, a_up) (m/s^2): the vehicle's vertical accelerations, level,
+    with every rotor at the bottom and at the top of the band."""
+    model = believed(scenario).quadrotor
+    limits = EffortLimits.of(model, scenario.controller)
+    return (GRAVITY - 4 * limits.low / model.mass,
+            4 * limits.high / model.mass - GRAVITY)
+
+
+def band_bound(scenario: Scenario, apex: float) -> float:
+    """The lowest COR a bang-bang racket within the band can juggle to
+    `apex` m (the module's u_max), no lag or attitude margin."""
+    down, up = _vertical_band(scenario)
+    terminal, period = periodic_bat(scenario, apex, 1.0)
+    fastest = down * up * period / (2 * (down + up))
+    w_in = -terminal.ball_velocity_before[2]
+    w_out = terminal.ball_velocity_after[2]
+    return float(np.clip((w_out - fastest) / (w_in + fastest), 0.0, 1.0))
+
+
+def periodic_effort(scenario: Scenario, apex: float,
+                    restitution: float) -> float:
+    """The least effort of the periodic juggling strokes the planner tries
+    (each push and ramp that leaves a fall of MIN_SEGMENT_ONE) to `apex`
+    m off a racket of COR `restitution`: the largest of the push's, the
+    bat's and the fall's levels, vertically (inf if none is left)."""
+    terminal, period = periodic_bat(scenario, apex, restitution)
+    push, ramp = (x.ravel() for x in np.meshgrid(
+        PUSH_DURATIONS, RAMP_DURATIONS, indexing="ij"))
+    keep = period - push - 3 * ramp >= MIN_SEGMENT_ONE
+    if not keep.any():
+        return np.inf
+    A, f = periodic_levels(terminal, period, push[keep], ramp[keep])
+    model = believed(scenario).quadrotor
+    limits = EffortLimits.of(model, scenario.controller)
+    thrusts = np.stack([normal_thrust(terminal, x, model.mass)
+                        for x in (A, np.zeros_like(A), f)], -1)
+    levels, _ = effort(thrusts, np.zeros(thrusts.shape + (2,)),
+                       np.zeros(thrusts.shape + (2,)), limits)
+    return float(np.nan_to_num(levels, nan=np.inf).max(axis=-1).min())
+
+
+def stroke_bound(scenario: Scenario, apex: float) -> float:
+    """The lowest COR whose periodic juggling stroke to `apex` m is within
+    the band (periodic_effort at most 1)."""
+    return _lowest(lambda e: periodic_effort(scenario, apex, e) <= 1.0)

@@ -1,0 +1,199 @@
+#!/usr/bin/env python3
+"""The lowest racket COR juggled at each apex, beside the bounds of the
+rotors' band.
+
+For each apex (--apexes, m above the batting plane), bisects the racket's
+COR (its centre's; the rim's juggling_limits.RIM_RATIO times it, in the
+world and in the model: a racket measured before it is flown) between
+the stroke family's bound (juggling_limits.stroke_bound: below it no
+periodic stroke the planner tries fits the band, so it is not flown) and
+--high (flown first), until the two are --resolution apart. A COR is
+juggled when each of --seeds seeds (0, 1, ...) makes --bats bats with
+learning on, in the default juggling scenario otherwise (real sensing,
+the world drawn around the model). Each COR's runs are a campaign of
+their own, streamed to DIR/apex_A/cor_C/runs.jsonl (with the `world`
+flown and the `model` believed; --resume keeps those there), on a
+LocalCluster of --workers processes or the running --scheduler. Prints a
+markdown table (apex, lowest COR juggled, highest not, the stroke
+family's and the band's bounds) and the runs of each COR flown;
+--update-readme puts both into README.md's "juggling limit" block.
+Exit codes: 0 when the runs ran (failed runs are results), 2 for a bad
+configuration or argument (one line on stderr), 1 for anything else."""
+
+import dataclasses
+import functools
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from quadbat_drake.campaign import CampaignError, open_client, run_records
+from quadbat_drake.juggling import evaluation_run, failed_evaluation_run
+from quadbat_drake.juggling_limits import (
+    band_bound,
+    stroke_bound,
+    with_racket,
+)
+from quadbat_drake.outputs import (
+    OutputError,
+    ScriptParser,
+    prepare_directory,
+    replace_readme_block,
+)
+from quadbat_drake.scenario import (
+    ScenarioError,
+    load_task_scenario,
+    scenario_to_dict,
+)
+
+CONFIG = Path(__file__).resolve().parents[1] / "quadbat_drake" / \
+    "scenarios" / "juggling.yaml"
+COR_STEP = 0.005  # bisection points are rounded to this
+
+
+def _arguments(argv):
+    parser = ScriptParser(prog="juggling_limit.py",
+                          description=__doc__.split("\n\n")[0])
+    parser.add_argument("--config", type=Path, default=CONFIG)
+    parser.add_argument("--apexes", type=float, nargs="+",
+                        default=[0.5, 1.0, 1.5])
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--bats", type=int, default=200)
+    parser.add_argument("--high", type=float, default=0.7,
+                        help="the COR flown first (default: the paper's "
+                             "racket's centre, 0.7)")
+    parser.add_argument("--resolution", type=float, default=0.05)
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                        help="LocalCluster worker processes (default: the "
+                             "CPU count)")
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="a running Dask scheduler to submit to")
+    parser.add_argument("--output-dir", type=Path,
+                        default=Path("outputs") / "juggling_limit")
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the runs already in each runs.jsonl")
+    parser.add_argument("--update-readme", action="store_true")
+    args = parser.parse_args(argv)
+    for option, value in (("--seeds", args.seeds), ("--bats", args.bats),
+                          ("--workers", args.workers)):
+        if value < 1:
+            parser.error(f"{option}: must be at least 1, got {value}")
+    for apex in args.apexes:
+        if not apex > 0:
+            parser.error(f"--apexes: must be positive, got {apex:g}")
+    if not 0 < args.high <= 1:
+        parser.error(f"--high: must be in (0, 1], got {args.high:g}")
+    if not args.resolution >= COR_STEP:
+        parser.error(f"--resolution: must be at least {COR_STEP}, got "
+                     f"{args.resolution:g}")
+    return args
+
+
+class _Flights:
+    """Flies a COR's runs at an apex (a campaign each) and keeps them."""
+
+    def __init__(self, client, scenario, args):
+        self._client, self._scenario, self._args = client, scenario, args
+        self.flown = []  # (apex, COR, runs) in the order flown
+
+    def juggled(self, apex: float, restitution: float) -> bool:
+        """Whether every seed made every bat at `apex` m off a racket of
+        COR `restitution`."""
+        args = self._args
+        scenario = with_racket(dataclasses.replace(
+            self._scenario, juggling=dataclasses.replace(
+                self._scenario.juggling, apex_height=apex)), restitution)
+        directory = prepare_directory(
+            args.output_dir / f"apex_{apex:g}" / f"cor_{restitution:.3f}")
+        records, _ = run_records(
+            self._client, functools.partial(evaluation_run, scenario,
+                                            (True,), args.bats),
+            args.seeds, directory=directory,
+            identity=dict(config=str(args.config),
+                          scenario=scenario_to_dict(scenario),
+                          seeds=args.seeds, bats=args.bats),
+            extendable="seeds", resume=args.resume,
+            failed=functools.partial(failed_evaluation_run, scenario,
+                                     (True,)),
+            records_file="runs.jsonl", unit="run",
+            desc=f"apex {apex:g} m, COR {restitution:.3f}")
+        runs = sorted((r for r in records if r["seed"] < args.seeds),
+                      key=lambda r: r["seed"])
+        self.flown.append((apex, restitution, runs))
+        return all(r["consecutive_bats"] >= args.bats for r in runs)
+
+
+def lowest_juggled(flights: _Flights, apex: float, low: float,
+                   high: float, resolution: float):
+    """(lowest COR juggled, highest not) at `apex` m: `high` flown first,
+    then bisected down towards `low` (not flown) until within
+    `resolution`; (None, high) if `high` is not juggled."""
+    if not flights.juggled(apex, high):
+        return None, high
+    while high - low > resolution:
+        middle = round((low + high) / 2 / COR_STEP) * COR_STEP
+        if middle <= low or middle >= high:
+            break
+        if flights.juggled(apex, middle):
+            high = middle
+        else:
+            low = middle
+    return high, low
+
+
+def _runs_row(apex, restitution, runs, bats) -> str:
+    made = np.array([r["consecutive_bats"] for r in runs])
+    errors = np.abs([e for r in runs for e in r["apex_error"]
+                     if e is not None])
+    median = f"{np.median(errors):.3f}" if len(errors) else "-"
+    return (f"| {apex:g} | {restitution:.3f} | {int((made >= bats).sum())} "
+            f"of {len(runs)} | {int(made.min())} | {median} |")
+
+
+def tables(rows, flown, seeds: int, bats: int) -> str:
+    """The limit table and the runs of each COR flown, in markdown."""
+    lines = [f"| apex (m) | lowest COR juggled ({seeds} seeds x {bats} "
+             "bats) | highest COR not juggled | stroke family's bound | "
+             "band's bound |", "|---|---|---|---|---|"]
+    for apex, lowest, highest, stroke, band in rows:
+        below = (f"{highest:.3f} (the stroke's bound, not flown)"
+                 if highest == stroke else f"{highest:.3f}")
+        lines.append(f"| {apex:g} | "
+                     f"{'none' if lowest is None else f'{lowest:.3f}'} | "
+                     f"{below} | {stroke:.3f} | {band:.3f} |")
+    lines += ["", f"| apex (m) | COR | made {bats} bats | fewest bats | "
+              "abs apex error, median (m) |", "|---|---|---|---|---|"]
+    lines += [_runs_row(apex, restitution, runs, bats)
+              for apex, restitution, runs in flown]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    args = _arguments(argv)
+    try:
+        scenario = load_task_scenario(
+            args.config, juggling=True,
+            instead="fly its envelope with monte_carlo.py")
+        rows = []
+        with open_client(args.workers, args.scheduler) as client:
+            flights = _Flights(client, scenario, args)
+            for apex in args.apexes:
+                stroke = stroke_bound(scenario, apex)
+                lowest, highest = lowest_juggled(
+                    flights, apex, stroke, max(args.high, stroke),
+                    args.resolution)
+                rows.append((apex, lowest, highest, stroke,
+                             band_bound(scenario, apex)))
+    except (ScenarioError, OutputError, CampaignError) as e:
+        print(f"juggling_limit.py: {e}", file=sys.stderr)
+        return 2
+    text = tables(rows, flights.flown, args.seeds, args.bats)
+    print(text)
+    if args.update_readme:
+        replace_readme_block("juggling limit", text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
