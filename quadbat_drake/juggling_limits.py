@@ -1,7 +1,7 @@
 """How low a racket COR the rotors can juggle to a given apex, from the
 model: the bound of the rotors' band and the bound of the juggling
 stroke's family, beside which scripts/juggling_limit.py sets the lowest
-COR its flights juggle.
+COR its flights juggle (the racket and the toss it flies them with).
 
 A racket of COR e that meets a ball coming down at w_in and must send it
 back up at w_out moves up at u = (w_out - e w_in) / (1 + e) at the bat,
@@ -37,6 +37,10 @@ from quadbat_drake.scenario import GRAVITY, Scenario, believed
 
 # The rim's COR over the centre's of the paper's racket (Fig. 6: 0.5/0.7).
 RIM_RATIO = 0.5 / 0.7
+# The study's toss: released this far (m) above the batting plane, moving
+# this fast (m/s) sideways on each axis, up to the apex it juggles.
+TOSS_HEIGHT = 0.3
+TOSS_DRIFT = 0.1
 _BISECTIONS = 40
 
 
@@ -50,6 +54,26 @@ def with_racket(scenario: Scenario, restitution: float) -> Scenario:
         scenario, racket=dataclasses.replace(scenario.racket, **racket),
         model=dataclasses.replace(scenario.model, racket=dataclasses.replace(
             scenario.model.racket, **racket)))
+
+
+def tossed(scenario: Scenario, apex: float) -> Scenario:
+    """`scenario` with the ball tossed from TOSS_HEIGHT m above the
+    batting plane, TOSS_DRIFT m/s sideways on each axis, to come down
+    through the batting point from `apex` m above the plane (more than
+    TOSS_HEIGHT): juggling at that apex from the first bat, not the
+    default throw's way down from 1.43 m."""
+    rise = np.sqrt(2 * (apex - TOSS_HEIGHT) / GRAVITY)
+    flight = rise + np.sqrt(2 * apex / GRAVITY)  # drag-free, for the drift
+    point = np.array([*scenario.juggling.batting_point,
+                      scenario.batting.height])
+    start = point + [-TOSS_DRIFT * flight, -TOSS_DRIFT * flight,
+                     TOSS_HEIGHT]
+    velocity = post_batting_velocity(start, point, scenario.ball,
+                                     flight_time=None,
+                                     apex=apex - TOSS_HEIGHT)
+    return dataclasses.replace(scenario, ball=dataclasses.replace(
+        scenario.ball, initial_position=start.tolist(),
+        initial_velocity=velocity.tolist()))
 
 
 def periodic_bat(scenario: Scenario, apex: float,

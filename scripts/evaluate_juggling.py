@@ -9,7 +9,8 @@ writes DIR/campaign.json and DIR/juggling_learning.png (the learning
 curve: the median error at each bat over the seeds) and prints a
 markdown table (runs that made every bat, consecutive bats, apex and
 landing errors); --update-readme puts the table into README.md's juggling
-block (another scenario's block is named after its file).
+block and the curve into diagrams/juggling_learning.png (another
+scenario's block and figure are named after its file).
 Exit codes: 0 when the runs ran (failed runs are results), 2 for a bad
 configuration or argument (one line on stderr), 1 for anything else."""
 
@@ -34,6 +35,7 @@ from quadbat_drake.juggling import (  # noqa: E402
     failed_evaluation_run,
 )
 from quadbat_drake.outputs import (  # noqa: E402
+    README,
     OutputError,
     ScriptParser,
     prepare_directory,
@@ -166,10 +168,12 @@ def main(argv=None) -> int:
     text = table(results, args.bats)
     print(text)
     if args.update_readme:
-        block = "juggling"  # another scenario's block is named after it
-        if args.config.resolve() != CONFIG.resolve():
+        block, figure = "juggling", "juggling_learning.png"
+        if args.config.resolve() != CONFIG.resolve():  # named after it
             block += f" {args.config.stem}"
+            figure = f"juggling_learning_{args.config.stem}.png"
         replace_readme_block(block, text)
+        plot_learning(results, args.bats, README.parent / "diagrams" / figure)
     return 0
 
 

@@ -8,9 +8,11 @@ world and in the model: a racket measured before it is flown) between
 the stroke family's bound (juggling_limits.stroke_bound: below it no
 periodic stroke the planner tries fits the band, so it is not flown) and
 --high (flown first), until the two are --resolution apart. A COR is
-juggled when each of --seeds seeds (0, 1, ...) makes --bats bats with
-learning on, in the default juggling scenario otherwise (real sensing,
-the world drawn around the model). Each COR's runs are a campaign of
+juggled when at least --min-made of --seeds seeds (0, 1, ...) make
+--bats bats with learning on (the juggling target's 18 of 20, on 5
+seeds: 4), in the default juggling scenario otherwise (real sensing, the
+world drawn around the model) but for the ball, tossed to the apex
+studied from near the racket (juggling_limits.tossed). Each COR's runs are a campaign of
 their own, streamed to DIR/apex_A/cor_C/runs.jsonl (with the `world`
 flown and the `model` believed; --resume keeps those there), on a
 LocalCluster of --workers processes or the running --scheduler. Prints a
@@ -31,8 +33,10 @@ import numpy as np
 from quadbat_drake.campaign import CampaignError, open_client, run_records
 from quadbat_drake.juggling import evaluation_run, failed_evaluation_run
 from quadbat_drake.juggling_limits import (
+    TOSS_HEIGHT,
     band_bound,
     stroke_bound,
+    tossed,
     with_racket,
 )
 from quadbat_drake.outputs import (
@@ -59,6 +63,8 @@ def _arguments(argv):
     parser.add_argument("--apexes", type=float, nargs="+",
                         default=[0.5, 1.0, 1.5])
     parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--min-made", type=int, default=4,
+                        help="seeds that must make every bat (default 4)")
     parser.add_argument("--bats", type=int, default=200)
     parser.add_argument("--high", type=float, default=0.7,
                         help="the COR flown first (default: the paper's "
@@ -79,9 +85,13 @@ def _arguments(argv):
                           ("--workers", args.workers)):
         if value < 1:
             parser.error(f"{option}: must be at least 1, got {value}")
+    if not 1 <= args.min_made <= args.seeds:
+        parser.error(f"--min-made: must be from 1 to --seeds ({args.seeds})"
+                     f", got {args.min_made}")
     for apex in args.apexes:
-        if not apex > 0:
-            parser.error(f"--apexes: must be positive, got {apex:g}")
+        if not apex > TOSS_HEIGHT:
+            parser.error(f"--apexes: must exceed the toss's height "
+                         f"({TOSS_HEIGHT:g} m), got {apex:g}")
     if not 0 < args.high <= 1:
         parser.error(f"--high: must be in (0, 1], got {args.high:g}")
     if not args.resolution >= COR_STEP:
@@ -98,12 +108,13 @@ class _Flights:
         self.flown = []  # (apex, COR, runs) in the order flown
 
     def juggled(self, apex: float, restitution: float) -> bool:
-        """Whether every seed made every bat at `apex` m off a racket of
-        COR `restitution`."""
+        """Whether at least --min-made seeds made every bat at `apex` m
+        off a racket of COR `restitution`."""
         args = self._args
-        scenario = with_racket(dataclasses.replace(
+        scenario = tossed(with_racket(dataclasses.replace(
             self._scenario, juggling=dataclasses.replace(
-                self._scenario.juggling, apex_height=apex)), restitution)
+                self._scenario.juggling, apex_height=apex)), restitution),
+            apex)
         directory = prepare_directory(
             args.output_dir / f"apex_{apex:g}" / f"cor_{restitution:.3f}")
         records, _ = run_records(
@@ -121,7 +132,8 @@ class _Flights:
         runs = sorted((r for r in records if r["seed"] < args.seeds),
                       key=lambda r: r["seed"])
         self.flown.append((apex, restitution, runs))
-        return all(r["consecutive_bats"] >= args.bats for r in runs)
+        return sum(r["consecutive_bats"] >= args.bats
+                   for r in runs) >= args.min_made
 
 
 def lowest_juggled(flights: _Flights, apex: float, low: float,
@@ -151,11 +163,11 @@ def _runs_row(apex, restitution, runs, bats) -> str:
             f"of {len(runs)} | {int(made.min())} | {median} |")
 
 
-def tables(rows, flown, seeds: int, bats: int) -> str:
+def tables(rows, flown, seeds: int, made: int, bats: int) -> str:
     """The limit table and the runs of each COR flown, in markdown."""
-    lines = [f"| apex (m) | lowest COR juggled ({seeds} seeds x {bats} "
-             "bats) | highest COR not juggled | stroke family's bound | "
-             "band's bound |", "|---|---|---|---|---|"]
+    lines = [f"| apex (m) | lowest COR juggled ({made} of {seeds} seeds "
+             f"make {bats} bats) | highest COR not juggled | stroke "
+             "family's bound | band's bound |", "|---|---|---|---|---|"]
     for apex, lowest, highest, stroke, band in rows:
         below = (f"{highest:.3f} (the stroke's bound, not flown)"
                  if highest == stroke else f"{highest:.3f}")
@@ -188,7 +200,7 @@ def main(argv=None) -> int:
     except (ScenarioError, OutputError, CampaignError) as e:
         print(f"juggling_limit.py: {e}", file=sys.stderr)
         return 2
-    text = tables(rows, flights.flown, args.seeds, args.bats)
+    text = tables(rows, flights.flown, args.seeds, args.min_made, args.bats)
     print(text)
     if args.update_readme:
         replace_readme_block("juggling limit", text)

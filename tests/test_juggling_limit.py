@@ -74,8 +74,9 @@ def test_the_limit_script_flies_the_high_cor_and_writes_its_table(tmp_path):
     stroke's bound below, not flown."""
     out = tmp_path / "limit"
     proc = run_script("juggling_limit.py", "--apexes", "1", "--seeds", "1",
-                      "--bats", "1", "--resolution", "0.45", "--workers",
-                      "1", "--output-dir", str(out), cwd=tmp_path)
+                      "--min-made", "1", "--bats", "1", "--resolution",
+                      "0.45", "--workers", "1", "--output-dir", str(out),
+                      cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     runs = (out / "apex_1" / "cor_0.700" / "runs.jsonl").read_text()
     records = [json.loads(line) for line in runs.splitlines()]
@@ -95,7 +96,10 @@ def test_the_limit_script_flies_the_high_cor_and_writes_its_table(tmp_path):
 @pytest.mark.parametrize("args, expected", [
     (("--config", str(DEFAULT_SCENARIO_PATH)),
      ("juggling.enabled is false",)),
-    (("--apexes", "-1"), ("--apexes: must be positive, got -1",)),
+    (("--apexes", "0.2"), ("--apexes: must exceed the toss's height "
+                            "(0.3 m), got 0.2",)),
+    (("--min-made", "6"), ("--min-made: must be from 1 to --seeds (5), "
+                           "got 6",)),
     (("--high", "1.5"), ("--high: must be in (0, 1], got 1.5",)),
     (("--resolution", "0.001"), ("--resolution: must be at least",)),
     (("--seeds", "0"), ("--seeds: must be at least 1, got 0",)),

@@ -30,6 +30,8 @@ mocap:
   position_noise: 0.0005
 controller:
   smith_predictor: true
+  # The feedforward one rotor time constant ahead, as in juggling.yaml.
+  feedforward_lead: 0.025
 smith:
   # Juggling's reference never rests between bats: the disturbance is
   # estimated in the hover before the throw and held on every axis. Made
