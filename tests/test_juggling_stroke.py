@@ -149,7 +149,7 @@ def test_a_slanted_bat_leaves_the_next_fall_little_to_level():
     flight = predict_plane_crossing(
         terminal.ball_position, terminal.ball_velocity_after, HEIGHT,
         SCENARIO.ball)
-    untilted = stroke_reference(
+    normal_only = stroke_reference(
         start_time=2.0, start=start, mass=MASS, push=push, ramp=ramp,
         period=period, terminal=dataclasses.replace(
             terminal, tangential_velocity=np.zeros(3)))
@@ -158,7 +158,7 @@ def test_a_slanted_bat_leaves_the_next_fall_little_to_level():
         crossing=dataclasses.replace(flight,
                                      time=terminal.time + flight.time),
         target=[0.0, 0.0, HEIGHT], apex=APEX)[2].effort
-        for r in (reference, untilted)]
+        for r in (reference, normal_only)]
     assert efforts[0] <= efforts[1] - 0.1
 
 

@@ -174,14 +174,14 @@ def drift_free_terminal(terminal: TerminalState, push, ramp, period,
     fall's duration (the same stroke again), under `disturbance`
     (m/s^2). It is found from the fall of the bat without it, which it
     changes by a fraction of a percent."""
-    untilted = dataclasses.replace(terminal,
-                                   tangential_velocity=np.zeros(3))
+    normal_only = dataclasses.replace(terminal,
+                                      tangential_velocity=np.zeros(3))
     push, ramp = np.broadcast_arrays(np.asarray(push, dtype=float),
                                      np.asarray(ramp, dtype=float))
-    a_bat, a_next = (accelerations(untilted, x, disturbance) for x in
+    a_bat, a_next = (accelerations(normal_only, x, disturbance) for x in
                      (np.zeros_like(push), periodic_levels(
-                         untilted, period, push, ramp)[1]))
-    released = (untilted.racket_velocity
+                         normal_only, period, push, ramp)[1]))
+    released = (normal_only.racket_velocity
                 + (a_bat + a_next) * ramp[..., None] / 2)
     fall = (np.asarray(period) - push - 3 * ramp)[..., None]
     sideways = (-drift_free_ratio() * a_next * fall - released)[..., :2]
