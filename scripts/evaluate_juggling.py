@@ -10,7 +10,7 @@ curve: the median error at each bat over the seeds) and prints a
 markdown table (runs that made every bat, consecutive bats, apex and
 landing errors); --update-readme puts the table into README.md's juggling
 block and the curve into diagrams/juggling_learning.png (another
-scenario's block and figure are named after its file).
+scenario's table into a block named after its file).
 Exit codes: 0 when the runs ran (failed runs are results), 2 for a bad
 configuration or argument (one line on stderr), 1 for anything else."""
 
@@ -168,12 +168,12 @@ def main(argv=None) -> int:
     text = table(results, args.bats)
     print(text)
     if args.update_readme:
-        block, figure = "juggling", "juggling_learning.png"
-        if args.config.resolve() != CONFIG.resolve():  # named after it
-            block += f" {args.config.stem}"
-            figure = f"juggling_learning_{args.config.stem}.png"
-        replace_readme_block(block, text)
-        plot_learning(results, args.bats, README.parent / "diagrams" / figure)
+        if args.config.resolve() == CONFIG.resolve():
+            replace_readme_block("juggling", text)
+            plot_learning(results, args.bats,
+                          README.parent / "diagrams" / "juggling_learning.png")
+        else:  # its block is named after it
+            replace_readme_block(f"juggling {args.config.stem}", text)
     return 0
 
 
