@@ -165,8 +165,8 @@ def _runs_row(apex, restitution, runs, bats) -> str:
 
 def tables(rows, flown, seeds: int, made: int, bats: int) -> str:
     """The limit table and the runs of each COR flown, in markdown."""
-    lines = [f"| apex (m) | lowest COR juggled ({made} of {seeds} seeds "
-             f"make {bats} bats) | highest COR not juggled | stroke "
+    lines = [f"| apex (m) | lowest COR juggled (at least {made} of {seeds} "
+             f"seeds make {bats} bats) | highest COR not juggled | stroke "
              "family's bound | band's bound |", "|---|---|---|---|---|"]
     for apex, lowest, highest, stroke, band in rows:
         below = (f"{highest:.3f} (the stroke's bound, not flown)"
