@@ -116,6 +116,14 @@ def summary_table(metrics: dict) -> str:
 README = Path(__file__).resolve().parents[1] / "README.md"  # the checkout's
 
 
+def readme_has_block(name: str, readme: Path = README) -> bool:
+    """Whether `readme` has the `<!-- BEGIN name -->` ... `<!-- END name
+    -->` block that replace_readme_block fills."""
+    content = readme.read_text()
+    return (f"<!-- BEGIN {name} -->" in content
+            and f"<!-- END {name} -->" in content)
+
+
 def replace_readme_block(name: str, text: str, readme: Path = README) -> None:
     """Replaces the lines between `<!-- BEGIN name -->` and
     `<!-- END name -->` in `readme` with `text` (the evaluation scripts'

@@ -39,6 +39,7 @@ from quadbat_drake.outputs import (  # noqa: E402
     OutputError,
     ScriptParser,
     prepare_directory,
+    readme_has_block,
     replace_readme_block,
     write_figure,
 )
@@ -136,6 +137,10 @@ def _arguments(argv):
                           ("--workers", args.workers)):
         if value < 1:
             parser.error(f"{option}: must be at least 1, got {value}")
+    block = _block(args.config)
+    if args.update_readme and not readme_has_block(block):
+        parser.error(f"--update-readme: README.md has no '{block}' block "
+                     "for this --config")
     return args
 
 
@@ -168,13 +173,19 @@ def main(argv=None) -> int:
     text = table(results, args.bats)
     print(text)
     if args.update_readme:
+        replace_readme_block(_block(args.config), text)
         if args.config.resolve() == CONFIG.resolve():
-            replace_readme_block("juggling", text)
             plot_learning(results, args.bats,
                           README.parent / "diagrams" / "juggling_learning.png")
-        else:  # its block is named after it
-            replace_readme_block(f"juggling {args.config.stem}", text)
     return 0
+
+
+def _block(config: Path) -> str:
+    """The README block of `config`'s table: another scenario's is named
+    after its file."""
+    if config.resolve() == CONFIG.resolve():
+        return "juggling"
+    return f"juggling {config.stem}"
 
 
 if __name__ == "__main__":

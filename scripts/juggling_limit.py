@@ -9,12 +9,13 @@ the stroke family's bound (juggling_limits.stroke_bound: below it no
 periodic stroke the planner tries fits the band, so it is not flown) and
 --high (flown first), until the two are --resolution apart. A COR is
 juggled when at least --min-made of --seeds seeds (0, 1, ...) make
---bats bats with learning on (the juggling target's 18 of 20, on 5
-seeds: 4), in the default juggling scenario otherwise (real sensing, the
-world drawn around the model) but for the ball, tossed to the apex
-studied from near the racket (juggling_limits.tossed). Each COR's runs are a campaign of
-their own, streamed to DIR/apex_A/cor_C/runs.jsonl (with the `world`
-flown and the `model` believed; --resume keeps those there), on a
+--bats bats with learning on (one of five may fail: all five would count
+one slow-rotor world against every COR), in the default juggling
+scenario otherwise (real sensing, the world drawn around the model) but
+for the ball, tossed to the apex studied from near the racket
+(juggling_limits.tossed). Each COR's runs are a campaign of their own,
+streamed to DIR/apex_A/cor_C/runs.jsonl (with the `world` flown and the
+`model` believed; --resume keeps those there), on a
 LocalCluster of --workers processes or the running --scheduler. Prints a
 markdown table (apex, lowest COR juggled, highest not, the stroke
 family's and the band's bounds) and the runs of each COR flown;
