@@ -9,6 +9,7 @@ import dataclasses
 import functools
 import json
 import logging
+import os
 from pathlib import Path
 
 import dask
@@ -107,6 +108,20 @@ def _record(case: Scenario, index: int, *, hit, aiming_error, failure,
             "batting_distance": float(np.linalg.norm(
                 crossing.position[:2] - home[:2])),
             "time_to_plane": float(crossing.time), **outcome}
+
+
+def add_campaign_options(parser, *, output_dir: Path, kept: str) -> None:
+    """A campaign script's --workers, --scheduler, --output-dir (default
+    `output_dir`) and --resume (keeping `kept`, e.g. "the runs already in
+    runs.jsonl") on the argparse `parser`."""
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                        help="LocalCluster worker processes (default: the "
+                             "CPU count)")
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="a running Dask scheduler to submit to")
+    parser.add_argument("--output-dir", type=Path, default=output_dir)
+    parser.add_argument("--resume", action="store_true",
+                        help=f"keep {kept}")
 
 
 @contextlib.contextmanager

@@ -12,7 +12,7 @@ periodic racket decelerates, then accelerates, bang-bang, reaching
 u_max = a_down a_up P / (2 (a_down + a_up)). The stroke family
 (planning/juggling_stroke.py) is smoother, so it needs a livelier racket:
 its periodic stroke of some push and ramp the planner tries
-(PUSH_DURATIONS, RAMP_DURATIONS) must stay within the band (effort at
+(stroke_shapes) must stay within the band (effort at
 most 1) at its push and fall levels, vertically (no correction on it).
 """
 
@@ -23,14 +23,11 @@ import numpy as np
 from quadbat_drake.planning.ball_flight import post_batting_velocity
 from quadbat_drake.planning.batting_planner import (
     MIN_SEGMENT_ONE,
-    PUSH_DURATIONS,
-    RAMP_DURATIONS,
+    level_efforts,
+    stroke_shapes,
 )
-from quadbat_drake.planning.effort import EffortLimits, effort
-from quadbat_drake.planning.juggling_stroke import (
-    normal_thrust,
-    periodic_levels,
-)
+from quadbat_drake.planning.effort import EffortLimits
+from quadbat_drake.planning.juggling_stroke import periodic_levels
 from quadbat_drake.planning.terminal_state import terminal_state
 from quadbat_drake.plants.ball_model import predict_plane_crossing
 from quadbat_drake.scenario import GRAVITY, Scenario, believed
@@ -131,18 +128,15 @@ def periodic_effort(scenario: Scenario, apex: float,
     m off a racket of COR `restitution`: the largest of the push's, the
     bat's and the fall's levels, vertically (inf if none is left)."""
     terminal, period = periodic_bat(scenario, apex, restitution)
-    push, ramp = (x.ravel() for x in np.meshgrid(
-        PUSH_DURATIONS, RAMP_DURATIONS, indexing="ij"))
+    push, ramp = stroke_shapes()
     keep = period - push - 3 * ramp >= MIN_SEGMENT_ONE
     if not keep.any():
         return np.inf
     A, f = periodic_levels(terminal, period, push[keep], ramp[keep])
     model = believed(scenario).quadrotor
-    limits = EffortLimits.of(model, scenario.controller)
-    thrusts = np.stack([normal_thrust(terminal, x, model.mass)
-                        for x in (A, np.zeros_like(A), f)], -1)
-    levels, _ = effort(thrusts, np.zeros(thrusts.shape + (2,)),
-                       np.zeros(thrusts.shape + (2,)), limits)
+    levels, _, _ = level_efforts(
+        terminal, np.stack([A, np.zeros_like(A), f], -1), model.mass,
+        EffortLimits.of(model, scenario.controller))
     return float(np.nan_to_num(levels, nan=np.inf).max(axis=-1).min())
 
 

@@ -15,7 +15,6 @@ Exit codes: 0 when the runs ran (failed runs are results), 2 for a bad
 configuration or argument (one line on stderr), 1 for anything else."""
 
 import functools
-import os
 import sys
 from pathlib import Path
 
@@ -27,6 +26,7 @@ import numpy as np  # noqa: E402
 
 from quadbat_drake.campaign import (  # noqa: E402
     CampaignError,
+    add_campaign_options,
     open_client,
     run_records,
 )
@@ -122,15 +122,9 @@ def _arguments(argv):
     parser.add_argument("--bats", type=int, default=200)
     parser.add_argument("--learning", choices=tuple(LEARNING),
                         default="both")
-    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
-                        help="LocalCluster worker processes (default: the "
-                             "CPU count)")
-    parser.add_argument("--scheduler", metavar="ADDRESS",
-                        help="a running Dask scheduler to submit to")
-    parser.add_argument("--output-dir", type=Path,
-                        default=Path("outputs") / "juggling_evaluation")
-    parser.add_argument("--resume", action="store_true",
-                        help="keep the runs already in runs.jsonl")
+    add_campaign_options(parser,
+                         output_dir=Path("outputs") / "juggling_evaluation",
+                         kept="the runs already in runs.jsonl")
     parser.add_argument("--update-readme", action="store_true")
     args = parser.parse_args(argv)
     for option, value in (("--seeds", args.seeds), ("--bats", args.bats),

@@ -25,13 +25,17 @@ configuration or argument (one line on stderr), 1 for anything else."""
 
 import dataclasses
 import functools
-import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from quadbat_drake.campaign import CampaignError, open_client, run_records
+from quadbat_drake.campaign import (
+    CampaignError,
+    add_campaign_options,
+    open_client,
+    run_records,
+)
 from quadbat_drake.juggling import evaluation_run, failed_evaluation_run
 from quadbat_drake.juggling_limits import (
     TOSS_HEIGHT,
@@ -71,15 +75,8 @@ def _arguments(argv):
                         help="the COR flown first (default: the paper's "
                              "racket's centre, 0.7)")
     parser.add_argument("--resolution", type=float, default=0.05)
-    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
-                        help="LocalCluster worker processes (default: the "
-                             "CPU count)")
-    parser.add_argument("--scheduler", metavar="ADDRESS",
-                        help="a running Dask scheduler to submit to")
-    parser.add_argument("--output-dir", type=Path,
-                        default=Path("outputs") / "juggling_limit")
-    parser.add_argument("--resume", action="store_true",
-                        help="keep the runs already in each runs.jsonl")
+    add_campaign_options(parser, output_dir=Path("outputs") / "juggling_limit",
+                         kept="the runs already in each runs.jsonl")
     parser.add_argument("--update-readme", action="store_true")
     args = parser.parse_args(argv)
     for option, value in (("--seeds", args.seeds), ("--bats", args.bats),

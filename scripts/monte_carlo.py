@@ -20,7 +20,6 @@ else.
 
 import argparse
 import dataclasses
-import os
 import sys
 import time
 from pathlib import Path
@@ -28,6 +27,7 @@ from pathlib import Path
 from quadbat_drake.campaign import (
     AIM_LIMIT,
     CampaignError,
+    add_campaign_options,
     envelope_figure,
     open_client,
     run_campaign,
@@ -68,15 +68,8 @@ def _arguments(argv) -> argparse.Namespace:
                         help="scenario YAML (default: the paper's)")
     parser.add_argument("--cases", type=int, default=40)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
-                        help="LocalCluster worker processes (default: the "
-                             "CPU count)")
-    parser.add_argument("--scheduler", metavar="ADDRESS",
-                        help="a running Dask scheduler to submit to")
-    parser.add_argument("--output-dir", type=Path,
-                        default=Path("outputs/monte_carlo"))
-    parser.add_argument("--resume", action="store_true",
-                        help="keep the cases already in cases.jsonl")
+    add_campaign_options(parser, output_dir=Path("outputs/monte_carlo"),
+                         kept="the cases already in cases.jsonl")
     parser.add_argument("--ablation", action="store_true")
     parser.add_argument("--update-readme", action="store_true")
     args = parser.parse_args(argv)

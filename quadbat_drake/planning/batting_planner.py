@@ -372,6 +372,28 @@ def next_bat_interval(scenario: Scenario, terminal: TerminalState,
     return crossing.time
 
 
+def stroke_shapes() -> tuple[np.ndarray, np.ndarray]:
+    """(push, ramp) (s): every juggling stroke's shape the planner tries,
+    each push of PUSH_DURATIONS with each ramp of RAMP_DURATIONS."""
+    push, ramp = np.meshgrid(PUSH_DURATIONS, RAMP_DURATIONS, indexing="ij")
+    return push.ravel(), ramp.ravel()
+
+
+def level_efforts(terminal: TerminalState, levels, mass: float,
+                  limits: EffortLimits) -> tuple[np.ndarray, np.ndarray,
+                                                 np.ndarray]:
+    """(effort, thrust (N), rotor thrusts (N)), shapes (...), (...) and
+    (..., 4), of a stroke's constant vertical accelerations `levels`
+    (..., m/s^2) flown by a vehicle of `mass` (kg) with the thrust along
+    `terminal`'s racket normal, its attitude held (no angular
+    acceleration)."""
+    thrust = normal_thrust(terminal, levels, mass)
+    attitude = np.broadcast_to([terminal.phi, terminal.theta],
+                               thrust.shape + (2,))
+    peak, rotors = effort(thrust, attitude, np.zeros_like(attitude), limits)
+    return peak, thrust, rotors
+
+
 def _stroke_candidates(scenario: Scenario, terminals, periods, *,
                        time: float, start: np.ndarray, limits: EffortLimits,
                        disturbance: np.ndarray) -> _Candidates:
@@ -384,8 +406,7 @@ def _stroke_candidates(scenario: Scenario, terminals, periods, *,
     follow-through's fall (towards the next bat, `periods` s after each
     terminal's: next_bat_interval)."""
     mass = scenario.quadrotor.mass
-    push, ramp = (x.ravel() for x in np.meshgrid(
-        PUSH_DURATIONS, RAMP_DURATIONS, indexing="ij"))
+    push, ramp = stroke_shapes()
     rows = []
     for j, (terminal, period) in enumerate(zip(terminals, periods)):
         fall = terminal.time - time - push - 2 * ramp
@@ -394,13 +415,10 @@ def _stroke_candidates(scenario: Scenario, terminals, periods, *,
         shaped = drift_free_terminal(terminal, p, h, period, disturbance)
         A, f = levels(start, time, shaped, p, h)
         follow = periodic_levels(shaped, period, p, h)[1]
-        level_thrusts = np.stack([normal_thrust(terminal, x, mass) for x in
-                                  (A, np.zeros_like(A), follow)], -1)
+        level_effort, level_thrusts, level_rotors = level_efforts(
+            terminal, np.stack([A, np.zeros_like(A), follow], -1), mass,
+            limits)
         attitude = np.array([terminal.phi, terminal.theta])
-        level_effort, level_rotors = effort(
-            level_thrusts, np.broadcast_to(attitude, level_thrusts.shape
-                                           + (2,)),
-            np.zeros(level_thrusts.shape + (2,)), limits)
         worst = np.argmax(np.nan_to_num(level_effort, nan=np.inf), axis=-1)
         pick = np.arange(len(p))
         rows.append((
