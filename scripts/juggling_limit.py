@@ -10,15 +10,16 @@ periodic stroke the planner tries fits the band, so it is not flown) and
 --high (flown first), until the two are --resolution apart. A COR is
 juggled when at least --min-made of --seeds seeds (0, 1, ...) make
 --bats bats with learning on (one of five may fail: all five would count
-one slow-rotor world against every COR), in the default juggling
+one slow-rotor world against every COR), with learning on and off
+(--learning), in the default juggling
 scenario otherwise (real sensing, the world drawn around the model) but
 for the ball, tossed to the apex studied from near the racket
 (juggling_limits.tossed). Each COR's runs are a campaign of their own,
-streamed to DIR/apex_A/cor_C/runs.jsonl (with the `world` flown and the
+streamed to DIR/apex_A/learning_L/cor_C/runs.jsonl (with the `world` flown and the
 `model` believed; --resume keeps those there), on a
 LocalCluster of --workers processes or the running --scheduler. Prints a
-markdown table (apex, lowest COR juggled, highest not, the stroke
-family's and the band's bounds) and the runs of each COR flown;
+markdown table (apex, learning, lowest COR juggled, highest not, the
+stroke family's and the band's bounds) and the runs of each COR flown;
 --update-readme puts both into README.md's "juggling limit" block.
 Exit codes: 0 when the runs ran (failed runs are results), 2 for a bad
 configuration or argument (one line on stderr), 1 for anything else."""
@@ -71,6 +72,9 @@ def _arguments(argv):
     parser.add_argument("--min-made", type=int, default=4,
                         help="seeds that must make every bat (default 4)")
     parser.add_argument("--bats", type=int, default=200)
+    parser.add_argument("--learning", nargs="+", choices=("on", "off"),
+                        default=["on", "off"],
+                        help="the learning modes bisected (default both)")
     parser.add_argument("--high", type=float, default=0.7,
                         help="the COR flown first (default: the paper's "
                              "racket's centre, 0.7)")
@@ -105,77 +109,86 @@ class _Flights:
         self._client, self._scenario, self._args = client, scenario, args
         self.flown = []  # (apex, COR, runs) in the order flown
 
-    def juggled(self, apex: float, restitution: float) -> bool:
+    def juggled(self, apex: float, learning: bool,
+                restitution: float) -> bool:
         """Whether at least --min-made seeds made every bat at `apex` m
-        off a racket of COR `restitution`."""
+        off a racket of COR `restitution`, `learning` on or off."""
         args = self._args
         scenario = tossed(with_racket(dataclasses.replace(
             self._scenario, juggling=dataclasses.replace(
-                self._scenario.juggling, apex_height=apex)), restitution),
-            apex)
+                self._scenario.juggling, apex_height=apex,
+                learning=learning)), restitution), apex)
         directory = prepare_directory(
-            args.output_dir / f"apex_{apex:g}" / f"cor_{restitution:.3f}")
+            args.output_dir / f"apex_{apex:g}" / f"learning_{_on(learning)}"
+            / f"cor_{restitution:.3f}")
         records, _ = run_records(
             self._client, functools.partial(evaluation_run, scenario,
-                                            (True,), args.bats),
+                                            (learning,), args.bats),
             args.seeds, directory=directory,
             identity=dict(config=str(args.config),
                           scenario=scenario_to_dict(scenario),
                           seeds=args.seeds, bats=args.bats),
             extendable="seeds", resume=args.resume,
             failed=functools.partial(failed_evaluation_run, scenario,
-                                     (True,)),
+                                     (learning,)),
             records_file="runs.jsonl", unit="run",
-            desc=f"apex {apex:g} m, COR {restitution:.3f}")
+            desc=f"apex {apex:g} m, learning {_on(learning)}, "
+                 f"COR {restitution:.3f}")
         runs = sorted((r for r in records if r["seed"] < args.seeds),
                       key=lambda r: r["seed"])
-        self.flown.append((apex, restitution, runs))
+        self.flown.append((apex, learning, restitution, runs))
         return sum(r["consecutive_bats"] >= args.bats
                    for r in runs) >= args.min_made
 
 
-def lowest_juggled(flights: _Flights, apex: float, low: float,
-                   high: float, resolution: float):
-    """(lowest COR juggled, highest not) at `apex` m: `high` flown first,
-    then bisected down towards `low` (not flown) until within
-    `resolution`; (None, high) if `high` is not juggled."""
-    if not flights.juggled(apex, high):
+def _on(learning: bool) -> str:
+    return "on" if learning else "off"
+
+
+def lowest_juggled(flights: _Flights, apex: float, learning: bool,
+                   low: float, high: float, resolution: float):
+    """(lowest COR juggled, highest not) at `apex` m, `learning` on or
+    off: `high` flown first, then bisected down towards `low` (not flown)
+    until within `resolution`; (None, high) if `high` is not juggled."""
+    if not flights.juggled(apex, learning, high):
         return None, high
     while high - low > resolution:
         middle = round((low + high) / 2 / COR_STEP) * COR_STEP
         if middle <= low or middle >= high:
             break
-        if flights.juggled(apex, middle):
+        if flights.juggled(apex, learning, middle):
             high = middle
         else:
             low = middle
     return high, low
 
 
-def _runs_row(apex, restitution, runs, bats) -> str:
+def _runs_row(apex, learning, restitution, runs, bats) -> str:
     made = np.array([r["consecutive_bats"] for r in runs])
     errors = np.abs([e for r in runs for e in r["apex_error"]
                      if e is not None])
     median = f"{np.median(errors):.3f}" if len(errors) else "-"
-    return (f"| {apex:g} | {restitution:.3f} | {int((made >= bats).sum())} "
+    return (f"| {apex:g} | {_on(learning)} | {restitution:.3f} | "
+            f"{int((made >= bats).sum())} "
             f"of {len(runs)} | {int(made.min())} | {median} |")
 
 
 def tables(rows, flown, seeds: int, made: int, bats: int) -> str:
     """The limit table and the runs of each COR flown, in markdown."""
-    lines = [f"| apex (m) | lowest COR juggled (at least {made} of {seeds} "
-             f"seeds make {bats} bats) | highest COR not juggled | stroke "
-             "family's bound | band's bound |", "|---|---|---|---|---|"]
-    for apex, lowest, highest, stroke, band in rows:
+    lines = [f"| apex (m) | learning | lowest COR juggled (at least "
+             f"{made} of {seeds} seeds make {bats} bats) | highest COR not "
+             "juggled | stroke family's bound | band's bound |",
+             "|---|---|---|---|---|---|"]
+    for apex, learning, lowest, highest, stroke, band in rows:
         below = (f"{highest:.3f} (the stroke's bound, not flown)"
                  if highest == stroke else f"{highest:.3f}")
-        lines.append(f"| {apex:g} | "
+        lines.append(f"| {apex:g} | {_on(learning)} | "
                      f"{'none' if lowest is None else f'{lowest:.3f}'} | "
                      f"{below} | {stroke:.3f} | {band:.3f} |")
-    lines += ["", f"| apex (m) | COR | made {bats} bats | fewest bats | "
-              "abs apex error, median (m) |", "|---|---|---|---|---|"]
-    lines += [_runs_row(apex, restitution, runs, bats)
-              for apex, restitution, runs in flown]
+    lines += ["", f"| apex (m) | learning | COR | made {bats} bats | "
+              "fewest bats | abs apex error, median (m) |",
+              "|---|---|---|---|---|---|"]
+    lines += [_runs_row(*flight, bats) for flight in flown]
     return "\n".join(lines)
 
 
@@ -190,11 +203,13 @@ def main(argv=None) -> int:
             flights = _Flights(client, scenario, args)
             for apex in args.apexes:
                 stroke = stroke_bound(scenario, apex)
-                lowest, highest = lowest_juggled(
-                    flights, apex, stroke, max(args.high, stroke),
-                    args.resolution)
-                rows.append((apex, lowest, highest, stroke,
-                             band_bound(scenario, apex)))
+                band = band_bound(scenario, apex)
+                for learning in (mode == "on" for mode in args.learning):
+                    lowest, highest = lowest_juggled(
+                        flights, apex, learning, stroke,
+                        max(args.high, stroke), args.resolution)
+                    rows.append((apex, learning, lowest, highest, stroke,
+                                 band))
     except (ScenarioError, OutputError, CampaignError) as e:
         print(f"juggling_limit.py: {e}", file=sys.stderr)
         return 2

@@ -69,27 +69,31 @@ def test_a_studied_racket_is_the_world_and_the_model():
 
 def test_the_limit_script_flies_the_high_cor_and_writes_its_table(tmp_path):
     """One seed, one bat, a resolution wider than the interval: the script
-    flies only --high, streams its run (the world drawn around the racket
-    flown, the model believing it) and prints the limit row with the
-    stroke's bound below, not flown."""
+    flies only --high, learning on and off, streams each run (learning as
+    asked, the world drawn around the racket flown, the model believing
+    it) and prints each limit row with the stroke's bound below, not
+    flown."""
     out = tmp_path / "limit"
     proc = run_script("juggling_limit.py", "--apexes", "1", "--seeds", "1",
                       "--min-made", "1", "--bats", "1", "--resolution",
                       "0.45", "--workers", "1", "--output-dir", str(out),
                       cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    runs = (out / "apex_1" / "cor_0.700" / "runs.jsonl").read_text()
-    records = [json.loads(line) for line in runs.splitlines()]
-    assert len(records) == 1 and records[0]["consecutive_bats"] == 1
-    assert records[0]["model"]["racket"]["restitution"] == 0.7
-    assert records[0]["world"]["racket"]["restitution"] != 0.7
     bound = stroke_bound(SCENARIO, 1.0)
     band = band_bound(SCENARIO, 1.0)
-    assert (f"| 1 | 0.700 | {bound:.3f} (the stroke's bound, not flown) | "
-            f"{bound:.3f} | {band:.3f} |") in proc.stdout
-    assert "| 1 | 0.700 | 1 of 1 | 1 |" in proc.stdout
-    assert sorted(p.name for p in (out / "apex_1").iterdir()) == [
-        "cor_0.700"]
+    for mode, learning in (("on", True), ("off", False)):
+        runs = (out / "apex_1" / f"learning_{mode}" / "cor_0.700"
+                / "runs.jsonl").read_text()
+        records = [json.loads(line) for line in runs.splitlines()]
+        assert len(records) == 1 and records[0]["consecutive_bats"] == 1
+        assert records[0]["learning"] is learning
+        assert records[0]["model"]["racket"]["restitution"] == 0.7
+        assert records[0]["world"]["racket"]["restitution"] != 0.7
+        assert (f"| 1 | {mode} | 0.700 | {bound:.3f} (the stroke's bound, "
+                f"not flown) | {bound:.3f} | {band:.3f} |") in proc.stdout
+        assert f"| 1 | {mode} | 0.700 | 1 of 1 | 1 |" in proc.stdout
+        assert [p.name for p in (out / "apex_1" / f"learning_{mode}")
+                .iterdir()] == ["cor_0.700"]
     assert np.isfinite(bound)
 
 
@@ -103,6 +107,7 @@ def test_the_limit_script_flies_the_high_cor_and_writes_its_table(tmp_path):
     (("--high", "1.5"), ("--high: must be in (0, 1], got 1.5",)),
     (("--resolution", "0.001"), ("--resolution: must be at least",)),
     (("--seeds", "0"), ("--seeds: must be at least 1, got 0",)),
+    (("--learning", "maybe"), ("--learning: invalid choice: 'maybe'",)),
 ])
 def test_the_limit_script_bad_input(tmp_path, args, expected):
     out = tmp_path / "out"
