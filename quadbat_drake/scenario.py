@@ -72,6 +72,13 @@ def _duration_range(longest: float):
             f"{longest:g} s")
 
 
+def _controller_kinds() -> tuple[str, ...]:
+    """The controller.kind values registered (control/controllers.py,
+    which imports this module)."""
+    from quadbat_drake.control.controllers import controller_kinds
+    return controller_kinds()
+
+
 def _checked(default, *rules):
     """A dataclass field with `default` (a factory when callable) whose
     value must pass each rule, in order."""
@@ -466,6 +473,11 @@ class ControllerParams:
     """Stabiliser, LQR and reference. A value left unset (None) is settled
     when its Scenario is built: taken from `preset`, or derived as its
     comment says (see _settled)."""
+    # The control strategy (control/controllers.py): "subspace_lqr" (the
+    # paper's), or another registered one.
+    kind: str = _checked("subspace_lqr", (
+        lambda v: v in _controller_kinds(),
+        lambda: f"must be one of {', '.join(_controller_kinds())}"))
     smith_predictor: bool = True
     # "default" (stable) or "paper" (Section 5.2)
     preset: str = _checked("default", _one_of("default", "paper"))
@@ -800,6 +812,8 @@ def _check_rules(value, path: str, rules) -> None:
     """Raises ScenarioError for the first rule `value` (at `path`) fails."""
     for ok, requirement in rules:
         if not ok(value):
+            if callable(requirement):  # known only when checked
+                requirement = requirement()
             raise ScenarioError(f"{path}: {requirement}, got {value!r}")
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from quadbat_drake.outputs import write_atomically
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
-from quadbat_drake.simulation import make_batting_diagram
+from quadbat_drake.diagram import make_batting_diagram
 
 
 def stable_graphviz(diagram) -> str:

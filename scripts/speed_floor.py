@@ -51,13 +51,13 @@ from quadbat_drake.outputs import ScriptParser, cpu_name, replace_readme_block
 from quadbat_drake.plants.rigid_body_quadrotor import rotor_positions
 from quadbat_drake.quadrotor_model import hover_thrust
 from quadbat_drake.scenario import GRAVITY, Scenario, load_scenario
-from quadbat_drake.simulation import (
+from quadbat_drake.diagram import (
     LOGGED,
-    end_time,
     link_delay_steps,
     log_rate,
     mocap_latency_frames,
 )
+from quadbat_drake.simulation import end_time
 
 DIAGRAMS = ("Drake", "+ Python events", "+ Python on the integrator's path")
 

@@ -56,14 +56,18 @@ from quadbat_drake.scenario import (
 )
 from quadbat_drake.sensors.mocap_sensor import PointFrame
 from quadbat_drake.signals import Command, QuadrotorPose, size
-from quadbat_drake.simulation import (
+from quadbat_drake.control.subspace_lqr import smith_delay
+from quadbat_drake.diagram import (
+    connections,
+    has_subsystem,
     link_delay_steps,
     make_batting_diagram,
-    make_simulator,
     mocap_latency_frames,
     set_initial_conditions,
-    smith_delay,
+    subsystem,
+    systems,
 )
+from quadbat_drake.simulation import make_simulator
 
 SCENARIO = load_scenario()
 # [U1, phi_d, theta_d, phi_dot_d, theta_dot_d, phi_ddot_d, theta_ddot_d]:
@@ -136,14 +140,15 @@ def test_radio_link_block(link_delay):
     7-long command."""
     scenario = _with(SCENARIO, "link", delay=link_delay)
     diagram = make_batting_diagram(scenario)
-    connections = _connections(diagram)
+    wiring = connections(diagram)
     if link_delay == 0:
-        assert not diagram.HasSubsystemNamed("radio_link")
-        assert connections[("stabilizer", "command")] == ("lqr", "command")
+        assert not has_subsystem(diagram, "radio_link")
+        assert wiring[("on_board::stabilizer", "command")] == \
+            ("ground_station::lqr", "command")
         return
-    link = diagram.GetSubsystemByName("radio_link")
-    assert connections[("radio_link", "u")] == ("lqr", "command")
-    assert connections[("stabilizer", "command")] == \
+    link = subsystem(diagram, "radio_link")
+    assert wiring[("radio_link", "u")] == ("ground_station::lqr", "command")
+    assert wiring[("on_board::stabilizer", "command")] == \
         ("radio_link", "delayed_u")
     event = link.GetUniquePeriodicDiscreteUpdateAttribute()
     assert event.period_sec() == pytest.approx(STABILIZER_PERIOD,
@@ -168,13 +173,13 @@ def test_mocap_latency_blocks(latency):
     frames = mocap_latency_frames(scenario)
     diagram = make_batting_diagram(scenario)
     context = diagram.CreateDefaultContext()
-    connections = _connections(diagram)
+    wiring = connections(diagram)
 
-    pose = diagram.GetSubsystemByName("mocap_latency_pose")
-    assert connections[("mocap_latency_pose", "u")] == \
-        ("mocap", "quadrotor_pose")
-    assert connections[("estimator", "quadrotor_pose")] == \
-        ("mocap_latency_pose", "delayed_u")
+    pose = subsystem(diagram, "motion_capture::mocap_latency_pose")
+    assert wiring[("motion_capture::mocap_latency_pose", "u")] == \
+        ("motion_capture::mocap", "quadrotor_pose")
+    assert wiring[("ground_station::estimator", "quadrotor_pose")] == \
+        ("motion_capture::mocap_latency_pose", "delayed_u")
     event = pose.GetUniquePeriodicDiscreteUpdateAttribute()
     assert event.period_sec() == pytest.approx(FRAME, rel=1e-12)
     assert event.offset_sec() == 0.0
@@ -182,13 +187,16 @@ def test_mocap_latency_blocks(latency):
         == frames * size(QuadrotorPose)
 
     if frames == 1:
-        assert not diagram.HasSubsystemNamed("mocap_latency_points")
-        assert connections[("ball_tracker", "points")] == ("mocap", "points")
+        assert not has_subsystem(diagram,
+                                 "motion_capture::mocap_latency_points")
+        assert wiring[("ground_station::ball_tracker", "points")] == \
+            ("motion_capture::mocap", "points")
         return
-    points = diagram.GetSubsystemByName("mocap_latency_points")
-    assert connections[("mocap_latency_points", "u")] == ("mocap", "points")
-    assert connections[("ball_tracker", "points")] == \
-        ("mocap_latency_points", "delayed_u")
+    points = subsystem(diagram, "motion_capture::mocap_latency_points")
+    assert wiring[("motion_capture::mocap_latency_points", "u")] == \
+        ("motion_capture::mocap", "points")
+    assert wiring[("ground_station::ball_tracker", "points")] == \
+        ("motion_capture::mocap_latency_points", "delayed_u")
     # Not a discrete update (its period is measured alone, below).
     assert points.GetUniquePeriodicDiscreteUpdateAttribute() is None
     points_context = points.GetMyContextFromRoot(context)
@@ -196,13 +204,6 @@ def test_mocap_latency_blocks(latency):
     assert points_context.num_discrete_state_groups() == 0
     assert isinstance(points_context.get_abstract_state(0).get_value(),
                       PointFrame)
-
-
-def _connections(diagram):
-    """(system, input port) -> (system, output port) names."""
-    return {(i[0].get_name(), i[0].get_input_port(i[1]).get_name()):
-            (o[0].get_name(), o[0].get_output_port(o[1]).get_name())
-            for i, o in diagram.connection_map().items()}
 
 
 # --- validation --------------------------------------------------------------
@@ -240,18 +241,19 @@ def test_the_shortest_delays_are_accepted(yaml, key, value, lines):
     diagram = make_batting_diagram(scenario)
     context = diagram.CreateDefaultContext()
     if key == "link.delay":
-        assert diagram.HasSubsystemNamed("radio_link") == (lines is not None)
+        assert has_subsystem(diagram, "radio_link") == (lines is not None)
         if lines is not None:
             assert link_delay_steps(scenario) == lines
-            link = diagram.GetSubsystemByName("radio_link")
+            link = subsystem(diagram, "radio_link")
             assert link.GetMyContextFromRoot(context).get_discrete_state(
                 0).size() == (lines + 1) * size(Command)
     else:
         assert mocap_latency_frames(scenario) == lines
-        pose = diagram.GetSubsystemByName("mocap_latency_pose")
+        pose = subsystem(diagram, "motion_capture::mocap_latency_pose")
         assert pose.GetMyContextFromRoot(context).get_discrete_state(
             0).size() == lines * size(QuadrotorPose)
-        assert not diagram.HasSubsystemNamed("mocap_latency_points")
+        assert not has_subsystem(diagram,
+                                 "motion_capture::mocap_latency_points")
 
 
 # --- a delay alone -----------------------------------------------------------
@@ -480,7 +482,7 @@ def _batting(scenario):
     set_initial_conditions(diagram, context, scenario)
 
     def output(name, port):
-        system = diagram.GetSubsystemByName(name)
+        system = subsystem(diagram, name)
         return system.GetOutputPort(port).Eval(
             system.GetMyContextFromRoot(context))
     return diagram, simulator, context, output
@@ -504,15 +506,15 @@ def test_stabiliser_applies_the_lqr_command_exactly_link_delay_later(
                                      delay=link_delay))
     samples = max(int(round(link_delay / STABILIZER_PERIOD)), 1)
     diagram, simulator, _, output = _batting(scenario)
-    stabilizer = diagram.GetSubsystemByName("stabilizer")
+    stabilizer = subsystem(diagram, "on_board::stabilizer")
     period = STABILIZER_PERIOD
     command, control, state = [], [], []
     for k in range(samples + 110):
         simulator.AdvanceTo(k * period)  # before the updates at kP
-        state.append(output("quadrotor", "state").copy())
+        state.append(output("world::quadrotor", "state").copy())
         simulator.AdvanceTo((k + 0.5) * period)
-        command.append(output("lqr", "command").copy())
-        control.append(output("stabilizer", "control").copy())
+        command.append(output("ground_station::lqr", "command").copy())
+        control.append(output("on_board::stabilizer", "control").copy())
     command, control = np.array(command), np.array(control)
     # The LQR's command changes at each of its ticks in the window.
     ticks = int(round(1 / (SCENARIO.link.rate * period)))  # 10 periods
@@ -552,8 +554,8 @@ def mocap_samples(request):
     scenario = _thrown_at_once(_with(load_scenario(), "mocap",
                                      latency=request.param))
     diagram, simulator, context, output = _batting(scenario)
-    estimator = diagram.GetSubsystemByName("estimator")
-    tracker = diagram.GetSubsystemByName("ball_tracker")
+    estimator = subsystem(diagram, "ground_station::estimator")
+    tracker = subsystem(diagram, "ground_station::ball_tracker")
     samples = dict(scenario=scenario, estimator=estimator, tracker=tracker,
                    pose=[], points=[], estimator_state=[], tracker_state=[])
     # Before any update.
@@ -563,8 +565,9 @@ def mocap_samples(request):
         tracker.GetMyContextFromRoot(context))
     for k in range(50):
         simulator.AdvanceTo((k + 0.5) * FRAME)
-        samples["pose"].append(output("mocap", "quadrotor_pose").copy())
-        samples["points"].append(output("mocap", "points"))
+        samples["pose"].append(
+            output("motion_capture::mocap", "quadrotor_pose").copy())
+        samples["points"].append(output("motion_capture::mocap", "points"))
         samples["estimator_state"].append(estimator.GetMyContextFromRoot(
             context).get_discrete_state(0).value().copy())
         samples["tracker_state"].append(tracker.tracker_state(
@@ -666,7 +669,7 @@ def test_set_initial_conditions_fills_the_link_with_hover_commands(
     scenario = _with(load_scenario(), "link", delay=link_delay)
     diagram = make_batting_diagram(scenario)
     context = diagram.CreateDefaultContext()
-    link = diagram.GetSubsystemByName("radio_link")
+    link = subsystem(diagram, "radio_link")
     link_context = link.GetMyContextFromRoot(context)
     steps = link_delay_steps(scenario)
     assert link_context.get_discrete_state(0).size() == \
@@ -687,9 +690,8 @@ def _vectors(diagram, context):
     subsystem's continuous state, discrete state groups and numeric
     parameters (set_initial_conditions writes nothing else)."""
     vectors = {}
-    for system in diagram.GetSystems():
+    for name, system in systems(diagram).items():
         own = system.GetMyContextFromRoot(context)
-        name = system.get_name()
         if own.num_continuous_states():
             vectors[name, "continuous", 0] = \
                 own.get_continuous_state_vector().CopyToVector()
@@ -726,7 +728,7 @@ def test_set_initial_conditions_without_a_link(release_time):
     assert scenario.ball.release_time == 2.0
     scenario = _with(scenario, "ball", release_time=release_time)
     diagram = make_batting_diagram(scenario)
-    assert not diagram.HasSubsystemNamed("radio_link")
+    assert not has_subsystem(diagram, "radio_link")
     context = diagram.CreateDefaultContext()
     before = _vectors(diagram, context)
     set_initial_conditions(diagram, context, scenario)
@@ -744,14 +746,16 @@ def test_set_initial_conditions_without_a_link(release_time):
     set_initial_conditions(own, own_context, other)
     assert _changed(after, _vectors(own, own_context)) == set()
     changed = _changed(before, after)
-    flying = {("ball", "continuous", 0)} if release_time == 0.0 else set()
-    assert {key for key in changed if key[0] != "quadrotor"} == flying | {
-        ("ball", "numeric parameter", 0),
-        ("ball", "numeric parameter", 1),
-        ("planner", "numeric parameter", 0),
-        ("mocap", "numeric parameter", 0)}
+    flying = ({("world::ball", "continuous", 0)} if release_time == 0.0
+              else set())
+    quadrotor = "world::quadrotor"
+    assert {key for key in changed if key[0] != quadrotor} == flying | {
+        ("world::ball", "numeric parameter", 0),
+        ("world::ball", "numeric parameter", 1),
+        ("ground_station::planner", "numeric parameter", 0),
+        ("motion_capture::mocap", "numeric parameter", 0)}
     # Four of the quadrotor's parameter groups: the body's spatial
     # inertia, the mixer's rotors, the motors' world and the wind; its
     # state (the motors depart from the hover of each world) stays.
-    assert sorted(key[1:] for key in changed if key[0] == "quadrotor") == [
+    assert sorted(key[1:] for key in changed if key[0] == quadrotor) == [
         ("numeric parameter", i) for i in (2, 4, 5, 6)]

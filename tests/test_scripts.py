@@ -9,7 +9,7 @@ import pytest
 from helpers import assert_user_error, run_script
 
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
-from quadbat_drake.simulation import LOGGED, log_rate
+from quadbat_drake.diagram import LOGGED, log_rate
 
 METRICS_KEYS = {"hit", "aiming_error", "final_state_error", "batting_time",
                 "planning_latency", "return_start_latency", "return_time",

@@ -42,16 +42,21 @@ from quadbat_drake.signals import (
     Prediction,
     size,
 )
-from quadbat_drake.simulation import (
+from quadbat_drake.diagram import (
     LOGGED,
-    BattingSimulation,
-    end_time,
+    connections,
+    has_subsystem,
     link_delay_steps,
     make_batting_diagram,
+    subsystem,
+)
+from quadbat_drake.diagram import log_rate as log_rate_of
+from quadbat_drake.simulation import (
+    BattingSimulation,
+    end_time,
     simulate,
     with_case,
 )
-from quadbat_drake.simulation import log_rate as log_rate_of
 from quadbat_drake.world import draw_world, world_values
 
 TABLE_2_SCENARIOS = sorted(
@@ -124,33 +129,69 @@ def real_run(real_simulation):
 
 # --- structure --------------------------------------------------------------
 
+# The station that holds each system (diagram.py), for the tables below,
+# which name the systems alone: a system's path is "station::name".
+STATIONS = {"quadrotor": "world", "ball": "world",
+            "mocap": "motion_capture",
+            "mocap_latency_pose": "motion_capture",
+            "mocap_latency_points": "motion_capture",
+            "true_state": "ground_station", "estimator": "ground_station",
+            "ball_tracker": "ground_station",
+            "restitution_estimator": "ground_station",
+            "planner": "ground_station", "smith_predictor": "ground_station",
+            "lqr": "ground_station", "stabilizer": "on_board"}
+
+
+def _path(name: str) -> str:
+    return f"{STATIONS[name]}::{name}" if name in STATIONS else name
+
+
+def _named(path: str) -> str:
+    """The system's name of a path, checking its station."""
+    station, _, name = path.rpartition("::")
+    assert station == STATIONS.get(name, ""), path
+    return name
+
+
 def _connections(diagram):
     """{(input system, input port): (output system, output port)}, by
-    name."""
-    connections = {}
-    for (isys, iport), (osys, oport) in diagram.connection_map().items():
-        key = (isys.get_name(), isys.get_input_port(iport).get_name())
-        connections[key] = (osys.get_name(),
-                            osys.get_output_port(oport).get_name())
-    return connections
+    system name, through the stations (diagram.connections)."""
+    return {(_named(i), iport): (_named(o), oport)
+            for (i, iport), (o, oport) in connections(diagram).items()}
+
+
+def _systems(diagram) -> set:
+    """The names of the systems in the stations and the top level (not
+    the stations themselves)."""
+    names = set()
+    for system in diagram.GetSystems():
+        if system.get_name() in STATIONS.values():
+            names |= {_named(f"{system.get_name()}::{inner.get_name()}")
+                      for inner in system.GetSystems()}
+        else:
+            names.add(system.get_name())
+    return names
 
 
 # Systems other than the loggers, and every connection between them (input
 # -> output, by name), of the two diagrams.
-PERFECT_SYSTEMS = {"quadrotor", "ball", "ball_tracker",
+PERFECT_SYSTEMS = {"quadrotor", "ball", "true_state", "ball_tracker",
                    "restitution_estimator", "planner", "smith_predictor",
                    "lqr", "stabilizer"}
-REAL_SYSTEMS = PERFECT_SYSTEMS | {"mocap", "estimator", "radio_link"}
+REAL_SYSTEMS = (PERFECT_SYSTEMS - {"true_state"}) | {"mocap", "estimator",
+                                                     "radio_link"}
 PERFECT_CONNECTIONS = {
     ("ball", "quadrotor_state"): ("quadrotor", "state"),
     ("ball_tracker", "ball_state"): ("ball", "state"),
-    ("restitution_estimator", "quadrotor_state"): ("quadrotor", "state"),
+    # The true state, passed through as the ground station's estimate.
+    ("true_state", "u"): ("quadrotor", "state"),
+    ("restitution_estimator", "quadrotor_state"): ("true_state", "y"),
     ("restitution_estimator", "ball_estimate"): ("ball_tracker",
                                                  "ball_estimate"),
-    ("planner", "quadrotor_state"): ("quadrotor", "state"),
+    ("planner", "quadrotor_state"): ("true_state", "y"),
     ("planner", "ball_estimate"): ("ball_tracker", "ball_estimate"),
     ("planner", "prediction"): ("ball_tracker", "prediction"),
-    ("smith_predictor", "measured_state"): ("quadrotor", "state"),
+    ("smith_predictor", "measured_state"): ("true_state", "y"),
     ("smith_predictor", "command"): ("lqr", "command"),
     ("smith_predictor", "reference"): ("planner", "reference"),
     ("lqr", "quadrotor_state"): ("smith_predictor", "predicted_state"),
@@ -221,7 +262,7 @@ def _expected_structure(diagram, real, lines):
         return PERFECT_SYSTEMS, PERFECT_CONNECTIONS
     if lines is None:
         lines = [line for line in LATENCY_LINES
-                 if diagram.HasSubsystemNamed(line)]
+                 if has_subsystem(diagram, _path(line))]
     systems, connections = REAL_SYSTEMS | set(lines), dict(REAL_CONNECTIONS)
     for line in lines:
         mocap_port, reader, reader_port = LATENCY_LINES[line]
@@ -230,9 +271,28 @@ def _expected_structure(diagram, real, lines):
     return systems, connections
 
 
+# The system and port each LOGGED signal is taken from.
+LOGGED_SOURCES = {
+    "quadrotor_state": ("quadrotor", "state"),
+    "rotor_thrusts": ("quadrotor", "rotor_thrusts"),
+    "ball_state": ("ball", "state"), "impact": ("ball", "impact"),
+    "reference": ("planner", "desired_state"),
+    "feedforward": ("planner", "feedforward"),
+    "command": ("lqr", "command"), "control": ("stabilizer", "control"),
+    "estimated_state": ("estimator", "estimated_state"),
+    "predicted_state": ("smith_predictor", "predicted_state"),
+    "disturbance": ("smith_predictor", "disturbance"),
+    "ball_estimate": ("ball_tracker", "ball_estimate"),
+    "prediction": ("ball_tracker", "prediction"),
+    "restitution": ("restitution_estimator", "restitution"),
+    "aim": ("learner", "aim"),
+}
+
+
 def _logged_in(systems):
     """The LOGGED names whose system is among `systems`."""
-    return {name for name, (system, _, _) in LOGGED.items()
+    assert set(LOGGED_SOURCES) == set(LOGGED)
+    return {name for name, (system, _) in LOGGED_SOURCES.items()
             if system in systems}
 
 
@@ -253,7 +313,7 @@ def test_diagram_systems(request, which):
     diagram = request.getfixturevalue(fixture)
     systems, _ = _expected_structure(diagram, real, lines)
     assert diagram.get_name() == "batting"
-    names = {system.get_name() for system in diagram.GetSystems()}
+    names = _systems(diagram)
     loggers = {name for name in names if name.endswith("_logger")}
     assert names - loggers == systems
     assert loggers == {f"{name}_logger" for name in _logged_in(systems)}
@@ -263,12 +323,13 @@ def test_perfect_sensing_diagram_feeds_back_the_true_state(diagram):
     """mocap.enabled false: the perfect tracker, no estimator, no radio
     link, and so no logs of their signals; the Smith predictor at the
     stabiliser's 2 ms sampling, for its disturbance estimate."""
-    assert isinstance(diagram.GetSubsystemByName("ball_tracker"),
+    assert isinstance(subsystem(diagram, "ground_station::ball_tracker"),
                       PerfectBallTracker)
-    for absent in ("mocap", "estimator", "radio_link"):
-        assert not diagram.HasSubsystemNamed(absent), absent
-    assert not diagram.HasSubsystemNamed("estimated_state_logger")
-    assert diagram.GetSubsystemByName("smith_predictor").delay == 0.002
+    for absent in ("motion_capture", "ground_station::estimator",
+                   "radio_link", "estimated_state_logger"):
+        assert not has_subsystem(diagram, absent), absent
+    assert subsystem(diagram,
+                     "ground_station::smith_predictor").delay == 0.002
 
 
 @pytest.mark.parametrize("which", ["real", "real_3_frame_latency"])
@@ -284,9 +345,9 @@ def test_real_diagram_system_types(request, real_scenario, which):
                       ("smith_predictor", SmithPredictor),
                       ("radio_link", delay_line),
                       *((line, delay_line) for line in LATENCY_LINES
-                        if d.HasSubsystemNamed(line))):
-        assert isinstance(d.GetSubsystemByName(name), cls), name
-    link = d.GetSubsystemByName("radio_link")
+                        if has_subsystem(d, _path(line)))):
+        assert isinstance(subsystem(d, _path(name)), cls), name
+    link = subsystem(d, "radio_link")
     # A delay line of N steps holds N + 1 samples.
     assert (link.GetMyContextFromRoot(d.CreateDefaultContext())
             .get_discrete_state_vector().size()
@@ -307,8 +368,8 @@ def test_diagram_connections(request, which):
     logged = _logged_in(systems)
     assert len(connections) == len(expected) + len(logged)
     for name in logged:
-        system, port, _ = LOGGED[name]
-        assert connections[(f"{name}_logger", "data")] == (system, port)
+        assert connections[(f"{name}_logger", "data")] == \
+            LOGGED_SOURCES[name], name
 
 
 # --- the paper's experiment -------------------------------------------------
@@ -538,7 +599,7 @@ def test_real_conditions_bat_like_the_paper(real_scenario, real_diagram,
     assert s.mocap.position_noise == 0.0005
     assert s.link.delay == 0.03
     assert s.controller.smith_predictor
-    assert isinstance(real_diagram.GetSubsystemByName("ball_tracker"),
+    assert isinstance(subsystem(real_diagram, "ground_station::ball_tracker"),
                       BallTracker)
     for result, metrics in matched_real_runs:
         assert metrics["hit"] is True

@@ -1,0 +1,112 @@
+"""The paper's control strategy (controller.kind: subspace_lqr): on the
+ground station the batting planner (with the juggling learner aiming it
+when juggling), the Smith predictor (if controller.smith_predictor) and
+the finite-horizon LQR of the translational subspace; on board the PD
+attitude stabiliser of Eq. 21. The link carries the LQR's Command at
+link.rate; the Smith predictor makes up for its delay (smith_delay)."""
+
+import numpy as np
+
+from quadbat_drake.control.attitude_stabilizer import PdAttitudeStabilizer
+from quadbat_drake.control.controllers import Controller, Estimates
+from quadbat_drake.control.finite_horizon_lqr import FiniteHorizonLqr
+from quadbat_drake.control.smith_predictor import SmithPredictor
+from quadbat_drake.planning.batting_planner import BattingPlanner
+from quadbat_drake.planning.juggling_learner import JugglingLearner
+from quadbat_drake.scenario import Scenario
+
+
+def smith_delay(scenario: Scenario) -> float:
+    """The Smith predictor's delay estimate (s): smith.delay, else the
+    command's transport delay (at least the stabiliser's sampling)."""
+    if scenario.smith.delay is not None:
+        return scenario.smith.delay
+    return max(scenario.link.delay, 1.0 / scenario.controller.stabilizer_rate)
+
+
+def _add_learner(builder, scenario, estimates: Estimates, planner):
+    """Juggling: the learner that aims the planner's next bat."""
+    learner = builder.AddNamedSystem("learner", JugglingLearner(scenario))
+    builder.Connect(estimates.ball_estimate,
+                    learner.GetInputPort("ball_estimate"))
+    builder.Connect(estimates.prediction, learner.GetInputPort("prediction"))
+    builder.Connect(estimates.restitution,
+                    learner.GetInputPort("restitution"))
+    builder.Connect(learner.GetOutputPort("aim"),
+                    planner.GetInputPort("aim"))
+    return learner.GetOutputPort("aim")
+
+
+def add_ground(builder, scenario: Scenario, estimates: Estimates) -> dict:
+    """The planner, the learner (juggling), the Smith predictor (if
+    enabled) and the LQR; returns their exported output ports (the
+    module controllers' interface)."""
+    use_smith = scenario.controller.smith_predictor
+    preview = smith_delay(scenario) if use_smith else 0.0
+    planner = builder.AddNamedSystem("planner", BattingPlanner(
+        scenario, preview=preview))
+    builder.Connect(estimates.quadrotor_state,
+                    planner.GetInputPort("quadrotor_state"))
+    builder.Connect(estimates.ball_estimate,
+                    planner.GetInputPort("ball_estimate"))
+    builder.Connect(estimates.prediction, planner.GetInputPort("prediction"))
+    exported = {name: planner.GetOutputPort(name)
+                for name in ("desired_state", "feedforward")}
+    if scenario.juggling.enabled:
+        exported["aim"] = _add_learner(builder, scenario, estimates, planner)
+
+    # A juggling bat is planned at most max_bat_interval s ahead.
+    horizon = (scenario.juggling.max_bat_interval
+               if scenario.juggling.enabled else scenario.duration)
+    lqr = builder.AddNamedSystem("lqr", FiniteHorizonLqr(
+        scenario.quadrotor, scenario.controller, rate=scenario.link.rate,
+        max_horizon=min(horizon, scenario.duration), preview=preview))
+    for port in ("reference", "feedforward", "time_to_go", "trajectory"):
+        builder.Connect(planner.GetOutputPort(port), lqr.GetInputPort(port))
+    exported["command"] = lqr.GetOutputPort("command")
+    if not use_smith:
+        builder.Connect(estimates.quadrotor_state,
+                        lqr.GetInputPort("quadrotor_state"))
+        return exported
+    smith = scenario.smith
+    predictor = builder.AddNamedSystem("smith_predictor", SmithPredictor(
+        scenario.controller, rate=scenario.link.rate,
+        mass=scenario.quadrotor.mass,
+        delay=smith_delay(scenario),
+        filter_time_constant=smith.filter_time_constant,
+        disturbance_time_constant=smith.disturbance_time_constant,
+        hold_while_maneuvering=smith.hold_disturbance_while_maneuvering,
+        initial_state=np.concatenate(
+            [scenario.quadrotor.initial_position, np.zeros(9)])))
+    builder.Connect(estimates.quadrotor_state,
+                    predictor.GetInputPort("measured_state"))
+    if estimates.measurement_time is not None:
+        builder.Connect(estimates.measurement_time,
+                        predictor.GetInputPort("measurement_time"))
+    builder.Connect(lqr.GetOutputPort("command"),
+                    predictor.GetInputPort("command"))
+    builder.Connect(planner.GetOutputPort("reference"),
+                    predictor.GetInputPort("reference"))
+    builder.Connect(predictor.GetOutputPort("predicted_state"),
+                    lqr.GetInputPort("quadrotor_state"))
+    builder.Connect(predictor.GetOutputPort("disturbance"),
+                    lqr.GetInputPort("disturbance"))
+    builder.Connect(predictor.GetOutputPort("disturbance"),
+                    planner.GetInputPort("disturbance"))
+    exported.update(
+        predicted_state=predictor.GetOutputPort("predicted_state"),
+        disturbance=predictor.GetOutputPort("disturbance"))
+    return exported
+
+
+def add_on_board(builder, scenario: Scenario):
+    """The PD attitude stabiliser; returns its (command, quadrotor_state)
+    input ports and its control output port."""
+    stabilizer = builder.AddNamedSystem("stabilizer", PdAttitudeStabilizer(
+        scenario.quadrotor, scenario.controller))
+    return (stabilizer.GetInputPort("command"),
+            stabilizer.GetInputPort("quadrotor_state"),
+            stabilizer.GetOutputPort("control"))
+
+
+CONTROLLER = Controller(add_ground=add_ground, add_on_board=add_on_board)
