@@ -560,6 +560,25 @@ class ControllerParams:
 
 
 # Each preset fills the values a scenario leaves unset (None).
+@dataclass
+class GeometricParams:
+    """The geometric controller's gains (controller.kind: geometric,
+    control/geometric_controller.py: Lee, Leok and McClamroch 2010), per
+    unit mass and inertia. Tuned on the development throws (README,
+    Controllers compared)."""
+    # 1/s^2, k_x / m: the position loop's stiffness
+    position_gain: float = _checked(16.0, _POSITIVE)
+    # 1/s, k_v / m
+    velocity_gain: float = _checked(8.0, _POSITIVE)
+    # 1/s^2, k_R / J. Unset: controller.attitude_kd * attitude_kp, the
+    # paper's stabiliser's about small angles, which the Smith predictor
+    # models
+    attitude_gain: typing.Optional[float] = _checked(
+        None, _optional(_POSITIVE))
+    # 1/s, k_Omega / J. Unset: controller.attitude_kd
+    rate_gain: typing.Optional[float] = _checked(None, _optional(_POSITIVE))
+
+
 PRESETS = {
     # Section 5.2 as printed: Eq. 33, Eq. 34, Eq. 29's P_N = Q, Eq. 25's
     # hover model, Eq. 21 with the attitude set-point alone. The yaw hold
@@ -714,6 +733,7 @@ class Scenario:
     estimator: EstimatorParams = field(default_factory=EstimatorParams)
     smith: SmithParams = field(default_factory=SmithParams)
     controller: ControllerParams = field(default_factory=ControllerParams)
+    geometric: GeometricParams = field(default_factory=GeometricParams)
     simulation: SimulationParams = field(default_factory=SimulationParams)
     model: ModelParams = field(default_factory=ModelParams)
     uncertainty: UncertaintyParams = field(default_factory=UncertaintyParams)
@@ -870,6 +890,9 @@ def validate(scenario: Scenario) -> Scenario:
     _check_delays(scenario)
     _check_rim(scenario.racket)
     _check_model_rim(scenario)
+    if scenario.controller.kind == "geometric" and scenario.juggling.enabled:
+        raise ScenarioError("controller.kind: 'geometric' bats single "
+                            "throws; it does not juggle (juggling.enabled)")
     return scenario
 
 

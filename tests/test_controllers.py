@@ -91,10 +91,10 @@ def hover_kind(monkeypatch):
 
 
 def test_an_unknown_kind_is_refused_naming_the_registered_ones(hover_kind):
-    assert controller_kinds() == ("subspace_lqr", "hover")
+    assert controller_kinds() == ("subspace_lqr", "geometric", "hover")
     with pytest.raises(ScenarioError, match=(
-            r"^controller.kind: must be one of subspace_lqr, hover, "
-            r"got 'lqr'$")):
+            r"^controller.kind: must be one of subspace_lqr, geometric, "
+            r"hover, got 'lqr'$")):
         scenario_from_yaml("controller:\n  kind: lqr\n")
 
 

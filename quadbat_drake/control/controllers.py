@@ -23,7 +23,7 @@ the radio link between them:
   the rotors' mixer.
 
 The built-in strategies are "subspace_lqr" (the paper's,
-control/subspace_lqr.py). Register another with
+control/subspace_lqr.py) and "geometric" (control/geometric.py). Register another with
 `register_controller(kind, Controller(...))`; `controller.kind` then
 names it.
 """
@@ -61,6 +61,7 @@ class Controller:
 # when first flown).
 _CONTROLLERS: dict[str, Controller | str] = {
     "subspace_lqr": "quadbat_drake.control.subspace_lqr",
+    "geometric": "quadbat_drake.control.geometric",
 }
 
 

@@ -16,7 +16,7 @@ from quadbat_drake.quadrotor_model import (
     body_rotation,
     translational_acceleration,
 )
-from quadbat_drake.scenario import ControllerParams
+from quadbat_drake.scenario import ControllerParams, Scenario
 from quadbat_drake.signals import (
     QUADROTOR_ATTITUDE,
     QUADROTOR_RATES,
@@ -287,3 +287,30 @@ class SmithPredictor(LeafSystem):
     def _calc_disturbance(self, context, output):
         output.SetFromVector(
             context.get_abstract_state(self._index).get_value().disturbance)
+
+
+def add_smith_predictor(builder, scenario: Scenario, estimates, *, command,
+                        reference, delay: float,
+                        controller: ControllerParams | None = None):
+    """Adds the ground station's "smith_predictor" (scenario.smith's
+    settings, the stabilised model of `controller`, default
+    scenario.controller, `delay` s ahead) on the station's `estimates`
+    (controllers.Estimates), the `command` output port it predicts the
+    response to and the planner's `reference` output port; returns it."""
+    smith = scenario.smith
+    predictor = builder.AddNamedSystem("smith_predictor", SmithPredictor(
+        controller or scenario.controller, rate=scenario.link.rate,
+        mass=scenario.quadrotor.mass, delay=delay,
+        filter_time_constant=smith.filter_time_constant,
+        disturbance_time_constant=smith.disturbance_time_constant,
+        hold_while_maneuvering=smith.hold_disturbance_while_maneuvering,
+        initial_state=np.concatenate(
+            [scenario.quadrotor.initial_position, np.zeros(9)])))
+    builder.Connect(estimates.quadrotor_state,
+                    predictor.GetInputPort("measured_state"))
+    if estimates.measurement_time is not None:
+        builder.Connect(estimates.measurement_time,
+                        predictor.GetInputPort("measurement_time"))
+    builder.Connect(command, predictor.GetInputPort("command"))
+    builder.Connect(reference, predictor.GetInputPort("reference"))
+    return predictor

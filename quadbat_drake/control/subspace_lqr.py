@@ -5,12 +5,10 @@ the finite-horizon LQR of the translational subspace; on board the PD
 attitude stabiliser of Eq. 21. The link carries the LQR's Command at
 link.rate; the Smith predictor makes up for its delay (smith_delay)."""
 
-import numpy as np
-
 from quadbat_drake.control.attitude_stabilizer import PdAttitudeStabilizer
 from quadbat_drake.control.controllers import Controller, Estimates
 from quadbat_drake.control.finite_horizon_lqr import FiniteHorizonLqr
-from quadbat_drake.control.smith_predictor import SmithPredictor
+from quadbat_drake.control.smith_predictor import add_smith_predictor
 from quadbat_drake.planning.batting_planner import BattingPlanner
 from quadbat_drake.planning.juggling_learner import JugglingLearner
 from quadbat_drake.scenario import Scenario
@@ -68,25 +66,10 @@ def add_ground(builder, scenario: Scenario, estimates: Estimates) -> dict:
         builder.Connect(estimates.quadrotor_state,
                         lqr.GetInputPort("quadrotor_state"))
         return exported
-    smith = scenario.smith
-    predictor = builder.AddNamedSystem("smith_predictor", SmithPredictor(
-        scenario.controller, rate=scenario.link.rate,
-        mass=scenario.quadrotor.mass,
-        delay=smith_delay(scenario),
-        filter_time_constant=smith.filter_time_constant,
-        disturbance_time_constant=smith.disturbance_time_constant,
-        hold_while_maneuvering=smith.hold_disturbance_while_maneuvering,
-        initial_state=np.concatenate(
-            [scenario.quadrotor.initial_position, np.zeros(9)])))
-    builder.Connect(estimates.quadrotor_state,
-                    predictor.GetInputPort("measured_state"))
-    if estimates.measurement_time is not None:
-        builder.Connect(estimates.measurement_time,
-                        predictor.GetInputPort("measurement_time"))
-    builder.Connect(lqr.GetOutputPort("command"),
-                    predictor.GetInputPort("command"))
-    builder.Connect(planner.GetOutputPort("reference"),
-                    predictor.GetInputPort("reference"))
+    predictor = add_smith_predictor(
+        builder, scenario, estimates, command=lqr.GetOutputPort("command"),
+        reference=planner.GetOutputPort("reference"),
+        delay=smith_delay(scenario))
     builder.Connect(predictor.GetOutputPort("predicted_state"),
                     lqr.GetInputPort("quadrotor_state"))
     builder.Connect(predictor.GetOutputPort("disturbance"),

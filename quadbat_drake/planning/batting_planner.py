@@ -19,6 +19,7 @@ from quadbat_drake.planning.effort import (
     EffortLimits,
     describe_excess,
     effort,
+    sampled_effort,
 )
 from quadbat_drake.planning.juggling_stroke import (
     accelerations,
@@ -44,7 +45,7 @@ from quadbat_drake.plants.ball_model import (
     predict_plane_crossing,
     with_drag_coefficient,
 )
-from quadbat_drake.quadrotor_model import flat_outputs, hover_thrust
+from quadbat_drake.quadrotor_model import hover_thrust
 from quadbat_drake.scenario import (
     GRAVITY,
     BallParams,
@@ -192,7 +193,7 @@ def segment_two_durations(scenario: Scenario) -> np.ndarray:
     return np.arange(lo, hi + 1e-9, SEGMENT_TWO_STEP)
 
 
-def _terminals(scenario: Scenario, crossing: PlaneCrossing, target,
+def batting_terminals(scenario: Scenario, crossing: PlaneCrossing, target,
                ball: BallParams, apex: float | None, racket: RacketParams):
     """[(flight time, TerminalState)] for each batted flight time that can
     reach `target` (m) flying as `ball` (on the path whose apex is `apex`
@@ -281,9 +282,9 @@ class _Candidates:
     ramp: np.ndarray
 
     def segment_one(self, index, which=slice(None)):
-        """_sampled_effort of segment one of candidates `index` at its
+        """sampled_effort of segment one of candidates `index` at its
         samples `which` of _EFFORT_SAMPLES."""
-        return _sampled_effort(boundary_samples(
+        return sampled_effort(boundary_samples(
             np.broadcast_to(self.start, self.end[index].shape),
             self.end[index], self.duration[index], _EFFORT_SAMPLES, which),
             self.mass, self.limits, self.disturbance)
@@ -477,19 +478,9 @@ def return_efforts(scenario: Scenario, bat, limits: EffortLimits,
         d = boundary_samples(start, np.broadcast_to(end, start.shape),
                              scenario.controller.return_duration * stretch,
                              _EFFORT_SAMPLES)
-        least = np.minimum(least, _sampled_effort(
+        least = np.minimum(least, sampled_effort(
             d, q.mass, limits, disturbance)[0].max(axis=-1))
     return least
-
-
-def _sampled_effort(d, mass: float, limits: EffortLimits, disturbance):
-    """(effort, thrust (N), attitude (rad), rotor thrusts (N)) at each
-    sample of a reference's derivatives `d` (..., DERIVATIVES, 3), flown
-    by a vehicle of `mass` (kg) under `disturbance` (m/s^2)."""
-    thrust, attitude, _, angular = flat_outputs(
-        d[..., 2, :] - disturbance, d[..., 3, :], d[..., 4, :], mass)
-    peak, rotors = effort(thrust, attitude, angular, limits)
-    return peak, thrust, attitude, rotors
 
 
 def aim_sensitivity(terminal: TerminalState, restitution: float,
@@ -585,7 +576,7 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     # failures: why each batted flight time cannot be flown, or, for those
     # with candidates, the index of its (tau, delay, thrust, cruise) grid
     failures, flights, terminals, grids = [], [], [], []
-    for flight_time, terminal in _terminals(scenario, crossing, target,
+    for flight_time, terminal in batting_terminals(scenario, crossing, target,
                                             ball, apex, racket):
         taus = (np.array([PUSH_DURATIONS[0] + 2 * RAMP_DURATIONS[0]])
                 if juggling else segment_two_durations(scenario))
@@ -788,6 +779,11 @@ class BattingPlanner(LeafSystem):
     after the last bat); if that plan fails, the return home is flown and
     the next bat planned from it.
 
+    Each bat is planned by `plan` (default plan_batting; the geometric
+    controller's: motion_primitives.plan_primitive), which takes
+    plan_batting's arguments and returns its (terminal, reference,
+    choice).
+
     The controller acts `preview` s ahead of now (the Smith predictor's
     delay estimate: its state is the one a command sent now meets), so
     ``reference`` (ReferenceState: [x, x_dot, y, y_dot, z, z_dot, phi,
@@ -801,9 +797,11 @@ class BattingPlanner(LeafSystem):
     model).
     """
 
-    def __init__(self, scenario: Scenario, *, preview: float = 0.0):
+    def __init__(self, scenario: Scenario, *, preview: float = 0.0,
+                 plan=None):
         super().__init__()
         self.scenario = scenario
+        self._plan_bat = plan_batting if plan is None else plan
         self._preview = preview
         self._lead = scenario.controller.feedforward_lead
         self._flatness = scenario.controller.feedforward == "flatness"
@@ -887,9 +885,9 @@ class BattingPlanner(LeafSystem):
             aim = {"target": np.array(given[AIM_TARGET]),
                    "apex": float(given.apex_height),
                    "restitution": float(given.restitution)}
-        return plan_batting(self.scenario, time=time, start=start,
-                            crossing=crossing, ball=self._ball(context),
-                            disturbance=self._disturbance(context), **aim)
+        return self._plan_bat(self.scenario, time=time, start=start,
+                              crossing=crossing, ball=self._ball(context),
+                              disturbance=self._disturbance(context), **aim)
 
     def _disturbance(self, context) -> np.ndarray:
         """The horizontal acceleration (m/s^2, inertial) of

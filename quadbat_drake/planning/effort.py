@@ -15,7 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadbat_drake.quadrotor_model import hover_thrust, rotor_thrusts_for
+from quadbat_drake.quadrotor_model import (
+    flat_outputs,
+    hover_thrust,
+    rotor_thrusts_for,
+)
 from quadbat_drake.scenario import ControllerParams, QuadrotorParams
 
 
@@ -63,3 +67,13 @@ def describe_excess(thrust, attitude, rotors, time: float,
             f"{float(np.max(rotors)):.2f} N at t = {time:.2f} s (band "
             f"{limits.low:.2f} to {limits.high:.2f} N, "
             f"controller.thrust_margin)")
+
+
+def sampled_effort(d, mass: float, limits: EffortLimits, disturbance):
+    """(effort, thrust (N), attitude (rad), rotor thrusts (N)) at each
+    sample of a reference's derivatives `d` (..., DERIVATIVES, 3), flown
+    by a vehicle of `mass` (kg) under `disturbance` (m/s^2)."""
+    thrust, attitude, _, angular = flat_outputs(
+        d[..., 2, :] - disturbance, d[..., 3, :], d[..., 4, :], mass)
+    peak, rotors = effort(thrust, attitude, angular, limits)
+    return peak, thrust, attitude, rotors

@@ -1,0 +1,135 @@
+"""The geometric controller's reference to the bat: a minimum-jerk motion
+primitive in the manner of Mueller, Hehn and D'Andrea (2015, "A
+computationally efficient motion primitive for quadrocopter trajectory
+generation").
+
+Each axis is the quintic that joins the reference's position, velocity
+and acceleration now to the racket's at the bat (Eq. 32): its position,
+its velocity, and an acceleration along the racket normal n (its body z axis),
+a_T = u n
+- g e_z + d (the thrust points along the normal; d the disturbance the
+Smith predictor estimates). The primitive's jerk cost J(u) = int |jerk|^2
+dt is quadratic in the free specific thrust u (m/s^2), so its minimiser
+is closed-form; it is clipped to the rotors' band. Of the batted flight
+times (batting.flight_time_range), the planner takes the primitive of
+least J whose peak effort (planning/effort.py: the rotors' band and the
+tilt limit, sampled along it) is at most 1. Past the bat the racket runs
+on at the terminal acceleration for EXTENSION s, from which the return
+home starts.
+"""
+
+import dataclasses
+
+import numpy as np
+
+from quadbat_drake.planning.batting_planner import (
+    EXTENSION,
+    MIN_SEGMENT_ONE,
+    PlanChoice,
+    PlanningFailure,
+    batting_terminals,
+)
+from quadbat_drake.planning.effort import EffortLimits, sampled_effort
+from quadbat_drake.planning.reference import (
+    Segment,
+    assemble,
+    boundary_coefficients,
+    boundary_samples,
+)
+from quadbat_drake.scenario import GRAVITY, Scenario
+
+SAMPLES = 16  # samples along a primitive for its peak effort
+
+
+def jerk_cost(coefficients, duration) -> np.ndarray:
+    """int_0^T |jerk|^2 dt (m^2/s^5) of quintics with `coefficients`
+    (..., 6, 3), lowest order first, over `duration` T (s, (...))."""
+    c = np.asarray(coefficients, dtype=float)
+    j0, j1, j2 = 6 * c[..., 3, :], 24 * c[..., 4, :], 60 * c[..., 5, :]
+    T = np.asarray(duration, dtype=float)[..., None]
+    return (j0**2 * T + j0 * j1 * T**2 + (j1**2 + 2 * j0 * j2) * T**3 / 3
+            + j1 * j2 * T**4 / 2 + j2**2 * T**5 / 5).sum(axis=-1)
+
+
+def primitive_ends(start, position, velocity, normal, duration,
+                   disturbance, thrust_range) -> np.ndarray:
+    """(..., 3, 3): the terminal [p, v, a] of least jerk cost from
+    `start` [p, v, a] (3, 3) in `duration` s to `position`, `velocity`
+    and an acceleration u `normal` - g e_z + `disturbance` (m/s^2), u
+    within `thrust_range` (m/s^2); arrays (..., 3) and (...)."""
+    start = np.asarray(start, dtype=float)
+    gravity = np.asarray(disturbance, dtype=float) - [0.0, 0.0, GRAVITY]
+    normal = np.asarray(normal, dtype=float)
+
+    def end(u):
+        u = np.asarray(u, dtype=float)[..., None]
+        return np.stack(np.broadcast_arrays(position, velocity,
+                                            u * normal + gravity), axis=-2)
+
+    def cost(u):
+        ends = end(np.broadcast_to(u, np.shape(duration)))
+        return jerk_cost(boundary_coefficients(
+            np.broadcast_to(start, ends.shape), ends, duration), duration)
+
+    # J(u) = a u^2 + b u + c exactly: three values give it.
+    j0, j1, j2 = cost(0.0), cost(1.0), cost(2.0)
+    a = (j2 - 2 * j1 + j0) / 2
+    b = j1 - j0 - a
+    u = np.clip(-b / (2 * np.maximum(a, 1e-12)), *thrust_range)
+    return end(u)
+
+
+def plan_primitive(scenario: Scenario, *, time: float, start, crossing,
+                   target=None, ball=None, apex=None, restitution=None,
+                   disturbance=None):
+    """(TerminalState, Reference, PlanChoice) of the primitive to the bat
+    (the module's docstring) from `start` = [p, v, a, jerk, snap] (5, 3)
+    at `time` s, for the ball crossing the batting plane as `crossing`
+    predicts; the arguments as plan_batting's (planning/batting_planner.py),
+    which batting_terminals reads. Raises PlanningFailure when no batted
+    flight time leaves a primitive within the limits."""
+    q = scenario.quadrotor
+    limits = EffortLimits.of(q, scenario.controller)
+    disturbance = (np.zeros(3) if disturbance is None
+                   else np.asarray(disturbance, dtype=float))
+    racket = (scenario.racket if restitution is None else
+              dataclasses.replace(scenario.racket, restitution=restitution))
+    found = batting_terminals(
+        scenario, crossing, scenario.batting.target if target is None
+        else target, scenario.ball if ball is None else ball,
+        scenario.batting.apex_height if apex is None else apex, racket)
+    flights = [flight for flight, _ in found]
+    terminals = [terminal for _, terminal in found]
+    duration = terminals[0].time - time
+    if duration < MIN_SEGMENT_ONE:
+        raise PlanningFailure(
+            f"the batting point is out of reach in the time left "
+            f"({max(duration, 0.0):.2f} s, need {MIN_SEGMENT_ONE} s)")
+    start3 = np.asarray(start, dtype=float)[:3]
+    ends = primitive_ends(
+        start3, np.array([t.position for t in terminals]),
+        np.array([t.racket_velocity for t in terminals]),
+        np.array([t.body_z for t in terminals]), np.full(len(terminals),
+                                                         duration),
+        disturbance, (4 * limits.low / q.mass, 4 * limits.high / q.mass))
+    starts = np.broadcast_to(start3, ends.shape)
+    costs = jerk_cost(boundary_coefficients(starts, ends, duration),
+                      np.full(len(terminals), duration))
+    peaks = sampled_effort(boundary_samples(starts, ends, duration, SAMPLES),
+                           q.mass, limits, disturbance)[0].max(axis=-1)
+    feasible = np.flatnonzero(peaks <= 1.0)
+    if len(feasible) == 0:
+        raise PlanningFailure(
+            f"no motion primitive to the bat within the limits (least "
+            f"peak effort {np.nanmin(peaks):.2f} over "
+            f"{len(terminals)} batted flight times)")
+    k = int(feasible[np.argmin(costs[feasible])])
+    end = ends[k]
+    reference = assemble([
+        Segment(time, duration, boundary_coefficients(start3, end,
+                                                      duration)),
+        Segment(time + duration, EXTENSION,
+                np.array([end[0], end[1], 0.5 * end[2]]))],
+        q.mass, disturbance)
+    choice = PlanChoice(flights[k], 0.0, None, 0.0, 0.0, float(peaks[k]))
+    return terminals[k], reference, choice
