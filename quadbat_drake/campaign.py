@@ -72,6 +72,9 @@ def case_record(case: Scenario, index: int, metrics: dict) -> dict:
                    failure=metrics.get("failure"),
                    max_tilt=metrics["max_tilt"],
                    longest_rotor_idle=metrics["longest_rotor_idle"],
+                   longest_rotor_saturation=metrics[
+                       "longest_rotor_saturation"],
+                   planner_compute=metrics["planner_compute"],
                    plan=metrics["plan"], world=metrics["world"],
                    model=metrics["model"], error=None)
 
@@ -83,7 +86,9 @@ def failed_record(case: Scenario, index: int, error: Exception) -> dict:
     return _record(case, index, hit=False, aiming_error=None,
                    failure=f"error: {type(error).__name__}: "
                            f"{message.splitlines()[0]}",
-                   max_tilt=None, longest_rotor_idle=None, plan=None,
+                   max_tilt=None, longest_rotor_idle=None,
+                   longest_rotor_saturation=None, planner_compute=None,
+                   plan=None,
                    world=world_values(draw_world(case)),
                    model=model_values(case), error=message)
 
@@ -290,6 +295,9 @@ def summarise(records: list[dict]) -> dict:
     """Hit and within-AIM_LIMIT counts and rates with 95 % Wilson
     intervals, aiming-error norm percentiles of the hits (m; None without
     hits), peak tilt (rad), the median case's longest rotor idle time (s),
+    the median and largest case's longest rotor saturation (s, either end
+    of the range), the median and 90th percentile over the cases of
+    their median planner compute per plan (ms),
     the count of cases that raised, the distinct failures of the misses,
     and apart from the hits the bats whose return failed (a tumble, or
     not home within metrics.RETURN_LIMIT) with their distinct failures."""
@@ -301,6 +309,10 @@ def summarise(records: list[dict]) -> dict:
     norms = [r["aiming_error"]["norm"] for r in hits]
     idle = [r["longest_rotor_idle"] for r in records
             if r["longest_rotor_idle"] is not None]
+    saturated = [r["longest_rotor_saturation"] for r in records
+                 if r.get("longest_rotor_saturation") is not None]
+    compute = [r["planner_compute"]["median"] for r in records
+               if (r.get("planner_compute") or {}).get("median") is not None]
     return {
         "cases": n, "hits": len(hits), "within_limit": within,
         "hit_rate": len(hits) / n, "hit_rate_ci95": _wilson(len(hits), n),
@@ -312,6 +324,11 @@ def summarise(records: list[dict]) -> dict:
         "max_tilt": max((r["max_tilt"] for r in records
                          if r["max_tilt"] is not None), default=None),
         "median_rotor_idle": _percentile(idle, 50),
+        "median_rotor_saturation": _percentile(saturated, 50),
+        "largest_rotor_saturation": _percentile(saturated, 100),
+        # ms, the cases' median planner wall time per plan
+        "median_plan_compute": _percentile(compute, 50),
+        "p90_plan_compute": _percentile(compute, 90),
         "failed_cases": sum(r["error"] is not None for r in records),
         "failures": sorted({r["failure"] for r in records if not r["hit"]}),
         "returns_failed": len(returns_failed),

@@ -120,6 +120,9 @@ def compute_metrics(result: SimulationResult) -> dict:
     metrics["max_tilt"] = float(np.abs([states.phi, states.theta]).max())
     metrics["longest_rotor_idle"] = longest_idle(times,
                                                  logs["rotor_thrusts"])
+    metrics["longest_rotor_saturation"] = longest_saturation(
+        times, logs["rotor_thrusts"], scenario.quadrotor.max_rotor_thrust
+        * np.asarray(result.world["quadrotor"]["rotor_thrust_gains"]))
     metrics["plan"] = (None if planner.choice is None
                        else dataclasses.asdict(planner.choice))
     metrics["home_error"] = float(np.linalg.norm(
@@ -220,17 +223,32 @@ def hover_bias(times, quadrotor_states, home, home_time) -> dict | None:
                 norm=float(np.linalg.norm(bias)))
 
 
+def _longest_run(times, pinned) -> float:
+    """The longest time (s) any column of `pinned` (N, 4) holds."""
+    dt = float(np.median(np.diff(times))) if len(times) > 1 else 0.0
+    longest = 0
+    for column in np.asarray(pinned).T:
+        run = 0
+        for flag in column:
+            run = run + 1 if flag else 0
+            longest = max(longest, run)
+    return longest * dt
+
+
 def longest_idle(times, rotor_thrusts, floor: float = 1e-3) -> float:
     """The longest time (s) any rotor sits at (below `floor` N of) zero
     thrust in the logs: a rotor pinned at 0 N gives no torque."""
-    dt = float(np.median(np.diff(times))) if len(times) > 1 else 0.0
-    longest = 0
-    for column in (np.asarray(rotor_thrusts) <= floor).T:
-        run = 0
-        for idle in column:
-            run = run + 1 if idle else 0
-            longest = max(longest, run)
-    return longest * dt
+    return _longest_run(times, np.asarray(rotor_thrusts) <= floor)
+
+
+def longest_saturation(times, rotor_thrusts, tops,
+                       floor: float = 1e-3) -> float:
+    """The longest time (s) any rotor sits within `floor` N of either end
+    of its range: zero, or its top `tops` (N, one per rotor: the world's
+    largest thrust times the rotor's thrust gain)."""
+    thrusts = np.asarray(rotor_thrusts)
+    return _longest_run(times, (thrusts <= floor)
+                        | (thrusts >= np.asarray(tops) - floor))
 
 
 def _final_state_error(times, quadrotor_states, t_hit, terminal) -> dict:

@@ -564,8 +564,10 @@ class ControllerParams:
 class GeometricParams:
     """The geometric controller's gains (controller.kind: geometric,
     control/geometric_controller.py: Lee, Leok and McClamroch 2010), per
-    unit mass and inertia. Tuned on the development throws (README,
-    Controllers compared)."""
+    unit mass and inertia. The defaults were chosen on the development
+    throws (monte_carlo.py --seed 1, 40 cases): the snap primitive and a
+    0.2 s terminal window; the position gains matter little there
+    (README, Controllers compared)."""
     # 1/s^2, k_x / m: the position loop's stiffness
     position_gain: float = _checked(16.0, _POSITIVE)
     # 1/s, k_v / m
@@ -577,6 +579,14 @@ class GeometricParams:
         None, _optional(_POSITIVE))
     # 1/s, k_Omega / J. Unset: controller.attitude_kd
     rate_gain: typing.Optional[float] = _checked(None, _optional(_POSITIVE))
+    # s before the bat from which the position loop corrects only along
+    # the racket normal (0: never), so the racket's attitude at the bat
+    # is the reference's
+    terminal_window: float = _checked(0.2, _NON_NEGATIVE)
+    # The motion primitive's cost (planning/motion_primitives.py):
+    # "jerk" (Mueller et al. 2015) or "snap" (the racket stops turning at
+    # the bat)
+    primitive: str = _checked("snap", _one_of("jerk", "snap"))
 
 
 PRESETS = {

@@ -10,8 +10,10 @@ writes summary.json (rates with 95 % Wilson intervals), campaign.json and
 envelope.png (the aiming error over the batting point's distance from home
 and the time to the batting plane, misses marked) and prints the summary;
 --ablation flies the same cases with each LQR model and each planner too,
-each variant in its own subdirectory; --update-readme writes the summary
-into README.md.
+each variant in its own subdirectory; --compare KIND,KIND,... flies them
+with each controller.kind (subspace_lqr, geometric, ...), each in its own
+subdirectory with its own envelope.png, and tabulates them side by side;
+--update-readme writes the summary (and the table) into README.md.
 
 Exit codes: 0 when the campaign ran (misses and failed cases are results),
 2 for a bad configuration or argument (one line on stderr), 1 for anything
@@ -33,6 +35,7 @@ from quadbat_drake.campaign import (
     run_campaign,
     summarise,
 )
+from quadbat_drake.control.controllers import controller_kinds
 from quadbat_drake.outputs import (
     OutputError,
     ScriptParser,
@@ -71,6 +74,9 @@ def _arguments(argv) -> argparse.Namespace:
     add_campaign_options(parser, output_dir=Path("outputs/monte_carlo"),
                          kept="the cases already in cases.jsonl")
     parser.add_argument("--ablation", action="store_true")
+    parser.add_argument("--compare", metavar="KINDS",
+                        help="controller kinds to fly on the same cases, "
+                             "comma-separated (subspace_lqr,geometric)")
     parser.add_argument("--update-readme", action="store_true")
     args = parser.parse_args(argv)
     for option, value, least in (("--cases", args.cases, 1),
@@ -78,6 +84,16 @@ def _arguments(argv) -> argparse.Namespace:
                                  ("--seed", args.seed, 0)):
         if value < least:
             parser.error(f"{option}: must be at least {least}, got {value}")
+    if args.compare is not None:
+        if args.ablation:
+            parser.error("--compare: not with --ablation")
+        args.compare = args.compare.split(",")
+        for kind in args.compare:
+            if kind not in controller_kinds():
+                parser.error(f"--compare: {kind!r} is not a controller "
+                             f"kind ({', '.join(controller_kinds())})")
+        if len(set(args.compare)) != len(args.compare):
+            parser.error("--compare: a kind is given twice")
     return args
 
 
@@ -126,9 +142,38 @@ def ablation_table(rows) -> str:
            for name, s in rows])
 
 
+def compare_table(rows) -> str:
+    """The controllers' table over (kind, summary) rows: rates with their
+    95 % Wilson intervals."""
+    def rate(s, key):
+        low, high = s[f"{key}_ci95"]
+        return f"{100 * s[key]:.1f} % ({100 * low:.1f} to {100 * high:.1f})"
+    return "\n".join(
+        ["| controller | hits (95 % interval) | every component within "
+         f"{AIM_LIMIT} m | aim median / p90 (m) | peak tilt (rad) | longest "
+         "rotor saturation, median / largest case (ms) | planner compute "
+         "per plan, median / p90 case (ms) |",
+         "|---|---|---|---|---|---|---|"]
+        + [f"| {kind} | {rate(s, 'hit_rate')} | "
+           f"{rate(s, 'within_limit_rate')} | {_number(s['median_aim'])} / "
+           f"{_number(s['p90_aim'])} | {_number(s['max_tilt'], '.2f')} | "
+           f"{_number(s['median_rotor_saturation'], '.0f', 1000)} / "
+           f"{_number(s['largest_rotor_saturation'], '.0f', 1000)} | "
+           f"{_number(s['median_plan_compute'], '.1f')} / "
+           f"{_number(s['p90_plan_compute'], '.1f')} |"
+           for kind, s in rows])
+
+
+def _variants(args) -> dict:
+    """subdirectory -> (name, controller settings) of the campaigns."""
+    if args.compare is not None:
+        return {kind: (kind, dict(kind=kind)) for kind in args.compare}
+    return VARIANTS if args.ablation else {"": VARIANTS["default"]}
+
+
 def main(argv=None) -> int:
     args = _arguments(argv)
-    variants = VARIANTS if args.ablation else {"": VARIANTS["default"]}
+    variants = _variants(args)
     try:
         base = load_scenario(args.config)
         directory = prepare_directory(args.output_dir)
@@ -152,15 +197,26 @@ def main(argv=None) -> int:
     except (ScenarioError, OutputError, CampaignError) as e:
         print(f"monte_carlo.py: {e}", file=sys.stderr)
         return 2
-    envelope_figure(flights[0], directory / "envelope.png")
-    text = summary_text(rows[0][1], args.config, args.seed)
+    if args.compare is None:
+        envelope_figure(flights[0], directory / "envelope.png")
+        text = summary_text(rows[0][1], args.config, args.seed)
+    else:
+        for slug, records in zip(variants, flights):
+            envelope_figure(records, directory / slug / "envelope.png")
+        text = (f"{args.cases} cases (seed {args.seed}) from "
+                f"`{args.config.name}`, each flown by every controller:\n\n"
+                + compare_table(rows) + "\n\n" + "\n".join(
+                    f"- {kind} misses: "
+                    + ("; ".join(s["failures"]) or "none")
+                    for kind, s in rows))
     if args.ablation:
         text += "\n\n" + ablation_table(rows)
     print(text)
     print(f"{flown} cases flown in {wall:.1f} s on {workers} workers: "
           f"{flown / wall:.2f} cases/s")
     if args.update_readme:
-        block = "ablation" if args.ablation else "envelope"
+        block = ("ablation" if args.ablation else "compare"
+                 if args.compare is not None else "envelope")
         if args.config.resolve() != DEFAULT_SCENARIO_PATH.resolve():
             block += f" {args.config.stem}"
         replace_readme_block(block, text)

@@ -86,6 +86,29 @@ def test_a_position_error_pushes_back_with_the_gains():
     assert weak[0] == pytest.approx(hover.U1 / 0.9)
 
 
+def test_near_the_bat_the_position_loop_keeps_the_racket_attitude():
+    """A lateral error of 2 cm: outside geometric.terminal_window it
+    tilts the set-point, inside it (time to go 0.1 s, or just past the
+    bat) the set-point is the feedforward's and only the thrust along it
+    changes; -1 (no bat planned) is outside."""
+    feedforward = zeros(Command)
+    feedforward.U1, feedforward.theta = 7.0, 0.1
+    reference = [0.0, 0.0, 0.0, 0.0, 0.4, 0.0, 0.0, 0.1]
+    controller = _position_controller()
+    state = _state(x=0.02, theta=0.1)
+    assert GAINS.terminal_window == 0.2
+    for time_to_go in (0.3, -1.0):
+        far = controller.compute_command(state, reference, feedforward[:],
+                                         time_to_go=time_to_go)
+        assert far[2] < 0.1 - 0.01
+    for time_to_go in (0.1, -0.02):
+        near = controller.compute_command(state, reference, feedforward[:],
+                                          time_to_go=time_to_go)
+        np.testing.assert_allclose(near[1:3], [0.0, 0.1], atol=1e-12)
+        along = -Q.mass * GAINS.position_gain * 0.02 * np.sin(0.1)
+        assert near[0] == pytest.approx(7.0 + along)
+
+
 def _attitude(command, **state):
     controller = GeometricAttitudeController(
         Q, GAINS, rate=SCENARIO.controller.stabilizer_rate)

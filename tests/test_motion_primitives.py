@@ -1,6 +1,8 @@
 """The geometric controller's minimum-jerk primitive to the bat
 (planning/motion_primitives.py)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.integrate import quad
@@ -11,7 +13,7 @@ from quadbat_drake.planning.batting_planner import (
 )
 from quadbat_drake.planning.effort import EffortLimits, sampled_effort
 from quadbat_drake.planning.motion_primitives import (
-    jerk_cost,
+    cost,
     plan_primitive,
     primitive_ends,
 )
@@ -37,47 +39,58 @@ def _rest():
     return start
 
 
-def test_jerk_cost_is_the_integral_of_the_squared_jerk():
-    end = np.array([[0.3, 0.2, 0.6], [0.0, 0.1, 0.8], [1.0, 0.5, 2.0]])
-    c = boundary_coefficients(START, end, 0.9)
-    numeric = quad(lambda t: float(np.sum(evaluate(c, t)[3] ** 2)),
+@pytest.mark.parametrize("order", [3, 4])
+def test_the_cost_is_the_integral_of_the_squared_jerk_or_snap(order):
+    end = np.array([[0.3, 0.2, 0.6], [0.0, 0.1, 0.8], [1.0, 0.5, 2.0],
+                    [0.0, 0.0, 0.0]])[:order]
+    start = np.concatenate([START, [[0.2, -0.1, 0.4]]])[:order]
+    c = boundary_coefficients(start, end, 0.9)
+    numeric = quad(lambda t: float(np.sum(evaluate(c, t)[order] ** 2)),
                    0.0, 0.9)[0]
-    assert jerk_cost(c, 0.9) == pytest.approx(numeric, rel=1e-9)
+    assert cost(c, 0.9, order) == pytest.approx(numeric, rel=1e-9)
 
 
-def test_the_terminal_thrust_is_the_least_jerk_along_the_normal():
+@pytest.mark.parametrize("order", [3, 4])
+def test_the_terminal_thrust_is_the_least_cost_along_the_normal(order):
     """The end acceleration is u n - g e_z + d, u the minimiser of the
-    jerk cost (a neighbour on either side costs more), unless clipped to
-    the band."""
+    cost (a neighbour on either side costs more), unless clipped to the
+    band; for the snap's, the end jerk is zero."""
     disturbance = np.array([0.3, -0.2, 0.0])
     position, velocity = np.array([0.2, 0.3, 0.6]), np.array([0, 0, 0.5])
+    start = np.concatenate([START, [[0.2, -0.1, 0.4]]])[:order]
 
-    def cost(u):
+    def cost_at(u):
         end = np.stack([position, velocity,
-                        u * NORMAL - [0, 0, GRAVITY] + disturbance])
-        return jerk_cost(boundary_coefficients(START, end, 1.0), 1.0)
+                        u * NORMAL - [0, 0, GRAVITY] + disturbance,
+                        np.zeros(3)])[:order]
+        return cost(boundary_coefficients(start, end, 1.0), 1.0, order)
 
-    end = primitive_ends(START, position, velocity, NORMAL, 1.0,
-                         disturbance, (0.0, 50.0))
+    end = primitive_ends(start, position, velocity, NORMAL, 1.0,
+                         disturbance, (0.0, 50.0), order)
+    assert end.shape == (order, 3)
+    np.testing.assert_array_equal(end[3:], 0.0)
     np.testing.assert_allclose(end[:2], [position, velocity])
     thrust = end[2] + [0, 0, GRAVITY] - disturbance
     u = float(np.linalg.norm(thrust))
     np.testing.assert_allclose(thrust / u, NORMAL, atol=1e-12)
-    assert cost(u) < min(cost(u - 0.05), cost(u + 0.05))
-    clipped = primitive_ends(START, position, velocity, NORMAL, 1.0,
-                             disturbance, (u + 1.0, 50.0))
+    assert cost_at(u) < min(cost_at(u - 0.05), cost_at(u + 0.05))
+    clipped = primitive_ends(start, position, velocity, NORMAL, 1.0,
+                             disturbance, (u + 1.0, 50.0), order)
     assert np.linalg.norm(clipped[2] + [0, 0, GRAVITY] - disturbance) == \
         pytest.approx(u + 1.0)
 
 
-def test_the_primitive_meets_the_racket_at_the_bat():
+@pytest.mark.parametrize("primitive", ["jerk", "snap"])
+def test_the_primitive_meets_the_racket_at_the_bat(primitive):
     """From rest, on the default throw: the reference starts at the
     vehicle's state and meets Eq. 32's terminal state at the bat (its
     position, velocity and, through the thrust's direction, the racket
-    attitude), within the limits; past the bat it runs on at the
-    terminal acceleration."""
+    attitude; for the snap's, no attitude rate), within the limits;
+    past the bat it runs on at the terminal acceleration."""
+    scenario = dataclasses.replace(SCENARIO, geometric=dataclasses.replace(
+        SCENARIO.geometric, primitive=primitive))
     terminal, reference, choice = plan_primitive(
-        SCENARIO, time=0.0, start=_rest(), crossing=_crossing())
+        scenario, time=0.0, start=_rest(), crossing=_crossing())
     start = reference.derivatives(0.0)
     np.testing.assert_allclose(start[:3], _rest()[:3], atol=1e-12)
     end = reference.derivatives(terminal.time)
@@ -86,6 +99,9 @@ def test_the_primitive_meets_the_racket_at_the_bat():
     feedforward = reference.feedforward(terminal.time)
     np.testing.assert_allclose(feedforward[1:3],
                                [terminal.phi, terminal.theta], atol=1e-9)
+    if primitive == "snap":
+        np.testing.assert_allclose(end[3], 0.0, atol=1e-9)
+        np.testing.assert_allclose(feedforward[3:5], 0.0, atol=1e-9)
     later = reference.derivatives(terminal.time + 0.05)
     np.testing.assert_allclose(later[2], end[2], atol=1e-9)
     assert 0.0 < choice.effort <= 1.0

@@ -52,7 +52,7 @@ def add_ground(builder, scenario: Scenario, estimates: Estimates) -> dict:
         "position_controller", GeometricPositionController(
             scenario.quadrotor, scenario.controller, gains,
             rate=scenario.link.rate))
-    for port in ("reference", "feedforward", "trajectory"):
+    for port in ("reference", "feedforward", "trajectory", "time_to_go"):
         builder.Connect(planner.GetOutputPort(port),
                         position.GetInputPort(port))
     exported = dict(desired_state=planner.GetOutputPort("desired_state"),

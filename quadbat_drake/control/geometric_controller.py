@@ -62,6 +62,7 @@ class GeometricPositionController(LeafSystem):
         - reference
         - feedforward
         - trajectory
+        - time_to_go
         - disturbance (optional)
         output_ports:
         - command
@@ -75,7 +76,14 @@ class GeometricPositionController(LeafSystem):
     disturbance the ``trajectory`` was planned for). Against the rest of
     ``disturbance`` (the Smith predictor's Disturbance) it subtracts m
     times its unplanned horizontal acceleration and divides the thrust by
-    one plus its thrust error. It holds ``command`` = [F . b3 (N), the
+    one plus its thrust error. Within `terminal_window` s of the bat
+    (``time_to_go``, s, from the state's time; -1 when no bat is
+    planned) and until the bat is over, the feedback keeps only its
+    part along b3_ff: the racket's attitude is the reference's, and the
+    position error moves the contact point on the racket instead of
+    tilting it (an error of 0.01 m would tilt it by about k_x 0.01 / g
+    rad, which turns the batted ball by about 1 m per rad over its
+    flight). It holds ``command`` = [F . b3 (N), the
     attitude at yaw zero that points body z along F, then the
     feedforward's attitude rates and accelerations]: Lee's f = F . R e3
     and b3_d = F / |F|. The thrust is kept in controller.thrust_margin's
@@ -88,6 +96,7 @@ class GeometricPositionController(LeafSystem):
         super().__init__()
         self._mass = quadrotor.mass
         self._kx, self._kv = gains.position_gain, gains.velocity_gain
+        self._window = gains.terminal_window
         self._band = thrust_band(controller, quadrotor)
         self._max_tilt = controller.max_tilt
         self.quadrotor_state_port = self.DeclareVectorInputPort(
@@ -99,6 +108,7 @@ class GeometricPositionController(LeafSystem):
         self.trajectory_port = self.DeclareAbstractInputPort(
             "trajectory", AbstractValue.Make(hover_reference(
                 quadrotor.initial_position, 0.0, quadrotor.mass)))
+        self.time_to_go_port = self.DeclareVectorInputPort("time_to_go", 1)
         self.disturbance_port = self.DeclareVectorInputPort(
             "disturbance", size(Disturbance))
         hover = np.zeros(size(Command))
@@ -109,18 +119,22 @@ class GeometricPositionController(LeafSystem):
         self.DeclareStateOutputPort("command", DiscreteStateIndex(index))
 
     def compute_command(self, quadrotor_state, reference, feedforward,
-                        planned=(0.0, 0.0, 0.0),
-                        disturbance=None) -> np.ndarray:
+                        planned=(0.0, 0.0, 0.0), disturbance=None,
+                        time_to_go: float = -1.0) -> np.ndarray:
         """The command (Command layout) for the inputs; `planned` is the
-        trajectory's disturbance (m/s^2)."""
+        trajectory's disturbance (m/s^2), `time_to_go` (s) the time to
+        the bat (-1: none planned; the batting planner's)."""
         x = QuadrotorState(np.asarray(quadrotor_state, dtype=float))
         r = ReferenceState(np.asarray(reference, dtype=float))
         ff = Command(np.array(feedforward, dtype=float))
         e_x = np.array([x.x - r.x, x.y - r.y, x.z - r.z])
         e_v = np.array([x.x_dot - r.x_dot, x.y_dot - r.y_dot,
                         x.z_dot - r.z_dot])
-        F = (-self._mass * (self._kx * e_x + self._kv * e_v)
-             + thrust_vector(ff.U1, ff.phi, ff.theta))
+        feedback = -self._mass * (self._kx * e_x + self._kv * e_v)
+        along = thrust_vector(1.0, ff.phi, ff.theta)
+        if -1.0 < time_to_go <= self._window:  # -1: no bat planned
+            feedback = (feedback @ along) * along
+        F = feedback + ff.U1 * along
         scale = 1.0
         if disturbance is not None:
             d = Disturbance(np.asarray(disturbance, dtype=float))
@@ -143,7 +157,8 @@ class GeometricPositionController(LeafSystem):
             self.reference_port.Eval(context),
             self.feedforward_port.Eval(context), trajectory.disturbance,
             self.disturbance_port.Eval(context)
-            if self.disturbance_port.HasValue(context) else None)
+            if self.disturbance_port.HasValue(context) else None,
+            self.time_to_go_port.Eval(context)[0])
         if np.all(np.isfinite(command)):
             discrete_state.set_value(command)
 

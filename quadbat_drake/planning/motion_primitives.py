@@ -3,16 +3,17 @@ primitive in the manner of Mueller, Hehn and D'Andrea (2015, "A
 computationally efficient motion primitive for quadrocopter trajectory
 generation").
 
-Each axis is the quintic that joins the reference's position, velocity
-and acceleration now to the racket's at the bat (Eq. 32): its position,
-its velocity, and an acceleration along the racket normal n (its body z axis),
-a_T = u n
-- g e_z + d (the thrust points along the normal; d the disturbance the
-Smith predictor estimates). The primitive's jerk cost J(u) = int |jerk|^2
-dt is quadratic in the free specific thrust u (m/s^2), so its minimiser
-is closed-form; it is clipped to the rotors' band. Of the batted flight
-times (batting.flight_time_range), the planner takes the primitive of
-least J whose peak effort (planning/effort.py: the rotors' band and the
+Each axis is the polynomial of least cost (geometric.primitive: "jerk",
+int |jerk|^2 dt, a quintic from the reference's position, velocity and
+acceleration now; "snap", int |snap|^2 dt, a degree-7 polynomial from its
+jerk too) to the racket's state at the bat (Eq. 32): its position, its
+velocity, an acceleration along the racket normal n (its body z axis),
+a_T = u n - g e_z + d (the thrust points along the normal; d the
+disturbance the Smith predictor estimates), and for "snap" no jerk (the
+racket has stopped turning). The cost is quadratic in the free specific
+thrust u (m/s^2), so its minimiser is closed-form; it is clipped to the
+rotors' band. Of the batted flight times (batting.flight_time_range),
+the planner takes the primitive of least cost whose peak effort (planning/effort.py: the rotors' band and the
 tilt limit, sampled along it) is at most 1. Past the bat the racket runs
 on at the terminal acceleration for EXTENSION s, from which the return
 home starts.
@@ -41,42 +42,55 @@ from quadbat_drake.scenario import GRAVITY, Scenario
 SAMPLES = 16  # samples along a primitive for its peak effort
 
 
-def jerk_cost(coefficients, duration) -> np.ndarray:
-    """int_0^T |jerk|^2 dt (m^2/s^5) of quintics with `coefficients`
-    (..., 6, 3), lowest order first, over `duration` T (s, (...))."""
+def cost(coefficients, duration, order: int) -> np.ndarray:
+    """int_0^T |d^order p / dt^order|^2 dt of polynomials with
+    `coefficients` (..., K, 3), lowest order first, over `duration` T (s,
+    (...)): the jerk's (order 3, m^2/s^5) or the snap's (4), by
+    Gauss-Legendre quadrature, exact for these degrees."""
     c = np.asarray(coefficients, dtype=float)
-    j0, j1, j2 = 6 * c[..., 3, :], 24 * c[..., 4, :], 60 * c[..., 5, :]
+    K = c.shape[-2]
+    for _ in range(order):
+        c = c[..., 1:, :] * np.arange(1, c.shape[-2])[:, None]
+    nodes, weights = np.polynomial.legendre.leggauss(K)
     T = np.asarray(duration, dtype=float)[..., None]
-    return (j0**2 * T + j0 * j1 * T**2 + (j1**2 + 2 * j0 * j2) * T**3 / 3
-            + j1 * j2 * T**4 / 2 + j2**2 * T**5 / 5).sum(axis=-1)
+    t = (nodes + 1) / 2 * T  # (..., nodes)
+    powers = t[..., None] ** np.arange(c.shape[-2])  # (..., nodes, k)
+    values = powers @ c  # (..., nodes, 3)
+    return (weights * (values**2).sum(axis=-1)).sum(axis=-1) * T[..., 0] / 2
 
 
 def primitive_ends(start, position, velocity, normal, duration,
-                   disturbance, thrust_range) -> np.ndarray:
-    """(..., 3, 3): the terminal [p, v, a] of least jerk cost from
-    `start` [p, v, a] (3, 3) in `duration` s to `position`, `velocity`
-    and an acceleration u `normal` - g e_z + `disturbance` (m/s^2), u
-    within `thrust_range` (m/s^2); arrays (..., 3) and (...)."""
+                   disturbance, thrust_range, order: int) -> np.ndarray:
+    """(..., order, 3): the terminal [p, v, a, 0 ...] of least cost
+    (the jerk's, order 3, or the snap's, 4: the terminal jerk then zero)
+    from `start` [p, v, a, ...] (order, 3) in `duration` s to `position`,
+    `velocity` and an acceleration u `normal` - g e_z + `disturbance`
+    (m/s^2), u within `thrust_range` (m/s^2); arrays (..., 3) and (...)."""
     start = np.asarray(start, dtype=float)
     gravity = np.asarray(disturbance, dtype=float) - [0.0, 0.0, GRAVITY]
     normal = np.asarray(normal, dtype=float)
 
     def end(u):
         u = np.asarray(u, dtype=float)[..., None]
-        return np.stack(np.broadcast_arrays(position, velocity,
-                                            u * normal + gravity), axis=-2)
+        rows = list(np.broadcast_arrays(position, velocity,
+                                        u * normal + gravity))
+        rows += [np.zeros_like(rows[0])] * (order - 3)
+        return np.stack(rows, axis=-2)
 
-    def cost(u):
+    def cost_of(u):
         ends = end(np.broadcast_to(u, np.shape(duration)))
-        return jerk_cost(boundary_coefficients(
-            np.broadcast_to(start, ends.shape), ends, duration), duration)
+        return cost(boundary_coefficients(np.broadcast_to(start, ends.shape),
+                                          ends, duration), duration, order)
 
-    # J(u) = a u^2 + b u + c exactly: three values give it.
-    j0, j1, j2 = cost(0.0), cost(1.0), cost(2.0)
+    # cost(u) = a u^2 + b u + c exactly: three values give it.
+    j0, j1, j2 = cost_of(0.0), cost_of(1.0), cost_of(2.0)
     a = (j2 - 2 * j1 + j0) / 2
     b = j1 - j0 - a
     u = np.clip(-b / (2 * np.maximum(a, 1e-12)), *thrust_range)
     return end(u)
+
+
+ORDERS = {"jerk": 3, "snap": 4}  # geometric.primitive -> derivative
 
 
 def plan_primitive(scenario: Scenario, *, time: float, start, crossing,
@@ -89,6 +103,7 @@ def plan_primitive(scenario: Scenario, *, time: float, start, crossing,
     which batting_terminals reads. Raises PlanningFailure when no batted
     flight time leaves a primitive within the limits."""
     q = scenario.quadrotor
+    order = ORDERS[scenario.geometric.primitive]
     limits = EffortLimits.of(q, scenario.controller)
     disturbance = (np.zeros(3) if disturbance is None
                    else np.asarray(disturbance, dtype=float))
@@ -105,17 +120,18 @@ def plan_primitive(scenario: Scenario, *, time: float, start, crossing,
         raise PlanningFailure(
             f"the batting point is out of reach in the time left "
             f"({max(duration, 0.0):.2f} s, need {MIN_SEGMENT_ONE} s)")
-    start3 = np.asarray(start, dtype=float)[:3]
+    first = np.asarray(start, dtype=float)[:order]
+    durations = np.full(len(terminals), duration)
     ends = primitive_ends(
-        start3, np.array([t.position for t in terminals]),
+        first, np.array([t.position for t in terminals]),
         np.array([t.racket_velocity for t in terminals]),
-        np.array([t.body_z for t in terminals]), np.full(len(terminals),
-                                                         duration),
-        disturbance, (4 * limits.low / q.mass, 4 * limits.high / q.mass))
-    starts = np.broadcast_to(start3, ends.shape)
-    costs = jerk_cost(boundary_coefficients(starts, ends, duration),
-                      np.full(len(terminals), duration))
-    peaks = sampled_effort(boundary_samples(starts, ends, duration, SAMPLES),
+        np.array([t.body_z for t in terminals]), durations, disturbance,
+        (4 * limits.low / q.mass, 4 * limits.high / q.mass), order)
+    starts = np.broadcast_to(first, ends.shape)
+    costs = cost(boundary_coefficients(starts, ends, durations), durations,
+                 order)
+    peaks = sampled_effort(boundary_samples(starts, ends, durations,
+                                            SAMPLES),
                            q.mass, limits, disturbance)[0].max(axis=-1)
     feasible = np.flatnonzero(peaks <= 1.0)
     if len(feasible) == 0:
@@ -126,8 +142,7 @@ def plan_primitive(scenario: Scenario, *, time: float, start, crossing,
     k = int(feasible[np.argmin(costs[feasible])])
     end = ends[k]
     reference = assemble([
-        Segment(time, duration, boundary_coefficients(start3, end,
-                                                      duration)),
+        Segment(time, duration, boundary_coefficients(first, end, duration)),
         Segment(time + duration, EXTENSION,
                 np.array([end[0], end[1], 0.5 * end[2]]))],
         q.mass, disturbance)
