@@ -5,10 +5,11 @@ random) and under the default real flight conditions (--seeds draws of
 the noise and of the world around its nominal values, from
 --first-seed: median, 90th percentile and worst; the default seeds 100
 on are not the development seeds 0 to 19), and prints the measured errors beside the
-paper's Table 1 and Table 2 (markdown); --update-readme writes them into
-README.md's accuracy block."""
+paper's Table 1 and Table 2 (markdown), for each of --controllers
+(controller.kind; default the paper's, subspace_lqr); --update-readme
+writes them into README.md's accuracy block (another controller's into
+its "accuracy KIND" block)."""
 
-import argparse
 import dataclasses
 import multiprocessing
 import os
@@ -18,7 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from quadbat_drake.metrics import PAPER_TABLE_1, compute_metrics
-from quadbat_drake.outputs import replace_readme_block
+from quadbat_drake.control.controllers import kinds_from
+from quadbat_drake.outputs import ScriptParser, replace_readme_block
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     load_scenario,
@@ -174,33 +176,29 @@ def seeds_section(paper_runs, preset_runs, table2_runs, seeds,
     return lines
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seeds", type=int, default=20)
-    parser.add_argument("--first-seed", type=int, default=100)
-    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
-    parser.add_argument("--update-readme", action="store_true")
-    args = parser.parse_args()
-    if args.seeds < 1 or args.jobs < 1 or args.first_seed < 0:
-        parser.error("--seeds and --jobs must be positive, --first-seed "
-                     "non-negative")
-    real = load_scenario(DEFAULT_SCENARIO_PATH)
+def _kind(scenario, kind: str):
+    return dataclasses.replace(scenario, controller=dataclasses.replace(
+        scenario.controller, kind=kind))
+
+
+def evaluate(kind: str, seeds: int, first: int, jobs: int) -> str:
+    """The accuracy tables of controller.kind `kind` (markdown)."""
+    real = _kind(load_scenario(DEFAULT_SCENARIO_PATH), kind)
     lines = section(
         "Perfect sensing (true state fed back, no delay, no noise, the "
         "world the controller believes)", _perfect(real),
-        {x: compute_metrics(fly_shared(_perfect(
-            load_scenario(_table2_path(x))))) for x in TABLE_2})
+        {x: compute_metrics(fly_shared(_perfect(_kind(
+            load_scenario(_table2_path(x)), kind)))) for x in TABLE_2})
     paper = dataclasses.replace(real, controller=dataclasses.replace(
         real.controller, preset="paper"))
-    table2 = {x: load_scenario(_table2_path(x)) for x in TABLE_2}
-    first = args.first_seed
-    flights = (_seeded(real, args.seeds, first)
-               + _seeded(paper, args.seeds, first)
+    table2 = {x: _kind(load_scenario(_table2_path(x)), kind)
+              for x in TABLE_2}
+    flights = (_seeded(real, seeds, first) + _seeded(paper, seeds, first)
                + [s for x in TABLE_2
-                  for s in _seeded(table2[x], args.seeds, first)])
-    with multiprocessing.Pool(args.jobs) as pool:
+                  for s in _seeded(table2[x], seeds, first)])
+    with multiprocessing.Pool(jobs) as pool:
         runs = pool.map(_metrics, flights)
-    n = args.seeds
+    n = seeds
     lines += ["", "#### Real flight conditions (the default: mocap noise "
               "and latency, stray points, dropouts, 30 ms radio delay, "
               "Smith predictor, tracker in the loop, the world drawn "
@@ -208,10 +206,33 @@ def main() -> int:
     lines += seeds_section(runs[:n], runs[n:2 * n], {
         x: runs[(2 + i) * n:(3 + i) * n] for i, x in enumerate(TABLE_2)}, n,
         first)
-    text = "\n".join(lines)
-    print(text)
-    if args.update_readme:
-        replace_readme_block("accuracy", text)
+    return "\n".join(lines)
+
+
+def main() -> int:
+    parser = ScriptParser(prog="evaluate_accuracy.py",
+                          description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seeds", type=int, default=20)
+    parser.add_argument("--first-seed", type=int, default=100)
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--controllers", default="subspace_lqr",
+                        help="controller kinds, comma-separated (default "
+                             "subspace_lqr)")
+    parser.add_argument("--update-readme", action="store_true")
+    args = parser.parse_args()
+    if args.seeds < 1 or args.jobs < 1 or args.first_seed < 0:
+        parser.error("--seeds and --jobs must be positive, --first-seed "
+                     "non-negative")
+    try:
+        kinds = kinds_from(args.controllers, "--controllers")
+    except ValueError as e:
+        parser.error(str(e))
+    for kind in kinds:
+        text = evaluate(kind, args.seeds, args.first_seed, args.jobs)
+        print(f"### controller.kind: {kind}\n\n{text}\n")
+        if args.update_readme:
+            replace_readme_block("accuracy" if kind == "subspace_lqr"
+                                 else f"accuracy {kind}", text)
     return 0
 
 

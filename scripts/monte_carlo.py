@@ -35,7 +35,7 @@ from quadbat_drake.campaign import (
     run_campaign,
     summarise,
 )
-from quadbat_drake.control.controllers import controller_kinds
+from quadbat_drake.control.controllers import kinds_from
 from quadbat_drake.outputs import (
     OutputError,
     ScriptParser,
@@ -87,13 +87,10 @@ def _arguments(argv) -> argparse.Namespace:
     if args.compare is not None:
         if args.ablation:
             parser.error("--compare: not with --ablation")
-        args.compare = args.compare.split(",")
-        for kind in args.compare:
-            if kind not in controller_kinds():
-                parser.error(f"--compare: {kind!r} is not a controller "
-                             f"kind ({', '.join(controller_kinds())})")
-        if len(set(args.compare)) != len(args.compare):
-            parser.error("--compare: a kind is given twice")
+        try:
+            args.compare = kinds_from(args.compare, "--compare")
+        except ValueError as e:
+            parser.error(str(e))
     return args
 
 

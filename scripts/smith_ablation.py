@@ -1,33 +1,50 @@
 #!/usr/bin/env python3
 """Smith predictor ablation: the paper's experiment at several radio
-delays, with and without the predictor. Prints a markdown table of the
-aiming error and the attitude error at the impact, and plots them against
-the delay; --update-readme writes the table into README.md."""
+delays, with and without the predictor, for each of --controllers
+(controller.kind), each cell over --seeds draws of the noise and the
+world (from --first-seed). Prints a markdown table of the aiming error
+(median and 90th percentile of the hits, and the hits) and the median
+attitude error at the impact, and plots the medians against the delay
+(DIR/smith_ablation.png); --update-readme writes the table into
+README.md's smith block."""
 
-import argparse
 import dataclasses
+import multiprocessing
+import os
 import sys
 from pathlib import Path
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from quadbat_drake.control.controllers import kinds_from  # noqa: E402
 from quadbat_drake.metrics import compute_metrics  # noqa: E402
-from quadbat_drake.outputs import replace_readme_block  # noqa: E402
+from quadbat_drake.outputs import (  # noqa: E402
+    ScriptParser,
+    replace_readme_block,
+    write_figure,
+)
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario  # noqa: E402
-from quadbat_drake.simulation import simulate  # noqa: E402
+from quadbat_drake.simulation import fly_shared  # noqa: E402
 
 DELAYS = (0.02, 0.03, 0.04, 0.06)  # s
 
 
-def fly(scenario, delay: float, smith: bool) -> dict:
-    scenario = dataclasses.replace(
-        scenario, link=dataclasses.replace(scenario.link, delay=delay),
-        controller=dataclasses.replace(scenario.controller,
+def variant(scenario, kind: str, delay: float, smith: bool, seed: int):
+    """`scenario` flown by `kind` over a `delay` s link, with or without
+    the Smith predictor, noise and world drawn from `seed`."""
+    return dataclasses.replace(
+        scenario, seed=seed,
+        link=dataclasses.replace(scenario.link, delay=delay),
+        controller=dataclasses.replace(scenario.controller, kind=kind,
                                        smith_predictor=smith))
-    return compute_metrics(simulate(scenario=scenario))
+
+
+def _fly(scenario) -> dict:
+    return compute_metrics(fly_shared(scenario))
 
 
 def attitude_error(metrics: dict):
@@ -37,50 +54,81 @@ def attitude_error(metrics: dict):
     return max(abs(final["phi"]), abs(final["theta"]))
 
 
+def cell(runs: list[dict]) -> str:
+    """aim median / p90 (m) (hits of runs) | median attitude error (rad)"""
+    aims = [m["aiming_error"]["norm"] for m in runs if m["hit"]]
+    attitudes = [a for a in map(attitude_error, runs) if a is not None]
+    aim = (f"{np.median(aims):.3f} / {np.percentile(aims, 90):.3f} "
+           f"({len(aims)} of {len(runs)})" if aims else
+           f"no hit (0 of {len(runs)})")
+    attitude = f"{np.median(attitudes):.3f}" if attitudes else "-"
+    return f"{aim} | {attitude}"
+
+
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = ScriptParser(prog="smith_ablation.py",
+                          description=__doc__.split("\n\n")[0])
     parser.add_argument("--config", type=Path, default=DEFAULT_SCENARIO_PATH)
+    parser.add_argument("--controllers", default="subspace_lqr,geometric",
+                        help="controller kinds, comma-separated")
+    parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--first-seed", type=int, default=100)
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--output-dir", type=Path,
                         default=Path("outputs/smith_ablation"))
     parser.add_argument("--update-readme", action="store_true")
     args = parser.parse_args()
-    scenario = load_scenario(args.config)
-    results = {(d, smith): fly(scenario, d, smith)
-               for d in DELAYS for smith in (True, False)}
+    if args.seeds < 1 or args.jobs < 1 or args.first_seed < 0:
+        parser.error("--seeds and --jobs must be positive, --first-seed "
+                     "non-negative")
+    try:
+        kinds = kinds_from(args.controllers, "--controllers")
+        scenario = load_scenario(args.config)
+    except ValueError as e:  # ScenarioError is one
+        parser.error(str(e))
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
+    keys = [(kind, d, smith) for kind in kinds for d in DELAYS
+            for smith in (True, False)]
+    with multiprocessing.Pool(args.jobs) as pool:
+        runs = pool.map(_fly, [variant(scenario, *key, seed)
+                               for key in keys for seed in seeds])
+    results = {key: runs[i * args.seeds:(i + 1) * args.seeds]
+               for i, key in enumerate(keys)}
 
-    def cell(metrics):
-        aim = metrics["aiming_error"]["norm"]
-        att = attitude_error(metrics)
-        aim_text = "miss" if aim is None else f"{aim:.3f}"
-        att_text = "-" if att is None else f"{att:.3f}"
-        return f"{aim_text} | {att_text}"
-
-    lines = ["| delay (s) | with Smith: aiming error (m) | attitude error "
-             "(rad) | without: aiming error (m) | attitude error (rad) |",
-             "|---|---|---|---|---|"]
-    for d in DELAYS:
-        lines.append(f"| {d:.2f} | {cell(results[d, True])} | "
-                     f"{cell(results[d, False])} |")
+    lines = [f"{args.seeds} seeds ({seeds[0]} to {seeds[-1]}) a cell.", "",
+             "| controller | delay (s) | with Smith: aiming error median "
+             "/ p90 (m) (hits) | attitude error, median (rad) | without: "
+             "aiming error median / p90 (m) (hits) | attitude error, "
+             "median (rad) |", "|---|---|---|---|---|---|"]
+    for kind in kinds:
+        for d in DELAYS:
+            lines.append(f"| {kind} | {d:.2f} | "
+                         f"{cell(results[kind, d, True])} | "
+                         f"{cell(results[kind, d, False])} |")
     text = "\n".join(lines)
     print(text)
 
     args.output_dir.mkdir(parents=True, exist_ok=True)
     fig, axes = plt.subplots(2, 1, sharex=True, figsize=(6, 6))
-    for smith, style in ((True, "o-"), (False, "s--")):
-        label = "with Smith predictor" if smith else "without"
-        aims = [results[d, smith]["aiming_error"]["norm"] for d in DELAYS]
-        atts = [attitude_error(results[d, smith]) for d in DELAYS]
-        axes[0].plot(DELAYS, [float("nan") if a is None else a
-                              for a in aims], style, label=label)
-        axes[1].plot(DELAYS, [float("nan") if a is None else a
-                              for a in atts], style, label=label)
-    axes[0].set_ylabel("aiming error (m)")
-    axes[1].set_ylabel("attitude error at impact (rad)")
+    for kind in kinds:
+        for smith, style in ((True, "o-"), (False, "s--")):
+            label = f"{kind}, {'with' if smith else 'without'} Smith"
+            aims = [np.median([m["aiming_error"]["norm"]
+                               for m in results[kind, d, smith] if m["hit"]]
+                              or [np.nan]) for d in DELAYS]
+            atts = [np.median([a for a in map(attitude_error,
+                                              results[kind, d, smith])
+                               if a is not None] or [np.nan])
+                    for d in DELAYS]
+            axes[0].plot(DELAYS, aims, style, label=label)
+            axes[1].plot(DELAYS, atts, style, label=label)
+    axes[0].set_ylabel("aiming error, median (m)")
+    axes[1].set_ylabel("attitude error at impact, median (rad)")
     axes[1].set_xlabel("radio delay (s)")
-    axes[0].legend()
+    axes[0].legend(fontsize="small")
     fig.tight_layout()
     figure = args.output_dir / "smith_ablation.png"
-    fig.savefig(figure, dpi=120)
+    write_figure(fig, figure)
     print(f"figure: {figure}")
     if args.update_readme:
         replace_readme_block("smith", text)

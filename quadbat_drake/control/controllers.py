@@ -88,3 +88,16 @@ def controller_of(scenario: Scenario) -> Controller:
         controller = _CONTROLLERS[kind] = importlib.import_module(
             controller).CONTROLLER
     return controller
+
+
+def kinds_from(text: str, option: str) -> list[str]:
+    """The controller kinds of a script's comma-separated `text`; raises
+    ValueError naming `option` for an unknown or repeated kind."""
+    kinds = text.split(",")
+    for kind in kinds:
+        if kind not in controller_kinds():
+            raise ValueError(f"{option}: {kind!r} is not a controller kind "
+                             f"({', '.join(controller_kinds())})")
+    if len(set(kinds)) != len(kinds):
+        raise ValueError(f"{option}: a kind is given twice")
+    return kinds
