@@ -64,8 +64,10 @@ def fly_case(base: Scenario, seed: int, index: int) -> dict:
 def case_record(case: Scenario, index: int, metrics: dict) -> dict:
     """The cases.jsonl record of case `index` from its `metrics`: the hit,
     the aiming error (m, None on a miss), peak tilt (rad), longest rotor
-    idle time (s), plan choice, and the `world` flown and the `model`
-    believed, beside the case (_record)."""
+    idle and saturation times (s), plan choice, the `world` flown and the
+    `model` believed, beside the case (_record); and under "timing" the
+    planner's compute (metrics.planner_compute, ms): wall times, the one
+    part of a record that differs from run to run."""
     hit = metrics["hit"]
     return _record(case, index, hit=hit,
                    aiming_error=metrics["aiming_error"] if hit else None,
@@ -74,9 +76,9 @@ def case_record(case: Scenario, index: int, metrics: dict) -> dict:
                    longest_rotor_idle=metrics["longest_rotor_idle"],
                    longest_rotor_saturation=metrics[
                        "longest_rotor_saturation"],
-                   planner_compute=metrics["planner_compute"],
                    plan=metrics["plan"], world=metrics["world"],
-                   model=metrics["model"], error=None)
+                   model=metrics["model"], error=None,
+                   timing={"planner_compute": metrics["planner_compute"]})
 
 
 def failed_record(case: Scenario, index: int, error: Exception) -> dict:
@@ -87,10 +89,9 @@ def failed_record(case: Scenario, index: int, error: Exception) -> dict:
                    failure=f"error: {type(error).__name__}: "
                            f"{message.splitlines()[0]}",
                    max_tilt=None, longest_rotor_idle=None,
-                   longest_rotor_saturation=None, planner_compute=None,
-                   plan=None,
+                   longest_rotor_saturation=None, plan=None,
                    world=world_values(draw_world(case)),
-                   model=model_values(case), error=message)
+                   model=model_values(case), error=message, timing=None)
 
 
 def _record(case: Scenario, index: int, *, hit, aiming_error, failure,
@@ -311,8 +312,9 @@ def summarise(records: list[dict]) -> dict:
             if r["longest_rotor_idle"] is not None]
     saturated = [r["longest_rotor_saturation"] for r in records
                  if r.get("longest_rotor_saturation") is not None]
-    compute = [r["planner_compute"]["median"] for r in records
-               if (r.get("planner_compute") or {}).get("median") is not None]
+    compute = [r["timing"]["planner_compute"]["median"] for r in records
+               if r.get("timing")
+               and r["timing"]["planner_compute"]["median"] is not None]
     return {
         "cases": n, "hits": len(hits), "within_limit": within,
         "hit_rate": len(hits) / n, "hit_rate_ci95": _wilson(len(hits), n),
@@ -326,9 +328,10 @@ def summarise(records: list[dict]) -> dict:
         "median_rotor_idle": _percentile(idle, 50),
         "median_rotor_saturation": _percentile(saturated, 50),
         "largest_rotor_saturation": _percentile(saturated, 100),
-        # ms, the cases' median planner wall time per plan
-        "median_plan_compute": _percentile(compute, 50),
-        "p90_plan_compute": _percentile(compute, 90),
+        # wall times (ms), which differ from run to run: the median and
+        # 90th percentile over the cases of their median compute per plan
+        "timing": {"median_plan_compute": _percentile(compute, 50),
+                   "p90_plan_compute": _percentile(compute, 90)},
         "failed_cases": sum(r["error"] is not None for r in records),
         "failures": sorted({r["failure"] for r in records if not r["hit"]}),
         "returns_failed": len(returns_failed),

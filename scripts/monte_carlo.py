@@ -156,8 +156,8 @@ def compare_table(rows) -> str:
            f"{_number(s['p90_aim'])} | {_number(s['max_tilt'], '.2f')} | "
            f"{_number(s['median_rotor_saturation'], '.0f', 1000)} / "
            f"{_number(s['largest_rotor_saturation'], '.0f', 1000)} | "
-           f"{_number(s['median_plan_compute'], '.1f')} / "
-           f"{_number(s['p90_plan_compute'], '.1f')} |"
+           f"{_number(s['timing']['median_plan_compute'], '.1f')} / "
+           f"{_number(s['timing']['p90_plan_compute'], '.1f')} |"
            for kind, s in rows])
 
 

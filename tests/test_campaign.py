@@ -71,7 +71,9 @@ def _campaign(client, config, directory, cases, **options):
 
 
 def _by_case(records):
-    return [json.dumps(r) for r in sorted(records, key=lambda r: r["case"])]
+    """The records in case order, without their wall times ("timing")."""
+    return [json.dumps({k: v for k, v in r.items() if k != "timing"})
+            for r in sorted(records, key=lambda r: r["case"])]
 
 
 def test_two_workers_give_the_records_of_one(tmp_path, client, config):
@@ -94,8 +96,9 @@ def test_two_workers_give_the_records_of_one(tmp_path, client, config):
     assert lines[-1].startswith("3 cases flown in ")
     assert lines[-1].endswith(" cases/s") and " on 1 workers: " in lines[-1]
     summary = json.loads((tmp_path / "one" / "summary.json").read_text())
-    assert summary == json.loads((tmp_path / "two" /
-                                  "summary.json").read_text())
+    other = json.loads((tmp_path / "two" / "summary.json").read_text())
+    assert summary.pop("timing").keys() == other.pop("timing").keys()
+    assert summary == other
     assert summary["cases"] == 3
     written = json.loads((tmp_path / "one" / "campaign.json").read_text())
     assert (written["seed"], written["cases"]) == (0, 3)
@@ -126,7 +129,8 @@ def test_resume_flies_only_the_missing_cases(tmp_path, client, config):
         "".join(line + "\n" for line in lines[:2]) + lines[2][:40])
     _, flown = _campaign(client, config, tmp_path, 3, resume=True)
     assert flown == 1
-    assert _lines(tmp_path) == lines
+    assert _by_case(map(json.loads, _lines(tmp_path))) == _by_case(
+        map(json.loads, lines))  # the case flown again: its wall times
 
     _, flown = _campaign(client, config, tmp_path, 1)
     assert flown == 1 and len(_lines(tmp_path)) == 1
