@@ -30,6 +30,23 @@ class ScriptParser(argparse.ArgumentParser):
         sys.exit(2)
 
 
+def add_seed_options(parser, *, seeds: int) -> None:
+    """A study's --seeds (default `seeds`) draws from --first-seed (100:
+    0 to 19 were the development seeds), on --jobs processes."""
+    parser.add_argument("--seeds", type=int, default=seeds)
+    parser.add_argument("--first-seed", type=int, default=100,
+                        help="the first seed (0 to 19 were the "
+                             "development seeds)")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+
+
+def check_seed_options(parser, args) -> None:
+    """parser.error unless add_seed_options' values are in range."""
+    if args.seeds < 1 or args.jobs < 1 or args.first_seed < 0:
+        parser.error("--seeds and --jobs must be positive, --first-seed "
+                     "non-negative")
+
+
 def prepare_directory(directory: Path) -> Path:
     """Creates `directory` and checks that it is writable."""
     try:

@@ -12,7 +12,6 @@ its "accuracy KIND" block)."""
 
 import dataclasses
 import multiprocessing
-import os
 import sys
 from pathlib import Path
 
@@ -20,7 +19,12 @@ import numpy as np
 
 from quadbat_drake.metrics import PAPER_TABLE_1, compute_metrics
 from quadbat_drake.control.controllers import kinds_from
-from quadbat_drake.outputs import ScriptParser, replace_readme_block
+from quadbat_drake.outputs import (
+    ScriptParser,
+    add_seed_options,
+    check_seed_options,
+    replace_readme_block,
+)
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     load_scenario,
@@ -212,17 +216,13 @@ def evaluate(kind: str, seeds: int, first: int, jobs: int) -> str:
 def main() -> int:
     parser = ScriptParser(prog="evaluate_accuracy.py",
                           description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seeds", type=int, default=20)
-    parser.add_argument("--first-seed", type=int, default=100)
-    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    add_seed_options(parser, seeds=20)
     parser.add_argument("--controllers", default="subspace_lqr",
                         help="controller kinds, comma-separated (default "
                              "subspace_lqr)")
     parser.add_argument("--update-readme", action="store_true")
     args = parser.parse_args()
-    if args.seeds < 1 or args.jobs < 1 or args.first_seed < 0:
-        parser.error("--seeds and --jobs must be positive, --first-seed "
-                     "non-negative")
+    check_seed_options(parser, args)
     try:
         kinds = kinds_from(args.controllers, "--controllers")
     except ValueError as e:

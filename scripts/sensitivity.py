@@ -11,10 +11,8 @@ results) and DIR/sensitivity.png; --update-readme puts the table into
 README.md's sensitivity block and the figure into
 diagrams/sensitivity.png."""
 
-import argparse
 import dataclasses
 import json
-import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -27,6 +25,9 @@ import numpy as np  # noqa: E402
 
 from quadbat_drake.outputs import (  # noqa: E402
     README,
+    ScriptParser,
+    add_seed_options,
+    check_seed_options,
     prepare_directory,
     replace_readme_block,
     write_atomically,
@@ -61,21 +62,16 @@ def _worst(values, spec: str = ".1%") -> str:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = ScriptParser(prog="sensitivity.py",
+                          description=__doc__.split("\n\n")[0])
     parser.add_argument("--config", type=Path, default=None,
                         help="scenario YAML (default: the paper's)")
-    parser.add_argument("--seeds", type=int, default=10)
-    parser.add_argument("--first-seed", type=int, default=100,
-                        help="the first seed of each row (0 to 19 were "
-                             "the development seeds)")
-    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    add_seed_options(parser, seeds=10)
     parser.add_argument("--output-dir", type=Path,
                         default=Path("outputs/sensitivity"))
     parser.add_argument("--update-readme", action="store_true")
     args = parser.parse_args()
-    if args.seeds < 1 or args.jobs < 1 or args.first_seed < 0:
-        parser.error("--seeds and --jobs must be positive, --first-seed "
-                     "non-negative")
+    check_seed_options(parser, args)
     try:
         base = load_scenario(args.config)
         directory = prepare_directory(args.output_dir)

@@ -10,7 +10,6 @@ README.md's smith block."""
 
 import dataclasses
 import multiprocessing
-import os
 import sys
 from pathlib import Path
 
@@ -24,6 +23,8 @@ from quadbat_drake.control.controllers import kinds_from  # noqa: E402
 from quadbat_drake.metrics import compute_metrics  # noqa: E402
 from quadbat_drake.outputs import (  # noqa: E402
     ScriptParser,
+    add_seed_options,
+    check_seed_options,
     replace_readme_block,
     write_figure,
 )
@@ -71,16 +72,12 @@ def main() -> int:
     parser.add_argument("--config", type=Path, default=DEFAULT_SCENARIO_PATH)
     parser.add_argument("--controllers", default="subspace_lqr,geometric",
                         help="controller kinds, comma-separated")
-    parser.add_argument("--seeds", type=int, default=10)
-    parser.add_argument("--first-seed", type=int, default=100)
-    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    add_seed_options(parser, seeds=10)
     parser.add_argument("--output-dir", type=Path,
                         default=Path("outputs/smith_ablation"))
     parser.add_argument("--update-readme", action="store_true")
     args = parser.parse_args()
-    if args.seeds < 1 or args.jobs < 1 or args.first_seed < 0:
-        parser.error("--seeds and --jobs must be positive, --first-seed "
-                     "non-negative")
+    check_seed_options(parser, args)
     try:
         kinds = kinds_from(args.controllers, "--controllers")
         scenario = load_scenario(args.config)

@@ -107,6 +107,33 @@ def test_two_workers_give_the_records_of_one(tmp_path, client, config):
         PNG_SIGNATURE)
 
 
+def test_compare_flies_the_same_cases_with_each_controller(tmp_path,
+                                                          config):
+    """--compare: each kind's campaign in its own directory (its records
+    flown by that kind, the same throws), an envelope map each, and one
+    table row per kind, in the order given."""
+    out = tmp_path / "compare"
+    proc = _run("--cases", "2", "--workers", "1", "--config", str(config),
+                "--compare", "geometric,subspace_lqr", "--output-dir",
+                str(out))
+    assert proc.returncode == 0, proc.stderr
+    throws = []
+    for kind in ("geometric", "subspace_lqr"):
+        identity = json.loads((out / kind / "campaign.json").read_text())
+        assert identity["scenario"]["controller"]["kind"] == kind
+        records = read_records(out / kind / "cases.jsonl")
+        throws.append([r["throw"] for r in records])
+        assert (out / kind / "envelope.png").read_bytes().startswith(
+            PNG_SIGNATURE)
+    assert throws[0] == throws[1]
+    rows = [line for line in proc.stdout.splitlines()
+            if line.startswith("| geometric |")
+            or line.startswith("| subspace_lqr |")]
+    assert [row.split(" | ")[0] for row in rows] == ["| geometric",
+                                                    "| subspace_lqr"]
+    assert not (out / "envelope.png").exists()
+
+
 def _lines(directory):
     return (directory / "cases.jsonl").read_text().splitlines()
 
@@ -222,6 +249,12 @@ def test_unreachable_scheduler_exits_2_with_one_line(tmp_path):
      "nowhere.yaml: cannot read scenario file (No such file or directory)"),
     (["--output-dir", "a_file"],
      "--output-dir a_file: cannot write there (File exists)"),
+    (["--compare", "subspace_lqr,pid"], "--compare: 'pid' is not a "
+     "controller kind (subspace_lqr, geometric)"),
+    (["--compare", "geometric,geometric"],
+     "--compare: a kind is given twice"),
+    (["--compare", "geometric", "--ablation"],
+     "--compare: not with --ablation"),
 ])
 def test_bad_input_exits_2_with_one_line(script, tmp_path, monkeypatch,
                                          capsys, args, message):

@@ -66,19 +66,14 @@ def add_ground(builder, scenario: Scenario, estimates: Estimates) -> dict:
     model = dataclasses.replace(
         scenario.controller, attitude_kd=gains.rate_gain,
         attitude_kp=gains.attitude_gain / gains.rate_gain)
-    predictor = add_smith_predictor(
+    exported.update(add_smith_predictor(
         builder, scenario, estimates,
         command=position.GetOutputPort("command"),
         reference=planner.GetOutputPort("reference"),
-        delay=smith_delay(scenario), controller=model)
-    builder.Connect(predictor.GetOutputPort("predicted_state"),
-                    position.GetInputPort("quadrotor_state"))
-    for system in (position, planner):
-        builder.Connect(predictor.GetOutputPort("disturbance"),
-                        system.GetInputPort("disturbance"))
-    exported.update(
-        predicted_state=predictor.GetOutputPort("predicted_state"),
-        disturbance=predictor.GetOutputPort("disturbance"))
+        delay=smith_delay(scenario), controller=model,
+        state_to=[position.GetInputPort("quadrotor_state")],
+        disturbance_to=[position.GetInputPort("disturbance"),
+                        planner.GetInputPort("disturbance")]))
     return exported
 
 

@@ -290,13 +290,16 @@ class SmithPredictor(LeafSystem):
 
 
 def add_smith_predictor(builder, scenario: Scenario, estimates, *, command,
-                        reference, delay: float,
-                        controller: ControllerParams | None = None):
+                        reference, delay: float, state_to=(),
+                        disturbance_to=(),
+                        controller: ControllerParams | None = None) -> dict:
     """Adds the ground station's "smith_predictor" (scenario.smith's
     settings, the stabilised model of `controller`, default
     scenario.controller, `delay` s ahead) on the station's `estimates`
     (controllers.Estimates), the `command` output port it predicts the
-    response to and the planner's `reference` output port; returns it."""
+    response to and the planner's `reference` output port, and feeds its
+    predicted state to the input ports `state_to` and its disturbance to
+    `disturbance_to`; returns its output ports by name."""
     smith = scenario.smith
     predictor = builder.AddNamedSystem("smith_predictor", SmithPredictor(
         controller or scenario.controller, rate=scenario.link.rate,
@@ -313,4 +316,10 @@ def add_smith_predictor(builder, scenario: Scenario, estimates, *, command,
                         predictor.GetInputPort("measurement_time"))
     builder.Connect(command, predictor.GetInputPort("command"))
     builder.Connect(reference, predictor.GetInputPort("reference"))
-    return predictor
+    outputs = {name: predictor.GetOutputPort(name)
+               for name in ("predicted_state", "disturbance")}
+    for name, inputs in (("predicted_state", state_to),
+                         ("disturbance", disturbance_to)):
+        for port in inputs:
+            builder.Connect(outputs[name], port)
+    return outputs

@@ -66,19 +66,13 @@ def add_ground(builder, scenario: Scenario, estimates: Estimates) -> dict:
         builder.Connect(estimates.quadrotor_state,
                         lqr.GetInputPort("quadrotor_state"))
         return exported
-    predictor = add_smith_predictor(
+    exported.update(add_smith_predictor(
         builder, scenario, estimates, command=lqr.GetOutputPort("command"),
         reference=planner.GetOutputPort("reference"),
-        delay=smith_delay(scenario))
-    builder.Connect(predictor.GetOutputPort("predicted_state"),
-                    lqr.GetInputPort("quadrotor_state"))
-    builder.Connect(predictor.GetOutputPort("disturbance"),
-                    lqr.GetInputPort("disturbance"))
-    builder.Connect(predictor.GetOutputPort("disturbance"),
-                    planner.GetInputPort("disturbance"))
-    exported.update(
-        predicted_state=predictor.GetOutputPort("predicted_state"),
-        disturbance=predictor.GetOutputPort("disturbance"))
+        delay=smith_delay(scenario),
+        state_to=[lqr.GetInputPort("quadrotor_state")],
+        disturbance_to=[lqr.GetInputPort("disturbance"),
+                        planner.GetInputPort("disturbance")]))
     return exported
 
 
