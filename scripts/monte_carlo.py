@@ -161,6 +161,23 @@ def compare_table(rows) -> str:
            for kind, s in rows])
 
 
+def failure_kinds(records) -> str:
+    """The kinds of failure among `records` (a failure's message up to
+    its numbers in brackets or its time), each with its count: misses
+    first, then the hits whose return failed."""
+    def kinds(failures):
+        counts = {}
+        for failure in failures:
+            kind = failure.split(" (")[0].split(" at t =")[0]
+            counts[kind] = counts.get(kind, 0) + 1
+        return ", ".join(f"{n} {kind}" for kind, n in
+                         sorted(counts.items(), key=lambda x: -x[1]))
+    misses = [r["failure"] or "a miss" for r in records if not r["hit"]]
+    returns = [r["failure"] for r in records if r["hit"] and r["failure"]]
+    return (f"misses: {kinds(misses) or 'none'}; bats whose return failed: "
+            f"{kinds(returns) or 'none'}")
+
+
 def _variants(args) -> dict:
     """subdirectory -> (name, controller settings) of the campaigns."""
     if args.compare is not None:
@@ -203,9 +220,8 @@ def main(argv=None) -> int:
         text = (f"{args.cases} cases (seed {args.seed}) from "
                 f"`{args.config.name}`, each flown by every controller:\n\n"
                 + compare_table(rows) + "\n\n" + "\n".join(
-                    f"- {kind} misses: "
-                    + ("; ".join(s["failures"]) or "none")
-                    for kind, s in rows))
+                    f"- {kind}: {failure_kinds(records)}"
+                    for (kind, _), records in zip(rows, flights)))
     if args.ablation:
         text += "\n\n" + ablation_table(rows)
     print(text)

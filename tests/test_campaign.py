@@ -134,6 +134,19 @@ def test_compare_flies_the_same_cases_with_each_controller(tmp_path,
     assert not (out / "envelope.png").exists()
 
 
+def test_failure_kinds_count_each_kind_once(script):
+    records = [_miss("no primitive (least peak effort 1.2)"),
+               _miss("no primitive (least peak effort 1.5)"),
+               _miss("the racket missed the ball"),
+               {**_hit(0.1, 0.0, 0.0), "failure": "tumbled after the bat at "
+                "t = 1.2 s (1.3 rad)"}, _hit(0.0, 0.1, 0.0)]
+    assert script.failure_kinds(records) == (
+        "misses: 2 no primitive, 1 the racket missed the ball; bats whose "
+        "return failed: 1 tumbled after the bat")
+    assert script.failure_kinds([_hit(0.0, 0.0, 0.1)]) == (
+        "misses: none; bats whose return failed: none")
+
+
 def _lines(directory):
     return (directory / "cases.jsonl").read_text().splitlines()
 
