@@ -3,9 +3,9 @@ Drake Diagram with named, exported ports, wired by make_batting_diagram
 (the pattern of Drake's MakeHardwareStation):
 
     world ──quadrotor_state, ball_state──> motion_capture
-      ^                                        │ quadrotor_pose, points
-      │ control                                v
-    on_board <──command── radio_link <──command── ground_station
+      ^                                      │ quadrotor_pose, points
+      │ control                              v
+    on_board <─command─ radio_link <─command─ ground_station
 
 - "world": the quadrotor ("quadrotor") and the ball with the racket
   ("ball"), drawn around the nominal values (world.draw_world). Input

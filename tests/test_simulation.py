@@ -10,6 +10,15 @@ from pydrake.systems.primitives import DiscreteTimeDelay_
 from scipy.integrate import solve_ivp
 
 from quadbat_drake.control.smith_predictor import SmithPredictor
+from quadbat_drake.diagram import (
+    LOGGED,
+    connections,
+    has_subsystem,
+    link_delay_steps,
+    make_batting_diagram,
+    subsystem,
+)
+from quadbat_drake.diagram import log_rate as log_rate_of
 from quadbat_drake.estimators.ball_tracker import BallTracker
 from quadbat_drake.estimators.perfect_ball_tracker import PerfectBallTracker
 from quadbat_drake.estimators.quadrotor_state_estimator import (
@@ -42,15 +51,6 @@ from quadbat_drake.signals import (
     Prediction,
     size,
 )
-from quadbat_drake.diagram import (
-    LOGGED,
-    connections,
-    has_subsystem,
-    link_delay_steps,
-    make_batting_diagram,
-    subsystem,
-)
-from quadbat_drake.diagram import log_rate as log_rate_of
 from quadbat_drake.simulation import (
     BattingSimulation,
     end_time,

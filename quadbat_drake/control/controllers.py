@@ -23,9 +23,9 @@ the radio link between them:
   the rotors' mixer.
 
 The built-in strategies are "subspace_lqr" (the paper's,
-control/subspace_lqr.py) and "geometric" (control/geometric.py). Register another with
-`register_controller(kind, Controller(...))`; `controller.kind` then
-names it.
+control/subspace_lqr.py) and "geometric" (control/geometric.py).
+Register another with `register_controller(kind, Controller(...))`;
+`controller.kind` then names it.
 """
 
 import dataclasses

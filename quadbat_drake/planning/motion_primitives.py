@@ -13,10 +13,11 @@ disturbance the Smith predictor estimates), and for "snap" no jerk (the
 racket has stopped turning). The cost is quadratic in the free specific
 thrust u (m/s^2), so its minimiser is closed-form; it is clipped to the
 rotors' band. Of the batted flight times (batting.flight_time_range),
-the planner takes the primitive of least cost whose peak effort (planning/effort.py: the rotors' band and the
-tilt limit, sampled along it) is at most 1. Past the bat the racket runs
-on at the terminal acceleration for EXTENSION s, from which the return
-home starts.
+the planner takes the primitive of least cost whose peak effort
+(planning/effort.py: the rotors' band and the tilt limit, sampled
+along it) is at most 1. Past the bat the racket runs on at the
+terminal acceleration for EXTENSION s, from which the return home
+starts.
 """
 
 import dataclasses
