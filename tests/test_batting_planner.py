@@ -69,7 +69,7 @@ from quadbat_drake.signals import (
     size,
     zeros,
 )
-from quadbat_drake.control.subspace_lqr import smith_delay
+from quadbat_drake.control.smith_predictor import smith_delay
 
 SCENARIO = load_scenario()
 QUAD = SCENARIO.quadrotor

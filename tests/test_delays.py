@@ -56,7 +56,7 @@ from quadbat_drake.scenario import (
 )
 from quadbat_drake.sensors.mocap_sensor import PointFrame
 from quadbat_drake.signals import Command, QuadrotorPose, size
-from quadbat_drake.control.subspace_lqr import smith_delay
+from quadbat_drake.control.smith_predictor import smith_delay
 from quadbat_drake.diagram import (
     connections,
     has_subsystem,

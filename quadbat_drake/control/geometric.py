@@ -1,7 +1,8 @@
 """The geometric control strategy (controller.kind: geometric), the
 baseline the paper's is compared with: on the ground station the
-batting planner's logic with a minimum-jerk motion primitive to the bat
-(planning/motion_primitives.py), the Smith predictor and Lee et al.'s
+batting planner's logic with a least-snap (or least-jerk) motion
+primitive to the bat (planning/motion_primitives.py; the return home is
+the batting planner's), the Smith predictor and Lee et al.'s
 position loop; on board Lee et al.'s attitude loop on SO(3)
 (control/geometric_controller.py).
 
@@ -20,8 +21,10 @@ from quadbat_drake.control.geometric_controller import (
     GeometricAttitudeController,
     GeometricPositionController,
 )
-from quadbat_drake.control.smith_predictor import add_smith_predictor
-from quadbat_drake.control.subspace_lqr import smith_delay
+from quadbat_drake.control.smith_predictor import (
+    add_smith_predictor,
+    smith_delay,
+)
 from quadbat_drake.planning.batting_planner import BattingPlanner
 from quadbat_drake.planning.motion_primitives import plan_primitive
 from quadbat_drake.scenario import GeometricParams, Scenario
@@ -70,7 +73,7 @@ def add_ground(builder, scenario: Scenario, estimates: Estimates) -> dict:
         builder, scenario, estimates,
         command=position.GetOutputPort("command"),
         reference=planner.GetOutputPort("reference"),
-        delay=smith_delay(scenario), controller=model,
+        controller=model,
         state_to=[position.GetInputPort("quadrotor_state")],
         disturbance_to=[position.GetInputPort("disturbance"),
                         planner.GetInputPort("disturbance")]))

@@ -79,12 +79,11 @@ class GeometricPositionController(LeafSystem):
     one plus its thrust error. Within `terminal_window` s of the bat
     (``time_to_go``, s, from the state's time; -1 when no bat is
     planned) and until the bat is over, the feedback keeps only its
-    part along b3_ff: the racket's attitude is the reference's, and the
+    part along b3_ff: the racket's attitude is the reference's, and a
     position error moves the contact point on the racket instead of
-    tilting it (an error of 0.01 m would tilt it by about k_x 0.01 / g
-    rad, which turns the batted ball by about 1 m per rad over its
-    flight). It holds ``command`` = [F . b3 (N), the
-    attitude at yaw zero that points body z along F, then the
+    tilting it (a tilt turns the batted ball over its whole flight). It
+    holds ``command`` = [F . b3 (N), b3 the vehicle's body z at yaw
+    zero; the attitude at yaw zero that points body z along F; the
     feedforward's attitude rates and accelerations]: Lee's f = F . R e3
     and b3_d = F / |F|. The thrust is kept in controller.thrust_margin's
     band and each angle within +-max_tilt; the output starts at hover.

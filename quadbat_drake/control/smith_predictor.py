@@ -289,13 +289,20 @@ class SmithPredictor(LeafSystem):
             context.get_abstract_state(self._index).get_value().disturbance)
 
 
+def smith_delay(scenario: Scenario) -> float:
+    """The Smith predictor's delay estimate (s): smith.delay, else the
+    command's transport delay (at least the stabiliser's sampling)."""
+    if scenario.smith.delay is not None:
+        return scenario.smith.delay
+    return max(scenario.link.delay, 1.0 / scenario.controller.stabilizer_rate)
+
+
 def add_smith_predictor(builder, scenario: Scenario, estimates, *, command,
-                        reference, delay: float, state_to=(),
-                        disturbance_to=(),
+                        reference, state_to=(), disturbance_to=(),
                         controller: ControllerParams | None = None) -> dict:
     """Adds the ground station's "smith_predictor" (scenario.smith's
     settings, the stabilised model of `controller`, default
-    scenario.controller, `delay` s ahead) on the station's `estimates`
+    scenario.controller, smith_delay s ahead) on the station's `estimates`
     (controllers.Estimates), the `command` output port it predicts the
     response to and the planner's `reference` output port, and feeds its
     predicted state to the input ports `state_to` and its disturbance to
@@ -303,7 +310,7 @@ def add_smith_predictor(builder, scenario: Scenario, estimates, *, command,
     smith = scenario.smith
     predictor = builder.AddNamedSystem("smith_predictor", SmithPredictor(
         controller or scenario.controller, rate=scenario.link.rate,
-        mass=scenario.quadrotor.mass, delay=delay,
+        mass=scenario.quadrotor.mass, delay=smith_delay(scenario),
         filter_time_constant=smith.filter_time_constant,
         disturbance_time_constant=smith.disturbance_time_constant,
         hold_while_maneuvering=smith.hold_disturbance_while_maneuvering,

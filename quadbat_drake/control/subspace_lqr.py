@@ -3,23 +3,19 @@ ground station the batting planner (with the juggling learner aiming it
 when juggling), the Smith predictor (if controller.smith_predictor) and
 the finite-horizon LQR of the translational subspace; on board the PD
 attitude stabiliser of Eq. 21. The link carries the LQR's Command at
-link.rate; the Smith predictor makes up for its delay (smith_delay)."""
+link.rate; the Smith predictor makes up for its delay
+(smith_predictor.smith_delay)."""
 
 from quadbat_drake.control.attitude_stabilizer import PdAttitudeStabilizer
 from quadbat_drake.control.controllers import Controller, Estimates
 from quadbat_drake.control.finite_horizon_lqr import FiniteHorizonLqr
-from quadbat_drake.control.smith_predictor import add_smith_predictor
+from quadbat_drake.control.smith_predictor import (
+    add_smith_predictor,
+    smith_delay,
+)
 from quadbat_drake.planning.batting_planner import BattingPlanner
 from quadbat_drake.planning.juggling_learner import JugglingLearner
 from quadbat_drake.scenario import Scenario
-
-
-def smith_delay(scenario: Scenario) -> float:
-    """The Smith predictor's delay estimate (s): smith.delay, else the
-    command's transport delay (at least the stabiliser's sampling)."""
-    if scenario.smith.delay is not None:
-        return scenario.smith.delay
-    return max(scenario.link.delay, 1.0 / scenario.controller.stabilizer_rate)
 
 
 def _add_learner(builder, scenario, estimates: Estimates, planner):
@@ -69,7 +65,6 @@ def add_ground(builder, scenario: Scenario, estimates: Estimates) -> dict:
     exported.update(add_smith_predictor(
         builder, scenario, estimates, command=lqr.GetOutputPort("command"),
         reference=planner.GetOutputPort("reference"),
-        delay=smith_delay(scenario),
         state_to=[lqr.GetInputPort("quadrotor_state")],
         disturbance_to=[lqr.GetInputPort("disturbance"),
                         planner.GetInputPort("disturbance")]))
