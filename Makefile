@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV := .venv
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test
+.PHONY: demo test browser
 
 $(STAMP): pyproject.toml
 	test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
@@ -14,5 +14,12 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/python scripts/simulate_batting.py
 
-test: $(STAMP)
+# Headless Chromium for tests/test_replay_browser.py (Debian's packages),
+# where this machine lets us install it; without it that test is skipped.
+browser:
+	-command -v chromium >/dev/null || { [ "$$(id -u)" = 0 ] \
+	  && command -v apt-get >/dev/null && timeout 900 sh -c \
+	  'apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver' >/dev/null; }
+
+test: $(STAMP) browser
 	$(VENV)/bin/python -m pytest
