@@ -7,9 +7,6 @@ import time
 import numpy as np
 from tqdm import tqdm
 
-from quadbat_drake.estimators.restitution_estimator import (
-    RestitutionEstimate,
-)
 from quadbat_drake.metrics import planner_compute
 from quadbat_drake.plants.ball_model import predict_plane_crossing
 from quadbat_drake.scenario import (
@@ -32,6 +29,7 @@ from quadbat_drake.signals import (
     BallState,
     Impact,
     QuadrotorState,
+    RestitutionEstimate,
 )
 from quadbat_drake.simulation import (
     BattingSimulation,

@@ -4,9 +4,6 @@ import dataclasses
 
 import numpy as np
 
-from quadbat_drake.estimators.restitution_estimator import (
-    RestitutionEstimate,
-)
 from quadbat_drake.scenario import model_values, scenario_to_dict
 from quadbat_drake.signals import (
     BALL_POSITION,
@@ -16,6 +13,7 @@ from quadbat_drake.signals import (
     BallEstimate,
     Impact,
     QuadrotorState,
+    RestitutionEstimate,
     size,
 )
 from quadbat_drake.simulation import SimulationResult, divergence_failure

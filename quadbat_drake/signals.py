@@ -126,6 +126,20 @@ Disturbance = namedview("Disturbance", [
     "thrust_error",  # the actual specific thrust over the model's, minus 1
 ])
 
+# The COR estimator's `restitution` output (RestitutionEstimator). Before the first bat the COR is
+# the model's (the racket's centre value, at radial distance 0) with the
+# prior standard deviation, and the time is -1.
+RestitutionEstimate = namedview("RestitutionEstimate", [
+    "count",  # bats measured so far
+    "restitution",  # COR of the latest bat measured
+    "restitution_std",  # its standard deviation
+    "time",  # s, impact time of that bat
+    "radial_distance",  # m, its contact point's distance from the centre
+    # Inverse-variance weighted mean of the COR of all bats measured (at
+    # their several contact points), and its standard deviation.
+    "mean_restitution", "mean_restitution_std",
+])
+
 # The juggling learner's `aim`: what the planner aims the next bat at.
 Aim = namedview("Aim", [
     "x", "y", "z",  # m, the target: where the ball is to come down

@@ -26,9 +26,6 @@ from quadbat_drake.estimators.ball_tracker import (
     BallTracker,
     TrackerState,
 )
-from quadbat_drake.estimators.restitution_estimator import (
-    RestitutionEstimate,
-)
 from quadbat_drake.juggling import (
     MIN_APEX_FRACTION,
     MISS_DEPTH,
@@ -67,6 +64,7 @@ from quadbat_drake.signals import (
     BallEstimate,
     Impact,
     Prediction,
+    RestitutionEstimate,
     size,
     zeros,
 )

@@ -23,7 +23,6 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from quadbat_drake.estimators.restitution_estimator import (
     BallSample,
-    RestitutionEstimate,
     RestitutionEstimator,
     RestitutionEstimatorParams,
     RestitutionState,
@@ -48,6 +47,7 @@ from quadbat_drake.signals import (
     BallEstimate,
     Impact,
     QuadrotorState,
+    RestitutionEstimate,
     size,
 )
 

@@ -24,9 +24,6 @@ from quadbat_drake.estimators.perfect_ball_tracker import PerfectBallTracker
 from quadbat_drake.estimators.quadrotor_state_estimator import (
     QuadrotorStateEstimator,
 )
-from quadbat_drake.estimators.restitution_estimator import (
-    RestitutionEstimate,
-)
 from quadbat_drake.metrics import (
     HOME_TOLERANCE,
     PAPER_TABLE_1,
@@ -49,6 +46,7 @@ from quadbat_drake.signals import (
     Disturbance,
     Impact,
     Prediction,
+    RestitutionEstimate,
     size,
 )
 from quadbat_drake.simulation import (

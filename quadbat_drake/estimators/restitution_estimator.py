@@ -7,7 +7,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.common.containers import namedview
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
@@ -33,22 +32,9 @@ from quadbat_drake.signals import (
     QUADROTOR_RATES,
     BallEstimate,
     QuadrotorState,
+    RestitutionEstimate,
     size,
 )
-
-# The estimator's `restitution` output. Before the first bat the COR is
-# the model's (the racket's centre value, at radial distance 0) with the
-# prior standard deviation, and the time is -1.
-RestitutionEstimate = namedview("RestitutionEstimate", [
-    "count",  # bats measured so far
-    "restitution",  # COR of the latest bat measured
-    "restitution_std",  # its standard deviation
-    "time",  # s, impact time of that bat
-    "radial_distance",  # m, its contact point's distance from the centre
-    # Inverse-variance weighted mean of the COR of all bats measured (at
-    # their several contact points), and its standard deviation.
-    "mean_restitution", "mean_restitution_std",
-])
 
 _GRAVITY = np.array([0.0, 0.0, -GRAVITY])
 _IMPACT_ITERATIONS = 3  # Newton steps on the trajectories' closest point
@@ -302,7 +288,7 @@ class RestitutionEstimator(LeafSystem):
        out: a 1 mm position error moves t_i by about 0.1 ms, which changes
        both relative speeds by about 1 mm/s.
 
-    ``restitution`` (the RestitutionEstimate layout of this module) holds
+    ``restitution`` (the RestitutionEstimate layout of signals.py) holds
     the number of bats measured, the latest bat's COR, its standard
     deviation, impact time and radial distance of its contact, and the
     inverse-variance weighted mean over all bats (the COR varies over the

@@ -8,15 +8,13 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from quadbat_drake.estimators.restitution_estimator import (
-    RestitutionEstimate,
-)
 from quadbat_drake.scenario import GRAVITY, Scenario
 from quadbat_drake.signals import (
     PREDICTION_POSITION,
     Aim,
     BallEstimate,
     Prediction,
+    RestitutionEstimate,
     size,
     zeros,
 )
