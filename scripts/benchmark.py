@@ -9,7 +9,6 @@ frame with 3 and with 100 static markers; --profile adds where a default
 run's time goes (each Python callback's calls and exclusive time per
 call)."""
 
-import argparse
 import os
 import platform
 import statistics
@@ -25,7 +24,7 @@ from pydrake.systems.framework import LeafSystem
 from quadbat_drake.campaign import fly_case, open_client, run_campaign
 from quadbat_drake.envelope import sample_case
 from quadbat_drake.estimators.ball_tracker import BallTracker
-from quadbat_drake.outputs import cpu_name, replace_readme_block
+from quadbat_drake.outputs import ScriptParser, cpu_name, replace_readme_block
 from quadbat_drake.planning.batting_planner import (
     PlanningFailure,
     plan_batting,
@@ -243,7 +242,8 @@ def callback_costs(config: Path) -> str:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = ScriptParser(prog="benchmark.py",
+                          description=__doc__.split("\n\n")[0])
     parser.add_argument("--config", type=Path, action="append",
                         help="scenario file (repeatable); default: the "
                         "paper's experiment and its perfect-sensing variant")

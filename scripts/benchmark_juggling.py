@@ -5,7 +5,6 @@ memory (peak resident set, and the bytes its logs hold per simulated
 second and per bat); --update-readme writes README.md's block of that
 bat count."""
 
-import argparse
 import dataclasses
 import os
 import platform
@@ -15,7 +14,7 @@ from importlib.metadata import version
 from pathlib import Path
 
 from quadbat_drake.juggling import juggle
-from quadbat_drake.outputs import cpu_name, replace_readme_block
+from quadbat_drake.outputs import ScriptParser, cpu_name, replace_readme_block
 from quadbat_drake.scenario import load_scenario
 
 CONFIG = Path(__file__).resolve().parents[1] / "quadbat_drake" / \
@@ -28,7 +27,8 @@ def _rss_mib() -> float:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = ScriptParser(prog="benchmark_juggling.py",
+                          description=__doc__.split("\n\n")[0])
     parser.add_argument("--config", type=Path, default=CONFIG)
     parser.add_argument("--bats", type=int, default=200)
     parser.add_argument("--seed", type=int, default=0)

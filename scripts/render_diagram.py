@@ -6,13 +6,12 @@ The SVG is rendered by a system `dot` when one is on PATH, else by the
 `graphviz-pure` command that the project installs.
 """
 
-import argparse
 import shutil
 import subprocess
 import sys
 from pathlib import Path
 
-from quadbat_drake.outputs import write_atomically
+from quadbat_drake.outputs import ScriptParser, write_atomically
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
 from quadbat_drake.diagram import make_batting_diagram
 
@@ -29,7 +28,8 @@ def stable_graphviz(diagram) -> str:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = ScriptParser(prog="render_diagram.py",
+                          description=__doc__.split("\n\n")[0])
     parser.add_argument("--config", type=Path, default=DEFAULT_SCENARIO_PATH)
     parser.add_argument("--output-dir", type=Path, default=Path("diagrams"))
     args = parser.parse_args()

@@ -3,19 +3,20 @@
 simulate_batting.py or juggle.py saved: RUN_DIR/log.npz and metrics.json
 in, RUN_DIR/replay.html out."""
 
-import argparse
 import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from quadbat_drake.outputs import ScriptParser
 from quadbat_drake.replay import write_replay
 from quadbat_drake.scenario import ScenarioError, scenario_from_yaml
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = ScriptParser(prog="replay_3d.py",
+                          description=__doc__.split("\n\n")[0])
     parser.add_argument("run_dir", type=Path,
                         help="a simulate_batting.py or juggle.py output "
                              "directory")

@@ -4,7 +4,6 @@ batting point and time against the time since the throw, in the paper's
 experiment, and the spread of the prediction once converged;
 --update-readme writes the numbers into README.md."""
 
-import argparse
 import dataclasses
 import sys
 from pathlib import Path
@@ -16,6 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from quadbat_drake.outputs import (  # noqa: E402
+    ScriptParser,
     replace_readme_block,
     write_figure,
 )
@@ -33,7 +33,8 @@ FIGURE_RATE = 50.0  # Hz, predictions logged for the figure
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = ScriptParser(prog="tracker_convergence.py",
+                          description=__doc__.split("\n\n")[0])
     parser.add_argument("--config", type=Path, default=DEFAULT_SCENARIO_PATH)
     parser.add_argument("--output-dir", type=Path,
                         default=Path("outputs/tracker_convergence"))

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from helpers import assert_user_error, run_script
 
-from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
 from quadbat_drake.diagram import LOGGED, log_rate
+from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
 
 METRICS_KEYS = {"hit", "aiming_error", "final_state_error", "batting_time",
                 "planning_latency", "return_start_latency", "return_time",
@@ -198,6 +198,20 @@ def test_bad_input_exits_2_with_one_line(tmp_path, case):
 
 
 # --- render_diagram.py and benchmark.py -------------------------------------
+
+SCRIPT_NAMES = sorted(path.name for path in (
+    DEFAULT_SCENARIO_PATH.parents[2] / "scripts").glob("*.py"))
+
+
+@pytest.mark.parametrize("name", SCRIPT_NAMES)
+def test_every_script_refuses_an_unknown_option_in_one_line(tmp_path, name):
+    """Every script parses with ScriptParser: an unknown option is one
+    line on stderr naming the script, exit code 2."""
+    positional = ["run_dir"] if name == "replay_3d.py" else []
+    proc = run_script(name, *positional, "--no-such-option", cwd=tmp_path)
+    assert_user_error(proc, name, ["--no-such-option"],
+                      tmp_path / "outputs", tmp_path)
+
 
 def test_render_diagram(tmp_path):
     """Writes the Graphviz source of the batting diagram and an SVG of
