@@ -18,7 +18,7 @@ demo: $(STAMP)
 # where this machine lets us install it; without it that test is skipped.
 browser:
 	-command -v chromium >/dev/null || { [ "$$(id -u)" = 0 ] \
-	  && command -v apt-get >/dev/null && timeout 900 sh -c \
+	  && command -v apt-get >/dev/null && timeout 300 sh -c \
 	  'apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver' >/dev/null; }
 
 test: $(STAMP) browser
