@@ -114,12 +114,13 @@ def has_subsystem(diagram: Diagram, path: str) -> bool:
 
 
 def systems(diagram: Diagram) -> dict:
-    """path -> system of every system in `diagram`'s stations and at its
-    top level (the stations themselves not; see subsystem)."""
+    """path -> system of every system in `diagram`'s stations (its
+    sub-Diagrams) and at its top level (the stations themselves not; see
+    subsystem)."""
     found = {}
     for system in diagram.GetSystems():
         name = system.get_name()
-        if name in _station_names(diagram):
+        if isinstance(system, Diagram):
             found.update({f"{name}::{inner.get_name()}": inner
                           for inner in system.GetSystems()})
         else:
@@ -127,22 +128,14 @@ def systems(diagram: Diagram) -> dict:
     return found
 
 
-def _station_names(diagram: Diagram) -> set:
-    return {system.get_name() for system in diagram.GetSystems()
-            if isinstance(system, Diagram)}
-
-
 def connections(diagram: Diagram) -> dict:
     """(path, input port name) -> (path, output port name) of every
     connection between the systems in `diagram`'s stations (and its own
     systems), seen through the stations' exported ports: where each input
     of a system in a station comes from, by path (see subsystem)."""
-    stations = {name: subsystem(diagram, name)
-                for name in _station_names(diagram)}
-
     def sources(system, index):  # (path, output port) behind an output
         name = system.get_name()
-        if name in stations and stations[name] is system:
+        if isinstance(system, Diagram):
             inner, inner_index = system.get_output_port_locator(index)
             return (f"{name}::{inner.get_name()}",
                     inner.get_output_port(inner_index).get_name())
@@ -150,7 +143,7 @@ def connections(diagram: Diagram) -> dict:
 
     def sinks(system, index):  # the (path, input port)s behind an input
         name = system.get_name()
-        if name in stations and stations[name] is system:
+        if isinstance(system, Diagram):
             return [(f"{name}::{inner.get_name()}",
                      inner.get_input_port(inner_index).get_name())
                     for inner, inner_index in system.GetInputPortLocators(
@@ -161,7 +154,10 @@ def connections(diagram: Diagram) -> dict:
     for (system, index), (source, output) in diagram.connection_map().items():
         for sink in sinks(system, index):
             found[sink] = sources(source, output)
-    for name, station in stations.items():
+    for station in diagram.GetSystems():
+        if not isinstance(station, Diagram):
+            continue
+        name = station.get_name()
         for (system, index), (source, output) in \
                 station.connection_map().items():
             found[(f"{name}::{system.get_name()}",
