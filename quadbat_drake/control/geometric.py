@@ -23,9 +23,9 @@ from quadbat_drake.control.geometric_controller import (
 )
 from quadbat_drake.control.smith_predictor import (
     add_smith_predictor,
-    smith_delay,
+    smith_preview,
 )
-from quadbat_drake.planning.batting_planner import BattingPlanner
+from quadbat_drake.planning.batting_planner import add_batting_planner
 from quadbat_drake.planning.motion_primitives import plan_primitive
 from quadbat_drake.scenario import GeometricParams, Scenario
 
@@ -44,13 +44,10 @@ def add_ground(builder, scenario: Scenario, estimates: Estimates) -> dict:
     """The planner (motion primitives), the Smith predictor (if
     controller.smith_predictor) and the position loop; returns their
     exported output ports (the module controllers' interface)."""
-    use_smith = scenario.controller.smith_predictor
-    preview = smith_delay(scenario) if use_smith else 0.0
+    preview = smith_preview(scenario)
     gains = geometric_gains(scenario)
-    planner = builder.AddNamedSystem("planner", BattingPlanner(
-        scenario, preview=preview, plan=plan_primitive))
-    for port in ("quadrotor_state", "ball_estimate", "prediction"):
-        builder.Connect(getattr(estimates, port), planner.GetInputPort(port))
+    planner = add_batting_planner(builder, scenario, estimates,
+                                  preview=preview, plan=plan_primitive)
     position = builder.AddNamedSystem(
         "position_controller", GeometricPositionController(
             scenario.quadrotor, scenario.controller, gains,
@@ -61,7 +58,7 @@ def add_ground(builder, scenario: Scenario, estimates: Estimates) -> dict:
     exported = dict(desired_state=planner.GetOutputPort("desired_state"),
                     feedforward=planner.GetOutputPort("feedforward"),
                     command=position.GetOutputPort("command"))
-    if not use_smith:
+    if not scenario.controller.smith_predictor:
         builder.Connect(estimates.quadrotor_state,
                         position.GetInputPort("quadrotor_state"))
         return exported

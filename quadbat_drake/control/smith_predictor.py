@@ -297,6 +297,14 @@ def smith_delay(scenario: Scenario) -> float:
     return max(scenario.link.delay, 1.0 / scenario.controller.stabilizer_rate)
 
 
+def smith_preview(scenario: Scenario) -> float:
+    """How far ahead of now (s) the ground station's controller acts: the
+    Smith predictor's delay estimate if controller.smith_predictor, else
+    0 (it acts on the state now)."""
+    return smith_delay(scenario) if scenario.controller.smith_predictor \
+        else 0.0
+
+
 def add_smith_predictor(builder, scenario: Scenario, estimates, *, command,
                         reference, state_to=(), disturbance_to=(),
                         controller: ControllerParams | None = None) -> dict:

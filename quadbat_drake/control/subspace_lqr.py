@@ -11,9 +11,9 @@ from quadbat_drake.control.controllers import Controller, Estimates
 from quadbat_drake.control.finite_horizon_lqr import FiniteHorizonLqr
 from quadbat_drake.control.smith_predictor import (
     add_smith_predictor,
-    smith_delay,
+    smith_preview,
 )
-from quadbat_drake.planning.batting_planner import BattingPlanner
+from quadbat_drake.planning.batting_planner import add_batting_planner
 from quadbat_drake.planning.juggling_learner import JugglingLearner
 from quadbat_drake.scenario import Scenario
 
@@ -35,15 +35,9 @@ def add_ground(builder, scenario: Scenario, estimates: Estimates) -> dict:
     """The planner, the learner (juggling), the Smith predictor (if
     enabled) and the LQR; returns their exported output ports (the
     module controllers' interface)."""
-    use_smith = scenario.controller.smith_predictor
-    preview = smith_delay(scenario) if use_smith else 0.0
-    planner = builder.AddNamedSystem("planner", BattingPlanner(
-        scenario, preview=preview))
-    builder.Connect(estimates.quadrotor_state,
-                    planner.GetInputPort("quadrotor_state"))
-    builder.Connect(estimates.ball_estimate,
-                    planner.GetInputPort("ball_estimate"))
-    builder.Connect(estimates.prediction, planner.GetInputPort("prediction"))
+    preview = smith_preview(scenario)
+    planner = add_batting_planner(builder, scenario, estimates,
+                                  preview=preview)
     exported = {name: planner.GetOutputPort(name)
                 for name in ("desired_state", "feedforward")}
     if scenario.juggling.enabled:
@@ -58,7 +52,7 @@ def add_ground(builder, scenario: Scenario, estimates: Estimates) -> dict:
     for port in ("reference", "feedforward", "time_to_go", "trajectory"):
         builder.Connect(planner.GetOutputPort(port), lqr.GetInputPort(port))
     exported["command"] = lqr.GetOutputPort("command")
-    if not use_smith:
+    if not scenario.controller.smith_predictor:
         builder.Connect(estimates.quadrotor_state,
                         lqr.GetInputPort("quadrotor_state"))
         return exported

@@ -798,10 +798,10 @@ class BattingPlanner(LeafSystem):
     """
 
     def __init__(self, scenario: Scenario, *, preview: float = 0.0,
-                 plan=None):
+                 plan=plan_batting):
         super().__init__()
         self.scenario = scenario
-        self._plan_bat = plan_batting if plan is None else plan
+        self._plan_bat = plan
         self._preview = preview
         self._lead = scenario.controller.feedforward_lead
         self._flatness = scenario.controller.feedforward == "flatness"
@@ -1058,3 +1058,16 @@ class BattingPlanner(LeafSystem):
     def _calc_desired_state(self, context, output):
         output.SetFromVector(self.planner_state(context).reference
                              .output_vector(context.get_time()))
+
+
+def add_batting_planner(builder, scenario: Scenario, estimates, *,
+                        preview: float,
+                        plan=plan_batting) -> BattingPlanner:
+    """Adds the ground station's "planner" (BattingPlanner with `preview`
+    and `plan`) on the station's `estimates` (controllers.Estimates: the
+    quadrotor state, the ball estimate and the prediction); returns it."""
+    planner = builder.AddNamedSystem("planner", BattingPlanner(
+        scenario, preview=preview, plan=plan))
+    for port in ("quadrotor_state", "ball_estimate", "prediction"):
+        builder.Connect(getattr(estimates, port), planner.GetInputPort(port))
+    return planner
