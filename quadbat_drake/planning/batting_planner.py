@@ -798,10 +798,11 @@ class BattingPlanner(LeafSystem):
     """
 
     def __init__(self, scenario: Scenario, *, preview: float = 0.0,
-                 plan=plan_batting):
+                 plan=None):
         super().__init__()
         self.scenario = scenario
-        self._plan_bat = plan
+        # plan_batting looked up now, not when this was defined
+        self._plan_bat = plan_batting if plan is None else plan
         self._preview = preview
         self._lead = scenario.controller.feedforward_lead
         self._flatness = scenario.controller.feedforward == "flatness"
@@ -1061,10 +1062,9 @@ class BattingPlanner(LeafSystem):
 
 
 def add_batting_planner(builder, scenario: Scenario, estimates, *,
-                        preview: float,
-                        plan=plan_batting) -> BattingPlanner:
+                        preview: float, plan=None) -> BattingPlanner:
     """Adds the ground station's "planner" (BattingPlanner with `preview`
-    and `plan`) on the station's `estimates` (controllers.Estimates: the
+    and `plan`, default plan_batting) on the station's `estimates` (controllers.Estimates: the
     quadrotor state, the ball estimate and the prediction); returns it."""
     planner = builder.AddNamedSystem("planner", BattingPlanner(
         scenario, preview=preview, plan=plan))
