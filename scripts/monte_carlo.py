@@ -24,6 +24,7 @@ import argparse
 import dataclasses
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
 from quadbat_drake.campaign import (
@@ -166,12 +167,9 @@ def failure_kinds(records) -> str:
     its numbers in brackets or its time), each with its count: misses
     first, then the hits whose return failed."""
     def kinds(failures):
-        counts = {}
-        for failure in failures:
-            kind = failure.split(" (")[0].split(" at t =")[0]
-            counts[kind] = counts.get(kind, 0) + 1
-        return ", ".join(f"{n} {kind}" for kind, n in
-                         sorted(counts.items(), key=lambda x: -x[1]))
+        counts = Counter(failure.split(" (")[0].split(" at t =")[0]
+                         for failure in failures)
+        return ", ".join(f"{n} {kind}" for kind, n in counts.most_common())
     misses = [r["failure"] or "a miss" for r in records if not r["hit"]]
     returns = [r["failure"] for r in records if r["hit"] and r["failure"]]
     return (f"misses: {kinds(misses) or 'none'}; bats whose return failed: "
