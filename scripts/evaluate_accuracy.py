@@ -188,15 +188,15 @@ def _kind(scenario, kind: str):
 def evaluate(kind: str, seeds: int, first: int, jobs: int) -> str:
     """The accuracy tables of controller.kind `kind` (markdown)."""
     real = _kind(load_scenario(DEFAULT_SCENARIO_PATH), kind)
+    table2 = {x: _kind(load_scenario(_table2_path(x)), kind)
+              for x in TABLE_2}
     lines = section(
         "Perfect sensing (true state fed back, no delay, no noise, the "
         "world the controller believes)", _perfect(real),
-        {x: compute_metrics(fly_shared(_perfect(_kind(
-            load_scenario(_table2_path(x)), kind)))) for x in TABLE_2})
+        {x: compute_metrics(fly_shared(_perfect(table2[x])))
+         for x in TABLE_2})
     paper = dataclasses.replace(real, controller=dataclasses.replace(
         real.controller, preset="paper"))
-    table2 = {x: _kind(load_scenario(_table2_path(x)), kind)
-              for x in TABLE_2}
     flights = (_seeded(real, seeds, first) + _seeded(paper, seeds, first)
                + [s for x in TABLE_2
                   for s in _seeded(table2[x], seeds, first)])
