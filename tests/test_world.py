@@ -17,11 +17,11 @@ from quadbat_drake.scenario import (
     ModelParams,
     Scenario,
     UncertaintyParams,
-    _check_ranges,
     believed,
     scenario_to_dict,
     validate,
 )
+from quadbat_drake.scenario.checks import check_ranges
 from quadbat_drake.world import (
     MIN_FACTOR,
     MIN_RESTITUTION,
@@ -220,7 +220,7 @@ def test_clipping_keeps_every_value_physical():
     for seed in seeds:
         scenario = _scenario(seed=seed, **HUGE)
         world = draw_world(scenario)
-        _check_ranges(_pinned(world, scenario))
+        check_ranges(_pinned(world, scenario))
         values = flatten(world_values(world))
         for key in RELATIVE - {"racket.restitution",
                                "racket.rim_restitution"}:

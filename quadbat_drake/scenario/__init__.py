@@ -1,0 +1,53 @@
+"""Scenario configuration: one dataclass per component, loaded from YAML.
+
+Defaults reproduce the experiment of Section 5.3 of the paper with
+Hummingbird-class parameters. Every length is in m, time in s, mass in kg,
+angle in rad; the inertial frame has z up.
+
+A Scenario is settled when it is built: the controller values it leaves
+unset are derived then (presets.py). Each field's range check sits in its
+metadata (rules.checked); checks.validate walks them.
+
+- rules.py: ScenarioError and the range rules;
+- world.py: the quadrotor, ball and racket, the model's beliefs, the draw;
+- sensing.py: radio link, motion capture, the ground station's filters;
+- control.py: Smith predictor, the paper's controller, the geometric one;
+- presets.py: the controller presets and the settling of unset values;
+- schema.py: the Scenario, its task and simulation sections, its views;
+- checks.py: validate, the checks across fields;
+- loading.py: YAML to a validated Scenario.
+"""
+
+from quadbat_drake.scenario.checks import validate
+from quadbat_drake.scenario.control import (
+    ControllerParams, GeometricParams, SmithParams)
+from quadbat_drake.scenario.loading import (
+    DEFAULT_SCENARIO_PATH, load_scenario, load_task_scenario,
+    scenario_from_yaml)
+from quadbat_drake.scenario.presets import PRESETS, thrust_band
+from quadbat_drake.scenario.rules import (
+    MAX_DURATION, MAX_JUGGLING_DURATION, MAX_MOCAP_RATE, MAX_RATE,
+    ScenarioError)
+from quadbat_drake.scenario.schema import (
+    BattingParams, JugglingParams, Scenario, SimulationParams, believed,
+    model_values, scenario_to_dict, with_model_pinned, with_perfect_sensing)
+from quadbat_drake.scenario.sensing import (
+    EstimatorParams, LinkParams, MocapFaults, MocapParams)
+from quadbat_drake.scenario.world import (
+    GRAVITY, BallParams, ModelBallParams, ModelParams, ModelQuadrotorParams,
+    ModelRacketParams, QuadrotorParams, RacketParams, UncertaintyParams,
+    max_center_of_mass_offset, max_disturbance_force)
+
+__all__ = [
+    "DEFAULT_SCENARIO_PATH", "GRAVITY", "MAX_DURATION",
+    "MAX_JUGGLING_DURATION", "MAX_MOCAP_RATE", "MAX_RATE", "PRESETS",
+    "BallParams", "BattingParams", "ControllerParams", "EstimatorParams",
+    "GeometricParams", "JugglingParams", "LinkParams", "MocapFaults",
+    "MocapParams", "ModelBallParams", "ModelParams", "ModelQuadrotorParams",
+    "ModelRacketParams", "QuadrotorParams", "RacketParams", "Scenario",
+    "ScenarioError", "SimulationParams", "SmithParams", "UncertaintyParams",
+    "believed", "load_scenario", "load_task_scenario",
+    "max_center_of_mass_offset", "max_disturbance_force", "model_values",
+    "scenario_from_yaml", "scenario_to_dict", "thrust_band", "validate",
+    "with_model_pinned", "with_perfect_sensing",
+]

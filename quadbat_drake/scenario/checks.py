@@ -1,0 +1,195 @@
+"""validate: every field's range rule, and the checks across fields (the
+rotors can lift and hold the quadrotor, delays are whole samples, the COR
+falls to the rim, ...). Each raises a ScenarioError naming key and value."""
+
+import dataclasses
+import math
+
+from quadbat_drake.scenario.control import ControllerParams
+from quadbat_drake.scenario.rules import (
+    MAX_DURATION, MAX_JUGGLING_DURATION, ScenarioError)
+from quadbat_drake.scenario.schema import Scenario, believed
+from quadbat_drake.scenario.world import (
+    GRAVITY, QuadrotorParams, RacketParams, max_center_of_mass_offset,
+    max_disturbance_force)
+
+
+def _check_loads(q: QuadrotorParams) -> None:
+    """The rotors can hover the quadrotor with its centre-of-mass offset
+    and against its disturbance force (the bounds in their comments;
+    to rounding: a clipped draw meets them with equality); after
+    _check_thrust."""
+    most = max_center_of_mass_offset(q)
+    if math.hypot(*q.center_of_mass_offset) > most * (1 + 1e-12):
+        raise ScenarioError(
+            f"quadrotor.center_of_mass_offset: its norm must be at most "
+            f"quadrotor.arm_length / 2 = {most:g} m (the far rotor idles "
+            f"there in hover), got {q.center_of_mass_offset!r}")
+    most = max_disturbance_force(q)
+    if math.hypot(*q.disturbance_force) > most * (1 + 1e-12):
+        raise ScenarioError(
+            f"quadrotor.disturbance_force: its magnitude must be at most "
+            f"min(m g, 4 quadrotor.max_rotor_thrust - m g) = {most:.2f} N "
+            f"(what the rotors can hover against in any direction), got "
+            f"{q.disturbance_force!r}")
+
+
+def _check_motor_lag(q: QuadrotorParams) -> None:
+    """Both motor time constants zero (no lag) or both positive."""
+    if (q.motor_time_constant_up == 0) != (q.motor_time_constant_down == 0):
+        raise ScenarioError(
+            "quadrotor.motor_time_constant_up/down: both zero (no lag) or "
+            f"both positive, got {q.motor_time_constant_up!r} and "
+            f"{q.motor_time_constant_down!r}")
+
+
+def _check_rim(racket: RacketParams) -> None:
+    """The COR falls from the centre to the rim."""
+    if racket.rim_restitution > racket.restitution:
+        raise ScenarioError(
+            "racket.rim_restitution: must not exceed racket.restitution, "
+            f"got {racket.rim_restitution!r}")
+
+
+def _check_model_rim(scenario) -> None:
+    """The model's COR falls from the centre to the rim too."""
+    model = scenario.model.racket
+    centre = (model.restitution if model.restitution is not None
+              else scenario.racket.restitution)
+    if model.rim_restitution is not None and model.rim_restitution > centre:
+        raise ScenarioError(
+            "model.racket.rim_restitution: must not exceed the model's "
+            f"COR at the centre ({centre!r}), got {model.rim_restitution!r}")
+
+
+def _check_thrust(q: QuadrotorParams, controller: ControllerParams,
+                  model_mass: float) -> None:
+    """Four rotors lift the quadrotor (the world's and the model's), and
+    the LQR's thrust band (controller.thrust_margin) contains the hover
+    thrust the model believes."""
+    weight = q.mass * GRAVITY
+    if 4 * q.max_rotor_thrust <= weight:
+        raise ScenarioError(
+            f"quadrotor.max_rotor_thrust: four rotors must lift the "
+            f"quadrotor (m g = {weight:.2f} N), got {q.max_rotor_thrust!r}")
+    if 4 * q.max_rotor_thrust <= model_mass * GRAVITY:
+        raise ScenarioError(
+            f"model.quadrotor.mass: four rotors of quadrotor."
+            f"max_rotor_thrust ({q.max_rotor_thrust!r} N) must lift it, "
+            f"got {model_mass!r}")
+    weight = model_mass * GRAVITY
+    margin = controller.thrust_margin
+    limit = weight / (4 * q.max_rotor_thrust)
+    if margin >= min(limit, 1 - limit):
+        raise ScenarioError(
+            f"controller.thrust_margin: the band [m, 1 - m] 4 "
+            f"quadrotor.max_rotor_thrust must contain m g = {weight:.2f} N "
+            f"(m below {min(limit, 1 - limit):.3f}), got {margin!r}")
+
+
+def _check_delays(scenario: Scenario) -> None:
+    """Delays shorter than the run and whole numbers of their sample
+    periods (the delay lines hold whole samples)."""
+    for path, period_path in (
+            ("link.delay", "controller.stabilizer_rate"),
+            ("mocap.latency", "mocap.rate"),
+            ("smith.delay", "controller.stabilizer_rate")):
+        delay = _lookup(scenario, path)
+        if delay is None:
+            continue
+        if delay >= scenario.duration:
+            raise ScenarioError(f"{path}: must be shorter than duration "
+                                f"({scenario.duration} s), got {delay!r}")
+        rate = _lookup(scenario, period_path)
+        samples = delay * rate
+        if abs(samples - round(samples)) > 1e-6:
+            raise ScenarioError(
+                f"{path}: must be a whole number of 1/{period_path} = "
+                f"{1 / rate:g} s samples, got {delay!r}")
+    # Sampling alone delays by one sample (mocap: one frame; the radio
+    # link: its own and the stabiliser's sample).
+    rate = scenario.mocap.rate
+    if scenario.mocap.latency * rate < 1 - 1e-6:
+        raise ScenarioError(
+            f"mocap.latency: must be at least one frame (1/mocap.rate = "
+            f"{1 / rate:g} s), got {scenario.mocap.latency!r}")
+    rate = scenario.controller.stabilizer_rate
+    if 0 < scenario.link.delay * rate < 2 - 1e-6:
+        raise ScenarioError(
+            f"link.delay: must be 0 or at least two stabiliser samples "
+            f"({2 / rate:g} s), got {scenario.link.delay!r}")
+
+
+def _lookup(scenario: Scenario, path: str):
+    value = scenario
+    for part in path.split("."):
+        value = getattr(value, part)
+    return value
+
+
+def _check_rules(value, path: str, rules) -> None:
+    """Raises ScenarioError for the first rule `value` (at `path`) fails."""
+    for ok, requirement in rules:
+        if not ok(value):
+            if callable(requirement):  # known only when checked
+                requirement = requirement()
+            raise ScenarioError(f"{path}: {requirement}, got {value!r}")
+
+
+def check_ranges(section, prefix: str = "") -> None:
+    """Checks every field of the dataclass `section`, and of the sections
+    within, against the rules in its metadata."""
+    for f in dataclasses.fields(section):
+        value, path = getattr(section, f.name), prefix + f.name
+        _check_rules(value, path, f.metadata.get("rules", ()))
+        for name, rule in f.metadata.get("struct_rules", {}).items():
+            _check_rules(getattr(value, name), f"{path}.{name}", [rule])
+        if dataclasses.is_dataclass(value):
+            check_ranges(value, path + ".")
+
+
+def _check_center_of_mass(q: QuadrotorParams) -> None:
+    """Eq. 2 has no centre-of-mass offset."""
+    if q.dynamics == "paper" and any(q.center_of_mass_offset):
+        raise ScenarioError(
+            "quadrotor.center_of_mass_offset: needs quadrotor.dynamics: "
+            f"rigid_body (Eq. 2 has none), got {q.center_of_mass_offset!r}")
+
+
+def _check_duration(scenario: Scenario) -> None:
+    """A batting run lasts at most MAX_DURATION, a juggling one at most
+    MAX_JUGGLING_DURATION."""
+    juggling = scenario.juggling
+    longest = MAX_JUGGLING_DURATION if juggling.enabled else MAX_DURATION
+    if (juggling.enabled and (juggling.bats + 1) * juggling.max_bat_interval
+            > MAX_JUGGLING_DURATION):
+        most = int(MAX_JUGGLING_DURATION / juggling.max_bat_interval) - 1
+        raise ScenarioError(
+            f"juggling.bats: must be at most {most} (up to "
+            f"juggling.max_bat_interval each, and the throw, in "
+            f"{MAX_JUGGLING_DURATION:g} s), got {juggling.bats!r}")
+    if not 0 < scenario.duration <= longest:
+        raise ScenarioError(f"duration: must be in (0, {longest:g}] s, got "
+                            f"{scenario.duration!r}")
+    if scenario.ball.release_time > MAX_DURATION:
+        raise ScenarioError(f"ball.release_time: must be at most "
+                            f"{MAX_DURATION:g} s, got "
+                            f"{scenario.ball.release_time!r}")
+
+
+def validate(scenario: Scenario) -> Scenario:
+    """Checks value ranges; raises ScenarioError naming key and value."""
+    check_ranges(scenario)
+    _check_duration(scenario)
+    _check_motor_lag(scenario.quadrotor)
+    _check_center_of_mass(scenario.quadrotor)
+    _check_thrust(scenario.quadrotor, scenario.controller,
+                  believed(scenario).quadrotor.mass)
+    _check_loads(scenario.quadrotor)
+    _check_delays(scenario)
+    _check_rim(scenario.racket)
+    _check_model_rim(scenario)
+    if scenario.controller.kind == "geometric" and scenario.juggling.enabled:
+        raise ScenarioError("controller.kind: 'geometric' bats single "
+                            "throws; it does not juggle (juggling.enabled)")
+    return scenario

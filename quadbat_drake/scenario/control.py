@@ -1,0 +1,164 @@
+"""The controller's sections: the Smith predictor, the paper's controller
+(stabiliser, LQR, reference, planner choice) and the geometric one. Values
+left unset are settled from a preset (presets.py)."""
+
+import dataclasses
+import math
+import typing
+from dataclasses import dataclass
+
+from quadbat_drake.scenario.rules import (
+    NON_NEGATIVE, POSITIVE, PROBABILITY, RATE, checked, duration_range, one_of,
+    optional)
+
+
+def _controller_kinds() -> tuple[str, ...]:
+    """The controller.kind values registered (control/controllers.py,
+    which imports this module)."""
+    from quadbat_drake.control.controllers import controller_kinds
+    return controller_kinds()
+
+
+@dataclass
+class SmithParams:
+    """The Smith predictor's nominal model (Section 4.3, Fig. 3), on the
+    model's mass (model.quadrotor.mass); an unset delay is the link's."""
+    # s, estimated delay
+    delay: typing.Optional[float] = checked(None, optional(NON_NEGATIVE))
+    # s, low-pass F on the mismatch
+    filter_time_constant: float = checked(0.04, NON_NEGATIVE)
+    # s, per inertial axis x, y, z: time constants of the constant-
+    # disturbance estimate (the velocity mismatch integrated into an
+    # acceleration bias that the LQR cancels); 0: none on that axis.
+    disturbance_time_constant: list[float] = checked(
+        lambda: [1.0, 1.0, 0.3],
+        (lambda v: len(v) == 3 and min(v) >= 0,
+         "must be 3 non-negative numbers"))
+    # Per axis x, y, along the thrust: true, that estimate is made while
+    # the planner's reference is at rest (the hover before the throw, home
+    # after the return) and held while it moves; false, it is made
+    # throughout. A wind is constant; the thrust error is not (the motor
+    # lag's mean surplus grows with the maneuver's thrust changes).
+    hold_disturbance_while_maneuvering: list[bool] = checked(
+        lambda: [True, True, False],
+        (lambda v: len(v) == 3, "expected 3 booleans"))
+
+
+@dataclass
+class ControllerParams:
+    """Stabiliser, LQR and reference. A value left unset (None) is settled
+    when its Scenario is built: taken from `preset`, or derived as its
+    comment says (see _settled)."""
+    # The control strategy (control/controllers.py): "subspace_lqr" (the
+    # paper's), or another registered one.
+    kind: str = checked("subspace_lqr", (
+        lambda v: v in _controller_kinds(),
+        lambda: f"must be one of {', '.join(_controller_kinds())}"))
+    smith_predictor: bool = True
+    # "default" (stable) or "paper" (Section 5.2)
+    preset: str = checked("default", one_of("default", "paper"))
+    # Hz, on-board attitude loop
+    stabilizer_rate: float = checked(500.0, RATE)
+    # 1/s, Eq. 21 outer gain
+    attitude_kp: typing.Optional[float] = checked(None,
+                                                  optional(POSITIVE))
+    # 1/s, Eq. 21 inner gain
+    attitude_kd: typing.Optional[float] = checked(None,
+                                                  optional(POSITIVE))
+    # 1/s, the stabiliser's integral of the attitude error against torque
+    # biases (0: Eq. 21 alone)
+    attitude_ki: typing.Optional[float] = checked(None,
+                                                  optional(NON_NEGATIVE))
+    yaw_kp: typing.Optional[float] = checked(None, optional(POSITIVE))
+    yaw_kd: typing.Optional[float] = checked(None, optional(POSITIVE))
+    # Diagonals of Q over [x, x_dot, y, y_dot, z, z_dot] and of R over
+    # v_hat = [U1 - m g (N), phi (rad), theta (rad)].
+    q_diagonal: typing.Optional[list[float]] = checked(None, optional((
+        lambda v: len(v) == 6 and min(v) >= 0,
+        "must be 6 non-negative numbers")))
+    r_diagonal: typing.Optional[list[float]] = checked(None, optional((
+        lambda v: len(v) == 3 and min(v) > 0, "must be 3 positive numbers")))
+    # Qf = this * Q
+    terminal_weight: typing.Optional[float] = checked(
+        None, optional(NON_NEGATIVE))
+    # lqr_model reference: Qf's weight on the racket's velocity across its
+    # normal at the bat, relative to the weight along it (the frictionless
+    # impact does not see it).
+    tangential_velocity_weight: float = checked(0.01, PROBABILITY)
+    # The LQR's model of the translational subspace: "hover" (Eq. 25) or
+    # "reference" (Eq. 2 linearised along the reference at every step).
+    lqr_model: typing.Optional[str] = checked(
+        None, optional(one_of("hover", "reference")))
+    # What the stabiliser gets besides the attitude set-point: "flatness"
+    # (the reference's Euler-angle rates and accelerations) or "lead" (the
+    # set-point and thrust taken feedforward_lead s ahead, nothing more).
+    feedforward: typing.Optional[str] = checked(
+        None, optional(one_of("flatness", "lead")))
+    # s, how far ahead of the reference the feedforward is taken. Unset:
+    # for feedforward: lead, 1/attitude_kp, the low-frequency lag of the
+    # cascaded PD of Eq. 21 (phi/phi_d ~ 1/(1 + s/kp)); for flatness, 0
+    # (juggling.yaml sets the rotors' time constant).
+    feedforward_lead: typing.Optional[float] = checked(
+        None, optional(NON_NEGATIVE))
+    # "riccati" or "drake"
+    lqr_solver: str = checked("riccati", one_of("riccati", "drake"))
+    # "consistent" or "paper" (Eq. 19)
+    reference: str = checked("consistent", one_of("consistent", "paper"))
+    # "optimal": the batted flight time, the segment-two length and the
+    # start of segment one are chosen per throw for the least peak effort;
+    # "fixed": batting.flight_time and segment_two_duration (shortened
+    # when time is short), segment one starting at once.
+    planner: str = checked("optimal", one_of("optimal", "fixed"))
+    # s, T - t1, for planner: fixed
+    segment_two_duration: float = checked(0.35, POSITIVE)
+    # s, for planner: optimal
+    segment_two_range: list[float] = checked(lambda: [0.1, 0.5],
+                                             duration_range(5))
+    # s, batting point to home
+    return_duration: float = checked(1.2, POSITIVE)
+    # Fraction of max_rotor_thrust kept free at each end of every rotor's
+    # range for the attitude torques: the reference must fit inside, and
+    # the LQR's thrust command is limited to the band it leaves.
+    thrust_margin: float = checked(
+        0.05, (lambda v: 0 <= v < 0.5, "must be in [0, 0.5)"))
+    # rad, the largest roll or pitch of the reference and of the LQR's
+    # command. Unset: the tilt at which the thrust band's top just holds
+    # the altitude, acos(m g / (4 (1 - thrust_margin) max_rotor_thrust)).
+    max_tilt: typing.Optional[float] = checked(None, optional((
+        lambda v: 0 < v < math.pi / 2, "must be in (0, pi/2)")))
+    # Not a setting: what _settled derived (name -> value), so that a copy
+    # (dataclasses.replace) derives afresh each value it still holds; a
+    # value equal to the derived one counts as derived.
+    derived: dataclasses.InitVar[typing.Optional[dict]] = None
+
+    def __post_init__(self, derived):
+        self.derived = derived
+
+
+@dataclass
+class GeometricParams:
+    """The geometric controller's gains (controller.kind: geometric,
+    control/geometric_controller.py: Lee, Leok and McClamroch 2010), per
+    unit mass and inertia. The defaults were chosen on the development
+    throws (monte_carlo.py --seed 1, 40 cases): the snap primitive and a
+    0.2 s terminal window; the position gains matter little there
+    (README, Controllers compared)."""
+    # 1/s^2, k_x / m: the position loop's stiffness
+    position_gain: float = checked(16.0, POSITIVE)
+    # 1/s, k_v / m
+    velocity_gain: float = checked(8.0, POSITIVE)
+    # 1/s^2, k_R / J. Unset: controller.attitude_kd * attitude_kp, the
+    # paper's stabiliser's about small angles, which the Smith predictor
+    # models
+    attitude_gain: typing.Optional[float] = checked(
+        None, optional(POSITIVE))
+    # 1/s, k_Omega / J. Unset: controller.attitude_kd
+    rate_gain: typing.Optional[float] = checked(None, optional(POSITIVE))
+    # s before the bat from which the position loop corrects only along
+    # the racket normal (0: never), so the racket's attitude at the bat
+    # is the reference's
+    terminal_window: float = checked(0.2, NON_NEGATIVE)
+    # The motion primitive's cost (planning/motion_primitives.py):
+    # "jerk" (Mueller et al. 2015) or "snap" (the racket stops turning at
+    # the bat)
+    primitive: str = checked("snap", one_of("jerk", "snap"))

@@ -1,0 +1,192 @@
+"""Loading a scenario from YAML: its keys and types checked against the
+schema with the key path in each message, then Drake's yaml_load_typed,
+then validate."""
+
+import dataclasses
+import math
+import re
+import typing
+from pathlib import Path
+
+import yaml
+from pydrake.common.yaml import yaml_load_typed
+
+from quadbat_drake.scenario.checks import validate
+from quadbat_drake.scenario.control import ControllerParams
+from quadbat_drake.scenario.rules import ScenarioError
+from quadbat_drake.scenario.schema import Scenario
+
+
+DEFAULT_SCENARIO_PATH = (
+    Path(__file__).resolve().parents[1] / "scenarios"
+    / "paper_experiment.yaml")
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that also reads exponent floats without a dot or an
+    exponent sign (1e-6, 1.5e3) as numbers, as YAML 1.2 and Drake's
+    yaml_load_typed do; PyYAML's YAML 1.1 rules read them as strings.
+    A key given twice in one mapping is a ScenarioError naming its path
+    and both lines (PyYAML, and Drake, would keep the last)."""
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self._paths = {}  # node -> key path of the mapping ("ball.")
+
+    def _name(self, node, path: str) -> None:
+        """Records the key path of the mappings in `node`, at `path`."""
+        if isinstance(node, yaml.MappingNode):
+            self._paths[node] = path + "."
+        elif isinstance(node, yaml.SequenceNode):
+            for i, item in enumerate(node.value):
+                self._name(item, f"{path}[{i}]")
+
+    def construct_mapping(self, node, deep=False):
+        # A parent mapping is constructed before its children, so each
+        # names its own before they are.
+        path = self._paths.get(node, "")
+        lines = {}
+        for key_node, value_node in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue  # `<<`: its keys may be overridden
+            key = self.construct_object(key_node)
+            if not isinstance(key, typing.Hashable):
+                break  # SafeLoader's error: invalid YAML
+            line = key_node.start_mark.line + 1
+            if key in lines:
+                raise ScenarioError(f"{path}{key}: duplicate key (lines "
+                                    f"{lines[key]} and {line})")
+            lines[key] = line
+            self._name(value_node, f"{path}{key}")
+        return super().construct_mapping(node, deep=deep)
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."))
+
+
+def _type_name(tp) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _is_struct(tp) -> bool:
+    """A dataclass or a pydrake struct (SimulatorConfig)."""
+    return dataclasses.is_dataclass(tp) or hasattr(tp, "__fields__")
+
+
+def _field_types(cls) -> dict:
+    """Field name -> type of a dataclass or a pydrake struct."""
+    if dataclasses.is_dataclass(cls):
+        hints = typing.get_type_hints(cls)
+        return {f.name: hints[f.name] for f in dataclasses.fields(cls)}
+    return {f.name: f.type for f in cls.__fields__}
+
+
+def _check_raw(raw, cls, prefix: str) -> None:
+    """Checks the raw YAML mapping against struct `cls`: unknown keys and
+    wrong types, with the key path in the message."""
+    if not isinstance(raw, dict):
+        where = prefix.rstrip(".") or "scenario"
+        raise ScenarioError(f"{where}: expected a mapping, got {raw!r}")
+    hints = _field_types(cls)
+    for key, value in raw.items():
+        path = f"{prefix}{key}"
+        if key not in hints:
+            raise ScenarioError(
+                f"{path}: unknown key (known keys: {', '.join(hints)})")
+        _check_type(value, hints[key], path)
+
+
+def _check_type(value, tp, path: str) -> None:
+    origin = typing.get_origin(tp)
+    if origin is typing.Union:  # Optional[X]
+        if value is None:
+            return
+        (tp,) = [a for a in typing.get_args(tp) if a is not type(None)]
+        origin = typing.get_origin(tp)
+    if _is_struct(tp):
+        _check_raw(value, tp, path + ".")
+    elif origin is list:
+        (item,) = typing.get_args(tp)
+        if not isinstance(value, list):
+            raise ScenarioError(f"{path}: expected a list, got {value!r}")
+        for i, v in enumerate(value):
+            _check_type(v, item, f"{path}[{i}]")
+    elif tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ScenarioError(f"{path}: expected a number, got {value!r}")
+        try:
+            finite = math.isfinite(value)
+        except OverflowError:  # an integer beyond the float range
+            finite = False
+        if not finite:
+            raise ScenarioError(f"{path}: must be finite, got {value!r}")
+    elif tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(f"{path}: expected an integer, got {value!r}")
+    elif tp is bool:
+        if not isinstance(value, bool):
+            raise ScenarioError(
+                f"{path}: expected true or false, got {value!r}")
+    elif tp is str:
+        if not isinstance(value, str):
+            raise ScenarioError(f"{path}: expected a string, got {value!r}")
+    else:
+        raise AssertionError(f"unhandled scenario type {_type_name(tp)}")
+
+
+def load_scenario(path: str | Path | None = None) -> Scenario:
+    """Loads and validates a scenario YAML file (default: the paper's);
+    the Scenario is settled."""
+    path = Path(path) if path is not None else DEFAULT_SCENARIO_PATH
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ScenarioError(f"{path}: cannot read scenario file "
+                            f"({e.strerror})") from None
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"{path}: invalid YAML (not UTF-8 text at byte "
+                            f"{e.start})") from None
+    return scenario_from_yaml(text, source=str(path))
+
+
+def load_task_scenario(path: str | Path, *, juggling: bool,
+                       instead: str) -> Scenario:
+    """load_scenario for a script of one task: a batting scenario
+    (`juggling` false) or a juggling one. One of the other task is a
+    ScenarioError naming juggling.enabled and `instead`, what to do with
+    it."""
+    scenario = load_scenario(path)
+    enabled = scenario.juggling.enabled
+    if enabled != juggling:
+        raise ScenarioError(
+            f"{path}: juggling.enabled is {str(enabled).lower()} (a "
+            f"{'juggling' if enabled else 'batting'} scenario: {instead})")
+    return scenario
+
+
+def scenario_from_yaml(text: str, *, source: str = "<string>") -> Scenario:
+    """Parses and validates scenario YAML text; the Scenario is settled."""
+    try:
+        raw = yaml.load(text, Loader=_Loader)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark else ""
+        raise ScenarioError(f"{source}: invalid YAML{where}") from None
+    _check_raw({} if raw is None else raw, Scenario, "")
+    # Drake merges the file into a copy of `defaults`, whose controller
+    # holds no derived value: the file's values are its only settings.
+    defaults = Scenario()
+    defaults.controller = ControllerParams()
+    try:
+        # An empty or comment-only file means all defaults; Drake's loader
+        # wants a mapping there.
+        loaded = yaml_load_typed(schema=Scenario, defaults=defaults,
+                                 data=text if raw is not None else "{}")
+    except Exception as e:  # noqa: BLE001 -- the pre-check should catch all
+        first = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise ScenarioError(f"{source}: {first}") from None
+    # The settings checked, a new Scenario settles them.
+    return dataclasses.replace(validate(loaded))
