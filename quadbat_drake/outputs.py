@@ -2,13 +2,14 @@
 table against the paper. Files are written under a temporary name and
 renamed, so an interrupted run leaves no half-written file."""
 
-import argparse
 import io
 import json
 import os
 import platform
+import subprocess
 import sys
 import tempfile
+from importlib.metadata import version
 from pathlib import Path
 
 import numpy as np
@@ -18,33 +19,6 @@ from quadbat_drake.metrics import PAPER_TABLE_1
 
 class OutputError(OSError):
     """The output directory cannot be used."""
-
-
-class ScriptParser(argparse.ArgumentParser):
-    """The scripts' argument parser: a bad argument is one line on stderr,
-    "<prog>: message", and exit code 2, like every user error of theirs
-    (pass `prog`: the script's file name)."""
-
-    def error(self, message):
-        print(f"{self.prog}: {message}", file=sys.stderr)
-        sys.exit(2)
-
-
-def add_seed_options(parser, *, seeds: int) -> None:
-    """A study's --seeds (default `seeds`) draws from --first-seed (100:
-    0 to 19 were the development seeds), on --jobs processes."""
-    parser.add_argument("--seeds", type=int, default=seeds)
-    parser.add_argument("--first-seed", type=int, default=100,
-                        help="the first seed (0 to 19 were the "
-                             "development seeds)")
-    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
-
-
-def check_seed_options(parser, args) -> None:
-    """parser.error unless add_seed_options' values are in range."""
-    if args.seeds < 1 or args.jobs < 1 or args.first_seed < 0:
-        parser.error("--seeds and --jobs must be positive, --first-seed "
-                     "non-negative")
 
 
 def prepare_directory(directory: Path) -> Path:
@@ -130,29 +104,66 @@ def summary_table(metrics: dict) -> str:
     return "\n".join(lines)
 
 
-README = Path(__file__).resolve().parents[1] / "README.md"  # the checkout's
+CHECKOUT = Path(__file__).resolve().parents[1]
+RESULTS = CHECKOUT / "docs" / "results.md"  # every generated block
+FIGURES = CHECKOUT / "docs" / "figures"  # the figures the docs show
 
 
-def readme_has_block(name: str, readme: Path = README) -> bool:
-    """Whether `readme` has the `<!-- BEGIN name -->` ... `<!-- END name
-    -->` block that replace_readme_block fills."""
-    content = readme.read_text()
-    return (f"<!-- BEGIN {name} -->" in content
-            and f"<!-- END {name} -->" in content)
+def _markers(name: str, script: str) -> tuple[str, str]:
+    return (f"<!-- BEGIN {name}: written by scripts/{script} -->",
+            f"<!-- END {name} -->")
 
 
-def replace_readme_block(name: str, text: str, readme: Path = README) -> None:
-    """Replaces the lines between `<!-- BEGIN name -->` and
-    `<!-- END name -->` in `readme` with `text` (the evaluation scripts'
-    --update-readme)."""
-    begin, end = f"<!-- BEGIN {name} -->", f"<!-- END {name} -->"
-    content = readme.read_text()
+def docs_has_block(name: str, script: str, page: Path = RESULTS) -> bool:
+    """Whether `page` has the block `name` that `script` (a file name in
+    scripts/) writes with replace_docs_block."""
+    begin, end = _markers(name, script)
+    content = page.read_text() if page.exists() else ""
+    return begin in content and end in content
+
+
+def provenance(script: str) -> str:
+    """How a block was measured: the command (this process's arguments
+    when it runs `script`), the commit of the checkout (marked when its
+    code differs from it) and the machine."""
+    command = f"scripts/{script}"
+    if Path(sys.argv[0]).name == script:
+        command = " ".join([command, *sys.argv[1:]])
+
+    def git(*args) -> str:
+        try:
+            return subprocess.run(["git", "-C", str(CHECKOUT), *args],
+                                  capture_output=True, text=True,
+                                  timeout=30).stdout.strip()
+        except (OSError, subprocess.SubprocessError):
+            return ""
+
+    commit = git("rev-parse", "--short", "HEAD") or "unknown"
+    if git("status", "--porcelain", "--", "quadbat_drake", "scripts"):
+        commit += " with uncommitted changes"
+    return f"Measured by `{command}` at commit {commit} on {machine()}."
+
+
+def replace_docs_block(name: str, text: str, *, script: str,
+                       page: Path = RESULTS) -> None:
+    """Replaces the lines of block `name` in `page` (docs/results.md)
+    with its provenance and `text`: the lines between `<!-- BEGIN name:
+    written by scripts/SCRIPT -->` and `<!-- END name -->` (the
+    evaluation scripts' --update-docs). A block is written by one
+    script: ValueError when `page` has no such block, or the block is
+    another script's."""
+    begin, end = _markers(name, script)
+    content = page.read_text() if page.exists() else ""
     if begin not in content or end not in content:
-        raise ValueError(f"{readme}: no {begin} ... {end} block")
+        owner = f"<!-- BEGIN {name}: written by "
+        if owner in content:
+            raise ValueError(f"{page}: block '{name}' is written by "
+                             f"another script, not scripts/{script}")
+        raise ValueError(f"{page}: no '{name}' block of scripts/{script}")
     head, rest = content.split(begin, 1)
     _, tail = rest.split(end, 1)
-    write_atomically(readme, f"{head}{begin}\n{text.strip()}\n{end}{tail}"
-                     .encode())
+    write_atomically(page, f"{head}{begin}\n{provenance(script)}\n\n"
+                           f"{text.strip()}\n{end}{tail}".encode())
 
 
 def cpu_name() -> str:
@@ -164,3 +175,9 @@ def cpu_name() -> str:
     except OSError:
         pass
     return platform.processor() or platform.machine()
+
+
+def machine() -> str:
+    """The CPU, its core count and the Python and drake versions."""
+    return (f"{cpu_name()}, {os.cpu_count()} cores, Python "
+            f"{platform.python_version()}, drake {version('drake')}")

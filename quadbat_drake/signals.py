@@ -126,9 +126,9 @@ Disturbance = namedview("Disturbance", [
     "thrust_error",  # the actual specific thrust over the model's, minus 1
 ])
 
-# The COR estimator's `restitution` output (RestitutionEstimator). Before the first bat the COR is
-# the model's (the racket's centre value, at radial distance 0) with the
-# prior standard deviation, and the time is -1.
+# The COR estimator's `restitution` output (RestitutionEstimator). Before
+# the first bat the COR is the model's (the racket's centre value, at
+# radial distance 0) with the prior standard deviation, and the time is -1.
 RestitutionEstimate = namedview("RestitutionEstimate", [
     "count",  # bats measured so far
     "restitution",  # COR of the latest bat measured

@@ -10,12 +10,10 @@ run's time goes (each Python callback's calls and exclusive time per
 call)."""
 
 import os
-import platform
 import statistics
 import sys
 import tempfile
 import time
-from importlib.metadata import version
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +22,12 @@ from pydrake.systems.framework import LeafSystem
 from quadbat_drake.campaign import fly_case, open_client, run_campaign
 from quadbat_drake.envelope import sample_case
 from quadbat_drake.estimators.ball_tracker import BallTracker
-from quadbat_drake.outputs import ScriptParser, cpu_name, replace_readme_block
+from quadbat_drake.cli import (
+    add_scenario_options,
+    scenario_options,
+    ScriptParser,
+)
+from quadbat_drake.outputs import machine, replace_docs_block
 from quadbat_drake.planning.batting_planner import (
     PlanningFailure,
     plan_batting,
@@ -35,12 +38,15 @@ from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
 from quadbat_drake.sensors.mocap_sensor import MocapSensor
 from quadbat_drake.simulation import BattingSimulation, end_time
 
+SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
+
 PLAN_TIME = 0.08  # s after the throw: the tracker's first prediction
 
 
-def measure(config: Path, runs: int) -> tuple[str, float]:
-    """(a line of results, real-time factor) for one scenario file."""
-    scenario = load_scenario(config)
+def measure(config: Path, runs: int, options: dict) -> tuple[str, float]:
+    """(a line of results, real-time factor) for one scenario file (its
+    load_scenario `options`)."""
+    scenario = load_scenario(config, **options)
     simulation = BattingSimulation(scenario)
     simulation.fly()  # warm-up
     walls = [simulation.fly().sim_wall_time for _ in range(runs)]
@@ -244,9 +250,7 @@ def callback_costs(config: Path) -> str:
 def main() -> int:
     parser = ScriptParser(prog="benchmark.py",
                           description=__doc__.split("\n\n")[0])
-    parser.add_argument("--config", type=Path, action="append",
-                        help="scenario file (repeatable); default: the "
-                        "paper's experiment and its perfect-sensing variant")
+    add_scenario_options(parser, default=None, multiple=True)
     parser.add_argument("--runs", type=int, default=7)
     parser.add_argument("--plans", type=int, default=300)
     parser.add_argument("--cases", type=int, default=20,
@@ -254,7 +258,7 @@ def main() -> int:
     parser.add_argument("--profile", action="store_true",
                         help="also print where a default run's time goes: "
                         "each Python callback's calls and time per call")
-    parser.add_argument("--update-readme", action="store_true")
+    parser.add_argument("--update-docs", action="store_true")
     args = parser.parse_args()
     if min(args.runs, args.plans, args.cases) < 1:
         parser.error(f"--runs, --plans and --cases must be at least 1, got "
@@ -262,13 +266,13 @@ def main() -> int:
     configs = args.config or [DEFAULT_SCENARIO_PATH,
                               DEFAULT_SCENARIO_PATH.parent
                               / "perfect_sensing.yaml"]
-    lines = [f"machine: {cpu_name()}, {os.cpu_count()} cores, Python "
-             f"{platform.python_version()}, drake {version('drake')}"]
+    lines = [f"machine: {machine()}"]
     # The campaign's workers first, on every core; the rest on one.
     lines += time_campaign(args.cases)
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-    lines += [measure(config, args.runs)[0] for config in configs]
+    lines += [measure(config, args.runs, scenario_options(args))[0]
+              for config in configs]
     lines.append(time_plans(args.plans))
     few, many = time_tracker(3), time_tracker(100)
     lines.append(f"ball tracker, one frame: {few:.3f} ms with 3 static "
@@ -276,8 +280,9 @@ def main() -> int:
     if args.profile:
         lines.append(callback_costs(DEFAULT_SCENARIO_PATH))
     print("\n".join(lines))
-    if args.update_readme:
-        replace_readme_block("speed", "```\n" + "\n".join(lines) + "\n```")
+    if args.update_docs:
+        replace_docs_block("speed", "```\n" + "\n".join(lines) + "\n```",
+                           script=SCRIPT)
     return 0
 
 

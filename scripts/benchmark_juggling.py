@@ -2,20 +2,25 @@
 """Times one juggling run of --bats bats (default scenario, --seed),
 pinned to one CPU core: its real-time factor, the bats it made, and its
 memory (peak resident set, and the bytes its logs hold per simulated
-second and per bat); --update-readme writes README.md's block of that
+second and per bat); --update-docs writes docs/results.md's block of that
 bat count."""
 
 import dataclasses
 import os
-import platform
 import resource
 import sys
-from importlib.metadata import version
 from pathlib import Path
 
 from quadbat_drake.juggling import juggle
-from quadbat_drake.outputs import ScriptParser, cpu_name, replace_readme_block
+from quadbat_drake.cli import (
+    add_scenario_options,
+    scenario_options,
+    ScriptParser,
+)
+from quadbat_drake.outputs import machine, replace_docs_block
 from quadbat_drake.scenario import load_scenario
+
+SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 
 CONFIG = Path(__file__).resolve().parents[1] / "quadbat_drake" / \
     "scenarios" / "juggling.yaml"
@@ -29,15 +34,16 @@ def _rss_mib() -> float:
 def main() -> int:
     parser = ScriptParser(prog="benchmark_juggling.py",
                           description=__doc__.split("\n\n")[0])
-    parser.add_argument("--config", type=Path, default=CONFIG)
+    add_scenario_options(parser, default=CONFIG)
     parser.add_argument("--bats", type=int, default=200)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--update-readme", action="store_true",
-                        help="README.md's 'juggling speed BATS' block")
+    parser.add_argument("--update-docs", action="store_true",
+                        help="docs/results.md's 'juggling speed BATS' block")
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-    scenario = dataclasses.replace(load_scenario(args.config),
+    scenario = dataclasses.replace(load_scenario(args.config,
+                                                 **scenario_options(args)),
                                    seed=args.seed)
     before = _rss_mib()
     result, made, failure = juggle(scenario, bats=args.bats)
@@ -47,8 +53,7 @@ def main() -> int:
     per_second = log_bytes / sim_time
     lines = [
         f"$ benchmark_juggling.py --bats {args.bats}",
-        f"machine: {cpu_name()}, {os.cpu_count()} cores, Python "
-        f"{platform.python_version()}, drake {version('drake')}; one core",
+        f"machine: {machine()}; one core",
         f"{args.config.name} seed {args.seed}: {made} of {args.bats} bats "
         f"({failure or 'all made'}), {sim_time:.1f} s simulated in "
         f"{result.sim_wall_time:.1f} s: real-time factor "
@@ -58,9 +63,10 @@ def main() -> int:
         f"{per_second / 2**10:.1f} KiB per simulated s, "
         f"{per_second * sim_time / max(made, 1) / 2**10:.1f} KiB per bat"]
     print("\n".join(lines))
-    if args.update_readme:
-        replace_readme_block(f"juggling speed {args.bats}",
-                             "```\n" + "\n".join(lines) + "\n```")
+    if args.update_docs:
+        replace_docs_block(f"juggling speed {args.bats}",
+                           "```\n" + "\n".join(lines) + "\n```",
+                           script=SCRIPT)
     return 0
 
 

@@ -4,11 +4,11 @@ state fed back in the world the controller believes (one run: nothing is
 random) and under the default real flight conditions (--seeds draws of
 the noise and of the world around its nominal values, from
 --first-seed: median, 90th percentile and worst; the default seeds 100
-on are not the development seeds 0 to 19), and prints the measured errors beside the
-paper's Table 1 and Table 2 (markdown), for each of --controllers
-(controller.kind; default the paper's, subspace_lqr); --update-readme
-writes them into README.md's accuracy block (another controller's into
-its "accuracy KIND" block)."""
+on are not the development seeds 0 to 19), and prints the measured
+errors beside the paper's Table 1 and Table 2 (markdown), for each of
+--controllers (controller.kind; default the paper's, subspace_lqr);
+--update-docs writes them into docs/results.md's accuracy block (another
+controller's into its "accuracy KIND" block)."""
 
 import dataclasses
 import multiprocessing
@@ -19,18 +19,20 @@ import numpy as np
 
 from quadbat_drake.metrics import PAPER_TABLE_1, compute_metrics
 from quadbat_drake.control.controllers import kinds_from
-from quadbat_drake.outputs import (
-    ScriptParser,
+from quadbat_drake.cli import (
     add_seed_options,
     check_seed_options,
-    replace_readme_block,
+    ScriptParser,
 )
+from quadbat_drake.outputs import replace_docs_block
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     load_scenario,
     with_perfect_sensing,
 )
 from quadbat_drake.simulation import fly_shared
+
+SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 
 SCENARIOS = DEFAULT_SCENARIO_PATH.parent
 TABLE_2 = {  # target x* (m): paper's (dx, dy, dz) aiming errors (m)
@@ -39,9 +41,9 @@ TABLE_2 = {  # target x* (m): paper's (dx, dy, dz) aiming errors (m)
 }
 
 
-def _table2_path(x: float) -> Path:
-    sign = "minus" if x < 0 else "plus"
-    return SCENARIOS / f"table2_target_x_{sign}_{abs(x):.1f}.yaml"
+def _table2_variant(x: float) -> str:
+    """The variant of table2.yaml that bats to x* = `x` m."""
+    return f"target_x_{'minus' if x < 0 else 'plus'}_{abs(x):.1f}"
 
 
 def _f(value, digits=3) -> str:
@@ -99,8 +101,8 @@ def section(title: str, base, results_2) -> list[str]:
         base.controller, preset="paper"))
     lines += [""] + table_1(compute_metrics(fly_shared(paper)),
                             "Same throw, `controller.preset: paper`")
-    lines += ["", "Table 2 targets (`table2_target_x_*.yaml`), default "
-              "preset:", ""] + table_2(results_2)
+    lines += ["", "Table 2 targets (the variants of `table2.yaml`), "
+              "default preset:", ""] + table_2(results_2)
     return lines
 
 
@@ -188,7 +190,8 @@ def _kind(scenario, kind: str):
 def evaluate(kind: str, seeds: int, first: int, jobs: int) -> str:
     """The accuracy tables of controller.kind `kind` (markdown)."""
     real = _kind(load_scenario(DEFAULT_SCENARIO_PATH), kind)
-    table2 = {x: _kind(load_scenario(_table2_path(x)), kind)
+    table2 = {x: _kind(load_scenario(SCENARIOS / "table2.yaml",
+                                     variant=_table2_variant(x)), kind)
               for x in TABLE_2}
     lines = section(
         "Perfect sensing (true state fed back, no delay, no noise, the "
@@ -220,7 +223,7 @@ def main() -> int:
     parser.add_argument("--controllers", default="subspace_lqr",
                         help="controller kinds, comma-separated (default "
                              "subspace_lqr)")
-    parser.add_argument("--update-readme", action="store_true")
+    parser.add_argument("--update-docs", action="store_true")
     args = parser.parse_args()
     check_seed_options(parser, args)
     try:
@@ -230,9 +233,9 @@ def main() -> int:
     for kind in kinds:
         text = evaluate(kind, args.seeds, args.first_seed, args.jobs)
         print(f"### controller.kind: {kind}\n\n{text}\n")
-        if args.update_readme:
-            replace_readme_block("accuracy" if kind == "subspace_lqr"
-                                 else f"accuracy {kind}", text)
+        if args.update_docs:
+            replace_docs_block("accuracy" if kind == "subspace_lqr"
+                               else f"accuracy {kind}", text, script=SCRIPT)
     return 0
 
 

@@ -8,9 +8,9 @@ LocalCluster of --workers processes or on the running scheduler at
 writes DIR/campaign.json and DIR/juggling_learning.png (the learning
 curve: the median error at each bat over the seeds) and prints a
 markdown table (runs that made every bat, consecutive bats, apex and
-landing errors); --update-readme puts the table into README.md's juggling
-block and the curve into diagrams/juggling_learning.png (another
-scenario's table into a block named after its file).
+landing errors); --update-docs puts the table into docs/results.md's
+juggling block and the curve into docs/figures/juggling_learning.png
+(another scenario's table into a block named after its file).
 Exit codes: 0 when the runs ran (failed runs are results), 2 for a bad
 configuration or argument (one line on stderr), 1 for anything else."""
 
@@ -34,13 +34,17 @@ from quadbat_drake.juggling import (  # noqa: E402
     evaluation_run,
     failed_evaluation_run,
 )
-from quadbat_drake.outputs import (  # noqa: E402
-    README,
-    OutputError,
+from quadbat_drake.cli import (  # noqa: E402
+    add_scenario_options,
+    scenario_options,
     ScriptParser,
+)
+from quadbat_drake.outputs import (  # noqa: E402
+    FIGURES,
+    OutputError,
+    docs_has_block,
     prepare_directory,
-    readme_has_block,
-    replace_readme_block,
+    replace_docs_block,
     write_figure,
 )
 from quadbat_drake.scenario import (  # noqa: E402
@@ -48,6 +52,8 @@ from quadbat_drake.scenario import (  # noqa: E402
     load_task_scenario,
     scenario_to_dict,
 )
+
+SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 
 CONFIG = Path(__file__).resolve().parents[1] / "quadbat_drake" / \
     "scenarios" / "juggling.yaml"
@@ -117,7 +123,7 @@ LEARNING = {"both": (True, False), "on": (True,), "off": (False,)}
 def _arguments(argv):
     parser = ScriptParser(prog="evaluate_juggling.py",
                           description=__doc__.split("\n\n")[0])
-    parser.add_argument("--config", type=Path, default=CONFIG)
+    add_scenario_options(parser, default=CONFIG)
     parser.add_argument("--seeds", type=int, default=20)
     parser.add_argument("--bats", type=int, default=200)
     parser.add_argument("--learning", choices=tuple(LEARNING),
@@ -125,16 +131,16 @@ def _arguments(argv):
     add_campaign_options(parser,
                          output_dir=Path("outputs") / "juggling_evaluation",
                          kept="the runs already in runs.jsonl")
-    parser.add_argument("--update-readme", action="store_true")
+    parser.add_argument("--update-docs", action="store_true")
     args = parser.parse_args(argv)
     for option, value in (("--seeds", args.seeds), ("--bats", args.bats),
                           ("--workers", args.workers)):
         if value < 1:
             parser.error(f"{option}: must be at least 1, got {value}")
     block = _block(args.config)
-    if args.update_readme and not readme_has_block(block):
-        parser.error(f"--update-readme: README.md has no '{block}' block "
-                     "for this --config")
+    if args.update_docs and not docs_has_block(block, SCRIPT):
+        parser.error(f"--update-docs: docs/results.md has no '{block}' "
+                     "block for this --config")
     return args
 
 
@@ -144,7 +150,8 @@ def main(argv=None) -> int:
     try:
         scenario = load_task_scenario(
             args.config, juggling=True,
-            instead="evaluate it with evaluate_accuracy.py")
+            instead="evaluate it with evaluate_accuracy.py",
+            **scenario_options(args))
         directory = prepare_directory(args.output_dir)
         with open_client(args.workers, args.scheduler) as client:
             results, _ = run_records(
@@ -166,16 +173,16 @@ def main(argv=None) -> int:
     plot_learning(results, args.bats, directory / "juggling_learning.png")
     text = table(results, args.bats)
     print(text)
-    if args.update_readme:
-        replace_readme_block(_block(args.config), text)
+    if args.update_docs:
+        replace_docs_block(_block(args.config), text, script=SCRIPT)
         if args.config.resolve() == CONFIG.resolve():
             plot_learning(results, args.bats,
-                          README.parent / "diagrams" / "juggling_learning.png")
+                          FIGURES / "juggling_learning.png")
     return 0
 
 
 def _block(config: Path) -> str:
-    """The README block of `config`'s table: another scenario's is named
+    """The docs block of `config`'s table: another scenario's is named
     after its file."""
     if config.resolve() == CONFIG.resolve():
         return "juggling"

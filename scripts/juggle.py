@@ -9,9 +9,14 @@ import sys
 from pathlib import Path
 
 from quadbat_drake.juggling import juggle, juggling_duration, juggling_metrics
+from quadbat_drake.cli import (
+    add_scenario_options,
+    default_output_dir,
+    scenario_options,
+    ScriptParser,
+)
 from quadbat_drake.outputs import (
     OutputError,
-    ScriptParser,
     prepare_directory,
     write_log,
     write_metrics,
@@ -50,11 +55,9 @@ def _summary_lines(metrics: dict) -> list[str]:
 def main(argv=None) -> int:
     parser = ScriptParser(prog="juggle.py",
                           description=__doc__.split("\n\n")[0])
-    parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
-                        help="scenario YAML with juggling.enabled: true "
-                             "(default: scenarios/juggling.yaml)")
+    add_scenario_options(parser, default=DEFAULT_CONFIG)
     parser.add_argument("--output-dir", type=Path,
-                        help="default: outputs/<config file stem>/")
+                        help="default: outputs/<config file stem>[_<variant>]/")
     parser.add_argument("--seed", type=int, help="overrides the scenario's")
     parser.add_argument("--bats", type=int,
                         help="overrides juggling.bats (at least 1)")
@@ -63,7 +66,8 @@ def main(argv=None) -> int:
     try:
         scenario = load_task_scenario(
             args.config, juggling=True,
-            instead="fly it with simulate_batting.py")
+            instead="fly it with simulate_batting.py",
+            **scenario_options(args))
         if args.seed is not None:
             scenario.seed = args.seed
         if args.bats is not None:
@@ -73,7 +77,7 @@ def main(argv=None) -> int:
                                               scenario.juggling.bats)
         validate(scenario)
         directory = prepare_directory(
-            args.output_dir or Path("outputs") / args.config.stem)
+            args.output_dir or default_output_dir(args))
     except (ScenarioError, OutputError) as e:
         print(f"juggle.py: {e}", file=sys.stderr)
         return 2

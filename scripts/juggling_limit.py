@@ -15,12 +15,12 @@ one slow-rotor world against every COR), with learning on and off
 scenario otherwise (real sensing, the world drawn around the model) but
 for the ball, tossed to the apex studied from near the racket
 (juggling_limits.tossed). Each COR's runs are a campaign of their own,
-streamed to DIR/apex_A/learning_L/cor_C/runs.jsonl (with the `world` flown and the
-`model` believed; --resume keeps those there), on a
+streamed to DIR/apex_A/learning_L/cor_C/runs.jsonl (with the `world`
+flown and the `model` believed; --resume keeps those there), on a
 LocalCluster of --workers processes or the running --scheduler. Prints a
 markdown table (apex, learning, lowest COR juggled, highest not, the
 stroke family's and the band's bounds) and the runs of each COR flown;
---update-readme puts both into README.md's "juggling limit" block.
+--update-docs puts both into docs/results.md's "juggling limit" block.
 Exit codes: 0 when the runs ran (failed runs are results), 2 for a bad
 configuration or argument (one line on stderr), 1 for anything else."""
 
@@ -45,17 +45,23 @@ from quadbat_drake.juggling_limits import (
     tossed,
     with_racket,
 )
+from quadbat_drake.cli import (
+    add_scenario_options,
+    scenario_options,
+    ScriptParser,
+)
 from quadbat_drake.outputs import (
     OutputError,
-    ScriptParser,
     prepare_directory,
-    replace_readme_block,
+    replace_docs_block,
 )
 from quadbat_drake.scenario import (
     ScenarioError,
     load_task_scenario,
     scenario_to_dict,
 )
+
+SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 
 CONFIG = Path(__file__).resolve().parents[1] / "quadbat_drake" / \
     "scenarios" / "juggling.yaml"
@@ -65,7 +71,7 @@ COR_STEP = 0.005  # bisection points are rounded to this
 def _arguments(argv):
     parser = ScriptParser(prog="juggling_limit.py",
                           description=__doc__.split("\n\n")[0])
-    parser.add_argument("--config", type=Path, default=CONFIG)
+    add_scenario_options(parser, default=CONFIG)
     parser.add_argument("--apexes", type=float, nargs="+",
                         default=[0.5, 1.0, 1.5])
     parser.add_argument("--seeds", type=int, default=5)
@@ -81,7 +87,7 @@ def _arguments(argv):
     parser.add_argument("--resolution", type=float, default=0.05)
     add_campaign_options(parser, output_dir=Path("outputs") / "juggling_limit",
                          kept="the runs already in each runs.jsonl")
-    parser.add_argument("--update-readme", action="store_true")
+    parser.add_argument("--update-docs", action="store_true")
     args = parser.parse_args(argv)
     for option, value in (("--seeds", args.seeds), ("--bats", args.bats),
                           ("--workers", args.workers)):
@@ -197,7 +203,8 @@ def main(argv=None) -> int:
     try:
         scenario = load_task_scenario(
             args.config, juggling=True,
-            instead="fly its envelope with monte_carlo.py")
+            instead="fly its envelope with monte_carlo.py",
+            **scenario_options(args))
         rows = []
         with open_client(args.workers, args.scheduler) as client:
             flights = _Flights(client, scenario, args)
@@ -215,8 +222,8 @@ def main(argv=None) -> int:
         return 2
     text = tables(rows, flights.flown, args.seeds, args.min_made, args.bats)
     print(text)
-    if args.update_readme:
-        replace_readme_block("juggling limit", text)
+    if args.update_docs:
+        replace_docs_block("juggling limit", text, script=SCRIPT)
     return 0
 
 

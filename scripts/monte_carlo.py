@@ -13,7 +13,8 @@ and the time to the batting plane, misses marked) and prints the summary;
 each variant in its own subdirectory; --compare KIND,KIND,... flies them
 with each controller.kind (subspace_lqr, geometric, ...), each in its own
 subdirectory with its own envelope.png, and tabulates them side by side;
---update-readme writes the summary (and the table) into README.md.
+--update-docs writes the summary (and the table) into docs/results.md,
+and the default campaign's envelope.png into docs/figures/.
 
 Exit codes: 0 when the campaign ran (misses and failed cases are results),
 2 for a bad configuration or argument (one line on stderr), 1 for anything
@@ -37,17 +38,24 @@ from quadbat_drake.campaign import (
     summarise,
 )
 from quadbat_drake.control.controllers import kinds_from
-from quadbat_drake.outputs import (
-    OutputError,
+from quadbat_drake.cli import (
+    add_scenario_options,
+    scenario_options,
     ScriptParser,
+)
+from quadbat_drake.outputs import (
+    FIGURES,
+    OutputError,
     prepare_directory,
-    replace_readme_block,
+    replace_docs_block,
 )
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     ScenarioError,
     load_scenario,
 )
+
+SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 
 # The ablation: subdirectory -> (name, controller settings) ({hover,
 # reference} LQR crossed with the fixed planner and set-point lead (the
@@ -68,8 +76,7 @@ VARIANTS = {
 def _arguments(argv) -> argparse.Namespace:
     parser = ScriptParser(prog="monte_carlo.py",
                           description=__doc__.split("\n\n")[0])
-    parser.add_argument("--config", type=Path, default=DEFAULT_SCENARIO_PATH,
-                        help="scenario YAML (default: the paper's)")
+    add_scenario_options(parser, default=DEFAULT_SCENARIO_PATH)
     parser.add_argument("--cases", type=int, default=40)
     parser.add_argument("--seed", type=int, default=0)
     add_campaign_options(parser, output_dir=Path("outputs/monte_carlo"),
@@ -78,7 +85,7 @@ def _arguments(argv) -> argparse.Namespace:
     parser.add_argument("--compare", metavar="KINDS",
                         help="controller kinds to fly on the same cases, "
                              "comma-separated (subspace_lqr,geometric)")
-    parser.add_argument("--update-readme", action="store_true")
+    parser.add_argument("--update-docs", action="store_true")
     args = parser.parse_args(argv)
     for option, value, least in (("--cases", args.cases, 1),
                                  ("--workers", args.workers, 1),
@@ -107,7 +114,7 @@ def _rate(summary: dict, key: str) -> str:
 
 
 def summary_text(summary: dict, config: Path, seed: int) -> str:
-    """The README block of a campaign's summary."""
+    """The docs block of a campaign's summary."""
     n = summary["cases"]
     return "\n".join([
         f"- {n} cases (seed {seed}) from `{config.name}`: "
@@ -187,7 +194,7 @@ def main(argv=None) -> int:
     args = _arguments(argv)
     variants = _variants(args)
     try:
-        base = load_scenario(args.config)
+        base = load_scenario(args.config, **scenario_options(args))
         directory = prepare_directory(args.output_dir)
         with open_client(args.workers, args.scheduler) as client:
             workers = len(client.nthreads())
@@ -225,12 +232,14 @@ def main(argv=None) -> int:
     print(text)
     print(f"{flown} cases flown in {wall:.1f} s on {workers} workers: "
           f"{flown / wall:.2f} cases/s")
-    if args.update_readme:
+    if args.update_docs:
         block = ("ablation" if args.ablation else "compare"
                  if args.compare is not None else "envelope")
         if args.config.resolve() != DEFAULT_SCENARIO_PATH.resolve():
             block += f" {args.config.stem}"
-        replace_readme_block(block, text)
+        replace_docs_block(block, text, script=SCRIPT)
+        if block == "envelope":
+            envelope_figure(flights[0], FIGURES / "envelope.png")
     return 0
 
 

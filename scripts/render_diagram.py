@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
-"""Writes the batting diagram's graph to diagrams/batting_diagram.{dot,svg}
-(for another --config, diagrams/<its stem>_diagram.{dot,svg}).
+"""Writes the batting diagram's graph to
+docs/figures/batting_diagram.{dot,svg} (for another --config,
+docs/figures/<its stem>_diagram.{dot,svg}).
 
 The SVG is rendered by a system `dot` when one is on PATH, else by the
 `graphviz-pure` command that the project installs.
@@ -11,7 +12,12 @@ import subprocess
 import sys
 from pathlib import Path
 
-from quadbat_drake.outputs import ScriptParser, write_atomically
+from quadbat_drake.cli import (
+    add_scenario_options,
+    scenario_options,
+    ScriptParser,
+)
+from quadbat_drake.outputs import FIGURES, write_atomically
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
 from quadbat_drake.diagram import make_batting_diagram
 
@@ -30,10 +36,11 @@ def stable_graphviz(diagram) -> str:
 def main() -> int:
     parser = ScriptParser(prog="render_diagram.py",
                           description=__doc__.split("\n\n")[0])
-    parser.add_argument("--config", type=Path, default=DEFAULT_SCENARIO_PATH)
-    parser.add_argument("--output-dir", type=Path, default=Path("diagrams"))
+    add_scenario_options(parser, default=DEFAULT_SCENARIO_PATH)
+    parser.add_argument("--output-dir", type=Path, default=FIGURES)
     args = parser.parse_args()
-    diagram = make_batting_diagram(load_scenario(args.config))
+    diagram = make_batting_diagram(
+        load_scenario(args.config, **scenario_options(args)))
     args.output_dir.mkdir(parents=True, exist_ok=True)
     stem = ("batting" if args.config == DEFAULT_SCENARIO_PATH
             else args.config.stem)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quadbat_drake.outputs import ScriptParser
+from quadbat_drake.cli import ScriptParser
 from quadbat_drake.replay import write_replay
 from quadbat_drake.scenario import ScenarioError, scenario_from_yaml
 

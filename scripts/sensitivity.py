@@ -5,11 +5,12 @@ model's value (the model pinned at the nominal values, the uncertainty
 draw off), then all of them drawn together (the default uncertainty,
 twice it, and the default without the COR's); hit rate and aiming error
 over --seeds seeds, and the tracker's prediction spread 0.4 s after the
-release beside the paper's 5 cm (quadbat_drake/sensitivity.py). Prints a markdown table; writes
+release beside the paper's 5 cm (quadbat_drake/sensitivity.py). Prints a
+markdown table; writes
 DIR/runs.jsonl (one record per run: its row, seed, world, model and
-results) and DIR/sensitivity.png; --update-readme puts the table into
-README.md's sensitivity block and the figure into
-diagrams/sensitivity.png."""
+results) and DIR/sensitivity.png; --update-docs puts the table into
+docs/results.md's sensitivity block and the figure into
+docs/figures/sensitivity.png."""
 
 import dataclasses
 import json
@@ -23,13 +24,17 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from quadbat_drake.outputs import (  # noqa: E402
-    README,
-    ScriptParser,
+from quadbat_drake.cli import (  # noqa: E402
+    add_scenario_options,
     add_seed_options,
     check_seed_options,
+    scenario_options,
+    ScriptParser,
+)
+from quadbat_drake.outputs import (  # noqa: E402
+    FIGURES,
     prepare_directory,
-    replace_readme_block,
+    replace_docs_block,
     write_atomically,
     write_figure,
 )
@@ -39,6 +44,8 @@ from quadbat_drake.sensitivity import (  # noqa: E402
     measure,
     perturbations,
 )
+
+SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 
 PAPER_SPREAD = 0.05  # m
 
@@ -64,16 +71,15 @@ def _worst(values, spec: str = ".1%") -> str:
 def main() -> int:
     parser = ScriptParser(prog="sensitivity.py",
                           description=__doc__.split("\n\n")[0])
-    parser.add_argument("--config", type=Path, default=None,
-                        help="scenario YAML (default: the paper's)")
+    add_scenario_options(parser, default=None)
     add_seed_options(parser, seeds=10)
     parser.add_argument("--output-dir", type=Path,
                         default=Path("outputs/sensitivity"))
-    parser.add_argument("--update-readme", action="store_true")
+    parser.add_argument("--update-docs", action="store_true")
     args = parser.parse_args()
     check_seed_options(parser, args)
     try:
-        base = load_scenario(args.config)
+        base = load_scenario(args.config, **scenario_options(args))
         directory = prepare_directory(args.output_dir)
     except (ValueError, OSError) as e:
         print(f"error: {e}", file=sys.stderr)
@@ -92,7 +98,8 @@ def main() -> int:
         json.dumps(r) + "\n" for r in records).encode())
     lines = [f"Paper experiment, default real conditions, {n} seeds per "
              f"row ({seeds[0]} to {seeds[-1]}); aiming error norm median / "
-             "90th percentile / worst over the hits; prediction spread: the tracker's horizontal "
+             "90th percentile / worst over the hits; prediction spread: the "
+             "tracker's horizontal "
              f"standard deviation of the batting point {SPREAD_TIME} s "
              f"after the release, median (paper: about {PAPER_SPREAD} m). "
              "The model is pinned at the nominal values in every row "
@@ -122,9 +129,9 @@ def main() -> int:
     text = "\n".join(lines)
     print(text)
     _figure(figure_rows, directory / "sensitivity.png")
-    if args.update_readme:
-        replace_readme_block("sensitivity", text)
-        _figure(figure_rows, README.parent / "diagrams" / "sensitivity.png")
+    if args.update_docs:
+        replace_docs_block("sensitivity", text, script=SCRIPT)
+        _figure(figure_rows, FIGURES / "sensitivity.png")
     return 0
 
 

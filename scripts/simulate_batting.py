@@ -10,9 +10,14 @@ import sys
 from pathlib import Path
 
 from quadbat_drake.metrics import compute_metrics
+from quadbat_drake.cli import (
+    add_scenario_options,
+    default_output_dir,
+    scenario_options,
+    ScriptParser,
+)
 from quadbat_drake.outputs import (
     OutputError,
-    ScriptParser,
     prepare_directory,
     summary_table,
     write_log,
@@ -30,21 +35,21 @@ from quadbat_drake.simulation import simulate
 def main(argv=None) -> int:
     parser = ScriptParser(prog="simulate_batting.py",
                           description=__doc__.split("\n\n")[0])
-    parser.add_argument("--config", type=Path, default=DEFAULT_SCENARIO_PATH,
-                        help="scenario YAML (default: the paper's)")
+    add_scenario_options(parser, default=DEFAULT_SCENARIO_PATH)
     parser.add_argument("--output-dir", type=Path,
-                        help="default: outputs/<config file stem>/")
+                        help="default: outputs/<config file stem>[_<variant>]/")
     parser.add_argument("--seed", type=int, help="overrides the scenario's")
     parser.add_argument("--no-plots", action="store_true")
     args = parser.parse_args(argv)
     try:
         scenario = load_task_scenario(args.config, juggling=False,
-                                      instead="fly it with juggle.py")
+                                      instead="fly it with juggle.py",
+                                      **scenario_options(args))
         if args.seed is not None:
             scenario.seed = args.seed
             validate(scenario)
         directory = prepare_directory(
-            args.output_dir or Path("outputs") / args.config.stem)
+            args.output_dir or default_output_dir(args))
     except (ScenarioError, OutputError) as e:
         print(f"simulate_batting.py: {e}", file=sys.stderr)
         return 2

@@ -5,8 +5,8 @@ delays, with and without the predictor, for each of --controllers
 world (from --first-seed). Prints a markdown table of the aiming error
 (median and 90th percentile of the hits, and the hits) and the median
 attitude error at the impact, and plots the medians against the delay
-(DIR/smith_ablation.png); --update-readme writes the table into
-README.md's smith block."""
+(DIR/smith_ablation.png); --update-docs writes the table into
+docs/results.md's smith block."""
 
 import dataclasses
 import multiprocessing
@@ -21,15 +21,21 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from quadbat_drake.control.controllers import kinds_from  # noqa: E402
 from quadbat_drake.metrics import compute_metrics  # noqa: E402
-from quadbat_drake.outputs import (  # noqa: E402
-    ScriptParser,
+from quadbat_drake.cli import (  # noqa: E402
+    add_scenario_options,
     add_seed_options,
     check_seed_options,
-    replace_readme_block,
+    scenario_options,
+    ScriptParser,
+)
+from quadbat_drake.outputs import (  # noqa: E402
+    replace_docs_block,
     write_figure,
 )
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario  # noqa: E402
 from quadbat_drake.simulation import fly_shared  # noqa: E402
+
+SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 
 DELAYS = (0.02, 0.03, 0.04, 0.06)  # s
 
@@ -69,18 +75,18 @@ def cell(runs: list[dict]) -> str:
 def main() -> int:
     parser = ScriptParser(prog="smith_ablation.py",
                           description=__doc__.split("\n\n")[0])
-    parser.add_argument("--config", type=Path, default=DEFAULT_SCENARIO_PATH)
+    add_scenario_options(parser, default=DEFAULT_SCENARIO_PATH)
     parser.add_argument("--controllers", default="subspace_lqr,geometric",
                         help="controller kinds, comma-separated")
     add_seed_options(parser, seeds=10)
     parser.add_argument("--output-dir", type=Path,
                         default=Path("outputs/smith_ablation"))
-    parser.add_argument("--update-readme", action="store_true")
+    parser.add_argument("--update-docs", action="store_true")
     args = parser.parse_args()
     check_seed_options(parser, args)
     try:
         kinds = kinds_from(args.controllers, "--controllers")
-        scenario = load_scenario(args.config)
+        scenario = load_scenario(args.config, **scenario_options(args))
     except ValueError as e:  # ScenarioError is one
         parser.error(str(e))
     seeds = range(args.first_seed, args.first_seed + args.seeds)
@@ -127,8 +133,8 @@ def main() -> int:
     figure = args.output_dir / "smith_ablation.png"
     write_figure(fig, figure)
     print(f"figure: {figure}")
-    if args.update_readme:
-        replace_readme_block("smith", text)
+    if args.update_docs:
+        replace_docs_block("smith", text, script=SCRIPT)
     return 0
 
 

@@ -26,6 +26,7 @@ import platform
 import statistics
 import sys
 import time
+from pathlib import Path
 from importlib.metadata import version
 
 import numpy as np
@@ -47,7 +48,8 @@ from pydrake.systems.primitives import (
     LogVectorOutput,
 )
 
-from quadbat_drake.outputs import ScriptParser, cpu_name, replace_readme_block
+from quadbat_drake.cli import ScriptParser
+from quadbat_drake.outputs import cpu_name, replace_docs_block
 from quadbat_drake.plants.rigid_body_quadrotor import rotor_positions
 from quadbat_drake.quadrotor_model import hover_thrust
 from quadbat_drake.scenario import GRAVITY, Scenario, load_scenario
@@ -58,6 +60,8 @@ from quadbat_drake.diagram import (
     mocap_latency_frames,
 )
 from quadbat_drake.simulation import end_time
+
+SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 
 DIAGRAMS = ("Drake", "+ Python events", "+ Python on the integrator's path")
 
@@ -203,7 +207,7 @@ def time_floor(scenario: Scenario, level: int, runs: int) -> str:
 def main() -> int:
     parser = ScriptParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=int, default=7)
-    parser.add_argument("--update-readme", action="store_true")
+    parser.add_argument("--update-docs", action="store_true")
     args = parser.parse_args()
     if args.runs < 1:
         parser.error(f"--runs must be at least 1, got {args.runs}")
@@ -215,9 +219,10 @@ def main() -> int:
     lines += [time_floor(scenario, level, args.runs)
               for level in range(len(DIAGRAMS))]
     print("\n".join(lines))
-    if args.update_readme:
-        replace_readme_block("speed floor",
-                             "```\n" + "\n".join(lines) + "\n```")
+    if args.update_docs:
+        replace_docs_block("speed floor",
+                           "```\n" + "\n".join(lines) + "\n```",
+                           script=SCRIPT)
     return 0
 
 

@@ -2,7 +2,7 @@
 """The ball tracker's convergence, like the paper's Fig. 7: the predicted
 batting point and time against the time since the throw, in the paper's
 experiment, and the spread of the prediction once converged;
---update-readme writes the numbers into README.md."""
+--update-docs writes the numbers into docs/results.md."""
 
 import dataclasses
 import sys
@@ -14,11 +14,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from quadbat_drake.outputs import (  # noqa: E402
+from quadbat_drake.cli import (  # noqa: E402
+    add_scenario_options,
+    scenario_options,
     ScriptParser,
-    replace_readme_block,
-    write_figure,
 )
+from quadbat_drake.outputs import replace_docs_block, write_figure  # noqa: E402
 from quadbat_drake.plants.ball_model import predict_plane_crossing  # noqa: E402
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario  # noqa: E402
 from quadbat_drake.signals import (  # noqa: E402
@@ -28,6 +29,8 @@ from quadbat_drake.signals import (  # noqa: E402
 )
 from quadbat_drake.simulation import simulate  # noqa: E402
 
+SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
+
 CONVERGED_AFTER = 0.4  # s after the release (the paper: "after about 0.4 s")
 FIGURE_RATE = 50.0  # Hz, predictions logged for the figure
 
@@ -35,12 +38,12 @@ FIGURE_RATE = 50.0  # Hz, predictions logged for the figure
 def main() -> int:
     parser = ScriptParser(prog="tracker_convergence.py",
                           description=__doc__.split("\n\n")[0])
-    parser.add_argument("--config", type=Path, default=DEFAULT_SCENARIO_PATH)
+    add_scenario_options(parser, default=DEFAULT_SCENARIO_PATH)
     parser.add_argument("--output-dir", type=Path,
                         default=Path("outputs/tracker_convergence"))
-    parser.add_argument("--update-readme", action="store_true")
+    parser.add_argument("--update-docs", action="store_true")
     args = parser.parse_args()
-    scenario = load_scenario(args.config)
+    scenario = load_scenario(args.config, **scenario_options(args))
     if not scenario.mocap.enabled:
         parser.error(f"--config {args.config}: mocap.enabled is false, "
                      "there is no tracker to study")
@@ -92,8 +95,8 @@ def main() -> int:
         "crossing (the paper: about 0.05 m)",
         f"- figure: `{figure}`"])
     print(text)
-    if args.update_readme:
-        replace_readme_block("tracker", text)
+    if args.update_docs:
+        replace_docs_block("tracker", text, script=SCRIPT)
     return 0
 
 

@@ -189,8 +189,8 @@ def test_evaluation_streams_one_record_per_run_and_resumes(tmp_path):
      ("juggling.enabled is false",)),
     (("--workers", "0"), ("--workers: must be at least 1, got 0",)),
     (("--seeds", "0"), ("--seeds: must be at least 1, got 0",)),
-    (("--config", "elsewhere.yaml", "--update-readme"),
-     ("--update-readme: README.md has no 'juggling elsewhere' block",)),
+    (("--config", "elsewhere.yaml", "--update-docs"),
+     ("--update-docs: docs/results.md has no 'juggling elsewhere' block",)),
 ])
 def test_evaluation_bad_input(tmp_path, args, expected):
     out = tmp_path / "out"

@@ -256,3 +256,21 @@ def test_speed_floor_times_its_three_diagrams(tmp_path):
     proc = run_script("speed_floor.py", "--runs", "0", cwd=tmp_path)
     assert proc.returncode == 2
     assert "--runs" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_cascade_analysis_tabulates_each_preset(tmp_path):
+    """cascade_analysis.py prints a row per preset with the spectral
+    radius of each axis, as control/cascade_analysis.py computes it: the
+    paper's horizontal loops unstable, the default's stable."""
+    proc = run_script("cascade_analysis.py", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    rows = {line.split("|")[1].strip(): line.split("|")[2:-1]
+            for line in proc.stdout.splitlines()[2:]}
+    assert set(rows) == {"paper", "default"}
+    assert rows["paper"][0].strip() == "1.045 (unstable)"
+    assert all("unstable" not in cell for cell in rows["default"])
+    proc = run_script("cascade_analysis.py", "--set", "link.rate=0",
+                      cwd=tmp_path)
+    assert proc.returncode == 2
+    assert proc.stderr == ("cascade_analysis.py: link.rate: must be in "
+                           "[1, 10000] Hz, got 0.0\n")

@@ -32,7 +32,9 @@ from quadbat_drake.metrics import (
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     load_scenario,
+    scenario_to_dict,
     thrust_band,
+    variants,
     with_model_pinned,
     with_perfect_sensing,
 )
@@ -57,8 +59,8 @@ from quadbat_drake.simulation import (
 )
 from quadbat_drake.world import draw_world, world_values
 
-TABLE_2_SCENARIOS = sorted(
-    DEFAULT_SCENARIO_PATH.parent.glob("table2_target_x_*.yaml"))
+TABLE_2 = DEFAULT_SCENARIO_PATH.parent / "table2.yaml"
+TABLE_2_VARIANTS = variants(TABLE_2)
 PERFECT_SENSING = DEFAULT_SCENARIO_PATH.parent / "perfect_sensing.yaml"
 
 
@@ -389,22 +391,29 @@ def test_perfect_sensing_bats_like_the_paper(default_run):
         PAPER_TABLE_1["batting_time"], abs=0.02)
 
 
-@pytest.mark.parametrize("path", TABLE_2_SCENARIOS,
-                         ids=[p.stem for p in TABLE_2_SCENARIOS])
-def test_table_2_targets_are_hit(path):
+@pytest.mark.parametrize("variant", TABLE_2_VARIANTS)
+def test_table_2_targets_are_hit(variant):
     """With the true state, in the world the controller believes, each
     Table 2 target is batted to within 10 cm."""
     metrics = compute_metrics(simulate(
-        scenario=_matched(with_perfect_sensing(load_scenario(path)))))
+        scenario=_matched(with_perfect_sensing(
+            load_scenario(TABLE_2, variant=variant)))))
     assert metrics["hit"] is True
     assert metrics["aiming_error"]["norm"] <= 0.10
 
 
-def test_four_table_2_scenarios_are_shipped():
-    """The four targets x* = -1.0, -0.5, 0.5, 1.0 of Table 2."""
-    targets = sorted(load_scenario(p).batting.target[0]
-                     for p in TABLE_2_SCENARIOS)
-    assert targets == [-1.0, -0.5, 0.5, 1.0]
+def test_four_table_2_variants_are_shipped():
+    """The four targets x* = -1.0, -0.5, 0.5, 1.0 of Table 2, each the
+    paper's experiment but for its target."""
+    paper = scenario_to_dict(load_scenario())
+    targets = []
+    for variant in TABLE_2_VARIANTS:
+        values = scenario_to_dict(load_scenario(TABLE_2, variant=variant))
+        targets.append(values["batting"].pop("target"))
+        paper["batting"].pop("target", None)
+        assert values == paper, variant
+    assert sorted(x for x, _, _ in targets) == [-1.0, -0.5, 0.5, 1.0]
+    assert all((y, z) == (0.0, 0.6) for _, y, z in targets)
 
 
 def test_drake_lqr_flies_the_same_maneuver(scenario, default_run):
@@ -821,14 +830,13 @@ def test_a_case_that_needs_another_diagram_is_refused(real_scenario,
         with_case(pinned, no_lag)
 
 
-@pytest.mark.parametrize("path", TABLE_2_SCENARIOS,
-                         ids=[p.stem for p in TABLE_2_SCENARIOS])
-def test_table_2_targets_in_real_conditions(path):
+@pytest.mark.parametrize("variant", TABLE_2_VARIANTS)
+def test_table_2_targets_in_real_conditions(variant):
     """Under the default (real) conditions each Table 2 target is hit with
     each aiming-error component within 15 cm. Measured (x, y, z) m, seed 0:
     x* = -1.0: (0.030, 0.006, -0.013); -0.5: (0.021, 0.006, -0.006);
     0.5: (-0.001, 0.011, -0.002); 1.0: (-0.007, 0.005, -0.002)."""
-    scenario = load_scenario(path)
+    scenario = load_scenario(TABLE_2, variant=variant)
     assert scenario.mocap.enabled and scenario.link.delay > 0
     assert scenario.controller.smith_predictor
     metrics = compute_metrics(simulate(scenario=scenario))

@@ -23,7 +23,7 @@ from quadbat_drake.scenario.control import (
     ControllerParams, GeometricParams, SmithParams)
 from quadbat_drake.scenario.loading import (
     DEFAULT_SCENARIO_PATH, load_scenario, load_task_scenario,
-    scenario_from_yaml)
+    scenario_from_yaml, variants)
 from quadbat_drake.scenario.presets import PRESETS, thrust_band
 from quadbat_drake.scenario.rules import (
     MAX_DURATION, MAX_JUGGLING_DURATION, MAX_MOCAP_RATE, MAX_RATE,
@@ -49,5 +49,5 @@ __all__ = [
     "believed", "load_scenario", "load_task_scenario",
     "max_center_of_mass_offset", "max_disturbance_force", "model_values",
     "scenario_from_yaml", "scenario_to_dict", "thrust_band", "validate",
-    "with_model_pinned", "with_perfect_sensing",
+    "variants", "with_model_pinned", "with_perfect_sensing",
 ]

@@ -142,7 +142,7 @@ class GeometricParams:
     unit mass and inertia. The defaults were chosen on the development
     throws (monte_carlo.py --seed 1, 40 cases): the snap primitive and a
     0.2 s terminal window; the position gains matter little there
-    (README, Controllers compared)."""
+    (docs/controllers.md)."""
     # 1/s^2, k_x / m: the position loop's stiffness
     position_gain: float = checked(16.0, POSITIVE)
     # 1/s, k_v / m

@@ -5,6 +5,7 @@ then validate."""
 import dataclasses
 import math
 import re
+import sys
 import typing
 from pathlib import Path
 
@@ -137,10 +138,27 @@ def _check_type(value, tp, path: str) -> None:
         raise AssertionError(f"unhandled scenario type {_type_name(tp)}")
 
 
-def load_scenario(path: str | Path | None = None) -> Scenario:
+# Scenario files renamed: old name -> (file, variant), still loaded with a
+# one-line notice on stderr.
+RENAMED = {
+    f"table2_target_x_{sign}_{x}.yaml": ("table2.yaml", f"target_x_{sign}_{x}")
+    for sign in ("minus", "plus") for x in ("0.5", "1.0")}
+
+
+def load_scenario(path: str | Path | None = None, *,
+                  variant: str | None = None,
+                  overrides: typing.Sequence[str] = ()) -> Scenario:
     """Loads and validates a scenario YAML file (default: the paper's);
-    the Scenario is settled."""
+    the Scenario is settled. `variant` names one scenario of a file of
+    named variants (its root's children, Drake's child_name); each of
+    `overrides`, "KEY=VALUE" (KEY a dotted path, VALUE YAML), sets one
+    value over the file's."""
     path = Path(path) if path is not None else DEFAULT_SCENARIO_PATH
+    if not path.exists() and path.name in RENAMED and variant is None:
+        renamed, variant = RENAMED[path.name]
+        print(f"notice: {path} is now {renamed} --variant {variant}",
+              file=sys.stderr)
+        path = path.with_name(renamed)
     try:
         text = path.read_text()
     except OSError as e:
@@ -149,16 +167,18 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     except UnicodeDecodeError as e:
         raise ScenarioError(f"{path}: invalid YAML (not UTF-8 text at byte "
                             f"{e.start})") from None
-    return scenario_from_yaml(text, source=str(path))
+    return scenario_from_yaml(text, source=str(path), variant=variant,
+                              overrides=overrides)
 
 
-def load_task_scenario(path: str | Path, *, juggling: bool,
-                       instead: str) -> Scenario:
+def load_task_scenario(path: str | Path, *, juggling: bool, instead: str,
+                       variant: str | None = None,
+                       overrides: typing.Sequence[str] = ()) -> Scenario:
     """load_scenario for a script of one task: a batting scenario
     (`juggling` false) or a juggling one. One of the other task is a
     ScenarioError naming juggling.enabled and `instead`, what to do with
     it."""
-    scenario = load_scenario(path)
+    scenario = load_scenario(path, variant=variant, overrides=overrides)
     enabled = scenario.juggling.enabled
     if enabled != juggling:
         raise ScenarioError(
@@ -167,24 +187,78 @@ def load_task_scenario(path: str | Path, *, juggling: bool,
     return scenario
 
 
-def scenario_from_yaml(text: str, *, source: str = "<string>") -> Scenario:
-    """Parses and validates scenario YAML text; the Scenario is settled."""
+def variants(path: str | Path) -> list[str]:
+    """The variant names of a file of named variants, in file order (none
+    for a scenario file)."""
+    raw = _parse(Path(path).read_text(), str(path))
+    return list(raw) if _is_variants(raw) else []
+
+
+def _parse(text: str, source: str):
     try:
-        raw = yaml.load(text, Loader=_Loader)
+        return yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark else ""
         raise ScenarioError(f"{source}: invalid YAML{where}") from None
-    _check_raw({} if raw is None else raw, Scenario, "")
+
+
+def _is_variants(raw) -> bool:
+    """A root of named scenarios: mappings, none under a Scenario key."""
+    return (isinstance(raw, dict) and bool(raw)
+            and all(isinstance(v, dict) for v in raw.values())
+            and not set(raw) & set(_field_types(Scenario)))
+
+
+def _override(raw: dict, setting: str) -> None:
+    """Sets KEY=VALUE (KEY a dotted path, VALUE YAML) in `raw`."""
+    key, equals, value = setting.partition("=")
+    if not equals or not key or not all(key.split(".")):
+        raise ScenarioError(f"--set {setting}: expected KEY=VALUE, KEY a "
+                            "dotted path such as ball.radius")
+    section = raw
+    *parents, name = key.split(".")
+    for i, part in enumerate(parents):
+        section = section.setdefault(part, {})
+        if not isinstance(section, dict):
+            raise ScenarioError(f"--set {setting}: "
+                                f"{'.'.join(parents[:i + 1])} is not a "
+                                "section")
+    section[name] = _parse(value, f"--set {setting}")
+
+
+def scenario_from_yaml(text: str, *, source: str = "<string>",
+                       variant: str | None = None,
+                       overrides: typing.Sequence[str] = ()) -> Scenario:
+    """Parses and validates scenario YAML text (its `variant`, with the
+    `overrides` of load_scenario); the Scenario is settled."""
+    document = _parse(text, source)
+    raw = {} if document is None else document
+    if variant is not None:
+        if not _is_variants(raw) or variant not in raw:
+            known = ", ".join(raw) if _is_variants(raw) else "none"
+            raise ScenarioError(f"{source}: no variant {variant!r} "
+                                f"(its variants: {known})")
+        raw = raw[variant]
+    elif _is_variants(raw):
+        raise ScenarioError(f"{source}: a file of named variants "
+                            f"({', '.join(raw)}): choose one (--variant)")
+    if not isinstance(raw, dict):
+        _check_raw(raw, Scenario, "")  # the root must be a mapping
+    for setting in overrides:
+        _override(raw, setting)
+    _check_raw(raw, Scenario, "")
+    if overrides:
+        text = yaml.safe_dump(document if variant is not None else raw)
+    elif document is None:
+        text = "{}"  # Drake's loader wants a mapping
     # Drake merges the file into a copy of `defaults`, whose controller
     # holds no derived value: the file's values are its only settings.
     defaults = Scenario()
     defaults.controller = ControllerParams()
     try:
-        # An empty or comment-only file means all defaults; Drake's loader
-        # wants a mapping there.
         loaded = yaml_load_typed(schema=Scenario, defaults=defaults,
-                                 data=text if raw is not None else "{}")
+                                 data=text, child_name=variant)
     except Exception as e:  # noqa: BLE001 -- the pre-check should catch all
         first = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise ScenarioError(f"{source}: {first}") from None

@@ -24,7 +24,7 @@ PRESETS = {
     # (item 7), heavier attitude weights (the attitude at the bat decides
     # the aim: fewer attitude corrections), Q and P_N = Q as in the paper;
     # the LQR linearised along the reference and the reference's attitude
-    # rates and accelerations fed forward (the ablation in the README).
+    # rates and accelerations fed forward (the ablation in docs/results.md).
     "default": dict(attitude_kp=20.0, attitude_kd=40.0, attitude_ki=2.0,
                     yaw_kp=5.0,
                     yaw_kd=10.0, q_diagonal=[50.0, 1.0, 50.0, 1.0, 10.0, 1.0],

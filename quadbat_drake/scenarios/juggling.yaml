@@ -2,7 +2,7 @@
 # conditions, with the default model uncertainty; the ball is thrown once
 # and batted again and again, each bat sending it 1 m above the batting plane and
 # back down through it above home. Keys left out take the defaults of
-# quadbat_drake/scenario.py; juggle.py sets duration from --bats.
+# quadbat_drake/scenario/; juggle.py sets duration from --bats.
 seed: 0
 quadrotor:
   initial_position: [0.0, 0.0, 0.4]
@@ -40,14 +40,12 @@ controller:
   # ahead (quadrotor.motor_time_constant_down, 25 ms by default), so that
   # rotors lagging them fly the stroke's push and its bat on time: without
   # it the racket met the ball up to 0.16 m/s off its planned speed and
-  # 5 cm off its planned height after the first, slanted, bat (README,
-  # Juggling).
+  # 5 cm off its planned height after the first, slanted, bat (docs/juggling.md).
   feedforward_lead: 0.025
 smith:
   # Juggling's reference never rests between bats: the disturbance is
   # estimated in the hover before the throw and held on every axis. Made
   # throughout along the thrust, juggling's vertical strokes read as a
   # thrust error of 10 to 16 % (motor lag and the attitude loop, not
-  # mass), which left the racket 0.17 m/s slow at some bats (README,
-  # Juggling).
+  # mass), which left the racket 0.17 m/s slow at some bats (docs/juggling.md).
   hold_disturbance_while_maneuvering: [true, true, true]

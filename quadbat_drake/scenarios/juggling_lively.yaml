@@ -1,6 +1,6 @@
 # juggling.yaml with a livelier racket than the paper's (COR 0.85 at the
 # centre, 0.7 at the rim): the racket meets the ball moving up at about
-# 0.4 m/s (README, Juggling). juggle.py sets duration from --bats.
+# 0.4 m/s (docs/juggling.md). juggle.py sets duration from --bats.
 seed: 0
 quadrotor:
   initial_position: [0.0, 0.0, 0.4]
@@ -37,6 +37,5 @@ smith:
   # estimated in the hover before the throw and held on every axis. Made
   # throughout along the thrust, juggling's vertical strokes read as a
   # thrust error of 10 to 16 % (motor lag and the attitude loop, not
-  # mass), which left the racket 0.17 m/s slow at some bats (README,
-  # Juggling).
+  # mass), which left the racket 0.17 m/s slow at some bats (docs/juggling.md).
   hold_disturbance_while_maneuvering: [true, true, true]

@@ -1,6 +1,6 @@
 # The experiment of Section 5.3: hover at (0, 0, 0.4), ball thrown from
 # (-1.5, -1.5, 1.0), batted on the plane z = 0.6 towards (0, 0, 0.6).
-# Keys left out take the defaults of quadbat_drake/scenario.py.
+# Keys left out take the defaults of quadbat_drake/scenario/.
 seed: 0
 duration: 4.0
 quadrotor:

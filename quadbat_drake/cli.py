@@ -1,0 +1,68 @@
+"""The scripts' command line: their argument parser, whose errors are one
+line and exit code 2, and the options several scripts share (the
+scenario file, its variant and overrides; a study's seeds)."""
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+
+class ScriptParser(argparse.ArgumentParser):
+    """The scripts' argument parser: a bad argument is one line on stderr,
+    "<prog>: message", and exit code 2, like every user error of theirs
+    (pass `prog`: the script's file name)."""
+
+    def error(self, message):
+        print(f"{self.prog}: {message}", file=sys.stderr)
+        sys.exit(2)
+
+
+def add_seed_options(parser, *, seeds: int) -> None:
+    """A study's --seeds (default `seeds`) draws from --first-seed (100:
+    0 to 19 were the development seeds), on --jobs processes."""
+    parser.add_argument("--seeds", type=int, default=seeds)
+    parser.add_argument("--first-seed", type=int, default=100,
+                        help="the first seed (0 to 19 were the "
+                             "development seeds)")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+
+
+def check_seed_options(parser, args) -> None:
+    """parser.error unless add_seed_options' values are in range."""
+    if args.seeds < 1 or args.jobs < 1 or args.first_seed < 0:
+        parser.error("--seeds and --jobs must be positive, --first-seed "
+                     "non-negative")
+
+
+def add_scenario_options(parser, *, default: Path | None,
+                         multiple: bool = False) -> None:
+    """--config FILE (default `default`; with `multiple`, repeatable),
+    --variant NAME of a file of named variants, and --set KEY=VALUE
+    (repeatable) over the file's values (load_scenario's)."""
+    if multiple:
+        parser.add_argument("--config", type=Path, action="append",
+                            help="a scenario file (repeatable)")
+    else:
+        parser.add_argument("--config", type=Path, default=default,
+                            help="the scenario file")
+    parser.add_argument("--variant", metavar="NAME",
+                        help="a named variant of the scenario file (such "
+                             "as table2.yaml's target_x_minus_1.0)")
+    parser.add_argument("--set", metavar="KEY=VALUE", action="append",
+                        default=[], dest="overrides",
+                        help="a scenario value over the file's, KEY a "
+                             "dotted path, VALUE YAML (repeatable): "
+                             "--set batting.target=[-1,0,0.6]")
+
+
+def scenario_options(args) -> dict:
+    """load_scenario's variant and overrides from add_scenario_options."""
+    return dict(variant=args.variant, overrides=tuple(args.overrides))
+
+
+def default_output_dir(args) -> Path:
+    """outputs/<scenario file stem>[_<variant>]/, a run's default output
+    directory."""
+    variant = f"_{args.variant}" if args.variant else ""
+    return Path("outputs") / f"{args.config.stem}{variant}"
