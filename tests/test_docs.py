@@ -1,0 +1,163 @@
+"""The documents a newcomer reads (README.md, docs/) and the package's
+layout: short README, links that resolve, each generated block written by
+the one script it names, the README's headline figures as in
+docs/results.md, small modules, layouts in signals.py alone; and the block
+writer itself (quadbat_drake/outputs.py)."""
+
+import re
+from pathlib import Path
+
+import pytest
+
+from quadbat_drake import outputs
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+DOCS = sorted((ROOT / "docs").glob("*.md"))
+RESULTS = ROOT / "docs" / "results.md"
+LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)\)")
+BEGIN = re.compile(r"<!-- BEGIN (.+?): written by scripts/(\S+) -->")
+
+
+def _headings(page: Path) -> list:
+    """(line number, level, GitHub's anchor) of each heading of `page`
+    outside its code blocks."""
+    headings, code = [], False
+    for i, line in enumerate(page.read_text().splitlines()):
+        code ^= line.startswith("```")
+        if line.startswith("#") and not code:
+            title = line.lstrip("#").strip().lower()
+            anchor = re.sub(r"\s", "-", re.sub(r"[^\w\s-]", "", title))
+            headings.append((i, len(line) - len(line.lstrip("#")), anchor))
+    return headings
+
+
+def _anchors(page: Path) -> set:
+    return {anchor for _, _, anchor in _headings(page)}
+
+
+def _section(page: Path, anchor: str) -> str:
+    """The text of `page` under the heading of `anchor`, up to the next
+    heading of the same or a higher level."""
+    lines = page.read_text().splitlines()
+    headings = _headings(page)
+    for k, (i, level, name) in enumerate(headings):
+        if name == anchor:
+            end = next((j for j, lower, _ in headings[k + 1:]
+                        if lower <= level), len(lines))
+            return "\n".join(lines[i + 1:end])
+    raise AssertionError(f"{page.name} has no #{anchor}")
+
+
+def test_readme_is_short():
+    assert len(README.read_text().splitlines()) <= 250
+
+
+@pytest.mark.parametrize("page", [README, *DOCS], ids=lambda p: p.name)
+def test_every_link_resolves(page):
+    """Every relative link or image of `page` names a file of the
+    checkout, and its #anchor a heading of that file."""
+    text = re.sub(r"```.*?```", "", page.read_text(), flags=re.S)
+    links = LINK.findall(text)
+    assert links or page.name == "errors.md"
+    for link in links:
+        if re.match(r"[a-z]+://", link):
+            continue
+        path, _, anchor = link.partition("#")
+        target = (page.parent / path).resolve() if path else page
+        assert target.exists(), f"{page.name}: {link}"
+        if anchor:
+            assert anchor in _anchors(target), f"{page.name}: {link}"
+
+
+def test_every_block_is_in_results_and_written_by_one_script():
+    """Each generated block sits in docs/results.md, once, and names an
+    existing script that writes docs blocks; its first line is the
+    provenance of that script."""
+    for page in [README, *DOCS]:
+        if page != RESULTS:
+            assert "<!-- BEGIN" not in page.read_text(), page.name
+    text = RESULTS.read_text()
+    blocks = BEGIN.findall(text)
+    assert len(blocks) >= 15
+    names = [name for name, _ in blocks]
+    assert len(set(names)) == len(names), "a block name used twice"
+    assert text.count("<!-- BEGIN") == len(blocks)
+    for name, script in blocks:
+        source = (ROOT / "scripts" / script).read_text()
+        assert "replace_docs_block(" in source and "--update-docs" in source
+        body = text.split(f"<!-- BEGIN {name}: written by scripts/{script} "
+                          "-->\n", 1)[1]
+        assert f"\n<!-- END {name} -->" in body, name
+        assert body.startswith(f"Measured by `scripts/{script}"), name
+
+
+def _headline_rows():
+    table = README.read_text().split("| result | measured | details |")[1]
+    rows = []
+    for line in table.splitlines()[2:]:
+        if not line.startswith("|"):
+            break
+        _, result, measured, details, _ = line.split("|")
+        rows.append((result.strip(), measured.strip(), details.strip()))
+    return rows
+
+
+@pytest.mark.parametrize("row", _headline_rows(), ids=lambda r: r[0][:40])
+def test_headline_figures_are_those_of_results(row):
+    """Each number of the README's headline table is in the section of
+    docs/results.md its row links to."""
+    _, measured, details = row
+    anchor = re.search(r"\(docs/results\.md#([\w-]+)\)", details).group(1)
+    section = _section(RESULTS, anchor)
+    numbers = re.findall(r"\d+(?:\.\d+)?", measured)
+    assert numbers
+    for number in numbers:
+        assert re.search(rf"(?<![\d.]){re.escape(number)}(?![\d])",
+                         section), f"{number} not in #{anchor}"
+
+
+def test_every_layout_is_in_signals():
+    """No module but signals.py declares a vector layout, so none imports
+    another system's module for one."""
+    for module in (ROOT / "quadbat_drake").rglob("*.py"):
+        if module.name != "signals.py":
+            assert "namedview(" not in module.read_text(), module.name
+
+
+PAGE = """intro
+<!-- BEGIN table: written by scripts/a.py -->
+old
+<!-- END table -->
+<!-- BEGIN other: written by scripts/b.py -->
+kept
+<!-- END other -->
+"""
+
+
+def test_a_block_is_replaced_with_its_provenance(tmp_path):
+    page = tmp_path / "results.md"
+    page.write_text(PAGE)
+    outputs.replace_docs_block("table", "| new |", script="a.py", page=page)
+    text = page.read_text()
+    assert "old" not in text and "kept" in text
+    body = text.split("scripts/a.py -->\n")[1].split("<!-- END table")[0]
+    provenance, blank, table = body.splitlines()
+    assert re.fullmatch(r"Measured by `scripts/a\.py[^`]*` at commit \S+.* "
+                        r"on .+, \d+ cores, Python [\d.]+, drake [\d.]+\.",
+                        provenance)
+    assert (blank, table) == ("", "| new |")
+
+
+def test_a_block_is_written_by_its_script_alone(tmp_path):
+    page = tmp_path / "results.md"
+    page.write_text(PAGE)
+    with pytest.raises(ValueError, match="block 'table' is written by "
+                       "another script, not scripts/b.py"):
+        outputs.replace_docs_block("table", "x", script="b.py", page=page)
+    with pytest.raises(ValueError, match="no 'missing' block of "
+                       "scripts/a.py"):
+        outputs.replace_docs_block("missing", "x", script="a.py", page=page)
+    assert page.read_text() == PAGE
+    assert outputs.docs_has_block("table", "a.py", page)
+    assert not outputs.docs_has_block("table", "b.py", page)
