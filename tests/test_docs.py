@@ -161,3 +161,24 @@ def test_a_block_is_written_by_its_script_alone(tmp_path):
     assert page.read_text() == PAGE
     assert outputs.docs_has_block("table", "a.py", page)
     assert not outputs.docs_has_block("table", "b.py", page)
+
+
+FILE_NAME = re.compile(r"`([\w./-]+\.(?:py|yaml|md|svg|png))[`:\s]")
+
+
+@pytest.mark.parametrize("page", [README, *DOCS], ids=lambda p: p.name)
+def test_every_file_named_exists(page):
+    """Each path a page names in code (`planning/reference.py`,
+    `scripts/juggle.py`) and each scenario file (`juggling.yaml`) is in
+    the checkout: under its root, the package, scripts/, tests/ or the
+    scenarios; outputs are not (runs write them)."""
+    text = page.read_text()
+    roots = [ROOT, ROOT / "quadbat_drake", ROOT / "scripts", ROOT / "tests",
+             ROOT / "quadbat_drake" / "scenarios", ROOT / "docs"]
+    for name in set(FILE_NAME.findall(text)):
+        if name.startswith(("outputs/", "DIR/", "../", "RUN_DIR/")):
+            continue
+        if "*" in name or ("/" not in name and not name.endswith(".yaml")):
+            continue
+        assert any((root / name).exists() for root in roots), \
+            f"{page.name}: {name}"
