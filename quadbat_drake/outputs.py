@@ -1,6 +1,8 @@
-"""Writing a run's outputs: metrics.json, log.npz, figures, and the summary
-table against the paper. Files are written under a temporary name and
-renamed, so an interrupted run leaves no half-written file."""
+"""Writing outputs: a run's metrics.json, log.npz, figures and summary
+table against the paper, and the evaluation scripts' blocks of
+docs/results.md with their provenance (command, commit, machine). Files
+are written under a temporary name and renamed, so an interrupted run
+leaves no half-written file."""
 
 import io
 import json
