@@ -21,12 +21,9 @@ import dataclasses
 import numpy as np
 
 from quadbat_drake.planning.ball_flight import post_batting_velocity
-from quadbat_drake.planning.batting_planner import (
-    MIN_SEGMENT_ONE,
-    level_efforts,
-    stroke_shapes,
-)
+from quadbat_drake.planning.candidate_search import MIN_SEGMENT_ONE
 from quadbat_drake.planning.effort import EffortLimits
+from quadbat_drake.planning.juggling_bats import level_efforts, stroke_shapes
 from quadbat_drake.planning.juggling_stroke import periodic_levels
 from quadbat_drake.planning.terminal_state import terminal_state
 from quadbat_drake.plants.ball_model import predict_plane_crossing

@@ -28,7 +28,7 @@ from quadbat_drake.cli import (
     ScriptParser,
 )
 from quadbat_drake.outputs import machine, replace_docs_block
-from quadbat_drake.planning.batting_planner import (
+from quadbat_drake.planning.batting_plan import (
     PlanningFailure,
     plan_batting,
 )

@@ -1,13 +1,14 @@
-"""The ground station's planner (planning/batting_planner.py): plan_batting
-on the shipped throw (the optimal planner's choice within its ranges, its
-effort against the reference it returns, the fixed planner, the start
-delay, plans from a moving state), its failures and their messages, and
-the BattingPlanner system (ports, state, ticks at the link rate, planning
-from the ball tracker's estimate and prediction, the preview, replanning
-from the reference's state and how often the prediction is looked at, the
-switch to the return (the bat, the batting time passed with no ball still
-coming, the extension), hovering on an infeasible task, the feed-forward
-and its lead)."""
+"""The ground station's planner: plan_batting (planning/batting_plan.py,
+its candidate search planning/candidate_search.py) on the shipped throw
+(the optimal planner's choice within its ranges, its effort against the
+reference it returns, the fixed planner, the start delay, plans from a
+moving state), its failures and their messages, and the BattingPlanner
+system (planning/batting_planner.py: ports, state, ticks at the link
+rate, planning from the ball tracker's estimate and prediction, the
+preview, replanning from the reference's state and how often the
+prediction is looked at, the switch to the return (the bat, the batting
+time passed with no ball still coming, the extension), hovering on an
+infeasible task, the feed-forward and its lead)."""
 
 import dataclasses
 import re
@@ -21,30 +22,34 @@ from pydrake.systems.primitives import ConstantVectorSource
 from helpers import segment_two_start
 from quadbat_drake.estimators.ball_tracker import crossing_prediction
 from quadbat_drake.planning import batting_planner
-from quadbat_drake.planning.batting_planner import (
-    _EFFORT_SAMPLES,
-    _REFINE_BATCH,
-    _refine,
-    BAT_RANGE,
-    BATTING,
-    EFFORT_TOLERANCE,
+from quadbat_drake.planning.batting_plan import (
     EXTENSION,
     FLIGHT_TIME_STEP,
+    PlanChoice,
+    PlanningFailure,
+    plan_batting,
+)
+from quadbat_drake.planning.batting_planner import (
+    BAT_RANGE,
+    BATTING,
     HOVER,
-    MIN_SEGMENT_ONE,
     REPLAN_CUTOFF,
     REPLAN_DISTANCE,
     REPLAN_PERIOD,
     REPLAN_TIME,
     RETURNING,
+    BattingPlanner,
+    PlannerState,
+    crossing_from_prediction,
+)
+from quadbat_drake.planning.candidate_search import (
+    _REFINE_BATCH,
+    EFFORT_SAMPLES,
+    EFFORT_TOLERANCE,
+    MIN_SEGMENT_ONE,
     SEGMENT_TWO_STEP,
     START_DELAY_STEP,
-    BattingPlanner,
-    PlanChoice,
-    PlannerState,
-    PlanningFailure,
-    crossing_from_prediction,
-    plan_batting,
+    refine,
 )
 from quadbat_drake.planning.reference import batting_reference
 from quadbat_drake.plants.ball_model import predict_plane_crossing, propagate
@@ -223,7 +228,7 @@ def _planner_samples(time, terminal, choice):
     begin = time + choice.start_delay
     t1 = terminal.time - choice.segment_two_duration
     return np.concatenate([
-        np.linspace(begin, t1, _EFFORT_SAMPLES),
+        np.linspace(begin, t1, EFFORT_SAMPLES),
         np.linspace(t1, terminal.time + EXTENSION - 1e-9, 5)])
 
 
@@ -237,8 +242,8 @@ def _on_grid(value, low, step):
 
 @pytest.mark.parametrize("seed", range(6))
 def test_bound_ordered_search_finds_every_choosable_candidate(seed):
-    """_refine, given lower bounds of the candidates' peak efforts,
-    evaluates every candidate that _select could choose (peak within 1
+    """refine, given lower bounds of the candidates' peak efforts,
+    evaluates every candidate that select could choose (peak within 1
     and within EFFORT_TOLERANCE of the least such peak) with its exact
     peak, so the choice is the exhaustive one's; the others it evaluates
     (or not) are beyond that band. The bounds are drawn below the peaks
@@ -252,8 +257,8 @@ def test_bound_ordered_search_finds_every_choosable_candidate(seed):
     def evaluate(index):
         calls.append(len(index))
         return peaks[index]
-    found = _refine(lower, evaluate,
-                    lambda best: min(best + EFFORT_TOLERANCE, 1.0))
+    found = refine(lower, evaluate,
+                   lambda best: min(best + EFFORT_TOLERANCE, 1.0))
     least = peaks[peaks <= 1.0].min()
     band = (peaks <= 1.0) & (peaks <= least + EFFORT_TOLERANCE)
     np.testing.assert_array_equal(found[band], peaks[band])
@@ -269,7 +274,7 @@ def test_bound_ordered_search_without_a_feasible_candidate():
     evaluated (the planner then explains the least one's excess)."""
     peaks = np.array([1.2, 1.5, 1.1, 3.0])
     lower = np.array([0.9, 1.6, 1.05, 0.5])
-    found = _refine(lower, lambda index: peaks[index], lambda best: 1.0)
+    found = refine(lower, lambda index: peaks[index], lambda best: 1.0)
     np.testing.assert_array_equal(found[[0, 3]], peaks[[0, 3]])
     assert np.isnan(found[[1, 2]]).all()
 

@@ -24,11 +24,11 @@ from quadbat_drake.estimators.ball_tracker import (
     TrackerState,
     crossing_prediction,
 )
+from quadbat_drake.planning.batting_plan import plan_batting
 from quadbat_drake.planning.batting_planner import (
     BATTING,
     BattingPlanner,
     crossing_from_prediction,
-    plan_batting,
 )
 from quadbat_drake.plants.ball_model import (
     ball_acceleration,

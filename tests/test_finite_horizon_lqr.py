@@ -45,10 +45,8 @@ from quadbat_drake.control.finite_horizon_lqr import (
     translational_model,
 )
 from quadbat_drake.estimators.ball_tracker import crossing_prediction
-from quadbat_drake.planning.batting_planner import (
-    crossing_from_prediction,
-    plan_batting,
-)
+from quadbat_drake.planning.batting_plan import plan_batting
+from quadbat_drake.planning.batting_planner import crossing_from_prediction
 from quadbat_drake.planning.reference import hover_reference
 from quadbat_drake.quadrotor_model import (
     translational_acceleration,

@@ -194,7 +194,7 @@ def _plan_from_hover(text):
     """plan_batting 0.1 s after the release for the scenario `text`, from
     rest at the initial position, the ball's crossing predicted from its
     throw at ball.release_time (a failure's times count from it)."""
-    from quadbat_drake.planning.batting_planner import plan_batting
+    from quadbat_drake.planning.batting_plan import plan_batting
     from quadbat_drake.plants.ball_model import predict_plane_crossing
     from quadbat_drake.scenario import scenario_from_yaml
 
@@ -217,7 +217,7 @@ def test_thrust_task_is_impossible_only_for_its_weak_rotors():
     limits (peak effort at most 1) that bats hard upwards, while the weak
     rotors refuse it with the thrust-band reason, yet still hover (2.5 N
     each, 10 N in all, against a 6.67 N weight)."""
-    from quadbat_drake.planning.batting_planner import PlanningFailure
+    from quadbat_drake.planning.batting_plan import PlanningFailure
     from quadbat_drake.scenario import GRAVITY
 
     weak = TASKS["needs_more_thrust"][0]

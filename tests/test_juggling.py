@@ -35,7 +35,7 @@ from quadbat_drake.juggling import (
     juggling_duration,
     juggling_metrics,
 )
-from quadbat_drake.planning.batting_planner import plan_batting
+from quadbat_drake.planning.batting_plan import plan_batting
 from quadbat_drake.planning.juggling_learner import (
     MAX_ERROR_STEP,
     JugglingLearner,

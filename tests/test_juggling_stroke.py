@@ -9,11 +9,8 @@ import numpy as np
 import pytest
 
 from quadbat_drake.planning.ball_flight import post_batting_velocity
-from quadbat_drake.planning.batting_planner import (
-    PlanningFailure,
-    next_bat_interval,
-    plan_batting,
-)
+from quadbat_drake.planning.batting_plan import PlanningFailure, plan_batting
+from quadbat_drake.planning.juggling_bats import next_bat_interval
 from quadbat_drake.planning.juggling_stroke import (
     FOLLOW_THROUGH,
     drift_free_ratio,

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from quadbat_drake.planning.batting_planner import (
+from quadbat_drake.planning.batting_plan import (
     PlanningFailure,
     batting_terminals,
 )

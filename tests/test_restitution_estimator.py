@@ -21,13 +21,15 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from quadbat_drake.estimators.restitution_estimator import (
+from quadbat_drake.estimators.impact_reconstruction import (
     BallSample,
+    closest_approach_time,
+    smoothed_quadrotor_state,
+)
+from quadbat_drake.estimators.restitution_estimator import (
     RestitutionEstimator,
     RestitutionEstimatorParams,
     RestitutionState,
-    closest_approach_time,
-    smoothed_quadrotor_state,
 )
 from quadbat_drake.plants.ball_model import flight_step
 from quadbat_drake.plants.ball_plant import BallPlant

@@ -24,13 +24,13 @@ import dataclasses
 
 import numpy as np
 
-from quadbat_drake.planning.batting_planner import (
+from quadbat_drake.planning.batting_plan import (
     EXTENSION,
-    MIN_SEGMENT_ONE,
     PlanChoice,
     PlanningFailure,
     batting_terminals,
 )
+from quadbat_drake.planning.candidate_search import MIN_SEGMENT_ONE
 from quadbat_drake.planning.effort import EffortLimits, sampled_effort
 from quadbat_drake.planning.reference import (
     Segment,
@@ -100,7 +100,7 @@ def plan_primitive(scenario: Scenario, *, time: float, start, crossing,
     """(TerminalState, Reference, PlanChoice) of the primitive to the bat
     (the module's docstring) from `start` = [p, v, a, jerk, snap] (5, 3)
     at `time` s, for the ball crossing the batting plane as `crossing`
-    predicts; the arguments as plan_batting's (planning/batting_planner.py),
+    predicts; the arguments as plan_batting's (planning/batting_plan.py),
     which batting_terminals reads. Raises PlanningFailure when no batted
     flight time leaves a primitive within the limits."""
     q = scenario.quadrotor

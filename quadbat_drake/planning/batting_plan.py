@@ -1,0 +1,341 @@
+"""The plan of one bat: the terminal state at the batting point (Eq. 32),
+the reference to it (segment one and segment two of Section 4.1, or a
+juggling stroke) chosen among the candidates for about the least peak
+effort, and the return home after it."""
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadbat_drake.planning.ball_flight import (
+    ShootingFailure,
+    post_batting_velocity,
+    velocities_to_reach,
+    velocity_to_reach,
+)
+from quadbat_drake.planning.candidate_search import (
+    EFFORT_SAMPLES,
+    EFFORT_TOLERANCE,
+    MIN_SEGMENT_ONE,
+    cruise_velocity,
+    refine,
+    segment_two_durations,
+    select,
+    throw_candidates,
+)
+from quadbat_drake.planning.effort import (
+    EffortLimits,
+    effort,
+    sampled_effort,
+)
+from quadbat_drake.planning.juggling_bats import (
+    shortest_stroke,
+    stroke_candidates,
+    stroke_plan,
+)
+from quadbat_drake.planning.reference import (
+    Reference,
+    batting_reference,
+    boundary_samples,
+    return_reference,
+    segment_two_start_state,
+)
+from quadbat_drake.planning.terminal_state import TerminalState, terminal_state
+from quadbat_drake.plants.ball_model import PlaneCrossing
+from quadbat_drake.scenario import (
+    GRAVITY,
+    BallParams,
+    RacketParams,
+    Scenario,
+)
+from quadbat_drake.signals import (
+    COMMAND_ATTITUDE,
+    COMMAND_ATTITUDE_ACCELERATIONS,
+    Command,
+)
+
+EXTENSION = 0.1  # s, segment two runs on past T in case the bat is late
+FLIGHT_TIME_STEP = 0.1  # s, between the batted flight times tried
+RETURN_STRETCH = (1.0, 1.5, 2.0, 3.0)  # return durations tried
+RETURN_EFFORT = 0.6  # peak effort a return may have
+# The returns a batting plan must leave one of within RETURN_EFFORT: those
+# home within metrics.RETURN_LIMIT (2 s) of the bat.
+RETURN_CHECK = RETURN_STRETCH[:2]
+_RETURN_SAMPLES = 41
+
+
+@dataclass(frozen=True)
+class PlanChoice:
+    """What the planner chose for one plan."""
+    flight_time: float | None  # s, batting point to target (None: apex)
+    # s, T - t1: the attitude is the racket's from t1 (juggling: the
+    # catch ramp, the push and the ramp to the bat)
+    segment_two_duration: float
+    segment_two_thrust: float | None  # N (None: the variant's own)
+    cruise: float  # sideways velocity at t1 / average speed of segment one
+    start_delay: float  # s, hold before segment one
+    effort: float  # peak effort of the reference (planning/effort.py)
+    ramp_duration: float | None = None  # s, juggling: each stroke ramp
+
+    @property
+    def push_duration(self) -> float | None:
+        """s, juggling: the stroke's push at constant thrust."""
+        if self.ramp_duration is None:
+            return None
+        return self.segment_two_duration - 2 * self.ramp_duration
+
+
+class PlanningFailure(Exception):
+    """The batting task is infeasible; the message says why, in words."""
+
+
+def flight_times(scenario: Scenario) -> list[float | None]:
+    """Batted flight times to try: None (the apex decides) when
+    batting.apex_height is set, batting.flight_time for the fixed
+    planner, else batting.flight_time_range in FLIGHT_TIME_STEP steps."""
+    if scenario.batting.apex_height is not None:
+        return [None]
+    if scenario.controller.planner == "fixed":
+        return [scenario.batting.flight_time]
+    lo, hi = scenario.batting.flight_time_range
+    return np.arange(lo, hi + 1e-9, FLIGHT_TIME_STEP).tolist() or [lo]
+
+
+def batting_terminals(scenario: Scenario, crossing: PlaneCrossing, target,
+                      ball: BallParams, apex: float | None,
+                      racket: RacketParams):
+    """[(flight time, TerminalState)] for each batted flight time that can
+    reach `target` (m) flying as `ball` (on the path whose apex is `apex`
+    m above the batting point, when set) off `racket`; raises
+    PlanningFailure when none can."""
+    times = [None] if apex is not None else flight_times(scenario)
+    try:
+        if times == [None]:
+            velocities = [post_batting_velocity(
+                crossing.position, target, ball,
+                flight_time=scenario.batting.flight_time, apex=apex)]
+        elif len(times) == 1:
+            velocities = [velocity_to_reach(crossing.position, target,
+                                            times[0], ball)]
+        else:
+            velocities = velocities_to_reach(crossing.position, target,
+                                             times, ball)
+    except ShootingFailure as failure:
+        raise PlanningFailure(f"the target cannot be reached: {failure}")
+    found = [(t, terminal_state(crossing, v, racket, ball.radius))
+             for t, v in zip(times, velocities) if np.all(np.isfinite(v))]
+    if not found:
+        raise PlanningFailure(
+            f"the target cannot be reached: no velocity takes the ball from "
+            f"{np.round(crossing.position, 3).tolist()} to "
+            f"{np.round(target, 3).tolist()} in "
+            f"{times[0]:.3f} to {times[-1]:.3f} s")
+    return found
+
+
+def return_efforts(scenario: Scenario, bat, limits: EffortLimits,
+                   disturbance) -> np.ndarray:
+    """The least peak effort of a return home (return_reference, at
+    controller.return_duration times each of RETURN_CHECK) from each bat
+    state `bat` (..., 3, 3) = [p, v, a], flown under `disturbance`
+    (m/s^2): a bat from which every return home in time needs more than
+    RETURN_EFFORT leaves the vehicle to dive or to tumble."""
+    q = scenario.quadrotor
+    start = np.concatenate([bat, np.zeros(bat.shape[:-2] + (2, 3))],
+                           axis=-2)
+    end = np.zeros((5, 3))
+    end[0] = q.home_position
+    least = np.full(bat.shape[:-2], np.inf)
+    for stretch in RETURN_CHECK:
+        d = boundary_samples(start, np.broadcast_to(end, start.shape),
+                             scenario.controller.return_duration * stretch,
+                             EFFORT_SAMPLES)
+        least = np.minimum(least, sampled_effort(
+            d, q.mass, limits, disturbance)[0].max(axis=-1))
+    return least
+
+
+def aim_sensitivity(terminal: TerminalState, restitution: float,
+                    flight_time: float | None) -> float:
+    """Aiming error per radian of racket attitude error (m/rad), drag-free:
+    tilting the racket by delta turns the rebound by about (1 + COR) times
+    the normal approach speed times delta, for the flight time (for an
+    apex-defined flight, the drag-free time up and down)."""
+    approach = abs(float((terminal.ball_velocity_before
+                          - terminal.racket_velocity) @ terminal.normal))
+    if flight_time is None:
+        flight_time = 2 * max(terminal.ball_velocity_after[2], 0.0) / GRAVITY
+    return (1 + restitution) * approach * flight_time
+
+
+def _with_returns(scenario: Scenario, found, bats, limits: EffortLimits,
+                  disturbance) -> list:
+    """`found` with, last in each, whether the candidate's bat (`bats`, by
+    its index, last in each of `found`) leaves a return home within
+    RETURN_EFFORT (return_efforts): checked for those select can choose
+    (within EFFORT_TOLERANCE of the least effort)."""
+    least = min(f[0] for f in found)
+    near = [i for i, f in enumerate(found)
+            if f[0] <= least + EFFORT_TOLERANCE]
+    returns = dict(zip(near, return_efforts(
+        scenario, bats[[found[i][-1] for i in near]], limits, disturbance)
+        <= RETURN_EFFORT))
+    return [(*f, bool(returns.get(i, False))) for i, f in enumerate(found)]
+
+
+def plan_batting(scenario: Scenario, *, time: float, start,
+                 crossing: PlaneCrossing, target=None,
+                 ball: BallParams | None = None, apex: float | None = None,
+                 restitution: float | None = None, disturbance=None):
+    """Terminal state (Eq. 32), reference (Section 4.1) and PlanChoice for
+    a plan starting at `time` s from `start` = [p, v, a, jerk, snap]
+    (5, 3), the ball crossing the batting plane at absolute time
+    `crossing.time`, batted to `target` (m; default batting.target) on a
+    flight with `ball`'s drag (default scenario.ball; the planner system
+    passes the drag coefficient the tracker identified) whose apex is
+    `apex` m above the batting point (default batting.apex_height; unset:
+    the flight time decides), off a racket whose COR is `restitution`
+    (default racket.restitution), in a world that adds the constant
+    acceleration `disturbance` (m/s^2, inertial; default none: the Smith
+    predictor's estimate of the wind, so that the racket attitude held
+    in segment two is Eq. 32's); raises PlanningFailure when it cannot be
+    flown.
+
+    Optimal planner: every batted flight time, segment-two duration,
+    segment-two thrust, sideways velocity at t1 and, from a reference at
+    rest, start delay is tried (candidate_search.throw_candidates); of
+    those within the limits, select picks one with about the least peak
+    effort, whose bat leaves a return home within RETURN_EFFORT
+    (return_efforts) if one such does. Fixed planner: the first of its
+    segment-two durations whose reference is within the limits.
+    Juggling (juggling.enabled): the strokes of
+    juggling_bats.stroke_candidates, and no return after the bat."""
+    controller = scenario.controller
+    limits = EffortLimits.of(scenario.quadrotor, controller)
+    start = np.asarray(start, dtype=float)
+    disturbance = (np.zeros(3) if disturbance is None
+                   else np.asarray(disturbance, dtype=float))
+    at_rest = not np.any(np.abs(start[1:]) > 1e-9)
+    if target is None:
+        target = scenario.batting.target
+    if ball is None:
+        ball = scenario.ball
+    if apex is None:
+        apex = scenario.batting.apex_height
+    racket = (scenario.racket if restitution is None
+              else dataclasses.replace(scenario.racket,
+                                       restitution=restitution))
+    juggling = scenario.juggling.enabled
+    shortest = (shortest_stroke() if juggling
+                else segment_two_durations(scenario).min())
+    # The batted flight times that leave segment one MIN_SEGMENT_ONE s,
+    # and why the first cannot, if it cannot.
+    flights, terminals, first_failure = [], [], None
+    for i, (flight_time, terminal) in enumerate(batting_terminals(
+            scenario, crossing, target, ball, apex, racket)):
+        room = terminal.time - shortest - time
+        if room < MIN_SEGMENT_ONE:
+            if i == 0:
+                first_failure = PlanningFailure(
+                    f"the batting point is out of reach in the time left "
+                    f"({max(room, 0.0):.2f} s for segment one, need "
+                    f"{MIN_SEGMENT_ONE} s)")
+            continue
+        flights.append(flight_time)
+        terminals.append(terminal)
+    if not terminals:
+        raise first_failure
+    if juggling:
+        candidates = stroke_candidates(scenario, terminals, ball, time=time,
+                                       start=start, limits=limits,
+                                       disturbance=disturbance)
+    else:
+        candidates = throw_candidates(scenario, terminals, time=time,
+                                      start=start, at_rest=at_rest,
+                                      limits=limits, disturbance=disturbance)
+    lower = candidates.lower_bounds()
+    fixed = controller.planner == "fixed"
+    # The peak efforts of the candidates that can be near the least
+    # (fixed planner: of all within the limits, the first of which it
+    # takes).
+    peak = refine(lower, candidates.peaks,
+                  (lambda best: 1.0) if fixed else
+                  (lambda best: min(best + EFFORT_TOLERANCE, 1.0)))
+    # found: (peak effort, aim sensitivity, tau, index into candidates) of
+    # each candidate within the limits
+    found = []
+    for j, (flight_time, terminal) in enumerate(zip(flights, terminals)):
+        feasible = np.nonzero((candidates.terminal == j)
+                              & (peak <= 1.0))[0][:1 if fixed else None]
+        sensitivity = aim_sensitivity(terminal, racket.restitution,
+                                      flight_time)
+        found += [(peak[k], sensitivity, candidates.tau[k], k)
+                  for k in feasible]
+    if not found:  # the first flight time's reason
+        if first_failure is not None:
+            raise first_failure
+        mine = np.flatnonzero(candidates.terminal == 0)
+        known = np.where(np.isnan(peak), lower, peak)[mine]
+        raise PlanningFailure(candidates.explain(
+            int(mine[np.argmin(known)]), scenario.ball.release_time))
+    found = ([(*f, True) for f in found] if juggling
+             else _with_returns(scenario, found, candidates.bat, limits,
+                                disturbance))
+    *_, k, _ = select(found)
+    terminal = terminals[candidates.terminal[k]]
+    ramp = None if np.isnan(candidates.ramp[k]) else float(candidates.ramp[k])
+    choice = PlanChoice(
+        flights[candidates.terminal[k]], float(candidates.tau[k]),
+        None if np.isnan(candidates.thrust[k])
+        else float(candidates.thrust[k]),
+        float(candidates.cruise[k]), float(candidates.delay[k]),
+        float(peak[k]), ramp)
+    if juggling:
+        return (*stroke_plan(scenario, terminal, push=choice.push_duration,
+                             ramp=ramp, time=time, start=start, ball=ball,
+                             disturbance=disturbance), choice)
+    sideways = cruise_velocity(
+        terminal, start[0], time + choice.start_delay,
+        choice.segment_two_duration, choice.cruise)
+    tangential = segment_two_start_state(
+        terminal, choice.segment_two_duration, mass=scenario.quadrotor.mass,
+        variant=controller.reference, thrust=choice.segment_two_thrust,
+        sideways=sideways, disturbance=disturbance)[3]
+    terminal = dataclasses.replace(terminal,
+                                   tangential_velocity=np.reshape(tangential,
+                                                                  3))
+    reference = batting_reference(
+        start_time=time, start=start, terminal=terminal,
+        mass=scenario.quadrotor.mass,
+        segment_two_duration=choice.segment_two_duration,
+        variant=controller.reference, extension=EXTENSION,
+        start_delay=choice.start_delay,
+        segment_two_thrust=choice.segment_two_thrust, sideways=sideways,
+        disturbance=disturbance)
+    return terminal, reference, choice
+
+
+def plan_return(scenario: Scenario, *, time: float, start,
+                disturbance=(0.0, 0.0, 0.0)) -> Reference:
+    """The return home from `start` = [p, v, a, jerk, snap] at `time` s,
+    flown under `disturbance` (m/s^2):
+    the first of controller.return_duration times RETURN_STRETCH whose
+    peak effort is at most RETURN_EFFORT (leaving the bat fast, a short
+    return would need thrust near zero, where the attitude is ill-defined),
+    else the longest."""
+    q = scenario.quadrotor
+    limits = EffortLimits.of(q, scenario.controller)
+    for stretch in RETURN_STRETCH:
+        duration = scenario.controller.return_duration * stretch
+        reference = return_reference(start_time=time, start=start,
+                                     home=q.home_position,
+                                     duration=duration, mass=q.mass,
+                                     disturbance=disturbance)
+        samples = reference.feedforwards(np.linspace(
+            time, time + duration, _RETURN_SAMPLES))
+        peak, _ = effort(Command(samples.T).U1, samples[:, COMMAND_ATTITUDE],
+                         samples[:, COMMAND_ATTITUDE_ACCELERATIONS], limits)
+        if peak.max() <= RETURN_EFFORT:
+            break
+    return reference

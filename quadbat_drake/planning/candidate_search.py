@@ -1,0 +1,254 @@
+"""The candidate plans of one bat and the search among them: every
+segment-two duration, segment-two thrust, sideways velocity at t1 and
+start delay the planner tries (a juggling stroke's: planning/
+juggling_bats.py), their peak efforts evaluated in the order of a cheap
+lower bound, and the choice among those of about the least effort."""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadbat_drake.planning.effort import (
+    EffortLimits,
+    describe_excess,
+    effort,
+    sampled_effort,
+)
+from quadbat_drake.planning.reference import (
+    boundary_samples,
+    segment_one_end,
+    segment_two_start_state,
+)
+from quadbat_drake.planning.terminal_state import TerminalState
+from quadbat_drake.quadrotor_model import hover_thrust
+from quadbat_drake.scenario import GRAVITY, Scenario, thrust_band
+
+MIN_SEGMENT_ONE = 0.2  # s, shortest time to reach the start of segment two
+MIN_SEGMENT_TWO = 0.15  # s, shortest segment two the fixed planner tries
+SEGMENT_TWO_STEP = 0.05  # s, between the segment-two durations tried
+START_DELAY_STEP = 0.2  # s, between the start delays tried
+# Segment-two thrusts tried, relative to the one that holds the altitude.
+SEGMENT_TWO_THRUSTS = np.array([0.5, 1.0, 1.5])
+# Sideways velocities at t1 tried, in units of segment one's average
+# velocity (0: segment two starts still across the normal).
+CRUISE_FACTORS = (0.0, 0.75, 1.5, 2.25)
+EFFORT_TOLERANCE = 0.15  # efforts this close count as equal
+SENSITIVITY_TOLERANCE = 0.1  # relative; aim sensitivities this close too
+EFFORT_SAMPLES = 16  # samples of segment one for its peak effort
+# Of them, those of the lower bound every candidate gets (s = 1/3, 2/3;
+# s = 0 is the start, s = 1 segment two's start, whose effort is there).
+_COARSE = [5, 10]
+_REFINE_BATCH = 32  # candidates whose peak effort is evaluated at once
+
+
+def segment_two_durations(scenario: Scenario) -> np.ndarray:
+    """Segment-two durations to try. Fixed planner: segment_two_duration,
+    then shorter ones down to MIN_SEGMENT_TWO, longest first (they leave
+    segment one more time when the bat is near or far away); optimal
+    planner: segment_two_range in SEGMENT_TWO_STEP steps."""
+    c = scenario.controller
+    if c.planner == "fixed":
+        shorter = np.arange(c.segment_two_duration - SEGMENT_TWO_STEP,
+                            MIN_SEGMENT_TWO - 1e-9, -SEGMENT_TWO_STEP)
+        return np.array([c.segment_two_duration, *shorter])
+    lo, hi = c.segment_two_range
+    return np.arange(lo, hi + 1e-9, SEGMENT_TWO_STEP)
+
+
+def segment_two_thrusts(scenario: Scenario, terminal: TerminalState):
+    """Segment-two thrusts (N) to try: None (the variant's own: for
+    "consistent", no velocity along the normal at t1), and, for the
+    optimal planner and the consistent reference, SEGMENT_TWO_THRUSTS
+    times the thrust that holds the altitude at the racket's tilt, within
+    the thrust band."""
+    c = scenario.controller
+    if c.planner == "fixed" or c.reference != "consistent":
+        return [None]
+    low, high = thrust_band(c, scenario.quadrotor)
+    hold = hover_thrust(scenario.quadrotor) / max(terminal.body_z[2], 0.1)
+    return [None, *np.clip(hold * SEGMENT_TWO_THRUSTS, low, high)]
+
+
+def cruise_velocity(terminal: TerminalState, start_position, begin,
+                    taus, cruise):
+    """The sideways velocity (m/s) at t1 for a `cruise` factor: `cruise`
+    times the average velocity from `start_position` at `begin` (s) to the
+    batting position at t1 = T - taus (arrays broadcast)."""
+    duration = terminal.time - np.asarray(taus) - np.asarray(begin)
+    travel = terminal.position - np.asarray(start_position)
+    return (np.asarray(cruise) / duration)[..., None] * travel
+
+
+@dataclass
+class Candidates:
+    """The candidate plans of one plan_batting call, every batted flight
+    time's together, a row each: which terminal (index into the call's),
+    its (tau, delay, thrust, cruise) (thrust NaN: the variant's own), its
+    batting time (s), segment one's start (the plan's, (5, 3)) and end
+    ((n, 5, 3): segment two's start), begin and duration (s), segment
+    two's effort, thrust (N), attitude (rad) and rotor thrusts (N), and
+    [p, v, a] (m, m/s, m/s^2) at the bat, where the return starts; all
+    flown by a vehicle of `mass` (kg) within `limits` under `disturbance`
+    (m/s^2). A juggling stroke's candidate has its ramp duration (s;
+    NaN for a single throw's), segment one is its fall, segment two
+    from the catch ramp to the bat (juggling_bats.stroke_candidates: its
+    effort)."""
+    terminal: np.ndarray
+    tau: np.ndarray
+    delay: np.ndarray
+    thrust: np.ndarray
+    cruise: np.ndarray
+    bat_time: np.ndarray
+    start: np.ndarray
+    end: np.ndarray
+    begin: np.ndarray
+    duration: np.ndarray
+    two: np.ndarray
+    two_thrust: np.ndarray
+    two_attitude: np.ndarray
+    two_rotors: np.ndarray
+    bat: np.ndarray
+    mass: float
+    limits: EffortLimits
+    disturbance: np.ndarray
+    ramp: np.ndarray
+
+    def segment_one(self, index, which=slice(None)):
+        """sampled_effort of segment one of candidates `index` at its
+        samples `which` of EFFORT_SAMPLES."""
+        return sampled_effort(boundary_samples(
+            np.broadcast_to(self.start, self.end[index].shape),
+            self.end[index], self.duration[index], EFFORT_SAMPLES, which),
+            self.mass, self.limits, self.disturbance)
+
+    def lower_bounds(self) -> np.ndarray:
+        """A lower bound of each candidate's peak effort: segment one at
+        its _COARSE samples, and segment two."""
+        return np.maximum(self.segment_one(slice(None), _COARSE)[0].max(
+            axis=-1), self.two)
+
+    def peaks(self, index) -> np.ndarray:
+        """The peak effort of candidates `index`: segment one at all its
+        samples, and segment two."""
+        return np.maximum(self.segment_one(index)[0].max(axis=-1),
+                          self.two[index])
+
+    def explain(self, i: int, release: float) -> str:
+        """Why candidate `i` is beyond the limits: the first excess of its
+        reference, at its time in s from `release` (ball.release_time, as
+        metrics.json counts)."""
+        one, thrust, attitude, rotors = (x[0] for x in self.segment_one([i]))
+        if self.two[i] >= one.max():
+            return describe_excess(
+                self.two_thrust[i], self.two_attitude[i], self.two_rotors[i],
+                self.bat_time[i] - self.tau[i] - release, self.limits)
+        k = int(np.argmax(one))
+        local = self.duration[i] * np.linspace(0.0, 1.0, EFFORT_SAMPLES)[k]
+        return describe_excess(thrust[k], attitude[k], rotors[k],
+                               self.begin[i] + local - release, self.limits)
+
+
+def _throw_grid(scenario: Scenario, terminal: TerminalState, *,
+                time: float, at_rest: bool):
+    """The (tau, delay, thrust, cruise) arrays a single throw's plan from
+    `time` s to `terminal` tries: segment_two_durations, start delays
+    (from a reference at rest, optimal planner: START_DELAY_STEP apart,
+    leaving segment one at least MIN_SEGMENT_ONE), segment_two_thrusts
+    (NaN: the variant's own) and CRUISE_FACTORS (optimal planner, the
+    consistent reference)."""
+    controller = scenario.controller
+    taus = segment_two_durations(scenario)
+    room = terminal.time - taus - time
+    delay_step = (START_DELAY_STEP if at_rest
+                  and controller.planner == "optimal" else np.inf)
+    thrusts = [np.nan if u is None else u
+               for u in segment_two_thrusts(scenario, terminal)]
+    cruises = (CRUISE_FACTORS if controller.planner == "optimal"
+               and controller.reference == "consistent" else [0.0])
+    grid = [(tau, delay, u, c) for tau, r in zip(taus, room)
+            for delay in np.arange(0.0, r - MIN_SEGMENT_ONE + 1e-9,
+                                   delay_step)
+            for u in thrusts for c in cruises]
+    return tuple(np.array(x) for x in zip(*grid))
+
+
+def throw_candidates(scenario: Scenario, terminals, *, time: float,
+                     start: np.ndarray, at_rest: bool, limits: EffortLimits,
+                     disturbance: np.ndarray) -> Candidates:
+    """Candidates of a single throw's plans (_throw_grid; `at_rest`: the
+    reference is at rest at `time`) to each TerminalState of `terminals`,
+    flown under `disturbance` (m/s^2) from `start` at `time` s."""
+    mass = scenario.quadrotor.mass
+    rows = []
+    for j, terminal in enumerate(terminals):
+        taus, delays, thrusts, cruises = _throw_grid(
+            scenario, terminal, time=time, at_rest=at_rest)
+        begin = time + delays
+        p1, v1, accel, _, (fixed_thrust, fixed_attitude) = \
+            segment_two_start_state(
+                terminal, taus, mass=mass,
+                variant=scenario.controller.reference, thrust=thrusts,
+                sideways=cruise_velocity(terminal, start[0], begin, taus,
+                                         cruises),
+                disturbance=disturbance)
+        if fixed_thrust is None:  # the racket attitude, the constant thrust
+            two_thrust = mass * np.linalg.norm(
+                accel - disturbance + [0.0, 0.0, GRAVITY], axis=-1)
+            two_attitude = np.array([terminal.phi, terminal.theta])
+        else:
+            two_thrust, two_attitude = fixed_thrust, fixed_attitude
+        rows.append((
+            np.full(len(taus), j), taus, delays, thrusts, cruises,
+            np.full(len(taus), terminal.time),
+            segment_one_end(p1, v1, accel), begin,
+            terminal.time - taus - begin,
+            np.broadcast_to(two_thrust, taus.shape),
+            np.broadcast_to(two_attitude, taus.shape + (2,)),
+            np.stack(np.broadcast_arrays(
+                terminal.position, v1 + accel * taus[:, None], accel),
+                axis=-2)))
+    (terminal, tau, delay, thrust, cruise, bat_time, end, begin, duration,
+     two_thrust, two_attitude, bat) = (np.concatenate(x) for x in zip(*rows))
+    two, two_rotors = effort(two_thrust, two_attitude,
+                             np.zeros_like(two_attitude), limits)
+    return Candidates(terminal, tau, delay, thrust, cruise, bat_time, start,
+                      end, begin, duration, two, two_thrust, two_attitude,
+                      two_rotors, bat, mass, limits, disturbance,
+                      np.full(len(tau), np.nan))
+
+
+def refine(lower, peaks, bound_of) -> np.ndarray:
+    """The peak efforts (NaN: not evaluated) of candidates whose lower
+    bounds are `lower` and whose peaks `peaks(index)` gives: evaluated in
+    the order of their lower bounds, _REFINE_BATCH at a time, while the
+    next lower bound is at most bound_of(the least peak so far within 1,
+    or inf). Those left cannot be that close to the least."""
+    found = np.full(len(lower), np.nan)
+    order = np.argsort(lower, kind="stable")
+    best, i = np.inf, 0
+    while i < len(order) and lower[order[i]] <= bound_of(best):
+        batch = order[i:i + _REFINE_BATCH]
+        batch = batch[lower[batch] <= bound_of(best)]
+        found[batch] = peaks(batch)
+        feasible = found[batch][found[batch] <= 1.0]
+        if len(feasible):
+            best = min(best, feasible.min())
+        i += len(batch)
+    return found
+
+
+def select(found):
+    """The chosen (peak, sensitivity, tau, ..., returnable) candidate:
+    among the candidates within EFFORT_TOLERANCE of the least peak
+    effort, those whose bat leaves a return (when there are any), then
+    the least aim sensitivity (within SENSITIVITY_TOLERANCE of it), then
+    the longest segment two (the loops settle on its constant attitude
+    before the bat), then the least effort."""
+    least = min(f[0] for f in found)
+    near = [f for f in found if f[0] <= least + EFFORT_TOLERANCE]
+    near = [f for f in near if f[-1]] or near
+    calm = min(f[1] for f in near)
+    near = [f for f in near if f[1] <= calm * (1 + SENSITIVITY_TOLERANCE)]
+    longest = max(f[2] for f in near)
+    near = [f for f in near if f[2] >= longest - 1e-9]
+    return min(near, key=lambda f: f[0])

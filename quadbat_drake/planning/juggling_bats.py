@@ -1,0 +1,188 @@
+"""Juggling, from one bat to the next: what each bat is aimed at, when the
+next bat is planned and for which crossing, how long the ball's flight
+between bats lasts, and the strokes (planning/juggling_stroke.py) the
+planner tries for a bat. A single throw's bat has none of these
+(batting_planner.SingleThrow)."""
+
+import dataclasses
+
+import numpy as np
+
+from quadbat_drake.planning.candidate_search import (
+    MIN_SEGMENT_ONE,
+    Candidates,
+)
+from quadbat_drake.planning.effort import EffortLimits, effort
+from quadbat_drake.planning.juggling_stroke import (
+    accelerations,
+    catch_state,
+    drift_free_terminal,
+    levels,
+    normal_thrust,
+    periodic_levels,
+    stroke_reference,
+)
+from quadbat_drake.planning.terminal_state import TerminalState
+from quadbat_drake.plants.ball_model import (
+    PlaneCrossing,
+    predict_plane_crossing,
+)
+from quadbat_drake.scenario import GRAVITY, BallParams, Scenario
+from quadbat_drake.signals import AIM_TARGET, Aim
+
+# Juggling strokes tried (planning/juggling_stroke.py): push and ramp
+# durations (s); the fall takes the rest of the time to the bat.
+PUSH_DURATIONS = (0.0, 0.05, 0.1, 0.15, 0.2)
+RAMP_DURATIONS = (0.06, 0.08, 0.1, 0.12)
+# s, a predicted crossing this soon after the last bat is the batted
+# ball's old flight, coasting in the tracker
+MIN_BAT_INTERVAL = 0.2
+
+
+def next_bat_interval(scenario: Scenario, terminal: TerminalState,
+                      ball: BallParams) -> float:
+    """s from the bat of `terminal` until the ball, flying as `ball`,
+    comes back down through the batting plane (drag-free if it does not:
+    twice its rise)."""
+    crossing = predict_plane_crossing(
+        terminal.ball_position, terminal.ball_velocity_after,
+        scenario.batting.height, ball)
+    if crossing is None:
+        return 2 * max(terminal.ball_velocity_after[2], 0.0) / GRAVITY
+    return crossing.time
+
+
+def stroke_shapes() -> tuple[np.ndarray, np.ndarray]:
+    """(push, ramp) (s): every juggling stroke's shape the planner tries,
+    each push of PUSH_DURATIONS with each ramp of RAMP_DURATIONS."""
+    push, ramp = np.meshgrid(PUSH_DURATIONS, RAMP_DURATIONS, indexing="ij")
+    return push.ravel(), ramp.ravel()
+
+
+def shortest_stroke() -> float:
+    """s, the first stroke shape's push and its two ramps: the least time
+    from the catch ramp to the bat."""
+    return PUSH_DURATIONS[0] + 2 * RAMP_DURATIONS[0]
+
+
+def level_efforts(terminal: TerminalState, levels, mass: float,
+                  limits: EffortLimits) -> tuple[np.ndarray, np.ndarray,
+                                                 np.ndarray]:
+    """(effort, thrust (N), rotor thrusts (N)), shapes (...), (...) and
+    (..., 4), of a stroke's constant vertical accelerations `levels`
+    (..., m/s^2) flown by a vehicle of `mass` (kg) with the thrust along
+    `terminal`'s racket normal, its attitude held (no angular
+    acceleration)."""
+    thrust = normal_thrust(terminal, levels, mass)
+    attitude = np.broadcast_to([terminal.phi, terminal.theta],
+                               thrust.shape + (2,))
+    peak, rotors = effort(thrust, attitude, np.zeros_like(attitude), limits)
+    return peak, thrust, rotors
+
+
+def stroke_candidates(scenario: Scenario, terminals, ball: BallParams, *,
+                      time: float, start: np.ndarray, limits: EffortLimits,
+                      disturbance: np.ndarray) -> Candidates:
+    """Candidates of the juggling strokes (planning/juggling_stroke.py)
+    to each of `terminals` from `start` at `time` s, one per push of
+    PUSH_DURATIONS and ramp of RAMP_DURATIONS that leaves the fall at
+    least MIN_SEGMENT_ONE, with the racket's drift_free_terminal velocity
+    across its normal; flown under `disturbance` (m/s^2). Segment two's
+    effort is the largest of the push's, the bat's and the
+    follow-through's fall (towards the next bat, next_bat_interval after
+    each terminal's for the ball flying as `ball`)."""
+    mass = scenario.quadrotor.mass
+    push, ramp = stroke_shapes()
+    rows = []
+    for j, terminal in enumerate(terminals):
+        period = next_bat_interval(scenario, terminal, ball)
+        fall = terminal.time - time - push - 2 * ramp
+        keep = fall >= MIN_SEGMENT_ONE
+        p, h, fall = push[keep], ramp[keep], fall[keep]
+        shaped = drift_free_terminal(terminal, p, h, period, disturbance)
+        A, f = levels(start, time, shaped, p, h)
+        follow = periodic_levels(shaped, period, p, h)[1]
+        level_effort, level_thrusts, level_rotors = level_efforts(
+            terminal, np.stack([A, np.zeros_like(A), follow], -1), mass,
+            limits)
+        attitude = np.array([terminal.phi, terminal.theta])
+        worst = np.argmax(np.nan_to_num(level_effort, nan=np.inf), axis=-1)
+        pick = np.arange(len(p))
+        rows.append((
+            np.full(len(p), j), p + 2 * h, level_thrusts[:, 0], h,
+            np.full(len(p), terminal.time),
+            catch_state(shaped, p, h, A, f, disturbance), fall,
+            level_effort[pick, worst], level_thrusts[pick, worst],
+            np.broadcast_to(attitude, (len(p), 2)),
+            level_rotors[pick, worst],
+            np.stack(np.broadcast_arrays(
+                terminal.position, shaped.racket_velocity,
+                accelerations(terminal, 0.0, disturbance)), axis=-2)))
+    (terminal, tau, thrust, ramp, bat_time, end, duration, two, two_thrust,
+     two_attitude, two_rotors, bat) = (np.concatenate(x) for x in zip(*rows))
+    zeros = np.zeros(len(tau))
+    return Candidates(terminal, tau, zeros, thrust, zeros, bat_time, start,
+                      end, np.full(len(tau), time), duration, two,
+                      two_thrust, two_attitude, two_rotors, bat, mass,
+                      limits, disturbance, ramp)
+
+
+def stroke_plan(scenario: Scenario, terminal: TerminalState, *, push: float,
+                ramp: float, time: float, start, ball: BallParams,
+                disturbance):
+    """(terminal, reference) of the stroke with a push of `push` s and
+    ramps of `ramp` s from `start` = [p, v, a, jerk, snap] at `time` s to
+    the bat of `terminal` (with its drift_free_terminal velocity across
+    the normal) and into the fall for the next bat, for the ball flying
+    as `ball`, under `disturbance` (m/s^2)."""
+    period = next_bat_interval(scenario, terminal, ball)
+    terminal = drift_free_terminal(terminal, push, ramp, period, disturbance)
+    return terminal, stroke_reference(
+        start_time=time, start=start, terminal=terminal,
+        mass=scenario.quadrotor.mass, push=push, ramp=ramp, period=period,
+        disturbance=disturbance)
+
+
+class JugglingBats:
+    """The bats of a juggling run (juggling.enabled), for the
+    BattingPlanner: each is aimed by the planner's ``aim`` input (the Aim
+    layout, from the JugglingLearner: target, apex height and COR), and
+    when one is over the next is planned at once (next_bat)."""
+
+    def __init__(self, scenario: Scenario):
+        self._height = scenario.batting.height
+
+    def aim(self, planner, context) -> dict:
+        """plan_batting's aim (target, apex, restitution) of the
+        `planner`'s ``aim`` input in `context`."""
+        given = Aim(planner.aim_port.Eval(context))
+        return {"target": np.array(given[AIM_TARGET]),
+                "apex": float(given.apex_height),
+                "restitution": float(given.restitution)}
+
+    def next_bat(self, planner, context, *, last, after_bat: bool,
+                 now: float) -> tuple[float, PlaneCrossing] | None:
+        """(start time (s), crossing) of the plan of the bat after the
+        `last` one (the planner's PlannerState), or None: for the batted
+        ball as the `planner`'s tracker predicts it (a crossing at least
+        MIN_BAT_INTERVAL s after the last bat) or, right `after_bat`,
+        until the tracker has re-acquired it, for the flight the last bat
+        was planned to give it; from `now` (s) or, after a bat, the end of
+        its release ramp if that is later (the fall, where the stroke's
+        jerk and snap are zero)."""
+        crossing = planner.predicted_crossing(context)
+        terminal = last.terminal
+        if (crossing is None
+                or crossing.time < terminal.time + MIN_BAT_INTERVAL):
+            if not after_bat:
+                return None
+            crossing = predict_plane_crossing(
+                terminal.ball_position, terminal.ball_velocity_after,
+                self._height, planner.ball(context))
+            if crossing is None:
+                return None
+            crossing = dataclasses.replace(
+                crossing, time=terminal.time + crossing.time)
+        if after_bat:
+            now = max(now, terminal.time + last.choice.ramp_duration)
+        return now, crossing
