@@ -117,6 +117,12 @@ def test_headline_figures_are_those_of_results(row):
                          section), f"{number} not in #{anchor}"
 
 
+def test_no_module_above_500_lines():
+    for module in (ROOT / "quadbat_drake").rglob("*.py"):
+        lines = len(module.read_text().splitlines())
+        assert lines <= 500, f"{module.relative_to(ROOT)}: {lines} lines"
+
+
 def test_every_layout_is_in_signals():
     """No module but signals.py declares a vector layout, so none imports
     another system's module for one."""
