@@ -285,7 +285,8 @@ def _add_estimators(builder, scenario: Scenario,
     cor = builder.AddNamedSystem("restitution_estimator",
                                  RestitutionEstimator(
                                      scenario.racket, scenario.ball,
-                                     scenario.mocap))
+                                     scenario.mocap,
+                                     scenario.restitution_estimator))
     builder.Connect(state, cor.GetInputPort("quadrotor_state"))
     builder.Connect(tracker.GetOutputPort("ball_estimate"),
                     cor.GetInputPort("ball_estimate"))

@@ -21,7 +21,6 @@ import dataclasses
 import numpy as np
 
 from quadbat_drake.planning.ball_flight import post_batting_velocity
-from quadbat_drake.planning.candidate_search import MIN_SEGMENT_ONE
 from quadbat_drake.planning.effort import EffortLimits
 from quadbat_drake.planning.juggling_bats import level_efforts, stroke_shapes
 from quadbat_drake.planning.juggling_stroke import periodic_levels
@@ -121,12 +120,12 @@ def band_bound(scenario: Scenario, apex: float) -> float:
 def periodic_effort(scenario: Scenario, apex: float,
                     restitution: float) -> float:
     """The least effort of the periodic juggling strokes the planner tries
-    (each push and ramp that leaves a fall of MIN_SEGMENT_ONE) to `apex`
-    m off a racket of COR `restitution`: the largest of the push's, the
-    bat's and the fall's levels, vertically (inf if none is left)."""
+    (each push and ramp that leaves a fall of planner.min_segment_one) to
+    `apex` m off a racket of COR `restitution`: the largest of the push's,
+    the bat's and the fall's levels, vertically (inf if none is left)."""
     terminal, period = periodic_bat(scenario, apex, restitution)
-    push, ramp = stroke_shapes()
-    keep = period - push - 3 * ramp >= MIN_SEGMENT_ONE
+    push, ramp = stroke_shapes(scenario.planner)
+    keep = period - push - 3 * ramp >= scenario.planner.min_segment_one
     if not keep.any():
         return np.inf
     A, f = periodic_levels(terminal, period, push[keep], ramp[keep])

@@ -23,20 +23,14 @@ from helpers import segment_two_start
 from quadbat_drake.estimators.ball_tracker import crossing_prediction
 from quadbat_drake.planning import batting_planner
 from quadbat_drake.planning.batting_plan import (
-    EXTENSION,
-    FLIGHT_TIME_STEP,
     PlanChoice,
     PlanningFailure,
+    flight_times,
     plan_batting,
 )
 from quadbat_drake.planning.batting_planner import (
-    BAT_RANGE,
     BATTING,
     HOVER,
-    REPLAN_CUTOFF,
-    REPLAN_DISTANCE,
-    REPLAN_PERIOD,
-    REPLAN_TIME,
     RETURNING,
     BattingPlanner,
     PlannerState,
@@ -45,10 +39,6 @@ from quadbat_drake.planning.batting_planner import (
 from quadbat_drake.planning.candidate_search import (
     _REFINE_BATCH,
     EFFORT_SAMPLES,
-    EFFORT_TOLERANCE,
-    MIN_SEGMENT_ONE,
-    SEGMENT_TWO_STEP,
-    START_DELAY_STEP,
     refine,
 )
 from quadbat_drake.planning.reference import batting_reference
@@ -77,6 +67,7 @@ from quadbat_drake.signals import (
 from quadbat_drake.control.smith_predictor import smith_delay
 
 SCENARIO = load_scenario()
+PLANNER = SCENARIO.planner  # the tuning the shipped scenario plans with
 QUAD = SCENARIO.quadrotor
 HOVER_STATE = np.concatenate([QUAD.initial_position, np.zeros(9)])
 # [p, v, a, jerk, snap] of the quadrotor hovering at its initial position.
@@ -229,7 +220,7 @@ def _planner_samples(time, terminal, choice):
     t1 = terminal.time - choice.segment_two_duration
     return np.concatenate([
         np.linspace(begin, t1, EFFORT_SAMPLES),
-        np.linspace(t1, terminal.time + EXTENSION - 1e-9, 5)])
+        np.linspace(t1, terminal.time + PLANNER.extension - 1e-9, 5)])
 
 
 def _on_grid(value, low, step):
@@ -244,7 +235,7 @@ def _on_grid(value, low, step):
 def test_bound_ordered_search_finds_every_choosable_candidate(seed):
     """refine, given lower bounds of the candidates' peak efforts,
     evaluates every candidate that select could choose (peak within 1
-    and within EFFORT_TOLERANCE of the least such peak) with its exact
+    and within planner.effort_tolerance of the least such peak) with its exact
     peak, so the choice is the exhaustive one's; the others it evaluates
     (or not) are beyond that band. The bounds are drawn below the peaks
     (some equal, some far below), the peaks around the band's edge."""
@@ -258,9 +249,9 @@ def test_bound_ordered_search_finds_every_choosable_candidate(seed):
         calls.append(len(index))
         return peaks[index]
     found = refine(lower, evaluate,
-                   lambda best: min(best + EFFORT_TOLERANCE, 1.0))
+                   lambda best: min(best + PLANNER.effort_tolerance, 1.0))
     least = peaks[peaks <= 1.0].min()
-    band = (peaks <= 1.0) & (peaks <= least + EFFORT_TOLERANCE)
+    band = (peaks <= 1.0) & (peaks <= least + PLANNER.effort_tolerance)
     np.testing.assert_array_equal(found[band], peaks[band])
     evaluated = ~np.isnan(found)
     np.testing.assert_array_equal(found[evaluated], peaks[evaluated])
@@ -314,26 +305,39 @@ def test_plan_of_the_shipped_throw(plan):
         terminal.normal_speed, abs=1e-9)
 
 
+@pytest.mark.parametrize("overrides, expected", [
+    ((), [0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1]),
+    (("planner.flight_time_step=0.2",), [0.5, 0.7, 0.9, 1.1]),
+    (("planner.flight_time_step=0.25",), [0.5, 0.75, 1.0]),
+], ids=["shipped", "step_0.2", "step_0.25"])
+def test_flight_times_are_on_the_planner_step(overrides, expected):
+    """The optimal planner tries batting.flight_time_range (0.5 to 1.1 s)
+    in planner.flight_time_step steps, as the YAML sets them."""
+    assert flight_times(load_scenario(overrides=overrides)) == pytest.approx(
+        expected, abs=1e-12)
+
+
 def test_optimal_choice_is_within_the_ranges(plan):
     """The optimal planner's PlanChoice: a batted flight time on the
-    FLIGHT_TIME_STEP grid of batting.flight_time_range, a segment-two
-    duration on the SEGMENT_TWO_STEP grid of controller.segment_two_range,
-    a start delay on the START_DELAY_STEP grid that leaves segment one at
-    least MIN_SEGMENT_ONE, a segment-two thrust (if set) within the thrust
-    band, and a peak effort in [0, 1]. The reference is built from it:
-    segment two starts at T - duration, segment one after the delay."""
+    planner.flight_time_step grid of batting.flight_time_range, a segment-two
+    duration on the planner.segment_two_step grid of
+    controller.segment_two_range, a start delay on the planner.start_delay_step
+    grid that leaves segment one at least planner.min_segment_one, a
+    segment-two thrust (if set) within the thrust band, and a peak effort in
+    [0, 1]. The reference is built from it: segment two starts at T - duration,
+    segment one after the delay."""
     terminal, reference, choice = plan
     assert isinstance(choice, PlanChoice)
     lo, hi = SCENARIO.batting.flight_time_range
     assert lo - 1e-9 <= choice.flight_time <= hi + 1e-9
-    assert _on_grid(choice.flight_time, lo, FLIGHT_TIME_STEP)
+    assert _on_grid(choice.flight_time, lo, PLANNER.flight_time_step)
     lo, hi = SCENARIO.controller.segment_two_range
     tau = choice.segment_two_duration
     assert lo - 1e-9 <= tau <= hi + 1e-9
-    assert _on_grid(tau, lo, SEGMENT_TWO_STEP)
-    assert _on_grid(choice.start_delay, 0.0, START_DELAY_STEP)
+    assert _on_grid(tau, lo, PLANNER.segment_two_step)
+    assert _on_grid(choice.start_delay, 0.0, PLANNER.start_delay_step)
     assert (terminal.time - tau - choice.start_delay
-            >= MIN_SEGMENT_ONE - 1e-9)
+            >= PLANNER.min_segment_one - 1e-9)
     if choice.segment_two_thrust is not None:
         low, high = thrust_band(SCENARIO.controller, QUAD)
         assert low <= choice.segment_two_thrust <= high
@@ -373,7 +377,7 @@ def test_choice_effort_is_the_peak_effort_of_the_reference(case):
     sample times (16 across segment one, and segment two) the effort of
     the returned reference's feed-forward, computed here from the mixer
     matrix, peaks at exactly choice.effort (1e-9), and it is at most 1.
-    Sampled densely (0.1 ms from the plan's start to T + EXTENSION) the
+    Sampled densely (0.1 ms from the plan's start to T + planner.extension) the
     peak is at least that and exceeds it by at most
     EFFORT_SAMPLING_EXCESS: what 16 samples of a degree-9 segment one miss
     of its peak."""
@@ -386,20 +390,20 @@ def test_choice_effort_is_the_peak_effort_of_the_reference(case):
                        _planner_samples(time, terminal, choice))
     assert samples.max() == pytest.approx(choice.effort, abs=1e-9)
     dense = _efforts(scenario, reference,
-                     np.arange(time, terminal.time + EXTENSION, 1e-4))
+                     np.arange(time, terminal.time + PLANNER.extension, 1e-4))
     assert dense.max() >= choice.effort - 1e-9
     assert dense.max() <= choice.effort + EFFORT_SAMPLING_EXCESS
 
 
 def test_optimal_is_no_worse_than_fixed(plan):
     """The optimal planner's candidates include the fixed planner's
-    (batting.flight_time, segment_two_duration, no delay, the variant's
-    own thrust), and it picks within EFFORT_TOLERANCE of its least
-    effort: its choice is at most EFFORT_TOLERANCE above the fixed plan's
+    (batting.flight_time, segment_two_duration, no delay, the variant's own
+    thrust), and it picks within planner.effort_tolerance of its least effort:
+    its choice is at most planner.effort_tolerance above the fixed plan's
     effort. Here it is well below (measured: 0.31 against 0.89)."""
     fixed = plan_batting(_replace(SCENARIO, controller=dict(planner="fixed")),
                          time=0.0, start=HOVER_START, crossing=CROSSING)[2]
-    assert plan[2].effort <= fixed.effort + EFFORT_TOLERANCE
+    assert plan[2].effort <= fixed.effort + PLANNER.effort_tolerance
     assert plan[2].effort < fixed.effort - 0.1
 
 
@@ -430,13 +434,12 @@ def test_fixed_planner_uses_the_scenario_values():
 
 def test_fixed_planner_shortens_segment_two_when_needed():
     """The fixed planner tries segment_two_duration, then shorter ones in
-    SEGMENT_TWO_STEP steps, and takes the first within the limits: with
-    segment_two_duration 0.5 s it takes 0.35 s, because the same plan
-    with segment two of 0.5, 0.45 or 0.4 s (built here with
-    batting_reference) needs more than the limits at the planner's sample
-    times (effort above 1), and 0.35 s does not. With 1.05 s, which
-    leaves segment one less than MIN_SEGMENT_ONE, it still plans, with a
-    shorter segment two."""
+    planner.segment_two_step steps, and takes the first within the limits: with
+    segment_two_duration 0.5 s it takes 0.35 s, because the same plan with
+    segment two of 0.5, 0.45 or 0.4 s (built here with batting_reference) needs
+    more than the limits at the planner's sample times (effort above 1), and
+    0.35 s does not. With 1.05 s, which leaves segment one less than
+    planner.min_segment_one, it still plans, with a shorter segment two."""
     scenario = _replace(SCENARIO, controller=dict(
         planner="fixed", segment_two_duration=0.5))
     terminal, _, choice = plan_batting(scenario, time=0.0,
@@ -448,19 +451,19 @@ def test_fixed_planner_shortens_segment_two_when_needed():
         reference = batting_reference(
             start_time=0.0, start=HOVER_START, terminal=terminal,
             mass=QUAD.mass, segment_two_duration=tau,
-            variant=SCENARIO.controller.reference, extension=EXTENSION)
+            variant=SCENARIO.controller.reference, extension=PLANNER.extension)
         trial = dataclasses.replace(choice, segment_two_duration=tau)
         peak = _efforts(scenario, reference,
                         _planner_samples(0.0, terminal, trial)).max()
         assert (peak <= 1.0) == feasible, (tau, peak)
     late = _replace(SCENARIO, controller=dict(planner="fixed",
                                               segment_two_duration=1.05))
-    assert CROSSING.time - 1.05 < MIN_SEGMENT_ONE
+    assert CROSSING.time - 1.05 < PLANNER.min_segment_one
     shortened = plan_batting(late, time=0.0, start=HOVER_START,
                              crossing=CROSSING)[2]
     assert shortened.segment_two_duration < 1.05 - 1e-9
     assert (CROSSING.time - shortened.segment_two_duration
-            >= MIN_SEGMENT_ONE - 1e-9)
+            >= PLANNER.min_segment_one - 1e-9)
 
 
 def test_start_delay_only_from_rest():
@@ -535,16 +538,17 @@ def test_ball_below_the_plane_moving_down_fails():
 
 def test_late_plan_is_out_of_reach():
     """Planning at 1.0 s (ball state flown on to then) leaves less than
-    MIN_SEGMENT_ONE before t1 even for the shortest segment two: the
+    planner.min_segment_one before t1 even for the shortest segment two: the
     message gives the time left (T - shortest segment two - 1.0 s)."""
     p, v = propagate(THROW[BALL_POSITION], THROW[BALL_VELOCITY],
                      1.0, SCENARIO.ball)
     crossing = _crossing(np.concatenate([p, v]), 1.0)
     left = crossing.time - SCENARIO.controller.segment_two_range[0] - 1.0
-    assert left < MIN_SEGMENT_ONE
+    assert left < PLANNER.min_segment_one
     with pytest.raises(PlanningFailure, match=re.escape(
             f"the batting point is out of reach in the time left "
-            f"({left:.2f} s for segment one, need {MIN_SEGMENT_ONE} s)")):
+            f"({left:.2f} s for segment one, need "
+            f"{PLANNER.min_segment_one} s)")):
         plan_batting(SCENARIO, time=1.0, start=HOVER_START,
                      crossing=crossing)
 
@@ -822,11 +826,11 @@ def test_feedforward_without_lead():
 def test_infeasible_task_keeps_hovering(attempts):
     """An infeasible task (max_tilt 0.1 rad): after several ticks the
     planner still hovers at the initial position and records the reason;
-    it tried once at the first tick, and tries again only REPLAN_PERIOD
+    it tried once at the first tick, and tries again only planner.replan_period
     later (ticks at 0.02 s in between make no attempt)."""
     scenario = _replace(SCENARIO, controller=dict(max_tilt=0.1))
     planner, context = _planner(scenario)
-    _advance(planner, context, 0.0, REPLAN_PERIOD - 0.01)
+    _advance(planner, context, 0.0, PLANNER.replan_period - 0.01)
     state = planner.planner_state(context)
     assert state.phase == HOVER
     assert state.failure is not None and "tilt" in state.failure
@@ -836,12 +840,13 @@ def test_infeasible_task_keeps_hovering(attempts):
     assert "tilt" in attempts[0][1]
     out = _outputs(planner, context, context.get_time())
     _assert_hover_outputs(out)
-    _advance(planner, context, REPLAN_PERIOD - 0.01, 2 * REPLAN_PERIOD - 0.01)
+    _advance(planner, context, PLANNER.replan_period - 0.01,
+             2 * PLANNER.replan_period - 0.01)
     state = planner.planner_state(context)
     assert state.phase == HOVER and "tilt" in state.failure
     assert [time for time, _ in attempts] == pytest.approx(
-        [0.0, REPLAN_PERIOD], abs=1e-9)
-    assert state.replan_time == pytest.approx(REPLAN_PERIOD, abs=1e-9)
+        [0.0, PLANNER.replan_period], abs=1e-9)
+    assert state.replan_time == pytest.approx(PLANNER.replan_period, abs=1e-9)
 
 
 # --- BattingPlanner: sensing inputs and the preview --------------------------
@@ -869,11 +874,11 @@ def test_no_plan_while_the_ball_estimate_is_invalid(attempts):
 
 
 def test_invalid_prediction_fails_and_retries_after_the_period(attempts):
-    """A valid estimate with an invalid prediction (the ball does not come
-    down through the plane) records the "does not descend" failure at the
-    first tick; it is retried REPLAN_PERIOD later (still failing) and not
-    in between, and after a prediction turns valid the plan waits for the
-    next retry, REPLAN_PERIOD after the last one."""
+    """A valid estimate with an invalid prediction (the ball does not come down
+    through the plane) records the "does not descend" failure at the first
+    tick; it is retried planner.replan_period later (still failing) and not in
+    between, and after a prediction turns valid the plan waits for the next
+    retry, planner.replan_period after the last one."""
     planner, context = _planner(prediction=np.zeros(size(Prediction)))
     _advance(planner, context, 0.0, 0.09)  # ticks 0 ... 0.08
     state = planner.planner_state(context)
@@ -884,19 +889,20 @@ def test_invalid_prediction_fails_and_retries_after_the_period(attempts):
     state = planner.planner_state(context)
     assert state.phase == HOVER
     assert re.search("does not descend", state.failure)
-    assert state.replan_time == pytest.approx(REPLAN_PERIOD, abs=1e-9)
+    assert state.replan_time == pytest.approx(PLANNER.replan_period, abs=1e-9)
     planner.prediction_port.FixValue(context, PREDICTION)
     _advance(planner, context, 0.11, 0.19)  # ticks 0.12 ... 0.18: waiting
     assert planner.planner_state(context) is state
     _advance(planner, context, 0.19, 0.21)  # the tick at 0.2 plans
     state = planner.planner_state(context)
     assert state.phase == BATTING and state.failure is None
-    assert state.plan_time == pytest.approx(2 * REPLAN_PERIOD, abs=1e-9)
+    assert state.plan_time == pytest.approx(2 * PLANNER.replan_period,
+                                            abs=1e-9)
     assert state.replan_time == state.plan_time
     assert state.terminal.time == crossing_from_prediction(PREDICTION).time
     # Only that last attempt got as far as plan_batting.
     assert [time for time, _ in attempts] == pytest.approx(
-        [2 * REPLAN_PERIOD], abs=1e-9)
+        [2 * PLANNER.replan_period], abs=1e-9)
     assert attempts[0][1] is None
 
 
@@ -949,23 +955,23 @@ def test_preview_shifts_reference_feedforward_and_time_to_go():
 # --- BattingPlanner: replanning ----------------------------------------------
 
 MOVE_TIME = 0.105  # s, the prediction changes then (just after a check)
-REPLAN_TICK = 0.2  # s, the next check: REPLAN_PERIOD after the last one
+# s, the next check: planner.replan_period after the last one
+REPLAN_TICK = 0.2
 
 
 def _replan_after_move(prediction, preview=PREVIEW):
     """A planner that planned at 0 from PREDICTION (and looked at it again,
-    unchanged, at REPLAN_PERIOD) and sees `prediction` from MOVE_TIME on;
-    returns it after the tick at REPLAN_TICK, the next check, with its
-    state from before the move. The ticks between MOVE_TIME and
-    REPLAN_TICK do not look at the prediction: the state stays the same
-    object."""
+    unchanged, at planner.replan_period) and sees `prediction` from MOVE_TIME
+    on; returns it after the tick at REPLAN_TICK, the next check, with its
+    state from before the move. The ticks between MOVE_TIME and REPLAN_TICK do
+    not look at the prediction: the state stays the same object."""
     planner, context = _planner(preview=preview)
     _advance(planner, context, 0.0, MOVE_TIME)
     before = planner.planner_state(context)
     assert before.phase == BATTING and before.plan_time == 0.0
     assert before.replan_time == 0.0 and before.replans == 0
-    assert before.check_time == pytest.approx(REPLAN_TICK - REPLAN_PERIOD,
-                                              abs=1e-9)
+    assert before.check_time == pytest.approx(
+        REPLAN_TICK - PLANNER.replan_period, abs=1e-9)
     assert MOVE_TIME > before.check_time
     planner.prediction_port.FixValue(context, prediction)
     _advance(planner, context, MOVE_TIME, REPLAN_TICK - 0.005)
@@ -993,26 +999,27 @@ def _assert_checked_only(state, before, t):
     assert before.check_time is None or state.check_time > before.check_time
 
 
-# Components each below REPLAN_DISTANCE, the distance above it.
-DIAGONAL = 1.2 * REPLAN_DISTANCE * np.array([0.6, 0.8, 0.0])
+# Components each below planner.replan_distance, the distance above it.
+DIAGONAL = 1.2 * PLANNER.replan_distance * np.array([0.6, 0.8, 0.0])
 
 
 @pytest.mark.parametrize("offset, delay", [
     (DIAGONAL, 0.0),
-    (np.zeros(3), 1.5 * REPLAN_TIME),
+    (np.zeros(3), 1.5 * PLANNER.replan_time),
     (np.array([0.0, 0.0, 0.05]), -0.01),
 ], ids=["point_moved", "time_moved", "both_moved"])
 def test_moved_prediction_replans_continuously(offset, delay, attempts):
-    """A batting point moved by more than REPLAN_DISTANCE (in distance;
-    each component less) or a batting time moved by more than REPLAN_TIME
-    between two looks at the prediction makes a new plan at the next look
-    (REPLAN_PERIOD after the last one, not the next tick), for the moved
-    crossing, starting at t + preview from the old reference's state there
-    (position to snap, 1e-9: the reference stays smooth, and so does its
-    feed-forward, attitude, rates and angular accelerations), and reaching
-    the new terminal state. The outputs follow the new plan."""
-    assert np.all(np.abs(DIAGONAL) < REPLAN_DISTANCE)
-    assert np.linalg.norm(DIAGONAL) > REPLAN_DISTANCE
+    """A batting point moved by more than planner.replan_distance (in distance;
+    each component less) or a batting time moved by more than
+    planner.replan_time between two looks at the prediction makes a new plan at
+    the next look (planner.replan_period after the last one, not the next
+    tick), for the moved crossing, starting at t + preview from the old
+    reference's state there (position to snap, 1e-9: the reference stays
+    smooth, and so does its feed-forward, attitude, rates and angular
+    accelerations), and reaching the new terminal state. The outputs follow the
+    new plan."""
+    assert np.all(np.abs(DIAGONAL) < PLANNER.replan_distance)
+    assert np.linalg.norm(DIAGONAL) > PLANNER.replan_distance
     moved = _moved(PREDICTION, offset, delay)
     planner, context, before = _replan_after_move(moved)
     state = planner.planner_state(context)
@@ -1061,22 +1068,22 @@ def test_moved_prediction_replans_continuously(offset, delay, attempts):
 
 
 @pytest.mark.parametrize("offset, delay", [
-    (0.8 * REPLAN_DISTANCE * np.array([0.6, 0.8, 0.0]), 0.0),
-    (np.zeros(3), 0.8 * REPLAN_TIME),
-    (0.8 * REPLAN_DISTANCE * np.array([0.0, 0.0, -1.0]),
-     -0.8 * REPLAN_TIME),
+    (0.8 * PLANNER.replan_distance * np.array([0.6, 0.8, 0.0]), 0.0),
+    (np.zeros(3), 0.8 * PLANNER.replan_time),
+    (0.8 * PLANNER.replan_distance * np.array([0.0, 0.0, -1.0]),
+     -0.8 * PLANNER.replan_time),
 ], ids=["point", "time", "both"])
 def test_small_prediction_changes_do_not_replan(offset, delay, attempts):
-    """A prediction within REPLAN_DISTANCE and REPLAN_TIME of the plan's
-    crossing keeps the plan (no attempt at all), however often it is
-    looked at: each look (every REPLAN_PERIOD) only moves check_time on,
-    and the ticks in between leave the state as it is."""
+    """A prediction within planner.replan_distance and planner.replan_time of
+    the plan's crossing keeps the plan (no attempt at all), however often it is
+    looked at: each look (every planner.replan_period) only moves check_time
+    on, and the ticks in between leave the state as it is."""
     planner, context, before = _replan_after_move(
         _moved(PREDICTION, offset, delay))
     state = planner.planner_state(context)
     _assert_checked_only(state, before, REPLAN_TICK)
-    for check in (REPLAN_TICK + REPLAN_PERIOD,
-                  REPLAN_TICK + 2 * REPLAN_PERIOD):
+    for check in (REPLAN_TICK + PLANNER.replan_period,
+                  REPLAN_TICK + 2 * PLANNER.replan_period):
         t = context.get_time()
         _advance(planner, context, t, check - 0.005)
         assert planner.planner_state(context) is state
@@ -1104,7 +1111,7 @@ def _cutoff_context(prediction, preview):
 @pytest.mark.parametrize("preview", [0.0, PREVIEW])
 def test_no_replan_after_the_cutoff(preview, attempts):
     """A new plan would start at t + preview; once that is later than
-    t1 - REPLAN_CUTOFF (REPLAN_CUTOFF s before segment two) the
+    t1 - planner.replan_cutoff (planner.replan_cutoff s before segment two) the
     planner no longer replans, however far the prediction moved and
     however long it has been since the last plan: no attempt from the
     first such tick to T. The last tick before the cutoff still replans."""
@@ -1113,7 +1120,7 @@ def test_no_replan_after_the_cutoff(preview, attempts):
     t1 = segment_two_start(state.reference)
     assert t1 == pytest.approx(
         state.terminal.time - state.choice.segment_two_duration, abs=1e-12)
-    cutoff = t1 - REPLAN_CUTOFF
+    cutoff = t1 - PLANNER.replan_cutoff
     last = np.floor((cutoff - preview) / PERIOD) * PERIOD  # last tick before
     assert last + preview <= cutoff < last + PERIOD + preview
     _advance(planner, context, last - 0.5 * PERIOD, last + 0.5 * PERIOD)
@@ -1131,14 +1138,20 @@ def test_no_replan_after_the_cutoff(preview, attempts):
     assert after is state and after.replans == 0
 
 
-def test_replans_at_most_every_period(attempts):
-    """A prediction that drifts at every tick (by 4 mm, over REPLAN_DISTANCE
-    within two ticks) is replanned for exactly every REPLAN_PERIOD, at the
-    ticks REPLAN_PERIOD after the last look at it (here the last plan),
-    never in between; each new plan continues the last one to the snap
+@pytest.mark.parametrize("overrides", [(), ("planner.replan_period=0.06",)],
+                         ids=["shipped", "replan_period_0.06"])
+def test_replans_at_most_every_period(overrides, attempts):
+    """A prediction that drifts at every tick (by 4 mm, over
+    planner.replan_distance within two ticks) is replanned for exactly every
+    planner.replan_period (the shipped 0.1 s, or 0.06 s set in the YAML), at
+    the ticks planner.replan_period after the last look at it (here the last
+    plan), never in between; each new plan continues the last one to the snap
     (1e-9)."""
-    ticks_per_period = int(round(REPLAN_PERIOD / PERIOD))
-    planner, context = _planner(preview=PREVIEW)
+    scenario = load_scenario(overrides=overrides)
+    period = scenario.planner.replan_period
+    assert period == (0.06 if overrides else 0.1)
+    ticks_per_period = int(round(period / PERIOD))
+    planner, context = _planner(scenario, preview=PREVIEW)
     _advance(planner, context, 0.0, 0.5 * PERIOD)
     step = np.array([0.004, 0.0, 0.0])
     history = [planner.planner_state(context)]
@@ -1149,15 +1162,14 @@ def test_replans_at_most_every_period(attempts):
         state = planner.planner_state(context)
         if state is not history[-1]:
             history.append(state)
-    assert 4 * REPLAN_PERIOD + PREVIEW < (
-        segment_two_start(history[0].reference) - REPLAN_CUTOFF)
+    assert 4 * period + PREVIEW < (
+        segment_two_start(history[0].reference) - PLANNER.replan_cutoff)
     times = [s.replan_time for s in history]
-    assert times == pytest.approx(
-        [j * REPLAN_PERIOD for j in range(5)], abs=1e-9)
+    assert times == pytest.approx([j * period for j in range(5)], abs=1e-9)
     assert [s.check_time for s in history] == times
     assert [s.replans for s in history] == [0, 1, 2, 3, 4]
     assert [time for time, _ in attempts] == pytest.approx(
-        [0.0] + [j * REPLAN_PERIOD + PREVIEW for j in range(1, 5)],
+        [0.0] + [j * period + PREVIEW for j in range(1, 5)],
         abs=1e-9)
     for previous, state in zip(history, history[1:]):
         start = state.replan_time + PREVIEW
@@ -1191,21 +1203,22 @@ class _CountingPrediction(LeafSystem):
 
 def test_prediction_is_evaluated_at_most_once_per_period():
     """While batting, the prediction port (in the batting diagram, the
-    tracker's propagation to the batting plane) is evaluated at most once
-    per REPLAN_PERIOD: at the first plan (0), then at each look, every
-    REPLAN_PERIOD from the last one, until the cutoff, and never after
-    (through the return), whether or not the look replans. Here the
-    prediction drifts at every tick, by 3 mm per REPLAN_PERIOD, so every
-    other look replans (6 mm > REPLAN_DISTANCE) and the others do not;
-    each look sets check_time to its tick. Counted at the source of the
-    port, with the diagram's caching disabled. The fixed planner keeps
-    segment two's length across these replans, so the cutoff stays put
-    (the optimal one may choose another, moving the cutoff with it)."""
+    tracker's propagation to the batting plane) is evaluated at most once per
+    planner.replan_period: at the first plan (0), then at each look, every
+    planner.replan_period from the last one, until the cutoff, and never after
+    (through the return), whether or not the look replans. Here the prediction
+    drifts at every tick, by 3 mm per planner.replan_period, so every other
+    look replans (6 mm > planner.replan_distance) and the others do not; each
+    look sets check_time to its tick. Counted at the source of the port, with
+    the diagram's caching disabled. The fixed planner keeps segment two's
+    length across these replans, so the cutoff stays put (the optimal one may
+    choose another, moving the cutoff with it)."""
     scenario = _replace(SCENARIO, controller=dict(planner="fixed"))
-    ticks_per_period = int(round(REPLAN_PERIOD / PERIOD))
+    ticks_per_period = int(round(PLANNER.replan_period / PERIOD))
     step = np.array([0.6e-3, 0.0, 0.0])  # m per tick
-    assert ticks_per_period * np.linalg.norm(step) < REPLAN_DISTANCE
-    assert 2 * ticks_per_period * np.linalg.norm(step) > REPLAN_DISTANCE
+    assert ticks_per_period * np.linalg.norm(step) < PLANNER.replan_distance
+    assert (2 * ticks_per_period * np.linalg.norm(step)
+            > PLANNER.replan_distance)
     source = _CountingPrediction(
         lambda t: _moved(PREDICTION, round(t / PERIOD) * step))
     builder = DiagramBuilder()
@@ -1232,13 +1245,13 @@ def test_prediction_is_evaluated_at_most_once_per_period():
     batting = [s for s in states if s.phase == BATTING]
     t1 = {segment_two_start(s.reference) for s in batting}
     assert len(t1) == 1  # the replans kept segment two's start
-    cutoff = t1.pop() - REPLAN_CUTOFF
-    looks = [j * REPLAN_PERIOD
-             for j in range(int(cutoff / REPLAN_PERIOD) + 2)
-             if j * REPLAN_PERIOD + PREVIEW <= cutoff]
+    cutoff = t1.pop() - PLANNER.replan_cutoff
+    looks = [j * PLANNER.replan_period
+             for j in range(int(cutoff / PLANNER.replan_period) + 2)
+             if j * PLANNER.replan_period + PREVIEW <= cutoff]
     assert len(looks) >= 4
     assert source.times == pytest.approx(looks, abs=1e-9)
-    assert np.diff(source.times).min() >= REPLAN_PERIOD - 1e-9
+    assert np.diff(source.times).min() >= PLANNER.replan_period - 1e-9
     # Far fewer evaluations than batting ticks (one a tick before).
     assert len(batting) > (ticks_per_period - 1) * len(source.times)
     # Each evaluation was a look recorded at its tick, and only those
@@ -1256,10 +1269,11 @@ def test_prediction_is_evaluated_at_most_once_per_period():
 
 
 @pytest.mark.parametrize("prediction, message", [
-    # The ball would cross the plane half MIN_SEGMENT_ONE after the new
+    # The ball would cross the plane half planner.min_segment_one after the new
     # plan's start: out of reach whatever the segments.
-    (_moved(PREDICTION, delay=REPLAN_TICK + PREVIEW + 0.5 * MIN_SEGMENT_ONE
-            - Prediction(PREDICTION).time), "out of reach"),
+    (_moved(PREDICTION, delay=REPLAN_TICK + PREVIEW
+            + 0.5 * PLANNER.min_segment_one - Prediction(PREDICTION).time),
+     "out of reach"),
     # A 10 m dash: beyond the thrust band or the tilt limit.
     (_moved(PREDICTION, [10.0, 0.0, 0.0]), "the reference needs"),
     (np.zeros(size(Prediction)), None),
@@ -1270,7 +1284,7 @@ def test_failing_replan_keeps_the_old_plan(prediction, message, attempts):
     was but for the time of the look (check_time): the old plan, no replan
     counted, replan_time unchanged, no failure recorded; the outputs follow
     the old plan. A feasible move afterwards is replanned at the next look,
-    REPLAN_PERIOD later (not at the next tick)."""
+    planner.replan_period later (not at the next tick)."""
     planner, context, before = _replan_after_move(prediction)
     if message is None:
         assert attempts == [(0.0, None)]
@@ -1290,7 +1304,7 @@ def test_failing_replan_keeps_the_old_plan(prediction, message, attempts):
         before.terminal.time - t - PREVIEW, abs=1e-12)
     checked = state
     planner.prediction_port.FixValue(context, _moved(PREDICTION, DIAGONAL))
-    check = REPLAN_TICK + REPLAN_PERIOD
+    check = REPLAN_TICK + PLANNER.replan_period
     _advance(planner, context, t, check - 0.005)
     assert planner.planner_state(context) is checked
     _advance(planner, context, check - 0.005, check + 0.005)
@@ -1331,14 +1345,14 @@ def _at_bat(plan):
     ball = np.concatenate([terminal.ball_position + [0, 0, 0.02],
                            terminal.ball_velocity_after])
     assert np.linalg.norm(ball[BALL_POSITION] - q[QUADROTOR_POSITION]) \
-        < BAT_RANGE
+        < PLANNER.bat_range
     assert BallState(ball).vz > 0
     return q, ball
 
 
 def test_rising_ball_near_the_bat_starts_the_return(plan):
-    """After t1 = T - tau a rising ball within BAT_RANGE is the bat: the
-    next tick (1.10 s) switches to the return, which starts from the
+    """After t1 = T - tau a rising ball within planner.bat_range is the bat:
+    the next tick (1.10 s) switches to the return, which starts from the
     batting reference's state then (position to snap, 1e-9; not the
     quadrotor's, which is elsewhere here) and ends at rest at home
     return_duration later."""
@@ -1382,12 +1396,13 @@ def test_ticks_come_at_the_link_rate(plan, rate, expected):
 
 
 def test_rising_ball_far_away_or_early_is_no_bat(plan):
-    """A rising ball farther than BAT_RANGE, a rising ball near the
+    """A rising ball farther than planner.bat_range, a rising ball near the
     quadrotor before t1 = T - tau, or a rising ball near it whose estimate
     is not valid, does not start the return."""
     q, ball = _at_bat(plan)
     far = ball.copy()
-    far[BALL_POSITION] = q[QUADROTOR_POSITION] + [0.0, 0.0, 2 * BAT_RANGE]
+    far[BALL_POSITION] = (q[QUADROTOR_POSITION]
+                          + [0.0, 0.0, 2 * PLANNER.bat_range])
     planner, context = _batting_context(plan, q, far)
     _advance(planner, context, 1.095, 1.145)
     assert planner.planner_state(context).phase == BATTING
@@ -1437,11 +1452,12 @@ def _coming(q, offset):
 _NOT_COMING = {
     # Missed: falling, already below the quadrotor (and far from it).
     "below": lambda q: (np.array([2.0, 2.0, 0.3, 0.0, 0.0, -3.0]), True),
-    # Falling just below the quadrotor, within BAT_RANGE.
+    # Falling just below the quadrotor, within planner.bat_range.
     "just_below": lambda q: (_coming(q, [0.0, 0.0, -0.05]), True),
     # Lost: the estimate is invalid (its state, still coming, is ignored).
     "invalid": lambda q: (_coming(q, [0.5, 0.0, 0.4]), False),
-    # Rising beyond BAT_RANGE above it (not the bat, not coming either).
+    # Rising beyond planner.bat_range above it (not the bat, not coming
+    # either).
     "rising_far": lambda q: (np.concatenate([q[QUADROTOR_POSITION]
                                              + [0.0, 0.0, 0.6],
                                              [0.0, 0.0, 1.0]]), True),
@@ -1451,10 +1467,10 @@ _NOT_COMING = {
 @pytest.mark.parametrize("ball", list(_NOT_COMING))
 def test_past_the_batting_time_the_return_starts_unless_the_ball_is_coming(
         plan, ball):
-    """No bat seen, and past T the ball is not (validly) seen coming down
-    above the quadrotor: below it, lost, or rising far away. The planner
-    keeps batting through the last tick before T and starts the return
-    at the first tick after T (not after T + EXTENSION), from the batting
+    """No bat seen, and past T the ball is not (validly) seen coming down above
+    the quadrotor: below it, lost, or rising far away. The planner keeps
+    batting through the last tick before T and starts the return at the first
+    tick after T (not after T + planner.extension), from the batting
     reference's state."""
     terminal = plan[0]
     q, _ = _at_bat(plan)
@@ -1474,14 +1490,14 @@ def test_past_the_batting_time_the_return_starts_unless_the_ball_is_coming(
 @pytest.mark.parametrize("offset", [[0.5, 0.0, 0.4], [0.0, 0.0, 0.1]],
                          ids=["far", "within_bat_range"])
 def test_a_late_ball_coming_down_above_delays_the_return(plan, offset):
-    """A valid estimate of a ball still falling above the quadrotor (late:
-    far, or already within BAT_RANGE but not yet rising) keeps the planner
-    batting past T, through the last tick before T + EXTENSION; it
-    returns at the first tick after T + EXTENSION at the latest."""
+    """A valid estimate of a ball still falling above the quadrotor (late: far,
+    or already within planner.bat_range but not yet rising) keeps the planner
+    batting past T, through the last tick before T + planner.extension; it
+    returns at the first tick after T + planner.extension at the latest."""
     terminal = plan[0]
     q, _ = _at_bat(plan)
     planner, context = _batting_context(plan, q, _coming(q, offset))
-    last = _ticks_after(terminal.time + EXTENSION)
+    last = _ticks_after(terminal.time + PLANNER.extension)
     _advance(planner, context, terminal.time - 0.5 * PERIOD,
              last - 0.5 * PERIOD)
     state = planner.planner_state(context)
@@ -1493,16 +1509,16 @@ def test_a_late_ball_coming_down_above_delays_the_return(plan, offset):
 @pytest.mark.parametrize("then", ["below", "batted", "invalid"])
 def test_a_late_ball_returns_when_it_passes_is_batted_or_is_lost(plan, then):
     """A late ball coming down above the quadrotor holds the return past T
-    until the tick at which it is seen below the quadrotor, is batted
-    (rising within BAT_RANGE), or its estimate turns invalid: the return
-    starts at exactly that tick (here the third after T, before T +
-    EXTENSION)."""
+    until the tick at which it is seen below the quadrotor, is batted (rising
+    within planner.bat_range), or its estimate turns invalid: the return starts
+    at exactly that tick (here the third after T, before T +
+    planner.extension)."""
     terminal = plan[0]
     q, batted = _at_bat(plan)
     coming = _coming(q, [0.0, 0.0, 0.2])
     planner, context = _batting_context(plan, q, coming)
     tick = _ticks_after(terminal.time) + 2 * PERIOD
-    assert tick < terminal.time + EXTENSION
+    assert tick < terminal.time + PLANNER.extension
     _advance(planner, context, terminal.time - 0.5 * PERIOD,
              tick - 0.5 * PERIOD)
     assert planner.planner_state(context).phase == BATTING

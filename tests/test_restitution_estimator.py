@@ -28,7 +28,6 @@ from quadbat_drake.estimators.impact_reconstruction import (
 )
 from quadbat_drake.estimators.restitution_estimator import (
     RestitutionEstimator,
-    RestitutionEstimatorParams,
     RestitutionState,
 )
 from quadbat_drake.plants.ball_model import flight_step
@@ -38,7 +37,10 @@ from quadbat_drake.scenario import (
     BallParams,
     MocapParams,
     RacketParams,
+    RestitutionEstimatorParams,
     Scenario,
+    believed,
+    load_scenario,
 )
 from quadbat_drake.signals import (
     BALL_POSITION,
@@ -216,8 +218,22 @@ def test_structure():
     assert context.num_continuous_states() == 0
     np.testing.assert_allclose(
         estimator.restitution_port.Eval(context), PRIOR, rtol=0, atol=1e-15)
-    with pytest.raises(ValueError, match="normal"):
-        _estimator(normal="body")
+
+
+def test_the_diagram_estimator_takes_the_scenario_section():
+    """The batting diagram's COR estimator is built from the scenario's
+    restitution_estimator section: a prior_std set in the YAML is the
+    standard deviation it gives before the first bat."""
+    from quadbat_drake.diagram import make_batting_diagram, subsystem
+    scenario = load_scenario(overrides=(
+        "restitution_estimator.prior_std=0.2",))
+    diagram = make_batting_diagram(scenario)
+    estimator = subsystem(diagram, "ground_station::restitution_estimator")
+    context = estimator.GetMyContextFromRoot(diagram.CreateDefaultContext())
+    cor = believed(scenario).racket.restitution
+    np.testing.assert_allclose(estimator.restitution_port.Eval(context),
+                               [0.0, cor, 0.2, -1.0, 0.0, cor, 0.2],
+                               rtol=0, atol=1e-15)
 
 
 # The pieces --------------------------------------------------------------
@@ -510,7 +526,8 @@ def test_replay_of_a_simulated_run():
     result = simulate(scenario=scenario)
     logs = result.logs
     estimator = RestitutionEstimator(scenario.racket, scenario.ball,
-                                     scenario.mocap)
+                                     scenario.mocap,
+                                     scenario.restitution_estimator)
     state = _replay_from(estimator, RestitutionState(), logs["time"],
                          logs["ball_estimate"], logs["estimated_state"])
     impact = Impact(result.impact)

@@ -7,6 +7,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+import yaml
 from helpers import flatten
 from hypothesis import given, seed, settings
 from hypothesis import strategies as st
@@ -222,6 +223,40 @@ BAD = [
     ("model: {quadrotor: {masss: 0.7}}", "model.quadrotor.masss",
      "unknown key"),
     ("model: {quadrotor: 0.7}", "model.quadrotor", "0.7"),
+    # planner: the batting planner's tuning.
+    ("planner: {replan_period: -0.1}", "planner.replan_period", "-0.1"),
+    ("planner: {min_segment_one: 0}", "planner.min_segment_one", "0.0"),
+    ("planner: {extension: -0.1}", "planner.extension", "-0.1"),
+    ("planner: {return_effort: 1.5}", "planner.return_effort", "1.5"),
+    ("planner: {effort_tolerance: -0.15}", "planner.effort_tolerance",
+     "-0.15"),
+    ("planner: {segment_two_thrusts: [0.5, -1.0]}",
+     "planner.segment_two_thrusts", "[0.5, -1.0]"),
+    ("planner: {cruise_factors: []}", "planner.cruise_factors", "[]"),
+    ("planner: {push_durations: [0.1, 0.05]}", "planner.push_durations",
+     "[0.1, 0.05]"),
+    ("planner: {ramp_durations: [0.0, 0.1]}", "planner.ramp_durations",
+     "[0.0, 0.1]"),
+    ("planner: {return_stretches: 2.0}", "planner.return_stretches", "2.0"),
+    ("planner: {replan_periodd: 0.1}", "planner.replan_periodd",
+     "unknown key"),
+    # restitution_estimator: the COR estimator's windows and checks.
+    ("restitution_estimator: {normal: body}", "restitution_estimator.normal",
+     "'body'"),
+    ("restitution_estimator: {smoothing_window: 0.0}",
+     "restitution_estimator.smoothing_window", "0.0"),
+    ("restitution_estimator: {smoothing_degree: 0}",
+     "restitution_estimator.smoothing_degree", "0"),
+    ("restitution_estimator: {smoothing_degree: 2.5}",
+     "restitution_estimator.smoothing_degree", "2.5"),
+    ("restitution_estimator: {max_wait: -0.25}",
+     "restitution_estimator.max_wait", "-0.25"),
+    ("restitution_estimator: {max_normal_angle: 2.0}",
+     "restitution_estimator.max_normal_angle", "2.0"),
+    ("restitution_estimator: {filtered_velocity_std: -0.03}",
+     "restitution_estimator.filtered_velocity_std", "-0.03"),
+    ("restitution_estimator: {max_bats: 0}",
+     "restitution_estimator.max_bats", "0"),
 ]
 
 
@@ -398,6 +433,11 @@ def test_loads_within_their_bounds(text, message):
      {"smith.disturbance_time_constant": [1.0, 2.0, 0.0]}),
     ("estimator: {drag_coefficient_std: 0}",
      {"estimator.drag_coefficient_std": 0.0}),
+    ("planner: {replan_period: 0.2, push_durations: [0, 0.1]}",
+     {"planner.replan_period": 0.2, "planner.push_durations": [0.0, 0.1]}),
+    ("restitution_estimator: {normal: ball, smoothing_degree: 2}",
+     {"restitution_estimator.normal": "ball",
+      "restitution_estimator.smoothing_degree": 2}),
 ], ids=lambda x: x if isinstance(x, str) else None)
 def test_partial_file_keeps_other_defaults(text, changes):
     """A valid partial file sets exactly the keys it names; every other key,
@@ -408,6 +448,21 @@ def test_partial_file_keeps_other_defaults(text, changes):
     assert loaded == _defaults_with(changes)
     for path, value in changes.items():
         assert type(_get(loaded, path)) is type(value)
+
+
+def test_the_planner_and_cor_estimator_sections_round_trip():
+    """A scenario whose planner and restitution_estimator sections are not
+    the defaults, written out as plain data (scenario_to_dict, as
+    metrics.json holds it) and read back, is the same scenario."""
+    scenario = load_scenario(overrides=(
+        "planner.replan_period=0.06", "planner.cruise_factors=[0.0, 1.0]",
+        "planner.return_checks=[1.0]", "restitution_estimator.normal=ball",
+        "restitution_estimator.smoothing_degree=2"))
+    assert scenario.planner.cruise_factors == [0.0, 1.0]
+    assert scenario.restitution_estimator.normal == "ball"
+    text = yaml.safe_dump(scenario_to_dict(scenario))
+    assert scenario_from_yaml(text) == scenario
+    assert scenario_from_yaml(text) != load_scenario()
 
 
 def test_partial_files_do_not_share_state():

@@ -19,7 +19,12 @@ from quadbat_drake.estimators.impact_reconstruction import (
 )
 from quadbat_drake.plants.ball_model import drag_constant_per_coefficient
 from quadbat_drake.plants.racket import Racket
-from quadbat_drake.scenario import BallParams, MocapParams, RacketParams
+from quadbat_drake.scenario import (
+    BallParams,
+    MocapParams,
+    RacketParams,
+    RestitutionEstimatorParams,
+)
 from quadbat_drake.signals import (
     BALL_POSITION,
     BALL_VELOCITY,
@@ -30,68 +35,6 @@ from quadbat_drake.signals import (
     RestitutionEstimate,
     size,
 )
-
-
-@dataclass
-class RestitutionEstimatorParams:
-    """When a bat is measured, what is not a bat, and the uncertainty of
-    the racket's state (which the QuadrotorState input does not carry)."""
-    # m, a rising ball farther than this from the racket centre when it
-    # first shows is not a batted one (it is first confirmed some 60 ms,
-    # 0.15-0.3 m, after the bat: the tracker re-acquires it)
-    capture_distance: float = 0.5
-    # m/s: the rising ball is measured once the largest of its velocity
-    # standard deviations is below this (the tracker's reaches it about
-    # 40 ms after confirming the ball) and the quadrotor's states reach
-    # smoothing_window past the impact ...
-    velocity_std_threshold: float = 0.005
-    # s ... or this long after it first showed, whatever its uncertainty
-    max_wait: float = 0.25
-    # s, the descending ball must have been seen at most this long before
-    # the rising one
-    max_gap: float = 0.3
-    # m, the two flights must pass this close at the impact time ...
-    max_miss_distance: float = 0.02
-    # m ... with the ball's surface this close to the racket plane, and
-    # its centre at most this far beyond the racket's rim
-    contact_tolerance: float = 0.03
-    # m/s, slowest approach along the normal that is measured (the COR is
-    # a ratio of the separation and approach speeds)
-    min_approach_speed: float = 0.5
-    # The COR before the first bat is the model's (racket.restitution)
-    # with this standard deviation: half the fall from the centre's 0.7 to
-    # the rim's 0.5 of Fig. 6.
-    prior_std: float = 0.1
-    # s, the quadrotor states kept: max_wait after the ball re-appears
-    # (some 60 ms after the bat) and smoothing_window before the bat
-    history_duration: float = 0.5
-    # s, the racket's state at the impact is a least-squares polynomial
-    # of smoothing_degree in time through the estimated pose within this
-    # of the impact (cubic over +-0.12 s: the least error on the
-    # paper_experiment runs; quadratic ones are biased by the jerk, and
-    # wider windows by the attitude's changes)
-    smoothing_window: float = 0.12
-    smoothing_degree: int = 3
-    # Standard deviations of the racket's velocity (m/s, each axis) and of
-    # its normal's direction (rad, each tangent axis), smoothed and, where
-    # the history cannot be smoothed, as the state estimator gives them.
-    # Measured against the true state at the bats of 16 paper_experiment
-    # runs (seeds 0-15, mocap at 200 Hz): the RMS errors of the racket's
-    # normal velocity were 4.0 mm/s smoothed, 29 mm/s filtered, and of the
-    # normal's direction 1.8 mrad and 4.9 mrad (two axes).
-    smoothed_velocity_std: float = 0.005
-    smoothed_normal_std: float = 0.0015
-    filtered_velocity_std: float = 0.03
-    filtered_normal_std: float = 0.004
-    # The normal of the impact: "racket" (body z of the quadrotor's
-    # estimated attitude) or "ball" (the direction of the ball's velocity
-    # change, as Eq. 32 defines it: exact for the frictionless racket, and
-    # known far better than the attitude).
-    normal: str = "racket"
-    # rad, largest angle between the racket normal and the ball's velocity
-    # change that is a bat (a gross check: friction would tilt it)
-    max_normal_angle: float = 0.3
-    max_bats: int = 32  # the latest bats kept in the state
 
 
 @dataclass(frozen=True)
@@ -141,7 +84,8 @@ class RestitutionEstimator(LeafSystem):
     ``ball_estimate`` is the ball tracker's (the BallEstimate layout,
     signals.py) and ``quadrotor_state`` the ground station's estimated
     state (QuadrotorState); both are sampled once per mocap frame by an
-    unrestricted update on the abstract RestitutionState.
+    unrestricted update on the abstract RestitutionState. The names below
+    are `params`' (the scenario's restitution_estimator section).
 
     The tracker loses the ball at the bat (the velocity jump leaves its
     gate) and confirms the batted ball as a new trajectory some 60 ms
@@ -165,16 +109,16 @@ class RestitutionEstimator(LeafSystem):
        where the history cannot be smoothed; the ball's surface must then
        touch the racket (contact_tolerance);
     3. with n the racket normal (body z, or the ball's velocity change:
-       params.normal) and v_r the velocity of the racket's material point
+       normal) and v_r the velocity of the racket's material point
        at the contact (its rotation included, Racket.point_velocity),
        e = -((v_out - v_r).n) / ((v_in - v_r).n), measured only when the
        ball approached at min_approach_speed or faster and leaves;
     4. its variance is the first-order propagation of the ball
        velocities' variances along n, of the racket velocity's and
-       normal's (RestitutionEstimatorParams) and of the drag coefficient's
-       over the propagation times. The impact time's uncertainty is left
-       out: a 1 mm position error moves t_i by about 0.1 ms, which changes
-       both relative speeds by about 1 mm/s.
+       normal's (the smoothed_ and filtered_ standard deviations) and of
+       the drag coefficient's over the propagation times. The impact
+       time's uncertainty is left out: a 1 mm position error moves t_i by
+       about 0.1 ms, which changes both relative speeds by about 1 mm/s.
 
     ``restitution`` (the RestitutionEstimate layout of signals.py) holds
     the number of bats measured, the latest bat's COR, its standard
@@ -187,13 +131,9 @@ class RestitutionEstimator(LeafSystem):
     """
 
     def __init__(self, racket: RacketParams, ball: BallParams,
-                 mocap: MocapParams,
-                 params: RestitutionEstimatorParams | None = None):
+                 mocap: MocapParams, params: RestitutionEstimatorParams):
         super().__init__()
-        self._params = params or RestitutionEstimatorParams()
-        if self._params.normal not in ("racket", "ball"):
-            raise ValueError(f"normal: expected 'racket' or 'ball', got "
-                             f"{self._params.normal!r}")
+        self._params = params
         self._racket = Racket(racket)
         self._ball = ball
         self._prior = (racket.restitution, self._params.prior_std)

@@ -16,8 +16,6 @@ from quadbat_drake.planning.ball_flight import (
 )
 from quadbat_drake.planning.candidate_search import (
     EFFORT_SAMPLES,
-    EFFORT_TOLERANCE,
-    MIN_SEGMENT_ONE,
     cruise_velocity,
     refine,
     segment_two_durations,
@@ -55,14 +53,7 @@ from quadbat_drake.signals import (
     Command,
 )
 
-EXTENSION = 0.1  # s, segment two runs on past T in case the bat is late
-FLIGHT_TIME_STEP = 0.1  # s, between the batted flight times tried
-RETURN_STRETCH = (1.0, 1.5, 2.0, 3.0)  # return durations tried
-RETURN_EFFORT = 0.6  # peak effort a return may have
-# The returns a batting plan must leave one of within RETURN_EFFORT: those
-# home within metrics.RETURN_LIMIT (2 s) of the bat.
-RETURN_CHECK = RETURN_STRETCH[:2]
-_RETURN_SAMPLES = 41
+_RETURN_SAMPLES = 41  # samples of a return for its peak effort
 
 
 @dataclass(frozen=True)
@@ -93,13 +84,15 @@ class PlanningFailure(Exception):
 def flight_times(scenario: Scenario) -> list[float | None]:
     """Batted flight times to try: None (the apex decides) when
     batting.apex_height is set, batting.flight_time for the fixed
-    planner, else batting.flight_time_range in FLIGHT_TIME_STEP steps."""
+    planner, else batting.flight_time_range in planner.flight_time_step
+    steps."""
     if scenario.batting.apex_height is not None:
         return [None]
     if scenario.controller.planner == "fixed":
         return [scenario.batting.flight_time]
     lo, hi = scenario.batting.flight_time_range
-    return np.arange(lo, hi + 1e-9, FLIGHT_TIME_STEP).tolist() or [lo]
+    return np.arange(lo, hi + 1e-9,
+                     scenario.planner.flight_time_step).tolist() or [lo]
 
 
 def batting_terminals(scenario: Scenario, crossing: PlaneCrossing, target,
@@ -137,17 +130,18 @@ def batting_terminals(scenario: Scenario, crossing: PlaneCrossing, target,
 def return_efforts(scenario: Scenario, bat, limits: EffortLimits,
                    disturbance) -> np.ndarray:
     """The least peak effort of a return home (return_reference, at
-    controller.return_duration times each of RETURN_CHECK) from each bat
-    state `bat` (..., 3, 3) = [p, v, a], flown under `disturbance`
-    (m/s^2): a bat from which every return home in time needs more than
-    RETURN_EFFORT leaves the vehicle to dive or to tumble."""
+    controller.return_duration times each of planner.return_checks) from
+    each bat state `bat` (..., 3, 3) = [p, v, a], flown under
+    `disturbance` (m/s^2): a bat from which every return home in time
+    needs more than planner.return_effort leaves the vehicle to dive or
+    to tumble."""
     q = scenario.quadrotor
     start = np.concatenate([bat, np.zeros(bat.shape[:-2] + (2, 3))],
                            axis=-2)
     end = np.zeros((5, 3))
     end[0] = q.home_position
     least = np.full(bat.shape[:-2], np.inf)
-    for stretch in RETURN_CHECK:
+    for stretch in scenario.planner.return_checks:
         d = boundary_samples(start, np.broadcast_to(end, start.shape),
                              scenario.controller.return_duration * stretch,
                              EFFORT_SAMPLES)
@@ -173,14 +167,15 @@ def _with_returns(scenario: Scenario, found, bats, limits: EffortLimits,
                   disturbance) -> list:
     """`found` with, last in each, whether the candidate's bat (`bats`, by
     its index, last in each of `found`) leaves a return home within
-    RETURN_EFFORT (return_efforts): checked for those select can choose
-    (within EFFORT_TOLERANCE of the least effort)."""
+    planner.return_effort (return_efforts): checked for those select can
+    choose (within planner.effort_tolerance of the least effort)."""
+    planner = scenario.planner
     least = min(f[0] for f in found)
     near = [i for i, f in enumerate(found)
-            if f[0] <= least + EFFORT_TOLERANCE]
+            if f[0] <= least + planner.effort_tolerance]
     returns = dict(zip(near, return_efforts(
         scenario, bats[[found[i][-1] for i in near]], limits, disturbance)
-        <= RETURN_EFFORT))
+        <= planner.return_effort))
     return [(*f, bool(returns.get(i, False))) for i, f in enumerate(found)]
 
 
@@ -206,12 +201,13 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     segment-two thrust, sideways velocity at t1 and, from a reference at
     rest, start delay is tried (candidate_search.throw_candidates); of
     those within the limits, select picks one with about the least peak
-    effort, whose bat leaves a return home within RETURN_EFFORT
+    effort, whose bat leaves a return home within planner.return_effort
     (return_efforts) if one such does. Fixed planner: the first of its
-    segment-two durations whose reference is within the limits.
-    Juggling (juggling.enabled): the strokes of
-    juggling_bats.stroke_candidates, and no return after the bat."""
-    controller = scenario.controller
+    segment-two durations whose reference is within the limits. Juggling
+    (juggling.enabled): the strokes of juggling_bats.stroke_candidates,
+    and no return after the bat. The tuning (planner.*) is the
+    scenario's planner section."""
+    controller, planner = scenario.controller, scenario.planner
     limits = EffortLimits.of(scenario.quadrotor, controller)
     start = np.asarray(start, dtype=float)
     disturbance = (np.zeros(3) if disturbance is None
@@ -227,20 +223,20 @@ def plan_batting(scenario: Scenario, *, time: float, start,
               else dataclasses.replace(scenario.racket,
                                        restitution=restitution))
     juggling = scenario.juggling.enabled
-    shortest = (shortest_stroke() if juggling
+    shortest = (shortest_stroke(planner) if juggling
                 else segment_two_durations(scenario).min())
-    # The batted flight times that leave segment one MIN_SEGMENT_ONE s,
-    # and why the first cannot, if it cannot.
+    # The batted flight times that leave segment one
+    # planner.min_segment_one s, and why the first cannot, if it cannot.
     flights, terminals, first_failure = [], [], None
     for i, (flight_time, terminal) in enumerate(batting_terminals(
             scenario, crossing, target, ball, apex, racket)):
         room = terminal.time - shortest - time
-        if room < MIN_SEGMENT_ONE:
+        if room < planner.min_segment_one:
             if i == 0:
                 first_failure = PlanningFailure(
                     f"the batting point is out of reach in the time left "
                     f"({max(room, 0.0):.2f} s for segment one, need "
-                    f"{MIN_SEGMENT_ONE} s)")
+                    f"{planner.min_segment_one} s)")
             continue
         flights.append(flight_time)
         terminals.append(terminal)
@@ -261,7 +257,7 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     # takes).
     peak = refine(lower, candidates.peaks,
                   (lambda best: 1.0) if fixed else
-                  (lambda best: min(best + EFFORT_TOLERANCE, 1.0)))
+                  (lambda best: min(best + planner.effort_tolerance, 1.0)))
     # found: (peak effort, aim sensitivity, tau, index into candidates) of
     # each candidate within the limits
     found = []
@@ -282,7 +278,7 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     found = ([(*f, True) for f in found] if juggling
              else _with_returns(scenario, found, candidates.bat, limits,
                                 disturbance))
-    *_, k, _ = select(found)
+    *_, k, _ = select(found, planner)
     terminal = terminals[candidates.terminal[k]]
     ramp = None if np.isnan(candidates.ramp[k]) else float(candidates.ramp[k])
     choice = PlanChoice(
@@ -309,7 +305,7 @@ def plan_batting(scenario: Scenario, *, time: float, start,
         start_time=time, start=start, terminal=terminal,
         mass=scenario.quadrotor.mass,
         segment_two_duration=choice.segment_two_duration,
-        variant=controller.reference, extension=EXTENSION,
+        variant=controller.reference, extension=planner.extension,
         start_delay=choice.start_delay,
         segment_two_thrust=choice.segment_two_thrust, sideways=sideways,
         disturbance=disturbance)
@@ -320,13 +316,14 @@ def plan_return(scenario: Scenario, *, time: float, start,
                 disturbance=(0.0, 0.0, 0.0)) -> Reference:
     """The return home from `start` = [p, v, a, jerk, snap] at `time` s,
     flown under `disturbance` (m/s^2):
-    the first of controller.return_duration times RETURN_STRETCH whose
-    peak effort is at most RETURN_EFFORT (leaving the bat fast, a short
-    return would need thrust near zero, where the attitude is ill-defined),
-    else the longest."""
-    q = scenario.quadrotor
+    the first of controller.return_duration times each of
+    planner.return_stretches whose peak effort is at most
+    planner.return_effort (leaving the bat fast, a short return would need
+    thrust near zero, where the attitude is ill-defined), else the
+    last."""
+    q, planner = scenario.quadrotor, scenario.planner
     limits = EffortLimits.of(q, scenario.controller)
-    for stretch in RETURN_STRETCH:
+    for stretch in planner.return_stretches:
         duration = scenario.controller.return_duration * stretch
         reference = return_reference(start_time=time, start=start,
                                      home=q.home_position,
@@ -336,6 +333,6 @@ def plan_return(scenario: Scenario, *, time: float, start,
             time, time + duration, _RETURN_SAMPLES))
         peak, _ = effort(Command(samples.T).U1, samples[:, COMMAND_ATTITUDE],
                          samples[:, COMMAND_ATTITUDE_ACCELERATIONS], limits)
-        if peak.max() <= RETURN_EFFORT:
+        if peak.max() <= planner.return_effort:
             break
     return reference

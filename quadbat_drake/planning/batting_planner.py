@@ -12,7 +12,6 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from quadbat_drake.planning.batting_plan import (
-    EXTENSION,
     PlanChoice,
     PlanningFailure,
     plan_batting,
@@ -44,12 +43,6 @@ from quadbat_drake.signals import (
 )
 
 HOVER, BATTING, RETURNING = "hover", "batting", "returning"
-BAT_RANGE = 0.3  # m, a rising ball this close to the quadrotor was batted
-REPLAN_PERIOD = 0.1  # s, at most one new plan per this interval
-REPLAN_DISTANCE = 0.005  # m, batting point change that triggers a new plan
-REPLAN_TIME = 0.003  # s, batting time change that triggers a new plan
-REPLAN_CUTOFF = 0.3  # s, no new plan this close to segment two (late
-# replans leave transients the LQR cannot settle before the bat)
 
 
 @dataclass(frozen=True)
@@ -139,16 +132,18 @@ class BattingPlanner(LeafSystem):
     Runs at the link rate. Hovering at the initial position, it plans from
     the first valid ``prediction`` (Prediction layout) and commits the
     plan if it is feasible; otherwise it keeps hovering, records the
-    reason, and tries again every REPLAN_PERIOD s. While batting, until
-    REPLAN_CUTOFF s before segment two, it replans (from the current
-    reference's state, so the reference stays smooth) when the predicted
-    batting point moved more than REPLAN_DISTANCE or its time more than
-    REPLAN_TIME, at most every REPLAN_PERIOD s. It starts the return home
-    when ``ball_estimate`` shows the ball rising within BAT_RANGE of the
-    quadrotor after segment two began (the bat), at the first tick past
-    the batting time unless the ball is still seen coming down above the
-    quadrotor, and at the latest when segment two has run out. The target
-    (m) is a numeric parameter (set_target), so one diagram serves many
+    reason, and tries again every replan_period s (this and the other
+    values named here are the scenario's planner section's). While
+    batting, until replan_cutoff s before segment two, it replans (from
+    the current reference's state, so the reference stays smooth) when
+    the predicted batting point moved more than replan_distance or its
+    time more than replan_time, at most every replan_period s. It starts
+    the return home when ``ball_estimate`` shows the ball rising within
+    bat_range of the quadrotor after segment two began (the bat), at the
+    first tick past the batting time unless the ball is still seen coming
+    down above the quadrotor, and at the latest when segment two has run
+    out (extension s past the batting time). The target (m) is a numeric
+    parameter (set_target), so one diagram serves many
     targets. Each plan shoots the batted ball with the drag coefficient
     in ``ball_estimate`` at that tick (the tracker's identified one), or
     scenario.ball's when that is not positive and finite (no confirmed
@@ -167,9 +162,9 @@ class BattingPlanner(LeafSystem):
     reference at t + preview (the stroke's follow-through:
     planning/juggling_stroke.py), for the flight the bat was planned to
     give the ball, and replanned as the tracker re-acquires it (a
-    crossing predicted more than juggling_bats.MIN_BAT_INTERVAL s after
-    the last bat); if that plan fails, the return home is flown and the
-    next bat planned from it.
+    crossing predicted more than min_bat_interval s after the last bat);
+    if that plan fails, the return home is flown and the next bat planned
+    from it.
 
     Each bat is planned by `plan` (default plan_batting; the geometric
     controller's: motion_primitives.plan_primitive), which takes
@@ -199,6 +194,7 @@ class BattingPlanner(LeafSystem):
         self._bats = (JugglingBats(scenario) if scenario.juggling.enabled
                       else SingleThrow())
         self._preview = preview
+        self._params = scenario.planner
         self._lead = scenario.controller.feedforward_lead
         self._flatness = scenario.controller.feedforward == "flatness"
         q = scenario.quadrotor
@@ -273,7 +269,7 @@ class BattingPlanner(LeafSystem):
     def _due(self, current: PlannerState, t: float) -> bool:
         last = (current.check_time if current.check_time is not None
                 else current.replan_time)
-        return last is None or t - last >= REPLAN_PERIOD - 1e-9
+        return last is None or t - last >= self._params.replan_period - 1e-9
 
     def _plan(self, context, *, time, start, crossing):
         """The bat's plan (`plan`, default plan_batting) with the aim of
@@ -355,7 +351,7 @@ class BattingPlanner(LeafSystem):
     def _try_replan(self, current, t, context):
         terminal = current.terminal
         start = t + self._preview
-        cutoff = current.segment_two_start - REPLAN_CUTOFF
+        cutoff = current.segment_two_start - self._params.replan_cutoff
         if start > cutoff or not self._due(current, t):
             return current
         crossing = self.predicted_crossing(context)
@@ -363,9 +359,9 @@ class BattingPlanner(LeafSystem):
         # A crossing already past is the last bat's ball (juggling: the
         # tracker still coasting its incoming flight).
         if crossing is None or crossing.time <= start or (
-                abs(crossing.time - terminal.time) <= REPLAN_TIME
+                abs(crossing.time - terminal.time) <= self._params.replan_time
                 and np.linalg.norm(crossing.position - terminal.ball_position)
-                <= REPLAN_DISTANCE):
+                <= self._params.replan_distance):
             return checked
         begin = perf_counter()
         try:
@@ -385,18 +381,18 @@ class BattingPlanner(LeafSystem):
         """The bat is over when the ball rises near the quadrotor after
         segment two began, or, past the batting time, unless the ball is
         still seen coming down above it (late); at the latest after
-        EXTENSION."""
+        planner.extension."""
         ball = BallEstimate(self.ball_estimate_port.Eval(context))
         q = QuadrotorState(self.quadrotor_state_port.Eval(context))
         near = np.linalg.norm(ball[ESTIMATE_STATE][BALL_POSITION]
-                              - q[QUADROTOR_POSITION]) < BAT_RANGE
+                              - q[QUADROTOR_POSITION]) < self._params.bat_range
         seen = ball.valid == 1.0
         rising_near = (seen and ball.vz > 0 and near
                        and t > current.segment_two_start)
         still_coming = seen and ball.vz < 0 and ball.z > q.z
         past = t > current.terminal.time
         return (rising_near or (past and not still_coming)
-                or t > current.terminal.time + EXTENSION)
+                or t > current.terminal.time + self._params.extension)
 
     def _start_return(self, current, t, context):
         return dataclasses.replace(

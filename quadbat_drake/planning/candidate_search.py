@@ -21,52 +21,52 @@ from quadbat_drake.planning.reference import (
 )
 from quadbat_drake.planning.terminal_state import TerminalState
 from quadbat_drake.quadrotor_model import hover_thrust
-from quadbat_drake.scenario import GRAVITY, Scenario, thrust_band
+from quadbat_drake.scenario import (
+    GRAVITY,
+    PlannerParams,
+    Scenario,
+    thrust_band,
+)
 
-MIN_SEGMENT_ONE = 0.2  # s, shortest time to reach the start of segment two
-MIN_SEGMENT_TWO = 0.15  # s, shortest segment two the fixed planner tries
-SEGMENT_TWO_STEP = 0.05  # s, between the segment-two durations tried
-START_DELAY_STEP = 0.2  # s, between the start delays tried
-# Segment-two thrusts tried, relative to the one that holds the altitude.
-SEGMENT_TWO_THRUSTS = np.array([0.5, 1.0, 1.5])
-# Sideways velocities at t1 tried, in units of segment one's average
-# velocity (0: segment two starts still across the normal).
-CRUISE_FACTORS = (0.0, 0.75, 1.5, 2.25)
-EFFORT_TOLERANCE = 0.15  # efforts this close count as equal
-SENSITIVITY_TOLERANCE = 0.1  # relative; aim sensitivities this close too
-EFFORT_SAMPLES = 16  # samples of segment one for its peak effort
-# Of them, those of the lower bound every candidate gets (s = 1/3, 2/3;
-# s = 0 is the start, s = 1 segment two's start, whose effort is there).
+# The resolution of the search (the tuning is the scenario's planner
+# section): samples of segment one for its peak effort, ...
+EFFORT_SAMPLES = 16
+# ... of them, those of the lower bound every candidate gets (s = 1/3,
+# 2/3; s = 0 is the start, s = 1 segment two's start, whose effort is
+# there), and how many candidates' peak efforts are evaluated at once
+# (the search's speed, not its result).
 _COARSE = [5, 10]
-_REFINE_BATCH = 32  # candidates whose peak effort is evaluated at once
+_REFINE_BATCH = 32
 
 
 def segment_two_durations(scenario: Scenario) -> np.ndarray:
     """Segment-two durations to try. Fixed planner: segment_two_duration,
-    then shorter ones down to MIN_SEGMENT_TWO, longest first (they leave
-    segment one more time when the bat is near or far away); optimal
-    planner: segment_two_range in SEGMENT_TWO_STEP steps."""
-    c = scenario.controller
+    then shorter ones down to planner.min_segment_two, longest first (they
+    leave segment one more time when the bat is near or far away);
+    optimal planner: segment_two_range in planner.segment_two_step
+    steps."""
+    c, step = scenario.controller, scenario.planner.segment_two_step
     if c.planner == "fixed":
-        shorter = np.arange(c.segment_two_duration - SEGMENT_TWO_STEP,
-                            MIN_SEGMENT_TWO - 1e-9, -SEGMENT_TWO_STEP)
+        shorter = np.arange(c.segment_two_duration - step,
+                            scenario.planner.min_segment_two - 1e-9, -step)
         return np.array([c.segment_two_duration, *shorter])
     lo, hi = c.segment_two_range
-    return np.arange(lo, hi + 1e-9, SEGMENT_TWO_STEP)
+    return np.arange(lo, hi + 1e-9, step)
 
 
 def segment_two_thrusts(scenario: Scenario, terminal: TerminalState):
     """Segment-two thrusts (N) to try: None (the variant's own: for
     "consistent", no velocity along the normal at t1), and, for the
-    optimal planner and the consistent reference, SEGMENT_TWO_THRUSTS
-    times the thrust that holds the altitude at the racket's tilt, within
-    the thrust band."""
+    optimal planner and the consistent reference,
+    planner.segment_two_thrusts times the thrust that holds the altitude
+    at the racket's tilt, within the thrust band."""
     c = scenario.controller
     if c.planner == "fixed" or c.reference != "consistent":
         return [None]
     low, high = thrust_band(c, scenario.quadrotor)
     hold = hover_thrust(scenario.quadrotor) / max(terminal.body_z[2], 0.1)
-    return [None, *np.clip(hold * SEGMENT_TWO_THRUSTS, low, high)]
+    relative = np.asarray(scenario.planner.segment_two_thrusts)
+    return [None, *np.clip(hold * relative, low, high)]
 
 
 def cruise_velocity(terminal: TerminalState, start_position, begin,
@@ -152,21 +152,22 @@ def _throw_grid(scenario: Scenario, terminal: TerminalState, *,
                 time: float, at_rest: bool):
     """The (tau, delay, thrust, cruise) arrays a single throw's plan from
     `time` s to `terminal` tries: segment_two_durations, start delays
-    (from a reference at rest, optimal planner: START_DELAY_STEP apart,
-    leaving segment one at least MIN_SEGMENT_ONE), segment_two_thrusts
-    (NaN: the variant's own) and CRUISE_FACTORS (optimal planner, the
-    consistent reference)."""
-    controller = scenario.controller
+    (from a reference at rest, optimal planner: planner.start_delay_step
+    apart, leaving segment one at least planner.min_segment_one),
+    segment_two_thrusts (NaN: the variant's own) and
+    planner.cruise_factors (optimal planner, the consistent
+    reference)."""
+    controller, planner = scenario.controller, scenario.planner
     taus = segment_two_durations(scenario)
     room = terminal.time - taus - time
-    delay_step = (START_DELAY_STEP if at_rest
+    delay_step = (planner.start_delay_step if at_rest
                   and controller.planner == "optimal" else np.inf)
     thrusts = [np.nan if u is None else u
                for u in segment_two_thrusts(scenario, terminal)]
-    cruises = (CRUISE_FACTORS if controller.planner == "optimal"
+    cruises = (planner.cruise_factors if controller.planner == "optimal"
                and controller.reference == "consistent" else [0.0])
     grid = [(tau, delay, u, c) for tau, r in zip(taus, room)
-            for delay in np.arange(0.0, r - MIN_SEGMENT_ONE + 1e-9,
+            for delay in np.arange(0.0, r - planner.min_segment_one + 1e-9,
                                    delay_step)
             for u in thrusts for c in cruises]
     return tuple(np.array(x) for x in zip(*grid))
@@ -237,18 +238,20 @@ def refine(lower, peaks, bound_of) -> np.ndarray:
     return found
 
 
-def select(found):
-    """The chosen (peak, sensitivity, tau, ..., returnable) candidate:
-    among the candidates within EFFORT_TOLERANCE of the least peak
-    effort, those whose bat leaves a return (when there are any), then
-    the least aim sensitivity (within SENSITIVITY_TOLERANCE of it), then
-    the longest segment two (the loops settle on its constant attitude
-    before the bat), then the least effort."""
+def select(found, planner: PlannerParams):
+    """The chosen (peak, sensitivity, tau, ..., returnable) candidate of
+    `found`: among the candidates within planner.effort_tolerance of the
+    least peak effort, those whose bat leaves a return (when there are
+    any), then the least aim sensitivity (within
+    planner.sensitivity_tolerance of it), then the longest segment two
+    (the loops settle on its constant attitude before the bat), then the
+    least effort."""
     least = min(f[0] for f in found)
-    near = [f for f in found if f[0] <= least + EFFORT_TOLERANCE]
+    near = [f for f in found if f[0] <= least + planner.effort_tolerance]
     near = [f for f in near if f[-1]] or near
     calm = min(f[1] for f in near)
-    near = [f for f in near if f[1] <= calm * (1 + SENSITIVITY_TOLERANCE)]
+    near = [f for f in near
+            if f[1] <= calm * (1 + planner.sensitivity_tolerance)]
     longest = max(f[2] for f in near)
     near = [f for f in near if f[2] >= longest - 1e-9]
     return min(near, key=lambda f: f[0])

@@ -8,10 +8,7 @@ import dataclasses
 
 import numpy as np
 
-from quadbat_drake.planning.candidate_search import (
-    MIN_SEGMENT_ONE,
-    Candidates,
-)
+from quadbat_drake.planning.candidate_search import Candidates
 from quadbat_drake.planning.effort import EffortLimits, effort
 from quadbat_drake.planning.juggling_stroke import (
     accelerations,
@@ -27,16 +24,13 @@ from quadbat_drake.plants.ball_model import (
     PlaneCrossing,
     predict_plane_crossing,
 )
-from quadbat_drake.scenario import GRAVITY, BallParams, Scenario
+from quadbat_drake.scenario import (
+    GRAVITY,
+    BallParams,
+    PlannerParams,
+    Scenario,
+)
 from quadbat_drake.signals import AIM_TARGET, Aim
-
-# Juggling strokes tried (planning/juggling_stroke.py): push and ramp
-# durations (s); the fall takes the rest of the time to the bat.
-PUSH_DURATIONS = (0.0, 0.05, 0.1, 0.15, 0.2)
-RAMP_DURATIONS = (0.06, 0.08, 0.1, 0.12)
-# s, a predicted crossing this soon after the last bat is the batted
-# ball's old flight, coasting in the tracker
-MIN_BAT_INTERVAL = 0.2
 
 
 def next_bat_interval(scenario: Scenario, terminal: TerminalState,
@@ -52,17 +46,19 @@ def next_bat_interval(scenario: Scenario, terminal: TerminalState,
     return crossing.time
 
 
-def stroke_shapes() -> tuple[np.ndarray, np.ndarray]:
+def stroke_shapes(planner: PlannerParams) -> tuple[np.ndarray, np.ndarray]:
     """(push, ramp) (s): every juggling stroke's shape the planner tries,
-    each push of PUSH_DURATIONS with each ramp of RAMP_DURATIONS."""
-    push, ramp = np.meshgrid(PUSH_DURATIONS, RAMP_DURATIONS, indexing="ij")
+    each of planner.push_durations with each of planner.ramp_durations."""
+    push, ramp = np.meshgrid(planner.push_durations, planner.ramp_durations,
+                             indexing="ij")
     return push.ravel(), ramp.ravel()
 
 
-def shortest_stroke() -> float:
-    """s, the first stroke shape's push and its two ramps: the least time
-    from the catch ramp to the bat."""
-    return PUSH_DURATIONS[0] + 2 * RAMP_DURATIONS[0]
+def shortest_stroke(planner: PlannerParams) -> float:
+    """s, the shortest stroke's push and its two ramps (the first of
+    planner.push_durations and of planner.ramp_durations, ascending): the
+    least time from the catch ramp to the bat."""
+    return planner.push_durations[0] + 2 * planner.ramp_durations[0]
 
 
 def level_efforts(terminal: TerminalState, levels, mass: float,
@@ -84,20 +80,20 @@ def stroke_candidates(scenario: Scenario, terminals, ball: BallParams, *,
                       time: float, start: np.ndarray, limits: EffortLimits,
                       disturbance: np.ndarray) -> Candidates:
     """Candidates of the juggling strokes (planning/juggling_stroke.py)
-    to each of `terminals` from `start` at `time` s, one per push of
-    PUSH_DURATIONS and ramp of RAMP_DURATIONS that leaves the fall at
-    least MIN_SEGMENT_ONE, with the racket's drift_free_terminal velocity
-    across its normal; flown under `disturbance` (m/s^2). Segment two's
-    effort is the largest of the push's, the bat's and the
+    to each of `terminals` from `start` at `time` s, one per stroke
+    shape (stroke_shapes) that leaves the fall at least
+    planner.min_segment_one, with the racket's drift_free_terminal
+    velocity across its normal; flown under `disturbance` (m/s^2).
+    Segment two's effort is the largest of the push's, the bat's and the
     follow-through's fall (towards the next bat, next_bat_interval after
     each terminal's for the ball flying as `ball`)."""
     mass = scenario.quadrotor.mass
-    push, ramp = stroke_shapes()
+    push, ramp = stroke_shapes(scenario.planner)
     rows = []
     for j, terminal in enumerate(terminals):
         period = next_bat_interval(scenario, terminal, ball)
         fall = terminal.time - time - push - 2 * ramp
-        keep = fall >= MIN_SEGMENT_ONE
+        keep = fall >= scenario.planner.min_segment_one
         p, h, fall = push[keep], ramp[keep], fall[keep]
         shaped = drift_free_terminal(terminal, p, h, period, disturbance)
         A, f = levels(start, time, shaped, p, h)
@@ -151,6 +147,7 @@ class JugglingBats:
 
     def __init__(self, scenario: Scenario):
         self._height = scenario.batting.height
+        self._min_interval = scenario.planner.min_bat_interval
 
     def aim(self, planner, context) -> dict:
         """plan_batting's aim (target, apex, restitution) of the
@@ -165,7 +162,7 @@ class JugglingBats:
         """(start time (s), crossing) of the plan of the bat after the
         `last` one (the planner's PlannerState), or None: for the batted
         ball as the `planner`'s tracker predicts it (a crossing at least
-        MIN_BAT_INTERVAL s after the last bat) or, right `after_bat`,
+        planner.min_bat_interval s after the last bat) or, right `after_bat`,
         until the tracker has re-acquired it, for the flight the last bat
         was planned to give it; from `now` (s) or, after a bat, the end of
         its release ramp if that is later (the fall, where the stroke's
@@ -173,7 +170,7 @@ class JugglingBats:
         crossing = planner.predicted_crossing(context)
         terminal = last.terminal
         if (crossing is None
-                or crossing.time < terminal.time + MIN_BAT_INTERVAL):
+                or crossing.time < terminal.time + self._min_interval):
             if not after_bat:
                 return None
             crossing = predict_plane_crossing(

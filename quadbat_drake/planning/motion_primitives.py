@@ -16,8 +16,8 @@ rotors' band. Of the batted flight times (batting.flight_time_range),
 the planner takes the primitive of least cost whose peak effort
 (planning/effort.py: the rotors' band and the tilt limit, sampled
 along it) is at most 1. Past the bat the racket runs on at the
-terminal acceleration for EXTENSION s, from which the return home
-starts.
+terminal acceleration for planner.extension s, from which the return
+home starts.
 """
 
 import dataclasses
@@ -25,12 +25,10 @@ import dataclasses
 import numpy as np
 
 from quadbat_drake.planning.batting_plan import (
-    EXTENSION,
     PlanChoice,
     PlanningFailure,
     batting_terminals,
 )
-from quadbat_drake.planning.candidate_search import MIN_SEGMENT_ONE
 from quadbat_drake.planning.effort import EffortLimits, sampled_effort
 from quadbat_drake.planning.reference import (
     Segment,
@@ -103,7 +101,7 @@ def plan_primitive(scenario: Scenario, *, time: float, start, crossing,
     predicts; the arguments as plan_batting's (planning/batting_plan.py),
     which batting_terminals reads. Raises PlanningFailure when no batted
     flight time leaves a primitive within the limits."""
-    q = scenario.quadrotor
+    q, planner = scenario.quadrotor, scenario.planner
     order = ORDERS[scenario.geometric.primitive]
     limits = EffortLimits.of(q, scenario.controller)
     disturbance = (np.zeros(3) if disturbance is None
@@ -117,10 +115,10 @@ def plan_primitive(scenario: Scenario, *, time: float, start, crossing,
     flights = [flight for flight, _ in found]
     terminals = [terminal for _, terminal in found]
     duration = terminals[0].time - time
-    if duration < MIN_SEGMENT_ONE:
+    if duration < planner.min_segment_one:
         raise PlanningFailure(
             f"the batting point is out of reach in the time left "
-            f"({max(duration, 0.0):.2f} s, need {MIN_SEGMENT_ONE} s)")
+            f"({max(duration, 0.0):.2f} s, need {planner.min_segment_one} s)")
     first = np.asarray(start, dtype=float)[:order]
     durations = np.full(len(terminals), duration)
     ends = primitive_ends(
@@ -144,7 +142,7 @@ def plan_primitive(scenario: Scenario, *, time: float, start, crossing,
     end = ends[k]
     reference = assemble([
         Segment(time, duration, boundary_coefficients(first, end, duration)),
-        Segment(time + duration, EXTENSION,
+        Segment(time + duration, planner.extension,
                 np.array([end[0], end[1], 0.5 * end[2]]))],
         q.mass, disturbance)
     choice = PlanChoice(flights[k], 0.0, None, 0.0, 0.0, float(peaks[k]))

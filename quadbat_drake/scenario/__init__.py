@@ -10,8 +10,10 @@ metadata (rules.checked); checks.validate walks them.
 
 - rules.py: ScenarioError and the range rules;
 - world.py: the quadrotor, ball and racket, the model's beliefs, the draw;
-- sensing.py: radio link, motion capture, the ground station's filters;
-- control.py: Smith predictor, the paper's controller, the geometric one;
+- sensing.py: radio link, motion capture, the ground station's filters
+  and its COR estimator;
+- control.py: Smith predictor, the paper's controller, the batting
+  planner's tuning, the geometric controller;
 - presets.py: the controller presets and the settling of unset values;
 - schema.py: the Scenario, its task and simulation sections, its views;
 - checks.py: validate, the checks across fields;
@@ -20,7 +22,7 @@ metadata (rules.checked); checks.validate walks them.
 
 from quadbat_drake.scenario.checks import validate
 from quadbat_drake.scenario.control import (
-    ControllerParams, GeometricParams, SmithParams)
+    ControllerParams, GeometricParams, PlannerParams, SmithParams)
 from quadbat_drake.scenario.loading import (
     DEFAULT_SCENARIO_PATH, load_scenario, load_task_scenario,
     scenario_from_yaml, variants)
@@ -32,7 +34,8 @@ from quadbat_drake.scenario.schema import (
     BattingParams, JugglingParams, Scenario, SimulationParams, believed,
     model_values, scenario_to_dict, with_model_pinned, with_perfect_sensing)
 from quadbat_drake.scenario.sensing import (
-    EstimatorParams, LinkParams, MocapFaults, MocapParams)
+    EstimatorParams, LinkParams, MocapFaults, MocapParams,
+    RestitutionEstimatorParams)
 from quadbat_drake.scenario.world import (
     GRAVITY, BallParams, ModelBallParams, ModelParams, ModelQuadrotorParams,
     ModelRacketParams, QuadrotorParams, RacketParams, UncertaintyParams,
@@ -44,8 +47,9 @@ __all__ = [
     "BallParams", "BattingParams", "ControllerParams", "EstimatorParams",
     "GeometricParams", "JugglingParams", "LinkParams", "MocapFaults",
     "MocapParams", "ModelBallParams", "ModelParams", "ModelQuadrotorParams",
-    "ModelRacketParams", "QuadrotorParams", "RacketParams", "Scenario",
-    "ScenarioError", "SimulationParams", "SmithParams", "UncertaintyParams",
+    "ModelRacketParams", "PlannerParams", "QuadrotorParams", "RacketParams",
+    "RestitutionEstimatorParams", "Scenario", "ScenarioError",
+    "SimulationParams", "SmithParams", "UncertaintyParams",
     "believed", "load_scenario", "load_task_scenario",
     "max_center_of_mass_offset", "max_disturbance_force", "model_values",
     "scenario_from_yaml", "scenario_to_dict", "thrust_band", "validate",

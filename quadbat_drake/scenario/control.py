@@ -1,6 +1,7 @@
 """The controller's sections: the Smith predictor, the paper's controller
-(stabiliser, LQR, reference, planner choice) and the geometric one. Values
-left unset are settled from a preset (presets.py)."""
+(stabiliser, LQR, reference, planner choice), the batting planner's
+tuning and the geometric controller. Values left unset are settled from a
+preset (presets.py)."""
 
 import dataclasses
 import math
@@ -8,8 +9,8 @@ import typing
 from dataclasses import dataclass
 
 from quadbat_drake.scenario.rules import (
-    NON_NEGATIVE, POSITIVE, PROBABILITY, RATE, checked, duration_range, one_of,
-    optional)
+    ASCENDING, NON_NEGATIVE, NON_NEGATIVE_LIST, POSITIVE, POSITIVE_LIST,
+    PROBABILITY, RATE, checked, duration_range, one_of, optional)
 
 
 def _controller_kinds() -> tuple[str, ...]:
@@ -162,3 +163,71 @@ class GeometricParams:
     # "jerk" (Mueller et al. 2015) or "snap" (the racket stops turning at
     # the bat)
     primitive: str = checked("snap", one_of("jerk", "snap"))
+
+
+@dataclass
+class PlannerParams:
+    """The batting planner's tuning (planning/batting_planner.py and the
+    plan it makes, planning/batting_plan.py, candidate_search.py,
+    juggling_bats.py): the candidates each plan tries, the return home,
+    when it replans and when a bat is over. (The resolutions of its effort
+    samples are the modules' own.)"""
+    # s, segment two runs on past the batting time in case the bat is late
+    extension: float = checked(0.1, POSITIVE)
+    # m, a rising ball this close to the quadrotor was batted
+    bat_range: float = checked(0.3, POSITIVE)
+    # s, shortest time to reach the start of segment two (juggling: the
+    # shortest fall before the stroke)
+    min_segment_one: float = checked(0.2, POSITIVE)
+    # s, shortest segment two the fixed planner tries
+    min_segment_two: float = checked(0.15, POSITIVE)
+    # s, between the segment-two durations tried
+    segment_two_step: float = checked(0.05, POSITIVE)
+    # s, between the batted flight times tried (batting.flight_time_range)
+    flight_time_step: float = checked(0.1, POSITIVE)
+    # s, between the start delays tried (from a reference at rest)
+    start_delay_step: float = checked(0.2, POSITIVE)
+    # Segment-two thrusts tried, relative to the one that holds the
+    # altitude at the racket's tilt.
+    segment_two_thrusts: list[float] = checked(lambda: [0.5, 1.0, 1.5],
+                                               POSITIVE_LIST)
+    # Sideways velocities at t1 tried, in units of segment one's average
+    # velocity (0: segment two starts still across the normal).
+    cruise_factors: list[float] = checked(lambda: [0.0, 0.75, 1.5, 2.25],
+                                          NON_NEGATIVE_LIST)
+    # s, the juggling strokes tried (planning/juggling_stroke.py): each
+    # push with each ramp, the fall taking the rest of the time to the
+    # bat; the first of each makes the shortest stroke.
+    push_durations: list[float] = checked(
+        lambda: [0.0, 0.05, 0.1, 0.15, 0.2], NON_NEGATIVE_LIST, ASCENDING)
+    ramp_durations: list[float] = checked(
+        lambda: [0.06, 0.08, 0.1, 0.12], POSITIVE_LIST, ASCENDING)
+    # The return durations tried, in order, in units of
+    # controller.return_duration (the last flown if none is within
+    # return_effort) ...
+    return_stretches: list[float] = checked(lambda: [1.0, 1.5, 2.0, 3.0],
+                                            POSITIVE_LIST)
+    # ... and those a batting plan must leave one of within return_effort
+    # (the defaults: those home within metrics.RETURN_LIMIT, 2 s, of the
+    # bat).
+    return_checks: list[float] = checked(lambda: [1.0, 1.5], POSITIVE_LIST)
+    # peak effort a return may have (planning/effort.py)
+    return_effort: float = checked(
+        0.6, (lambda v: 0 < v <= 1, "must be in (0, 1]"))
+    # peak efforts this close count as equal
+    effort_tolerance: float = checked(0.15, NON_NEGATIVE)
+    # relative: aim sensitivities this close count as equal too
+    sensitivity_tolerance: float = checked(0.1, NON_NEGATIVE)
+    # s, at most one new plan per this interval (a refused plan is tried
+    # again after it)
+    replan_period: float = checked(0.1, NON_NEGATIVE)
+    # m, batting point change that triggers a new plan
+    replan_distance: float = checked(0.005, NON_NEGATIVE)
+    # s, batting time change that triggers a new plan
+    replan_time: float = checked(0.003, NON_NEGATIVE)
+    # s, no new plan this close to segment two (late replans leave
+    # transients the LQR cannot settle before the bat)
+    replan_cutoff: float = checked(0.3, NON_NEGATIVE)
+    # s, juggling: a predicted crossing this soon after the last bat is
+    # the batted ball's old flight, coasting in the tracker
+    min_bat_interval: float = checked(0.2, POSITIVE)

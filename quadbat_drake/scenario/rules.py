@@ -23,6 +23,12 @@ COR = (lambda v: 0 < v <= 1, "must be in (0, 1]")
 VECTOR3 = (lambda v: len(v) == 3, "expected 3 numbers")
 POSITIVE_VECTOR3 = (lambda v: len(v) == 3 and min(v) > 0,
                     "must be 3 positive numbers")
+POSITIVE_LIST = (lambda v: len(v) > 0 and min(v) > 0,
+                 "must be one or more positive numbers")
+NON_NEGATIVE_LIST = (lambda v: len(v) > 0 and min(v) >= 0,
+                     "must be one or more non-negative numbers")
+ASCENDING = (lambda v: all(a < b for a, b in zip(v, v[1:])),
+             "must be in ascending order")
 
 
 # Principal moments of inertia of a rigid body: each at most the sum of

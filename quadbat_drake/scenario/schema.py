@@ -11,12 +11,12 @@ from dataclasses import dataclass, field
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from quadbat_drake.scenario.control import (
-    ControllerParams, GeometricParams, SmithParams)
+    ControllerParams, GeometricParams, PlannerParams, SmithParams)
 from quadbat_drake.scenario.presets import settled
 from quadbat_drake.scenario.rules import (
     NON_NEGATIVE, POSITIVE, RATE, VECTOR3, checked, duration_range, optional)
 from quadbat_drake.scenario.sensing import (
-    EstimatorParams, LinkParams, MocapParams)
+    EstimatorParams, LinkParams, MocapParams, RestitutionEstimatorParams)
 from quadbat_drake.scenario.world import (
     BallParams, ModelParams, QuadrotorParams, RacketParams, UncertaintyParams)
 
@@ -133,8 +133,11 @@ class Scenario:
     link: LinkParams = field(default_factory=LinkParams)
     mocap: MocapParams = field(default_factory=MocapParams)
     estimator: EstimatorParams = field(default_factory=EstimatorParams)
+    restitution_estimator: RestitutionEstimatorParams = field(
+        default_factory=RestitutionEstimatorParams)
     smith: SmithParams = field(default_factory=SmithParams)
     controller: ControllerParams = field(default_factory=ControllerParams)
+    planner: PlannerParams = field(default_factory=PlannerParams)
     geometric: GeometricParams = field(default_factory=GeometricParams)
     simulation: SimulationParams = field(default_factory=SimulationParams)
     model: ModelParams = field(default_factory=ModelParams)
