@@ -36,16 +36,17 @@ def check_seed_options(parser, args) -> None:
 
 
 def add_scenario_options(parser, *, default: Path | None,
-                         multiple: bool = False) -> None:
+                         multiple: bool = False,
+                         help: str = "the scenario file") -> None:
     """--config FILE (default `default`; with `multiple`, repeatable),
     --variant NAME of a file of named variants, and --set KEY=VALUE
     (repeatable) over the file's values (load_scenario's)."""
     if multiple:
         parser.add_argument("--config", type=Path, action="append",
-                            help="a scenario file (repeatable)")
+                            help=f"{help} (repeatable)")
     else:
         parser.add_argument("--config", type=Path, default=default,
-                            help="the scenario file")
+                            help=help)
     parser.add_argument("--variant", metavar="NAME",
                         help="a named variant of the scenario file (such "
                              "as table2.yaml's target_x_minus_1.0)")

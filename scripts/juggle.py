@@ -55,9 +55,12 @@ def _summary_lines(metrics: dict) -> list[str]:
 def main(argv=None) -> int:
     parser = ScriptParser(prog="juggle.py",
                           description=__doc__.split("\n\n")[0])
-    add_scenario_options(parser, default=DEFAULT_CONFIG)
+    add_scenario_options(parser, default=DEFAULT_CONFIG,
+                         help="a scenario with juggling.enabled: true "
+                              "(default: scenarios/juggling.yaml)")
     parser.add_argument("--output-dir", type=Path,
-                        help="default: outputs/<config file stem>[_<variant>]/")
+                        help="default: outputs/<config file stem>"
+                             "[_<variant>]/")
     parser.add_argument("--seed", type=int, help="overrides the scenario's")
     parser.add_argument("--bats", type=int,
                         help="overrides juggling.bats (at least 1)")

@@ -35,9 +35,11 @@ from quadbat_drake.simulation import simulate
 def main(argv=None) -> int:
     parser = ScriptParser(prog="simulate_batting.py",
                           description=__doc__.split("\n\n")[0])
-    add_scenario_options(parser, default=DEFAULT_SCENARIO_PATH)
+    add_scenario_options(parser, default=DEFAULT_SCENARIO_PATH,
+                         help="a batting scenario (default: the paper's)")
     parser.add_argument("--output-dir", type=Path,
-                        help="default: outputs/<config file stem>[_<variant>]/")
+                        help="default: outputs/<config file stem>"
+                             "[_<variant>]/")
     parser.add_argument("--seed", type=int, help="overrides the scenario's")
     parser.add_argument("--no-plots", action="store_true")
     args = parser.parse_args(argv)
