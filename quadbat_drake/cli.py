@@ -7,6 +7,8 @@ import os
 import sys
 from pathlib import Path
 
+from quadbat_drake.outputs import docs_has_block
+
 
 class ScriptParser(argparse.ArgumentParser):
     """The scripts' argument parser: a bad argument is one line on stderr,
@@ -67,3 +69,12 @@ def default_output_dir(args) -> Path:
     directory."""
     variant = f"_{args.variant}" if args.variant else ""
     return Path("outputs") / f"{args.config.stem}{variant}"
+
+
+def check_docs_blocks(parser, args, script: str, *blocks: str) -> None:
+    """With --update-docs, parser.error before any run unless
+    docs/results.md has each of `blocks` of `script` to write."""
+    for block in blocks if args.update_docs else ():
+        if not docs_has_block(block, script):
+            parser.error(f"--update-docs: docs/results.md has no '{block}' "
+                         f"block of scripts/{script} for this run")

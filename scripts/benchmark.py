@@ -20,13 +20,13 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from quadbat_drake.campaign import fly_case, open_client, run_campaign
-from quadbat_drake.envelope import sample_case
-from quadbat_drake.estimators.ball_tracker import BallTracker
 from quadbat_drake.cli import (
+    ScriptParser,
     add_scenario_options,
     scenario_options,
-    ScriptParser,
 )
+from quadbat_drake.envelope import sample_case
+from quadbat_drake.estimators.ball_tracker import BallTracker
 from quadbat_drake.outputs import machine, replace_docs_block
 from quadbat_drake.planning.batting_plan import (
     PlanningFailure,

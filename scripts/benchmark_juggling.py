@@ -11,12 +11,13 @@ import resource
 import sys
 from pathlib import Path
 
-from quadbat_drake.juggling import juggle
 from quadbat_drake.cli import (
-    add_scenario_options,
-    scenario_options,
     ScriptParser,
+    add_scenario_options,
+    check_docs_blocks,
+    scenario_options,
 )
+from quadbat_drake.juggling import juggle
 from quadbat_drake.outputs import machine, replace_docs_block
 from quadbat_drake.scenario import load_scenario
 
@@ -40,6 +41,7 @@ def main() -> int:
     parser.add_argument("--update-docs", action="store_true",
                         help="docs/results.md's 'juggling speed BATS' block")
     args = parser.parse_args()
+    check_docs_blocks(parser, args, SCRIPT, f"juggling speed {args.bats}")
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     scenario = dataclasses.replace(load_scenario(args.config,

@@ -17,13 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
-from quadbat_drake.metrics import PAPER_TABLE_1, compute_metrics
-from quadbat_drake.control.controllers import kinds_from
 from quadbat_drake.cli import (
-    add_seed_options,
-    check_seed_options,
     ScriptParser,
+    add_seed_options,
+    check_docs_blocks,
+    check_seed_options,
 )
+from quadbat_drake.control.controllers import kinds_from
+from quadbat_drake.metrics import PAPER_TABLE_1, compute_metrics
 from quadbat_drake.outputs import replace_docs_block
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
@@ -230,13 +231,18 @@ def main() -> int:
         kinds = kinds_from(args.controllers, "--controllers")
     except ValueError as e:
         parser.error(str(e))
+    check_docs_blocks(parser, args, SCRIPT, *map(_block, kinds))
     for kind in kinds:
         text = evaluate(kind, args.seeds, args.first_seed, args.jobs)
         print(f"### controller.kind: {kind}\n\n{text}\n")
         if args.update_docs:
-            replace_docs_block("accuracy" if kind == "subspace_lqr"
-                               else f"accuracy {kind}", text, script=SCRIPT)
+            replace_docs_block(_block(kind), text, script=SCRIPT)
     return 0
+
+
+def _block(kind: str) -> str:
+    """The docs block of controller.kind `kind`'s tables."""
+    return "accuracy" if kind == "subspace_lqr" else f"accuracy {kind}"
 
 
 if __name__ == "__main__":

@@ -30,19 +30,19 @@ from quadbat_drake.campaign import (  # noqa: E402
     open_client,
     run_records,
 )
+from quadbat_drake.cli import (  # noqa: E402
+    ScriptParser,
+    add_scenario_options,
+    check_docs_blocks,
+    scenario_options,
+)
 from quadbat_drake.juggling import (  # noqa: E402
     evaluation_run,
     failed_evaluation_run,
 )
-from quadbat_drake.cli import (  # noqa: E402
-    add_scenario_options,
-    scenario_options,
-    ScriptParser,
-)
 from quadbat_drake.outputs import (  # noqa: E402
     FIGURES,
     OutputError,
-    docs_has_block,
     prepare_directory,
     replace_docs_block,
     write_figure,
@@ -137,10 +137,7 @@ def _arguments(argv):
                           ("--workers", args.workers)):
         if value < 1:
             parser.error(f"{option}: must be at least 1, got {value}")
-    block = _block(args.config)
-    if args.update_docs and not docs_has_block(block, SCRIPT):
-        parser.error(f"--update-docs: docs/results.md has no '{block}' "
-                     "block for this --config")
+    check_docs_blocks(parser, args, SCRIPT, _block(args.config))
     return args
 
 

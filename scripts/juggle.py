@@ -8,13 +8,13 @@ configuration or argument (one line on stderr), 1 for anything else.
 import sys
 from pathlib import Path
 
-from quadbat_drake.juggling import juggle, juggling_duration, juggling_metrics
 from quadbat_drake.cli import (
+    ScriptParser,
     add_scenario_options,
     default_output_dir,
     scenario_options,
-    ScriptParser,
 )
+from quadbat_drake.juggling import juggle, juggling_duration, juggling_metrics
 from quadbat_drake.outputs import (
     OutputError,
     prepare_directory,

@@ -37,6 +37,11 @@ from quadbat_drake.campaign import (
     open_client,
     run_records,
 )
+from quadbat_drake.cli import (
+    ScriptParser,
+    add_scenario_options,
+    scenario_options,
+)
 from quadbat_drake.juggling import evaluation_run, failed_evaluation_run
 from quadbat_drake.juggling_limits import (
     TOSS_HEIGHT,
@@ -44,11 +49,6 @@ from quadbat_drake.juggling_limits import (
     stroke_bound,
     tossed,
     with_racket,
-)
-from quadbat_drake.cli import (
-    add_scenario_options,
-    scenario_options,
-    ScriptParser,
 )
 from quadbat_drake.outputs import (
     OutputError,

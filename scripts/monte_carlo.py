@@ -37,12 +37,13 @@ from quadbat_drake.campaign import (
     run_campaign,
     summarise,
 )
-from quadbat_drake.control.controllers import kinds_from
 from quadbat_drake.cli import (
-    add_scenario_options,
-    scenario_options,
     ScriptParser,
+    add_scenario_options,
+    check_docs_blocks,
+    scenario_options,
 )
+from quadbat_drake.control.controllers import kinds_from
 from quadbat_drake.outputs import (
     FIGURES,
     OutputError,
@@ -99,7 +100,18 @@ def _arguments(argv) -> argparse.Namespace:
             args.compare = kinds_from(args.compare, "--compare")
         except ValueError as e:
             parser.error(str(e))
+    check_docs_blocks(parser, args, SCRIPT, _block(args))
     return args
+
+
+def _block(args) -> str:
+    """The docs block of the campaign: another scenario's is named after
+    its file."""
+    block = ("ablation" if args.ablation else "compare"
+             if args.compare is not None else "envelope")
+    if args.config.resolve() != DEFAULT_SCENARIO_PATH.resolve():
+        block += f" {args.config.stem}"
+    return block
 
 
 def _number(value, spec: str = ".3f", scale: float = 1.0) -> str:
@@ -233,10 +245,7 @@ def main(argv=None) -> int:
     print(f"{flown} cases flown in {wall:.1f} s on {workers} workers: "
           f"{flown / wall:.2f} cases/s")
     if args.update_docs:
-        block = ("ablation" if args.ablation else "compare"
-                 if args.compare is not None else "envelope")
-        if args.config.resolve() != DEFAULT_SCENARIO_PATH.resolve():
-            block += f" {args.config.stem}"
+        block = _block(args)
         replace_docs_block(block, text, script=SCRIPT)
         if block == "envelope":
             envelope_figure(flights[0], FIGURES / "envelope.png")

@@ -13,13 +13,13 @@ import sys
 from pathlib import Path
 
 from quadbat_drake.cli import (
+    ScriptParser,
     add_scenario_options,
     scenario_options,
-    ScriptParser,
 )
+from quadbat_drake.diagram import make_batting_diagram
 from quadbat_drake.outputs import FIGURES, write_atomically
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
-from quadbat_drake.diagram import make_batting_diagram
 
 
 def stable_graphviz(diagram) -> str:

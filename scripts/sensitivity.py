@@ -25,11 +25,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from quadbat_drake.cli import (  # noqa: E402
+    ScriptParser,
     add_scenario_options,
     add_seed_options,
     check_seed_options,
     scenario_options,
-    ScriptParser,
 )
 from quadbat_drake.outputs import (  # noqa: E402
     FIGURES,

@@ -9,13 +9,13 @@ for anything else.
 import sys
 from pathlib import Path
 
-from quadbat_drake.metrics import compute_metrics
 from quadbat_drake.cli import (
+    ScriptParser,
     add_scenario_options,
     default_output_dir,
     scenario_options,
-    ScriptParser,
 )
+from quadbat_drake.metrics import compute_metrics
 from quadbat_drake.outputs import (
     OutputError,
     prepare_directory,

@@ -19,15 +19,15 @@ import numpy as np
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from quadbat_drake.control.controllers import kinds_from  # noqa: E402
-from quadbat_drake.metrics import compute_metrics  # noqa: E402
 from quadbat_drake.cli import (  # noqa: E402
+    ScriptParser,
     add_scenario_options,
     add_seed_options,
     check_seed_options,
     scenario_options,
-    ScriptParser,
 )
+from quadbat_drake.control.controllers import kinds_from  # noqa: E402
+from quadbat_drake.metrics import compute_metrics  # noqa: E402
 from quadbat_drake.outputs import (  # noqa: E402
     replace_docs_block,
     write_figure,

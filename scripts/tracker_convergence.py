@@ -15,9 +15,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from quadbat_drake.cli import (  # noqa: E402
+    ScriptParser,
     add_scenario_options,
     scenario_options,
-    ScriptParser,
 )
 from quadbat_drake.outputs import replace_docs_block, write_figure  # noqa: E402
 from quadbat_drake.plants.ball_model import predict_plane_crossing  # noqa: E402

@@ -274,3 +274,19 @@ def test_cascade_analysis_tabulates_each_preset(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr == ("cascade_analysis.py: link.rate: must be in "
                            "[1, 10000] Hz, got 0.0\n")
+
+
+@pytest.mark.parametrize("script, args, block", [
+    ("monte_carlo.py", ("--config", "elsewhere.yaml", "--cases", "1"),
+     "envelope elsewhere"),
+    ("benchmark_juggling.py", ("--bats", "3"), "juggling speed 3"),
+])
+def test_update_docs_without_a_block_stops_before_any_run(tmp_path, script,
+                                                          args, block):
+    """--update-docs for a block docs/results.md lacks is one line and
+    exit code 2 before anything is flown (the scenario file need not even
+    exist: the check comes first)."""
+    proc = run_script(script, *args, "--update-docs", cwd=tmp_path)
+    assert_user_error(proc, script, [
+        f"--update-docs: docs/results.md has no '{block}' block of "
+        f"scripts/{script} for this run"], tmp_path / "outputs", tmp_path)
