@@ -57,6 +57,15 @@ def test_a_wrong_variant_is_one_line_naming_it(text, variant, message):
     assert str(error.value) == message
 
 
+def test_a_misspelt_section_is_not_a_variant():
+    """A scenario whose one section is misspelt reads as a scenario with
+    an unknown key, not as a file of variants."""
+    with pytest.raises(ScenarioError) as error:
+        scenario_from_yaml("qadrotor: {mass: 0.7}\n")
+    assert str(error.value).startswith("qadrotor: unknown key (known keys: "
+                                       "seed, duration, quadrotor,")
+
+
 def test_an_override_sets_one_value_over_the_file():
     scenario = load_scenario(overrides=("batting.target=[-1.0, 0.0, 0.6]",
                                         "seed=7", "ball.release_time=0"))

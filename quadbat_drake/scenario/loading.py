@@ -204,10 +204,13 @@ def _parse(text: str, source: str):
 
 
 def _is_variants(raw) -> bool:
-    """A root of named scenarios: mappings, none under a Scenario key."""
+    """A root of named scenarios: mappings of Scenario keys, under names
+    that are none (a misspelt section is not a variant)."""
+    keys = set(_field_types(Scenario))
     return (isinstance(raw, dict) and bool(raw)
-            and all(isinstance(v, dict) for v in raw.values())
-            and not set(raw) & set(_field_types(Scenario)))
+            and all(isinstance(v, dict) and set(v) <= keys
+                    for v in raw.values())
+            and not set(raw) & keys)
 
 
 def _override(raw: dict, setting: str) -> None:
