@@ -111,6 +111,14 @@ RESULTS = CHECKOUT / "docs" / "results.md"  # every generated block
 FIGURES = CHECKOUT / "docs" / "figures"  # the figures the docs show
 
 
+def config_block(base: str, config: Path, default: Path) -> str:
+    """The docs block `base` of a script's `default` scenario file; of
+    another `config`, `base` and that file's stem."""
+    if config.resolve() == default.resolve():
+        return base
+    return f"{base} {config.stem}"
+
+
 def _markers(name: str, script: str) -> tuple[str, str]:
     return (f"<!-- BEGIN {name}: written by scripts/{script} -->",
             f"<!-- END {name} -->")

@@ -43,6 +43,7 @@ from quadbat_drake.juggling import (  # noqa: E402
 from quadbat_drake.outputs import (  # noqa: E402
     FIGURES,
     OutputError,
+    config_block,
     prepare_directory,
     replace_docs_block,
     write_figure,
@@ -181,9 +182,7 @@ def main(argv=None) -> int:
 def _block(config: Path) -> str:
     """The docs block of `config`'s table: another scenario's is named
     after its file."""
-    if config.resolve() == CONFIG.resolve():
-        return "juggling"
-    return f"juggling {config.stem}"
+    return config_block("juggling", config, CONFIG)
 
 
 if __name__ == "__main__":

@@ -47,6 +47,7 @@ from quadbat_drake.control.controllers import kinds_from
 from quadbat_drake.outputs import (
     FIGURES,
     OutputError,
+    config_block,
     prepare_directory,
     replace_docs_block,
 )
@@ -107,11 +108,9 @@ def _arguments(argv) -> argparse.Namespace:
 def _block(args) -> str:
     """The docs block of the campaign: another scenario's is named after
     its file."""
-    block = ("ablation" if args.ablation else "compare"
-             if args.compare is not None else "envelope")
-    if args.config.resolve() != DEFAULT_SCENARIO_PATH.resolve():
-        block += f" {args.config.stem}"
-    return block
+    return config_block("ablation" if args.ablation else "compare"
+                        if args.compare is not None else "envelope",
+                        args.config, DEFAULT_SCENARIO_PATH)
 
 
 def _number(value, spec: str = ".3f", scale: float = 1.0) -> str:

@@ -2,10 +2,10 @@
 overrides, and the renamed Table 2 files (quadbat_drake/scenario/loading.py,
 quadbat_drake/cli.py)."""
 
-import subprocess
-import sys
+import json
 
 import pytest
+from helpers import run_script
 
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
@@ -18,7 +18,6 @@ from quadbat_drake.scenario import (
 
 SCENARIOS = DEFAULT_SCENARIO_PATH.parent
 TABLE_2 = SCENARIOS / "table2.yaml"
-SCRIPTS = DEFAULT_SCENARIO_PATH.parents[2] / "scripts"
 
 VARIANTS = """
 slow: {ball: {radius: 0.02}}
@@ -122,23 +121,17 @@ def test_a_renamed_file_still_loads_with_a_notice(variant, capsys):
         load_scenario(TABLE_2, variant=variant))
 
 
-def _script(*args):
-    return subprocess.run([sys.executable, str(SCRIPTS / args[0]),
-                           *args[1:]], capture_output=True, text=True,
-                          timeout=120)
-
-
 def test_scripts_take_variant_and_set(tmp_path):
     """simulate_batting.py flies a variant with an override; its outputs
     go to outputs/<file>_<variant>/ unless told, and metrics.json holds
     the values flown."""
-    import json
-    run = _script("simulate_batting.py", "--config", str(TABLE_2),
-                  "--variant", "target_x_plus_1.0", "--set",
-                  "duration=0.5", "--set", "ball.release_time=0",
-                  "--output-dir", str(tmp_path), "--no-plots")
+    run = run_script("simulate_batting.py", "--config", str(TABLE_2),
+                     "--variant", "target_x_plus_1.0", "--set",
+                     "duration=0.5", "--set", "ball.release_time=0",
+                     "--no-plots", cwd=tmp_path)
     assert run.returncode == 0, run.stderr
-    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    metrics = json.loads((tmp_path / "outputs" / "table2_target_x_plus_1.0"
+                          / "metrics.json").read_text())
     assert metrics["scenario"]["batting"]["target"] == [1.0, 0.0, 0.6]
     assert metrics["scenario"]["duration"] == 0.5
 
@@ -149,7 +142,7 @@ def test_scripts_take_variant_and_set(tmp_path):
     (("--set", "ball.radius"), "simulate_batting.py: --set ball.radius: "
      "expected KEY=VALUE, KEY a dotted path such as ball.radius"),
 ])
-def test_a_bad_variant_or_override_is_exit_2(args, message):
-    run = _script("simulate_batting.py", *args)
+def test_a_bad_variant_or_override_is_exit_2(tmp_path, args, message):
+    run = run_script("simulate_batting.py", *args, cwd=tmp_path)
     assert run.returncode == 2
     assert run.stderr == message.format(config=DEFAULT_SCENARIO_PATH) + "\n"
