@@ -959,13 +959,13 @@ MOVE_TIME = 0.105  # s, the prediction changes then (just after a check)
 REPLAN_TICK = 0.2
 
 
-def _replan_after_move(prediction, preview=PREVIEW):
+def _replan_after_move(prediction, preview=PREVIEW, scenario=SCENARIO):
     """A planner that planned at 0 from PREDICTION (and looked at it again,
     unchanged, at planner.replan_period) and sees `prediction` from MOVE_TIME
     on; returns it after the tick at REPLAN_TICK, the next check, with its
     state from before the move. The ticks between MOVE_TIME and REPLAN_TICK do
     not look at the prediction: the state stays the same object."""
-    planner, context = _planner(preview=preview)
+    planner, context = _planner(scenario, preview=preview)
     _advance(planner, context, 0.0, MOVE_TIME)
     before = planner.planner_state(context)
     assert before.phase == BATTING and before.plan_time == 0.0
@@ -1067,6 +1067,50 @@ def test_moved_prediction_replans_continuously(offset, delay, attempts):
         terminal.time - t - PREVIEW, abs=1e-12)
 
 
+@pytest.mark.parametrize("forced", [False, True])
+def test_a_replan_harder_than_the_gate_is_dropped(forced, attempts):
+    """A moved prediction whose replan would be above planner.replan_effort
+    and the current plan's effort is tried and dropped: the plan flown
+    stays (only check_time moves on), unless the batting point moved more
+    than planner.forced_replan_distance, which replans whatever the
+    effort. (The shipped throw's replan is above an effort of 0.01.)"""
+    moved = _moved(PREDICTION, DIAGONAL)
+    distance = float(np.linalg.norm(DIAGONAL))
+    scenario = _replace(SCENARIO, planner=dict(
+        replan_effort=0.01,
+        forced_replan_distance=0.5 * distance if forced else 2 * distance))
+    planner, context, before = _replan_after_move(moved, scenario=scenario)
+    state = planner.planner_state(context)
+    assert before.choice.effort > 0.01
+    assert len(attempts) == 2 and attempts[1][1] is None
+    if forced:
+        assert state.replans == 1
+        assert state.terminal.time == crossing_from_prediction(moved).time
+    else:
+        _assert_checked_only(state, before, REPLAN_TICK)
+        assert state.replans == 0
+
+
+def test_a_replan_no_harder_than_the_plan_is_taken(attempts):
+    """A replan within the current plan's effort passes the gate however
+    low planner.replan_effort is: the gate only refuses plans that ask
+    for more than the one flown."""
+    moved = _moved(PREDICTION, DIAGONAL)
+    planner, context, before = _replan_after_move(
+        moved, scenario=_replace(SCENARIO, planner=dict(
+            replan_effort=0.01, forced_replan_distance=1.0)))
+    state = planner.planner_state(context)
+    if state.replans == 1:
+        assert state.choice.effort <= before.choice.effort
+    else:
+        assert attempts[1][1] is None
+        replanned = plan_batting(
+            SCENARIO, time=REPLAN_TICK + PREVIEW,
+            crossing=crossing_from_prediction(moved),
+            start=before.reference.state_at(REPLAN_TICK + PREVIEW))
+        assert replanned[2].effort > before.choice.effort
+
+
 @pytest.mark.parametrize("offset, delay", [
     (0.8 * PLANNER.replan_distance * np.array([0.6, 0.8, 0.0]), 0.0),
     (np.zeros(3), 0.8 * PLANNER.replan_time),
@@ -1098,8 +1142,11 @@ def test_small_prediction_changes_do_not_replan(offset, delay, attempts):
 
 def _cutoff_context(prediction, preview):
     """A planner batting with the plan made at 0 from PREDICTION (the
-    replan clock at 0, long due), that sees `prediction`."""
-    planner, context = _planner(prediction=prediction, preview=preview)
+    replan clock at 0, long due), that sees `prediction`; its replans
+    are not gated by their effort (planner.replan_effort 1)."""
+    planner, context = _planner(
+        _replace(SCENARIO, planner=dict(replan_effort=1.0)),
+        prediction=prediction, preview=preview)
     terminal, reference, choice = plan_batting(
         SCENARIO, time=0.0, start=HOVER_START, crossing=CROSSING)
     state = PlannerState(BATTING, reference, terminal=terminal,
@@ -1212,8 +1259,10 @@ def test_prediction_is_evaluated_at_most_once_per_period():
     look sets check_time to its tick. Counted at the source of the port, with
     the diagram's caching disabled. The fixed planner keeps segment two's
     length across these replans, so the cutoff stays put (the optimal one may
-    choose another, moving the cutoff with it)."""
-    scenario = _replace(SCENARIO, controller=dict(planner="fixed"))
+    choose another, moving the cutoff with it), and its replans are not
+    gated by their effort (planner.replan_effort 1)."""
+    scenario = _replace(SCENARIO, controller=dict(planner="fixed"),
+                        planner=dict(replan_effort=1.0))
     ticks_per_period = int(round(PLANNER.replan_period / PERIOD))
     step = np.array([0.6e-3, 0.0, 0.0])  # m per tick
     assert ticks_per_period * np.linalg.norm(step) < PLANNER.replan_distance

@@ -86,7 +86,10 @@ def _timed(current: PlannerState, begin: float,
 class SingleThrow:
     """The bat of a single throw, for the BattingPlanner: aimed at the
     planner's target parameter; no bat follows it (JugglingBats: the bats
-    of a juggling run)."""
+    of a juggling run). Its replans pass the planner's effort gate
+    (planner.replan_effort)."""
+
+    gates_replans = True
 
     def aim(self, planner, context) -> dict:
         """plan_batting's aim: the `planner`'s target in `context`."""
@@ -372,10 +375,28 @@ class BattingPlanner(LeafSystem):
             # keep flying the plan that is feasible
             return dataclasses.replace(checked,
                                        compute=_timed(current, begin))
+        if self._too_hard(current, choice, crossing):
+            return dataclasses.replace(checked,
+                                       compute=_timed(current, begin))
         return dataclasses.replace(
             checked, reference=reference, terminal=terminal, replan_time=t,
             replans=current.replans + 1, choice=choice,
             compute=_timed(current, begin))
+
+    def _too_hard(self, current, choice, crossing) -> bool:
+        """Whether a replan to `choice` for `crossing` is dropped: its
+        peak effort is above planner.replan_effort and the current plan's,
+        and the batting point moved at most
+        planner.forced_replan_distance (single throws: a juggling bat's
+        replans follow the batted ball as the tracker re-acquires it)."""
+        params = self._params
+        if not self._bats.gates_replans:
+            return False
+        moved = np.linalg.norm(crossing.position
+                               - current.terminal.ball_position)
+        return (choice.effort > max(params.replan_effort,
+                                    current.choice.effort)
+                and moved <= params.forced_replan_distance)
 
     def _bat_over(self, current, t, context) -> bool:
         """The bat is over when the ball rises near the quadrotor after

@@ -143,7 +143,13 @@ class JugglingBats:
     """The bats of a juggling run (juggling.enabled), for the
     BattingPlanner: each is aimed by the planner's ``aim`` input (the Aim
     layout, from the JugglingLearner: target, apex height and COR), and
-    when one is over the next is planned at once (next_bat)."""
+    when one is over the next is planned at once (next_bat). Its replans
+    do not pass the effort gate (planner.replan_effort): they follow the
+    batted ball as the tracker re-acquires it, and with the gate a 20-bat
+    development run (juggle.py --bats 20, seed 0) landed 0.040 m off at
+    the 90th percentile against 0.017 m without."""
+
+    gates_replans = False
 
     def __init__(self, scenario: Scenario):
         self._height = scenario.batting.height

@@ -228,6 +228,16 @@ class PlannerParams:
     # s, no new plan this close to segment two (late replans leave
     # transients the LQR cannot settle before the bat)
     replan_cutoff: float = checked(0.3, NON_NEGATIVE)
+    # A single throw's replan whose peak effort is above both this and
+    # the current plan's is dropped (the plan flown), unless the batting
+    # point moved more than forced_replan_distance: a late replan for a
+    # centimetre of prediction noise asks for tens of rad/s^2, whose
+    # attitude transient at the bat costs more aim than the centimetre.
+    replan_effort: float = checked(
+        0.5, (lambda v: 0 < v <= 1, "must be in (0, 1]"))
+    # m, a batting point moved this far is replanned whatever its effort
+    # (the ball would meet the racket far from its centre)
+    forced_replan_distance: float = checked(0.03, NON_NEGATIVE)
     # s, juggling: a predicted crossing this soon after the last bat is
     # the batted ball's old flight, coasting in the tracker
     min_bat_interval: float = checked(0.2, POSITIVE)
