@@ -1,8 +1,8 @@
 """Monte Carlo campaigns over the operating envelope, on Dask: case i of a
 campaign takes its throw, target and seed from (campaign seed, i) alone,
 is flown on a worker, and its record is streamed to cases.jsonl as it
-finishes; then the summary (rates with 95 % Wilson intervals) and the
-envelope map."""
+finishes; then the summary (rates with 95 % Wilson intervals, the success
+rate first) and the envelope map."""
 
 import contextlib
 import dataclasses
@@ -19,14 +19,13 @@ from scipy.stats import binomtest
 from tqdm import tqdm
 
 from quadbat_drake.envelope import sample_case
-from quadbat_drake.metrics import compute_metrics
+from quadbat_drake.metrics import compute_metrics, within_tolerance
 from quadbat_drake.outputs import write_atomically, write_figure
 from quadbat_drake.plants.ball_model import predict_plane_crossing
 from quadbat_drake.scenario import Scenario, model_values, scenario_to_dict
 from quadbat_drake.simulation import fly_shared
 from quadbat_drake.world import draw_world, world_values
 
-AIM_LIMIT = 0.15  # m, on every aiming-error component
 CONNECT_TIMEOUT = 10  # s, to reach a running scheduler
 
 
@@ -62,14 +61,15 @@ def fly_case(base: Scenario, seed: int, index: int) -> dict:
 
 
 def case_record(case: Scenario, index: int, metrics: dict) -> dict:
-    """The cases.jsonl record of case `index` from its `metrics`: the hit,
-    the aiming error (m, None on a miss), peak tilt (rad), longest rotor
-    idle and saturation times (s), plan choice, the `world` flown and the
-    `model` believed, beside the case (_record); and under "timing" the
-    planner's compute (metrics.planner_compute, ms): wall times, the one
-    part of a record that differs from run to run."""
+    """The cases.jsonl record of case `index` from its `metrics`: the
+    success, the hit, the aiming error (m, None on a miss), peak tilt
+    (rad), longest rotor idle and saturation times (s), plan choice, the
+    `world` flown and the `model` believed, beside the case (_record);
+    and under "timing" the planner's compute (metrics.planner_compute,
+    ms): wall times, the one part of a record that differs from run to
+    run."""
     hit = metrics["hit"]
-    return _record(case, index, hit=hit,
+    return _record(case, index, success=metrics["success"], hit=hit,
                    aiming_error=metrics["aiming_error"] if hit else None,
                    failure=metrics.get("failure"),
                    max_tilt=metrics["max_tilt"],
@@ -85,7 +85,7 @@ def failed_record(case: Scenario, index: int, error: Exception) -> dict:
     """The record of case `index` when flying it raised `error` (or its
     worker died): a miss with the error's message."""
     message = str(error) or type(error).__name__
-    return _record(case, index, hit=False, aiming_error=None,
+    return _record(case, index, success=False, hit=False, aiming_error=None,
                    failure=f"error: {type(error).__name__}: "
                            f"{message.splitlines()[0]}",
                    max_tilt=None, longest_rotor_idle=None,
@@ -94,19 +94,22 @@ def failed_record(case: Scenario, index: int, error: Exception) -> dict:
                    model=model_values(case), error=message, timing=None)
 
 
-def _record(case: Scenario, index: int, *, hit, aiming_error, failure,
-            **outcome) -> dict:
-    """A record: the case's index and seed, `hit`, `aiming_error`,
-    `failure`, its throw (m, m/s), target and predicted batting point (m),
-    the batting point's horizontal distance from home (m), the time from
-    the throw to the batting plane (s), and `outcome`."""
+def _record(case: Scenario, index: int, *, success, hit, aiming_error,
+            failure, **outcome) -> dict:
+    """A record: the case's index and seed, `success`, `hit`,
+    `aiming_error`, `failure`, the aim tolerance they were judged by (m,
+    batting.aim_tolerance), its throw (m, m/s), target and predicted
+    batting point (m), the batting point's horizontal distance from home
+    (m), the time from the throw to the batting plane (s), and
+    `outcome`."""
     ball = case.ball
     crossing = predict_plane_crossing(ball.initial_position,
                                       ball.initial_velocity,
                                       case.batting.height, ball)
     home = np.asarray(case.quadrotor.home_position)
-    return {"case": index, "seed": case.seed, "hit": hit,
-            "aiming_error": aiming_error, "failure": failure,
+    return {"case": index, "seed": case.seed, "success": success,
+            "hit": hit, "aiming_error": aiming_error, "failure": failure,
+            "aim_tolerance": case.batting.aim_tolerance,
             "throw": ball.initial_position,
             "velocity": ball.initial_velocity,
             "target": case.batting.target,
@@ -225,8 +228,8 @@ def run_campaign(client: Client, base: Scenario, *, seed: int, cases: int,
         resume=resume, desc=desc,
         failed=lambda i, e: failed_record(case_scenario(base, seed, i), i,
                                           e),
-        postfix=lambda records: f"hits="
-        f"{100 * sum(r['hit'] for r in records) / len(records):.1f} %")
+        postfix=lambda records: f"success="
+        f"{100 * sum(r['success'] for r in records) / len(records):.1f} %")
     write_atomically(directory / "summary.json", (json.dumps(
         summarise(records), indent=1) + "\n").encode())
     return records, flown
@@ -293,20 +296,24 @@ def read_records(path: Path) -> list[dict]:
 
 
 def summarise(records: list[dict]) -> dict:
-    """Hit and within-AIM_LIMIT counts and rates with 95 % Wilson
-    intervals, aiming-error norm percentiles of the hits (m; None without
-    hits), peak tilt (rad), the median case's longest rotor idle time (s),
-    the median and largest case's longest rotor saturation (s, either end
-    of the range), the median and 90th percentile over the cases of
-    their median planner compute per plan (ms),
-    the count of cases that raised, the distinct failures of the misses,
-    and apart from the hits the bats whose return failed (a tumble, or
-    not home within metrics.RETURN_LIMIT) with their distinct failures."""
+    """The success count and rate with its 95 % Wilson interval, the aim
+    tolerance (m, the cases' batting.aim_tolerance), then the hits and
+    the hits with every aiming-error component within the tolerance
+    (counts and rates with Wilson intervals), aiming-error norm
+    percentiles of the hits (m; None without hits), peak tilt (rad), the
+    median case's longest rotor idle time (s), the median and largest
+    case's longest rotor saturation (s, either end of the range), the
+    median and 90th percentile over the cases of their median planner
+    compute per plan (ms), the count of cases that raised, the distinct
+    failures of the misses, and apart from the hits the bats whose
+    return failed (a tumble, or not home within metrics.RETURN_LIMIT)
+    with their distinct failures."""
     n = len(records)
     hits = [r for r in records if r["hit"]]
     returns_failed = [r for r in hits if r["failure"] is not None]
-    within = sum(max(abs(r["aiming_error"][k]) for k in "xyz") <= AIM_LIMIT
+    within = sum(within_tolerance(r["aiming_error"], r["aim_tolerance"])
                  for r in hits)
+    successes = sum(r["success"] for r in records)
     norms = [r["aiming_error"]["norm"] for r in hits]
     idle = [r["longest_rotor_idle"] for r in records
             if r["longest_rotor_idle"] is not None]
@@ -316,7 +323,10 @@ def summarise(records: list[dict]) -> dict:
                if r.get("timing")
                and r["timing"]["planner_compute"]["median"] is not None]
     return {
-        "cases": n, "hits": len(hits), "within_limit": within,
+        "cases": n, "success": successes, "success_rate": successes / n,
+        "success_rate_ci95": _wilson(successes, n),
+        "aim_tolerance": records[0]["aim_tolerance"],
+        "hits": len(hits), "within_limit": within,
         "hit_rate": len(hits) / n, "hit_rate_ci95": _wilson(len(hits), n),
         "within_limit_rate": within / n,
         "within_limit_rate_ci95": _wilson(within, n),

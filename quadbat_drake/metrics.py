@@ -58,8 +58,9 @@ def compute_metrics(result: SimulationResult) -> dict:
     s from the release, ball.release_time, which it also records). A bat
     followed by a tumble (a tilt beyond controller.max_tilt) or by a
     return that is not home within RETURN_LIMIT s is a hit with a
-    `failure`: the maneuver includes the return. A run that diverged has
-    that `failure`, and its metrics are those of its logs."""
+    `failure`: the maneuver includes the return. `success` is the whole
+    maneuver (is_success). A run that diverged has that `failure`, and
+    its metrics are those of its logs."""
     scenario = result.scenario
     logs = result.logs
     times = logs["time"]
@@ -137,6 +138,7 @@ def compute_metrics(result: SimulationResult) -> dict:
             else planner.return_time + metrics["return_time"])
         if failure is not None:
             metrics["failure"] = failure
+    metrics["success"] = is_success(metrics, scenario.batting.aim_tolerance)
     metrics["world"] = result.world
     metrics["model"] = model_values(scenario)
     metrics["identified"] = identified(result)
@@ -145,6 +147,23 @@ def compute_metrics(result: SimulationResult) -> dict:
     metrics["planner_compute"] = planner_compute(planner.compute)
     metrics["scenario"] = scenario_to_dict(scenario)
     return metrics
+
+
+def within_tolerance(aiming_error: dict, aim_tolerance: float) -> bool:
+    """Whether every component of `aiming_error` (m) is within
+    `aim_tolerance` m (batting.aim_tolerance)."""
+    return max(abs(aiming_error[k]) for k in "xyz") <= aim_tolerance
+
+
+def is_success(metrics: dict, aim_tolerance: float) -> bool:
+    """Whether the run of `metrics` did the whole maneuver: a hit with
+    every aiming-error component within `aim_tolerance` m and no
+    `failure` (a tumble, not home within RETURN_LIMIT s, a divergence).
+    An aim cut short (aim_cut_short: an upper bound) is judged the same
+    way."""
+    return bool(metrics["hit"] and "failure" not in metrics
+                and within_tolerance(metrics["aiming_error"],
+                                     aim_tolerance))
 
 
 def planner_compute(walls) -> dict:

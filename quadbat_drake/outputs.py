@@ -100,6 +100,7 @@ def summary_table(metrics: dict) -> str:
                 "return_time"):
         lines.append(f"{key:<24}{_fmt(metrics[key]):>10}"
                      f"{PAPER_TABLE_1[key]:>10.3f}")
+    lines.append(f"{'success':<24}{str(metrics['success']):>10}")
     lines.append(f"{'hit':<24}{str(metrics['hit']):>10}")
     if "failure" in metrics:
         lines.append(f"failure: {metrics['failure']}")

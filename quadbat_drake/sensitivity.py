@@ -96,12 +96,12 @@ def perturbations(base: Scenario) -> Iterator[tuple[str, str, Scenario]]:
 
 
 def measure(scenario: Scenario) -> dict:
-    """One run of the study: its metrics' `hit`, `failure`, aiming error
-    norm (m), `world` and `model`, and the tracker's prediction spread
-    (m, horizontal standard deviation of the batting point) SPREAD_TIME s
-    after the release, the drag coefficient's relative identification
-    error at the bat, the final z error at the bat (m) and the hover bias
-    norm (m)."""
+    """One run of the study: its metrics' `success`, `hit`, `failure`,
+    aiming error norm (m), `world` and `model`, and the tracker's
+    prediction spread (m, horizontal standard deviation of the batting
+    point) SPREAD_TIME s after the release, the drag coefficient's
+    relative identification error at the bat, the final z error at the
+    bat (m) and the hover bias norm (m)."""
     result = fly_shared(scenario)
     metrics = compute_metrics(result)
     times = result.logs["prediction_time"]
@@ -116,7 +116,8 @@ def measure(scenario: Scenario) -> dict:
     final = metrics["final_state_error"] or {}
     bias = metrics["hover_bias"]
     return dict(
-        hit=metrics["hit"], failure=metrics.get("failure"),
+        success=metrics["success"], hit=metrics["hit"],
+        failure=metrics.get("failure"),
         aim=metrics["aiming_error"]["norm"],
         spread=(float(prediction.position_std) if prediction.valid == 1.0
                 else None),

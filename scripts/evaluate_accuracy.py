@@ -24,7 +24,7 @@ from quadbat_drake.cli import (
     check_seed_options,
 )
 from quadbat_drake.control.controllers import kinds_from
-from quadbat_drake.metrics import PAPER_TABLE_1, compute_metrics
+from quadbat_drake.metrics import PAPER_TABLE_1, RETURN_LIMIT, compute_metrics
 from quadbat_drake.outputs import replace_docs_block
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
@@ -55,7 +55,8 @@ def table_1(metrics: dict, title: str) -> list[str]:
     final = metrics["final_state_error"] or {}
     failure = (f", failure: {metrics['failure']}" if "failure" in metrics
                else "")
-    lines = [f"**{title}**: hit = {metrics['hit']}{failure}, aiming error "
+    lines = [f"**{title}**: success = {metrics['success']}, hit = "
+             f"{metrics['hit']}{failure}, aiming error "
              f"norm {_f(metrics['aiming_error']['norm'])} m, largest tilt "
              f"{_f(metrics['max_tilt'])} rad, {_f(metrics['home_error'])} m "
              "from home at the end", "",
@@ -83,12 +84,13 @@ def table_1(metrics: dict, title: str) -> list[str]:
 
 
 def table_2(results: dict) -> list[str]:
-    lines = ["| target x* (m) | hit | measured dx, dy, dz (m) | norm (m) "
-             "| paper dx, dy, dz (m) |", "|---|---|---|---|---|"]
+    lines = ["| target x* (m) | success | hit | measured dx, dy, dz (m) | "
+             "norm (m) | paper dx, dy, dz (m) |", "|---|---|---|---|---|---|"]
     for x, metrics in results.items():
         a = metrics["aiming_error"]
         paper = ", ".join(f"{v:.2f}" for v in TABLE_2[x])
-        lines.append(f"| {x:+.1f} | {metrics['hit']} | {_f(a['x'])}, "
+        lines.append(f"| {x:+.1f} | {metrics['success']} | "
+                     f"{metrics['hit']} | {_f(a['x'])}, "
                      f"{_f(a['y'])}, {_f(a['z'])} | {_f(a['norm'])} | "
                      f"{paper} |")
     return lines
@@ -129,19 +131,27 @@ def _stats(values) -> str:
             f"{v.max():.3f}")
 
 
-def seeds_section(paper_runs, preset_runs, table2_runs, seeds,
-                  first) -> list[str]:
+def _successes(runs) -> int:
+    return sum(m["success"] for m in runs)
+
+
+def seeds_section(paper_runs, preset_runs, table2_runs, seeds, first,
+                  tolerance) -> list[str]:
     """The real-conditions tables over `seeds` noise draws from seed
-    `first`."""
+    `first`; a success is within `tolerance` m (batting.aim_tolerance)
+    on every aiming-error component."""
     hits = [m for m in paper_runs if m["hit"]]
     lines = [f"**Paper experiment, default preset, {seeds} seeds "
              f"({first} to {first + seeds - 1})**: "
-             f"{len(hits)} of {seeds} hit; aiming error norm median / 90th "
-             "percentile / worst "
+             f"{_successes(paper_runs)} of {seeds} succeed (a hit with "
+             f"every aiming-error component within {tolerance:g} m, home "
+             f"within {RETURN_LIMIT:g} s of the bat, no tumble); "
+             f"{len(hits)} of {seeds} hit; aiming error norm of the hits "
+             "median / 90th percentile / worst "
              f"{_stats([m['aiming_error']['norm'] for m in hits])} m; "
              "largest tilt "
              f"{max(m['max_tilt'] for m in paper_runs):.3f} rad", "",
-             "| quantity | median over the seeds | paper (Table 1) |",
+             "| quantity | median over the hits | paper (Table 1) |",
              "|---|---|---|"]
     for key, paper in PAPER_TABLE_1["final_state_error"].items():
         values = [abs(m["final_state_error"][key]) for m in hits]
@@ -162,22 +172,25 @@ def seeds_section(paper_runs, preset_runs, table2_runs, seeds,
                      f"{PAPER_TABLE_1[key]} |")
     preset_hits = sum(m["hit"] for m in preset_runs)
     lines += ["", f"**Same throw, `controller.preset: paper`, {seeds} "
-              f"seeds**: {preset_hits} of {seeds} hit; largest tilt "
+              f"seeds**: {_successes(preset_runs)} of {seeds} succeed, "
+              f"{preset_hits} of {seeds} hit; largest tilt "
               f"{max(m['max_tilt'] for m in preset_runs):.3f} rad; "
               "failures: " + "; ".join(sorted({
                   m["failure"] for m in preset_runs if "failure" in m})), "",
               f"Table 2 targets, default preset, {seeds} seeds (|aiming "
-              "error| per component, 90th percentile over the seeds; norm "
+              "error| per component, 90th percentile over the hits; norm "
               "median / 90th percentile / worst):", "",
-              "| target x* (m) | hits | p90 dx, dy, dz (m) | norm (m) | "
-              "paper dx, dy, dz (m) |", "|---|---|---|---|---|"]
+              "| target x* (m) | successes | hits | p90 dx, dy, dz (m) | "
+              "norm (m) | paper dx, dy, dz (m) |",
+              "|---|---|---|---|---|---|"]
     for x, runs in table2_runs.items():
         hit = [m for m in runs if m["hit"]]
         p90 = [np.percentile([abs(m["aiming_error"][k]) for m in hit], 90)
                for k in "xyz"] if hit else [float("nan")] * 3
         paper = ", ".join(f"{v:.2f}" for v in TABLE_2[x])
         norms = [m["aiming_error"]["norm"] for m in hit] or [float("nan")]
-        lines.append(f"| {x:+.1f} | {len(hit)} of {len(runs)} | "
+        lines.append(f"| {x:+.1f} | {_successes(runs)} of {len(runs)} | "
+                     f"{len(hit)} of {len(runs)} | "
                      + ", ".join(f"{v:.3f}" for v in p90)
                      + f" | {_stats(norms)} | {paper} |")
     return lines
@@ -213,7 +226,7 @@ def evaluate(kind: str, seeds: int, first: int, jobs: int) -> str:
               "around the model)", ""]
     lines += seeds_section(runs[:n], runs[n:2 * n], {
         x: runs[(2 + i) * n:(3 + i) * n] for i, x in enumerate(TABLE_2)}, n,
-        first)
+        first, real.batting.aim_tolerance)
     return "\n".join(lines)
 
 

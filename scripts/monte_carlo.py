@@ -6,9 +6,10 @@ within 1.2 m of the batting point, each flown under the scenario's
 conditions with its own seed, on a LocalCluster of --workers processes or
 on the running scheduler at --scheduler. Streams the per-case records to
 cases.jsonl as cases finish (--resume flies only the cases not there yet),
-writes summary.json (rates with 95 % Wilson intervals), campaign.json and
-envelope.png (the aiming error over the batting point's distance from home
-and the time to the batting plane, misses marked) and prints the summary;
+writes summary.json (the success rate, then the hit rates, with 95 %
+Wilson intervals), campaign.json and envelope.png (the aiming error over
+the batting point's distance from home and the time to the batting plane,
+misses marked) and prints the summary;
 --ablation flies the same cases with each LQR model and each planner too,
 each variant in its own subdirectory; --compare KIND,KIND,... flies them
 with each controller.kind (subspace_lqr, geometric, ...), each in its own
@@ -29,7 +30,6 @@ from collections import Counter
 from pathlib import Path
 
 from quadbat_drake.campaign import (
-    AIM_LIMIT,
     CampaignError,
     add_campaign_options,
     envelope_figure,
@@ -44,6 +44,7 @@ from quadbat_drake.cli import (
     scenario_options,
 )
 from quadbat_drake.control.controllers import kinds_from
+from quadbat_drake.metrics import RETURN_LIMIT
 from quadbat_drake.outputs import (
     FIGURES,
     OutputError,
@@ -127,11 +128,17 @@ def _rate(summary: dict, key: str) -> str:
 def summary_text(summary: dict, config: Path, seed: int) -> str:
     """The docs block of a campaign's summary."""
     n = summary["cases"]
+    tolerance = summary["aim_tolerance"]
     return "\n".join([
         f"- {n} cases (seed {seed}) from `{config.name}`: "
-        f"{summary['hits']} hits ({_rate(summary, 'hit_rate')}), "
-        f"{summary['within_limit']} with every aiming-error component "
-        f"within {AIM_LIMIT} m ({_rate(summary, 'within_limit_rate')})",
+        f"{summary['success']} successes "
+        f"({_rate(summary, 'success_rate')}): a hit with every "
+        f"aiming-error component within {tolerance:g} m, home within "
+        f"{RETURN_LIMIT:g} s of the bat, no tumble",
+        f"- hits: {summary['hits']} ({_rate(summary, 'hit_rate')}); hits "
+        f"with every aiming-error component within {tolerance:g} m: "
+        f"{summary['within_limit']} "
+        f"({_rate(summary, 'within_limit_rate')})",
         f"- aiming error norm of the hits: median "
         f"{_number(summary['median_aim'])} m, 90th percentile "
         f"{_number(summary['p90_aim'])} m, largest "
@@ -148,10 +155,13 @@ def summary_text(summary: dict, config: Path, seed: int) -> str:
 
 def ablation_table(rows) -> str:
     """The ablation's table over (name, summary) rows."""
+    tolerance = rows[0][1]["aim_tolerance"]
     return "\n".join(
-        ["| variant | hits | within 0.15 m | median (m) | 90th pct (m) "
-         "| peak tilt (rad) |", "|---|---|---|---|---|---|"]
-        + [f"| {name} | {100 * s['hit_rate']:.1f} % | "
+        [f"| variant | success | hits | hits within {tolerance:g} m | aim "
+         "median of the hits (m) | aim 90th pct of the hits (m) | peak "
+         "tilt (rad) |", "|---|---|---|---|---|---|---|"]
+        + [f"| {name} | {100 * s['success_rate']:.1f} % | "
+           f"{100 * s['hit_rate']:.1f} % | "
            f"{100 * s['within_limit_rate']:.1f} % | "
            f"{_number(s['median_aim'])} | {_number(s['p90_aim'])} | "
            f"{_number(s['max_tilt'], '.2f')} |"
@@ -164,13 +174,15 @@ def compare_table(rows) -> str:
     def rate(s, key):
         low, high = s[f"{key}_ci95"]
         return f"{100 * s[key]:.1f} % ({100 * low:.1f} to {100 * high:.1f})"
+    tolerance = rows[0][1]["aim_tolerance"]
     return "\n".join(
-        ["| controller | hits (95 % interval) | every component within "
-         f"{AIM_LIMIT} m | aim median / p90 (m) | peak tilt (rad) | longest "
-         "rotor saturation, median / largest case (ms) | planner compute "
-         "per plan, median / p90 case (ms) |",
-         "|---|---|---|---|---|---|---|"]
-        + [f"| {kind} | {rate(s, 'hit_rate')} | "
+        ["| controller | success (95 % interval) | hits (95 % interval) | "
+         f"hits with every component within {tolerance:g} m | aim median / "
+         "p90 of the hits (m) | peak tilt (rad) | longest rotor "
+         "saturation, median / largest case (ms) | planner compute per "
+         "plan, median / p90 case (ms) |",
+         "|---|---|---|---|---|---|---|---|"]
+        + [f"| {kind} | {rate(s, 'success_rate')} | {rate(s, 'hit_rate')} | "
            f"{rate(s, 'within_limit_rate')} | {_number(s['median_aim'])} / "
            f"{_number(s['p90_aim'])} | {_number(s['max_tilt'], '.2f')} | "
            f"{_number(s['median_rotor_saturation'], '.0f', 1000)} / "

@@ -3,14 +3,13 @@
 default real conditions, with one world parameter at a time set off the
 model's value (the model pinned at the nominal values, the uncertainty
 draw off), then all of them drawn together (the default uncertainty,
-twice it, and the default without the COR's); hit rate and aiming error
-over --seeds seeds, and the tracker's prediction spread 0.4 s after the
-release beside the paper's 5 cm (quadbat_drake/sensitivity.py). Prints a
-markdown table; writes
-DIR/runs.jsonl (one record per run: its row, seed, world, model and
-results) and DIR/sensitivity.png; --update-docs puts the table into
-docs/results.md's sensitivity block and the figure into
-docs/figures/sensitivity.png."""
+twice it, and the default without the COR's); successes, hits and
+aiming error over --seeds seeds, and the tracker's prediction spread 0.4 s
+after the release beside the paper's 5 cm (quadbat_drake/sensitivity.py).
+Prints a markdown table; writes DIR/runs.jsonl (one record per run: its
+row, seed, world, model and results) and DIR/sensitivity.png;
+--update-docs puts the table into docs/results.md's sensitivity block and
+the figure into docs/figures/sensitivity.png."""
 
 import dataclasses
 import json
@@ -97,9 +96,11 @@ def main() -> int:
     write_atomically(directory / "runs.jsonl", "".join(
         json.dumps(r) + "\n" for r in records).encode())
     lines = [f"Paper experiment, default real conditions, {n} seeds per "
-             f"row ({seeds[0]} to {seeds[-1]}); aiming error norm median / "
-             "90th percentile / worst over the hits; prediction spread: the "
-             "tracker's horizontal "
+             f"row ({seeds[0]} to {seeds[-1]}); successes: hits with every "
+             "aiming-error component within "
+             f"{base.batting.aim_tolerance:g} m, home in time, no tumble; "
+             "aiming error norm median / 90th percentile / worst over the "
+             "hits; prediction spread: the tracker's horizontal "
              f"standard deviation of the batting point {SPREAD_TIME} s "
              f"after the release, median (paper: about {PAPER_SPREAD} m). "
              "The model is pinned at the nominal values in every row "
@@ -107,16 +108,19 @@ def main() -> int:
              "Final z error at the bat and hover bias (the mean offset "
              "from home over the run's last 0.5 s): median / worst; drag "
              "identified: the tracker's relative error at the bat, worst.",
-             "", "| world off the model | by | hits | aiming error (m) | "
-             "prediction spread (m) | final z error (m) | hover bias (m) "
-             "| drag identified |", "|---|---|---|---|---|---|---|---|"]
+             "", "| world off the model | by | successes | hits | aiming "
+             "error of the hits (m) | prediction spread (m) | final z error "
+             "(m) | hover bias (m) | drag identified |",
+             "|---|---|---|---|---|---|---|---|---|"]
     figure_rows = []
     for i, (name, label, _) in enumerate(rows):
         chunk = runs[i * n:(i + 1) * n]
         hits = [r for r in chunk if r["hit"]]
         spreads = [r["spread"] for r in chunk if r["spread"] is not None]
         lines.append(
-            f"| {name} | {label} | {len(hits)} of {n} | "
+            f"| {name} | {label} | "
+            f"{sum(r['success'] for r in chunk)} of {n} | "
+            f"{len(hits)} of {n} | "
             f"{_stats([r['aim'] for r in hits])} | "
             f"{_median(spreads, 4)} | "
             f"{_median([r['z_error'] for r in chunk], 4)} / "

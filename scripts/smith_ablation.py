@@ -2,10 +2,10 @@
 """Smith predictor ablation: the paper's experiment at several radio
 delays, with and without the predictor, for each of --controllers
 (controller.kind), each cell over --seeds draws of the noise and the
-world (from --first-seed). Prints a markdown table of the aiming error
-(median and 90th percentile of the hits, and the hits) and the median
-attitude error at the impact, and plots the medians against the delay
-(DIR/smith_ablation.png); --update-docs writes the table into
+world (from --first-seed). Prints a markdown table of the successes and
+the hits, the aiming error (median and 90th percentile of the hits) and
+the median attitude error at the impact, and plots the medians against
+the delay (DIR/smith_ablation.png); --update-docs writes the table into
 docs/results.md's smith block."""
 
 import dataclasses
@@ -62,14 +62,16 @@ def attitude_error(metrics: dict):
 
 
 def cell(runs: list[dict]) -> str:
-    """aim median / p90 (m) (hits of runs) | median attitude error (rad)"""
+    """successes, hits; aim median / p90 of the hits (m) | median attitude
+    error (rad)"""
     aims = [m["aiming_error"]["norm"] for m in runs if m["hit"]]
     attitudes = [a for a in map(attitude_error, runs) if a is not None]
-    aim = (f"{np.median(aims):.3f} / {np.percentile(aims, 90):.3f} "
-           f"({len(aims)} of {len(runs)})" if aims else
-           f"no hit (0 of {len(runs)})")
+    counts = (f"{sum(m['success'] for m in runs)} of {len(runs)} succeed, "
+              f"{len(aims)} hit")
+    aim = (f"{np.median(aims):.3f} / {np.percentile(aims, 90):.3f}" if aims
+           else "-")
     attitude = f"{np.median(attitudes):.3f}" if attitudes else "-"
-    return f"{aim} | {attitude}"
+    return f"{counts}; {aim} | {attitude}"
 
 
 def main() -> int:
@@ -99,10 +101,11 @@ def main() -> int:
                for i, key in enumerate(keys)}
 
     lines = [f"{args.seeds} seeds ({seeds[0]} to {seeds[-1]}) a cell.", "",
-             "| controller | delay (s) | with Smith: aiming error median "
-             "/ p90 (m) (hits) | attitude error, median (rad) | without: "
-             "aiming error median / p90 (m) (hits) | attitude error, "
-             "median (rad) |", "|---|---|---|---|---|---|"]
+             "| controller | delay (s) | with Smith: successes, hits; "
+             "aiming error median / p90 of the hits (m) | attitude error, "
+             "median (rad) | without: successes, hits; aiming error median "
+             "/ p90 of the hits (m) | attitude error, median (rad) |",
+             "|---|---|---|---|---|---|"]
     for kind in kinds:
         for d in DELAYS:
             lines.append(f"| {kind} | {d:.2f} | "

@@ -27,11 +27,12 @@ from quadbat_drake.campaign import (
     run_campaign,
     summarise,
 )
-from quadbat_drake.scenario import load_scenario
+from quadbat_drake.scenario import Scenario, load_scenario
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "monte_carlo.py"
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 Z95 = 1.959963984540054  # the normal distribution's 97.5 % quantile
+TOLERANCE = Scenario().batting.aim_tolerance  # m
 
 
 @pytest.fixture(scope="module")
@@ -90,6 +91,7 @@ def test_two_workers_give_the_records_of_one(tmp_path, client, config):
     assert sorted(r["case"] for r in one) == [0, 1, 2]
     assert any(r["hit"] for r in one)
     assert all(r["error"] is None for r in one)
+    assert all(r["aim_tolerance"] == TOLERANCE for r in one)
 
     lines = proc.stdout.splitlines()
     assert lines[0].startswith(f"- 3 cases (seed 0) from `{config.name}`: ")
@@ -100,6 +102,7 @@ def test_two_workers_give_the_records_of_one(tmp_path, client, config):
     assert summary.pop("timing").keys() == other.pop("timing").keys()
     assert summary == other
     assert summary["cases"] == 3
+    assert summary["success"] == sum(r["success"] for r in one)
     written = json.loads((tmp_path / "one" / "campaign.json").read_text())
     assert (written["seed"], written["cases"]) == (0, 3)
     assert written["scenario"]["duration"] == 2.0
@@ -211,7 +214,7 @@ def test_a_case_that_raises_is_a_failed_record(monkeypatch, config):
     base = load_scenario(config)
     record = fly_case(base, 7, 4)
     case = case_scenario(base, 7, 4)
-    assert record["hit"] is False
+    assert record["hit"] is False and record["success"] is False
     assert record["error"] == "boom"
     assert record["failure"] == "error: RuntimeError: boom"
     assert (record["case"], record["seed"]) == (4, case.seed)
@@ -283,15 +286,20 @@ def test_bad_input_exits_2_with_one_line(script, tmp_path, monkeypatch,
     assert captured.err.splitlines() == [f"monte_carlo.py: {message}"]
 
 
-def _hit(x, y, z, tilt=0.5):
+def _hit(x, y, z, tilt=0.5, failure=None):
+    """A hit's record: a success when `failure` is None and every
+    component is within TOLERANCE m."""
     norm = math.sqrt(x * x + y * y + z * z)
-    return {"hit": True, "aiming_error": dict(x=x, y=y, z=z, norm=norm),
-            "failure": None, "max_tilt": tilt, "longest_rotor_idle": 0.0,
-            "error": None}
+    return {"success": failure is None
+            and max(abs(x), abs(y), abs(z)) <= TOLERANCE, "hit": True,
+            "aiming_error": dict(x=x, y=y, z=z, norm=norm),
+            "failure": failure, "aim_tolerance": TOLERANCE,
+            "max_tilt": tilt, "longest_rotor_idle": 0.0, "error": None}
 
 
 def _miss(failure, tilt=0.7):
-    return {"hit": False, "aiming_error": None, "failure": failure,
+    return {"success": False, "hit": False, "aiming_error": None,
+            "failure": failure, "aim_tolerance": TOLERANCE,
             "max_tilt": tilt, "longest_rotor_idle": 0.01, "error": None}
 
 
@@ -327,9 +335,33 @@ def test_summary_counts_rates_and_percentiles():
     assert summary["failures"] == ["the racket missed the ball"]
 
 
+def test_summary_leads_with_the_success_rate():
+    """3 successes, a hit whose return failed and a miss: 3 of 5 succeed
+    (the summary's first figures, with their Wilson interval), 4 of 5
+    hit, and the failed return is counted apart."""
+    records = [_hit(0.01, 0.0, 0.0), _hit(0.1, -0.14, 0.0),
+               _hit(0.03, 0.04, 0.0),
+               _hit(0.02, 0.0, 0.0, failure="not home 2 s after the bat "
+                    "(0.30 m away at t = 3.20 s)"),
+               _miss("the racket missed the ball")]
+    summary = summarise(records)
+    assert list(summary)[:4] == ["cases", "success", "success_rate",
+                                 "success_rate_ci95"]
+    assert (summary["cases"], summary["success"]) == (5, 3)
+    assert summary["success_rate"] == pytest.approx(3 / 5)
+    assert summary["success_rate_ci95"] == pytest.approx(_wilson(3, 5))
+    assert summary["aim_tolerance"] == TOLERANCE
+    assert (summary["hits"], summary["within_limit"]) == (4, 4)
+    assert summary["hit_rate_ci95"] == pytest.approx(_wilson(4, 5))
+    assert summary["returns_failed"] == 1
+    assert summary["return_failures"] == ["not home 2 s after the bat"]
+
+
 def test_summary_without_hits_has_null_percentiles():
     summary = summarise([_miss("the ball was never tracked")])
     assert summary["median_aim"] is None and summary["p90_aim"] is None
+    assert summary["success"] == 0
+    assert summary["success_rate_ci95"] == pytest.approx(_wilson(0, 1))
     assert summary["hit_rate_ci95"] == pytest.approx(_wilson(0, 1))
     text = json.dumps(summary, allow_nan=False)
     assert '"median_aim": null' in text

@@ -1,5 +1,5 @@
 """Tests of the Table 1 metrics: closest approach, final-state error,
-return time, the failure records and the summary table."""
+return time, the failure records, success and the summary table."""
 
 import dataclasses
 
@@ -12,16 +12,19 @@ from quadbat_drake.metrics import (
     HOME_TOLERANCE,
     HOVER_WINDOW,
     PAPER_TABLE_1,
+    RETURN_LIMIT,
     _return_time,
     closest_approach,
     compute_metrics,
     hover_bias,
+    is_success,
     longest_idle,
 )
 from quadbat_drake.outputs import summary_table
 from quadbat_drake.plants.ball_model import ball_acceleration
 from quadbat_drake.scenario import (
     GRAVITY,
+    Scenario,
     load_scenario,
     with_perfect_sensing,
 )
@@ -34,11 +37,11 @@ from quadbat_drake.signals import (
 from quadbat_drake.simulation import first_impact, simulate
 
 FINAL_KEYS = {"x", "y", "z", "vx", "vy", "vz", "theta", "phi"}
-TOP_KEYS = {"hit", "aiming_error", "final_state_error", "batting_time",
-            "planning_latency", "return_start_latency", "return_time",
-            "racket_offset", "sim_time", "sim_wall_time", "scenario",
-            "max_tilt", "home_error", "longest_rotor_idle", "plan",
-            "planner_compute"}
+TOP_KEYS = {"success", "hit", "aiming_error", "final_state_error",
+            "batting_time", "planning_latency", "return_start_latency",
+            "return_time", "racket_offset", "sim_time", "sim_wall_time",
+            "scenario", "max_tilt", "home_error", "longest_rotor_idle",
+            "plan", "planner_compute"}
 PLAN_KEYS = {"flight_time", "segment_two_duration", "segment_two_thrust",
              "start_delay", "effort"}
 
@@ -375,6 +378,104 @@ def test_a_second_impact_does_not_replace_the_bat(default_run):
     assert "failure" not in bounced
 
 
+# --- success --------------------------------------------------------------
+
+def test_a_hit_within_tolerance_that_returns_home_is_a_success(default_run):
+    """The paper's throw with the true state fed back: a hit, every
+    aiming-error component within batting.aim_tolerance, no failure."""
+    _, metrics = default_run
+    assert metrics["hit"] is True and "failure" not in metrics
+    assert max(abs(metrics["aiming_error"][k]) for k in "xyz") \
+        <= metrics["scenario"]["batting"]["aim_tolerance"]
+    assert metrics["success"] is True
+
+
+def test_a_hit_whose_return_failed_is_no_success(default_run):
+    """The same run with the quadrotor tilted past controller.max_tilt
+    from 0.5 s after the bat on: still a hit, with its aim, but a tumble,
+    so not a success."""
+    result, metrics = default_run
+    logs = dict(result.logs)
+    logs["quadrotor_state"] = logs["quadrotor_state"].copy()
+    later = logs["time"] > Impact(result.impact).time + 0.5
+    logs["quadrotor_state"][later, 3] = result.scenario.controller.max_tilt \
+        + 0.1
+    tumbled = compute_metrics(dataclasses.replace(result, logs=logs))
+    assert tumbled["hit"] is True
+    assert tumbled["aiming_error"] == metrics["aiming_error"]
+    assert tumbled["failure"].startswith("tumbled after the bat")
+    assert tumbled["success"] is False
+
+
+def test_a_hit_not_home_in_time_is_no_success(default_run):
+    """A hit whose quadrotor is still 0.3 m from home RETURN_LIMIT s after
+    the bat is no success either."""
+    result, _ = default_run
+    logs = dict(result.logs)
+    logs["quadrotor_state"] = logs["quadrotor_state"].copy()
+    late = logs["time"] >= Impact(result.impact).time + RETURN_LIMIT - 0.1
+    logs["quadrotor_state"][late, 0] += 0.3
+    away = compute_metrics(dataclasses.replace(result, logs=logs))
+    assert away["hit"] is True
+    assert away["failure"].startswith(f"not home {RETURN_LIMIT:g} s")
+    assert away["success"] is False
+
+
+def test_a_component_above_the_tolerance_is_no_success():
+    """One component just above batting.aim_tolerance fails the whole
+    maneuver, whatever the others; at the tolerance it passes."""
+    tolerance = Scenario().batting.aim_tolerance
+    assert tolerance == 0.15
+    for key in "xyz":
+        aim = dict(x=0.0, y=0.0, z=0.0, norm=tolerance)
+        aim[key] = -tolerance
+        assert is_success({"hit": True, "aiming_error": aim}, tolerance)
+        aim[key] = -np.nextafter(tolerance, 1.0)
+        assert not is_success({"hit": True, "aiming_error": aim},
+                              tolerance), key
+
+
+def test_an_aim_cut_short_is_judged_by_the_same_rule(default_run):
+    """A run that ends while the batted ball still closes on the target
+    (its logs cut 0.7 s and 0.78 s after the bat) has only an upper bound
+    of the aim: no success above the tolerance (here z, 0.36 m), a
+    success within it (0.10 m). The return is not judged that soon."""
+    result, _ = default_run
+    t_hit = Impact(result.impact).time
+    n = len(result.logs["time"])
+    tolerance = result.scenario.batting.aim_tolerance
+
+    def cut(after):
+        keep = result.logs["time"] <= t_hit + after
+        logs = {key: value[keep] if len(value) == n else value
+                for key, value in result.logs.items()}
+        return compute_metrics(dataclasses.replace(result, logs=logs))
+    early, late = cut(0.7), cut(0.78)
+    for metrics in (early, late):
+        assert metrics["aim_cut_short"] and "failure" not in metrics
+    assert abs(early["aiming_error"]["z"]) > tolerance
+    assert early["success"] is False
+    assert max(abs(late["aiming_error"][k]) for k in "xyz") <= tolerance
+    assert late["success"] is True
+
+
+def test_the_scenario_tolerance_decides(default_run):
+    """batting.aim_tolerance just below the run's largest aiming-error
+    component turns its success into a failure; at that component it is
+    a success again."""
+    result, metrics = default_run
+    largest = max(abs(metrics["aiming_error"][k]) for k in "xyz")
+
+    def verdict(tolerance):
+        scenario = dataclasses.replace(result.scenario, batting=dataclasses.
+                                       replace(result.scenario.batting,
+                                               aim_tolerance=tolerance))
+        return compute_metrics(dataclasses.replace(
+            result, scenario=scenario))["success"]
+    assert verdict(np.nextafter(largest, 0.0)) is False
+    assert verdict(largest) is True
+
+
 # --- _return_time -----------------------------------------------------------
 
 def _path(distances):
@@ -448,6 +549,7 @@ def test_summary_table_has_paper_and_measured_values(default_run):
                 "return_time"):
         assert rows[key] == [f"{metrics[key]:.3f}",
                              f"{PAPER_TABLE_1[key]:.3f}"]
+    assert rows["success"] == ["True"]
     assert rows["hit"] == ["True"]
     assert "failure" not in table
 
@@ -459,6 +561,7 @@ def test_summary_table_of_a_failure(infeasible_metrics):
     assert rows["final x"] == ["-", "0.020"]
     assert rows["aiming norm"] == ["-", "-"]
     assert rows["batting_time"] == ["-", "1.180"]
+    assert rows["success"] == ["False"]
     assert rows["hit"] == ["False"]
     assert table.splitlines()[-1] == (
         f"failure: {infeasible_metrics['failure']}")

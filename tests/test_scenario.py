@@ -157,6 +157,7 @@ BAD = [
     ("ball: {radius: .nan}", "ball.radius", "nan"),
     ("link: {delay: .inf}", "link.delay", "inf"),
     ("batting: {target: [0.0, -.inf, 0.6]}", "batting.target[1]", "-inf"),
+    ("batting: {aim_tolerance: -0.15}", "batting.aim_tolerance", "-0.15"),
     ("quadrotor: {mass: 0.0}", "quadrotor.mass", "0.0"),
     ("quadrotor: {mass: -0.68}", "quadrotor.mass", "-0.68"),
     ("ball: {mass: -0.0046}", "ball.mass", "-0.0046"),

@@ -11,10 +11,11 @@ from helpers import assert_user_error, run_script
 from quadbat_drake.diagram import LOGGED, log_rate
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
 
-METRICS_KEYS = {"hit", "aiming_error", "final_state_error", "batting_time",
-                "planning_latency", "return_start_latency", "return_time",
-                "racket_offset", "sim_time", "sim_wall_time", "scenario",
-                "max_tilt", "home_error", "release_time", "planner_compute"}
+METRICS_KEYS = {"success", "hit", "aiming_error", "final_state_error",
+                "batting_time", "planning_latency", "return_start_latency",
+                "return_time", "racket_offset", "sim_time", "sim_wall_time",
+                "scenario", "max_tilt", "home_error", "release_time",
+                "planner_compute"}
 FINAL_KEYS = {"x", "y", "z", "vx", "vy", "vz", "theta", "phi"}
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 SEED = 3

@@ -35,6 +35,9 @@ class BattingParams:
     # m above the batting plane; when set, it replaces the flight time.
     apex_height: typing.Optional[float] = checked(None,
                                                   optional(POSITIVE))
+    # m, on every aiming-error component: a success's largest (the
+    # paper's 0.15 m)
+    aim_tolerance: float = checked(0.15, POSITIVE)
 
 
 @dataclass
