@@ -8,6 +8,13 @@ import sys
 from pathlib import Path
 
 from quadbat_drake.outputs import docs_has_block
+from quadbat_drake.seeds import (
+    DEVELOPMENT_SEEDS_BELOW,
+    EVALUATION_CAMPAIGN,
+    EVALUATION_FIRST_SEED,
+    development_seeds,
+    is_development_campaign,
+)
 
 
 class ScriptParser(argparse.ArgumentParser):
@@ -21,11 +28,15 @@ class ScriptParser(argparse.ArgumentParser):
 
 
 def add_seed_options(parser, *, seeds: int) -> None:
-    """A study's --seeds (default `seeds`) draws from --first-seed (100:
-    0 to 19 were the development seeds), on --jobs processes."""
+    """A study's --seeds (default `seeds`) draws from --first-seed
+    (default the evaluation seeds, seeds.EVALUATION_FIRST_SEED), on
+    --jobs processes."""
     parser.add_argument("--seeds", type=int, default=seeds)
-    parser.add_argument("--first-seed", type=int, default=100,
-                        help="the first seed (0 to 19 were the "
+    parser.add_argument("--first-seed", type=int,
+                        default=EVALUATION_FIRST_SEED,
+                        help="the first seed (default the evaluation "
+                             f"seeds, {EVALUATION_FIRST_SEED} on; those "
+                             f"below {DEVELOPMENT_SEEDS_BELOW} are "
                              "development seeds)")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
 
@@ -35,6 +46,24 @@ def check_seed_options(parser, args) -> None:
     if args.seeds < 1 or args.jobs < 1 or args.first_seed < 0:
         parser.error("--seeds and --jobs must be positive, --first-seed "
                      "non-negative")
+    if getattr(args, "update_docs", False):
+        development = development_seeds(args.first_seed, args.seeds)
+        if development:
+            parser.error(
+                f"--update-docs publishes: seed {development[0]} is a "
+                "development seed (quadbat_drake/seeds.py); fly the "
+                "evaluation seeds (the default --first-seed)")
+
+
+def check_publishable_campaign(parser, args) -> None:
+    """parser.error when --update-docs would publish a development
+    campaign (--seed, seeds.DEVELOPMENT_CAMPAIGNS)."""
+    if args.update_docs and is_development_campaign(args.seed):
+        parser.error(
+            f"--update-docs publishes: campaign seed {args.seed} is a "
+            "development campaign (quadbat_drake/seeds.py); fly the "
+            f"evaluation campaign (the default --seed, "
+            f"{EVALUATION_CAMPAIGN})")
 
 
 def add_scenario_options(parser, *, default: Path | None,

@@ -41,6 +41,7 @@ from quadbat_drake.cli import (
     ScriptParser,
     add_scenario_options,
     check_docs_blocks,
+    check_publishable_campaign,
     scenario_options,
 )
 from quadbat_drake.control.controllers import kinds_from
@@ -57,6 +58,7 @@ from quadbat_drake.scenario import (
     ScenarioError,
     load_scenario,
 )
+from quadbat_drake.seeds import EVALUATION_CAMPAIGN
 
 SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 
@@ -81,7 +83,10 @@ def _arguments(argv) -> argparse.Namespace:
                           description=__doc__.split("\n\n")[0])
     add_scenario_options(parser, default=DEFAULT_SCENARIO_PATH)
     parser.add_argument("--cases", type=int, default=40)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=EVALUATION_CAMPAIGN,
+                        help="the campaign seed (default the evaluation "
+                             f"campaign, {EVALUATION_CAMPAIGN}; "
+                             "quadbat_drake/seeds.py)")
     add_campaign_options(parser, output_dir=Path("outputs/monte_carlo"),
                          kept="the cases already in cases.jsonl")
     parser.add_argument("--ablation", action="store_true")
@@ -102,6 +107,7 @@ def _arguments(argv) -> argparse.Namespace:
             args.compare = kinds_from(args.compare, "--compare")
         except ValueError as e:
             parser.error(str(e))
+    check_publishable_campaign(parser, args)
     check_docs_blocks(parser, args, SCRIPT, _block(args))
     return args
 

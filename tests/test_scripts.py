@@ -9,7 +9,20 @@ import pytest
 from helpers import assert_user_error, run_script
 
 from quadbat_drake.diagram import LOGGED, log_rate
-from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
+from quadbat_drake.scenario import (
+    DEFAULT_SCENARIO_PATH,
+    load_scenario,
+    variants,
+)
+from quadbat_drake.seeds import (
+    DEVELOPMENT_SEEDS_BELOW,
+    EVALUATION_CAMPAIGN,
+    EVALUATION_FIRST_SEED,
+    development_seeds,
+    is_development_campaign,
+)
+
+SCENARIOS = DEFAULT_SCENARIO_PATH.parent
 
 METRICS_KEYS = {"success", "hit", "aiming_error", "final_state_error",
                 "batting_time", "planning_latency", "return_start_latency",
@@ -291,3 +304,39 @@ def test_update_docs_without_a_block_stops_before_any_run(tmp_path, script,
     assert_user_error(proc, script, [
         f"--update-docs: docs/results.md has no '{block}' block of "
         f"scripts/{script} for this run"], tmp_path / "outputs", tmp_path)
+
+
+@pytest.mark.parametrize("script, args, message", [
+    ("monte_carlo.py", ("--seed", "77"),
+     "--update-docs publishes: campaign seed 77 is a development campaign "
+     "(quadbat_drake/seeds.py); fly the evaluation campaign (the default "
+     f"--seed, {EVALUATION_CAMPAIGN})"),
+    ("evaluate_accuracy.py", ("--first-seed", "100"),
+     "--update-docs publishes: seed 100 is a development seed "
+     "(quadbat_drake/seeds.py); fly the evaluation seeds (the default "
+     "--first-seed)"),
+    ("sensitivity.py", ("--first-seed", f"{DEVELOPMENT_SEEDS_BELOW - 2}"),
+     f"--update-docs publishes: seed {DEVELOPMENT_SEEDS_BELOW - 2} is a "
+     "development seed (quadbat_drake/seeds.py); fly the evaluation "
+     "seeds (the default --first-seed)"),
+])
+def test_update_docs_refuses_development_seeds(tmp_path, script, args,
+                                               message):
+    """--update-docs publishes, so it refuses a development seed (a
+    campaign of seeds.DEVELOPMENT_CAMPAIGNS, or a study whose seeds reach
+    below seeds.DEVELOPMENT_SEEDS_BELOW): one line, exit code 2, before
+    anything is flown."""
+    proc = run_script(script, *args, "--update-docs", cwd=tmp_path)
+    assert_user_error(proc, script, [message], tmp_path / "outputs",
+                      tmp_path)
+
+
+def test_evaluation_seeds_are_not_development_seeds():
+    """The defaults the scripts publish from are evaluation seeds, and
+    every shipped scenario file's own seed is a development seed."""
+    assert not is_development_campaign(EVALUATION_CAMPAIGN)
+    assert development_seeds(EVALUATION_FIRST_SEED, 100) == []
+    for path in sorted(SCENARIOS.glob("*.yaml")):
+        for name in variants(path) or [None]:
+            seed = load_scenario(path, variant=name).seed
+            assert development_seeds(seed, 1) == [seed], path.name

@@ -1,0 +1,43 @@
+"""The development and the evaluation seeds, declared once.
+
+Development seeds are for the tests, tuning and diagnosis; evaluation
+seeds are for the published figures: a script writes its block of
+docs/results.md (``--update-docs``) only from evaluation seeds
+(cli.check_publishable). The evaluation seeds below were drawn on
+2026-12-24 with ``secrets.randbelow`` and no run was flown on them before
+the figures they give were written. A seed a case was fixed or tuned on is
+a development seed from then on: add it to DEVELOPMENT and draw a new
+evaluation seed.
+
+Juggling (evaluate_juggling.py, juggling_limit.py) still counts its
+seeds from 0; of those, seeds 0 and 2 were used in development, so its
+figures are not yet held out.
+"""
+
+# monte_carlo.py --seed. 0 was the campaign published until 2026-12-24,
+# whose cases 12, 18, 76, 114 and 197 were fixed on it; 1 the declared
+# development campaign; 77 issue 31's held-out campaign, on which the
+# replan gate (planner.replan_effort) was then found and tuned; 6070 the
+# first draw of an evaluation campaign, whose first 4 cases a smoke test
+# of monte_carlo.py showed.
+DEVELOPMENT_CAMPAIGNS = frozenset({0, 1, 77, 6070})
+EVALUATION_CAMPAIGN = 4216
+
+# The single-throw studies' seeds (evaluate_accuracy.py, smith_ablation.py,
+# sensitivity.py): --seeds of them from --first-seed on. 0 to 19 were the
+# development seeds and 100 to 119 those published until 2026-12-24, of
+# which 102 was used in development: all below DEVELOPMENT_SEEDS_BELOW
+# are development seeds (the scenario files' own seeds among them).
+DEVELOPMENT_SEEDS_BELOW = 1000
+EVALUATION_FIRST_SEED = 74608
+
+
+def is_development_campaign(seed: int) -> bool:
+    """Whether campaign `seed` is a development campaign."""
+    return seed in DEVELOPMENT_CAMPAIGNS
+
+
+def development_seeds(first: int, count: int) -> list[int]:
+    """The development seeds among `count` seeds from `first` on."""
+    return [s for s in range(first, first + count)
+            if s < DEVELOPMENT_SEEDS_BELOW]
