@@ -10,6 +10,7 @@ import functools
 import json
 import logging
 import os
+from collections import Counter
 from pathlib import Path
 
 import dask
@@ -18,6 +19,7 @@ from distributed import Client, LocalCluster, as_completed
 from scipy.stats import binomtest
 from tqdm import tqdm
 
+from quadbat_drake.aim_budget import GROUPS
 from quadbat_drake.envelope import sample_case
 from quadbat_drake.metrics import compute_metrics, within_tolerance
 from quadbat_drake.outputs import write_atomically, write_figure
@@ -76,8 +78,11 @@ def case_record(case: Scenario, index: int, metrics: dict) -> dict:
                    longest_rotor_idle=metrics["longest_rotor_idle"],
                    longest_rotor_saturation=metrics[
                        "longest_rotor_saturation"],
-                   plan=metrics["plan"], world=metrics["world"],
-                   model=metrics["model"], error=None,
+                   plan=metrics["plan"],
+                   racket_tilt_error=metrics["racket_tilt_error"],
+                   aim_budget=metrics["aim_budget"],
+                   world=metrics["world"], model=metrics["model"],
+                   error=None,
                    timing={"planner_compute": metrics["planner_compute"]})
 
 
@@ -90,6 +95,7 @@ def failed_record(case: Scenario, index: int, error: Exception) -> dict:
                            f"{message.splitlines()[0]}",
                    max_tilt=None, longest_rotor_idle=None,
                    longest_rotor_saturation=None, plan=None,
+                   racket_tilt_error=None, aim_budget=None,
                    world=world_values(draw_world(case)),
                    model=model_values(case), error=message, timing=None)
 
@@ -300,7 +306,8 @@ def summarise(records: list[dict]) -> dict:
     tolerance (m, the cases' batting.aim_tolerance), then the hits and
     the hits with every aiming-error component within the tolerance
     (counts and rates with Wilson intervals), aiming-error norm
-    percentiles of the hits (m; None without hits), peak tilt (rad), the
+    percentiles of the hits (m; None without hits), their racket tilt
+    errors (rad) and aim budgets (budget_summary), peak tilt (rad), the
     median case's longest rotor idle time (s), the median and largest
     case's longest rotor saturation (s, either end of the range), the
     median and 90th percentile over the cases of their median planner
@@ -315,6 +322,7 @@ def summarise(records: list[dict]) -> dict:
                  for r in hits)
     successes = sum(r["success"] for r in records)
     norms = [r["aiming_error"]["norm"] for r in hits]
+    tilts = [r["racket_tilt_error"] for r in hits]
     idle = [r["longest_rotor_idle"] for r in records
             if r["longest_rotor_idle"] is not None]
     saturated = [r["longest_rotor_saturation"] for r in records
@@ -333,6 +341,10 @@ def summarise(records: list[dict]) -> dict:
         "median_aim": _percentile(norms, 50),
         "p90_aim": _percentile(norms, 90),
         "largest_aim": _percentile(norms, 100),
+        # rad, over the hits: the racket normal at the impact against
+        # Eq. 32's (median, 90th percentile, worst)
+        "racket_tilt_error": [_percentile(tilts, q) for q in (50, 90, 100)],
+        "aim_budget": budget_summary(hits),
         "max_tilt": max((r["max_tilt"] for r in records
                          if r["max_tilt"] is not None), default=None),
         "median_rotor_idle": _percentile(idle, 50),
@@ -349,6 +361,22 @@ def summarise(records: list[dict]) -> dict:
         "return_failures": sorted({
             r["failure"].split(" at t =")[0].split(" (")[0]
             for r in returns_failed}),
+    }
+
+
+def budget_summary(hits: list[dict]) -> dict:
+    """The aim budgets (aim_budget.py) of the hits: each group's median
+    contribution (m, its norm), and by group the count of hits beyond the
+    aim tolerance that the group dominates."""
+    budgets = [r["aim_budget"] for r in hits if r["aim_budget"]]
+    missed = [r["aim_budget"] for r in hits if r["aim_budget"]
+              and not within_tolerance(r["aiming_error"],
+                                       r["aim_tolerance"])]
+    return {
+        "median": {group: _percentile([b[group]["norm"] for b in budgets],
+                                      50) for group in GROUPS},
+        "dominant_beyond_tolerance": dict(Counter(
+            b["dominant"] for b in missed).most_common()),
     }
 
 

@@ -4,6 +4,8 @@ import dataclasses
 
 import numpy as np
 
+from quadbat_drake.aim_budget import run_aim_budget
+from quadbat_drake.quadrotor_model import body_rotation
 from quadbat_drake.scenario import model_values, scenario_to_dict
 from quadbat_drake.signals import (
     BALL_POSITION,
@@ -139,6 +141,10 @@ def compute_metrics(result: SimulationResult) -> dict:
         if failure is not None:
             metrics["failure"] = failure
     metrics["success"] = is_success(metrics, scenario.batting.aim_tolerance)
+    metrics["aim_budget"] = run_aim_budget(result) if hit else None
+    metrics["racket_tilt_error"] = (
+        racket_tilt_error(times, q, float(impact.time), planner.terminal)
+        if hit and planner.terminal is not None else None)
     metrics["world"] = result.world
     metrics["model"] = model_values(scenario)
     metrics["identified"] = identified(result)
@@ -266,6 +272,16 @@ def longest_saturation(times, rotor_thrusts, tops,
     thrusts = np.asarray(rotor_thrusts)
     return _longest_run(times, (thrusts <= floor)
                         | (thrusts >= np.asarray(tops) - floor))
+
+
+def racket_tilt_error(times, quadrotor_states, t_hit, terminal) -> float:
+    """The angle (rad) between the racket normal (body z) at the impact
+    `t_hit` (s, the log interpolated) and Eq. 32's at the terminal
+    state."""
+    q = QuadrotorState([np.interp(t_hit, times, quadrotor_states[:, i])
+                        for i in range(size(QuadrotorState))])
+    cosine = float(body_rotation(q.phi, q.theta)[:, 2] @ terminal.body_z)
+    return float(np.arccos(np.clip(cosine, -1.0, 1.0)))
 
 
 def _final_state_error(times, quadrotor_states, t_hit, terminal) -> dict:

@@ -149,6 +149,17 @@ def summary_text(summary: dict, config: Path, seed: int) -> str:
         f"{_number(summary['median_aim'])} m, 90th percentile "
         f"{_number(summary['p90_aim'])} m, largest "
         f"{_number(summary['largest_aim'])} m",
+        "- racket tilt error at the impact (the normal against Eq. 32's) "
+        "of the hits: median / 90th percentile / worst "
+        + " / ".join(_number(v, ".1f", 1000)
+                     for v in summary["racket_tilt_error"]) + " mrad",
+        "- aim budget of the hits (aim_budget.py), median contribution: "
+        + ", ".join(f"{group} {_number(v)} m" for group, v
+                    in summary["aim_budget"]["median"].items())
+        + "; hits beyond the tolerance, by dominant contribution: "
+        + (", ".join(f"{group} {count}" for group, count in
+                     summary["aim_budget"]["dominant_beyond_tolerance"]
+                     .items()) or "none"),
         f"- peak tilt over all cases {_number(summary['max_tilt'], '.2f')} "
         f"rad; longest time a rotor sits at 0 N, median case: "
         f"{_number(summary['median_rotor_idle'], '.0f', 1000)} ms",

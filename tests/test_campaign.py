@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from quadbat_drake import campaign
+from quadbat_drake.aim_budget import GROUPS
 from quadbat_drake.campaign import (
     CampaignError,
     case_scenario,
@@ -60,7 +61,8 @@ def script():
 
 
 def _run(*args):
-    return subprocess.run([sys.executable, str(SCRIPT), *args],
+    """monte_carlo.py with `args`, on the development campaign seed 0."""
+    return subprocess.run([sys.executable, str(SCRIPT), "--seed", "0", *args],
                           capture_output=True, text=True, timeout=120)
 
 
@@ -286,15 +288,22 @@ def test_bad_input_exits_2_with_one_line(script, tmp_path, monkeypatch,
     assert captured.err.splitlines() == [f"monte_carlo.py: {message}"]
 
 
-def _hit(x, y, z, tilt=0.5, failure=None):
+def _hit(x, y, z, tilt=0.5, failure=None, racket_tilt=0.001,
+         dominant=None):
     """A hit's record: a success when `failure` is None and every
-    component is within TOLERANCE m."""
+    component is within TOLERANCE m; its aim budget (None unless
+    `dominant` names the group that takes its whole aiming error)."""
     norm = math.sqrt(x * x + y * y + z * z)
+    budget = None if dominant is None else {
+        group: dict(x=0.0, y=0.0, z=0.0,
+                    norm=norm if group == dominant else 0.0)
+        for group in GROUPS} | {"dominant": dominant}
     return {"success": failure is None
             and max(abs(x), abs(y), abs(z)) <= TOLERANCE, "hit": True,
             "aiming_error": dict(x=x, y=y, z=z, norm=norm),
             "failure": failure, "aim_tolerance": TOLERANCE,
-            "max_tilt": tilt, "longest_rotor_idle": 0.0, "error": None}
+            "max_tilt": tilt, "longest_rotor_idle": 0.0, "error": None,
+            "racket_tilt_error": racket_tilt, "aim_budget": budget}
 
 
 def _miss(failure, tilt=0.7):
@@ -365,3 +374,26 @@ def test_summary_without_hits_has_null_percentiles():
     assert summary["hit_rate_ci95"] == pytest.approx(_wilson(0, 1))
     text = json.dumps(summary, allow_nan=False)
     assert '"median_aim": null' in text
+
+
+def test_summary_names_what_dominates_the_aim_beyond_tolerance():
+    """The racket tilt errors' median, 90th percentile and worst over the
+    hits, each group's median contribution, and the groups dominating
+    the hits beyond the tolerance (here two by the attitude, one by the
+    COR), most first."""
+    records = [_hit(0.01, 0.0, 0.0, racket_tilt=0.001, dominant="ball"),
+               _hit(0.2, 0.0, 0.0, racket_tilt=0.010, dominant="attitude"),
+               _hit(0.0, 0.3, 0.0, racket_tilt=0.020, dominant="attitude"),
+               _hit(0.0, 0.0, 0.2, racket_tilt=0.002,
+                    dominant="restitution"),
+               _miss("the racket missed the ball")]
+    summary = summarise(records)
+    assert summary["racket_tilt_error"] == pytest.approx(
+        [0.006, 0.017, 0.020])
+    budget = summary["aim_budget"]
+    assert budget["dominant_beyond_tolerance"] == {"attitude": 2,
+                                                   "restitution": 1}
+    assert list(budget["dominant_beyond_tolerance"]) == ["attitude",
+                                                         "restitution"]
+    assert budget["median"]["attitude"] == pytest.approx(0.1)
+    assert budget["median"]["position"] == 0.0
