@@ -4,7 +4,9 @@ thrust gains, centre-of-mass offset, the racket frame); a cross-check
 against a hand-written Newton-Euler model at tilts up to 1 rad (the
 derivatives, and a short open-loop flight integrated by scipy), where the
 Eq. 2 QuadrotorPlant parts from both; and agreement with the Eq. 2 plant
-near hover, gyroscopic rotor term included."""
+near hover; the gyroscopic rotor torque, whose sign follows the
+reaction torques (the angular momentum balance of body and rotors), the
+opposite of Eq. 2's."""
 
 import dataclasses
 
@@ -18,12 +20,16 @@ from pydrake.systems.primitives import (
     MatrixGain,
     Sine,
 )
-from scipy.integrate import solve_ivp
+from scipy.integrate import simpson, solve_ivp
 
 from quadbat_drake.plants.quadrotor import make_quadrotor
 from quadbat_drake.plants.quadrotor_plant import QuadrotorPlant
 from quadbat_drake.plants.racket import Racket
-from quadbat_drake.plants.rigid_body_quadrotor import RigidBodyQuadrotor
+from quadbat_drake.plants.rigid_body_quadrotor import (
+    RigidBodyQuadrotor,
+    rotor_moment_ratios,
+    rotor_positions,
+)
 from quadbat_drake.quadrotor_model import (
     allocate_rotor_thrusts,
     body_rotation,
@@ -115,7 +121,9 @@ def _newton_euler_rates(params, state, thrusts):
     rotor `thrusts` (N), centre of mass at the body origin, no wind.
     omega_dot = I^-1 (tau - omega x I omega) in the body frame, with
     omega = E(phi, theta) q_dot (Z-Y-X Euler-rate kinematics) and
-    q_ddot = E^-1 (omega_dot - E_dot q_dot)."""
+    q_ddot = E^-1 (omega_dot - E_dot q_dot). The gyroscopic torque is
+    -omega x h, h = -J_R Omega_R z_B the rotors' angular momentum with
+    the spins that the reaction torques imply (Motors' docstring)."""
     phi, theta, psi = state[QUADROTOR_ATTITUDE]
     q_dot = state[QUADROTOR_EULER_RATES]
     phi_dot, theta_dot, _ = q_dot
@@ -130,8 +138,8 @@ def _newton_euler_rates(params, state, thrusts):
     L, k = params.arm_length, params.yaw_moment_coefficient
     tau = np.array([L * (F4 - F2), L * (F3 - F1), k * (F1 - F2 + F3 - F4)])
     if params.gyroscopic:
-        tau -= np.cross(omega, params.rotor_inertia
-                        * _signed_speed(params, thrusts) * np.array([0, 0, 1]))
+        h = -params.rotor_inertia * _signed_speed(params, thrusts)
+        tau -= np.cross(omega, [0.0, 0.0, h])
     inertia = np.array(params.inertia)
     omega_dot = (tau - np.cross(omega, inertia * omega)) / inertia
     q_ddot = np.linalg.solve(E, omega_dot - E_dot @ q_dot)
@@ -352,9 +360,10 @@ def test_matches_newton_euler_at_large_tilt():
     rigid body's derivatives are the hand-written Newton-Euler model's
     (1e-8). Eq. 2 takes Euler rates for body rates and body torques for
     torques on the Euler angles: it gives Euler-angle accelerations
-    [14.3, -25.3, -0.05] rad/s^2 where Newton-Euler gives [-0.1, -15.9,
-    -24.9] (measured: rolled 0.9 rad, the body's pitch torque turns it
-    mostly in Euler yaw), a gap of [14.4, -9.3, 24.8]. The translation
+    [14.3, -25.3, -0.05] rad/s^2 where Newton-Euler gives [-0.04, -15.9,
+    -24.8] (measured: rolled 0.9 rad, the body's pitch torque turns it
+    mostly in Euler yaw), a gap of [14.3, -9.4, 24.7] (part of it,
+    about 0.1, the gyroscopic torques' opposite signs). The translation
     agrees (the same formula)."""
     p = LARGE_TILT
     U = mixer_matrix(p) @ UNEQUAL_THRUSTS
@@ -366,14 +375,14 @@ def test_matches_newton_euler_at_large_tilt():
     np.testing.assert_allclose(eq2[:9], expected[:9], atol=1e-12)
     gap = eq2[EULER_ACCELERATIONS] - expected[EULER_ACCELERATIONS]
     print(f"\nEq. 2 minus Newton-Euler Euler-angle accelerations: {gap}")
-    np.testing.assert_allclose(gap, [14.4, -9.3, 24.8], atol=0.05)
+    np.testing.assert_allclose(gap, [14.3, -9.4, 24.7], atol=0.05)
 
 
 def test_open_loop_flight_at_large_tilt():
     """0.3 s open loop from TILTED, constant unequal thrusts: the rigid
     body (RK3, accuracy 1e-10) follows the hand-written Newton-Euler model
     integrated by scipy (rtol 1e-11) to 1e-7; Eq. 2 from the same start
-    ends 1.16 rad away in attitude, 0.057 m in position (measured)."""
+    ends 1.15 rad away in attitude, 0.056 m in position (measured)."""
     p = LARGE_TILT
     U = mixer_matrix(p) @ UNEQUAL_THRUSTS
     T = 0.3
@@ -395,8 +404,8 @@ def test_open_loop_flight_at_large_tilt():
     gap = np.abs(ends[QuadrotorPlant] - reference)
     print(f"\nEq. 2 after {T} s: attitude {gap[QUADROTOR_ATTITUDE].max():.3f}"
           f" rad, position {gap[QUADROTOR_POSITION].max():.3f} m away")
-    assert gap[QUADROTOR_ATTITUDE].max() == pytest.approx(1.16, abs=0.01)
-    assert gap[QUADROTOR_POSITION].max() == pytest.approx(0.057, abs=0.002)
+    assert gap[QUADROTOR_ATTITUDE].max() == pytest.approx(1.15, abs=0.01)
+    assert gap[QUADROTOR_POSITION].max() == pytest.approx(0.056, abs=0.002)
 
 
 # --- Agreement with Eq. 2 near hover ----------------------------------------
@@ -410,7 +419,8 @@ def test_agrees_with_eq2_at_small_tilt():
     E^-1 (omega_dot - E_dot q_dot) against Eq. 2's omega_dot, so by at
     most |E^-1 - I| |q_ddot| + 2 w^2 = 0.051 * 4.9 + 0.02 = 0.27 rad/s^2
     (measured 0.23: the pitch acceleration's share sin(phi) / cos(theta)
-    in yaw)."""
+    in yaw), plus 2 J_R |Omega_R| w / Ixx = 0.023 in roll and pitch: the
+    two gyroscopic terms have opposite signs (Motors' docstring)."""
     phi, theta = 0.05, -0.04
     state = _state(rpy=(phi, theta, 0.03), v=(0.1, 0.0, -0.1),
                    rpy_dot=(0.1, -0.1, 0.05))
@@ -426,7 +436,10 @@ def test_agrees_with_eq2_at_small_tilt():
     assert tilt == pytest.approx(0.051, abs=0.001)
     difference = np.abs(rigid - paper)[EULER_ACCELERATIONS].max()
     print(f"\nEuler-angle accelerations differ by {difference:.4f} rad/s^2")
-    assert difference < tilt * q_ddot + 2 * 0.1**2
+    gyro = (2 * DEFAULT.rotor_inertia * abs(_signed_speed(DEFAULT, lagged))
+            * 0.1 / DEFAULT.inertia[0])
+    assert gyro == pytest.approx(0.023, abs=0.001)
+    assert difference < tilt * q_ddot + 2 * 0.1**2 + gyro
 
 
 def _fly_both_open_loop(params, rotor_perturbation_gain, times):
@@ -463,22 +476,24 @@ def _fly_both_open_loop(params, rotor_perturbation_gain, times):
 
 
 def test_agrees_with_eq2_in_open_loop_near_hover():
-    """Lag and gyroscopic term on, 1 s open loop from hover with +-1 %
+    """Lag on, gyroscopic term off, 1 s open loop from hover with +-1 %
     sinusoids on each rotor and a +-4 % yaw pattern: the two models agree
     within the bounds of the Eq. 2 body-rate approximation (see
     test_quadrotor_plant's cross-check with Drake's QuadrotorPlant:
     eps = a w with a the largest angle, w the largest rate; rates
     <= eps, angles <= eps T, velocity <= g eps T^2 / 2, position
     <= g eps T^3 / 6). Both use the same motor lag, driven by the same
-    control, and at these angles the same gyroscopic torque to O(a).
-    With a <= 0.06 rad, w <= 0.15 rad/s (checked), eps = 9e-3 rad/s.
-    Measured: 2.2e-3 rad/s, 6.2e-4 rad, 2.7e-3 m/s, 7.7e-4 m, at least 4x
-    inside."""
+    control. The gyroscopic terms have opposite signs (Motors' docstring)
+    and are left out: with them on, the gap grows to 5.4e-3 rad/s,
+    3.1e-3 rad, 1.3e-2 m/s, 3.4e-3 m (measured). With a <= 0.06 rad,
+    w <= 0.15 rad/s (checked), eps = 9e-3 rad/s. Measured: 2.2e-3 rad/s,
+    6.0e-4 rad, 2.7e-3 m/s, 7.7e-4 m, at least 4x inside."""
     gain = np.hstack([0.01 * HOVER_THRUST * np.eye(4),
                       0.04 * HOVER_THRUST * np.array([[1], [-1], [1], [-1]])])
     T = 1.0
-    rigid, paper = _fly_both_open_loop(DEFAULT, gain,
-                                       np.linspace(0.0, T, 51))
+    rigid, paper = _fly_both_open_loop(
+        dataclasses.replace(DEFAULT, gyroscopic=False), gain,
+        np.linspace(0.0, T, 51))
     a, w = 0.06, 0.15
     for x in (rigid, paper):
         assert np.abs(x[:, QUADROTOR_ATTITUDE]).max() < a
@@ -508,17 +523,20 @@ def _gyroscopic_part(params, state, U):
     return on[0] - off[0], on[1] - off[1]
 
 
-def test_gyroscopic_term_matches_eq2_plant():
+def test_gyroscopic_term_opposes_eq2_plant():
     """Rotors 1, 3 at 2 N and 2, 4 at 1.5 N (Omega_R = 129.6 rad/s), level,
-    body rates (0.3, -0.5, 0.7) rad/s: the rigid body's gyroscopic torque
-    -omega x (J_R Omega_R z_B) gives the Euler-angle accelerations that
-    QuadrotorPlant's term gives, -J_R Omega_R theta_dot / Ixx = 0.278 and
-    +J_R Omega_R phi_dot / Iyy = 0.167 rad/s^2, nothing in yaw (1e-8:
-    finite differences). Tilted by a = 0.05 rad they part by O(a): the
-    rigid body's torque is about the body axes and uses the body rates,
-    Eq. 2's acts on the Euler angles with the Euler rates, so the gap is
-    below a (0.28 + J_R Omega_R |q_dot| / Ixx) = 0.034 rad/s^2
-    (measured 0.020)."""
+    body rates (0.3, -0.5, 0.7) rad/s: QuadrotorPlant's term (the paper's
+    spin directions) gives the Euler-angle accelerations
+    -J_R Omega_R theta_dot / Ixx = 0.278 and +J_R Omega_R phi_dot / Iyy =
+    0.167 rad/s^2, nothing in yaw; the rigid body's torque
+    +omega x (J_R Omega_R z_B) (the spins its reaction torques imply,
+    test_angular_momentum_balance) gives their negatives (1e-8: finite
+    differences). It once had the paper's sign. Tilted by a = 0.05 rad
+    they part from that by O(a): the rigid body's torque is about the
+    body axes and uses the body rates, Eq. 2's acts on the Euler angles
+    with the Euler rates, so the gap is below
+    a (0.28 + J_R Omega_R |q_dot| / Ixx) = 0.034 rad/s^2 (measured
+    0.020)."""
     p = dataclasses.replace(NO_LAG, gyroscopic=True)
     F = np.array([2.0, 1.5, 2.0, 1.5])
     U = mixer_matrix(p) @ F
@@ -531,9 +549,62 @@ def test_gyroscopic_term_matches_eq2_plant():
                 p.rotor_inertia * omega_r * rates[0] / Iyy, 0.0]
     assert expected[0] == pytest.approx(0.278, abs=1e-3)
     np.testing.assert_allclose(paper, expected, atol=1e-12)
-    np.testing.assert_allclose(rigid, expected, atol=1e-8)
+    np.testing.assert_allclose(rigid, -np.array(expected), atol=1e-8)
     rigid, paper = _gyroscopic_part(
         p, _state(rpy=(0.05, -0.05, 0.2), rpy_dot=rates), U)
-    gap = np.abs(rigid - paper).max()
+    gap = np.abs(rigid + paper).max()
     print(f"\ngyroscopic term at 0.05 rad tilt: gap {gap:.4f} rad/s^2")
     assert gap < 0.05 * (0.278 + p.rotor_inertia * omega_r * 0.7 / Ixx)
+
+
+# Rotor thrusts (N) with a large Omega_R (232.0 rad/s), which Eq. 1 maps to
+# a control both mixers pass through.
+SPINNING_THRUSTS = np.array([2.2, 1.0, 1.9, 1.4])
+
+
+def test_angular_momentum_balance():
+    """Body and rotors obey d/dt (I omega + h) = tau about the centre of
+    mass (inertial frame): 0.3 s open loop from TILTED (unequal inertias,
+    constant SPINNING_THRUSTS, no lag, so the rotor speeds are constant),
+    the total angular momentum changes by the time integral of the
+    external torques, sum r_i x F_i z_B plus the propellers' reaction
+    torques (Simpson over 1 ms samples), to 1e-11 N m s (measured 1e-14).
+    h = J_R sum_i s_i Omega_i z_B with each rotor's spin sign s_i
+    opposite to its reaction torque's (a drag torque opposes the spin).
+    With the paper's spin directions (the world's old gyroscopic torque,
+    -omega x (J_R Omega_R z_B)) the balance missed by 7.5e-3 N m s
+    (measured), 40 % of the change itself."""
+    p = dataclasses.replace(LARGE_TILT, gyroscopic=True)
+    U = mixer_matrix(p) @ SPINNING_THRUSTS
+    np.testing.assert_allclose(allocate_rotor_thrusts(U, p),
+                               SPINNING_THRUSTS, rtol=1e-14)
+    speeds = np.sqrt(SPINNING_THRUSTS / p.thrust_coefficient)  # rad/s
+    moments = np.array(rotor_moment_ratios(p)) * SPINNING_THRUSTS  # N m
+    spins = -np.sign(moments)
+    assert spins @ speeds == pytest.approx(-232.0, abs=0.1)
+    h = p.rotor_inertia * spins @ speeds  # kg m^2/s, along z_B
+    tau_B = sum(np.cross(r, [0.0, 0.0, F]) for r, F in zip(
+        rotor_positions(p), SPINNING_THRUSTS)) + [0.0, 0.0, moments.sum()]
+    quadrotor = RigidBodyQuadrotor(p)
+    plant = quadrotor.plant
+    simulator = Simulator(quadrotor)
+    simulator.get_mutable_integrator().set_target_accuracy(1e-12)
+    context = simulator.get_mutable_context()
+    quadrotor.set_initial_state(context, TILTED)
+    quadrotor.GetInputPort("control").FixValue(context, U)
+    plant_context = plant.GetMyContextFromRoot(context)
+    times = np.linspace(0.0, 0.3, 301)
+    momenta, torques = [], []
+    for t in times:
+        simulator.AdvanceTo(t)
+        R = plant.EvalBodyPoseInWorld(plant_context,
+                                      quadrotor.body).rotation().matrix()
+        omega = plant.EvalBodySpatialVelocityInWorld(
+            plant_context, quadrotor.body).rotational()
+        I_W = R @ np.diag(p.inertia) @ R.T
+        momenta.append(I_W @ omega + h * R[:, 2])
+        torques.append(R @ tau_B)
+    change = momenta[-1] - momenta[0]
+    impulse = simpson(np.array(torques), x=times, axis=0)
+    print(f"\nangular momentum change {change}, residual {change - impulse}")
+    np.testing.assert_allclose(change, impulse, rtol=0, atol=1e-11)

@@ -158,9 +158,11 @@ def motors_law(params: QuadrotorParams) -> dict:
     Without the lag the thrusts are the commanded ones. Output: [actual
     thrusts (4, N), the free body's generalized forces (6): the torque
     (N m), then the force (zero), inertial frame]. The torque is, when
-    `gyroscopic`, the spinning rotors' -omega x (J_R Omega_R z_B),
-    Omega_R the signed sum of the rotor speeds (RotorModel.signed_speed)
-    and omega the body's true angular velocity."""
+    `gyroscopic`, the spinning rotors' -omega x h, h = -J_R Omega_R z_B
+    their angular momentum (kg m^2/s) with the spins that the reaction
+    torques imply (Motors), Omega_R the signed sum of the rotor speeds
+    (RotorModel.signed_speed) and omega the body's true angular
+    velocity."""
     commanded = symbolic.MakeVectorVariable(4, "commanded")
     qw, qx, qy, qz = quaternion = symbolic.MakeVectorVariable(4, "q")
     omega = symbolic.MakeVectorVariable(3, "omega")
@@ -189,9 +191,9 @@ def motors_law(params: QuadrotorParams) -> dict:
         zx, zy, zz = 2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), \
             qw * qw - qx * qx - qy * qy + qz * qz
         wx, wy, wz = omega
-        # -omega x (J_R Omega_R z_B) = J_R Omega_R (z_B x omega).
-        torque = [h * (zy * wz - zz * wy), h * (zz * wx - zx * wz),
-                  h * (zx * wy - zy * wx)]
+        # -omega x (-J_R Omega_R z_B) = J_R Omega_R (omega x z_B).
+        torque = [h * (wy * zz - wz * zy), h * (wz * zx - wx * zz),
+                  h * (wx * zy - wy * zx)]
     law["output"] = [*thrusts, *torque, 0.0, 0.0, 0.0]
     return law
 
@@ -237,14 +239,23 @@ class Motors(Diagram):
     velocity, picked by a Demultiplexer) and the "world" (motors_world,
     a ConstantVectorSource, so a parameter in the Context; set_world).
 
-    The gyroscopic torque's sign is QuadrotorPlant's: the rotors' angular
-    momentum is J_R Omega_R z_B, rotors 1 and 3 spinning about +z_B (the
-    paper's counterclockwise X-axis rotors). Eq. 1's U4 = k (F1 - F2 +
-    F3 - F4) has their drag torques turn the body about +z_B as well,
-    which a rotor spinning about +z_B would not do: the paper's spin
-    directions and its U4 disagree, and with U4 taken as right the term's
-    sign would flip. It is small either way (Omega_R is zero at equal
-    speeds).
+    The gyroscopic torque's sign follows the reaction torques, not the
+    paper's spin directions. Rotor i spins at s_i Omega_i z_B relative to
+    the body (s_i = +-1); the air's drag torque on it, -s_i k F_i z_B,
+    opposes its spin and reaches the body through the motor. The
+    propellers apply k F_i z_B for rotors 1 and 3, -k F_i z_B for 2 and 4
+    (U4 = k (F1 - F2 + F3 - F4) of Eq. 1), so s = (-1, +1, -1, +1):
+    rotors 1 and 3 (X_B axis) spin clockwise seen from above, 2 and 4
+    counterclockwise, the opposite of the paper's text. The rotors'
+    angular momentum is then h = J_R sum_i s_i Omega_i z_B =
+    -J_R Omega_R z_B. Euler's equation for body and rotors about the
+    centre of mass, d/dt (I omega + h) = tau (thrust moments and the
+    drag torques, inertial frame), with Omega_R constant (the spin-up
+    torque J_R dOmega_i/dt is left out, as in Eq. 2) gives
+    I domega/dt + omega x I omega = tau - omega x h: the body feels
+    -omega x h = +omega x (J_R Omega_R z_B), the paper's term with its
+    sign flipped (QuadrotorPlant keeps the paper's). It is small either
+    way: Omega_R is zero at equal speeds.
     """
 
     def __init__(self, params: QuadrotorParams):
