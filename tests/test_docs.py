@@ -5,6 +5,7 @@ docs/results.md, small modules, layouts in signals.py alone; and the block
 writer itself (quadbat_drake/outputs.py)."""
 
 import re
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -188,3 +189,48 @@ def test_every_file_named_exists(page):
             continue
         assert any((root / name).exists() for root in roots), \
             f"{page.name}: {name}"
+
+
+PROVENANCE = re.compile(r"Measured by `scripts/(\S+)((?: [^`]*)?)` at commit "
+                        r"([0-9a-f]{7,40})")
+
+
+def _git(*args) -> subprocess.CompletedProcess:
+    return subprocess.run(["git", *args], cwd=ROOT, capture_output=True,
+                          text=True)
+
+
+# Blocks whose provenance lines were written by hand (issue 31) and which
+# have not been re-flown since: each fails the check below until its
+# script writes it again (strict: a re-flown block must leave this list).
+STALE_BLOCKS = {"juggling", "juggling juggling_lively", "juggling limit",
+                "juggling speed 200", "juggling speed 1000"}
+
+
+@pytest.mark.skipif(_git("rev-parse", "--git-dir").returncode != 0,
+                    reason="not a git checkout")
+@pytest.mark.parametrize("name", [
+    pytest.param(name, marks=pytest.mark.xfail(
+        strict=True, reason="provenance written by hand, not re-flown"))
+    if name in STALE_BLOCKS else name
+    for name, _ in BEGIN.findall(RESULTS.read_text())])
+def test_a_blocks_provenance_names_what_existed_at_its_commit(name):
+    """A block's provenance line names a commit of this repository at
+    which its script existed and every option the line gives,
+    --update-docs among them, was declared (by the script or the
+    package's shared options): a line written by hand for a commit whose
+    script could not have written it fails."""
+    text = RESULTS.read_text()
+    body = text.split(f"<!-- BEGIN {name}: written by ", 1)[1]
+    match = PROVENANCE.search(body.split("\n", 2)[1])
+    assert match, f"{name}: no provenance line"
+    script, args, commit = match.groups()
+    shown = _git("show", f"{commit}:scripts/{script}")
+    assert shown.returncode == 0, \
+        f"{name}: scripts/{script} not at commit {commit}"
+    for option in re.findall(r"(?<!\S)(--[\w-]+)", args):
+        # The script declares its options, or the package's shared ones.
+        found = _git("grep", "-qF", f'"{option}"', commit, "--",
+                     f"scripts/{script}", "quadbat_drake")
+        assert found.returncode == 0, \
+            f"{name}: scripts/{script} took no {option} at commit {commit}"
