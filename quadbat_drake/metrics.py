@@ -275,9 +275,10 @@ def longest_saturation(times, rotor_thrusts, tops,
 
 
 def racket_tilt_error(times, quadrotor_states, t_hit, terminal) -> float:
-    """The angle (rad) between the racket normal (body z) at the impact
-    `t_hit` (s, the log interpolated) and Eq. 32's at the terminal
-    state."""
+    """The racket's tilt error: the angle (rad) between its normal (body
+    z) from roll and pitch at the impact `t_hit` (s, the log
+    interpolated; yaw left out, which the aim budget's attitude counts)
+    and Eq. 32's at the terminal state."""
     q = QuadrotorState([np.interp(t_hit, times, quadrotor_states[:, i])
                         for i in range(size(QuadrotorState))])
     cosine = float(body_rotation(q.phi, q.theta)[:, 2] @ terminal.body_z)
