@@ -17,9 +17,14 @@ import dataclasses
 
 import numpy as np
 
-from quadbat_drake.plants.ball_model import flight_step, propagate
+from quadbat_drake.plants.ball_model import (
+    flight_step,
+    hermite_point,
+    propagate,
+)
 from quadbat_drake.quadrotor_model import angular_velocity, body_rotation
 from quadbat_drake.scenario import BallParams, believed
+from quadbat_drake.simulation import log_at
 from quadbat_drake.signals import (
     BALL_POSITION,
     BALL_VELOCITY,
@@ -69,9 +74,11 @@ def aim_error(x, *, target, ball: BallParams,
     radius); the racket face is `racket_offset` m above the CoM along
     body z."""
     x = np.asarray(x, dtype=float)
-    p, v_r, omega = x[0:3], x[3:6], x[9:12]
-    body_z = body_rotation(x[6], x[7], x[8])[:, 2]
-    b, u = x[12:15], x[15:18]
+    p, v_r, omega = (x[_SLICES[name]]
+                     for name in ("position", "velocity", "rates"))
+    body_z = body_rotation(*x[_SLICES["attitude"]])[:, 2]
+    b, u = np.split(x[_SLICES["ball"]], 2)
+    restitution = x[_SLICES["restitution"]][0]
     # body_z . (b + u s - p - v_r s) = ball radius + racket offset
     s = (ball.radius + racket_offset - body_z @ (b - p)) \
         / (body_z @ (u - v_r))
@@ -79,7 +86,7 @@ def aim_error(x, *, target, ball: BallParams,
     contact = start - ball.radius * body_z
     v_c = v_r + np.cross(omega, contact - p)
     n = -body_z
-    after = u - (1.0 + x[18]) * ((u - v_c) @ n) * n
+    after = u - (1.0 + restitution) * ((u - v_c) @ n) * n
     return _closest_approach(start, after, np.asarray(target, float),
                              ball) - target
 
@@ -97,10 +104,7 @@ def _closest_approach(p, v, target, ball: BallParams) -> np.ndarray:
         p1, v1 = flight_step(p, v, h, ball)
         g0, g1 = (p - target) @ v, (p1 - target) @ v1
         if g0 < 0.0 <= g1:
-            s = g0 / (g0 - g1)
-            point = ((2 * s**3 - 3 * s**2 + 1) * p
-                     + (s**3 - 2 * s**2 + s) * v * h
-                     + (-2 * s**3 + 3 * s**2) * p1 + (s**3 - s**2) * v1 * h)
+            point = hermite_point(p, v * h, p1, v1 * h, g0 / (g0 - g1))
             if (np.linalg.norm(point - target)
                     < np.linalg.norm(best - target)):
                 best = point
@@ -165,13 +169,8 @@ def run_aim_budget(result) -> dict | None:
     if terminal is None or impact.count < 1 or len(before) == 0:
         return None
     t = float(impact.time)
-
-    def at_impact(name):
-        return np.array([np.interp(t, times, column)
-                         for column in logs[name].T])
-
-    q, r = QuadrotorState(at_impact("quadrotor_state")), ReferenceState(
-        at_impact("reference"))
+    q = QuadrotorState(log_at(times, logs["quadrotor_state"], t))
+    r = ReferenceState(log_at(times, logs["reference"], t))
     model = believed(scenario)
     world_ball = dataclasses.replace(scenario.ball, **result.world["ball"])
     k = before[-1]

@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 
 from quadbat_drake.aim_budget import run_aim_budget
+from quadbat_drake.plants.ball_model import hermite_point
 from quadbat_drake.quadrotor_model import body_rotation
 from quadbat_drake.scenario import model_values, scenario_to_dict
 from quadbat_drake.signals import (
@@ -16,9 +17,12 @@ from quadbat_drake.signals import (
     Impact,
     QuadrotorState,
     RestitutionEstimate,
-    size,
 )
-from quadbat_drake.simulation import SimulationResult, divergence_failure
+from quadbat_drake.simulation import (
+    SimulationResult,
+    divergence_failure,
+    log_at,
+)
 
 HOME_TOLERANCE = 0.05  # m, "reached home": within this and staying there
 RETURN_LIMIT = 2.0  # s from the bat: home by then, or the maneuver failed
@@ -49,8 +53,7 @@ def closest_approach(times, states, target, start_time):
     p, v = x[:, BALL_POSITION], x[:, BALL_VELOCITY]
     p0, p1 = p[:-1][None], p[1:][None]
     v0, v1 = v[:-1][None] * h, v[1:][None] * h
-    path = ((2 * s**3 - 3 * s**2 + 1) * p0 + (s**3 - 2 * s**2 + s) * v0
-            + (-2 * s**3 + 3 * s**2) * p1 + (s**3 - s**2) * v1)
+    path = hermite_point(p0, v0, p1, v1, s)
     path = np.concatenate([path.reshape(-1, 3), p[-1:]])
     return path[np.argmin(np.linalg.norm(path - target, axis=1))]
 
@@ -143,7 +146,8 @@ def compute_metrics(result: SimulationResult) -> dict:
     metrics["success"] = is_success(metrics, scenario.batting.aim_tolerance)
     metrics["aim_budget"] = run_aim_budget(result) if hit else None
     metrics["racket_tilt_error"] = (
-        racket_tilt_error(times, q, float(impact.time), planner.terminal)
+        racket_tilt_error(QuadrotorState(log_at(times, q, float(impact.time))),
+                          planner.terminal)
         if hit and planner.terminal is not None else None)
     metrics["world"] = result.world
     metrics["model"] = model_values(scenario)
@@ -274,13 +278,11 @@ def longest_saturation(times, rotor_thrusts, tops,
                         | (thrusts >= np.asarray(tops) - floor))
 
 
-def racket_tilt_error(times, quadrotor_states, t_hit, terminal) -> float:
+def racket_tilt_error(q: QuadrotorState, terminal) -> float:
     """The racket's tilt error: the angle (rad) between its normal (body
-    z) from roll and pitch at the impact `t_hit` (s, the log
-    interpolated; yaw left out, which the aim budget's attitude counts)
-    and Eq. 32's at the terminal state."""
-    q = QuadrotorState([np.interp(t_hit, times, quadrotor_states[:, i])
-                        for i in range(size(QuadrotorState))])
+    z) from roll and pitch of the state `q` at the impact (yaw left out,
+    which the aim budget's attitude counts) and Eq. 32's at the terminal
+    state."""
     cosine = float(body_rotation(q.phi, q.theta)[:, 2] @ terminal.body_z)
     return float(np.arccos(np.clip(cosine, -1.0, 1.0)))
 
@@ -288,8 +290,7 @@ def racket_tilt_error(times, quadrotor_states, t_hit, terminal) -> float:
 def _final_state_error(times, quadrotor_states, t_hit, terminal) -> dict:
     """Quadrotor state at the impact minus Eq. 32's terminal state,
     interpolated linearly between log samples."""
-    q = QuadrotorState([np.interp(t_hit, times, quadrotor_states[:, i])
-                        for i in range(size(QuadrotorState))])
+    q = QuadrotorState(log_at(times, quadrotor_states, t_hit))
     p, v = terminal.position, terminal.racket_velocity
     return {
         "x": float(q.x - p[0]), "y": float(q.y - p[1]),

@@ -223,6 +223,12 @@ def first_impact(impact_log: np.ndarray, last: np.ndarray) -> np.ndarray:
     return impact_log[np.argmax(Impact(impact_log.T).count >= 1)]
 
 
+def log_at(times, samples, t: float) -> np.ndarray:
+    """A log's `samples` (N, size) at `times` (N,) interpolated linearly
+    at `t` s."""
+    return np.array([np.interp(t, times, column) for column in samples.T])
+
+
 def simulate(*, scenario: Scenario) -> SimulationResult:
     """Builds the batting diagram and flies the whole maneuver once."""
     return BattingSimulation(scenario).fly()

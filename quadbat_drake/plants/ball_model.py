@@ -201,6 +201,14 @@ def apex_height(start, velocity, ball: BallParams) -> float:
     return float(p_prev[2] + v_prev[2] * s * STEP * 0.5)
 
 
+def hermite_point(p0, m0, p1, m1, s):
+    """The cubic Hermite interpolant at s in [0, 1] between p0 and p1
+    with end tangents m0 and m1 (each a velocity times the interval);
+    arrays broadcast."""
+    return ((2 * s**3 - 3 * s**2 + 1) * p0 + (s**3 - 2 * s**2 + s) * m0
+            + (-2 * s**3 + 3 * s**2) * p1 + (s**3 - s**2) * m1)
+
+
 def _hermite_root(z0, dz0, z1, dz1) -> float:
     """s in [0, 1] where the cubic Hermite interpolant through (z0, dz0)
     and (z1, dz1) (derivatives per unit s) crosses zero."""
