@@ -9,7 +9,6 @@ from pathlib import Path
 
 from quadbat_drake.outputs import docs_has_block
 from quadbat_drake.seeds import (
-    DEVELOPMENT_SEEDS_BELOW,
     EVALUATION_CAMPAIGN,
     EVALUATION_FIRST_SEED,
     development_seeds,
@@ -35,9 +34,9 @@ def add_seed_options(parser, *, seeds: int) -> None:
     parser.add_argument("--first-seed", type=int,
                         default=EVALUATION_FIRST_SEED,
                         help="the first seed (default the evaluation "
-                             f"seeds, {EVALUATION_FIRST_SEED} on; those "
-                             f"below {DEVELOPMENT_SEEDS_BELOW} are "
-                             "development seeds)")
+                             f"seeds, {EVALUATION_FIRST_SEED} on; the "
+                             "development seeds are in "
+                             "quadbat_drake/seeds.py)")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
 
 

@@ -3,11 +3,11 @@
 Development seeds are for the tests, tuning and diagnosis; evaluation
 seeds are for the published figures: a script writes its block of
 docs/results.md (``--update-docs``) only from evaluation seeds
-(cli.check_publishable). The evaluation seeds below were drawn on
-2026-12-24 with ``secrets.randbelow`` and no run was flown on them before
-the figures they give were written. A seed a case was fixed or tuned on is
-a development seed from then on: add it to DEVELOPMENT and draw a new
-evaluation seed.
+(cli.check_publishable). The evaluation seeds below were drawn with
+``secrets.randbelow`` and no run was flown on them before the figures
+they give were written. A seed a case was fixed or tuned on, or whose
+flights were looked at before a change, is a development seed from then
+on: add it to the development seeds and draw a new evaluation seed.
 
 Juggling (evaluate_juggling.py, juggling_limit.py) still counts its
 seeds from 0; of those, seeds 0 and 2 were used in development, so its
@@ -19,17 +19,21 @@ figures are not yet held out.
 # development campaign; 77 issue 31's held-out campaign, on which the
 # replan gate (planner.replan_effort) was then found and tuned; 6070 the
 # first draw of an evaluation campaign, whose first 4 cases a smoke test
-# of monte_carlo.py showed.
-DEVELOPMENT_CAMPAIGNS = frozenset({0, 1, 77, 6070})
-EVALUATION_CAMPAIGN = 4216
+# of monte_carlo.py showed; 4216 the evaluation campaign published at
+# commit bd365a8, seen before the motor-lag lead (controller.
+# feedforward_lead) was chosen on campaign 77. 4897 was drawn after.
+DEVELOPMENT_CAMPAIGNS = frozenset({0, 1, 77, 4216, 6070})
+EVALUATION_CAMPAIGN = 4897
 
 # The single-throw studies' seeds (evaluate_accuracy.py, smith_ablation.py,
 # sensitivity.py): --seeds of them from --first-seed on. 0 to 19 were the
 # development seeds and 100 to 119 those published until 2026-12-24, of
-# which 102 was used in development: all below DEVELOPMENT_SEEDS_BELOW
-# are development seeds (the scenario files' own seeds among them).
-DEVELOPMENT_SEEDS_BELOW = 1000
-EVALUATION_FIRST_SEED = 74608
+# which 102 was used in development: all below 1000 are development seeds
+# (the scenario files' own seeds among them). 74608 to 74627 are those
+# published at commit bd365a8, seen before the motor-lag lead. 71510 was
+# drawn after.
+DEVELOPMENT_SEEDS = (range(0, 1000), range(74608, 74628))
+EVALUATION_FIRST_SEED = 71510
 
 
 def is_development_campaign(seed: int) -> bool:
@@ -40,4 +44,4 @@ def is_development_campaign(seed: int) -> bool:
 def development_seeds(first: int, count: int) -> list[int]:
     """The development seeds among `count` seeds from `first` on."""
     return [s for s in range(first, first + count)
-            if s < DEVELOPMENT_SEEDS_BELOW]
+            if any(s in seeds for seeds in DEVELOPMENT_SEEDS)]

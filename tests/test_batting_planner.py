@@ -743,7 +743,8 @@ def test_first_tick_commits_the_plan(plan, attempts):
             plan[1].output_vector(t), atol=1e-12)
     np.testing.assert_allclose(
         planner.GetOutputPort("feedforward").Eval(context),
-        plan[1].feedforward(t), atol=1e-12)
+        plan[1].feedforward(t + SCENARIO.controller.feedforward_lead),
+        atol=1e-12)
     assert planner.GetOutputPort("trajectory").Eval(context) is \
         state.reference
 
@@ -769,21 +770,26 @@ def test_first_plan_starts_from_the_hover_reference_not_the_quadrotor(
     assert state.choice == plan[2]
 
 
-def test_feedforward_is_the_flat_feedforward_now():
-    """With the default feedforward "flatness" there is no lead
-    (feedforward_lead is 0): the feedforward output is the
-    reference's full feed-forward now, thrust, attitude, Euler-angle
-    rates and accelerations (exactly), and mid segment one the rates and
-    accelerations are not zero."""
+def test_feedforward_is_the_flat_feedforward_a_motor_lag_ahead():
+    """With the default feedforward "flatness" the lead is the mean of
+    the motors' time constants (0.01875 s): the feedforward output is the
+    reference's full feed-forward at t + lead, thrust, attitude,
+    Euler-angle rates and accelerations (exactly); mid segment one the
+    rates and accelerations are not zero, and the lead matters (the
+    feed-forward moves by more than 1e-3 over it)."""
     assert SCENARIO.controller.feedforward == "flatness"
-    assert SCENARIO.controller.feedforward_lead == 0.0
+    lead = SCENARIO.controller.feedforward_lead
+    assert lead == 0.5 * (QUAD.motor_time_constant_up
+                          + QUAD.motor_time_constant_down)
+    assert lead == pytest.approx(0.01875)
     planner, context = _planner()
     _advance(planner, context, 0.0, 0.3)
     t = context.get_time()
     reference = planner.planner_state(context).reference
     got = planner.GetOutputPort("feedforward").Eval(context)
-    np.testing.assert_array_equal(got, reference.feedforward(t))
+    np.testing.assert_array_equal(got, reference.feedforward(t + lead))
     assert np.abs(got[COMMAND_DERIVATIVES]).max() > 0.1
+    assert np.abs(got - reference.feedforward(t)).max() > 1e-3
 
 
 def test_feedforward_is_taken_lead_ahead():

@@ -94,14 +94,15 @@ def _tilt_limit(quadrotor, margin):
 
 
 def test_a_scenario_is_settled_when_built():
-    """Scenario() and a loaded file hold the default preset's gains, no
-    lead and the thrust band's tilt limit; a copy with another quadrotor,
+    """Scenario() and a loaded file hold the default preset's gains, the
+    motors' mean time constant as the lead and the thrust band's tilt
+    limit; a copy with another quadrotor,
     preset or feedforward derives those afresh, and keeps a value set."""
     for scenario in (Scenario(), scenario_from_yaml("")):
         c = scenario.controller
         assert (c.attitude_kp, c.r_diagonal, c.lqr_model, c.feedforward,
                 c.feedforward_lead) == (20.0, [0.01, 30.0, 30.0],
-                                        "reference", "flatness", 0.0)
+                                        "reference", "flatness", pytest.approx(0.01875))
         assert c.max_tilt == pytest.approx(
             _tilt_limit(scenario.quadrotor, 0.05), rel=1e-15)
     base = Scenario()
@@ -119,6 +120,9 @@ def test_a_scenario_is_settled_when_built():
     assert (paper.attitude_kp, paper.r_diagonal, paper.lqr_model,
             paper.feedforward) == (10.0, [1.0, 1.0, 1.0], "hover", "lead")
     assert controller(feedforward="lead").feedforward_lead == 1 / 20.0
+    slow = dataclasses.replace(base, quadrotor=dataclasses.replace(
+        base.quadrotor, motor_time_constant_down=0.045))
+    assert slow.controller.feedforward_lead == pytest.approx(0.02875)
     kept = controller(preset="paper", attitude_kd=30.0, max_tilt=0.3)
     assert (kept.attitude_kp, kept.attitude_kd, kept.max_tilt) == (
         10.0, 30.0, 0.3)
@@ -486,6 +490,8 @@ def _differences(a, b) -> set:
 # model.* key path -> a value unlike the world's nominal one.
 MODEL_VALUES = {"model.quadrotor.mass": 0.75,
                 "model.quadrotor.inertia": [0.008, 0.006, 0.011],
+                "model.quadrotor.motor_time_constant_up": 0.015,
+                "model.quadrotor.motor_time_constant_down": 0.035,
                 "model.ball.drag_coefficient": 0.55,
                 "model.ball.mass": 0.005,
                 "model.racket.restitution": 0.8,
@@ -538,7 +544,8 @@ def test_believed_replaces_all_values_set_together():
     """Every model value set: the quadrotor, ball and racket sections
     differ in those keys alone and every other section is the world's
     own object; the controller is settled for the believed mass (its
-    max_tilt from m_model g), the world keeps its own mass."""
+    max_tilt from m_model g) and motors (its feedforward_lead the mean of
+    the model's time constants), the world keeps its own mass."""
     scenario = _defaults_with(MODEL_VALUES)
     b = believed(scenario)
     assert _differences(b, scenario) == {
@@ -550,6 +557,7 @@ def test_believed_replaces_all_values_set_together():
     assert scenario.controller.max_tilt == pytest.approx(
         _tilt_limit(b.quadrotor, 0.05), rel=1e-15)
     assert scenario.controller.max_tilt < Scenario().controller.max_tilt
+    assert scenario.controller.feedforward_lead == pytest.approx(0.025)
 
 
 # --- Property: positive quantities ----------------------------------------

@@ -15,7 +15,6 @@ from quadbat_drake.scenario import (
     variants,
 )
 from quadbat_drake.seeds import (
-    DEVELOPMENT_SEEDS_BELOW,
     EVALUATION_CAMPAIGN,
     EVALUATION_FIRST_SEED,
     development_seeds,
@@ -315,16 +314,21 @@ def test_update_docs_without_a_block_stops_before_any_run(tmp_path, script,
      "--update-docs publishes: seed 100 is a development seed "
      "(quadbat_drake/seeds.py); fly the evaluation seeds (the default "
      "--first-seed)"),
-    ("sensitivity.py", ("--first-seed", f"{DEVELOPMENT_SEEDS_BELOW - 2}"),
-     f"--update-docs publishes: seed {DEVELOPMENT_SEEDS_BELOW - 2} is a "
-     "development seed (quadbat_drake/seeds.py); fly the evaluation "
-     "seeds (the default --first-seed)"),
+    ("monte_carlo.py", ("--seed", "4216"),
+     "--update-docs publishes: campaign seed 4216 is a development "
+     "campaign (quadbat_drake/seeds.py); fly the evaluation campaign (the "
+     f"default --seed, {EVALUATION_CAMPAIGN})"),
+    # 10 seeds from 74600 reach 74608, the first seed published before
+    ("sensitivity.py", ("--first-seed", "74600"),
+     "--update-docs publishes: seed 74608 is a development seed "
+     "(quadbat_drake/seeds.py); fly the evaluation seeds (the default "
+     "--first-seed)"),
 ])
 def test_update_docs_refuses_development_seeds(tmp_path, script, args,
                                                message):
     """--update-docs publishes, so it refuses a development seed (a
     campaign of seeds.DEVELOPMENT_CAMPAIGNS, or a study whose seeds reach
-    below seeds.DEVELOPMENT_SEEDS_BELOW): one line, exit code 2, before
+    one of seeds.DEVELOPMENT_SEEDS): one line, exit code 2, before
     anything is flown."""
     proc = run_script(script, *args, "--update-docs", cwd=tmp_path)
     assert_user_error(proc, script, [message], tmp_path / "outputs",

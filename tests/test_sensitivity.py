@@ -25,9 +25,11 @@ def _rows():
 def test_every_row_believes_the_nominal_model():
     """In every row, the moved ones and the drawn ones alike, the
     controller believes the nominal quadrotor, ball and COR (a model left
-    unset would follow the moved world: a matched run)."""
+    unset would follow the moved world: a matched run), and so derives
+    the nominal controller (the motors' lead among its values)."""
     for name, by, scenario in _rows():
         assert model_values(scenario) == NOMINAL_MODEL, (name, by)
+        assert scenario.controller == Scenario().controller, (name, by)
 
 
 def test_each_row_moves_its_world_parameter_alone():

@@ -118,8 +118,9 @@ def test_same_seed_same_world_other_seed_another():
     scenario drawn from is left alone, and the world differs from it in
     the drawn values (each of them: the default deviations are all
     positive) and, the world being a Scenario settled for its own drawn
-    mass, in the derived controller.max_tilt (which the simulation does
-    not use: its controllers are built from believed(scenario)). Another
+    mass and motors, in the derived controller.max_tilt and
+    feedforward_lead (which the simulation does not use: its controllers
+    are built from believed(scenario)). Another
     seed draws other values, every one of them (the wind's z stays 0: only
     x and y are drawn)."""
     scenario = _scenario(seed=3)
@@ -131,7 +132,7 @@ def test_same_seed_same_world_other_seed_another():
     drawn = set(_values(scenario))
     assert _differences(flatten(scenario_to_dict(world)),
                         flatten(scenario_to_dict(scenario))) == drawn | {
-        "controller.max_tilt"}
+        "controller.max_tilt", "controller.feedforward_lead"}
     values, other = _values(scenario), _values(_scenario(seed=4))
     for key in drawn:
         a, b = np.atleast_1d(values[key]), np.atleast_1d(other[key])

@@ -97,8 +97,10 @@ class ControllerParams:
         None, optional(one_of("flatness", "lead")))
     # s, how far ahead of the reference the feedforward is taken. Unset:
     # for feedforward: lead, 1/attitude_kp, the low-frequency lag of the
-    # cascaded PD of Eq. 21 (phi/phi_d ~ 1/(1 + s/kp)); for flatness, 0
-    # (juggling.yaml sets the rotors' time constant).
+    # cascaded PD of Eq. 21 (phi/phi_d ~ 1/(1 + s/kp)); for flatness, the
+    # mean of the motors' time constants up and down (quadrotor.*), the
+    # lag of the torque two rotors make speeding up and slowing down,
+    # which the reference's rates and accelerations do not foresee.
     feedforward_lead: typing.Optional[float] = checked(
         None, optional(NON_NEGATIVE))
     # "riccati" or "drake"

@@ -41,11 +41,18 @@ def thrust_band(params: ControllerParams,
     return params.thrust_margin * top, (1 - params.thrust_margin) * top
 
 
+def motor_lag(quadrotor: QuadrotorParams) -> float:
+    """s, the lag of a roll or pitch torque: two rotors speed up and two
+    slow down, so the mean of the motors' two time constants."""
+    return 0.5 * (quadrotor.motor_time_constant_up
+                  + quadrotor.motor_time_constant_down)
+
+
 def settled(controller: ControllerParams,
             quadrotor: QuadrotorParams) -> ControllerParams:
     """A copy of `controller` with every unset value derived: from its
-    preset, the lead from the attitude gain and the tilt limit from the
-    thrust band. The values an earlier settling derived
+    preset, the lead from the attitude gain or the motors, and the tilt
+    limit from the thrust band. The values an earlier settling derived
     (controller.derived) and that the copy still holds are derived again:
     the preset, the gain or the quadrotor may have changed since."""
     values = {f.name: getattr(controller, f.name)
@@ -59,7 +66,7 @@ def settled(controller: ControllerParams,
     if values["feedforward_lead"] is None:
         values["feedforward_lead"] = derived["feedforward_lead"] = (
             1.0 / values["attitude_kp"] if values["feedforward"] == "lead"
-            else 0.0)
+            else motor_lag(quadrotor))
     if values["max_tilt"] is None:
         values["max_tilt"] = derived["max_tilt"] = math.acos(min(
             1.0, quadrotor.mass * GRAVITY

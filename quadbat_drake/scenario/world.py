@@ -131,6 +131,12 @@ class ModelQuadrotorParams:
     # kg m^2, Ixx Iyy Izz
     inertia: typing.Optional[list[float]] = checked(
         None, optional(POSITIVE_VECTOR3), optional(TRIANGLE))
+    # s, the motors' lag as the controller believes it: the feed-forward's
+    # lead (controller.feedforward_lead) is derived from these
+    motor_time_constant_up: typing.Optional[float] = checked(
+        None, optional(NON_NEGATIVE))
+    motor_time_constant_down: typing.Optional[float] = checked(
+        None, optional(NON_NEGATIVE))
 
 
 @dataclass
