@@ -312,18 +312,16 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     return terminal, reference, choice
 
 
-def plan_return(scenario: Scenario, *, time: float, start,
-                disturbance=(0.0, 0.0, 0.0)) -> Reference:
-    """The return home from `start` = [p, v, a, jerk, snap] at `time` s,
-    flown under `disturbance` (m/s^2):
-    the first of controller.return_duration times each of
-    planner.return_stretches whose peak effort is at most
-    planner.return_effort (leaving the bat fast, a short return would need
-    thrust near zero, where the attitude is ill-defined), else the
-    last."""
-    q, planner = scenario.quadrotor, scenario.planner
+def return_candidates(scenario: Scenario, *, time: float, start,
+                      disturbance=(0.0, 0.0, 0.0)) -> list:
+    """(stretch, peak effort, Reference) of the return home from `start`
+    = [p, v, a, jerk, snap] at `time` s, flown under `disturbance`
+    (m/s^2), in controller.return_duration times each of
+    planner.return_stretches, in their order."""
+    q = scenario.quadrotor
     limits = EffortLimits.of(q, scenario.controller)
-    for stretch in planner.return_stretches:
+    found = []
+    for stretch in scenario.planner.return_stretches:
         duration = scenario.controller.return_duration * stretch
         reference = return_reference(start_time=time, start=start,
                                      home=q.home_position,
@@ -333,6 +331,28 @@ def plan_return(scenario: Scenario, *, time: float, start,
             time, time + duration, _RETURN_SAMPLES))
         peak, _ = effort(Command(samples.T).U1, samples[:, COMMAND_ATTITUDE],
                          samples[:, COMMAND_ATTITUDE_ACCELERATIONS], limits)
-        if peak.max() <= planner.return_effort:
-            break
-    return reference
+        found.append((stretch, float(peak.max()), reference))
+    return found
+
+
+def plan_return(scenario: Scenario, *, time: float, start,
+                disturbance=(0.0, 0.0, 0.0)) -> Reference:
+    """The return home (return_candidates) flown: the first whose peak
+    effort is at most planner.return_effort (leaving the bat fast, a
+    short return would need thrust near zero, where the attitude is
+    ill-defined). When that one is not home in time (its stretch not one
+    of planner.return_checks) but one that is lies within the vehicle's
+    range (peak effort at most 1), the least effort of those: the longer
+    return would fail the maneuver (metrics.RETURN_LIMIT) by
+    construction. With none within return_effort, the last."""
+    planner = scenario.planner
+    found = return_candidates(scenario, time=time, start=start,
+                              disturbance=disturbance)
+    chosen = next((c for c in found if c[1] <= planner.return_effort),
+                  found[-1])
+    if chosen[0] not in planner.return_checks:
+        in_time = [c for c in found
+                   if c[0] in planner.return_checks and c[1] <= 1.0]
+        if in_time:
+            chosen = min(in_time, key=lambda c: c[1])
+    return chosen[2]
