@@ -35,7 +35,6 @@ from quadbat_drake.simulation import (
     BattingSimulation,
     SimulationResult,
     end_time,
-    divergence_failure,
 )
 from quadbat_drake.world import draw_world, world_values
 
@@ -128,10 +127,11 @@ def juggle(scenario: Scenario, *, bats: int | None = None,
         while not over and t < end:
             t = min(t + CHECK_PERIOD, end)
             start = time.perf_counter()
-            diverged_at = simulation.advance(t)
+            stopped = simulation.advance(t)
             wall += time.perf_counter() - start
-            drains.append(simulation.drain_logs(until=diverged_at))
-            over = watch.update(drains[-1]) or diverged_at is not None
+            drains.append(simulation.drain_logs(
+                until=None if stopped is None else stopped.time))
+            over = watch.update(drains[-1]) or stopped is not None
             bar.update(min(watch.bats, bats) - bar.n)
     logs = {name: np.concatenate([d[name] for d in drains])
             for name in drains[0]}
@@ -139,13 +139,12 @@ def juggle(scenario: Scenario, *, bats: int | None = None,
     failure = watch.failure
     if failure is None and watch.bats < bats:
         release = scenario.ball.release_time
-        failure = (divergence_failure(diverged_at - release)
-                   if diverged_at is not None
+        failure = (stopped.failure(release) if stopped is not None
                    else f"the run reached its duration "
                         f"({scenario.duration:g} s)")
     if failure is not None and failure.startswith("bat "):
         made -= 1  # the bat that sent the ball too low does not count
-    return (simulation.result(scenario, logs, wall, diverged_at), made,
+    return (simulation.result(scenario, logs, wall, stopped), made,
             failure)
 
 

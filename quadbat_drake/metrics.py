@@ -1,5 +1,6 @@
 """The numbers of the paper's Table 1 and 2, measured on one run."""
 
+import copy
 import dataclasses
 
 import numpy as np
@@ -20,7 +21,6 @@ from quadbat_drake.signals import (
 )
 from quadbat_drake.simulation import (
     SimulationResult,
-    divergence_failure,
     log_at,
 )
 
@@ -64,8 +64,9 @@ def compute_metrics(result: SimulationResult) -> dict:
     followed by a tumble (a tilt beyond controller.max_tilt) or by a
     return that is not home within RETURN_LIMIT s is a hit with a
     `failure`: the maneuver includes the return. `success` is the whole
-    maneuver (is_success). A run that diverged has that `failure`, and
-    its metrics are those of its logs."""
+    maneuver (is_success). A run that stopped early (diverged, or a
+    system raised) has that `failure`, and its metrics are those of its
+    logs (None where it stopped before the first sample)."""
     scenario = result.scenario
     logs = result.logs
     times = logs["time"]
@@ -74,14 +75,16 @@ def compute_metrics(result: SimulationResult) -> dict:
     impact = Impact(result.impact)
     hit = bool(impact.count >= 1)
     metrics = {"hit": hit, "release_time": release}
-    if result.diverged_at is not None:
-        metrics["failure"] = divergence_failure(result.diverged_at - release)
+    if result.stopped is not None:
+        metrics["failure"] = result.stopped.failure(release)
     elif planner.failure is not None:
         metrics["failure"] = planner.failure
     elif planner.plan_time is None:
         metrics["failure"] = "the ball was never tracked"
     elif not hit:
         metrics["failure"] = "the racket missed the ball"
+    if len(times) == 0:
+        return _unlogged(metrics, result)
     target = np.asarray(scenario.batting.target)
     nan3 = dict(x=None, y=None, z=None, norm=None)
     metrics["aiming_error"] = nan3
@@ -156,6 +159,32 @@ def compute_metrics(result: SimulationResult) -> dict:
     metrics["sim_wall_time"] = result.sim_wall_time
     metrics["planner_compute"] = planner_compute(planner.compute)
     metrics["scenario"] = scenario_to_dict(scenario)
+    return metrics
+
+
+# What compute_metrics reads off the logs, and its value without them.
+_FROM_LOGS = dict(
+    aiming_error=dict(x=None, y=None, z=None, norm=None),
+    final_state_error=None, racket_offset=None, aim_cut_short=False,
+    batting_time=None, planning_latency=None, return_start_latency=None,
+    return_time=None, max_tilt=None, longest_rotor_idle=None,
+    longest_rotor_saturation=None, plan=None, home_error=None,
+    hover_bias=None, success=False, aim_budget=None,
+    racket_tilt_error=None)
+
+
+def _unlogged(metrics: dict, result: SimulationResult) -> dict:
+    """compute_metrics of a run that stopped before its first log sample
+    (`metrics`: what it had so far): the same keys, None for what the
+    logs would have given."""
+    scenario = result.scenario
+    metrics.update(copy.deepcopy(_FROM_LOGS))
+    metrics.update(
+        world=result.world, model=model_values(scenario),
+        identified=identified(result),
+        sim_time=0.0, sim_wall_time=result.sim_wall_time,
+        planner_compute=planner_compute(result.planner.compute),
+        scenario=scenario_to_dict(scenario))
     return metrics
 
 

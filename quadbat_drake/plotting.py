@@ -110,7 +110,11 @@ def _mark_impact(axis, result: SimulationResult) -> None:
 
 
 def save_figures(result: SimulationResult, directory: Path) -> list[Path]:
-    """Writes the three figures into `directory`; returns their paths."""
+    """Writes the three figures into `directory`; returns their paths
+    (none for a run that stopped before its first log sample: nothing to
+    draw)."""
+    if len(result.logs["time"]) == 0:
+        return []
     paths = [directory / "paths_3d.png", directory / "position_history.png",
              directory / "speed_attitude.png"]
     for plot, path in zip(

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import Diagram, EventStatus
+from pydrake.systems.framework import Diagram, EventStatus, System
 
 from quadbat_drake.diagram import (
     LOGGED,
@@ -38,14 +38,52 @@ class SimulationResult:
     planner: PlannerState  # at the end of the run
     impact: np.ndarray  # the ball's record of its first impact (the bat)
     sim_wall_time: float  # s, wall clock of Simulator.AdvanceTo alone
-    # s, when the run diverged and stopped (the logs end before it; see
-    # BattingSimulation.advance); None when it flew its whole duration
-    diverged_at: float | None = None
+    # why and when the run stopped before its duration (the logs end
+    # before it; see BattingSimulation.advance); None when it flew it all
+    stopped: "Stop | None" = None
 
 
-def divergence_failure(time: float) -> str:
-    """The `failure` of a run that diverged at `time` s from the release."""
-    return f"the simulation diverged at t = {time:.3f} s"
+@dataclass(frozen=True)
+class Stop:
+    """A flight that ended early: at `time` s (from the start of the run)
+    its state went non-finite (`fault` None), or a system raised (`fault`:
+    which system and what, fault_of)."""
+    time: float
+    fault: str | None = None
+
+    def failure(self, release: float) -> str:
+        """The run's `failure`, its time from the `release` (s)."""
+        t = self.time - release
+        if self.fault is None:
+            return f"the simulation diverged at t = {t:.3f} s"
+        return f"{self.fault} at t = {t:.3f} s"
+
+
+MAX_MESSAGE = 200  # characters of an error's message a failure keeps
+
+
+def fault_of(error: Exception, diagram: Diagram) -> str:
+    """'<system> raised <type>: <message>' for an exception raised in a
+    flight: the innermost system of `diagram` on its traceback, by its
+    path ("ground_station::ball_tracker"; "the simulator" for Drake's own
+    checks, which no Python system is on), and the first line of its
+    message, cut to MAX_MESSAGE characters."""
+    system, frame = None, error.__traceback__
+    while frame is not None:
+        candidate = frame.tb_frame.f_locals.get("self")
+        if isinstance(candidate, System):
+            system = candidate
+        frame = frame.tb_next
+    where = "the simulator"
+    if system is not None:
+        root = diagram.GetSystemPathname() + "::"
+        where = system.GetSystemPathname().removeprefix(root)
+    lines = str(error).strip().splitlines()
+    message = lines[0] if lines else ""
+    if len(message) > MAX_MESSAGE:
+        message = message[:MAX_MESSAGE - 3] + "..."
+    return f"{where} raised {type(error).__name__}" + (
+        f": {message}" if message else "")
 
 
 # The monitor's answer at almost every step, made once: making it anew
@@ -130,27 +168,28 @@ class BattingSimulation:
         release, then the scenario's duration."""
         scenario = self.start(case)
         start = time.perf_counter()
-        diverged_at = self.advance(end_time(scenario))
+        stopped = self.advance(end_time(scenario))
         wall = time.perf_counter() - start
-        return self.result(scenario, self.drain_logs(until=diverged_at),
-                           wall, diverged_at)
+        return self.result(scenario, self.drain_logs(
+            until=None if stopped is None else stopped.time), wall, stopped)
 
-    def advance(self, until: float) -> float | None:
-        """Advances the flight to `until` s. Returns None, or the time (s)
-        at which it diverged and stopped: the step that left the
-        quadrotor's or the ball's state non-finite (the simulator's
-        monitor), or the evaluation that raised on it (Drake's NaN check
-        of the forces on the rigid body, a Python system's math on an
-        infinite state; other errors propagate)."""
+    def advance(self, until: float) -> Stop | None:
+        """Advances the flight to `until` s. Returns None, or why and when
+        it stopped: the step that left the quadrotor's or the ball's state
+        non-finite (the simulator's monitor) or the evaluation that raised
+        on it (Drake's NaN check of the forces on the rigid body, a Python
+        system's math on an infinite state): a divergence; any other
+        exception a system raised: a fault (fault_of). A fault in a flight
+        is a result, not a traceback."""
         context = self.simulator.get_context()
         try:
             self.simulator.AdvanceTo(until)
-        except (RuntimeError, ArithmeticError, ValueError) as e:
+        except Exception as e:  # noqa: BLE001 (any fault is a result)
             nan_force = isinstance(e, RuntimeError) and "NaN" in str(e)
-            if not nan_force and _finite_state(context):
-                raise
-            return context.get_time()
-        return None if _finite_state(context) else context.get_time()
+            if nan_force or not _finite_state(context):
+                return Stop(context.get_time())
+            return Stop(context.get_time(), fault_of(e, self.diagram))
+        return None if _finite_state(context) else Stop(context.get_time())
 
     def start(self, case: Scenario | None = None) -> Scenario:
         """Sets up a flight of the scenario (or of `case`, see with_case)
@@ -196,10 +235,10 @@ class BattingSimulation:
         return logs
 
     def result(self, scenario: Scenario, logs: dict, wall: float,
-               diverged_at: float | None = None) -> SimulationResult:
+               stopped: Stop | None = None) -> SimulationResult:
         """The SimulationResult of the flight now in the context, with
-        its `logs`, `wall` s of AdvanceTo and the time it `diverged_at`
-        (s, see advance)."""
+        its `logs`, `wall` s of AdvanceTo and why it `stopped` early (see
+        advance)."""
         context = self.simulator.get_context()
         planner = subsystem(self.diagram, "ground_station::planner")
         ball = subsystem(self.diagram, "world::ball")
@@ -210,7 +249,7 @@ class BattingSimulation:
             impact=first_impact(
                 logs["impact"],
                 ball.impact_port.Eval(ball.GetMyContextFromRoot(context))),
-            sim_wall_time=wall, diverged_at=diverged_at)
+            sim_wall_time=wall, stopped=stopped)
 
 
 def first_impact(impact_log: np.ndarray, last: np.ndarray) -> np.ndarray:

@@ -62,8 +62,9 @@ from quadbat_drake.scenario import (
     validate,
 )
 from quadbat_drake.simulation import (
+    MAX_MESSAGE,
     BattingSimulation,
-    divergence_failure,
+    Stop,
     simulate,
 )
 from quadbat_drake.world import draw_world
@@ -445,11 +446,12 @@ def test_diverging_run_is_a_result(case):
     scenario = scenario_from_yaml(DIVERGING[case])
     assert scenario.ball.release_time == RELEASE > 0.0
     result = simulate(scenario=scenario)
-    t = result.diverged_at
+    t = result.stopped.time
+    assert result.stopped.fault is None
     assert 0 < t - DIVERGES_FROM[case] < 0.05
     _assert_logs_before(result.logs, t)
     metrics = compute_metrics(result)
-    assert metrics["failure"] == divergence_failure(t - RELEASE) == (
+    assert metrics["failure"] == result.stopped.failure(RELEASE) == (
         f"the simulation diverged at t = {t - RELEASE:.3f} s")
     assert metrics["hit"] is False
     json.dumps(metrics, allow_nan=False)
@@ -489,24 +491,88 @@ class _Raising:
         return self._simulator.get_context()
 
 
-def test_only_a_divergence_is_caught():
+def test_every_error_in_a_flight_stops_it():
     """advance() takes for a divergence Drake's NaN error, or an error with
-    the state non-finite; any other error, on a finite state, propagates
-    (even a ValueError or a RuntimeError)."""
+    the state non-finite; any other error, of any type, on a finite state,
+    is a fault: a Stop naming where it was raised and what ("the
+    simulator" when no system of the diagram is on its traceback, as for
+    Drake's own checks) and its message's first line, cut short."""
     simulation = BattingSimulation(scenario_from_yaml("duration: 0.5\n"))
     simulation.start()
     simulator = simulation.simulator
     nan = RuntimeError("Spatial force applied on body body contains NaN.")
     simulation.simulator = _Raising(simulator, nan)
-    assert simulation.advance(0.1) == 0.0
-    for error in (RuntimeError("boom"), ValueError("math domain error"),
-                  ZeroDivisionError("float division by zero")):
+    assert simulation.advance(0.1) == Stop(0.0)
+    for error, fault in (
+            (RuntimeError("boom"), "the simulator raised RuntimeError: boom"),
+            (ValueError("math domain error\ndetails"),
+             "the simulator raised ValueError: math domain error"),
+            (KeyError(), "the simulator raised KeyError"),
+            (OverflowError("x" * 1000), "the simulator raised "
+             "OverflowError: " + "x" * (MAX_MESSAGE - 3) + "...")):
         simulation.simulator = _Raising(simulator, error)
-        with pytest.raises(type(error), match=str(error)):
-            simulation.advance(0.1)
+        assert simulation.advance(0.1) == Stop(0.0, fault)
     state = simulator.get_mutable_context().get_mutable_continuous_state()
     state.SetFromVector(np.full(state.size(), np.inf))
-    assert simulation.advance(0.1) == 0.0  # the ZeroDivisionError, now
+    assert simulation.advance(0.1) == Stop(0.0)  # the OverflowError, now
+
+
+# A drag of a million times the ball's: the tracker's EKF goes singular in
+# the hover (its first frames), a LinAlgError from numpy.
+FAULTING = "ball: {drag_coefficient: 1.0e6}\n"
+FAULT = re.compile(r"ground_station::ball_tracker raised LinAlgError: "
+                   r"Singular matrix at t = (-?\d+\.\d{3}) s")
+
+
+def test_a_fault_in_a_flight_is_a_result():
+    """A system that raises in a flight (the ball tracker, here) ends it:
+    simulate() returns the logs before the fault, and compute_metrics
+    that failure, naming the system and the error, in valid JSON."""
+    result = simulate(scenario=scenario_from_yaml(FAULTING))
+    t = result.stopped.time
+    assert result.stopped.fault.startswith("ground_station::ball_tracker")
+    assert 0 < t < RELEASE
+    _assert_logs_before(result.logs, t)
+    metrics = compute_metrics(result)
+    assert FAULT.fullmatch(metrics["failure"]), metrics["failure"]
+    assert (metrics["hit"], metrics["success"]) == (False, False)
+    json.dumps(metrics, allow_nan=False)
+
+
+def test_a_run_stopped_before_its_first_sample_has_every_metric():
+    """A run that stops at its first instant (a drawn world of 1e300
+    times the deviations: non-finite at once) has no log samples: its
+    metrics have a normal run's keys, None where the logs would say, and
+    the failure; simulate_batting.py writes them, draws no figure, and
+    exits 0."""
+    faulted = scenario_from_yaml("uncertainty: {scale: 1.0e300}\n")
+    result = simulate(scenario=faulted)
+    assert result.stopped == Stop(0.0) and len(result.logs["time"]) == 0
+    metrics = compute_metrics(result)
+    normal = compute_metrics(simulate(scenario=scenario_from_yaml(
+        "duration: 0.2\n")))
+    assert list(metrics) == list(normal)
+    assert metrics["failure"] == f"the simulation diverged at t = " \
+        f"{-RELEASE:.3f} s"
+    assert metrics["max_tilt"] is None and metrics["success"] is False
+    json.dumps(metrics, allow_nan=False)
+
+
+def test_a_faulting_run_exits_0_with_the_failure(tmp_path):
+    """simulate_batting.py on a run whose tracker raises: exit code 0, no
+    traceback, the failure printed and in metrics.json, every output
+    written."""
+    config = _write_config(tmp_path, FAULTING)
+    proc = _simulate("--config", str(config), "--output-dir",
+                     str(tmp_path / "out"), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr + proc.stdout
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert FAULT.fullmatch(metrics["failure"]), metrics["failure"]
+    assert f"failure: {metrics['failure']}" in proc.stdout
+    for name in ("log.npz", "paths_3d.png", "position_history.png",
+                 "speed_attitude.png"):
+        assert (tmp_path / "out" / name).is_file(), name
 
 
 def test_diverging_juggling_run_is_a_result():
@@ -518,11 +584,12 @@ def test_diverging_juggling_run_is_a_result():
         base.quadrotor, motor_time_constant_up=1e-5,
         motor_time_constant_down=1e-5))
     result, made, failure = juggle(scenario, bats=3)
-    t = result.diverged_at
+    t = result.stopped.time
     assert 0 < t < 0.05
     release = scenario.ball.release_time
     assert release > 0.0
-    assert (made, failure) == (0, divergence_failure(t - release))
+    assert (made, failure) == (0, result.stopped.failure(release))
+    assert failure.startswith("the simulation diverged")
     _assert_logs_before(result.logs, t)
     metrics = juggling_metrics(result, made, failure)
     assert (metrics["consecutive_bats"], metrics["failure"]) == (0, failure)
@@ -537,6 +604,20 @@ def test_diverging_campaign_case_records_the_failure():
     assert record["hit"] is False
     assert DIVERGED.fullmatch(record["failure"]), record["failure"]
     assert campaign.summarise([record])["failures"] == [record["failure"]]
+
+
+def test_faulting_campaign_case_records_the_failure():
+    """A campaign case whose Smith predictor raises (attitude gains of
+    1e9: its model's math leaves the domain) is a record with that
+    failure, not an error."""
+    record = campaign.fly_case(scenario_from_yaml(
+        "controller: {attitude_kp: 1.0e9, attitude_kd: 1.0e9}\n"), 7, 4)
+    assert record["error"] is None
+    assert (record["hit"], record["success"]) == (False, False)
+    assert re.fullmatch(r"ground_station::smith_predictor raised "
+                        r"ValueError: math domain error at t = "
+                        r"-\d+\.\d{3} s", record["failure"]), \
+        record["failure"]
 
 
 def test_world_drawn_beyond_the_bounds_is_clipped_to_them():
@@ -568,7 +649,7 @@ def test_world_drawn_beyond_the_bounds_is_clipped_to_them():
     validate(dataclasses.replace(world, uncertainty=dataclasses.replace(
         world.uncertainty, scale=0.0)))
     result = simulate(scenario=scenario)
-    assert result.diverged_at is None
+    assert result.stopped is None
     assert compute_metrics(result)["failure"] == "the racket missed the ball"
 
 
