@@ -63,7 +63,8 @@ def compute_metrics(result: SimulationResult) -> dict:
     s from the release, ball.release_time, which it also records). A bat
     followed by a tumble (a tilt beyond controller.max_tilt) or by a
     return that is not home within RETURN_LIMIT s is a hit with a
-    `failure`: the maneuver includes the return. `success` is the whole
+    `failure`: the maneuver includes the return; a tumble before it is
+    the run's failure too. `success` is the whole
     maneuver (is_success). A run that stopped early (diverged, or a
     system raised) has that `failure`, and its metrics are those of its
     logs (None where it stopped before the first sample)."""
@@ -75,8 +76,13 @@ def compute_metrics(result: SimulationResult) -> dict:
     impact = Impact(result.impact)
     hit = bool(impact.count >= 1)
     metrics = {"hit": hit, "release_time": release}
+    before_bat = times < (float(impact.time) if hit else np.inf)
+    tumble = tumbled(times[before_bat], logs["quadrotor_state"][before_bat],
+                     scenario)
     if result.stopped is not None:
         metrics["failure"] = result.stopped.failure(release)
+    elif tumble is not None:
+        metrics["failure"] = tumble
     elif planner.failure is not None:
         metrics["failure"] = planner.failure
     elif planner.plan_time is None:
@@ -214,6 +220,21 @@ def planner_compute(walls) -> dict:
             "max": float(ms.max()) if len(ms) else None}
 
 
+def tumbled(times, quadrotor_states, scenario, when: str = "") -> str | None:
+    """The `failure` of the first of `quadrotor_states` (N, 12, at
+    `times`, sim time) tilted beyond controller.max_tilt in roll or pitch
+    ("tumbled <when>at t = ..."), None if none is."""
+    states = QuadrotorState(quadrotor_states.T)
+    tilt = np.maximum(np.abs(states.phi), np.abs(states.theta))
+    limit = scenario.controller.max_tilt
+    if len(tilt) == 0 or tilt.max() <= limit:
+        return None
+    k = int(np.argmax(tilt > limit))
+    return (f"tumbled {when}at t = "
+            f"{times[k] - scenario.ball.release_time:.2f} s ({tilt[k]:.2f} "
+            f"rad, controller.max_tilt = {limit:.2f} rad)")
+
+
 def _after_the_bat(times, quadrotor_states, t_hit, scenario,
                    home_time) -> str | None:
     """Why the maneuver failed after the bat at `t_hit` s (sim time): a
@@ -221,15 +242,11 @@ def _after_the_bat(times, quadrotor_states, t_hit, scenario,
     after the bat, not home (HOME_TOLERANCE) by then (`home_time`: when
     it was home for good, None: never); None when the return held."""
     after = times >= t_hit
-    states = QuadrotorState(quadrotor_states[after].T)
-    tilt = np.maximum(np.abs(states.phi), np.abs(states.theta))
-    limit = scenario.controller.max_tilt
+    tumble = tumbled(times[after], quadrotor_states[after], scenario,
+                     "after the bat ")
+    if tumble is not None:
+        return tumble
     release = scenario.ball.release_time
-    if tilt.max() > limit:
-        k = int(np.argmax(tilt > limit))
-        return (f"tumbled after the bat at t = "
-                f"{times[after][k] - release:.2f} s ({tilt[k]:.2f} rad, "
-                f"controller.max_tilt = {limit:.2f} rad)")
     if times[-1] - t_hit < RETURN_LIMIT:
         return None  # the run ends too soon to judge the return
     if home_time is None or home_time - t_hit > RETURN_LIMIT:

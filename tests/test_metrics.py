@@ -407,6 +407,31 @@ def test_a_hit_whose_return_failed_is_no_success(default_run):
     assert tumbled["success"] is False
 
 
+def test_a_tumble_before_the_bat_is_the_failure(default_run):
+    """The same run tilted past controller.max_tilt 0.3 s before the bat:
+    its failure is that tumble, with its time from the release, not
+    whatever followed; a miss that tumbled says so too (the impact
+    removed)."""
+    result, metrics = default_run
+    t_hit = Impact(result.impact).time
+    logs = dict(result.logs)
+    logs["quadrotor_state"] = logs["quadrotor_state"].copy()
+    k = int(np.argmax(logs["time"] > t_hit - 0.3))
+    logs["quadrotor_state"][k, 4] = -(result.scenario.controller.max_tilt
+                                     + 0.2)
+    tumbled = compute_metrics(dataclasses.replace(result, logs=logs))
+    release = result.scenario.ball.release_time
+    limit = result.scenario.controller.max_tilt
+    assert tumbled["failure"] == (
+        f"tumbled at t = {logs['time'][k] - release:.2f} s "
+        f"({limit + 0.2:.2f} rad, controller.max_tilt = {limit:.2f} rad)")
+    assert tumbled["hit"] is True and tumbled["success"] is False
+    missed = compute_metrics(dataclasses.replace(
+        result, logs=logs, impact=np.zeros_like(result.impact)))
+    assert missed["hit"] is False
+    assert missed["failure"] == tumbled["failure"]
+
+
 def test_a_hit_not_home_in_time_is_no_success(default_run):
     """A hit whose quadrotor is still 0.3 m from home RETURN_LIMIT s after
     the bat is no success either."""
