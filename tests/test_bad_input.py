@@ -61,6 +61,10 @@ from quadbat_drake.scenario import (
     scenario_from_yaml,
     validate,
 )
+from quadbat_drake.scenario.loading import (
+    MAX_SCENARIO_BYTES,
+    MAX_YAML_VALUES,
+)
 from quadbat_drake.simulation import (
     MAX_MESSAGE,
     BattingSimulation,
@@ -148,6 +152,30 @@ BAD_FILES = {
          "samples, got 0.0075")),
     "not_utf8": (b"\xff\xfeseed: 1\n",
                  "{path}: invalid YAML (not UTF-8 text at byte 0)"),
+    # What PyYAML refuses keeps its reason and line.
+    "yaml_tag": ("seed: !seed 1\n", "{path}: invalid YAML at line 1: could "
+                 "not determine a constructor for the tag '!seed'"),
+    "python_tag": ("seed: !!python/object:os.system x\n",
+                   "{path}: invalid YAML at line 1: could not determine a "
+                   "constructor for the tag "
+                   "'tag:yaml.org,2002:python/object:os.system'"),
+    "two_documents": ("seed: 1\n---\nseed: 2\n",
+                      "{path}: invalid YAML at line 2: expected a single "
+                      "document in the stream, but found another document"),
+    "control_character": ("seed: \"\x07\"\n", "{path}: invalid YAML at "
+                          "byte 7: character #x0007 is not allowed"),
+    # 400 bytes of nested aliases standing for 9^9 values: refused from
+    # its node graph, before anything walks the values.
+    "alias_bomb": (
+        "a: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
+            f"{b}: &{b} [{', '.join(['*' + a] * 9)}]\n"
+            for a, b in zip("abcdefgh", "bcdefghi"))
+        + "batting: {target: *i}\n",
+        f"{{path}}: invalid YAML: its aliases expand it to more than "
+        f"{MAX_YAML_VALUES} values"),
+    "too_large": ("#" * MAX_SCENARIO_BYTES + "\n",
+                  f"{{path}}: {MAX_SCENARIO_BYTES + 1} bytes, more than a "
+                  f"scenario file may have ({MAX_SCENARIO_BYTES})"),
     # The keys of the mixer, the LQR's model, the feed-forward and the
     # planner: a choice among names, two ranges and the thrust margin.
     "unknown_mixer": (
@@ -281,7 +309,8 @@ SUBPROCESS_FILES = ["string_for_number", "nan", "integer_beyond_float_range",
                     "segment_two_range_reversed", "negative_uncertainty",
                     "negative_model_mass", "model_restitution_above_1",
                     "duplicate_key", "juggling_scenario",
-                    "disturbance_beyond_the_rotors"]
+                    "disturbance_beyond_the_rotors", "alias_bomb",
+                    "two_documents"]
 
 
 @pytest.mark.parametrize("case", BAD_FILES)
@@ -327,9 +356,11 @@ def _bad_arguments(tmp_path):
                                "argument --seed: expected one argument"),
         "float_seed": (["--seed", "1.5"],
                        "argument --seed: invalid int value: '1.5'"),
+        "config_is_a_device": (
+            ["--config", "/dev/zero"], "/dev/zero: not a regular file"),
         "config_is_a_directory": (
             ["--config", str(tmp_path)],
-            f"{tmp_path}: cannot read scenario file (Is a directory)"),
+            f"{tmp_path}: not a regular file"),
         "output_dir_is_a_file": (
             ["--output-dir", str(blocker)],
             f"--output-dir {blocker}: cannot write there (File exists)"),
@@ -625,7 +656,8 @@ def test_world_drawn_beyond_the_bounds_is_clipped_to_them():
     0.2 m and 20 N, seed 0's centre of mass lies 0.30 m from the body
     origin and its wind is 10.9 N (measured unclipped), beyond what a file
     may set. world.py shortens both to the bounds, along their drawn
-    directions, so the world validates; it flies to a miss."""
+    directions, so the world validates; it tumbles in the hover (a
+    failure whenever it happens)."""
     scenario = scenario_from_yaml(
         "duration: 0.5\n"
         "uncertainty: {center_of_mass_offset: 0.2, wind_force: 20.0}\n")
@@ -650,7 +682,7 @@ def test_world_drawn_beyond_the_bounds_is_clipped_to_them():
         world.uncertainty, scale=0.0)))
     result = simulate(scenario=scenario)
     assert result.stopped is None
-    assert compute_metrics(result)["failure"] == "the racket missed the ball"
+    assert compute_metrics(result)["failure"].startswith("tumbled at t = ")
 
 
 # --- interrupted writes -----------------------------------------------------

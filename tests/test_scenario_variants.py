@@ -98,7 +98,9 @@ def test_an_override_makes_a_new_section():
     ("ball.size=1", "ball.size: unknown key (known keys: initial_position, "
      "initial_velocity, release_time, radius, mass, drag_coefficient, "
      "air_density, drag_law)"),
-    ("ball.radius=[1", "--set ball.radius=[1: invalid YAML at line 1"),
+    ("ball.radius=[1", "--set ball.radius=[1: invalid YAML at line 1: "
+     "while parsing a flow sequence, expected ',' or ']', but got "
+     "'<stream end>'"),
     ("ball.radius=-0.01", "ball.radius: must be positive, got -0.01"),
 ])
 def test_a_bad_override_is_one_line_naming_it(setting, message):

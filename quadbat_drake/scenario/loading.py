@@ -5,6 +5,7 @@ then validate."""
 import dataclasses
 import math
 import re
+import stat
 import sys
 import typing
 from pathlib import Path
@@ -33,9 +34,14 @@ class _Loader(yaml.SafeLoader):
     def __init__(self, stream):
         super().__init__(stream)
         self._paths = {}  # node -> key path of the mapping ("ball.")
+        self._named = set()  # ids of the nodes named (an alias: once)
 
     def _name(self, node, path: str) -> None:
-        """Records the key path of the mappings in `node`, at `path`."""
+        """Records the key path of the mappings in `node`, at `path` (a
+        node an alias repeats keeps its first path)."""
+        if id(node) in self._named:
+            return
+        self._named.add(id(node))
         if isinstance(node, yaml.MappingNode):
             self._paths[node] = path + "."
         elif isinstance(node, yaml.SequenceNode):
@@ -159,14 +165,7 @@ def load_scenario(path: str | Path | None = None, *,
         print(f"notice: {path} is now {renamed} --variant {variant}",
               file=sys.stderr)
         path = path.with_name(renamed)
-    try:
-        text = path.read_text()
-    except OSError as e:
-        raise ScenarioError(f"{path}: cannot read scenario file "
-                            f"({e.strerror})") from None
-    except UnicodeDecodeError as e:
-        raise ScenarioError(f"{path}: invalid YAML (not UTF-8 text at byte "
-                            f"{e.start})") from None
+    text = _read(path)
     return scenario_from_yaml(text, source=str(path), variant=variant,
                               overrides=overrides)
 
@@ -190,17 +189,84 @@ def load_task_scenario(path: str | Path, *, juggling: bool, instead: str,
 def variants(path: str | Path) -> list[str]:
     """The variant names of a file of named variants, in file order (none
     for a scenario file)."""
-    raw = _parse(Path(path).read_text(), str(path))
+    raw = _parse(_read(Path(path)), str(path))
     return list(raw) if _is_variants(raw) else []
 
 
-def _parse(text: str, source: str):
+MAX_SCENARIO_BYTES = 1_000_000  # a scenario file is a few kB
+# values a document may expand to through its aliases (a scenario has
+# about 200): more is an alias bomb, refused before it is walked
+MAX_YAML_VALUES = 100_000
+
+
+def _read(path: Path) -> str:
+    """The text of the scenario file at `path`: a regular file of at most
+    MAX_SCENARIO_BYTES, checked before it is read."""
     try:
-        return yaml.load(text, Loader=_Loader)
+        status = path.stat()
+        if not stat.S_ISREG(status.st_mode):
+            raise ScenarioError(f"{path}: not a regular file")
+        if status.st_size > MAX_SCENARIO_BYTES:
+            raise ScenarioError(
+                f"{path}: {status.st_size} bytes, more than a scenario "
+                f"file may have ({MAX_SCENARIO_BYTES})")
+        return path.read_text()
+    except OSError as e:
+        raise ScenarioError(f"{path}: cannot read scenario file "
+                            f"({e.strerror})") from None
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"{path}: invalid YAML (not UTF-8 text at byte "
+                            f"{e.start})") from None
+
+
+def _expanded_size(node, sizes: dict) -> int:
+    """The number of values `node` stands for, its aliases expanded
+    (`sizes`: id -> size of the nodes counted, so each once)."""
+    if id(node) not in sizes:
+        sizes[id(node)] = 1  # a node inside itself: counted once
+        children = node.value if isinstance(node, yaml.SequenceNode) else (
+            [n for pair in node.value for n in pair]
+            if isinstance(node, yaml.MappingNode) else [])
+        sizes[id(node)] = 1 + sum(_expanded_size(c, sizes)
+                                  for c in children)
+    return sizes[id(node)]
+
+
+def _parse(text: str, source: str):
+    """The YAML document in `text`, read with _Loader (None if empty); a
+    ScenarioError that keeps PyYAML's reason and line."""
+    loader = None
+    try:
+        loader = _Loader(text)  # it reads the first characters already
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        if _expanded_size(node, {}) > MAX_YAML_VALUES:
+            raise ScenarioError(f"{source}: invalid YAML: its aliases "
+                                f"expand it to more than {MAX_YAML_VALUES} "
+                                "values")
+        return loader.construct_document(node)
+    except yaml.reader.ReaderError as e:
+        raise ScenarioError(
+            f"{source}: invalid YAML at byte {e.position}: character "
+            f"#x{e.character:04x} is not allowed") from None
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark else ""
-        raise ScenarioError(f"{source}: invalid YAML{where}") from None
+        reason = ", ".join(str(part) for part in (
+            getattr(e, "context", None), getattr(e, "problem", None))
+            if part)
+        raise ScenarioError(f"{source}: invalid YAML{where}"
+                            + (f": {_cut(reason)}" if reason else "")
+                            ) from None
+    finally:
+        if loader is not None:
+            loader.dispose()
+
+
+def _cut(text: str, most: int = 120) -> str:
+    """`text`, cut to `most` characters."""
+    return text if len(text) <= most else text[:most - 3] + "..."
 
 
 def _is_variants(raw) -> bool:
