@@ -65,6 +65,7 @@ from quadbat_drake.scenario.loading import (
     MAX_SCENARIO_BYTES,
     MAX_YAML_VALUES,
 )
+from quadbat_drake.scenario.rules import shown
 from quadbat_drake.simulation import (
     MAX_MESSAGE,
     BattingSimulation,
@@ -110,7 +111,8 @@ BAD_FILES = {
     "inf_in_list": ("ball:\n  initial_velocity: [1.5, .inf, 5.5]\n",
                     "ball.initial_velocity[1]: must be finite, got inf"),
     "integer_beyond_float_range": (
-        f"duration: {HUGE}\n", f"duration: must be finite, got {HUGE}"),
+        f"duration: {HUGE}\n",
+        f"duration: must be finite, got {str(HUGE)[:77]}... (401 characters)"),
     "zero_mass": ("quadrotor:\n  mass: 0\n",
                   "quadrotor.mass: must be positive, got 0.0"),
     "negative_ball_mass": ("ball:\n  mass: -0.0046\n",
@@ -173,6 +175,10 @@ BAD_FILES = {
         + "batting: {target: *i}\n",
         f"{{path}}: invalid YAML: its aliases expand it to more than "
         f"{MAX_YAML_VALUES} values"),
+    # A value of kilobytes is echoed cut short.
+    "long_value": ('ball: {drag_law: "' + "x" * 5000 + '"}\n',
+                   "ball.drag_law: must be 'norm' or 'elementwise', got '"
+                   + "x" * 76 + "... (5002 characters)"),
     "too_large": ("#" * MAX_SCENARIO_BYTES + "\n",
                   f"{{path}}: {MAX_SCENARIO_BYTES + 1} bytes, more than a "
                   f"scenario file may have ({MAX_SCENARIO_BYTES})"),
@@ -884,7 +890,7 @@ def _expect(path, value, requirement):
     if not _finite(value):
         with pytest.raises(ScenarioError) as info:
             scenario_from_yaml(text)
-        assert str(info.value) == f"{path}: must be finite, got {value!r}"
+        assert str(info.value) == f"{path}: must be finite, got {shown(value)}"
         return
     x = float(value)
     problem = requirement(x)
@@ -899,7 +905,7 @@ def _expect(path, value, requirement):
     else:
         with pytest.raises(ScenarioError) as info:
             scenario_from_yaml(text)
-        assert str(info.value) == f"{path}: {problem}, got {x!r}"
+        assert str(info.value) == f"{path}: {problem}, got {shown(x)}"
 
 
 @pytest.mark.parametrize("path", SIMPLE_KEYS)
@@ -931,7 +937,7 @@ def test_thrust_band_must_contain_hover():
         assert str(info.value) == (
             "controller.thrust_margin: the band [m, 1 - m] 4 "
             f"quadrotor.max_rotor_thrust must contain m g = {WEIGHT:.2f} N "
-            f"(m below {bound:.3f}), got {margin!r}")
+            f"(m below {bound:.3f}), got {shown(margin)}")
 
 
 @seed(0)
@@ -949,7 +955,7 @@ def test_generated_restitution_respects_the_rim(value):
             scenario_from_yaml(text)
         assert str(info.value) == (
             "racket.rim_restitution: must not exceed racket.restitution, "
-            f"got {rim!r}")
+            f"got {shown(rim)}")
     else:
         _expect("racket.restitution", value, _restitution)
 
@@ -968,7 +974,7 @@ def test_generated_duration_must_outlast_the_delays(value):
             scenario_from_yaml(text)
         assert str(info.value) == (
             f"link.delay: must be shorter than duration ({float(value)} s),"
-            f" got {delay!r}")
+            f" got {shown(delay)}")
     else:
         _expect("duration", value, _duration)
 
@@ -997,7 +1003,7 @@ def test_generated_link_delay(samples, fraction):
         return
     with pytest.raises(ScenarioError) as info:
         scenario_from_yaml(text)
-    assert str(info.value) == f"link.delay: {problem}, got {delay!r}"
+    assert str(info.value) == f"link.delay: {problem}, got {shown(delay)}"
 
 
 @seed(0)
@@ -1009,12 +1015,12 @@ def test_generated_seed(value):
     rejected naming the range; any float, even 2.0, is not an integer."""
     text = f"seed: {_yaml_number(value)}\n"
     if isinstance(value, float):
-        message = f"seed: expected an integer, got {value!r}"
+        message = f"seed: expected an integer, got {shown(value)}"
     elif 0 <= value < 2**32:
         assert scenario_from_yaml(text).seed == value
         return
     else:
-        message = f"seed: must be in [0, 2^32), got {value}"
+        message = f"seed: must be in [0, 2^32), got {shown(value)}"
     with pytest.raises(ScenarioError) as info:
         scenario_from_yaml(text)
     assert str(info.value) == message

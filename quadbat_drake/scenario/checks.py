@@ -7,7 +7,7 @@ import math
 
 from quadbat_drake.scenario.control import ControllerParams
 from quadbat_drake.scenario.rules import (
-    MAX_DURATION, MAX_JUGGLING_DURATION, ScenarioError)
+    MAX_DURATION, MAX_JUGGLING_DURATION, ScenarioError, shown)
 from quadbat_drake.scenario.schema import Scenario, believed
 from quadbat_drake.scenario.world import (
     GRAVITY, QuadrotorParams, RacketParams, max_center_of_mass_offset,
@@ -24,14 +24,14 @@ def _check_loads(q: QuadrotorParams) -> None:
         raise ScenarioError(
             f"quadrotor.center_of_mass_offset: its norm must be at most "
             f"quadrotor.arm_length / 2 = {most:g} m (the far rotor idles "
-            f"there in hover), got {q.center_of_mass_offset!r}")
+            f"there in hover), got {shown(q.center_of_mass_offset)}")
     most = max_disturbance_force(q)
     if math.hypot(*q.disturbance_force) > most * (1 + 1e-12):
         raise ScenarioError(
             f"quadrotor.disturbance_force: its magnitude must be at most "
             f"min(m g, 4 quadrotor.max_rotor_thrust - m g) = {most:.2f} N "
             f"(what the rotors can hover against in any direction), got "
-            f"{q.disturbance_force!r}")
+            f"{shown(q.disturbance_force)}")
 
 
 def _check_motor_lag(q: QuadrotorParams) -> None:
@@ -39,8 +39,8 @@ def _check_motor_lag(q: QuadrotorParams) -> None:
     if (q.motor_time_constant_up == 0) != (q.motor_time_constant_down == 0):
         raise ScenarioError(
             "quadrotor.motor_time_constant_up/down: both zero (no lag) or "
-            f"both positive, got {q.motor_time_constant_up!r} and "
-            f"{q.motor_time_constant_down!r}")
+            f"both positive, got {shown(q.motor_time_constant_up)} and "
+            f"{shown(q.motor_time_constant_down)}")
 
 
 def _check_rim(racket: RacketParams) -> None:
@@ -48,7 +48,7 @@ def _check_rim(racket: RacketParams) -> None:
     if racket.rim_restitution > racket.restitution:
         raise ScenarioError(
             "racket.rim_restitution: must not exceed racket.restitution, "
-            f"got {racket.rim_restitution!r}")
+            f"got {shown(racket.rim_restitution)}")
 
 
 def _check_model_rim(scenario) -> None:
@@ -59,7 +59,8 @@ def _check_model_rim(scenario) -> None:
     if model.rim_restitution is not None and model.rim_restitution > centre:
         raise ScenarioError(
             "model.racket.rim_restitution: must not exceed the model's "
-            f"COR at the centre ({centre!r}), got {model.rim_restitution!r}")
+            f"COR at the centre ({shown(centre)}), got "
+            f"{shown(model.rim_restitution)}")
 
 
 def _check_thrust(q: QuadrotorParams, controller: ControllerParams,
@@ -71,12 +72,13 @@ def _check_thrust(q: QuadrotorParams, controller: ControllerParams,
     if 4 * q.max_rotor_thrust <= weight:
         raise ScenarioError(
             f"quadrotor.max_rotor_thrust: four rotors must lift the "
-            f"quadrotor (m g = {weight:.2f} N), got {q.max_rotor_thrust!r}")
+            f"quadrotor (m g = {weight:.2f} N), got "
+            f"{shown(q.max_rotor_thrust)}")
     if 4 * q.max_rotor_thrust <= model_mass * GRAVITY:
         raise ScenarioError(
             f"model.quadrotor.mass: four rotors of quadrotor."
-            f"max_rotor_thrust ({q.max_rotor_thrust!r} N) must lift it, "
-            f"got {model_mass!r}")
+            f"max_rotor_thrust ({shown(q.max_rotor_thrust)} N) must lift it, "
+            f"got {shown(model_mass)}")
     weight = model_mass * GRAVITY
     margin = controller.thrust_margin
     limit = weight / (4 * q.max_rotor_thrust)
@@ -84,7 +86,7 @@ def _check_thrust(q: QuadrotorParams, controller: ControllerParams,
         raise ScenarioError(
             f"controller.thrust_margin: the band [m, 1 - m] 4 "
             f"quadrotor.max_rotor_thrust must contain m g = {weight:.2f} N "
-            f"(m below {min(limit, 1 - limit):.3f}), got {margin!r}")
+            f"(m below {min(limit, 1 - limit):.3f}), got {shown(margin)}")
 
 
 def _check_delays(scenario: Scenario) -> None:
@@ -99,25 +101,25 @@ def _check_delays(scenario: Scenario) -> None:
             continue
         if delay >= scenario.duration:
             raise ScenarioError(f"{path}: must be shorter than duration "
-                                f"({scenario.duration} s), got {delay!r}")
+                                f"({scenario.duration} s), got {shown(delay)}")
         rate = _lookup(scenario, period_path)
         samples = delay * rate
         if abs(samples - round(samples)) > 1e-6:
             raise ScenarioError(
                 f"{path}: must be a whole number of 1/{period_path} = "
-                f"{1 / rate:g} s samples, got {delay!r}")
+                f"{1 / rate:g} s samples, got {shown(delay)}")
     # Sampling alone delays by one sample (mocap: one frame; the radio
     # link: its own and the stabiliser's sample).
     rate = scenario.mocap.rate
     if scenario.mocap.latency * rate < 1 - 1e-6:
         raise ScenarioError(
             f"mocap.latency: must be at least one frame (1/mocap.rate = "
-            f"{1 / rate:g} s), got {scenario.mocap.latency!r}")
+            f"{1 / rate:g} s), got {shown(scenario.mocap.latency)}")
     rate = scenario.controller.stabilizer_rate
     if 0 < scenario.link.delay * rate < 2 - 1e-6:
         raise ScenarioError(
             f"link.delay: must be 0 or at least two stabiliser samples "
-            f"({2 / rate:g} s), got {scenario.link.delay!r}")
+            f"({2 / rate:g} s), got {shown(scenario.link.delay)}")
 
 
 def _lookup(scenario: Scenario, path: str):
@@ -133,7 +135,8 @@ def _check_rules(value, path: str, rules) -> None:
         if not ok(value):
             if callable(requirement):  # known only when checked
                 requirement = requirement()
-            raise ScenarioError(f"{path}: {requirement}, got {value!r}")
+            raise ScenarioError(
+                f"{path}: {requirement}, got {shown(value)}")
 
 
 def check_ranges(section, prefix: str = "") -> None:
@@ -153,7 +156,8 @@ def _check_center_of_mass(q: QuadrotorParams) -> None:
     if q.dynamics == "paper" and any(q.center_of_mass_offset):
         raise ScenarioError(
             "quadrotor.center_of_mass_offset: needs quadrotor.dynamics: "
-            f"rigid_body (Eq. 2 has none), got {q.center_of_mass_offset!r}")
+            f"rigid_body (Eq. 2 has none), got "
+            f"{shown(q.center_of_mass_offset)}")
 
 
 def _check_duration(scenario: Scenario) -> None:
@@ -167,14 +171,14 @@ def _check_duration(scenario: Scenario) -> None:
         raise ScenarioError(
             f"juggling.bats: must be at most {most} (up to "
             f"juggling.max_bat_interval each, and the throw, in "
-            f"{MAX_JUGGLING_DURATION:g} s), got {juggling.bats!r}")
+            f"{MAX_JUGGLING_DURATION:g} s), got {shown(juggling.bats)}")
     if not 0 < scenario.duration <= longest:
         raise ScenarioError(f"duration: must be in (0, {longest:g}] s, got "
-                            f"{scenario.duration!r}")
+                            f"{shown(scenario.duration)}")
     if scenario.ball.release_time > MAX_DURATION:
         raise ScenarioError(f"ball.release_time: must be at most "
                             f"{MAX_DURATION:g} s, got "
-                            f"{scenario.ball.release_time!r}")
+                            f"{shown(scenario.ball.release_time)}")
 
 
 def validate(scenario: Scenario) -> Scenario:

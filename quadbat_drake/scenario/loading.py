@@ -15,7 +15,7 @@ from pydrake.common.yaml import yaml_load_typed
 
 from quadbat_drake.scenario.checks import validate
 from quadbat_drake.scenario.control import ControllerParams
-from quadbat_drake.scenario.rules import ScenarioError
+from quadbat_drake.scenario.rules import ScenarioError, shown
 from quadbat_drake.scenario.schema import Scenario
 
 
@@ -96,7 +96,7 @@ def _check_raw(raw, cls, prefix: str) -> None:
     wrong types, with the key path in the message."""
     if not isinstance(raw, dict):
         where = prefix.rstrip(".") or "scenario"
-        raise ScenarioError(f"{where}: expected a mapping, got {raw!r}")
+        raise ScenarioError(f"{where}: expected a mapping, got {shown(raw)}")
     hints = _field_types(cls)
     for key, value in raw.items():
         path = f"{prefix}{key}"
@@ -118,28 +118,31 @@ def _check_type(value, tp, path: str) -> None:
     elif origin is list:
         (item,) = typing.get_args(tp)
         if not isinstance(value, list):
-            raise ScenarioError(f"{path}: expected a list, got {value!r}")
+            raise ScenarioError(f"{path}: expected a list, got {shown(value)}")
         for i, v in enumerate(value):
             _check_type(v, item, f"{path}[{i}]")
     elif tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ScenarioError(f"{path}: expected a number, got {value!r}")
+            raise ScenarioError(
+                f"{path}: expected a number, got {shown(value)}")
         try:
             finite = math.isfinite(value)
         except OverflowError:  # an integer beyond the float range
             finite = False
         if not finite:
-            raise ScenarioError(f"{path}: must be finite, got {value!r}")
+            raise ScenarioError(f"{path}: must be finite, got {shown(value)}")
     elif tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ScenarioError(f"{path}: expected an integer, got {value!r}")
+            raise ScenarioError(
+                f"{path}: expected an integer, got {shown(value)}")
     elif tp is bool:
         if not isinstance(value, bool):
             raise ScenarioError(
-                f"{path}: expected true or false, got {value!r}")
+                f"{path}: expected true or false, got {shown(value)}")
     elif tp is str:
         if not isinstance(value, str):
-            raise ScenarioError(f"{path}: expected a string, got {value!r}")
+            raise ScenarioError(
+                f"{path}: expected a string, got {shown(value)}")
     else:
         raise AssertionError(f"unhandled scenario type {_type_name(tp)}")
 
@@ -306,7 +309,7 @@ def scenario_from_yaml(text: str, *, source: str = "<string>",
     if variant is not None:
         if not _is_variants(raw) or variant not in raw:
             known = ", ".join(raw) if _is_variants(raw) else "none"
-            raise ScenarioError(f"{source}: no variant {variant!r} "
+            raise ScenarioError(f"{source}: no variant {shown(variant)} "
                                 f"(its variants: {known})")
         raw = raw[variant]
     elif _is_variants(raw):

@@ -9,6 +9,18 @@ class ScenarioError(ValueError):
     key path and the offending value."""
 
 
+MAX_SHOWN = 80  # characters of an offending value a message echoes
+
+
+def shown(value) -> str:
+    """repr(value) for a message, cut to MAX_SHOWN characters (a value of
+    megabytes is not echoed whole)."""
+    text = repr(value)
+    if len(text) <= MAX_SHOWN:
+        return text
+    return f"{text[:MAX_SHOWN - 3]}... ({len(text)} characters)"
+
+
 # Range rules: (predicate, what the value must be), kept in the metadata
 # of the field they check (see checked).
 MAX_DURATION = 600.0  # s, a batting run lasts seconds
