@@ -20,6 +20,7 @@ from scipy.stats import binomtest
 from tqdm import tqdm
 
 from quadbat_drake.aim_budget import GROUPS
+from quadbat_drake.cli import directory_argument
 from quadbat_drake.envelope import sample_case
 from quadbat_drake.metrics import compute_metrics, within_tolerance
 from quadbat_drake.outputs import write_atomically, write_figure
@@ -134,7 +135,8 @@ def add_campaign_options(parser, *, output_dir: Path, kept: str) -> None:
                              "CPU count)")
     parser.add_argument("--scheduler", metavar="ADDRESS",
                         help="a running Dask scheduler to submit to")
-    parser.add_argument("--output-dir", type=Path, default=output_dir)
+    parser.add_argument("--output-dir", type=directory_argument,
+                        default=output_dir)
     parser.add_argument("--resume", action="store_true",
                         help=f"keep {kept}")
 

@@ -92,6 +92,14 @@ def scenario_options(args) -> dict:
     return dict(variant=args.variant, overrides=tuple(args.overrides))
 
 
+def directory_argument(text: str) -> Path:
+    """An --output-dir argument (argparse type): a path, not empty (which
+    would be the current directory)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must not be empty")
+    return Path(text)
+
+
 def default_output_dir(args) -> Path:
     """outputs/<scenario file stem>[_<variant>]/, a run's default output
     directory."""

@@ -36,6 +36,36 @@ def prepare_directory(directory: Path) -> Path:
     return directory
 
 
+# What one flight writes into its directory (simulate_batting.py,
+# juggle.py): its metrics, its log and its figures.
+RUN_FILES = ("metrics.json", "log.npz")
+BAT_FIGURES = ("paths_3d.png", "position_history.png", "speed_attitude.png")
+JUGGLING_FIGURES = ("bat_errors.png", "paths_3d.png")
+
+
+def prepare_run_directory(directory: Path, outputs) -> list[str]:
+    """prepare_directory for one flight that writes the files `outputs`
+    (names) into `directory`: refused when one of them is there as
+    anything but a regular file; those an earlier run left are removed
+    before the flight, so that none of its files stays beside the new
+    ones. Returns the names removed."""
+    prepare_directory(directory)
+    present = [name for name in outputs
+               if os.path.lexists(directory / name)]
+    for name in present:
+        if not (directory / name).is_file() or (directory / name).is_symlink():
+            raise OutputError(f"--output-dir {directory}: {name} is there "
+                              "and is not a regular file (this run writes "
+                              "it)")
+    for name in present:
+        try:
+            (directory / name).unlink()
+        except OSError as e:
+            raise OutputError(f"--output-dir {directory}: cannot remove an "
+                              f"earlier run's {name} ({e.strerror})") from None
+    return present
+
+
 def write_atomically(path: Path, data: bytes) -> None:
     """Writes `data` to `path` through a temporary file and a rename."""
     handle, temporary = tempfile.mkstemp(dir=path.parent,

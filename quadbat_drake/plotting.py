@@ -11,6 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
+from quadbat_drake.outputs import BAT_FIGURES, JUGGLING_FIGURES  # noqa: E402
 from quadbat_drake.signals import (  # noqa: E402
     BALL_POSITION,
     BallState,
@@ -115,8 +116,7 @@ def save_figures(result: SimulationResult, directory: Path) -> list[Path]:
     draw)."""
     if len(result.logs["time"]) == 0:
         return []
-    paths = [directory / "paths_3d.png", directory / "position_history.png",
-             directory / "speed_attitude.png"]
+    paths = [directory / name for name in BAT_FIGURES]
     for plot, path in zip(
             (plot_paths_3d, plot_position_history, plot_speed_attitude),
             paths):
@@ -197,7 +197,7 @@ def save_juggling_figures(result: SimulationResult, metrics: dict,
                           directory: Path) -> list[Path]:
     """Writes a juggling run's figures (`metrics`: juggling_metrics) into
     `directory`; returns their paths."""
-    paths = [directory / "bat_errors.png", directory / "paths_3d.png"]
+    paths = [directory / name for name in JUGGLING_FIGURES]
     for plot, path in zip((plot_bat_errors, plot_juggling_paths_3d), paths):
         plot(result, metrics, path)
     return paths

@@ -12,12 +12,15 @@ from quadbat_drake.cli import (
     ScriptParser,
     add_scenario_options,
     default_output_dir,
+    directory_argument,
     scenario_options,
 )
 from quadbat_drake.juggling import juggle, juggling_duration, juggling_metrics
 from quadbat_drake.outputs import (
+    JUGGLING_FIGURES,
+    RUN_FILES,
     OutputError,
-    prepare_directory,
+    prepare_run_directory,
     write_log,
     write_metrics,
 )
@@ -58,7 +61,7 @@ def main(argv=None) -> int:
     add_scenario_options(parser, default=DEFAULT_CONFIG,
                          help="a scenario with juggling.enabled: true "
                               "(default: scenarios/juggling.yaml)")
-    parser.add_argument("--output-dir", type=Path,
+    parser.add_argument("--output-dir", type=directory_argument,
                         help="default: outputs/<config file stem>"
                              "[_<variant>]/")
     parser.add_argument("--seed", type=int, help="overrides the scenario's")
@@ -79,11 +82,14 @@ def main(argv=None) -> int:
         scenario.duration = juggling_duration(scenario,
                                               scenario.juggling.bats)
         validate(scenario)
-        directory = prepare_directory(
-            args.output_dir or default_output_dir(args))
+        directory = args.output_dir or default_output_dir(args)
+        removed = prepare_run_directory(directory, RUN_FILES + JUGGLING_FIGURES)
     except (ScenarioError, OutputError) as e:
         print(f"juggle.py: {e}", file=sys.stderr)
         return 2
+    if removed:
+        print(f"notice: removed an earlier run's {', '.join(removed)} "
+              f"from {directory}/", file=sys.stderr)
 
     # tqdm's bar (on stderr) only on a terminal: juggle() draws it whenever
     # asked, into a log file too.

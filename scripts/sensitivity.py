@@ -28,6 +28,7 @@ from quadbat_drake.cli import (  # noqa: E402
     add_scenario_options,
     add_seed_options,
     check_seed_options,
+    directory_argument,
     scenario_options,
 )
 from quadbat_drake.outputs import (  # noqa: E402
@@ -72,7 +73,7 @@ def main() -> int:
                           description=__doc__.split("\n\n")[0])
     add_scenario_options(parser, default=None)
     add_seed_options(parser, seeds=10)
-    parser.add_argument("--output-dir", type=Path,
+    parser.add_argument("--output-dir", type=directory_argument,
                         default=Path("outputs/sensitivity"))
     parser.add_argument("--update-docs", action="store_true")
     args = parser.parse_args()

@@ -13,12 +13,15 @@ from quadbat_drake.cli import (
     ScriptParser,
     add_scenario_options,
     default_output_dir,
+    directory_argument,
     scenario_options,
 )
 from quadbat_drake.metrics import compute_metrics
 from quadbat_drake.outputs import (
+    BAT_FIGURES,
+    RUN_FILES,
     OutputError,
-    prepare_directory,
+    prepare_run_directory,
     summary_table,
     write_log,
     write_metrics,
@@ -37,7 +40,7 @@ def main(argv=None) -> int:
                           description=__doc__.split("\n\n")[0])
     add_scenario_options(parser, default=DEFAULT_SCENARIO_PATH,
                          help="a batting scenario (default: the paper's)")
-    parser.add_argument("--output-dir", type=Path,
+    parser.add_argument("--output-dir", type=directory_argument,
                         help="default: outputs/<config file stem>"
                              "[_<variant>]/")
     parser.add_argument("--seed", type=int, help="overrides the scenario's")
@@ -50,11 +53,14 @@ def main(argv=None) -> int:
         if args.seed is not None:
             scenario.seed = args.seed
             validate(scenario)
-        directory = prepare_directory(
-            args.output_dir or default_output_dir(args))
+        directory = args.output_dir or default_output_dir(args)
+        removed = prepare_run_directory(directory, RUN_FILES + BAT_FIGURES)
     except (ScenarioError, OutputError) as e:
         print(f"simulate_batting.py: {e}", file=sys.stderr)
         return 2
+    if removed:
+        print(f"notice: removed an earlier run's {', '.join(removed)} "
+              f"from {directory}/", file=sys.stderr)
 
     result = simulate(scenario=scenario)
     metrics = compute_metrics(result)

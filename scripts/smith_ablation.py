@@ -24,6 +24,7 @@ from quadbat_drake.cli import (  # noqa: E402
     add_scenario_options,
     add_seed_options,
     check_seed_options,
+    directory_argument,
     scenario_options,
 )
 from quadbat_drake.control.controllers import kinds_from  # noqa: E402
@@ -81,7 +82,7 @@ def main() -> int:
     parser.add_argument("--controllers", default="subspace_lqr,geometric",
                         help="controller kinds, comma-separated")
     add_seed_options(parser, seeds=10)
-    parser.add_argument("--output-dir", type=Path,
+    parser.add_argument("--output-dir", type=directory_argument,
                         default=Path("outputs/smith_ablation"))
     parser.add_argument("--update-docs", action="store_true")
     args = parser.parse_args()

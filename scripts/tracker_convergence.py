@@ -17,6 +17,7 @@ import numpy as np  # noqa: E402
 from quadbat_drake.cli import (  # noqa: E402
     ScriptParser,
     add_scenario_options,
+    directory_argument,
     scenario_options,
 )
 from quadbat_drake.outputs import replace_docs_block, write_figure  # noqa: E402
@@ -39,7 +40,7 @@ def main() -> int:
     parser = ScriptParser(prog="tracker_convergence.py",
                           description=__doc__.split("\n\n")[0])
     add_scenario_options(parser, default=DEFAULT_SCENARIO_PATH)
-    parser.add_argument("--output-dir", type=Path,
+    parser.add_argument("--output-dir", type=directory_argument,
                         default=Path("outputs/tracker_convergence"))
     parser.add_argument("--update-docs", action="store_true")
     args = parser.parse_args()

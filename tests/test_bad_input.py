@@ -370,6 +370,9 @@ def _bad_arguments(tmp_path):
         "output_dir_is_a_file": (
             ["--output-dir", str(blocker)],
             f"--output-dir {blocker}: cannot write there (File exists)"),
+        # '' would be the current directory
+        "output_dir_empty": (["--output-dir", ""],
+                             "argument --output-dir: must not be empty"),
     }
 
 
@@ -397,6 +400,48 @@ def test_bad_argument_is_rejected(script, tmp_path, monkeypatch, capsys,
     assert captured.err.splitlines() == [PREFIX + message]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]
     assert (tmp_path / "a_file").read_text() == ""
+
+
+@pytest.mark.parametrize("name", ["metrics.json", "speed_attitude.png"])
+def test_an_output_that_is_a_directory_is_refused_before_the_flight(
+        script, tmp_path, capsys, name):
+    """A directory where the run would write one of its outputs (a
+    figure too, with --no-plots): exit code 2 and one line before the
+    flight; the directory is left as it was."""
+    (tmp_path / "out" / name).mkdir(parents=True)
+    code = _main(script, ["--output-dir", str(tmp_path / "out"),
+                          "--no-plots"])
+    captured = capsys.readouterr()
+    assert code == 2 and captured.out == ""
+    assert captured.err.splitlines() == [
+        f"{PREFIX}--output-dir {tmp_path / 'out'}: {name} is there and is "
+        "not a regular file (this run writes it)"]
+    assert [p.name for p in (tmp_path / "out").iterdir()] == [name]
+
+
+def test_a_run_removes_an_earlier_runs_outputs_and_says_so(script, tmp_path,
+                                                          capsys):
+    """A run into the directory of an earlier one removes that run's
+    outputs first, figures included when it draws none, and says so in
+    one line: only its own outputs are left there, and any other file is
+    kept."""
+    out = tmp_path / "out"
+    out.mkdir()
+    for name in ("metrics.json", "paths_3d.png", "notes.txt"):
+        (out / name).write_text("an earlier run's")
+    argv = ["--output-dir", str(out), "--no-plots", "--set", "duration=0.3"]
+    assert _main(script, argv) == 0
+    captured = capsys.readouterr()
+    assert captured.err.splitlines() == [
+        f"notice: removed an earlier run's metrics.json, paths_3d.png from "
+        f"{out}/"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "log.npz", "metrics.json", "notes.txt"]
+    assert (out / "notes.txt").read_text() == "an earlier run's"
+    assert json.loads((out / "metrics.json").read_text())["sim_time"] > 0
+    assert _main(script, argv) == 0
+    assert capsys.readouterr().err.splitlines() == [
+        f"notice: removed an earlier run's metrics.json, log.npz from {out}/"]
 
 
 def test_seed_too_large_exits_2_with_one_line(tmp_path):
