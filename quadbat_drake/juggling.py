@@ -14,6 +14,7 @@ from quadbat_drake.scenario import (
     Scenario,
     model_values,
     scenario_to_dict,
+    validate,
 )
 from quadbat_drake.signals import (
     AIM_TARGET,
@@ -48,6 +49,17 @@ def juggling_duration(scenario: Scenario, bats: int) -> float:
     """The longest run (s) `bats` bats may take: juggling.max_bat_interval
     for each and for the throw."""
     return (bats + 1) * scenario.juggling.max_bat_interval
+
+
+def with_bats(scenario: Scenario, bats: int) -> Scenario:
+    """`scenario` asking for `bats` bats (juggling.bats) over the duration
+    juggle() flies for them, validated: the one check of a bat count
+    (juggle.py's --bats, evaluate_juggling.py's, juggling_limit.py's), a
+    ScenarioError naming juggling.bats when too many or too few."""
+    juggling = dataclasses.replace(scenario.juggling, bats=bats)
+    asked = dataclasses.replace(scenario, juggling=juggling)
+    return validate(dataclasses.replace(
+        asked, duration=juggling_duration(asked, bats)))
 
 
 class _Watch:

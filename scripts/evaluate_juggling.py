@@ -39,6 +39,7 @@ from quadbat_drake.cli import (  # noqa: E402
 from quadbat_drake.juggling import (  # noqa: E402
     evaluation_run,
     failed_evaluation_run,
+    with_bats,
 )
 from quadbat_drake.outputs import (  # noqa: E402
     FIGURES,
@@ -65,13 +66,19 @@ def _errors(runs, key):
     return np.abs([e for r in runs for e in r[key] if e is not None])
 
 
+def _spread(errors) -> str:
+    """"median / p90" of `errors` (m), "- / -" when no bat measured one."""
+    if len(errors) == 0:
+        return "- / -"
+    return f"{np.median(errors):.3f} / {np.percentile(errors, 90):.3f}"
+
+
 def _row(label, runs, bats):
     made = np.array([r["consecutive_bats"] for r in runs])
-    apex, landing = _errors(runs, "apex_error"), _errors(runs, "landing_error")
     return (f"| {label} | {int((made >= bats).sum())} of {len(runs)} | "
             f"{int(np.median(made))} | {int(made.min())} | "
-            f"{np.median(apex):.3f} / {np.percentile(apex, 90):.3f} | "
-            f"{np.median(landing):.3f} / {np.percentile(landing, 90):.3f} |")
+            f"{_spread(_errors(runs, 'apex_error'))} | "
+            f"{_spread(_errors(runs, 'landing_error'))} |")
 
 
 def table(results, bats) -> str:
@@ -150,6 +157,7 @@ def main(argv=None) -> int:
             args.config, juggling=True,
             instead="evaluate it with evaluate_accuracy.py",
             **scenario_options(args))
+        with_bats(scenario, args.bats)  # juggle.py's check of --bats
         directory = prepare_directory(args.output_dir)
         with open_client(args.workers, args.scheduler) as client:
             results, _ = run_records(

@@ -15,7 +15,7 @@ from quadbat_drake.cli import (
     directory_argument,
     scenario_options,
 )
-from quadbat_drake.juggling import juggle, juggling_duration, juggling_metrics
+from quadbat_drake.juggling import juggle, juggling_metrics, with_bats
 from quadbat_drake.outputs import (
     JUGGLING_FIGURES,
     RUN_FILES,
@@ -28,7 +28,6 @@ from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     ScenarioError,
     load_task_scenario,
-    validate,
 )
 
 DEFAULT_CONFIG = DEFAULT_SCENARIO_PATH.with_name("juggling.yaml")
@@ -76,12 +75,8 @@ def main(argv=None) -> int:
             **scenario_options(args))
         if args.seed is not None:
             scenario.seed = args.seed
-        if args.bats is not None:
-            scenario.juggling.bats = args.bats
-        # The duration juggle() will fly, checked (juggling.bats first).
-        scenario.duration = juggling_duration(scenario,
-                                              scenario.juggling.bats)
-        validate(scenario)
+        scenario = with_bats(scenario, scenario.juggling.bats
+                             if args.bats is None else args.bats)
         directory = args.output_dir or default_output_dir(args)
         removed = prepare_run_directory(directory, RUN_FILES + JUGGLING_FIGURES)
     except (ScenarioError, OutputError) as e:

@@ -42,7 +42,11 @@ from quadbat_drake.cli import (
     add_scenario_options,
     scenario_options,
 )
-from quadbat_drake.juggling import evaluation_run, failed_evaluation_run
+from quadbat_drake.juggling import (
+    evaluation_run,
+    failed_evaluation_run,
+    with_bats,
+)
 from quadbat_drake.juggling_limits import (
     TOSS_HEIGHT,
     band_bound,
@@ -205,6 +209,7 @@ def main(argv=None) -> int:
             args.config, juggling=True,
             instead="fly its envelope with monte_carlo.py",
             **scenario_options(args))
+        with_bats(scenario, args.bats)  # juggle.py's check of --bats
         rows = []
         with open_client(args.workers, args.scheduler) as client:
             flights = _Flights(client, scenario, args)

@@ -56,7 +56,7 @@ from quadbat_drake.outputs import (
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     ScenarioError,
-    load_scenario,
+    load_task_scenario,
 )
 from quadbat_drake.seeds import EVALUATION_CAMPAIGN
 
@@ -234,7 +234,10 @@ def main(argv=None) -> int:
     args = _arguments(argv)
     variants = _variants(args)
     try:
-        base = load_scenario(args.config, **scenario_options(args))
+        base = load_task_scenario(
+            args.config, juggling=False,
+            instead="evaluate it with evaluate_juggling.py",
+            **scenario_options(args))
         directory = prepare_directory(args.output_dir)
         with open_client(args.workers, args.scheduler) as client:
             workers = len(client.nthreads())

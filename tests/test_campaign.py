@@ -28,10 +28,15 @@ from quadbat_drake.campaign import (
     run_campaign,
     summarise,
 )
-from quadbat_drake.scenario import Scenario, load_scenario
+from quadbat_drake.scenario import (
+    DEFAULT_SCENARIO_PATH,
+    Scenario,
+    load_scenario,
+)
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "monte_carlo.py"
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+JUGGLING_CONFIG = DEFAULT_SCENARIO_PATH.with_name("juggling.yaml")
 Z95 = 1.959963984540054  # the normal distribution's 97.5 % quantile
 TOLERANCE = Scenario().batting.aim_tolerance  # m
 
@@ -267,6 +272,10 @@ def test_unreachable_scheduler_exits_2_with_one_line(tmp_path):
      "nowhere.yaml: cannot read scenario file (No such file or directory)"),
     (["--output-dir", "a_file"],
      "--output-dir a_file: cannot write there (File exists)"),
+    (["--output-dir", ""], "argument --output-dir: must not be empty"),
+    (["--config", str(JUGGLING_CONFIG)],
+     f"{JUGGLING_CONFIG}: juggling.enabled is true (a juggling scenario: "
+     "evaluate it with evaluate_juggling.py)"),
     (["--compare", "subspace_lqr,pid"], "--compare: 'pid' is not a "
      "controller kind (subspace_lqr, geometric)"),
     (["--compare", "geometric,geometric"],

@@ -1,7 +1,9 @@
 """scripts/juggle.py as a subprocess: its outputs, their reproducibility,
 its figures and 3D replay, and bad input (exit 2, one stderr line)."""
 
+import importlib.util
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,6 +19,7 @@ BAT_KEYS = {"time", "batting_point", "racket_offset", "apex", "apex_error",
             "landing_error"}
 WALL_CLOCK = ("sim_wall_time", "real_time_factor", "planner_compute")
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 
 
 def _juggle(*args, cwd):
@@ -189,6 +192,8 @@ def test_evaluation_streams_one_record_per_run_and_resumes(tmp_path):
      ("juggling.enabled is false",)),
     (("--workers", "0"), ("--workers: must be at least 1, got 0",)),
     (("--seeds", "0"), ("--seeds: must be at least 1, got 0",)),
+    # juggle.py's own check of a bat count
+    (("--bats", "40000"), ("juggling.bats: must be at most 28799",)),
     (("--config", "elsewhere.yaml", "--update-docs"),
      ("--update-docs: docs/results.md has no 'juggling elsewhere' block",)),
 ])
@@ -197,3 +202,16 @@ def test_evaluation_bad_input(tmp_path, args, expected):
     proc = run_script("evaluate_juggling.py", *args, "--output-dir",
                       str(out), cwd=tmp_path)
     assert_user_error(proc, "evaluate_juggling.py", expected, out, tmp_path)
+
+
+def test_a_table_without_a_measured_bat_says_so():
+    """Runs that made no bat (no apex or landing error measured) give a
+    row with dashes for the errors, not an error."""
+    spec = importlib.util.spec_from_file_location(
+        "evaluate_juggling", SCRIPTS / "evaluate_juggling.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    runs = [dict(learning=True, consecutive_bats=0, apex_error=[],
+                 landing_error=[None])] * 2
+    assert module.table(runs, 5).splitlines()[-1] == (
+        "| on | 0 of 2 | 0 | 0 | - / - | - / - |")
