@@ -26,6 +26,7 @@ from quadbat_drake.metrics import compute_metrics, within_tolerance
 from quadbat_drake.outputs import write_atomically, write_figure
 from quadbat_drake.plants.ball_model import predict_plane_crossing
 from quadbat_drake.scenario import Scenario, model_values, scenario_to_dict
+from quadbat_drake.scenario.rules import shown
 from quadbat_drake.simulation import fly_shared
 from quadbat_drake.world import draw_world, world_values
 
@@ -206,6 +207,7 @@ def run_records(client: Client, task, count: int, *, directory: Path,
     Returns every record of the file and the number run."""
     path = directory / records_file
     records = _start(directory, identity, path, resume, extendable)
+    _check_records(path, records, count, failed, extendable)
     done = {r["case"] for r in records}
     todo = [i for i in range(count) if i not in done]
     with path.open("a") as f, tqdm(total=len(records) + len(todo),
@@ -276,6 +278,9 @@ def _check_resume(path: Path, identity: dict, extendable: str) -> None:
         previous = json.loads(path.read_text())
     except (OSError, ValueError):
         raise CampaignError(f"--resume: cannot read {path}") from None
+    if not isinstance(previous, dict):
+        raise CampaignError(f"--resume: {path} is not a campaign's (not a "
+                            "mapping)")
     for key, value in identity.items():
         if key in ("config", extendable) or previous.get(key) == value:
             continue
@@ -286,6 +291,59 @@ def _check_resume(path: Path, identity: dict, extendable: str) -> None:
         raise CampaignError(
             f"--resume: --{key} {value} differs from the campaign's "
             f"{previous.get(key)} ({path})")
+
+
+def _check_records(path: Path, records: list, count: int, failed,
+                   extendable: str) -> None:
+    """CampaignError naming the file and line of the first of `records`
+    (those of `path` kept to resume) that is not one the campaign would
+    have written: a mapping with an index ("case") below `count`, once,
+    the keys of the campaign's record of that index (failed(i, error)
+    makes one) and, where that record's values are not None, their
+    types, and its seed (and learning, for a juggling run)."""
+    lines = {}
+    for number, record in enumerate(records, 1):
+        where = f"--resume: {path}: line {number}"
+        index = record.get("case") if isinstance(record, dict) else None
+        if type(index) is not int:
+            raise CampaignError(f"{where} is not a record (no case index)")
+        if not 0 <= index < count:
+            raise CampaignError(f"{where}: case {index} is beyond the "
+                                f"campaign's {count} (--{extendable})")
+        if index in lines:
+            raise CampaignError(f"{where}: case {index} again (line "
+                                f"{lines[index]})")
+        lines[index] = number
+        expected = failed(index, CampaignError("a template"))
+        missing = sorted(set(expected) - set(record))
+        extra = sorted(set(record) - set(expected))
+        if missing or extra:
+            key, kind = (missing[0], "no") if missing else (extra[0],
+                                                             "an unknown")
+            raise CampaignError(f"{where}: {kind} key {key!r}")
+        for key, value in expected.items():
+            if value is None or record[key] is None:
+                continue
+            if not _same_kind(record[key], value):
+                raise CampaignError(
+                    f"{where}: {key} is {shown(record[key])}, not a "
+                    f"{type(value).__name__}")
+        for key in ("seed", "learning"):
+            if key in expected and record[key] != expected[key]:
+                raise CampaignError(
+                    f"{where}: {key} {shown(record[key])} is not case "
+                    f"{index}'s ({expected[key]!r}): another campaign's "
+                    "record")
+
+
+def _same_kind(value, like) -> bool:
+    """Whether `value` has the JSON type of `like` (an int is a number,
+    a bool is not)."""
+    if isinstance(like, bool) or isinstance(value, bool):
+        return isinstance(value, bool) and isinstance(like, bool)
+    if isinstance(like, (int, float)):
+        return isinstance(value, (int, float))
+    return isinstance(value, type(like))
 
 
 def read_records(path: Path) -> list[dict]:

@@ -203,6 +203,51 @@ def test_resume_of_another_campaign_is_refused(tmp_path, config):
         start(0, 3, resume=True)
 
 
+def _failed(base):
+    """The campaign's failed(i, error) over `base`, campaign seed 0."""
+    return lambda i, e: campaign.failed_record(
+        campaign.case_scenario(base, 0, i), i, e)
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda rs: rs.__setitem__(1, [1, 2]),
+     "line 2 is not a record (no case index)"),
+    (lambda rs: rs[1].pop("hit"), "line 2: no key 'hit'"),
+    (lambda rs: rs[1].update(colour="red"), "line 2: an unknown key 'colour'"),
+    (lambda rs: rs[1].update(hit="yes"), "line 2: hit is 'yes', not a bool"),
+    (lambda rs: rs[1].update(case=0), "line 2: case 0 again (line 1)"),
+    (lambda rs: rs[1].update(case=5),
+     "line 2: case 5 is beyond the campaign's 3 (--cases)"),
+    (lambda rs: rs[1].update(case=True),
+     "line 2 is not a record (no case index)"),
+    (lambda rs: rs[1].update(seed=rs[1]["seed"] + 1),
+     "another campaign's record"),
+])
+def test_resume_refuses_a_record_the_campaign_did_not_write(config, change,
+                                                            message):
+    """Each record kept to resume is checked against the one the campaign
+    writes for its index: a mapping, its index in range and once, the
+    same keys, their types, its seed; the first that is not is one line
+    naming the file and line."""
+    base = load_scenario(config)
+    failed = _failed(base)
+    records = [failed(i, RuntimeError("flown")) for i in range(3)]
+    path = Path("cases.jsonl")
+    campaign._check_records(path, records, 3, failed, "cases")
+    change(records)
+    with pytest.raises(CampaignError) as error:
+        campaign._check_records(path, records, 3, failed, "cases")
+    assert str(error.value).startswith("--resume: cases.jsonl: line 2")
+    assert message in str(error.value)
+
+
+def test_resume_refuses_a_campaign_file_that_is_no_mapping(tmp_path):
+    (tmp_path / "campaign.json").write_text("[1, 2]\n")
+    with pytest.raises(CampaignError, match="is not a campaign's"):
+        campaign._check_resume(tmp_path / "campaign.json", {"seed": 0},
+                               "cases")
+
+
 def test_read_records_drops_only_a_cut_final_line(tmp_path):
     path = tmp_path / "cases.jsonl"
     path.write_text('{"case": 0}\n{"case": 1}\n{"ca')
