@@ -38,6 +38,12 @@ class CampaignError(ValueError):
     that does not match the campaign in the directory."""
 
 
+# A campaign's most cases (or a study's runs): a million flights are
+# weeks on one machine; more is a typo, refused before campaign.json is
+# written.
+MAX_RUNS = 1_000_000
+
+
 def case_scenario(base: Scenario, seed: int, index: int) -> Scenario:
     """Case `index` of the campaign `seed` over `base`: a random throw and
     target inside the envelope and its own noise seed, all drawn from

@@ -25,6 +25,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from quadbat_drake.campaign import (  # noqa: E402
+    MAX_RUNS,
     CampaignError,
     add_campaign_options,
     open_client,
@@ -145,6 +146,8 @@ def _arguments(argv):
                           ("--workers", args.workers)):
         if value < 1:
             parser.error(f"{option}: must be at least 1, got {value}")
+    if args.seeds > MAX_RUNS:
+        parser.error(f"--seeds: must be at most {MAX_RUNS}, got {args.seeds}")
     check_docs_blocks(parser, args, SCRIPT, _block(args.config))
     return args
 

@@ -30,6 +30,7 @@ from collections import Counter
 from pathlib import Path
 
 from quadbat_drake.campaign import (
+    MAX_RUNS,
     CampaignError,
     add_campaign_options,
     envelope_figure,
@@ -100,6 +101,8 @@ def _arguments(argv) -> argparse.Namespace:
                                  ("--seed", args.seed, 0)):
         if value < least:
             parser.error(f"{option}: must be at least {least}, got {value}")
+    if args.cases > MAX_RUNS:
+        parser.error(f"--cases: must be at most {MAX_RUNS}, got {args.cases}")
     if args.compare is not None:
         if args.ablation:
             parser.error("--compare: not with --ablation")

@@ -318,6 +318,8 @@ def test_unreachable_scheduler_exits_2_with_one_line(tmp_path):
     (["--output-dir", "a_file"],
      "--output-dir a_file: cannot write there (File exists)"),
     (["--output-dir", ""], "argument --output-dir: must not be empty"),
+    (["--cases", str(10**12)],
+     f"--cases: must be at most 1000000, got {10**12}"),
     (["--config", str(JUGGLING_CONFIG)],
      f"{JUGGLING_CONFIG}: juggling.enabled is true (a juggling scenario: "
      "evaluate it with evaluate_juggling.py)"),

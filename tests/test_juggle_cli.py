@@ -194,6 +194,7 @@ def test_evaluation_streams_one_record_per_run_and_resumes(tmp_path):
     (("--seeds", "0"), ("--seeds: must be at least 1, got 0",)),
     # juggle.py's own check of a bat count
     (("--bats", "40000"), ("juggling.bats: must be at most 28799",)),
+    (("--seeds", str(10**12)), ("--seeds: must be at most 1000000",)),
     (("--config", "elsewhere.yaml", "--update-docs"),
      ("--update-docs: docs/results.md has no 'juggling elsewhere' block",)),
 ])
