@@ -98,15 +98,38 @@ def _finite_state(context) -> bool:
         context.get_continuous_state_vector().CopyToVector()).all())
 
 
-def make_simulator(diagram: Diagram, scenario: Scenario) -> Simulator:
+def max_wall_time(scenario: Scenario) -> float:
+    """s of wall time a run of `scenario` may take (simulation.
+    max_wall_time; unset, 60 s and 50 s per simulated second)."""
+    given = scenario.simulation.max_wall_time
+    return 60.0 + 50.0 * end_time(scenario) if given is None else given
+
+
+class _Deadline:
+    """The wall-clock time (time.perf_counter, s) after which a flight is
+    stopped, and whether it was."""
+
+    def __init__(self):
+        self.at, self.passed = float("inf"), False
+
+
+def make_simulator(diagram: Diagram, scenario: Scenario,
+                   deadline: _Deadline | None = None) -> Simulator:
     """A Simulator on `diagram` with simulation.simulator's settings,
     stopping at the first step that leaves the quadrotor's or the ball's
-    state non-finite."""
+    state non-finite, or (given a `deadline`) that ends past it."""
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulation.simulator, simulator)
-    simulator.set_monitor(lambda context: (
-        _SUCCEEDED if _finite_state(context)
-        else EventStatus.ReachedTermination(diagram, "non-finite state")))
+    deadline = deadline or _Deadline()
+
+    def monitor(context):
+        if not _finite_state(context):
+            return EventStatus.ReachedTermination(diagram, "non-finite state")
+        if time.perf_counter() > deadline.at:
+            deadline.passed = True
+            return EventStatus.ReachedTermination(diagram, "wall time")
+        return _SUCCEEDED
+    simulator.set_monitor(monitor)
     return simulator
 
 
@@ -160,7 +183,9 @@ class BattingSimulation:
         self.scenario = scenario
         self.world = world_values(draw_world(scenario))
         self.diagram = make_batting_diagram(scenario)
-        self.simulator = make_simulator(self.diagram, scenario)
+        self._deadline = _Deadline()
+        self.simulator = make_simulator(self.diagram, scenario,
+                                        self._deadline)
 
     def fly(self, case: Scenario | None = None) -> SimulationResult:
         """Flies the scenario, or the throw, target and seed of `case`
@@ -179,11 +204,16 @@ class BattingSimulation:
         non-finite (the simulator's monitor) or the evaluation that raised
         on it (Drake's NaN check of the forces on the rigid body, a Python
         system's math on an infinite state): a divergence; any other
-        exception a system raised: a fault (fault_of). A fault in a flight
-        is a result, not a traceback."""
+        exception a system raised: a fault (fault_of); the step that ended
+        past the run's wall-time budget (max_wall_time, from start()). A
+        fault in a flight is a result, not a traceback."""
         context = self.simulator.get_context()
         try:
             self.simulator.AdvanceTo(until)
+            if self._deadline.passed:
+                return Stop(context.get_time(), (
+                    f"the run took more than its wall-time budget "
+                    f"({self._budget:g} s, simulation.max_wall_time)"))
         except Exception as e:  # noqa: BLE001 (any fault is a result)
             nan_force = isinstance(e, RuntimeError) and "NaN" in str(e)
             if nan_force or not _finite_state(context):
@@ -211,6 +241,9 @@ class BattingSimulation:
         # A new integrator: none of the previous case's step sizes.
         ApplySimulatorConfig(config, simulator)
         simulator.Initialize()
+        self._budget = max_wall_time(scenario)
+        self._deadline.at = time.perf_counter() + self._budget
+        self._deadline.passed = False
         return scenario
 
     def drain_logs(self, until: float | None = None) -> dict[str, np.ndarray]:

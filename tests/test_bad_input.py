@@ -70,6 +70,7 @@ from quadbat_drake.simulation import (
     MAX_MESSAGE,
     BattingSimulation,
     Stop,
+    max_wall_time,
     simulate,
 )
 from quadbat_drake.world import draw_world
@@ -175,6 +176,15 @@ BAD_FILES = {
         + "batting: {target: *i}\n",
         f"{{path}}: invalid YAML: its aliases expand it to more than "
         f"{MAX_YAML_VALUES} values"),
+    # What would run for hours: a step of the integrator or of a
+    # planner search too fine.
+    "integrator_step_too_fine": (
+        "simulation:\n  simulator: {max_step_size: 1.0e-7}\n",
+        "simulation.simulator.max_step_size: must be at least 1e-05 s, got "
+        "1e-07"),
+    "search_step_too_fine": (
+        "planner:\n  flight_time_step: 1.0e-4\n",
+        "planner.flight_time_step: must be at least 0.01 s, got 0.0001"),
     # A value of kilobytes is echoed cut short.
     "long_value": ('ball: {drag_law: "' + "x" * 5000 + '"}\n',
                    "ball.drag_law: must be 'norm' or 'elementwise', got '"
@@ -655,6 +665,23 @@ def test_a_faulting_run_exits_0_with_the_failure(tmp_path):
     for name in ("log.npz", "paths_3d.png", "position_history.png",
                  "speed_attitude.png"):
         assert (tmp_path / "out" / name).is_file(), name
+
+
+def test_a_run_past_its_wall_time_budget_is_stopped_with_that_failure():
+    """simulation.max_wall_time: a run still going after it (0.2 s here,
+    for a 6 s run) stops at the step that ended past it, with the logs
+    before it and a failure that says so; unset, the budget is 60 s and
+    50 s per simulated second."""
+    scenario = scenario_from_yaml("simulation: {max_wall_time: 0.2}\n")
+    result = simulate(scenario=scenario)
+    assert result.stopped is not None
+    _assert_logs_before(result.logs, result.stopped.time)
+    failure = compute_metrics(result)["failure"]
+    assert re.fullmatch(r"the run took more than its wall-time budget "
+                        r"\(0\.2 s, simulation\.max_wall_time\) at t = "
+                        r"-?\d+\.\d{3} s", failure), failure
+    assert max_wall_time(Scenario()) == 60.0 + 50.0 * (
+        Scenario().ball.release_time + Scenario().duration)
 
 
 def test_diverging_juggling_run_is_a_result():

@@ -12,6 +12,9 @@ from quadbat_drake.scenario.rules import (
     ASCENDING, NON_NEGATIVE, NON_NEGATIVE_LIST, POSITIVE, POSITIVE_LIST,
     PROBABILITY, RATE, checked, duration_range, one_of, optional)
 
+# s, the least step of a planner search (its candidates are each step of
+# a range of at most a few seconds)
+SEARCH_STEP = (lambda v: v >= 0.01, "must be at least 0.01 s")
 
 def _controller_kinds() -> tuple[str, ...]:
     """The controller.kind values registered (control/controllers.py,
@@ -183,12 +186,13 @@ class PlannerParams:
     min_segment_one: float = checked(0.2, POSITIVE)
     # s, shortest segment two the fixed planner tries
     min_segment_two: float = checked(0.15, POSITIVE)
-    # s, between the segment-two durations tried
-    segment_two_step: float = checked(0.05, POSITIVE)
+    # s, between the segment-two durations tried (at least 10 ms: the
+    # search tries every step of each range, and a plan must fit its tick)
+    segment_two_step: float = checked(0.05, SEARCH_STEP)
     # s, between the batted flight times tried (batting.flight_time_range)
-    flight_time_step: float = checked(0.1, POSITIVE)
+    flight_time_step: float = checked(0.1, SEARCH_STEP)
     # s, between the start delays tried (from a reference at rest)
-    start_delay_step: float = checked(0.2, POSITIVE)
+    start_delay_step: float = checked(0.2, SEARCH_STEP)
     # Segment-two thrusts tried, relative to the one that holds the
     # altitude at the racket's tilt.
     segment_two_thrusts: list[float] = checked(lambda: [0.5, 1.0, 1.5],

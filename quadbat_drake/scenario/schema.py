@@ -90,7 +90,9 @@ _SIMULATOR_RULES = {
     "integration_scheme": (
         lambda v: v in GetIntegrationSchemes(),
         f"must be one of {', '.join(GetIntegrationSchemes())}"),
-    "max_step_size": POSITIVE,
+    # s: below 10 us a run of minutes takes hours (each step calls the
+    # Python systems)
+    "max_step_size": (lambda v: v >= 1e-5, "must be at least 1e-05 s"),
     "accuracy": (lambda v: 0 < v < 1, "must be in (0, 1)"),
     "start_time": (lambda v: v == 0,
                    "must be 0 (a run starts with the hover before the throw)"),
@@ -109,6 +111,10 @@ class SimulationParams:
     # Hz, sampling of the tracker's `prediction` (each sample propagates
     # the ball to the batting plane, so it is logged sparsely).
     prediction_log_rate: float = checked(10.0, RATE)
+    # s of wall time a run may take before it is stopped with a failure
+    # that says so. Unset: 60 s and 50 s per simulated second (a run at
+    # the default settings flies faster than real time).
+    max_wall_time: typing.Optional[float] = checked(None, optional(POSITIVE))
 
     def __eq__(self, other):
         # Field by field: a SimulatorConfig compares by identity.
