@@ -10,6 +10,7 @@ import functools
 import json
 import logging
 import os
+import threading
 from collections import Counter
 from pathlib import Path
 
@@ -172,13 +173,30 @@ def open_client(workers: int, scheduler: str | None = None):
                     Client(cluster) as client:
                 yield client
             return
-        try:
-            client = Client(scheduler, timeout=CONNECT_TIMEOUT)
-        except (OSError, ValueError) as e:
-            raise CampaignError(
-                f"--scheduler {scheduler}: cannot connect ({e})") from None
-        with client:
+        with _connected(scheduler) as client:
             yield client
+
+
+def _connected(scheduler: str) -> Client:
+    """A Client of the scheduler at `scheduler`, or CampaignError within
+    CONNECT_TIMEOUT (and a little): a peer that answers but speaks no
+    Dask (an HTTP server) would otherwise hold the handshake forever, so
+    the Client is made on a daemon thread, left behind if it hangs."""
+    made = {}
+
+    def connect():
+        try:
+            made["client"] = Client(scheduler, timeout=CONNECT_TIMEOUT)
+        except Exception as e:  # noqa: BLE001 -- reported below
+            made["error"] = e
+    thread = threading.Thread(target=connect, daemon=True)
+    thread.start()
+    thread.join(CONNECT_TIMEOUT + 2)
+    if "client" in made:
+        return made["client"]
+    reason = (f"cannot connect ({made['error']})" if "error" in made else
+              f"no Dask scheduler answered within {CONNECT_TIMEOUT} s")
+    raise CampaignError(f"--scheduler {scheduler}: {reason}")
 
 
 def stream_records(client: Client, task, indices, failed):

@@ -8,11 +8,13 @@ records need not pay for it), on a shared two-worker LocalCluster, or as
 a subprocess."""
 
 import importlib.util
+import http.server
 import json
 import math
 import os
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import pytest
@@ -307,6 +309,28 @@ def test_unreachable_scheduler_exits_2_with_one_line(tmp_path):
     assert len(lines) == 1, proc.stderr
     assert lines[0].startswith(
         "monte_carlo.py: --scheduler tcp://127.0.0.1:1: cannot connect (")
+
+
+def test_a_scheduler_that_is_no_dask_is_refused_in_time(monkeypatch):
+    """A --scheduler address that answers but speaks no Dask (an HTTP
+    server on this machine) is a CampaignError within the connect timeout
+    (1 s here), not a hang."""
+    monkeypatch.setattr(campaign, "CONNECT_TIMEOUT", 1)
+    class Quiet(http.server.BaseHTTPRequestHandler):
+        def log_message(self, *args):
+            pass
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Quiet)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    address = f"tcp://127.0.0.1:{server.server_address[1]}"
+    try:
+        with pytest.raises(CampaignError) as error:
+            with campaign.open_client(1, address):
+                pass
+    finally:
+        server.shutdown()
+    assert str(error.value) == (f"--scheduler {address}: no Dask scheduler "
+                                "answered within 1 s")
 
 
 @pytest.mark.parametrize("args, message", [
