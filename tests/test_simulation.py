@@ -479,15 +479,16 @@ def test_the_same_simulation_flies_again_bit_for_bit(simulation,
 def test_paper_preset_misses(scenario):
     """Documents what the paper's Section 5.2 gains do here (not a tuning
     target): the cascade of the kp = 10, kd = 12 attitude loop and the LQR
-    is unstable (paper-notes item 6), so the quadrotor misses the ball,
-    tilts past 90 degrees (measured: 2.08 rad, it flips) and ends far
-    from home (measured: 34 m)."""
+    is unstable (paper-notes item 6), so the quadrotor tumbles before
+    the bat (its failure), misses the ball, tilts past 90 degrees
+    (measured: 2.08 rad, it flips) and ends far from home (measured:
+    34 m)."""
     paper = simulate(scenario=_with_controller(scenario, preset="paper"))
     metrics = compute_metrics(paper)
     assert paper.scenario.controller.attitude_kp == 10.0
     assert paper.scenario.controller.attitude_kd == 12.0
     assert metrics["hit"] is False
-    assert metrics["failure"] == "the racket missed the ball"
+    assert metrics["failure"].startswith("tumbled at t = ")
     assert metrics["max_tilt"] > 0.6
     assert metrics["home_error"] > 0.5
 
