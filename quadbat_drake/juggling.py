@@ -14,6 +14,7 @@ from quadbat_drake.scenario import (
     Scenario,
     model_values,
     scenario_to_dict,
+    validate,
 )
 from quadbat_drake.signals import (
     AIM_TARGET,
@@ -35,7 +36,6 @@ from quadbat_drake.simulation import (
     BattingSimulation,
     SimulationResult,
     end_time,
-    divergence_failure,
 )
 from quadbat_drake.world import draw_world, world_values
 
@@ -49,6 +49,17 @@ def juggling_duration(scenario: Scenario, bats: int) -> float:
     """The longest run (s) `bats` bats may take: juggling.max_bat_interval
     for each and for the throw."""
     return (bats + 1) * scenario.juggling.max_bat_interval
+
+
+def with_bats(scenario: Scenario, bats: int) -> Scenario:
+    """`scenario` asking for `bats` bats (juggling.bats) over the duration
+    juggle() flies for them, validated: the one check of a bat count
+    (juggle.py's --bats, evaluate_juggling.py's, juggling_limit.py's), a
+    ScenarioError naming juggling.bats when too many or too few."""
+    juggling = dataclasses.replace(scenario.juggling, bats=bats)
+    asked = dataclasses.replace(scenario, juggling=juggling)
+    return validate(dataclasses.replace(
+        asked, duration=juggling_duration(asked, bats)))
 
 
 class _Watch:
@@ -128,10 +139,11 @@ def juggle(scenario: Scenario, *, bats: int | None = None,
         while not over and t < end:
             t = min(t + CHECK_PERIOD, end)
             start = time.perf_counter()
-            diverged_at = simulation.advance(t)
+            stopped = simulation.advance(t)
             wall += time.perf_counter() - start
-            drains.append(simulation.drain_logs(until=diverged_at))
-            over = watch.update(drains[-1]) or diverged_at is not None
+            drains.append(simulation.drain_logs(
+                until=None if stopped is None else stopped.time))
+            over = watch.update(drains[-1]) or stopped is not None
             bar.update(min(watch.bats, bats) - bar.n)
     logs = {name: np.concatenate([d[name] for d in drains])
             for name in drains[0]}
@@ -139,13 +151,12 @@ def juggle(scenario: Scenario, *, bats: int | None = None,
     failure = watch.failure
     if failure is None and watch.bats < bats:
         release = scenario.ball.release_time
-        failure = (divergence_failure(diverged_at - release)
-                   if diverged_at is not None
+        failure = (stopped.failure(release) if stopped is not None
                    else f"the run reached its duration "
                         f"({scenario.duration:g} s)")
     if failure is not None and failure.startswith("bat "):
         made -= 1  # the bat that sent the ball too low does not count
-    return (simulation.result(scenario, logs, wall, diverged_at), made,
+    return (simulation.result(scenario, logs, wall, stopped), made,
             failure)
 
 

@@ -12,12 +12,15 @@ from quadbat_drake.cli import (
     ScriptParser,
     add_scenario_options,
     default_output_dir,
+    directory_argument,
     scenario_options,
 )
-from quadbat_drake.juggling import juggle, juggling_duration, juggling_metrics
+from quadbat_drake.juggling import juggle, juggling_metrics, with_bats
 from quadbat_drake.outputs import (
+    JUGGLING_FIGURES,
+    RUN_FILES,
     OutputError,
-    prepare_directory,
+    prepare_run_directory,
     write_log,
     write_metrics,
 )
@@ -25,7 +28,6 @@ from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     ScenarioError,
     load_task_scenario,
-    validate,
 )
 
 DEFAULT_CONFIG = DEFAULT_SCENARIO_PATH.with_name("juggling.yaml")
@@ -58,7 +60,7 @@ def main(argv=None) -> int:
     add_scenario_options(parser, default=DEFAULT_CONFIG,
                          help="a scenario with juggling.enabled: true "
                               "(default: scenarios/juggling.yaml)")
-    parser.add_argument("--output-dir", type=Path,
+    parser.add_argument("--output-dir", type=directory_argument,
                         help="default: outputs/<config file stem>"
                              "[_<variant>]/")
     parser.add_argument("--seed", type=int, help="overrides the scenario's")
@@ -73,17 +75,16 @@ def main(argv=None) -> int:
             **scenario_options(args))
         if args.seed is not None:
             scenario.seed = args.seed
-        if args.bats is not None:
-            scenario.juggling.bats = args.bats
-        # The duration juggle() will fly, checked (juggling.bats first).
-        scenario.duration = juggling_duration(scenario,
-                                              scenario.juggling.bats)
-        validate(scenario)
-        directory = prepare_directory(
-            args.output_dir or default_output_dir(args))
+        scenario = with_bats(scenario, scenario.juggling.bats
+                             if args.bats is None else args.bats)
+        directory = args.output_dir or default_output_dir(args)
+        removed = prepare_run_directory(directory, RUN_FILES + JUGGLING_FIGURES)
     except (ScenarioError, OutputError) as e:
         print(f"juggle.py: {e}", file=sys.stderr)
         return 2
+    if removed:
+        print(f"notice: removed an earlier run's {', '.join(removed)} "
+              f"from {directory}/", file=sys.stderr)
 
     # tqdm's bar (on stderr) only on a terminal: juggle() draws it whenever
     # asked, into a log file too.

@@ -30,6 +30,7 @@ from collections import Counter
 from pathlib import Path
 
 from quadbat_drake.campaign import (
+    MAX_RUNS,
     CampaignError,
     add_campaign_options,
     envelope_figure,
@@ -56,7 +57,7 @@ from quadbat_drake.outputs import (
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     ScenarioError,
-    load_scenario,
+    load_task_scenario,
 )
 from quadbat_drake.seeds import EVALUATION_CAMPAIGN
 
@@ -100,6 +101,8 @@ def _arguments(argv) -> argparse.Namespace:
                                  ("--seed", args.seed, 0)):
         if value < least:
             parser.error(f"{option}: must be at least {least}, got {value}")
+    if args.cases > MAX_RUNS:
+        parser.error(f"--cases: must be at most {MAX_RUNS}, got {args.cases}")
     if args.compare is not None:
         if args.ablation:
             parser.error("--compare: not with --ablation")
@@ -234,7 +237,10 @@ def main(argv=None) -> int:
     args = _arguments(argv)
     variants = _variants(args)
     try:
-        base = load_scenario(args.config, **scenario_options(args))
+        base = load_task_scenario(
+            args.config, juggling=False,
+            instead="evaluate it with evaluate_juggling.py",
+            **scenario_options(args))
         directory = prepare_directory(args.output_dir)
         with open_client(args.workers, args.scheduler) as client:
             workers = len(client.nthreads())

@@ -61,9 +61,16 @@ from quadbat_drake.scenario import (
     scenario_from_yaml,
     validate,
 )
+from quadbat_drake.scenario.loading import (
+    MAX_SCENARIO_BYTES,
+    MAX_YAML_VALUES,
+)
+from quadbat_drake.scenario.rules import shown
 from quadbat_drake.simulation import (
+    MAX_MESSAGE,
     BattingSimulation,
-    divergence_failure,
+    Stop,
+    max_wall_time,
     simulate,
 )
 from quadbat_drake.world import draw_world
@@ -105,7 +112,8 @@ BAD_FILES = {
     "inf_in_list": ("ball:\n  initial_velocity: [1.5, .inf, 5.5]\n",
                     "ball.initial_velocity[1]: must be finite, got inf"),
     "integer_beyond_float_range": (
-        f"duration: {HUGE}\n", f"duration: must be finite, got {HUGE}"),
+        f"duration: {HUGE}\n",
+        f"duration: must be finite, got {str(HUGE)[:77]}... (401 characters)"),
     "zero_mass": ("quadrotor:\n  mass: 0\n",
                   "quadrotor.mass: must be positive, got 0.0"),
     "negative_ball_mass": ("ball:\n  mass: -0.0046\n",
@@ -147,6 +155,43 @@ BAD_FILES = {
          "samples, got 0.0075")),
     "not_utf8": (b"\xff\xfeseed: 1\n",
                  "{path}: invalid YAML (not UTF-8 text at byte 0)"),
+    # What PyYAML refuses keeps its reason and line.
+    "yaml_tag": ("seed: !seed 1\n", "{path}: invalid YAML at line 1: could "
+                 "not determine a constructor for the tag '!seed'"),
+    "python_tag": ("seed: !!python/object:os.system x\n",
+                   "{path}: invalid YAML at line 1: could not determine a "
+                   "constructor for the tag "
+                   "'tag:yaml.org,2002:python/object:os.system'"),
+    "two_documents": ("seed: 1\n---\nseed: 2\n",
+                      "{path}: invalid YAML at line 2: expected a single "
+                      "document in the stream, but found another document"),
+    "control_character": ("seed: \"\x07\"\n", "{path}: invalid YAML at "
+                          "byte 7: character #x0007 is not allowed"),
+    # 400 bytes of nested aliases standing for 9^9 values: refused from
+    # its node graph, before anything walks the values.
+    "alias_bomb": (
+        "a: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
+            f"{b}: &{b} [{', '.join(['*' + a] * 9)}]\n"
+            for a, b in zip("abcdefgh", "bcdefghi"))
+        + "batting: {target: *i}\n",
+        f"{{path}}: invalid YAML: its aliases expand it to more than "
+        f"{MAX_YAML_VALUES} values"),
+    # What would run for hours: a step of the integrator or of a
+    # planner search too fine.
+    "integrator_step_too_fine": (
+        "simulation:\n  simulator: {max_step_size: 1.0e-7}\n",
+        "simulation.simulator.max_step_size: must be at least 1e-05 s, got "
+        "1e-07"),
+    "search_step_too_fine": (
+        "planner:\n  flight_time_step: 1.0e-4\n",
+        "planner.flight_time_step: must be at least 0.01 s, got 0.0001"),
+    # A value of kilobytes is echoed cut short.
+    "long_value": ('ball: {drag_law: "' + "x" * 5000 + '"}\n',
+                   "ball.drag_law: must be 'norm' or 'elementwise', got '"
+                   + "x" * 76 + "... (5002 characters)"),
+    "too_large": ("#" * MAX_SCENARIO_BYTES + "\n",
+                  f"{{path}}: {MAX_SCENARIO_BYTES + 1} bytes, more than a "
+                  f"scenario file may have ({MAX_SCENARIO_BYTES})"),
     # The keys of the mixer, the LQR's model, the feed-forward and the
     # planner: a choice among names, two ranges and the thrust margin.
     "unknown_mixer": (
@@ -280,7 +325,8 @@ SUBPROCESS_FILES = ["string_for_number", "nan", "integer_beyond_float_range",
                     "segment_two_range_reversed", "negative_uncertainty",
                     "negative_model_mass", "model_restitution_above_1",
                     "duplicate_key", "juggling_scenario",
-                    "disturbance_beyond_the_rotors"]
+                    "disturbance_beyond_the_rotors", "alias_bomb",
+                    "two_documents"]
 
 
 @pytest.mark.parametrize("case", BAD_FILES)
@@ -326,12 +372,17 @@ def _bad_arguments(tmp_path):
                                "argument --seed: expected one argument"),
         "float_seed": (["--seed", "1.5"],
                        "argument --seed: invalid int value: '1.5'"),
+        "config_is_a_device": (
+            ["--config", "/dev/zero"], "/dev/zero: not a regular file"),
         "config_is_a_directory": (
             ["--config", str(tmp_path)],
-            f"{tmp_path}: cannot read scenario file (Is a directory)"),
+            f"{tmp_path}: not a regular file"),
         "output_dir_is_a_file": (
             ["--output-dir", str(blocker)],
             f"--output-dir {blocker}: cannot write there (File exists)"),
+        # '' would be the current directory
+        "output_dir_empty": (["--output-dir", ""],
+                             "argument --output-dir: must not be empty"),
     }
 
 
@@ -359,6 +410,48 @@ def test_bad_argument_is_rejected(script, tmp_path, monkeypatch, capsys,
     assert captured.err.splitlines() == [PREFIX + message]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]
     assert (tmp_path / "a_file").read_text() == ""
+
+
+@pytest.mark.parametrize("name", ["metrics.json", "speed_attitude.png"])
+def test_an_output_that_is_a_directory_is_refused_before_the_flight(
+        script, tmp_path, capsys, name):
+    """A directory where the run would write one of its outputs (a
+    figure too, with --no-plots): exit code 2 and one line before the
+    flight; the directory is left as it was."""
+    (tmp_path / "out" / name).mkdir(parents=True)
+    code = _main(script, ["--output-dir", str(tmp_path / "out"),
+                          "--no-plots"])
+    captured = capsys.readouterr()
+    assert code == 2 and captured.out == ""
+    assert captured.err.splitlines() == [
+        f"{PREFIX}--output-dir {tmp_path / 'out'}: {name} is there and is "
+        "not a regular file (this run writes it)"]
+    assert [p.name for p in (tmp_path / "out").iterdir()] == [name]
+
+
+def test_a_run_removes_an_earlier_runs_outputs_and_says_so(script, tmp_path,
+                                                          capsys):
+    """A run into the directory of an earlier one removes that run's
+    outputs first, figures included when it draws none, and says so in
+    one line: only its own outputs are left there, and any other file is
+    kept."""
+    out = tmp_path / "out"
+    out.mkdir()
+    for name in ("metrics.json", "paths_3d.png", "notes.txt"):
+        (out / name).write_text("an earlier run's")
+    argv = ["--output-dir", str(out), "--no-plots", "--set", "duration=0.3"]
+    assert _main(script, argv) == 0
+    captured = capsys.readouterr()
+    assert captured.err.splitlines() == [
+        f"notice: removed an earlier run's metrics.json, paths_3d.png from "
+        f"{out}/"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "log.npz", "metrics.json", "notes.txt"]
+    assert (out / "notes.txt").read_text() == "an earlier run's"
+    assert json.loads((out / "metrics.json").read_text())["sim_time"] > 0
+    assert _main(script, argv) == 0
+    assert capsys.readouterr().err.splitlines() == [
+        f"notice: removed an earlier run's metrics.json, log.npz from {out}/"]
 
 
 def test_seed_too_large_exits_2_with_one_line(tmp_path):
@@ -445,11 +538,12 @@ def test_diverging_run_is_a_result(case):
     scenario = scenario_from_yaml(DIVERGING[case])
     assert scenario.ball.release_time == RELEASE > 0.0
     result = simulate(scenario=scenario)
-    t = result.diverged_at
+    t = result.stopped.time
+    assert result.stopped.fault is None
     assert 0 < t - DIVERGES_FROM[case] < 0.05
     _assert_logs_before(result.logs, t)
     metrics = compute_metrics(result)
-    assert metrics["failure"] == divergence_failure(t - RELEASE) == (
+    assert metrics["failure"] == result.stopped.failure(RELEASE) == (
         f"the simulation diverged at t = {t - RELEASE:.3f} s")
     assert metrics["hit"] is False
     json.dumps(metrics, allow_nan=False)
@@ -489,24 +583,105 @@ class _Raising:
         return self._simulator.get_context()
 
 
-def test_only_a_divergence_is_caught():
+def test_every_error_in_a_flight_stops_it():
     """advance() takes for a divergence Drake's NaN error, or an error with
-    the state non-finite; any other error, on a finite state, propagates
-    (even a ValueError or a RuntimeError)."""
+    the state non-finite; any other error, of any type, on a finite state,
+    is a fault: a Stop naming where it was raised and what ("the
+    simulator" when no system of the diagram is on its traceback, as for
+    Drake's own checks) and its message's first line, cut short."""
     simulation = BattingSimulation(scenario_from_yaml("duration: 0.5\n"))
     simulation.start()
     simulator = simulation.simulator
     nan = RuntimeError("Spatial force applied on body body contains NaN.")
     simulation.simulator = _Raising(simulator, nan)
-    assert simulation.advance(0.1) == 0.0
-    for error in (RuntimeError("boom"), ValueError("math domain error"),
-                  ZeroDivisionError("float division by zero")):
+    assert simulation.advance(0.1) == Stop(0.0)
+    for error, fault in (
+            (RuntimeError("boom"), "the simulator raised RuntimeError: boom"),
+            (ValueError("math domain error\ndetails"),
+             "the simulator raised ValueError: math domain error"),
+            (KeyError(), "the simulator raised KeyError"),
+            (OverflowError("x" * 1000), "the simulator raised "
+             "OverflowError: " + "x" * (MAX_MESSAGE - 3) + "...")):
         simulation.simulator = _Raising(simulator, error)
-        with pytest.raises(type(error), match=str(error)):
-            simulation.advance(0.1)
+        assert simulation.advance(0.1) == Stop(0.0, fault)
     state = simulator.get_mutable_context().get_mutable_continuous_state()
     state.SetFromVector(np.full(state.size(), np.inf))
-    assert simulation.advance(0.1) == 0.0  # the ZeroDivisionError, now
+    assert simulation.advance(0.1) == Stop(0.0)  # the OverflowError, now
+
+
+# A drag of a million times the ball's: the tracker's EKF goes singular in
+# the hover (its first frames), a LinAlgError from numpy.
+FAULTING = "ball: {drag_coefficient: 1.0e6}\n"
+FAULT = re.compile(r"ground_station::ball_tracker raised LinAlgError: "
+                   r"Singular matrix at t = (-?\d+\.\d{3}) s")
+
+
+def test_a_fault_in_a_flight_is_a_result():
+    """A system that raises in a flight (the ball tracker, here) ends it:
+    simulate() returns the logs before the fault, and compute_metrics
+    that failure, naming the system and the error, in valid JSON."""
+    result = simulate(scenario=scenario_from_yaml(FAULTING))
+    t = result.stopped.time
+    assert result.stopped.fault.startswith("ground_station::ball_tracker")
+    assert 0 < t < RELEASE
+    _assert_logs_before(result.logs, t)
+    metrics = compute_metrics(result)
+    assert FAULT.fullmatch(metrics["failure"]), metrics["failure"]
+    assert (metrics["hit"], metrics["success"]) == (False, False)
+    json.dumps(metrics, allow_nan=False)
+
+
+def test_a_run_stopped_before_its_first_sample_has_every_metric():
+    """A run that stops at its first instant (a drawn world of 1e300
+    times the deviations: non-finite at once) has no log samples: its
+    metrics have a normal run's keys, None where the logs would say, and
+    the failure; simulate_batting.py writes them, draws no figure, and
+    exits 0."""
+    faulted = scenario_from_yaml("uncertainty: {scale: 1.0e300}\n")
+    result = simulate(scenario=faulted)
+    assert result.stopped == Stop(0.0) and len(result.logs["time"]) == 0
+    metrics = compute_metrics(result)
+    normal = compute_metrics(simulate(scenario=scenario_from_yaml(
+        "duration: 0.2\n")))
+    assert list(metrics) == list(normal)
+    assert metrics["failure"] == f"the simulation diverged at t = " \
+        f"{-RELEASE:.3f} s"
+    assert metrics["max_tilt"] is None and metrics["success"] is False
+    json.dumps(metrics, allow_nan=False)
+
+
+def test_a_faulting_run_exits_0_with_the_failure(tmp_path):
+    """simulate_batting.py on a run whose tracker raises: exit code 0, no
+    traceback, the failure printed and in metrics.json, every output
+    written."""
+    config = _write_config(tmp_path, FAULTING)
+    proc = _simulate("--config", str(config), "--output-dir",
+                     str(tmp_path / "out"), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr + proc.stdout
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert FAULT.fullmatch(metrics["failure"]), metrics["failure"]
+    assert f"failure: {metrics['failure']}" in proc.stdout
+    for name in ("log.npz", "paths_3d.png", "position_history.png",
+                 "speed_attitude.png"):
+        assert (tmp_path / "out" / name).is_file(), name
+
+
+def test_a_run_past_its_wall_time_budget_is_stopped_with_that_failure():
+    """simulation.max_wall_time: a run still going after it (0.2 s here,
+    for a 6 s run) stops at the step that ended past it, with the logs
+    before it and a failure that says so; unset, the budget is 60 s and
+    50 s per simulated second."""
+    scenario = scenario_from_yaml("simulation: {max_wall_time: 0.2}\n")
+    result = simulate(scenario=scenario)
+    assert result.stopped is not None
+    _assert_logs_before(result.logs, result.stopped.time)
+    failure = compute_metrics(result)["failure"]
+    assert re.fullmatch(r"the run took more than its wall-time budget "
+                        r"\(0\.2 s, simulation\.max_wall_time\) at t = "
+                        r"-?\d+\.\d{3} s", failure), failure
+    assert max_wall_time(Scenario()) == 60.0 + 50.0 * (
+        Scenario().ball.release_time + Scenario().duration)
 
 
 def test_diverging_juggling_run_is_a_result():
@@ -518,11 +693,12 @@ def test_diverging_juggling_run_is_a_result():
         base.quadrotor, motor_time_constant_up=1e-5,
         motor_time_constant_down=1e-5))
     result, made, failure = juggle(scenario, bats=3)
-    t = result.diverged_at
+    t = result.stopped.time
     assert 0 < t < 0.05
     release = scenario.ball.release_time
     assert release > 0.0
-    assert (made, failure) == (0, divergence_failure(t - release))
+    assert (made, failure) == (0, result.stopped.failure(release))
+    assert failure.startswith("the simulation diverged")
     _assert_logs_before(result.logs, t)
     metrics = juggling_metrics(result, made, failure)
     assert (metrics["consecutive_bats"], metrics["failure"]) == (0, failure)
@@ -539,12 +715,27 @@ def test_diverging_campaign_case_records_the_failure():
     assert campaign.summarise([record])["failures"] == [record["failure"]]
 
 
+def test_faulting_campaign_case_records_the_failure():
+    """A campaign case whose Smith predictor raises (attitude gains of
+    1e9: its model's math leaves the domain) is a record with that
+    failure, not an error."""
+    record = campaign.fly_case(scenario_from_yaml(
+        "controller: {attitude_kp: 1.0e9, attitude_kd: 1.0e9}\n"), 7, 4)
+    assert record["error"] is None
+    assert (record["hit"], record["success"]) == (False, False)
+    assert re.fullmatch(r"ground_station::smith_predictor raised "
+                        r"ValueError: math domain error at t = "
+                        r"-\d+\.\d{3} s", record["failure"]), \
+        record["failure"]
+
+
 def test_world_drawn_beyond_the_bounds_is_clipped_to_them():
     """The uncertainty's deviations in units are not bounded: drawn at
     0.2 m and 20 N, seed 0's centre of mass lies 0.30 m from the body
     origin and its wind is 10.9 N (measured unclipped), beyond what a file
     may set. world.py shortens both to the bounds, along their drawn
-    directions, so the world validates; it flies to a miss."""
+    directions, so the world validates; it tumbles in the hover (a
+    failure whenever it happens)."""
     scenario = scenario_from_yaml(
         "duration: 0.5\n"
         "uncertainty: {center_of_mass_offset: 0.2, wind_force: 20.0}\n")
@@ -568,8 +759,8 @@ def test_world_drawn_beyond_the_bounds_is_clipped_to_them():
     validate(dataclasses.replace(world, uncertainty=dataclasses.replace(
         world.uncertainty, scale=0.0)))
     result = simulate(scenario=scenario)
-    assert result.diverged_at is None
-    assert compute_metrics(result)["failure"] == "the racket missed the ball"
+    assert result.stopped is None
+    assert compute_metrics(result)["failure"].startswith("tumbled at t = ")
 
 
 # --- interrupted writes -----------------------------------------------------
@@ -771,7 +962,7 @@ def _expect(path, value, requirement):
     if not _finite(value):
         with pytest.raises(ScenarioError) as info:
             scenario_from_yaml(text)
-        assert str(info.value) == f"{path}: must be finite, got {value!r}"
+        assert str(info.value) == f"{path}: must be finite, got {shown(value)}"
         return
     x = float(value)
     problem = requirement(x)
@@ -786,7 +977,7 @@ def _expect(path, value, requirement):
     else:
         with pytest.raises(ScenarioError) as info:
             scenario_from_yaml(text)
-        assert str(info.value) == f"{path}: {problem}, got {x!r}"
+        assert str(info.value) == f"{path}: {problem}, got {shown(x)}"
 
 
 @pytest.mark.parametrize("path", SIMPLE_KEYS)
@@ -818,7 +1009,7 @@ def test_thrust_band_must_contain_hover():
         assert str(info.value) == (
             "controller.thrust_margin: the band [m, 1 - m] 4 "
             f"quadrotor.max_rotor_thrust must contain m g = {WEIGHT:.2f} N "
-            f"(m below {bound:.3f}), got {margin!r}")
+            f"(m below {bound:.3f}), got {shown(margin)}")
 
 
 @seed(0)
@@ -836,7 +1027,7 @@ def test_generated_restitution_respects_the_rim(value):
             scenario_from_yaml(text)
         assert str(info.value) == (
             "racket.rim_restitution: must not exceed racket.restitution, "
-            f"got {rim!r}")
+            f"got {shown(rim)}")
     else:
         _expect("racket.restitution", value, _restitution)
 
@@ -855,7 +1046,7 @@ def test_generated_duration_must_outlast_the_delays(value):
             scenario_from_yaml(text)
         assert str(info.value) == (
             f"link.delay: must be shorter than duration ({float(value)} s),"
-            f" got {delay!r}")
+            f" got {shown(delay)}")
     else:
         _expect("duration", value, _duration)
 
@@ -884,7 +1075,7 @@ def test_generated_link_delay(samples, fraction):
         return
     with pytest.raises(ScenarioError) as info:
         scenario_from_yaml(text)
-    assert str(info.value) == f"link.delay: {problem}, got {delay!r}"
+    assert str(info.value) == f"link.delay: {problem}, got {shown(delay)}"
 
 
 @seed(0)
@@ -896,12 +1087,12 @@ def test_generated_seed(value):
     rejected naming the range; any float, even 2.0, is not an integer."""
     text = f"seed: {_yaml_number(value)}\n"
     if isinstance(value, float):
-        message = f"seed: expected an integer, got {value!r}"
+        message = f"seed: expected an integer, got {shown(value)}"
     elif 0 <= value < 2**32:
         assert scenario_from_yaml(text).seed == value
         return
     else:
-        message = f"seed: must be in [0, 2^32), got {value}"
+        message = f"seed: must be in [0, 2^32), got {shown(value)}"
     with pytest.raises(ScenarioError) as info:
         scenario_from_yaml(text)
     assert str(info.value) == message

@@ -8,11 +8,13 @@ records need not pay for it), on a shared two-worker LocalCluster, or as
 a subprocess."""
 
 import importlib.util
+import http.server
 import json
 import math
 import os
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import pytest
@@ -28,10 +30,15 @@ from quadbat_drake.campaign import (
     run_campaign,
     summarise,
 )
-from quadbat_drake.scenario import Scenario, load_scenario
+from quadbat_drake.scenario import (
+    DEFAULT_SCENARIO_PATH,
+    Scenario,
+    load_scenario,
+)
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "monte_carlo.py"
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+JUGGLING_CONFIG = DEFAULT_SCENARIO_PATH.with_name("juggling.yaml")
 Z95 = 1.959963984540054  # the normal distribution's 97.5 % quantile
 TOLERANCE = Scenario().batting.aim_tolerance  # m
 
@@ -198,6 +205,51 @@ def test_resume_of_another_campaign_is_refused(tmp_path, config):
         start(0, 3, resume=True)
 
 
+def _failed(base):
+    """The campaign's failed(i, error) over `base`, campaign seed 0."""
+    return lambda i, e: campaign.failed_record(
+        campaign.case_scenario(base, 0, i), i, e)
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda rs: rs.__setitem__(1, [1, 2]),
+     "line 2 is not a record (no case index)"),
+    (lambda rs: rs[1].pop("hit"), "line 2: no key 'hit'"),
+    (lambda rs: rs[1].update(colour="red"), "line 2: an unknown key 'colour'"),
+    (lambda rs: rs[1].update(hit="yes"), "line 2: hit is 'yes', not a bool"),
+    (lambda rs: rs[1].update(case=0), "line 2: case 0 again (line 1)"),
+    (lambda rs: rs[1].update(case=5),
+     "line 2: case 5 is beyond the campaign's 3 (--cases)"),
+    (lambda rs: rs[1].update(case=True),
+     "line 2 is not a record (no case index)"),
+    (lambda rs: rs[1].update(seed=rs[1]["seed"] + 1),
+     "another campaign's record"),
+])
+def test_resume_refuses_a_record_the_campaign_did_not_write(config, change,
+                                                            message):
+    """Each record kept to resume is checked against the one the campaign
+    writes for its index: a mapping, its index in range and once, the
+    same keys, their types, its seed; the first that is not is one line
+    naming the file and line."""
+    base = load_scenario(config)
+    failed = _failed(base)
+    records = [failed(i, RuntimeError("flown")) for i in range(3)]
+    path = Path("cases.jsonl")
+    campaign._check_records(path, records, 3, failed, "cases")
+    change(records)
+    with pytest.raises(CampaignError) as error:
+        campaign._check_records(path, records, 3, failed, "cases")
+    assert str(error.value).startswith("--resume: cases.jsonl: line 2")
+    assert message in str(error.value)
+
+
+def test_resume_refuses_a_campaign_file_that_is_no_mapping(tmp_path):
+    (tmp_path / "campaign.json").write_text("[1, 2]\n")
+    with pytest.raises(CampaignError, match="is not a campaign's"):
+        campaign._check_resume(tmp_path / "campaign.json", {"seed": 0},
+                               "cases")
+
+
 def test_read_records_drops_only_a_cut_final_line(tmp_path):
     path = tmp_path / "cases.jsonl"
     path.write_text('{"case": 0}\n{"case": 1}\n{"ca')
@@ -259,6 +311,28 @@ def test_unreachable_scheduler_exits_2_with_one_line(tmp_path):
         "monte_carlo.py: --scheduler tcp://127.0.0.1:1: cannot connect (")
 
 
+def test_a_scheduler_that_is_no_dask_is_refused_in_time(monkeypatch):
+    """A --scheduler address that answers but speaks no Dask (an HTTP
+    server on this machine) is a CampaignError within the connect timeout
+    (1 s here), not a hang."""
+    monkeypatch.setattr(campaign, "CONNECT_TIMEOUT", 1)
+    class Quiet(http.server.BaseHTTPRequestHandler):
+        def log_message(self, *args):
+            pass
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Quiet)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    address = f"tcp://127.0.0.1:{server.server_address[1]}"
+    try:
+        with pytest.raises(CampaignError) as error:
+            with campaign.open_client(1, address):
+                pass
+    finally:
+        server.shutdown()
+    assert str(error.value) == (f"--scheduler {address}: no Dask scheduler "
+                                "answered within 1 s")
+
+
 @pytest.mark.parametrize("args, message", [
     (["--cases", "0"], "--cases: must be at least 1, got 0"),
     (["--workers", "0"], "--workers: must be at least 1, got 0"),
@@ -267,6 +341,12 @@ def test_unreachable_scheduler_exits_2_with_one_line(tmp_path):
      "nowhere.yaml: cannot read scenario file (No such file or directory)"),
     (["--output-dir", "a_file"],
      "--output-dir a_file: cannot write there (File exists)"),
+    (["--output-dir", ""], "argument --output-dir: must not be empty"),
+    (["--cases", str(10**12)],
+     f"--cases: must be at most 1000000, got {10**12}"),
+    (["--config", str(JUGGLING_CONFIG)],
+     f"{JUGGLING_CONFIG}: juggling.enabled is true (a juggling scenario: "
+     "evaluate it with evaluate_juggling.py)"),
     (["--compare", "subspace_lqr,pid"], "--compare: 'pid' is not a "
      "controller kind (subspace_lqr, geometric)"),
     (["--compare", "geometric,geometric"],

@@ -5,6 +5,7 @@ then validate."""
 import dataclasses
 import math
 import re
+import stat
 import sys
 import typing
 from pathlib import Path
@@ -14,7 +15,7 @@ from pydrake.common.yaml import yaml_load_typed
 
 from quadbat_drake.scenario.checks import validate
 from quadbat_drake.scenario.control import ControllerParams
-from quadbat_drake.scenario.rules import ScenarioError
+from quadbat_drake.scenario.rules import ScenarioError, shown
 from quadbat_drake.scenario.schema import Scenario
 
 
@@ -33,9 +34,14 @@ class _Loader(yaml.SafeLoader):
     def __init__(self, stream):
         super().__init__(stream)
         self._paths = {}  # node -> key path of the mapping ("ball.")
+        self._named = set()  # ids of the nodes named (an alias: once)
 
     def _name(self, node, path: str) -> None:
-        """Records the key path of the mappings in `node`, at `path`."""
+        """Records the key path of the mappings in `node`, at `path` (a
+        node an alias repeats keeps its first path)."""
+        if id(node) in self._named:
+            return
+        self._named.add(id(node))
         if isinstance(node, yaml.MappingNode):
             self._paths[node] = path + "."
         elif isinstance(node, yaml.SequenceNode):
@@ -90,7 +96,7 @@ def _check_raw(raw, cls, prefix: str) -> None:
     wrong types, with the key path in the message."""
     if not isinstance(raw, dict):
         where = prefix.rstrip(".") or "scenario"
-        raise ScenarioError(f"{where}: expected a mapping, got {raw!r}")
+        raise ScenarioError(f"{where}: expected a mapping, got {shown(raw)}")
     hints = _field_types(cls)
     for key, value in raw.items():
         path = f"{prefix}{key}"
@@ -112,28 +118,31 @@ def _check_type(value, tp, path: str) -> None:
     elif origin is list:
         (item,) = typing.get_args(tp)
         if not isinstance(value, list):
-            raise ScenarioError(f"{path}: expected a list, got {value!r}")
+            raise ScenarioError(f"{path}: expected a list, got {shown(value)}")
         for i, v in enumerate(value):
             _check_type(v, item, f"{path}[{i}]")
     elif tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ScenarioError(f"{path}: expected a number, got {value!r}")
+            raise ScenarioError(
+                f"{path}: expected a number, got {shown(value)}")
         try:
             finite = math.isfinite(value)
         except OverflowError:  # an integer beyond the float range
             finite = False
         if not finite:
-            raise ScenarioError(f"{path}: must be finite, got {value!r}")
+            raise ScenarioError(f"{path}: must be finite, got {shown(value)}")
     elif tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ScenarioError(f"{path}: expected an integer, got {value!r}")
+            raise ScenarioError(
+                f"{path}: expected an integer, got {shown(value)}")
     elif tp is bool:
         if not isinstance(value, bool):
             raise ScenarioError(
-                f"{path}: expected true or false, got {value!r}")
+                f"{path}: expected true or false, got {shown(value)}")
     elif tp is str:
         if not isinstance(value, str):
-            raise ScenarioError(f"{path}: expected a string, got {value!r}")
+            raise ScenarioError(
+                f"{path}: expected a string, got {shown(value)}")
     else:
         raise AssertionError(f"unhandled scenario type {_type_name(tp)}")
 
@@ -159,14 +168,7 @@ def load_scenario(path: str | Path | None = None, *,
         print(f"notice: {path} is now {renamed} --variant {variant}",
               file=sys.stderr)
         path = path.with_name(renamed)
-    try:
-        text = path.read_text()
-    except OSError as e:
-        raise ScenarioError(f"{path}: cannot read scenario file "
-                            f"({e.strerror})") from None
-    except UnicodeDecodeError as e:
-        raise ScenarioError(f"{path}: invalid YAML (not UTF-8 text at byte "
-                            f"{e.start})") from None
+    text = _read(path)
     return scenario_from_yaml(text, source=str(path), variant=variant,
                               overrides=overrides)
 
@@ -190,17 +192,84 @@ def load_task_scenario(path: str | Path, *, juggling: bool, instead: str,
 def variants(path: str | Path) -> list[str]:
     """The variant names of a file of named variants, in file order (none
     for a scenario file)."""
-    raw = _parse(Path(path).read_text(), str(path))
+    raw = _parse(_read(Path(path)), str(path))
     return list(raw) if _is_variants(raw) else []
 
 
-def _parse(text: str, source: str):
+MAX_SCENARIO_BYTES = 1_000_000  # a scenario file is a few kB
+# values a document may expand to through its aliases (a scenario has
+# about 200): more is an alias bomb, refused before it is walked
+MAX_YAML_VALUES = 100_000
+
+
+def _read(path: Path) -> str:
+    """The text of the scenario file at `path`: a regular file of at most
+    MAX_SCENARIO_BYTES, checked before it is read."""
     try:
-        return yaml.load(text, Loader=_Loader)
+        status = path.stat()
+        if not stat.S_ISREG(status.st_mode):
+            raise ScenarioError(f"{path}: not a regular file")
+        if status.st_size > MAX_SCENARIO_BYTES:
+            raise ScenarioError(
+                f"{path}: {status.st_size} bytes, more than a scenario "
+                f"file may have ({MAX_SCENARIO_BYTES})")
+        return path.read_text()
+    except OSError as e:
+        raise ScenarioError(f"{path}: cannot read scenario file "
+                            f"({e.strerror})") from None
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"{path}: invalid YAML (not UTF-8 text at byte "
+                            f"{e.start})") from None
+
+
+def _expanded_size(node, sizes: dict) -> int:
+    """The number of values `node` stands for, its aliases expanded
+    (`sizes`: id -> size of the nodes counted, so each once)."""
+    if id(node) not in sizes:
+        sizes[id(node)] = 1  # a node inside itself: counted once
+        children = node.value if isinstance(node, yaml.SequenceNode) else (
+            [n for pair in node.value for n in pair]
+            if isinstance(node, yaml.MappingNode) else [])
+        sizes[id(node)] = 1 + sum(_expanded_size(c, sizes)
+                                  for c in children)
+    return sizes[id(node)]
+
+
+def _parse(text: str, source: str):
+    """The YAML document in `text`, read with _Loader (None if empty); a
+    ScenarioError that keeps PyYAML's reason and line."""
+    loader = None
+    try:
+        loader = _Loader(text)  # it reads the first characters already
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        if _expanded_size(node, {}) > MAX_YAML_VALUES:
+            raise ScenarioError(f"{source}: invalid YAML: its aliases "
+                                f"expand it to more than {MAX_YAML_VALUES} "
+                                "values")
+        return loader.construct_document(node)
+    except yaml.reader.ReaderError as e:
+        raise ScenarioError(
+            f"{source}: invalid YAML at byte {e.position}: character "
+            f"#x{e.character:04x} is not allowed") from None
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark else ""
-        raise ScenarioError(f"{source}: invalid YAML{where}") from None
+        reason = ", ".join(str(part) for part in (
+            getattr(e, "context", None), getattr(e, "problem", None))
+            if part)
+        raise ScenarioError(f"{source}: invalid YAML{where}"
+                            + (f": {_cut(reason)}" if reason else "")
+                            ) from None
+    finally:
+        if loader is not None:
+            loader.dispose()
+
+
+def _cut(text: str, most: int = 120) -> str:
+    """`text`, cut to `most` characters."""
+    return text if len(text) <= most else text[:most - 3] + "..."
 
 
 def _is_variants(raw) -> bool:
@@ -240,7 +309,7 @@ def scenario_from_yaml(text: str, *, source: str = "<string>",
     if variant is not None:
         if not _is_variants(raw) or variant not in raw:
             known = ", ".join(raw) if _is_variants(raw) else "none"
-            raise ScenarioError(f"{source}: no variant {variant!r} "
+            raise ScenarioError(f"{source}: no variant {shown(variant)} "
                                 f"(its variants: {known})")
         raw = raw[variant]
     elif _is_variants(raw):
