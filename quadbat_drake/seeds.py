@@ -21,7 +21,8 @@ figures are not yet held out.
 # first draw of an evaluation campaign, whose first 4 cases a smoke test
 # of monte_carlo.py showed; 4216 the evaluation campaign published at
 # commit bd365a8, seen before the motor-lag lead (controller.
-# feedforward_lead) was chosen on campaign 77. 4897 was drawn after.
+# feedforward_lead) was chosen on campaign 77, then flown to check the
+# in-time return (batting_plan.plan_return). 4897 was drawn after.
 DEVELOPMENT_CAMPAIGNS = frozenset({0, 1, 77, 4216, 6070})
 EVALUATION_CAMPAIGN = 4897
 
