@@ -64,10 +64,10 @@ def compute_metrics(result: SimulationResult) -> dict:
     followed by a tumble (a tilt beyond controller.max_tilt) or by a
     return that is not home within RETURN_LIMIT s is a hit with a
     `failure`: the maneuver includes the return; a tumble before it is
-    the run's failure too. `success` is the whole
-    maneuver (is_success). A run that stopped early (diverged, or a
-    system raised) has that `failure`, and its metrics are those of its
-    logs (None where it stopped before the first sample)."""
+    the run's failure too. `success` is the whole maneuver (is_success).
+    A run that stopped early (diverged, or a system raised) has that
+    `failure`, and its metrics are those of its logs (None where it
+    stopped before the first sample)."""
     scenario = result.scenario
     logs = result.logs
     times = logs["time"]
