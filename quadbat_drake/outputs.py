@@ -48,7 +48,8 @@ def prepare_run_directory(directory: Path, outputs) -> list[str]:
     (names) into `directory`: refused when one of them is there as
     anything but a regular file; those an earlier run left are removed
     before the flight, so that none of its files stays beside the new
-    ones. Returns the names removed."""
+    ones, and a notice on stderr names them. Returns the names
+    removed."""
     prepare_directory(directory)
     present = [name for name in outputs
                if os.path.lexists(directory / name)]
@@ -63,6 +64,9 @@ def prepare_run_directory(directory: Path, outputs) -> list[str]:
         except OSError as e:
             raise OutputError(f"--output-dir {directory}: cannot remove an "
                               f"earlier run's {name} ({e.strerror})") from None
+    if present:
+        print(f"notice: removed an earlier run's {', '.join(present)} from "
+              f"{directory}/", file=sys.stderr)
     return present
 
 

@@ -19,6 +19,7 @@ from quadbat_drake.diagram import (
 )
 from quadbat_drake.planning.batting_planner import PlannerState
 from quadbat_drake.scenario import Scenario, model_values
+from quadbat_drake.scenario.rules import cut_short
 from quadbat_drake.signals import Impact
 from quadbat_drake.world import DRAWN_FIELDS, draw_world, world_values
 
@@ -79,9 +80,7 @@ def fault_of(error: Exception, diagram: Diagram) -> str:
         root = diagram.GetSystemPathname() + "::"
         where = system.GetSystemPathname().removeprefix(root)
     lines = str(error).strip().splitlines()
-    message = lines[0] if lines else ""
-    if len(message) > MAX_MESSAGE:
-        message = message[:MAX_MESSAGE - 3] + "..."
+    message = cut_short(lines[0], MAX_MESSAGE) if lines else ""
     return f"{where} raised {type(error).__name__}" + (
         f": {message}" if message else "")
 

@@ -78,13 +78,10 @@ def main(argv=None) -> int:
         scenario = with_bats(scenario, scenario.juggling.bats
                              if args.bats is None else args.bats)
         directory = args.output_dir or default_output_dir(args)
-        removed = prepare_run_directory(directory, RUN_FILES + JUGGLING_FIGURES)
+        prepare_run_directory(directory, RUN_FILES + JUGGLING_FIGURES)
     except (ScenarioError, OutputError) as e:
         print(f"juggle.py: {e}", file=sys.stderr)
         return 2
-    if removed:
-        print(f"notice: removed an earlier run's {', '.join(removed)} "
-              f"from {directory}/", file=sys.stderr)
 
     # tqdm's bar (on stderr) only on a terminal: juggle() draws it whenever
     # asked, into a log file too.

@@ -54,13 +54,10 @@ def main(argv=None) -> int:
             scenario.seed = args.seed
             validate(scenario)
         directory = args.output_dir or default_output_dir(args)
-        removed = prepare_run_directory(directory, RUN_FILES + BAT_FIGURES)
+        prepare_run_directory(directory, RUN_FILES + BAT_FIGURES)
     except (ScenarioError, OutputError) as e:
         print(f"simulate_batting.py: {e}", file=sys.stderr)
         return 2
-    if removed:
-        print(f"notice: removed an earlier run's {', '.join(removed)} "
-              f"from {directory}/", file=sys.stderr)
 
     result = simulate(scenario=scenario)
     metrics = compute_metrics(result)

@@ -8,6 +8,7 @@ import dataclasses
 import json
 
 import yaml
+from helpers import flatten
 from hypothesis import HealthCheck, given, seed, settings
 from hypothesis import strategies as st
 
@@ -50,12 +51,17 @@ def _set(document: dict, path: str, value) -> None:
     section[name] = value
 
 
+def _some(draw, paths, most: int) -> list:
+    """One to `most` distinct paths of `paths`."""
+    return draw(st.lists(st.sampled_from(paths), min_size=1, max_size=most,
+                         unique=True))
+
+
 @st.composite
 def _documents(draw):
     """Up to four known keys, each with any value."""
     document = {}
-    for path in draw(st.lists(st.sampled_from(PATHS), min_size=1,
-                              max_size=4, unique=True)):
+    for path in _some(draw, PATHS, 4):
         _set(document, path, draw(VALUES))
     return document
 
@@ -70,18 +76,10 @@ def test_any_document_of_known_keys_loads_or_is_one_line(document):
         assert str(e) and "\n" not in str(e)
 
 
-def _flatten(section, prefix=""):
-    for key, value in section.items():
-        if isinstance(value, dict):
-            yield from _flatten(value, f"{prefix}{key}.")
-        else:
-            yield prefix + key, value
-
-
 # The non-zero float defaults a flight fuzz scales (not the run's length,
 # which it keeps short).
-DEFAULTS = {key: value for key, value in _flatten(scenario_to_dict(
-    Scenario())) if isinstance(value, float) and value != 0
+DEFAULTS = {key: value for key, value in flatten(scenario_to_dict(
+    Scenario())).items() if isinstance(value, float) and value != 0
     and key not in ("duration", "ball.release_time")}
 
 
@@ -91,8 +89,7 @@ def _scaled(draw):
     values scaled by 1e-3 to 1e3."""
     document = {"duration": 0.5, "ball": {"release_time": 0.2},
                 "simulation": {"max_wall_time": 30.0}}
-    for key in draw(st.lists(st.sampled_from(sorted(DEFAULTS)), min_size=1,
-                             max_size=3, unique=True)):
+    for key in _some(draw, sorted(DEFAULTS), 3):
         _set(document, key, DEFAULTS[key] * draw(st.sampled_from(
             [1e-3, 0.1, 0.5, 2.0, 10.0, 1e3])))
     return document

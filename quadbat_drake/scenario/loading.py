@@ -15,7 +15,7 @@ from pydrake.common.yaml import yaml_load_typed
 
 from quadbat_drake.scenario.checks import validate
 from quadbat_drake.scenario.control import ControllerParams
-from quadbat_drake.scenario.rules import ScenarioError, shown
+from quadbat_drake.scenario.rules import ScenarioError, cut_short, shown
 from quadbat_drake.scenario.schema import Scenario
 
 
@@ -200,6 +200,7 @@ MAX_SCENARIO_BYTES = 1_000_000  # a scenario file is a few kB
 # values a document may expand to through its aliases (a scenario has
 # about 200): more is an alias bomb, refused before it is walked
 MAX_YAML_VALUES = 100_000
+MAX_REASON = 120  # characters of PyYAML's reason a message keeps
 
 
 def _read(path: Path) -> str:
@@ -260,16 +261,12 @@ def _parse(text: str, source: str):
             getattr(e, "context", None), getattr(e, "problem", None))
             if part)
         raise ScenarioError(f"{source}: invalid YAML{where}"
-                            + (f": {_cut(reason)}" if reason else "")
+                            + (f": {cut_short(reason, MAX_REASON)}"
+                               if reason else "")
                             ) from None
     finally:
         if loader is not None:
             loader.dispose()
-
-
-def _cut(text: str, most: int = 120) -> str:
-    """`text`, cut to `most` characters."""
-    return text if len(text) <= most else text[:most - 3] + "..."
 
 
 def _is_variants(raw) -> bool:

@@ -12,13 +12,18 @@ class ScenarioError(ValueError):
 MAX_SHOWN = 80  # characters of an offending value a message echoes
 
 
+def cut_short(text: str, most: int) -> str:
+    """`text`, cut to `most` characters, its last three "..." when cut."""
+    return text if len(text) <= most else text[:most - 3] + "..."
+
+
 def shown(value) -> str:
     """repr(value) for a message, cut to MAX_SHOWN characters (a value of
     megabytes is not echoed whole)."""
     text = repr(value)
     if len(text) <= MAX_SHOWN:
         return text
-    return f"{text[:MAX_SHOWN - 3]}... ({len(text)} characters)"
+    return f"{cut_short(text, MAX_SHOWN)} ({len(text)} characters)"
 
 
 # Range rules: (predicate, what the value must be), kept in the metadata
