@@ -42,7 +42,7 @@ from pydrake.systems.primitives import (
     PassThrough,
 )
 
-from quadbat_drake.control.controllers import Estimates, controller_of
+from quadbat_drake.control.controllers import Estimates
 from quadbat_drake.estimators.ball_tracker import BallTracker
 from quadbat_drake.estimators.perfect_ball_tracker import PerfectBallTracker
 from quadbat_drake.estimators.quadrotor_state_estimator import (
@@ -300,7 +300,7 @@ def _add_estimators(builder, scenario: Scenario,
 def make_ground_station(scenario: Scenario, true_ball: BallParams) -> Diagram:
     """The "ground_station" station: the estimators (with perfect sensing,
     the ball tracker knows `true_ball`, the world's) and the controller's
-    ground part (controller_of(scenario).add_ground). It exports the
+    ground part (scenario.controller.add_ground). It exports the
     controller's ports (`command` and its monitored signals) and the
     estimates (`estimated_state` when there is an estimator,
     `ball_estimate`, `prediction`, `restitution`)."""
@@ -311,7 +311,7 @@ def make_ground_station(scenario: Scenario, true_ball: BallParams) -> Diagram:
                     restitution=estimates.restitution)
     if estimates.measurement_time is not None:
         exported["estimated_state"] = estimates.quadrotor_state
-    exported.update(controller_of(scenario).add_ground(
+    exported.update(scenario.controller.add_ground(
         builder, scenario, estimates))
     for name, port in exported.items():
         builder.ExportOutput(port, name)
@@ -320,9 +320,9 @@ def make_ground_station(scenario: Scenario, true_ball: BallParams) -> Diagram:
 
 def make_on_board(scenario: Scenario) -> Diagram:
     """The "on_board" station: the controller's on-board part
-    (controller_of(scenario).add_on_board)."""
+    (scenario.controller.add_on_board)."""
     builder = DiagramBuilder()
-    command, state, control = controller_of(scenario).add_on_board(
+    command, state, control = scenario.controller.add_on_board(
         builder, scenario)
     builder.ExportInput(command, "command")
     builder.ExportInput(state, "quadrotor_state")

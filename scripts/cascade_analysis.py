@@ -16,13 +16,8 @@ from quadbat_drake.cli import (
 )
 from quadbat_drake.control.cascade_analysis import spectral_radius
 from quadbat_drake.outputs import replace_docs_block
-from quadbat_drake.scenario import (
-    PRESETS,
-    ControllerParams,
-    Scenario,
-    ScenarioError,
-    load_scenario,
-)
+from quadbat_drake.control.subspace_lqr import PRESETS, SubspaceLqrParams
+from quadbat_drake.scenario import Scenario, ScenarioError, load_scenario
 
 SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 
@@ -38,7 +33,7 @@ def table(scenario: Scenario) -> str:
              "|---|" + "---|" * len(columns)]
     for preset in PRESETS:
         flown = Scenario(quadrotor=scenario.quadrotor, link=scenario.link,
-                         controller=ControllerParams(
+                         controller=SubspaceLqrParams(
                              preset=preset,
                              stabilizer_rate=scenario.controller
                              .stabilizer_rate))

@@ -3,8 +3,8 @@
 state fed back in the world the controller believes (one run: nothing is
 random) and under the default real flight conditions (--seeds draws of
 the noise and of the world around its nominal values, from
---first-seed: median, 90th percentile and worst; the default seeds 100
-on are not the development seeds 0 to 19), and prints the measured
+--first-seed, by default the evaluation seeds: median, 90th percentile
+and worst), and prints the measured
 errors beside the paper's Table 1 and Table 2 (markdown), for each of
 --controllers (controller.kind; default the paper's, subspace_lqr);
 --update-docs writes them into docs/results.md's accuracy block (another
@@ -29,7 +29,9 @@ from quadbat_drake.outputs import replace_docs_block
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     load_scenario,
+    with_controller,
     with_perfect_sensing,
+    with_sections,
 )
 from quadbat_drake.simulation import fly_shared
 
@@ -96,16 +98,30 @@ def table_2(results: dict) -> list[str]:
     return lines
 
 
+def _with_paper_preset(scenario):
+    """`scenario` with controller.preset: paper (None for a kind that has
+    no presets)."""
+    if not hasattr(scenario.controller, "preset"):
+        return None
+    return with_sections(scenario, controller=dict(preset="paper"))
+
+
+def _defaults(scenario) -> str:
+    """What the rows flown with the scenario's own settings are called."""
+    return ("default preset" if hasattr(scenario.controller, "preset")
+            else "default settings")
+
+
 def section(title: str, base, results_2) -> list[str]:
     lines = [f"#### {title}", ""]
     lines += table_1(compute_metrics(fly_shared(base)),
-                     "Paper experiment, default preset")
-    paper = dataclasses.replace(base, controller=dataclasses.replace(
-        base.controller, preset="paper"))
-    lines += [""] + table_1(compute_metrics(fly_shared(paper)),
-                            "Same throw, `controller.preset: paper`")
+                     f"Paper experiment, {_defaults(base)}")
+    paper = _with_paper_preset(base)
+    if paper is not None:
+        lines += [""] + table_1(compute_metrics(fly_shared(paper)),
+                                "Same throw, `controller.preset: paper`")
     lines += ["", "Table 2 targets (the variants of `table2.yaml`), "
-              "default preset:", ""] + table_2(results_2)
+              f"{_defaults(base)}:", ""] + table_2(results_2)
     return lines
 
 
@@ -136,12 +152,14 @@ def _successes(runs) -> int:
 
 
 def seeds_section(paper_runs, preset_runs, table2_runs, seeds, first,
-                  tolerance) -> list[str]:
+                  tolerance, defaults="default preset") -> list[str]:
     """The real-conditions tables over `seeds` noise draws from seed
-    `first`; a success is within `tolerance` m (batting.aim_tolerance)
-    on every aiming-error component."""
+    `first` (`preset_runs` None: no paper-preset rows); a success is
+    within `tolerance` m (batting.aim_tolerance) on every aiming-error
+    component; `defaults` names the rows flown with the scenario's own
+    settings."""
     hits = [m for m in paper_runs if m["hit"]]
-    lines = [f"**Paper experiment, default preset, {seeds} seeds "
+    lines = [f"**Paper experiment, {defaults}, {seeds} seeds "
              f"({first} to {first + seeds - 1})**: "
              f"{_successes(paper_runs)} of {seeds} succeed (a hit with "
              f"every aiming-error component within {tolerance:g} m, home "
@@ -170,14 +188,16 @@ def seeds_section(paper_runs, preset_runs, table2_runs, seeds, first,
                      f"{np.median(values) if values else float('nan'):.3f} "
                      f"| {'< ' if label in ('t_a', 't_b') else ''}"
                      f"{PAPER_TABLE_1[key]} |")
-    preset_hits = sum(m["hit"] for m in preset_runs)
-    lines += ["", f"**Same throw, `controller.preset: paper`, {seeds} "
-              f"seeds**: {_successes(preset_runs)} of {seeds} succeed, "
-              f"{preset_hits} of {seeds} hit; largest tilt "
-              f"{max(m['max_tilt'] for m in preset_runs):.3f} rad; "
-              "failures: " + "; ".join(sorted({
-                  m["failure"] for m in preset_runs if "failure" in m})), "",
-              f"Table 2 targets, default preset, {seeds} seeds (|aiming "
+    if preset_runs is not None:
+        preset_hits = sum(m["hit"] for m in preset_runs)
+        lines += ["", f"**Same throw, `controller.preset: paper`, {seeds} "
+                  f"seeds**: {_successes(preset_runs)} of {seeds} succeed, "
+                  f"{preset_hits} of {seeds} hit; largest tilt "
+                  f"{max(m['max_tilt'] for m in preset_runs):.3f} rad; "
+                  "failures: " + "; ".join(sorted({
+                      m["failure"] for m in preset_runs
+                      if "failure" in m}))]
+    lines += ["", f"Table 2 targets, {defaults}, {seeds} seeds (|aiming "
               "error| per component, 90th percentile over the hits; norm "
               "median / 90th percentile / worst):", "",
               "| target x* (m) | successes | hits | p90 dx, dy, dz (m) | "
@@ -196,15 +216,10 @@ def seeds_section(paper_runs, preset_runs, table2_runs, seeds, first,
     return lines
 
 
-def _kind(scenario, kind: str):
-    return dataclasses.replace(scenario, controller=dataclasses.replace(
-        scenario.controller, kind=kind))
-
-
 def evaluate(kind: str, seeds: int, first: int, jobs: int) -> str:
     """The accuracy tables of controller.kind `kind` (markdown)."""
-    real = _kind(load_scenario(DEFAULT_SCENARIO_PATH), kind)
-    table2 = {x: _kind(load_scenario(SCENARIOS / "table2.yaml",
+    real = with_controller(load_scenario(DEFAULT_SCENARIO_PATH), kind)
+    table2 = {x: with_controller(load_scenario(SCENARIOS / "table2.yaml",
                                      variant=_table2_variant(x)), kind)
               for x in TABLE_2}
     lines = section(
@@ -212,21 +227,23 @@ def evaluate(kind: str, seeds: int, first: int, jobs: int) -> str:
         "world the controller believes)", _perfect(real),
         {x: compute_metrics(fly_shared(_perfect(table2[x])))
          for x in TABLE_2})
-    paper = dataclasses.replace(real, controller=dataclasses.replace(
-        real.controller, preset="paper"))
-    flights = (_seeded(real, seeds, first) + _seeded(paper, seeds, first)
+    paper = _with_paper_preset(real)
+    flights = (_seeded(real, seeds, first)
+               + (_seeded(paper, seeds, first) if paper else [])
                + [s for x in TABLE_2
                   for s in _seeded(table2[x], seeds, first)])
     with multiprocessing.Pool(jobs) as pool:
         runs = pool.map(_metrics, flights)
     n = seeds
+    preset_runs = runs[n:2 * n] if paper else None
+    table2_runs = runs[2 * n:] if paper else runs[n:]
     lines += ["", "#### Real flight conditions (the default: mocap noise "
               "and latency, stray points, dropouts, 30 ms radio delay, "
               "Smith predictor, tracker in the loop, the world drawn "
               "around the model)", ""]
-    lines += seeds_section(runs[:n], runs[n:2 * n], {
-        x: runs[(2 + i) * n:(3 + i) * n] for i, x in enumerate(TABLE_2)}, n,
-        first, real.batting.aim_tolerance)
+    lines += seeds_section(runs[:n], preset_runs, {
+        x: table2_runs[i * n:(i + 1) * n] for i, x in enumerate(TABLE_2)},
+        n, first, real.batting.aim_tolerance, _defaults(real))
     return "\n".join(lines)
 
 

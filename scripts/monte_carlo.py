@@ -23,7 +23,6 @@ else.
 """
 
 import argparse
-import dataclasses
 import sys
 import time
 from collections import Counter
@@ -58,24 +57,25 @@ from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     ScenarioError,
     load_task_scenario,
+    with_sections,
 )
 from quadbat_drake.seeds import EVALUATION_CAMPAIGN
 
 SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 
-# The ablation: subdirectory -> (name, controller settings) ({hover,
+# The ablation: subdirectory -> (name, the sections' settings) ({hover,
 # reference} LQR crossed with the fixed planner and set-point lead (the
 # planner and feed-forward before the envelope work) or the optimal planner
 # and flatness feed-forward (the default)).
+FIXED_LEAD = dict(planner=dict(kind="fixed"),
+                  controller=dict(feedforward="lead"))
 VARIANTS = {
     "default": ("reference LQR, optimal planner + flatness (default)", {}),
     "hover": ("hover LQR, optimal planner + flatness",
-              dict(lqr_model="hover")),
-    "fixed_lead": ("reference LQR, fixed planner + lead",
-                   dict(planner="fixed", feedforward="lead")),
-    "hover_fixed_lead": ("hover LQR, fixed planner + lead",
-                         dict(lqr_model="hover", planner="fixed",
-                              feedforward="lead")),
+              dict(controller=dict(lqr_model="hover"))),
+    "fixed_lead": ("reference LQR, fixed planner + lead", FIXED_LEAD),
+    "hover_fixed_lead": ("hover LQR, fixed planner + lead", dict(
+        FIXED_LEAD, controller=dict(lqr_model="hover", feedforward="lead"))),
 }
 
 
@@ -223,9 +223,10 @@ def failure_kinds(records) -> str:
 
 
 def _variants(args) -> dict:
-    """subdirectory -> (name, controller settings) of the campaigns."""
+    """subdirectory -> (name, the sections' settings) of the campaigns."""
     if args.compare is not None:
-        return {kind: (kind, dict(kind=kind)) for kind in args.compare}
+        return {kind: (kind, dict(controller=dict(kind=kind)))
+                for kind in args.compare}
     return VARIANTS if args.ablation else {"": VARIANTS["default"]}
 
 
@@ -243,9 +244,7 @@ def main(argv=None) -> int:
             start = time.perf_counter()
             rows, flown, flights = [], 0, []
             for slug, (name, settings) in variants.items():
-                variant = dataclasses.replace(base, controller=dataclasses.
-                                              replace(base.controller,
-                                                      **settings))
+                variant = with_sections(base, **settings)
                 records, count = run_campaign(
                     client, variant, seed=args.seed, cases=args.cases,
                     directory=prepare_directory(directory / slug),

@@ -38,6 +38,7 @@ from quadbat_drake.outputs import (  # noqa: E402
 from quadbat_drake.scenario import (  # noqa: E402
     DEFAULT_SCENARIO_PATH,
     load_task_scenario,
+    with_controller,
 )
 from quadbat_drake.simulation import fly_shared  # noqa: E402
 
@@ -50,10 +51,8 @@ def variant(scenario, kind: str, delay: float, smith: bool, seed: int):
     """`scenario` flown by `kind` over a `delay` s link, with or without
     the Smith predictor, noise and world drawn from `seed`."""
     return dataclasses.replace(
-        scenario, seed=seed,
-        link=dataclasses.replace(scenario.link, delay=delay),
-        controller=dataclasses.replace(scenario.controller, kind=kind,
-                                       smith_predictor=smith))
+        with_controller(scenario, kind, smith_predictor=smith), seed=seed,
+        link=dataclasses.replace(scenario.link, delay=delay))
 
 
 def _fly(scenario) -> dict:

@@ -98,7 +98,9 @@ def fly_stabilized(quadrotor, controller, command, duration, plant=None):
     plant = builder.AddNamedSystem(
         "quadrotor", plant if plant is not None else QuadrotorPlant(quadrotor))
     stabilizer = builder.AddNamedSystem(
-        "stabilizer", PdAttitudeStabilizer(quadrotor, controller))
+        "stabilizer", PdAttitudeStabilizer(
+            quadrotor, controller.attitude_gains(),
+            rate=controller.stabilizer_rate))
     source = builder.AddSystem(ConstantVectorSource(command))
     builder.Connect(source.get_output_port(),
                     stabilizer.GetInputPort("command"))

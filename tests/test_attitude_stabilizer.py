@@ -48,7 +48,8 @@ HOVER = QUAD.mass * GRAVITY
 
 
 def _stabilizer(controller=GAINS):
-    return PdAttitudeStabilizer(QUAD, controller)
+    return PdAttitudeStabilizer(QUAD, controller.attitude_gains(),
+                                rate=controller.stabilizer_rate)
 
 
 def _state(rpy=(0.0, 0.0, 0.0), rpy_dot=(0.0, 0.0, 0.0)):
@@ -386,7 +387,7 @@ def test_integral_holds_while_the_reference_turns():
     """The integral adds period x attitude error (against the command at
     the vehicle's yaw) per sample, clipped to MAX_INTEGRAL, and nothing while a feed-forward rate exceeds
     TURN_RATE; with ki 0 it stays zero."""
-    stabilizer = PdAttitudeStabilizer(QUAD, SCENARIO.controller)
+    stabilizer = _stabilizer(SCENARIO.controller)
     state = _state((0.01, -0.02, 0.03))
     period = 1.0 / SCENARIO.controller.stabilizer_rate
     command = _command(HOVER, (0.05, 0.0))
@@ -403,6 +404,6 @@ def test_integral_holds_while_the_reference_turns():
     np.testing.assert_array_equal(
         stabilizer.integrate(np.full(3, 0.01), turning, state),
         np.full(3, 0.01))
-    off = PdAttitudeStabilizer(QUAD, GAINS)
+    off = _stabilizer(GAINS)
     np.testing.assert_array_equal(off.integrate(np.zeros(3), command,
                                                 state), np.zeros(3))

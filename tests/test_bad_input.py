@@ -11,7 +11,7 @@ numbers, non-positive quantities, restitution out of (0, 1], bad delays,
 a negative or infinite uncertainty, a non-positive model mass, a model
 COR out of (0, 1], text that is not UTF-8, unknown names for
 quadrotor.mixer and controller.{lqr_model, feedforward, planner},
-malformed batting.flight_time_range and controller.segment_two_range, a
+malformed batting.flight_time_range and planner.segment_two_range, a
 controller.thrust_margin out of [0, 0.5), a key given twice, a juggling
 scenario, a centre-of-mass offset or a disturbance force the rotors
 cannot hover with) and arguments, each
@@ -188,20 +188,23 @@ BAD_FILES = {
     "unknown_feedforward": (
         "controller:\n  feedforward: none\n",
         "controller.feedforward: must be 'flatness' or 'lead', got 'none'"),
+    "moved_key": (
+        "controller:\n  planner: fixed\n",
+        "controller.planner: is now planner.kind"),
     "unknown_planner": (
-        "controller:\n  planner: greedy\n",
-        "controller.planner: must be 'optimal' or 'fixed', got 'greedy'"),
+        "planner:\n  kind: greedy\n",
+        "planner.kind: must be 'optimal' or 'fixed', got 'greedy'"),
     "segment_two_range_reversed": (
-        "controller:\n  segment_two_range: [0.5, 0.1]\n",
-        "controller.segment_two_range: must be [shortest, longest] with "
+        "planner:\n  segment_two_range: [0.5, 0.1]\n",
+        "planner.segment_two_range: must be [shortest, longest] with "
         "0 < shortest <= longest <= 5 s, got [0.5, 0.1]"),
     "segment_two_range_of_one": (
-        "controller:\n  segment_two_range: [0.1]\n",
-        "controller.segment_two_range: must be [shortest, longest] with "
+        "planner:\n  segment_two_range: [0.1]\n",
+        "planner.segment_two_range: must be [shortest, longest] with "
         "0 < shortest <= longest <= 5 s, got [0.1]"),
     "segment_two_range_from_zero": (
-        "controller:\n  segment_two_range: [0.0, 0.3]\n",
-        "controller.segment_two_range: must be [shortest, longest] with "
+        "planner:\n  segment_two_range: [0.0, 0.3]\n",
+        "planner.segment_two_range: must be [shortest, longest] with "
         "0 < shortest <= longest <= 5 s, got [0.0, 0.3]"),
     "flight_time_range_too_long": (
         "batting:\n  flight_time_range: [0.5, 11]\n",
@@ -634,7 +637,7 @@ SIMPLE_KEYS = {
     "simulation.log_rate": _rate,
     "quadrotor.max_rotor_thrust": _rotor_thrust,
     "batting.flight_time": _positive,
-    "controller.segment_two_duration": _positive,
+    "planner.segment_two_duration": _positive,
     "mocap.dropout_probability": _open_probability,
     "mocap.faults.nan_probability": _probability,
     "mocap.faults.outlier_probability": _probability,

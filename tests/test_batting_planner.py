@@ -321,7 +321,7 @@ def test_optimal_choice_is_within_the_ranges(plan):
     """The optimal planner's PlanChoice: a batted flight time on the
     planner.flight_time_step grid of batting.flight_time_range, a segment-two
     duration on the planner.segment_two_step grid of
-    controller.segment_two_range, a start delay on the planner.start_delay_step
+    planner.segment_two_range, a start delay on the planner.start_delay_step
     grid that leaves segment one at least planner.min_segment_one, a
     segment-two thrust (if set) within the thrust band, and a peak effort in
     [0, 1]. The reference is built from it: segment two starts at T - duration,
@@ -331,7 +331,7 @@ def test_optimal_choice_is_within_the_ranges(plan):
     lo, hi = SCENARIO.batting.flight_time_range
     assert lo - 1e-9 <= choice.flight_time <= hi + 1e-9
     assert _on_grid(choice.flight_time, lo, PLANNER.flight_time_step)
-    lo, hi = SCENARIO.controller.segment_two_range
+    lo, hi = SCENARIO.planner.segment_two_range
     tau = choice.segment_two_duration
     assert lo - 1e-9 <= tau <= hi + 1e-9
     assert _on_grid(tau, lo, PLANNER.segment_two_step)
@@ -357,9 +357,9 @@ _EFFORT_CASES = {
     "moving_start": (SCENARIO, 0.2, _MOVING, CROSSING),
     "one_second_earlier": (SCENARIO, 0.0, HOVER_START, dataclasses.replace(
         CROSSING, time=CROSSING.time + 1.0)),
-    "paper": (_replace(SCENARIO, controller=dict(reference="paper")), 0.0,
+    "paper": (_replace(SCENARIO, planner=dict(reference="paper")), 0.0,
               HOVER_START, CROSSING),
-    "fixed": (_replace(SCENARIO, controller=dict(planner="fixed")), 0.0,
+    "fixed": (_replace(SCENARIO, planner=dict(kind="fixed")), 0.0,
               HOVER_START, CROSSING),
 }
 # The planner samples segment one at 16 points; the reference's peak
@@ -401,24 +401,24 @@ def test_optimal_is_no_worse_than_fixed(plan):
     thrust), and it picks within planner.effort_tolerance of its least effort:
     its choice is at most planner.effort_tolerance above the fixed plan's
     effort. Here it is well below (measured: 0.31 against 0.89)."""
-    fixed = plan_batting(_replace(SCENARIO, controller=dict(planner="fixed")),
+    fixed = plan_batting(_replace(SCENARIO, planner=dict(kind="fixed")),
                          time=0.0, start=HOVER_START, crossing=CROSSING)[2]
     assert plan[2].effort <= fixed.effort + PLANNER.effort_tolerance
     assert plan[2].effort < fixed.effort - 0.1
 
 
 def test_fixed_planner_uses_the_scenario_values():
-    """controller.planner "fixed" bats with batting.flight_time (the ball
-    reaches the target in it: 1e-6) and controller.segment_two_duration
+    """planner.kind "fixed" bats with batting.flight_time (the ball
+    reaches the target in it: 1e-6) and planner.segment_two_duration
     when that plan is within the limits, with no start delay and the
     variant's own segment-two thrust; segment two starts at
     T - segment_two_duration (1e-9)."""
-    scenario = _replace(SCENARIO, controller=dict(planner="fixed"))
+    scenario = _replace(SCENARIO, planner=dict(kind="fixed"))
     terminal, reference, choice = plan_batting(
         scenario, time=0.0, start=HOVER_START, crossing=CROSSING)
     assert choice.flight_time == SCENARIO.batting.flight_time
     assert choice.segment_two_duration == pytest.approx(
-        SCENARIO.controller.segment_two_duration, abs=1e-12)
+        SCENARIO.planner.segment_two_duration, abs=1e-12)
     assert choice.start_delay == 0.0
     assert choice.segment_two_thrust is None
     assert choice.effort <= 1.0
@@ -428,7 +428,7 @@ def test_fixed_planner_uses_the_scenario_values():
     np.testing.assert_allclose(landed, SCENARIO.batting.target, rtol=0,
                                atol=1e-6)
     assert segment_two_start(reference) == pytest.approx(
-        terminal.time - SCENARIO.controller.segment_two_duration, abs=1e-9)
+        terminal.time - SCENARIO.planner.segment_two_duration, abs=1e-9)
     assert len(reference.segments) == 2  # no hold
 
 
@@ -440,8 +440,8 @@ def test_fixed_planner_shortens_segment_two_when_needed():
     more than the limits at the planner's sample times (effort above 1), and
     0.35 s does not. With 1.05 s, which leaves segment one less than
     planner.min_segment_one, it still plans, with a shorter segment two."""
-    scenario = _replace(SCENARIO, controller=dict(
-        planner="fixed", segment_two_duration=0.5))
+    scenario = _replace(SCENARIO, planner=dict(
+        kind="fixed", segment_two_duration=0.5))
     terminal, _, choice = plan_batting(scenario, time=0.0,
                                        start=HOVER_START, crossing=CROSSING)
     assert choice.segment_two_duration == pytest.approx(0.35, abs=1e-9)
@@ -451,13 +451,13 @@ def test_fixed_planner_shortens_segment_two_when_needed():
         reference = batting_reference(
             start_time=0.0, start=HOVER_START, terminal=terminal,
             mass=QUAD.mass, segment_two_duration=tau,
-            variant=SCENARIO.controller.reference, extension=PLANNER.extension)
+            variant=SCENARIO.planner.reference, extension=PLANNER.extension)
         trial = dataclasses.replace(choice, segment_two_duration=tau)
         peak = _efforts(scenario, reference,
                         _planner_samples(0.0, terminal, trial)).max()
         assert (peak <= 1.0) == feasible, (tau, peak)
-    late = _replace(SCENARIO, controller=dict(planner="fixed",
-                                              segment_two_duration=1.05))
+    late = _replace(SCENARIO, planner=dict(kind="fixed",
+                                           segment_two_duration=1.05))
     assert CROSSING.time - 1.05 < PLANNER.min_segment_one
     shortened = plan_batting(late, time=0.0, start=HOVER_START,
                              crossing=CROSSING)[2]
@@ -495,7 +495,7 @@ def test_start_delay_only_from_rest():
     assert len(reference.segments) == 2
     np.testing.assert_allclose(reference.state_at(0.0), moving, rtol=0,
                                atol=1e-9)
-    fixed = plan_batting(_replace(SCENARIO, controller=dict(planner="fixed")),
+    fixed = plan_batting(_replace(SCENARIO, planner=dict(kind="fixed")),
                          time=0.0, start=HOVER_START, crossing=later)[2]
     assert fixed.start_delay == 0.0
 
@@ -543,7 +543,7 @@ def test_late_plan_is_out_of_reach():
     p, v = propagate(THROW[BALL_POSITION], THROW[BALL_VELOCITY],
                      1.0, SCENARIO.ball)
     crossing = _crossing(np.concatenate([p, v]), 1.0)
-    left = crossing.time - SCENARIO.controller.segment_two_range[0] - 1.0
+    left = crossing.time - SCENARIO.planner.segment_two_range[0] - 1.0
     assert left < PLANNER.min_segment_one
     with pytest.raises(PlanningFailure, match=re.escape(
             f"the batting point is out of reach in the time left "
@@ -654,7 +654,7 @@ def test_too_much_thrust_fails():
 @pytest.mark.parametrize("sections, tail", [
     (dict(batting=dict(target=[1000.0, 0.0, 0.6])), "in 0.500 to 1.100 s"),
     (dict(batting=dict(target=[1000.0, 0.0, 0.6]),
-          controller=dict(planner="fixed")), "in 0.800 s"),
+          planner=dict(kind="fixed")), "in 0.800 s"),
     (dict(batting=dict(apex_height=0.001)), "as low as 0.001 m above the "
      "batting point"),
 ], ids=["optimal", "fixed", "apex"])
@@ -1267,8 +1267,8 @@ def test_prediction_is_evaluated_at_most_once_per_period():
     length across these replans, so the cutoff stays put (the optimal one may
     choose another, moving the cutoff with it), and its replans are not
     gated by their effort (planner.replan_effort 1)."""
-    scenario = _replace(SCENARIO, controller=dict(planner="fixed"),
-                        planner=dict(replan_effort=1.0))
+    scenario = _replace(SCENARIO,
+                        planner=dict(kind="fixed", replan_effort=1.0))
     ticks_per_period = int(round(PLANNER.replan_period / PERIOD))
     step = np.array([0.6e-3, 0.0, 0.0])  # m per tick
     assert ticks_per_period * np.linalg.norm(step) < PLANNER.replan_distance
@@ -1424,7 +1424,7 @@ def test_rising_ball_near_the_bat_starts_the_return(plan):
                                atol=1e-9)
     assert np.linalg.norm(ref.state_at(state.return_time)[0]
                           - q[QUADROTOR_POSITION]) > 1e-3
-    end = state.return_time + SCENARIO.controller.return_duration
+    end = state.return_time + SCENARIO.planner.return_duration
     np.testing.assert_allclose(ref.derivatives(end)[0], QUAD.home_position,
                                atol=1e-9)
     np.testing.assert_allclose(ref.derivatives(end + 0.5)[1:], 0.0,
@@ -1492,7 +1492,7 @@ def _assert_returning_from(planner, context, tick, plan):
     np.testing.assert_allclose(ref.state_at(state.return_time),
                                plan[1].state_at(state.return_time), rtol=0,
                                atol=1e-9)
-    end = state.return_time + SCENARIO.controller.return_duration
+    end = state.return_time + SCENARIO.planner.return_duration
     np.testing.assert_allclose(ref.derivatives(end)[0], QUAD.home_position,
                                atol=1e-9)
     assert planner.GetOutputPort("time_to_go").Eval(context)[0] == -1.0

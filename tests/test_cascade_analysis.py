@@ -13,11 +13,12 @@ from quadbat_drake.control.cascade_analysis import (
     axis_closed_loop,
     spectral_radius,
 )
-from quadbat_drake.scenario import GRAVITY, ControllerParams, Scenario
+from quadbat_drake.control.subspace_lqr import SubspaceLqrParams
+from quadbat_drake.scenario import GRAVITY, Scenario
 
 
 def _scenario(preset, **gains):
-    return Scenario(controller=ControllerParams(preset=preset, **gains))
+    return Scenario(controller=SubspaceLqrParams(preset=preset, **gains))
 
 
 PAPER = _scenario("paper")

@@ -47,6 +47,7 @@ from quadbat_drake.control.finite_horizon_lqr import (
 from quadbat_drake.estimators.ball_tracker import crossing_prediction
 from quadbat_drake.planning.batting_plan import plan_batting
 from quadbat_drake.planning.batting_planner import crossing_from_prediction
+from quadbat_drake.control.subspace_lqr import PRESETS, SubspaceLqrParams
 from quadbat_drake.planning.reference import hover_reference
 from quadbat_drake.quadrotor_model import (
     translational_acceleration,
@@ -54,8 +55,6 @@ from quadbat_drake.quadrotor_model import (
 )
 from quadbat_drake.scenario import (
     GRAVITY,
-    PRESETS,
-    ControllerParams,
     Scenario,
     thrust_band,
 )
@@ -1031,7 +1030,7 @@ def test_no_disturbance_gives_the_same_command(controller, time_to_go,
 def test_drake_solver_option_gives_riccati_gains(preset):
     """lqr_model "hover" with lqr_solver "drake" fills the same gain table
     (1e-9 relative)."""
-    base = Scenario(controller=ControllerParams(preset=preset,
+    base = Scenario(controller=SubspaceLqrParams(preset=preset,
                                                 lqr_model="hover"))
     riccati = _lqr(base.controller)
     drake = _lqr(dataclasses.replace(base.controller, lqr_solver="drake"))

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from quadbat_drake.control.attitude_stabilizer import PdAttitudeStabilizer
-from quadbat_drake.control.geometric import geometric_gains
 from quadbat_drake.control.geometric_controller import (
     GeometricAttitudeController,
     GeometricPositionController,
@@ -22,20 +21,25 @@ from quadbat_drake.scenario import (
     ScenarioError,
     load_scenario,
     scenario_from_yaml,
+    thrust_band,
+    with_controller,
 )
 from quadbat_drake.signals import Command, QuadrotorState, zeros
 from quadbat_drake.simulation import simulate
 
 SCENARIO = load_scenario()
-GEOMETRIC = dataclasses.replace(SCENARIO, controller=dataclasses.replace(
-    SCENARIO.controller, kind="geometric"))
-GAINS = geometric_gains(GEOMETRIC)
+GEOMETRIC = with_controller(SCENARIO, "geometric")
+GAINS = GEOMETRIC.controller
 Q = SCENARIO.quadrotor
 
 
 def _position_controller():
-    return GeometricPositionController(Q, SCENARIO.controller, GAINS,
-                                       rate=SCENARIO.link.rate)
+    return GeometricPositionController(
+        Q, position_gain=GAINS.position_gain,
+        velocity_gain=GAINS.velocity_gain,
+        terminal_window=GAINS.terminal_window,
+        thrust_band=thrust_band(GAINS, Q), max_tilt=GAINS.max_tilt,
+        rate=SCENARIO.link.rate)
 
 
 def _state(**values):
@@ -111,7 +115,8 @@ def test_near_the_bat_the_position_loop_keeps_the_racket_attitude():
 
 def _attitude(command, **state):
     controller = GeometricAttitudeController(
-        Q, GAINS, rate=SCENARIO.controller.stabilizer_rate)
+        Q, attitude_gain=GAINS.attitude_gain, rate_gain=GAINS.rate_gain,
+        rate=GAINS.stabilizer_rate)
     return controller.compute_control(command, _state(**state))
 
 
@@ -133,7 +138,9 @@ def test_about_small_angles_the_attitude_loop_is_the_pd_stabiliser(error):
     command.U1 = hover_thrust(Q)
     geometric = _attitude(command[:], **{name: value})
     controller = dataclasses.replace(SCENARIO.controller, attitude_ki=0.0)
-    pd = PdAttitudeStabilizer(Q, controller).compute_control(
+    pd = PdAttitudeStabilizer(
+        Q, controller.attitude_gains(),
+        rate=controller.stabilizer_rate).compute_control(
         command[:], _state(**{name: value}))
     axis = 2 if name == "theta" else 1
     assert geometric[axis] == pytest.approx(pd[axis], rel=0.02)
@@ -174,17 +181,27 @@ def test_the_geometric_controller_bats_the_paper_throw():
     ("controller:\n  kind: geometric\njuggling:\n  enabled: true\n",
      r"^controller.kind: 'geometric' bats single throws; it does not "
      r"juggle \(juggling.enabled\)$"),
-    ("geometric:\n  position_gain: 0\n",
-     r"^geometric.position_gain: must be positive, got 0.0$"),
-    ("geometric:\n  rate_gain: -1.0\n",
-     r"^geometric.rate_gain: must be positive, got -1.0$"),
+    ("controller:\n  kind: geometric\n  position_gain: 0\n",
+     r"^controller.position_gain: must be positive, got 0.0$"),
+    ("controller:\n  kind: geometric\n  rate_gain: -1.0\n",
+     r"^controller.rate_gain: must be positive, got -1.0$"),
+    ("controller:\n  kind: geometric\n  attitude_kp: 10\n",
+     r"^controller.attitude_kp: unknown key for controller.kind geometric, a "
+     r"key of subspace_lqr \(its keys: kind, smith_predictor, "),
+    ("controller:\n  position_gain: 16\n",
+     r"^controller.position_gain: unknown key for controller.kind subspace_lqr, "
+     r"a key of geometric \(its keys: "),
+    ("geometric:\n  position_gain: 16\n",
+     r"^geometric: is now controller \(with kind: geometric\)$"),
 ])
 def test_bad_geometric_settings_are_refused(yaml, message):
     with pytest.raises(ScenarioError, match=message):
         scenario_from_yaml(yaml)
 
 
-def test_unset_attitude_gains_are_the_stabilisers():
+def test_the_attitude_gains_are_the_default_stabilisers():
+    """About small angles Lee's loop is the paper's default stabiliser,
+    which the Smith predictor models."""
     c = SCENARIO.controller
     assert GAINS.attitude_gain == c.attitude_kd * c.attitude_kp
     assert GAINS.rate_gain == c.attitude_kd

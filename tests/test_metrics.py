@@ -238,7 +238,7 @@ def test_timing_metrics(default_run):
 def test_plan_is_the_planner_choice(default_run):
     """metrics["plan"] is the PlanChoice of the plan flown, field by
     field: a batted flight time in batting.flight_time_range, a
-    segment-two duration in controller.segment_two_range, a start delay
+    segment-two duration in planner.segment_two_range, a start delay
     that left segment one its 0.2 s, and a peak effort within the limits
     (at most 1)."""
     result, metrics = default_run
@@ -250,7 +250,7 @@ def test_plan_is_the_planner_choice(default_run):
     scenario = result.scenario
     low, high = scenario.batting.flight_time_range
     assert low - 1e-9 <= plan["flight_time"] <= high + 1e-9
-    low, high = scenario.controller.segment_two_range
+    low, high = scenario.planner.segment_two_range
     assert low - 1e-9 <= plan["segment_two_duration"] <= high + 1e-9
     terminal = result.planner.terminal
     assert (terminal.time - plan["segment_two_duration"]

@@ -1,8 +1,6 @@
 """The geometric controller's minimum-jerk primitive to the bat
 (planning/motion_primitives.py)."""
 
-import dataclasses
-
 import numpy as np
 import pytest
 from scipy.integrate import quad
@@ -87,10 +85,9 @@ def test_the_primitive_meets_the_racket_at_the_bat(primitive):
     position, velocity and, through the thrust's direction, the racket
     attitude; for the snap's, no attitude rate), within the limits;
     past the bat it runs on at the terminal acceleration."""
-    scenario = dataclasses.replace(SCENARIO, geometric=dataclasses.replace(
-        SCENARIO.geometric, primitive=primitive))
     terminal, reference, choice = plan_primitive(
-        scenario, time=0.0, start=_rest(), crossing=_crossing())
+        SCENARIO, time=0.0, start=_rest(), crossing=_crossing(),
+        primitive=primitive)
     start = reference.derivatives(0.0)
     np.testing.assert_allclose(start[:3], _rest()[:3], atol=1e-12)
     end = reference.derivatives(terminal.time)

@@ -351,7 +351,9 @@ def test_torque_priority_reduces_attitude_error_under_saturation(end):
                       thrust_band(scenario.controller,
                                   scenario.quadrotor)))[end]
     # The first command saturates both mixers.
-    stabilizer = PdAttitudeStabilizer(scenario.quadrotor, scenario.controller)
+    stabilizer = PdAttitudeStabilizer(
+        scenario.quadrotor, scenario.controller.attitude_gains(),
+        rate=scenario.controller.stabilizer_rate)
     control = stabilizer.compute_control(
         [thrust, ROLL_STEP, 0.0, 0.0, 0.0, 0.0, 0.0], np.zeros(12))
     assert control[1] == pytest.approx(1.68)

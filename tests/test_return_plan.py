@@ -41,7 +41,7 @@ def test_candidates_span_the_stretches_and_ease_with_time():
     found = return_candidates(SCENARIO, time=TIME, start=START)
     assert [c[0] for c in found] == SCENARIO.planner.return_stretches
     for stretch, _, reference in found:
-        duration = SCENARIO.controller.return_duration * stretch
+        duration = SCENARIO.planner.return_duration * stretch
         assert _duration(reference) == pytest.approx(duration, abs=1e-12)
         end = reference.derivatives(TIME + duration)
         np.testing.assert_allclose(end[0], SCENARIO.quadrotor.home_position,
@@ -53,9 +53,9 @@ def test_candidates_span_the_stretches_and_ease_with_time():
 
 
 def _flown(scenario, start=START) -> float:
-    """The stretch plan_return flies (in controller.return_duration)."""
+    """The stretch plan_return flies (in planner.return_duration)."""
     return _duration(plan_return(scenario, time=TIME, start=start)) / \
-        scenario.controller.return_duration
+        scenario.planner.return_duration
 
 
 def test_the_first_return_within_the_effort_is_flown():

@@ -40,7 +40,8 @@ from quadbat_drake.signals import (
 )
 
 SCENARIO = Scenario()
-GAINS = SCENARIO.controller
+CONTROLLER = SCENARIO.controller
+GAINS = CONTROLLER.attitude_gains()
 MASS = SCENARIO.quadrotor.mass
 RATE = SCENARIO.link.rate  # Hz, 50
 PERIOD = 1.0 / RATE  # s, 20 ms
@@ -110,8 +111,7 @@ def _eq2_stabilised(x, command, *, mass=MASS, extra_z=0.0):
         return np.array([-tilt[1], tilt[0], 0.0])
     rates = turned(c.phi_dot, c.theta_dot)
     accelerations = turned(c.phi_ddot, c.theta_ddot)
-    kp = np.array([GAINS.attitude_kp, GAINS.attitude_kp, GAINS.yaw_kp])
-    kd = np.array([GAINS.attitude_kd, GAINS.attitude_kd, GAINS.yaw_kd])
+    kp, kd = np.array(GAINS.kp), np.array(GAINS.kd)
     body_z = RollPitchYaw(attitude).ToRotationMatrix().matrix()[:, 2]
     accel = c.U1 / mass * body_z + [0.0, 0.0, extra_z - GRAVITY]
     return np.concatenate([
@@ -232,9 +232,7 @@ def test_attitude_set_point_converges_like_the_pd_law():
     within 1e-3 rad at 3 s."""
     predictor = _predictor()
     times = np.linspace(0.0, 3.0, 31)
-    gains = ((GAINS.attitude_kp, GAINS.attitude_kd),
-             (GAINS.attitude_kp, GAINS.attitude_kd),
-             (GAINS.yaw_kp, GAINS.yaw_kd))
+    gains = tuple(zip(GAINS.kp, GAINS.kd))
     for tilt, yaw in (((0.1, -0.05), 0.0), ((0.0, 0.0), 0.2)):
         command = np.array([MASS * GRAVITY, *tilt, 0.0, 0.0, 0.0, 0.0])
         x0 = np.zeros(size(QuadrotorState))
@@ -286,7 +284,7 @@ def test_feedforward_tracks_a_moving_set_point(feedforward):
         assert np.abs(error).max() < 1e-9
     else:
         assert np.abs(error).max() > 1e-3
-        assert error[1, -1] == pytest.approx(0.05 / GAINS.attitude_kp,
+        assert error[1, -1] == pytest.approx(0.05 / CONTROLLER.attitude_kp,
                                              rel=1e-3)
 
 

@@ -1,6 +1,7 @@
 """The on-board PD stabiliser of the attitude subspace w = [phi, theta]."""
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.framework import (
@@ -11,7 +12,7 @@ from pydrake.systems.framework import (
 
 from quadbat_drake.angles import wrap_angle
 from quadbat_drake.quadrotor_model import hover_thrust
-from quadbat_drake.scenario import ControllerParams, QuadrotorParams
+from quadbat_drake.scenario import QuadrotorParams
 from quadbat_drake.signals import (
     COMMAND_ATTITUDE,
     COMMAND_DERIVATIVES,
@@ -23,12 +24,13 @@ from quadbat_drake.signals import (
 )
 
 
-def attitude_gains(controller: ControllerParams):
-    """(kp, kd) over [phi, theta, psi] (1/s), tuples of floats."""
-    return ((controller.attitude_kp, controller.attitude_kp,
-             controller.yaw_kp),
-            (controller.attitude_kd, controller.attitude_kd,
-             controller.yaw_kd))
+@dataclass(frozen=True)
+class AttitudeGains:
+    """The PD law's gains over [phi, theta, psi] (1/s: Eq. 21's kp, kd)
+    and its integral's (1/s, on all three)."""
+    kp: tuple[float, float, float]
+    kd: tuple[float, float, float]
+    ki: float = 0.0
 
 
 def command_at_yaw(command, psi: float) -> np.ndarray:
@@ -125,7 +127,8 @@ class PdAttitudeStabilizer(LeafSystem):
         output_ports:
         - control
 
-    Every 1/stabilizer_rate s it reads ``command`` (the Command layout,
+    `gains` (AttitudeGains) are kp, kd over [phi, theta, psi] and ki.
+    Every 1/`rate` s it reads ``command`` (the Command layout,
     signals.py: [U1 (N), phi_d, theta_d (rad)] and the reference's rates
     and accelerations of phi and theta) and the on-board attitude and
     rates from ``quadrotor_state`` (QuadrotorState), and holds
@@ -135,20 +138,20 @@ class PdAttitudeStabilizer(LeafSystem):
     phi, theta_d - theta, -psi] (rad s, a second discrete state group).
     A torque the model does not know (a centre of mass off the rotors'
     centre, rotors of unequal thrust) would otherwise leave a steady
-    attitude error of torque / (I kd kp); the integral (controller.
-    attitude_ki, 1/s; 0: Eq. 21 alone) removes it. It holds while the
+    attitude error of torque / (I kd kp); the integral (gains.ki, 1/s;
+    0: Eq. 21 alone) removes it. It holds while the
     reference turns (a feed-forward rate above TURN_RATE) and stays within
     MAX_INTEGRAL. The collective thrust passes through (Eq. 22). The
     output starts at hover thrust.
     """
 
-    def __init__(self, quadrotor: QuadrotorParams,
-                 controller: ControllerParams):
+    def __init__(self, quadrotor: QuadrotorParams, gains: AttitudeGains, *,
+                 rate: float):
         super().__init__()
         self._inertia = tuple(map(float, quadrotor.inertia))
-        self._kp, self._kd = attitude_gains(controller)
-        self._ki = controller.attitude_ki
-        self._period = 1.0 / controller.stabilizer_rate
+        self._kp, self._kd = gains.kp, gains.kd
+        self._ki = gains.ki
+        self._period = 1.0 / rate
         self.command_port = self.DeclareVectorInputPort("command",
                                                         size(Command))
         self.quadrotor_state_port = self.DeclareVectorInputPort(

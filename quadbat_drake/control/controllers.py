@@ -1,8 +1,11 @@
 """The control strategies a batting diagram can fly (controller.kind), and
 what a strategy must give the diagram.
 
-A strategy has a part on the ground station and a part on board, with
-the radio link between them:
+A strategy is the dataclass of its controller: section, a
+ControllerParams (scenario/control.py) holding its own parameters,
+registered under its kind with `@register_controller(kind)`
+(scenario/kinds.py). Its two methods build its part on the ground
+station and its part on board, with the radio link between them:
 
 - `add_ground(builder, scenario, estimates)` adds its ground-station
   systems to the ground station's `builder`, acting on `estimates` (an
@@ -23,23 +26,20 @@ the radio link between them:
   the rotors' mixer.
 
 The built-in strategies are "subspace_lqr" (the paper's,
-control/subspace_lqr.py) and "geometric" (control/geometric.py).
-Register another with `register_controller(kind, Controller(...))`
-(scenario/kinds.py, handed on here); `controller.kind` then names it.
+control/subspace_lqr.py) and "geometric" (control/geometric.py);
+docs/controllers.md shows adding one.
 """
 
 import dataclasses
-import importlib
-from collections.abc import Callable
 
 from pydrake.systems.framework import OutputPort
 
-from quadbat_drake.scenario import Scenario, ScenarioError
-from quadbat_drake.scenario.kinds import (  # noqa: F401 -- registration's
-    controller_kinds,                      # public names, handed on
-    register_controller,
-    registered,
-)
+from quadbat_drake.scenario import ControllerParams
+from quadbat_drake.scenario.kinds import controller_kinds, register_controller
+
+# The names a strategy's module needs, handed on from the scenario's.
+__all__ = ["ControllerParams", "Estimates", "controller_kinds", "kinds_from",
+           "register_controller"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,29 +52,6 @@ class Estimates:
     ball_estimate: OutputPort  # BallEstimate
     prediction: OutputPort  # Prediction: the ball through the batting plane
     restitution: OutputPort  # RestitutionEstimate: the racket's COR
-
-
-@dataclasses.dataclass(frozen=True)
-class Controller:
-    """A control strategy: how it adds itself to each station (see the
-    module's docstring)."""
-    add_ground: Callable
-    add_on_board: Callable
-
-
-def controller_of(scenario: Scenario) -> Controller:
-    """The strategy `scenario`'s controller.kind names; ScenarioError if
-    none is registered under it."""
-    kind = scenario.controller.kind
-    if kind not in controller_kinds():
-        raise ScenarioError(
-            f"controller.kind: must be one of {', '.join(controller_kinds())}"
-            f", got {kind!r}")
-    controller = registered(kind)
-    if isinstance(controller, str):
-        controller = importlib.import_module(controller).CONTROLLER
-        register_controller(kind, controller)
-    return controller
 
 
 def kinds_from(text: str, option: str) -> list[str]:

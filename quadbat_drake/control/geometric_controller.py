@@ -21,12 +21,7 @@ from quadbat_drake.quadrotor_model import (
     body_rotation,
     hover_thrust,
 )
-from quadbat_drake.scenario import (
-    ControllerParams,
-    GeometricParams,
-    QuadrotorParams,
-    thrust_band,
-)
+from quadbat_drake.scenario import QuadrotorParams
 from quadbat_drake.signals import (
     COMMAND_ATTITUDE,
     Command,
@@ -85,19 +80,22 @@ class GeometricPositionController(LeafSystem):
     holds ``command`` = [F . b3 (N), b3 the vehicle's body z at yaw
     zero; the attitude at yaw zero that points body z along F; the
     feedforward's attitude rates and accelerations]: Lee's f = F . R e3
-    and b3_d = F / |F|. The thrust is kept in controller.thrust_margin's
-    band and each angle within +-max_tilt; the output starts at hover.
+    and b3_d = F / |F|. The thrust is kept in `thrust_band` (N, lowest
+    and highest) and each angle within +-`max_tilt` (rad); the output
+    starts at hover. `position_gain` is k_x / m (1/s^2), `velocity_gain`
+    k_v / m (1/s).
     """
 
-    def __init__(self, quadrotor: QuadrotorParams,
-                 controller: ControllerParams, gains: GeometricParams, *,
+    def __init__(self, quadrotor: QuadrotorParams, *, position_gain: float,
+                 velocity_gain: float, terminal_window: float,
+                 thrust_band: tuple[float, float], max_tilt: float,
                  rate: float):
         super().__init__()
         self._mass = quadrotor.mass
-        self._kx, self._kv = gains.position_gain, gains.velocity_gain
-        self._window = gains.terminal_window
-        self._band = thrust_band(controller, quadrotor)
-        self._max_tilt = controller.max_tilt
+        self._kx, self._kv = position_gain, velocity_gain
+        self._window = terminal_window
+        self._band = thrust_band
+        self._max_tilt = max_tilt
         self.quadrotor_state_port = self.DeclareVectorInputPort(
             "quadrotor_state", size(QuadrotorState))
         self.reference_port = self.DeclareVectorInputPort(
@@ -196,12 +194,12 @@ class GeometricAttitudeController(LeafSystem):
     J rate_gain (J = diag(inertia)). The output starts at hover.
     """
 
-    def __init__(self, quadrotor: QuadrotorParams, gains: GeometricParams,
-                 *, rate: float):
+    def __init__(self, quadrotor: QuadrotorParams, *, attitude_gain: float,
+                 rate_gain: float, rate: float):
         super().__init__()
         self._J = np.diag(quadrotor.inertia)
-        self._kR = self._J @ np.full(3, gains.attitude_gain)
-        self._kW = self._J @ np.full(3, gains.rate_gain)
+        self._kR = self._J @ np.full(3, attitude_gain)
+        self._kW = self._J @ np.full(3, rate_gain)
         self.command_port = self.DeclareVectorInputPort("command",
                                                         size(Command))
         self.quadrotor_state_port = self.DeclareVectorInputPort(

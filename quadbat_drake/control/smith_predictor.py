@@ -9,14 +9,14 @@ from pydrake.systems.framework import LeafSystem
 
 from quadbat_drake.angles import wrap_angle
 from quadbat_drake.control.attitude_stabilizer import (
+    AttitudeGains,
     angular_acceleration_command,
-    attitude_gains,
 )
 from quadbat_drake.quadrotor_model import (
     body_rotation,
     translational_acceleration,
 )
-from quadbat_drake.scenario import ControllerParams, Scenario
+from quadbat_drake.scenario import Scenario
 from quadbat_drake.signals import (
     QUADROTOR_ATTITUDE,
     QUADROTOR_RATES,
@@ -79,7 +79,9 @@ class SmithPredictor(LeafSystem):
 
     The nominal model G_p is the stabilised quadrotor without the radio
     delay: the attitude follows the stabiliser's law
-    (angular_acceleration_command) towards the command (yaw towards 0),
+    (angular_acceleration_command with the `attitude` gains, an
+    AttitudeGains: the on-board loop's, or its model about small angles)
+    towards the command (yaw towards 0),
     and the Eq. 2 translation moves it under the commanded thrust U1 with
     the nominal mass. At each link tick (an unrestricted update, so the
     LQR's update at the same instant sees the new output) it advances G_p
@@ -119,7 +121,7 @@ class SmithPredictor(LeafSystem):
     constant force either. The estimate stays within DISTURBANCE_LIMIT.
     """
 
-    def __init__(self, controller: ControllerParams, *, mass: float,
+    def __init__(self, attitude: AttitudeGains, *, mass: float,
                  delay: float, filter_time_constant: float, rate: float,
                  initial_state, disturbance_time_constant=(0.0, 0.0, 0.0),
                  hold_while_maneuvering=(False, False, False)):
@@ -129,7 +131,7 @@ class SmithPredictor(LeafSystem):
         self._mass = mass
         self.delay = delay
         self._period = 1.0 / rate
-        self._kp, self._kd = attitude_gains(controller)
+        self._kp, self._kd = attitude.kp, attitude.kd
         self._blend = (1.0 if filter_time_constant == 0 else
                        1.0 - math.exp(-self._period / filter_time_constant))
         self._disturbance_gain = np.array([
@@ -306,18 +308,18 @@ def smith_preview(scenario: Scenario) -> float:
 
 
 def add_smith_predictor(builder, scenario: Scenario, estimates, *, command,
-                        reference, state_to=(), disturbance_to=(),
-                        controller: ControllerParams | None = None) -> dict:
+                        reference, attitude: AttitudeGains, state_to=(),
+                        disturbance_to=()) -> dict:
     """Adds the ground station's "smith_predictor" (scenario.smith's
-    settings, the stabilised model of `controller`, default
-    scenario.controller, smith_delay s ahead) on the station's `estimates`
-    (controllers.Estimates), the `command` output port it predicts the
-    response to and the planner's `reference` output port, and feeds its
-    predicted state to the input ports `state_to` and its disturbance to
-    `disturbance_to`; returns its output ports by name."""
+    settings, the stabilised model with the `attitude` gains, smith_delay
+    s ahead) on the station's `estimates` (controllers.Estimates), the
+    `command` output port it predicts the response to and the planner's
+    `reference` output port, and feeds its predicted state to the input
+    ports `state_to` and its disturbance to `disturbance_to`; returns its
+    output ports by name."""
     smith = scenario.smith
     predictor = builder.AddNamedSystem("smith_predictor", SmithPredictor(
-        controller or scenario.controller, rate=scenario.link.rate,
+        attitude, rate=scenario.link.rate,
         mass=scenario.quadrotor.mass, delay=smith_delay(scenario),
         filter_time_constant=smith.filter_time_constant,
         disturbance_time_constant=smith.disturbance_time_constant,

@@ -88,7 +88,7 @@ def flight_times(scenario: Scenario) -> list[float | None]:
     steps."""
     if scenario.batting.apex_height is not None:
         return [None]
-    if scenario.controller.planner == "fixed":
+    if scenario.planner.kind == "fixed":
         return [scenario.batting.flight_time]
     lo, hi = scenario.batting.flight_time_range
     return np.arange(lo, hi + 1e-9,
@@ -130,7 +130,7 @@ def batting_terminals(scenario: Scenario, crossing: PlaneCrossing, target,
 def return_efforts(scenario: Scenario, bat, limits: EffortLimits,
                    disturbance) -> np.ndarray:
     """The least peak effort of a return home (return_reference, at
-    controller.return_duration times each of planner.return_checks) from
+    planner.return_duration times each of planner.return_checks) from
     each bat state `bat` (..., 3, 3) = [p, v, a], flown under
     `disturbance` (m/s^2): a bat from which every return home in time
     needs more than planner.return_effort leaves the vehicle to dive or
@@ -143,7 +143,7 @@ def return_efforts(scenario: Scenario, bat, limits: EffortLimits,
     least = np.full(bat.shape[:-2], np.inf)
     for stretch in scenario.planner.return_checks:
         d = boundary_samples(start, np.broadcast_to(end, start.shape),
-                             scenario.controller.return_duration * stretch,
+                             scenario.planner.return_duration * stretch,
                              EFFORT_SAMPLES)
         least = np.minimum(least, sampled_effort(
             d, q.mass, limits, disturbance)[0].max(axis=-1))
@@ -251,7 +251,7 @@ def plan_batting(scenario: Scenario, *, time: float, start,
                                       start=start, at_rest=at_rest,
                                       limits=limits, disturbance=disturbance)
     lower = candidates.lower_bounds()
-    fixed = controller.planner == "fixed"
+    fixed = planner.kind == "fixed"
     # The peak efforts of the candidates that can be near the least
     # (fixed planner: of all within the limits, the first of which it
     # takes).
@@ -296,7 +296,7 @@ def plan_batting(scenario: Scenario, *, time: float, start,
         choice.segment_two_duration, choice.cruise)
     tangential = segment_two_start_state(
         terminal, choice.segment_two_duration, mass=scenario.quadrotor.mass,
-        variant=controller.reference, thrust=choice.segment_two_thrust,
+        variant=planner.reference, thrust=choice.segment_two_thrust,
         sideways=sideways, disturbance=disturbance)[3]
     terminal = dataclasses.replace(terminal,
                                    tangential_velocity=np.reshape(tangential,
@@ -305,7 +305,7 @@ def plan_batting(scenario: Scenario, *, time: float, start,
         start_time=time, start=start, terminal=terminal,
         mass=scenario.quadrotor.mass,
         segment_two_duration=choice.segment_two_duration,
-        variant=controller.reference, extension=planner.extension,
+        variant=planner.reference, extension=planner.extension,
         start_delay=choice.start_delay,
         segment_two_thrust=choice.segment_two_thrust, sideways=sideways,
         disturbance=disturbance)
@@ -316,13 +316,13 @@ def return_candidates(scenario: Scenario, *, time: float, start,
                       disturbance=(0.0, 0.0, 0.0)) -> list:
     """(stretch, peak effort, Reference) of the return home from `start`
     = [p, v, a, jerk, snap] at `time` s, flown under `disturbance`
-    (m/s^2), in controller.return_duration times each of
+    (m/s^2), in planner.return_duration times each of
     planner.return_stretches, in their order."""
     q = scenario.quadrotor
     limits = EffortLimits.of(q, scenario.controller)
     found = []
     for stretch in scenario.planner.return_stretches:
-        duration = scenario.controller.return_duration * stretch
+        duration = scenario.planner.return_duration * stretch
         reference = return_reference(start_time=time, start=start,
                                      home=q.home_position,
                                      duration=duration, mass=q.mass,

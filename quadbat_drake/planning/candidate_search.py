@@ -45,12 +45,13 @@ def segment_two_durations(scenario: Scenario) -> np.ndarray:
     leave segment one more time when the bat is near or far away);
     optimal planner: segment_two_range in planner.segment_two_step
     steps."""
-    c, step = scenario.controller, scenario.planner.segment_two_step
-    if c.planner == "fixed":
-        shorter = np.arange(c.segment_two_duration - step,
-                            scenario.planner.min_segment_two - 1e-9, -step)
-        return np.array([c.segment_two_duration, *shorter])
-    lo, hi = c.segment_two_range
+    planner = scenario.planner
+    step = planner.segment_two_step
+    if planner.kind == "fixed":
+        shorter = np.arange(planner.segment_two_duration - step,
+                            planner.min_segment_two - 1e-9, -step)
+        return np.array([planner.segment_two_duration, *shorter])
+    lo, hi = planner.segment_two_range
     return np.arange(lo, hi + 1e-9, step)
 
 
@@ -60,10 +61,10 @@ def segment_two_thrusts(scenario: Scenario, terminal: TerminalState):
     optimal planner and the consistent reference,
     planner.segment_two_thrusts times the thrust that holds the altitude
     at the racket's tilt, within the thrust band."""
-    c = scenario.controller
-    if c.planner == "fixed" or c.reference != "consistent":
+    planner = scenario.planner
+    if planner.kind == "fixed" or planner.reference != "consistent":
         return [None]
-    low, high = thrust_band(c, scenario.quadrotor)
+    low, high = thrust_band(scenario.controller, scenario.quadrotor)
     hold = hover_thrust(scenario.quadrotor) / max(terminal.body_z[2], 0.1)
     relative = np.asarray(scenario.planner.segment_two_thrusts)
     return [None, *np.clip(hold * relative, low, high)]
@@ -157,15 +158,15 @@ def _throw_grid(scenario: Scenario, terminal: TerminalState, *,
     segment_two_thrusts (NaN: the variant's own) and
     planner.cruise_factors (optimal planner, the consistent
     reference)."""
-    controller, planner = scenario.controller, scenario.planner
+    planner = scenario.planner
     taus = segment_two_durations(scenario)
     room = terminal.time - taus - time
     delay_step = (planner.start_delay_step if at_rest
-                  and controller.planner == "optimal" else np.inf)
+                  and planner.kind == "optimal" else np.inf)
     thrusts = [np.nan if u is None else u
                for u in segment_two_thrusts(scenario, terminal)]
-    cruises = (planner.cruise_factors if controller.planner == "optimal"
-               and controller.reference == "consistent" else [0.0])
+    cruises = (planner.cruise_factors if planner.kind == "optimal"
+               and planner.reference == "consistent" else [0.0])
     grid = [(tau, delay, u, c) for tau, r in zip(taus, room)
             for delay in np.arange(0.0, r - planner.min_segment_one + 1e-9,
                                    delay_step)
@@ -188,7 +189,7 @@ def throw_candidates(scenario: Scenario, terminals, *, time: float,
         p1, v1, accel, _, (fixed_thrust, fixed_attitude) = \
             segment_two_start_state(
                 terminal, taus, mass=mass,
-                variant=scenario.controller.reference, thrust=thrusts,
+                variant=scenario.planner.reference, thrust=thrusts,
                 sideways=cruise_velocity(terminal, start[0], begin, taus,
                                          cruises),
                 disturbance=disturbance)

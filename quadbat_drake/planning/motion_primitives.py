@@ -89,20 +89,22 @@ def primitive_ends(start, position, velocity, normal, duration,
     return end(u)
 
 
-ORDERS = {"jerk": 3, "snap": 4}  # geometric.primitive -> derivative
+# the primitive (controller.primitive) -> its derivative order
+ORDERS = {"jerk": 3, "snap": 4}
 
 
 def plan_primitive(scenario: Scenario, *, time: float, start, crossing,
                    target=None, ball=None, apex=None, restitution=None,
-                   disturbance=None):
+                   disturbance=None, primitive: str = "snap"):
     """(TerminalState, Reference, PlanChoice) of the primitive to the bat
     (the module's docstring) from `start` = [p, v, a, jerk, snap] (5, 3)
     at `time` s, for the ball crossing the batting plane as `crossing`
     predicts; the arguments as plan_batting's (planning/batting_plan.py),
-    which batting_terminals reads. Raises PlanningFailure when no batted
-    flight time leaves a primitive within the limits."""
+    which batting_terminals reads; `primitive` the cost, "jerk" or
+    "snap" (ORDERS). Raises PlanningFailure when no batted flight time
+    leaves a primitive within the limits."""
     q, planner = scenario.quadrotor, scenario.planner
-    order = ORDERS[scenario.geometric.primitive]
+    order = ORDERS[primitive]
     limits = EffortLimits.of(q, scenario.controller)
     disturbance = (np.zeros(3) if disturbance is None
                    else np.asarray(disturbance, dtype=float))

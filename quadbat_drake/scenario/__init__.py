@@ -5,16 +5,18 @@ Hummingbird-class parameters. Every length is in m, time in s, mass in kg,
 angle in rad; the inertial frame has z up.
 
 A Scenario is settled when it is built: the controller values it leaves
-unset are derived then (presets.py). Each field's range check sits in its
-metadata (rules.checked); checks.validate walks them.
+unset are derived then (ControllerParams.settled; each kind's section,
+the paper's presets among them, is in its module under control/). Each
+field's range check sits in its metadata (rules.checked);
+checks.validate walks them.
 
 - rules.py: ScenarioError and the range rules;
 - world.py: the quadrotor, ball and racket, the model's beliefs, the draw;
 - sensing.py: radio link, motion capture, the ground station's filters
   and its COR estimator;
-- control.py: Smith predictor, the paper's controller, the batting
-  planner's tuning, the geometric controller;
-- presets.py: the controller presets and the settling of unset values;
+- kinds.py: the controller kinds, each its section's dataclass;
+- control.py: Smith predictor, what every controller's section holds
+  and the settling of its unset values, the batting planner's tuning;
 - schema.py: the Scenario, its task and simulation sections, its views;
 - checks.py: validate, the checks across fields;
 - loading.py: YAML to a validated Scenario.
@@ -22,17 +24,19 @@ metadata (rules.checked); checks.validate walks them.
 
 from quadbat_drake.scenario.checks import validate
 from quadbat_drake.scenario.control import (
-    ControllerParams, GeometricParams, PlannerParams, SmithParams)
+    ControllerParams, PlannerParams, SmithParams, motor_lag, thrust_band)
+from quadbat_drake.scenario.kinds import (
+    controller_kinds, controller_type, register_controller)
 from quadbat_drake.scenario.loading import (
     DEFAULT_SCENARIO_PATH, load_scenario, load_task_scenario,
     scenario_from_yaml, variants)
-from quadbat_drake.scenario.presets import PRESETS, thrust_band
 from quadbat_drake.scenario.rules import (
     MAX_DURATION, MAX_JUGGLING_DURATION, MAX_MOCAP_RATE, MAX_RATE,
     ScenarioError)
 from quadbat_drake.scenario.schema import (
     BattingParams, JugglingParams, Scenario, SimulationParams, believed,
-    model_values, scenario_to_dict, with_model_pinned, with_perfect_sensing)
+    model_values, scenario_to_dict, with_controller, with_model_pinned,
+    with_perfect_sensing, with_sections)
 from quadbat_drake.scenario.sensing import (
     EstimatorParams, LinkParams, MocapFaults, MocapParams,
     RestitutionEstimatorParams)
@@ -43,15 +47,18 @@ from quadbat_drake.scenario.world import (
 
 __all__ = [
     "DEFAULT_SCENARIO_PATH", "GRAVITY", "MAX_DURATION",
-    "MAX_JUGGLING_DURATION", "MAX_MOCAP_RATE", "MAX_RATE", "PRESETS",
+    "MAX_JUGGLING_DURATION", "MAX_MOCAP_RATE", "MAX_RATE",
     "BallParams", "BattingParams", "ControllerParams", "EstimatorParams",
-    "GeometricParams", "JugglingParams", "LinkParams", "MocapFaults",
+    "JugglingParams", "LinkParams", "MocapFaults",
     "MocapParams", "ModelBallParams", "ModelParams", "ModelQuadrotorParams",
     "ModelRacketParams", "PlannerParams", "QuadrotorParams", "RacketParams",
     "RestitutionEstimatorParams", "Scenario", "ScenarioError",
     "SimulationParams", "SmithParams", "UncertaintyParams",
-    "believed", "load_scenario", "load_task_scenario",
+    "believed", "controller_kinds", "controller_type", "load_scenario",
+    "load_task_scenario",
     "max_center_of_mass_offset", "max_disturbance_force", "model_values",
+    "motor_lag", "register_controller",
     "scenario_from_yaml", "scenario_to_dict", "thrust_band", "validate",
-    "variants", "with_model_pinned", "with_perfect_sensing",
+    "variants", "with_controller", "with_model_pinned",
+    "with_perfect_sensing", "with_sections",
 ]

@@ -6,6 +6,7 @@ import dataclasses
 import math
 
 from quadbat_drake.scenario.control import ControllerParams
+from quadbat_drake.scenario.kinds import kind_of
 from quadbat_drake.scenario.rules import (
     MAX_DURATION, MAX_JUGGLING_DURATION, ScenarioError, shown)
 from quadbat_drake.scenario.schema import Scenario, believed
@@ -205,7 +206,16 @@ def validate(scenario: Scenario) -> Scenario:
     _check_delays(scenario)
     _check_rim(scenario.racket)
     _check_model_rim(scenario)
-    if scenario.controller.kind == "geometric" and scenario.juggling.enabled:
-        raise ScenarioError("controller.kind: 'geometric' bats single "
-                            "throws; it does not juggle (juggling.enabled)")
+    _check_kind(scenario.controller)
+    scenario.controller.check(scenario)
     return scenario
+
+
+def _check_kind(controller: ControllerParams) -> None:
+    """The section is the dataclass its kind names."""
+    own = kind_of(type(controller))
+    if controller.kind != own:
+        raise ScenarioError(
+            f"controller.kind: {shown(controller.kind)} is not the kind of "
+            f"its section, a {type(controller).__name__} ({shown(own)}); "
+            "schema.with_controller makes a section of another kind")

@@ -1,17 +1,19 @@
-"""The controller's sections: the Smith predictor, the paper's controller
-(stabiliser, LQR, reference, planner choice), the batting planner's
-tuning and the geometric controller. Values left unset are settled from a
-preset (presets.py)."""
+"""The controller's sections: the Smith predictor, what every control
+strategy's section holds (ControllerParams; each strategy's own is a
+dataclass deriving from it, in its module under control/), and the
+batting planner's tuning."""
 
+import copy
 import dataclasses
 import math
 import typing
 from dataclasses import dataclass
 
-from quadbat_drake.scenario.kinds import controller_kinds
+from quadbat_drake.scenario.kinds import controller_kinds, kind_of
 from quadbat_drake.scenario.rules import (
     ASCENDING, NON_NEGATIVE, NON_NEGATIVE_LIST, POSITIVE, POSITIVE_LIST,
-    PROBABILITY, RATE, checked, duration_range, one_of, optional)
+    RATE, ScenarioError, checked, duration_range, one_of, optional)
+from quadbat_drake.scenario.world import GRAVITY, QuadrotorParams
 
 # s, the least step of a planner search (its candidates are each step of
 # a range of at most a few seconds)
@@ -45,124 +47,127 @@ class SmithParams:
 
 @dataclass
 class ControllerParams:
-    """Stabiliser, LQR and reference. A value left unset (None) is settled
-    when its Scenario is built: taken from `preset`, or derived as its
-    comment says (see _settled)."""
-    # The control strategy (control/controllers.py): "subspace_lqr" (the
-    # paper's), or another registered one.
-    kind: str = checked("subspace_lqr", (
+    """The controller: section, what every control strategy's holds. A
+    strategy is a dataclass deriving from this one, registered under its
+    kind (kinds.register_controller), that holds its own parameters
+    besides these and builds its systems (add_ground, add_on_board).
+    These are what the stations, the batting planner and the metrics read
+    of any strategy. A value left unset (None) is settled when its
+    Scenario is built (settled)."""
+    # The strategy (kinds.py): "subspace_lqr" (the paper's), "geometric"
+    # or another registered one. Unset: the kind the section's class is
+    # registered as.
+    kind: str = checked("", (
         lambda v: v in controller_kinds(),
         lambda: f"must be one of {', '.join(controller_kinds())}"))
+    # The ground part predicts the vehicle's state over the link's delay
+    # (smith:).
     smith_predictor: bool = True
-    # "default" (stable) or "paper" (Section 5.2)
-    preset: str = checked("default", one_of("default", "paper"))
-    # Hz, on-board attitude loop
+    # Hz, the on-board loop (the radio link's delay counts its samples)
     stabilizer_rate: float = checked(500.0, RATE)
-    # 1/s, Eq. 21 outer gain
-    attitude_kp: typing.Optional[float] = checked(None,
-                                                  optional(POSITIVE))
-    # 1/s, Eq. 21 inner gain
-    attitude_kd: typing.Optional[float] = checked(None,
-                                                  optional(POSITIVE))
-    # 1/s, the stabiliser's integral of the attitude error against torque
-    # biases (0: Eq. 21 alone)
-    attitude_ki: typing.Optional[float] = checked(None,
-                                                  optional(NON_NEGATIVE))
-    yaw_kp: typing.Optional[float] = checked(None, optional(POSITIVE))
-    yaw_kd: typing.Optional[float] = checked(None, optional(POSITIVE))
-    # Diagonals of Q over [x, x_dot, y, y_dot, z, z_dot] and of R over
-    # v_hat = [U1 - m g (N), phi (rad), theta (rad)].
-    q_diagonal: typing.Optional[list[float]] = checked(None, optional((
-        lambda v: len(v) == 6 and min(v) >= 0,
-        "must be 6 non-negative numbers")))
-    r_diagonal: typing.Optional[list[float]] = checked(None, optional((
-        lambda v: len(v) == 3 and min(v) > 0, "must be 3 positive numbers")))
-    # Qf = this * Q
-    terminal_weight: typing.Optional[float] = checked(
-        None, optional(NON_NEGATIVE))
-    # lqr_model reference: Qf's weight on the racket's velocity across its
-    # normal at the bat, relative to the weight along it (the frictionless
-    # impact does not see it).
-    tangential_velocity_weight: float = checked(0.01, PROBABILITY)
-    # The LQR's model of the translational subspace: "hover" (Eq. 25) or
-    # "reference" (Eq. 2 linearised along the reference at every step).
-    lqr_model: typing.Optional[str] = checked(
-        None, optional(one_of("hover", "reference")))
-    # What the stabiliser gets besides the attitude set-point: "flatness"
-    # (the reference's Euler-angle rates and accelerations) or "lead" (the
-    # set-point and thrust taken feedforward_lead s ahead, nothing more).
+    # What the batting planner's feedforward carries besides the
+    # reference's state: "flatness" (its Euler-angle rates and
+    # accelerations) or "lead" (the set-point and thrust taken
+    # feedforward_lead s ahead, nothing more). Unset: flatness, unless
+    # the kind's settings say otherwise.
     feedforward: typing.Optional[str] = checked(
         None, optional(one_of("flatness", "lead")))
     # s, how far ahead of the reference the feedforward is taken. Unset:
-    # for feedforward: lead, 1/attitude_kp, the low-frequency lag of the
-    # cascaded PD of Eq. 21 (phi/phi_d ~ 1/(1 + s/kp)); for flatness, the
-    # mean of the motors' time constants up and down (quadrotor.*), the
-    # lag of the torque two rotors make speeding up and slowing down,
-    # which the reference's rates and accelerations do not foresee.
+    # for flatness, the mean of the motors' time constants up and down
+    # (quadrotor.*), the lag of the torque two rotors make speeding up
+    # and slowing down, which the reference's rates and accelerations do
+    # not foresee; for lead, the attitude loop's low-frequency lag (the
+    # kind's set_point_lag).
     feedforward_lead: typing.Optional[float] = checked(
         None, optional(NON_NEGATIVE))
-    # "riccati" or "drake"
-    lqr_solver: str = checked("riccati", one_of("riccati", "drake"))
-    # "consistent" or "paper" (Eq. 19)
-    reference: str = checked("consistent", one_of("consistent", "paper"))
-    # "optimal": the batted flight time, the segment-two length and the
-    # start of segment one are chosen per throw for the least peak effort;
-    # "fixed": batting.flight_time and segment_two_duration (shortened
-    # when time is short), segment one starting at once.
-    planner: str = checked("optimal", one_of("optimal", "fixed"))
-    # s, T - t1, for planner: fixed
-    segment_two_duration: float = checked(0.35, POSITIVE)
-    # s, for planner: optimal
-    segment_two_range: list[float] = checked(lambda: [0.1, 0.5],
-                                             duration_range(5))
-    # s, batting point to home
-    return_duration: float = checked(1.2, POSITIVE)
     # Fraction of max_rotor_thrust kept free at each end of every rotor's
     # range for the attitude torques: the reference must fit inside, and
-    # the LQR's thrust command is limited to the band it leaves.
+    # the thrust command is limited to the band it leaves.
     thrust_margin: float = checked(
         0.05, (lambda v: 0 <= v < 0.5, "must be in [0, 0.5)"))
-    # rad, the largest roll or pitch of the reference and of the LQR's
-    # command. Unset: the tilt at which the thrust band's top just holds
-    # the altitude, acos(m g / (4 (1 - thrust_margin) max_rotor_thrust)).
+    # rad, the largest roll or pitch of the reference and of the command
+    # (beyond it the vehicle has tumbled). Unset: the tilt at which the
+    # thrust band's top just holds the altitude, acos(m g / (4 (1 -
+    # thrust_margin) max_rotor_thrust)).
     max_tilt: typing.Optional[float] = checked(None, optional((
         lambda v: 0 < v < math.pi / 2, "must be in (0, pi/2)")))
-    # Not a setting: what _settled derived (name -> value), so that a copy
+    # Not a setting: what settled derived (name -> value), so that a copy
     # (dataclasses.replace) derives afresh each value it still holds; a
     # value equal to the derived one counts as derived.
     derived: dataclasses.InitVar[typing.Optional[dict]] = None
 
     def __post_init__(self, derived):
         self.derived = derived
+        self.kind = self.kind or kind_of(type(self))
+
+    def settled(self, quadrotor: QuadrotorParams) -> "ControllerParams":
+        """A copy with every unset value derived: the kind's own
+        (defaults), then the feedforward, its lead and the tilt limit,
+        for `quadrotor` (what the controller believes of it). The values
+        an earlier settling derived (self.derived) and that the copy
+        still holds are derived again: the settings or the quadrotor may
+        have changed since."""
+        values = {f.name: getattr(self, f.name)
+                  for f in dataclasses.fields(self)}
+        for name, value in (self.derived or {}).items():
+            if values[name] == value:
+                values[name] = None
+        derived = {name: value for name, value in self.defaults(values).items()
+                   if values[name] is None}
+        values.update(copy.deepcopy(derived))  # a scenario's lists are its own
+        if values["feedforward"] is None:
+            values["feedforward"] = derived["feedforward"] = "flatness"
+        if values["feedforward_lead"] is None:
+            values["feedforward_lead"] = derived["feedforward_lead"] = (
+                motor_lag(quadrotor) if values["feedforward"] == "flatness"
+                else type(self)(**values).set_point_lag())
+        if values["max_tilt"] is None:
+            values["max_tilt"] = derived["max_tilt"] = math.acos(min(
+                1.0, quadrotor.mass * GRAVITY
+                / thrust_band(self, quadrotor)[1]))
+        return type(self)(**values, derived=derived)
+
+    def defaults(self, values: dict) -> dict:
+        """The kind's values for its unset settings (name -> value), given
+        the section's `values` (name -> value, None where unset)."""
+        return {}
+
+    def set_point_lag(self) -> float:
+        """s, the low-frequency lag of the kind's attitude loop behind its
+        set-point: feedforward "lead"'s default lead."""
+        raise ScenarioError(
+            f"controller.feedforward_lead: controller.kind {self.kind} has "
+            "no default for feedforward: lead; set it")
+
+    def check(self, scenario) -> None:
+        """Raises ScenarioError where the kind cannot fly `scenario` (a
+        Scenario): validate's checks across sections."""
+
+    def add_ground(self, builder, scenario, estimates) -> dict:
+        """Adds the strategy's ground-station systems to `builder`, acting
+        on `estimates` (control/controllers.Estimates); returns the output
+        ports the station exports, by name (control/controllers.py)."""
+        raise NotImplementedError(f"controller.kind {self.kind}")
+
+    def add_on_board(self, builder, scenario):
+        """Adds the strategy's on-board systems to `builder`; returns their
+        (command input, quadrotor_state input, control output) ports."""
+        raise NotImplementedError(f"controller.kind {self.kind}")
 
 
-@dataclass
-class GeometricParams:
-    """The geometric controller's gains (controller.kind: geometric,
-    control/geometric_controller.py: Lee, Leok and McClamroch 2010), per
-    unit mass and inertia. The defaults were chosen on the development
-    throws (monte_carlo.py --seed 1, 40 cases): the snap primitive and a
-    0.2 s terminal window; the position gains matter little there
-    (docs/controllers.md)."""
-    # 1/s^2, k_x / m: the position loop's stiffness
-    position_gain: float = checked(16.0, POSITIVE)
-    # 1/s, k_v / m
-    velocity_gain: float = checked(8.0, POSITIVE)
-    # 1/s^2, k_R / J. Unset: controller.attitude_kd * attitude_kp, the
-    # paper's stabiliser's about small angles, which the Smith predictor
-    # models
-    attitude_gain: typing.Optional[float] = checked(
-        None, optional(POSITIVE))
-    # 1/s, k_Omega / J. Unset: controller.attitude_kd
-    rate_gain: typing.Optional[float] = checked(None, optional(POSITIVE))
-    # s before the bat from which the position loop corrects only along
-    # the racket normal (0: never), so the racket's attitude at the bat
-    # is the reference's
-    terminal_window: float = checked(0.2, NON_NEGATIVE)
-    # The motion primitive's cost (planning/motion_primitives.py):
-    # "jerk" (Mueller et al. 2015) or "snap" (the racket stops turning at
-    # the bat)
-    primitive: str = checked("snap", one_of("jerk", "snap"))
+def thrust_band(params: ControllerParams,
+                quadrotor: QuadrotorParams) -> tuple[float, float]:
+    """(lowest, highest) collective thrust (N) that leaves every rotor
+    thrust_margin of its range for the torques."""
+    top = 4 * quadrotor.max_rotor_thrust
+    return params.thrust_margin * top, (1 - params.thrust_margin) * top
+
+
+def motor_lag(quadrotor: QuadrotorParams) -> float:
+    """s, the lag of a roll or pitch torque: two rotors speed up and two
+    slow down, so the mean of the motors' two time constants."""
+    return 0.5 * (quadrotor.motor_time_constant_up
+                  + quadrotor.motor_time_constant_down)
 
 
 @dataclass
@@ -172,6 +177,20 @@ class PlannerParams:
     juggling_bats.py): the candidates each plan tries, the return home,
     when it replans and when a bat is over. (The resolutions of its effort
     samples are the modules' own.)"""
+    # "optimal": the batted flight time, the segment-two length and the
+    # start of segment one are chosen per throw for the least peak effort;
+    # "fixed": batting.flight_time and segment_two_duration (shortened
+    # when time is short), segment one starting at once.
+    kind: str = checked("optimal", one_of("optimal", "fixed"))
+    # The reference's segment two: "consistent" or "paper" (Eq. 19)
+    reference: str = checked("consistent", one_of("consistent", "paper"))
+    # s, T - t1, for kind: fixed
+    segment_two_duration: float = checked(0.35, POSITIVE)
+    # s, for kind: optimal
+    segment_two_range: list[float] = checked(lambda: [0.1, 0.5],
+                                             duration_range(5))
+    # s, batting point to home
+    return_duration: float = checked(1.2, POSITIVE)
     # s, segment two runs on past the batting time in case the bat is late
     extension: float = checked(0.1, POSITIVE)
     # m, a rising ball this close to the quadrotor was batted
@@ -204,7 +223,7 @@ class PlannerParams:
     ramp_durations: list[float] = checked(
         lambda: [0.06, 0.08, 0.1, 0.12], POSITIVE_LIST, ASCENDING)
     # The return durations tried, in order, in units of
-    # controller.return_duration (the last flown if none is within
+    # planner.return_duration (the last flown if none is within
     # return_effort) ...
     return_stretches: list[float] = checked(lambda: [1.0, 1.5, 2.0, 3.0],
                                             POSITIVE_LIST)

@@ -14,8 +14,10 @@ from pydrake.common.yaml import yaml_load_typed
 
 from quadbat_drake.scenario.checks import validate
 from quadbat_drake.scenario.control import ControllerParams
+from quadbat_drake.scenario.kinds import (
+    controller_kinds, controller_type, kind_of)
 from quadbat_drake.scenario.rules import ScenarioError, cut_short, shown
-from quadbat_drake.scenario.schema import Scenario
+from quadbat_drake.scenario.schema import DEFAULT_KIND, Scenario
 from quadbat_drake.scenario.types import check_type, field_types
 
 
@@ -75,23 +77,60 @@ _Loader.add_implicit_resolver(
 
 
 def _check_raw(raw, cls, prefix: str) -> None:
-    """Checks the raw YAML mapping against struct `cls`: unknown keys and
-    wrong types, with the key path in the message."""
+    """Checks the raw YAML mapping against struct `cls` (the controller's
+    section: against its kind's dataclass): unknown keys and wrong types,
+    with the key path in the message."""
     if not isinstance(raw, dict):
         where = prefix.rstrip(".") or "scenario"
         raise ScenarioError(f"{where}: expected a mapping, got {shown(raw)}")
+    if cls is ControllerParams:
+        cls = controller_section(raw, prefix)
     hints = field_types(cls)
     for key, value in raw.items():
         path = f"{prefix}{key}"
+        if path in MOVED:
+            raise ScenarioError(f"{path}: is now {MOVED[path]}")
         if key not in hints:
-            raise ScenarioError(
-                f"{path}: unknown key (known keys: {', '.join(hints)})")
+            raise ScenarioError(f"{path}: {_unknown(key, cls)}")
         check_type(value, hints[key], path, _check_mapping)
+
+
+def controller_section(raw: dict, prefix: str = "controller.") -> type:
+    """The dataclass of the controller section `raw` (a mapping, at
+    `prefix`): its kind's (DEFAULT_KIND when it names none)."""
+    kind = raw.get("kind", DEFAULT_KIND)
+    if not isinstance(kind, str) or kind not in controller_kinds():
+        raise ScenarioError(
+            f"{prefix}kind: must be one of {', '.join(controller_kinds())}, "
+            f"got {shown(kind)}")
+    return controller_type(kind)
+
+
+def _unknown(key, cls) -> str:
+    """Why `key` is no key of struct `cls`, and the keys it has."""
+    known = ", ".join(field_types(cls))
+    if not issubclass(cls, ControllerParams):
+        return f"unknown key (known keys: {known})"
+    owners = [kind for kind in controller_kinds()
+              if key in field_types(controller_type(kind))]
+    return (f"unknown key for controller.kind {kind_of(cls)}"
+            + (f", a key of {', '.join(owners)}" if owners else "")
+            + f" (its keys: {known})")
 
 
 def _check_mapping(raw, cls, path: str) -> None:
     """_check_raw of the mapping at `path` (check_type's struct)."""
     _check_raw(raw, cls, path + ".")
+
+
+# Keys moved to another section: old path -> new path.
+MOVED = {
+    "geometric": "controller (with kind: geometric)",
+    "controller.planner": "planner.kind",
+    **{f"controller.{name}": f"planner.{name}" for name in (
+        "reference", "segment_two_duration", "segment_two_range",
+        "return_duration")},
+}
 
 
 # Scenario files renamed: old name -> (file, variant), still loaded with a
@@ -264,17 +303,17 @@ def scenario_from_yaml(text: str, *, source: str = "<string>",
     for setting in overrides:
         _override(raw, setting)
     _check_raw(raw, Scenario, "")
-    if overrides:
-        text = yaml.safe_dump(document if variant is not None else raw)
-    elif document is None:
-        text = "{}"  # Drake's loader wants a mapping
-    # Drake merges the file into a copy of `defaults`, whose controller
-    # holds no derived value: the file's values are its only settings.
-    defaults = Scenario()
-    defaults.controller = ControllerParams()
+    # Drake's loader reads the sections, and the controller's against its
+    # kind's dataclass, each into a copy of the defaults (the controller's
+    # holds no derived value: the file's values are its only settings).
+    rest = {key: value for key, value in raw.items() if key != "controller"}
+    section = raw.get("controller", {})
+    cls = controller_section(section)
     try:
-        loaded = yaml_load_typed(schema=Scenario, defaults=defaults,
-                                 data=text, child_name=variant)
+        loaded = yaml_load_typed(schema=Scenario, defaults=Scenario(),
+                                 data=yaml.safe_dump(rest))
+        loaded.controller = yaml_load_typed(schema=cls, defaults=cls(),
+                                            data=yaml.safe_dump(section))
     except Exception as e:  # noqa: BLE001 -- the pre-check should catch all
         first = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise ScenarioError(f"{source}: {first}") from None

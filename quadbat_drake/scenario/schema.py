@@ -11,8 +11,8 @@ from dataclasses import dataclass, field
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from quadbat_drake.scenario.control import (
-    ControllerParams, GeometricParams, PlannerParams, SmithParams)
-from quadbat_drake.scenario.presets import settled
+    ControllerParams, PlannerParams, SmithParams)
+from quadbat_drake.scenario.kinds import controller_type
 from quadbat_drake.scenario.rules import (
     NON_NEGATIVE, POSITIVE, RATE, VECTOR3, checked, duration_range, optional)
 from quadbat_drake.scenario.sensing import (
@@ -27,9 +27,9 @@ class BattingParams:
     height: float = 0.6  # m, z of the batting plane
     target: list[float] = checked(
         lambda: [0.0, 0.0, 0.6], VECTOR3)  # m, batted ball's goal
-    # s, batting point to target, for controller.planner: fixed.
+    # s, batting point to target, for planner.kind: fixed.
     flight_time: float = checked(0.8, POSITIVE)
-    # s, the flight times controller.planner: optimal chooses among.
+    # s, the flight times planner.kind: optimal chooses among.
     flight_time_range: list[float] = checked(
         lambda: [0.5, 1.1], duration_range(10))
     # m above the batting plane; when set, it replaces the flight time.
@@ -122,6 +122,9 @@ class SimulationParams:
                 and scenario_to_dict(self) == scenario_to_dict(other))
 
 
+DEFAULT_KIND = "subspace_lqr"  # the controller.kind of a section without one
+
+
 @dataclass
 class Scenario:
     """One batting experiment, settled when built: its controller holds
@@ -145,16 +148,16 @@ class Scenario:
     restitution_estimator: RestitutionEstimatorParams = field(
         default_factory=RestitutionEstimatorParams)
     smith: SmithParams = field(default_factory=SmithParams)
-    controller: ControllerParams = field(default_factory=ControllerParams)
+    # the control strategy: its kind's section (kinds.py)
+    controller: ControllerParams = field(
+        default_factory=lambda: controller_type(DEFAULT_KIND)())
     planner: PlannerParams = field(default_factory=PlannerParams)
-    geometric: GeometricParams = field(default_factory=GeometricParams)
     simulation: SimulationParams = field(default_factory=SimulationParams)
     model: ModelParams = field(default_factory=ModelParams)
     uncertainty: UncertaintyParams = field(default_factory=UncertaintyParams)
 
     def __post_init__(self):
-        self.controller = settled(self.controller,
-                                  believed(self).quadrotor)
+        self.controller = self.controller.settled(believed(self).quadrotor)
 
 
 def believed(scenario: Scenario) -> Scenario:
@@ -200,6 +203,29 @@ def with_model_pinned(scenario: Scenario) -> Scenario:
         section.name: section.type(**values[section.name])
         for section in dataclasses.fields(ModelParams)})
     return dataclasses.replace(scenario, model=model)
+
+
+def with_sections(scenario: Scenario, **sections: dict) -> Scenario:
+    """`scenario` with fields of its sections replaced, a new Scenario
+    (settled): with_sections(s, planner=dict(kind="fixed"))."""
+    return dataclasses.replace(scenario, **{
+        name: dataclasses.replace(getattr(scenario, name), **fields)
+        for name, fields in sections.items()})
+
+
+def with_controller(scenario: Scenario, kind: str, **values) -> Scenario:
+    """`scenario` flown by controller.kind `kind` (a new Scenario,
+    settled): a section of that kind with `values`, and with the values of
+    the fields every kind has (ControllerParams') that `scenario` sets
+    rather than derives."""
+    controller = scenario.controller
+    derived = controller.derived or {}
+    kept = {f.name: getattr(controller, f.name)
+            for f in dataclasses.fields(ControllerParams)
+            if f.name != "kind" and (f.name not in derived or getattr(
+                controller, f.name) != derived[f.name])}
+    return dataclasses.replace(
+        scenario, controller=controller_type(kind)(**{**kept, **values}))
 
 
 def with_perfect_sensing(scenario: Scenario) -> Scenario:
