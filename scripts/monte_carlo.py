@@ -23,6 +23,7 @@ else.
 """
 
 import argparse
+import functools
 import sys
 import time
 from collections import Counter
@@ -57,6 +58,7 @@ from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     ScenarioError,
     load_task_scenario,
+    with_controller,
     with_sections,
 )
 from quadbat_drake.seeds import EVALUATION_CAMPAIGN
@@ -223,11 +225,14 @@ def failure_kinds(records) -> str:
 
 
 def _variants(args) -> dict:
-    """subdirectory -> (name, the sections' settings) of the campaigns."""
+    """subdirectory -> (name, the scenario of the campaign from the base
+    scenario) of the campaigns."""
     if args.compare is not None:
-        return {kind: (kind, dict(controller=dict(kind=kind)))
+        return {kind: (kind, functools.partial(with_controller, kind=kind))
                 for kind in args.compare}
-    return VARIANTS if args.ablation else {"": VARIANTS["default"]}
+    chosen = VARIANTS if args.ablation else {"": VARIANTS["default"]}
+    return {slug: (name, functools.partial(with_sections, **settings))
+            for slug, (name, settings) in chosen.items()}
 
 
 def main(argv=None) -> int:
@@ -243,8 +248,8 @@ def main(argv=None) -> int:
             workers = len(client.nthreads())
             start = time.perf_counter()
             rows, flown, flights = [], 0, []
-            for slug, (name, settings) in variants.items():
-                variant = with_sections(base, **settings)
+            for slug, (name, make) in variants.items():
+                variant = make(base)
                 records, count = run_campaign(
                     client, variant, seed=args.seed, cases=args.cases,
                     directory=prepare_directory(directory / slug),

@@ -121,8 +121,8 @@ def test_two_workers_give_the_records_of_one(tmp_path, client, config):
 def test_compare_flies_the_same_cases_with_each_controller(tmp_path,
                                                           config):
     """--compare: each kind's campaign in its own directory (its records
-    flown by that kind, the same throws), an envelope map each, and one
-    table row per kind, in the order given."""
+    flown by that kind, the same throws, none failed), an envelope map
+    each, and one table row per kind, in the order given."""
     out = tmp_path / "compare"
     proc = _run("--cases", "2", "--workers", "1", "--config", str(config),
                 "--compare", "geometric,subspace_lqr", "--output-dir",
@@ -133,6 +133,7 @@ def test_compare_flies_the_same_cases_with_each_controller(tmp_path,
         identity = json.loads((out / kind / "campaign.json").read_text())
         assert identity["scenario"]["controller"]["kind"] == kind
         records = read_records(out / kind / "cases.jsonl")
+        assert [r["error"] for r in records] == [None, None]  # all flown
         throws.append([r["throw"] for r in records])
         assert (out / kind / "envelope.png").read_bytes().startswith(
             PNG_SIGNATURE)

@@ -37,8 +37,11 @@ from quadbat_drake.scenario.kinds import register_controller
 from quadbat_drake.scenario.rules import (
     NON_NEGATIVE, POSITIVE, checked, one_of)
 
-# The Smith predictor's model of the yaw hold: the paper's default
-# stabiliser's yaw gains (1/s).
+# The Smith predictor's model of the yaw hold (1/s): the paper's default
+# stabiliser's yaw gains, not Lee's loop's (attitude_gain / rate_gain and
+# rate_gain on yaw too). Lee's would move the aim by 0.1 to 0.3 mm
+# (development seeds 0 to 5 of the paper's throw); the published
+# geometric figures were flown with these.
 _SMITH_YAW_KP, _SMITH_YAW_KD = 5.0, 10.0
 
 
