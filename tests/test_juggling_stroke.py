@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from quadbat_drake.planning.ball_flight import post_batting_velocity
-from quadbat_drake.planning.batting_plan import PlanningFailure, plan_batting
+from quadbat_drake.planning.batting_plan import PlanningFailure
+from quadbat_drake.planning.juggling_bats import plan_juggling_bat
 from quadbat_drake.planning.juggling_bats import next_bat_interval
 from quadbat_drake.planning.juggling_stroke import (
     FOLLOW_THROUGH,
@@ -130,7 +131,7 @@ def test_a_slanted_bat_leaves_the_next_fall_little_to_level():
     crossing = PlaneCrossing(3.0, np.array([0.0, 0.0, HEIGHT]),
                              np.array([0.97, 0.97, -5.14]))
     start = hover_reference([0, 0, 0.4], 0.0, MASS).state_at(2.0)
-    terminal, reference, choice = plan_batting(
+    terminal, reference, choice = plan_juggling_bat(
         SCENARIO, time=2.0, start=start, crossing=crossing,
         target=[0.0, 0.0, HEIGHT], apex=APEX)
     assert terminal.tangential_velocity @ terminal.normal == pytest.approx(
@@ -150,7 +151,7 @@ def test_a_slanted_bat_leaves_the_next_fall_little_to_level():
         start_time=2.0, start=start, mass=MASS, push=push, ramp=ramp,
         period=period, terminal=dataclasses.replace(
             terminal, tangential_velocity=np.zeros(3)))
-    efforts = [plan_batting(
+    efforts = [plan_juggling_bat(
         SCENARIO, time=begin, start=r.state_at(begin),
         crossing=dataclasses.replace(flight,
                                      time=terminal.time + flight.time),
@@ -201,7 +202,7 @@ def test_the_paper_racket_is_juggled_bat_after_bat(restitution):
     efforts = []
     for _ in range(8):
         try:
-            terminal, reference, choice = plan_batting(
+            terminal, reference, choice = plan_juggling_bat(
                 scenario, time=time, start=start, crossing=crossing,
                 target=[0.0, 0.0, HEIGHT], apex=APEX)
         except PlanningFailure as failure:

@@ -1,7 +1,9 @@
 """The plan of one bat: the terminal state at the batting point (Eq. 32),
-the reference to it (segment one and segment two of Section 4.1, or a
-juggling stroke) chosen among the candidates for about the least peak
-effort, and the return home after it."""
+the reference to it (segment one and segment two of Section 4.1) chosen
+among the candidates for about the least peak effort, and the return
+home after it; and the steps a juggling bat's plan shares
+(juggling_bats.plan_juggling_bat): its task, the flight times it can
+reach, the choice among candidates."""
 
 import dataclasses
 from dataclasses import dataclass
@@ -26,11 +28,6 @@ from quadbat_drake.planning.effort import (
     EffortLimits,
     effort,
     sampled_effort,
-)
-from quadbat_drake.planning.juggling_bats import (
-    shortest_stroke,
-    stroke_candidates,
-    stroke_plan,
 )
 from quadbat_drake.planning.reference import (
     Reference,
@@ -179,58 +176,59 @@ def _with_returns(scenario: Scenario, found, bats, limits: EffortLimits,
     return [(*f, bool(returns.get(i, False))) for i, f in enumerate(found)]
 
 
-def plan_batting(scenario: Scenario, *, time: float, start,
-                 crossing: PlaneCrossing, target=None,
-                 ball: BallParams | None = None, apex: float | None = None,
-                 restitution: float | None = None, disturbance=None):
-    """Terminal state (Eq. 32), reference (Section 4.1) and PlanChoice for
-    a plan starting at `time` s from `start` = [p, v, a, jerk, snap]
-    (5, 3), the ball crossing the batting plane at absolute time
-    `crossing.time`, batted to `target` (m; default batting.target) on a
-    flight with `ball`'s drag (default scenario.ball; the planner system
-    passes the drag coefficient the tracker identified) whose apex is
-    `apex` m above the batting point (default batting.apex_height; unset:
-    the flight time decides), off a racket whose COR is `restitution`
-    (default racket.restitution), in a world that adds the constant
-    acceleration `disturbance` (m/s^2, inertial; default none: the Smith
-    predictor's estimate of the wind, so that the racket attitude held
-    in segment two is Eq. 32's); raises PlanningFailure when it cannot be
-    flown.
+@dataclass(frozen=True)
+class BatTask:
+    """What one plan is for, its defaults settled (plan_batting's
+    arguments): the plan starts at `time` s from `start` = [p, v, a,
+    jerk, snap] (5, 3); the ball crosses the batting plane as `crossing`
+    predicts and is batted to `target` (m) flying as `ball`, with its apex
+    `apex` m above the batting point (None: the flight time decides), off
+    `racket`, in a world that adds the constant acceleration
+    `disturbance` (m/s^2, inertial)."""
+    time: float
+    start: np.ndarray
+    crossing: PlaneCrossing
+    target: np.ndarray
+    ball: BallParams
+    apex: float | None
+    racket: RacketParams
+    disturbance: np.ndarray
+    limits: EffortLimits
 
-    Optimal planner: every batted flight time, segment-two duration,
-    segment-two thrust, sideways velocity at t1 and, from a reference at
-    rest, start delay is tried (candidate_search.throw_candidates); of
-    those within the limits, select picks one with about the least peak
-    effort, whose bat leaves a return home within planner.return_effort
-    (return_efforts) if one such does. Fixed planner: the first of its
-    segment-two durations whose reference is within the limits. Juggling
-    (juggling.enabled): the strokes of juggling_bats.stroke_candidates,
-    and no return after the bat. The tuning (planner.*) is the
-    scenario's planner section."""
-    controller, planner = scenario.controller, scenario.planner
-    limits = EffortLimits.of(scenario.quadrotor, controller)
-    start = np.asarray(start, dtype=float)
-    disturbance = (np.zeros(3) if disturbance is None
-                   else np.asarray(disturbance, dtype=float))
-    at_rest = not np.any(np.abs(start[1:]) > 1e-9)
-    if target is None:
-        target = scenario.batting.target
-    if ball is None:
-        ball = scenario.ball
-    if apex is None:
-        apex = scenario.batting.apex_height
-    racket = (scenario.racket if restitution is None
-              else dataclasses.replace(scenario.racket,
-                                       restitution=restitution))
-    juggling = scenario.juggling.enabled
-    shortest = (shortest_stroke(planner) if juggling
-                else segment_two_durations(scenario).min())
-    # The batted flight times that leave segment one
-    # planner.min_segment_one s, and why the first cannot, if it cannot.
+    @classmethod
+    def of(cls, scenario: Scenario, *, time: float, start,
+           crossing: PlaneCrossing, target=None,
+           ball: BallParams | None = None, apex: float | None = None,
+           restitution: float | None = None,
+           disturbance=None) -> "BatTask":
+        """The task of plan_batting's arguments, each unset one the
+        scenario's (target: batting.target, ball: scenario.ball, apex:
+        batting.apex_height, restitution: racket.restitution, no
+        disturbance)."""
+        return cls(
+            time, np.asarray(start, dtype=float), crossing,
+            scenario.batting.target if target is None else target,
+            scenario.ball if ball is None else ball,
+            scenario.batting.apex_height if apex is None else apex,
+            scenario.racket if restitution is None else dataclasses.replace(
+                scenario.racket, restitution=restitution),
+            np.zeros(3) if disturbance is None
+            else np.asarray(disturbance, dtype=float),
+            EffortLimits.of(scenario.quadrotor, scenario.controller))
+
+
+def reachable_terminals(scenario: Scenario, task: BatTask,
+                        shortest: float):
+    """(flight times, TerminalStates, why the first cannot be flown or
+    None) of the batted flight times (batting_terminals) that leave
+    segment one planner.min_segment_one s before a segment two of
+    `shortest` s; raises PlanningFailure when none does."""
+    planner = scenario.planner
     flights, terminals, first_failure = [], [], None
     for i, (flight_time, terminal) in enumerate(batting_terminals(
-            scenario, crossing, target, ball, apex, racket)):
-        room = terminal.time - shortest - time
+            scenario, task.crossing, task.target, task.ball, task.apex,
+            task.racket)):
+        room = terminal.time - shortest - task.time
         if room < planner.min_segment_one:
             if i == 0:
                 first_failure = PlanningFailure(
@@ -242,14 +240,21 @@ def plan_batting(scenario: Scenario, *, time: float, start,
         terminals.append(terminal)
     if not terminals:
         raise first_failure
-    if juggling:
-        candidates = stroke_candidates(scenario, terminals, ball, time=time,
-                                       start=start, limits=limits,
-                                       disturbance=disturbance)
-    else:
-        candidates = throw_candidates(scenario, terminals, time=time,
-                                      start=start, at_rest=at_rest,
-                                      limits=limits, disturbance=disturbance)
+    return flights, terminals, first_failure
+
+
+def choose(scenario: Scenario, task: BatTask, candidates, flights,
+           terminals, first_failure, *,
+           returns=None) -> tuple[PlanChoice, int]:
+    """(PlanChoice, the index of the candidate chosen) among `candidates`
+    (candidate_search.Candidates of `terminals`, reached with
+    `flights`): about the least peak effort (select), for the fixed
+    planner the first within the limits. returns(found, bats): `found`
+    with whether each bat leaves a return home (_with_returns; None: no
+    return follows). Raises PlanningFailure, the first flight time's
+    reason (`first_failure`, else the candidates'), when none is within
+    the limits."""
+    planner = scenario.planner
     lower = candidates.lower_bounds()
     fixed = planner.kind == "fixed"
     # The peak efforts of the candidates that can be near the least
@@ -264,7 +269,7 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     for j, (flight_time, terminal) in enumerate(zip(flights, terminals)):
         feasible = np.nonzero((candidates.terminal == j)
                               & (peak <= 1.0))[0][:1 if fixed else None]
-        sensitivity = aim_sensitivity(terminal, racket.restitution,
+        sensitivity = aim_sensitivity(terminal, task.racket.restitution,
                                       flight_time)
         found += [(peak[k], sensitivity, candidates.tau[k], k)
                   for k in feasible]
@@ -275,40 +280,78 @@ def plan_batting(scenario: Scenario, *, time: float, start,
         known = np.where(np.isnan(peak), lower, peak)[mine]
         raise PlanningFailure(candidates.explain(
             int(mine[np.argmin(known)]), scenario.ball.release_time))
-    found = ([(*f, True) for f in found] if juggling
-             else _with_returns(scenario, found, candidates.bat, limits,
-                                disturbance))
+    found = ([(*f, True) for f in found] if returns is None
+             else returns(found, candidates.bat))
     *_, k, _ = select(found, planner)
-    terminal = terminals[candidates.terminal[k]]
     ramp = None if np.isnan(candidates.ramp[k]) else float(candidates.ramp[k])
-    choice = PlanChoice(
+    return PlanChoice(
         flights[candidates.terminal[k]], float(candidates.tau[k]),
         None if np.isnan(candidates.thrust[k])
         else float(candidates.thrust[k]),
         float(candidates.cruise[k]), float(candidates.delay[k]),
-        float(peak[k]), ramp)
-    if juggling:
-        return (*stroke_plan(scenario, terminal, push=choice.push_duration,
-                             ramp=ramp, time=time, start=start, ball=ball,
-                             disturbance=disturbance), choice)
+        float(peak[k]), ramp), k
+
+
+def plan_batting(scenario: Scenario, *, time: float, start,
+                 crossing: PlaneCrossing, target=None,
+                 ball: BallParams | None = None, apex: float | None = None,
+                 restitution: float | None = None, disturbance=None):
+    """Terminal state (Eq. 32), reference (Section 4.1) and PlanChoice for
+    a single throw's bat: a plan starting at `time` s from `start` = [p,
+    v, a, jerk, snap] (5, 3), the ball crossing the batting plane at
+    absolute time `crossing.time`, batted to `target` (m; default
+    batting.target) on a flight with `ball`'s drag (default scenario.ball;
+    the planner system passes the drag coefficient the tracker
+    identified) whose apex is `apex` m above the batting point (default
+    batting.apex_height; unset: the flight time decides), off a racket
+    whose COR is `restitution` (default racket.restitution), in a world
+    that adds the constant acceleration `disturbance` (m/s^2, inertial;
+    default none: the Smith predictor's estimate of the wind, so that the
+    racket attitude held in segment two is Eq. 32's); raises
+    PlanningFailure when it cannot be flown.
+
+    Optimal planner: every batted flight time, segment-two duration,
+    segment-two thrust, sideways velocity at t1 and, from a reference at
+    rest, start delay is tried (candidate_search.throw_candidates); of
+    those within the limits, select picks one with about the least peak
+    effort, whose bat leaves a return home within planner.return_effort
+    (return_efforts) if one such does. Fixed planner: the first of its
+    segment-two durations whose reference is within the limits. The
+    tuning (planner.*) is the scenario's planner section. (A juggling
+    bat: juggling_bats.plan_juggling_bat.)"""
+    task = BatTask.of(scenario, time=time, start=start, crossing=crossing,
+                      target=target, ball=ball, apex=apex,
+                      restitution=restitution, disturbance=disturbance)
+    planner = scenario.planner
+    flights, terminals, first_failure = reachable_terminals(
+        scenario, task, segment_two_durations(scenario).min())
+    at_rest = not np.any(np.abs(task.start[1:]) > 1e-9)
+    candidates = throw_candidates(
+        scenario, terminals, time=time, start=task.start, at_rest=at_rest,
+        limits=task.limits, disturbance=task.disturbance)
+    choice, k = choose(
+        scenario, task, candidates, flights, terminals, first_failure,
+        returns=lambda found, bats: _with_returns(
+            scenario, found, bats, task.limits, task.disturbance))
+    terminal = terminals[candidates.terminal[k]]
     sideways = cruise_velocity(
-        terminal, start[0], time + choice.start_delay,
+        terminal, task.start[0], time + choice.start_delay,
         choice.segment_two_duration, choice.cruise)
     tangential = segment_two_start_state(
         terminal, choice.segment_two_duration, mass=scenario.quadrotor.mass,
         variant=planner.reference, thrust=choice.segment_two_thrust,
-        sideways=sideways, disturbance=disturbance)[3]
+        sideways=sideways, disturbance=task.disturbance)[3]
     terminal = dataclasses.replace(terminal,
                                    tangential_velocity=np.reshape(tangential,
                                                                   3))
     reference = batting_reference(
-        start_time=time, start=start, terminal=terminal,
+        start_time=time, start=task.start, terminal=terminal,
         mass=scenario.quadrotor.mass,
         segment_two_duration=choice.segment_two_duration,
         variant=planner.reference, extension=planner.extension,
         start_delay=choice.start_delay,
         segment_two_thrust=choice.segment_two_thrust, sideways=sideways,
-        disturbance=disturbance)
+        disturbance=task.disturbance)
     return terminal, reference, choice
 
 

@@ -91,6 +91,9 @@ class SingleThrow:
 
     gates_replans = True
 
+    def __init__(self):
+        self.plan = plan_batting  # looked up now: a test may record it
+
     def aim(self, planner, context) -> dict:
         """plan_batting's aim: the `planner`'s target in `context`."""
         return {"target": planner.target(context)}
@@ -169,10 +172,10 @@ class BattingPlanner(LeafSystem):
     if that plan fails, the return home is flown and the next bat planned
     from it.
 
-    Each bat is planned by `plan` (default plan_batting; the geometric
-    controller's: motion_primitives.plan_primitive), which takes
-    plan_batting's arguments and returns its (terminal, reference,
-    choice).
+    Each bat is planned by `plan` (default plan_batting, juggling
+    juggling_bats.plan_juggling_bat; the geometric controller's:
+    motion_primitives.plan_primitive), which takes plan_batting's
+    arguments and returns its (terminal, reference, choice).
 
     The controller acts `preview` s ahead of now (the Smith predictor's
     delay estimate: its state is the one a command sent now meets), so
@@ -191,11 +194,10 @@ class BattingPlanner(LeafSystem):
                  plan=None):
         super().__init__()
         self.scenario = scenario
-        # plan_batting looked up now, not when this was defined
-        self._plan_bat = plan_batting if plan is None else plan
-        # what each bat is aimed at, and what follows it
+        # what each bat is aimed at, how it is planned, what follows it
         self._bats = (JugglingBats(scenario) if scenario.juggling.enabled
                       else SingleThrow())
+        self._plan_bat = self._bats.plan if plan is None else plan
         self._preview = preview
         self._params = scenario.planner
         self._lead = scenario.controller.feedforward_lead

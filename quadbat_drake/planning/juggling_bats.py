@@ -8,6 +8,11 @@ import dataclasses
 
 import numpy as np
 
+from quadbat_drake.planning.batting_plan import (
+    BatTask,
+    choose,
+    reachable_terminals,
+)
 from quadbat_drake.planning.candidate_search import Candidates
 from quadbat_drake.planning.effort import EffortLimits, effort
 from quadbat_drake.planning.juggling_stroke import (
@@ -139,6 +144,32 @@ def stroke_plan(scenario: Scenario, terminal: TerminalState, *, push: float,
         disturbance=disturbance)
 
 
+def plan_juggling_bat(scenario: Scenario, *, time: float, start,
+                      crossing: PlaneCrossing, target=None,
+                      ball: BallParams | None = None,
+                      apex: float | None = None,
+                      restitution: float | None = None, disturbance=None):
+    """(terminal, reference, PlanChoice) of a juggling bat, its arguments
+    plan_batting's (planning/batting_plan.py): the strokes of
+    stroke_candidates, chosen as plan_batting chooses, and no return
+    after the bat; raises PlanningFailure when none can be flown."""
+    task = BatTask.of(scenario, time=time, start=start, crossing=crossing,
+                      target=target, ball=ball, apex=apex,
+                      restitution=restitution, disturbance=disturbance)
+    flights, terminals, first_failure = reachable_terminals(
+        scenario, task, shortest_stroke(scenario.planner))
+    candidates = stroke_candidates(
+        scenario, terminals, task.ball, time=time, start=task.start,
+        limits=task.limits, disturbance=task.disturbance)
+    choice, k = choose(scenario, task, candidates, flights, terminals,
+                       first_failure)
+    return (*stroke_plan(
+        scenario, terminals[candidates.terminal[k]],
+        push=choice.push_duration, ramp=choice.ramp_duration, time=time,
+        start=task.start, ball=task.ball, disturbance=task.disturbance),
+        choice)
+
+
 class JugglingBats:
     """The bats of a juggling run (juggling.enabled), for the
     BattingPlanner: each is aimed by the planner's ``aim`` input (the Aim
@@ -150,6 +181,7 @@ class JugglingBats:
     the 90th percentile against 0.017 m without."""
 
     gates_replans = False
+    plan = staticmethod(plan_juggling_bat)  # each bat's plan
 
     def __init__(self, scenario: Scenario):
         self._height = scenario.batting.height
