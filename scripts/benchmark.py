@@ -19,14 +19,12 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from quadbat_drake.campaign import fly_case, run_campaign
 from quadbat_drake.cli import (
     ScriptParser,
     add_scenario_options,
     check_count,
     scenario_options,
 )
-from quadbat_drake.envelope import sample_case
 from quadbat_drake.estimators.ball_tracker import BallTracker
 from quadbat_drake.outputs import machine, replace_docs_block
 from quadbat_drake.planning.batting_plan import (
@@ -35,7 +33,6 @@ from quadbat_drake.planning.batting_plan import (
 )
 from quadbat_drake.planning.reference import hover_reference
 from quadbat_drake.plants.ball_model import predict_plane_crossing, propagate
-from quadbat_drake.runner import open_client
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     Scenario,
@@ -45,6 +42,9 @@ from quadbat_drake.scenario import (
 )
 from quadbat_drake.sensors.mocap_sensor import MocapSensor
 from quadbat_drake.simulation import BattingSimulation, end_time
+from quadbat_drake.studies.campaign import fly_case, run_campaign
+from quadbat_drake.studies.envelope import sample_case
+from quadbat_drake.studies.runner import open_client
 
 SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 

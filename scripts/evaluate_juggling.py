@@ -34,11 +34,7 @@ from quadbat_drake.cli import (  # noqa: E402
     check_seed_options,
     scenario_options,
 )
-from quadbat_drake.juggling import (  # noqa: E402
-    evaluation_run,
-    failed_evaluation_run,
-    with_bats,
-)
+from quadbat_drake.juggling import with_bats  # noqa: E402
 from quadbat_drake.outputs import (  # noqa: E402
     FIGURES,
     OutputError,
@@ -47,19 +43,23 @@ from quadbat_drake.outputs import (  # noqa: E402
     replace_docs_block,
     write_figure,
 )
-from quadbat_drake.runner import (  # noqa: E402
-    CampaignError,
-    add_campaign_options,
-    check_workers,
-    open_client,
-    run_records,
-)
 from quadbat_drake.scenario import (  # noqa: E402
     ScenarioError,
     load_task_scenario,
     scenario_to_dict,
 )
 from quadbat_drake.seeds import JUGGLING_EVALUATION_FIRST_SEED  # noqa: E402
+from quadbat_drake.studies.juggling_evaluation import (  # noqa: E402
+    evaluation_run,
+    failed_evaluation_run,
+)
+from quadbat_drake.studies.runner import (  # noqa: E402
+    CampaignError,
+    add_campaign_options,
+    check_workers,
+    open_client,
+    run_records,
+)
 
 SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 

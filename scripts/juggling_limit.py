@@ -40,29 +40,11 @@ from quadbat_drake.cli import (
     check_seed_options,
     scenario_options,
 )
-from quadbat_drake.juggling import (
-    evaluation_run,
-    failed_evaluation_run,
-    with_bats,
-)
-from quadbat_drake.juggling_limits import (
-    TOSS_HEIGHT,
-    band_bound,
-    stroke_bound,
-    tossed,
-    with_racket,
-)
+from quadbat_drake.juggling import with_bats
 from quadbat_drake.outputs import (
     OutputError,
     prepare_directory,
     replace_docs_block,
-)
-from quadbat_drake.runner import (
-    CampaignError,
-    add_campaign_options,
-    check_workers,
-    open_client,
-    run_records,
 )
 from quadbat_drake.scenario import (
     ScenarioError,
@@ -70,6 +52,24 @@ from quadbat_drake.scenario import (
     scenario_to_dict,
 )
 from quadbat_drake.seeds import JUGGLING_EVALUATION_FIRST_SEED
+from quadbat_drake.studies.juggling_evaluation import (
+    evaluation_run,
+    failed_evaluation_run,
+)
+from quadbat_drake.studies.juggling_limits import (
+    TOSS_HEIGHT,
+    band_bound,
+    stroke_bound,
+    tossed,
+    with_racket,
+)
+from quadbat_drake.studies.runner import (
+    CampaignError,
+    add_campaign_options,
+    check_workers,
+    open_client,
+    run_records,
+)
 
 SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 

@@ -29,7 +29,6 @@ import time
 from collections import Counter
 from pathlib import Path
 
-from quadbat_drake.campaign import envelope_figure, run_campaign, summarise
 from quadbat_drake.cli import (
     SEEDS_END,
     ScriptParser,
@@ -48,12 +47,6 @@ from quadbat_drake.outputs import (
     prepare_directory,
     replace_docs_block,
 )
-from quadbat_drake.runner import (
-    CampaignError,
-    add_campaign_options,
-    check_workers,
-    open_client,
-)
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     ScenarioError,
@@ -62,6 +55,13 @@ from quadbat_drake.scenario import (
     with_sections,
 )
 from quadbat_drake.seeds import EVALUATION_CAMPAIGN
+from quadbat_drake.studies.campaign import envelope_figure, run_campaign, summarise
+from quadbat_drake.studies.runner import (
+    CampaignError,
+    add_campaign_options,
+    check_workers,
+    open_client,
+)
 
 SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 

@@ -5,7 +5,7 @@ model's value (the model pinned at the nominal values, the uncertainty
 draw off), then all of them drawn together (the default uncertainty,
 twice it, and the default without the COR's); successes, hits and
 aiming error over --seeds seeds, and the tracker's prediction spread 0.4 s
-after the release beside the paper's 5 cm (quadbat_drake/sensitivity.py).
+after the release beside the paper's 5 cm (quadbat_drake/studies/sensitivity.py).
 Prints a markdown table; writes DIR/runs.jsonl (one record per run: its
 row, seed, world, model and results) and DIR/sensitivity.png;
 --update-docs puts the table into docs/results.md's sensitivity block and
@@ -44,7 +44,7 @@ from quadbat_drake.scenario import (  # noqa: E402
     ScenarioError,
     load_task_scenario,
 )
-from quadbat_drake.sensitivity import (  # noqa: E402
+from quadbat_drake.studies.sensitivity import (  # noqa: E402
     SPREAD_TIME,
     measure,
     perturbations,

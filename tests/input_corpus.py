@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from quadbat_drake.campaign import campaign_identity
 from quadbat_drake.cli import MAX_RUNS
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
 from quadbat_drake.seeds import EVALUATION_CAMPAIGN
+from quadbat_drake.studies.campaign import campaign_identity
 
 SCENARIOS = DEFAULT_SCENARIO_PATH.parent
 BATTING = str(DEFAULT_SCENARIO_PATH)

@@ -1,4 +1,4 @@
-"""Monte Carlo campaigns on Dask (quadbat_drake/campaign.py and
+"""Monte Carlo campaigns on Dask (quadbat_drake/studies/campaign.py and
 scripts/monte_carlo.py): the same per-case records on one worker as on
 two, --resume, failed cases (raised or worker died), bad input, and the
 summary's statistics. The campaigns fly 2 s scenarios (the ball is batted
@@ -20,20 +20,20 @@ from pathlib import Path
 
 import pytest
 
-from quadbat_drake import campaign, runner
 from quadbat_drake.aim_budget import GROUPS
-from quadbat_drake.campaign import (
-    case_scenario,
-    fly_case,
-    run_campaign,
-    summarise,
-)
-from quadbat_drake.runner import CampaignError, open_client, read_records
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     Scenario,
     load_scenario,
 )
+from quadbat_drake.studies import campaign, runner
+from quadbat_drake.studies.campaign import (
+    case_scenario,
+    fly_case,
+    run_campaign,
+    summarise,
+)
+from quadbat_drake.studies.runner import CampaignError, open_client, read_records
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "monte_carlo.py"
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

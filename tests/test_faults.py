@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 from helpers import run_script
 
-from quadbat_drake import campaign
 from quadbat_drake.juggling import juggle, juggling_metrics
 from quadbat_drake.metrics import compute_metrics
 from quadbat_drake.scenario import (
@@ -33,6 +32,7 @@ from quadbat_drake.simulation import (
     max_wall_time,
     simulate,
 )
+from quadbat_drake.studies import campaign
 from quadbat_drake.world import draw_world
 
 JUGGLING = DEFAULT_SCENARIO_PATH.with_name("juggling.yaml")

@@ -7,20 +7,20 @@ import numpy as np
 import pytest
 from helpers import assert_user_error, run_script
 
-from quadbat_drake.juggling_limits import (
-    RIM_RATIO,
-    band_bound,
-    periodic_bat,
-    periodic_effort,
-    stroke_bound,
-    with_racket,
-)
 from quadbat_drake.planning.effort import EffortLimits
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     GRAVITY,
     load_scenario,
     model_values,
+)
+from quadbat_drake.studies.juggling_limits import (
+    RIM_RATIO,
+    band_bound,
+    periodic_bat,
+    periodic_effort,
+    stroke_bound,
+    with_racket,
 )
 
 SCENARIO = load_scenario(DEFAULT_SCENARIO_PATH.with_name("juggling.yaml"))

@@ -1,4 +1,4 @@
-"""The sensitivity study's rows (quadbat_drake/sensitivity.py): the world
+"""The sensitivity study's rows (quadbat_drake/studies/sensitivity.py): the world
 moves, the model does not; a run that stops early is a row."""
 
 import dataclasses
@@ -6,7 +6,7 @@ import dataclasses
 from helpers import flatten
 
 from quadbat_drake.scenario import Scenario, model_values
-from quadbat_drake.sensitivity import (
+from quadbat_drake.studies.sensitivity import (
     ABSOLUTE,
     EXTRA,
     FACTORS,

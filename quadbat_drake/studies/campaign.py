@@ -15,13 +15,13 @@ from distributed import Client
 from scipy.stats import binomtest
 
 from quadbat_drake.aim_budget import GROUPS
-from quadbat_drake.envelope import sample_case
 from quadbat_drake.metrics import compute_metrics, within_tolerance
 from quadbat_drake.outputs import write_atomically, write_figure
 from quadbat_drake.plants.ball_model import predict_plane_crossing
-from quadbat_drake.runner import run_records
 from quadbat_drake.scenario import Scenario, model_values, scenario_to_dict
 from quadbat_drake.simulation import fly_shared
+from quadbat_drake.studies.envelope import sample_case
+from quadbat_drake.studies.runner import run_records
 from quadbat_drake.world import draw_world, world_values
 
 

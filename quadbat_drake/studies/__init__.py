@@ -1,0 +1,9 @@
+"""The lab bench: the studies that fly many runs, on one Dask runner.
+
+- runner.py: the runner (a LocalCluster or a scheduler's address,
+  records streamed to a file, resume checked, failed tasks as records);
+- envelope.py: the throw envelope's cases;
+- campaign.py: the envelope campaign, its records and summary;
+- sensitivity.py: the model error, one world parameter at a time;
+- juggling_limits.py: the lowest racket COR juggled, and its bounds.
+"""

@@ -1,0 +1,61 @@
+"""The juggling evaluation's runs (scripts/evaluate_juggling.py and the
+COR limit's bisection, scripts/juggling_limit.py): run i of a study, its
+record, and the record of a run that raised, for the runner
+(runner.run_records)."""
+
+import dataclasses
+
+from quadbat_drake.juggling import juggle, juggling_metrics
+from quadbat_drake.scenario import Scenario, model_values
+from quadbat_drake.world import draw_world, world_values
+
+
+def evaluation_case(scenario: Scenario, learning_modes: tuple,
+                    index: int) -> Scenario:
+    """Run `index` of a juggling evaluation over `scenario`: seed
+    scenario.seed (the first) + index // len(learning_modes), learning
+    learning_modes[index % len(learning_modes)] (so that more seeds
+    extend the runs)."""
+    seed, mode = divmod(index, len(learning_modes))
+    return dataclasses.replace(scenario, seed=scenario.seed + seed,
+                               juggling=dataclasses.replace(
+                                   scenario.juggling,
+                                   learning=learning_modes[mode]))
+
+
+def evaluation_run(scenario: Scenario, learning_modes: tuple, bats: int,
+                   index: int) -> dict:
+    """The record of run `index` (evaluation_case) with `bats` bats asked,
+    a campaign task (runner.run_records): the run's index as "case",
+    seed, learning, the consecutive bats and the failure, each bat's apex
+    and landing errors (m), the re-acquisition summary, simulated and
+    wall time (s), and the `world` flown and the `model` believed."""
+    flown = evaluation_case(scenario, learning_modes, index)
+    metrics = juggling_metrics(*juggle(flown, bats=bats))
+    return {"case": index, "seed": flown.seed,
+            "learning": flown.juggling.learning,
+            "consecutive_bats": metrics["consecutive_bats"],
+            "failure": metrics["failure"],
+            "apex_error": [b["apex_error"] for b in metrics["bats"]],
+            "landing_error": [b["landing_error"] for b in metrics["bats"]],
+            "reacquired_after": metrics["reacquired_after"],
+            "sim_time": metrics["sim_time"],
+            "sim_wall_time": metrics["sim_wall_time"],
+            "world": metrics["world"], "model": metrics["model"],
+            "error": None}
+
+
+def failed_evaluation_run(scenario: Scenario, learning_modes: tuple,
+                          index: int, error: Exception) -> dict:
+    """The record of run `index` when it raised `error` (or its worker
+    died): no bats, the error as its failure."""
+    flown = evaluation_case(scenario, learning_modes, index)
+    message = str(error) or type(error).__name__
+    return {"case": index, "seed": flown.seed,
+            "learning": flown.juggling.learning, "consecutive_bats": 0,
+            "failure": f"error: {type(error).__name__}: "
+                       f"{message.splitlines()[0]}",
+            "apex_error": [], "landing_error": [], "reacquired_after": None,
+            "sim_time": None, "sim_wall_time": None,
+            "world": world_values(draw_world(flown)),
+            "model": model_values(flown), "error": message}
