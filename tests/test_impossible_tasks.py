@@ -6,7 +6,7 @@ metrics.json with hit: false and a `failure` naming the reason in words;
 the planner must have checked feasibility before committing (its
 reference is the initial hover throughout, so nothing infeasible was ever
 flown) and the quadrotor must keep hovering safely. The planner's own
-failure paths are unit-tested in tests/test_batting_planner.py, and a
+failure paths are unit-tested in tests/test_batting_plan.py, and a
 tilt limit too tight for any plan (controller.max_tilt = 0.01) in
 tests/test_metrics.py; here the task itself is impossible, in whole runs
 under the default (real) sensing.

@@ -17,7 +17,7 @@ from quadbat_drake.plants.quadrotor_plant import QuadrotorPlant
 from quadbat_drake.scenario import GRAVITY, BallParams
 
 GRAVITY_VECTOR = np.array([0.0, 0.0, -GRAVITY])
-SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 # solve_ivp settings of the reference ball flights.
 REFERENCE = dict(method="DOP853", rtol=1e-12, atol=1e-13)
 
