@@ -10,7 +10,7 @@ streams to QuadrotorStateEstimator.filter_step and BallTracker.
 process_frame directly. The estimators' single-fault cases (one NaN axis,
 one outlier, a ten-frame burst) are unit-tested in
 tests/test_quadrotor_state_estimator.py and tests/test_ball_tracker.py,
-the fault-free commands in tests/test_simulation.py.
+the fault-free commands in tests/test_simulation_real.py.
 """
 
 import numpy as np
