@@ -20,6 +20,7 @@ GRAVITY_VECTOR = np.array([0.0, 0.0, -GRAVITY])
 SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 # solve_ivp settings of the reference ball flights.
 REFERENCE = dict(method="DOP853", rtol=1e-12, atol=1e-13)
+HUGE = 10**400  # an integer no float can hold
 
 
 def eq31(ball: BallParams):
