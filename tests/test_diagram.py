@@ -140,7 +140,8 @@ REAL_CONNECTIONS = {  # without mocap latency lines
 # The mocap latency lines, each inserted between a mocap output and its
 # reader: line -> (mocap port, reading system, its input port). Which lines
 # a latency needs (the samplers add a frame of their own) and their lengths
-# are simulation.py's business, checked end to end by tests/test_delays.py.
+# are simulation.py's business, checked end to end by
+# tests/test_delays_end_to_end.py.
 LATENCY_LINES = {
     "mocap_latency_pose": ("quadrotor_pose", "estimator", "quadrotor_pose"),
     "mocap_latency_points": ("points", "ball_tracker", "points"),
