@@ -44,8 +44,8 @@ def attempts(monkeypatch):
 @pytest.fixture(scope="module")
 def scenario():
     """The paper's experiment with the true state fed back, in the world
-    the controller believes (the checks of the control strategy alone);
-    real conditions and model error are tested below."""
+    the controller believes (the checks of the control strategy alone;
+    real conditions and model error: test_simulation_real.py)."""
     return _matched(load_scenario(PERFECT_SENSING))
 
 
