@@ -157,6 +157,46 @@ def test_the_package_has_no_import_cycle():
     graphlib.TopologicalSorter(_package_imports()).prepare()
 
 
+# The package's layers, lowest first: the prefixes of the modules in
+# each (the longest prefix decides; "" is the first layer's).
+LAYERS = [
+    # what every system reads: parameters, layouts, the model's equations
+    ("", "quadbat_drake.scenario", "quadbat_drake.signals",
+     "quadbat_drake.quadrotor_model", "quadbat_drake.world"),
+    # the systems
+    ("quadbat_drake.plants", "quadbat_drake.sensors",
+     "quadbat_drake.estimators", "quadbat_drake.planning",
+     "quadbat_drake.control"),
+    # the stations: the controllers' plug-ins and the diagram
+    ("quadbat_drake.control.controllers", "quadbat_drake.control.geometric",
+     "quadbat_drake.control.subspace_lqr", "quadbat_drake.diagram"),
+    # the simulation, its metrics and outputs
+    ("quadbat_drake.simulation", "quadbat_drake.metrics",
+     "quadbat_drake.aim_budget", "quadbat_drake.juggling",
+     "quadbat_drake.plotting", "quadbat_drake.replay",
+     "quadbat_drake.outputs", "quadbat_drake.cli"),
+    # the studies
+    ("quadbat_drake.studies",),
+]
+
+
+def _layer(module: str) -> int:
+    """The index in LAYERS of `module` (a dotted name)."""
+    prefixes = [(len(p), i) for i, layer in enumerate(LAYERS) for p in layer
+                if module == p or module.startswith(p + ".") or p == ""]
+    return max(prefixes)[1]
+
+
+def test_the_package_is_layered():
+    """Systems below stations below the simulation below the studies: no
+    module imports one of a layer above its own."""
+    upward = [(m, i) for m, imported in _package_imports().items()
+              for i in imported if _layer(i) > _layer(m)]
+    assert not upward
+    assert _layer("quadbat_drake.control.geometric_controller") == 1
+    assert _layer("quadbat_drake.control.geometric") == 2
+
+
 def test_every_layout_is_in_signals():
     """No module but signals.py declares a vector layout, so none imports
     another system's module for one."""
