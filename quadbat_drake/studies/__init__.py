@@ -5,5 +5,6 @@
 - envelope.py: the throw envelope's cases;
 - campaign.py: the envelope campaign, its records and summary;
 - sensitivity.py: the model error, one world parameter at a time;
+- juggling_evaluation.py: the juggling evaluation's runs and records;
 - juggling_limits.py: the lowest racket COR juggled, and its bounds.
 """
