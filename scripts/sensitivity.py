@@ -6,15 +6,15 @@ draw off), then all of them drawn together (the default uncertainty,
 twice it, and the default without the COR's); successes, hits and
 aiming error over --seeds seeds, and the tracker's prediction spread 0.4 s
 after the release beside the paper's 5 cm (quadbat_drake/studies/sensitivity.py).
-Prints a markdown table; writes DIR/runs.jsonl (one record per run: its
-row, seed, world, model and results) and DIR/sensitivity.png;
+Runs on Dask (the studies' runner: --workers or --scheduler, --resume);
+prints a markdown table; writes DIR/runs.jsonl (one record per run as it
+finishes: its row, seed, world, model and results) and
+DIR/sensitivity.png;
 --update-docs puts the table into docs/results.md's sensitivity block and
 the figure into docs/figures/sensitivity.png."""
 
-import dataclasses
-import json
+import functools
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import matplotlib
@@ -28,7 +28,6 @@ from quadbat_drake.cli import (  # noqa: E402
     add_scenario_options,
     add_seed_options,
     check_seed_options,
-    directory_argument,
     scenario_options,
 )
 from quadbat_drake.outputs import (  # noqa: E402
@@ -36,18 +35,26 @@ from quadbat_drake.outputs import (  # noqa: E402
     OutputError,
     prepare_directory,
     replace_docs_block,
-    write_atomically,
     write_figure,
 )
 from quadbat_drake.scenario import (  # noqa: E402
     DEFAULT_SCENARIO_PATH,
     ScenarioError,
     load_task_scenario,
+    scenario_to_dict,
+)
+from quadbat_drake.studies.runner import (  # noqa: E402
+    CampaignError,
+    add_campaign_options,
+    check_workers,
+    open_client,
+    run_records,
 )
 from quadbat_drake.studies.sensitivity import (  # noqa: E402
     SPREAD_TIME,
-    measure,
+    failed_sensitivity_run,
     perturbations,
+    sensitivity_run,
 )
 
 SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
@@ -77,32 +84,41 @@ def main(argv=None) -> int:
     parser = ScriptParser(prog="sensitivity.py",
                           description=__doc__.split("\n\n")[0])
     add_scenario_options(parser, default=DEFAULT_SCENARIO_PATH)
-    add_seed_options(parser, seeds=10)
-    parser.add_argument("--output-dir", type=directory_argument,
-                        default=Path("outputs/sensitivity"))
+    add_seed_options(parser, seeds=10, jobs=False)
+    add_campaign_options(parser, output_dir=Path("outputs/sensitivity"),
+                         kept="the runs already in runs.jsonl")
     parser.add_argument("--update-docs", action="store_true")
     args = parser.parse_args(argv)
     check_seed_options(parser, args)
+    check_workers(parser, args)
     try:
         base = load_task_scenario(
             args.config, juggling=False,
             instead="its sensitivity is not studied",
             **scenario_options(args))
+        base.seed = args.first_seed  # sensitivity_case: the first seed
+        rows = list(perturbations(base))
         directory = prepare_directory(args.output_dir)
-    except (ScenarioError, OutputError) as e:
-        parser.error(str(e))
-    rows = list(perturbations(base))
-    seeds = range(args.first_seed, args.first_seed + args.seeds)
-    flights = [dataclasses.replace(scenario, seed=seed)
-               for _, _, scenario in rows for seed in seeds]
-    with ProcessPoolExecutor(args.jobs) as pool:
-        runs = list(pool.map(measure, flights, chunksize=2))
+        with open_client(args.workers, args.scheduler) as client:
+            records, _ = run_records(
+                client, functools.partial(sensitivity_run, base),
+                args.seeds * len(rows), directory=directory,
+                identity=dict(config=str(args.config),
+                              first_seed=args.first_seed,
+                              scenario=scenario_to_dict(base),
+                              seeds=args.seeds),
+                extendable="seeds", resume=args.resume,
+                failed=functools.partial(failed_sensitivity_run, base),
+                records_file="runs.jsonl", unit="run")
+    except (ScenarioError, OutputError, CampaignError) as e:
+        print(f"sensitivity.py: {e}", file=sys.stderr)
+        return 2
+    records.sort(key=lambda r: r["case"])
+    # runs[i * n + k]: row i, seed k (the records run seed by seed)
     n = args.seeds
-    records = [{"row": name, "by": label, "seed": seed, **run}
-               for i, (name, label, _) in enumerate(rows)
-               for seed, run in zip(seeds, runs[i * n:(i + 1) * n])]
-    write_atomically(directory / "runs.jsonl", "".join(
-        json.dumps(r) + "\n" for r in records).encode())
+    seeds = range(args.first_seed, args.first_seed + n)
+    runs = [records[k * len(rows) + i]
+            for i in range(len(rows)) for k in range(n)]
     lines = [f"Paper experiment, default real conditions, {n} seeds per "
              f"row ({seeds[0]} to {seeds[-1]}); successes: hits with every "
              "aiming-error component within "

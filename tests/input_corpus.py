@@ -211,7 +211,7 @@ OWN = [
     ("evaluate_accuracy.py", ["--update-docs", "--first-seed", "0"], {},
      "seed 0"),
     ("sensitivity.py", ["--seeds", "0"], {}, "--seeds"),
-    ("sensitivity.py", ["--jobs", "0"], {}, "--jobs"),
+    ("sensitivity.py", ["--workers", "0"], {}, "--workers"),
     ("sensitivity.py", ["--first-seed", "-5"], {}, "--first-seed"),
     ("sensitivity.py", ["--update-docs", "--first-seed", "0"], {}, "seed 0"),
     ("sensitivity.py", ["--output-dir", ""], {}, "--output-dir"),

@@ -1,7 +1,8 @@
 """The sensitivity study: the world moved off the model one parameter at a
 time (the model pinned at the nominal values, the uncertainty draw off),
 then every parameter drawn together (and all but the COR, which one bat
-cannot learn), and what one run of it measured."""
+cannot learn), and what one run of it measured: run i of the study and
+its record, for the runner (runner.run_records)."""
 
 import dataclasses
 from typing import Iterator
@@ -9,9 +10,11 @@ from typing import Iterator
 import numpy as np
 
 from quadbat_drake.metrics import compute_metrics
-from quadbat_drake.scenario import Scenario, believed, with_model_pinned
+from quadbat_drake.scenario import (
+    Scenario, believed, model_values, with_model_pinned)
 from quadbat_drake.signals import Prediction
 from quadbat_drake.simulation import fly_shared
+from quadbat_drake.world import draw_world, world_values
 
 FACTORS = (0.8, 0.9, 1.1, 1.2)  # world value over the model's
 EXTRA = {"ball drag coefficient": (1.3,)}  # drag 30 % above the model
@@ -129,3 +132,38 @@ def measure(scenario: Scenario) -> dict:
         z_error=None if "z" not in final else abs(final["z"]),
         hover_bias=None if bias is None else bias["norm"],
         world=metrics["world"], model=metrics["model"])
+
+
+def sensitivity_case(base: Scenario, index: int) -> tuple[str, str,
+                                                          Scenario]:
+    """(parameter, by, scenario) of run `index` of the study over `base`:
+    row index % the row count (perturbations), seed base.seed (the first)
+    + index // the row count (so that more seeds extend the runs)."""
+    rows = list(perturbations(base))
+    seed, row = divmod(index, len(rows))
+    name, by, scenario = rows[row]
+    return name, by, dataclasses.replace(scenario, seed=base.seed + seed)
+
+
+def sensitivity_run(base: Scenario, index: int) -> dict:
+    """The record of run `index` (sensitivity_case): its index as "case",
+    row, by, seed, what measure measured, and no error."""
+    name, by, scenario = sensitivity_case(base, index)
+    return {"case": index, "row": name, "by": by, "seed": scenario.seed,
+            **measure(scenario), "error": None}
+
+
+def failed_sensitivity_run(base: Scenario, index: int,
+                           error: Exception) -> dict:
+    """The record of run `index` when it raised `error` (or its worker
+    died): not a success, no measurement, the error as its failure."""
+    name, by, scenario = sensitivity_case(base, index)
+    message = str(error) or type(error).__name__
+    return {"case": index, "row": name, "by": by, "seed": scenario.seed,
+            "success": False, "hit": False,
+            "failure": f"error: {type(error).__name__}: "
+                       f"{message.splitlines()[0]}",
+            "aim": None, "spread": None, "drag_error": None,
+            "z_error": None, "hover_bias": None,
+            "world": world_values(draw_world(scenario)),
+            "model": model_values(scenario), "error": message}
