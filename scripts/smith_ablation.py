@@ -5,11 +5,12 @@ delays, with and without the predictor, for each of --controllers
 world (from --first-seed). Prints a markdown table of the successes and
 the hits, the aiming error (median and 90th percentile of the hits) and
 the median attitude error at the impact, and plots the medians against
-the delay (DIR/smith_ablation.png); --update-docs writes the table into
-docs/results.md's smith block."""
+the delay (DIR/smith_ablation.png). Runs on Dask (the studies' runner:
+--workers or --scheduler, --resume), each run's record streamed to
+DIR/runs.jsonl (quadbat_drake/studies/smith_ablation.py); --update-docs
+writes the table into docs/results.md's smith block."""
 
-import dataclasses
-import multiprocessing
+import functools
 import sys
 from pathlib import Path
 
@@ -24,11 +25,9 @@ from quadbat_drake.cli import (  # noqa: E402
     add_scenario_options,
     add_seed_options,
     check_seed_options,
-    directory_argument,
     scenario_options,
 )
 from quadbat_drake.control.controllers import kinds_from  # noqa: E402
-from quadbat_drake.metrics import compute_metrics  # noqa: E402
 from quadbat_drake.outputs import (  # noqa: E402
     OutputError,
     prepare_outputs,
@@ -37,41 +36,33 @@ from quadbat_drake.outputs import (  # noqa: E402
 )
 from quadbat_drake.scenario import (  # noqa: E402
     DEFAULT_SCENARIO_PATH,
+    ScenarioError,
     load_task_scenario,
-    with_controller,
+    scenario_to_dict,
 )
-from quadbat_drake.simulation import fly_shared  # noqa: E402
+from quadbat_drake.studies.runner import (  # noqa: E402
+    CampaignError,
+    add_campaign_options,
+    check_workers,
+    open_client,
+    run_records,
+)
+from quadbat_drake.studies.smith_ablation import (  # noqa: E402
+    DELAYS,
+    cells,
+    failed_smith_run,
+    smith_run,
+)
 
 SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 
-DELAYS = (0.02, 0.03, 0.04, 0.06)  # s
-
-
-def variant(scenario, kind: str, delay: float, smith: bool, seed: int):
-    """`scenario` flown by `kind` over a `delay` s link, with or without
-    the Smith predictor, noise and world drawn from `seed`."""
-    return dataclasses.replace(
-        with_controller(scenario, kind, smith_predictor=smith), seed=seed,
-        link=dataclasses.replace(scenario.link, delay=delay))
-
-
-def _fly(scenario) -> dict:
-    return compute_metrics(fly_shared(scenario))
-
-
-def attitude_error(metrics: dict):
-    final = metrics["final_state_error"]
-    if final is None:
-        return None
-    return max(abs(final["phi"]), abs(final["theta"]))
-
-
 def cell(runs: list[dict]) -> str:
     """successes, hits; aim median / p90 of the hits (m) | median attitude
-    error (rad)"""
-    aims = [m["aiming_error"]["norm"] for m in runs if m["hit"]]
-    attitudes = [a for a in map(attitude_error, runs) if a is not None]
-    counts = (f"{sum(m['success'] for m in runs)} of {len(runs)} succeed, "
+    error (rad), of the records `runs`"""
+    aims = [r["aim"] for r in runs if r["hit"]]
+    attitudes = [r["attitude_error"] for r in runs
+                 if r["attitude_error"] is not None]
+    counts = (f"{sum(r['success'] for r in runs)} of {len(runs)} succeed, "
               f"{len(aims)} hit")
     aim = (f"{np.median(aims):.3f} / {np.percentile(aims, 90):.3f}" if aims
            else "-")
@@ -85,12 +76,13 @@ def main(argv=None) -> int:
     add_scenario_options(parser, default=DEFAULT_SCENARIO_PATH)
     parser.add_argument("--controllers", default="subspace_lqr,geometric",
                         help="controller kinds, comma-separated")
-    add_seed_options(parser, seeds=10)
-    parser.add_argument("--output-dir", type=directory_argument,
-                        default=Path("outputs/smith_ablation"))
+    add_seed_options(parser, seeds=10, jobs=False)
+    add_campaign_options(parser, output_dir=Path("outputs/smith_ablation"),
+                         kept="the runs already in runs.jsonl")
     parser.add_argument("--update-docs", action="store_true")
     args = parser.parse_args(argv)
     check_seed_options(parser, args)
+    check_workers(parser, args)
     figure = args.output_dir / "smith_ablation.png"
     try:
         kinds = kinds_from(args.controllers, "--controllers")
@@ -98,17 +90,31 @@ def main(argv=None) -> int:
             args.config, juggling=False,
             instead="the Smith predictor is studied on a batting throw",
             **scenario_options(args))
-        prepare_outputs(args.output_dir, [figure.name])
-    except (ValueError, OutputError) as e:  # ScenarioError is a ValueError
+    except ValueError as e:  # ScenarioError is a ValueError
         parser.error(str(e))
+    scenario.seed = args.first_seed  # smith_case: the first seed
+    keys = cells(kinds)
+    try:
+        directory = args.output_dir
+        prepare_outputs(directory, [figure.name])
+        with open_client(args.workers, args.scheduler) as client:
+            records, _ = run_records(
+                client, functools.partial(smith_run, scenario, kinds),
+                args.seeds * len(keys), directory=directory,
+                identity=dict(config=str(args.config),
+                              first_seed=args.first_seed,
+                              scenario=scenario_to_dict(scenario),
+                              seeds=args.seeds, controllers=kinds),
+                extendable="seeds", resume=args.resume,
+                failed=functools.partial(failed_smith_run, scenario, kinds),
+                records_file="runs.jsonl", unit="run")
+    except (ScenarioError, OutputError, CampaignError) as e:
+        print(f"smith_ablation.py: {e}", file=sys.stderr)
+        return 2
     seeds = range(args.first_seed, args.first_seed + args.seeds)
-    keys = [(kind, d, smith) for kind in kinds for d in DELAYS
-            for smith in (True, False)]
-    with multiprocessing.Pool(args.jobs) as pool:
-        runs = pool.map(_fly, [variant(scenario, *key, seed)
-                               for key in keys for seed in seeds])
-    results = {key: runs[i * args.seeds:(i + 1) * args.seeds]
-               for i, key in enumerate(keys)}
+    results = {key: [r for r in sorted(records, key=lambda r: r["case"])
+                     if (r["kind"], r["delay"], r["smith"]) == key]
+               for key in keys}
 
     lines = [f"{args.seeds} seeds ({seeds[0]} to {seeds[-1]}) a cell.", "",
              "| controller | delay (s) | with Smith: successes, hits; "
@@ -128,13 +134,12 @@ def main(argv=None) -> int:
     for kind in kinds:
         for smith, style in ((True, "o-"), (False, "s--")):
             label = f"{kind}, {'with' if smith else 'without'} Smith"
-            aims = [np.median([m["aiming_error"]["norm"]
-                               for m in results[kind, d, smith] if m["hit"]]
+            aims = [np.median([r["aim"] for r in results[kind, d, smith]
+                               if r["hit"]] or [np.nan]) for d in DELAYS]
+            atts = [np.median([r["attitude_error"]
+                               for r in results[kind, d, smith]
+                               if r["attitude_error"] is not None]
                               or [np.nan]) for d in DELAYS]
-            atts = [np.median([a for a in map(attitude_error,
-                                              results[kind, d, smith])
-                               if a is not None] or [np.nan])
-                    for d in DELAYS]
             axes[0].plot(DELAYS, aims, style, label=label)
             axes[1].plot(DELAYS, atts, style, label=label)
     axes[0].set_ylabel("aiming error, median (m)")

@@ -218,6 +218,7 @@ OWN = [
     ("smith_ablation.py", ["--controllers", "no_such_kind"], {},
      "no_such_kind"),
     ("smith_ablation.py", ["--seeds", "0"], {}, "--seeds"),
+    ("smith_ablation.py", ["--workers", "0"], {}, "--workers"),
     ("smith_ablation.py", ["--output-dir", ""], {}, "--output-dir"),
     ("smith_ablation.py", ["--update-docs", "--first-seed", "0"], {},
      "seed 0"),

@@ -1,5 +1,6 @@
-"""The sensitivity study's rows (quadbat_drake/studies/sensitivity.py): the world
-moves, the model does not; a run that stops early is a row."""
+"""The sensitivity study's rows (quadbat_drake/studies/sensitivity.py): the
+world moves, the model does not; a run that stops early is a row; run i
+of the study and its record."""
 
 import dataclasses
 
@@ -11,8 +12,11 @@ from quadbat_drake.studies.sensitivity import (
     EXTRA,
     FACTORS,
     PARAMETERS,
+    failed_sensitivity_run,
     measure,
     perturbations,
+    sensitivity_case,
+    sensitivity_run,
 )
 from quadbat_drake.world import draw_world, world_values
 
@@ -74,3 +78,22 @@ def test_a_run_stopped_before_the_spread_is_sampled_is_a_row():
     run = measure(scenario)
     assert run["success"] is False and run["failure"]
     assert run["spread"] is None
+
+
+def test_more_seeds_extend_the_runs_and_a_failed_run_is_a_record():
+    """Run i is row i mod the row count at seed first + i div it (so a
+    study with more seeds keeps the runs of one with fewer); the record
+    of a run that raised has the keys of one that flew (the runner's
+    resume checks them), its row and seed."""
+    base = dataclasses.replace(Scenario(), seed=7)
+    rows = _rows()
+    name, by, scenario = sensitivity_case(base, len(rows) + 2)
+    assert (name, by) == rows[2][:2] and scenario.seed == 8
+    assert scenario.model == rows[2][2].model
+    flown = sensitivity_run(base, 0)
+    failed = failed_sensitivity_run(base, 0, RuntimeError("boom"))
+    assert list(failed) == list(flown)
+    assert (failed["row"], failed["seed"], failed["success"]) == (
+        "none", 7, False)
+    assert failed["failure"] == "error: RuntimeError: boom"
+    assert flown["error"] is None and flown["seed"] == 7

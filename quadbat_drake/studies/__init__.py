@@ -5,6 +5,7 @@
 - envelope.py: the throw envelope's cases;
 - campaign.py: the envelope campaign, its records and summary;
 - sensitivity.py: the model error, one world parameter at a time;
+- smith_ablation.py: the Smith predictor against the radio delay;
 - juggling_evaluation.py: the juggling evaluation's runs and records;
 - juggling_limits.py: the lowest racket COR juggled, and its bounds.
 """
