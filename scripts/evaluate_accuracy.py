@@ -4,14 +4,16 @@ state fed back in the world the controller believes (one run: nothing is
 random) and under the default real flight conditions (--seeds draws of
 the noise and of the world around its nominal values, from
 --first-seed, by default the evaluation seeds: median, 90th percentile
-and worst), and prints the measured
+and worst; on Dask, the studies' runner: --workers or --scheduler,
+--resume, each kind's records streamed to DIR/KIND/runs.jsonl), and
+prints the measured
 errors beside the paper's Table 1 and Table 2 (markdown), for each of
 --controllers (controller.kind; default the paper's, subspace_lqr);
 --update-docs writes them into docs/results.md's accuracy block (another
 controller's into its "accuracy KIND" block)."""
 
 import dataclasses
-import multiprocessing
+import functools
 import sys
 from pathlib import Path
 
@@ -25,15 +27,29 @@ from quadbat_drake.cli import (
 )
 from quadbat_drake.control.controllers import kinds_from
 from quadbat_drake.metrics import PAPER_TABLE_1, RETURN_LIMIT, compute_metrics
-from quadbat_drake.outputs import replace_docs_block
+from quadbat_drake.outputs import (
+    OutputError,
+    prepare_directory,
+    replace_docs_block,
+)
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
+    ScenarioError,
     load_scenario,
+    scenario_to_dict,
     with_controller,
     with_perfect_sensing,
     with_sections,
 )
 from quadbat_drake.simulation import fly_shared
+from quadbat_drake.studies.accuracy import accuracy_run, failed_accuracy_run
+from quadbat_drake.studies.runner import (
+    CampaignError,
+    add_campaign_options,
+    check_workers,
+    open_client,
+    run_records,
+)
 
 SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 
@@ -55,7 +71,7 @@ def _f(value, digits=3) -> str:
 
 def table_1(metrics: dict, title: str) -> list[str]:
     final = metrics["final_state_error"] or {}
-    failure = (f", failure: {metrics['failure']}" if "failure" in metrics
+    failure = (f", failure: {metrics['failure']}" if metrics.get("failure")
                else "")
     lines = [f"**{title}**: success = {metrics['success']}, hit = "
              f"{metrics['hit']}{failure}, aiming error "
@@ -132,15 +148,6 @@ def _perfect(scenario):
         perfect.uncertainty, scale=0.0))
 
 
-def _metrics(scenario) -> dict:
-    return compute_metrics(fly_shared(scenario))
-
-
-def _seeded(scenario, seeds: int, first: int):
-    return [dataclasses.replace(scenario, seed=seed)
-            for seed in range(first, first + seeds)]
-
-
 def _stats(values) -> str:
     v = np.asarray(values, dtype=float)
     return (f"{np.median(v):.3f} / {np.percentile(v, 90):.3f} / "
@@ -149,6 +156,12 @@ def _stats(values) -> str:
 
 def _successes(runs) -> int:
     return sum(m["success"] for m in runs)
+
+
+def _largest_tilt(runs) -> float:
+    """rad, the largest tilt of the `runs` that measured one."""
+    return max((m["max_tilt"] for m in runs if m["max_tilt"] is not None),
+               default=float("nan"))
 
 
 def seeds_section(paper_runs, preset_runs, table2_runs, seeds, first,
@@ -167,8 +180,7 @@ def seeds_section(paper_runs, preset_runs, table2_runs, seeds, first,
              f"{len(hits)} of {seeds} hit; aiming error norm of the hits "
              "median / 90th percentile / worst "
              f"{_stats([m['aiming_error']['norm'] for m in hits])} m; "
-             "largest tilt "
-             f"{max(m['max_tilt'] for m in paper_runs):.3f} rad", "",
+             f"largest tilt {_largest_tilt(paper_runs):.3f} rad", "",
              "| quantity | median over the hits | paper (Table 1) |",
              "|---|---|---|"]
     for key, paper in PAPER_TABLE_1["final_state_error"].items():
@@ -193,10 +205,10 @@ def seeds_section(paper_runs, preset_runs, table2_runs, seeds, first,
         lines += ["", f"**Same throw, `controller.preset: paper`, {seeds} "
                   f"seeds**: {_successes(preset_runs)} of {seeds} succeed, "
                   f"{preset_hits} of {seeds} hit; largest tilt "
-                  f"{max(m['max_tilt'] for m in preset_runs):.3f} rad; "
+                  f"{_largest_tilt(preset_runs):.3f} rad; "
                   "failures: " + "; ".join(sorted({
                       m["failure"] for m in preset_runs
-                      if "failure" in m}))]
+                      if m["failure"]}))]
     lines += ["", f"Table 2 targets, {defaults}, {seeds} seeds (|aiming "
               "error| per component, 90th percentile over the hits; norm "
               "median / 90th percentile / worst):", "",
@@ -216,8 +228,11 @@ def seeds_section(paper_runs, preset_runs, table2_runs, seeds, first,
     return lines
 
 
-def evaluate(kind: str, seeds: int, first: int, jobs: int) -> str:
-    """The accuracy tables of controller.kind `kind` (markdown)."""
+def evaluate(client, kind: str, args, directory: Path) -> str:
+    """The accuracy tables of controller.kind `kind` (markdown); the
+    real-conditions runs on `client` (the studies' runner), their records
+    in directory/runs.jsonl."""
+    seeds, first = args.seeds, args.first_seed
     real = with_controller(load_scenario(DEFAULT_SCENARIO_PATH), kind)
     table2 = {x: with_controller(load_scenario(SCENARIOS / "table2.yaml",
                                      variant=_table2_variant(x)), kind)
@@ -228,42 +243,63 @@ def evaluate(kind: str, seeds: int, first: int, jobs: int) -> str:
         {x: compute_metrics(fly_shared(_perfect(table2[x])))
          for x in TABLE_2})
     paper = _with_paper_preset(real)
-    flights = (_seeded(real, seeds, first)
-               + (_seeded(paper, seeds, first) if paper else [])
-               + [s for x in TABLE_2
-                  for s in _seeded(table2[x], seeds, first)])
-    with multiprocessing.Pool(jobs) as pool:
-        runs = pool.map(_metrics, flights)
-    n = seeds
-    preset_runs = runs[n:2 * n] if paper else None
-    table2_runs = runs[2 * n:] if paper else runs[n:]
+    flights = {"paper": real, **({"preset": paper} if paper else {}),
+               **{_flight(x): table2[x] for x in TABLE_2}}
+    records, _ = run_records(
+        client, functools.partial(accuracy_run, flights, first),
+        seeds * len(flights), directory=prepare_directory(directory),
+        identity=dict(first_seed=first, seeds=seeds, kind=kind, flights={
+            name: scenario_to_dict(s) for name, s in flights.items()}),
+        extendable="seeds", resume=args.resume,
+        failed=functools.partial(failed_accuracy_run, flights, first),
+        records_file="runs.jsonl", desc=kind, unit="run")
+    runs = {name: [r for r in sorted(records, key=lambda r: r["case"])
+                   if r["flight"] == name] for name in flights}
     lines += ["", "#### Real flight conditions (the default: mocap noise "
               "and latency, stray points, dropouts, 30 ms radio delay, "
               "Smith predictor, tracker in the loop, the world drawn "
               "around the model)", ""]
-    lines += seeds_section(runs[:n], preset_runs, {
-        x: table2_runs[i * n:(i + 1) * n] for i, x in enumerate(TABLE_2)},
-        n, first, real.batting.aim_tolerance, _defaults(real))
+    lines += seeds_section(
+        runs["paper"], runs.get("preset"),
+        {x: runs[_flight(x)] for x in TABLE_2}, seeds, first,
+        real.batting.aim_tolerance, _defaults(real))
     return "\n".join(lines)
+
+
+def _flight(x: float) -> str:
+    """The study's name of the flight to Table 2's x* = `x` m."""
+    return f"table2 {x:+.1f}"
 
 
 def main(argv=None) -> int:
     parser = ScriptParser(prog="evaluate_accuracy.py",
                           description=__doc__.split("\n\n")[0])
-    add_seed_options(parser, seeds=20)
+    add_seed_options(parser, seeds=20, jobs=False)
+    add_campaign_options(parser, output_dir=Path("outputs/accuracy"),
+                         kept="the runs already in each KIND/runs.jsonl")
     parser.add_argument("--controllers", default="subspace_lqr",
                         help="controller kinds, comma-separated (default "
                              "subspace_lqr)")
     parser.add_argument("--update-docs", action="store_true")
     args = parser.parse_args(argv)
     check_seed_options(parser, args)
+    check_workers(parser, args)
     try:
         kinds = kinds_from(args.controllers, "--controllers")
     except ValueError as e:
         parser.error(str(e))
     check_docs_blocks(parser, args, SCRIPT, *map(_block, kinds))
-    for kind in kinds:
-        text = evaluate(kind, args.seeds, args.first_seed, args.jobs)
+    texts = {}
+    try:
+        prepare_directory(args.output_dir)
+        with open_client(args.workers, args.scheduler) as client:
+            for kind in kinds:
+                texts[kind] = evaluate(client, kind, args,
+                                       args.output_dir / kind)
+    except (ScenarioError, OutputError, CampaignError) as e:
+        print(f"evaluate_accuracy.py: {e}", file=sys.stderr)
+        return 2
+    for kind, text in texts.items():
         print(f"### controller.kind: {kind}\n\n{text}\n")
         if args.update_docs:
             replace_docs_block(_block(kind), text, script=SCRIPT)

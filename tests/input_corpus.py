@@ -201,7 +201,8 @@ OWN = [
     # the seed studies
     ("evaluate_accuracy.py", ["--seeds", "0"], {}, "--seeds"),
     ("evaluate_accuracy.py", ["--seeds", str(MAX_RUNS + 1)], {}, "--seeds"),
-    ("evaluate_accuracy.py", ["--jobs", "0"], {}, "--jobs"),
+    ("evaluate_accuracy.py", ["--workers", "0"], {}, "--workers"),
+    ("evaluate_accuracy.py", ["--output-dir", ""], {}, "--output-dir"),
     ("evaluate_accuracy.py", ["--first-seed", "-1"], {}, "--first-seed"),
     ("evaluate_accuracy.py", ["--first-seed", str(2**32)], {},
      "--first-seed"),
