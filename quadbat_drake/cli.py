@@ -3,7 +3,6 @@ line and exit code 2, and the options several scripts share (the
 scenario file, its variant and overrides; a study's seeds)."""
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
@@ -30,7 +29,7 @@ class ScriptParser(argparse.ArgumentParser):
 # weeks on one machine; more is a typo, refused before anything is written.
 MAX_RUNS = 1_000_000
 SEEDS_END = 2**32  # a seed is in [0, 2^32) (the scenario's `seed`)
-# A study's most worker processes (--jobs, --workers): each holds a
+# A study's most worker processes (--workers): each holds a
 # diagram of about 100 MB; more is a typo.
 MAX_WORKERS = 256
 
@@ -45,26 +44,20 @@ def check_count(parser, option: str, value: int, least: int = 1,
 
 
 def add_seed_options(parser, *, seeds: int,
-                     first: int = EVALUATION_FIRST_SEED,
-                     jobs: bool = True) -> None:
+                     first: int = EVALUATION_FIRST_SEED) -> None:
     """A study's --seeds (default `seeds`) from --first-seed (default
-    `first`, its evaluation seeds in seeds.py) and, with `jobs`, the
-    --jobs processes it runs on (a study on the runner has --workers)."""
+    `first`, its evaluation seeds in seeds.py)."""
     parser.add_argument("--seeds", type=int, default=seeds)
     parser.add_argument("--first-seed", type=int, default=first,
                         help=f"the first seed (default the evaluation "
                              f"seeds, {first} on; the development seeds "
                              "are in quadbat_drake/seeds.py)")
-    if jobs:
-        parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
 
 
 def check_seed_options(parser, args) -> None:
     """parser.error unless add_seed_options' values are in range (every
     seed flown below 2^32)."""
     check_count(parser, "--seeds", args.seeds)
-    if hasattr(args, "jobs"):
-        check_count(parser, "--jobs", args.jobs, most=MAX_WORKERS)
     check_count(parser, "--first-seed", args.first_seed, least=0,
                 most=SEEDS_END - args.seeds)
     if getattr(args, "update_docs", False):

@@ -274,7 +274,7 @@ def _flight(x: float) -> str:
 def main(argv=None) -> int:
     parser = ScriptParser(prog="evaluate_accuracy.py",
                           description=__doc__.split("\n\n")[0])
-    add_seed_options(parser, seeds=20, jobs=False)
+    add_seed_options(parser, seeds=20)
     add_campaign_options(parser, output_dir=Path("outputs/accuracy"),
                          kept="the runs already in each KIND/runs.jsonl")
     parser.add_argument("--controllers", default="subspace_lqr",

@@ -141,8 +141,7 @@ def _arguments(argv):
     parser = ScriptParser(prog="evaluate_juggling.py",
                           description=__doc__.split("\n\n")[0])
     add_scenario_options(parser, default=CONFIG)
-    add_seed_options(parser, seeds=20, first=JUGGLING_EVALUATION_FIRST_SEED,
-                     jobs=False)
+    add_seed_options(parser, seeds=20, first=JUGGLING_EVALUATION_FIRST_SEED)
     parser.add_argument("--bats", type=int, default=200)
     parser.add_argument("--learning", choices=tuple(LEARNING),
                         default="both")

@@ -84,8 +84,7 @@ def _arguments(argv):
     add_scenario_options(parser, default=CONFIG)
     parser.add_argument("--apexes", type=float, nargs="+",
                         default=[0.5, 1.0, 1.5])
-    add_seed_options(parser, seeds=5, first=JUGGLING_EVALUATION_FIRST_SEED,
-                     jobs=False)
+    add_seed_options(parser, seeds=5, first=JUGGLING_EVALUATION_FIRST_SEED)
     parser.add_argument("--min-made", type=int, default=4,
                         help="seeds that must make every bat (default 4)")
     parser.add_argument("--bats", type=int, default=200)

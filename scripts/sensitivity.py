@@ -84,7 +84,7 @@ def main(argv=None) -> int:
     parser = ScriptParser(prog="sensitivity.py",
                           description=__doc__.split("\n\n")[0])
     add_scenario_options(parser, default=DEFAULT_SCENARIO_PATH)
-    add_seed_options(parser, seeds=10, jobs=False)
+    add_seed_options(parser, seeds=10)
     add_campaign_options(parser, output_dir=Path("outputs/sensitivity"),
                          kept="the runs already in runs.jsonl")
     parser.add_argument("--update-docs", action="store_true")

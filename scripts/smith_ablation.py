@@ -76,7 +76,7 @@ def main(argv=None) -> int:
     add_scenario_options(parser, default=DEFAULT_SCENARIO_PATH)
     parser.add_argument("--controllers", default="subspace_lqr,geometric",
                         help="controller kinds, comma-separated")
-    add_seed_options(parser, seeds=10, jobs=False)
+    add_seed_options(parser, seeds=10)
     add_campaign_options(parser, output_dir=Path("outputs/smith_ablation"),
                          kept="the runs already in runs.jsonl")
     parser.add_argument("--update-docs", action="store_true")
