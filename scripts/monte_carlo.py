@@ -55,7 +55,11 @@ from quadbat_drake.scenario import (
     with_sections,
 )
 from quadbat_drake.seeds import EVALUATION_CAMPAIGN
-from quadbat_drake.studies.campaign import envelope_figure, run_campaign, summarise
+from quadbat_drake.studies.campaign import (
+    envelope_figure,
+    run_campaign,
+    summarise,
+)
 from quadbat_drake.studies.runner import (
     CampaignError,
     add_campaign_options,

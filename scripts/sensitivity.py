@@ -4,8 +4,9 @@ default real conditions, with one world parameter at a time set off the
 model's value (the model pinned at the nominal values, the uncertainty
 draw off), then all of them drawn together (the default uncertainty,
 twice it, and the default without the COR's); successes, hits and
-aiming error over --seeds seeds, and the tracker's prediction spread 0.4 s
-after the release beside the paper's 5 cm (quadbat_drake/studies/sensitivity.py).
+aiming error over --seeds seeds, and the tracker's prediction spread
+0.4 s after the release beside the paper's 5 cm
+(quadbat_drake/studies/sensitivity.py).
 Runs on Dask (the studies' runner: --workers or --scheduler, --resume);
 prints a markdown table; writes DIR/runs.jsonl (one record per run as it
 finishes: its row, seed, world, model and results) and
