@@ -276,7 +276,7 @@ def _git(*args) -> subprocess.CompletedProcess:
 # Blocks whose provenance lines were written by hand (issue 31) and which
 # have not been re-flown since: each fails the check below until its
 # script writes it again (strict: a re-flown block must leave this list).
-STALE_BLOCKS = {"juggling limit"}
+STALE_BLOCKS: set[str] = set()
 
 
 @pytest.mark.skipif(_git("rev-parse", "--git-dir").returncode != 0,
