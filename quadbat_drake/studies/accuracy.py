@@ -9,6 +9,7 @@ import dataclasses
 from quadbat_drake.metrics import compute_metrics
 from quadbat_drake.scenario import Scenario, model_values
 from quadbat_drake.simulation import fly_shared
+from quadbat_drake.studies.runner import error_failure
 from quadbat_drake.world import draw_world, world_values
 
 # What a record keeps of a run's metrics (metrics.compute_metrics): the
@@ -46,10 +47,9 @@ def failed_accuracy_run(flights: dict, first_seed: int, index: int,
     """The record of run `index` when it raised `error` (or its worker
     died): a miss with the error as its failure, nothing measured."""
     name, scenario = accuracy_case(flights, first_seed, index)
-    message = str(error) or type(error).__name__
+    failure, message = error_failure(error)
     return {"case": index, "flight": name, "seed": scenario.seed,
             **{key: None for key in KEPT}, "success": False, "hit": False,
-            "failure": f"error: {type(error).__name__}: "
-                       f"{message.splitlines()[0]}",
+            "failure": failure,
             "world": world_values(draw_world(scenario)),
             "model": model_values(scenario), "error": message}

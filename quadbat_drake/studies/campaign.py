@@ -21,7 +21,7 @@ from quadbat_drake.plants.ball_model import predict_plane_crossing
 from quadbat_drake.scenario import Scenario, model_values, scenario_to_dict
 from quadbat_drake.simulation import fly_shared
 from quadbat_drake.studies.envelope import sample_case
-from quadbat_drake.studies.runner import run_records
+from quadbat_drake.studies.runner import error_failure, run_records
 from quadbat_drake.world import draw_world, world_values
 
 
@@ -96,10 +96,9 @@ def case_record(case: Scenario, index: int, metrics: dict) -> dict:
 def failed_record(case: Scenario, index: int, error: Exception) -> dict:
     """The record of case `index` when flying it raised `error` (or its
     worker died): a miss with the error's message."""
-    message = str(error) or type(error).__name__
+    failure, message = error_failure(error)
     return _record(case, index, success=False, hit=False, aiming_error=None,
-                   failure=f"error: {type(error).__name__}: "
-                           f"{message.splitlines()[0]}",
+                   failure=failure,
                    max_tilt=None, longest_rotor_idle=None,
                    longest_rotor_saturation=None, plan=None,
                    racket_tilt_error=None, aim_budget=None,

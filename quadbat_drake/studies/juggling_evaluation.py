@@ -7,6 +7,7 @@ import dataclasses
 
 from quadbat_drake.juggling import juggle, juggling_metrics
 from quadbat_drake.scenario import Scenario, model_values
+from quadbat_drake.studies.runner import error_failure
 from quadbat_drake.world import draw_world, world_values
 
 
@@ -50,11 +51,10 @@ def failed_evaluation_run(scenario: Scenario, learning_modes: tuple,
     """The record of run `index` when it raised `error` (or its worker
     died): no bats, the error as its failure."""
     flown = evaluation_case(scenario, learning_modes, index)
-    message = str(error) or type(error).__name__
+    failure, message = error_failure(error)
     return {"case": index, "seed": flown.seed,
             "learning": flown.juggling.learning, "consecutive_bats": 0,
-            "failure": f"error: {type(error).__name__}: "
-                       f"{message.splitlines()[0]}",
+            "failure": failure,
             "apex_error": [], "landing_error": [], "reacquired_after": None,
             "sim_time": None, "sim_wall_time": None,
             "world": world_values(draw_world(flown)),

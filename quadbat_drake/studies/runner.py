@@ -97,6 +97,15 @@ def _connected(scheduler: str) -> Client:
     raise CampaignError(f"--scheduler {scheduler}: {reason}")
 
 
+def error_failure(error: Exception) -> tuple[str, str]:
+    """(failure, message) of a run that raised `error`, for its failed
+    record: "error: Type: " and the message's first line, and the whole
+    message (the type's name if it has none)."""
+    message = str(error) or type(error).__name__
+    return (f"error: {type(error).__name__}: {message.splitlines()[0]}",
+            message)
+
+
 def stream_records(client: Client, task, indices, failed):
     """Yields the record task(i) of each i in `indices`, run on `client`'s
     workers, as it finishes; a task that fails there (its worker died, it

@@ -14,6 +14,7 @@ from quadbat_drake.scenario import (
     Scenario, believed, model_values, with_model_pinned)
 from quadbat_drake.signals import Prediction
 from quadbat_drake.simulation import fly_shared
+from quadbat_drake.studies.runner import error_failure
 from quadbat_drake.world import draw_world, world_values
 
 FACTORS = (0.8, 0.9, 1.1, 1.2)  # world value over the model's
@@ -158,11 +159,10 @@ def failed_sensitivity_run(base: Scenario, index: int,
     """The record of run `index` when it raised `error` (or its worker
     died): not a success, no measurement, the error as its failure."""
     name, by, scenario = sensitivity_case(base, index)
-    message = str(error) or type(error).__name__
+    failure, message = error_failure(error)
     return {"case": index, "row": name, "by": by, "seed": scenario.seed,
             "success": False, "hit": False,
-            "failure": f"error: {type(error).__name__}: "
-                       f"{message.splitlines()[0]}",
+            "failure": failure,
             "aim": None, "spread": None, "drag_error": None,
             "z_error": None, "hover_bias": None,
             "world": world_values(draw_world(scenario)),

@@ -7,6 +7,7 @@ import dataclasses
 from quadbat_drake.metrics import compute_metrics
 from quadbat_drake.scenario import Scenario, model_values, with_controller
 from quadbat_drake.simulation import fly_shared
+from quadbat_drake.studies.runner import error_failure
 from quadbat_drake.world import draw_world, world_values
 
 DELAYS = (0.02, 0.03, 0.04, 0.06)  # s
@@ -73,10 +74,10 @@ def failed_smith_run(base: Scenario, kinds, index: int,
     """The record of run `index` when it raised `error` (or its worker
     died): a miss with the error as its failure."""
     cell, scenario = smith_case(base, kinds, index)
-    message = str(error) or type(error).__name__
+    failure, message = error_failure(error)
     return _record(
         index, cell, scenario, success=False, hit=False, aim=None,
         attitude_error=None,
-        failure=f"error: {type(error).__name__}: {message.splitlines()[0]}",
+        failure=failure,
         world=world_values(draw_world(scenario)),
         model=model_values(scenario), error=message)
