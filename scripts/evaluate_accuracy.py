@@ -253,8 +253,9 @@ def evaluate(client, kind: str, args, directory: Path) -> str:
         extendable="seeds", resume=args.resume,
         failed=functools.partial(failed_accuracy_run, flights, first),
         records_file="runs.jsonl", desc=kind, unit="run")
-    runs = {name: [r for r in sorted(records, key=lambda r: r["case"])
-                   if r["flight"] == name] for name in flights}
+    runs = {name: [] for name in flights}  # each flight's, seed by seed
+    for record in sorted(records, key=lambda r: r["case"]):
+        runs[record["flight"]].append(record)
     lines += ["", "#### Real flight conditions (the default: mocap noise "
               "and latency, stray points, dropouts, 30 ms radio delay, "
               "Smith predictor, tracker in the loop, the world drawn "

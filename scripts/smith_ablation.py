@@ -112,9 +112,9 @@ def main(argv=None) -> int:
         print(f"smith_ablation.py: {e}", file=sys.stderr)
         return 2
     seeds = range(args.first_seed, args.first_seed + args.seeds)
-    results = {key: [r for r in sorted(records, key=lambda r: r["case"])
-                     if (r["kind"], r["delay"], r["smith"]) == key]
-               for key in keys}
+    results = {key: [] for key in keys}  # each cell's, seed by seed
+    for r in sorted(records, key=lambda r: r["case"]):
+        results[r["kind"], r["delay"], r["smith"]].append(r)
 
     lines = [f"{args.seeds} seeds ({seeds[0]} to {seeds[-1]}) a cell.", "",
              "| controller | delay (s) | with Smith: successes, hits; "
