@@ -6,13 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from quadbat_drake.outputs import docs_has_block
-from quadbat_drake.seeds import (
-    EVALUATION_CAMPAIGN,
-    EVALUATION_FIRST_SEED,
-    development_seeds,
-    is_development_campaign,
-)
+from quadbat_drake.seeds import EVALUATION_FIRST_SEED, development_seeds
 
 
 class ScriptParser(argparse.ArgumentParser):
@@ -69,17 +63,6 @@ def check_seed_options(parser, args) -> None:
                 "evaluation seeds (the default --first-seed)")
 
 
-def check_publishable_campaign(parser, args) -> None:
-    """parser.error when --update-docs would publish a development
-    campaign (--seed, seeds.DEVELOPMENT_CAMPAIGNS)."""
-    if args.update_docs and is_development_campaign(args.seed):
-        parser.error(
-            f"--update-docs publishes: campaign seed {args.seed} is a "
-            "development campaign (quadbat_drake/seeds.py); fly the "
-            f"evaluation campaign (the default --seed, "
-            f"{EVALUATION_CAMPAIGN})")
-
-
 def add_scenario_options(parser, *, default: Path | None,
                          multiple: bool = False,
                          help: str = "the scenario file") -> None:
@@ -120,12 +103,3 @@ def default_output_dir(args) -> Path:
     directory."""
     variant = f"_{args.variant}" if args.variant else ""
     return Path("outputs") / f"{args.config.stem}{variant}"
-
-
-def check_docs_blocks(parser, args, script: str, *blocks: str) -> None:
-    """With --update-docs, parser.error before any run unless
-    docs/results.md has each of `blocks` of `script` to write."""
-    for block in blocks if args.update_docs else ():
-        if not docs_has_block(block, script):
-            parser.error(f"--update-docs: docs/results.md has no '{block}' "
-                         f"block of scripts/{script} for this run")

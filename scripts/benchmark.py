@@ -26,7 +26,6 @@ from quadbat_drake.cli import (
     scenario_options,
 )
 from quadbat_drake.estimators.ball_tracker import BallTracker
-from quadbat_drake.outputs import machine, replace_docs_block
 from quadbat_drake.planning.batting_plan import (
     PlanningFailure,
     plan_batting,
@@ -45,6 +44,8 @@ from quadbat_drake.simulation import BattingSimulation, end_time
 from quadbat_drake.studies.campaign import fly_case, run_campaign
 from quadbat_drake.studies.envelope import sample_case
 from quadbat_drake.studies.runner import open_client
+
+from docs_blocks import machine, replace_docs_block
 
 SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 

@@ -13,13 +13,13 @@ from pathlib import Path
 from quadbat_drake.cli import (
     ScriptParser,
     add_scenario_options,
-    check_docs_blocks,
     scenario_options,
 )
 from quadbat_drake.juggling import juggle, with_bats
-from quadbat_drake.outputs import machine, replace_docs_block
 from quadbat_drake.scenario import ScenarioError, load_task_scenario
 from quadbat_drake.seeds import JUGGLING_EVALUATION_FIRST_SEED
+
+from docs_blocks import check_docs_blocks, machine, replace_docs_block
 
 SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 

@@ -15,9 +15,10 @@ from quadbat_drake.cli import (
     scenario_options,
 )
 from quadbat_drake.control.cascade_analysis import spectral_radius
-from quadbat_drake.outputs import replace_docs_block
 from quadbat_drake.control.subspace_lqr import PRESETS, SubspaceLqrParams
 from quadbat_drake.scenario import Scenario, ScenarioError, load_scenario
+
+from docs_blocks import replace_docs_block
 
 SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 

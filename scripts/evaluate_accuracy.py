@@ -22,16 +22,11 @@ import numpy as np
 from quadbat_drake.cli import (
     ScriptParser,
     add_seed_options,
-    check_docs_blocks,
     check_seed_options,
 )
 from quadbat_drake.control.controllers import kinds_from
 from quadbat_drake.metrics import PAPER_TABLE_1, RETURN_LIMIT, compute_metrics
-from quadbat_drake.outputs import (
-    OutputError,
-    prepare_directory,
-    replace_docs_block,
-)
+from quadbat_drake.outputs import OutputError, prepare_directory
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     ScenarioError,
@@ -50,6 +45,8 @@ from quadbat_drake.studies.runner import (
     open_client,
     run_records,
 )
+
+from docs_blocks import check_docs_blocks, replace_docs_block
 
 SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 

@@ -30,17 +30,13 @@ from quadbat_drake.cli import (  # noqa: E402
     add_scenario_options,
     add_seed_options,
     check_count,
-    check_docs_blocks,
     check_seed_options,
     scenario_options,
 )
 from quadbat_drake.juggling import with_bats  # noqa: E402
 from quadbat_drake.outputs import (  # noqa: E402
-    FIGURES,
     OutputError,
-    config_block,
     prepare_directory,
-    replace_docs_block,
     write_figure,
 )
 from quadbat_drake.scenario import (  # noqa: E402
@@ -59,6 +55,13 @@ from quadbat_drake.studies.runner import (  # noqa: E402
     check_workers,
     open_client,
     run_records,
+)
+
+from docs_blocks import (  # noqa: E402
+    FIGURES,
+    check_docs_blocks,
+    config_block,
+    replace_docs_block,
 )
 
 SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md

@@ -41,11 +41,7 @@ from quadbat_drake.cli import (
     scenario_options,
 )
 from quadbat_drake.juggling import with_bats
-from quadbat_drake.outputs import (
-    OutputError,
-    prepare_directory,
-    replace_docs_block,
-)
+from quadbat_drake.outputs import OutputError, prepare_directory
 from quadbat_drake.scenario import (
     ScenarioError,
     load_task_scenario,
@@ -70,6 +66,8 @@ from quadbat_drake.studies.runner import (
     open_client,
     run_records,
 )
+
+from docs_blocks import replace_docs_block
 
 SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 

@@ -34,19 +34,11 @@ from quadbat_drake.cli import (
     ScriptParser,
     add_scenario_options,
     check_count,
-    check_docs_blocks,
-    check_publishable_campaign,
     scenario_options,
 )
 from quadbat_drake.control.controllers import kinds_from
 from quadbat_drake.metrics import RETURN_LIMIT
-from quadbat_drake.outputs import (
-    FIGURES,
-    OutputError,
-    config_block,
-    prepare_directory,
-    replace_docs_block,
-)
+from quadbat_drake.outputs import OutputError, prepare_directory
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     ScenarioError,
@@ -65,6 +57,14 @@ from quadbat_drake.studies.runner import (
     add_campaign_options,
     check_workers,
     open_client,
+)
+
+from docs_blocks import (
+    FIGURES,
+    check_docs_blocks,
+    check_publishable_campaign,
+    config_block,
+    replace_docs_block,
 )
 
 SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md

@@ -19,7 +19,6 @@ from quadbat_drake.cli import (
 )
 from quadbat_drake.diagram import make_batting_diagram
 from quadbat_drake.outputs import (
-    DIAGRAMS,
     OutputError,
     prepare_outputs,
     write_atomically,
@@ -29,6 +28,8 @@ from quadbat_drake.scenario import (
     ScenarioError,
     load_scenario,
 )
+
+from docs_blocks import DIAGRAMS
 
 
 def stable_graphviz(diagram) -> str:

@@ -32,10 +32,8 @@ from quadbat_drake.cli import (  # noqa: E402
     scenario_options,
 )
 from quadbat_drake.outputs import (  # noqa: E402
-    FIGURES,
     OutputError,
     prepare_directory,
-    replace_docs_block,
     write_figure,
 )
 from quadbat_drake.scenario import (  # noqa: E402
@@ -57,6 +55,8 @@ from quadbat_drake.studies.sensitivity import (  # noqa: E402
     perturbations,
     sensitivity_run,
 )
+
+from docs_blocks import FIGURES, replace_docs_block  # noqa: E402
 
 SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 

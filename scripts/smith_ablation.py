@@ -31,7 +31,6 @@ from quadbat_drake.control.controllers import kinds_from  # noqa: E402
 from quadbat_drake.outputs import (  # noqa: E402
     OutputError,
     prepare_outputs,
-    replace_docs_block,
     write_figure,
 )
 from quadbat_drake.scenario import (  # noqa: E402
@@ -53,6 +52,8 @@ from quadbat_drake.studies.smith_ablation import (  # noqa: E402
     failed_smith_run,
     smith_run,
 )
+
+from docs_blocks import replace_docs_block  # noqa: E402
 
 SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 

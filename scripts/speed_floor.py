@@ -55,11 +55,12 @@ from quadbat_drake.diagram import (
     log_rate,
     mocap_latency_frames,
 )
-from quadbat_drake.outputs import cpu_name, replace_docs_block
 from quadbat_drake.plants.rigid_body_quadrotor import rotor_positions
 from quadbat_drake.quadrotor_model import hover_thrust
 from quadbat_drake.scenario import GRAVITY, Scenario, load_scenario
 from quadbat_drake.simulation import end_time
+
+from docs_blocks import cpu_name, replace_docs_block
 
 SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 

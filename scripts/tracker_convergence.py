@@ -23,7 +23,6 @@ from quadbat_drake.cli import (  # noqa: E402
 from quadbat_drake.outputs import (  # noqa: E402
     OutputError,
     prepare_outputs,
-    replace_docs_block,
     write_figure,
 )
 from quadbat_drake.plants.ball_model import predict_plane_crossing  # noqa: E402
@@ -38,6 +37,8 @@ from quadbat_drake.signals import (  # noqa: E402
     Prediction,
 )
 from quadbat_drake.simulation import simulate  # noqa: E402
+
+from docs_blocks import replace_docs_block  # noqa: E402
 
 SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 

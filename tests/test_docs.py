@@ -2,7 +2,7 @@
 layout: short README, links that resolve, each generated block written by
 the one script it names, the README's headline figures as in
 docs/results.md, small modules, layouts in signals.py alone; and the block
-writer itself (quadbat_drake/outputs.py)."""
+writer itself (scripts/docs_blocks.py)."""
 
 import ast
 import graphlib
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from quadbat_drake import outputs
+import docs_blocks
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -218,7 +218,7 @@ kept
 def test_a_block_is_replaced_with_its_provenance(tmp_path):
     page = tmp_path / "results.md"
     page.write_text(PAGE)
-    outputs.replace_docs_block("table", "| new |", script="a.py", page=page)
+    docs_blocks.replace_docs_block("table", "| new |", script="a.py", page=page)
     text = page.read_text()
     assert "old" not in text and "kept" in text
     body = text.split("scripts/a.py -->\n")[1].split("<!-- END table")[0]
@@ -234,13 +234,13 @@ def test_a_block_is_written_by_its_script_alone(tmp_path):
     page.write_text(PAGE)
     with pytest.raises(ValueError, match="block 'table' is written by "
                        "another script, not scripts/b.py"):
-        outputs.replace_docs_block("table", "x", script="b.py", page=page)
+        docs_blocks.replace_docs_block("table", "x", script="b.py", page=page)
     with pytest.raises(ValueError, match="no 'missing' block of "
                        "scripts/a.py"):
-        outputs.replace_docs_block("missing", "x", script="a.py", page=page)
+        docs_blocks.replace_docs_block("missing", "x", script="a.py", page=page)
     assert page.read_text() == PAGE
-    assert outputs.docs_has_block("table", "a.py", page)
-    assert not outputs.docs_has_block("table", "b.py", page)
+    assert docs_blocks.docs_has_block("table", "a.py", page)
+    assert not docs_blocks.docs_has_block("table", "b.py", page)
 
 
 FILE_NAME = re.compile(r"`([\w./-]+\.(?:py|yaml|md|svg|png))[`:\s]")

@@ -11,9 +11,9 @@ import signal
 from pathlib import Path
 
 import pytest
+from helpers import SCRIPT_NAMES, SCRIPTS
 from input_corpus import corpus
 
-SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 CASES = corpus()
 DEADLINE = 30  # s; a refusal takes milliseconds
 
@@ -70,8 +70,7 @@ def _write(directory: Path, files: dict) -> None:
 def test_the_corpus_covers_every_script():
     """At least 150 cases, and a case for each script."""
     assert len(CASES) >= 150
-    assert {case[0] for case in CASES.values()} == {
-        p.name for p in SCRIPTS.glob("*.py")}
+    assert {case[0] for case in CASES.values()} == set(SCRIPT_NAMES)
 
 
 @pytest.mark.parametrize("case", CASES)

@@ -6,10 +6,10 @@ import xml.etree.ElementTree as ElementTree
 
 import numpy as np
 import pytest
-from helpers import assert_user_error, run_script
+from docs_blocks import DIAGRAMS
+from helpers import SCRIPT_NAMES, assert_user_error, run_script
 
 from quadbat_drake.diagram import LOGGED, log_rate
-from quadbat_drake.outputs import DIAGRAMS
 from quadbat_drake.scenario import (
     DEFAULT_SCENARIO_PATH,
     load_scenario,
@@ -212,10 +212,6 @@ def test_bad_input_exits_2_with_one_line(tmp_path, case):
 
 
 # --- render_diagram.py and benchmark.py -------------------------------------
-
-SCRIPT_NAMES = sorted(path.name for path in (
-    DEFAULT_SCENARIO_PATH.parents[2] / "scripts").glob("*.py"))
-
 
 @pytest.mark.parametrize("name", SCRIPT_NAMES)
 def test_every_script_refuses_an_unknown_option_in_one_line(tmp_path, name):

@@ -18,6 +18,9 @@ from quadbat_drake.scenario import GRAVITY, BallParams
 
 GRAVITY_VECTOR = np.array([0.0, 0.0, -GRAVITY])
 SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
+# The entry points: every file of scripts/ but the docs writer they share.
+SCRIPT_NAMES = sorted(path.name for path in SCRIPTS.glob("*.py")
+                      if path.name != "docs_blocks.py")
 # solve_ivp settings of the reference ball flights.
 REFERENCE = dict(method="DOP853", rtol=1e-12, atol=1e-13)
 HUGE = 10**400  # an integer no float can hold
