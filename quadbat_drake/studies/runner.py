@@ -8,11 +8,14 @@ import contextlib
 import json
 import logging
 import os
+import socket
 import threading
 from pathlib import Path
 
 import dask
 from distributed import Client, LocalCluster, as_completed
+from distributed.comm import parse_address
+from distributed.comm.addressing import parse_host_port
 from tqdm import tqdm
 
 from quadbat_drake.cli import MAX_WORKERS, check_count, directory_argument
@@ -79,7 +82,21 @@ def _connected(scheduler: str) -> Client:
     """A Client of the scheduler at `scheduler`, or CampaignError within
     CONNECT_TIMEOUT (and a little): a peer that answers but speaks no
     Dask (an HTTP server) would otherwise hold the handshake forever, so
-    the Client is made on a daemon thread, left behind if it hangs."""
+    the Client is made on a daemon thread, left behind if it hangs. A
+    TCP address that refuses the connection (nothing listens) is refused
+    at once, not after the Client's retries for CONNECT_TIMEOUT."""
+    try:
+        protocol, location = parse_address(scheduler)
+        host_port = parse_host_port(location)
+    except ValueError:  # not an address: the Client says why
+        protocol = None
+    if protocol in ("tcp", "tls"):
+        try:
+            socket.create_connection(host_port,
+                                     timeout=CONNECT_TIMEOUT).close()
+        except OSError as e:
+            raise CampaignError(
+                f"--scheduler {scheduler}: cannot connect ({e})") from None
     made = {}
 
     def connect():
