@@ -37,12 +37,12 @@ from quadbat_drake.planning.reference import (
     segment_two_start_state,
 )
 from quadbat_drake.planning.terminal_state import TerminalState, terminal_state
+from quadbat_drake.planning.view import PlanningView
 from quadbat_drake.plants.ball_model import PlaneCrossing
 from quadbat_drake.scenario import (
     GRAVITY,
     BallParams,
     RacketParams,
-    Scenario,
 )
 from quadbat_drake.signals import (
     COMMAND_ATTITUDE,
@@ -78,7 +78,7 @@ class PlanningFailure(Exception):
     """The batting task is infeasible; the message says why, in words."""
 
 
-def flight_times(scenario: Scenario) -> list[float | None]:
+def flight_times(scenario: PlanningView) -> list[float | None]:
     """Batted flight times to try: None (the apex decides) when
     batting.apex_height is set, batting.flight_time for the fixed
     planner, else batting.flight_time_range in planner.flight_time_step
@@ -92,7 +92,7 @@ def flight_times(scenario: Scenario) -> list[float | None]:
                      scenario.planner.flight_time_step).tolist() or [lo]
 
 
-def batting_terminals(scenario: Scenario, crossing: PlaneCrossing, target,
+def batting_terminals(scenario: PlanningView, crossing: PlaneCrossing, target,
                       ball: BallParams, apex: float | None,
                       racket: RacketParams):
     """[(flight time, TerminalState)] for each batted flight time that can
@@ -124,7 +124,7 @@ def batting_terminals(scenario: Scenario, crossing: PlaneCrossing, target,
     return found
 
 
-def return_efforts(scenario: Scenario, bat, limits: EffortLimits,
+def return_efforts(scenario: PlanningView, bat, limits: EffortLimits,
                    disturbance) -> np.ndarray:
     """The least peak effort of a return home (return_reference, at
     planner.return_duration times each of planner.return_checks) from
@@ -160,7 +160,7 @@ def aim_sensitivity(terminal: TerminalState, restitution: float,
     return (1 + restitution) * approach * flight_time
 
 
-def _with_returns(scenario: Scenario, found, bats, limits: EffortLimits,
+def _with_returns(scenario: PlanningView, found, bats, limits: EffortLimits,
                   disturbance) -> list:
     """`found` with, last in each, whether the candidate's bat (`bats`, by
     its index, last in each of `found`) leaves a return home within
@@ -196,7 +196,7 @@ class BatTask:
     limits: EffortLimits
 
     @classmethod
-    def of(cls, scenario: Scenario, *, time: float, start,
+    def of(cls, scenario: PlanningView, *, time: float, start,
            crossing: PlaneCrossing, target=None,
            ball: BallParams | None = None, apex: float | None = None,
            restitution: float | None = None,
@@ -217,7 +217,7 @@ class BatTask:
             EffortLimits.of(scenario.quadrotor, scenario.controller))
 
 
-def reachable_terminals(scenario: Scenario, task: BatTask,
+def reachable_terminals(scenario: PlanningView, task: BatTask,
                         shortest: float):
     """(flight times, TerminalStates, why the first cannot be flown or
     None) of the batted flight times (batting_terminals) that leave
@@ -243,7 +243,7 @@ def reachable_terminals(scenario: Scenario, task: BatTask,
     return flights, terminals, first_failure
 
 
-def choose(scenario: Scenario, task: BatTask, candidates, flights,
+def choose(scenario: PlanningView, task: BatTask, candidates, flights,
            terminals, first_failure, *,
            returns=None) -> tuple[PlanChoice, int]:
     """(PlanChoice, the index of the candidate chosen) among `candidates`
@@ -292,7 +292,7 @@ def choose(scenario: Scenario, task: BatTask, candidates, flights,
         float(peak[k]), ramp), k
 
 
-def plan_batting(scenario: Scenario, *, time: float, start,
+def plan_batting(scenario: PlanningView, *, time: float, start,
                  crossing: PlaneCrossing, target=None,
                  ball: BallParams | None = None, apex: float | None = None,
                  restitution: float | None = None, disturbance=None):
@@ -355,7 +355,7 @@ def plan_batting(scenario: Scenario, *, time: float, start,
     return terminal, reference, choice
 
 
-def return_candidates(scenario: Scenario, *, time: float, start,
+def return_candidates(scenario: PlanningView, *, time: float, start,
                       disturbance=(0.0, 0.0, 0.0)) -> list:
     """(stretch, peak effort, Reference) of the return home from `start`
     = [p, v, a, jerk, snap] at `time` s, flown under `disturbance`
@@ -378,7 +378,7 @@ def return_candidates(scenario: Scenario, *, time: float, start,
     return found
 
 
-def plan_return(scenario: Scenario, *, time: float, start,
+def plan_return(scenario: PlanningView, *, time: float, start,
                 disturbance=(0.0, 0.0, 0.0)) -> Reference:
     """The return home (return_candidates) flown: the first whose peak
     effort is at most planner.return_effort (leaving the bat fast, a

@@ -20,11 +20,12 @@ from quadbat_drake.planning.batting_plan import (
 from quadbat_drake.planning.juggling_bats import JugglingBats
 from quadbat_drake.planning.reference import Reference, hover_reference
 from quadbat_drake.planning.terminal_state import TerminalState
+from quadbat_drake.planning.view import PlanningView
 from quadbat_drake.plants.ball_model import (
     PlaneCrossing,
     with_drag_coefficient,
 )
-from quadbat_drake.scenario import BallParams, Scenario
+from quadbat_drake.scenario import BallParams
 from quadbat_drake.signals import (
     BALL_POSITION,
     COMMAND_DERIVATIVES,
@@ -190,7 +191,7 @@ class BattingPlanner(LeafSystem):
     model).
     """
 
-    def __init__(self, scenario: Scenario, *, preview: float = 0.0,
+    def __init__(self, scenario: PlanningView, *, preview: float = 0.0,
                  plan=None):
         super().__init__()
         self.scenario = scenario
@@ -452,7 +453,7 @@ class BattingPlanner(LeafSystem):
                              .output_vector(context.get_time()))
 
 
-def add_batting_planner(builder, scenario: Scenario, estimates, *,
+def add_batting_planner(builder, scenario: PlanningView, estimates, *,
                         preview: float, plan=None) -> BattingPlanner:
     """Adds the ground station's "planner" (BattingPlanner with `preview`
     and `plan`, default plan_batting) on the station's `estimates`

@@ -20,11 +20,11 @@ from quadbat_drake.planning.reference import (
     segment_two_start_state,
 )
 from quadbat_drake.planning.terminal_state import TerminalState
+from quadbat_drake.planning.view import PlanningView
 from quadbat_drake.quadrotor_model import hover_thrust
 from quadbat_drake.scenario import (
     GRAVITY,
     PlannerParams,
-    Scenario,
     thrust_band,
 )
 
@@ -39,7 +39,7 @@ _COARSE = [5, 10]
 _REFINE_BATCH = 32
 
 
-def segment_two_durations(scenario: Scenario) -> np.ndarray:
+def segment_two_durations(scenario: PlanningView) -> np.ndarray:
     """Segment-two durations to try. Fixed planner: segment_two_duration,
     then shorter ones down to planner.min_segment_two, longest first (they
     leave segment one more time when the bat is near or far away);
@@ -55,7 +55,7 @@ def segment_two_durations(scenario: Scenario) -> np.ndarray:
     return np.arange(lo, hi + 1e-9, step)
 
 
-def segment_two_thrusts(scenario: Scenario, terminal: TerminalState):
+def segment_two_thrusts(scenario: PlanningView, terminal: TerminalState):
     """Segment-two thrusts (N) to try: None (the variant's own: for
     "consistent", no velocity along the normal at t1), and, for the
     optimal planner and the consistent reference,
@@ -149,7 +149,7 @@ class Candidates:
                                self.begin[i] + local - release, self.limits)
 
 
-def _throw_grid(scenario: Scenario, terminal: TerminalState, *,
+def _throw_grid(scenario: PlanningView, terminal: TerminalState, *,
                 time: float, at_rest: bool):
     """The (tau, delay, thrust, cruise) arrays a single throw's plan from
     `time` s to `terminal` tries: segment_two_durations, start delays
@@ -174,7 +174,7 @@ def _throw_grid(scenario: Scenario, terminal: TerminalState, *,
     return tuple(np.array(x) for x in zip(*grid))
 
 
-def throw_candidates(scenario: Scenario, terminals, *, time: float,
+def throw_candidates(scenario: PlanningView, terminals, *, time: float,
                      start: np.ndarray, at_rest: bool, limits: EffortLimits,
                      disturbance: np.ndarray) -> Candidates:
     """Candidates of a single throw's plans (_throw_grid; `at_rest`: the

@@ -25,6 +25,7 @@ from quadbat_drake.planning.juggling_stroke import (
     stroke_reference,
 )
 from quadbat_drake.planning.terminal_state import TerminalState
+from quadbat_drake.planning.view import PlanningView
 from quadbat_drake.plants.ball_model import (
     PlaneCrossing,
     predict_plane_crossing,
@@ -33,12 +34,11 @@ from quadbat_drake.scenario import (
     GRAVITY,
     BallParams,
     PlannerParams,
-    Scenario,
 )
 from quadbat_drake.signals import AIM_TARGET, Aim
 
 
-def next_bat_interval(scenario: Scenario, terminal: TerminalState,
+def next_bat_interval(scenario: PlanningView, terminal: TerminalState,
                       ball: BallParams) -> float:
     """s from the bat of `terminal` until the ball, flying as `ball`,
     comes back down through the batting plane (drag-free if it does not:
@@ -81,7 +81,7 @@ def level_efforts(terminal: TerminalState, levels, mass: float,
     return peak, thrust, rotors
 
 
-def stroke_candidates(scenario: Scenario, terminals, ball: BallParams, *,
+def stroke_candidates(scenario: PlanningView, terminals, ball: BallParams, *,
                       time: float, start: np.ndarray, limits: EffortLimits,
                       disturbance: np.ndarray) -> Candidates:
     """Candidates of the juggling strokes (planning/juggling_stroke.py)
@@ -128,9 +128,9 @@ def stroke_candidates(scenario: Scenario, terminals, ball: BallParams, *,
                       limits, disturbance, ramp)
 
 
-def stroke_plan(scenario: Scenario, terminal: TerminalState, *, push: float,
-                ramp: float, time: float, start, ball: BallParams,
-                disturbance):
+def stroke_plan(scenario: PlanningView, terminal: TerminalState, *,
+                push: float, ramp: float, time: float, start,
+                ball: BallParams, disturbance):
     """(terminal, reference) of the stroke with a push of `push` s and
     ramps of `ramp` s from `start` = [p, v, a, jerk, snap] at `time` s to
     the bat of `terminal` (with its drift_free_terminal velocity across
@@ -144,7 +144,7 @@ def stroke_plan(scenario: Scenario, terminal: TerminalState, *, push: float,
         disturbance=disturbance)
 
 
-def plan_juggling_bat(scenario: Scenario, *, time: float, start,
+def plan_juggling_bat(scenario: PlanningView, *, time: float, start,
                       crossing: PlaneCrossing, target=None,
                       ball: BallParams | None = None,
                       apex: float | None = None,
@@ -183,7 +183,7 @@ class JugglingBats:
     gates_replans = False
     plan = staticmethod(plan_juggling_bat)  # each bat's plan
 
-    def __init__(self, scenario: Scenario):
+    def __init__(self, scenario: PlanningView):
         self._height = scenario.batting.height
         self._min_interval = scenario.planner.min_bat_interval
 

@@ -8,7 +8,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from quadbat_drake.scenario import GRAVITY, Scenario
+from quadbat_drake.planning.view import PlanningView
+from quadbat_drake.scenario import GRAVITY
 from quadbat_drake.signals import (
     PREDICTION_POSITION,
     Aim,
@@ -77,7 +78,7 @@ class JugglingLearner(LeafSystem):
     aim stays the nominal one, with the model's COR.
     """
 
-    def __init__(self, scenario: Scenario):
+    def __init__(self, scenario: PlanningView):
         super().__init__()
         juggling = scenario.juggling
         self._learning = juggling.learning

@@ -36,7 +36,8 @@ from quadbat_drake.planning.reference import (
     boundary_coefficients,
     boundary_samples,
 )
-from quadbat_drake.scenario import GRAVITY, Scenario
+from quadbat_drake.planning.view import PlanningView
+from quadbat_drake.scenario import GRAVITY
 
 SAMPLES = 16  # samples along a primitive for its peak effort
 
@@ -93,7 +94,7 @@ def primitive_ends(start, position, velocity, normal, duration,
 ORDERS = {"jerk": 3, "snap": 4}
 
 
-def plan_primitive(scenario: Scenario, *, time: float, start, crossing,
+def plan_primitive(scenario: PlanningView, *, time: float, start, crossing,
                    target=None, ball=None, apex=None, restitution=None,
                    disturbance=None, primitive: str = "snap"):
     """(TerminalState, Reference, PlanChoice) of the primitive to the bat
