@@ -174,8 +174,8 @@ def test_evaluation_streams_one_record_per_run_and_resumes(tmp_path):
     assert (out / "juggling_learning.png").read_bytes().startswith(
         PNG_SIGNATURE)
 
-    proc = _evaluate("--seeds", "3", "--resume", "--output-dir", str(out),
-                     cwd=tmp_path)
+    proc = _evaluate("--seeds", "3", "--resume", "--workers", "1",
+                     "--output-dir", str(out), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     lines = (out / "runs.jsonl").read_text().splitlines()
     assert lines[:2] == first and len(lines) == 3

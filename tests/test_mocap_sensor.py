@@ -172,6 +172,20 @@ def test_pose_and_ball_noise_statistics():
     assert np.all(np.abs(off_diagonal) < 4 / np.sqrt(FRAMES))
 
 
+def test_the_ball_has_its_own_noise_when_set():
+    """mocap.ball_position_noise sets the ball's noise alone (here 4 times
+    the pose's position noise: the sample sd within 5 %), and the pose's
+    noise is the same draw as without it; unset, the ball takes
+    position_noise."""
+    assert CLEAN.ball_noise() == CLEAN.position_noise
+    own = dataclasses.replace(CLEAN, ball_position_noise=0.002)
+    poses, frames = _frames(_sensor(own))
+    ball = np.array([f.points[0] for f in frames]) - BALL_STATE[BALL_POSITION]
+    np.testing.assert_allclose(ball.std(axis=0), 0.002, rtol=0.05)
+    plain, _ = _frames(_sensor(CLEAN))
+    np.testing.assert_array_equal(poses, plain)
+
+
 def test_same_seed_same_frames_different_seed_different_noise():
     poses, frames = _frames(_sensor(seed=3), frames=50)
     again, frames_again = _frames(_sensor(seed=3), frames=50)

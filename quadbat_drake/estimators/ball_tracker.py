@@ -233,7 +233,7 @@ class BallTracker(LeafSystem):
         self._drag_variance = (estimator.drag_coefficient_std
                                * ball.drag_coefficient)**2
         self._height = batting_height
-        self._measurement_variance = max(mocap.position_noise**2, 1e-12)
+        self._measurement_variance = max(mocap.ball_noise()**2, 1e-12)
         initial = TrackerState(-1.0, np.zeros((0, 3)), ())
         self._index = self.DeclareAbstractState(AbstractValue.Make(initial))
         self.points_port = self.DeclareAbstractInputPort(

@@ -3,11 +3,12 @@ link, the motion capture and its faults, the ground station's filters and
 its COR estimator."""
 
 import math
+import typing
 from dataclasses import dataclass, field
 
 from quadbat_drake.scenario.rules import (
     MAX_MOCAP_RATE, NON_NEGATIVE, POSITIVE, PROBABILITY, RATE, checked,
-    one_of)
+    one_of, optional)
 
 
 @dataclass
@@ -44,6 +45,10 @@ class MocapParams:
                                   f"must be in [1, {MAX_MOCAP_RATE:g}] Hz"))
     # m, standard deviation
     position_noise: float = checked(0.0005, NON_NEGATIVE)
+    # m, standard deviation of the ball's position (one marker, where the
+    # quadrotor's pose is fitted to several); unset: position_noise
+    ball_position_noise: typing.Optional[float] = checked(
+        None, optional(NON_NEGATIVE))
     # rad, standard deviation
     attitude_noise: float = checked(0.002, NON_NEGATIVE)
     # s, whole frames, at least one
@@ -60,6 +65,12 @@ class MocapParams:
     # m, strays lie within +-spread in x, y
     stray_spread: float = checked(1.5, NON_NEGATIVE)
     faults: MocapFaults = field(default_factory=MocapFaults)
+
+    def ball_noise(self) -> float:
+        """m, the standard deviation of the ball's measured position."""
+        if self.ball_position_noise is None:
+            return self.position_noise
+        return self.ball_position_noise
 
 
 @dataclass

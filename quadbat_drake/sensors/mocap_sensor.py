@@ -61,7 +61,7 @@ class _NoiseBlock:
             rng.normal(0.0, params.attitude_noise, (frames, 3))], axis=1)
         rng = np.random.default_rng([seed, _BALL_STREAM, block])
         self.ball_dropout = rng.random(frames)
-        self.ball_noise = rng.normal(0.0, params.position_noise, (frames, 3))
+        self.ball_noise = rng.normal(0.0, params.ball_noise(), (frames, 3))
         counts = rng.poisson(params.reflections_per_frame, frames)
         self.reflection_start = np.concatenate([[0], np.cumsum(counts)])
         self.reflections = _stray_points(rng, params, int(counts.sum()))
@@ -99,7 +99,7 @@ class MocapSensor(LeafSystem):
     (m), phi, theta, psi (rad)] with Gaussian noise (position_noise,
     attitude_noise), valid = 0 when the quadrotor was dropped from the
     frame (dropout_probability). ``points`` is a
-    PointFrame: the ball's position with position_noise (unless dropped),
+    PointFrame: the ball's position with ball_noise() (unless dropped),
     the static markers, and a Poisson number of reflections anywhere in the
     scene, shuffled. MocapFaults can corrupt frames on purpose (NaN or inf
     in one pose value and the ball point, a jump of the ball point, a
