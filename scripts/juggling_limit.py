@@ -25,8 +25,6 @@ stroke family's and the band's bounds) and the runs of each COR flown;
 Exit codes: 0 when the runs ran (failed runs are results), 2 for a bad
 configuration or argument (one line on stderr), 1 for anything else."""
 
-import dataclasses
-import functools
 import sys
 from pathlib import Path
 
@@ -41,30 +39,23 @@ from quadbat_drake.cli import (
     scenario_options,
 )
 from quadbat_drake.juggling import with_bats
-from quadbat_drake.outputs import OutputError, prepare_directory
-from quadbat_drake.scenario import (
-    ScenarioError,
-    load_task_scenario,
-    scenario_to_dict,
-)
+from quadbat_drake.outputs import OutputError
+from quadbat_drake.scenario import ScenarioError, load_task_scenario
 from quadbat_drake.seeds import JUGGLING_EVALUATION_FIRST_SEED
-from quadbat_drake.studies.juggling_evaluation import (
-    evaluation_run,
-    failed_evaluation_run,
-)
 from quadbat_drake.studies.juggling_limits import (
+    COR_STEP,
     TOSS_HEIGHT,
+    LimitFlights,
     band_bound,
+    lowest_juggled,
+    on_off,
     stroke_bound,
-    tossed,
-    with_racket,
 )
 from quadbat_drake.studies.runner import (
     CampaignError,
     add_campaign_options,
     check_workers,
     open_client,
-    run_records,
 )
 
 from docs_blocks import replace_docs_block
@@ -73,7 +64,6 @@ SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 
 CONFIG = Path(__file__).resolve().parents[1] / "quadbat_drake" / \
     "scenarios" / "juggling.yaml"
-COR_STEP = 0.005  # bisection points are rounded to this
 
 
 def _arguments(argv):
@@ -115,75 +105,12 @@ def _arguments(argv):
     return args
 
 
-class _Flights:
-    """Flies a COR's runs at an apex (a campaign each) and keeps them."""
-
-    def __init__(self, client, scenario, args):
-        self._client, self._scenario, self._args = client, scenario, args
-        self.flown = []  # (apex, COR, runs) in the order flown
-
-    def juggled(self, apex: float, learning: bool,
-                restitution: float) -> bool:
-        """Whether at least --min-made seeds made every bat at `apex` m
-        off a racket of COR `restitution`, `learning` on or off."""
-        args = self._args
-        scenario = tossed(with_racket(dataclasses.replace(
-            self._scenario, juggling=dataclasses.replace(
-                self._scenario.juggling, apex_height=apex,
-                learning=learning), seed=args.first_seed), restitution),
-            apex)
-        directory = prepare_directory(
-            args.output_dir / f"apex_{apex:g}" / f"learning_{_on(learning)}"
-            / f"cor_{restitution:.3f}")
-        records, _ = run_records(
-            self._client, functools.partial(evaluation_run, scenario,
-                                            (learning,), args.bats),
-            args.seeds, directory=directory,
-            identity=dict(config=str(args.config),
-                          first_seed=args.first_seed,
-                          scenario=scenario_to_dict(scenario),
-                          seeds=args.seeds, bats=args.bats),
-            extendable="seeds", resume=args.resume,
-            failed=functools.partial(failed_evaluation_run, scenario,
-                                     (learning,)),
-            records_file="runs.jsonl", unit="run",
-            desc=f"apex {apex:g} m, learning {_on(learning)}, "
-                 f"COR {restitution:.3f}")
-        runs = sorted((r for r in records if r["case"] < args.seeds),
-                      key=lambda r: r["case"])
-        self.flown.append((apex, learning, restitution, runs))
-        return sum(r["consecutive_bats"] >= args.bats
-                   for r in runs) >= args.min_made
-
-
-def _on(learning: bool) -> str:
-    return "on" if learning else "off"
-
-
-def lowest_juggled(flights: _Flights, apex: float, learning: bool,
-                   low: float, high: float, resolution: float):
-    """(lowest COR juggled, highest not) at `apex` m, `learning` on or
-    off: `high` flown first, then bisected down towards `low` (not flown)
-    until within `resolution`; (None, high) if `high` is not juggled."""
-    if not flights.juggled(apex, learning, high):
-        return None, high
-    while high - low > resolution:
-        middle = round((low + high) / 2 / COR_STEP) * COR_STEP
-        if middle <= low or middle >= high:
-            break
-        if flights.juggled(apex, learning, middle):
-            high = middle
-        else:
-            low = middle
-    return high, low
-
-
 def _runs_row(apex, learning, restitution, runs, bats) -> str:
     made = np.array([r["consecutive_bats"] for r in runs])
     errors = np.abs([e for r in runs for e in r["apex_error"]
                      if e is not None])
     median = f"{np.median(errors):.3f}" if len(errors) else "-"
-    return (f"| {apex:g} | {_on(learning)} | {restitution:.3f} | "
+    return (f"| {apex:g} | {on_off(learning)} | {restitution:.3f} | "
             f"{int((made >= bats).sum())} "
             f"of {len(runs)} | {int(made.min())} | {median} |")
 
@@ -197,7 +124,7 @@ def tables(rows, flown, seeds: int, made: int, bats: int) -> str:
     for apex, learning, lowest, highest, stroke, band in rows:
         below = (f"{highest:.3f} (the stroke's bound, not flown)"
                  if highest == stroke else f"{highest:.3f}")
-        lines.append(f"| {apex:g} | {_on(learning)} | "
+        lines.append(f"| {apex:g} | {on_off(learning)} | "
                      f"{'none' if lowest is None else f'{lowest:.3f}'} | "
                      f"{below} | {stroke:.3f} | {band:.3f} |")
     lines += ["", f"| apex (m) | learning | COR | made {bats} bats | "
@@ -217,7 +144,11 @@ def main(argv=None) -> int:
         with_bats(scenario, args.bats)  # juggle.py's check of --bats
         rows = []
         with open_client(args.workers, args.scheduler) as client:
-            flights = _Flights(client, scenario, args)
+            flights = LimitFlights(
+                client, scenario, seeds=args.seeds,
+                first_seed=args.first_seed, bats=args.bats,
+                min_made=args.min_made, output_dir=args.output_dir,
+                resume=args.resume, config=args.config)
             for apex in args.apexes:
                 stroke = stroke_bound(scenario, apex)
                 band = band_bound(scenario, apex)

@@ -1,7 +1,8 @@
-"""How low a racket COR the rotors can juggle to a given apex, from the
-model: the bound of the rotors' band and the bound of the juggling
-stroke's family, beside which scripts/juggling_limit.py sets the lowest
-COR its flights juggle (the racket and the toss it flies them with).
+"""How low a racket COR the rotors can juggle to a given apex: from the
+model, the bound of the rotors' band and the bound of the juggling
+stroke's family; from flights (the racket and the toss they are flown
+with), the lowest COR juggled, bisected (LimitFlights, lowest_juggled;
+scripts/juggling_limit.py runs them).
 
 A racket of COR e that meets a ball coming down at w_in and must send it
 back up at w_out moves up at u = (w_out - e w_in) / (1 + e) at the bat,
@@ -17,6 +18,8 @@ most 1) at its push and fall levels, vertically (no correction on it).
 """
 
 import dataclasses
+import functools
+from pathlib import Path
 
 import numpy as np
 
@@ -26,7 +29,18 @@ from quadbat_drake.planning.juggling_bats import level_efforts, stroke_shapes
 from quadbat_drake.planning.juggling_stroke import periodic_levels
 from quadbat_drake.planning.terminal_state import terminal_state
 from quadbat_drake.plants.ball_model import predict_plane_crossing
-from quadbat_drake.scenario import GRAVITY, Scenario, believed
+from quadbat_drake.outputs import prepare_directory
+from quadbat_drake.scenario import (
+    GRAVITY,
+    Scenario,
+    believed,
+    scenario_to_dict,
+)
+from quadbat_drake.studies.juggling_evaluation import (
+    evaluation_run,
+    failed_evaluation_run,
+)
+from quadbat_drake.studies.runner import run_records
 
 # The rim's COR over the centre's of the paper's racket (Fig. 6: 0.5/0.7).
 RIM_RATIO = 0.5 / 0.7
@@ -35,6 +49,7 @@ RIM_RATIO = 0.5 / 0.7
 TOSS_HEIGHT = 0.3
 TOSS_DRIFT = 0.1
 _BISECTIONS = 40
+COR_STEP = 0.005  # the flown CORs are rounded to this
 
 
 def with_racket(scenario: Scenario, restitution: float) -> Scenario:
@@ -140,3 +155,75 @@ def stroke_bound(scenario: Scenario, apex: float) -> float:
     """The lowest COR whose periodic juggling stroke to `apex` m is within
     the band (periodic_effort at most 1)."""
     return _lowest(lambda e: periodic_effort(scenario, apex, e) <= 1.0)
+
+
+def on_off(learning: bool) -> str:
+    """The learning mode's name: "on" or "off"."""
+    return "on" if learning else "off"
+
+
+class LimitFlights:
+    """Flies the runs of a COR at an apex, a campaign each (the studies'
+    runner), and keeps them: `seeds` juggling runs of `bats` bats from
+    `first_seed`, in output_dir/apex_A/learning_L/cor_C/runs.jsonl
+    (`resume` keeps the runs there; `config` is the scenario file, for
+    the record)."""
+
+    def __init__(self, client, scenario: Scenario, *, seeds: int,
+                 first_seed: int, bats: int, min_made: int,
+                 output_dir: Path, resume: bool, config: Path):
+        self._client, self._scenario = client, scenario
+        self._seeds, self._first_seed, self._bats = seeds, first_seed, bats
+        self._min_made, self._output_dir = min_made, output_dir
+        self._resume, self._config = resume, config
+        self.flown = []  # (apex, learning, COR, runs) in the order flown
+
+    def juggled(self, apex: float, learning: bool,
+                restitution: float) -> bool:
+        """Whether at least `min_made` seeds made every bat at `apex` m
+        off a racket of COR `restitution`, `learning` on or off."""
+        scenario = tossed(with_racket(dataclasses.replace(
+            self._scenario, juggling=dataclasses.replace(
+                self._scenario.juggling, apex_height=apex,
+                learning=learning), seed=self._first_seed), restitution),
+            apex)
+        directory = prepare_directory(
+            self._output_dir / f"apex_{apex:g}"
+            / f"learning_{on_off(learning)}" / f"cor_{restitution:.3f}")
+        records, _ = run_records(
+            self._client, functools.partial(evaluation_run, scenario,
+                                            (learning,), self._bats),
+            self._seeds, directory=directory,
+            identity=dict(config=str(self._config),
+                          first_seed=self._first_seed,
+                          scenario=scenario_to_dict(scenario),
+                          seeds=self._seeds, bats=self._bats),
+            extendable="seeds", resume=self._resume,
+            failed=functools.partial(failed_evaluation_run, scenario,
+                                     (learning,)),
+            records_file="runs.jsonl", unit="run",
+            desc=f"apex {apex:g} m, learning {on_off(learning)}, "
+                 f"COR {restitution:.3f}")
+        runs = sorted((r for r in records if r["case"] < self._seeds),
+                      key=lambda r: r["case"])
+        self.flown.append((apex, learning, restitution, runs))
+        return sum(r["consecutive_bats"] >= self._bats
+                   for r in runs) >= self._min_made
+
+
+def lowest_juggled(flights: LimitFlights, apex: float, learning: bool,
+                   low: float, high: float, resolution: float):
+    """(lowest COR juggled, highest not) at `apex` m, `learning` on or
+    off: `high` flown first, then bisected down towards `low` (not flown)
+    until within `resolution`; (None, high) if `high` is not juggled."""
+    if not flights.juggled(apex, learning, high):
+        return None, high
+    while high - low > resolution:
+        middle = round((low + high) / 2 / COR_STEP) * COR_STEP
+        if middle <= low or middle >= high:
+            break
+        if flights.juggled(apex, learning, middle):
+            high = middle
+        else:
+            low = middle
+    return high, low
