@@ -15,6 +15,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+from helpers import SCRIPT_NAMES
 
 from quadbat_drake.cli import MAX_RUNS
 from quadbat_drake.scenario import DEFAULT_SCENARIO_PATH, load_scenario
@@ -231,6 +232,33 @@ OWN = [
     ("render_diagram.py", ["--output-dir", "{in}/file"], {"file": ""},
      "--output-dir"),
     ("cascade_analysis.py", ["--no-such-option"], {}, "--no-such-option"),
+    # --update-docs: a block docs/results.md lacks, before anything is
+    # flown (the scenario file need not even exist: the check comes first)
+    ("monte_carlo.py", ["--config", "elsewhere.yaml", "--cases", "1",
+                        "--update-docs"], {},
+     "--update-docs: docs/results.md has no 'envelope elsewhere' block of "
+     "scripts/monte_carlo.py for this run"),
+    ("benchmark_juggling.py", ["--bats", "3", "--update-docs"], {},
+     "--update-docs: docs/results.md has no 'juggling speed 3' block of "
+     "scripts/benchmark_juggling.py for this run"),
+    # --update-docs publishes, so it refuses a development seed (a campaign
+    # of seeds.DEVELOPMENT_CAMPAIGNS, or a study whose seeds reach one of
+    # seeds.DEVELOPMENT_SEEDS)
+    ("monte_carlo.py", ["--seed", "77", "--update-docs"], {},
+     "--update-docs publishes: campaign seed 77 is a development campaign "
+     "(quadbat_drake/seeds.py); fly the evaluation campaign (the default "
+     f"--seed, {EVALUATION_CAMPAIGN})"),
+    ("evaluate_accuracy.py", ["--first-seed", "100", "--update-docs"], {},
+     "--update-docs publishes: seed 100 is a development seed "
+     "(quadbat_drake/seeds.py); fly the evaluation seeds (the default "
+     "--first-seed)"),
+    ("monte_carlo.py", ["--seed", "4216", "--update-docs"], {},
+     "--update-docs publishes: campaign seed 4216 is a development "
+     "campaign (quadbat_drake/seeds.py)"),
+    # 10 seeds from 74600 reach 74608, the first seed published before
+    ("sensitivity.py", ["--first-seed", "74600", "--update-docs"], {},
+     "--update-docs publishes: seed 74608 is a development seed "
+     "(quadbat_drake/seeds.py)"),
     # replay_3d.py: a run directory
     ("replay_3d.py", ["{in}/missing"], {}, "missing"),
     ("replay_3d.py", ["{in}/file"], {"file": ""}, "file"),
@@ -289,4 +317,12 @@ def corpus() -> dict:
     for number, (script, args, files, fragment) in enumerate(OWN):
         cases[f"{Path(script).stem}-{number}"] = (script, args, files,
                                                   fragment)
+    # Every script parses with ScriptParser: an unknown option is one line.
+    for script in SCRIPT_NAMES:
+        if not any(c[:2] == (script, ["--no-such-option"])
+                   for c in cases.values()):
+            positional = ["{in}"] if script == "replay_3d.py" else []
+            cases[f"{Path(script).stem}-unknown_option"] = (
+                script, [*positional, "--no-such-option"], {},
+                "--no-such-option")
     return cases

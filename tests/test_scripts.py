@@ -7,7 +7,7 @@ import xml.etree.ElementTree as ElementTree
 import numpy as np
 import pytest
 from docs_blocks import DIAGRAMS
-from helpers import SCRIPT_NAMES, assert_user_error, run_script
+from helpers import assert_user_error, run_script
 
 from quadbat_drake.diagram import LOGGED, log_rate
 from quadbat_drake.scenario import (
@@ -213,13 +213,13 @@ def test_bad_input_exits_2_with_one_line(tmp_path, case):
 
 # --- render_diagram.py and benchmark.py -------------------------------------
 
-@pytest.mark.parametrize("name", SCRIPT_NAMES)
-def test_every_script_refuses_an_unknown_option_in_one_line(tmp_path, name):
-    """Every script parses with ScriptParser: an unknown option is one
-    line on stderr naming the script, exit code 2."""
-    positional = ["run_dir"] if name == "replay_3d.py" else []
-    proc = run_script(name, *positional, "--no-such-option", cwd=tmp_path)
-    assert_user_error(proc, name, ["--no-such-option"],
+def test_a_script_refuses_an_unknown_option_in_one_line(tmp_path):
+    """As a process: exit code 2, one stderr line naming the script, no
+    traceback (every script's unknown option is a case of the input
+    corpus, run in-process)."""
+    proc = run_script("simulate_batting.py", "--no-such-option",
+                      cwd=tmp_path)
+    assert_user_error(proc, "simulate_batting.py", ["--no-such-option"],
                       tmp_path / "outputs", tmp_path)
 
 
@@ -285,52 +285,6 @@ def test_cascade_analysis_tabulates_each_preset(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr == ("cascade_analysis.py: link.rate: must be in "
                            "[1, 10000] Hz, got 0.0\n")
-
-
-@pytest.mark.parametrize("script, args, block", [
-    ("monte_carlo.py", ("--config", "elsewhere.yaml", "--cases", "1"),
-     "envelope elsewhere"),
-    ("benchmark_juggling.py", ("--bats", "3"), "juggling speed 3"),
-])
-def test_update_docs_without_a_block_stops_before_any_run(tmp_path, script,
-                                                          args, block):
-    """--update-docs for a block docs/results.md lacks is one line and
-    exit code 2 before anything is flown (the scenario file need not even
-    exist: the check comes first)."""
-    proc = run_script(script, *args, "--update-docs", cwd=tmp_path)
-    assert_user_error(proc, script, [
-        f"--update-docs: docs/results.md has no '{block}' block of "
-        f"scripts/{script} for this run"], tmp_path / "outputs", tmp_path)
-
-
-@pytest.mark.parametrize("script, args, message", [
-    ("monte_carlo.py", ("--seed", "77"),
-     "--update-docs publishes: campaign seed 77 is a development campaign "
-     "(quadbat_drake/seeds.py); fly the evaluation campaign (the default "
-     f"--seed, {EVALUATION_CAMPAIGN})"),
-    ("evaluate_accuracy.py", ("--first-seed", "100"),
-     "--update-docs publishes: seed 100 is a development seed "
-     "(quadbat_drake/seeds.py); fly the evaluation seeds (the default "
-     "--first-seed)"),
-    ("monte_carlo.py", ("--seed", "4216"),
-     "--update-docs publishes: campaign seed 4216 is a development "
-     "campaign (quadbat_drake/seeds.py); fly the evaluation campaign (the "
-     f"default --seed, {EVALUATION_CAMPAIGN})"),
-    # 10 seeds from 74600 reach 74608, the first seed published before
-    ("sensitivity.py", ("--first-seed", "74600"),
-     "--update-docs publishes: seed 74608 is a development seed "
-     "(quadbat_drake/seeds.py); fly the evaluation seeds (the default "
-     "--first-seed)"),
-])
-def test_update_docs_refuses_development_seeds(tmp_path, script, args,
-                                               message):
-    """--update-docs publishes, so it refuses a development seed (a
-    campaign of seeds.DEVELOPMENT_CAMPAIGNS, or a study whose seeds reach
-    one of seeds.DEVELOPMENT_SEEDS): one line, exit code 2, before
-    anything is flown."""
-    proc = run_script(script, *args, "--update-docs", cwd=tmp_path)
-    assert_user_error(proc, script, [message], tmp_path / "outputs",
-                      tmp_path)
 
 
 def test_evaluation_seeds_are_not_development_seeds():
