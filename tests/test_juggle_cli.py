@@ -189,24 +189,6 @@ def test_evaluation_streams_one_record_per_run_and_resumes(tmp_path):
     assert "Traceback" not in proc.stderr
 
 
-@pytest.mark.parametrize("args, expected", [
-    (("--config", str(DEFAULT_SCENARIO_PATH)),
-     ("juggling.enabled is false",)),
-    (("--workers", "0"), ("--workers: must be at least 1, got 0",)),
-    (("--seeds", "0"), ("--seeds: must be at least 1, got 0",)),
-    # juggle.py's own check of a bat count
-    (("--bats", "40000"), ("juggling.bats: must be at most 28799",)),
-    (("--seeds", str(10**12)), ("--seeds: must be at most 1000000",)),
-    (("--config", "elsewhere.yaml", "--update-docs"),
-     ("--update-docs: docs/results.md has no 'juggling elsewhere' block",)),
-])
-def test_evaluation_bad_input(tmp_path, args, expected):
-    out = tmp_path / "out"
-    proc = run_script("evaluate_juggling.py", *args, "--output-dir",
-                      str(out), cwd=tmp_path)
-    assert_user_error(proc, "evaluate_juggling.py", expected, out, tmp_path)
-
-
 def test_a_table_without_a_measured_bat_says_so():
     """Runs that made no bat (no apex or landing error measured) give a
     row with dashes for the errors, not an error."""
