@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV := .venv
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test browser
+.PHONY: demo test browser peers
 
 $(STAMP): pyproject.toml
 	test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
@@ -23,3 +23,10 @@ browser:
 
 test: $(STAMP) browser
 	$(VENV)/bin/python -m pytest
+
+# The peer simulators of scripts/benchmark_peers.py, in an environment of
+# their own: PyFlyt needs numpy < 2, this package numpy 2.
+PEERS_VENV := .venv-peers
+peers:
+	test -x $(PEERS_VENV)/bin/python || $(PYTHON) -m venv $(PEERS_VENV)
+	$(PEERS_VENV)/bin/python -m pip install --quiet rotorpy==3.0.0 PyFlyt==0.29.0

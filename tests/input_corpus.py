@@ -270,6 +270,11 @@ OWN = [
     ("sensitivity.py", ["--first-seed", "74600", "--update-docs"], {},
      "--update-docs publishes: seed 74608 is a development seed "
      "(quadbat_drake/seeds.py)"),
+    # benchmark_peers.py: the peers' interpreter
+    ("benchmark_peers.py", ["--peer-python", "{in}/none"], {},
+     "--peer-python"),
+    ("benchmark_peers.py", ["--rounds", "0"], {},
+     "--rounds: must be at least 1, got 0"),
     # replay_3d.py: a run directory
     ("replay_3d.py", ["{in}/missing"], {}, "missing"),
     ("replay_3d.py", ["{in}/file"], {"file": ""}, "file"),
