@@ -1,8 +1,10 @@
 """The scripts' command line: their argument parser, whose errors are one
 line and exit code 2, and the options several scripts share (the
-scenario file, its variant and overrides; a study's seeds)."""
+scenario file, its variant and overrides; a study's seeds), and the
+benchmarks' one pinned core."""
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -103,3 +105,10 @@ def default_output_dir(args) -> Path:
     directory."""
     variant = f"_{args.variant}" if args.variant else ""
     return Path("outputs") / f"{args.config.stem}{variant}"
+
+
+def pin_to_one_core() -> None:
+    """This process, and those it starts, on one CPU core (the lowest it
+    may use): the condition of every speed figure."""
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})

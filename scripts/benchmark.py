@@ -9,7 +9,6 @@ frame with 3 and with 100 static markers; --profile adds where a default
 run's time goes (each Python callback's calls and exclusive time per
 call)."""
 
-import os
 import statistics
 import sys
 import tempfile
@@ -23,6 +22,7 @@ from quadbat_drake.cli import (
     ScriptParser,
     add_scenario_options,
     check_count,
+    pin_to_one_core,
     scenario_options,
 )
 from quadbat_drake.estimators.ball_tracker import BallTracker
@@ -285,8 +285,7 @@ def main(argv=None) -> int:
     lines = [f"machine: {machine()}"]
     # The campaign's workers first, on every core; the rest on one.
     lines += time_campaign(args.cases)
-    if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    pin_to_one_core()
     lines += [measure(config, scenario, args.runs)[0]
               for config, scenario in zip(configs, scenarios)]
     lines.append(time_plans(args.plans))

@@ -5,7 +5,6 @@ memory (peak resident set, and the bytes its logs hold per simulated
 second and per bat); --update-docs writes docs/results.md's block of that
 bat count."""
 
-import os
 import resource
 import sys
 from pathlib import Path
@@ -13,6 +12,7 @@ from pathlib import Path
 from quadbat_drake.cli import (
     ScriptParser,
     add_scenario_options,
+    pin_to_one_core,
     scenario_options,
 )
 from quadbat_drake.juggling import juggle, with_bats
@@ -52,8 +52,7 @@ def main(argv=None) -> int:
         scenario = with_bats(scenario, args.bats)  # juggle.py's check
     except ScenarioError as e:
         parser.error(str(e))
-    if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    pin_to_one_core()
     before = _rss_mib()
     result, made, failure = juggle(scenario)
     peak = _rss_mib()

@@ -23,7 +23,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from quadbat_drake.cli import ScriptParser, check_count
+from quadbat_drake.cli import ScriptParser, check_count, pin_to_one_core
 
 from docs_blocks import CHECKOUT, machine, replace_docs_block
 
@@ -151,8 +151,7 @@ def main(argv=None) -> int:
     if args.ours:
         print(json.dumps(fly_ours()))
         return 0
-    if hasattr(os, "sched_setaffinity"):  # the flights inherit it
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    pin_to_one_core()  # the flights inherit it
     try:
         factors = measure(args.rounds, args.peer_python)
     except (RuntimeError, OSError, subprocess.TimeoutExpired) as e:

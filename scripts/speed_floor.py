@@ -21,7 +21,6 @@ Three diagrams, each adding to the one before:
   Drake's SymbolicVectorSystem, C++).
 """
 
-import os
 import platform
 import statistics
 import sys
@@ -48,7 +47,7 @@ from pydrake.systems.primitives import (
     LogVectorOutput,
 )
 
-from quadbat_drake.cli import ScriptParser, check_count
+from quadbat_drake.cli import ScriptParser, check_count, pin_to_one_core
 from quadbat_drake.diagram import (
     LOGGED,
     link_delay_steps,
@@ -213,8 +212,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     check_count(parser, "--runs", args.runs)
     scenario = load_scenario()
-    if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    pin_to_one_core()
     lines = [f"machine: {cpu_name()}, one core, Python "
              f"{platform.python_version()}, drake {version('drake')}"]
     lines += [time_floor(scenario, level, args.runs)
