@@ -218,7 +218,8 @@ kept
 def test_a_block_is_replaced_with_its_provenance(tmp_path):
     page = tmp_path / "results.md"
     page.write_text(PAGE)
-    docs_blocks.replace_docs_block("table", "| new |", script="a.py", page=page)
+    docs_blocks.replace_docs_block("table", "| new |", script="a.py",
+                                   page=page)
     text = page.read_text()
     assert "old" not in text and "kept" in text
     body = text.split("scripts/a.py -->\n")[1].split("<!-- END table")[0]
@@ -237,7 +238,8 @@ def test_a_block_is_written_by_its_script_alone(tmp_path):
         docs_blocks.replace_docs_block("table", "x", script="b.py", page=page)
     with pytest.raises(ValueError, match="no 'missing' block of "
                        "scripts/a.py"):
-        docs_blocks.replace_docs_block("missing", "x", script="a.py", page=page)
+        docs_blocks.replace_docs_block("missing", "x", script="a.py",
+                                       page=page)
     assert page.read_text() == PAGE
     assert docs_blocks.docs_has_block("table", "a.py", page)
     assert not docs_blocks.docs_has_block("table", "b.py", page)
