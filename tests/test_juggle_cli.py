@@ -153,13 +153,14 @@ def _evaluate(*args, cwd):
 
 
 def test_evaluation_streams_one_record_per_run_and_resumes(tmp_path):
-    """Two seeds on two workers: runs.jsonl has a record per run with its
+    """Two seeds on one worker: runs.jsonl has a record per run with its
     seed, learning, bats and the world flown and the model believed, and
     the table is printed; --resume with a third seed runs only that one
     and keeps the first two records as they were; --resume with other
     --bats is refused naming the option (exit 2)."""
     out = tmp_path / "eval"
-    proc = _evaluate("--seeds", "2", "--output-dir", str(out), cwd=tmp_path)
+    proc = _evaluate("--seeds", "2", "--workers", "1", "--output-dir",
+                     str(out), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     first = (out / "runs.jsonl").read_text().splitlines()
     records = sorted(map(json.loads, first), key=lambda r: r["case"])

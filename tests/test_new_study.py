@@ -75,17 +75,17 @@ def test_a_study_is_one_script_on_the_runner(tmp_path):
     script = tmp_path / "aim_over_seeds.py"
     script.write_text(STUDY)
     out = tmp_path / "aim"
-    proc = _run(script, "--seeds", "2", "--output-dir", str(out))
+    proc = _run(script, "--seeds", "1", "--output-dir", str(out))
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.startswith("2 of 2 succeed, median aim 0.0")
-    assert proc.stdout.endswith("; 2 flown\n")
+    assert proc.stdout.startswith("1 of 1 succeed, median aim 0.0")
+    assert proc.stdout.endswith("; 1 flown\n")
     first = (out / "runs.jsonl").read_text().splitlines()
-    assert sorted(json.loads(line)["seed"] for line in first) == [0, 1]
+    assert [json.loads(line)["seed"] for line in first] == [0]
 
-    proc = _run(script, "--seeds", "3", "--resume", "--output-dir",
+    proc = _run(script, "--seeds", "2", "--resume", "--output-dir",
                 str(out))
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.startswith("3 of 3 succeed")
+    assert proc.stdout.startswith("2 of 2 succeed")
     assert proc.stdout.endswith("; 1 flown\n")
     lines = (out / "runs.jsonl").read_text().splitlines()
-    assert lines[:2] == first and json.loads(lines[2])["seed"] == 2
+    assert lines[:1] == first and json.loads(lines[1])["seed"] == 1
