@@ -113,7 +113,12 @@ def _fly(name: str, duration: float | None, peer_python: Path) -> dict:
     if proc.returncode != 0 or not lines:
         last = (proc.stderr.strip().splitlines() or ["no output"])[-1]
         raise RuntimeError(f"{name}: {last}")
-    return json.loads(lines[-1])
+    try:
+        flight = json.loads(lines[-1])
+        return {key: float(flight[key]) for key in ("simulated", "wall")}
+    except (ValueError, TypeError, KeyError):
+        raise RuntimeError(f"{name}: its last line is not a flight's "
+                           f"times: {lines[-1][:80]}") from None
 
 
 def measure(rounds: int, peer_python: Path) -> dict:

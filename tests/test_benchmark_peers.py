@@ -1,7 +1,7 @@
 """scripts/benchmark_peers.py without the peers: the rounds it flies
 (each peer for our flight's simulated time, in turn), its ratios (pair
 by pair within a round, not of the medians), and a peer environment
-that cannot fly as one line and exit code 2."""
+that cannot fly, or prints no times, as one line and exit code 2."""
 
 import stat
 
@@ -54,6 +54,16 @@ def test_a_peer_that_cannot_fly_is_named(broken_peer):
         benchmark_peers._fly(PEER, 6.0, broken_peer)
     assert str(error.value) == (
         f"{PEER}: ModuleNotFoundError: No module named 'rotorpy'")
+
+
+def test_a_peer_that_prints_no_times_is_named(tmp_path):
+    python = tmp_path / "python"
+    python.write_text("#!/bin/sh\necho 'argv[0]='\n")
+    python.chmod(python.stat().st_mode | stat.S_IEXEC)
+    with pytest.raises(RuntimeError) as error:
+        benchmark_peers._fly(PEER, 6.0, python)
+    assert str(error.value) == (
+        f"{PEER}: its last line is not a flight's times: argv[0]=")
 
 
 def test_the_script_stops_in_one_line_when_a_peer_cannot_fly(
