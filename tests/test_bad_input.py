@@ -285,16 +285,14 @@ def _write_config(directory, content):
     return config
 
 
-# The cases also run as a subprocess (each costs the ~0.8 s of importing
-# Drake): one per kind of problem.
-SUBPROCESS_FILES = ["string_for_number", "nan", "integer_beyond_float_range",
-                    "zero_mass", "zero_restitution", "delay_not_whole_samples",
-                    "not_utf8", "unknown_planner",
-                    "segment_two_range_reversed", "negative_uncertainty",
-                    "negative_model_mass", "model_restitution_above_1",
-                    "duplicate_key", "juggling_scenario",
-                    "disturbance_beyond_the_rotors", "alias_bomb",
-                    "two_documents"]
+# Every case runs in-process (test_bad_scenario_file_is_rejected); these
+# also run as a subprocess (each costs the ~2 s of starting Python and
+# importing Drake), one per layer that refuses: the file's bytes and YAML,
+# a type, a range rule, a check across fields, the model's section, the task.
+SUBPROCESS_FILES = ["not_utf8", "duplicate_key", "alias_bomb",
+                    "string_for_number", "zero_mass",
+                    "delay_not_whole_samples", "negative_model_mass",
+                    "juggling_scenario"]
 
 
 @pytest.mark.parametrize("case", BAD_FILES)
