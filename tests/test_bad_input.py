@@ -326,8 +326,6 @@ def test_bad_scenario_file_exits_2_with_one_line(tmp_path, case):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.yaml"]
 
 
-
-
 def _bad_arguments(tmp_path):
     """id -> (arguments, exact message); tmp_path/a_file exists."""
     blocker = tmp_path / "a_file"
