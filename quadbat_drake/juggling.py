@@ -117,13 +117,16 @@ class _Watch:
 
 
 def juggle(scenario: Scenario, *, bats: int | None = None,
-           progress: bool = False) -> tuple[SimulationResult, int, str | None]:
+           progress: bool = False,
+           between=None) -> tuple[SimulationResult, int, str | None]:
     """Flies a juggling scenario until `bats` bats (default juggling.bats)
     or the first failure (a divergence of the simulation among them),
     checking every CHECK_PERIOD s; with `progress`, a tqdm bar of the bats
-    on stderr. Returns the result (logs of the whole run, up to a
-    divergence), the consecutive bats and the failure (None when all were
-    made).
+    on stderr; between(t, wall), if given, after each check (t: the
+    simulated time reached, s; wall: the Simulator's wall time so far, s;
+    what it does is not timed). Returns the result (logs of the whole
+    run, up to a divergence), the consecutive bats and the failure (None
+    when all were made).
     The run's duration is juggling_duration's."""
     bats = bats if bats is not None else scenario.juggling.bats
     scenario = with_bats(scenario, bats)
@@ -143,6 +146,8 @@ def juggle(scenario: Scenario, *, bats: int | None = None,
                 until=None if stopped is None else stopped.time))
             over = watch.update(drains[-1]) or stopped is not None
             bar.update(min(watch.bats, bats) - bar.n)
+            if between is not None:
+                between(t, wall)
     logs = {name: np.concatenate([d[name] for d in drains])
             for name in drains[0]}
     made = min(watch.bats, bats)

@@ -3,15 +3,19 @@
 to one CPU core: its real-time factor, the bats it made, and its memory
 (peak resident set, and the bytes its logs hold per simulated second and
 per bat); beside it, in the same minutes, the default batting flight's
-real-time factor just before and just after (each in a process of its
-own, after a warm-up flight), and the juggling run's over their mean;
---update-docs writes docs/results.md's block of that bat count."""
+real-time factor before the run, after every --every simulated s of it
+and after it (each in a process of its own, after a warm-up flight), and
+the median over the run's stretches of each stretch's factor over the
+mean of the two flights around it; --update-docs writes
+docs/results.md's block of that bat count."""
 
 import json
 import resource
 import subprocess
 import sys
 from pathlib import Path
+
+import numpy as np
 
 from quadbat_drake.cli import (
     ScriptParser,
@@ -48,6 +52,37 @@ def batting_factor() -> float:
     return flight["simulated"] / flight["wall"]
 
 
+class Interleaved:
+    """The juggling run in stretches of `every` simulated s, a default
+    batting flight (batting_factor) between each two: each stretch's
+    real-time factor over the mean of the flights just before and after
+    it."""
+
+    def __init__(self, every: float):
+        self.every = every
+        self.batting = []  # real-time factors, in the order flown
+        self.ratios = []
+        self._start = (0.0, 0.0)  # (t, wall) where the stretch began
+
+    def between(self, t: float, wall: float) -> None:
+        """juggle()'s hook: ends a stretch every `every` s."""
+        if t - self._start[0] >= self.every:
+            self.close(t, wall)
+
+    def close(self, t: float, wall: float) -> None:
+        """Ends the stretch at (t, wall): flies the flight after it."""
+        t0, wall0 = self._start
+        if t > t0 and wall > wall0:
+            self.batting.append(batting_factor())
+            around = 0.5 * (self.batting[-2] + self.batting[-1])
+            self.ratios.append((t - t0) / (wall - wall0) / around)
+        self._start = (t, wall)
+
+    def median_ratio(self) -> float:
+        """The median of the stretches' ratios."""
+        return float(np.median(self.ratios))
+
+
 def main(argv=None) -> int:
     parser = ScriptParser(prog="benchmark_juggling.py",
                           description=__doc__.split("\n\n")[0])
@@ -55,9 +90,14 @@ def main(argv=None) -> int:
     parser.add_argument("--bats", type=int, default=200)
     parser.add_argument("--seed", type=int,
                         default=JUGGLING_EVALUATION_FIRST_SEED)
+    parser.add_argument("--every", type=float, default=30.0,
+                        help="simulated s of juggling between two default "
+                             "batting flights (default 30)")
     parser.add_argument("--update-docs", action="store_true",
                         help="docs/results.md's 'juggling speed BATS' block")
     args = parser.parse_args(argv)
+    if not args.every > 0:
+        parser.error(f"--every: must be positive, got {args.every:g}")
     check_docs_blocks(parser, args, SCRIPT, f"juggling speed {args.bats}")
     try:
         scenario = load_task_scenario(
@@ -69,11 +109,12 @@ def main(argv=None) -> int:
     except ScenarioError as e:
         parser.error(str(e))
     pin_to_one_core()
-    batting_before = batting_factor()
+    pairs = Interleaved(args.every)
+    pairs.batting.append(batting_factor())
     before = _rss_mib()
-    result, made, failure = juggle(scenario)
+    result, made, failure = juggle(scenario, between=pairs.between)
     peak = _rss_mib()
-    batting_after = batting_factor()
+    pairs.close(float(result.logs["time"][-1]), result.sim_wall_time)
     sim_time = float(result.logs["time"][-1])
     factor = sim_time / result.sim_wall_time
     log_bytes = sum(a.nbytes for a in result.logs.values())
@@ -84,10 +125,11 @@ def main(argv=None) -> int:
         f"{args.config.name} seed {args.seed}: {made} of {args.bats} bats "
         f"({failure or 'all made'}), {sim_time:.1f} s simulated in "
         f"{result.sim_wall_time:.1f} s: real-time factor {factor:.2f}",
-        f"the default batting flight just before and after: real-time "
-        f"factor {batting_before:.2f} and {batting_after:.2f}; the juggling "
-        f"run's over their mean: "
-        f"{2 * factor / (batting_before + batting_after):.2f}",
+        f"the default batting flight before, between every {args.every:g} "
+        f"simulated s and after: real-time factor "
+        f"{', '.join(f'{b:.2f}' for b in pairs.batting)}; each stretch of "
+        f"the juggling run over the mean of the flights around it, "
+        f"median: {pairs.median_ratio():.2f} (of {len(pairs.ratios)})",
         f"memory: peak RSS {peak:.0f} MiB ({before:.0f} MiB before the "
         f"run); logs {log_bytes / 2**20:.1f} MiB, "
         f"{per_second / 2**10:.1f} KiB per simulated s, "

@@ -206,6 +206,8 @@ OWN = [
     ("benchmark_juggling.py", ["--bats", "0"], {}, "juggling.bats"),
     ("benchmark_juggling.py", ["--bats", str(10**9)], {}, "juggling.bats"),
     ("benchmark_juggling.py", ["--seed", "-1"], {}, "seed"),
+    ("benchmark_juggling.py", ["--every", "0"], {},
+     "--every: must be positive, got 0"),
     ("speed_floor.py", ["--runs", "0"], {}, "--runs"),
     ("speed_floor.py", ["--runs", "-1"], {}, "--runs"),
     ("speed_floor.py", ["--runs", "x"], {}, "--runs"),

@@ -8,6 +8,7 @@ import pytest
 
 from helpers.juggling import APEX, GAIN, HEIGHT, SCENARIO
 from quadbat_drake.juggling import (
+    CHECK_PERIOD,
     MIN_APEX_FRACTION,
     MISS_DEPTH,
     _Watch,
@@ -304,10 +305,17 @@ def test_run_learner_in_the_loop(run):
 
 
 def test_run_is_deterministic(run):
-    """The same scenario juggled again in a new simulation: every log
-    array is bit-identical, and so are the bats and failure."""
+    """The same scenario juggled again in a new simulation, with a hook
+    between its checks: every log array is bit-identical, and so are the
+    bats and failure; the hook saw each check's simulated time, CHECK_PERIOD
+    apart, and the Simulator's wall time so far, up to the run's."""
     result, made, failure, _ = run
-    again, made_again, failure_again = juggle(SCENARIO, bats=BATS)
+    seen = []
+    again, made_again, failure_again = juggle(
+        SCENARIO, bats=BATS, between=lambda t, wall: seen.append((t, wall)))
+    times, walls = np.array(seen).T
+    np.testing.assert_allclose(np.diff(times), CHECK_PERIOD, rtol=1e-9)
+    assert np.all(np.diff(walls) >= 0) and walls[-1] == again.sim_wall_time
     assert (made_again, failure_again) == (made, failure)
     assert again.logs.keys() == result.logs.keys()
     for name, values in result.logs.items():
