@@ -8,7 +8,12 @@ import os
 import sys
 from pathlib import Path
 
-from quadbat_drake.seeds import EVALUATION_FIRST_SEED, development_seeds
+from quadbat_drake.seeds import (
+    EVALUATION_CAMPAIGN,
+    EVALUATION_FIRST_SEED,
+    development_seeds,
+    is_development_campaign,
+)
 
 
 class ScriptParser(argparse.ArgumentParser):
@@ -63,6 +68,17 @@ def check_seed_options(parser, args) -> None:
                 f"--update-docs publishes: seed {development[0]} is a "
                 "development seed (quadbat_drake/seeds.py); fly the "
                 "evaluation seeds (the default --first-seed)")
+
+
+def check_publishable_campaign(parser, args) -> None:
+    """parser.error when --update-docs would publish a development
+    campaign (--seed, seeds.DEVELOPMENT_CAMPAIGNS)."""
+    if args.update_docs and is_development_campaign(args.seed):
+        parser.error(
+            f"--update-docs publishes: campaign seed {args.seed} is a "
+            "development campaign (quadbat_drake/seeds.py); fly the "
+            f"evaluation campaign (the default --seed, "
+            f"{EVALUATION_CAMPAIGN})")
 
 
 def add_scenario_options(parser, *, default: Path | None,

@@ -3,11 +3,10 @@
 Development seeds are for the tests, tuning and diagnosis; evaluation
 seeds are for the published figures: a script writes its block of
 docs/results.md (``--update-docs``) only from evaluation seeds
-(cli.check_seed_options; a campaign's seed,
-scripts/docs_blocks.check_publishable_campaign). The evaluation seeds
-below were drawn with ``secrets.randbelow`` and no run was flown on them
-before the figures they give were written. A seed a case was fixed or
-tuned on, or whose flights were looked at before a change, is a
+(cli.check_seed_options, cli.check_publishable_campaign). The evaluation
+seeds below were drawn with ``secrets.randbelow`` and no run was flown
+on them before the figures they give were written. A seed a case was
+fixed or tuned on, or whose flights were looked at before a change, is a
 development seed from then on: add it to the development seeds and draw
 a new evaluation seed.
 """

@@ -114,8 +114,8 @@ def main(argv=None) -> int:
     before = _rss_mib()
     result, made, failure = juggle(scenario, between=pairs.between)
     peak = _rss_mib()
-    pairs.close(float(result.logs["time"][-1]), result.sim_wall_time)
     sim_time = float(result.logs["time"][-1])
+    pairs.close(sim_time, result.sim_wall_time)
     factor = sim_time / result.sim_wall_time
     log_bytes = sum(a.nbytes for a in result.logs.values())
     per_second = log_bytes / sim_time

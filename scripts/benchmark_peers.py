@@ -144,8 +144,10 @@ def table(factors: dict, rounds: int) -> str:
              "|---|---|---|---|---|---|"]
     ours = factors[OURS]
     for name, (_, _, dynamics, sensing, rest) in FLIGHTS.items():
-        ratios = [o / p for o, p in zip(ours, factors[name])]
-        ratio = "-" if name == OURS else f"{statistics.median(ratios):.2f}"
+        ratio = "-"
+        if name != OURS:
+            ratios = [o / p for o, p in zip(ours, factors[name])]
+            ratio = f"{statistics.median(ratios):.2f}"
         lines.append(f"| {name} | {dynamics} | {sensing} | {rest} | "
                      f"{statistics.median(factors[name]):.1f}x | {ratio} |")
     return "\n".join(lines)

@@ -1,8 +1,8 @@
 """The lab bench's docs writer, beside the scripts that use it and outside
 the library: the blocks of docs/results.md that the evaluation scripts
 write with --update-docs, each with its provenance (command, commit,
-machine), and the checks made before a study runs that its blocks exist
-and its seeds may be published."""
+machine), and the check made before a study runs that its blocks
+exist."""
 
 import os
 import platform
@@ -12,7 +12,6 @@ from importlib.metadata import version
 from pathlib import Path
 
 from quadbat_drake.outputs import write_atomically
-from quadbat_drake.seeds import EVALUATION_CAMPAIGN, is_development_campaign
 
 CHECKOUT = Path(__file__).resolve().parents[1]
 RESULTS = CHECKOUT / "docs" / "results.md"  # every generated block
@@ -100,17 +99,6 @@ def machine() -> str:
     """The CPU, its core count and the Python and drake versions."""
     return (f"{cpu_name()}, {os.cpu_count()} cores, Python "
             f"{platform.python_version()}, drake {version('drake')}")
-
-
-def check_publishable_campaign(parser, args) -> None:
-    """parser.error when --update-docs would publish a development
-    campaign (--seed, seeds.DEVELOPMENT_CAMPAIGNS)."""
-    if args.update_docs and is_development_campaign(args.seed):
-        parser.error(
-            f"--update-docs publishes: campaign seed {args.seed} is a "
-            "development campaign (quadbat_drake/seeds.py); fly the "
-            f"evaluation campaign (the default --seed, "
-            f"{EVALUATION_CAMPAIGN})")
 
 
 def check_docs_blocks(parser, args, script: str, *blocks: str) -> None:

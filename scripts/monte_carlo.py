@@ -34,6 +34,7 @@ from quadbat_drake.cli import (
     ScriptParser,
     add_scenario_options,
     check_count,
+    check_publishable_campaign,
     scenario_options,
 )
 from quadbat_drake.control.controllers import kinds_from
@@ -62,7 +63,6 @@ from quadbat_drake.studies.runner import (
 from docs_blocks import (
     FIGURES,
     check_docs_blocks,
-    check_publishable_campaign,
     config_block,
     replace_docs_block,
 )
