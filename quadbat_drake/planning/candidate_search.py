@@ -167,11 +167,15 @@ def _throw_grid(scenario: PlanningView, terminal: TerminalState, *,
                for u in segment_two_thrusts(scenario, terminal)]
     cruises = (planner.cruise_factors if planner.kind == "optimal"
                and planner.reference == "consistent" else [0.0])
-    grid = [(tau, delay, u, c) for tau, r in zip(taus, room)
-            for delay in np.arange(0.0, r - planner.min_segment_one + 1e-9,
-                                   delay_step)
-            for u in thrusts for c in cruises]
-    return tuple(np.array(x) for x in zip(*grid))
+    delays = [np.arange(0.0, r - planner.min_segment_one + 1e-9, delay_step)
+              for r in room]
+    # Row-major over (tau, delay, thrust, cruise), built by repeats.
+    per_delay = len(thrusts) * len(cruises)
+    rows = sum(len(d) for d in delays)
+    return (np.repeat(taus, [len(d) * per_delay for d in delays]),
+            np.repeat(np.concatenate(delays), per_delay),
+            np.tile(np.repeat(thrusts, len(cruises)), rows),
+            np.tile(cruises, rows * len(thrusts)))
 
 
 def throw_candidates(scenario: PlanningView, terminals, *, time: float,

@@ -47,9 +47,11 @@ def effort(thrust, attitude, angular_acceleration,
     rotors = rotor_thrusts_for(thrust, angular_acceleration,
                                limits.quadrotor)
     hover = hover_thrust(limits.quadrotor) / 4
-    up = (rotors - hover) / max(limits.high - hover, 1e-9)
-    down = (hover - rotors) / max(hover - limits.low, 1e-9)
-    rotor = np.maximum(up, down).max(axis=-1)
+    # Of the highest and the lowest rotor (the same numbers as each
+    # rotor's, the departures being monotonic in the thrust).
+    up = (rotors.max(axis=-1) - hover) / max(limits.high - hover, 1e-9)
+    down = (hover - rotors.min(axis=-1)) / max(hover - limits.low, 1e-9)
+    rotor = np.maximum(up, down)
     tilt = np.abs(np.asarray(attitude)).max(axis=-1) / limits.max_tilt
     return np.maximum(rotor, tilt), rotors
 

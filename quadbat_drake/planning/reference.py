@@ -105,9 +105,18 @@ def boundary_samples(start, end, duration, samples: int,
     boundary_coefficients polynomial from `start` (..., r0, dim) to `end`
     (..., r1, dim): one matrix product for every polynomial at once (the
     planner's candidates)."""
-    local, r0, r1 = _local_boundary(start, end, duration)
-    batch, dim = local.shape[:-2], local.shape[-1]
-    flat = np.moveaxis(local, -2, 0).reshape(r0 + r1, -1)
+    start = np.asarray(start, dtype=float)
+    end = np.asarray(end, dtype=float)
+    r0, r1 = start.shape[-2], end.shape[-2]
+    batch, dim = end.shape[:-2], end.shape[-1]
+    # _local_boundary's values, the boundary axis first: one copy, not a
+    # stack and a transpose of it (the planner's lower bounds).
+    h = np.moveaxis(_powers(np.broadcast_to(duration, batch), max(r0, r1)),
+                    -1, 0)[..., None]
+    flat = np.empty((r0 + r1,) + batch + (dim,))
+    np.multiply(np.moveaxis(start, -2, 0), h[:r0], out=flat[:r0])
+    np.multiply(np.moveaxis(end, -2, 0), h[:r1], out=flat[r0:])
+    flat = flat.reshape(r0 + r1, -1)
     sampler = _boundary_sampler(r0, r1, samples).reshape(
         DERIVATIVES, samples, r0 + r1)[:, which]
     n = sampler.shape[1]
