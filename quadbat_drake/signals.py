@@ -91,6 +91,7 @@ Impact = namedview("Impact", [
     "vx_before", "vy_before", "vz_before",  # m/s, ball velocity
     "vx_after", "vy_after", "vz_after",  # m/s, ball velocity
     "restitution",  # COR applied
+    "racket",  # index of the racket hit (its vehicle's, BallPlant)
 ])
 IMPACT_POINT = slice(2, 5)
 IMPACT_VELOCITY_BEFORE = slice(5, 8)

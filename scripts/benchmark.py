@@ -46,25 +46,39 @@ from quadbat_drake.studies.envelope import sample_case
 from quadbat_drake.studies.runner import open_client
 
 from docs_blocks import machine, replace_docs_block
+from speed_floor import FloorFlight
 
 SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 
 PLAN_TIME = 0.08  # s after the throw: the tracker's first prediction
 
 
-def measure(config: Path, scenario: Scenario,
-            runs: int) -> tuple[str, float]:
+def measure(config: Path, scenario: Scenario, runs: int,
+            floor: FloorFlight | None = None) -> tuple[str, float]:
     """(a line of results, real-time factor) for the `scenario` of one
-    scenario file."""
+    scenario file; with `floor`, each run is followed by a run of it and
+    the line adds the median of the runs' walls over the floor's."""
     simulation = BattingSimulation(scenario)
     simulation.fly()  # warm-up
-    walls = [simulation.fly().sim_wall_time for _ in range(runs)]
+    walls, floors = [], []
+    if floor is not None:
+        floor.fly()
+    for _ in range(runs):
+        walls.append(simulation.fly().sim_wall_time)
+        if floor is not None:
+            floors.append(floor.fly())
     median = statistics.median(walls)
     simulated = end_time(scenario)  # the hover before the throw included
     factor = simulated / median
-    return (f"{config.name}: {simulated:.2f} s simulated, wall per "
+    line = (f"{config.name}: {simulated:.2f} s simulated, wall per "
             "run " + ", ".join(f"{w:.3f}" for w in walls) + f" s, median "
-            f"{median:.3f} s -> {factor:.1f}x faster than real time"), factor
+            f"{median:.3f} s -> {factor:.1f}x faster than real time")
+    if floor is not None:
+        ratio = statistics.median(w / f for w, f in zip(walls, floors))
+        line += (f"; {ratio:.1f} times the wall of its structure in Drake "
+                 "alone (speed_floor.py's first diagram, flown after each "
+                 "run; the median of the pairs)")
+    return line, factor
 
 
 def time_plans(count: int) -> str:
@@ -126,14 +140,17 @@ def time_campaign(cases: int) -> list[str]:
     after each worker has flown a warm-up case (it imports Drake and builds
     its diagram: the start-up, timed apart), and the steady per-case
     overhead: the 1-worker wall per case less that of flying the same
-    cases in this process."""
+    cases in this process, before and after it (the mean: this VM's
+    speed drifts)."""
     base = load_scenario(DEFAULT_SCENARIO_PATH)
     fly_case(base, 0, cases)  # builds this process's diagram
-    begin = time.perf_counter()
-    for i in range(cases):
-        fly_case(base, 0, i)
-    in_process = (time.perf_counter() - begin) / cases
-    lines = []
+
+    def in_process() -> float:  # s per case
+        begin = time.perf_counter()
+        for i in range(cases):
+            fly_case(base, 0, i)
+        return (time.perf_counter() - begin) / cases
+    lines, walls = [], [in_process()]
     with tempfile.TemporaryDirectory() as scratch:
         for workers in (1, 2):
             begin = time.perf_counter()
@@ -148,10 +165,13 @@ def time_campaign(cases: int) -> list[str]:
             lines.append(f"campaign of {cases} cases on {workers} "
                          f"worker(s): {cases / wall:.2f} cases/s (start-up "
                          f"and a first case per worker: {start_up:.1f} s)")
-            if workers == 1:
-                overhead = wall / cases - in_process
-    lines.append(f"in this process {1 / in_process:.2f} cases/s; per-case "
-                 f"overhead of the campaign {1000 * overhead:.0f} ms")
+            if workers == 1:  # the same cases in this process after it
+                walls.append(in_process())
+                overhead = wall / cases - statistics.mean(walls)
+    lines.append(f"in this process {1 / walls[0]:.2f} cases/s before the "
+                 f"1-worker campaign, {1 / walls[1]:.2f} after it; per-case "
+                 f"overhead of the campaign {1000 * overhead:.0f} ms (its "
+                 "wall per case less the mean of the two)")
     return lines
 
 
@@ -286,7 +306,8 @@ def main(argv=None) -> int:
     # The campaign's workers first, on every core; the rest on one.
     lines += time_campaign(args.cases)
     pin_to_one_core()
-    lines += [measure(config, scenario, args.runs)[0]
+    lines += [measure(config, scenario, args.runs, FloorFlight(scenario, 0)
+                      if config == DEFAULT_SCENARIO_PATH else None)[0]
               for config, scenario in zip(configs, scenarios)]
     lines.append(time_plans(args.plans))
     few, many = time_tracker(3), time_tracker(100)

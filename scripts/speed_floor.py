@@ -177,28 +177,40 @@ def make_floor_diagram(scenario: Scenario, level: int):
     return builder.Build()
 
 
-def time_floor(scenario: Scenario, level: int, runs: int) -> str:
-    """A line with the median wall time (s) of `runs` runs of
-    DIAGRAMS[level] after a warm-up, and its real-time factor."""
-    diagram = make_floor_diagram(scenario, level)
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
-    simulated = end_time(scenario)
-    walls = []
-    for _ in range(runs + 1):
+class FloorFlight:
+    """DIAGRAMS[level] of `scenario` on its own Simulator; fly() flies it
+    from the start once and returns the wall time (s)."""
+
+    def __init__(self, scenario: Scenario, level: int):
+        self.scenario, self.level = scenario, level
+        self.diagram = make_floor_diagram(scenario, level)
+        self.simulator = Simulator(self.diagram)
+
+    def fly(self) -> float:
+        scenario, simulator = self.scenario, self.simulator
+        context = simulator.get_mutable_context()
         context.SetTime(0.0)
-        diagram.SetDefaultContext(context)
-        if level < 2:  # the AffineSystem's default state is zero
-            diagram.GetSubsystemByName("ball").GetMyMutableContextFromRoot(
-                context).SetContinuousState(
-                    [*scenario.ball.initial_position,
-                     *scenario.ball.initial_velocity])
+        self.diagram.SetDefaultContext(context)
+        if self.level < 2:  # the AffineSystem's default state is zero
+            self.diagram.GetSubsystemByName(
+                "ball").GetMyMutableContextFromRoot(
+                    context).SetContinuousState(
+                        [*scenario.ball.initial_position,
+                         *scenario.ball.initial_velocity])
         ApplySimulatorConfig(scenario.simulation.simulator, simulator)
         simulator.Initialize()
         start = time.perf_counter()
-        simulator.AdvanceTo(simulated)
-        walls.append(time.perf_counter() - start)
-    median = statistics.median(walls[1:])
+        simulator.AdvanceTo(end_time(scenario))
+        return time.perf_counter() - start
+
+
+def time_floor(scenario: Scenario, level: int, runs: int) -> str:
+    """A line with the median wall time (s) of `runs` runs of
+    DIAGRAMS[level] after a warm-up, and its real-time factor."""
+    flight = FloorFlight(scenario, level)
+    flight.fly()  # warm-up
+    median = statistics.median(flight.fly() for _ in range(runs))
+    simulated = end_time(scenario)
     return (f"{DIAGRAMS[level]}: {simulated:.2f} s simulated, median wall "
             f"{median:.3f} s -> {simulated / median:.1f}x faster than real "
             f"time")

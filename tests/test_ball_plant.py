@@ -71,7 +71,7 @@ def test_default_state_is_the_scenario_throw():
             (other, other.initial_velocity, 1.0)):
         plant = BallPlant(params, RacketParams())
         context = plant.CreateDefaultContext()
-        plant.quadrotor_state_port.FixValue(context, _far_away())
+        plant.GetInputPort("quadrotor_state").FixValue(context, _far_away())
         np.testing.assert_array_equal(plant.state_port.Eval(context),
                                       [*params.initial_position, *velocity])
         np.testing.assert_array_equal(plant.impact_port.Eval(context),

@@ -71,7 +71,7 @@ def _drop(rig, radial=0.0, t_after=0.01, accuracy=ACCURACY):
     t = 0. Returns the start, the analytic time t* at which the surface
     reaches a still face (drag 0), and the state and record at
     t* + t_after."""
-    top = HOVER[2] + rig.plant.racket.params.offset
+    top = HOVER[2] + rig.plant.rackets[0].params.offset
     start = [radial, 0.0, top + rig.plant.ball.radius + DROP]
     t_hit = np.sqrt(2.0 * DROP / GRAVITY)
     p, v, impact = _run(rig, start, [0.0, 0.0, 0.0], t_hit + t_after,

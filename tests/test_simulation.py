@@ -154,7 +154,7 @@ def test_paper_preset_misses(scenario):
 
 # Width of each LOGGED signal.
 LOG_SIZES = {"quadrotor_state": 12, "rotor_thrusts": 4, "ball_state": 6,
-             "impact": 12, "reference": 8, "feedforward": 7, "command": 7,
+             "impact": 13, "reference": 8, "feedforward": 7, "command": 7,
              "control": 4, "estimated_state": 12, "predicted_state": 12,
              "disturbance": size(Disturbance),
              "ball_estimate": size(BallEstimate),

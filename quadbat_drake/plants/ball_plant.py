@@ -49,14 +49,21 @@ WITNESS_MARGIN = 0.1  # m
 RELEASE_PERIOD = 2 * (MAX_DURATION + MAX_JUGGLING_DURATION)
 
 
-def ball_world(ball: BallParams, racket: RacketParams) -> list[float]:
+def ball_world(ball: BallParams, rackets) -> list[float]:
     """BallPlant's world parameter: the drag constant k (1/m, Eq. 31) of
-    `ball`, the COR at the centre of `racket` and at its rim."""
-    return [drag_constant(ball), racket.restitution, racket.rim_restitution]
+    `ball`, then the COR at the centre and at the rim of each of
+    `rackets` (a RacketParams or a sequence of them)."""
+    return [drag_constant(ball), *(cor for racket in _listed(rackets)
+                                   for cor in (racket.restitution,
+                                               racket.rim_restitution))]
+
+
+def _listed(rackets) -> list[RacketParams]:
+    return [rackets] if isinstance(rackets, RacketParams) else list(rackets)
 
 
 class BallPlant(LeafSystem):
-    """Ball in flight (Eq. 31) that bounces off the quadrotor's racket.
+    """Ball in flight (Eq. 31) that bounces off the quadrotors' rackets.
 
     .. pydrake_system::
 
@@ -66,6 +73,11 @@ class BallPlant(LeafSystem):
         output_ports:
         - state
         - impact
+
+    `racket` is one RacketParams, or one per vehicle of `vehicles` (their
+    names, default the one "quadrotor"): the input ``<vehicle>_state``
+    is that vehicle's QuadrotorState, the pose of its racket. Each racket
+    has its own witnesses, gate and COR.
 
     Continuous state: the BallState layout (signals.py). The impact is a
     witness function, max(gap, rho - R): the gap between the ball's surface
@@ -82,8 +94,9 @@ class BallPlant(LeafSystem):
     s (the Simulator's maximum step size; Drake's default is 0.1 s).
 
     ``impact`` holds the impact count, the time (s), the racket-frame
-    contact point (m), the ball velocity before and after (m/s) and the COR
-    of the last impact (the Impact layout, signals.py).
+    contact point (m), the ball velocity before and after (m/s), the COR
+    and the index of the racket (its vehicle's in `vehicles`) of the last
+    impact (the Impact layout, signals.py).
 
     Until ``ball.release_time`` s the ball is held at rest (zero
     derivatives; a discrete flag, not the time, decides, so no integrator
@@ -91,19 +104,24 @@ class BallPlant(LeafSystem):
     gives it the throw's velocity (set_initial_state).
 
     Numeric parameters: the throw's velocity, and the values a world draws
-    (ball_world: the drag constant of `ball`, the COR at the racket's
+    (ball_world: the drag constant of `ball`, the COR at each racket's
     centre and rim), which set_world sets.
     """
 
-    def __init__(self, ball: BallParams, racket: RacketParams, *,
-                 max_step: float = 0.1):
+    def __init__(self, ball: BallParams, racket, *, max_step: float = 0.1,
+                 vehicles=("quadrotor",)):
         super().__init__()
-        horizon = WITNESS_STEPS * max_step
-        self._gate = (horizon, 0.5 * CLOSING_ACCELERATION * horizon**2
-                      + WITNESS_MARGIN + racket.offset + racket.radius
-                      + ball.radius)
+        rackets = _listed(racket)
+        if len(rackets) != len(vehicles):
+            raise ValueError(f"{len(rackets)} rackets for the "
+                             f"{len(vehicles)} vehicles {list(vehicles)}")
+        self._horizon = WITNESS_STEPS * max_step
+        # m, per racket: how far it can reach within the horizon
+        self._reach = [0.5 * CLOSING_ACCELERATION * self._horizon**2
+                       + WITNESS_MARGIN + r.offset + r.radius + ball.radius
+                       for r in rackets]
         self.ball = ball
-        self.racket = Racket(racket)
+        self.rackets = [Racket(r) for r in rackets]
         self._elementwise = ball.drag_law == "elementwise"
         self._release_time = ball.release_time
         held = ball.release_time > 0
@@ -122,29 +140,37 @@ class BallPlant(LeafSystem):
             # One release: the event recurs only after the longest run.
             self.DeclarePeriodicUnrestrictedUpdateEvent(
                 RELEASE_PERIOD, ball.release_time, self._release)
-        self.quadrotor_state_port = self.DeclareVectorInputPort(
-            "quadrotor_state", size(QuadrotorState))
+        self.vehicle_state_ports = [
+            self.DeclareVectorInputPort(f"{name}_state",
+                                        size(QuadrotorState))
+            for name in vehicles]
         self.state_port = self.DeclareStateOutputPort(
             "state", ContinuousStateIndex(0))
         self.impact_port = self.DeclareStateOutputPort(
             "impact", DiscreteStateIndex(self._impact_index))
-        self._witness = self.MakeWitnessFunction(
-            "ball reaches racket",
-            WitnessFunctionDirection.kPositiveThenNonPositive,
-            self._contact_witness, UnrestrictedUpdateEvent(self._on_impact))
-        # Drake only sees sign changes between step ends, and a step can
-        # carry the ball into the disc's cylinder and out again; the gap
-        # alone keeps its sign change (a miss off the disc is filtered in
-        # _on_impact).
-        self._plane_witness = self.MakeWitnessFunction(
-            "ball reaches racket plane",
-            WitnessFunctionDirection.kPositiveThenNonPositive,
-            self._plane_witness_value,
-            UnrestrictedUpdateEvent(self._on_impact))
+        # Per racket, [contact, plane]. Drake only sees sign changes
+        # between step ends, and a step can carry the ball into the disc's
+        # cylinder and out again; the gap alone keeps its sign change (a
+        # miss off the disc is filtered in _on_impact).
+        self._witnesses = [self._racket_witnesses(i, name)
+                           for i, name in enumerate(vehicles)]
 
-    def set_world(self, context, ball: BallParams,
-                  racket: RacketParams) -> None:
-        """The ball's drag and the racket's COR of a world in `context`."""
+    def _racket_witnesses(self, i: int, vehicle: str) -> list:
+        """The contact and the plane witnesses of racket `i`."""
+        event = UnrestrictedUpdateEvent(
+            lambda context, event, state: self._on_impact(i, context, state))
+        return [self.MakeWitnessFunction(
+            f"ball reaches {vehicle}'s racket",
+            WitnessFunctionDirection.kPositiveThenNonPositive,
+            lambda context: self._contact_witness(i, context), event),
+            self.MakeWitnessFunction(
+            f"ball reaches {vehicle}'s racket plane",
+            WitnessFunctionDirection.kPositiveThenNonPositive,
+            lambda context: self._gap_and_radial(i, context)[0], event)]
+
+    def set_world(self, context, ball: BallParams, racket) -> None:
+        """The ball's drag and the rackets' COR (`racket`: one
+        RacketParams or one per vehicle) of a world in `context`."""
         context.get_mutable_numeric_parameter(self._world_index) \
             .SetFromVector(ball_world(ball, racket))
 
@@ -171,15 +197,18 @@ class BallPlant(LeafSystem):
 
     def DoGetWitnessFunctions(self, context):
         # The witnesses cost a racket pose at every step end, and the ball
-        # is far most of the flight.
+        # is far from a racket most of the flight.
         x = context.get_continuous_state_vector().CopyToVector()
-        q = self.quadrotor_state_port.Eval(context)
-        horizon, reach = self._gate
-        if (np.linalg.norm(x[BALL_POSITION] - q[QUADROTOR_POSITION])
-                > np.linalg.norm(x[BALL_VELOCITY] - q[QUADROTOR_VELOCITY])
-                * horizon + reach):
-            return []
-        return [self._witness, self._plane_witness]
+        near = []
+        for port, reach, witnesses in zip(self.vehicle_state_ports,
+                                          self._reach, self._witnesses):
+            q = port.Eval(context)
+            if (np.linalg.norm(x[BALL_POSITION] - q[QUADROTOR_POSITION])
+                    <= np.linalg.norm(x[BALL_VELOCITY]
+                                      - q[QUADROTOR_VELOCITY])
+                    * self._horizon + reach):
+                near += witnesses
+        return near
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         if context.get_discrete_state(self._released_index)[0] == 0.0:
@@ -192,28 +221,28 @@ class BallPlant(LeafSystem):
             self._elementwise)
         derivatives.SetFromVector([vx, vy, vz, *a])
 
-    def _geometry(self, context):
-        """Ball state, racket centre, R_WB, normal gap (m), radial distance
-        of the ball centre from the racket axis (m)."""
+    def _geometry(self, i: int, context):
+        """Ball state, racket `i`'s vehicle state, centre, R_WB, normal gap
+        (m), radial distance of the ball centre from its axis (m)."""
         x = context.get_continuous_state_vector().CopyToVector()
-        q = self.quadrotor_state_port.Eval(context)
-        centre, R = self.racket.frame(q)
+        q = self.vehicle_state_ports[i].Eval(context)
+        centre, R = self.rackets[i].frame(q)
         offset = x[BALL_POSITION] - centre
         normal = R[:, 2]
         height = offset @ normal
         radial = np.linalg.norm(offset - height * normal)
         return x, q, centre, R, height - self.ball.radius, radial
 
-    def _gap_and_radial(self, context):
+    def _gap_and_radial(self, i: int, context):
         """The normal gap and radial distance of _geometry, in plain float
         arithmetic (the witnesses are evaluated at every step)."""
         x = context.get_continuous_state_vector().CopyToVector().tolist()
-        q = self.quadrotor_state_port.Eval(context).tolist()
+        q = self.vehicle_state_ports[i].Eval(context).tolist()
         cf, sf = math.cos(q[3]), math.sin(q[3])
         ct, st = math.cos(q[4]), math.sin(q[4])
         cp, sp = math.cos(q[5]), math.sin(q[5])
         nx, ny, nz = cp * st * cf + sp * sf, sp * st * cf - cp * sf, ct * cf
-        offset = self.racket.params.offset
+        offset = self.rackets[i].params.offset
         dx = x[0] - q[0] - offset * nx
         dy = x[1] - q[1] - offset * ny
         dz = x[2] - q[2] - offset * nz
@@ -222,31 +251,29 @@ class BallPlant(LeafSystem):
                                0.0))
         return height - self.ball.radius, radial
 
-    def _contact_witness(self, context):
-        gap, radial = self._gap_and_radial(context)
-        return max(gap, radial - self.racket.params.radius)
+    def _contact_witness(self, i: int, context):
+        gap, radial = self._gap_and_radial(i, context)
+        return max(gap, radial - self.rackets[i].params.radius)
 
-    def _plane_witness_value(self, context):
-        return self._gap_and_radial(context)[0]
-
-    def _on_impact(self, context, event, state):
-        x, q, centre, R, gap, radial = self._geometry(context)
+    def _on_impact(self, i: int, context, state):
+        x, q, centre, R, gap, radial = self._geometry(i, context)
+        racket = self.rackets[i]
         normal = R[:, 2]
         p, v = x[BALL_POSITION], x[BALL_VELOCITY]
         contact = p - self.ball.radius * normal
-        relative = v - self.racket.point_velocity(q, contact)
+        relative = v - racket.point_velocity(q, contact)
         approach = relative @ normal
         # The witness also fires when the centre slides over the rim while
         # the ball is already below the plane, and the plane witness when
         # the ball passes the plane off the disc; only an approaching ball
         # whose surface is at the plane over the disc is an impact.
         if (approach >= 0 or gap < -self.ball.radius
-                or radial > self.racket.params.radius):
+                or radial > racket.params.radius):
             return
-        _, centre_cor, rim_cor = context.get_numeric_parameter(
-            self._world_index).value().tolist()
+        centre_cor, rim_cor = context.get_numeric_parameter(
+            self._world_index).value()[1 + 2 * i:3 + 2 * i].tolist()
         cor = Racket(dataclasses.replace(
-            self.racket.params, restitution=centre_cor,
+            racket.params, restitution=centre_cor,
             rim_restitution=rim_cor)).restitution(radial)
         v_after = v - (1.0 + cor) * approach * normal
         state.get_mutable_continuous_state().get_mutable_vector() \
@@ -262,4 +289,5 @@ class BallPlant(LeafSystem):
         record[IMPACT_VELOCITY_BEFORE] = v
         record[IMPACT_VELOCITY_AFTER] = v_after
         record.restitution = cor
+        record.racket = i
         impact.SetFromVector(record[:])

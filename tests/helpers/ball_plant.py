@@ -45,7 +45,7 @@ def _still(ball, racket, quadrotor_state):
     """BallPlant alone, the racket held still by FixValue."""
     plant = BallPlant(ball, racket)
     context = plant.CreateDefaultContext()
-    plant.quadrotor_state_port.FixValue(context, quadrotor_state)
+    plant.GetInputPort("quadrotor_state").FixValue(context, quadrotor_state)
     return _Rig(plant, plant, context, context)
 
 
