@@ -57,7 +57,9 @@ from quadbat_drake.quadrotor_model import hover_thrust
 from quadbat_drake.scenario import BallParams, Scenario, believed
 from quadbat_drake.sensors.mocap_sensor import MocapSensor, PointFrame
 from quadbat_drake.signals import (
+    BallEstimate,
     Command,
+    Prediction,
     QuadrotorPose,
     QuadrotorState,
     size,
@@ -214,17 +216,18 @@ def make_world(world: Scenario) -> Diagram:
     return _named(builder, "world")
 
 
-def make_motion_capture(scenario: Scenario) -> Diagram:
-    """The "motion_capture" station: the mocap sensor and its latency
-    lines, the frames as the ground station receives them."""
+def make_motion_capture(scenario: Scenario,
+                        vehicles=("quadrotor",)) -> Diagram:
+    """The "motion_capture" station: the mocap sensor of `vehicles` (their
+    names) and the ball, and its latency lines, the frames as the ground
+    stations receive them: inputs `<vehicle>_state` and `ball_state`,
+    outputs `<vehicle>_pose` and `points`."""
     builder = DiagramBuilder()
     mocap = builder.AddNamedSystem(
-        "mocap", MocapSensor(scenario.mocap, scenario.seed))
-    builder.ExportInput(mocap.GetInputPort("quadrotor_state"),
-                        "quadrotor_state")
-    builder.ExportInput(mocap.GetInputPort("ball_state"), "ball_state")
-    pose, points = (mocap.GetOutputPort("quadrotor_pose"),
-                    mocap.GetOutputPort("points"))
+        "mocap", MocapSensor(scenario.mocap, scenario.seed, vehicles))
+    for name in (*vehicles, "ball"):
+        builder.ExportInput(mocap.GetInputPort(f"{name}_state"),
+                            f"{name}_state")
     # The sensor's capture is an unrestricted update, which Drake applies
     # before the discrete ones: the pose delay line latches the new frame
     # and the estimator, sampling the line, sees it one frame late (frames
@@ -233,12 +236,17 @@ def make_motion_capture(scenario: Scenario) -> Diagram:
     # frame late (frames - 2 steps; none for one frame).
     frames = mocap_latency_frames(scenario)
     period = 1.0 / scenario.mocap.rate
-    if frames > 0:
-        pose_delay = builder.AddNamedSystem(
-            "mocap_latency_pose",
-            DiscreteTimeDelay(period, frames - 1, size(QuadrotorPose)))
-        builder.Connect(pose, pose_delay.get_input_port())
-        pose = pose_delay.get_output_port()
+    for name in vehicles:
+        pose = mocap.GetOutputPort(f"{name}_pose")
+        if frames > 0:
+            pose_delay = builder.AddNamedSystem(
+                "mocap_latency_pose" if len(vehicles) == 1
+                else f"mocap_latency_{name}_pose",
+                DiscreteTimeDelay(period, frames - 1, size(QuadrotorPose)))
+            builder.Connect(pose, pose_delay.get_input_port())
+            pose = pose_delay.get_output_port()
+        builder.ExportOutput(pose, f"{name}_pose")
+    points = mocap.GetOutputPort("points")
     if frames > 1:
         points_delay = builder.AddNamedSystem(
             "mocap_latency_points", DiscreteTimeDelay(
@@ -246,69 +254,110 @@ def make_motion_capture(scenario: Scenario) -> Diagram:
                     PointFrame(-1.0, np.zeros((0, 3))))))
         builder.Connect(points, points_delay.get_input_port())
         points = points_delay.get_output_port()
-    builder.ExportOutput(pose, "quadrotor_pose")
     builder.ExportOutput(points, "points")
     return _named(builder, "motion_capture")
 
 
-def _add_estimators(builder, scenario: Scenario,
-                    true_ball: BallParams) -> Estimates:
-    """The state estimator and the ball tracker on the mocap frames (the
-    station's inputs `quadrotor_pose`, `points`); or, with mocap
-    disabled, the true quadrotor state passed through and the perfect
-    ball tracker of `true_ball` (the inputs `quadrotor_state`,
-    `ball_state`). Then the COR estimator on their estimates."""
+def _add_ball_tracker(builder, scenario: Scenario, true_ball: BallParams):
+    """The ball tracker ("ball_tracker") on the mocap frames (its input
+    exported as `points`), or with mocap disabled the perfect ball
+    tracker of `true_ball` (its input exported as `ball_state`)."""
     if scenario.mocap.enabled:
-        estimator = builder.AddNamedSystem(
-            "estimator", QuadrotorStateEstimator(
-                scenario.quadrotor, scenario.mocap, scenario.estimator))
-        builder.ExportInput(estimator.GetInputPort("quadrotor_pose"),
-                            "quadrotor_pose")
         juggling = scenario.juggling
         tracker = builder.AddNamedSystem("ball_tracker", BallTracker(
             scenario.ball, scenario.batting.height, scenario.mocap,
             scenario.estimator,
             learn_drag=juggling.enabled and juggling.learning))
         builder.ExportInput(tracker.GetInputPort("points"), "points")
+    else:
+        # The true ball: its state and the world's drag, as a tracker
+        # that had identified it exactly would predict.
+        tracker = builder.AddNamedSystem("ball_tracker", PerfectBallTracker(
+            true_ball, scenario.batting.height))
+        builder.ExportInput(tracker.GetInputPort("ball_state"), "ball_state")
+    return tracker
+
+
+def _ball_inputs(builder) -> tuple:
+    """The ball's (estimate, prediction) output ports of PassThroughs
+    whose inputs are exported as `ball_estimate` and `prediction`: a
+    ground station of a ball tracker shared with another."""
+    ports = []
+    for name, layout in (("ball_estimate", BallEstimate),
+                         ("prediction", Prediction)):
+        passed = builder.AddNamedSystem(name, PassThrough(size(layout)))
+        builder.ExportInput(passed.get_input_port(), name)
+        ports.append(passed.get_output_port())
+    return tuple(ports)
+
+
+def _add_estimators(builder, scenario: Scenario, true_ball: BallParams,
+                    ball=None) -> Estimates:
+    """The state estimator on the mocap frames (the station's input
+    `quadrotor_pose`); or, with mocap disabled, the true quadrotor state
+    passed through (input `quadrotor_state`). The ball's (estimate,
+    prediction) ports `ball`, or unset the ball tracker's
+    (_add_ball_tracker). Then the COR estimator on their estimates."""
+    if scenario.mocap.enabled:
+        estimator = builder.AddNamedSystem(
+            "estimator", QuadrotorStateEstimator(
+                scenario.quadrotor, scenario.mocap, scenario.estimator))
+        builder.ExportInput(estimator.GetInputPort("quadrotor_pose"),
+                            "quadrotor_pose")
         state = estimator.GetOutputPort("estimated_state")
         measurement_time = estimator.GetOutputPort("measurement_time")
     else:
         true_state = builder.AddNamedSystem(
             "true_state", PassThrough(size(QuadrotorState)))
         builder.ExportInput(true_state.get_input_port(), "quadrotor_state")
-        # The true ball: its state and the world's drag, as a tracker
-        # that had identified it exactly would predict.
-        tracker = builder.AddNamedSystem("ball_tracker", PerfectBallTracker(
-            true_ball, scenario.batting.height))
-        builder.ExportInput(tracker.GetInputPort("ball_state"), "ball_state")
         state, measurement_time = true_state.get_output_port(), None
+    if ball is None:
+        tracker = _add_ball_tracker(builder, scenario, true_ball)
+        ball = (tracker.GetOutputPort("ball_estimate"),
+                tracker.GetOutputPort("prediction"))
+    ball_estimate, prediction = ball
     cor = builder.AddNamedSystem("restitution_estimator",
                                  RestitutionEstimator(
                                      scenario.racket, scenario.ball,
                                      scenario.mocap,
                                      scenario.restitution_estimator))
     builder.Connect(state, cor.GetInputPort("quadrotor_state"))
-    builder.Connect(tracker.GetOutputPort("ball_estimate"),
-                    cor.GetInputPort("ball_estimate"))
+    builder.Connect(ball_estimate, cor.GetInputPort("ball_estimate"))
     return Estimates(quadrotor_state=state,
                      measurement_time=measurement_time,
-                     ball_estimate=tracker.GetOutputPort("ball_estimate"),
-                     prediction=tracker.GetOutputPort("prediction"),
+                     ball_estimate=ball_estimate, prediction=prediction,
                      restitution=cor.GetOutputPort("restitution"))
 
 
-def make_ground_station(scenario: Scenario, true_ball: BallParams) -> Diagram:
+def make_ball_tracking(scenario: Scenario, true_ball: BallParams) -> Diagram:
+    """The "ball_tracking" station: one ball tracker (_add_ball_tracker)
+    for the ground stations of several vehicles; outputs
+    `ball_estimate`, `prediction`."""
+    builder = DiagramBuilder()
+    tracker = _add_ball_tracker(builder, scenario, true_ball)
+    for name in ("ball_estimate", "prediction"):
+        builder.ExportOutput(tracker.GetOutputPort(name), name)
+    return _named(builder, "ball_tracking")
+
+
+def make_ground_station(scenario: Scenario, true_ball: BallParams, *,
+                        shared_ball: bool = False) -> Diagram:
     """The "ground_station" station: the estimators (with perfect sensing,
     the ball tracker knows `true_ball`, the world's) and the controller's
     ground part (scenario.controller.add_ground). It exports the
     controller's ports (`command` and its monitored signals) and the
     estimates (`estimated_state` when there is an estimator,
-    `ball_estimate`, `prediction`, `restitution`)."""
+    `ball_estimate`, `prediction`, `restitution`). With `shared_ball`, a
+    ball_tracking station's estimates come in (inputs `ball_estimate`,
+    `prediction`) instead of its own tracker's, and are not exported."""
     builder = DiagramBuilder()
-    estimates = _add_estimators(builder, scenario, true_ball)
-    exported = dict(ball_estimate=estimates.ball_estimate,
-                    prediction=estimates.prediction,
-                    restitution=estimates.restitution)
+    estimates = _add_estimators(
+        builder, scenario, true_ball,
+        _ball_inputs(builder) if shared_ball else None)
+    exported = {} if shared_ball else dict(
+        ball_estimate=estimates.ball_estimate,
+        prediction=estimates.prediction)
+    exported["restitution"] = estimates.restitution
     if estimates.measurement_time is not None:
         exported["estimated_state"] = estimates.quadrotor_state
     exported.update(scenario.controller.add_ground(

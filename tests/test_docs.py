@@ -169,7 +169,8 @@ LAYERS = [
      "quadbat_drake.control"),
     # the stations: the controllers' plug-ins and the diagram
     ("quadbat_drake.control.controllers", "quadbat_drake.control.geometric",
-     "quadbat_drake.control.subspace_lqr", "quadbat_drake.diagram"),
+     "quadbat_drake.control.subspace_lqr", "quadbat_drake.diagram",
+     "quadbat_drake.passing"),
     # the simulation, its metrics and outputs
     ("quadbat_drake.simulation", "quadbat_drake.metrics",
      "quadbat_drake.aim_budget", "quadbat_drake.juggling",

@@ -343,3 +343,44 @@ def test_the_seed_is_a_parameter_of_the_context():
     np.testing.assert_array_equal(
         sensor.capture(0.1, QUADROTOR_STATE, BALL_STATE, seed=4)[0],
         _sensor(seed=4).capture(0.1, QUADROTOR_STATE, BALL_STATE)[0])
+
+
+# Two vehicles (passing) ----------------------------------------------
+
+TWO = ("quadrotor_a", "quadrotor_b")
+OTHER_STATE = QUADROTOR_STATE + np.r_[2.0, np.zeros(11)]
+
+
+def test_two_vehicles_have_ports_of_their_own():
+    sensor = MocapSensor(PARAMS, 7, vehicles=TWO)
+    assert [sensor.get_input_port(i).get_name()
+            for i in range(sensor.num_input_ports())] == [
+        "quadrotor_a_state", "quadrotor_b_state", "ball_state"]
+    assert [sensor.get_output_port(i).get_name()
+            for i in range(sensor.num_output_ports())] == [
+        "quadrotor_a_pose", "quadrotor_b_pose", "points"]
+
+
+def test_the_first_vehicle_is_seen_as_alone_and_the_second_apart():
+    """The first vehicle's poses and the points are a one-vehicle
+    sensor's, bit for bit; the second vehicle's noise has the same
+    spread, drawn apart (uncorrelated with the first's), and its own
+    dropouts."""
+    one = _sensor(PARAMS)
+    two = MocapSensor(PARAMS, 7, vehicles=TWO)
+    period = 1.0 / PARAMS.rate
+    frames = [(one.capture(k * period, QUADROTOR_STATE, BALL_STATE),
+               two.capture_all(k * period, [QUADROTOR_STATE, OTHER_STATE],
+                               BALL_STATE)) for k in range(FRAMES)]
+    for (pose, points), ((a, b), both) in frames:
+        np.testing.assert_array_equal(pose, a)
+        np.testing.assert_array_equal(points.points, both.points)
+    a = np.array([a for _, ((a, _), _) in frames])
+    b = np.array([b for _, ((_, b), _) in frames])
+    seen = (a[:, 0] == 1) & (b[:, 0] == 1)
+    errors_a = a[seen][:, POSE_VALUES] - QUADROTOR_STATE[QUADROTOR_POSE]
+    errors_b = b[seen][:, POSE_VALUES] - OTHER_STATE[QUADROTOR_POSE]
+    np.testing.assert_allclose(errors_b[:, 0].std(), PARAMS.position_noise,
+                               rtol=0.1)
+    assert abs(np.corrcoef(errors_a[:, 0], errors_b[:, 0])[0, 1]) < 0.1
+    assert not np.array_equal(a[:, 0], b[:, 0])  # dropouts apart

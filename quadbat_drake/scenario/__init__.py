@@ -34,9 +34,9 @@ from quadbat_drake.scenario.rules import (
     MAX_DURATION, MAX_JUGGLING_DURATION, MAX_MOCAP_RATE, MAX_RATE,
     ScenarioError)
 from quadbat_drake.scenario.schema import (
-    BattingParams, JugglingParams, Scenario, SimulationParams, believed,
-    model_values, scenario_to_dict, with_controller, with_model_pinned,
-    with_perfect_sensing, with_sections)
+    BattingParams, JugglingParams, PassingParams, Scenario,
+    SimulationParams, believed, model_values, scenario_to_dict,
+    with_controller, with_model_pinned, with_perfect_sensing, with_sections)
 from quadbat_drake.scenario.sensing import (
     EstimatorParams, LinkParams, MocapFaults, MocapParams,
     RestitutionEstimatorParams)
@@ -51,7 +51,8 @@ __all__ = [
     "BallParams", "BattingParams", "ControllerParams", "EstimatorParams",
     "JugglingParams", "LinkParams", "MocapFaults",
     "MocapParams", "ModelBallParams", "ModelParams", "ModelQuadrotorParams",
-    "ModelRacketParams", "PlannerParams", "QuadrotorParams", "RacketParams",
+    "ModelRacketParams", "PassingParams", "PlannerParams", "QuadrotorParams",
+    "RacketParams",
     "RestitutionEstimatorParams", "Scenario", "ScenarioError",
     "SimulationParams", "SmithParams", "UncertaintyParams",
     "believed", "controller_kinds", "controller_type", "load_scenario",

@@ -194,10 +194,27 @@ def _check_duration(scenario: Scenario) -> None:
                             f"{shown(scenario.ball.release_time)}")
 
 
+def _check_passing(scenario: Scenario) -> None:
+    """Passing needs the juggling planner, and vehicles that start
+    farther apart than they may ever come."""
+    passing = scenario.passing
+    if not passing.enabled:
+        return
+    if not scenario.juggling.enabled:
+        raise ScenarioError("passing.enabled: needs juggling.enabled: true "
+                            "(each vehicle bats with the juggling planner)")
+    if passing.min_separation >= passing.separation:
+        raise ScenarioError(
+            f"passing.min_separation: must be below passing.separation "
+            f"({shown(passing.separation)} m), got "
+            f"{shown(passing.min_separation)}")
+
+
 def validate(scenario: Scenario) -> Scenario:
     """Checks value ranges; raises ScenarioError naming key and value."""
     check_ranges(scenario)
     _check_duration(scenario)
+    _check_passing(scenario)
     _check_motor_lag(scenario.quadrotor)
     _check_center_of_mass(scenario.quadrotor)
     _check_thrust(scenario.quadrotor, scenario.controller,

@@ -66,6 +66,23 @@ class JugglingParams:
     max_aim_correction: float = checked(0.3, POSITIVE)
 
 
+@dataclass
+class PassingParams:
+    """Two quadrotors passing one ball (quadbat_drake/passing.py): vehicle
+    a flies from the quadrotor section's positions, vehicle b from the
+    same positions `separation` m further along +x, each with a world of
+    its own drawn around the same model. Each bats the ball to the
+    other's batting point, juggling-style (juggling.enabled: each
+    vehicle's planner is the juggling one, its apex juggling.apex_height),
+    until `passes` passes or a drop."""
+    enabled: bool = False
+    separation: float = checked(2.0, POSITIVE)  # m, b's home from a's
+    # m, the least distance between the vehicles' centres of mass at any
+    # time: a run that comes closer ends with a failure
+    min_separation: float = checked(1.0, POSITIVE)
+    passes: int = checked(50, (lambda v: v >= 1, "must be at least 1"))
+
+
 def _fixed_step_rk3() -> SimulatorConfig:
     """RK3 at fixed 2 ms steps, the stabiliser's period: its updates hold
     the rotor commands constant over each step. The impact is isolated by
@@ -142,6 +159,7 @@ class Scenario:
     racket: RacketParams = field(default_factory=RacketParams)
     batting: BattingParams = field(default_factory=BattingParams)
     juggling: JugglingParams = field(default_factory=JugglingParams)
+    passing: PassingParams = field(default_factory=PassingParams)
     link: LinkParams = field(default_factory=LinkParams)
     mocap: MocapParams = field(default_factory=MocapParams)
     estimator: EstimatorParams = field(default_factory=EstimatorParams)

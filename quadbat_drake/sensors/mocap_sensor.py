@@ -25,6 +25,9 @@ from quadbat_drake.signals import (
 
 _STRAY_HEIGHT = (0.0, 2.5)  # m, z range of stray points
 _QUADROTOR_STREAM, _BALL_STREAM, _STRAY_STREAM, _FAULT_STREAM = 0, 1, 2, 3
+# the pose streams of a second vehicle and on: _VEHICLE_STREAM + its index
+# (beyond the world's draw, world.WORLD_STREAM)
+_VEHICLE_STREAM = 10
 NOISE_BLOCK = 200  # frames whose random numbers are drawn together
 
 
@@ -50,15 +53,20 @@ class _NoiseBlock:
     """Every random number of frames [block, block + 1) * NOISE_BLOCK,
     drawn from generators seeded with (seed, stream, block): frame k's
     noise is row k % NOISE_BLOCK. A frame's noise depends on the seed and
-    the frame number alone, not on the run's duration."""
+    the frame number alone, not on the run's duration. Each of `vehicles`
+    vehicles' poses has its own stream (the first _QUADROTOR_STREAM)."""
 
-    def __init__(self, params: MocapParams, seed: int, block: int):
+    def __init__(self, params: MocapParams, seed: int, block: int,
+                 vehicles: int = 1):
         frames = NOISE_BLOCK
-        rng = np.random.default_rng([seed, _QUADROTOR_STREAM, block])
-        self.pose_dropout = rng.random(frames)
-        self.pose_noise = np.concatenate([
-            rng.normal(0.0, params.position_noise, (frames, 3)),
-            rng.normal(0.0, params.attitude_noise, (frames, 3))], axis=1)
+        self.pose_dropout, self.pose_noise = [], []
+        for i in range(vehicles):
+            rng = np.random.default_rng([
+                seed, _VEHICLE_STREAM + i if i else _QUADROTOR_STREAM, block])
+            self.pose_dropout.append(rng.random(frames))
+            self.pose_noise.append(np.concatenate([
+                rng.normal(0.0, params.position_noise, (frames, 3)),
+                rng.normal(0.0, params.attitude_noise, (frames, 3))], axis=1))
         rng = np.random.default_rng([seed, _BALL_STREAM, block])
         self.ball_dropout = rng.random(frames)
         self.ball_noise = rng.normal(0.0, params.ball_noise(), (frames, 3))
@@ -82,7 +90,7 @@ def static_markers(params: MocapParams, seed: int) -> np.ndarray:
 
 
 class MocapSensor(LeafSystem):
-    """Vicon-like capture of the quadrotor and the ball.
+    """Vicon-like capture of the quadrotors and the ball.
 
     .. pydrake_system::
 
@@ -103,15 +111,20 @@ class MocapSensor(LeafSystem):
     the static markers, and a Poisson number of reflections anywhere in the
     scene, shuffled. MocapFaults can corrupt frames on purpose (NaN or inf
     in one pose value and the ball point, a jump of the ball point, a
-    burst of empty frames). The seed is a numeric parameter (set_seed);
+    burst of empty frames). With several `vehicles` (their names; default
+    the one "quadrotor"), each has its input ``<vehicle>_state`` and its
+    output ``<vehicle>_pose``, with noise and dropouts of its own (the
+    faults' draws alike). The seed is a numeric parameter (set_seed);
     each frame's random numbers come from generators seeded with (seed,
     stream, frame // NOISE_BLOCK), so a run is a function of the Context
     alone, whatever its duration. Latency is added downstream
     (DiscreteTimeDelay).
     """
 
-    def __init__(self, params: MocapParams, seed: int = 0):
+    def __init__(self, params: MocapParams, seed: int = 0,
+                 vehicles=("quadrotor",)):
         super().__init__()
+        self.vehicles = tuple(vehicles)
         self.params = params
         self._period = 1.0 / params.rate
         self.default_seed = seed
@@ -119,19 +132,23 @@ class MocapSensor(LeafSystem):
         # A memo of the pure function (seed, block) -> _NoiseBlock, for the
         # seed of the latest run only.
         self._memo_seed, self._blocks, self._markers = None, {}, None
-        self.quadrotor_state_port = self.DeclareVectorInputPort(
-            "quadrotor_state", size(QuadrotorState))
+        self.vehicle_state_ports = [
+            self.DeclareVectorInputPort(f"{name}_state",
+                                        size(QuadrotorState))
+            for name in self.vehicles]
         self.ball_state_port = self.DeclareVectorInputPort(
             "ball_state", size(BallState))
-        self._pose_index = self.DeclareDiscreteState(
-            BasicVector(np.zeros(size(QuadrotorPose))))
+        self._pose_indices = [
+            self.DeclareDiscreteState(BasicVector(np.zeros(
+                size(QuadrotorPose)))) for _ in self.vehicles]
         # Stamped before any capture, so the first real frame is newer.
         self._points_index = self.DeclareAbstractState(AbstractValue.Make(
             PointFrame(-1.0, np.zeros((0, 3)))))
         self.DeclarePeriodicUnrestrictedUpdateEvent(
             self._period, 0.0, self._capture)
-        self.quadrotor_pose_port = self.DeclareStateOutputPort(
-            "quadrotor_pose", DiscreteStateIndex(self._pose_index))
+        for name, index in zip(self.vehicles, self._pose_indices):
+            self.DeclareStateOutputPort(f"{name}_pose",
+                                        DiscreteStateIndex(index))
         self.points_port = self.DeclareAbstractOutputPort(
             "points", lambda: AbstractValue.Make(
                 PointFrame(0.0, np.zeros((0, 3)))),
@@ -156,13 +173,25 @@ class MocapSensor(LeafSystem):
             self._markers = static_markers(self.params, seed)
         block, row = divmod(frame, NOISE_BLOCK)
         if block not in self._blocks:
-            self._blocks[block] = _NoiseBlock(self.params, seed, block)
+            self._blocks[block] = _NoiseBlock(self.params, seed, block,
+                                              len(self.vehicles))
         return self._blocks[block], row, self._markers
 
     def capture(self, t: float, quadrotor_state, ball_state,
                 seed: int | None = None):
         """(pose vector, PointFrame) of the frame captured at time t with
-        `seed` (default: the one the sensor was built with)."""
+        `seed` (default: the one the sensor was built with), of a sensor
+        of one vehicle."""
+        poses, points = self.capture_all(t, [quadrotor_state], ball_state,
+                                         seed)
+        return poses[0], points
+
+    def capture_all(self, t: float, vehicle_states, ball_state,
+                    seed: int | None = None):
+        """([pose vector of each vehicle], PointFrame) of the frame
+        captured at time t of the vehicles in `vehicle_states` (one
+        QuadrotorState each, in the order of `vehicles`) and the ball,
+        with `seed` (default: the one the sensor was built with)."""
         seed = self.default_seed if seed is None else seed
         p = self.params
         frame = int(round(t / self._period))
@@ -170,21 +199,24 @@ class MocapSensor(LeafSystem):
             raise ValueError(f"mocap frame at t = {t} s is before the start")
         noise, row, markers = self._noise(seed, frame)
         faults = p.faults
-        pose = zeros(QuadrotorPose)
-        pose.time = t
+        poses = [zeros(QuadrotorPose) for _ in vehicle_states]
+        for pose in poses:
+            pose.time = t
         if faults.blackout_start <= t < (faults.blackout_start
                                          + faults.blackout_duration):
-            return pose[:], PointFrame(t, np.zeros((0, 3)))
+            return [pose[:] for pose in poses], PointFrame(
+                t, np.zeros((0, 3)))
         nan, inf, outlier = noise.fault[row] < [
             faults.nan_probability, faults.inf_probability,
             faults.outlier_probability]
         corrupt = np.nan if nan else np.inf if inf else None
-        if noise.pose_dropout[row] >= p.dropout_probability:
-            pose.valid = 1.0
-            pose[POSE_VALUES] = np.asarray(quadrotor_state)[QUADROTOR_POSE] \
-                + noise.pose_noise[row]
-            if corrupt is not None:
-                pose[POSE_VALUES][frame % 6] = corrupt
+        for i, (pose, state) in enumerate(zip(poses, vehicle_states)):
+            if noise.pose_dropout[i][row] >= p.dropout_probability:
+                pose.valid = 1.0
+                pose[POSE_VALUES] = np.asarray(state)[QUADROTOR_POSE] \
+                    + noise.pose_noise[i][row]
+                if corrupt is not None:
+                    pose[POSE_VALUES][frame % 6] = corrupt
         start, stop = noise.reflection_start[row:row + 2]
         points = [markers, noise.reflections[start:stop]]
         if noise.ball_dropout[row] >= p.dropout_probability:
@@ -198,14 +230,15 @@ class MocapSensor(LeafSystem):
             points.append(ball[None])
         points = np.concatenate(points)
         order = np.argsort(noise.order_keys[row, :len(points)])
-        return pose[:], PointFrame(t, points[order])
+        return [pose[:] for pose in poses], PointFrame(t, points[order])
 
     def _capture(self, context, state):
-        pose, points = self.capture(
-            context.get_time(), self.quadrotor_state_port.Eval(context),
+        poses, points = self.capture_all(
+            context.get_time(),
+            [port.Eval(context) for port in self.vehicle_state_ports],
             self.ball_state_port.Eval(context), self.seed(context))
-        state.get_mutable_discrete_state(self._pose_index).SetFromVector(
-            pose)
+        for index, pose in zip(self._pose_indices, poses):
+            state.get_mutable_discrete_state(index).SetFromVector(pose)
         state.get_mutable_abstract_state(self._points_index).set_value(
             points)
 
