@@ -379,12 +379,13 @@ def make_on_board(scenario: Scenario) -> Diagram:
     return _named(builder, "on_board")
 
 
-def _add_radio_link(builder, scenario: Scenario, command):
-    """The link's transport delay (none at link.delay 0); returns the
-    command output port as it arrives on board."""
+def add_radio_link(builder, scenario: Scenario, command,
+                   name: str = "radio_link"):
+    """The link's transport delay (`name`; none at link.delay 0); returns
+    the command output port as it arrives on board."""
     if scenario.link.delay == 0:
         return command
-    link = builder.AddNamedSystem("radio_link", DiscreteTimeDelay(
+    link = builder.AddNamedSystem(name, DiscreteTimeDelay(
         1.0 / scenario.controller.stabilizer_rate,
         link_delay_steps(scenario), size(Command)))
     builder.Connect(command, link.get_input_port())
@@ -425,7 +426,7 @@ def make_batting_diagram(scenario: Scenario) -> Diagram:
         for port in ("quadrotor_state", "ball_state"):
             builder.Connect(world.GetOutputPort(port),
                             ground.GetInputPort(port))
-    command = _add_radio_link(builder, model,
+    command = add_radio_link(builder, model,
                               ground.GetOutputPort("command"))
     on_board = builder.AddSystem(make_on_board(model))
     builder.Connect(command, on_board.GetInputPort("command"))
@@ -472,8 +473,16 @@ def set_initial_conditions(diagram: Diagram, context,
         mocap = subsystem(diagram, "motion_capture::mocap")
         mocap.set_seed(mocap.GetMyMutableContextFromRoot(context),
                        scenario.seed)
-    if has_subsystem(diagram, "radio_link"):
-        link = subsystem(diagram, "radio_link")
+    fill_radio_link(diagram, context, scenario)
+
+
+def fill_radio_link(diagram: Diagram, context, scenario: Scenario,
+                    name: str = "radio_link") -> None:
+    """The radio link `name` of `diagram`, if it has one, full of hover
+    commands of `scenario`'s model in `context` (its default is zeros,
+    which would drop the quadrotor for the delay's length)."""
+    if has_subsystem(diagram, name):
+        link = subsystem(diagram, name)
         hover = zeros(Command)
         hover.U1 = hover_thrust(believed(scenario).quadrotor)
         link.GetMyMutableContextFromRoot(context).SetDiscreteState(

@@ -34,10 +34,11 @@ def prepare_directory(directory: Path, option: str = "--output-dir") -> Path:
 
 
 # What one flight writes into its directory (simulate_batting.py,
-# juggle.py): its metrics, its log and its figures.
+# juggle.py, pass_ball.py): its metrics, its log and its figures.
 RUN_FILES = ("metrics.json", "log.npz")
 BAT_FIGURES = ("paths_3d.png", "position_history.png", "speed_attitude.png")
 JUGGLING_FIGURES = ("bat_errors.png", "paths_3d.png")
+PASSING_FIGURES = ("paths_3d.png", "pass_errors.png")
 
 
 def prepare_outputs(directory: Path, outputs,

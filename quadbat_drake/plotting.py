@@ -1,6 +1,6 @@
 """Figures like the paper's Fig. 8 (3D paths), 9 (position history) and 10
 (speed and attitude), from one run's logs; and a juggling run's per-bat
-errors and 3D paths."""
+errors and 3D paths, and a passing run's paths and pass errors."""
 
 from pathlib import Path
 
@@ -11,7 +11,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-from quadbat_drake.outputs import BAT_FIGURES, JUGGLING_FIGURES  # noqa: E402
+from quadbat_drake.outputs import (  # noqa: E402
+    BAT_FIGURES,
+    JUGGLING_FIGURES,
+    PASSING_FIGURES,
+)
 from quadbat_drake.signals import (  # noqa: E402
     BALL_POSITION,
     BallState,
@@ -200,4 +204,51 @@ def save_juggling_figures(result: SimulationResult, metrics: dict,
     paths = [directory / name for name in JUGGLING_FIGURES]
     for plot, path in zip((plot_bat_errors, plot_juggling_paths_3d), paths):
         plot(result, metrics, path)
+    return paths
+
+
+def plot_passing_paths_3d(logs: dict, metrics: dict, path: Path) -> None:
+    """Both quadrotors' paths and the ball's over a passing run (`logs`:
+    PassingRun.logs), and each bat's landing point."""
+    fig = plt.figure(figsize=(8, 6))
+    ax = fig.add_subplot(projection="3d")
+    for name in ("quadrotor_a", "quadrotor_b"):
+        q = QuadrotorState(logs[f"{name}_state"].T)
+        ax.plot(q.x, q.y, q.z, linewidth=0.6, label=name)
+    b = BallState(logs["ball_state"].T)
+    ax.plot(b.x, b.y, b.z, linewidth=0.6, label="ball")
+    landings = [p["landing_point"] for p in metrics["passes"]
+                if p["landing_point"] is not None]
+    if landings:
+        points = np.array(landings)
+        height = metrics["scenario"]["batting"]["height"]
+        ax.scatter(points[:, 0], points[:, 1], np.full(len(points), height),
+                   marker="o", s=12, color="k", label="landing points")
+    _finish_paths_3d(fig, ax, b, path)
+
+
+def plot_pass_errors(logs: dict, metrics: dict, path: Path) -> None:
+    """Each pass's aim error at the receiver (m) against its time."""
+    passes = [p for p in metrics["passes"] if p["aim_error"] is not None]
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for name, marker in (("quadrotor_a", "o"), ("quadrotor_b", "s")):
+        mine = [p for p in passes if p["passer"] == name]
+        ax.plot([p["time"] for p in mine], [p["aim_error"] for p in mine],
+                marker, markersize=4, label=f"passed by {name}")
+    ax.set_xlabel("time from the release (s)")
+    ax.set_ylabel("aim error at the receiver (m)")
+    ax.set_ylim(bottom=0.0)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def save_passing_figures(logs: dict, metrics: dict,
+                         directory: Path) -> list[Path]:
+    """Writes a passing run's figures (`metrics`: passing_metrics) into
+    `directory`; returns their paths."""
+    paths = [directory / name for name in PASSING_FIGURES]
+    for plot, path in zip((plot_passing_paths_3d, plot_pass_errors), paths):
+        plot(logs, metrics, path)
     return paths

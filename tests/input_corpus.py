@@ -25,6 +25,7 @@ from quadbat_drake.studies.campaign import campaign_identity
 SCENARIOS = DEFAULT_SCENARIO_PATH.parent
 BATTING = str(DEFAULT_SCENARIO_PATH)
 JUGGLING = str(SCENARIOS / "juggling.yaml")
+PASSING = str(SCENARIOS / "passing.yaml")
 
 # script -> the scenario it reads by default ("batting" or "juggling")
 SCENARIO_SCRIPTS = {
@@ -34,6 +35,7 @@ SCENARIO_SCRIPTS = {
     "smith_ablation.py": "batting", "tracker_convergence.py": "batting",
     "juggle.py": "juggling", "evaluate_juggling.py": "juggling",
     "juggling_limit.py": "juggling", "benchmark_juggling.py": "juggling",
+    "pass_ball.py": "passing",
 }
 
 # id -> (file content, fragment): a bad scenario file, for every script
@@ -65,7 +67,8 @@ BAD_SCENARIO_ARGUMENTS = {
 # The scenario of the other task, for every script of one task (the
 # diagram and the cascade analysis take either).
 WRONG_TASK = {"batting": (JUGGLING, "juggling.enabled is true"),
-              "juggling": (BATTING, "juggling.enabled is false")}
+              "juggling": (PASSING, "passing.enabled is true"),
+              "passing": (JUGGLING, "passing.enabled is false")}
 EITHER_TASK = {"render_diagram.py", "cascade_analysis.py"}
 
 # The campaign.json of `monte_carlo.py --cases 2`.
@@ -105,6 +108,7 @@ OWN = [
     ("simulate_batting.py", ["--output-dir", "{in}/run"],
      {"run/metrics.json/x": ""}, "metrics.json"),
     ("simulate_batting.py", ["--no-such-option"], {}, "--no-such-option"),
+    ("juggle.py", ["--config", BATTING], {}, "juggling.enabled is false"),
     ("juggle.py", ["--bats", "0"], {}, "juggling.bats"),
     ("juggle.py", ["--bats", "-3"], {}, "juggling.bats"),
     ("juggle.py", ["--bats", str(10**9)], {}, "juggling.bats"),
@@ -115,6 +119,13 @@ OWN = [
     ("juggle.py", ["--set", "juggling.bats=0"], {}, "juggling.bats"),
     ("juggle.py", ["--set", "juggling.batting_point=[0]"], {},
      "juggling.batting_point"),
+    # pass_ball.py: one passing run
+    ("pass_ball.py", ["--passes", "0"], {}, "passing.passes"),
+    ("pass_ball.py", ["--seed", "-1"], {}, "seed"),
+    ("pass_ball.py", ["--output-dir", ""], {}, "--output-dir"),
+    ("pass_ball.py", ["--config", BATTING], {}, "juggling.enabled is false"),
+    ("pass_ball.py", ["--set", "passing.min_separation=3"], {},
+     "passing.min_separation"),
     # monte_carlo.py: campaigns
     ("monte_carlo.py", ["--cases", "0"], {}, "--cases"),
     ("monte_carlo.py", ["--cases", "-1"], {}, "--cases"),

@@ -170,12 +170,13 @@ LAYERS = [
     # the stations: the controllers' plug-ins and the diagram
     ("quadbat_drake.control.controllers", "quadbat_drake.control.geometric",
      "quadbat_drake.control.subspace_lqr", "quadbat_drake.diagram",
-     "quadbat_drake.passing"),
+     "quadbat_drake.passing_diagram"),
     # the simulation, its metrics and outputs
     ("quadbat_drake.simulation", "quadbat_drake.metrics",
      "quadbat_drake.aim_budget", "quadbat_drake.juggling",
      "quadbat_drake.plotting", "quadbat_drake.replay",
-     "quadbat_drake.outputs", "quadbat_drake.cli"),
+     "quadbat_drake.outputs", "quadbat_drake.cli",
+     "quadbat_drake.passing"),
     # the studies
     ("quadbat_drake.studies",),
 ]

@@ -10,7 +10,7 @@ import pytest
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from quadbat_drake.diagram import subsystem
-from quadbat_drake.passing import (
+from quadbat_drake.passing_diagram import (
     VEHICLES,
     b_seed,
     make_passing_world,

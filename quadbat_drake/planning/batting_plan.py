@@ -18,10 +18,10 @@ from quadbat_drake.planning.ball_flight import (
 )
 from quadbat_drake.planning.candidate_search import (
     EFFORT_SAMPLES,
-    cruise_velocity,
     refine,
     segment_two_durations,
     select,
+    sideways_velocity,
     throw_candidates,
 )
 from quadbat_drake.planning.effort import (
@@ -36,6 +36,7 @@ from quadbat_drake.planning.reference import (
     return_reference,
     segment_two_start_state,
 )
+from quadbat_drake.planning.sides import beyond_side, side_limit
 from quadbat_drake.planning.terminal_state import TerminalState, terminal_state
 from quadbat_drake.planning.view import PlanningView
 from quadbat_drake.plants.ball_model import PlaneCrossing
@@ -131,7 +132,8 @@ def return_efforts(scenario: PlanningView, bat, limits: EffortLimits,
     each bat state `bat` (..., 3, 3) = [p, v, a], flown under
     `disturbance` (m/s^2): a bat from which every return home in time
     needs more than planner.return_effort leaves the vehicle to dive or
-    to tumble."""
+    to tumble. Passing, a return that leaves the vehicle's side
+    (side_limit) is none (an infinite effort)."""
     q = scenario.quadrotor
     start = np.concatenate([bat, np.zeros(bat.shape[:-2] + (2, 3))],
                            axis=-2)
@@ -142,8 +144,10 @@ def return_efforts(scenario: PlanningView, bat, limits: EffortLimits,
         d = boundary_samples(start, np.broadcast_to(end, start.shape),
                              scenario.planner.return_duration * stretch,
                              EFFORT_SAMPLES)
-        least = np.minimum(least, sampled_effort(
-            d, q.mass, limits, disturbance)[0].max(axis=-1))
+        peak = sampled_effort(d, q.mass, limits, disturbance)[0].max(axis=-1)
+        # passing: a return past the vehicle's side is none
+        peak[beyond_side(scenario, d[..., 0, :]).any(axis=-1)] = np.inf
+        least = np.minimum(least, peak)
     return least
 
 
@@ -165,11 +169,14 @@ def _with_returns(scenario: PlanningView, found, bats, limits: EffortLimits,
     """`found` with, last in each, whether the candidate's bat (`bats`, by
     its index, last in each of `found`) leaves a return home within
     planner.return_effort (return_efforts): checked for those select can
-    choose (within planner.effort_tolerance of the least effort)."""
+    choose (within planner.effort_tolerance of the least effort; passing,
+    where a bat without a return on the vehicle's side is none, for
+    all)."""
     planner = scenario.planner
     least = min(f[0] for f in found)
     near = [i for i, f in enumerate(found)
-            if f[0] <= least + planner.effort_tolerance]
+            if f[0] <= least + planner.effort_tolerance
+            or side_limit(scenario) is not None]
     returns = dict(zip(near, return_efforts(
         scenario, bats[[found[i][-1] for i in near]], limits, disturbance)
         <= planner.return_effort))
@@ -282,6 +289,13 @@ def choose(scenario: PlanningView, task: BatTask, candidates, flights,
             int(mine[np.argmin(known)]), scenario.ball.release_time))
     found = ([(*f, True) for f in found] if returns is None
              else returns(found, candidates.bat))
+    if side_limit(scenario) is not None:
+        # passing: a bat whose return leaves the vehicle's side is none
+        found = [f for f in found if f[-1]]
+        if not found:
+            raise PlanningFailure(
+                "no bat leaves a return home on this vehicle's side "
+                "(passing.min_separation)")
     *_, k, _ = select(found, planner)
     ramp = None if np.isnan(candidates.ramp[k]) else float(candidates.ramp[k])
     return PlanChoice(
@@ -325,6 +339,10 @@ def plan_batting(scenario: PlanningView, *, time: float, start,
     planner = scenario.planner
     flights, terminals, first_failure = reachable_terminals(
         scenario, task, segment_two_durations(scenario).min())
+    if beyond_side(scenario, terminals[0].position):
+        raise PlanningFailure(
+            f"the batting point {np.round(terminals[0].position, 2).tolist()}"
+            f" is past this vehicle's side (passing.min_separation)")
     at_rest = not np.any(np.abs(task.start[1:]) > 1e-9)
     candidates = throw_candidates(
         scenario, terminals, time=time, start=task.start, at_rest=at_rest,
@@ -334,9 +352,11 @@ def plan_batting(scenario: PlanningView, *, time: float, start,
         returns=lambda found, bats: _with_returns(
             scenario, found, bats, task.limits, task.disturbance))
     terminal = terminals[candidates.terminal[k]]
-    sideways = cruise_velocity(
-        terminal, task.start[0], time + choice.start_delay,
-        choice.segment_two_duration, choice.cruise)
+    sideways = sideways_velocity(
+        scenario, terminal, task.start[0], time + choice.start_delay,
+        choice.segment_two_duration, choice.cruise,
+        np.nan if choice.segment_two_thrust is None
+        else choice.segment_two_thrust, task.disturbance)
     tangential = segment_two_start_state(
         terminal, choice.segment_two_duration, mass=scenario.quadrotor.mass,
         variant=planner.reference, thrust=choice.segment_two_thrust,
@@ -360,7 +380,8 @@ def return_candidates(scenario: PlanningView, *, time: float, start,
     """(stretch, peak effort, Reference) of the return home from `start`
     = [p, v, a, jerk, snap] at `time` s, flown under `disturbance`
     (m/s^2), in planner.return_duration times each of
-    planner.return_stretches, in their order."""
+    planner.return_stretches, in their order; passing, a return that
+    leaves the vehicle's side (side_limit) has an infinite effort."""
     q = scenario.quadrotor
     limits = EffortLimits.of(q, scenario.controller)
     found = []
@@ -370,11 +391,14 @@ def return_candidates(scenario: PlanningView, *, time: float, start,
                                      home=q.home_position,
                                      duration=duration, mass=q.mass,
                                      disturbance=disturbance)
-        samples = reference.feedforwards(np.linspace(
-            time, time + duration, _RETURN_SAMPLES))
+        times = np.linspace(time, time + duration, _RETURN_SAMPLES)
+        samples = reference.feedforwards(times)
         peak, _ = effort(Command(samples.T).U1, samples[:, COMMAND_ATTITUDE],
                          samples[:, COMMAND_ATTITUDE_ACCELERATIONS], limits)
-        found.append((stretch, float(peak.max()), reference))
+        # passing: a return past the vehicle's side is none
+        past = beyond_side(scenario, reference.derivatives_at(times)[0][:, 0])
+        found.append((stretch, np.inf if past.any() else float(peak.max()),
+                      reference))
     return found
 
 

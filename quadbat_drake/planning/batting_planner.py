@@ -17,7 +17,7 @@ from quadbat_drake.planning.batting_plan import (
     plan_batting,
     plan_return,
 )
-from quadbat_drake.planning.juggling_bats import JugglingBats
+from quadbat_drake.planning.juggling_bats import JugglingBats, PassingBats
 from quadbat_drake.planning.reference import Reference, hover_reference
 from quadbat_drake.planning.terminal_state import TerminalState
 from quadbat_drake.planning.view import PlanningView
@@ -99,6 +99,10 @@ class SingleThrow:
         """plan_batting's aim: the `planner`'s target in `context`."""
         return {"target": planner.target(context)}
 
+    def takes(self, crossing: PlaneCrossing) -> bool:
+        """Every crossing is the one throw's."""
+        return True
+
     def next_bat(self, planner, context, *, last, after_bat: bool,
                  now: float) -> None:
         """None: nothing follows the bat."""
@@ -171,7 +175,10 @@ class BattingPlanner(LeafSystem):
     give the ball, and replanned as the tracker re-acquires it (a
     crossing predicted more than min_bat_interval s after the last bat);
     if that plan fails, the return home is flown and the next bat planned
-    from it.
+    from it. Passing (passing.enabled), juggling_bats.PassingBats: only
+    the crossings near this vehicle's home are its bats (the others are
+    as no prediction), and after each bat the return home is flown until
+    the ball comes back.
 
     Each bat is planned by `plan` (default plan_batting, juggling
     juggling_bats.plan_juggling_bat; the geometric controller's:
@@ -196,7 +203,8 @@ class BattingPlanner(LeafSystem):
         super().__init__()
         self.scenario = scenario
         # what each bat is aimed at, how it is planned, what follows it
-        self._bats = (JugglingBats(scenario) if scenario.juggling.enabled
+        self._bats = (PassingBats(scenario) if scenario.passing.enabled
+                      else JugglingBats(scenario) if scenario.juggling.enabled
                       else SingleThrow())
         self._plan_bat = self._bats.plan if plan is None else plan
         self._preview = preview
@@ -260,8 +268,12 @@ class BattingPlanner(LeafSystem):
                 updated)
 
     def predicted_crossing(self, context) -> PlaneCrossing | None:
-        """The crossing of ``prediction`` in `context`, or None."""
-        return crossing_from_prediction(self.prediction_port.Eval(context))
+        """The crossing of ``prediction`` in `context` if it is one of
+        this planner's bats (the bats' strategy takes it), else None."""
+        crossing = crossing_from_prediction(self.prediction_port.Eval(context))
+        if crossing is None or not self._bats.takes(crossing):
+            return None
+        return crossing
 
     def ball(self, context) -> BallParams:
         """scenario.ball with the drag coefficient of ``ball_estimate``,
@@ -331,7 +343,10 @@ class BattingPlanner(LeafSystem):
             if BallEstimate(
                     self.ball_estimate_port.Eval(context)).valid != 1.0:
                 return current
-            crossing = self.predicted_crossing(context)
+            crossing = crossing_from_prediction(
+                self.prediction_port.Eval(context))
+            if crossing is not None and not self._bats.takes(crossing):
+                return current  # the other vehicle's ball (passing)
         begin = perf_counter()
         try:
             if crossing is None:

@@ -19,6 +19,7 @@ from quadbat_drake.planning.reference import (
     segment_one_end,
     segment_two_start_state,
 )
+from quadbat_drake.planning.sides import side_limit
 from quadbat_drake.planning.terminal_state import TerminalState
 from quadbat_drake.planning.view import PlanningView
 from quadbat_drake.quadrotor_model import hover_thrust
@@ -68,6 +69,34 @@ def segment_two_thrusts(scenario: PlanningView, terminal: TerminalState):
     hold = hover_thrust(scenario.quadrotor) / max(terminal.body_z[2], 0.1)
     relative = np.asarray(scenario.planner.segment_two_thrusts)
     return [None, *np.clip(hold * relative, low, high)]
+
+
+def sideways_velocity(scenario: PlanningView, terminal: TerminalState,
+                      start_position, begin, taus, cruises, thrusts,
+                      disturbance) -> np.ndarray:
+    """The sideways velocity (m/s) at t1 of candidates (arrays broadcast):
+    cruise_velocity's for a cruise factor, and for a NaN one (passing's)
+    the drift-free one, across the normal, with which the racket has no
+    horizontal velocity towards the other vehicle at T (segment two's
+    tilted thrust, `thrusts` N (NaN: the variant's own), pulls it that
+    way): a vehicle that bats without drifting towards the other."""
+    cruises = np.asarray(cruises, dtype=float)
+    out = cruise_velocity(terminal, start_position, begin, taus,
+                          np.nan_to_num(cruises))
+    free = np.broadcast_to(np.isnan(cruises), out.shape[:-1])
+    if not free.any():
+        return out
+    towards = side_limit(scenario)[0]
+    b3 = terminal.body_z
+    across = towards - (towards @ b3) * b3  # the tangent towards the other
+    across /= np.linalg.norm(across)
+    tau = np.asarray(taus, dtype=float)
+    _, v1, accel, _, _ = segment_two_start_state(
+        terminal, tau, mass=scenario.quadrotor.mass,
+        variant=scenario.planner.reference, thrust=thrusts,
+        disturbance=disturbance)
+    drift = -((v1 + accel * tau[..., None]) @ towards) / (across @ towards)
+    return np.where(free[..., None], drift[..., None] * across, out)
 
 
 def cruise_velocity(terminal: TerminalState, start_position, begin,
@@ -167,6 +196,8 @@ def _throw_grid(scenario: PlanningView, terminal: TerminalState, *,
                for u in segment_two_thrusts(scenario, terminal)]
     cruises = (planner.cruise_factors if planner.kind == "optimal"
                and planner.reference == "consistent" else [0.0])
+    if side_limit(scenario) is not None:  # passing: and the drift-free
+        cruises = [*cruises, np.nan]
     delays = [np.arange(0.0, r - planner.min_segment_one + 1e-9, delay_step)
               for r in room]
     # Row-major over (tau, delay, thrust, cruise), built by repeats.
@@ -194,8 +225,9 @@ def throw_candidates(scenario: PlanningView, terminals, *, time: float,
             segment_two_start_state(
                 terminal, taus, mass=mass,
                 variant=scenario.planner.reference, thrust=thrusts,
-                sideways=cruise_velocity(terminal, start[0], begin, taus,
-                                         cruises),
+                sideways=sideways_velocity(
+                    scenario, terminal, start[0], begin, taus, cruises,
+                    thrusts, disturbance),
                 disturbance=disturbance)
         if fixed_thrust is None:  # the racket attitude, the constant thrust
             two_thrust = mass * np.linalg.norm(

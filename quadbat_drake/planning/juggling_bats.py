@@ -11,6 +11,7 @@ import numpy as np
 from quadbat_drake.planning.batting_plan import (
     BatTask,
     choose,
+    plan_batting,
     reachable_terminals,
 )
 from quadbat_drake.planning.candidate_search import Candidates
@@ -187,6 +188,11 @@ class JugglingBats:
         self._height = scenario.batting.height
         self._min_interval = scenario.planner.min_bat_interval
 
+    def takes(self, crossing: PlaneCrossing) -> bool:
+        """Whether the ball's `crossing` is one of this vehicle's bats:
+        every crossing, juggling alone."""
+        return True
+
     def aim(self, planner, context) -> dict:
         """plan_batting's aim (target, apex, restitution) of the
         `planner`'s ``aim`` input in `context`."""
@@ -220,4 +226,47 @@ class JugglingBats:
                 crossing, time=terminal.time + crossing.time)
         if after_bat:
             now = max(now, terminal.time + last.choice.ramp_duration)
+        return now, crossing
+
+
+class PassingBats(JugglingBats):
+    """The bats of one of two vehicles passing a ball (passing.enabled),
+    for the BattingPlanner: each aimed by ``aim`` (the JugglingLearner's)
+    at the other vehicle's batting point and planned as a single throw's
+    bat (plan_batting: segment one, the racket's attitude held through
+    segment two, the return home checked; its replans through the effort
+    gate), taken only for a ball coming to this vehicle: crossing within
+    passing.separation / 2 of its home, horizontally (nearer it than the
+    other's), flying towards it from the other's batting point (the
+    tracker's first predictions of a ball this vehicle has just batted
+    can fall short of the other's reach, but not fly back). A bat
+    sends the ball to the other vehicle, so none follows it at once: the
+    planner flies the return home, and plans the next bat when the
+    tracker predicts the ball coming back."""
+
+    gates_replans = True
+    plan = staticmethod(plan_batting)
+
+    def __init__(self, scenario: PlanningView):
+        super().__init__(scenario)
+        self._home = np.asarray(scenario.quadrotor.home_position)[:2]
+        self._reach = scenario.passing.separation / 2
+        # horizontal, from the other vehicle's batting point to this home
+        self._towards = self._home - np.asarray(
+            scenario.juggling.batting_point)
+
+    def takes(self, crossing: PlaneCrossing) -> bool:
+        return bool(np.linalg.norm(crossing.position[:2] - self._home)
+                    < self._reach
+                    and crossing.velocity[:2] @ self._towards > 0)
+
+    def next_bat(self, planner, context, *, last, after_bat: bool,
+                 now: float) -> tuple[float, PlaneCrossing] | None:
+        """(now, crossing) of the next bat's plan when the `planner`'s
+        tracker predicts the ball coming down to this vehicle at least
+        planner.min_bat_interval s after the `last` bat, else None."""
+        crossing = planner.predicted_crossing(context)
+        if (crossing is None
+                or crossing.time < last.terminal.time + self._min_interval):
+            return None
         return now, crossing

@@ -160,18 +160,27 @@ def load_scenario(path: str | Path | None = None, *,
 
 
 def load_task_scenario(path: str | Path, *, juggling: bool, instead: str,
+                       passing: bool = False,
                        variant: str | None = None,
                        overrides: typing.Sequence[str] = ()) -> Scenario:
     """load_scenario for a script of one task: a batting scenario
-    (`juggling` false) or a juggling one. One of the other task is a
-    ScenarioError naming juggling.enabled and `instead`, what to do with
-    it."""
+    (`juggling` false), a juggling one, or with `passing` a passing one.
+    One of another task is a ScenarioError naming juggling.enabled and
+    `instead`, what to do with it, or passing.enabled and the script that
+    flies it."""
     scenario = load_scenario(path, variant=variant, overrides=overrides)
     enabled = scenario.juggling.enabled
     if enabled != juggling:
         raise ScenarioError(
             f"{path}: juggling.enabled is {str(enabled).lower()} (a "
             f"{'juggling' if enabled else 'batting'} scenario: {instead})")
+    if juggling and scenario.passing.enabled != passing:
+        raise ScenarioError(
+            f"{path}: passing.enabled is "
+            f"{str(scenario.passing.enabled).lower()} ("
+            + ("a passing scenario: fly it with pass_ball.py)"
+               if scenario.passing.enabled
+               else "one vehicle: fly it with juggle.py)"))
     return scenario
 
 

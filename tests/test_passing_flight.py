@@ -1,0 +1,100 @@
+"""Two quadrotors passing a ball (quadbat_drake/passing.py): a run of
+quadbat_drake/scenarios/passing.yaml (real sensing, 30 ms links, drawn
+worlds; development seed 0) on the passing diagram, each bat planned by
+its vehicle's own ground station, each vehicle keeping to its side.
+What it flies today: vehicle a bats the throw to b's batting point; b,
+which may not leave its side, finds no bat whose return keeps it there
+(docs/passing.md), and the run ends with the drop as its failure."""
+
+import numpy as np
+import pytest
+
+from quadbat_drake.passing import (
+    PassingRun,
+    _Watch,
+    fly_passing,
+    passing_metrics,
+    with_passes,
+)
+from quadbat_drake.passing_diagram import VEHICLES
+from quadbat_drake.scenario import (
+    DEFAULT_SCENARIO_PATH,
+    ScenarioError,
+    load_scenario,
+)
+
+PASSING = DEFAULT_SCENARIO_PATH.parent / "passing.yaml"
+
+
+@pytest.fixture(scope="module")
+def run() -> PassingRun:
+    return fly_passing(load_scenario(PASSING), passes=2)
+
+
+def test_a_run_ends_as_a_result_with_its_metrics(run):
+    metrics = passing_metrics(run)
+    assert metrics["success"] is False
+    assert metrics["failure"] == run.failure
+    assert run.failure.startswith("the ball was dropped at ")
+    assert metrics["consecutive_passes"] == run.passes == 0
+    assert metrics["requested_passes"] == 2
+    assert set(metrics["vehicles"]) == set(VEHICLES)
+    for vehicle in metrics["vehicles"].values():
+        assert set(vehicle) == {"max_tilt", "longest_rotor_saturation",
+                                "planner_compute", "world"}
+    assert metrics["real_time_factor"] > 0
+
+
+def test_a_bats_the_throw_to_b_s_batting_point(run):
+    """The first bat is a's, about 1 s after the throw, and its ball
+    comes down through the batting plane within batting.aim_tolerance of
+    b's batting point."""
+    metrics = passing_metrics(run)
+    first = metrics["passes"][0]
+    assert (first["passer"], first["receiver"]) == VEHICLES
+    assert first["time"] == pytest.approx(1.0, abs=0.05)
+    assert first["aim_error"] < run.scenario.batting.aim_tolerance
+    assert first["received"] is False
+
+
+def test_the_vehicles_keep_their_separation(run):
+    metrics = passing_metrics(run)
+    assert metrics["min_separation"] >= run.scenario.passing.min_separation
+
+
+def test_each_planner_took_only_the_ball_coming_to_it(run):
+    """a committed a plan for the throw, which came to it; b committed
+    none (the throw was not its ball, and it found no bat of a's pass
+    that keeps it on its side)."""
+    a, b = (run.planners[name] for name in VEHICLES)
+    assert a.plan_time is not None and a.failure is None
+    assert b.plan_time is None and b.failure is not None
+
+
+def test_a_pass_count_is_checked():
+    with pytest.raises(ScenarioError, match="passing.passes"):
+        with_passes(load_scenario(PASSING), 0)
+
+
+def _logs(a_x: float, ball_z: float = 1.5) -> dict:
+    """One logged sample: vehicle a at x = a_x, b at its home (2, 0,
+    0.4), the ball falling at 1 m/s at (1, 0, ball_z), no impact yet."""
+    logs = {"time": np.array([2.5]), "impact": np.zeros((1, 13)),
+            "ball_state": np.array([[1.0, 0.0, ball_z, 0.0, 0.0, -1.0]])}
+    for name, x in zip(VEHICLES, (a_x, 2.0)):
+        state = np.zeros((1, 12))
+        state[0, :3] = [x, 0.0, 0.4]
+        logs[f"{name}_state"] = state
+    return logs
+
+
+@pytest.mark.parametrize("a_x, ball_z, failure", [
+    (0.0, 1.5, None),
+    (1.1, 1.5, "the vehicles came 0.900 m apart at 0.50 s "
+               "(passing.min_separation = 1 m)"),
+    (0.0, 0.1, "the ball was dropped at 0.50 s"),
+])
+def test_the_watch_ends_a_run_at_a_breach_or_a_drop(a_x, ball_z, failure):
+    watch = _Watch(load_scenario(PASSING))
+    assert watch.update(_logs(a_x, ball_z)) is (failure is not None)
+    assert watch.failure == failure
