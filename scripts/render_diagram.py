@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """Writes the batting diagram's graph to diagrams/batting_diagram.{dot,svg}
-(for another --config, diagrams/<its stem>_diagram.{dot,svg}).
+(for another --config, diagrams/<its stem>_diagram.{dot,svg}; a passing
+scenario's is the passing diagram of both vehicles).
 
 The SVG is rendered by a system `dot` when one is on PATH, else by the
 `graphviz-pure` command that the project installs.
@@ -18,6 +19,7 @@ from quadbat_drake.cli import (
     scenario_options,
 )
 from quadbat_drake.diagram import make_batting_diagram
+from quadbat_drake.passing_diagram import make_passing_diagram
 from quadbat_drake.outputs import (
     OutputError,
     prepare_outputs,
@@ -59,7 +61,8 @@ def main(argv=None) -> int:
         prepare_outputs(args.output_dir, [dot_path.name, svg_path.name])
     except (ScenarioError, OutputError) as e:
         parser.error(str(e))
-    diagram = make_batting_diagram(scenario)
+    diagram = (make_passing_diagram(scenario) if scenario.passing.enabled
+               else make_batting_diagram(scenario))
     write_atomically(dot_path, stable_graphviz(diagram).encode())
     renderer = shutil.which("dot") or shutil.which("graphviz-pure") or str(
         Path(sys.executable).parent / "graphviz-pure")
