@@ -116,6 +116,21 @@ def directory_argument(text: str) -> Path:
     return Path(text)
 
 
+def add_run_options(parser, count: str | None = None,
+                    key: str | None = None) -> None:
+    """The options of a script of one run (simulate_batting.py,
+    juggle.py, pass_ball.py): --output-dir, --seed, --no-plots, and the
+    --`count` that overrides the scenario's `key` (at least 1)."""
+    parser.add_argument("--output-dir", type=directory_argument,
+                        help="default: outputs/<config file stem>"
+                             "[_<variant>]/")
+    parser.add_argument("--seed", type=int, help="overrides the scenario's")
+    if count is not None:
+        parser.add_argument(f"--{count}", type=int,
+                            help=f"overrides {key} (at least 1)")
+    parser.add_argument("--no-plots", action="store_true")
+
+
 def default_output_dir(args) -> Path:
     """outputs/<scenario file stem>[_<variant>]/, a run's default output
     directory."""

@@ -9,9 +9,9 @@ import sys
 
 from quadbat_drake.cli import (
     ScriptParser,
+    add_run_options,
     add_scenario_options,
     default_output_dir,
-    directory_argument,
     scenario_options,
 )
 from quadbat_drake.juggling import juggle, juggling_metrics, with_bats
@@ -59,13 +59,7 @@ def main(argv=None) -> int:
     add_scenario_options(parser, default=DEFAULT_CONFIG,
                          help="a scenario with juggling.enabled: true "
                               "(default: scenarios/juggling.yaml)")
-    parser.add_argument("--output-dir", type=directory_argument,
-                        help="default: outputs/<config file stem>"
-                             "[_<variant>]/")
-    parser.add_argument("--seed", type=int, help="overrides the scenario's")
-    parser.add_argument("--bats", type=int,
-                        help="overrides juggling.bats (at least 1)")
-    parser.add_argument("--no-plots", action="store_true")
+    add_run_options(parser, "bats", "juggling.bats")
     args = parser.parse_args(argv)
     try:
         scenario = load_task_scenario(

@@ -10,9 +10,9 @@ import sys
 
 from quadbat_drake.cli import (
     ScriptParser,
+    add_run_options,
     add_scenario_options,
     default_output_dir,
-    directory_argument,
     scenario_options,
 )
 from quadbat_drake.outputs import (
@@ -62,13 +62,7 @@ def main(argv=None) -> int:
     add_scenario_options(parser, default=DEFAULT_CONFIG,
                          help="a scenario with passing.enabled: true "
                               "(default: scenarios/passing.yaml)")
-    parser.add_argument("--output-dir", type=directory_argument,
-                        help="default: outputs/<config file stem>"
-                             "[_<variant>]/")
-    parser.add_argument("--seed", type=int, help="overrides the scenario's")
-    parser.add_argument("--passes", type=int,
-                        help="overrides passing.passes (at least 1)")
-    parser.add_argument("--no-plots", action="store_true")
+    add_run_options(parser, "passes", "passing.passes")
     args = parser.parse_args(argv)
     try:
         scenario = load_task_scenario(

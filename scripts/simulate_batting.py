@@ -10,9 +10,9 @@ import sys
 
 from quadbat_drake.cli import (
     ScriptParser,
+    add_run_options,
     add_scenario_options,
     default_output_dir,
-    directory_argument,
     scenario_options,
 )
 from quadbat_drake.metrics import compute_metrics
@@ -39,11 +39,7 @@ def main(argv=None) -> int:
                           description=__doc__.split("\n\n")[0])
     add_scenario_options(parser, default=DEFAULT_SCENARIO_PATH,
                          help="a batting scenario (default: the paper's)")
-    parser.add_argument("--output-dir", type=directory_argument,
-                        help="default: outputs/<config file stem>"
-                             "[_<variant>]/")
-    parser.add_argument("--seed", type=int, help="overrides the scenario's")
-    parser.add_argument("--no-plots", action="store_true")
+    add_run_options(parser)
     args = parser.parse_args(argv)
     try:
         scenario = load_task_scenario(args.config, juggling=False,
