@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Writes a 3D replay (Meshcat, standalone HTML) of a run that
-simulate_batting.py or juggle.py saved: RUN_DIR/log.npz and metrics.json
-in, RUN_DIR/replay.html out."""
+simulate_batting.py, juggle.py or pass_ball.py saved: RUN_DIR/log.npz and
+metrics.json in, RUN_DIR/replay.html out."""
 
 import json
 import sys
@@ -21,8 +21,8 @@ def main(argv=None) -> int:
     parser = ScriptParser(prog="replay_3d.py",
                           description=__doc__.split("\n\n")[0])
     parser.add_argument("run_dir", type=Path,
-                        help="a simulate_batting.py or juggle.py output "
-                             "directory")
+                        help="a simulate_batting.py, juggle.py or "
+                             "pass_ball.py output directory")
     args = parser.parse_args(argv)
     metrics_path, log_path = args.run_dir / "metrics.json", \
         args.run_dir / "log.npz"
@@ -30,7 +30,8 @@ def main(argv=None) -> int:
         metrics = json.loads(metrics_path.read_bytes())
         if not isinstance(metrics, dict) or "scenario" not in metrics:
             parser.error(f"{metrics_path}: no scenario (not the metrics of "
-                         "simulate_batting.py or juggle.py)")
+                         "a run of simulate_batting.py, juggle.py or "
+                         "pass_ball.py)")
         # JSON is YAML: the settled scenario loads back as it was.
         scenario = scenario_from_yaml(json.dumps(metrics["scenario"]),
                                       source=str(metrics_path))
@@ -49,8 +50,8 @@ def main(argv=None) -> int:
     except OSError as e:
         parser.error(f"{log_path}: cannot read ({e.strerror or e})")
     except (ValueError, EOFError, zipfile.BadZipFile) as e:
-        parser.error(f"{log_path}: not a log of simulate_batting.py or "
-                     f"juggle.py ({cut_short(str(e), MAX_SHOWN)})")
+        parser.error(f"{log_path}: not a log of a run "
+                     f"({cut_short(str(e), MAX_SHOWN)})")
     path = args.run_dir / "replay.html"
     try:
         prepare_outputs(args.run_dir, [path.name], option="run_dir")

@@ -5,6 +5,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from quadbat_drake.replay import replay_html
 from quadbat_drake.scenario import Scenario
@@ -63,3 +64,36 @@ def test_replay_script(tmp_path):
     assert len(lines) == 1
     assert lines[0] == (f"replay_3d.py: {empty}/metrics.json: cannot read "
                         "(No such file or directory)")
+
+
+def _passing_logs(seconds: float) -> dict:
+    """pass_ball.py's logs of both vehicles, `seconds` long: a copy of
+    _logs' quadrotor each, b 2 m along x."""
+    from quadbat_drake.passing_diagram import VEHICLES
+    one = _logs(seconds)
+    logs = {"time": one["time"], "ball_state": one["ball_state"]}
+    for i, name in enumerate(VEHICLES):
+        state = one["quadrotor_state"].copy()
+        state[:, 0] += 2.0 * i
+        logs[f"{name}_state"] = state
+    return logs
+
+
+def test_a_passing_run_replays_both_vehicles():
+    """The logs of pass_ball.py (a state per vehicle) replay each
+    vehicle: a second of them adds about twice the animation data of a
+    second of one vehicle and the ball, less the ball's share; a
+    vehicle's state missing is named."""
+    from quadbat_drake.replay import check_replayable, replayed_vehicles
+    logs = _passing_logs(1.0)
+    assert replayed_vehicles(logs) == ("quadrotor_a", "quadrotor_b")
+    assert replayed_vehicles(_logs(1.0)) == ("quadrotor",)
+    check_replayable(logs)
+    one = (len(replay_html(_logs(2.0), Scenario()))
+           - len(replay_html(_logs(1.0), Scenario())))
+    two = (len(replay_html(_passing_logs(2.0), Scenario()))
+           - len(replay_html(logs, Scenario())))
+    assert 1.3 * one < two < 2.0 * one
+    del logs["quadrotor_b_state"]
+    with pytest.raises(ValueError, match="quadrotor_b_state"):
+        check_replayable(logs)

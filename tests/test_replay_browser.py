@@ -10,6 +10,7 @@ import time
 import numpy as np
 import pytest
 
+from quadbat_drake.passing_diagram import VEHICLES
 from quadbat_drake.replay import write_replay
 from quadbat_drake.scenario import Scenario
 from quadbat_drake.signals import BallState, QuadrotorState, size
@@ -56,14 +57,27 @@ def browser():
     driver.quit()
 
 
-def test_the_replay_draws_its_scene_and_plays(browser, tmp_path):
+def _passing_logs() -> dict:
+    """_logs' flight by both passing vehicles, b 2 m along x."""
+    logs = _logs()
+    one = logs.pop("quadrotor_state")
+    for i, name in enumerate(VEHICLES):
+        state = one.copy()
+        state[:, 0] += 2.0 * i
+        logs[f"{name}_state"] = state
+    return logs
+
+
+@pytest.mark.parametrize("logs", [_logs, _passing_logs],
+                         ids=["one vehicle", "passing"])
+def test_the_replay_draws_its_scene_and_plays(browser, tmp_path, logs):
     """The page makes a WebGL canvas, draws a scene that is not one flat
-    colour, and 1.5 s later shows another frame (the quadrotor has moved:
-    the animation plays by itself)."""
+    colour, and 1.5 s later shows another frame (the quadrotors have
+    moved: the animation plays by itself)."""
     from selenium.webdriver.common.by import By
     from selenium.webdriver.support.ui import WebDriverWait
     page = tmp_path / "replay.html"
-    write_replay(_logs(), Scenario(), page)
+    write_replay(logs(), Scenario(), page)
     browser.get(page.as_uri())
     canvas = WebDriverWait(browser, LOAD_TIMEOUT).until(
         lambda driver: driver.find_elements(By.TAG_NAME, "canvas"))[0]
