@@ -200,15 +200,17 @@ def pass_metrics(run: PassingRun) -> list[dict]:
     """One record per bat: its time (s from the release), the passer and
     the receiver, where the batted ball comes down through the batting
     plane (flown on from the impact in the world's drag, m) and its
-    distance from the receiver's batting point (its home, x and y: the
-    aim error at the receiver), and whether the receiver batted it."""
+    distance from the receiver's batting point (where the passer aims:
+    passing.batting_offset beyond the receiver's home; the aim error at
+    the receiver), and whether the receiver's racket met it."""
     scenario = run.scenario
     logs = run.logs
     times, balls = logs["time"], logs["ball_state"]
     impacts = Impact(logs["impact"].T)
     ball = draw_world(scenario).ball
-    homes = [np.asarray(v.quadrotor.home_position)[:2]
-             for v in vehicle_scenarios(scenario)]
+    # each receiver's batting point: where its passer aims
+    aimed = [np.asarray(v.juggling.batting_point)
+             for v in vehicle_scenarios(scenario)][::-1]
     first = [int(np.argmax(impacts.count >= n))
              for n in range(1, int(impacts.count.max(initial=0)) + 1)]
     records = []
@@ -227,7 +229,7 @@ def pass_metrics(run: PassingRun) -> list[dict]:
             "passer": VEHICLES[passer], "receiver": VEHICLES[receiver],
             "landing_point": None if landing is None else landing.tolist(),
             "aim_error": (None if landing is None else float(
-                np.linalg.norm(landing - homes[receiver]))),
+                np.linalg.norm(landing - aimed[receiver]))),
             "received": n + 1 < len(first),
         })
     return records

@@ -49,9 +49,11 @@ def vehicle_scenarios(scenario: Scenario) -> list[Scenario]:
     bats aimed at a's batting point (a's home, x and y), and the seed
     b_seed."""
     shift = np.array([scenario.passing.separation, 0.0, 0.0])
+    beyond = np.array([scenario.passing.batting_offset, 0.0, 0.0])
     home = np.asarray(scenario.quadrotor.home_position, dtype=float)
     a = dataclasses.replace(scenario, juggling=dataclasses.replace(
-        scenario.juggling, batting_point=(home + shift)[:2].tolist()))
+        scenario.juggling,
+        batting_point=(home + shift + beyond)[:2].tolist()))
     q = scenario.quadrotor
     b = dataclasses.replace(
         scenario, seed=b_seed(scenario.seed),
@@ -60,7 +62,8 @@ def vehicle_scenarios(scenario: Scenario) -> list[Scenario]:
                                  + shift).tolist(),
             home_position=(home + shift).tolist()),
         juggling=dataclasses.replace(scenario.juggling,
-                                     batting_point=home[:2].tolist()))
+                                     batting_point=(home - beyond)[:2]
+                                     .tolist()))
     return [a, b]
 
 

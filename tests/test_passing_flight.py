@@ -2,9 +2,9 @@
 quadbat_drake/scenarios/passing.yaml (real sensing, 30 ms links, drawn
 worlds; development seed 0) on the passing diagram, each bat planned by
 its vehicle's own ground station, each vehicle keeping to its side.
-What it flies today: vehicle a bats the throw to b's batting point; b,
-which may not leave its side, finds no bat whose return keeps it there
-(docs/passing.md), and the run ends with the drop as its failure."""
+What it flies today (docs/passing.md): a bats the throw to b, b bats it
+back, and a's next bat has no plan that keeps its side: two passes, then
+the drop."""
 
 import numpy as np
 import pytest
@@ -28,7 +28,7 @@ PASSING = DEFAULT_SCENARIO_PATH.parent / "passing.yaml"
 
 @pytest.fixture(scope="module")
 def run() -> PassingRun:
-    return fly_passing(load_scenario(PASSING), passes=2)
+    return fly_passing(load_scenario(PASSING), passes=10)
 
 
 def test_a_run_ends_as_a_result_with_its_metrics(run):
@@ -36,25 +36,25 @@ def test_a_run_ends_as_a_result_with_its_metrics(run):
     assert metrics["success"] is False
     assert metrics["failure"] == run.failure
     assert run.failure.startswith("the ball was dropped at ")
-    assert metrics["consecutive_passes"] == run.passes == 0
-    assert metrics["requested_passes"] == 2
+    assert metrics["consecutive_passes"] == run.passes == 2
+    assert metrics["requested_passes"] == 10
     assert set(metrics["vehicles"]) == set(VEHICLES)
     for vehicle in metrics["vehicles"].values():
         assert set(vehicle) == {"max_tilt", "longest_rotor_saturation",
                                 "planner_compute", "world"}
+        assert vehicle["planner_compute"]["count"] > 0
     assert metrics["real_time_factor"] > 0
 
 
-def test_a_bats_the_throw_to_b_s_batting_point(run):
-    """The first bat is a's, about 1 s after the throw, and its ball
-    comes down through the batting plane within batting.aim_tolerance of
-    b's batting point."""
-    metrics = passing_metrics(run)
-    first = metrics["passes"][0]
-    assert (first["passer"], first["receiver"]) == VEHICLES
-    assert first["time"] == pytest.approx(1.0, abs=0.05)
-    assert first["aim_error"] < run.scenario.batting.aim_tolerance
-    assert first["received"] is False
+def test_the_vehicles_take_turns_and_a_s_pass_reaches_b(run):
+    """a bats the throw about 1 s after it, b bats a's pass, a b's; a's
+    pass comes down within batting.aim_tolerance of b's batting point
+    (passing.batting_offset beyond b's home)."""
+    passes = passing_metrics(run)["passes"]
+    assert [p["passer"] for p in passes[:3]] == [*VEHICLES, VEHICLES[0]]
+    assert passes[0]["time"] == pytest.approx(1.0, abs=0.05)
+    assert passes[0]["aim_error"] < run.scenario.batting.aim_tolerance
+    assert passes[0]["received"] and passes[1]["received"]
 
 
 def test_the_vehicles_keep_their_separation(run):
@@ -62,13 +62,17 @@ def test_the_vehicles_keep_their_separation(run):
     assert metrics["min_separation"] >= run.scenario.passing.min_separation
 
 
-def test_each_planner_took_only_the_ball_coming_to_it(run):
-    """a committed a plan for the throw, which came to it; b committed
-    none (the throw was not its ball, and it found no bat of a's pass
-    that keeps it on its side)."""
-    a, b = (run.planners[name] for name in VEHICLES)
-    assert a.plan_time is not None and a.failure is None
-    assert b.plan_time is None and b.failure is not None
+def test_each_planner_planned_the_ball_coming_to_it(run):
+    """Both committed plans: a for the throw, b for a's pass."""
+    for name in VEHICLES:
+        assert run.planners[name].plan_time is not None, name
+
+
+def test_two_passes_asked_for_are_a_success():
+    outcome = fly_passing(load_scenario(PASSING), passes=2)
+    metrics = passing_metrics(outcome)
+    assert (metrics["success"], metrics["consecutive_passes"]) == (True, 2)
+    assert outcome.failure is None
 
 
 def test_a_pass_count_is_checked():

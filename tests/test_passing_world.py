@@ -125,3 +125,15 @@ def test_a_scenario_without_passing_is_unchanged():
     assert scenario.passing.enabled is False
     a, _ = vehicle_scenarios(dataclasses.replace(scenario))
     assert a.quadrotor == scenario.quadrotor
+
+
+def test_each_vehicle_aims_beyond_the_other_s_home_by_the_offset():
+    """passing.batting_offset moves each batting point away from the
+    other vehicle; the homes stay."""
+    scenario = scenario_from_yaml(PASSING)
+    a, b = vehicle_scenarios(dataclasses.replace(
+        scenario, passing=dataclasses.replace(scenario.passing,
+                                              batting_offset=0.1)))
+    assert a.juggling.batting_point == pytest.approx([2.1, 0.0])
+    assert b.juggling.batting_point == pytest.approx([-0.1, 0.0])
+    assert b.quadrotor.home_position == [2.0, 0.0, 0.4]

@@ -77,6 +77,10 @@ class PassingParams:
     until `passes` passes or a drop."""
     enabled: bool = False
     separation: float = checked(2.0, POSITIVE)  # m, b's home from a's
+    # m, each vehicle's batting point beyond its home, away from the
+    # other: the receiver moves away from the passer to meet the ball,
+    # against the pull of its racket's tilt towards it
+    batting_offset: float = checked(0.0, NON_NEGATIVE)
     # m, the least distance between the vehicles' centres of mass at any
     # time: a run that comes closer ends with a failure
     min_separation: float = checked(1.0, POSITIVE)

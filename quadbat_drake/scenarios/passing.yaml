@@ -26,10 +26,16 @@ batting:
   target: [0.0, 0.0, 0.6]
 juggling:
   enabled: true
-  apex_height: 1.0
+  # m above the batting plane: a steeper pass tilts the racket less
+  apex_height: 1.5
 passing:
   enabled: true
   separation: 2.0
+  # Each vehicle bats 0.1 m beyond its home, away from the other: on
+  # development seed 0, apex 1.0 m and no offset made no pass (the
+  # receiver found no bat that keeps its side), apex 1.5 m and 0.1 m two
+  # (docs/passing.md).
+  batting_offset: 0.1
   min_separation: 1.0
   passes: 50
 link:
