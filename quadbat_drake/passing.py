@@ -4,10 +4,10 @@ failure, and its metrics.
 
 A pass is a bat by one vehicle that the other bats in turn; the throw's
 first bat (vehicle a's) is the first pass once b bats it. Every
-CHECK_PERIOD s the run checks its logs: a vehicle that tumbled, the ball
-dropped, the vehicles closer than passing.min_separation, a vehicle
-batting its own pass, or no bat within juggling.max_bat_interval ends it
-with that failure. An exception in a flight ends it as a failure too (a
+CHECK_PERIOD s the run checks its logs: a state no longer finite (a
+divergence), a vehicle that tumbled, the ball dropped, the vehicles
+closer than passing.min_separation, a vehicle batting its own pass, or no
+bat within juggling.max_bat_interval ends it with that failure. An exception in a flight ends it as a failure too (a
 divergence or a fault), never a traceback.
 """
 
@@ -101,6 +101,10 @@ class _Watch:
     def _failure(self, t, logs, k) -> str | None:
         scenario = self.scenario
         since = t - scenario.ball.release_time
+        if not all(np.isfinite(logs[name][k]).all()
+                   for name in ("ball_state", *(f"{v}_state"
+                                                for v in VEHICLES))):
+            return f"the simulation diverged at {since:.2f} s"
         ball = BallState(logs["ball_state"][k])
         states = [QuadrotorState(logs[f"{name}_state"][k])
                   for name in VEHICLES]

@@ -102,3 +102,11 @@ def test_the_watch_ends_a_run_at_a_breach_or_a_drop(a_x, ball_z, failure):
     watch = _Watch(load_scenario(PASSING))
     assert watch.update(_logs(a_x, ball_z)) is (failure is not None)
     assert watch.failure == failure
+
+
+def test_the_watch_ends_a_diverged_run():
+    logs = _logs(0.0)
+    logs["quadrotor_b_state"][0, 2] = np.nan
+    watch = _Watch(load_scenario(PASSING))
+    assert watch.update(logs)
+    assert watch.failure == "the simulation diverged at 0.50 s"

@@ -1,7 +1,7 @@
 """Passing: each of the two vehicles keeps to its own side of the pass,
-so that they keep passing.min_separation apart whatever the other does;
-and the racket velocity across the normal that keeps a bat from drifting
-the vehicle towards the other."""
+so that they keep passing.min_separation apart whatever the other does
+(the planner refuses a batting point or a return past it; the bats'
+drift-free candidates: candidate_search.sideways_velocity)."""
 
 import numpy as np
 
