@@ -39,6 +39,11 @@ EVALUATION_FIRST_SEED = 71510
 # was drawn after, for juggling alone.
 JUGGLING_EVALUATION_FIRST_SEED = 3504
 
+# The passing study's seeds (evaluate_passing.py): passing.yaml's seed 0
+# is the development seed its batting offset and apex were chosen on;
+# 14239 was drawn for the first evaluation, before any run on it.
+PASSING_EVALUATION_FIRST_SEED = 14239
+
 
 def is_development_campaign(seed: int) -> bool:
     """Whether campaign `seed` is a development campaign."""

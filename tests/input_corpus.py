@@ -35,7 +35,7 @@ SCENARIO_SCRIPTS = {
     "smith_ablation.py": "batting", "tracker_convergence.py": "batting",
     "juggle.py": "juggling", "evaluate_juggling.py": "juggling",
     "juggling_limit.py": "juggling", "benchmark_juggling.py": "juggling",
-    "pass_ball.py": "passing",
+    "pass_ball.py": "passing", "evaluate_passing.py": "passing",
 }
 
 # id -> (file content, fragment): a bad scenario file, for every script
