@@ -37,12 +37,17 @@ def _crossing(x: float, vx: float) -> PlaneCrossing:
 
 
 def test_each_vehicle_has_half_the_room_the_minimum_leaves():
-    """(2 - 1) / 2 = 0.5 m towards the other, each; none alone."""
+    """(2 - 1) / 2 = 0.5 m towards the other, each, less the tracking
+    margin; none alone."""
     towards, farthest = side_limit(A)
     np.testing.assert_allclose(towards, [1.0, 0.0, 0.0])
     assert farthest == pytest.approx(0.5)
     np.testing.assert_allclose(side_limit(B)[0], [-1.0, 0.0, 0.0])
     assert side_limit(load_scenario(DEFAULT_SCENARIO_PATH)) is None
+    narrower = believed(vehicle_scenarios(load_scenario(
+        DEFAULT_SCENARIO_PATH.parent / "passing.yaml",
+        overrides=["passing.tracking_margin=0.1"]))[0])
+    assert side_limit(narrower)[1] == pytest.approx(0.4)
     points = [[0.4, 3.0, 0.4], [0.6, 0.0, 0.4], [-5.0, 0.0, 0.4]]
     assert beyond_side(A, points).tolist() == [False, True, False]
     assert beyond_side(B, points).tolist() == [True, True, True]

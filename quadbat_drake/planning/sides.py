@@ -12,8 +12,9 @@ def side_limit(scenario: PlanningView):
     """Passing (passing.enabled): (the horizontal unit vector from this
     vehicle's home towards the other's batting point, the farthest (m)
     its plans may take it along that vector: (passing.separation -
-    passing.min_separation) / 2, so that two vehicles each on its own
-    side keep passing.min_separation apart whatever the other does);
+    passing.min_separation) / 2 less passing.tracking_margin, so that two
+    vehicles each on its own side, within the margin of their plans, keep
+    passing.min_separation apart whatever the other does);
     None for one vehicle."""
     passing = scenario.passing
     if not passing.enabled:
@@ -22,7 +23,8 @@ def side_limit(scenario: PlanningView):
     towards = np.array([*(np.asarray(scenario.juggling.batting_point)
                           - home[:2]), 0.0])
     return (towards / np.linalg.norm(towards),
-            (passing.separation - passing.min_separation) / 2)
+            (passing.separation - passing.min_separation) / 2
+            - passing.tracking_margin)
 
 
 def beyond_side(scenario: PlanningView, positions) -> np.ndarray:
