@@ -163,7 +163,7 @@ def juggle(scenario: Scenario, *, bats: int | None = None,
             failure)
 
 
-def _position_at(times, states, t):
+def ball_position_at(times, states, t):
     """The ball's position (m) at `t` s, flown on from the last sample
     before it (drag-free over that sample interval: the velocity jumps at
     an impact)."""
@@ -211,7 +211,7 @@ def bat_metrics(result: SimulationResult, made: int) -> list[dict]:
         impact = Impact(logs["impact"][k])
         t = float(impact.time)
         end = first[n + 1] if n + 1 < len(first) else len(times)
-        position = _position_at(times, balls, t)
+        position = ball_position_at(times, balls, t)
         v_after = np.array(impact[IMPACT_VELOCITY_AFTER])
         after = np.arange(k, end)
         top = after[np.argmax(flight.z[after])] if len(after) else None

@@ -20,7 +20,11 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from tqdm import tqdm
 
 from quadbat_drake.diagram import subsystem
-from quadbat_drake.juggling import CHECK_PERIOD, MISS_DEPTH, _position_at
+from quadbat_drake.juggling import (
+    CHECK_PERIOD,
+    MISS_DEPTH,
+    ball_position_at,
+)
 from quadbat_drake.metrics import longest_saturation, planner_compute
 from quadbat_drake.passing_diagram import (
     VEHICLES,
@@ -224,7 +228,7 @@ def pass_metrics(run: PassingRun) -> list[dict]:
         receiver = 1 - passer
         t = float(impact.time)
         crossing = predict_plane_crossing(
-            _position_at(times, balls, t),
+            ball_position_at(times, balls, t),
             np.array(impact[IMPACT_VELOCITY_AFTER]),
             scenario.batting.height, ball)
         landing = None if crossing is None else crossing.position[:2]
