@@ -46,6 +46,7 @@ from quadbat_drake.scenario import (  # noqa: E402
 )
 from quadbat_drake.seeds import JUGGLING_EVALUATION_FIRST_SEED  # noqa: E402
 from quadbat_drake.studies.juggling_evaluation import (  # noqa: E402
+    LEARNING_MODES,
     evaluation_run,
     failed_evaluation_run,
 )
@@ -137,16 +138,13 @@ def plot_learning(results, bats, path: Path) -> None:
     write_figure(figure, path, dpi=110)
 
 
-LEARNING = {"both": (True, False), "on": (True,), "off": (False,)}
-
-
 def _arguments(argv):
     parser = ScriptParser(prog="evaluate_juggling.py",
                           description=__doc__.split("\n\n")[0])
     add_scenario_options(parser, default=CONFIG)
     add_seed_options(parser, seeds=20, first=JUGGLING_EVALUATION_FIRST_SEED)
     parser.add_argument("--bats", type=int, default=200)
-    parser.add_argument("--learning", choices=tuple(LEARNING),
+    parser.add_argument("--learning", choices=tuple(LEARNING_MODES),
                         default="both")
     add_campaign_options(parser,
                          output_dir=Path("outputs") / "juggling_evaluation",
@@ -162,7 +160,7 @@ def _arguments(argv):
 
 def main(argv=None) -> int:
     args = _arguments(argv)
-    modes = LEARNING[args.learning]
+    modes = LEARNING_MODES[args.learning]
     try:
         scenario = load_task_scenario(
             args.config, juggling=True,

@@ -35,6 +35,7 @@ from quadbat_drake.scenario import (
     scenario_to_dict,
 )
 from quadbat_drake.seeds import PASSING_EVALUATION_FIRST_SEED
+from quadbat_drake.studies.juggling_evaluation import LEARNING_MODES
 from quadbat_drake.studies.passing_evaluation import (
     evaluation_run,
     failed_evaluation_run,
@@ -53,9 +54,6 @@ SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 
 CONFIG = Path(__file__).resolve().parents[1] / "quadbat_drake" / \
     "scenarios" / "passing.yaml"
-
-LEARNING = {"both": (True, False), "on": (True,), "off": (False,)}
-
 
 def _spread(values, digits: int = 3) -> str:
     """"median / p90 / max" of `values`, "- / - / -" for none."""
@@ -105,7 +103,7 @@ def _arguments(argv):
     add_scenario_options(parser, default=CONFIG)
     add_seed_options(parser, seeds=10, first=PASSING_EVALUATION_FIRST_SEED)
     parser.add_argument("--passes", type=int, default=50)
-    parser.add_argument("--learning", choices=tuple(LEARNING),
+    parser.add_argument("--learning", choices=tuple(LEARNING_MODES),
                         default="both")
     add_campaign_options(parser,
                          output_dir=Path("outputs") / "passing_evaluation",
@@ -121,7 +119,7 @@ def _arguments(argv):
 
 def main(argv=None) -> int:
     args = _arguments(argv)
-    modes = LEARNING[args.learning]
+    modes = LEARNING_MODES[args.learning]
     try:
         scenario = load_task_scenario(
             args.config, juggling=True, passing=True,

@@ -11,10 +11,14 @@ from quadbat_drake.studies.runner import error_failure
 from quadbat_drake.world import draw_world, world_values
 
 
+# --learning's choices: the learning modes a study flies
+LEARNING_MODES = {"both": (True, False), "on": (True,), "off": (False,)}
+
+
 def evaluation_case(scenario: Scenario, learning_modes: tuple,
                     index: int) -> Scenario:
-    """Run `index` of a juggling evaluation over `scenario`: seed
-    scenario.seed (the first) + index // len(learning_modes), learning
+    """Run `index` of a juggling (or passing) evaluation over `scenario`:
+    seed scenario.seed (the first) + index // len(learning_modes), learning
     learning_modes[index % len(learning_modes)] (so that more seeds
     extend the runs)."""
     seed, mode = divmod(index, len(learning_modes))

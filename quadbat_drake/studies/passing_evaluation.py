@@ -1,27 +1,14 @@
 """The passing evaluation's runs (scripts/evaluate_passing.py): run i of
-the study, its record, and the record of a run that raised, for the
-runner (runner.run_records)."""
-
-import dataclasses
+the study (its seed and learning as the juggling evaluation's,
+juggling_evaluation.evaluation_case), its record, and the record of a
+run that raised, for the runner (runner.run_records)."""
 
 from quadbat_drake.passing import fly_passing, passing_metrics
 from quadbat_drake.passing_diagram import VEHICLES, vehicle_scenarios
 from quadbat_drake.scenario import Scenario, model_values
+from quadbat_drake.studies.juggling_evaluation import evaluation_case
 from quadbat_drake.studies.runner import error_failure
 from quadbat_drake.world import draw_world, world_values
-
-
-def evaluation_case(scenario: Scenario, learning_modes: tuple,
-                    index: int) -> Scenario:
-    """Run `index` of a passing evaluation over `scenario`: seed
-    scenario.seed (the first) + index // len(learning_modes), learning
-    learning_modes[index % len(learning_modes)] (more seeds extend the
-    runs)."""
-    seed, mode = divmod(index, len(learning_modes))
-    return dataclasses.replace(scenario, seed=scenario.seed + seed,
-                               juggling=dataclasses.replace(
-                                   scenario.juggling,
-                                   learning=learning_modes[mode]))
 
 
 def evaluation_run(scenario: Scenario, learning_modes: tuple, passes: int,
