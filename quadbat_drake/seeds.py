@@ -41,8 +41,10 @@ JUGGLING_EVALUATION_FIRST_SEED = 3504
 
 # The passing study's seeds (evaluate_passing.py): passing.yaml's seed 0
 # is the development seed its batting offset and apex were chosen on;
-# 14239 was drawn for the first evaluation, before any run on it.
-PASSING_EVALUATION_FIRST_SEED = 14239
+# 14239 to 14248 were the first evaluation's, seen before the learner was
+# made to learn from its own vehicle's bats only. 92188 was drawn after.
+DEVELOPMENT_SEEDS = (*DEVELOPMENT_SEEDS, range(14239, 14249))
+PASSING_EVALUATION_FIRST_SEED = 92188
 
 
 def is_development_campaign(seed: int) -> bool:

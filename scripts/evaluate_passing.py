@@ -9,7 +9,8 @@ runs finish (--resume runs only those not there yet; more --seeds extend
 them), writes DIR/campaign.json and prints a markdown table (runs that
 made every pass, consecutive passes, the aim error at the receiver, the
 least separation, the plans' compute); --update-docs puts the table into
-docs/results.md's passing block. Exit codes: 0 when the runs ran (failed
+docs/results.md's passing block (another scenario's, or variant's, into
+a block named after it). Exit codes: 0 when the runs ran (failed
 runs are results), 2 for a bad configuration or argument (one line on
 stderr), 1 for anything else."""
 
@@ -113,7 +114,8 @@ def _arguments(argv):
     check_seed_options(parser, args)
     check_count(parser, "--passes", args.passes)  # at most: with_passes
     check_workers(parser, args)
-    check_docs_blocks(parser, args, SCRIPT, _block(args.config))
+    check_docs_blocks(parser, args, SCRIPT,
+                      _block(args.config, args.variant))
     return args
 
 
@@ -149,14 +151,16 @@ def main(argv=None) -> int:
     text = table(results, args.passes)
     print(text)
     if args.update_docs:
-        replace_docs_block(_block(args.config), text, script=SCRIPT)
+        replace_docs_block(_block(args.config, args.variant), text,
+                           script=SCRIPT)
     return 0
 
 
-def _block(config: Path) -> str:
-    """The docs block of `config`'s table: another scenario's is named
-    after its file."""
-    return config_block("passing", config, CONFIG)
+def _block(config: Path, variant: str | None) -> str:
+    """The docs block of `config`'s table (of its `variant`): another
+    scenario's is named after its file (and the variant)."""
+    block = config_block("passing", config, CONFIG)
+    return block if variant is None else f"{block} {variant}"
 
 
 if __name__ == "__main__":

@@ -137,3 +137,31 @@ def test_each_vehicle_aims_beyond_the_other_s_home_by_the_offset():
     assert a.juggling.batting_point == pytest.approx([2.1, 0.0])
     assert b.juggling.batting_point == pytest.approx([-0.1, 0.0])
     assert b.quadrotor.home_position == [2.0, 0.0, 0.4]
+
+
+def test_the_variants_file_is_passing_yaml_with_one_thing_moved():
+    """passing_variants.yaml's paper_racket is passing.yaml's scenario;
+    each other variant differs from it in its one value."""
+    from quadbat_drake.scenario import (
+        DEFAULT_SCENARIO_PATH,
+        load_scenario,
+        scenario_to_dict,
+        variants,
+    )
+    files = DEFAULT_SCENARIO_PATH.parent
+    path = files / "passing_variants.yaml"
+    base = load_scenario(files / "passing.yaml")
+    assert scenario_to_dict(load_scenario(path, variant="paper_racket")) \
+        == scenario_to_dict(base)
+    moved = {"separation_1.5": ("passing", "separation", 1.5),
+             "separation_3.0": ("passing", "separation", 3.0),
+             "apex_1.0": ("juggling", "apex_height", 1.0),
+             "apex_2.0": ("juggling", "apex_height", 2.0),
+             "lively_racket": ("racket", "restitution", 0.85)}
+    assert set(variants(path)) == {"paper_racket", *moved}
+    for name, (section, key, value) in moved.items():
+        flown = load_scenario(path, variant=name)
+        assert getattr(getattr(flown, section), key) == value
+        changed = {s for s, v in scenario_to_dict(flown).items()
+                   if v != scenario_to_dict(base)[s]}
+        assert changed == {section}, name

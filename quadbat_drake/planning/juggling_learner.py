@@ -75,7 +75,9 @@ class JugglingLearner(LeafSystem):
     planned: the bat after the observed ball's (each bat is planned before
     the ball batted before it has reached its apex), so the loop of gain g
     has the poles z^2 - z + g = 0, stable for g < 1. Without learning the
-    aim stays the nominal one, with the model's COR.
+    aim stays the nominal one, with the model's COR. Passing
+    (passing.enabled), a ball seen past its apex flying back towards this
+    vehicle was batted by the other: it is not observed.
     """
 
     def __init__(self, scenario: PlanningView):
@@ -89,6 +91,11 @@ class JugglingLearner(LeafSystem):
                                   scenario.batting.height,
                                   juggling.apex_height])
         self._restitution = scenario.racket.restitution
+        # passing: horizontal, from this vehicle's home to where it aims
+        # (a ball flying the other way was batted by the other vehicle)
+        self._towards = (np.asarray(juggling.batting_point)
+                         - np.asarray(scenario.quadrotor.home_position)[:2]
+                         if scenario.passing.enabled else None)
         self.ball_estimate_port = self.DeclareVectorInputPort(
             "ball_estimate", size(BallEstimate))
         self.prediction_port = self.DeclareVectorInputPort(
@@ -120,6 +127,11 @@ class JugglingLearner(LeafSystem):
         """The state after one tick's ball estimate and prediction (read
         only when the tick passes_apex; None will do otherwise)."""
         if self.passes_apex(state, estimate):
+            if (self._towards is not None
+                    and np.dot([estimate.vx, estimate.vy], self._towards) <= 0):
+                # passing: the other vehicle's bat, not this one's to learn
+                return dataclasses.replace(state, descending=True,
+                                           rising=False)
             return self._observed(state, estimate, prediction)
         if estimate.valid != 1.0:
             return state
