@@ -56,6 +56,7 @@ SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
 CONFIG = Path(__file__).resolve().parents[1] / "quadbat_drake" / \
     "scenarios" / "passing.yaml"
 
+
 def _spread(values, digits: int = 3) -> str:
     """"median / p90 / max" of `values`, "- / - / -" for none."""
     if len(values) == 0:
