@@ -7,8 +7,9 @@ first bat (vehicle a's) is the first pass once b bats it. Every
 CHECK_PERIOD s the run checks its logs: a state no longer finite (a
 divergence), a vehicle that tumbled, the ball dropped, the vehicles
 closer than passing.min_separation, a vehicle batting its own pass, or no
-bat within juggling.max_bat_interval ends it with that failure. An exception in a flight ends it as a failure too (a
-divergence or a fault), never a traceback.
+bat within juggling.max_bat_interval ends it with that failure. An
+exception in a flight ends it as a failure too (a divergence or a
+fault), never a traceback.
 """
 
 import dataclasses

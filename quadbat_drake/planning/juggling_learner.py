@@ -127,8 +127,8 @@ class JugglingLearner(LeafSystem):
         """The state after one tick's ball estimate and prediction (read
         only when the tick passes_apex; None will do otherwise)."""
         if self.passes_apex(state, estimate):
-            if (self._towards is not None
-                    and np.dot([estimate.vx, estimate.vy], self._towards) <= 0):
+            if (self._towards is not None and np.dot(
+                    [estimate.vx, estimate.vy], self._towards) <= 0):
                 # passing: the other vehicle's bat, not this one's to learn
                 return dataclasses.replace(state, descending=True,
                                            rising=False)

@@ -1,8 +1,9 @@
 """What the planners read of a scenario, and nothing more: the sections
 of the vehicle, ball and racket the ground station believes, the task,
 the planner's and the controller's settings, the link's rate, the
-juggling task and the passing one. A Scenario (its believed view, schema.believed) is one;
-a scenario of several vehicles gives each vehicle's planner its own."""
+juggling task and the passing one. A Scenario (its believed view,
+schema.believed) is one; a scenario of several vehicles gives each
+vehicle's planner its own (passing_diagram.vehicle_scenarios)."""
 
 from typing import Protocol
 
