@@ -200,7 +200,8 @@ def _drain(loggers: dict, context) -> dict:
     for name, logger in loggers.items():
         log = logger.FindMutableLog(context)
         logs[name] = log.data().T.copy()
-        logs["time"] = log.sample_times().copy()
+        # the loggers sample together, at simulation.log_rate
+        logs.setdefault("time", log.sample_times().copy())
         log.Clear()
     return logs
 

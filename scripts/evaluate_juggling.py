@@ -15,7 +15,6 @@ juggling block and the curve into docs/figures/juggling_learning.png
 Exit codes: 0 when the runs ran (failed runs are results), 2 for a bad
 configuration or argument (one line on stderr), 1 for anything else."""
 
-import functools
 import sys
 from pathlib import Path
 
@@ -42,20 +41,19 @@ from quadbat_drake.outputs import (  # noqa: E402
 from quadbat_drake.scenario import (  # noqa: E402
     ScenarioError,
     load_task_scenario,
-    scenario_to_dict,
 )
 from quadbat_drake.seeds import JUGGLING_EVALUATION_FIRST_SEED  # noqa: E402
 from quadbat_drake.studies.juggling_evaluation import (  # noqa: E402
     LEARNING_MODES,
     evaluation_run,
     failed_evaluation_run,
+    run_evaluation,
 )
 from quadbat_drake.studies.runner import (  # noqa: E402
     CampaignError,
     add_campaign_options,
     check_workers,
     open_client,
-    run_records,
 )
 
 from docs_blocks import (  # noqa: E402
@@ -160,7 +158,6 @@ def _arguments(argv):
 
 def main(argv=None) -> int:
     args = _arguments(argv)
-    modes = LEARNING_MODES[args.learning]
     try:
         scenario = load_task_scenario(
             args.config, juggling=True,
@@ -170,23 +167,14 @@ def main(argv=None) -> int:
         with_bats(scenario, args.bats)  # juggle.py's check of --bats
         directory = prepare_directory(args.output_dir)
         with open_client(args.workers, args.scheduler) as client:
-            results, _ = run_records(
-                client, functools.partial(evaluation_run, scenario, modes,
-                                          args.bats),
-                args.seeds * len(modes), directory=directory,
-                identity=dict(config=str(args.config),
-                              first_seed=args.first_seed,
-                              scenario=scenario_to_dict(scenario),
-                              seeds=args.seeds, bats=args.bats,
-                              learning=args.learning),
-                extendable="seeds", resume=args.resume,
-                failed=functools.partial(failed_evaluation_run, scenario,
-                                         modes),
-                records_file="runs.jsonl", unit="run")
+            results = run_evaluation(
+                client, scenario, args.learning, evaluation_run,
+                failed_evaluation_run, count="bats", asked=args.bats,
+                config=args.config, seeds=args.seeds, directory=directory,
+                resume=args.resume)
     except (ScenarioError, OutputError, CampaignError) as e:
         print(f"evaluate_juggling.py: {e}", file=sys.stderr)
         return 2
-    results.sort(key=lambda r: r["case"])
     plot_learning(results, args.bats, directory / "juggling_learning.png")
     text = table(results, args.bats)
     print(text)

@@ -14,7 +14,6 @@ a block named after it). Exit codes: 0 when the runs ran (failed
 runs are results), 2 for a bad configuration or argument (one line on
 stderr), 1 for anything else."""
 
-import functools
 import sys
 from pathlib import Path
 
@@ -33,10 +32,12 @@ from quadbat_drake.passing import with_passes
 from quadbat_drake.scenario import (
     ScenarioError,
     load_task_scenario,
-    scenario_to_dict,
 )
 from quadbat_drake.seeds import PASSING_EVALUATION_FIRST_SEED
-from quadbat_drake.studies.juggling_evaluation import LEARNING_MODES
+from quadbat_drake.studies.juggling_evaluation import (
+    LEARNING_MODES,
+    run_evaluation,
+)
 from quadbat_drake.studies.passing_evaluation import (
     evaluation_run,
     failed_evaluation_run,
@@ -46,7 +47,6 @@ from quadbat_drake.studies.runner import (
     add_campaign_options,
     check_workers,
     open_client,
-    run_records,
 )
 
 from docs_blocks import check_docs_blocks, config_block, replace_docs_block
@@ -122,7 +122,6 @@ def _arguments(argv):
 
 def main(argv=None) -> int:
     args = _arguments(argv)
-    modes = LEARNING_MODES[args.learning]
     try:
         scenario = load_task_scenario(
             args.config, juggling=True, passing=True,
@@ -132,23 +131,14 @@ def main(argv=None) -> int:
         with_passes(scenario, args.passes)  # pass_ball.py's check
         directory = prepare_directory(args.output_dir)
         with open_client(args.workers, args.scheduler) as client:
-            results, _ = run_records(
-                client, functools.partial(evaluation_run, scenario, modes,
-                                          args.passes),
-                args.seeds * len(modes), directory=directory,
-                identity=dict(config=str(args.config),
-                              first_seed=args.first_seed,
-                              scenario=scenario_to_dict(scenario),
-                              seeds=args.seeds, passes=args.passes,
-                              learning=args.learning),
-                extendable="seeds", resume=args.resume,
-                failed=functools.partial(failed_evaluation_run, scenario,
-                                         modes),
-                records_file="runs.jsonl", unit="run")
+            results = run_evaluation(
+                client, scenario, args.learning, evaluation_run,
+                failed_evaluation_run, count="passes", asked=args.passes,
+                config=args.config, seeds=args.seeds, directory=directory,
+                resume=args.resume)
     except (ScenarioError, OutputError, CampaignError) as e:
         print(f"evaluate_passing.py: {e}", file=sys.stderr)
         return 2
-    results.sort(key=lambda r: r["case"])
     text = table(results, args.passes)
     print(text)
     if args.update_docs:

@@ -173,10 +173,12 @@ def _with_returns(scenario: PlanningView, found, bats, limits: EffortLimits,
     where a bat without a return on the vehicle's side is none, for
     all)."""
     planner = scenario.planner
-    least = min(f[0] for f in found)
-    near = [i for i, f in enumerate(found)
-            if f[0] <= least + planner.effort_tolerance
-            or side_limit(scenario) is not None]
+    if side_limit(scenario) is None:
+        least = min(f[0] for f in found)
+        near = [i for i, f in enumerate(found)
+                if f[0] <= least + planner.effort_tolerance]
+    else:
+        near = list(range(len(found)))
     returns = dict(zip(near, return_efforts(
         scenario, bats[[found[i][-1] for i in near]], limits, disturbance)
         <= planner.return_effort))

@@ -1,13 +1,18 @@
 """The juggling evaluation's runs (scripts/evaluate_juggling.py and the
 COR limit's bisection, scripts/juggling_limit.py): run i of a study, its
 record, and the record of a run that raised, for the runner
-(runner.run_records)."""
+(runner.run_records); and an evaluation's runs over seeds and learning
+modes on the runner, the passing evaluation's too (run_evaluation)."""
 
 import dataclasses
+import functools
+from pathlib import Path
+
+from distributed import Client
 
 from quadbat_drake.juggling import juggle, juggling_metrics
-from quadbat_drake.scenario import Scenario, model_values
-from quadbat_drake.studies.runner import error_failure
+from quadbat_drake.scenario import Scenario, model_values, scenario_to_dict
+from quadbat_drake.studies.runner import error_failure, run_records
 from quadbat_drake.world import draw_world, world_values
 
 
@@ -63,3 +68,26 @@ def failed_evaluation_run(scenario: Scenario, learning_modes: tuple,
             "sim_time": None, "sim_wall_time": None,
             "world": world_values(draw_world(flown)),
             "model": model_values(flown), "error": message}
+
+
+def run_evaluation(client: Client, scenario: Scenario, learning: str, run,
+                   failed, *, count: str, asked: int, config: Path,
+                   seeds: int, directory: Path, resume: bool) -> list[dict]:
+    """The records, by run index, of an evaluation on `client`: `seeds`
+    seeds from scenario.seed, each in the modes LEARNING_MODES[learning],
+    run i's record run(scenario, modes, asked, i) (`asked`: the bats or
+    passes asked, named `count`) or, raised, failed(scenario, modes, i,
+    error); streamed to directory/runs.jsonl (runner.run_records: with
+    `resume`, the runs of the same identity kept; more seeds extend
+    them)."""
+    modes = LEARNING_MODES[learning]
+    records, _ = run_records(
+        client, functools.partial(run, scenario, modes, asked),
+        seeds * len(modes), directory=directory,
+        identity={"config": str(config), "first_seed": scenario.seed,
+                  "scenario": scenario_to_dict(scenario), "seeds": seeds,
+                  count: asked, "learning": learning},
+        extendable="seeds", resume=resume,
+        failed=functools.partial(failed, scenario, modes),
+        records_file="runs.jsonl", unit="run")
+    return sorted(records, key=lambda r: r["case"])
