@@ -347,7 +347,8 @@ def make_ground_station(scenario: Scenario, true_ball: BallParams, *,
     ground part (scenario.controller.add_ground). It exports the
     controller's ports (`command` and its monitored signals) and the
     estimates (`estimated_state` when there is an estimator,
-    `ball_estimate`, `prediction`, `restitution`). With `shared_ball`, a
+    `ball_estimate`, `prediction`, `restitution`; passing, the planner's
+    `trajectory`, and its input `other_trajectory`). With `shared_ball`, a
     ball_tracking station's estimates come in (inputs `ball_estimate`,
     `prediction`) instead of its own tracker's, and are not exported."""
     builder = DiagramBuilder()
@@ -362,6 +363,11 @@ def make_ground_station(scenario: Scenario, true_ball: BallParams, *,
         exported["estimated_state"] = estimates.quadrotor_state
     exported.update(scenario.controller.add_ground(
         builder, scenario, estimates))
+    if scenario.passing.enabled:  # the planners' plans, to each other
+        planner = builder.GetSubsystemByName("planner")
+        builder.ExportInput(planner.GetInputPort("other_trajectory"),
+                            "other_trajectory")
+        exported["trajectory"] = planner.GetOutputPort("trajectory")
     for name, port in exported.items():
         builder.ExportOutput(port, name)
     return _named(builder, "ground_station")

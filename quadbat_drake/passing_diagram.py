@@ -47,7 +47,8 @@ def vehicle_scenarios(scenario: Scenario) -> list[Scenario]:
     with its bats aimed at b's batting point; b's has the quadrotor's
     initial and home positions moved passing.separation m along +x, its
     bats aimed at a's batting point (a's home, x and y), and the seed
-    b_seed."""
+    b_seed, its planner running half a link tick after a's
+    (planner.tick_offset)."""
     shift = np.array([scenario.passing.separation, 0.0, 0.0])
     beyond = np.array([scenario.passing.batting_offset, 0.0, 0.0])
     home = np.asarray(scenario.quadrotor.home_position, dtype=float)
@@ -57,6 +58,10 @@ def vehicle_scenarios(scenario: Scenario) -> list[Scenario]:
     q = scenario.quadrotor
     b = dataclasses.replace(
         scenario, seed=b_seed(scenario.seed),
+        planner=dataclasses.replace(scenario.planner,
+                                    tick_offset=(scenario.planner.tick_offset
+                                                 + 0.5 / scenario.link.rate)
+                                    % (1.0 / scenario.link.rate)),
         quadrotor=dataclasses.replace(
             q, initial_position=(np.asarray(q.initial_position)
                                  + shift).tolist(),
@@ -111,8 +116,8 @@ def make_passing_diagram(scenario: Scenario) -> Diagram:
     radio link and an on-board station ("<vehicle>_ground_station",
     "<vehicle>_radio_link", "<vehicle>_on_board"), each built from its
     vehicle's scenario (vehicle_scenarios) as a single vehicle's are, on
-    its model's values; a logger ("<name>_logger") on each port of
-    passing_logged."""
+    its model's values, each planner reading the other's plan; a logger
+    ("<name>_logger") on each port of passing_logged."""
     vehicles = vehicle_scenarios(scenario)
     models = [believed(v) for v in vehicles]
     worlds = [draw_world(v) for v in vehicles]
@@ -156,6 +161,10 @@ def make_passing_diagram(scenario: Scenario) -> Diagram:
                         on_board.GetInputPort("quadrotor_state"))
         builder.Connect(on_board.GetOutputPort("control"),
                         world.GetInputPort(f"{name}_control"))
+    first, second = (stations[f"{name}_ground_station"] for name in VEHICLES)
+    for one, other in ((first, second), (second, first)):
+        builder.Connect(one.GetOutputPort("trajectory"),
+                        other.GetInputPort("other_trajectory"))
     for name, (station, port) in passing_logged().items():
         if stations[station].HasOutputPort(port):
             LogVectorOutput(stations[station].GetOutputPort(port), builder,

@@ -1,10 +1,8 @@
 """Two quadrotors passing a ball (quadbat_drake/passing.py): a run of
 quadbat_drake/scenarios/passing.yaml (real sensing, 30 ms links, drawn
 worlds; development seed 0) on the passing diagram, each bat planned by
-its vehicle's own ground station, each vehicle keeping to its side.
-What it flies today (docs/passing.md): a bats the throw to b, b bats it
-back, and a's next bat has no plan that keeps its side: two passes, then
-the drop."""
+its vehicle's own ground station, each keeping clear of the other's
+plan: the ten passes asked for (docs/passing.md)."""
 
 import numpy as np
 import pytest
@@ -33,10 +31,9 @@ def run() -> PassingRun:
 
 def test_a_run_ends_as_a_result_with_its_metrics(run):
     metrics = passing_metrics(run)
-    assert metrics["success"] is False
-    assert metrics["failure"] == run.failure
-    assert run.failure.startswith("the ball was dropped at ")
-    assert metrics["consecutive_passes"] == run.passes == 2
+    assert metrics["success"] is True
+    assert metrics["failure"] is run.failure is None
+    assert metrics["consecutive_passes"] == run.passes == 10
     assert metrics["requested_passes"] == 10
     assert set(metrics["vehicles"]) == set(VEHICLES)
     for vehicle in metrics["vehicles"].values():
@@ -46,15 +43,19 @@ def test_a_run_ends_as_a_result_with_its_metrics(run):
     assert metrics["real_time_factor"] > 0
 
 
-def test_the_vehicles_take_turns_and_a_s_pass_reaches_b(run):
-    """a bats the throw about 1 s after it, b bats a's pass, a b's; a's
-    pass comes down within batting.aim_tolerance of b's batting point
-    (passing.batting_offset beyond b's home)."""
-    passes = passing_metrics(run)["passes"]
-    assert [p["passer"] for p in passes[:3]] == [*VEHICLES, VEHICLES[0]]
+def test_the_vehicles_take_turns_and_each_pass_reaches_the_other(run):
+    """a bats the throw about 1 s after it, then b and a take turns, a
+    pass about every 1.1 s; each of the ten comes down within
+    batting.aim_tolerance of the receiver's batting point
+    (passing.batting_offset beyond its home), and is batted."""
+    passes = passing_metrics(run)["passes"][:10]
+    assert [p["passer"] for p in passes] == [*VEHICLES] * 5
     assert passes[0]["time"] == pytest.approx(1.0, abs=0.05)
-    assert passes[0]["aim_error"] < run.scenario.batting.aim_tolerance
-    assert passes[0]["received"] and passes[1]["received"]
+    np.testing.assert_allclose(np.diff([p["time"] for p in passes]), 1.1,
+                               atol=0.1)
+    for p in passes:
+        assert p["aim_error"] < run.scenario.batting.aim_tolerance
+        assert p["received"]
 
 
 def test_the_vehicles_keep_their_separation(run):
@@ -66,13 +67,6 @@ def test_each_planner_planned_the_ball_coming_to_it(run):
     """Both committed plans: a for the throw, b for a's pass."""
     for name in VEHICLES:
         assert run.planners[name].plan_time is not None, name
-
-
-def test_two_passes_asked_for_are_a_success():
-    outcome = fly_passing(load_scenario(PASSING), passes=2)
-    metrics = passing_metrics(outcome)
-    assert (metrics["success"], metrics["consecutive_passes"]) == (True, 2)
-    assert outcome.failure is None
 
 
 def test_a_pass_count_is_checked():

@@ -36,7 +36,7 @@ from quadbat_drake.planning.reference import (
     return_reference,
     segment_two_start_state,
 )
-from quadbat_drake.planning.sides import beyond_side, side_limit
+from quadbat_drake.planning.clearance import Clearance
 from quadbat_drake.planning.terminal_state import TerminalState, terminal_state
 from quadbat_drake.planning.view import PlanningView
 from quadbat_drake.plants.ball_model import PlaneCrossing
@@ -132,8 +132,12 @@ def return_efforts(scenario: PlanningView, bat, limits: EffortLimits,
     each bat state `bat` (..., 3, 3) = [p, v, a], flown under
     `disturbance` (m/s^2): a bat from which every return home in time
     needs more than planner.return_effort leaves the vehicle to dive or
-    to tumble. Passing, a return that leaves the vehicle's side
-    (side_limit) is none (an infinite effort)."""
+    to tumble. (Passing: the return flown, plan_return, keeps clear of
+    the other's plan then; checked here against the plan the other has
+    now, most bats' returns would pass its next wind-up, which it will
+    not fly if this vehicle is returning: on development seed 0 every
+    run with that check came within the minimum separation of the
+    other.)"""
     q = scenario.quadrotor
     start = np.concatenate([bat, np.zeros(bat.shape[:-2] + (2, 3))],
                            axis=-2)
@@ -145,8 +149,6 @@ def return_efforts(scenario: PlanningView, bat, limits: EffortLimits,
                              scenario.planner.return_duration * stretch,
                              EFFORT_SAMPLES)
         peak = sampled_effort(d, q.mass, limits, disturbance)[0].max(axis=-1)
-        # passing: a return past the vehicle's side is none
-        peak[beyond_side(scenario, d[..., 0, :]).any(axis=-1)] = np.inf
         least = np.minimum(least, peak)
     return least
 
@@ -164,23 +166,24 @@ def aim_sensitivity(terminal: TerminalState, restitution: float,
     return (1 + restitution) * approach * flight_time
 
 
-def _with_returns(scenario: PlanningView, found, bats, limits: EffortLimits,
-                  disturbance) -> list:
-    """`found` with, last in each, whether the candidate's bat (`bats`, by
-    its index, last in each of `found`) leaves a return home within
-    planner.return_effort (return_efforts): checked for those select can
-    choose (within planner.effort_tolerance of the least effort; passing,
-    where a bat without a return on the vehicle's side is none, for
+def _with_returns(scenario: PlanningView, task: "BatTask", found,
+                  candidates) -> list:
+    """`found` with, last in each, whether the bat of the candidate (of
+    `candidates`, by its index, last in each of `found`) leaves a return
+    home within planner.return_effort (return_efforts) for `task`:
+    checked for those select can choose (within planner.effort_tolerance
+    of the least effort; passing, where a bat without one is none, for
     all)."""
     planner = scenario.planner
-    if side_limit(scenario) is None:
+    if not scenario.passing.enabled:
         least = min(f[0] for f in found)
         near = [i for i, f in enumerate(found)
                 if f[0] <= least + planner.effort_tolerance]
     else:
         near = list(range(len(found)))
+    index = [found[i][-1] for i in near]
     returns = dict(zip(near, return_efforts(
-        scenario, bats[[found[i][-1] for i in near]], limits, disturbance)
+        scenario, candidates.bat[index], task.limits, task.disturbance)
         <= planner.return_effort))
     return [(*f, bool(returns.get(i, False))) for i, f in enumerate(found)]
 
@@ -193,7 +196,8 @@ class BatTask:
     predicts and is batted to `target` (m) flying as `ball`, with its apex
     `apex` m above the batting point (None: the flight time decides), off
     `racket`, in a world that adds the constant acceleration
-    `disturbance` (m/s^2, inertial)."""
+    `disturbance` (m/s^2, inertial), keeping `clearance` (passing: from
+    the other vehicle's plan; None alone)."""
     time: float
     start: np.ndarray
     crossing: PlaneCrossing
@@ -203,17 +207,18 @@ class BatTask:
     racket: RacketParams
     disturbance: np.ndarray
     limits: EffortLimits
+    clearance: Clearance | None
 
     @classmethod
     def of(cls, scenario: PlanningView, *, time: float, start,
            crossing: PlaneCrossing, target=None,
            ball: BallParams | None = None, apex: float | None = None,
-           restitution: float | None = None,
-           disturbance=None) -> "BatTask":
+           restitution: float | None = None, disturbance=None,
+           clearance: Clearance | None = None) -> "BatTask":
         """The task of plan_batting's arguments, each unset one the
         scenario's (target: batting.target, ball: scenario.ball, apex:
         batting.apex_height, restitution: racket.restitution, no
-        disturbance)."""
+        disturbance, no clearance)."""
         return cls(
             time, np.asarray(start, dtype=float), crossing,
             scenario.batting.target if target is None else target,
@@ -223,7 +228,8 @@ class BatTask:
                 scenario.racket, restitution=restitution),
             np.zeros(3) if disturbance is None
             else np.asarray(disturbance, dtype=float),
-            EffortLimits.of(scenario.quadrotor, scenario.controller))
+            EffortLimits.of(scenario.quadrotor, scenario.controller),
+            clearance)
 
 
 def reachable_terminals(scenario: PlanningView, task: BatTask,
@@ -258,9 +264,9 @@ def choose(scenario: PlanningView, task: BatTask, candidates, flights,
     """(PlanChoice, the index of the candidate chosen) among `candidates`
     (candidate_search.Candidates of `terminals`, reached with
     `flights`): about the least peak effort (select), for the fixed
-    planner the first within the limits. returns(found, bats): `found`
-    with whether each bat leaves a return home (_with_returns; None: no
-    return follows). Raises PlanningFailure, the first flight time's
+    planner the first within the limits. returns(found, candidates):
+    `found` with whether each bat leaves a return home (_with_returns;
+    None: no return follows). Raises PlanningFailure, the first flight time's
     reason (`first_failure`, else the candidates'), when none is within
     the limits."""
     planner = scenario.planner
@@ -290,14 +296,13 @@ def choose(scenario: PlanningView, task: BatTask, candidates, flights,
         raise PlanningFailure(candidates.explain(
             int(mine[np.argmin(known)]), scenario.ball.release_time))
     found = ([(*f, True) for f in found] if returns is None
-             else returns(found, candidates.bat))
-    if side_limit(scenario) is not None:
-        # passing: a bat whose return leaves the vehicle's side is none
+             else returns(found, candidates))
+    if scenario.passing.enabled:
+        # a bat without a return home is none
         found = [f for f in found if f[-1]]
         if not found:
             raise PlanningFailure(
-                "no bat leaves a return home on this vehicle's side "
-                "(passing.min_separation)")
+                "no bat leaves a return home within planner.return_effort")
     *_, k, _ = select(found, planner)
     ramp = None if np.isnan(candidates.ramp[k]) else float(candidates.ramp[k])
     return PlanChoice(
@@ -311,7 +316,8 @@ def choose(scenario: PlanningView, task: BatTask, candidates, flights,
 def plan_batting(scenario: PlanningView, *, time: float, start,
                  crossing: PlaneCrossing, target=None,
                  ball: BallParams | None = None, apex: float | None = None,
-                 restitution: float | None = None, disturbance=None):
+                 restitution: float | None = None, disturbance=None,
+                 clearance: Clearance | None = None):
     """Terminal state (Eq. 32), reference (Section 4.1) and PlanChoice for
     a single throw's bat: a plan starting at `time` s from `start` = [p,
     v, a, jerk, snap] (5, 3), the ball crossing the batting plane at
@@ -323,7 +329,9 @@ def plan_batting(scenario: PlanningView, *, time: float, start,
     whose COR is `restitution` (default racket.restitution), in a world
     that adds the constant acceleration `disturbance` (m/s^2, inertial;
     default none: the Smith predictor's estimate of the wind, so that the
-    racket attitude held in segment two is Eq. 32's); raises
+    racket attitude held in segment two is Eq. 32's), keeping
+    `clearance` (passing: from the other vehicle's plan, through segment
+    one and at the bat; default none); raises
     PlanningFailure when it cannot be flown.
 
     Optimal planner: every batted flight time, segment-two duration,
@@ -337,22 +345,26 @@ def plan_batting(scenario: PlanningView, *, time: float, start,
     bat: juggling_bats.plan_juggling_bat.)"""
     task = BatTask.of(scenario, time=time, start=start, crossing=crossing,
                       target=target, ball=ball, apex=apex,
-                      restitution=restitution, disturbance=disturbance)
+                      restitution=restitution, disturbance=disturbance,
+                      clearance=clearance)
     planner = scenario.planner
     flights, terminals, first_failure = reachable_terminals(
         scenario, task, segment_two_durations(scenario).min())
-    if beyond_side(scenario, terminals[0].position):
+    bat = terminals[0]
+    if clearance is not None and clearance.violated(bat.position, bat.time):
         raise PlanningFailure(
-            f"the batting point {np.round(terminals[0].position, 2).tolist()}"
-            f" is past this vehicle's side (passing.min_separation)")
+            f"the batting point {np.round(bat.position, 2).tolist()} is "
+            f"within {clearance.distance:.2f} m of the other vehicle's plan "
+            f"at the bat (passing.min_separation)")
     at_rest = not np.any(np.abs(task.start[1:]) > 1e-9)
     candidates = throw_candidates(
         scenario, terminals, time=time, start=task.start, at_rest=at_rest,
-        limits=task.limits, disturbance=task.disturbance)
+        limits=task.limits, disturbance=task.disturbance,
+        clearance=clearance)
     choice, k = choose(
         scenario, task, candidates, flights, terminals, first_failure,
-        returns=lambda found, bats: _with_returns(
-            scenario, found, bats, task.limits, task.disturbance))
+        returns=lambda found, candidates: _with_returns(
+            scenario, task, found, candidates))
     terminal = terminals[candidates.terminal[k]]
     sideways = sideways_velocity(
         scenario, terminal, task.start[0], time + choice.start_delay,
@@ -378,12 +390,14 @@ def plan_batting(scenario: PlanningView, *, time: float, start,
 
 
 def return_candidates(scenario: PlanningView, *, time: float, start,
-                      disturbance=(0.0, 0.0, 0.0)) -> list:
+                      disturbance=(0.0, 0.0, 0.0),
+                      clearance: Clearance | None = None) -> list:
     """(stretch, peak effort, Reference) of the return home from `start`
     = [p, v, a, jerk, snap] at `time` s, flown under `disturbance`
     (m/s^2), in planner.return_duration times each of
     planner.return_stretches, in their order; passing, a return that
-    leaves the vehicle's side (side_limit) has an infinite effort."""
+    comes within the `clearance` of the other's plan has an infinite
+    effort."""
     q = scenario.quadrotor
     limits = EffortLimits.of(q, scenario.controller)
     found = []
@@ -397,15 +411,16 @@ def return_candidates(scenario: PlanningView, *, time: float, start,
         samples = reference.feedforwards(times)
         peak, _ = effort(Command(samples.T).U1, samples[:, COMMAND_ATTITUDE],
                          samples[:, COMMAND_ATTITUDE_ACCELERATIONS], limits)
-        # passing: a return past the vehicle's side is none
-        past = beyond_side(scenario, reference.derivatives_at(times)[0][:, 0])
-        found.append((stretch, np.inf if past.any() else float(peak.max()),
+        near = clearance is not None and clearance.violated(
+            reference.derivatives_at(times)[0][:, 0], times).any()
+        found.append((stretch, np.inf if near else float(peak.max()),
                       reference))
     return found
 
 
 def plan_return(scenario: PlanningView, *, time: float, start,
-                disturbance=(0.0, 0.0, 0.0)) -> Reference:
+                disturbance=(0.0, 0.0, 0.0),
+                clearance: Clearance | None = None) -> Reference:
     """The return home (return_candidates) flown: the first whose peak
     effort is at most planner.return_effort (leaving the bat fast, a
     short return would need thrust near zero, where the attitude is
@@ -413,12 +428,18 @@ def plan_return(scenario: PlanningView, *, time: float, start,
     of planner.return_checks) but one that is lies within the vehicle's
     range (peak effort at most 1), the least effort of those: the longer
     return would fail the maneuver (metrics.RETURN_LIMIT) by
-    construction. With none within return_effort, the last."""
+    construction. With none within return_effort, the last. Passing,
+    those that come within the `clearance` of the other's plan count as
+    beyond every limit, and when the last does, the least effort of
+    those that keep clear flies, beyond the rotors' range or not."""
     planner = scenario.planner
     found = return_candidates(scenario, time=time, start=start,
-                              disturbance=disturbance)
+                              disturbance=disturbance, clearance=clearance)
     chosen = next((c for c in found if c[1] <= planner.return_effort),
                   found[-1])
+    clear = [c for c in found if np.isfinite(c[1])]
+    if clearance is not None and np.isinf(chosen[1]) and clear:
+        chosen = min(clear, key=lambda c: c[1])
     if chosen[0] not in planner.return_checks:
         in_time = [c for c in found
                    if c[0] in planner.return_checks and c[1] <= 1.0]

@@ -103,6 +103,10 @@ class SingleThrow:
         """Every crossing is the one throw's."""
         return True
 
+    def clearance(self, planner, context) -> None:
+        """None: one vehicle keeps clear of nothing."""
+        return None
+
     def next_bat(self, planner, context, *, last, after_bat: bool,
                  now: float) -> None:
         """None: nothing follows the bat."""
@@ -133,6 +137,7 @@ class BattingPlanner(LeafSystem):
         - prediction
         - aim (optional)
         - disturbance (optional)
+        - other_trajectory (passing)
         output_ports:
         - reference
         - feedforward
@@ -177,8 +182,12 @@ class BattingPlanner(LeafSystem):
     if that plan fails, the return home is flown and the next bat planned
     from it. Passing (passing.enabled), juggling_bats.PassingBats: only
     the crossings near this vehicle's home are its bats (the others are
-    as no prediction), and after each bat the return home is flown until
-    the ball comes back.
+    as no prediction); after each bat the next is planned at once, for
+    the pass the other vehicle is to send back, and replanned when the
+    tracker sees it coming; every plan and return keeps clear of the
+    other vehicle's plan, its ``trajectory`` coming in as
+    ``other_trajectory`` (planning/clearance.py). The updates run
+    planner.tick_offset s after each link tick.
 
     Each bat is planned by `plan` (default plan_batting, juggling
     juggling_bats.plan_juggling_bat; the geometric controller's:
@@ -223,12 +232,15 @@ class BattingPlanner(LeafSystem):
             "disturbance", size(Disturbance))
         initial = PlannerState(
             HOVER, hover_reference(q.initial_position, 0.0, q.mass))
+        if scenario.passing.enabled:  # the other vehicle's plan
+            self.other_trajectory_port = self.DeclareAbstractInputPort(
+                "other_trajectory", AbstractValue.Make(initial.reference))
         self._target_index = self.DeclareNumericParameter(
             BasicVector(scenario.batting.target))
         self._state_index = self.DeclareAbstractState(
             AbstractValue.Make(initial))
         self.DeclarePeriodicUnrestrictedUpdateEvent(
-            1.0 / scenario.link.rate, 0.0, self._update)
+            1.0 / scenario.link.rate, self._params.tick_offset, self._update)
         prerequisites = {self.abstract_state_ticket(self._state_index),
                          self.time_ticket()}
         for name, length, calc in (
@@ -438,7 +450,9 @@ class BattingPlanner(LeafSystem):
             current, phase=RETURNING, return_time=t,
             reference=plan_return(self.scenario, time=t,
                                   start=current.reference.state_at(t),
-                                  disturbance=self._disturbance(context)))
+                                  disturbance=self._disturbance(context),
+                                  clearance=self._bats.clearance(self,
+                                                                 context)))
 
     def _calc_reference(self, context, output):
         output.SetFromVector(self.planner_state(context).reference

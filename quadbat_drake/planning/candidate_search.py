@@ -19,7 +19,7 @@ from quadbat_drake.planning.reference import (
     segment_one_end,
     segment_two_start_state,
 )
-from quadbat_drake.planning.sides import side_limit
+from quadbat_drake.planning.clearance import Clearance, towards_other
 from quadbat_drake.planning.terminal_state import TerminalState
 from quadbat_drake.planning.view import PlanningView
 from quadbat_drake.quadrotor_model import hover_thrust
@@ -86,7 +86,7 @@ def sideways_velocity(scenario: PlanningView, terminal: TerminalState,
     free = np.broadcast_to(np.isnan(cruises), out.shape[:-1])
     if not free.any():
         return out
-    towards = side_limit(scenario)[0]
+    towards = towards_other(scenario)
     b3 = terminal.body_z
     across = towards - (towards @ b3) * b3  # the tangent towards the other
     across /= np.linalg.norm(across)
@@ -142,14 +142,23 @@ class Candidates:
     limits: EffortLimits
     disturbance: np.ndarray
     ramp: np.ndarray
+    clearance: Clearance | None = None
 
     def segment_one(self, index, which=slice(None)):
         """sampled_effort of segment one of candidates `index` at its
-        samples `which` of EFFORT_SAMPLES."""
-        return sampled_effort(boundary_samples(
+        samples `which` of EFFORT_SAMPLES; passing, an infinite effort
+        where it comes within the clearance of the other's plan."""
+        d = boundary_samples(
             np.broadcast_to(self.start, self.end[index].shape),
-            self.end[index], self.duration[index], EFFORT_SAMPLES, which),
-            self.mass, self.limits, self.disturbance)
+            self.end[index], self.duration[index], EFFORT_SAMPLES, which)
+        found = sampled_effort(d, self.mass, self.limits, self.disturbance)
+        if self.clearance is not None:
+            s = np.linspace(0.0, 1.0, EFFORT_SAMPLES)[which]
+            near = self.clearance.violated(
+                d[..., 0, :], self.begin[index][:, None]
+                + self.duration[index][:, None] * s)
+            found[0][near] = np.inf
+        return found
 
     def lower_bounds(self) -> np.ndarray:
         """A lower bound of each candidate's peak effort: segment one at
@@ -174,6 +183,12 @@ class Candidates:
                 self.bat_time[i] - self.tau[i] - release, self.limits)
         k = int(np.argmax(one))
         local = self.duration[i] * np.linspace(0.0, 1.0, EFFORT_SAMPLES)[k]
+        if np.isinf(one[k]):
+            return (f"the reference comes within "
+                    f"{self.clearance.distance:.2f} m of the other "
+                    f"vehicle's plan at t = "
+                    f"{self.begin[i] + local - release:.2f} s "
+                    f"(passing.min_separation + passing.tracking_margin)")
         return describe_excess(thrust[k], attitude[k], rotors[k],
                                self.begin[i] + local - release, self.limits)
 
@@ -196,7 +211,7 @@ def _throw_grid(scenario: PlanningView, terminal: TerminalState, *,
                for u in segment_two_thrusts(scenario, terminal)]
     cruises = (planner.cruise_factors if planner.kind == "optimal"
                and planner.reference == "consistent" else [0.0])
-    if side_limit(scenario) is not None:  # passing: and the drift-free
+    if scenario.passing.enabled:  # and the drift-free
         cruises = [*cruises, np.nan]
     delays = [np.arange(0.0, r - planner.min_segment_one + 1e-9, delay_step)
               for r in room]
@@ -211,10 +226,12 @@ def _throw_grid(scenario: PlanningView, terminal: TerminalState, *,
 
 def throw_candidates(scenario: PlanningView, terminals, *, time: float,
                      start: np.ndarray, at_rest: bool, limits: EffortLimits,
-                     disturbance: np.ndarray) -> Candidates:
+                     disturbance: np.ndarray,
+                     clearance: Clearance | None = None) -> Candidates:
     """Candidates of a single throw's plans (_throw_grid; `at_rest`: the
     reference is at rest at `time`) to each TerminalState of `terminals`,
-    flown under `disturbance` (m/s^2) from `start` at `time` s."""
+    flown under `disturbance` (m/s^2) from `start` at `time` s, keeping
+    `clearance` (passing) on segment one."""
     mass = scenario.quadrotor.mass
     rows = []
     for j, terminal in enumerate(terminals):
@@ -252,7 +269,7 @@ def throw_candidates(scenario: PlanningView, terminals, *, time: float,
     return Candidates(terminal, tau, delay, thrust, cruise, bat_time, start,
                       end, begin, duration, two, two_thrust, two_attitude,
                       two_rotors, bat, mass, limits, disturbance,
-                      np.full(len(tau), np.nan))
+                      np.full(len(tau), np.nan), clearance)
 
 
 def refine(lower, peaks, bound_of) -> np.ndarray:

@@ -8,6 +8,10 @@ import dataclasses
 
 import numpy as np
 
+from quadbat_drake.planning.ball_flight import (
+    ShootingFailure,
+    post_batting_velocity,
+)
 from quadbat_drake.planning.batting_plan import (
     BatTask,
     choose,
@@ -15,6 +19,7 @@ from quadbat_drake.planning.batting_plan import (
     reachable_terminals,
 )
 from quadbat_drake.planning.candidate_search import Candidates
+from quadbat_drake.planning.clearance import Clearance, own_batting_point
 from quadbat_drake.planning.effort import EffortLimits, effort
 from quadbat_drake.planning.juggling_stroke import (
     accelerations,
@@ -193,6 +198,10 @@ class JugglingBats:
         every crossing, juggling alone."""
         return True
 
+    def clearance(self, planner, context) -> None:
+        """None: one vehicle keeps clear of nothing."""
+        return None
+
     def aim(self, planner, context) -> dict:
         """plan_batting's aim (target, apex, restitution) of the
         `planner`'s ``aim`` input in `context`."""
@@ -235,38 +244,92 @@ class PassingBats(JugglingBats):
     at the other vehicle's batting point and planned as a single throw's
     bat (plan_batting: segment one, the racket's attitude held through
     segment two, the return home checked; its replans through the effort
-    gate), taken only for a ball coming to this vehicle: crossing within
-    passing.separation / 2 of its home, horizontally (nearer it than the
-    other's), flying towards it from the other's batting point (the
-    tracker's first predictions of a ball this vehicle has just batted
-    can fall short of the other's reach, but not fly back). A bat
-    sends the ball to the other vehicle, so none follows it at once: the
-    planner flies the return home, and plans the next bat when the
-    tracker predicts the ball coming back."""
+    gate), clear of the other vehicle's plan (the planner's
+    ``other_trajectory``: planning/clearance.py). It takes only a ball
+    coming to this vehicle: crossing within passing.separation / 2 of its
+    home, horizontally (nearer it than the other's), flying towards it
+    from the other's batting point (the tracker's first predictions of a
+    ball this vehicle has just batted can fall short of the other's
+    reach, but not fly back). Right after a bat it plans the next one, for
+    the pass the other is to send back (expected_return), and replans
+    when the tracker sees the ball coming: a vehicle that waited for the
+    ball at home would have about a second to bat it, too little for the
+    wind-up that keeps its racket's tilt from carrying it towards the
+    other."""
 
     gates_replans = True
     plan = staticmethod(plan_batting)
 
     def __init__(self, scenario: PlanningView):
         super().__init__(scenario)
+        self._scenario = scenario
         self._home = np.asarray(scenario.quadrotor.home_position)[:2]
         self._reach = scenario.passing.separation / 2
         # horizontal, from the other vehicle's batting point to this home
         self._towards = self._home - np.asarray(
             scenario.juggling.batting_point)
+        self._point = own_batting_point(scenario)
 
     def takes(self, crossing: PlaneCrossing) -> bool:
         return bool(np.linalg.norm(crossing.position[:2] - self._home)
                     < self._reach
                     and crossing.velocity[:2] @ self._towards > 0)
 
+    def clearance(self, planner, context) -> Clearance | None:
+        """The clearance from the other vehicle's plan (the `planner`'s
+        ``other_trajectory`` in `context`), None when it is not
+        connected."""
+        port = planner.other_trajectory_port
+        if not port.HasValue(context):
+            return None
+        return Clearance.of(self._scenario, port.Eval(context))
+
+    def aim(self, planner, context) -> dict:
+        """JugglingBats.aim, and the clearance from the other's plan."""
+        return {**super().aim(planner, context),
+                "clearance": self.clearance(planner, context)}
+
+    def expected_return(self, terminal: TerminalState,
+                        ball: BallParams) -> PlaneCrossing | None:
+        """The crossing (absolute time) of the ball batted as `terminal`
+        plans, flying as `ball`, once the other vehicle has batted it
+        back as planned: from where it comes down through the other's
+        batting plane to this vehicle's batting point, with its apex
+        juggling.apex_height above it; None when a flight does not come
+        down or cannot be shot."""
+        scenario = self._scenario
+        there = predict_plane_crossing(
+            terminal.ball_position, terminal.ball_velocity_after,
+            self._height, ball)
+        if there is None:
+            return None
+        try:
+            velocity = post_batting_velocity(
+                there.position, self._point, ball,
+                flight_time=scenario.batting.flight_time,
+                apex=scenario.juggling.apex_height)
+        except ShootingFailure:
+            return None
+        back = predict_plane_crossing(there.position, velocity,
+                                      self._height, ball)
+        if back is None:
+            return None
+        return dataclasses.replace(
+            back, time=terminal.time + there.time + back.time)
+
     def next_bat(self, planner, context, *, last, after_bat: bool,
                  now: float) -> tuple[float, PlaneCrossing] | None:
-        """(now, crossing) of the next bat's plan when the `planner`'s
-        tracker predicts the ball coming down to this vehicle at least
-        planner.min_bat_interval s after the `last` bat, else None."""
+        """(now, crossing) of the next bat's plan: the `planner`'s
+        tracker's prediction of the ball coming down to this vehicle at
+        least planner.min_bat_interval s after the `last` bat or, right
+        `after_bat`, the expected_return of its ball; else None."""
         crossing = planner.predicted_crossing(context)
         if (crossing is None
                 or crossing.time < last.terminal.time + self._min_interval):
-            return None
+            if not after_bat:
+                return None
+            crossing = self.expected_return(last.terminal,
+                                            planner.ball(context))
+            if crossing is None:
+                return None
         return now, crossing

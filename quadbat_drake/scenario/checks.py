@@ -210,11 +210,22 @@ def _check_passing(scenario: Scenario) -> None:
             f"{shown(passing.min_separation)}")
 
 
+def _check_tick_offset(scenario: Scenario) -> None:
+    """The planner runs within each link tick."""
+    period = 1.0 / scenario.link.rate
+    if scenario.planner.tick_offset >= period:
+        raise ScenarioError(
+            f"planner.tick_offset: must be below the link's period "
+            f"(1 / link.rate = {shown(period)} s), got "
+            f"{shown(scenario.planner.tick_offset)}")
+
+
 def validate(scenario: Scenario) -> Scenario:
     """Checks value ranges; raises ScenarioError naming key and value."""
     check_ranges(scenario)
     _check_duration(scenario)
     _check_passing(scenario)
+    _check_tick_offset(scenario)
     _check_motor_lag(scenario.quadrotor)
     _check_center_of_mass(scenario.quadrotor)
     _check_thrust(scenario.quadrotor, scenario.controller,

@@ -241,6 +241,10 @@ class PlannerParams:
     # s, at most one new plan per this interval (a refused plan is tried
     # again after it)
     replan_period: float = checked(0.1, NON_NEGATIVE)
+    # s after each link tick (1 / link.rate) that the planner runs:
+    # passing sets vehicle b's to half a tick, so that each vehicle's plan
+    # is checked against the other's latest (planning/clearance.py)
+    tick_offset: float = checked(0.0, NON_NEGATIVE)
     # m, batting point change that triggers a new plan
     replan_distance: float = checked(0.005, NON_NEGATIVE)
     # s, batting time change that triggers a new plan

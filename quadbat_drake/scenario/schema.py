@@ -84,9 +84,9 @@ class PassingParams:
     # m, the least distance between the vehicles' centres of mass at any
     # time: a run that comes closer ends with a failure
     min_separation: float = checked(1.0, POSITIVE)
-    # m, kept from each vehicle's side by its plans (planning/sides.py):
-    # room for its tracking error around them
-    tracking_margin: float = checked(0.0, NON_NEGATIVE)
+    # m, kept beyond min_separation between each vehicle's plans and the
+    # other's (planning/clearance.py): room for both tracking errors
+    tracking_margin: float = checked(0.1, NON_NEGATIVE)
     passes: int = checked(50, (lambda v: v >= 1, "must be at least 1"))
 
 

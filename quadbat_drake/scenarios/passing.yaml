@@ -38,6 +38,12 @@ passing:
   batting_offset: 0.1
   min_separation: 1.0
   passes: 50
+planner:
+  # A return home after a bat may use 0.9 of the rotors' range (0.6
+  # alone): it is flown only when the next bat cannot be. On development
+  # seeds 0 to 9, 0.6 left most bats without a return and the runs made
+  # a median of 1 pass; 0.9, 50 passes in 9 of 10 (docs/passing.md).
+  return_effort: 0.9
 link:
   delay: 0.03
 mocap:

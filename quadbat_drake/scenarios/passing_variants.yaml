@@ -31,6 +31,8 @@ paper_racket: &passing
     batting_offset: 0.1
     min_separation: 1.0
     passes: 50
+  planner:
+    return_effort: 0.9
   link:
     delay: 0.03
   mocap:

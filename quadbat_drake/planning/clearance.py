@@ -1,0 +1,61 @@
+"""Passing: each of the two vehicles' plans keeps clear of the other's.
+
+Both planners run on one ground station, so each reads the other's
+current plan (its Reference) and refuses a plan of its own, or a return
+after a bat, that comes within passing.min_separation plus
+passing.tracking_margin of it at the same instant. The two planners tick
+half a link period apart (planner.tick_offset), so each plan is checked
+against the other's latest. The bats' drift-free candidates
+(candidate_search.sideways_velocity) need the direction towards the
+other vehicle."""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadbat_drake.planning.reference import Reference
+from quadbat_drake.planning.view import PlanningView
+
+
+@dataclass(frozen=True)
+class Clearance:
+    """The other vehicle's plan and the least distance (m) a plan keeps
+    from it, centre of mass to centre of mass, at every instant."""
+    other: Reference
+    distance: float
+
+    @classmethod
+    def of(cls, scenario: PlanningView, other: Reference) -> "Clearance":
+        """The clearance of passing.min_separation and
+        passing.tracking_margin (room for both vehicles' tracking errors
+        around their plans) from the `other` vehicle's plan."""
+        passing = scenario.passing
+        return cls(other, passing.min_separation + passing.tracking_margin)
+
+    def violated(self, positions, times) -> np.ndarray:
+        """Whether each of `positions` (..., 3) m, at `times` (...) s,
+        lies within `distance` of the other's plan at that time."""
+        positions = np.asarray(positions, dtype=float)
+        times = np.broadcast_to(times, positions.shape[:-1])
+        other = self.other.derivatives_at(times.ravel())[0][:, 0]
+        gap = positions - other.reshape(positions.shape)
+        return np.einsum("...i,...i->...", gap, gap) < self.distance ** 2
+
+
+def towards_other(scenario: PlanningView) -> np.ndarray:
+    """The horizontal unit vector from this vehicle's home towards the
+    other's batting point (juggling.batting_point, where its bats aim)."""
+    home = np.asarray(scenario.quadrotor.home_position, dtype=float)
+    towards = np.array([*(np.asarray(scenario.juggling.batting_point)
+                          - home[:2]), 0.0])
+    return towards / np.linalg.norm(towards)
+
+
+def own_batting_point(scenario: PlanningView) -> np.ndarray:
+    """This vehicle's batting point (m), where the other's bats aim:
+    passing.batting_offset beyond its home, away from the other, at the
+    batting height."""
+    home = np.asarray(scenario.quadrotor.home_position, dtype=float)
+    point = home - scenario.passing.batting_offset * towards_other(scenario)
+    point[2] = scenario.batting.height
+    return point

@@ -1,0 +1,167 @@
+"""Passing's planning (planning/clearance.py, candidate_search.py,
+batting_plan.py, juggling_bats.PassingBats): each vehicle's plans keep
+clear of the other's, the drift-free sideways velocity of a bat, and the
+next bat planned right after one, for the pass the other is to send
+back. A scenario without passing plans as before (test_*planner*)."""
+
+import numpy as np
+import pytest
+
+from quadbat_drake.diagram import subsystem
+from quadbat_drake.passing_diagram import (
+    VEHICLES,
+    make_passing_diagram,
+    vehicle_scenarios,
+)
+from quadbat_drake.planning.batting_plan import (
+    PlanningFailure,
+    batting_terminals,
+    plan_batting,
+)
+from quadbat_drake.planning.candidate_search import sideways_velocity
+from quadbat_drake.planning.clearance import (
+    Clearance,
+    own_batting_point,
+    towards_other,
+)
+from quadbat_drake.planning.juggling_bats import PassingBats
+from quadbat_drake.planning.reference import (
+    Segment,
+    assemble,
+    hover_reference,
+    segment_two_start_state,
+)
+from quadbat_drake.plants.ball_model import PlaneCrossing
+from quadbat_drake.scenario import (
+    DEFAULT_SCENARIO_PATH,
+    ScenarioError,
+    believed,
+    load_scenario,
+)
+
+PASSING = load_scenario(DEFAULT_SCENARIO_PATH.parent / "passing.yaml")
+A, B = (believed(v) for v in vehicle_scenarios(PASSING))
+
+
+def _crossing(x: float, vx: float) -> PlaneCrossing:
+    """The ball coming down through the batting plane at (x, 0) at 1 s,
+    at vx m/s along x."""
+    return PlaneCrossing(1.0, np.array([x, 0.0, PASSING.batting.height]),
+                         np.array([vx, 0.0, -4.5]))
+
+
+def _hovering(position) -> Clearance:
+    """B's clearance from a plan hovering at `position` (m)."""
+    return Clearance.of(B, hover_reference(position, 0.0, B.quadrotor.mass))
+
+
+def _start(scenario):
+    return hover_reference(scenario.quadrotor.home_position, 0.0,
+                           scenario.quadrotor.mass).state_at(0.1)
+
+
+def test_a_plan_keeps_the_minimum_and_the_margin_from_the_other_s():
+    """1 m and the 0.1 m margin, at the same instant of the other's plan
+    (here, flying 1 m/s along x from the origin)."""
+    moving = Clearance.of(B, assemble(
+        [Segment(0.0, 10.0, np.array([[0.0, 0.0, 0.4], [1.0, 0.0, 0.0]]))],
+        B.quadrotor.mass))
+    assert moving.distance == pytest.approx(1.1)
+    points = np.array([[1.05, 0.0, 0.4], [1.15, 0.0, 0.4],
+                       [0.0, 1.2, 0.4]])
+    assert moving.violated(points, 0.0).tolist() == [True, False, False]
+    assert moving.violated(points[:2], [0.0, 9.0]).tolist() == [True,
+                                                                 False]
+
+
+def test_each_vehicle_faces_the_other_and_bats_beyond_its_home():
+    np.testing.assert_allclose(towards_other(A), [1.0, 0.0, 0.0])
+    np.testing.assert_allclose(towards_other(B), [-1.0, 0.0, 0.0])
+    np.testing.assert_allclose(own_batting_point(A), [-0.1, 0.0, 0.6])
+    np.testing.assert_allclose(own_batting_point(B), [2.1, 0.0, 0.6])
+
+
+def test_the_drift_free_bat_meets_the_ball_without_moving_towards_the_other():
+    """A NaN cruise factor's sideways velocity leaves the racket, at the
+    bat, no horizontal velocity towards the other vehicle, for every
+    segment-two duration and thrust; a cruise factor's is
+    cruise_velocity's."""
+    crossing = _crossing(2.0, 2.2)
+    (_, terminal), *_ = batting_terminals(
+        B, crossing, np.array([0.0, 0.0, 0.6]), B.ball,
+        B.juggling.apex_height, B.racket)
+    taus = np.array([0.1, 0.3, 0.5])
+    thrusts = np.array([np.nan, 8.0, 9.0])
+    start = np.array(B.quadrotor.home_position)
+    sideways = sideways_velocity(B, terminal, start, 0.1, taus,
+                                 [np.nan] * 3, thrusts, np.zeros(3))
+    _, v1, accel, _, _ = segment_two_start_state(
+        terminal, taus, mass=B.quadrotor.mass, variant=B.planner.reference,
+        thrust=thrusts, sideways=sideways)
+    at_bat = v1 + accel * taus[:, None]
+    np.testing.assert_allclose(at_bat @ towards_other(B), 0.0, atol=1e-12)
+    np.testing.assert_allclose(sideways @ terminal.body_z, 0.0, atol=1e-12)
+    none = sideways_velocity(B, terminal, start, 0.1, taus, [0.0] * 3,
+                             thrusts, np.zeros(3))
+    np.testing.assert_array_equal(none, np.zeros((3, 3)))
+
+
+def _plan_b(clearance):
+    """b's bat of a's pass coming down at its batting point 1.4 s ahead,
+    back to a's, keeping `clearance`."""
+    return plan_batting(B, time=0.1, start=_start(B),
+                        crossing=PlaneCrossing(
+                            1.5, own_batting_point(B),
+                            np.array([1.7, 0.0, -5.4])),
+                        target=np.array([-0.1, 0.0, 0.6]),
+                        apex=B.juggling.apex_height, clearance=clearance)
+
+
+def test_a_batting_point_near_the_other_s_plan_is_refused():
+    _plan_b(None)  # flies alone
+    with pytest.raises(PlanningFailure, match="passing.min_separation"):
+        _plan_b(_hovering([1.2, 0.0, 0.6]))
+
+
+def test_a_segment_one_that_comes_near_the_other_s_plan_is_refused():
+    """The other hovering 1.0 m from b's home and 1.13 m from where it
+    bats: every segment one starts within the clearance."""
+    _plan_b(_hovering([3.3, 0.0, 0.4]))  # behind b, clear of its path
+    with pytest.raises(PlanningFailure, match="other vehicle's plan"):
+        _plan_b(_hovering([1.0, 0.0, 0.4]))
+
+
+def test_the_next_bat_is_planned_for_the_pass_the_other_sends_back():
+    """a's bat of a ball coming from b aimed at b's batting point: the
+    ball a expects back comes down through a's batting point, one flight
+    to b and one back after the bat."""
+    crossing = _crossing(-0.1, -1.6)
+    (_, terminal), *_ = batting_terminals(
+        A, crossing, np.array([*A.juggling.batting_point, 0.6]), A.ball,
+        A.juggling.apex_height, A.racket)
+    back = PassingBats(A).expected_return(terminal, A.ball)
+    np.testing.assert_allclose(back.position, own_batting_point(A),
+                               atol=1e-4)
+    assert back.velocity[0] < 0 and back.velocity[2] < 0  # from b, falling
+    assert 2.0 < back.time - terminal.time < 2.5
+
+
+def test_the_two_planners_read_each_other_s_plans_half_a_tick_apart():
+    a, b = vehicle_scenarios(PASSING)
+    assert a.planner.tick_offset == 0.0
+    assert b.planner.tick_offset == pytest.approx(0.5 / PASSING.link.rate)
+    diagram = make_passing_diagram(PASSING)
+    connections = {
+        (sink.get_name(), sink.get_input_port(i).get_name()):
+        (source.get_name(), source.get_output_port(j).get_name())
+        for (sink, i), (source, j) in diagram.connection_map().items()}
+    for one, other in (VEHICLES, VEHICLES[::-1]):
+        assert connections[(f"{other}_ground_station", "other_trajectory")] \
+            == (f"{one}_ground_station", "trajectory")
+    assert subsystem(diagram, f"{VEHICLES[0]}_ground_station")
+
+
+def test_a_planner_tick_offset_past_the_link_s_period_is_refused():
+    with pytest.raises(ScenarioError, match="planner.tick_offset"):
+        load_scenario(DEFAULT_SCENARIO_PATH,
+                      overrides=["planner.tick_offset=0.02"])
