@@ -412,7 +412,7 @@ def return_candidates(scenario: PlanningView, *, time: float, start,
         peak, _ = effort(Command(samples.T).U1, samples[:, COMMAND_ATTITUDE],
                          samples[:, COMMAND_ATTITUDE_ACCELERATIONS], limits)
         near = clearance is not None and clearance.violated(
-            reference.derivatives_at(times)[0][:, 0], times).any()
+            reference.positions_at(times), times).any()
         found.append((stretch, np.inf if near else float(peak.max()),
                       reference))
     return found

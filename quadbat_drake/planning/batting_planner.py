@@ -331,7 +331,9 @@ class BattingPlanner(LeafSystem):
 
     def _try_next_bat(self, current, t, context):
         """The plan of the bat after the last, when the bats' strategy
-        has one (next_bat), else `current`."""
+        has one (next_bat, whose wall time counts in the plan's), else
+        `current`."""
+        begin = perf_counter()
         bat = self._bats.next_bat(self, context, last=current,
                                   after_bat=current.phase == BATTING,
                                   now=t + self._preview)
@@ -339,13 +341,14 @@ class BattingPlanner(LeafSystem):
             return current
         start_time, crossing = bat
         return self._try_plan(current, t, context, start_time=start_time,
-                              crossing=crossing)
+                              crossing=crossing, begin=begin)
 
     def _try_plan(self, current, t, context, *, start_time=None,
-                  crossing=None):
+                  crossing=None, begin=None):
         """A plan from the reference at `start_time` (default now; when
         given, the current reference is flown until then) for `crossing`
-        (default the tracker's prediction, if the ball is seen)."""
+        (default the tracker's prediction, if the ball is seen), its wall
+        time counted from `begin` (perf_counter; default now)."""
         if current.failure is not None and not self._due(current, t):
             return current
         later = start_time is not None
@@ -359,7 +362,7 @@ class BattingPlanner(LeafSystem):
                 self.prediction_port.Eval(context))
             if crossing is not None and not self._bats.takes(crossing):
                 return current  # the other vehicle's ball (passing)
-        begin = perf_counter()
+        begin = perf_counter() if begin is None else begin
         try:
             if crossing is None:
                 raise PlanningFailure(

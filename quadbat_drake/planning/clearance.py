@@ -37,7 +37,7 @@ class Clearance:
         lies within `distance` of the other's plan at that time."""
         positions = np.asarray(positions, dtype=float)
         times = np.broadcast_to(times, positions.shape[:-1])
-        other = self.other.derivatives_at(times.ravel())[0][:, 0]
+        other = self.other.positions_at(times.ravel())
         gap = positions - other.reshape(positions.shape)
         return np.einsum("...i,...i->...", gap, gap) < self.distance ** 2
 

@@ -234,6 +234,21 @@ class Reference:
                     local <= segment.duration)
         return out, fixed
 
+    def positions_at(self, times) -> np.ndarray:
+        """(len(times), 3): the position (m) of derivatives_at alone."""
+        times = np.asarray(times, dtype=float)
+        starts = [s.start_time for s in self.segments]
+        index = np.searchsorted(starts, times, side="right") - 1
+        out = np.empty((len(times), 3))
+        for i, segment in enumerate(self.segments):
+            on = index <= 0 if i == 0 else index == i
+            if on.any():
+                local = np.clip(times[on] - segment.start_time, 0.0,
+                                segment.duration)
+                out[on] = _powers(local, segment.table.shape[1]) \
+                    @ segment.table[0]
+        return out
+
     def _at_time(self, t: float) -> tuple[np.ndarray, Segment, bool]:
         """derivatives_at for one time t, with the segment t lies on and
         whether its attitude is fixed there."""

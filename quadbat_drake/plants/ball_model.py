@@ -121,24 +121,35 @@ class PlaneCrossing:
 
 def _stepper(ball: BallParams):
     """One RK4 step of the flight in plain floats, its constants computed
-    once: (p, v, dt) -> (p, v), p and v lists of 3 floats (m, m/s)."""
-    k, elementwise = drag_constant(ball), ball.drag_law == "elementwise"
-
-    def accelerate(v):
-        return acceleration_components(v[0], v[1], v[2], k, elementwise)
+    once: (p, v, dt) -> (p, v), p and v sequences of 3 floats (m, m/s).
+    Eq. 31 is written out (acceleration_components' arithmetic, in its
+    order, so the numbers are the same): the planner's shooting takes
+    hundreds of steps per plan."""
+    k, gravity, sqrt = drag_constant(ball), GRAVITY, math.sqrt
+    if ball.drag_law == "elementwise":
+        def accelerate(x, y, z):
+            return (-k * abs(x) * x, -k * abs(y) * y,
+                    -k * abs(z) * z - gravity)
+    else:
+        def accelerate(x, y, z):
+            ks = k * sqrt(x * x + y * y + z * z)
+            return -ks * x, -ks * y, -ks * z - gravity
 
     def step(p, v, dt):
-        k1v = accelerate(v)
-        k2p = [a + 0.5 * dt * b for a, b in zip(v, k1v)]
-        k2v = accelerate(k2p)
-        k3p = [a + 0.5 * dt * b for a, b in zip(v, k2v)]
-        k3v = accelerate(k3p)
-        k4p = [a + dt * b for a, b in zip(v, k3v)]
-        k4v = accelerate(k4p)
-        return ([a + dt / 6 * (b + 2 * c + 2 * d + e)
-                 for a, b, c, d, e in zip(p, v, k2p, k3p, k4p)],
-                [a + dt / 6 * (b + 2 * c + 2 * d + e)
-                 for a, b, c, d, e in zip(v, k1v, k2v, k3v, k4v)])
+        (px, py, pz), (vx, vy, vz), half, sixth = p, v, 0.5 * dt, dt / 6
+        ax1, ay1, az1 = accelerate(vx, vy, vz)
+        x2, y2, z2 = vx + half * ax1, vy + half * ay1, vz + half * az1
+        ax2, ay2, az2 = accelerate(x2, y2, z2)
+        x3, y3, z3 = vx + half * ax2, vy + half * ay2, vz + half * az2
+        ax3, ay3, az3 = accelerate(x3, y3, z3)
+        x4, y4, z4 = vx + dt * ax3, vy + dt * ay3, vz + dt * az3
+        ax4, ay4, az4 = accelerate(x4, y4, z4)
+        return ((px + sixth * (vx + 2 * x2 + 2 * x3 + x4),
+                 py + sixth * (vy + 2 * y2 + 2 * y3 + y4),
+                 pz + sixth * (vz + 2 * z2 + 2 * z3 + z4)),
+                (vx + sixth * (ax1 + 2 * ax2 + 2 * ax3 + ax4),
+                 vy + sixth * (ay1 + 2 * ay2 + 2 * ay3 + ay4),
+                 vz + sixth * (az1 + 2 * az2 + 2 * az3 + az4)))
     return step
 
 
