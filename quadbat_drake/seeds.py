@@ -39,12 +39,16 @@ EVALUATION_FIRST_SEED = 71510
 # was drawn after, for juggling alone.
 JUGGLING_EVALUATION_FIRST_SEED = 3504
 
-# The passing study's seeds (evaluate_passing.py): passing.yaml's seed 0
-# is the development seed its batting offset and apex were chosen on;
-# 14239 to 14248 were the first evaluation's, seen before the learner was
-# made to learn from its own vehicle's bats only. 92188 was drawn after.
-DEVELOPMENT_SEEDS = (*DEVELOPMENT_SEEDS, range(14239, 14249))
-PASSING_EVALUATION_FIRST_SEED = 92188
+# The passing study's seeds (evaluate_passing.py): passing.yaml's seeds 0
+# to 9 are the development seeds its batting offset, apex and return
+# effort were chosen on; 14239 to 14248 were the first evaluation's, seen
+# before the learner was made to learn from its own vehicle's bats only;
+# 92188 to 92197 those published at commit 987139a, seen before the
+# vehicles planned their next bat at once and kept clear of each other's
+# plans. 14312 was drawn after.
+DEVELOPMENT_SEEDS = (*DEVELOPMENT_SEEDS, range(14239, 14249),
+                     range(92188, 92198))
+PASSING_EVALUATION_FIRST_SEED = 14312
 
 
 def is_development_campaign(seed: int) -> bool:
