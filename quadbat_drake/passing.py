@@ -20,7 +20,7 @@ import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from tqdm import tqdm
 
-from quadbat_drake.diagram import subsystem
+from quadbat_drake.diagram import has_subsystem, subsystem
 from quadbat_drake.juggling import (
     CHECK_PERIOD,
     MISS_DEPTH,
@@ -161,7 +161,8 @@ def fly_passing(scenario: Scenario, *, passes: int | None = None,
     ApplySimulatorConfig(config, simulator)
     simulator.Initialize()
     loggers = {name: subsystem(diagram, f"{name}_logger")
-               for name in passing_logged()}
+               for name in passing_logged()
+               if has_subsystem(diagram, f"{name}_logger")}
     watch = _Watch(scenario)
     drains, wall, failure = [], 0.0, None
     end = scenario.ball.release_time + scenario.duration

@@ -69,6 +69,15 @@ def test_each_planner_planned_the_ball_coming_to_it(run):
         assert run.planners[name].plan_time is not None, name
 
 
+def test_a_run_without_motion_capture_flies_on_the_true_states():
+    """No estimator, so no estimated states logged (before, the run
+    looked their logger up and raised)."""
+    outcome = fly_passing(load_scenario(
+        PASSING, overrides=["mocap.enabled=false"]), passes=1)
+    assert passing_metrics(outcome)["consecutive_passes"] == 1
+    assert f"{VEHICLES[0]}_estimated_state" not in outcome.logs
+
+
 def test_a_pass_count_is_checked():
     with pytest.raises(ScenarioError, match="passing.passes"):
         with_passes(load_scenario(PASSING), 0)

@@ -132,12 +132,11 @@ def return_efforts(scenario: PlanningView, bat, limits: EffortLimits,
     each bat state `bat` (..., 3, 3) = [p, v, a], flown under
     `disturbance` (m/s^2): a bat from which every return home in time
     needs more than planner.return_effort leaves the vehicle to dive or
-    to tumble. (Passing: the return flown, plan_return, keeps clear of
-    the other's plan then; checked here against the plan the other has
-    now, most bats' returns would pass its next wind-up, which it will
-    not fly if this vehicle is returning: on development seed 0 every
-    run with that check came within the minimum separation of the
-    other.)"""
+    to tumble. (Passing: the return keeps clear of the other's plan when
+    it is flown, plan_return, not here, where the other's plan holds its
+    next wind-up, which it does not fly if this vehicle returns: with
+    that check, the run of development seed 0 came within the minimum
+    separation at 14.5 s; without, it made its 50 passes.)"""
     q = scenario.quadrotor
     start = np.concatenate([bat, np.zeros(bat.shape[:-2] + (2, 3))],
                            axis=-2)
@@ -266,9 +265,9 @@ def choose(scenario: PlanningView, task: BatTask, candidates, flights,
     `flights`): about the least peak effort (select), for the fixed
     planner the first within the limits. returns(found, candidates):
     `found` with whether each bat leaves a return home (_with_returns;
-    None: no return follows). Raises PlanningFailure, the first flight time's
-    reason (`first_failure`, else the candidates'), when none is within
-    the limits."""
+    None: no return follows). Raises PlanningFailure, the first flight
+    time's reason (`first_failure`, else the candidates'), when none is
+    within the limits."""
     planner = scenario.planner
     lower = candidates.lower_bounds()
     fixed = planner.kind == "fixed"

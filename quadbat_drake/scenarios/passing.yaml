@@ -26,15 +26,15 @@ batting:
   target: [0.0, 0.0, 0.6]
 juggling:
   enabled: true
-  # m above the batting plane: a steeper pass tilts the racket less
+  # m above the batting plane: on development seeds 0 to 9, 1.0 m made
+  # at most 2 passes and 2.0 m none (docs/passing.md), 1.5 m 50 in 9 runs
   apex_height: 1.5
 passing:
   enabled: true
   separation: 2.0
   # Each vehicle bats 0.1 m beyond its home, away from the other: on
-  # development seed 0, apex 1.0 m and no offset made no pass (the
-  # receiver found no bat that keeps its side), apex 1.5 m and 0.1 m two
-  # (docs/passing.md).
+  # development seeds 0 to 9, 0 and 0.1 m made the 50 passes in 9 runs,
+  # 0.2 m in 8 (docs/passing.md).
   batting_offset: 0.1
   min_separation: 1.0
   passes: 50
