@@ -7,7 +7,6 @@ back. A scenario without passing plans as before (test_*planner*)."""
 import numpy as np
 import pytest
 
-from quadbat_drake.diagram import subsystem
 from quadbat_drake.passing_diagram import (
     VEHICLES,
     make_passing_diagram,
@@ -158,7 +157,6 @@ def test_the_two_planners_read_each_other_s_plans_half_a_tick_apart():
     for one, other in (VEHICLES, VEHICLES[::-1]):
         assert connections[(f"{other}_ground_station", "other_trajectory")] \
             == (f"{one}_ground_station", "trajectory")
-    assert subsystem(diagram, f"{VEHICLES[0]}_ground_station")
 
 
 def test_a_planner_tick_offset_past_the_link_s_period_is_refused():

@@ -1,9 +1,10 @@
 """Passing: each of the two vehicles' plans keeps clear of the other's.
 
 Both planners run on one ground station, so each reads the other's
-current plan (its Reference) and refuses a plan of its own, or a return
-after a bat, that comes within passing.min_separation plus
-passing.tracking_margin of it at the same instant. The two planners tick
+current plan (its Reference) and refuses a plan of its own that comes
+within passing.min_separation plus passing.tracking_margin of it at the
+same instant, and flies a return home that keeps clear of it where one
+does (batting_plan.plan_return). The two planners tick
 half a link period apart (planner.tick_offset), so each plan is checked
 against the other's latest. The bats' drift-free candidates
 (candidate_search.sideways_velocity) need the direction towards the
