@@ -15,6 +15,7 @@ from quadbat_drake.outputs import (  # noqa: E402
     BAT_FIGURES,
     JUGGLING_FIGURES,
     PASSING_FIGURES,
+    write_figure,
 )
 from quadbat_drake.signals import (  # noqa: E402
     BALL_POSITION,
@@ -38,8 +39,7 @@ def _finish_paths_3d(fig, ax, ball: BallState, path: Path) -> None:
     ax.set_zlabel("z (m)")
     ax.set_zlim(0.0, max(2.0, float(ball.z.max())))
     ax.legend()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    write_figure(fig, path)
 
 
 def plot_paths_3d(result: SimulationResult, path: Path) -> None:
@@ -76,8 +76,7 @@ def plot_position_history(result: SimulationResult, path: Path) -> None:
     axes[0].legend()
     axes[-1].set_xlabel("time since the throw (s)")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    write_figure(fig, path)
 
 
 def plot_speed_attitude(result: SimulationResult, path: Path) -> None:
@@ -104,8 +103,7 @@ def plot_speed_attitude(result: SimulationResult, path: Path) -> None:
                       markeredgewidth=2)
     axes[-1].set_xlabel("time since the throw (s)")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    write_figure(fig, path)
 
 
 def _mark_impact(axis, result: SimulationResult) -> None:
@@ -173,8 +171,7 @@ def plot_bat_errors(result: SimulationResult, metrics: dict,
     axes[-1].set_xlim(0.5, max(len(bats), 1) + 0.5)
     axes[-1].xaxis.set_major_locator(MaxNLocator(integer=True))
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    write_figure(fig, path)
 
 
 def plot_juggling_paths_3d(result: SimulationResult, metrics: dict,
@@ -240,8 +237,7 @@ def plot_pass_errors(logs: dict, metrics: dict, path: Path) -> None:
     ax.set_ylim(bottom=0.0)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    write_figure(fig, path)
 
 
 def save_passing_figures(logs: dict, metrics: dict,
