@@ -142,17 +142,24 @@ def flat_outputs(acceleration, jerk, snap, mass: float):
     The thrust vector is f = m (a + g z_I); theta = atan2(f_x, f_z) and
     phi = atan2(-f_y, sqrt(f_x^2 + f_z^2)), differentiated exactly with
     f' = m jerk and f'' = m snap."""
-    f = mass * (np.asarray(acceleration, dtype=float)
-                + np.array([0.0, 0.0, GRAVITY]))
-    df = mass * np.asarray(jerk, dtype=float)
-    ddf = mass * np.asarray(snap, dtype=float)
-    thrust, phi, theta, phi_dot, theta_dot, phi_ddot, theta_ddot = _flat(
-        *np.moveaxis(f, -1, 0), *np.moveaxis(df, -1, 0),
-        *np.moveaxis(ddf, -1, 0), np.arctan2, np.sqrt)
+    thrust, phi, theta, phi_dot, theta_dot, phi_ddot, theta_ddot = \
+        flat_components(acceleration, jerk, snap, mass)
     stack = np.stack
     return (thrust, stack([phi, theta], axis=-1),
             stack([phi_dot, theta_dot], axis=-1),
             stack([phi_ddot, theta_ddot], axis=-1))
+
+
+def flat_components(acceleration, jerk, snap, mass: float):
+    """flat_outputs unstacked, each of shape (...): U1, phi, theta,
+    phi_dot, theta_dot, phi_ddot, theta_ddot (the planner's effort needs
+    no stacks)."""
+    f = mass * (np.asarray(acceleration, dtype=float)
+                + np.array([0.0, 0.0, GRAVITY]))
+    df = mass * np.asarray(jerk, dtype=float)
+    ddf = mass * np.asarray(snap, dtype=float)
+    return _flat(*np.moveaxis(f, -1, 0), *np.moveaxis(df, -1, 0),
+                 *np.moveaxis(ddf, -1, 0), np.arctan2, np.sqrt)
 
 
 def flat_output(acceleration, jerk, snap, mass: float) -> list[float]:
@@ -197,9 +204,29 @@ def rotor_thrusts_for(thrust, angular_acceleration,
     (..., 2) under Eq. 20, with no yaw torque; unclipped."""
     quarter = np.asarray(thrust)[..., None] / 4
     alpha = np.asarray(angular_acceleration)
-    roll = params.inertia[0] * alpha[..., 0] / (2 * params.arm_length)
-    pitch = params.inertia[1] * alpha[..., 1] / (2 * params.arm_length)
+    roll, pitch = _differentials(alpha[..., 0], alpha[..., 1], params)
     return quarter + np.stack([-pitch, -roll, pitch, roll], axis=-1)
+
+
+def rotor_extremes(thrust, roll_acceleration, pitch_acceleration,
+                   params: QuadrotorParams):
+    """(highest, lowest) of rotor_thrusts_for's four (N, shape (...)),
+    the same numbers without the four: U1 / 4 plus and minus the larger
+    differential."""
+    quarter = np.asarray(thrust) / 4
+    roll, pitch = _differentials(roll_acceleration, pitch_acceleration,
+                                 params)
+    spread = np.maximum(np.abs(roll), np.abs(pitch))
+    return quarter + spread, quarter - spread
+
+
+def _differentials(roll_acceleration, pitch_acceleration,
+                   params: QuadrotorParams):
+    """The rotor thrust differences (N) of Eq. 20 for roll and pitch
+    accelerations (rad/s^2): I_xx alpha / (2 l) and I_yy alpha / (2 l)."""
+    return (params.inertia[0] * roll_acceleration / (2 * params.arm_length),
+            params.inertia[1] * pitch_acceleration
+            / (2 * params.arm_length))
 
 
 def hover_thrust(params: QuadrotorParams) -> float:

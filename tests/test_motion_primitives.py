@@ -9,7 +9,11 @@ from quadbat_drake.planning.batting_plan import (
     PlanningFailure,
     batting_terminals,
 )
-from quadbat_drake.planning.effort import EffortLimits, sampled_effort
+from quadbat_drake.planning.effort import (
+    EffortLimits,
+    sampled_effort,
+    sampled_peak,
+)
 from quadbat_drake.planning.motion_primitives import (
     cost,
     plan_primitive,
@@ -108,7 +112,10 @@ def test_the_primitive_meets_the_racket_at_the_bat(primitive):
     limits = EffortLimits.of(SCENARIO.quadrotor, SCENARIO.controller)
     d, _ = reference.derivatives_at(np.linspace(0.0, terminal.time, 200))
     peak = sampled_effort(d, SCENARIO.quadrotor.mass, limits,
-                          np.zeros(3))[0].max()
+                          np.zeros(3))[0]
+    assert np.array_equal(sampled_peak(d, SCENARIO.quadrotor.mass, limits,
+                                       np.zeros(3)), peak)
+    peak = peak.max()
     assert peak <= 1.0 + 0.05  # 16 samples chose it; 200 see a bit more
 
 

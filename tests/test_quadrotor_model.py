@@ -15,6 +15,7 @@ from quadbat_drake.quadrotor_model import (
     flat_outputs,
     hover_thrust,
     mixer_matrix,
+    rotor_extremes,
     rotor_thrusts_for,
     translational_acceleration,
     translational_input_jacobian,
@@ -197,6 +198,19 @@ def test_rotor_thrusts_for_gives_thrust_and_angular_acceleration():
     np.testing.assert_allclose(F @ mixer_matrix(DEFAULT).T, expected,
                                rtol=1e-12, atol=1e-15)
 
+
+
+def test_rotor_extremes_are_the_highest_and_lowest_rotor_exactly():
+    """rotor_extremes gives max and min of rotor_thrusts_for's four to
+    the last bit (the planner's effort relies on it)."""
+    rng = np.random.default_rng(3)
+    thrust = rng.uniform(0.0, 20.0, 500)
+    alpha = rng.normal(0.0, 300.0, (500, 2))
+    rotors = rotor_thrusts_for(thrust, alpha, DEFAULT)
+    highest, lowest = rotor_extremes(thrust, alpha[:, 0], alpha[:, 1],
+                                     DEFAULT)
+    assert np.array_equal(highest, rotors.max(axis=-1))
+    assert np.array_equal(lowest, rotors.min(axis=-1))
 
 # --- Eq. 2 translation and its input Jacobian ------------------------------
 

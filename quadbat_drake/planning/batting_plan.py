@@ -27,7 +27,7 @@ from quadbat_drake.planning.candidate_search import (
 from quadbat_drake.planning.effort import (
     EffortLimits,
     effort,
-    sampled_effort,
+    sampled_peak,
 )
 from quadbat_drake.planning.reference import (
     Reference,
@@ -147,7 +147,7 @@ def return_efforts(scenario: PlanningView, bat, limits: EffortLimits,
         d = boundary_samples(start, np.broadcast_to(end, start.shape),
                              scenario.planner.return_duration * stretch,
                              EFFORT_SAMPLES)
-        peak = sampled_effort(d, q.mass, limits, disturbance)[0].max(axis=-1)
+        peak = sampled_peak(d, q.mass, limits, disturbance).max(axis=-1)
         least = np.minimum(least, peak)
     return least
 

@@ -13,6 +13,7 @@ from quadbat_drake.planning.effort import (
     describe_excess,
     effort,
     sampled_effort,
+    sampled_peak,
 )
 from quadbat_drake.planning.reference import (
     boundary_samples,
@@ -144,39 +145,51 @@ class Candidates:
     ramp: np.ndarray
     clearance: Clearance | None = None
 
-    def segment_one(self, index, which=slice(None)):
-        """sampled_effort of segment one of candidates `index` at its
-        samples `which` of EFFORT_SAMPLES; passing, an infinite effort
-        where it comes within the clearance of the other's plan."""
+    def segment_one(self, index, which=slice(None)) -> np.ndarray:
+        """The effort of segment one of candidates `index` at its samples
+        `which` of EFFORT_SAMPLES (sampled_peak); passing, infinite where
+        it comes within the clearance of the other's plan."""
+        d, near = self._samples(index, which)
+        found = sampled_peak(d, self.mass, self.limits, self.disturbance)
+        if near is not None:
+            found[near] = np.inf
+        return found
+
+    def _samples(self, index, which):
+        """Segment one of candidates `index` at its samples `which`: the
+        derivatives (boundary_samples) and, passing, where they come
+        within the clearance of the other's plan (None alone)."""
         d = boundary_samples(
             np.broadcast_to(self.start, self.end[index].shape),
             self.end[index], self.duration[index], EFFORT_SAMPLES, which)
-        found = sampled_effort(d, self.mass, self.limits, self.disturbance)
-        if self.clearance is not None:
-            s = np.linspace(0.0, 1.0, EFFORT_SAMPLES)[which]
-            near = self.clearance.violated(
-                d[..., 0, :], self.begin[index][:, None]
-                + self.duration[index][:, None] * s)
-            found[0][near] = np.inf
-        return found
+        if self.clearance is None:
+            return d, None
+        s = np.linspace(0.0, 1.0, EFFORT_SAMPLES)[which]
+        return d, self.clearance.violated(
+            d[..., 0, :], self.begin[index][:, None]
+            + self.duration[index][:, None] * s)
 
     def lower_bounds(self) -> np.ndarray:
         """A lower bound of each candidate's peak effort: segment one at
         its _COARSE samples, and segment two."""
-        return np.maximum(self.segment_one(slice(None), _COARSE)[0].max(
+        return np.maximum(self.segment_one(slice(None), _COARSE).max(
             axis=-1), self.two)
 
     def peaks(self, index) -> np.ndarray:
         """The peak effort of candidates `index`: segment one at all its
         samples, and segment two."""
-        return np.maximum(self.segment_one(index)[0].max(axis=-1),
+        return np.maximum(self.segment_one(index).max(axis=-1),
                           self.two[index])
 
     def explain(self, i: int, release: float) -> str:
         """Why candidate `i` is beyond the limits: the first excess of its
         reference, at its time in s from `release` (ball.release_time, as
         metrics.json counts)."""
-        one, thrust, attitude, rotors = (x[0] for x in self.segment_one([i]))
+        d, near = self._samples([i], slice(None))
+        one, thrust, attitude, rotors = (x[0] for x in sampled_effort(
+            d, self.mass, self.limits, self.disturbance))
+        if near is not None:
+            one[near[0]] = np.inf
         if self.two[i] >= one.max():
             return describe_excess(
                 self.two_thrust[i], self.two_attitude[i], self.two_rotors[i],

@@ -16,8 +16,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadbat_drake.quadrotor_model import (
+    flat_components,
     flat_outputs,
     hover_thrust,
+    rotor_extremes,
     rotor_thrusts_for,
 )
 from quadbat_drake.scenario import ControllerParams, QuadrotorParams
@@ -44,16 +46,26 @@ def effort(thrust, attitude, angular_acceleration,
            limits: EffortLimits) -> tuple[np.ndarray, np.ndarray]:
     """(effort, rotor thrusts (N)) for arrays of thrust (...), attitude
     and angular acceleration (..., 2); shapes (...) and (..., 4)."""
-    rotors = rotor_thrusts_for(thrust, angular_acceleration,
-                               limits.quadrotor)
+    attitude = np.asarray(attitude)
+    alpha = np.asarray(angular_acceleration)
+    peak = _effort(thrust, attitude[..., 0], attitude[..., 1],
+                   alpha[..., 0], alpha[..., 1], limits)
+    return peak, rotor_thrusts_for(thrust, alpha, limits.quadrotor)
+
+
+def _effort(thrust, phi, theta, phi_ddot, theta_ddot,
+            limits: EffortLimits) -> np.ndarray:
+    """The effort of arrays of thrust (N), roll and pitch (rad) and their
+    accelerations (rad/s^2), all of one shape."""
     hover = hover_thrust(limits.quadrotor) / 4
     # Of the highest and the lowest rotor (the same numbers as each
     # rotor's, the departures being monotonic in the thrust).
-    up = (rotors.max(axis=-1) - hover) / max(limits.high - hover, 1e-9)
-    down = (hover - rotors.min(axis=-1)) / max(hover - limits.low, 1e-9)
-    rotor = np.maximum(up, down)
-    tilt = np.abs(np.asarray(attitude)).max(axis=-1) / limits.max_tilt
-    return np.maximum(rotor, tilt), rotors
+    highest, lowest = rotor_extremes(thrust, phi_ddot, theta_ddot,
+                                     limits.quadrotor)
+    up = (highest - hover) / max(limits.high - hover, 1e-9)
+    down = (hover - lowest) / max(hover - limits.low, 1e-9)
+    tilt = np.maximum(np.abs(phi), np.abs(theta)) / limits.max_tilt
+    return np.maximum(np.maximum(up, down), tilt)
 
 
 def describe_excess(thrust, attitude, rotors, time: float,
@@ -79,3 +91,11 @@ def sampled_effort(d, mass: float, limits: EffortLimits, disturbance):
         d[..., 2, :] - disturbance, d[..., 3, :], d[..., 4, :], mass)
     peak, rotors = effort(thrust, attitude, angular, limits)
     return peak, thrust, attitude, rotors
+
+
+def sampled_peak(d, mass: float, limits: EffortLimits,
+                 disturbance) -> np.ndarray:
+    """sampled_effort's effort alone (the search's inner loop)."""
+    thrust, phi, theta, _, _, phi_ddot, theta_ddot = flat_components(
+        d[..., 2, :] - disturbance, d[..., 3, :], d[..., 4, :], mass)
+    return _effort(thrust, phi, theta, phi_ddot, theta_ddot, limits)

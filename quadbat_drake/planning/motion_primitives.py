@@ -29,7 +29,7 @@ from quadbat_drake.planning.batting_plan import (
     PlanningFailure,
     batting_terminals,
 )
-from quadbat_drake.planning.effort import EffortLimits, sampled_effort
+from quadbat_drake.planning.effort import EffortLimits, sampled_peak
 from quadbat_drake.planning.reference import (
     Segment,
     assemble,
@@ -132,9 +132,8 @@ def plan_primitive(scenario: PlanningView, *, time: float, start, crossing,
     starts = np.broadcast_to(first, ends.shape)
     costs = cost(boundary_coefficients(starts, ends, durations), durations,
                  order)
-    peaks = sampled_effort(boundary_samples(starts, ends, durations,
-                                            SAMPLES),
-                           q.mass, limits, disturbance)[0].max(axis=-1)
+    peaks = sampled_peak(boundary_samples(starts, ends, durations, SAMPLES),
+                         q.mass, limits, disturbance).max(axis=-1)
     feasible = np.flatnonzero(peaks <= 1.0)
     if len(feasible) == 0:
         raise PlanningFailure(
