@@ -179,8 +179,9 @@ def test_the_geometric_controller_bats_the_paper_throw():
 
 @pytest.mark.parametrize("yaml, message", [
     ("controller:\n  kind: geometric\njuggling:\n  enabled: true\n",
-     r"^controller.kind: 'geometric' bats single throws; it does not "
-     r"juggle \(juggling.enabled\)$"),
+     r"^controller.kind: 'geometric' passes but does not juggle alone: "
+     r"its bats are motion primitives, not juggling strokes "
+     r"\(juggling.enabled without passing.enabled\)$"),
     ("controller:\n  kind: geometric\n  position_gain: 0\n",
      r"^controller.position_gain: must be positive, got 0.0$"),
     ("controller:\n  kind: geometric\n  rate_gain: -1.0\n",

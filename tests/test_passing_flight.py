@@ -78,6 +78,23 @@ def test_a_run_without_motion_capture_flies_on_the_true_states():
     assert f"{VEHICLES[0]}_estimated_state" not in outcome.logs
 
 
+def test_the_geometric_controller_passes_too():
+    """Its bats are motion primitives (planning/motion_primitives.py),
+    clear of the other's plan, each leaving a return home: seed 0's
+    first four passes, each within batting.aim_tolerance of the
+    receiver."""
+    outcome = fly_passing(load_scenario(
+        PASSING, overrides=["controller.kind=geometric"]), passes=4)
+    metrics = passing_metrics(outcome)
+    assert metrics["success"] is True
+    assert metrics["consecutive_passes"] == 4
+    assert metrics["scenario"]["controller"]["kind"] == "geometric"
+    for p in metrics["passes"][:4]:
+        assert p["aim_error"] < outcome.scenario.batting.aim_tolerance
+    assert metrics["min_separation"] >= \
+        outcome.scenario.passing.min_separation
+
+
 def test_a_pass_count_is_checked():
     with pytest.raises(ScenarioError, match="passing.passes"):
         with_passes(load_scenario(PASSING), 0)

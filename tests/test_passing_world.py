@@ -157,7 +157,8 @@ def test_the_variants_file_is_passing_yaml_with_one_thing_moved():
              "separation_3.0": ("passing", "separation", 3.0),
              "apex_1.0": ("juggling", "apex_height", 1.0),
              "apex_2.0": ("juggling", "apex_height", 2.0),
-             "lively_racket": ("racket", "restitution", 0.85)}
+             "lively_racket": ("racket", "restitution", 0.85),
+             "geometric": ("controller", "kind", "geometric")}
     assert set(variants(path)) == {"paper_racket", *moved}
     for name, (section, key, value) in moved.items():
         flown = load_scenario(path, variant=name)

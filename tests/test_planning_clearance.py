@@ -16,6 +16,7 @@ from quadbat_drake.planning.batting_plan import (
     PlanningFailure,
     batting_terminals,
     plan_batting,
+    return_efforts,
 )
 from quadbat_drake.planning.candidate_search import sideways_velocity
 from quadbat_drake.planning.clearance import (
@@ -23,7 +24,12 @@ from quadbat_drake.planning.clearance import (
     own_batting_point,
     towards_other,
 )
+from quadbat_drake.planning.effort import EffortLimits
 from quadbat_drake.planning.juggling_bats import PassingBats
+from quadbat_drake.planning.motion_primitives import (
+    plan_primitive,
+    primitive_ends,
+)
 from quadbat_drake.planning.reference import (
     Segment,
     assemble,
@@ -105,29 +111,62 @@ def test_the_drift_free_bat_meets_the_ball_without_moving_towards_the_other():
     np.testing.assert_array_equal(none, np.zeros((3, 3)))
 
 
-def _plan_b(clearance):
-    """b's bat of a's pass coming down at its batting point 1.4 s ahead,
-    back to a's, keeping `clearance`."""
-    return plan_batting(B, time=0.1, start=_start(B),
-                        crossing=PlaneCrossing(
-                            1.5, own_batting_point(B),
-                            np.array([1.7, 0.0, -5.4])),
-                        target=np.array([-0.1, 0.0, 0.6]),
-                        apex=B.juggling.apex_height, clearance=clearance)
+# b with the geometric controller, whose bats are motion primitives
+B_GEOMETRIC = believed(vehicle_scenarios(load_scenario(
+    DEFAULT_SCENARIO_PATH.parent / "passing.yaml",
+    overrides=["controller.kind=geometric"]))[1])
+PLANS = [(B, plan_batting), (B_GEOMETRIC, plan_primitive)]
 
 
-def test_a_batting_point_near_the_other_s_plan_is_refused():
-    _plan_b(None)  # flies alone
+def _plan_b(clearance, scenario=B, plan=plan_batting, time=0.1):
+    """b's bat of a's pass coming down at its batting point 1.5 s after
+    0, back to a's, planned at `time` s by `plan` keeping `clearance`."""
+    return plan(scenario, time=time, start=_start(scenario),
+                crossing=PlaneCrossing(1.5, own_batting_point(scenario),
+                                       np.array([1.7, 0.0, -5.4])),
+                target=np.array([-0.1, 0.0, 0.6]),
+                apex=scenario.juggling.apex_height, clearance=clearance)
+
+
+@pytest.mark.parametrize("scenario, plan", PLANS)
+def test_a_batting_point_near_the_other_s_plan_is_refused(scenario, plan):
+    _plan_b(None, scenario, plan)  # flies alone
     with pytest.raises(PlanningFailure, match="passing.min_separation"):
-        _plan_b(_hovering([1.2, 0.0, 0.6]))
+        _plan_b(_hovering([1.2, 0.0, 0.6]), scenario, plan)
 
 
-def test_a_segment_one_that_comes_near_the_other_s_plan_is_refused():
+@pytest.mark.parametrize("scenario, plan", PLANS)
+def test_a_segment_one_that_comes_near_the_other_s_plan_is_refused(
+        scenario, plan):
     """The other hovering 1.0 m from b's home and 1.13 m from where it
-    bats: every segment one starts within the clearance."""
-    _plan_b(_hovering([3.3, 0.0, 0.4]))  # behind b, clear of its path
+    bats: every segment one (every primitive) starts within the
+    clearance."""
+    _plan_b(_hovering([3.3, 0.0, 0.4]), scenario, plan)  # behind b
     with pytest.raises(PlanningFailure, match="other vehicle's plan"):
-        _plan_b(_hovering([1.0, 0.0, 0.4]))
+        _plan_b(_hovering([1.0, 0.0, 0.4]), scenario, plan)
+
+
+def test_a_primitive_bat_leaves_a_return_home_holding_its_altitude():
+    """Planned 1 s ahead, the least-cost primitive leaves the bat
+    accelerating at 3 m/s^2 up and 4.4 towards a, with no return home
+    within planner.return_effort (0.97 of the range, over 0.9); the bat
+    flown holds its altitude at the racket's tilt (a_z = 0) and leaves
+    one."""
+    g = B_GEOMETRIC
+    terminal, reference, _ = _plan_b(None, g, plan_primitive, time=0.5)
+    limits = EffortLimits.of(g.quadrotor, g.controller)
+    bat = reference.state_at(terminal.time)[:3]
+    assert bat[2, 2] == pytest.approx(0.0, abs=1e-9)
+    assert return_efforts(g, bat[None], limits, np.zeros(3))[0] <= \
+        g.planner.return_effort
+    q = g.quadrotor
+    least = primitive_ends(
+        _start(g)[:4], terminal.position, terminal.racket_velocity,
+        terminal.body_z, terminal.time - 0.5, np.zeros(3),
+        (4 * limits.low / q.mass, 4 * limits.high / q.mass), 4)
+    assert least[2, 2] > 2.0
+    assert return_efforts(g, least[None, :3], limits, np.zeros(3))[0] > \
+        g.planner.return_effort
 
 
 def test_the_next_bat_is_planned_for_the_pass_the_other_sends_back():

@@ -12,7 +12,8 @@ at yaw zero, the reference's Euler-angle rates and accelerations)
 crosses the link at link.rate, and the same Smith predictor makes up
 for its delay: its model of the attitude loop is the PD law with the
 geometric attitude gains (k_R / J = kd kp, k_Omega / J = kd), which is
-Lee's loop about small angles. It bats single throws (no juggling).
+Lee's loop about small angles. It bats single throws and passes
+(passing.enabled), each bat a primitive; it does not juggle alone.
 Its section, GeometricParams, holds the two loops' gains and the
 primitive."""
 
@@ -30,6 +31,7 @@ from quadbat_drake.control.smith_predictor import (
     smith_preview,
 )
 from quadbat_drake.planning.batting_planner import add_batting_planner
+from quadbat_drake.planning.juggling_learner import add_juggling_learner
 from quadbat_drake.planning.motion_primitives import plan_primitive
 from quadbat_drake.scenario import (
     ControllerParams, Scenario, ScenarioError, thrust_band)
@@ -77,10 +79,11 @@ class GeometricParams(ControllerParams):
         return self.rate_gain / self.attitude_gain
 
     def check(self, scenario: Scenario) -> None:
-        if scenario.juggling.enabled:
-            raise ScenarioError("controller.kind: 'geometric' bats single "
-                                "throws; it does not juggle "
-                                "(juggling.enabled)")
+        if scenario.juggling.enabled and not scenario.passing.enabled:
+            raise ScenarioError("controller.kind: 'geometric' passes but "
+                                "does not juggle alone: its bats are motion "
+                                "primitives, not juggling strokes "
+                                "(juggling.enabled without passing.enabled)")
 
     def add_ground(self, builder, scenario: Scenario,
                    estimates: Estimates) -> dict:
@@ -104,6 +107,9 @@ class GeometricParams(ControllerParams):
         exported = dict(desired_state=planner.GetOutputPort("desired_state"),
                         feedforward=planner.GetOutputPort("feedforward"),
                         command=position.GetOutputPort("command"))
+        if scenario.juggling.enabled:
+            exported["aim"] = add_juggling_learner(builder, scenario,
+                                                   estimates, planner)
         if not self.smith_predictor:
             builder.Connect(estimates.quadrotor_state,
                             position.GetInputPort("quadrotor_state"))

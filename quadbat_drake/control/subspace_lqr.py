@@ -22,7 +22,7 @@ from quadbat_drake.control.smith_predictor import (
     smith_preview,
 )
 from quadbat_drake.planning.batting_planner import add_batting_planner
-from quadbat_drake.planning.juggling_learner import JugglingLearner
+from quadbat_drake.planning.juggling_learner import add_juggling_learner
 from quadbat_drake.scenario import ControllerParams, Scenario
 from quadbat_drake.scenario.kinds import register_controller
 from quadbat_drake.scenario.rules import (
@@ -117,8 +117,8 @@ class SubspaceLqrParams(ControllerParams):
         exported = {name: planner.GetOutputPort(name)
                     for name in ("desired_state", "feedforward")}
         if scenario.juggling.enabled:
-            exported["aim"] = _add_learner(builder, scenario, estimates,
-                                           planner)
+            exported["aim"] = add_juggling_learner(builder, scenario,
+                                                   estimates, planner)
 
         # A juggling bat is planned at most max_bat_interval s ahead.
         horizon = (scenario.juggling.max_bat_interval
@@ -155,16 +155,3 @@ class SubspaceLqrParams(ControllerParams):
         return (stabilizer.GetInputPort("command"),
                 stabilizer.GetInputPort("quadrotor_state"),
                 stabilizer.GetOutputPort("control"))
-
-
-def _add_learner(builder, scenario, estimates: Estimates, planner):
-    """Juggling: the learner that aims the planner's next bat."""
-    learner = builder.AddNamedSystem("learner", JugglingLearner(scenario))
-    builder.Connect(estimates.ball_estimate,
-                    learner.GetInputPort("ball_estimate"))
-    builder.Connect(estimates.prediction, learner.GetInputPort("prediction"))
-    builder.Connect(estimates.restitution,
-                    learner.GetInputPort("restitution"))
-    builder.Connect(learner.GetOutputPort("aim"),
-                    planner.GetInputPort("aim"))
-    return learner.GetOutputPort("aim")

@@ -231,6 +231,18 @@ class BatTask:
             clearance)
 
 
+def check_batting_point(terminal: TerminalState,
+                        clearance: Clearance | None) -> None:
+    """Raises PlanningFailure when the bat of `terminal` comes within the
+    `clearance` of the other vehicle's plan (passing; None: alone)."""
+    if clearance is not None and clearance.violated(terminal.position,
+                                                    terminal.time):
+        raise PlanningFailure(
+            f"the batting point {np.round(terminal.position, 2).tolist()} "
+            f"is within {clearance.distance:.2f} m of the other vehicle's "
+            f"plan at the bat (passing.min_separation)")
+
+
 def reachable_terminals(scenario: PlanningView, task: BatTask,
                         shortest: float):
     """(flight times, TerminalStates, why the first cannot be flown or
@@ -349,12 +361,7 @@ def plan_batting(scenario: PlanningView, *, time: float, start,
     planner = scenario.planner
     flights, terminals, first_failure = reachable_terminals(
         scenario, task, segment_two_durations(scenario).min())
-    bat = terminals[0]
-    if clearance is not None and clearance.violated(bat.position, bat.time):
-        raise PlanningFailure(
-            f"the batting point {np.round(bat.position, 2).tolist()} is "
-            f"within {clearance.distance:.2f} m of the other vehicle's plan "
-            f"at the bat (passing.min_separation)")
+    check_batting_point(terminals[0], clearance)
     at_rest = not np.any(np.abs(task.start[1:]) > 1e-9)
     candidates = throw_candidates(
         scenario, terminals, time=time, start=task.start, at_rest=at_rest,

@@ -191,3 +191,20 @@ class JugglingLearner(LeafSystem):
         aim.landing_error_x, aim.landing_error_y = state.landing_error
         aim.apex_error = state.apex_error
         output.SetFromVector(aim[:])
+
+
+def add_juggling_learner(builder, scenario: PlanningView, estimates,
+                         planner):
+    """Adds the ground station's "learner" (JugglingLearner) on the
+    station's `estimates` (controllers.Estimates: the ball estimate, its
+    prediction and the COR estimate), aiming `planner`'s bats (juggling,
+    with either controller); returns its ``aim`` output port."""
+    learner = builder.AddNamedSystem("learner", JugglingLearner(scenario))
+    builder.Connect(estimates.ball_estimate,
+                    learner.GetInputPort("ball_estimate"))
+    builder.Connect(estimates.prediction, learner.GetInputPort("prediction"))
+    builder.Connect(estimates.restitution,
+                    learner.GetInputPort("restitution"))
+    builder.Connect(learner.GetOutputPort("aim"),
+                    planner.GetInputPort("aim"))
+    return learner.GetOutputPort("aim")

@@ -28,7 +28,10 @@ from quadbat_drake.planning.batting_plan import (
     PlanChoice,
     PlanningFailure,
     batting_terminals,
+    check_batting_point,
+    return_efforts,
 )
+from quadbat_drake.planning.clearance import Clearance
 from quadbat_drake.planning.effort import EffortLimits, sampled_peak
 from quadbat_drake.planning.reference import (
     Segment,
@@ -60,12 +63,14 @@ def cost(coefficients, duration, order: int) -> np.ndarray:
 
 
 def primitive_ends(start, position, velocity, normal, duration,
-                   disturbance, thrust_range, order: int) -> np.ndarray:
+                   disturbance, thrust_range, order: int,
+                   specific=None) -> np.ndarray:
     """(..., order, 3): the terminal [p, v, a, 0 ...] of least cost
     (the jerk's, order 3, or the snap's, 4: the terminal jerk then zero)
     from `start` [p, v, a, ...] (order, 3) in `duration` s to `position`,
     `velocity` and an acceleration u `normal` - g e_z + `disturbance`
-    (m/s^2), u within `thrust_range` (m/s^2); arrays (..., 3) and (...)."""
+    (m/s^2), u within `thrust_range` (m/s^2); arrays (..., 3) and (...).
+    Given `specific` (m/s^2, (...)), u is that instead."""
     start = np.asarray(start, dtype=float)
     gravity = np.asarray(disturbance, dtype=float) - [0.0, 0.0, GRAVITY]
     normal = np.asarray(normal, dtype=float)
@@ -82,6 +87,8 @@ def primitive_ends(start, position, velocity, normal, duration,
         return cost(boundary_coefficients(np.broadcast_to(start, ends.shape),
                                           ends, duration), duration, order)
 
+    if specific is not None:
+        return end(specific)
     # cost(u) = a u^2 + b u + c exactly: three values give it.
     j0, j1, j2 = cost_of(0.0), cost_of(1.0), cost_of(2.0)
     a = (j2 - 2 * j1 + j0) / 2
@@ -94,16 +101,48 @@ def primitive_ends(start, position, velocity, normal, duration,
 ORDERS = {"jerk": 3, "snap": 4}
 
 
+def _with_held_thrusts(scenario: PlanningView, ends, terminals, flights,
+                       first, duration, disturbance, limits, order):
+    """Passing: (ends, terminals, flights) of the least-cost primitives
+    `ends` and, to each terminal, those of planner.segment_two_thrusts
+    times the thrust that holds the altitude at the racket's tilt (within
+    the rotors' band): the least-cost terminal thrust can leave the bat
+    accelerating towards the other vehicle with no return home within
+    planner.return_effort."""
+    q = scenario.quadrotor
+    band = (4 * limits.low / q.mass, 4 * limits.high / q.mass)
+    relative = np.asarray(scenario.planner.segment_two_thrusts)
+    normal = np.array([t.body_z for t in terminals])
+    hold = (GRAVITY - disturbance[2]) / np.maximum(normal[:, 2], 0.1)
+    specific = np.clip(hold[:, None] * relative, *band)  # (terminal, u)
+    repeat = len(relative)
+
+    def each(x):
+        return np.repeat(np.asarray(x), repeat, axis=0)
+    held = primitive_ends(
+        first, each([t.position for t in terminals]),
+        each([t.racket_velocity for t in terminals]), each(normal),
+        np.full(len(terminals) * repeat, duration), disturbance, band,
+        order, specific=specific.ravel())
+    return (np.concatenate([ends, held]),
+            terminals + [t for t in terminals for _ in range(repeat)],
+            flights + [f for f in flights for _ in range(repeat)])
+
+
 def plan_primitive(scenario: PlanningView, *, time: float, start, crossing,
                    target=None, ball=None, apex=None, restitution=None,
-                   disturbance=None, primitive: str = "snap"):
+                   disturbance=None, clearance: Clearance | None = None,
+                   primitive: str = "snap"):
     """(TerminalState, Reference, PlanChoice) of the primitive to the bat
     (the module's docstring) from `start` = [p, v, a, jerk, snap] (5, 3)
     at `time` s, for the ball crossing the batting plane as `crossing`
     predicts; the arguments as plan_batting's (planning/batting_plan.py),
     which batting_terminals reads; `primitive` the cost, "jerk" or
-    "snap" (ORDERS). Raises PlanningFailure when no batted flight time
-    leaves a primitive within the limits."""
+    "snap" (ORDERS). Passing, as plan_batting's bats: the bat and the
+    primitive keep `clearance` from the other vehicle's plan, and the bat
+    leaves a return home within planner.return_effort (return_efforts).
+    Raises PlanningFailure when no batted flight time leaves a primitive
+    within the limits."""
     q, planner = scenario.quadrotor, scenario.planner
     order = ORDERS[primitive]
     limits = EffortLimits.of(q, scenario.controller)
@@ -122,6 +161,7 @@ def plan_primitive(scenario: PlanningView, *, time: float, start, crossing,
         raise PlanningFailure(
             f"the batting point is out of reach in the time left "
             f"({max(duration, 0.0):.2f} s, need {planner.min_segment_one} s)")
+    check_batting_point(terminals[0], clearance)
     first = np.asarray(start, dtype=float)[:order]
     durations = np.full(len(terminals), duration)
     ends = primitive_ends(
@@ -129,18 +169,38 @@ def plan_primitive(scenario: PlanningView, *, time: float, start, crossing,
         np.array([t.racket_velocity for t in terminals]),
         np.array([t.body_z for t in terminals]), durations, disturbance,
         (4 * limits.low / q.mass, 4 * limits.high / q.mass), order)
+    if scenario.passing.enabled:
+        ends, terminals, flights = _with_held_thrusts(
+            scenario, ends, terminals, flights, first, duration,
+            disturbance, limits, order)
+        durations = np.full(len(terminals), duration)
     starts = np.broadcast_to(first, ends.shape)
     costs = cost(boundary_coefficients(starts, ends, durations), durations,
                  order)
-    peaks = sampled_peak(boundary_samples(starts, ends, durations, SAMPLES),
-                         q.mass, limits, disturbance).max(axis=-1)
-    feasible = np.flatnonzero(peaks <= 1.0)
-    if len(feasible) == 0:
+    d = boundary_samples(starts, ends, durations, SAMPLES)
+    peaks = sampled_peak(d, q.mass, limits, disturbance).max(axis=-1)
+    feasible = peaks <= 1.0
+    if clearance is not None:
+        feasible &= ~clearance.violated(
+            d[..., 0, :], time + durations[:, None]
+            * np.linspace(0.0, 1.0, SAMPLES)).any(axis=-1)
+    if scenario.passing.enabled:  # a bat without a return home is none
+        feasible &= return_efforts(scenario, ends[:, :3], limits,
+                                   disturbance) <= planner.return_effort
+    if not feasible.any():
         raise PlanningFailure(
             f"no motion primitive to the bat within the limits (least "
             f"peak effort {np.nanmin(peaks):.2f} over "
-            f"{len(terminals)} batted flight times)")
-    k = int(feasible[np.argmin(costs[feasible])])
+            f"{len(terminals)} batted flight times)" if not np.any(
+                peaks <= 1.0) else
+            f"no motion primitive within the limits keeps "
+            f"{clearance.distance:.2f} m from the other vehicle's plan "
+            f"and leaves a return home within planner.return_effort"
+            if clearance is not None else
+            "no motion primitive within the limits leaves a return home "
+            "within planner.return_effort")
+    index = np.flatnonzero(feasible)
+    k = int(index[np.argmin(costs[index])])
     end = ends[k]
     reference = assemble([
         Segment(time, duration, boundary_coefficients(first, end, duration)),

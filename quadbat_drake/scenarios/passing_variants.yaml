@@ -59,3 +59,7 @@ apex_2.0:
 lively_racket:
   <<: *passing
   racket: {radius: 0.065, restitution: 0.85, rim_restitution: 0.8}
+geometric:
+  <<: *passing
+  controller: {kind: geometric, smith_predictor: true,
+               feedforward_lead: 0.025}
