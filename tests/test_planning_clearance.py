@@ -16,6 +16,8 @@ from quadbat_drake.planning.batting_plan import (
     PlanningFailure,
     batting_terminals,
     plan_batting,
+    plan_return,
+    return_candidates,
     return_efforts,
 )
 from quadbat_drake.planning.candidate_search import sideways_velocity
@@ -202,3 +204,27 @@ def test_a_planner_tick_offset_past_the_link_s_period_is_refused():
     with pytest.raises(ScenarioError, match="planner.tick_offset"):
         load_scenario(DEFAULT_SCENARIO_PATH,
                       overrides=["planner.tick_offset=0.02"])
+
+
+def test_with_no_return_clear_the_one_keeping_farthest_flies():
+    """b at its home moving towards a at 0.5 m/s, a hovering 1.05 m away
+    (within the 1.1 m clearance): every return comes within it, the
+    longer ones running on farther towards a (the 3.6 s one to 0.61 m of
+    it); the shortest keeps 0.90 m and flies, not the last."""
+    start = np.zeros((5, 3))
+    start[0] = B.quadrotor.home_position
+    start[1, 0] = -0.5
+    clearance = _hovering([0.95, 0.0, 0.4])
+    found = return_candidates(B, time=1.0, start=start, clearance=clearance)
+    gaps = [gap for *_, gap in found]
+    assert gaps == sorted(gaps, reverse=True)
+    assert gaps[0] == pytest.approx(0.90, abs=0.01)
+    assert gaps[-1] == pytest.approx(0.61, abs=0.01)
+    flown = plan_return(B, time=1.0, start=start, clearance=clearance)
+    assert _ends(flown) == pytest.approx(1.0 + B.planner.return_duration)
+
+
+def _ends(reference) -> float:
+    """s, where the last segment of `reference` ends."""
+    last = reference.segments[-1]
+    return last.start_time + last.duration

@@ -30,7 +30,7 @@ def _duration(reference) -> float:
 
 def _peaks(scenario=SCENARIO, start=START) -> dict:
     """stretch -> peak effort of return_candidates from `start`."""
-    return {stretch: peak for stretch, peak, _ in return_candidates(
+    return {stretch: peak for stretch, peak, *_ in return_candidates(
         scenario, time=TIME, start=start)}
 
 
@@ -40,7 +40,8 @@ def test_candidates_span_the_stretches_and_ease_with_time():
     effort, and from this bat the shortest is beyond return_effort."""
     found = return_candidates(SCENARIO, time=TIME, start=START)
     assert [c[0] for c in found] == SCENARIO.planner.return_stretches
-    for stretch, _, reference in found:
+    for stretch, _, reference, gap in found:
+        assert gap == np.inf  # alone
         duration = SCENARIO.planner.return_duration * stretch
         assert _duration(reference) == pytest.approx(duration, abs=1e-12)
         end = reference.derivatives(TIME + duration)

@@ -398,12 +398,12 @@ def plan_batting(scenario: PlanningView, *, time: float, start,
 def return_candidates(scenario: PlanningView, *, time: float, start,
                       disturbance=(0.0, 0.0, 0.0),
                       clearance: Clearance | None = None) -> list:
-    """(stretch, peak effort, Reference) of the return home from `start`
-    = [p, v, a, jerk, snap] at `time` s, flown under `disturbance`
-    (m/s^2), in planner.return_duration times each of
-    planner.return_stretches, in their order; passing, a return that
-    comes within the `clearance` of the other's plan has an infinite
-    effort."""
+    """(stretch, peak effort, Reference, gap) of the return home from
+    `start` = [p, v, a, jerk, snap] at `time` s, flown under
+    `disturbance` (m/s^2), in planner.return_duration times each of
+    planner.return_stretches, in their order; the gap is the least
+    distance (m) the return keeps from the other vehicle's plan (passing:
+    `clearance`; inf alone)."""
     q = scenario.quadrotor
     limits = EffortLimits.of(q, scenario.controller)
     found = []
@@ -417,11 +417,14 @@ def return_candidates(scenario: PlanningView, *, time: float, start,
         samples = reference.feedforwards(times)
         peak, _ = effort(Command(samples.T).U1, samples[:, COMMAND_ATTITUDE],
                          samples[:, COMMAND_ATTITUDE_ACCELERATIONS], limits)
-        near = clearance is not None and clearance.violated(
-            reference.positions_at(times), times).any()
-        found.append((stretch, np.inf if near else float(peak.max()),
-                      reference))
+        gap = np.inf if clearance is None else float(clearance.gaps(
+            reference.positions_at(times), times).min())
+        found.append((stretch, float(peak.max()), reference, gap))
     return found
+
+
+# m: returns whose gaps are this close keep as far from the other's plan
+_GAP_TIE = 0.01
 
 
 def plan_return(scenario: PlanningView, *, time: float, start,
@@ -434,18 +437,31 @@ def plan_return(scenario: PlanningView, *, time: float, start,
     of planner.return_checks) but one that is lies within the vehicle's
     range (peak effort at most 1), the least effort of those: the longer
     return would fail the maneuver (metrics.RETURN_LIMIT) by
-    construction. With none within return_effort, the last. Passing,
-    those that come within the `clearance` of the other's plan count as
-    beyond every limit, and when the last does, the least effort of
-    those that keep clear flies, beyond the rotors' range or not."""
+    construction. With none within return_effort, the last.
+
+    Passing, those that come within the `clearance` of the other's plan
+    count as beyond every limit, and when the last does, the least effort
+    of those that keep clear flies, beyond the rotors' range or not; when
+    none keeps clear (the vehicle already within it, say), the one that
+    keeps the farthest from the other's plan (the least effort of those
+    within _GAP_TIE of the farthest). Before, the last flew: on
+    development seed 8 of the geometric controller without learning, it
+    swung 1.9 m towards the other over its 3.6 s and came 0.83 m from
+    its plan; the shortest kept 1.08 m."""
     planner = scenario.planner
     found = return_candidates(scenario, time=time, start=start,
                               disturbance=disturbance, clearance=clearance)
+    if clearance is not None:
+        farthest = max(c[3] for c in found)
+        safest = min((c for c in found if c[3] >= farthest - _GAP_TIE),
+                     key=lambda c: c[1])
+        found = [(stretch, peak if gap >= clearance.distance else np.inf,
+                  reference, gap) for stretch, peak, reference, gap in found]
     chosen = next((c for c in found if c[1] <= planner.return_effort),
                   found[-1])
-    clear = [c for c in found if np.isfinite(c[1])]
-    if clearance is not None and np.isinf(chosen[1]) and clear:
-        chosen = min(clear, key=lambda c: c[1])
+    if clearance is not None and np.isinf(chosen[1]):
+        clear = [c for c in found if np.isfinite(c[1])]
+        chosen = min(clear, key=lambda c: c[1]) if clear else safest
     if chosen[0] not in planner.return_checks:
         in_time = [c for c in found
                    if c[0] in planner.return_checks and c[1] <= 1.0]

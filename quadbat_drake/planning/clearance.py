@@ -36,11 +36,19 @@ class Clearance:
     def violated(self, positions, times) -> np.ndarray:
         """Whether each of `positions` (..., 3) m, at `times` (...) s,
         lies within `distance` of the other's plan at that time."""
+        return self._squared_gaps(positions, times) < self.distance ** 2
+
+    def gaps(self, positions, times) -> np.ndarray:
+        """The distance (m) of each of `positions` (..., 3) m, at `times`
+        (...) s, from the other's plan at that time."""
+        return np.sqrt(self._squared_gaps(positions, times))
+
+    def _squared_gaps(self, positions, times) -> np.ndarray:
         positions = np.asarray(positions, dtype=float)
         times = np.broadcast_to(times, positions.shape[:-1])
         other = self.other.positions_at(times.ravel())
         gap = positions - other.reshape(positions.shape)
-        return np.einsum("...i,...i->...", gap, gap) < self.distance ** 2
+        return np.einsum("...i,...i->...", gap, gap)
 
 
 def towards_other(scenario: PlanningView) -> np.ndarray:
