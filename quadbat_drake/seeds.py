@@ -45,10 +45,12 @@ JUGGLING_EVALUATION_FIRST_SEED = 3504
 # before the learner was made to learn from its own vehicle's bats only;
 # 92188 to 92197 those published at commit 987139a, seen before the
 # vehicles planned their next bat at once and kept clear of each other's
-# plans. 14312 was drawn after.
+# plans; 14312 to 14321 those published at commit cc4230e, seen before
+# the geometric controller passed and the farthest return flew when none
+# keeps clear. 64116 was drawn after.
 DEVELOPMENT_SEEDS = (*DEVELOPMENT_SEEDS, range(14239, 14249),
-                     range(92188, 92198))
-PASSING_EVALUATION_FIRST_SEED = 14312
+                     range(92188, 92198), range(14312, 14322))
+PASSING_EVALUATION_FIRST_SEED = 64116
 
 
 def is_development_campaign(seed: int) -> bool:
