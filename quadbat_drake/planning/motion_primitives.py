@@ -17,7 +17,8 @@ the planner takes the primitive of least cost whose peak effort
 (planning/effort.py: the rotors' band and the tilt limit, sampled
 along it) is at most 1. Past the bat the racket runs on at the
 terminal acceleration for planner.extension s, from which the return
-home starts.
+home starts. Passing, the primitives keep clear of the other vehicle's
+plan, and a bat must leave a return home (plan_primitive).
 """
 
 import dataclasses
@@ -102,15 +103,13 @@ ORDERS = {"jerk": 3, "snap": 4}
 
 
 def _with_held_thrusts(scenario: PlanningView, ends, terminals, flights,
-                       first, duration, disturbance, limits, order):
+                       first, duration, disturbance, band, order):
     """Passing: (ends, terminals, flights) of the least-cost primitives
     `ends` and, to each terminal, those of planner.segment_two_thrusts
     times the thrust that holds the altitude at the racket's tilt (within
-    the rotors' band): the least-cost terminal thrust can leave the bat
-    accelerating towards the other vehicle with no return home within
-    planner.return_effort."""
-    q = scenario.quadrotor
-    band = (4 * limits.low / q.mass, 4 * limits.high / q.mass)
+    the rotors' `band`, m/s^2): the least-cost terminal thrust can leave
+    the bat accelerating towards the other vehicle with no return home
+    within planner.return_effort."""
     relative = np.asarray(scenario.planner.segment_two_thrusts)
     normal = np.array([t.body_z for t in terminals])
     hold = (GRAVITY - disturbance[2]) / np.maximum(normal[:, 2], 0.1)
@@ -164,15 +163,16 @@ def plan_primitive(scenario: PlanningView, *, time: float, start, crossing,
     check_batting_point(terminals[0], clearance)
     first = np.asarray(start, dtype=float)[:order]
     durations = np.full(len(terminals), duration)
+    band = (4 * limits.low / q.mass, 4 * limits.high / q.mass)  # m/s^2
     ends = primitive_ends(
         first, np.array([t.position for t in terminals]),
         np.array([t.racket_velocity for t in terminals]),
         np.array([t.body_z for t in terminals]), durations, disturbance,
-        (4 * limits.low / q.mass, 4 * limits.high / q.mass), order)
+        band, order)
     if scenario.passing.enabled:
         ends, terminals, flights = _with_held_thrusts(
             scenario, ends, terminals, flights, first, duration,
-            disturbance, limits, order)
+            disturbance, band, order)
         durations = np.full(len(terminals), duration)
     starts = np.broadcast_to(first, ends.shape)
     costs = cost(boundary_coefficients(starts, ends, durations), durations,
