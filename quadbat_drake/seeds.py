@@ -47,10 +47,13 @@ JUGGLING_EVALUATION_FIRST_SEED = 3504
 # vehicles planned their next bat at once and kept clear of each other's
 # plans; 14312 to 14321 those published at commit cc4230e, seen before
 # the geometric controller passed and the farthest return flew when none
-# keeps clear. 64116 was drawn after.
+# keeps clear; 64116 to 64125 those published at commit 90859c5, seen
+# before segment two was kept clear of the other's plan (64121's breach
+# was diagnosed on it). 38874 was drawn after.
 DEVELOPMENT_SEEDS = (*DEVELOPMENT_SEEDS, range(14239, 14249),
-                     range(92188, 92198), range(14312, 14322))
-PASSING_EVALUATION_FIRST_SEED = 64116
+                     range(92188, 92198), range(14312, 14322),
+                     range(64116, 64126))
+PASSING_EVALUATION_FIRST_SEED = 38874
 
 
 def is_development_campaign(seed: int) -> bool:

@@ -148,6 +148,21 @@ def test_a_segment_one_that_comes_near_the_other_s_plan_is_refused(
         _plan_b(_hovering([1.0, 0.0, 0.4]), scenario, plan)
 
 
+def test_a_segment_two_that_comes_near_the_other_s_plan_is_refused():
+    """The other hovering 1.12 m from b's batting point, the way its
+    racket moves at the bat: the batting point keeps the 1.1 m, but
+    segment two, flown on past the bat (planner.extension), comes within
+    it; 1.2 m away, the bat flies."""
+    terminal, _, _ = _plan_b(None)
+    ahead = terminal.racket_velocity / np.linalg.norm(
+        terminal.racket_velocity)
+    _plan_b(_hovering(terminal.position + 1.2 * ahead))
+    with pytest.raises(PlanningFailure, match=(
+            r"^segment two comes within 1.10 m of the other vehicle's "
+            r"plan")):
+        _plan_b(_hovering(terminal.position + 1.12 * ahead))
+
+
 def test_a_primitive_bat_leaves_a_return_home_holding_its_altitude():
     """Planned 1 s ahead, the least-cost primitive leaves the bat
     accelerating at 3 m/s^2 up and 4.4 towards a, with no return home

@@ -39,6 +39,9 @@ EFFORT_SAMPLES = 16
 # (the search's speed, not its result).
 _COARSE = [5, 10]
 _REFINE_BATCH = 32
+# Passing: samples of segment two, and its extension past the bat, kept
+# clear of the other vehicle's plan (segment one's are its EFFORT_SAMPLES)
+_TWO_SAMPLES = 6
 
 
 def segment_two_durations(scenario: PlanningView) -> np.ndarray:
@@ -190,6 +193,11 @@ class Candidates:
             d, self.mass, self.limits, self.disturbance))
         if near is not None:
             one[near[0]] = np.inf
+        if np.isinf(self.two[i]):
+            return (f"segment two comes within "
+                    f"{self.clearance.distance:.2f} m of the other "
+                    f"vehicle's plan (passing.min_separation + "
+                    f"passing.tracking_margin)")
         if self.two[i] >= one.max():
             return describe_excess(
                 self.two_thrust[i], self.two_attitude[i], self.two_rotors[i],
@@ -244,7 +252,8 @@ def throw_candidates(scenario: PlanningView, terminals, *, time: float,
     """Candidates of a single throw's plans (_throw_grid; `at_rest`: the
     reference is at rest at `time`) to each TerminalState of `terminals`,
     flown under `disturbance` (m/s^2) from `start` at `time` s, keeping
-    `clearance` (passing) on segment one."""
+    `clearance` (passing) on segment one (Candidates.segment_one) and on
+    segment two (an infinite effort where it comes near)."""
     mass = scenario.quadrotor.mass
     rows = []
     for j, terminal in enumerate(terminals):
@@ -279,10 +288,26 @@ def throw_candidates(scenario: PlanningView, terminals, *, time: float,
      two_thrust, two_attitude, bat) = (np.concatenate(x) for x in zip(*rows))
     two, two_rotors = effort(two_thrust, two_attitude,
                              np.zeros_like(two_attitude), limits)
+    if clearance is not None:
+        two[_segment_two_near(clearance, end, tau, bat_time,
+                              scenario.planner.extension)] = np.inf
     return Candidates(terminal, tau, delay, thrust, cruise, bat_time, start,
                       end, begin, duration, two, two_thrust, two_attitude,
                       two_rotors, bat, mass, limits, disturbance,
                       np.full(len(tau), np.nan), clearance)
+
+
+def _segment_two_near(clearance: Clearance, end, tau, bat_time,
+                      extension: float) -> np.ndarray:
+    """Whether segment two of each candidate (its constant acceleration
+    from [p1, v1, a] = `end`[:, :3] at t1 = `bat_time` - `tau`), flown on
+    `extension` s past the bat, comes within the `clearance` of the other
+    vehicle's plan, at _TWO_SAMPLES instants."""
+    s = np.linspace(0.0, 1.0, _TWO_SAMPLES) * (tau + extension)[:, None]
+    p1, v1, accel = (end[:, None, k] for k in range(3))
+    positions = p1 + v1 * s[..., None] + 0.5 * accel * s[..., None] ** 2
+    return clearance.violated(positions,
+                              (bat_time - tau)[:, None] + s).any(axis=-1)
 
 
 def refine(lower, peaks, bound_of) -> np.ndarray:
