@@ -10,7 +10,8 @@ them), writes DIR/campaign.json and prints a markdown table (runs that
 made every pass, consecutive passes, the aim error at the receiver, the
 least separation, the plans' compute); --update-docs puts the table into
 docs/results.md's passing block (another scenario's, or variant's, into
-a block named after it). Exit codes: 0 when the runs ran (failed
+a block named after it; another --passes than 50, such as the
+moonshot's 200, into one named after the count too). Exit codes: 0 when the runs ran (failed
 runs are results), 2 for a bad configuration or argument (one line on
 stderr), 1 for anything else."""
 
@@ -52,6 +53,7 @@ from quadbat_drake.studies.runner import (
 from docs_blocks import check_docs_blocks, config_block, replace_docs_block
 
 SCRIPT = Path(__file__).name  # the writer of its blocks in docs/results.md
+PASSES = 50  # passes asked of each run by default
 
 CONFIG = Path(__file__).resolve().parents[1] / "quadbat_drake" / \
     "scenarios" / "passing.yaml"
@@ -104,7 +106,7 @@ def _arguments(argv):
                           description=__doc__.split("\n\n")[0])
     add_scenario_options(parser, default=CONFIG)
     add_seed_options(parser, seeds=10, first=PASSING_EVALUATION_FIRST_SEED)
-    parser.add_argument("--passes", type=int, default=50)
+    parser.add_argument("--passes", type=int, default=PASSES)
     parser.add_argument("--learning", choices=tuple(LEARNING_MODES),
                         default="both")
     add_campaign_options(parser,
@@ -116,7 +118,7 @@ def _arguments(argv):
     check_count(parser, "--passes", args.passes)  # at most: with_passes
     check_workers(parser, args)
     check_docs_blocks(parser, args, SCRIPT,
-                      _block(args.config, args.variant))
+                      _block(args.config, args.variant, args.passes))
     return args
 
 
@@ -142,16 +144,19 @@ def main(argv=None) -> int:
     text = table(results, args.passes)
     print(text)
     if args.update_docs:
-        replace_docs_block(_block(args.config, args.variant), text,
-                           script=SCRIPT)
+        replace_docs_block(_block(args.config, args.variant, args.passes),
+                           text, script=SCRIPT)
     return 0
 
 
-def _block(config: Path, variant: str | None) -> str:
-    """The docs block of `config`'s table (of its `variant`): another
-    scenario's is named after its file (and the variant)."""
+def _block(config: Path, variant: str | None, passes: int) -> str:
+    """The docs block of `config`'s table (of its `variant`) with `passes`
+    asked: another scenario's is named after its file (and the variant),
+    another count than PASSES after the count ("passing 200")."""
     block = config_block("passing", config, CONFIG)
-    return block if variant is None else f"{block} {variant}"
+    if variant is not None:
+        block = f"{block} {variant}"
+    return block if passes == PASSES else f"{block} {passes}"
 
 
 if __name__ == "__main__":

@@ -52,3 +52,17 @@ def test_a_failed_run_s_record_and_the_table(record):
     assert "Seeds 0 to 1 (2), 1 passes asked of each." in text
     assert "| on | 0 of 1 | 0 | 0 | 0 | - / - / - | - | - |" in text
     assert "| off | 1 of 1 | 1 | 1 | 1 |" in text
+
+
+def test_each_count_and_variant_of_passes_has_its_docs_block():
+    """50 passes into the passing block (a variant's named after it),
+    another count into one named after the count: the moonshot's 200
+    does not overwrite the 50-pass table."""
+    config = evaluate_passing.CONFIG
+    variants = config.parent / "passing_variants.yaml"
+    assert evaluate_passing._block(config, None, 50) == "passing"
+    assert evaluate_passing._block(config, None, 200) == "passing 200"
+    assert evaluate_passing._block(variants, "geometric", 50) == \
+        "passing passing_variants geometric"
+    assert evaluate_passing._block(variants, "geometric", 200) == \
+        "passing passing_variants geometric 200"
