@@ -288,26 +288,14 @@ def throw_candidates(scenario: PlanningView, terminals, *, time: float,
      two_thrust, two_attitude, bat) = (np.concatenate(x) for x in zip(*rows))
     two, two_rotors = effort(two_thrust, two_attitude,
                              np.zeros_like(two_attitude), limits)
-    if clearance is not None:
-        two[_segment_two_near(clearance, end, tau, bat_time,
-                              scenario.planner.extension)] = np.inf
+    if clearance is not None:  # segment two, flown on past the bat
+        two[clearance.arc_violated(
+            end[:, :3], bat_time - tau, tau + scenario.planner.extension,
+            _TWO_SAMPLES)] = np.inf
     return Candidates(terminal, tau, delay, thrust, cruise, bat_time, start,
                       end, begin, duration, two, two_thrust, two_attitude,
                       two_rotors, bat, mass, limits, disturbance,
                       np.full(len(tau), np.nan), clearance)
-
-
-def _segment_two_near(clearance: Clearance, end, tau, bat_time,
-                      extension: float) -> np.ndarray:
-    """Whether segment two of each candidate (its constant acceleration
-    from [p1, v1, a] = `end`[:, :3] at t1 = `bat_time` - `tau`), flown on
-    `extension` s past the bat, comes within the `clearance` of the other
-    vehicle's plan, at _TWO_SAMPLES instants."""
-    s = np.linspace(0.0, 1.0, _TWO_SAMPLES) * (tau + extension)[:, None]
-    p1, v1, accel = (end[:, None, k] for k in range(3))
-    positions = p1 + v1 * s[..., None] + 0.5 * accel * s[..., None] ** 2
-    return clearance.violated(positions,
-                              (bat_time - tau)[:, None] + s).any(axis=-1)
 
 
 def refine(lower, peaks, bound_of) -> np.ndarray:

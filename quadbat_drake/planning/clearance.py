@@ -38,6 +38,20 @@ class Clearance:
         lies within `distance` of the other's plan at that time."""
         return self._squared_gaps(positions, times) < self.distance ** 2
 
+    def arc_violated(self, state, begin, duration,
+                     samples: int) -> np.ndarray:
+        """Whether each constant-acceleration arc from `state` [p, v, a]
+        (..., 3, 3) at `begin` s over `duration` s (arrays (...)) comes
+        within `distance` of the other's plan, at `samples` instants: a
+        plan's segment two, the racket run on past the bat."""
+        s = np.linspace(0.0, 1.0, samples) \
+            * np.asarray(duration, dtype=float)[..., None]
+        p, v, a = (np.asarray(state, dtype=float)[..., None, k, :]
+                   for k in range(3))
+        positions = p + v * s[..., None] + 0.5 * a * s[..., None] ** 2
+        return self.violated(positions, np.asarray(begin)[..., None]
+                             + s).any(axis=-1)
+
     def gaps(self, positions, times) -> np.ndarray:
         """The distance (m) of each of `positions` (..., 3) m, at `times`
         (...) s, from the other's plan at that time."""

@@ -128,17 +128,6 @@ def _with_held_thrusts(scenario: PlanningView, ends, terminals, flights,
             flights + [f for f in flights for _ in range(repeat)])
 
 
-def _extension_near(clearance: Clearance, ends, bat_time: float,
-                    extension: float) -> np.ndarray:
-    """Whether the racket run on at the terminal acceleration of each of
-    `ends` for `extension` s past the bat at `bat_time` s comes within the
-    `clearance` of the other vehicle's plan (at 4 instants)."""
-    s = np.linspace(0.0, extension, 4)[:, None]
-    positions = (ends[:, None, 0] + ends[:, None, 1] * s
-                 + 0.5 * ends[:, None, 2] * s ** 2)
-    return clearance.violated(positions, bat_time + s[:, 0]).any(axis=-1)
-
-
 def plan_primitive(scenario: PlanningView, *, time: float, start, crossing,
                    target=None, ball=None, apex=None, restitution=None,
                    disturbance=None, clearance: Clearance | None = None,
@@ -195,8 +184,8 @@ def plan_primitive(scenario: PlanningView, *, time: float, start, crossing,
         feasible &= ~clearance.violated(
             d[..., 0, :], time + durations[:, None]
             * np.linspace(0.0, 1.0, SAMPLES)).any(axis=-1)
-        feasible &= ~_extension_near(clearance, ends, time + duration,
-                                     planner.extension)
+        feasible &= ~clearance.arc_violated(ends[:, :3], time + duration,
+                                            planner.extension, 4)
     if scenario.passing.enabled:  # a bat without a return home is none
         feasible &= return_efforts(scenario, ends[:, :3], limits,
                                    disturbance) <= planner.return_effort

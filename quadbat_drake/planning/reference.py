@@ -220,34 +220,34 @@ class Reference:
         after the last: its end, at rest), and whether each time lies on
         a segment with a fixed (Eq. 19) attitude."""
         times = np.asarray(times, dtype=float)
-        starts = [s.start_time for s in self.segments]
-        index = np.maximum(np.searchsorted(starts, times, side="right") - 1,
-                           0)
         out = np.zeros((len(times), DERIVATIVES, 3))
         fixed = np.zeros(len(times), dtype=bool)
-        for i, segment in enumerate(self.segments):
-            on = index == i
-            if on.any():
-                local = times[on] - segment.start_time
-                out[on] = segment.at(local)
-                fixed[on] = (segment.attitude is not None) & (
-                    local <= segment.duration)
+        for segment, on, local in self._pieces(times):
+            out[on] = segment.at(local)
+            fixed[on] = (segment.attitude is not None) & (
+                local <= segment.duration)
         return out, fixed
 
     def positions_at(self, times) -> np.ndarray:
         """(len(times), 3): the position (m) of derivatives_at alone."""
         times = np.asarray(times, dtype=float)
-        starts = [s.start_time for s in self.segments]
-        index = np.searchsorted(starts, times, side="right") - 1
         out = np.empty((len(times), 3))
-        for i, segment in enumerate(self.segments):
-            on = index <= 0 if i == 0 else index == i
-            if on.any():
-                local = np.clip(times[on] - segment.start_time, 0.0,
-                                segment.duration)
-                out[on] = _powers(local, segment.table.shape[1]) \
-                    @ segment.table[0]
+        for segment, on, local in self._pieces(times):
+            out[on] = _powers(np.clip(local, 0.0, segment.duration),
+                              segment.table.shape[1]) @ segment.table[0]
         return out
+
+    def _pieces(self, times: np.ndarray):
+        """(segment, which of `times` lie on it, their local times (s)) of
+        each segment any of `times` lies on: those before the first on
+        the first, after the last on the last."""
+        starts = [s.start_time for s in self.segments]
+        index = np.maximum(np.searchsorted(starts, times, side="right") - 1,
+                           0)
+        for i, segment in enumerate(self.segments):
+            on = index == i
+            if on.any():
+                yield segment, on, times[on] - segment.start_time
 
     def _at_time(self, t: float) -> tuple[np.ndarray, Segment, bool]:
         """derivatives_at for one time t, with the segment t lies on and
