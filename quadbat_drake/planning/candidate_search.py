@@ -85,11 +85,13 @@ def sideways_velocity(scenario: PlanningView, terminal: TerminalState,
     tilted thrust, `thrusts` N (NaN: the variant's own), pulls it that
     way): a vehicle that bats without drifting towards the other."""
     cruises = np.asarray(cruises, dtype=float)
+    free = np.isnan(cruises)
+    if not free.any():
+        return cruise_velocity(terminal, start_position, begin, taus,
+                               cruises)
     out = cruise_velocity(terminal, start_position, begin, taus,
                           np.nan_to_num(cruises))
-    free = np.broadcast_to(np.isnan(cruises), out.shape[:-1])
-    if not free.any():
-        return out
+    free = np.broadcast_to(free, out.shape[:-1])
     towards = towards_other(scenario)
     b3 = terminal.body_z
     across = towards - (towards @ b3) * b3  # the tangent towards the other
@@ -214,35 +216,44 @@ class Candidates:
                                self.begin[i] + local - release, self.limits)
 
 
-def _throw_grid(scenario: PlanningView, terminal: TerminalState, *,
-                time: float, at_rest: bool):
-    """The (tau, delay, thrust, cruise) arrays a single throw's plan from
-    `time` s to `terminal` tries: segment_two_durations, start delays
-    (from a reference at rest, optimal planner: planner.start_delay_step
-    apart, leaving segment one at least planner.min_segment_one),
-    segment_two_thrusts (NaN: the variant's own) and
-    planner.cruise_factors (optimal planner, the consistent
-    reference)."""
+def _throw_grid(scenario: PlanningView, terminals, *, time: float,
+                at_rest: bool):
+    """The (terminal, tau, delay, thrust, cruise) arrays a single throw's
+    plans from `time` s to each of `terminals` try, row-major over them:
+    segment_two_durations, start delays (from a reference at rest,
+    optimal planner: planner.start_delay_step apart, leaving segment one
+    at least planner.min_segment_one), segment_two_thrusts (NaN: the
+    variant's own) and planner.cruise_factors (optimal planner, the
+    consistent reference)."""
     planner = scenario.planner
     taus = segment_two_durations(scenario)
-    room = terminal.time - taus - time
-    delay_step = (planner.start_delay_step if at_rest
-                  and planner.kind == "optimal" else np.inf)
-    thrusts = [np.nan if u is None else u
-               for u in segment_two_thrusts(scenario, terminal)]
+    thrusts = np.array([[np.nan if u is None else u
+                         for u in segment_two_thrusts(scenario, terminal)]
+                        for terminal in terminals])
     cruises = (planner.cruise_factors if planner.kind == "optimal"
                and planner.reference == "consistent" else [0.0])
     if scenario.passing.enabled:  # and the drift-free
         cruises = [*cruises, np.nan]
-    delays = [np.arange(0.0, r - planner.min_segment_one + 1e-9, delay_step)
-              for r in room]
-    # Row-major over (tau, delay, thrust, cruise), built by repeats.
-    per_delay = len(thrusts) * len(cruises)
-    rows = sum(len(d) for d in delays)
-    return (np.repeat(taus, [len(d) * per_delay for d in delays]),
-            np.repeat(np.concatenate(delays), per_delay),
-            np.tile(np.repeat(thrusts, len(cruises)), rows),
-            np.tile(cruises, rows * len(thrusts)))
+    # Each (terminal, tau)'s delays, np.arange's from 0 to the room left
+    # (its count and its values i * step, so the same numbers).
+    stop = (np.array([t.time for t in terminals])[:, None] - taus - time
+            - planner.min_segment_one + 1e-9).ravel()
+    if at_rest and planner.kind == "optimal":
+        step = planner.start_delay_step
+        counts = np.maximum(np.ceil(stop / step), 0).astype(int)
+    else:  # one delay, none
+        step, counts = 0.0, (stop > 0).astype(int)
+    cell = np.repeat(np.arange(len(stop)), counts)
+    first = np.cumsum(counts) - counts
+    delays = (np.arange(len(cell)) - first[cell]) * step
+    # Row-major over (terminal, tau, delay, thrust, cruise), by repeats.
+    per_delay = thrusts.shape[1] * len(cruises)
+    which = cell // len(taus)
+    return (np.repeat(which, per_delay),
+            np.repeat(taus[cell % len(taus)], per_delay),
+            np.repeat(delays, per_delay),
+            np.repeat(thrusts, len(cruises), axis=1)[which].ravel(),
+            np.tile(cruises, len(cell) * thrusts.shape[1]))
 
 
 def throw_candidates(scenario: PlanningView, terminals, *, time: float,
@@ -255,47 +266,44 @@ def throw_candidates(scenario: PlanningView, terminals, *, time: float,
     `clearance` (passing) on segment one (Candidates.segment_one) and on
     segment two (an infinite effort where it comes near)."""
     mass = scenario.quadrotor.mass
-    rows = []
+    which, tau, delay, thrust, cruise = _throw_grid(
+        scenario, terminals, time=time, at_rest=at_rest)
+    begin = time + delay
+    p1, v1, accel = (np.empty((len(tau), 3)) for _ in range(3))
+    two_thrust, two_attitude = np.empty(len(tau)), np.empty((len(tau), 2))
+    # Segment two's start, a terminal at a time (its racket normal's dot
+    # products are BLAS's, whose rounding a batch of normals would not
+    # have).
+    bounds = np.searchsorted(which, np.arange(len(terminals) + 1))
     for j, terminal in enumerate(terminals):
-        taus, delays, thrusts, cruises = _throw_grid(
-            scenario, terminal, time=time, at_rest=at_rest)
-        begin = time + delays
-        p1, v1, accel, _, (fixed_thrust, fixed_attitude) = \
-            segment_two_start_state(
-                terminal, taus, mass=mass,
-                variant=scenario.planner.reference, thrust=thrusts,
-                sideways=sideways_velocity(
-                    scenario, terminal, start[0], begin, taus, cruises,
-                    thrusts, disturbance),
-                disturbance=disturbance)
-        if fixed_thrust is None:  # the racket attitude, the constant thrust
-            two_thrust = mass * np.linalg.norm(
-                accel - disturbance + [0.0, 0.0, GRAVITY], axis=-1)
-            two_attitude = np.array([terminal.phi, terminal.theta])
-        else:
-            two_thrust, two_attitude = fixed_thrust, fixed_attitude
-        rows.append((
-            np.full(len(taus), j), taus, delays, thrusts, cruises,
-            np.full(len(taus), terminal.time),
-            segment_one_end(p1, v1, accel), begin,
-            terminal.time - taus - begin,
-            np.broadcast_to(two_thrust, taus.shape),
-            np.broadcast_to(two_attitude, taus.shape + (2,)),
-            np.stack(np.broadcast_arrays(
-                terminal.position, v1 + accel * taus[:, None], accel),
-                axis=-2)))
-    (terminal, tau, delay, thrust, cruise, bat_time, end, begin, duration,
-     two_thrust, two_attitude, bat) = (np.concatenate(x) for x in zip(*rows))
+        rows = slice(bounds[j], bounds[j + 1])
+        p1[rows], v1[rows], accel[rows], _, fixed = segment_two_start_state(
+            terminal, tau[rows], mass=mass,
+            variant=scenario.planner.reference, thrust=thrust[rows],
+            sideways=sideways_velocity(
+                scenario, terminal, start[0], begin[rows], tau[rows],
+                cruise[rows], thrust[rows], disturbance),
+            disturbance=disturbance)
+        two_attitude[rows] = [terminal.phi, terminal.theta]
+        if fixed[0] is not None:
+            two_thrust[rows] = fixed[0]
+    if scenario.planner.reference == "consistent":  # the constant thrust
+        two_thrust = mass * np.linalg.norm(
+            accel - disturbance + [0.0, 0.0, GRAVITY], axis=-1)
+    bat_time = np.array([t.time for t in terminals])[which]
     two, two_rotors = effort(two_thrust, two_attitude,
                              np.zeros_like(two_attitude), limits)
+    end = segment_one_end(p1, v1, accel)
     if clearance is not None:  # segment two, flown on past the bat
         two[clearance.arc_violated(
             end[:, :3], bat_time - tau, tau + scenario.planner.extension,
             _TWO_SAMPLES)] = np.inf
-    return Candidates(terminal, tau, delay, thrust, cruise, bat_time, start,
-                      end, begin, duration, two, two_thrust, two_attitude,
-                      two_rotors, bat, mass, limits, disturbance,
-                      np.full(len(tau), np.nan), clearance)
+    bat = np.stack([np.array([t.position for t in terminals])[which],
+                    v1 + accel * tau[:, None], accel], axis=-2)
+    return Candidates(which, tau, delay, thrust, cruise, bat_time, start,
+                      end, begin, bat_time - tau - begin, two, two_thrust,
+                      two_attitude, two_rotors, bat, mass, limits,
+                      disturbance, np.full(len(tau), np.nan), clearance)
 
 
 def refine(lower, peaks, bound_of) -> np.ndarray:
