@@ -170,14 +170,15 @@ def _land(start, v, times, steps, accelerations):
     flight_step of every row at once, its position update in an equal
     form that rounds differently)."""
     dt = times / steps
+    half, sixth = 0.5 * dt, dt / 6
     p, w = np.broadcast_to(start, v.shape).copy(), v.copy()
     for _ in range(steps):
         k1 = accelerations(w)
-        k2 = accelerations(w + 0.5 * dt * k1)
-        k3 = accelerations(w + 0.5 * dt * k2)
+        k2 = accelerations(w + half * k1)
+        k3 = accelerations(w + half * k2)
         k4 = accelerations(w + dt * k3)
-        p = p + dt / 6 * (6 * w + dt * (k1 + k2 + k3))
-        w = w + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        p = p + sixth * (6 * w + dt * (k1 + k2 + k3))
+        w = w + sixth * (k1 + 2 * k2 + 2 * k3 + k4)
     return p
 
 
