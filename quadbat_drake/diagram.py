@@ -363,10 +363,10 @@ def make_ground_station(scenario: Scenario, true_ball: BallParams, *,
         exported["estimated_state"] = estimates.quadrotor_state
     exported.update(scenario.controller.add_ground(
         builder, scenario, estimates))
-    if scenario.passing.enabled:  # the planners' plans, to each other
-        planner = builder.GetSubsystemByName("planner")
-        builder.ExportInput(planner.GetInputPort("other_trajectory"),
-                            "other_trajectory")
+    if scenario.passing.enabled:  # the planners' plans and states, to
+        planner = builder.GetSubsystemByName("planner")  # each other
+        for port in ("other_trajectory", "other_state"):
+            builder.ExportInput(planner.GetInputPort(port), port)
         exported["trajectory"] = planner.GetOutputPort("trajectory")
     for name, port in exported.items():
         builder.ExportOutput(port, name)

@@ -266,6 +266,8 @@ def passing_metrics(run: PassingRun) -> dict:
                 * np.asarray(world.quadrotor.rotor_thrust_gains)),
             "planner_compute": planner_compute(
                 run.planners[name].compute),
+            "evasions": [t - scenario.ball.release_time
+                         for t in run.planners[name].evasions],
             "world": world_values(world),
         }
     sim_time = float(times[-1]) if len(times) else 0.0

@@ -116,8 +116,8 @@ def make_passing_diagram(scenario: Scenario) -> Diagram:
     radio link and an on-board station ("<vehicle>_ground_station",
     "<vehicle>_radio_link", "<vehicle>_on_board"), each built from its
     vehicle's scenario (vehicle_scenarios) as a single vehicle's are, on
-    its model's values, each planner reading the other's plan; a logger
-    ("<name>_logger") on each port of passing_logged."""
+    its model's values, each planner reading the other's plan and state;
+    a logger ("<name>_logger") on each port of passing_logged."""
     vehicles = vehicle_scenarios(scenario)
     models = [believed(v) for v in vehicles]
     worlds = [draw_world(v) for v in vehicles]
@@ -161,10 +161,17 @@ def make_passing_diagram(scenario: Scenario) -> Diagram:
                         on_board.GetInputPort("quadrotor_state"))
         builder.Connect(on_board.GetOutputPort("control"),
                         world.GetInputPort(f"{name}_control"))
-    first, second = (stations[f"{name}_ground_station"] for name in VEHICLES)
-    for one, other in ((first, second), (second, first)):
-        builder.Connect(one.GetOutputPort("trajectory"),
-                        other.GetInputPort("other_trajectory"))
+    # Each planner reads the other's plan and the other's state: its
+    # estimate, with motion capture (both stations on one ground station)
+    for one, other in (VEHICLES, VEHICLES[::-1]):
+        source = stations[f"{one}_ground_station"]
+        target = stations[f"{other}_ground_station"]
+        builder.Connect(source.GetOutputPort("trajectory"),
+                        target.GetInputPort("other_trajectory"))
+        builder.Connect(source.GetOutputPort("estimated_state")
+                        if sensing.mocap.enabled
+                        else world.GetOutputPort(f"{one}_state"),
+                        target.GetInputPort("other_state"))
     for name, (station, port) in passing_logged().items():
         if stations[station].HasOutputPort(port):
             LogVectorOutput(stations[station].GetOutputPort(port), builder,

@@ -76,11 +76,14 @@ def _row(label, runs, passes) -> str:
     computes = [c for r in runs if r["planner_compute"]
                 for c in r["planner_compute"].values() if c["count"]]
     separation = f"{min(apart):.2f}" if apart else "-"
+    evasions = [sum(len(e) for e in r["evasions"].values()) for r in runs
+                if r["evasions"]]
     compute = (f"{np.median([c['median'] for c in computes]):.1f} / "
                f"{max(c['max'] for c in computes):.1f}" if computes else "-")
     return (f"| {label} | {int((made >= passes).sum())} of {len(runs)} | "
             f"{int(np.median(made))} | {int(made.min())} | "
             f"{int(made.max())} | {_spread(aims)} | {separation} | "
+            f"{sum(evasions)} ({sum(e > 0 for e in evasions)}) | "
             f"{compute} |")
 
 
@@ -91,9 +94,10 @@ def table(results, passes) -> str:
              "passes asked of each.", "",
              f"| learning | made all {passes} passes | median consecutive "
              "passes | fewest | most | aim error at the receiver, median / "
-             "p90 / max (m) | least separation (m) | plan compute, median "
-             "of the runs' medians / worst (ms) |",
-             "|---|---|---|---|---|---|---|---|"]
+             "p90 / max (m) | least separation (m) | separation guard "
+             "evasions (runs with one) | plan compute, median of the runs' "
+             "medians / worst (ms) |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for learning in (True, False):
         runs = [r for r in results if r["learning"] == learning]
         if runs:

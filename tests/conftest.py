@@ -10,7 +10,7 @@ import pytest
 from helpers.batting_planner import CROSSING, HOVER_START, SCENARIO
 from helpers.simulation import PERFECT_SENSING, _matched
 from quadbat_drake.metrics import compute_metrics
-from quadbat_drake.planning import batting_planner
+from quadbat_drake.planning import juggling_bats
 from quadbat_drake.planning.batting_plan import PlanningFailure, plan_batting
 from quadbat_drake.scenario import load_scenario
 from quadbat_drake.simulation import BattingSimulation
@@ -37,7 +37,7 @@ def attempts(monkeypatch):
             raise
         calls.append((kwargs["time"], None))
         return result
-    monkeypatch.setattr(batting_planner, "plan_batting", recording)
+    monkeypatch.setattr(juggling_bats, "plan_batting", recording)
     return calls
 
 

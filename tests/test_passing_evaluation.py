@@ -39,6 +39,7 @@ def test_a_run_s_record(record):
     assert len(record["aim_error"]) == 1
     assert record["min_separation"] >= PASSING.passing.min_separation
     assert set(record["planner_compute"]) == set(VEHICLES)
+    assert record["evasions"] == {name: [] for name in VEHICLES}
     assert set(record["world"]) == set(VEHICLES)
     assert record["world"]["quadrotor_a"] != record["world"]["quadrotor_b"]
 
@@ -50,7 +51,7 @@ def test_a_failed_run_s_record_and_the_table(record):
     assert failed["failure"] == "error: RuntimeError: boom"
     text = evaluate_passing.table([record, failed], 1)
     assert "Seeds 0 to 1 (2), 1 passes asked of each." in text
-    assert "| on | 0 of 1 | 0 | 0 | 0 | - / - / - | - | - |" in text
+    assert "| on | 0 of 1 | 0 | 0 | 0 | - / - / - | - | 0 (0) | - |" in text
     assert "| off | 1 of 1 | 1 | 1 | 1 |" in text
 
 

@@ -38,8 +38,9 @@ def test_a_run_ends_as_a_result_with_its_metrics(run):
     assert set(metrics["vehicles"]) == set(VEHICLES)
     for vehicle in metrics["vehicles"].values():
         assert set(vehicle) == {"max_tilt", "longest_rotor_saturation",
-                                "planner_compute", "world"}
+                                "planner_compute", "evasions", "world"}
         assert vehicle["planner_compute"]["count"] > 0
+        assert vehicle["evasions"] == []  # the guard not tripped
     assert metrics["real_time_factor"] > 0
 
 

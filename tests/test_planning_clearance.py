@@ -4,6 +4,8 @@ clear of the other's, the drift-free sideways velocity of a bat, and the
 next bat planned right after one, for the pass the other is to send
 back. A scenario without passing plans as before (test_*planner*)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -21,8 +23,14 @@ from quadbat_drake.planning.batting_plan import (
     return_efforts,
 )
 from quadbat_drake.planning.candidate_search import sideways_velocity
+from quadbat_drake.planning.batting_planner import (
+    BATTING,
+    BattingPlanner,
+    PlannerState,
+)
 from quadbat_drake.planning.clearance import (
     Clearance,
+    TrackedPlan,
     own_batting_point,
     towards_other,
 )
@@ -213,6 +221,8 @@ def test_the_two_planners_read_each_other_s_plans_half_a_tick_apart():
     for one, other in (VEHICLES, VEHICLES[::-1]):
         assert connections[(f"{other}_ground_station", "other_trajectory")] \
             == (f"{one}_ground_station", "trajectory")
+        assert connections[(f"{other}_ground_station", "other_state")] \
+            == (f"{one}_ground_station", "estimated_state")
 
 
 def test_a_planner_tick_offset_past_the_link_s_period_is_refused():
@@ -243,3 +253,70 @@ def _ends(reference) -> float:
     """s, where the last segment of `reference` ends."""
     last = reference.segments[-1]
     return last.start_time + last.duration
+
+
+def test_a_tracked_plan_is_the_plan_shifted_by_an_error_growing_then_held():
+    plan = hover_reference([1.0, 0.0, 0.5], 0.0, A.quadrotor.mass)
+    tracked = TrackedPlan(plan, 2.0, np.array([0.1, 0.0, 0.0]),
+                          np.array([0.0, 0.0, -1.0]), 0.4)
+    np.testing.assert_allclose(
+        tracked.positions_at([2.0, 2.2, 2.4, 3.0]),
+        [[1.1, 0.0, 0.5], [1.1, 0.0, 0.3], [1.1, 0.0, 0.1], [1.1, 0.0, 0.1]])
+
+
+def _guarded(b_plan_x: float, a_error, a_rate, scenario=B):
+    """(PassingBats.evasion, the least gap (m) over the guard's horizon
+    between b's plan and a's tracked plan) of b at 1 s on a plan hovering
+    at x = `b_plan_x` (on it, at rest), a's plan hovering at x = 0.85, a
+    `a_error` (m, along x) off it and moving at `a_rate` (m/s)."""
+    planner = BattingPlanner(scenario)
+    context = planner.CreateDefaultContext()
+    mass = B.quadrotor.mass
+    plan = hover_reference([b_plan_x, 0.0, 0.4], 0.0, mass)
+    other = hover_reference([0.85, 0.0, 0.4], 0.0, mass)
+    mine, theirs = np.zeros(12), np.zeros(12)
+    mine[:3] = [b_plan_x, 0.0, 0.4]
+    theirs[:3] = [0.85 + a_error, 0.0, 0.4]
+    theirs[6] = a_rate
+    planner.quadrotor_state_port.FixValue(context, mine)
+    planner.other_state_port.FixValue(context, theirs)
+    planner.other_trajectory_port.FixValue(context, other)
+    bats = planner._bats
+    times = np.linspace(1.0, 1.0 + B.passing.guard_horizon, 5)
+    tracked = bats.tracked_other(planner, context, plan, 1.0)
+    gap = None if tracked is None else Clearance(tracked, 0.0).gaps(
+        plan.positions_at(times), times).min()
+    return bats.evasion(planner, context, PlannerState(BATTING, plan),
+                        1.0), gap
+
+
+def test_the_guard_keeps_a_plan_when_both_vehicles_track_theirs():
+    evasion, gap = _guarded(2.05, 0.0, 0.0)
+    assert gap == pytest.approx(1.2)
+    assert evasion is None
+
+
+def test_the_guard_flies_the_return_that_takes_the_vehicle_away():
+    """b on a plan hovering 0.15 m short of its home towards a; a 0.1 m
+    off its plan towards b, coming at 0.5 m/s (0.9 m from b's plan in
+    0.4 s): the return home takes b away from a, and flies."""
+    evasion, gap = _guarded(1.85, 0.1, 0.5)
+    assert gap == pytest.approx(0.7)
+    assert evasion is not None
+    assert evasion.positions_at([1.0 + B.planner.return_duration])[0, 0] \
+        == pytest.approx(B.quadrotor.home_position[0], abs=1e-6)
+
+
+def test_the_guard_keeps_a_plan_that_runs_away_from_the_other():
+    """b on a plan hovering 0.05 m beyond its home, away from a, a coming
+    off its plan as above: the guard trips, but the return home would
+    take b towards a, so b keeps its plan."""
+    evasion, gap = _guarded(2.05, 0.1, 0.5)
+    assert gap == pytest.approx(0.9)
+    assert evasion is None
+
+
+def test_the_guard_off_tracks_nothing_and_keeps_every_plan():
+    off = dataclasses.replace(
+        B, passing=dataclasses.replace(B.passing, guard=False))
+    assert _guarded(1.85, 0.1, 0.5, off) == (None, None)

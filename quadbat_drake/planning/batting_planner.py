@@ -14,10 +14,13 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from quadbat_drake.planning.batting_plan import (
     PlanChoice,
     PlanningFailure,
-    plan_batting,
     plan_return,
 )
-from quadbat_drake.planning.juggling_bats import JugglingBats, PassingBats
+from quadbat_drake.planning.juggling_bats import (
+    JugglingBats,
+    PassingBats,
+    SingleThrow,
+)
 from quadbat_drake.planning.reference import Reference, hover_reference
 from quadbat_drake.planning.terminal_state import TerminalState
 from quadbat_drake.planning.view import PlanningView
@@ -62,6 +65,8 @@ class PlannerState:
     # s, wall time of each plan_batting call (plans, replans, refusals):
     # what the planner would cost a ground station's tick
     compute: tuple[float, ...] = ()
+    # s, when the separation guard turned a bat into the return (passing)
+    evasions: tuple[float, ...] = ()
 
     def __deepcopy__(self, memo):
         # Immutable (a new PlannerState replaces it at each change), so the
@@ -82,35 +87,6 @@ def _timed(current: PlannerState, begin: float,
     if not planned:
         return current.compute
     return current.compute + (perf_counter() - begin,)
-
-
-class SingleThrow:
-    """The bat of a single throw, for the BattingPlanner: aimed at the
-    planner's target parameter; no bat follows it (JugglingBats: the bats
-    of a juggling run). Its replans pass the planner's effort gate
-    (planner.replan_effort)."""
-
-    gates_replans = True
-
-    def __init__(self):
-        self.plan = plan_batting  # looked up now: a test may record it
-
-    def aim(self, planner, context) -> dict:
-        """plan_batting's aim: the `planner`'s target in `context`."""
-        return {"target": planner.target(context)}
-
-    def takes(self, crossing: PlaneCrossing) -> bool:
-        """Every crossing is the one throw's."""
-        return True
-
-    def clearance(self, planner, context) -> None:
-        """None: one vehicle keeps clear of nothing."""
-        return None
-
-    def next_bat(self, planner, context, *, last, after_bat: bool,
-                 now: float) -> None:
-        """None: nothing follows the bat."""
-        return None
 
 
 def crossing_from_prediction(prediction) -> PlaneCrossing | None:
@@ -138,6 +114,7 @@ class BattingPlanner(LeafSystem):
         - aim (optional)
         - disturbance (optional)
         - other_trajectory (passing)
+        - other_state (passing)
         output_ports:
         - reference
         - feedforward
@@ -186,8 +163,12 @@ class BattingPlanner(LeafSystem):
     the pass the other vehicle is to send back, and replanned when the
     tracker sees it coming; every plan and return keeps clear of the
     other vehicle's plan, its ``trajectory`` coming in as
-    ``other_trajectory`` (planning/clearance.py). The updates run
-    planner.tick_offset s after each link tick.
+    ``other_trajectory`` (planning/clearance.py); and while batting, the
+    separation guard (passing.guard) turns the bat into the return home
+    when the two vehicles, tracked from ``quadrotor_state`` and
+    ``other_state`` (the other's estimated QuadrotorState), are to come
+    too close (PassingBats.evasion). The updates run planner.tick_offset
+    s after each link tick.
 
     Each bat is planned by `plan` (default plan_batting, juggling
     juggling_bats.plan_juggling_bat; the geometric controller's:
@@ -232,9 +213,11 @@ class BattingPlanner(LeafSystem):
             "disturbance", size(Disturbance))
         initial = PlannerState(
             HOVER, hover_reference(q.initial_position, 0.0, q.mass))
-        if scenario.passing.enabled:  # the other vehicle's plan
+        if scenario.passing.enabled:  # the other vehicle's plan and state
             self.other_trajectory_port = self.DeclareAbstractInputPort(
                 "other_trajectory", AbstractValue.Make(initial.reference))
+            self.other_state_port = self.DeclareVectorInputPort(
+                "other_state", size(QuadrotorState))
         self._target_index = self.DeclareNumericParameter(
             BasicVector(scenario.batting.target))
         self._state_index = self.DeclareAbstractState(
@@ -306,10 +289,10 @@ class BattingPlanner(LeafSystem):
         the bats' strategy, the identified drag and the disturbance."""
         return self._plan_bat(self.scenario, time=time, start=start,
                               crossing=crossing, ball=self.ball(context),
-                              disturbance=self._disturbance(context),
+                              disturbance=self.disturbance(context),
                               **self._bats.aim(self, context))
 
-    def _disturbance(self, context) -> np.ndarray:
+    def disturbance(self, context) -> np.ndarray:
         """The horizontal acceleration (m/s^2, inertial) of
         ``disturbance``, zeros when it is not connected."""
         if not self.disturbance_port.HasValue(context):
@@ -320,6 +303,12 @@ class BattingPlanner(LeafSystem):
     def _next_state(self, current: PlannerState, t: float, context):
         if current.phase == HOVER:
             return self._try_plan(current, t, context)
+        if current.phase == BATTING:
+            evasion = self._bats.evasion(self, context, current, t)
+            if evasion is not None:
+                return dataclasses.replace(
+                    current, phase=RETURNING, return_time=t,
+                    reference=evasion, evasions=current.evasions + (t,))
         if current.phase == BATTING and not self._bat_over(current, t,
                                                            context):
             return self._try_replan(current, t, context)
@@ -453,7 +442,7 @@ class BattingPlanner(LeafSystem):
             current, phase=RETURNING, return_time=t,
             reference=plan_return(self.scenario, time=t,
                                   start=current.reference.state_at(t),
-                                  disturbance=self._disturbance(context),
+                                  disturbance=self.disturbance(context),
                                   clearance=self._bats.clearance(self,
                                                                  context)))
 

@@ -8,7 +8,14 @@ does (batting_plan.plan_return). The two planners tick
 half a link period apart (planner.tick_offset), so each plan is checked
 against the other's latest. The bats' drift-free candidates
 (candidate_search.sideways_velocity) need the direction towards the
-other vehicle."""
+other vehicle.
+
+The plans keep clear of each other, not the vehicles flying them: a
+vehicle at its rotors' limits falls behind its plan. The separation guard
+(passing.guard; juggling_bats.PassingBats.evasion) watches both vehicles'
+measured states: the other's plan as this vehicle will meet it
+(TrackedPlan) is the other's plan shifted by the two measured tracking
+errors, extrapolated at their measured rates for passing.guard_horizon s."""
 
 from dataclasses import dataclass
 
@@ -19,10 +26,32 @@ from quadbat_drake.planning.view import PlanningView
 
 
 @dataclass(frozen=True)
+class TrackedPlan:
+    """The other vehicle's plan as this one's plan meets it: its Reference
+    shifted by `offset` (m: the other's measured position error from its
+    plan less this vehicle's, at `time` s), which grows at `rate` (m/s:
+    the same difference of the velocity errors) for `horizon` s and then
+    holds."""
+    reference: Reference
+    time: float
+    offset: np.ndarray
+    rate: np.ndarray
+    horizon: float
+
+    def positions_at(self, times) -> np.ndarray:
+        """Positions (n, 3) m at `times` (n) s."""
+        times = np.asarray(times, dtype=float)
+        ahead = np.clip(times - self.time, 0.0, self.horizon)[:, None]
+        return (self.reference.positions_at(times) + self.offset
+                + self.rate * ahead)
+
+
+@dataclass(frozen=True)
 class Clearance:
-    """The other vehicle's plan and the least distance (m) a plan keeps
-    from it, centre of mass to centre of mass, at every instant."""
-    other: Reference
+    """The other vehicle's plan (its Reference, or the TrackedPlan of the
+    separation guard) and the least distance (m) a plan keeps from it,
+    centre of mass to centre of mass, at every instant."""
+    other: Reference | TrackedPlan
     distance: float
 
     @classmethod

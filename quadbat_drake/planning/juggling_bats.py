@@ -1,8 +1,9 @@
-"""Juggling, from one bat to the next: what each bat is aimed at, when the
-next bat is planned and for which crossing, how long the ball's flight
-between bats lasts, and the strokes (planning/juggling_stroke.py) the
-planner tries for a bat. A single throw's bat has none of these
-(batting_planner.SingleThrow)."""
+"""The BattingPlanner's bats, from one bat to the next (its strategies:
+SingleThrow, JugglingBats, PassingBats): what each bat is aimed at, when
+the next bat is planned and for which crossing, how long the ball's
+flight between bats lasts, and the strokes (planning/juggling_stroke.py)
+the planner tries for a juggling bat. A single throw's bat has none of
+these."""
 
 import dataclasses
 
@@ -16,10 +17,15 @@ from quadbat_drake.planning.batting_plan import (
     BatTask,
     choose,
     plan_batting,
+    plan_return,
     reachable_terminals,
 )
 from quadbat_drake.planning.candidate_search import Candidates
-from quadbat_drake.planning.clearance import Clearance, own_batting_point
+from quadbat_drake.planning.clearance import (
+    Clearance,
+    TrackedPlan,
+    own_batting_point,
+)
 from quadbat_drake.planning.effort import EffortLimits, effort
 from quadbat_drake.planning.juggling_stroke import (
     accelerations,
@@ -41,7 +47,17 @@ from quadbat_drake.scenario import (
     BallParams,
     PlannerParams,
 )
-from quadbat_drake.signals import AIM_TARGET, Aim
+from quadbat_drake.signals import (
+    AIM_TARGET,
+    QUADROTOR_POSITION,
+    QUADROTOR_VELOCITY,
+    Aim,
+    QuadrotorState,
+)
+
+# Instants over passing.guard_horizon at which the separation guard
+# compares the two vehicles' tracked plans
+_GUARD_SAMPLES = 9
 
 
 def next_bat_interval(scenario: PlanningView, terminal: TerminalState,
@@ -176,7 +192,46 @@ def plan_juggling_bat(scenario: PlanningView, *, time: float, start,
         choice)
 
 
-class JugglingBats:
+class Bats:
+    """The strategy of the BattingPlanner's bats, its defaults a single
+    vehicle's: every crossing is its bat, and it keeps clear of and evades
+    nothing."""
+
+    def takes(self, crossing: PlaneCrossing) -> bool:
+        """Whether the ball's `crossing` is one of this vehicle's bats:
+        every crossing, one vehicle alone."""
+        return True
+
+    def clearance(self, planner, context) -> None:
+        """None: one vehicle keeps clear of nothing."""
+        return None
+
+    def evasion(self, planner, context, current, t) -> None:
+        """None: one vehicle has nothing to evade."""
+        return None
+
+
+class SingleThrow(Bats):
+    """The bat of a single throw, for the BattingPlanner: aimed at the
+    planner's target parameter; no bat follows it. Its replans pass the
+    planner's effort gate (planner.replan_effort)."""
+
+    gates_replans = True
+
+    def __init__(self):
+        self.plan = plan_batting  # looked up now: a test may record it
+
+    def aim(self, planner, context) -> dict:
+        """plan_batting's aim: the `planner`'s target in `context`."""
+        return {"target": planner.target(context)}
+
+    def next_bat(self, planner, context, *, last, after_bat: bool,
+                 now: float) -> None:
+        """None: nothing follows the bat."""
+        return None
+
+
+class JugglingBats(Bats):
     """The bats of a juggling run (juggling.enabled), for the
     BattingPlanner: each is aimed by the planner's ``aim`` input (the Aim
     layout, from the JugglingLearner: target, apex height and COR), and
@@ -192,15 +247,6 @@ class JugglingBats:
     def __init__(self, scenario: PlanningView):
         self._height = scenario.batting.height
         self._min_interval = scenario.planner.min_bat_interval
-
-    def takes(self, crossing: PlaneCrossing) -> bool:
-        """Whether the ball's `crossing` is one of this vehicle's bats:
-        every crossing, juggling alone."""
-        return True
-
-    def clearance(self, planner, context) -> None:
-        """None: one vehicle keeps clear of nothing."""
-        return None
 
     def aim(self, planner, context) -> dict:
         """plan_batting's aim (target, apex, restitution) of the
@@ -283,6 +329,57 @@ class PassingBats(JugglingBats):
         if not port.HasValue(context):
             return None
         return Clearance.of(self._scenario, port.Eval(context))
+
+    def evasion(self, planner, context, current, t: float):
+        """The return home that flies instead of the `current` plan (a
+        PlannerState) at `t` s when the separation guard trips
+        (passing.guard), else None. It trips when this plan and the
+        other's plan as it will be met (tracked_other) come within
+        passing.min_separation + passing.guard_margin of each other within
+        passing.guard_horizon s; the return (plan_return, clear of the
+        other's tracked plan) flies if it keeps them farther apart over
+        that horizon (a vehicle whose own plan runs away from the other
+        keeps it)."""
+        passing = self._scenario.passing
+        tracked = self.tracked_other(planner, context, current.reference, t)
+        if tracked is None:
+            return None
+        times = t + np.linspace(0.0, passing.guard_horizon, _GUARD_SAMPLES)
+        guard = Clearance(tracked,
+                          passing.min_separation + passing.guard_margin)
+        gap = guard.gaps(current.reference.positions_at(times), times).min()
+        if gap >= guard.distance:
+            return None
+        back = plan_return(self._scenario, time=t,
+                           start=current.reference.state_at(t),
+                           disturbance=planner.disturbance(context),
+                           clearance=Clearance.of(self._scenario, tracked))
+        if guard.gaps(back.positions_at(times), times).min() <= gap:
+            return None
+        return back
+
+    def tracked_other(self, planner, context, own, t: float):
+        """The other vehicle's plan (``other_trajectory``) as this
+        vehicle's plan `own` (a Reference) meets it from `t` s on: shifted
+        by both measured tracking errors (``quadrotor_state`` from `own`,
+        ``other_state`` from the other's plan) and their rates, for
+        passing.guard_horizon s (TrackedPlan); None when the guard is off
+        or either input is not connected."""
+        passing = self._scenario.passing
+        if not (passing.guard and planner.other_state_port.HasValue(context)
+                and planner.other_trajectory_port.HasValue(context)):
+            return None
+        other = planner.other_trajectory_port.Eval(context)
+
+        def error(port, reference):
+            state = QuadrotorState(port.Eval(context))
+            p, v = reference.state_at(t)[:2]
+            return (np.asarray(state[QUADROTOR_POSITION]) - p,
+                    np.asarray(state[QUADROTOR_VELOCITY]) - v)
+        mine, mine_rate = error(planner.quadrotor_state_port, own)
+        theirs, theirs_rate = error(planner.other_state_port, other)
+        return TrackedPlan(other, t, theirs - mine, theirs_rate - mine_rate,
+                           passing.guard_horizon)
 
     def aim(self, planner, context) -> dict:
         """JugglingBats.aim, and the clearance from the other's plan."""

@@ -87,6 +87,14 @@ class PassingParams:
     # m, kept beyond min_separation between each vehicle's plans and the
     # other's (planning/clearance.py): room for both tracking errors
     tracking_margin: float = checked(0.1, NON_NEGATIVE)
+    # The separation guard (planning/clearance.py, TrackedPlan): each
+    # planner extrapolates both vehicles' measured tracking errors
+    # guard_horizon s ahead along their plans, and where they would come
+    # within min_separation + guard_margin (m), flies the return home
+    # that keeps them farther apart
+    guard: bool = True
+    guard_horizon: float = checked(0.4, POSITIVE)  # s
+    guard_margin: float = checked(0.05, NON_NEGATIVE)  # m
     passes: int = checked(50, (lambda v: v >= 1, "must be at least 1"))
 
 

@@ -17,8 +17,9 @@ def evaluation_run(scenario: Scenario, learning_modes: tuple, passes: int,
     asked, a campaign task (runner.run_records): the run's index as
     "case", seed, learning, success, the consecutive passes and the
     failure, each received pass's aim error at the receiver (m), the
-    least separation (m), each vehicle's planner compute (ms), simulated
-    and wall time (s), each vehicle's `world` and the `model`."""
+    least separation (m), each vehicle's planner compute (ms) and
+    separation guard evasions (s), simulated and wall time (s), each
+    vehicle's `world` and the `model`."""
     flown = evaluation_case(scenario, learning_modes, index)
     metrics = passing_metrics(fly_passing(flown, passes=passes))
     vehicles = metrics["vehicles"]
@@ -32,6 +33,8 @@ def evaluation_run(scenario: Scenario, learning_modes: tuple, passes: int,
             "min_separation": metrics["min_separation"],
             "planner_compute": {name: vehicles[name]["planner_compute"]
                                 for name in VEHICLES},
+            "evasions": {name: vehicles[name]["evasions"]
+                         for name in VEHICLES},
             "sim_time": metrics["sim_time"],
             "sim_wall_time": metrics["sim_wall_time"],
             "world": {name: vehicles[name]["world"] for name in VEHICLES},
@@ -48,7 +51,7 @@ def failed_evaluation_run(scenario: Scenario, learning_modes: tuple,
             "learning": flown.juggling.learning, "success": False,
             "consecutive_passes": 0, "failure": failure, "aim_error": [],
             "min_separation": None, "planner_compute": None,
-            "sim_time": None, "sim_wall_time": None,
+            "evasions": None, "sim_time": None, "sim_wall_time": None,
             "world": {name: world_values(draw_world(vehicle))
                       for name, vehicle in zip(VEHICLES,
                                                vehicle_scenarios(flown))},
