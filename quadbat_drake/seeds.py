@@ -49,11 +49,13 @@ JUGGLING_EVALUATION_FIRST_SEED = 3504
 # the geometric controller passed and the farthest return flew when none
 # keeps clear; 64116 to 64125 those published at commit 90859c5, seen
 # before segment two was kept clear of the other's plan (64121's breach
-# was diagnosed on it). 38874 was drawn after.
+# was diagnosed on it); 38874 to 38883 those published at commits 6ade2dd
+# and 898c695, seen before the separation guard (passing.guard). 64002
+# was drawn after.
 DEVELOPMENT_SEEDS = (*DEVELOPMENT_SEEDS, range(14239, 14249),
                      range(92188, 92198), range(14312, 14322),
-                     range(64116, 64126))
-PASSING_EVALUATION_FIRST_SEED = 38874
+                     range(64116, 64126), range(38874, 38884))
+PASSING_EVALUATION_FIRST_SEED = 64002
 
 
 def is_development_campaign(seed: int) -> bool:
