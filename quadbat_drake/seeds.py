@@ -51,7 +51,8 @@ JUGGLING_EVALUATION_FIRST_SEED = 3504
 # before segment two was kept clear of the other's plan (64121's breach
 # was diagnosed on it); 38874 to 38883 those published at commits 6ade2dd
 # and 898c695, seen before the separation guard (passing.guard). 64002
-# was drawn after.
+# was drawn after; its figures written, 64011 was flown again with the
+# guard off (it breached), 64002 alone on one core (its plans' compute).
 DEVELOPMENT_SEEDS = (*DEVELOPMENT_SEEDS, range(14239, 14249),
                      range(92188, 92198), range(14312, 14322),
                      range(64116, 64126), range(38874, 38884))
