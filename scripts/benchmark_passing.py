@@ -5,8 +5,10 @@ hover before the throw included; the passing flight flown on past a
 drop), --rounds rounds after a warm-up flight of each, each on a diagram
 built once; prints each one's real-time factor (median of the rounds)
 and the passing flight's over the juggling one's (the median of the
-rounds' ratios); --update-docs writes docs/results.md's passing speed
-block."""
+rounds' ratios); then flies passing.yaml (its own seed) to --plan-passes
+passes on the same core and prints both vehicles' plans' compute
+(median, 99th percentile, worst: the real-time tick's budget);
+--update-docs writes docs/results.md's passing speed block."""
 
 import platform
 import statistics
@@ -15,11 +17,12 @@ import time
 from importlib.metadata import version
 from pathlib import Path
 
+import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from quadbat_drake.cli import ScriptParser, check_count, pin_to_one_core
 from quadbat_drake.juggling import with_bats
-from quadbat_drake.passing import with_passes
+from quadbat_drake.passing import fly_passing, with_passes
 from quadbat_drake.passing_diagram import (
     make_passing_diagram,
     set_passing_initial_conditions,
@@ -96,20 +99,37 @@ def measure(seconds: float, rounds: int) -> str:
     return "\n".join(lines)
 
 
+def time_plans(passes: int) -> str:
+    """The line of both vehicles' plan compute over one passing.yaml run
+    to `passes` passes (or its first failure)."""
+    run = fly_passing(load_scenario(SCENARIOS / "passing.yaml"),
+                      passes=passes)
+    ms = 1000 * np.concatenate([planner.compute
+                                for planner in run.planners.values()])
+    return (f"plans of both vehicles over one passing.yaml run "
+            f"({run.passes} passes): {len(ms)} plans, median "
+            f"{np.median(ms):.1f} ms, 99th percentile "
+            f"{np.percentile(ms, 99):.1f} ms, worst {ms.max():.1f} ms")
+
+
 def main(argv=None) -> int:
     parser = ScriptParser(prog="benchmark_passing.py",
                           description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=5.0,
                         help="simulated s of each flight (2 to 60)")
     parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--plan-passes", type=int, default=20,
+                        help="passes of the run whose plans are timed")
     parser.add_argument("--update-docs", action="store_true")
     args = parser.parse_args(argv)
     check_count(parser, "--rounds", args.rounds)
+    check_count(parser, "--plan-passes", args.plan_passes)
     if not 2.0 <= args.seconds <= 60.0:
         parser.error(f"--seconds: must be in [2, 60], got {args.seconds:g}")
     check_docs_blocks(parser, args, SCRIPT, "passing speed")
     pin_to_one_core()
-    text = measure(args.seconds, args.rounds)
+    text = measure(args.seconds, args.rounds) + "\n" + time_plans(
+        args.plan_passes)
     print(text)
     if args.update_docs:
         replace_docs_block("passing speed", "```\n" + text + "\n```",
