@@ -241,7 +241,7 @@ def _throw_grid(scenario: PlanningView, terminals, *, time: float,
     if at_rest and planner.kind == "optimal":
         step = planner.start_delay_step
         counts = np.maximum(np.ceil(stop / step), 0).astype(int)
-    else:  # one delay, none
+    else:  # no hold: the one delay 0, where segment one has the room
         step, counts = 0.0, (stop > 0).astype(int)
     cell = np.repeat(np.arange(len(stop)), counts)
     first = np.cumsum(counts) - counts
