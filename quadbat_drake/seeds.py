@@ -50,13 +50,15 @@ JUGGLING_EVALUATION_FIRST_SEED = 3504
 # keeps clear; 64116 to 64125 those published at commit 90859c5, seen
 # before segment two was kept clear of the other's plan (64121's breach
 # was diagnosed on it); 38874 to 38883 those published at commits 6ade2dd
-# and 898c695, seen before the separation guard (passing.guard). 64002
-# was drawn after; its figures written, 64011 was flown again with the
-# guard off (it breached), 64002 alone on one core (its plans' compute).
+# and 898c695, seen before the separation guard (passing.guard); 64002
+# to 64011 those published at commit 561d7fc, seen before the guard's
+# margin was set to 0 (64011 was flown again with the guard off, 64002
+# alone on one core). 83205 was drawn after.
 DEVELOPMENT_SEEDS = (*DEVELOPMENT_SEEDS, range(14239, 14249),
                      range(92188, 92198), range(14312, 14322),
-                     range(64116, 64126), range(38874, 38884))
-PASSING_EVALUATION_FIRST_SEED = 64002
+                     range(64116, 64126), range(38874, 38884),
+                     range(64002, 64012))
+PASSING_EVALUATION_FIRST_SEED = 83205
 
 
 def is_development_campaign(seed: int) -> bool:

@@ -94,7 +94,7 @@ class PassingParams:
     # that keeps them farther apart
     guard: bool = True
     guard_horizon: float = checked(0.4, POSITIVE)  # s
-    guard_margin: float = checked(0.05, NON_NEGATIVE)  # m
+    guard_margin: float = checked(0.0, NON_NEGATIVE)  # m
     passes: int = checked(50, (lambda v: v >= 1, "must be at least 1"))
 
 
