@@ -8,12 +8,13 @@ scheduler at --scheduler. Streams one record per run to DIR/runs.jsonl as
 runs finish (--resume runs only those not there yet; more --seeds extend
 them), writes DIR/campaign.json and prints a markdown table (runs that
 made every pass, consecutive passes, the aim error at the receiver, the
-least separation, the plans' compute); --update-docs puts the table into
-docs/results.md's passing block (another scenario's, or variant's, into
-a block named after it; another --passes than 50, such as the
-moonshot's 200, into one named after the count too). Exit codes: 0 when the runs ran (failed
-runs are results), 2 for a bad configuration or argument (one line on
-stderr), 1 for anything else."""
+least separation, the separation guard's evasions, the plans' compute);
+--update-docs puts the table into docs/results.md's passing block
+(another scenario's, or variant's, into a block named after it; another
+--passes than 50, such as the moonshot's 200, into one named after the
+count too). Exit codes: 0 when the runs ran (failed runs are results), 2
+for a bad configuration or argument (one line on stderr), 1 for anything
+else."""
 
 import sys
 from pathlib import Path

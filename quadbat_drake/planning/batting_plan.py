@@ -237,10 +237,9 @@ def check_batting_point(terminal: TerminalState,
     `clearance` of the other vehicle's plan (passing; None: alone)."""
     if clearance is not None and clearance.violated(terminal.position,
                                                     terminal.time):
-        raise PlanningFailure(
-            f"the batting point {np.round(terminal.position, 2).tolist()} "
-            f"is within {clearance.distance:.2f} m of the other vehicle's "
-            f"plan at the bat (passing.min_separation)")
+        raise PlanningFailure(clearance.breach(
+            f"the batting point {np.round(terminal.position, 2).tolist()}",
+            " at the bat"))
 
 
 def reachable_terminals(scenario: PlanningView, task: BatTask,

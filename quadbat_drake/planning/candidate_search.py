@@ -196,10 +196,7 @@ class Candidates:
         if near is not None:
             one[near[0]] = np.inf
         if np.isinf(self.two[i]):
-            return (f"segment two comes within "
-                    f"{self.clearance.distance:.2f} m of the other "
-                    f"vehicle's plan (passing.min_separation + "
-                    f"passing.tracking_margin)")
+            return self.clearance.breach("segment two")
         if self.two[i] >= one.max():
             return describe_excess(
                 self.two_thrust[i], self.two_attitude[i], self.two_rotors[i],
@@ -207,11 +204,9 @@ class Candidates:
         k = int(np.argmax(one))
         local = self.duration[i] * np.linspace(0.0, 1.0, EFFORT_SAMPLES)[k]
         if np.isinf(one[k]):
-            return (f"the reference comes within "
-                    f"{self.clearance.distance:.2f} m of the other "
-                    f"vehicle's plan at t = "
-                    f"{self.begin[i] + local - release:.2f} s "
-                    f"(passing.min_separation + passing.tracking_margin)")
+            return self.clearance.breach(
+                "the reference",
+                f" at t = {self.begin[i] + local - release:.2f} s")
         return describe_excess(thrust[k], attitude[k], rotors[k],
                                self.begin[i] + local - release, self.limits)
 

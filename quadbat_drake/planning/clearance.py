@@ -81,6 +81,13 @@ class Clearance:
         return self.violated(positions, np.asarray(begin)[..., None]
                              + s).any(axis=-1)
 
+    def breach(self, what: str, when: str = "") -> str:
+        """Why a plan is refused: `what` of it comes within `distance` of
+        the other's plan (`when`: at what time, as words)."""
+        return (f"{what} comes within {self.distance:.2f} m of the other "
+                f"vehicle's plan{when} (passing.min_separation + "
+                f"passing.tracking_margin)")
+
     def gaps(self, positions, times) -> np.ndarray:
         """The distance (m) of each of `positions` (..., 3) m, at `times`
         (...) s, from the other's plan at that time."""
